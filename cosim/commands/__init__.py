@@ -1,0 +1,1 @@
+"""Sub-commands of the zts command line, one module each."""
