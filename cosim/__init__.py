@@ -1,1 +1,1 @@
-"""Fixed-step co-simulation master, scenarios, metrics, plots, MCAP logs, sweeps and the zts command line."""
+"""Fixed-step co-simulation master, scenarios, metrics, plots, MCAP logs, sweeps, the CLI."""

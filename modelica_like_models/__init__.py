@@ -1,1 +1,1 @@
-"""Flexible-joint plant models from lumped components named after the Modelica Standard Library, the reference robot and its flexible-joint dynamics."""
+"""Flexible-joint plants from Modelica-like lumped components, and the reference robot."""

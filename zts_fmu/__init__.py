@@ -1,1 +1,5 @@
-"""zts_fmu: zero-time-delay input shaping, the product: shaper design, the ZTD algorithm, the fixed-step block, identification, the C core and its FMUs."""
+"""zts_fmu: the product.
+
+Shaper design, the zero-time-delay algorithm, the fixed-step block, identification,
+the C core and its FMUs.
+"""

@@ -1,0 +1,86 @@
+"""The one block contract every run-time piece follows (shaper, IK, drives, plant, sensor, FMU).
+
+Semantics: sampled data with zero-order hold, time as an integer step count n (t_n = n h).
+
+    at t_n:   the master sets the inputs u_n, then reads the outputs y_n = g(x_n, u_n)
+    step(n):  x_{n+1} = f(x_n, u_n), inputs held over [t_n, t_{n+1})
+
+An output listed in ``feedthrough`` depends on the named inputs at the same t_n (a static
+map such as inverse kinematics); every other output depends on the state only and is valid
+as soon as ``reset()`` or ``step()`` returns. The master orders blocks so that a
+feedthrough output is read only after its inputs were set in the same step (Gauss-Seidel):
+a chain shaper -> IK -> plant then has no artificial one-step delay. A cycle made only of
+feedthrough dependencies is an algebraic loop. An FMU maps onto this directly: set inputs,
+get outputs (the FMU evaluates feedthrough outputs on get), doStep.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Port", "Block", "StepStatus"]
+
+
+class StepStatus:
+    """What step() returns: OK, WARNING (logged, run goes on), ERROR (run stops)."""
+
+    OK = 0
+    WARNING = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class Port:
+    """A named vector port.
+
+    size : int >= 1, number of float64 entries
+    default : value used when an input is left unconnected; None means it must be connected
+    unit : str, for logs and plots
+    """
+
+    size: int = 1
+    default: tuple[float, ...] | None = None
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass
+class Block:
+    """Base of Python blocks. Subclasses fill the port tables and override reset/step.
+
+    Inputs and outputs are float64 arrays owned by the block; the master writes inputs in
+    place with ``set_input`` and reads ``outputs[name]`` without copying, so ``step`` and
+    the output computation must write into these arrays, never rebind them.
+    """
+
+    name: str
+    input_ports: dict[str, Port] = field(default_factory=dict)
+    output_ports: dict[str, Port] = field(default_factory=dict)
+    feedthrough: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.inputs: dict[str, np.ndarray] = {}
+        for pname, port in self.input_ports.items():
+            init = port.default if port.default is not None else (0.0,) * port.size
+            self.inputs[pname] = np.array(init, dtype=float).reshape(port.size)
+        self.outputs: dict[str, np.ndarray] = {
+            pname: np.zeros(port.size) for pname, port in self.output_ports.items()
+        }
+        self.message = ""  # set with a WARNING or ERROR status: what went wrong
+
+    def set_input(self, port: str, value) -> None:
+        """Copy a value into an input port (shape checked by the master at wiring time)."""
+        self.inputs[port][...] = value
+
+    def compute_outputs(self, n: int) -> None:
+        """Evaluate the feedthrough outputs at t_n from the inputs just set (default: none)."""
+
+    def reset(self) -> None:
+        """Back to the initial state at n = 0; state-only outputs valid afterwards."""
+        raise NotImplementedError
+
+    def step(self, n: int, h: float) -> int:
+        """Advance from t_n = n h to t_{n+1} with inputs held; return a StepStatus."""
+        raise NotImplementedError
