@@ -1,0 +1,428 @@
+"""The fixed-step co-simulation master over blocks that follow zts_fmu.contract.
+
+One step of the master at t_n = n h (sampled data, zero-order hold):
+
+    Gauss-Seidel (default): for each block in feedthrough order, copy its connected
+        inputs from the sources' outputs, then let it evaluate its feedthrough outputs;
+        record; then step every block from t_n to t_{n+1}.
+    Jacobi: copy every connection from the outputs as they stand at the start of the
+        step (feedthrough outputs still hold their value from t_{n-1}), then evaluate,
+        record and step.
+
+A connection whose source output is state-only carries the same value under both
+schemes; only a connection from a feedthrough output sees the one-step coupling delay of
+Jacobi. The order used is recorded in the result.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time as _time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from zts_fmu.contract import StepStatus
+from zts_fmu.errors import ZtsError
+
+__all__ = [
+    "Master",
+    "RunResult",
+    "RunEvent",
+    "WiringError",
+    "BlockFailure",
+    "GAUSS_SEIDEL",
+    "JACOBI",
+]
+
+log = logging.getLogger("cosim.master")
+
+GAUSS_SEIDEL = "gauss-seidel"
+JACOBI = "jacobi"
+
+
+class WiringError(ZtsError, ValueError):
+    """A connection or block set-up is invalid; the message names the ports involved."""
+
+
+class BlockFailure(ZtsError, RuntimeError):
+    """A block reported an error (or raised) during the run; names the block and time."""
+
+    def __init__(self, block: str, n: int, t: float, message: str) -> None:
+        super().__init__(f"block {block!r} failed at t = {t:.6g} s (step {n}): {message}")
+        self.block = block
+        self.n = n
+        self.t = t
+        self.detail = message
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """A logged event: a block warning or error, at step n (t = n h [s])."""
+
+    n: int
+    t: float
+    block: str
+    level: str
+    message: str
+
+
+@dataclass
+class RunResult:
+    """What a run leaves behind.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,), times t_n = n h [s] of the recorded rows
+    signals : dict "block.port" -> ndarray (m, size), the recorded values at each t_n
+    order : list of block names in the order they were evaluated each step
+    scheme : "gauss-seidel" or "jacobi"
+    events : list of RunEvent (warnings and the error, if any)
+    error : BlockFailure or None; when set, the arrays hold the rows recorded before it
+    wall_s : float, wall-clock time of the stepping loop [s]
+    """
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    order: list[str]
+    scheme: str
+    h: float
+    events: list[RunEvent] = field(default_factory=list)
+    error: BlockFailure | None = None
+    wall_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached its last step without a block error."""
+        return self.error is None
+
+    def raise_for_error(self) -> RunResult:
+        """Raise the recorded BlockFailure, if any; return self otherwise."""
+        if self.error is not None:
+            raise self.error
+        return self
+
+    def __getitem__(self, signal: str) -> np.ndarray:
+        try:
+            return self.signals[signal]
+        except KeyError:
+            raise KeyError(
+                f"signal {signal!r} was not recorded (recorded: {sorted(self.signals)})"
+            ) from None
+
+
+def _split(ref: str) -> tuple[str, str]:
+    if not isinstance(ref, str) or ref.count(".") < 1:
+        raise WiringError(f"port reference {ref!r} must be 'block.port'")
+    block, port = ref.split(".", 1)
+    return block, port
+
+
+class Master:
+    """A fixed-step master over contract blocks (Python blocks and FMU blocks alike).
+
+    Parameters
+    ----------
+    h : float > 0, communication step [s]
+    scheme : "gauss-seidel" (feedthrough order, no coupling delay) or "jacobi"
+
+    Examples
+    --------
+    >>> m = Master(0.001)                                    # doctest: +SKIP
+    >>> m.add(shaper); m.add(plant)                          # doctest: +SKIP
+    >>> m.connect("shaper.s", "plant.u"); m.record("plant.y")  # doctest: +SKIP
+    >>> res = m.run(1000)                                    # doctest: +SKIP
+    """
+
+    def __init__(self, h: float, *, scheme: str = GAUSS_SEIDEL) -> None:
+        if not (isinstance(h, int | float) and math.isfinite(h) and h > 0):
+            raise WiringError(f"step h = {h!r} s: it must be a finite number > 0")
+        if scheme not in (GAUSS_SEIDEL, JACOBI):
+            raise WiringError(f"scheme {scheme!r}: use {GAUSS_SEIDEL!r} or {JACOBI!r}")
+        self.h = float(h)
+        self.scheme = scheme
+        self.blocks: dict[str, object] = {}
+        self.connections: list[tuple[str, str, str, str]] = []  # src, sport, dst, dport
+        self.recorded: list[str] = []
+        self.order: list[str] | None = None
+
+    # ---------------------------------------------------------------- wiring
+    def add(self, block):
+        """Add a block (anything with the contract's attributes); returns it."""
+        name = getattr(block, "name", None)
+        if not isinstance(name, str) or not name or "." in name:
+            raise WiringError(f"block name {name!r}: it must be a non-empty string without '.'")
+        if name in self.blocks:
+            raise WiringError(f"block name {name!r} is used twice")
+        for attr in ("input_ports", "output_ports", "feedthrough", "inputs", "outputs"):
+            if not hasattr(block, attr):
+                raise WiringError(
+                    f"block {name!r} has no {attr!r}: it does not follow the contract"
+                )
+        self.blocks[name] = block
+        self.order = None
+        return block
+
+    def connect(self, src: str, dst: str) -> None:
+        """Connect output 'block.port' to input 'block.port' (checked in ``check``)."""
+        sb, sp = _split(src)
+        db, dp = _split(dst)
+        self.connections.append((sb, sp, db, dp))
+        self.order = None
+
+    def record(self, *signals: str) -> None:
+        """Record outputs (or inputs) 'block.port' at every t_n."""
+        for s in signals:
+            _split(s)
+            if s not in self.recorded:
+                self.recorded.append(s)
+
+    # ---------------------------------------------------------------- checks
+    def _port(self, block: str, port: str, kind: str, ref: str):
+        if block not in self.blocks:
+            raise WiringError(f"{ref}: no block named {block!r} (blocks: {sorted(self.blocks)})")
+        b = self.blocks[block]
+        table = b.output_ports if kind == "output" else b.input_ports
+        if port not in table:
+            raise WiringError(
+                f"{ref}: block {block!r} has no {kind} port {port!r} ({kind}s: {sorted(table)})"
+            )
+        return table[port]
+
+    def check(self) -> list[str]:
+        """Check every connection and find the evaluation order; returns it.
+
+        Raises
+        ------
+        WiringError
+            Naming the ports: unknown block or port, size or unit mismatch, an input
+            connected twice, an unconnected input without a default, a recorded signal
+            that does not exist, or an algebraic loop (a cycle of feedthrough paths).
+        """
+        driven: dict[tuple[str, str], tuple[str, str]] = {}
+        for sb, sp, db, dp in self.connections:
+            ref = f"connection {sb}.{sp} -> {db}.{dp}"
+            so = self._port(sb, sp, "output", ref)
+            di = self._port(db, dp, "input", ref)
+            if so.size != di.size:
+                raise WiringError(
+                    f"{ref}: size mismatch, output {sb}.{sp} has {so.size} entries, "
+                    f"input {db}.{dp} has {di.size}"
+                )
+            if so.unit and di.unit and so.unit != di.unit:
+                raise WiringError(
+                    f"{ref}: unit mismatch, output {sb}.{sp} is in {so.unit!r}, "
+                    f"input {db}.{dp} in {di.unit!r}"
+                )
+            if (db, dp) in driven:
+                other = driven[(db, dp)]
+                raise WiringError(
+                    f"input {db}.{dp} is connected twice: from {other[0]}.{other[1]} "
+                    f"and from {sb}.{sp}"
+                )
+            driven[(db, dp)] = (sb, sp)
+        for bname, b in self.blocks.items():
+            for pname, port in b.input_ports.items():
+                if (bname, pname) not in driven and port.default is None:
+                    raise WiringError(
+                        f"input {bname}.{pname} is not connected and has no default value"
+                    )
+            for out, ins in b.feedthrough.items():
+                if out not in b.output_ports:
+                    raise WiringError(
+                        f"block {bname!r} declares feedthrough of unknown output {out!r}"
+                    )
+                for i in ins:
+                    if i not in b.input_ports:
+                        raise WiringError(
+                            f"block {bname!r}: feedthrough output {out!r} names unknown input {i!r}"
+                        )
+        for s in self.recorded:
+            bn, pn = _split(s)
+            if bn not in self.blocks:
+                raise WiringError(f"recorded signal {s}: no block named {bn!r}")
+            b = self.blocks[bn]
+            if pn not in b.output_ports and pn not in b.input_ports:
+                raise WiringError(f"recorded signal {s}: block {bn!r} has no port {pn!r}")
+        self._check_algebraic_loops(driven)
+        self.order = self._block_order(driven)
+        return list(self.order)
+
+    def _check_algebraic_loops(self, driven) -> None:
+        # Port graph: output (B, y) depends on output (A, x) when y is feedthrough of an
+        # input of B driven by A.x. A cycle there has no evaluation order at all.
+        deps: dict[tuple[str, str], list[tuple[str, str]]] = {}
+        for bname, b in self.blocks.items():
+            for out, ins in b.feedthrough.items():
+                deps[(bname, out)] = [driven[(bname, i)] for i in ins if (bname, i) in driven]
+        state: dict[tuple[str, str], int] = {}
+
+        def visit(node, stack):
+            state[node] = 1
+            stack.append(node)
+            for src in deps.get(node, ()):
+                if state.get(src) == 1:
+                    cyc = stack[stack.index(src) :] + [src]
+                    path = " <- ".join(f"{b}.{p}" for b, p in cyc)
+                    raise WiringError(f"algebraic loop through feedthrough outputs: {path}")
+                if state.get(src) is None:
+                    visit(src, stack)
+            stack.pop()
+            state[node] = 2
+
+        for node in deps:
+            if state.get(node) is None:
+                visit(node, [])
+
+    def _block_order(self, driven) -> list[str]:
+        # Block A must run before block B when B reads an output of A that A computes
+        # from its own inputs in the same step (a feedthrough output). Other connections
+        # only set a preference (data-flow order reads better in logs), never a constraint.
+        names = list(self.blocks)
+        hard: dict[str, set[str]] = {n: set() for n in names}
+        soft: dict[str, set[str]] = {n: set() for n in names}
+        for (db, _dp), (sb, sp) in driven.items():
+            if sb == db:
+                continue
+            soft[db].add(sb)
+            if sp in self.blocks[sb].feedthrough:
+                hard[db].add(sb)
+        order: list[str] = []
+        done: set[str] = set()
+        pending = list(names)
+        while pending:
+            ready = [n for n in pending if hard[n] <= done]
+            if not ready:
+                raise WiringError(
+                    "blocks " + ", ".join(pending) + " depend on each other's feedthrough "
+                    "outputs in a cycle (no port-level loop): split a block so that "
+                    "its outputs can be evaluated in one pass"
+                )
+            preferred = [n for n in ready if soft[n] <= done]
+            pick = (preferred or ready)[0]
+            order.append(pick)
+            done.add(pick)
+            pending.remove(pick)
+        return order
+
+    # ---------------------------------------------------------------- run
+    def run(
+        self,
+        n_steps: int,
+        *,
+        progress: Callable[[int, int], None] | None = None,
+        progress_every: int = 0,
+    ) -> RunResult:
+        """Reset every block and run n_steps steps; record rows at t_0 .. t_N.
+
+        Parameters
+        ----------
+        n_steps : int >= 0, number of steps; N + 1 rows are recorded
+        progress : callable(n, n_steps) or None, called every ``progress_every`` steps
+
+        Returns
+        -------
+        RunResult
+            With ``error`` set (and the rows recorded so far) if a block failed.
+        """
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 0:
+            raise WiringError(f"n_steps = {n_steps!r}: it must be an integer >= 0")
+        n_steps = int(n_steps)
+        order = self.check()
+        blocks = [self.blocks[n] for n in order]
+        h = self.h
+        incoming: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}
+        for sb, sp, db, dp in self.connections:
+            incoming[db].append((self.blocks[db].inputs[dp], self.blocks[sb].outputs[sp]))
+        rows = n_steps + 1
+        signals: dict[str, np.ndarray] = {}
+        rec_pairs: list[tuple[np.ndarray, np.ndarray]] = []
+        for s in self.recorded:
+            bn, pn = _split(s)
+            b = self.blocks[bn]
+            src = b.outputs[pn] if pn in b.outputs else b.inputs[pn]
+            arr = np.zeros((rows, src.size))
+            signals[s] = arr
+            rec_pairs.append((arr, src))
+        events: list[RunEvent] = []
+        error: BlockFailure | None = None
+        copyto = np.copyto
+        has_ft = [bool(b.feedthrough) for b in blocks]
+        if self.scheme == GAUSS_SEIDEL:
+            plan = [(b, incoming[n], ft) for b, n, ft in zip(blocks, order, has_ft, strict=True)]
+        else:
+            all_pairs = [p for n in order for p in incoming[n]]
+
+        for b in blocks:
+            b.reset()
+        n = 0
+        last_row = -1
+        current = "?"
+        t0 = _time.perf_counter()
+        try:
+            while True:
+                if self.scheme == GAUSS_SEIDEL:
+                    for b, pairs, ft in plan:
+                        for dst, src in pairs:
+                            copyto(dst, src)
+                        if ft:
+                            current = b.name
+                            b.compute_outputs(n)
+                else:
+                    snap = [src.copy() for _dst, src in all_pairs]
+                    for (dst, _src), val in zip(all_pairs, snap, strict=True):
+                        copyto(dst, val)
+                    for b, ft in zip(blocks, has_ft, strict=True):
+                        if ft:
+                            current = b.name
+                            b.compute_outputs(n)
+                for arr, src in rec_pairs:
+                    arr[n] = src
+                last_row = n
+                if n == n_steps:
+                    break
+                for b in blocks:
+                    current = b.name
+                    status = b.step(n, h)
+                    if status:
+                        msg = getattr(b, "message", "") or "no message"
+                        if status == StepStatus.WARNING:
+                            events.append(RunEvent(n, n * h, b.name, "warning", msg))
+                            log.warning(
+                                "block %r at t = %.6g s (step %d): %s", b.name, n * h, n, msg
+                            )
+                            b.message = ""
+                        else:
+                            raise BlockFailure(b.name, n, n * h, msg)
+                n += 1
+                if progress is not None and progress_every and n % progress_every == 0:
+                    progress(n, n_steps)
+        except BlockFailure as exc:
+            error = exc
+        except ZtsError as exc:
+            error = BlockFailure(current, n, n * h, str(exc))
+        except Exception as exc:  # a block raised: stop, name it, keep the rows so far
+            error = BlockFailure(current, n, n * h, f"{type(exc).__name__}: {exc}")
+        wall = _time.perf_counter() - t0
+        if error is not None:
+            events.append(RunEvent(error.n, error.t, error.block, "error", error.detail))
+            log.error("%s", error)
+        kept = last_row + 1  # rows recorded before a failure stay valid
+        t = np.arange(kept) * h
+        return RunResult(
+            t=t,
+            signals={k: v[:kept] for k, v in signals.items()},
+            order=list(order),
+            scheme=self.scheme,
+            h=h,
+            events=events,
+            error=error,
+            wall_s=wall,
+        )
+
+    def blocks_in_order(self) -> Iterable[object]:
+        """The blocks in the order found by the last ``check`` (or ``run``)."""
+        order = self.order if self.order is not None else self.check()
+        return [self.blocks[n] for n in order]
