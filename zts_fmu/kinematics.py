@@ -1,0 +1,290 @@
+"""Forward kinematics, the frame Jacobian and damped-least-squares inverse kinematics.
+
+Works on any ``pinocchio.Model`` with a named frame (the reference robot's ``tcp``). The
+inverse kinematics is a warm-started Levenberg-Marquardt (damped least squares) iteration
+on the pose error; it raises ``KinematicsError`` saying whether the pose is out of reach,
+the iteration did not converge, or the solution would cross a joint limit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from zts_fmu.errors import KinematicsError
+
+__all__ = ["Kinematics", "KinematicsError", "rotation_error", "reach_bound"]
+
+
+def rotation_error(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle [rad] of the rotation R_a^T R_b (0 when the orientations agree)."""
+    c = (float(np.trace(R_a.T @ R_b)) - 1.0) * 0.5
+    # acos loses precision near 0; the norm of the skew part keeps small angles exact.
+    w = R_a.T @ R_b
+    s = 0.5 * math.sqrt(
+        (w[2, 1] - w[1, 2]) ** 2 + (w[0, 2] - w[2, 0]) ** 2 + (w[1, 0] - w[0, 1]) ** 2
+    )
+    return math.atan2(s, max(-1.0, min(1.0, c)))
+
+
+def reach_bound(model, frame_id: int) -> tuple[int, float]:
+    """An upper bound on the frame's distance from the first joint's origin [m].
+
+    The sum of the lengths of the joint offsets after the first joint and of the frame's
+    offset: no joint configuration puts the frame further away (triangle inequality).
+
+    Returns
+    -------
+    (joint, bound) : the first joint's index on the chain and the bound [m]
+    """
+    frame = model.frames[frame_id]
+    chain = []
+    j = frame.parentJoint
+    while j > 0:
+        chain.append(j)
+        j = model.parents[j]
+    chain.reverse()
+    if not chain:
+        raise KinematicsError(f"frame {frame.name!r} is fixed to the world: nothing to solve")
+    bound = float(np.linalg.norm(frame.placement.translation))
+    for jj in chain[1:]:
+        bound += float(np.linalg.norm(model.jointPlacements[jj].translation))
+    return chain[0], bound
+
+
+class Kinematics:
+    """Kinematics of one frame of a pinocchio model.
+
+    Parameters
+    ----------
+    model : pinocchio.Model, revolute or prismatic joints with nq == nv
+    frame : str, name of the frame to control (default "tcp")
+    tol_position : float > 0, IK convergence tolerance on position [m] (default 1e-10)
+    tol_rotation : float > 0, IK convergence tolerance on orientation [rad] (default 1e-10)
+    max_iterations : int >= 1, IK iteration limit (default 100)
+    damping : float >= 0, initial Levenberg-Marquardt damping [-] (default 1e-6)
+    max_step : float > 0, largest joint change of one IK iteration [rad] (default 0.5)
+
+    Raises
+    ------
+    KinematicsError
+        If the frame does not exist, or nq != nv, or a tolerance is not a positive number.
+    """
+
+    def __init__(
+        self,
+        model,
+        frame: str = "tcp",
+        *,
+        tol_position: float = 1e-10,
+        tol_rotation: float = 1e-10,
+        max_iterations: int = 100,
+        damping: float = 1e-6,
+        max_step: float = 0.5,
+    ) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        if not model.existFrame(frame):
+            names = [f.name for f in model.frames]
+            raise KinematicsError(f"frame {frame!r} is not in the model (frames: {names})")
+        if model.nq != model.nv:
+            raise KinematicsError(
+                f"model has nq = {model.nq} but nv = {model.nv}: only joints with nq == nv "
+                "(revolute, prismatic) are supported"
+            )
+        for label, value in (
+            ("tol_position", tol_position),
+            ("tol_rotation", tol_rotation),
+            ("max_step", max_step),
+        ):
+            if not (math.isfinite(value) and value > 0.0):
+                raise KinematicsError(f"{label} = {value!r}: it must be a finite number > 0")
+        if not (math.isfinite(damping) and damping >= 0.0):
+            raise KinematicsError(f"damping = {damping!r}: it must be a finite number >= 0")
+        if int(max_iterations) < 1:
+            raise KinematicsError(f"max_iterations = {max_iterations!r}: it must be >= 1")
+        self.model = model
+        self.data = model.createData()
+        self.frame = frame
+        self.frame_id = model.getFrameId(frame)
+        self.tol_position = float(tol_position)
+        self.tol_rotation = float(tol_rotation)
+        self.max_iterations = int(max_iterations)
+        self.damping = float(damping)
+        self.max_step = float(max_step)
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self._first_joint, self._reach = reach_bound(model, self.frame_id)
+        self._eye = np.eye(6)
+        self.last_iterations = 0
+        """IK iterations of the last successful ``ik`` call."""
+
+    @property
+    def nq(self) -> int:
+        """Number of joint coordinates."""
+        return int(self.model.nq)
+
+    def _check_q(self, q, label: str) -> np.ndarray:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.size != self.model.nq:
+            raise KinematicsError(f"{label} has {q.size} entries, the model has {self.model.nq}")
+        if not np.all(np.isfinite(q)):
+            raise KinematicsError(f"{label} = {q.tolist()} is not finite")
+        return q
+
+    def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Frame pose at joint position q.
+
+        Parameters
+        ----------
+        q : array (nq,), joint positions [rad or m]
+
+        Returns
+        -------
+        (p, R) : position (3,) [m] and rotation matrix (3, 3) of the frame in the world
+        """
+        q = self._check_q(q, "q")
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, q)
+        oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        return oMf.translation.copy(), oMf.rotation.copy()
+
+    def jacobian(self, q) -> np.ndarray:
+        """Frame Jacobian (6, nv) at q, LOCAL_WORLD_ALIGNED: rows (v_x, v_y, v_z, w_x, w_y, w_z).
+
+        Linear rows give the frame origin's velocity [m/s per rad/s], angular rows its
+        angular velocity [rad/s per rad/s], both in world axes.
+        """
+        q = self._check_q(q, "q")
+        pin = self._pin
+        return pin.computeFrameJacobian(
+            self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).copy()
+
+    def _pose_error(self, q, p, R, err) -> float:
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, q)
+        oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        err[:3] = p - oMf.translation
+        # World-axes rotation vector taking the current orientation to the target.
+        err[3:] = pin.log3(R @ oMf.rotation.T)
+        ep = math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
+        er = math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2)
+        return max(ep / self.tol_position, er / self.tol_rotation)
+
+    def ik(self, p, R, q_warm, *, check_limits: bool = True) -> np.ndarray:
+        """Joint positions that put the frame at pose (p, R), starting from q_warm.
+
+        Parameters
+        ----------
+        p : array (3,), target position [m]
+        R : array (3, 3), target rotation matrix
+        q_warm : array (nq,), start of the iteration (the previous sample's solution)
+        check_limits : bool, raise if the solution is outside the joint limits
+
+        Returns
+        -------
+        q : array (nq,) [rad or m], pose error below tol_position and tol_rotation
+
+        Raises
+        ------
+        KinematicsError
+            The pose is out of reach (beyond the arm's reach bound, or the iteration stalls
+            away from it), the iteration did not converge in max_iterations, or the solution
+            crosses a joint limit (naming the joint, value and limit).
+        """
+        pin = self._pin
+        p = np.asarray(p, dtype=float).reshape(3)
+        R = np.asarray(R, dtype=float).reshape(3, 3)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            raise KinematicsError(f"target pose p = {p.tolist()}, R = {R.tolist()} is not finite")
+        q = self._check_q(q_warm, "q_warm").copy()
+        pin.forwardKinematics(self.model, self.data, q)
+        origin = self.data.oMi[self._first_joint]
+        dist = float(np.linalg.norm(p - origin.translation))
+        if dist > self._reach:
+            raise KinematicsError(
+                f"pose p = {p.tolist()} m is out of reach: {dist:.4g} m from joint "
+                f"{self.model.names[self._first_joint]!r}, the arm reaches at most "
+                f"{self._reach:.4g} m"
+            )
+        err = np.zeros(6)
+        cost = self._pose_error(q, p, R, err)
+        lam = self.damping
+        stalls = 0
+        for it in range(self.max_iterations):
+            if cost <= 1.0:
+                self.last_iterations = it
+                break
+            J = pin.computeFrameJacobian(
+                self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            # Damped least squares dq = J^T (J J^T + lam^2 I)^-1 e (well posed at singularities).
+            dq = J.T @ np.linalg.solve(J @ J.T + (lam * lam) * self._eye, err)
+            big = float(np.max(np.abs(dq)))
+            if big > self.max_step:
+                dq *= self.max_step / big
+            q_new = q + dq
+            err_new = np.empty(6)
+            cost_new = self._pose_error(q_new, p, R, err_new)
+            if cost_new < cost:
+                q, err, cost = q_new, err_new, cost_new
+                lam = max(lam * 0.1, self.damping)
+                stalls = 0
+            else:
+                lam = max(lam * 10.0, 1e-6)
+                stalls += 1
+                if stalls >= 12:  # damping grew 1e12-fold without progress: a local minimum
+                    break
+        else:
+            self.last_iterations = self.max_iterations
+        if cost > 1.0:
+            ep = float(np.linalg.norm(err[:3]))
+            er = float(np.linalg.norm(err[3:]))
+            if stalls >= 12:
+                raise KinematicsError(
+                    f"pose p = {p.tolist()} m is out of reach from q_warm: the iteration "
+                    f"stalls {ep:.3g} m and {er:.3g} rad away"
+                )
+            raise KinematicsError(
+                f"inverse kinematics did not converge in {self.max_iterations} iterations for "
+                f"p = {p.tolist()} m: error {ep:.3g} m and {er:.3g} rad"
+            )
+        if check_limits:
+            self.check_limits(q)
+        return q
+
+    def check_limits(self, q) -> None:
+        """Raise KinematicsError naming the first joint outside its limits."""
+        q = np.asarray(q, dtype=float)
+        bad = np.flatnonzero((q < self.lower) | (q > self.upper))
+        if bad.size:
+            i = int(bad[0])
+            raise KinematicsError(
+                f"joint {self.model.names[i + 1]!r} would reach {q[i]:.6g} rad, outside its "
+                f"limits [{self.lower[i]:.6g}, {self.upper[i]:.6g}] rad"
+            )
+
+    def ik_path(self, positions, rotations, q_warm) -> np.ndarray:
+        """IK for a sequence of poses, each warm-started from the previous solution.
+
+        Parameters
+        ----------
+        positions : array (N, 3) [m]
+        rotations : array (N, 3, 3)
+        q_warm : array (nq,), start for the first pose
+
+        Returns
+        -------
+        q : array (N, nq)
+        """
+        positions = np.asarray(positions, dtype=float)
+        rotations = np.asarray(rotations, dtype=float)
+        out = np.empty((positions.shape[0], self.model.nq))
+        q = self._check_q(q_warm, "q_warm")
+        for k in range(positions.shape[0]):
+            q = self.ik(positions[k], rotations[k], q)
+            out[k] = q
+        return out
