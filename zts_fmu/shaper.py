@@ -9,7 +9,7 @@ import numpy as np
 
 from zts_fmu.errors import ShaperError
 
-__all__ = ["Shaper", "ShaperError", "AMPLITUDE_SUM_TOL"]
+__all__ = ["Shaper", "ShaperError", "AMPLITUDE_SUM_TOL", "PAPER_SI_AMPLITUDES", "PAPER_SI_TIMES"]
 
 AMPLITUDE_SUM_TOL = 1e-12
 

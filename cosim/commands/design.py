@@ -1,0 +1,192 @@
+"""`zts design KIND`: design an input shaper, print it, its worst residual vibration, a plot.
+
+The design options (``add_design_options``) and their reading (``shaper_from_args``) are
+shared with the other commands that need a shaper (``zts shape``, ``zts fmu build``), so
+every command takes the same flags with the same defaults: the paper's case (4.5 Hz,
+zeta 0.05, +-20 % band, V0 = 0.15 for SI, 3 impulses).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from cosim.cli import CliError
+
+__all__ = ["register", "run", "add_design_options", "shaper_from_args", "KINDS"]
+
+# Kept here as well as in zts_fmu.design so that building the parser imports no numpy.
+KINDS = ("zv", "zvd", "zvdd", "ei", "ei2", "ei3", "si")
+
+
+def add_design_options(parser: argparse.ArgumentParser, *, shaper_flag: bool = False) -> None:
+    """Add the shaper-design flags to a parser.
+
+    Flags: --freq F [Hz], --band LO HI [Hz], --zeta Z, --zeta-range LO HI, --vtol V,
+    --impulses N, --samples M; with ``shaper_flag`` also --shaper KIND (default "si").
+    Defaults are None so that ``shaper_from_args`` applies the paper's case.
+    """
+    g = parser.add_argument_group("shaper design")
+    if shaper_flag:
+        g.add_argument(
+            "--shaper",
+            choices=KINDS,
+            default="si",
+            metavar="KIND",
+            help=f"shaper kind, one of {', '.join(KINDS)} (default si)",
+        )
+    g.add_argument("--freq", type=float, metavar="F", help="design frequency [Hz] (4.5)")
+    g.add_argument(
+        "--band",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="frequency band [Hz] for SI and the worst V (default freq +-20 %%)",
+    )
+    g.add_argument("--zeta", type=float, metavar="Z", help="damping ratio (0.05)")
+    g.add_argument(
+        "--zeta-range",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="damping range: SI is designed for its worst case",
+    )
+    g.add_argument(
+        "--vtol",
+        type=float,
+        metavar="V",
+        help="tolerable residual vibration V0 (si 0.15, ei family 0.05)",
+    )
+    g.add_argument("--impulses", type=int, metavar="N", help="number of SI impulses (3)")
+    g.add_argument(
+        "--samples", type=int, metavar="M", help="SI frequency samples (paper eq. 9; 31)"
+    )
+
+
+def shaper_from_args(args: argparse.Namespace, kind: str | None = None):
+    """Design the shaper the parsed flags ask for.
+
+    Parameters
+    ----------
+    args : namespace from a parser that had ``add_design_options``
+    kind : str or None, shaper kind; default ``args.shaper`` or ``args.kind``, else "si"
+
+    Returns
+    -------
+    (Shaper, dict): the dict has kind, amplitudes, times [s], duration [s], centroid [s],
+    worst_residual, band [Hz], zeta (a number, or [lo, hi] for a range), zeta_range, freq
+    [Hz], vtol, impulses, samples, verify_points.
+    """
+    from zts_fmu.design import design
+
+    if kind is None:
+        kind = getattr(args, "shaper", None) or getattr(args, "kind", None) or "si"
+    d = design(
+        kind,
+        freq=getattr(args, "freq", None),
+        zeta=getattr(args, "zeta", None),
+        band=getattr(args, "band", None),
+        zeta_range=getattr(args, "zeta_range", None),
+        vtol=getattr(args, "vtol", None),
+        impulses=getattr(args, "impulses", None),
+        samples=getattr(args, "samples", None),
+    )
+    return d.shaper, d.to_dict()
+
+
+def register(subparsers) -> None:
+    """Add `zts design` to the dispatcher."""
+    p = subparsers.add_parser(
+        "design",
+        help="design an input shaper and report its worst residual vibration",
+        description=(
+            "Design a shaper (ZV, ZVD, ZVDD, EI, 2-/3-hump EI, or SI by paper eq. 9) and "
+            "report its impulses and worst residual vibration on a dense grid over the band."
+        ),
+    )
+    p.add_argument("kind", choices=KINDS, metavar="KIND", help=f"one of {', '.join(KINDS)}")
+    add_design_options(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--plot", metavar="PNG", help="write the sensitivity curve (and surface)")
+    p.set_defaults(func=run)
+
+
+def _table(info: dict) -> str:
+    z = info["zeta"]
+    zs = f"{z:g}" if not isinstance(z, list) else f"{z[0]:g} .. {z[1]:g} (worst case)"
+    lines = [
+        f"shaper      {info['kind']}",
+        f"frequency   {info['freq']:g} Hz, band {info['band'][0]:g} .. {info['band'][1]:g} Hz",
+        f"damping     {zs}",
+    ]
+    if info["vtol"] is not None:
+        lines.append(f"tolerance   V0 = {info['vtol']:g}")
+    lines += [
+        f"duration    {info['duration']:.6f} s (centroid {info['centroid']:.6f} s)",
+        f"worst V     {100 * info['worst_residual']:.3f} % on {info['verify_points']} points",
+        "",
+        "   i     t_i [s]         A_i",
+    ]
+    for i, (t, a) in enumerate(zip(info["times"], info["amplitudes"], strict=True), 1):
+        lines.append(f"{i:4d}  {t:10.6f}  {a:10.6f}")
+    return "\n".join(lines)
+
+
+def _plot(shaper, info: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from zts_fmu.analysis import sensitivity_curve, sensitivity_surface
+
+    lo, hi = info["band"]
+    zlo, zhi = info["zeta_range"]
+    f0 = info["freq"]
+    f_lo, f_hi = max(0.0, 2 * lo - hi, 0.3 * f0), max(2 * hi - lo, 1.7 * f0)
+    surface = zhi > zlo
+    fig = plt.figure(figsize=(11 if surface else 6.5, 4.5))
+    ax = fig.add_subplot(1, 2 if surface else 1, 1)
+    for z in sorted({zlo, 0.5 * (zlo + zhi), zhi}):
+        f, v = sensitivity_curve(shaper, f_lo, f_hi, z, num=800)
+        ax.plot(f, 100 * v, label=f"zeta = {z:g}")
+    ax.axvspan(lo, hi, color="0.9", zorder=0, label="band")
+    if info["vtol"] is not None:
+        ax.axhline(100 * info["vtol"], color="k", ls="--", lw=0.8, label="V0")
+    ax.set_xlabel("natural frequency [Hz]")
+    ax.set_ylabel("residual vibration V [%]")
+    ax.set_title(f"{info['kind']}: duration {info['duration'] * 1e3:.1f} ms")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    if surface:
+        f, z, v = sensitivity_surface(shaper, (f_lo, f_hi), (zlo, zhi), num_f=120, num_zeta=30)
+        ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+        ff, zz = np.meshgrid(f, z)
+        ax3.plot_surface(ff, zz, 100 * v, cmap="viridis", linewidth=0)
+        ax3.set_xlabel("frequency [Hz]")
+        ax3.set_ylabel("damping ratio")
+        ax3.set_zlabel("V [%]")
+        ax3.set_title("sensitivity surface (paper Fig. 9)")
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Design, print (table or JSON), optionally plot. Returns the exit status."""
+    if args.plot is not None:
+        parent = os.path.dirname(os.path.abspath(args.plot))
+        if not os.path.isdir(parent):
+            raise CliError(f"--plot {args.plot!r}: folder {parent!r} does not exist")
+    shaper, info = shaper_from_args(args, args.kind)
+    if args.plot is not None:
+        _plot(shaper, info, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(info))
+    else:
+        print(_table(info))
+    return 0
