@@ -1,0 +1,301 @@
+"""The C core (through ctypes) against the fixed-step rule of docs/ztd-discrete.md.
+
+Two references: a direct numpy transcription of the rule written here from the text, and
+the project's Python implementation (zts_fmu.ztd.ztd_shape) when it is present. Both
+forms (exact and streaming) must agree to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from zts_fmu.core import MAX_IMPULSES, CCore, CoreParameterError, _Params
+from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+
+TOL = 1e-12
+
+
+def CURV_TOL(h):  # noqa: N802 - a tolerance, read like a constant
+    """Tolerance on the streaming curvature: 64 eps / h^2.
+
+    Each impulse sums four terms with weights up to 12 / h^2 on samples up to 1 (a second
+    difference), so rounding alone reaches a few eps * 24 / h^2.
+    """
+    return 64 * np.finfo(float).eps / h**2
+
+
+PAPER_SI = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+N_RANDOM = int(os.environ.get("ZTS_RANDOM_CASES", "40"))
+
+
+# ---- a transcription of the rule, vectorised over n ---------------------------------
+def profile(kind, tau, T, r=0.25):
+    """s, s', s'' of the built-in profile (rule text), clamped outside (0, T)."""
+    tau = np.asarray(tau, dtype=float)
+    inside = (tau > 0) & (tau < T)
+    if kind == "quintic":
+        u = tau / T
+        s = 10 * u**3 - 15 * u**4 + 6 * u**5
+        sd = (30 * u**2 - 60 * u**3 + 30 * u**4) / T
+        sdd = (60 * u - 180 * u**2 + 120 * u**3) / T**2
+    else:
+        ta = r * T
+        v = 1 / (T * (1 - r))
+        a = v / ta
+        rem = T - tau
+        s = np.where(
+            tau < ta,
+            0.5 * a * tau**2,
+            np.where(tau <= T - ta, 0.5 * a * ta**2 + v * (tau - ta), 1 - 0.5 * a * rem**2),
+        )
+        sd = np.where(tau < ta, a * tau, np.where(tau <= T - ta, v, a * rem))
+        sdd = np.where(tau < ta, a, np.where(tau <= T - ta, 0.0, -a))
+    s = np.where(tau >= T, 1.0, np.where(inside, s, 0.0))
+    return s, np.where(inside, sd, 0.0), np.where(inside, sdd, 0.0)
+
+
+def exact_reference(shaper, h, t_acc, T, kind, n, r=0.25):
+    k = (T - t_acc) / T  # paper eq. 11
+    x = np.arange(n)[:, None] * h - shaper.times[None, :]
+    s, sd, sdd = profile(kind, x / k, T, r)
+    a = shaper.amplitudes
+    done = np.arange(n) * h >= k * T + shaper.duration - 1e-9 * h
+    return s @ a, (sd / k) @ a, (sdd / k**2) @ a, done  # paper eq. 12
+
+
+def streaming_reference(shaper, h, t_acc, T, kind, n, r=0.25):
+    k = (T - t_acc) / T
+    m = np.arange(n)
+    tau = m * h / k
+    y, dtau, _ = profile(kind, np.minimum(tau, T), T, r)
+    d = np.where(tau >= T, 0.0, dtau / k)
+    S = np.zeros(n)
+    dS = np.zeros(n)
+    ddS = np.zeros(n)
+    for a_i, t_i in zip(shaper.amplitudes, shaper.times, strict=True):
+        ri = t_i / h
+        if abs(ri - round(ri)) < 1e-9:
+            mi, f = round(ri), 0.0
+        else:
+            mi, f = math.floor(ri), ri - math.floor(ri)
+        # f = 0 reads the sample itself: the interval [j, j + 1] at u = 1 with j = n - m_i - 1
+        j = m - mi - 1
+        u = 1.0 - f
+
+        def at(idx):
+            ok = idx >= 0
+            return np.where(ok, y[np.clip(idx, 0, n - 1)], y[0]), np.where(
+                ok, d[np.clip(idx, 0, n - 1)], 0.0
+            )
+
+        y0, d0 = at(j)
+        y1, d1 = at(j + 1)
+        p = (
+            (2 * u**3 - 3 * u**2 + 1) * y0
+            + (u**3 - 2 * u**2 + u) * h * d0
+            + (-2 * u**3 + 3 * u**2) * y1
+            + (u**3 - u**2) * h * d1
+        )
+        dp = (
+            (6 * u**2 - 6 * u) * y0
+            + (3 * u**2 - 4 * u + 1) * h * d0
+            + (-6 * u**2 + 6 * u) * y1
+            + (3 * u**2 - 2 * u) * h * d1
+        ) / h
+        ddp = (
+            (12 * u - 6) * y0 + (6 * u - 4) * h * d0 + (-12 * u + 6) * y1 + (6 * u - 2) * h * d1
+        ) / h**2
+        S += a_i * p
+        dS += a_i * dp
+        ddS += a_i * ddp
+    done = m * h >= k * T + shaper.duration + h - 1e-9 * h
+    return S, dS, ddS, done
+
+
+def planner_for(kind, T, r=0.25):
+    def planner(tau):
+        s, sd, _ = profile(kind, min(tau, T), T, r)
+        return float(s), float(sd)
+
+    return planner
+
+
+def _assert_close(got, want, what):
+    err = float(np.max(np.abs(np.asarray(got) - np.asarray(want))))
+    assert err <= TOL, f"{what}: max error {err:.3e} > {TOL:g}"
+
+
+# ---- exact form ----------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
+def test_exact_paper_shaper_matches_rule(kind):
+    h, t_acc, T, n = 1e-3, 0.2, 1.0, 1200
+    core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile=kind)
+    got = core.run_exact(n)
+    want = exact_reference(PAPER_SI, h, t_acc, T, kind, n)
+    for g, w, name in zip(got[:3], want[:3], ("s", "s_dot", "s_ddot"), strict=True):
+        # s_ddot is O(1e2) for the trapezoid; scale the tolerance with the signal
+        _assert_close(g / max(1.0, np.max(np.abs(w))), w / max(1.0, np.max(np.abs(w))), name)
+    assert np.array_equal(got[3], want[3])
+    # the move ends at k T + t_n < T (paper, after eq. 12): first done sample
+    first = int(np.argmax(got[3]))
+    assert first == math.ceil((0.8 * T + PAPER_SI.duration) / h - 1e-9)
+    assert abs(got[0][first] - 1.0) <= TOL
+
+
+def test_exact_random_cases_match_rule():
+    rng = np.random.default_rng(20240607)
+    for case in range(N_RANDOM):
+        nimp = int(rng.integers(1, 8))
+        a = rng.uniform(0.1, 1.0, nimp)
+        a /= a.sum()
+        a[-1] = 1.0 - math.fsum(a[:-1])
+        t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.003, 0.05, nimp - 1))])
+        sh = Shaper(a, t)
+        h = float(rng.choice([1e-3, 5e-4, 2e-3, 1.7e-3]))
+        T = float(rng.uniform(0.3, 2.0))
+        t_acc = float(rng.uniform(sh.duration + 1e-3, T - 1e-3))
+        kind = str(rng.choice(["quintic", "trapezoid"]))
+        r = float(rng.uniform(0.05, 0.5))
+        n = int(T / h) + 5
+        core = CCore(sh, step=h, t_acc=t_acc, move_duration=T, profile=kind, ramp_fraction=r)
+        got = core.run_exact(n)
+        want = exact_reference(sh, h, t_acc, T, kind, n, r)
+        scale = max(1.0, float(np.max(np.abs(want[2]))))
+        errs = [float(np.max(np.abs(got[i] - want[i]))) for i in range(3)]
+        assert errs[0] <= TOL and errs[1] <= TOL * 10 and errs[2] <= TOL * scale, (
+            f"case {case}: shaper {sh!r}, h={h}, T={T}, t_acc={t_acc}, {kind} r={r}: {errs}"
+        )
+
+
+# ---- streaming form ------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
+def test_streaming_matches_rule_and_exact(kind):
+    h, t_acc, T, n = 1e-3, 0.2, 1.0, 1100
+    core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile="external")
+    s, sd, sdd, done, tau = core.run_streaming(planner_for(kind, T), n)
+    want = streaming_reference(PAPER_SI, h, t_acc, T, kind, n)
+    _assert_close(s, want[0], "s")
+    _assert_close(sd, want[1], "s_dot")
+    # the curvature is a second difference over h^2: rounding eps in the samples becomes
+    # eps / h^2 there, whatever the order of operations
+    err = float(np.max(np.abs(sdd - want[2])))
+    assert err <= CURV_TOL(h), f"s_ddot: {err:.3e}"
+    assert np.array_equal(done, want[3])
+    # the planner clock runs at 1/k: tau_m = m h / k, clamped at T
+    np.testing.assert_allclose(tau, np.minimum(np.arange(n) * h / 0.8, T), rtol=0, atol=1e-12)
+    # rule text: on the reference move the streaming form is within 1e-9 of the exact rule
+    ex = exact_reference(PAPER_SI, h, t_acc, T, kind, n)
+    bound = 1e-9 if kind == "quintic" else 1e-6
+    assert float(np.max(np.abs(s - ex[0]))) < bound
+    assert abs(s[-1] - 1.0) <= TOL and done[-1]
+
+
+def test_streaming_on_grid_impulses_reads_samples():
+    # impulses on the step grid: S_n is exactly sum A_i y_{n - m_i} (the samples themselves)
+    sh = Shaper([0.25, 0.5, 0.25], [0.0, 0.05, 0.1])
+    h, T = 1e-3, 1.0
+    core = CCore(sh, step=h, t_acc=0.3, move_duration=T, profile="external")
+    s, sd, _, _, _ = core.run_streaming(planner_for("quintic", T), 900)
+    ex = exact_reference(sh, h, 0.3, T, "quintic", 900)
+    _assert_close(s, ex[0], "s on grid")
+    _assert_close(sd, ex[1], "s_dot on grid")
+
+
+def test_streaming_holds_rest_before_start_and_after_reset():
+    core = CCore(PAPER_SI, step=1e-3, t_acc=0.2, move_duration=1.0, profile="external")
+    core.reset(0.25)
+    core.step(0.9, 3.0)  # not started: inputs are ignored, the output holds
+    assert core.outputs() == (0.25, 0.0, 0.0, 0.0, False)
+
+
+def test_restart_gives_same_move():
+    core = CCore(PAPER_SI, step=1e-3, t_acc=0.2, move_duration=1.0, profile="quintic")
+    a = core.run_exact(400)
+    b = core.run_exact(400)  # restarted mid-move
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y)
+
+
+# ---- validation ----------------------------------------------------------------------
+def _params(**kw):
+    core = CCore(PAPER_SI, step=1e-3, t_acc=0.2, move_duration=1.0)
+    p = _Params.from_buffer_copy(core.params)
+    for key, value in kw.items():
+        if key in ("A", "t"):
+            for i, v in enumerate(value):
+                getattr(p, key)[i] = v
+        else:
+            setattr(p, key, value)
+    return p
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"A": [0.3369, 0.4069, 0.2542]}, "sum to 0.99"),
+        ({"t": [0.0, 0.0891, 0.05]}, "t_3 = 0.05"),
+        ({"t": [0.01, 0.0891, 0.1766]}, "t_1 = 0.01"),
+        ({"t_acc": 0.1}, "t_acc = 0.1"),
+        ({"t_acc": 1.5}, "t_acc = 1.5"),
+        ({"step_size": 0.0}, "step_size = 0"),
+        ({"step_size": -1e-3}, "step_size = -0.001"),
+        ({"n_impulses": 0}, "n_impulses = 0"),
+        ({"n_impulses": MAX_IMPULSES + 1}, f"n_impulses = {MAX_IMPULSES + 1}"),
+        ({"profile": 7}, "profile = 7"),
+        ({"move_duration": -1.0}, "move_duration = -1"),
+        ({"profile": 2, "ramp_fraction": 0.6}, "ramp_fraction = 0.6"),
+        ({"A": [float("nan"), 0.4069, 0.2562]}, "A_1 = nan"),
+        ({"profile": 0, "step_size": 1e-5, "t_acc": 0.2}, "streaming buffer"),
+    ],
+)
+def test_bad_parameters_name_the_value(change, needle):
+    with pytest.raises(CoreParameterError, match=None) as info:
+        CCore.from_params(_params(**change))
+    assert needle in str(info.value), str(info.value)
+
+
+def test_max_impulses_accepted():
+    n = MAX_IMPULSES
+    a = np.full(n, 1.0 / n)
+    a[-1] = 1.0 - math.fsum(a[:-1])
+    sh = Shaper(a, np.arange(n) * 0.004)
+    core = CCore(sh, step=1e-3, t_acc=0.2, move_duration=1.0)
+    got = core.run_exact(1000)
+    want = exact_reference(sh, 1e-3, 0.2, 1.0, "quintic", 1000)
+    _assert_close(got[0], want[0], "s, 32 impulses")
+
+
+# ---- the project's Python implementation (zts_fmu.ztd, zts_fmu.profiles) ------------
+@pytest.mark.parametrize("rule", ["exact", "streaming"])
+@pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
+def test_matches_python_ztd_shape(rule, kind):
+    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
+    from zts_fmu.ztd import ztd_shape
+
+    h, t_acc, T = 1e-3, 0.2, 1.0
+    prof = QuinticProfile(T) if kind == "quintic" else TrapezoidProfile(T, 0.25)
+    res = ztd_shape(prof, PAPER_SI, t_acc, h, rule=rule)
+    n = res.s.size + 50  # past the end too: the core holds s_end
+    if rule == "exact":
+        core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile=kind)
+        s, sd, sdd, done = core.run_exact(n)
+    else:
+        core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile="external")
+
+        def planner(tau):
+            y, d, _ = prof.eval(tau)
+            return y, d
+
+        s, sd, sdd, done, _ = core.run_streaming(planner, n)
+    m = res.s.size
+    _assert_close(s[:m], res.s, f"s, C core vs ztd_shape ({rule})")
+    _assert_close(sd[:m], res.sd, f"s_dot, C core vs ztd_shape ({rule})")
+    curv = CURV_TOL(h) if rule == "streaming" else TOL * max(1.0, float(np.abs(res.sdd).max()))
+    err = float(np.max(np.abs(sdd[:m] - res.sdd)))
+    assert err <= curv, f"s_ddot {rule}: {err:.3e}"
+    assert int(np.argmax(done)) == res.n_done
+    _assert_close(s[m:], np.full(n - m, res.s[-1]), "held end")

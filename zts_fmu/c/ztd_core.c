@@ -1,0 +1,382 @@
+/* The fixed-step zero-time-delay shaper core (rule: docs/ztd-discrete.md). */
+#include "ztd_core.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Relative slack when an impulse time or the move end falls on a step (rule text: 1e-9). */
+#define ZTD_GRID_TOL 1e-9
+
+size_t ztd_core_sizeof(void)
+{
+    return sizeof(ztd_core);
+}
+
+void ztd_default_params(ztd_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->step_size = 1e-3;
+    p->t_acc = 0.2;
+    p->move_duration = 1.0;
+    p->ramp_fraction = 0.25;
+    p->profile = ZTD_PROFILE_QUINTIC;
+    /* The seed paper's SI shaper (section IV-B), A_3 re-solved to 0.2562 so the sum is 1. */
+    p->n_impulses = 3;
+    p->A[0] = 0.3369;
+    p->A[1] = 0.4069;
+    p->A[2] = 0.2562;
+    p->t[0] = 0.0;
+    p->t[1] = 0.0891;
+    p->t[2] = 0.1766;
+}
+
+static void set_msg(char *msg, size_t size, const char *text)
+{
+    if (msg != NULL && size > 0) {
+        snprintf(msg, size, "%s", text);
+    }
+}
+
+/* The shortest of %.15g..%.17g that reads back as v, so messages show 0.6, not 0.59999... */
+static const char *num(char *buf, double v)
+{
+    int prec;
+    for (prec = 15; prec < 17; prec++) {
+        snprintf(buf, 32, "%.*g", prec, v);
+        if (strtod(buf, NULL) == v) {
+            return buf;
+        }
+    }
+    snprintf(buf, 32, "%.17g", v);
+    return buf;
+}
+
+/* Validation collects one sentence naming the first bad value. */
+static ztd_status validate(const ztd_params *p, char *msg, size_t size)
+{
+    char buf[ZTD_MESSAGE_SIZE], n1[32], n2[32], n3[32];
+    int i, n = p->n_impulses;
+    double sum = 0.0, comp = 0.0;
+
+    if (!(isfinite(p->step_size) && p->step_size > 0.0)) {
+        snprintf(buf, sizeof buf, "step_size = %s s: it must be finite and > 0",
+                 num(n1, p->step_size));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_STEP_SIZE;
+    }
+    if (n < 1 || n > ZTD_MAX_IMPULSES) {
+        snprintf(buf, sizeof buf, "n_impulses = %d: it must be in 1..%d", n, ZTD_MAX_IMPULSES);
+        set_msg(msg, size, buf);
+        return ZTD_ERR_N_IMPULSES;
+    }
+    for (i = 0; i < n; i++) {
+        if (!isfinite(p->A[i]) || !isfinite(p->t[i])) {
+            snprintf(buf, sizeof buf, "impulse %d: A_%d = %s, t_%d = %s s: both must be finite",
+                     i + 1, i + 1, num(n1, p->A[i]), i + 1, num(n2, p->t[i]));
+            set_msg(msg, size, buf);
+            return ZTD_ERR_NONFINITE;
+        }
+        /* Neumaier summation: the 1e-12 test must not be spoiled by rounding of the sum. */
+        {
+            double tsum = sum + p->A[i];
+            if (fabs(sum) >= fabs(p->A[i])) {
+                comp += (sum - tsum) + p->A[i];
+            } else {
+                comp += (p->A[i] - tsum) + sum;
+            }
+            sum = tsum;
+        }
+    }
+    sum += comp;
+    if (fabs(sum - 1.0) > ZTD_AMPLITUDE_SUM_TOL) {
+        snprintf(buf, sizeof buf,
+                 "amplitudes A_1..A_%d sum to %s, not 1 (within %g): a shaper must have unity gain",
+                 n, num(n1, sum), ZTD_AMPLITUDE_SUM_TOL);
+        set_msg(msg, size, buf);
+        return ZTD_ERR_AMPLITUDE_SUM;
+    }
+    if (p->t[0] != 0.0) {
+        snprintf(buf, sizeof buf, "first impulse time t_1 = %s s: it must be 0",
+                 num(n1, p->t[0]));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_FIRST_TIME;
+    }
+    for (i = 1; i < n; i++) {
+        if (!(p->t[i] > p->t[i - 1])) {
+            snprintf(buf, sizeof buf,
+                     "impulse times must increase strictly: t_%d = %s s is not after t_%d = %s s",
+                     i + 1, num(n1, p->t[i]), i, num(n2, p->t[i - 1]));
+            set_msg(msg, size, buf);
+            return ZTD_ERR_TIMES_ORDER;
+        }
+    }
+    if (p->profile != ZTD_PROFILE_EXTERNAL && p->profile != ZTD_PROFILE_QUINTIC &&
+        p->profile != ZTD_PROFILE_TRAPEZOID) {
+        snprintf(buf, sizeof buf,
+                 "profile = %d: it must be 0 (external planner), 1 (quintic) or 2 (trapezoid)",
+                 p->profile);
+        set_msg(msg, size, buf);
+        return ZTD_ERR_PROFILE;
+    }
+    if (!(isfinite(p->move_duration) && p->move_duration > 0.0)) {
+        snprintf(buf, sizeof buf, "move_duration = %s s: it must be finite and > 0",
+                 num(n1, p->move_duration));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_DURATION;
+    }
+    /* paper eq. 11: t_n < t_acc < T keeps 0 < k < 1 and the shaped move inside [0, T) */
+    if (!(p->t_acc > p->t[n - 1] && p->t_acc < p->move_duration)) {
+        snprintf(buf, sizeof buf,
+                 "t_acc = %s s: it must lie strictly between t_%d = %s s and "
+                 "move_duration = %s s",
+                 num(n1, p->t_acc), n, num(n2, p->t[n - 1]), num(n3, p->move_duration));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_T_ACC;
+    }
+    if (p->profile == ZTD_PROFILE_TRAPEZOID &&
+        !(p->ramp_fraction > 0.0 && p->ramp_fraction <= 0.5)) {
+        snprintf(buf, sizeof buf, "ramp_fraction = %s: it must be in (0, 0.5]",
+                 num(n1, p->ramp_fraction));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_RAMP;
+    }
+    if (p->profile == ZTD_PROFILE_EXTERNAL) {
+        double mn = floor(p->t[n - 1] / p->step_size + ZTD_GRID_TOL);
+        if (mn + 2.0 > (double)ZTD_MAX_BUFFER) {
+            snprintf(buf, sizeof buf,
+                     "t_%d / step_size = %s steps: the streaming buffer holds at most %d "
+                     "(raise step_size or shorten the shaper)",
+                     n, num(n1, p->t[n - 1] / p->step_size), ZTD_MAX_BUFFER - 2);
+            set_msg(msg, size, buf);
+            return ZTD_ERR_BUFFER;
+        }
+    }
+    set_msg(msg, size, "");
+    return ZTD_OK;
+}
+
+void ztd_profile_eval(const ztd_params *p, double tau, double *s, double *s_dot, double *s_ddot)
+{
+    const double T = p->move_duration;
+    if (tau <= 0.0) {
+        *s = 0.0;
+        *s_dot = 0.0;
+        *s_ddot = 0.0;
+        return;
+    }
+    if (tau >= T) {
+        *s = 1.0;
+        *s_dot = 0.0;
+        *s_ddot = 0.0;
+        return;
+    }
+    if (p->profile == ZTD_PROFILE_TRAPEZOID) {
+        const double r = p->ramp_fraction;
+        const double ta = r * T;
+        const double v = 1.0 / (T * (1.0 - r));
+        const double a = v / ta;
+        if (tau < ta) {
+            *s = 0.5 * a * tau * tau;
+            *s_dot = a * tau;
+            *s_ddot = a;
+        } else if (tau <= T - ta) { /* the cruise owns both knots' inner side */
+            *s = 0.5 * a * ta * ta + v * (tau - ta);
+            *s_dot = v;
+            *s_ddot = 0.0;
+        } else {
+            const double rem = T - tau;
+            *s = 1.0 - 0.5 * a * rem * rem;
+            *s_dot = a * rem;
+            *s_ddot = -a;
+        }
+        return;
+    }
+    {
+        /* quintic rest-to-rest, Horner form */
+        const double u = tau / T;
+        *s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+        *s_dot = u * u * (30.0 + u * (-60.0 + 30.0 * u)) / T;
+        *s_ddot = u * (60.0 + u * (-180.0 + 120.0 * u)) / (T * T);
+    }
+}
+
+/* Cubic Hermite basis on [0, 1] and its first two derivatives at u (rule text). */
+static void hermite_weights(double u, double h, double *w)
+{
+    const double u2 = u * u, u3 = u2 * u;
+    /* value: y_j, d_j, y_j1, d_j1 (d are slopes per second, so scaled by h) */
+    w[0] = 2.0 * u3 - 3.0 * u2 + 1.0;
+    w[1] = (u3 - 2.0 * u2 + u) * h;
+    w[2] = -2.0 * u3 + 3.0 * u2;
+    w[3] = (u3 - u2) * h;
+    /* slope: p'(u) / h */
+    w[4] = (6.0 * u2 - 6.0 * u) / h;
+    w[5] = 3.0 * u2 - 4.0 * u + 1.0;
+    w[6] = (-6.0 * u2 + 6.0 * u) / h;
+    w[7] = 3.0 * u2 - 2.0 * u;
+    /* curvature: p''(u) / h^2 */
+    w[8] = (12.0 * u - 6.0) / (h * h);
+    w[9] = (6.0 * u - 4.0) / h;
+    w[10] = (-12.0 * u + 6.0) / (h * h);
+    w[11] = (6.0 * u - 2.0) / h;
+}
+
+static void exact_outputs(ztd_core *c)
+{
+    const ztd_params *p = &c->p;
+    const double T = p->move_duration, k = c->k, h = p->step_size;
+    double s = 0.0, sd = 0.0, sdd = 0.0;
+    int i;
+    for (i = 0; i < p->n_impulses; i++) {
+        /* paper eq. 12 with eq. 11: each impulse reads the compressed profile at n h - t_i */
+        const double x = (double)c->n * h - p->t[i];
+        const double tau = x / k;
+        double si, sdi, sddi;
+        if (tau <= 0.0) {
+            si = 0.0;
+            sdi = 0.0;
+            sddi = 0.0;
+        } else if (tau >= T) {
+            si = 1.0;
+            sdi = 0.0;
+            sddi = 0.0;
+        } else {
+            ztd_profile_eval(p, tau, &si, &sdi, &sddi);
+            sdi /= k;
+            sddi /= k * k;
+        }
+        s += p->A[i] * si;
+        sd += p->A[i] * sdi;
+        sdd += p->A[i] * sddi;
+    }
+    c->out.s = s;
+    c->out.s_dot = sd;
+    c->out.s_ddot = sdd;
+    c->out.done = c->n >= c->n_done;
+}
+
+ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size)
+{
+    ztd_status st = validate(p, msg, msg_size);
+    int i, mmax = 0;
+    double tn;
+    if (st != ZTD_OK) {
+        return st;
+    }
+    c->p = *p;
+    c->k = (p->move_duration - p->t_acc) / p->move_duration; /* paper eq. 11 */
+    tn = p->t[p->n_impulses - 1];
+    for (i = 0; i < p->n_impulses; i++) {
+        const double r = p->t[i] / p->step_size;
+        const double rr = floor(r + 0.5);
+        double f;
+        int m;
+        if (fabs(r - rr) < ZTD_GRID_TOL) {
+            m = (int)rr;
+            f = 0.0;
+        } else {
+            m = (int)floor(r);
+            f = r - (double)m;
+        }
+        c->m[i] = m;
+        if (m > mmax) {
+            mmax = m;
+        }
+        /* Always the interval [j, j + 1], j = n - m_i - 1, at u = 1 - f_i: for f_i = 0 that is
+         * the sample itself (u = 1) with a causal, one-sided curvature. */
+        hermite_weights(1.0 - f, p->step_size, c->w[i]);
+    }
+    c->L = mmax + 2;
+    if (p->profile == ZTD_PROFILE_EXTERNAL) {
+        c->n_done = (int64_t)ceil((c->k * p->move_duration + tn) / p->step_size + 1.0 - ZTD_GRID_TOL);
+    } else {
+        c->n_done = (int64_t)ceil((c->k * p->move_duration + tn) / p->step_size - ZTD_GRID_TOL);
+    }
+    ztd_reset(c, 0.0);
+    return ZTD_OK;
+}
+
+void ztd_reset(ztd_core *c, double s_rest)
+{
+    c->moving = 0;
+    c->n = 0;
+    c->y_rest = s_rest;
+    c->out.s = s_rest;
+    c->out.s_dot = 0.0;
+    c->out.s_ddot = 0.0;
+    c->out.tau_request = 0.0;
+    c->out.done = 0;
+}
+
+void ztd_start(ztd_core *c)
+{
+    c->moving = 1;
+    c->n = 0;
+    c->out.done = 0;
+    if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
+        /* the held output stays until sample 0 arrives; the planner starts at tau = 0 */
+        c->y_rest = c->out.s;
+        c->out.tau_request = 0.0;
+    } else {
+        exact_outputs(c);
+    }
+}
+
+static void stream_step(ztd_core *c, double y_in, double dtau_in)
+{
+    const ztd_params *p = &c->p;
+    const double T = p->move_duration;
+    const int L = c->L;
+    const int64_t n = c->n;
+    const double tau_n = (double)n * p->step_size / c->k;
+    double s = 0.0, sd = 0.0, sdd = 0.0;
+    int slot, i;
+
+    if (n == 0) {
+        /* samples before the start are the planner at rest: y_m = y_0, d_m = 0 */
+        for (i = 0; i < L; i++) {
+            c->y[i] = y_in;
+            c->d[i] = 0.0;
+        }
+    }
+    slot = (int)(n % L);
+    c->y[slot] = y_in;
+    c->d[slot] = tau_n >= T ? 0.0 : dtau_in / c->k; /* compressed slope; 0 past the move end */
+
+    for (i = 0; i < p->n_impulses; i++) {
+        const int64_t j = n - c->m[i] - 1;
+        /* j >= n - m_N - 1 > -L, so j + L is a valid non-negative slot index */
+        const int s0 = (int)((j + L) % L);
+        const int s1 = s0 + 1 == L ? 0 : s0 + 1;
+        const double *w = c->w[i];
+        const double y0 = c->y[s0], d0 = c->d[s0], y1 = c->y[s1], d1 = c->d[s1];
+        const double a = p->A[i];
+        s += a * (w[0] * y0 + w[1] * d0 + w[2] * y1 + w[3] * d1);
+        sd += a * (w[4] * y0 + w[5] * d0 + w[6] * y1 + w[7] * d1);
+        sdd += a * (w[8] * y0 + w[9] * d0 + w[10] * y1 + w[11] * d1);
+    }
+    c->out.s = s;
+    c->out.s_dot = sd;
+    c->out.s_ddot = sdd;
+    c->out.done = n >= c->n_done;
+    c->n = n + 1;
+    {
+        const double tau_next = (double)c->n * p->step_size / c->k;
+        c->out.tau_request = tau_next < T ? tau_next : T;
+    }
+}
+
+void ztd_step(ztd_core *c, double s_planner, double s_dot_planner)
+{
+    if (!c->moving) {
+        return; /* at rest: outputs hold */
+    }
+    if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
+        stream_step(c, s_planner, s_dot_planner);
+    } else {
+        c->n += 1;
+        exact_outputs(c);
+    }
+}

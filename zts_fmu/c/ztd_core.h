@@ -1,0 +1,138 @@
+/* The fixed-step zero-time-delay shaper: a plain C99 core with no FMI types.
+ *
+ * It implements the rule every zts implementation shares (docs/ztd-discrete.md):
+ *
+ *   compression (paper eq. 11):  k = (T - t_acc) / T,  s_acc(x) = s(min(max(x / k, 0), T))
+ *   shaping     (paper eq. 12):  S_n = sum_i A_i s_acc(n h - t_i)   (and its two derivatives)
+ *
+ * in two forms:
+ *   - exact: a built-in rest-to-rest profile (quintic or trapezoid) evaluated at every
+ *     impulse's exact time;
+ *   - streaming (profile ZTD_PROFILE_EXTERNAL): the core drives an external planner's clock.
+ *     It asks for the sample at planner time tau_m = m h / k (out.tau_request), keeps the
+ *     samples in a fixed ring buffer and shapes them with per-impulse cubic Hermite weights.
+ *
+ * Usage from controller code (no heap, no FMI):
+ *
+ *   ztd_params p;  ztd_default_params(&p);  ... fill p ...
+ *   static ztd_core core;                     // large: keep it static or in a pool
+ *   char msg[ZTD_MESSAGE_SIZE];
+ *   if (ztd_init(&core, &p, msg, sizeof msg) != ZTD_OK) { report(msg); }
+ *   ztd_start(&core);                         // a move begins at this sample
+ *   every cycle: ztd_step(&core, s_planner, s_dot_planner);  use core.out.s, ...
+ *
+ * Exact form: after ztd_start the outputs are S_0; the k-th ztd_step gives S_k.
+ * Streaming form: after ztd_start the outputs are still the rest value and
+ * out.tau_request = 0; the k-th ztd_step consumes sample k-1 (the planner evaluated at the
+ * tau_request read before the call) and gives S_{k-1}.
+ *
+ * Nothing here allocates, and ztd_step never fails: all checks happen once in ztd_init.
+ */
+#ifndef ZTD_CORE_H
+#define ZTD_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Most impulses a shaper may have (a product of three 3-impulse shapers has 27). */
+#define ZTD_MAX_IMPULSES 32
+
+/* Ring buffer length of the streaming form: m_N + 2 <= ZTD_MAX_BUFFER, m_N = floor(t_N / h),
+ * so t_N may reach 4.09 s at h = 1 ms. */
+#define ZTD_MAX_BUFFER 4096
+
+/* Size of the message buffer ztd_init fills on an error, including the terminating NUL. */
+#define ZTD_MESSAGE_SIZE 256
+
+/* Tolerance on sum A_i = 1 (as zts_fmu.shaper.AMPLITUDE_SUM_TOL). */
+#define ZTD_AMPLITUDE_SUM_TOL 1e-12
+
+typedef enum {
+    ZTD_PROFILE_EXTERNAL = 0, /* streaming: samples of an external planner */
+    ZTD_PROFILE_QUINTIC = 1,  /* s = 10u^3 - 15u^4 + 6u^5, u = tau / T */
+    ZTD_PROFILE_TRAPEZOID = 2 /* ramps of ramp_fraction * T at both ends */
+} ztd_profile;
+
+typedef enum {
+    ZTD_OK = 0,
+    ZTD_ERR_STEP_SIZE,     /* step_size not finite or <= 0 */
+    ZTD_ERR_N_IMPULSES,    /* n_impulses not in 1..ZTD_MAX_IMPULSES */
+    ZTD_ERR_NONFINITE,     /* an amplitude or a time is not finite */
+    ZTD_ERR_AMPLITUDE_SUM, /* amplitudes do not sum to 1 within ZTD_AMPLITUDE_SUM_TOL */
+    ZTD_ERR_FIRST_TIME,    /* t_1 != 0 */
+    ZTD_ERR_TIMES_ORDER,   /* times not strictly increasing */
+    ZTD_ERR_PROFILE,       /* profile not 0, 1 or 2 */
+    ZTD_ERR_DURATION,      /* move_duration not finite or <= 0 */
+    ZTD_ERR_T_ACC,         /* t_acc not in (t_N, move_duration) */
+    ZTD_ERR_RAMP,          /* ramp_fraction not in (0, 0.5] (trapezoid) */
+    ZTD_ERR_BUFFER         /* streaming buffer m_N + 2 exceeds ZTD_MAX_BUFFER */
+} ztd_status;
+
+typedef struct {
+    double step_size;     /* h > 0 [s] */
+    double t_acc;         /* t_N < t_acc < move_duration [s] (paper eq. 11) */
+    double move_duration; /* T > 0 [s], duration of the unshaped move */
+    double ramp_fraction; /* trapezoid ramp time / T, in (0, 0.5] */
+    int profile;          /* a ztd_profile */
+    int n_impulses;       /* 1..ZTD_MAX_IMPULSES */
+    double A[ZTD_MAX_IMPULSES]; /* amplitudes, sum 1 */
+    double t[ZTD_MAX_IMPULSES]; /* times [s], t[0] = 0, strictly increasing */
+} ztd_params;
+
+typedef struct {
+    double s;           /* shaped normalised arc length S_n [1] */
+    double s_dot;       /* dS/dt [1/s] */
+    double s_ddot;      /* d2S/dt2 [1/s^2] */
+    double tau_request; /* streaming: planner time [s] of the sample the next ztd_step needs */
+    int done;           /* 1 once the started move has ended (S = s_end), else 0 */
+} ztd_output;
+
+typedef struct {
+    ztd_params p;
+    double k;            /* time scale (T - t_acc) / T (paper eq. 11) */
+    int64_t n;           /* exact: index of the current output; streaming: next sample */
+    int64_t n_done;      /* first output index at which the move is done */
+    int moving;          /* a move was started */
+    /* streaming form, fixed at ztd_init */
+    int L;                          /* ring buffer length m_N + 2 */
+    int m[ZTD_MAX_IMPULSES];        /* whole steps of each impulse's delay */
+    double w[ZTD_MAX_IMPULSES][12]; /* Hermite weights: s, s', s'' rows of (y_j, d_j, y_j1, d_j1) */
+    double y[ZTD_MAX_BUFFER];       /* planner samples s(tau_m) */
+    double d[ZTD_MAX_BUFFER];       /* compressed slopes (ds/dtau)(tau_m) / k [1/s] */
+    double y_rest;                  /* held output before a streaming move */
+    ztd_output out;
+} ztd_core;
+
+/* Fill p with a valid default: the seed paper's SI shaper, h = 1 ms, quintic move of 1 s,
+ * t_acc = 0.2 s, ramp_fraction 0.25. */
+void ztd_default_params(ztd_params *p);
+
+/* Validate p and make c ready (at rest, S = 0). On an error c is left at rest with the last
+ * valid state untouched only in the sense that no output is computed; msg (if not NULL)
+ * receives a sentence naming the bad value. */
+ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size);
+
+/* Back to rest before any move (S = s_rest, derivatives 0, done = 0). */
+void ztd_reset(ztd_core *c, double s_rest);
+
+/* Begin a move at the current sample (restarts a running one). */
+void ztd_start(ztd_core *c);
+
+/* Advance one step h. The inputs are used only by the streaming form. */
+void ztd_step(ztd_core *c, double s_planner, double s_dot_planner);
+
+/* sizeof(ztd_core) [bytes], for callers that place cores in their own memory pools. */
+size_t ztd_core_sizeof(void);
+
+/* The built-in profile and its two derivatives at planner time tau [s] (clamped). */
+void ztd_profile_eval(const ztd_params *p, double tau, double *s, double *s_dot, double *s_ddot);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ZTD_CORE_H */

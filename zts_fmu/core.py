@@ -1,0 +1,362 @@
+"""ctypes binding of the C zero-time-delay core (zts_fmu/c/ztd_core.c), compiled on demand.
+
+The core is compiled once per source version with the machine's C compiler into a cache
+directory (``$ZTS_CACHE_DIR``, else ``$XDG_CACHE_HOME/zts``, else ``~/.cache/zts``) and
+loaded with ctypes. The same compiler helpers build the FMUs (zts_fmu.fmu_build).
+
+Examples
+--------
+>>> from zts_fmu.shaper import Shaper, PAPER_SI_AMPLITUDES, PAPER_SI_TIMES
+>>> core = CCore(Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES), step=1e-3, t_acc=0.2,
+...              move_duration=1.0, profile="quintic")
+>>> s, s_dot, s_ddot, done = core.run_exact(1000)
+>>> float(s[-1]), bool(done[-1])
+(1.0, True)
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from zts_fmu.errors import ZtsError
+from zts_fmu.shaper import Shaper
+
+__all__ = [
+    "C_SOURCE_DIR",
+    "C_FLAGS",
+    "MAX_IMPULSES",
+    "MAX_BUFFER",
+    "PROFILES",
+    "CCompilerError",
+    "CoreParameterError",
+    "find_c_compiler",
+    "compile_shared",
+    "cache_dir",
+    "core_library",
+    "CCore",
+]
+
+C_SOURCE_DIR = Path(__file__).with_name("c")
+
+# The house flags (STYLE.md: Reference FMUs); -lm for isfinite/floor/ceil on glibc.
+C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-fPIC", "-shared")
+
+MAX_IMPULSES = 32  # ZTD_MAX_IMPULSES in ztd_core.h
+MAX_BUFFER = 4096  # ZTD_MAX_BUFFER in ztd_core.h
+
+PROFILES = {"external": 0, "quintic": 1, "trapezoid": 2}
+
+
+class CCompilerError(ZtsError, RuntimeError):
+    """No C compiler on the machine, or the C sources failed to compile."""
+
+
+class CoreParameterError(ZtsError, ValueError):
+    """The C core rejected a parameter set (the message names the value)."""
+
+
+def find_c_compiler() -> str:
+    """Path of the C compiler: ``$CC`` if set, else cc, else gcc, else clang.
+
+    Raises
+    ------
+    CCompilerError
+        None found; the message says what to install.
+    """
+    env = os.environ.get("CC")
+    candidates = [env] if env else []
+    candidates += ["cc", "gcc", "clang"]
+    for name in candidates:
+        path = shutil.which(name)
+        if path:
+            return path
+    raise CCompilerError(
+        "no C compiler found (looked for $CC, cc, gcc, clang): install one, "
+        "e.g. 'apt-get install gcc' or 'xcode-select --install'"
+    )
+
+
+def compile_shared(
+    sources: Sequence[Path],
+    output: Path,
+    *,
+    include_dirs: Sequence[Path] = (),
+    defines: Sequence[str] = (),
+) -> Path:
+    """Compile C sources into one shared library with the house flags.
+
+    Parameters
+    ----------
+    sources : C files
+    output : path of the library to write
+    include_dirs : extra ``-I`` directories
+    defines : ``NAME`` or ``NAME=VALUE`` macro definitions
+
+    Returns
+    -------
+    Path : ``output``
+
+    Raises
+    ------
+    CCompilerError
+        No compiler, or the compiler failed (its first error lines are in the message).
+    """
+    cc = find_c_compiler()
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [cc, *C_FLAGS]
+    cmd += [f"-I{d}" for d in include_dirs]
+    cmd += [f"-D{d}" for d in defines]
+    cmd += [str(s) for s in sources]
+    cmd += ["-o", str(output), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        lines = [ln for ln in proc.stderr.splitlines() if "error" in ln][:3]
+        detail = "; ".join(lines) or proc.stderr.strip()[:400]
+        raise CCompilerError(f"compiling {output.name} failed: {detail}")
+    return output
+
+
+def cache_dir() -> Path:
+    """Directory for compiled artefacts (created if missing)."""
+    root = os.environ.get("ZTS_CACHE_DIR")
+    if root:
+        path = Path(root)
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        path = Path(base) / "zts"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _sources_digest(paths: Sequence[Path]) -> str:
+    h = hashlib.sha256()
+    for p in paths:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    h.update(" ".join(C_FLAGS).encode())
+    return h.hexdigest()[:16]
+
+
+class _Params(ctypes.Structure):
+    _fields_ = [
+        ("step_size", ctypes.c_double),
+        ("t_acc", ctypes.c_double),
+        ("move_duration", ctypes.c_double),
+        ("ramp_fraction", ctypes.c_double),
+        ("profile", ctypes.c_int),
+        ("n_impulses", ctypes.c_int),
+        ("A", ctypes.c_double * MAX_IMPULSES),
+        ("t", ctypes.c_double * MAX_IMPULSES),
+    ]
+
+
+class _Output(ctypes.Structure):
+    _fields_ = [
+        ("s", ctypes.c_double),
+        ("s_dot", ctypes.c_double),
+        ("s_ddot", ctypes.c_double),
+        ("tau_request", ctypes.c_double),
+        ("done", ctypes.c_int),
+    ]
+
+
+class _Core(ctypes.Structure):
+    _fields_ = [
+        ("p", _Params),
+        ("k", ctypes.c_double),
+        ("n", ctypes.c_int64),
+        ("n_done", ctypes.c_int64),
+        ("moving", ctypes.c_int),
+        ("L", ctypes.c_int),
+        ("m", ctypes.c_int * MAX_IMPULSES),
+        ("w", (ctypes.c_double * 12) * MAX_IMPULSES),
+        ("y", ctypes.c_double * MAX_BUFFER),
+        ("d", ctypes.c_double * MAX_BUFFER),
+        ("y_rest", ctypes.c_double),
+        ("out", _Output),
+    ]
+
+
+_LIB: ctypes.CDLL | None = None
+
+
+def core_library() -> ctypes.CDLL:
+    """The compiled core, built into the cache on first use and loaded once per process."""
+    global _LIB
+    if _LIB is not None:
+        return _LIB
+    sources = [C_SOURCE_DIR / "ztd_core.c", C_SOURCE_DIR / "ztd_core.h"]
+    lib_path = cache_dir() / f"ztd_core-{_sources_digest(sources)}.so"
+    if not lib_path.exists():
+        tmp = lib_path.with_suffix(f".{os.getpid()}.tmp")
+        compile_shared([sources[0]], tmp, include_dirs=[C_SOURCE_DIR])
+        os.replace(tmp, lib_path)  # atomic: parallel test processes may race here
+    lib = ctypes.CDLL(str(lib_path))
+    core_p = ctypes.POINTER(_Core)
+    lib.ztd_init.argtypes = [core_p, ctypes.POINTER(_Params), ctypes.c_char_p, ctypes.c_size_t]
+    lib.ztd_init.restype = ctypes.c_int
+    lib.ztd_reset.argtypes = [core_p, ctypes.c_double]
+    lib.ztd_reset.restype = None
+    lib.ztd_start.argtypes = [core_p]
+    lib.ztd_start.restype = None
+    lib.ztd_step.argtypes = [core_p, ctypes.c_double, ctypes.c_double]
+    lib.ztd_step.restype = None
+    lib.ztd_core_sizeof.argtypes = []
+    lib.ztd_core_sizeof.restype = ctypes.c_size_t
+    lib.ztd_default_params.argtypes = [ctypes.POINTER(_Params)]
+    lib.ztd_default_params.restype = None
+    if lib.ztd_core_sizeof() != ctypes.sizeof(_Core):
+        raise CCompilerError(
+            f"ztd_core is {lib.ztd_core_sizeof()} bytes in C but {ctypes.sizeof(_Core)} in "
+            "the ctypes mirror: update zts_fmu/core.py to match ztd_core.h"
+        )
+    _LIB = lib
+    return lib
+
+
+class CCore:
+    """One instance of the C core.
+
+    Parameters
+    ----------
+    shaper : Shaper, at most MAX_IMPULSES impulses
+    step : float > 0, step h [s]
+    t_acc : float, t_n < t_acc < move_duration [s] (paper eq. 11)
+    move_duration : float > 0, T of the unshaped move [s]
+    profile : {"quintic", "trapezoid", "external"} or 0/1/2
+    ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
+
+    Raises
+    ------
+    CoreParameterError
+        The core's own validation message, naming the bad value.
+    """
+
+    def __init__(
+        self,
+        shaper: Shaper,
+        *,
+        step: float,
+        t_acc: float,
+        move_duration: float,
+        profile: str | int = "quintic",
+        ramp_fraction: float = 0.25,
+    ) -> None:
+        self._lib = core_library()
+        if isinstance(profile, str):
+            if profile not in PROFILES:
+                raise CoreParameterError(
+                    f"profile = {profile!r}: it must be one of {sorted(PROFILES)}"
+                )
+            profile = PROFILES[profile]
+        amps = list(shaper.amplitudes)
+        times = list(shaper.times)
+        if len(amps) > MAX_IMPULSES:
+            raise CoreParameterError(
+                f"shaper has {len(amps)} impulses: the C core holds at most {MAX_IMPULSES}"
+            )
+        p = _Params()
+        p.step_size = float(step)
+        p.t_acc = float(t_acc)
+        p.move_duration = float(move_duration)
+        p.ramp_fraction = float(ramp_fraction)
+        p.profile = int(profile)
+        p.n_impulses = len(amps)
+        for i, (a, t) in enumerate(zip(amps, times, strict=True)):
+            p.A[i] = a
+            p.t[i] = t
+        self.params = p
+        self._core = _Core()
+        self._msg = ctypes.create_string_buffer(256)
+        st = self._lib.ztd_init(ctypes.byref(self._core), ctypes.byref(p), self._msg, 256)
+        if st != 0:
+            raise CoreParameterError(self._msg.value.decode())
+        self._ref = ctypes.byref(self._core)
+        self._out = self._core.out
+
+    @classmethod
+    def from_params(cls, params: _Params) -> CCore:
+        """Bypass the Python-side checks: pass a raw parameter struct to ztd_init."""
+        obj = cls.__new__(cls)
+        obj._lib = core_library()
+        obj.params = params
+        obj._core = _Core()
+        obj._msg = ctypes.create_string_buffer(256)
+        st = obj._lib.ztd_init(ctypes.byref(obj._core), ctypes.byref(params), obj._msg, 256)
+        if st != 0:
+            raise CoreParameterError(obj._msg.value.decode())
+        obj._ref = ctypes.byref(obj._core)
+        obj._out = obj._core.out
+        return obj
+
+    @property
+    def k(self) -> float:
+        """Time scale (T - t_acc) / T (paper eq. 11)."""
+        return float(self._core.k)
+
+    def reset(self, s_rest: float = 0.0) -> None:
+        """At rest before any move, output s_rest."""
+        self._lib.ztd_reset(self._ref, float(s_rest))
+
+    def start(self) -> None:
+        """Begin a move at the current sample."""
+        self._lib.ztd_start(self._ref)
+
+    def step(self, s_planner: float = 0.0, s_dot_planner: float = 0.0) -> None:
+        """Advance one step h (the inputs matter only with the external profile)."""
+        self._lib.ztd_step(self._ref, s_planner, s_dot_planner)
+
+    def outputs(self) -> tuple[float, float, float, float, bool]:
+        """(s, s_dot [1/s], s_ddot [1/s^2], tau_request [s], done) of the current sample."""
+        o = self._core.out
+        return o.s, o.s_dot, o.s_ddot, o.tau_request, bool(o.done)
+
+    def run_exact(self, n_samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """S_0..S_{n-1} of a move started now with the built-in profile.
+
+        Returns
+        -------
+        s, s_dot [1/s], s_ddot [1/s^2], done (bool) : arrays of n_samples
+        """
+        out = np.empty((n_samples, 4))
+        self.start()
+        o = self._core.out
+        for n in range(n_samples):
+            if n:
+                self._lib.ztd_step(self._ref, 0.0, 0.0)
+            out[n] = (o.s, o.s_dot, o.s_ddot, o.done)
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 3].astype(bool)
+
+    def run_streaming(
+        self, planner: Callable[[float], tuple[float, float]], n_samples: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """S_0..S_{n-1} of a move driven through the planner's clock.
+
+        Parameters
+        ----------
+        planner : tau [s] -> (s(tau), ds/dtau [1/s]), asked at the core's tau_request
+        n_samples : number of shaped samples
+
+        Returns
+        -------
+        s, s_dot, s_ddot, done, tau : arrays of n_samples; tau[m] is the planner time of
+        sample m
+        """
+        out = np.empty((n_samples, 5))
+        self.start()
+        o = self._core.out
+        for m in range(n_samples):
+            tau = o.tau_request
+            y, d = planner(tau)
+            self._lib.ztd_step(self._ref, y, d)
+            out[m] = (o.s, o.s_dot, o.s_ddot, o.done, tau)
+        return out[:, 0], out[:, 1], out[:, 2], out[:, 3].astype(bool), out[:, 4]
