@@ -1,0 +1,321 @@
+"""Scenario files: TOML read with tomllib, every key checked against one table of known keys.
+
+A scenario names the robot, the plant (the Python flexible-joint robot or a plant FMU),
+the path (a line or a program of moves with dwells), the unshaped profile and its limits,
+the shaper specification, t_acc, CAN on or off, the tracker noise, the duration and the
+step. Keys are addressed as ``section.key`` (``plant.frequency_scale``), the same names
+``zts sweep --vary`` takes. An unknown section or key, or a value of the wrong type or
+range, is a ScenarioError naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+from zts_fmu.errors import ZtsError
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "parse_scenario",
+    "default_scenario_text",
+    "VARIANTS",
+    "SPEC",
+]
+
+VARIANTS = ("unshaped", "joint", "cartesian", "delayed", "ztd", "ztd_identified", "jerk_limited")
+
+
+class ScenarioError(ZtsError, ValueError):
+    """A scenario file or override is invalid; the message names the key."""
+
+
+# ---------------------------------------------------------------- value checks
+def _float(lo=None, hi=None, *, lo_open=True, allow_zero=False):
+    def check(key, v):
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ScenarioError(f"{key} = {v!r}: expected a number")
+        v = float(v)
+        if not math.isfinite(v):
+            raise ScenarioError(f"{key} = {v!r}: it must be finite")
+        if lo is not None:
+            bad = v < lo or (lo_open and v == lo and not (allow_zero and v == 0))
+            if bad:
+                rel = ">" if lo_open and not allow_zero else ">="
+                raise ScenarioError(f"{key} = {v!r}: it must be {rel} {lo:g}")
+        if hi is not None and v > hi:
+            raise ScenarioError(f"{key} = {v!r}: it must be <= {hi:g}")
+        return v
+
+    return check
+
+
+def _int(lo=None):
+    def check(key, v):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ScenarioError(f"{key} = {v!r}: expected an integer")
+        if lo is not None and v < lo:
+            raise ScenarioError(f"{key} = {v!r}: it must be >= {lo}")
+        return int(v)
+
+    return check
+
+
+def _bool(key, v):
+    if not isinstance(v, bool):
+        raise ScenarioError(f"{key} = {v!r}: expected true or false")
+    return v
+
+
+def _str(choices=None):
+    def check(key, v):
+        if not isinstance(v, str):
+            raise ScenarioError(f"{key} = {v!r}: expected a string")
+        if choices is not None and v not in choices:
+            raise ScenarioError(f"{key} = {v!r}: expected one of {', '.join(choices)}")
+        return v
+
+    return check
+
+
+def _floats(n=None, min_len=0):
+    def check(key, v):
+        if not isinstance(v, list | tuple):
+            raise ScenarioError(f"{key} = {v!r}: expected an array of numbers")
+        if n is not None and len(v) != n:
+            raise ScenarioError(f"{key} = {v!r}: expected {n} numbers, got {len(v)}")
+        if len(v) < min_len:
+            raise ScenarioError(f"{key}: expected at least {min_len} numbers, got {len(v)}")
+        return [_float()(f"{key}[{i}]", x) for i, x in enumerate(v)]
+
+    return check
+
+
+def _points(key, v):
+    if not isinstance(v, list) or len(v) < 2:
+        raise ScenarioError(f"{key}: expected an array of at least 2 points [x, y, z]")
+    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+
+
+def _variants(key, v):
+    if not isinstance(v, list) or not v:
+        raise ScenarioError(f"{key} = {v!r}: expected a non-empty array of variant names")
+    out = []
+    for i, name in enumerate(v):
+        _str(VARIANTS)(f"{key}[{i}]", name)
+        if name in out:
+            raise ScenarioError(f"{key}: variant {name!r} is listed twice")
+        out.append(name)
+    return out
+
+
+# section -> key -> (check, default). One table: parsing, overrides and docs use it.
+SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
+    "scenario": {
+        "name": (_str(), "scenario"),
+        "duration": (_float(0.0), 3.5),
+        "step": (_float(0.0, 0.1), 0.001),
+        "variants": (_variants, list(VARIANTS)),
+    },
+    "robot": {"model": (_str(("reference",)), "reference")},
+    "plant": {
+        "kind": (_str(("python", "fmu")), "python"),
+        "fmu": (_str(), ""),
+        "frequency_scale": (_float(0.0), 1.0),
+        "damping_scale": (_float(0.0, allow_zero=True), 1.0),
+        "servo": (_bool, True),
+    },
+    "path": {
+        "kind": (_str(("line", "program")), "line"),
+        "start": (_floats(3), [1.8, -0.5, 0.8]),
+        "end": (_floats(3), [1.8, 0.5, 0.8]),
+    },
+    "profile": {
+        "kind": (_str(("trapezoid", "quintic", "jerk_limited")), "trapezoid"),
+        "v_max": (_float(0.0), 1.0),
+        "a_max": (_float(0.0), 5.0),
+        "j_max": (_float(0.0), 50.0),
+    },
+    "shaper": {
+        "kind": (_str(("paper", "si", "zv", "zvd", "zvdd", "ei", "custom")), "paper"),
+        "freq": (_float(0.0), 4.5),
+        "zeta": (_float(0.0, 0.99, allow_zero=True), 0.05),
+        "band": (_floats(2), [3.6, 5.4]),
+        "vtol": (_float(0.0, 1.0), 0.15),
+        "impulses": (_int(2), 3),
+        "amplitudes": (_floats(min_len=1), []),
+        "times": (_floats(min_len=1), []),
+    },
+    "ztd": {"t_acc": (_float(0.0), 0.2)},
+    "can": {"enabled": (_bool, False)},
+    "tracker": {
+        "noise_mm": (_float(0.0, allow_zero=True), 0.0),
+        "seed": (_int(0), 0),
+    },
+    "program": {
+        "points": (_points, [[1.8, -0.5, 0.8], [1.8, 0.5, 0.8]]),
+        "dwell": (_floats(), []),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario: every section of SPEC with every key filled in.
+
+    Read values as ``scenario["plant.frequency_scale"]`` or ``scenario.section("plant")``.
+    ``text`` keeps the TOML it came from (None for built from a mapping), ``source`` its
+    file name, ``overrides`` the ``section.key`` values set on top of it.
+    """
+
+    values: Mapping[str, Mapping[str, Any]]
+    source: str = "<built-in>"
+    text: str | None = None
+    overrides: Mapping[str, Any] | None = None
+
+    def __getitem__(self, key: str) -> Any:
+        section, name = _split_key(key)
+        return copy.deepcopy(self.values[section][name])
+
+    def section(self, name: str) -> dict[str, Any]:
+        """A copy of one section's values."""
+        if name not in self.values:
+            raise ScenarioError(f"unknown scenario section {name!r} (known: {', '.join(SPEC)})")
+        return copy.deepcopy(dict(self.values[name]))
+
+    def replace(self, overrides: Mapping[str, Any]) -> Scenario:
+        """A new scenario with ``section.key`` values replaced (each checked)."""
+        vals = copy.deepcopy({k: dict(v) for k, v in self.values.items()})
+        for key, value in overrides.items():
+            section, name = _split_key(key)
+            check, _default = SPEC[section][name]
+            vals[section][name] = check(key, value)
+        _cross_check(vals)
+        merged = dict(self.overrides or {})
+        merged.update(overrides)
+        return Scenario(vals, self.source, self.text, merged)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict (JSON-ready)."""
+        return json.loads(json.dumps(self.values))
+
+    @property
+    def n_steps(self) -> int:
+        """Steps of one variant run: round(duration / step)."""
+        return int(round(self["scenario.duration"] / self["scenario.step"]))
+
+
+def _split_key(key: str) -> tuple[str, str]:
+    if not isinstance(key, str) or key.count(".") != 1:
+        raise ScenarioError(f"scenario key {key!r}: expected 'section.key', e.g. 'ztd.t_acc'")
+    section, name = key.split(".")
+    if section not in SPEC:
+        raise ScenarioError(
+            f"unknown scenario section {section!r} in {key!r} (known: {', '.join(SPEC)})"
+        )
+    if name not in SPEC[section]:
+        raise ScenarioError(
+            f"unknown scenario key {key!r} (keys of [{section}]: {', '.join(SPEC[section])})"
+        )
+    return section, name
+
+
+def _cross_check(vals) -> None:
+    band = vals["shaper"]["band"]
+    if not band[0] < band[1]:
+        raise ScenarioError(f"shaper.band = {band!r}: the lower edge must be below the upper")
+    if vals["shaper"]["kind"] == "custom":
+        a, t = vals["shaper"]["amplitudes"], vals["shaper"]["times"]
+        if not a or len(a) != len(t):
+            raise ScenarioError(
+                f"shaper.kind = 'custom' needs shaper.amplitudes and shaper.times of one length "
+                f"(got {len(a)} and {len(t)})"
+            )
+    if vals["plant"]["kind"] == "fmu" and not vals["plant"]["fmu"]:
+        raise ScenarioError("plant.kind = 'fmu' needs plant.fmu, the path of the plant FMU")
+    if vals["path"]["start"] == vals["path"]["end"] and vals["path"]["kind"] == "line":
+        raise ScenarioError(
+            f"path.start = path.end = {vals['path']['start']!r}: a zero-length line"
+        )
+    pts, dwell = vals["program"]["points"], vals["program"]["dwell"]
+    if dwell and len(dwell) != len(pts) - 1:
+        raise ScenarioError(
+            f"program.dwell has {len(dwell)} entries: expected one per move, {len(pts) - 1}"
+        )
+    for i, d in enumerate(dwell):
+        if d < 0:
+            raise ScenarioError(f"program.dwell[{i}] = {d!r}: it must be >= 0")
+    if vals["scenario"]["step"] >= vals["scenario"]["duration"]:
+        raise ScenarioError(
+            f"scenario.step = {vals['scenario']['step']!r} s is not below "
+            f"scenario.duration = {vals['scenario']['duration']!r} s"
+        )
+
+
+def parse_scenario(text: str, source: str = "<string>") -> Scenario:
+    """Parse and check TOML text; missing keys take their defaults.
+
+    Raises
+    ------
+    ScenarioError
+        On a TOML syntax error (with its line), an unknown section or key, a wrong type
+        or an out-of-range value, naming the key.
+    """
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    vals: dict[str, dict[str, Any]] = {
+        s: {k: copy.deepcopy(d) for k, (_c, d) in keys.items()} for s, keys in SPEC.items()
+    }
+    for section, table in raw.items():
+        if section not in SPEC:
+            raise ScenarioError(
+                f"{source}: unknown scenario section [{section}] (known: {', '.join(SPEC)})"
+            )
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{source}: {section} must be a table [{section}], got {table!r}")
+        for key, value in table.items():
+            full = f"{section}.{key}"
+            if key not in SPEC[section]:
+                raise ScenarioError(
+                    f"{source}: unknown scenario key {full!r} "
+                    f"(keys of [{section}]: {', '.join(SPEC[section])})"
+                )
+            check, _d = SPEC[section][key]
+            try:
+                vals[section][key] = check(full, value)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{source}: {exc}") from None
+    try:
+        _cross_check(vals)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return Scenario(vals, source, text, None)
+
+
+def default_scenario_text() -> str:
+    """The TOML text of the built-in scenario (cosim/scenarios/default.toml)."""
+    return resources.files("cosim.scenarios").joinpath("default.toml").read_text("utf-8")
+
+
+def load_scenario(path: str | os.PathLike | None = None) -> Scenario:
+    """Read a scenario file; None gives the built-in default scenario."""
+    if path is None:
+        return parse_scenario(default_scenario_text(), "default.toml")
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path!r}: {exc.strerror}") from exc
+    return parse_scenario(text, os.path.basename(path))

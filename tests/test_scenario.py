@@ -1,0 +1,79 @@
+"""Scenario files: defaults, the built-in file, and errors that name the key."""
+
+from __future__ import annotations
+
+import pytest
+
+from cosim.scenario import SPEC, VARIANTS, Scenario, ScenarioError, load_scenario, parse_scenario
+from zts_fmu.errors import ZtsError
+
+
+def test_builtin_scenario_loads_and_has_every_variant():
+    sc = load_scenario()
+    assert isinstance(sc, Scenario)
+    assert sc["scenario.variants"] == list(VARIANTS)
+    assert sc["ztd.t_acc"] == 0.2  # paper IV-C
+    assert sc["shaper.band"] == [3.6, 5.4]  # paper IV-B: 4.5 Hz +- 20 %
+    assert sc.n_steps == round(sc["scenario.duration"] / sc["scenario.step"])
+    assert sc.text is not None and "[scenario]" in sc.text
+
+
+def test_missing_keys_take_defaults():
+    sc = parse_scenario("[ztd]\nt_acc = 0.25\n")
+    assert sc["ztd.t_acc"] == 0.25
+    for section, keys in SPEC.items():
+        for key, (_check, default) in keys.items():
+            if (section, key) != ("ztd", "t_acc"):
+                assert sc[f"{section}.{key}"] == default
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[plant]\nfrequency_scle = 1.1\n", r"unknown scenario key 'plant.frequency_scle'"),
+        ("[plnt]\nkind = 'python'\n", r"unknown scenario section \[plnt\]"),
+        ("[ztd]\nt_acc = 'fast'\n", r"ztd.t_acc = 'fast': expected a number"),
+        ("[ztd]\nt_acc = -0.1\n", r"ztd.t_acc = -0.1: it must be > 0"),
+        ("[can]\nenabled = 1\n", r"can.enabled = 1: expected true or false"),
+        ("[shaper]\nimpulses = 2.5\n", r"shaper.impulses = 2.5: expected an integer"),
+        ("[shaper]\nband = [5.4, 3.6]\n", r"shaper.band .* lower edge"),
+        ("[path]\nstart = [1, 2]\n", r"path.start = \[1, 2\]: expected 3 numbers"),
+        ("[plant]\nkind = 'modelica'\n", r"plant.kind = 'modelica': expected one of python, fmu"),
+        ("[plant]\nkind = 'fmu'\n", r"plant.kind = 'fmu' needs plant.fmu"),
+        ("[scenario]\nvariants = ['ztd', 'zdt']\n", r"scenario.variants\[1\] = 'zdt'"),
+        (
+            "[program]\npoints = [[0,0,0],[1,0,0],[1,1,0]]\ndwell = [0.1]\n",
+            r"program.dwell has 1 entries: expected one per move, 2",
+        ),
+        ("ztd = 3\n", r"ztd must be a table"),
+        ("[ztd\n", r"not valid TOML"),
+    ],
+)
+def test_bad_values_name_the_key(text, match):
+    with pytest.raises(ScenarioError, match=match) as info:
+        parse_scenario(text, "s.toml")
+    assert isinstance(info.value, ZtsError) and isinstance(info.value, ValueError)
+    assert str(info.value).startswith("s.toml: ")
+
+
+def test_replace_checks_each_override_and_keeps_the_rest():
+    sc = load_scenario()
+    sw = sc.replace({"plant.frequency_scale": 0.8, "ztd.t_acc": 0.25})
+    assert sw["plant.frequency_scale"] == 0.8 and sw["ztd.t_acc"] == 0.25
+    assert sc["plant.frequency_scale"] == 1.0  # the original is untouched
+    assert sw.overrides == {"plant.frequency_scale": 0.8, "ztd.t_acc": 0.25}
+    with pytest.raises(ScenarioError, match=r"unknown scenario key 'plant.stiffness'"):
+        sc.replace({"plant.stiffness": 2.0})
+    with pytest.raises(ScenarioError, match=r"plant.frequency_scale = 0.0: it must be > 0"):
+        sc.replace({"plant.frequency_scale": 0.0})
+    with pytest.raises(ScenarioError, match=r"expected 'section.key'"):
+        sc.replace({"t_acc": 0.3})
+
+
+def test_unreadable_file_is_named(tmp_path):
+    with pytest.raises(ScenarioError, match=r"cannot read scenario file .*nope.toml"):
+        load_scenario(tmp_path / "nope.toml")
+    p = tmp_path / "mine.toml"
+    p.write_text("[scenario]\nduration = 1.0\nstep = 0.002\n")
+    sc = load_scenario(p)
+    assert sc.source == "mine.toml" and sc.n_steps == 500
