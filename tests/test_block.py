@@ -1,0 +1,174 @@
+"""The fixed-step block: both forms against the offline function, chunks, contract, errors.
+
+Wiring under test::
+
+    segment:  profile -> [ZeroDelayShaper] -> s, sd, sdd, done
+    clock:    planner(tau) -> s_plan, sd_plan -> [ZeroDelayShaper] -> s, sd, sdd, done
+                              [ZeroDelayShaper] -> tau -> planner
+"""
+
+import numpy as np
+import pytest
+
+from zts_fmu.block import ZeroDelayShaper
+from zts_fmu.contract import StepStatus
+from zts_fmu.errors import ShaperError
+from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
+from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.ztd import ZtdError, ztd_shape
+
+SI = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+H = 1e-3
+PROFILES = [
+    JerkLimitedProfile(1.0, 1.0, 2.0, 10.0),
+    QuinticProfile(1.7),
+    TrapezoidProfile(1.1, 0.3),
+]
+SHAPERS = [SI, Shaper([0.25, 0.5, 0.25], [0.0, 0.1, 0.2]), Shaper([0.6, 0.4], [0.0, 0.0004])]
+
+
+def _run_clock(blk, prof, count=None):
+    rows = []
+    done = False
+    while not done if count is None else len(rows) < count:
+        s, sd, _ = prof.eval(blk.tau_next())
+        done = blk.push(s, sd)
+        rows.append((blk.s, blk.sd, blk.sdd))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("shaper", SHAPERS, ids=["si", "grid", "sub-step"])
+@pytest.mark.parametrize("prof", PROFILES, ids=["jerk", "quintic", "trapezoid"])
+def test_segment_form_equals_offline_exact(prof, shaper):
+    ref = ztd_shape(prof, shaper, 0.25, H, "exact")
+    blk = ZeroDelayShaper(shaper, H, 0.25)
+    blk.load(prof)
+    rows = []
+    done = False
+    while not done:
+        done = blk.advance()
+        rows.append((blk.s, blk.sd, blk.sdd))
+    rows = np.array(rows)
+    assert rows.shape[0] == ref.n_done + 1
+    np.testing.assert_allclose(rows[:, 0], ref.s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("shaper", SHAPERS, ids=["si", "grid", "sub-step"])
+@pytest.mark.parametrize("prof", PROFILES, ids=["jerk", "quintic", "trapezoid"])
+def test_clock_form_equals_offline_streaming(prof, shaper):
+    ref = ztd_shape(prof, shaper, 0.25, H, "streaming")
+    blk = ZeroDelayShaper(shaper, H, 0.25, form="clock")
+    blk.begin(prof.duration)
+    rows = _run_clock(blk, prof)
+    assert rows.shape[0] == ref.n_done + 1
+    np.testing.assert_allclose(rows[:, 0], ref.s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=1e-12)
+
+
+def test_chunked_run_equals_one_run():
+    prof = PROFILES[0]
+    whole = ZeroDelayShaper(SI, H, 0.2)
+    whole.load(prof)
+    one = whole.run(1800)
+    parts = ZeroDelayShaper(SI, H, 0.2)
+    parts.load(prof)
+    chunks = [parts.run(c) for c in (1, 17, 500, 282, 1000)]
+    np.testing.assert_array_equal(np.vstack(chunks), one)
+    # Clock form, chunked with a snapshot/restore in between.
+    a = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    a.begin(prof.duration)
+    full = _run_clock(a, prof, 1800)
+    b = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    b.begin(prof.duration)
+    first = _run_clock(b, prof, 333)
+    snap = b.get_state()
+    _run_clock(b, prof, 50)  # wander off, then come back
+    b.set_state(snap)
+    rest = _run_clock(b, prof, 1800 - 333)
+    np.testing.assert_array_equal(np.vstack([first, rest]), full)
+
+
+def test_streaming_against_exact_on_reference_move():
+    prof = PROFILES[0]
+    seg = ZeroDelayShaper(SI, H, 0.2)
+    seg.load(prof)
+    ex = seg.run(1700)
+    clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    clk.begin(prof.duration)
+    st = _run_clock(clk, prof, 1700)
+    assert np.max(np.abs(ex[:, 0] - st[:, 0])) < 1e-9
+    assert np.max(np.abs(ex[:, 1] - st[:, 1])) < 1e-6
+
+
+def test_contract_segment_and_clock():
+    prof = PROFILES[1]
+    ref = ztd_shape(prof, SI, 0.2, H)
+    blk = ZeroDelayShaper(SI, H, 0.2)
+    blk.load(prof)
+    blk.reset()
+    got = [blk.outputs["s"][0]]
+    for n in range(ref.n_done):
+        assert blk.step(n, H) == StepStatus.OK
+        got.append(blk.outputs["s"][0])
+    np.testing.assert_allclose(got, ref.s, atol=1e-12)
+    assert blk.outputs["done"][0] == 1.0
+    assert blk.step(0, 2 * H) == StepStatus.ERROR and "h = 0.002" in blk.message
+
+    sref = ztd_shape(prof, SI, 0.2, H, "streaming")
+    clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    clk.begin(prof.duration)
+    clk.reset()
+    assert clk.feedthrough["s"] == ("s_plan", "sd_plan")
+    got = []
+    for n in range(sref.n_done + 1):
+        s, sd, _ = prof.eval(clk.outputs["tau"][0])
+        clk.set_input("s_plan", s)
+        clk.set_input("sd_plan", sd)
+        clk.compute_outputs(n)
+        clk.compute_outputs(n)  # idempotent
+        got.append(clk.outputs["s"][0])
+        assert clk.step(n, H) == StepStatus.OK
+    np.testing.assert_allclose(got, sref.s, atol=1e-12)
+
+
+def test_reload_and_policy():
+    calls = []
+
+    def policy(profile):
+        calls.append(profile.duration)
+        return 0.5 * profile.duration
+
+    blk = ZeroDelayShaper(SI, H, policy)
+    for prof in PROFILES:
+        blk.load(prof)
+        blk.run(3000)
+        assert blk.done and blk.s == pytest.approx(1.0, abs=1e-12)
+        assert blk.t_acc == 0.5 * prof.duration
+    assert calls == [p.duration for p in PROFILES]
+
+
+def test_bad_input_is_caught_at_construction_or_load():
+    with pytest.raises(ZtdError, match="t_acc = 0.1 s must be finite and exceed"):
+        ZeroDelayShaper(SI, H, 0.1)
+    with pytest.raises(ZtdError, match="t_acc = nan"):
+        ZeroDelayShaper(SI, H, float("nan"))
+    with pytest.raises(ZtdError, match="step h = 0.0"):
+        ZeroDelayShaper(SI, 0.0, 0.2)
+    with pytest.raises(ZtdError, match="'turbo'"):
+        ZeroDelayShaper(SI, H, 0.2, form="turbo")
+    neg = Shaper([1.5, -0.5], [0.0, 0.1], allow_negative=True)
+    with pytest.raises(ShaperError, match="every amplitude > 0"):
+        ZeroDelayShaper(neg, H, 0.2)
+    blk = ZeroDelayShaper(SI, H, 2.0)
+    with pytest.raises(ZtdError, match=r"t_acc = 2.0 s must satisfy.*T = 1.7"):
+        blk.load(PROFILES[0])
+    clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    with pytest.raises(ZtdError, match="T = inf"):
+        clk.begin(float("inf"))
+    with pytest.raises(ZtdError, match="segment form"):
+        clk.load(PROFILES[0])
+    with pytest.raises(ZtdError, match="before reset"):
+        ZeroDelayShaper(SI, H, 0.2).reset()
