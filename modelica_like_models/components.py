@@ -441,8 +441,9 @@ def PI(name: str, k: float, T: float, u: str, y: str):  # noqa: N802 - Modelica 
 
     kk = _positive(f"{name}.k", k)
     tt = _positive(f"{name}.T", T)
-    return ct.ss([[0.0]], [[1.0]], [[kk / tt]], [[kk]], inputs=[u], outputs=[y],
-                 states=["x"], name=name)  # fmt: skip
+    return ct.ss(
+        [[0.0]], [[1.0]], [[kk / tt]], [[kk]], inputs=[u], outputs=[y], states=["x"], name=name
+    )
 
 
 def Feedback(name: str, u1: str, u2: str, y: str):  # noqa: N802 - Modelica block name

@@ -39,8 +39,13 @@ def test_closed_loop_modes_equal_table_one(plant_ss):
         assert min(d) < 1e-9, (f, z, found)
     # the servo's other poles are stable and well damped (not ringing near the modes)
     assert np.all(poles.real < 0)
-    assert np.all(zeta[(wn / (2 * math.pi) < 10) & ~np.isin(np.round(wn / 2 / math.pi, 6),
-                  np.round(TABLE_I_FREQ_HZ, 6))] > 0.85)  # fmt: skip
+    assert np.all(
+        zeta[
+            (wn / (2 * math.pi) < 10)
+            & ~np.isin(np.round(wn / 2 / math.pi, 6), np.round(TABLE_I_FREQ_HZ, 6))
+        ]
+        > 0.85
+    )
 
 
 def test_servo_parameters_follow_robot_figures(plant):
@@ -93,9 +98,12 @@ def test_block_refuses_other_step_and_bad_h(plant):
 
 @pytest.mark.parametrize(
     ("args", "word"),
-    [((0.0, 0.1, 100.0), "frequency"), ((4.0, 1.2, 100.0), "damping"),
-     ((4.0, 0.1, -5.0), "inertia")],
-)  # fmt: skip
+    [
+        ((0.0, 0.1, 100.0), "frequency"),
+        ((4.0, 1.2, 100.0), "damping"),
+        ((4.0, 0.1, -5.0), "inertia"),
+    ],
+)
 def test_design_axis_bad_values(args, word):
     with pytest.raises(ModelError, match=word):
         design_axis(*args)

@@ -47,8 +47,12 @@ def test_geared_two_inertia_resonance_and_static_gain():
     #  Torque -> [Jm] -> IdealGear(n) -> Spring(c) -> [Jl], and a second copy grounded
     jm, n, c, jl = 0.01, 50.0, 1.0e4, 30.0
     src, motor, gear, spring, link = (
-        Torque("u"), Inertia("motor", jm), IdealGear("gear", n), Spring("k", c), Inertia("link", jl)
-    )  # fmt: skip
+        Torque("u"),
+        Inertia("motor", jm),
+        IdealGear("gear", n),
+        Spring("k", c),
+        Inertia("link", jl),
+    )
     connect(src.flange, motor.flange_a)
     connect(motor.flange_b, gear.flange_a)
     connect(gear.flange_b, spring.flange_a)
@@ -69,8 +73,12 @@ def test_geared_two_inertia_resonance_and_static_gain():
 
 def test_grounded_gear_static_gain_is_ratio_squared_over_c():
     src, motor, gear, spring, ground = (
-        Torque("u"), Inertia("motor", 0.1), IdealGear("gear", 20.0), Spring("k", 500.0), Fixed("g")
-    )  # fmt: skip
+        Torque("u"),
+        Inertia("motor", 0.1),
+        IdealGear("gear", 20.0),
+        Spring("k", 500.0),
+        Fixed("g"),
+    )
     connect(src.flange, motor.flange_a)
     connect(motor.flange_b, gear.flange_a)
     connect(gear.flange_b, spring.flange_a)

@@ -1,0 +1,142 @@
+"""Mode identification (paper eq. 13-16): synthetic free vibrations and the Table I plant."""
+
+import math
+
+import numpy as np
+import pytest
+
+from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
+from modelica_like_models.tracker import linear_plant_traces
+from zts_fmu.identification import (
+    IdentificationError,
+    Mode,
+    fit_free_vibration,
+    free_vibration_velocity,
+    identify_modes,
+    joint_velocities_from_tcp,
+    mode_spread,
+)
+
+H = 1e-3
+
+
+def _decay(f=4.4, z=0.1, c1=0.002, c2=-0.001, dur=2.0):
+    t = np.arange(0.0, dur, H)
+    return t, free_vibration_velocity(t, 2 * math.pi * f, z, c1, c2)
+
+
+def test_eq16_is_the_derivative_of_eq14():
+    t = np.linspace(0.0, 1.0, 20001)
+    w0, z, c1, c2 = 2 * math.pi * 3.7, 0.11, 0.3, -0.2
+    wd = w0 * math.sqrt(1 - z * z)
+    eta = np.exp(-z * w0 * t) * (c1 * np.cos(wd * t) + c2 * np.sin(wd * t))
+    v = free_vibration_velocity(t, w0, z, c1, c2)
+    assert np.max(np.abs(np.gradient(eta, t)[1:-1] - v[1:-1])) < 1e-5 * np.max(np.abs(v))
+
+
+def test_noise_free_fit_recovers_parameters():
+    t, v = _decay(5.9, 0.07)
+    m = fit_free_vibration(t, v, joint=3)
+    assert m.found and m.joint == 3
+    assert m.freq_hz == pytest.approx(5.9, rel=1e-8)
+    assert m.zeta == pytest.approx(0.07, rel=1e-7)
+    assert m.c1_c2 == pytest.approx((0.002, -0.001), rel=1e-6)
+    assert abs(m.fft_freq_hz - 5.9) < 0.3
+
+
+def test_reported_uncertainty_matches_scatter_over_noise_draws():
+    t, v = _decay(4.4, 0.14, dur=1.5)
+    sigma = 0.05 * np.max(np.abs(v))
+    rng = np.random.default_rng(7)
+    est, rep = [], []
+    for _ in range(40):
+        m = fit_free_vibration(t, v + rng.normal(0.0, sigma, t.size))
+        est.append(m.freq_hz)
+        rep.append(m.freq_std_hz)
+    ratio = np.std(est, ddof=1) / np.mean(rep)
+    # 40 draws: the sample std is within about +-25 % of the truth (2 sigma)
+    assert 0.65 < ratio < 1.5, ratio
+
+
+@pytest.mark.parametrize("given_start", [True, False])
+def test_table_one_plant_recovered_within_2_percent_and_15_percent(given_start):
+    plant = table_one_plant()
+    rng = np.random.default_rng(2026)
+    for _pose in range(2):
+        for tr in linear_plant_traces(plant, noise_m=5e-5, rng=rng):
+            res = identify_modes(
+                tr.t, tr.p, tr.q, tr.jacobian, t_start=tr.t_move_end if given_start else None
+            )
+            for j, m in zip(tr.joints, res.modes, strict=True):
+                assert m.found, m
+                assert m.freq_hz == pytest.approx(TABLE_I_FREQ_HZ[j - 1], rel=0.02)
+                assert m.zeta == pytest.approx(TABLE_I_ZETA[j - 1], rel=0.15)
+                assert 0 < m.freq_std_hz < 0.02 * m.freq_hz
+
+
+def test_eq13_joint_velocities_through_a_linear_map():
+    # p = L q with q cubic in t: Savitzky-Golay (cubic) differentiates it exactly
+    t = np.arange(0.0, 0.5, H)
+    lever = np.array([[1.0, 0.2, 0.0], [0.0, 1.3, 0.4], [0.1, 0.0, 0.9]])
+    qd_true = np.column_stack([np.ones_like(t), 2 * t, 3 * t**2])
+    q = np.column_stack([t, t**2, t**3])
+    jac = np.vstack([lever, np.zeros((3, 3))])
+    qd = joint_velocities_from_tcp(t, q @ lever.T, q[0], lambda _q: jac)
+    assert np.max(np.abs(qd - qd_true)) < 1e-9
+
+
+def test_flat_noise_and_rigid_traces_give_no_mode():
+    t = np.arange(0.0, 2.0, H)
+    m = fit_free_vibration(t, np.zeros_like(t))
+    assert not m.found and "flat" in m.reason
+    m = fit_free_vibration(t, np.random.default_rng(3).normal(0, 1e-3, t.size))
+    assert not m.found and m.freq_hz is None and m.reason
+    assert m.as_json()["no_mode_found"] is True
+    # a rigid move (no vibration) seen by a noisy tracker
+    u = np.clip(t / 0.5, 0, 1)
+    q = 0.3 * u**3 * (10 - 15 * u + 6 * u * u)
+    p = np.column_stack([q, 0 * q, 0 * q]) + np.random.default_rng(4).normal(0, 5e-5, (t.size, 3))
+    jac = np.zeros((6, 1))
+    jac[0, 0] = 1.0
+    res = identify_modes(t, p, [0.3], lambda _q: jac)
+    assert not res.modes[0].found, res.modes[0]
+
+
+def test_bad_traces_raise_naming_the_problem():
+    t, v = _decay()
+    with pytest.raises(IdentificationError, match="10 samples"):
+        fit_free_vibration(t[:10], v[:10])
+    bad = v.copy()
+    bad[17] = np.nan
+    with pytest.raises(IdentificationError, match="sample 17"):
+        fit_free_vibration(t, bad)
+    tb = t.copy()
+    tb[100:] += 0.01
+    with pytest.raises(IdentificationError, match="uniform"):
+        fit_free_vibration(tb, v)
+    p = np.zeros((t.size, 3))
+    p[5, 1] = np.inf
+    with pytest.raises(IdentificationError, match="sample 5"):
+        joint_velocities_from_tcp(t, p, np.zeros(3), lambda _q: np.eye(6)[:, :3])
+    with pytest.raises(IdentificationError, match="jacobian"):
+        joint_velocities_from_tcp(t, np.zeros((t.size, 3)), np.zeros(3), object())
+    with pytest.raises(IdentificationError, match="outside the trace"):
+        identify_modes(
+            t, np.zeros((t.size, 3)), np.zeros(3), lambda _q: np.eye(6)[:, :3], t_start=99.0
+        )
+
+
+def test_mode_spread_statistics_and_band():
+    poses = [
+        [Mode(1, 4.0, 0.1, 0.01), Mode(2, 5.0, 0.2, 0.01)],
+        [Mode(1, 4.2, 0.12, 0.01), Mode(2, None, None, reason="x")],
+        [Mode(1, 3.8, 0.08, 0.01), Mode(2, 5.2, 0.22, 0.01)],
+    ]
+    out = mode_spread(poses, band_percentiles=(0, 100))
+    j1, j2 = out["modes"]
+    assert j1["freq_hz"] == pytest.approx(4.0) and j1["poses_found"] == 3
+    assert j1["freq_std_hz"] == pytest.approx(0.2)
+    assert j2["freq_hz"] == pytest.approx(5.1) and j2["poses_found"] == 2
+    assert out["band_hz"] == pytest.approx([3.8, 5.2])
+    assert out["pose_mean_hz"] == pytest.approx([4.5, 4.2, 4.5])
+    assert mode_spread([[Mode(1, None, None)]])["band_hz"] is None

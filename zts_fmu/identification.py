@@ -1,0 +1,526 @@
+"""Frequency and damping of the residual vibration from a measured TCP trace (paper IV-A).
+
+The steps follow the seed paper: joint velocities from the TCP velocity through the
+Jacobian with the angular velocity taken as zero (eq. 13); a rough frequency per joint from
+an FFT of the residual vibration; a least-squares fit of the free-vibration velocity of a
+second-order system (eq. 14-16) for frequency and damping, with an uncertainty from the
+fit's Jacobian; repeated over poses for the spread of frequencies (Fig. 8) and the band a
+robust shaper should cover.
+
+The robot is passed in as a Jacobian (a callable ``q -> (6, n)`` array, linear rows first,
+world-aligned, or an object with a ``jacobian`` method), so this module needs no model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from zts_fmu.errors import ZtsError
+
+__all__ = [
+    "IdentificationError",
+    "Mode",
+    "IdentificationResult",
+    "free_vibration_velocity",
+    "joint_velocities_from_tcp",
+    "free_vibration_start",
+    "fit_free_vibration",
+    "identify_modes",
+    "mode_spread",
+    "MIN_SAMPLES",
+]
+
+MIN_SAMPLES = 64  # below this an FFT cannot separate a few-Hz mode from the record length
+
+
+class IdentificationError(ZtsError, ValueError):
+    """A trace cannot be identified: too short, non-uniform, non-finite or mis-shaped."""
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One joint's identified mode, or an explicit "no mode found".
+
+    joint : int >= 1, joint number
+    freq_hz : float [Hz] or None when no mode was found
+    zeta : float [1] or None
+    freq_std_hz, zeta_std : one-sigma uncertainty from the fit (None without a mode)
+    fft_freq_hz : the rough FFT frequency [Hz] or None
+    amplitude : peak joint speed of the fitted vibration at the window start [rad/s]
+    reason : why no mode was found ("" when found)
+    fit_r2 : fraction of the window's variance the fitted vibration explains [1]
+    c1_c2 : the fitted C1, C2 of eq. 15 [rad], for drawing the fit
+    """
+
+    joint: int
+    freq_hz: float | None
+    zeta: float | None
+    freq_std_hz: float | None = None
+    zeta_std: float | None = None
+    fft_freq_hz: float | None = None
+    amplitude: float = 0.0
+    reason: str = ""
+    fit_r2: float | None = None
+    c1_c2: tuple[float, float] | None = None  # eq. 15 coefficients of the fit [rad]
+
+    @property
+    def found(self) -> bool:
+        return self.freq_hz is not None
+
+    def as_json(self) -> dict:
+        """The command line's mode object: joint, freq_hz, zeta, freq_std_hz (+ details)."""
+        d = asdict(self)
+        d.pop("c1_c2")
+        if not self.found:
+            d["no_mode_found"] = True
+        return d
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """Modes of one trace plus what the fit saw (for Fig. 7 plots).
+
+    t : (m,) window times from the window start [s]
+    qd : (m, n) estimated joint velocities in the window [rad/s]
+    t_start : window start in the trace's time [s]
+    """
+
+    modes: tuple[Mode, ...]
+    t: np.ndarray
+    qd: np.ndarray
+    t_start: float
+
+    def fitted(self, joint: int) -> np.ndarray | None:
+        """The fitted free-vibration velocity of ``joint`` on ``t`` (None without a mode)."""
+        m = self.modes[joint - 1]
+        if not m.found:
+            return None
+        return free_vibration_velocity(self.t, m.freq_hz * 2 * math.pi, m.zeta, *m.c1_c2)
+
+
+def free_vibration_velocity(t, w0: float, zeta: float, c1: float, c2: float) -> np.ndarray:
+    """Velocity of the free vibration of a second-order system (paper eq. 14-16).
+
+    eta(t) = exp(-D w0 t) (C1 cos(wd t) + C2 sin(wd t)), wd = w0 sqrt(1 - D^2) (eq. 14);
+    returns d eta / dt (eq. 16).
+
+    Parameters
+    ----------
+    t : array [s]
+    w0 : float > 0, natural frequency [rad/s]
+    zeta : float in [0, 1), damping ratio D
+    c1, c2 : float, eq. 15 coefficients [unit of eta]
+    """
+    t = np.asarray(t, dtype=float)
+    wd = w0 * math.sqrt(1.0 - zeta * zeta)
+    e = np.exp(-zeta * w0 * t)
+    c, s = np.cos(wd * t), np.sin(wd * t)
+    # paper eq. 16
+    return -zeta * w0 * e * (c1 * c + c2 * s) + wd * e * (c2 * c - c1 * s)
+
+
+def _check_time(t) -> tuple[np.ndarray, float]:
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if t.size < MIN_SAMPLES:
+        raise IdentificationError(f"trace has {t.size} samples; at least {MIN_SAMPLES} are needed")
+    if not np.all(np.isfinite(t)):
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise IdentificationError(f"time has a non-finite value {t[i]!r} at sample {i}")
+    dt = np.diff(t)
+    h = float(np.median(dt))
+    if not h > 0 or np.any(np.abs(dt - h) > 1e-3 * h):
+        i = int(np.argmax(np.abs(dt - h)))
+        raise IdentificationError(
+            f"samples must be uniform in time (median step {h!r} s): step {i} is {dt[i]!r} s"
+        )
+    return t, h
+
+
+def _jacobian_of(kinematics):
+    if callable(kinematics) and not hasattr(kinematics, "jacobian"):
+        return kinematics
+    jac = getattr(kinematics, "jacobian", None)
+    if not callable(jac):
+        raise IdentificationError(
+            f"kinematics must be a Jacobian callable or have a jacobian(q) method, "
+            f"got {type(kinematics).__name__}"
+        )
+    return jac
+
+
+def _smoothing_window(h: float, window_s: float) -> int:
+    n = max(5, int(round(window_s / h)) | 1)  # odd, as Savitzky-Golay needs
+    return n
+
+
+def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -> np.ndarray:
+    """Joint velocities from a TCP position trace, angular velocity taken as zero (eq. 13).
+
+    qd = J(q)^-1 [p_dot; 0], solved by least squares so that a 6 x n Jacobian with n != 6
+    works too. The TCP velocity is a Savitzky-Golay derivative (cubic, window ``smooth_s``):
+    a plain difference of tracker positions amplifies the noise by 1 / h.
+
+    Parameters
+    ----------
+    t : (m,) sample times [s], uniform
+    p : (m, 3) TCP positions [m]
+    q : (n,) joint positions of the pose [rad], or (m, n) per sample
+    kinematics : Jacobian callable ``q -> (6, n)`` or object with ``jacobian(q)``
+    smooth_s : float > 0, smoothing window [s]
+
+    Returns
+    -------
+    (m, n) joint velocities [rad/s]
+    """
+    from scipy.signal import savgol_filter
+
+    t, h = _check_time(t)
+    p = np.asarray(p, dtype=float)
+    if p.ndim != 2 or p.shape != (t.size, 3):
+        raise IdentificationError(f"positions must be ({t.size}, 3), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        i = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
+        raise IdentificationError(f"TCP position has a non-finite value at sample {i}")
+    win = _smoothing_window(h, smooth_s)
+    if win >= t.size:
+        raise IdentificationError(f"trace of {t.size} samples is shorter than the smoothing")
+    v = savgol_filter(p, win, 3, deriv=1, delta=h, axis=0)
+    jac = _jacobian_of(kinematics)
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise IdentificationError(f"joint positions must be finite, got {q}")
+    twist = np.zeros((6, t.size))
+    twist[:3] = v.T  # paper eq. 13: no angular velocity measured, taken as zero
+    if q.ndim == 1:
+        jq = np.asarray(jac(q), dtype=float)
+        if jq.ndim != 2 or jq.shape[0] != 6:
+            raise IdentificationError(f"Jacobian must be 6 x n, got shape {jq.shape}")
+        return np.linalg.lstsq(jq, twist, rcond=None)[0].T
+    if q.shape[0] != t.size:
+        raise IdentificationError(f"per-sample q must have {t.size} rows, got {q.shape[0]}")
+    return np.array(
+        [np.linalg.lstsq(jac(qi), twist[:, i], rcond=None)[0] for i, qi in enumerate(q)]
+    )
+
+
+def free_vibration_start(t, p, *, settle_fraction: float = 0.002) -> float:
+    """Start of the residual vibration in a trace of a rest-to-rest move [s].
+
+    The end position is the median of the last tenth of the trace. When the trace moves
+    by less than 50 times its end scatter it holds only the vibration and starts at t[0];
+    otherwise the window starts where the TCP first comes within ``settle_fraction`` of
+    the travel of its end position (the end of the commanded motion, closely).
+    """
+    t, _ = _check_time(t)
+    p = np.asarray(p, dtype=float)
+    tail = p[-max(t.size // 10, 8) :]
+    p_end = np.median(tail, axis=0)
+    d = np.linalg.norm(p - p_end, axis=1)
+    scatter = float(np.std(np.linalg.norm(tail - p_end, axis=1))) + 1e-15
+    travel = float(d[0])
+    if travel < 50 * scatter:
+        return float(t[0])
+    inside = np.flatnonzero(d < settle_fraction * travel)
+    return float(t[inside[0]]) if inside.size else float(t[-1])
+
+
+def fit_free_vibration(
+    t,
+    v,
+    *,
+    joint: int = 1,
+    f_min_hz: float = 1.0,
+    f_max_hz: float = 30.0,
+    min_snr: float = 3.0,
+    min_r2: float = 0.5,
+) -> Mode:
+    """Frequency and damping of a free-vibration velocity trace (FFT, then eq. 16 fit).
+
+    The FFT peak (Hann window, zero-padded 8x) between ``f_min_hz`` and ``f_max_hz`` is the
+    rough frequency; a damping grid with C1, C2 by linear least squares picks the start;
+    scipy.optimize.least_squares then fits w0, D, C1, C2 of eq. 16 to the trace. The
+    one-sigma uncertainty is sqrt(diag((J^T J)^-1)) s^2 from the fit's Jacobian, s^2 the
+    residual variance inflated by the residuals' correlation (1 + 2 sum of their
+    autocorrelation), since smoothed velocity noise is not white.
+
+    Returns a Mode with ``freq_hz=None`` and a reason when the trace is flat, has no
+    spectral peak ``min_snr`` times above the median of the band, the fitted vibration
+    explains less than ``min_r2`` of the trace's variance (noise, or a motion that is no
+    free vibration), or the fit's frequency sits at the band edge or its uncertainty
+    exceeds a quarter of it: never a made-up number.
+
+    Parameters
+    ----------
+    t : (m,) times [s], uniform, m >= MIN_SAMPLES
+    v : (m,) velocity [any unit/s]
+    joint : int, the joint number reported
+
+    Raises
+    ------
+    IdentificationError
+        Short, non-uniform or non-finite input (naming the bad sample).
+    """
+    from scipy.optimize import least_squares
+
+    t, h = _check_time(t)
+    v = np.asarray(v, dtype=float).reshape(-1)
+    if v.size != t.size:
+        raise IdentificationError(f"velocity has {v.size} samples, time has {t.size}")
+    bad = np.flatnonzero(~np.isfinite(v))
+    if bad.size:
+        raise IdentificationError(
+            f"joint {joint} velocity has a non-finite value {v[bad[0]]!r} at sample {bad[0]}"
+        )
+    if not (0 < f_min_hz < f_max_hz):
+        raise IdentificationError(
+            f"band must satisfy 0 < f_min < f_max, got {f_min_hz}, {f_max_hz}"
+        )
+    tt = t - t[0]
+    duration = tt[-1]
+    if duration * f_min_hz < 1.0:
+        raise IdentificationError(
+            f"trace of {duration:.3g} s is shorter than one period at f_min {f_min_hz} Hz"
+        )
+    scale = float(np.max(np.abs(v)))
+    if scale == 0.0 or np.ptp(v) <= 1e-12 * scale:
+        return Mode(joint, None, None, reason="flat trace: no vibration")
+    y = v / scale
+    nfft = 8 * (1 << int(math.ceil(math.log2(y.size))))
+    spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size), nfft))
+    freqs = np.fft.rfftfreq(nfft, h)
+    band = (freqs >= f_min_hz) & (freqs <= min(f_max_hz, 0.45 / h))
+    if not band.any():
+        raise IdentificationError(f"band {f_min_hz}-{f_max_hz} Hz is above the Nyquist rate")
+    k = int(np.argmax(np.where(band, spec, -1.0)))
+    snr = spec[k] / (np.median(spec[band]) + 1e-300)
+    f_fft = float(freqs[k])
+    if snr < min_snr:
+        return Mode(
+            joint,
+            None,
+            None,
+            fft_freq_hz=f_fft,
+            reason=f"no spectral peak: peak/median {snr:.1f} < {min_snr}",
+        )
+
+    def linear_c(w0, z):
+        # for fixed w0, D the model is linear in C1, C2 (variable projection start)
+        basis = np.column_stack(
+            [
+                free_vibration_velocity(tt, w0, z, 1.0, 0.0),
+                free_vibration_velocity(tt, w0, z, 0.0, 1.0),
+            ]
+        )
+        c, *_ = np.linalg.lstsq(basis, y, rcond=None)
+        return c, float(np.sum((basis @ c - y) ** 2))
+
+    w_fft = 2 * math.pi * f_fft
+    zetas = np.geomspace(0.005, 0.6, 40)
+    costs = [linear_c(w_fft, z)[1] for z in zetas]
+    z0 = float(zetas[int(np.argmin(costs))])
+    c0, _ = linear_c(w_fft, z0)
+
+    def resid(x):
+        return free_vibration_velocity(tt, x[0], x[1], x[2], x[3]) - y
+
+    w_lo, w_hi = 2 * math.pi * f_min_hz, 2 * math.pi * min(f_max_hz, 0.45 / h)
+    x0 = [min(max(w_fft, w_lo * 1.0001), w_hi * 0.9999), z0, c0[0], c0[1]]
+    sol = least_squares(
+        resid,
+        x0,
+        bounds=([w_lo, 1e-4, -np.inf, -np.inf], [w_hi, 0.95, np.inf, np.inf]),
+        x_scale=[w_fft, 0.05, 1.0, 1.0],
+        xtol=1e-12,
+        ftol=1e-12,
+    )
+    w0, zeta, c1, c2 = (float(x) for x in sol.x)
+    r = sol.fun
+    dof = max(r.size - 4, 1)
+    s2 = float(r @ r) / dof
+    # effective sample size: smoothed noise is correlated over the filter's length
+    rc = r - r.mean()
+    denom = float(rc @ rc) or 1.0
+    max_lag = min(r.size // 4, int(0.1 / h) + 1)
+    rho = np.array([rc[:-lag] @ rc[lag:] / denom for lag in range(1, max_lag)])
+    inflation = max(1.0, 1.0 + 2.0 * float(np.sum(rho[: _first_negative(rho)])))
+    try:
+        cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2 * inflation
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        std = np.full(4, np.inf)
+    f0 = w0 / (2 * math.pi)
+    f_std = float(std[0] / (2 * math.pi))
+    r2 = 1.0 - float(r @ r) / (float(np.sum((y - y.mean()) ** 2)) or 1.0)
+    if r2 < min_r2:
+        return Mode(
+            joint,
+            None,
+            None,
+            fft_freq_hz=f_fft,
+            fit_r2=r2,
+            reason=f"no free vibration: the fit explains {r2:.0%} < {min_r2:.0%}",
+        )
+    amp = float(np.hypot(*(_velocity_amplitude(w0, zeta, c1, c2)))) * scale
+    if not (f_min_hz * 1.001 < f0 < min(f_max_hz, 0.45 / h) * 0.999):
+        return Mode(
+            joint,
+            None,
+            None,
+            fft_freq_hz=f_fft,
+            reason=f"fit frequency {f0:.3g} Hz at the band edge",
+        )
+    if not math.isfinite(f_std) or f_std > 0.25 * f0:
+        return Mode(
+            joint,
+            None,
+            None,
+            fft_freq_hz=f_fft,
+            reason=f"fit uncertain: {f0:.3g} +- {f_std:.3g} Hz",
+        )
+    return Mode(
+        joint=joint,
+        freq_hz=f0,
+        zeta=zeta,
+        freq_std_hz=f_std,
+        zeta_std=float(std[1]),
+        fft_freq_hz=f_fft,
+        amplitude=amp,
+        fit_r2=r2,
+        c1_c2=(c1 * scale, c2 * scale),
+    )
+
+
+def _first_negative(rho: np.ndarray) -> int:
+    neg = np.flatnonzero(rho <= 0)
+    return int(neg[0]) if neg.size else rho.size
+
+
+def _velocity_amplitude(w0, zeta, c1, c2):
+    # eq. 16 at t = 0 written as a cos + b sin
+    wd = w0 * math.sqrt(1 - zeta * zeta)
+    return (-zeta * w0 * c1 + wd * c2, -zeta * w0 * c2 - wd * c1)
+
+
+def identify_modes(
+    t,
+    p,
+    q,
+    kinematics,
+    *,
+    t_start: float | None = None,
+    window_s: float = 2.5,
+    joints: Sequence[int] | None = None,
+    smooth_s: float = 0.031,
+    **fit_options,
+) -> IdentificationResult:
+    """Modes of every joint from one TCP trace after a rest-to-rest move (paper IV-A).
+
+    Parameters
+    ----------
+    t : (m,) times [s], uniform
+    p : (m, 3) measured TCP positions [m] (a laser tracker: positions only)
+    q : (n,) joint positions at the residual vibration [rad]
+    kinematics : Jacobian callable or object with ``jacobian(q)`` (6 x n, linear rows first)
+    t_start : start of the free vibration [s]; default :func:`free_vibration_start`
+    window_s : float > 0, length of the fitted window [s]
+    joints : joint numbers (1-based) to fit, default all
+    **fit_options : passed to :func:`fit_free_vibration`
+
+    Returns
+    -------
+    IdentificationResult with one Mode per requested joint.
+    """
+    t, h = _check_time(t)
+    qd = joint_velocities_from_tcp(t, p, q, kinematics, smooth_s=smooth_s)
+    if t_start is None:
+        t_start = free_vibration_start(t, p)
+    if not (math.isfinite(t_start) and t[0] <= t_start < t[-1]):
+        raise IdentificationError(f"t_start {t_start!r} s is outside the trace")
+    if not (math.isfinite(window_s) and window_s > 0):
+        raise IdentificationError(f"window_s must be finite and > 0, got {window_s!r}")
+    half = _smoothing_window(h, smooth_s) // 2
+    # skip the smoothing's edge samples: there Savitzky-Golay extrapolates
+    i0 = max(int(np.searchsorted(t, t_start)), half)
+    i1 = min(int(np.searchsorted(t, t_start + window_s)), t.size - half)
+    if i1 - i0 < MIN_SAMPLES:
+        raise IdentificationError(
+            f"free vibration window holds {max(i1 - i0, 0)} samples after t_start "
+            f"{t_start:.3f} s; at least {MIN_SAMPLES} are needed"
+        )
+    n = qd.shape[1]
+    sel = list(range(1, n + 1)) if joints is None else list(joints)
+    for j in sel:
+        if not 1 <= j <= n:
+            raise IdentificationError(f"joint {j} is outside 1..{n}")
+    tw = t[i0:i1] - t[i0]
+    modes = tuple(fit_free_vibration(tw, qd[i0:i1, j - 1], joint=j, **fit_options) for j in sel)
+    return IdentificationResult(modes=modes, t=tw, qd=qd[i0:i1], t_start=float(t[i0]))
+
+
+def mode_spread(results: Sequence[Sequence[Mode]], *, band_percentiles=(5.0, 95.0)) -> dict:
+    """Spread of the identified frequencies over poses (paper Fig. 8) and the shaper band.
+
+    Parameters
+    ----------
+    results : one sequence of Mode per pose
+    band_percentiles : (lo, hi) percentiles of all found joint frequencies giving the band
+
+    Returns
+    -------
+    dict with ``modes`` (per joint: mean freq_hz and zeta over the poses where a mode was
+    found, freq_std_hz their standard deviation over poses, ``poses_found``), ``pose_mean_hz``
+    (the mean over joints per pose, the quantity of Fig. 8) and ``band_hz`` [lo, hi] (None
+    if nothing was found).
+    """
+    by_joint: dict[int, list[Mode]] = {}
+    pose_means = []
+    for modes in results:
+        found = [m for m in modes if m.found]
+        for m in modes:
+            by_joint.setdefault(m.joint, []).append(m)
+        if found:
+            pose_means.append(float(np.mean([m.freq_hz for m in found])))
+    out_modes = []
+    all_f = []
+    for j in sorted(by_joint):
+        found = [m for m in by_joint[j] if m.found]
+        f = np.array([m.freq_hz for m in found])
+        all_f.extend(f.tolist())
+        if f.size:
+            out_modes.append(
+                {
+                    "joint": j,
+                    "freq_hz": float(f.mean()),
+                    "zeta": float(np.mean([m.zeta for m in found])),
+                    "freq_std_hz": float(f.std(ddof=1))
+                    if f.size > 1
+                    else float(found[0].freq_std_hz),
+                    "poses_found": int(f.size),
+                    "poses": len(by_joint[j]),
+                }
+            )
+        else:
+            out_modes.append(
+                {
+                    "joint": j,
+                    "freq_hz": None,
+                    "zeta": None,
+                    "freq_std_hz": None,
+                    "poses_found": 0,
+                    "poses": len(by_joint[j]),
+                    "no_mode_found": True,
+                }
+            )
+    band = (
+        [
+            float(np.percentile(all_f, band_percentiles[0])),
+            float(np.percentile(all_f, band_percentiles[1])),
+        ]
+        if all_f
+        else None
+    )
+    return {"modes": out_modes, "pose_mean_hz": pose_means, "band_hz": band}
