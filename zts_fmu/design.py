@@ -486,15 +486,17 @@ def si(
     zdense = np.linspace(zlo, zhi, max(10 * zs.size, 21)) if zhi > zlo else zs
     z_mid = 0.5 * (zlo + zhi)
 
+    # Times are optimised in units of the damped period (V depends on w t only), so the
+    # problem is equally well scaled at 0.5 Hz and at 50 Hz.
+    td = _damped_period(f0, z_mid)
     fs = np.linspace(lo, hi, m)
-    w_s = np.repeat(2.0 * math.pi * fs, zs.size)
+    w_s = np.repeat(2.0 * math.pi * td * fs, zs.size)
     z_s = np.tile(zs, fs.size)
     fd = np.linspace(lo, hi, nverify)
-    wd_grid = np.repeat(2.0 * math.pi * fd, zdense.size)
+    wd_grid = np.repeat(2.0 * math.pi * td * fd, zdense.size)
     zd_grid = np.tile(zdense, fd.size)
     v02 = v0 * v0
-    td = _damped_period(f0, z_mid)
-    tmin = 1e-6 * td  # strictly increasing times, paper eq. 4
+    tmin = 1e-6  # strictly increasing times, paper eq. 4
     amin = 1e-9
 
     # Linear pieces: sum A = 1, t_{i+1} - t_i >= tmin (times start at t_2; t_1 = 0).
@@ -507,9 +509,19 @@ def si(
     obj_grad = np.zeros(n + nt)
     obj_grad[-1] = 1.0
     # Upper time bound keeps SLSQP's trial steps away from overflowing exp() terms.
-    bounds = [(amin, 1.0)] * n + [(tmin, 10.0 * n * td)] * nt
+    bounds = [(amin, 1.0)] * n + [(tmin, 10.0 * n)] * nt
 
     def solve(x0, w, z):
+        # SLSQP asks for the constraint and its Jacobian at the same x: compute both once.
+        cache: dict = {}
+
+        def v2g(x):
+            key = x.tobytes()
+            if key not in cache:
+                cache.clear()
+                cache[key] = _v2_grad(x, n, w, z)
+            return cache[key]
+
         cons = [
             {
                 "type": "eq",
@@ -523,8 +535,8 @@ def si(
             },
             {
                 "type": "ineq",
-                "fun": lambda x: (v02 - _v2_grad(x, n, w, z)[0]) / v02,
-                "jac": (lambda x: -_v2_grad(x, n, w, z)[1] / v02),
+                "fun": lambda x: (v02 - v2g(x)[0]) / v02,
+                "jac": (lambda x: -v2g(x)[1] / v02),
             },
         ]
         if not use_gradients:
@@ -546,15 +558,20 @@ def si(
         guesses = guesses[: max(1, int(starts))]
     w_cur, z_cur = w_s, z_s
     tried = 0
+    agreed = False
     for a_init, t_init in guesses:
-        x0 = np.concatenate((np.asarray(a_init, float), np.asarray(t_init, float)[1:]))
+        if agreed:
+            break
+        x0 = np.concatenate((np.asarray(a_init, float), np.asarray(t_init, float)[1:] / td))
         w_cur, z_cur = w_s, z_s
         for _refine in range(4):
             tried += 1
             r = solve(x0, w_cur, z_cur)
             x = r.x
+            # SLSQP may stop on "positive directional derivative" at a feasible optimum it
+            # cannot polish further: judge the point itself, not the status.
             feasible_s = (
-                r.success
+                np.all(np.isfinite(x))
                 and np.max(_v2_grad(x, n, w_cur, z_cur)[0]) <= v02 * (1 + 1e-6)
                 and abs(np.sum(x[:n]) - 1.0) < 1e-8
             )
@@ -562,6 +579,8 @@ def si(
                 break
             vd = np.sqrt(_v2_grad(x, n, wd_grid, zd_grid)[0])
             if np.max(vd) <= v0 + SI_VERIFY_SLACK:
+                if best is not None and abs(x[-1] - best[0][-1]) <= 1e-7:
+                    agreed = True  # two starts reached one optimum: take it as the shortest
                 if best is None or x[-1] < best[0][-1]:
                     best = (x, float(np.max(vd)))
                 break
@@ -580,7 +599,7 @@ def si(
     a = np.clip(x[:n], 0.0, None)
     a = (a / math.fsum(a.tolist())).tolist()
     a[-1] = 1.0 - math.fsum(a[:-1])
-    t = [0.0] + x[n:].tolist()
+    t = [0.0] + (x[n:] * td).tolist()
     shaper = Shaper(a, t, name="si")
     return Design(
         shaper=shaper,
