@@ -1,0 +1,375 @@
+"""The 6-axis flexible-joint robot (Spong's model on Pinocchio) with motor-side servos.
+
+Spong's reduced model, link positions q and motor positions theta (link units):
+
+    M(q) q'' + C(q, q') q' + g(q) = tau_j,       tau_j = K (theta - q) + D (theta' - q')
+    B theta'' + tau_j = tau_m
+
+The link side is pinocchio's ABA (gravity and Coriolis included); each motor is a rotor
+of inertia B_i with a cascade servo on its own position (position P, velocity PI), a
+motor setpoint shifted by the spring's static deflection K^-1 g(q_ref), and a torque
+feedforward of the rigid-body inverse dynamics (RNEA) at the reference plus B q_ref''.
+Inputs are held over a step (zero-order hold, ``zts_fmu.contract``); inside it the
+continuous model is integrated by classical RK4 with ``substeps`` substeps.
+
+Joint stiffness and damping follow the robot figures: K_i = M_ii(q0) w_i^2,
+D_i = 2 zeta_i w_i M_ii(q0) with the paper's Table I modes (w_i, zeta_i).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
+from modelica_like_models.components import ModelError
+from zts_fmu.contract import Block, Port, StepStatus
+
+__all__ = [
+    "RobotParameters",
+    "default_parameters",
+    "FlexibleJointRobot",
+    "reference_move",
+    "ReferenceMove",
+    "settling_metrics",
+    "linearized_modes",
+]
+
+
+@dataclass(frozen=True)
+class RobotParameters:
+    """Joint elasticity and servo gains, link-side units, one entry per joint.
+
+    K [N m/rad], D [N m s/rad]: joint springs and dampers; B [kg m^2]: motor inertia;
+    kp [1/s]: position gain; kv [N m s/rad]: velocity gain; Ti [s]: velocity integral time.
+    """
+
+    K: np.ndarray
+    D: np.ndarray
+    B: np.ndarray
+    kp: np.ndarray
+    kv: np.ndarray
+    Ti: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("K", "D", "B", "kp", "kv", "Ti"):
+            arr = np.array(getattr(self, name), dtype=float).reshape(-1)
+            if arr.size != 6:
+                raise ModelError(f"{name} needs 6 entries, got {arr.size}")
+            low_ok = arr >= 0 if name == "D" else arr > 0
+            if not np.all(np.isfinite(arr) & low_ok):
+                raise ModelError(f"{name} = {arr.tolist()}: every entry must be finite and > 0")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+
+def default_parameters(
+    model=None,
+    *,
+    freq_hz=TABLE_I_FREQ_HZ,
+    zeta=TABLE_I_ZETA,
+    motor_fraction: float = 0.5,
+    vel_bandwidth_hz: float = 40.0,
+    kp: float = 15.0,
+) -> RobotParameters:
+    """The robot figures' elasticity and servo: K, D from Table I at q0, B = 0.5 M_ii(q0).
+
+    Velocity gain kv = B w_v (w_v = 2 pi ``vel_bandwidth_hz``), integral time 4 / w_v.
+    """
+    import pinocchio as pin
+
+    from modelica_like_models.robot import Q0, build_model
+
+    model = model or build_model()
+    m_ii = np.diag(pin.crba(model, model.createData(), np.array(Q0))).copy()
+    w = 2 * math.pi * np.asarray(freq_hz, dtype=float)
+    z = np.asarray(zeta, dtype=float)
+    b = motor_fraction * m_ii
+    wv = 2 * math.pi * vel_bandwidth_hz
+    return RobotParameters(
+        K=m_ii * w**2,  # robot figures: K_i = M_ii(q0) w_i^2
+        D=2 * z * w * m_ii,  # D_i = 2 zeta_i w_i M_ii(q0)
+        B=b,
+        kp=np.full(6, kp),
+        kv=b * wv,
+        Ti=np.full(6, 4.0 / wv),
+    )
+
+
+class FlexibleJointRobot(Block):
+    """The flexible-joint robot as a block (sampled data, ZOH inputs, no feedthrough).
+
+    Inputs: ``q_ref`` [rad], ``qd_ref`` [rad/s] and ``qdd_ref`` [rad/s^2] (default 0), the
+    link-side joint reference. Outputs: ``q`` link positions [rad], ``qd`` [rad/s],
+    ``theta`` motor positions [rad, link units], ``tcp_position`` [m], ``tcp_quaternion``
+    (x, y, z, w) of the TCP in the world. State x = (q, q', theta, theta', xi) with xi the
+    velocity-loop integrators [rad].
+
+    Parameters
+    ----------
+    h : float > 0, step [s]
+    params : RobotParameters, default :func:`default_parameters`
+    q_init : (6,) rest pose at reset [rad], default the reference pose Q0
+    substeps : int >= 1, RK4 substeps per step
+    model : pinocchio.Model, default the reference robot
+    """
+
+    def __init__(
+        self,
+        h: float = 1e-3,
+        params: RobotParameters | None = None,
+        *,
+        q_init=None,
+        substeps: int = 1,
+        model=None,
+        name: str = "robot",
+    ) -> None:
+        import pinocchio as pin
+
+        from modelica_like_models.robot import Q0, build_model
+
+        if not (isinstance(h, int | float) and math.isfinite(h) and h > 0):
+            raise ModelError(f"step h must be finite and > 0 s, got {h!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ModelError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self._pin = pin
+        self.model = model or build_model()
+        self.data = self.model.createData()
+        self.params = params or default_parameters(self.model)
+        self.h = float(h)
+        self.substeps = int(substeps)
+        self.q_init = np.array(Q0 if q_init is None else q_init, dtype=float).reshape(-1)
+        if self.q_init.size != 6 or not np.all(np.isfinite(self.q_init)):
+            raise ModelError(f"q_init must be 6 finite angles, got {self.q_init.tolist()}")
+        self.tcp_id = self.model.getFrameId("tcp")
+        super().__init__(
+            name=name,
+            input_ports={
+                "q_ref": Port(6, None, "rad", "link-side joint reference"),
+                "qd_ref": Port(6, (0.0,) * 6, "rad/s", "reference joint speed"),
+                "qdd_ref": Port(6, (0.0,) * 6, "rad/s^2", "reference joint acceleration"),
+            },
+            output_ports={
+                "q": Port(6, None, "rad", "link positions"),
+                "qd": Port(6, None, "rad/s", "link velocities"),
+                "theta": Port(6, None, "rad", "motor positions in link units"),
+                "tcp_position": Port(3, None, "m", "TCP position in the world"),
+                "tcp_quaternion": Port(4, None, "", "TCP orientation (x, y, z, w)"),
+            },
+        )
+        p = self.params
+        self._K = p.K
+        # Everything but the link acceleration is linear in x: x' = A x + c, with c
+        # (setpoint terms) fixed per step; one matrix product replaces a dozen vector ops.
+        i6 = np.eye(6)
+        kv, ki, binv = np.diag(p.kv), np.diag(p.kv / p.Ti), np.diag(1.0 / p.B)
+        kmat = np.zeros((6, 30))  # joint torque K (theta - q) + D (theta' - q')
+        kmat[:, 0:6], kmat[:, 12:18] = -np.diag(p.K), np.diag(p.K)
+        kmat[:, 6:12], kmat[:, 18:24] = -np.diag(p.D), np.diag(p.D)
+        emat = np.zeros((6, 30))  # velocity-loop error without setpoint terms
+        emat[:, 12:18], emat[:, 18:24] = -np.diag(p.kp), -i6
+        a = np.zeros((30, 30))
+        a[0:6, 6:12] = i6
+        a[12:18, 18:24] = i6
+        a[18:24] = binv @ (kv @ emat - kmat)
+        a[18:24, 24:30] += binv @ ki
+        a[24:30] = emat
+        self._A = a
+        self._kmat = kmat
+        self._c = np.zeros(30)
+        self._x = np.zeros(30)
+        self._k = [np.zeros(30) for _ in range(4)]
+        self._xs = np.zeros(30)
+        self._tau_j = np.zeros(6)
+
+    # -- the continuous model ---------------------------------------------------------------
+    def _rhs(self, x: np.ndarray, out: np.ndarray) -> None:
+        np.dot(self._A, x, out=out)
+        out += self._c
+        np.dot(self._kmat, x, out=self._tau_j)
+        # link side by ABA: M(q) q'' = tau_j - C(q, q') q' - g(q)
+        out[6:12] = self._pin.aba(self.model, self.data, x[0:6], x[6:12], self._tau_j)
+
+    def _hold_inputs(self) -> None:
+        # once per step (inputs are held): static deflection and inverse-dynamics feedforward
+        pin = self._pin
+        p = self.params
+        q_r, qd_r, qdd_r = self.inputs["q_ref"], self.inputs["qd_ref"], self.inputs["qdd_ref"]
+        g = pin.computeGeneralizedGravity(self.model, self.data, q_r)
+        theta_d = q_r + g / p.K  # motor setpoint: the spring's static deflection added
+        tau_ff = pin.rnea(self.model, self.data, q_r, qd_r, qdd_r) + p.B * qdd_r
+        e_const = p.kp * theta_d + qd_r  # setpoint part of e_w
+        self._c[18:24] = (p.kv * e_const + tau_ff) / p.B
+        self._c[24:30] = e_const
+
+    def _write_outputs(self) -> None:
+        pin = self._pin
+        x = self._x
+        self.outputs["q"][:] = x[0:6]
+        self.outputs["qd"][:] = x[6:12]
+        self.outputs["theta"][:] = x[12:18]
+        pin.forwardKinematics(self.model, self.data, x[0:6])
+        pose = pin.updateFramePlacement(self.model, self.data, self.tcp_id)
+        self.outputs["tcp_position"][:] = pose.translation
+        self.outputs["tcp_quaternion"][:] = pin.Quaternion(pose.rotation).coeffs()
+
+    # -- block contract ---------------------------------------------------------------------
+    def reset(self) -> None:
+        """At rest in static equilibrium at q_init: theta = q + K^-1 g(q), integrators 0.
+
+        With q_ref = q_init held, the robot stays there (the feedforward carries g).
+        """
+        g = self._pin.computeGeneralizedGravity(self.model, self.data, self.q_init)
+        self._x[:] = 0.0
+        self._x[0:6] = self.q_init
+        self._x[12:18] = self.q_init + g / self._K
+        self.set_input("q_ref", self.q_init)
+        self.set_input("qd_ref", 0.0)
+        self.set_input("qdd_ref", 0.0)
+        self._write_outputs()
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of x = (q, q', theta, theta', xi)."""
+        return self._x.copy()
+
+    def step(self, n: int, h: float) -> int:
+        if abs(h - self.h) > 1e-12 * self.h:
+            self.message = f"step {h} s differs from the configured step {self.h} s"
+            return StepStatus.ERROR
+        self._hold_inputs()
+        dt = self.h / self.substeps
+        x, xs, (k1, k2, k3, k4) = self._x, self._xs, self._k
+        for _ in range(self.substeps):
+            # classical RK4
+            self._rhs(x, k1)
+            np.multiply(k1, 0.5 * dt, out=xs)
+            xs += x
+            self._rhs(xs, k2)
+            np.multiply(k2, 0.5 * dt, out=xs)
+            xs += x
+            self._rhs(xs, k3)
+            np.multiply(k3, dt, out=xs)
+            xs += x
+            self._rhs(xs, k4)
+            k2 += k3
+            k2 *= 2.0
+            k1 += k2
+            k1 += k4
+            k1 *= dt / 6.0
+            x += k1
+        if not np.all(np.isfinite(x)):
+            self.message = f"state became non-finite at step {n}"
+            return StepStatus.ERROR
+        self._write_outputs()
+        return StepStatus.OK
+
+
+@dataclass(frozen=True)
+class ReferenceMove:
+    """A sampled rest-to-rest joint reference: times [s], q, qd, qdd (rows per sample)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tcp: np.ndarray
+    duration: float
+
+
+def reference_move(
+    h: float = 1e-3,
+    *,
+    start=(1.8, -0.5, 0.8),
+    end=(1.8, 0.5, 0.8),
+    vmax: float = 1.0,
+    amax: float = 2.0,
+    jmax: float = 10.0,
+    model=None,
+) -> ReferenceMove:
+    """The robot figures' reference move: a straight TCP line, tool down, jerk-limited.
+
+    Default: 1 m along y at x = 1.8 m, z = 0.8 m, v = 1 m/s, a = 2 m/s^2, j = 10 m/s^3
+    (1.70 s). Joint positions by IK per sample, joint speeds q' = J^-1 [p'; 0] (the tool
+    does not rotate), accelerations by central differences of q'.
+    """
+    from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.profiles import JerkLimitedProfile
+
+    p0, p1 = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    length = float(np.linalg.norm(p1 - p0))
+    prof = JerkLimitedProfile(length, vmax, amax, jmax)
+    n = int(math.ceil(prof.duration / h - 1e-9)) + 1
+    t = np.arange(n) * h
+    s, sd, _ = prof.evaluate(t)
+    unit = (p1 - p0) / length
+    tcp = p0 + np.outer(s, p1 - p0)
+    kin = Kinematics(model or build_model(), "tcp")
+    q_start = kin.ik(p0, R_TOOL_DOWN, np.array(Q0))
+    q = kin.ik_path(tcp, np.broadcast_to(R_TOOL_DOWN, (n, 3, 3)), q_start)
+    qd = np.empty_like(q)
+    twist = np.zeros(6)
+    for k in range(n):
+        twist[:3] = unit * (sd[k] * length)
+        qd[k] = np.linalg.solve(kin.jacobian(q[k]), twist)
+    qdd = np.gradient(qd, h, axis=0)
+    qdd[0] = qdd[-1] = 0.0  # rest at both ends
+    return ReferenceMove(t=t, q=q, qd=qd, qdd=qdd, tcp=tcp, duration=prof.duration)
+
+
+def settling_metrics(t, tcp, p_end, t_move_end: float, *, band_m: float = 1e-3) -> dict:
+    """Peak TCP error after the move [m] and the time it last leaves ``band_m`` [s]."""
+    t = np.asarray(t)
+    err = np.linalg.norm(np.asarray(tcp) - np.asarray(p_end), axis=1)
+    after = t >= t_move_end - 1e-12
+    outside = np.flatnonzero(err > band_m)
+    settle = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < t.size else None
+    if not outside.size:
+        settle = float(t[0])
+    return {
+        "peak_error_after_move_m": float(err[after].max()),
+        "settled_at_s": settle,
+        "final_error_m": float(err[-1]),
+    }
+
+
+def linearized_modes(robot: FlexibleJointRobot, q=None, *, eps: float = 1e-7) -> dict:
+    """Closed-loop modes of the robot linearised at rest at pose q (default q_init).
+
+    The state matrix is a central finite difference of the block's right-hand side about
+    the static equilibrium with q_ref = q held; returns the oscillatory pole pairs as
+    {"freq_hz": [...], "zeta": [...]} sorted by frequency, and the matrix ``A``.
+    """
+    q = np.array(robot.q_init if q is None else q, dtype=float)
+    pin = robot._pin
+    g = pin.computeGeneralizedGravity(robot.model, robot.data, q)
+    saved = {k: v.copy() for k, v in robot.inputs.items()}
+    robot.set_input("q_ref", q)
+    robot.set_input("qd_ref", 0.0)
+    robot.set_input("qdd_ref", 0.0)
+    robot._hold_inputs()
+    x0 = np.zeros(30)
+    x0[0:6], x0[12:18] = q, q + g / robot.params.K
+    a = np.empty((30, 30))
+    fp, fm = np.empty(30), np.empty(30)
+    for j in range(30):
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += eps
+        xm[j] -= eps
+        robot._rhs(xp, fp)
+        robot._rhs(xm, fm)
+        a[:, j] = (fp - fm) / (2 * eps)
+    for k, v in saved.items():
+        robot.set_input(k, v)
+    poles = np.linalg.eigvals(a)
+    osc = poles[poles.imag > 1e-6]
+    order = np.argsort(np.abs(osc))
+    wn = np.abs(osc[order])
+    return {
+        "freq_hz": (wn / (2 * math.pi)).tolist(),
+        "zeta": (-osc[order].real / wn).tolist(),
+        "A": a,
+    }
