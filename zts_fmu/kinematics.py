@@ -243,6 +243,16 @@ class Kinematics:
         if cost > 1.0:
             ep = float(np.linalg.norm(err[:3]))
             er = float(np.linalg.norm(err[3:]))
+            J = pin.computeFrameJacobian(
+                self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
+            if sigma < 1e-2:  # stretched or folded at the workspace boundary
+                raise KinematicsError(
+                    f"pose p = {p.tolist()} m is out of reach: the iteration ends at the "
+                    f"workspace boundary (smallest Jacobian singular value {sigma:.2g}), "
+                    f"{ep:.3g} m and {er:.3g} rad away"
+                )
             if stalls >= 12:
                 raise KinematicsError(
                     f"pose p = {p.tolist()} m is out of reach from q_warm: the iteration "

@@ -1,0 +1,221 @@
+"""Paths, deviation, the Fig. 1 baselines, automatic t_acc and programs on the reference robot."""
+
+import math
+
+import numpy as np
+import pytest
+
+from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, R_TOOL_DOWN, build_model
+from zts_fmu.errors import KinematicsError, PathError
+from zts_fmu.kinematics import Kinematics
+from zts_fmu.paths import (
+    ArcPath,
+    LinePath,
+    Move,
+    PolylinePath,
+    auto_t_acc,
+    compare_variants,
+    path_deviation,
+    run_program,
+)
+from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile
+from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.ztd import ZtdError, ztd_shape
+
+SI = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+H = 1e-3
+START, END = [1.8, -0.5, 0.8], [1.8, 0.5, 0.8]
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return Kinematics(build_model())
+
+
+def _rz(angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def _numerical_length(path, n=200001):
+    P = path.positions(np.linspace(0, 1, n))
+    return float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1)))
+
+
+def test_line_geometry_and_slerp():
+    R1 = _rz(0.4) @ R_TOOL_DOWN
+    line = LinePath(START, END, R_TOOL_DOWN, R1)
+    assert line.length == 1.0
+    p, R = line.pose(0.25)
+    np.testing.assert_allclose(p, [1.8, -0.25, 0.8], atol=1e-15)
+    # Slerp about the world z axis: a quarter of the way is a quarter of the angle.
+    np.testing.assert_allclose(R, _rz(0.1) @ R_TOOL_DOWN, atol=1e-14)
+    np.testing.assert_allclose(line.pose(1.0)[1], R1, atol=1e-14)
+    d, s = line.project(np.array([[1.8, 0.1, 0.9], [1.8, 0.7, 0.8]]))
+    np.testing.assert_allclose(d, [0.1, 0.2], atol=1e-15)
+    np.testing.assert_allclose(s, [0.6, 1.0], atol=1e-15)
+
+
+def test_polyline_blends_are_tangent_arcs_of_radius_r():
+    pts = [[1.8, -0.5, 0.8], [1.8, 0.0, 1.1], [1.5, 0.4, 0.8], [1.5, 0.6, 0.8]]
+    R = 0.08
+    pl = PolylinePath(pts, R, R_TOOL_DOWN)
+    # Analytic length: segments minus the cut tangents plus the arcs R theta.
+    seg = [np.linalg.norm(np.subtract(pts[i + 1], pts[i])) for i in range(3)]
+    total = sum(seg)
+    for i in (1, 2):
+        u = np.subtract(pts[i], pts[i - 1]) / seg[i - 1]
+        v = np.subtract(pts[i + 1], pts[i]) / seg[i]
+        th = math.acos(float(np.dot(u, v)))
+        total += R * th - 2 * R * math.tan(th / 2)
+        # The blend passes the waypoint at R (1/cos(th/2) - 1).
+        d, _ = pl.project(np.array([pts[i]]))
+        assert d[0] == pytest.approx(R * (1 / math.cos(th / 2) - 1), abs=1e-12)
+    assert pl.length == pytest.approx(total, abs=1e-14)
+    assert _numerical_length(pl) == pytest.approx(pl.length, abs=1e-9)
+    # C1: the tangent is continuous everywhere (finite steps stay small).
+    s = np.linspace(0, 1, 20001)
+    t = pl.tangent(s)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    assert np.max(np.linalg.norm(np.diff(t, axis=0), axis=1)) < 0.01
+    np.testing.assert_allclose(pl.positions([0.0, 1.0]), [pts[0], pts[-1]], atol=1e-15)
+    # Radius 0 keeps the sharp polyline.
+    assert PolylinePath(pts, 0.0).length == pytest.approx(sum(seg), abs=1e-14)
+
+
+def test_arc_through_three_points():
+    arc = ArcPath([1.8, -0.5, 0.8], [2.0, 0.0, 0.8], [1.8, 0.5, 0.8], R_TOOL_DOWN)
+    # Circle through the three points: centre on the x axis at x = 1.275, r = 0.725.
+    assert arc.radius == pytest.approx(0.725, abs=1e-14)
+    np.testing.assert_allclose(arc.centre, [1.275, 0.0, 0.8], atol=1e-14)
+    assert arc.length == pytest.approx(0.725 * 2 * math.asin(0.5 / 0.725), abs=1e-14)
+    assert _numerical_length(arc) == pytest.approx(arc.length, abs=1e-9)
+    d, s = arc.project(np.array([[2.0, 0.0, 0.8]]))
+    assert d[0] < 1e-15 and s[0] == pytest.approx(0.5, abs=1e-14)
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: LinePath(START, START), "zero length"),
+        (lambda: LinePath(START, [1.8, float("nan"), 0.8]), "not finite"),
+        (lambda: LinePath(START, [1.8, 0.5]), "3 coordinates"),
+        (lambda: LinePath(START, END, np.ones((3, 3))), "not a rotation"),
+        (lambda: ArcPath(START, [1.8, 0.0, 0.8], END), "collinear"),
+        (lambda: ArcPath(START, START, END), "coincide"),
+        (lambda: PolylinePath([START], 0.1), "at least 2 points"),
+        (lambda: PolylinePath([START, START, END], 0.1), "zero-length segment"),
+        (lambda: PolylinePath([START, [1.8, 0, 1.0], END], 5.0), "R = 5.0 m is too large"),
+        (lambda: PolylinePath([START, END], -0.1), "R = -0.1"),
+    ],
+)
+def test_bad_paths(make, match):
+    with pytest.raises(PathError, match=match):
+        make()
+
+
+def _variants(kin, path, t_acc=0.2):
+    prof = JerkLimitedProfile(path.length, 1.0, 2.0, 10.0)
+    q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
+    return prof, compare_variants(path, prof, SI, t_acc, H, kin, q_start)
+
+
+@pytest.fixture(scope="module")
+def reference(kin):
+    return _variants(kin, LinePath(START, END, R_TOOL_DOWN))
+
+
+def test_reference_move_variants(reference):
+    prof, v = reference
+    T, t_n = prof.duration, SI.duration
+    assert v["unshaped"].end_time == pytest.approx(T, abs=H)
+    assert abs(v["ztd"].end_time - (T - 0.2 + t_n)) <= H
+    assert v["ztd"].end_time < v["unshaped"].end_time
+    assert v["delayed"].end_time == pytest.approx(T + t_n, abs=H)
+    assert v["ztd"].deviation.position <= 1e-6
+    assert v["ztd"].deviation.orientation <= 1e-6
+    # Paper Fig. 1: shaping the joints bends the line (measured about 1.4 mm).
+    assert v["joint"].deviation.position > 0.5e-3
+    # On a straight line, shaping x, y, z separately keeps the line (a convex combination of
+    # points of a segment stays on it), so it is at IK round-off like the ZTD command.
+    assert v["cartesian"].deviation.position < 1e-9
+    s = v["ztd"].s
+    assert np.all(np.diff(s) >= -1e-15) and s.min() >= -1e-15 and s.max() <= 1 + 1e-12
+
+
+@pytest.mark.slow
+def test_curved_paths_ztd_keeps_them_cartesian_does_not(kin):
+    paths = [
+        PolylinePath([START, [1.8, 0.0, 1.1], [1.5, 0.4, 0.8]], 0.1, R_TOOL_DOWN),
+        ArcPath(START, [2.0, 0.0, 0.8], END, R_TOOL_DOWN, _rz(0.3) @ R_TOOL_DOWN),
+    ]
+    for path in paths:
+        _, v = _variants(kin, path)
+        assert v["ztd"].deviation.position <= 1e-6
+        assert v["ztd"].deviation.orientation <= 1e-6
+        assert v["cartesian"].deviation.position > 1e-3  # corners and arcs are cut
+        assert v["cartesian"].deviation.position > 100 * v["ztd"].deviation.position
+        assert v["joint"].deviation.position > 0.5e-3
+
+
+def test_path_deviation_measures_offsets():
+    line = LinePath(START, END, R_TOOL_DOWN)
+    P = line.positions(np.linspace(0, 1, 11)) + np.array([0.0, 0.0, 0.003])
+    R = np.repeat((_rz(0.02) @ R_TOOL_DOWN)[None], 11, axis=0)
+    dev = path_deviation(line, P, R)
+    assert dev.position == pytest.approx(0.003, abs=1e-15)
+    assert dev.orientation == pytest.approx(0.02, abs=1e-12)
+
+
+def test_unreachable_path_is_reported(kin):
+    far = LinePath([1.8, 0.0, 0.8], [5.0, 0.0, 0.8], R_TOOL_DOWN)
+    with pytest.raises(KinematicsError, match="out of reach"):
+        _variants(kin, far)
+
+
+def test_auto_t_acc_is_largest_within_limits(kin):
+    line = LinePath(START, END, R_TOOL_DOWN)
+    prof = JerkLimitedProfile(1.0, 1.0, 2.0, 10.0)
+    q_start = kin.ik(line.positions([0.0])[0], R_TOOL_DOWN, Q0)
+    amax = np.full(6, 5.0)
+    t_acc = auto_t_acc(line, prof, SI, H, kin, q_start, JOINT_MAX_SPEED, amax, tol=1e-4)
+    assert SI.duration < t_acc < prof.duration
+
+    def peak_ratio(ta):
+        r = ztd_shape(prof, SI, ta, H)
+        q = kin.ik_path(line.positions(r.s), line.rotations(r.s), q_start)
+        qd = np.diff(q, axis=0) / H
+        qdd = np.diff(q, 2, axis=0) / H**2
+        return max(np.max(np.abs(qd) / JOINT_MAX_SPEED), np.max(np.abs(qdd) / amax))
+
+    # Independent check by IK and finite differences: within limits, and over them 2 ms on.
+    assert peak_ratio(t_acc) <= 1.0 + 1e-3
+    assert peak_ratio(t_acc + 2e-3) > 1.0
+    with pytest.raises(ZtdError, match="no t_acc in"):
+        auto_t_acc(line, prof, SI, H, kin, q_start, JOINT_MAX_SPEED * 0.01)
+
+
+def test_program_of_spot_welds():
+    pts = [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, -0.5, 0.8]]
+    moves = [
+        Move(LinePath(pts[i], pts[i + 1], R_TOOL_DOWN), QuinticProfile(0.8 + 0.2 * i), 0.3)
+        for i in range(3)
+    ]
+    res = run_program(moves, SI, 0.25, H)
+    assert res.unshaped_end_time == pytest.approx(0.8 + 1.0 + 1.2 + 3 * 0.3)
+    # Each move saves t_acc - t_n.
+    saved = 3 * (0.25 - SI.duration)
+    assert res.end_time == pytest.approx(res.unshaped_end_time - saved, abs=3 * H + 1e-12)
+    assert np.all(np.diff(res.t) > 0)
+    # Continuous positions across moves and dwells: no jump bigger than a step's travel.
+    steps = np.linalg.norm(np.diff(res.positions, axis=0), axis=1)
+    assert steps.max() < 0.01
+    np.testing.assert_allclose(res.positions[-1], pts[-1], atol=1e-12)
+    assert len(res.move_end_times) == 3
+    with pytest.raises(ZtdError, match="move 2: t_acc = 1.5"):
+        run_program(moves, SI, [0.25, 1.5, 0.25], H)
+    gap = [moves[0], Move(LinePath(pts[2], pts[3]), QuinticProfile(1.0))]
+    with pytest.raises(PathError, match="move 2 starts"):
+        run_program(gap, SI, 0.25, H)
+    with pytest.raises(PathError, match="dwell = -1"):
+        run_program([Move(moves[0].path, moves[0].profile, -1.0)], SI, 0.25, H)

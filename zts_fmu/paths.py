@@ -1,0 +1,662 @@
+"""Cartesian paths with orientation, and zero-time-delay shaping of moves along them.
+
+A path maps the normalised arc length s in [0, 1] (paper eq. 10) to a pose: a position on
+a straight line, a circular arc, or a polyline whose corners are blended by circular arcs
+of a given radius, and an orientation that moves from the start to the end orientation by
+spherical interpolation along s. Every piece has an analytic arc length.
+
+On top of the paths: the deviation of commanded TCP poses from the geometric path, the
+baselines of paper Fig. 1 (shaping each joint, shaping each Cartesian axis, conventional
+delayed shaping of s), the automatic choice of t_acc from joint speed and acceleration
+limits, and programs of several moves with dwells.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from zts_fmu.errors import PathError
+from zts_fmu.profiles import Profile
+from zts_fmu.shaper import Shaper
+from zts_fmu.ztd import ZtdError, check_step, delayed_shape, ztd_shape
+
+__all__ = [
+    "PathError",
+    "Path",
+    "LinePath",
+    "ArcPath",
+    "PolylinePath",
+    "PathDeviation",
+    "path_deviation",
+    "Variant",
+    "compare_variants",
+    "auto_t_acc",
+    "Move",
+    "ProgramResult",
+    "run_program",
+]
+
+
+def _point(label: str, value) -> np.ndarray:
+    p = np.asarray(value, dtype=float).reshape(-1)
+    if p.size != 3:
+        raise PathError(f"{label} = {np.asarray(value).tolist()} must have 3 coordinates [m]")
+    if not np.all(np.isfinite(p)):
+        raise PathError(f"{label} = {p.tolist()} is not finite")
+    return p
+
+
+def _rotation(label: str, value):
+    from scipy.spatial.transform import Rotation
+
+    if value is None:
+        return Rotation.identity()
+    if isinstance(value, Rotation):
+        return value
+    R = np.asarray(value, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise PathError(f"{label} must be a finite 3x3 rotation matrix, got {R.tolist()}")
+    if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-9 or np.linalg.det(R) < 0:
+        raise PathError(f"{label} = {R.tolist()} is not a rotation matrix (R^T R != I)")
+    return Rotation.from_matrix(R)
+
+
+class _Line:
+    """Straight piece a -> b."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray) -> None:
+        self.a, self.b = a, b
+        self.length = float(np.linalg.norm(b - a))
+        self.u = (b - a) / self.length
+
+    def point(self, ell: np.ndarray) -> np.ndarray:
+        return self.a + ell[:, None] * self.u
+
+    def project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ell = np.clip((pts - self.a) @ self.u, 0.0, self.length)
+        return np.linalg.norm(pts - self.point(ell), axis=1), ell
+
+
+class _Arc:
+    """Circular piece: centre c, radius r, start direction e1, in-plane e2, angle phi."""
+
+    def __init__(self, c: np.ndarray, r: float, e1: np.ndarray, e2: np.ndarray, phi: float):
+        self.c, self.r, self.e1, self.e2, self.phi = c, r, e1, e2, phi
+        self.length = r * phi
+
+    def point(self, ell: np.ndarray) -> np.ndarray:
+        th = ell / self.r
+        return self.c + self.r * (np.cos(th)[:, None] * self.e1 + np.sin(th)[:, None] * self.e2)
+
+    def project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = pts - self.c
+        x, y = d @ self.e1, d @ self.e2
+        # Angle in [-pi, pi) measured from the start, rotated so the arc's middle is at 0.
+        mid = 0.5 * self.phi
+        th = np.arctan2(y, x)
+        th = np.mod(th - mid + math.pi, 2 * math.pi) - math.pi + mid
+        th = np.clip(th, 0.0, self.phi)
+        ell = self.r * th
+        return np.linalg.norm(pts - self.point(ell), axis=1), ell
+
+
+def _arc_from_three_points(p0, p1, p2) -> _Arc:
+    a, b = p1 - p0, p2 - p0
+    n = np.cross(a, b)
+    nn = float(np.dot(n, n))
+    scale = max(float(np.dot(a, a)), float(np.dot(b, b)))
+    if nn <= 1e-18 * scale * scale:
+        raise PathError(
+            f"arc points {p0.tolist()}, {p1.tolist()}, {p2.tolist()} are collinear: no circle"
+        )
+    # Circumcentre of the triangle (standard formula).
+    c = p0 + (np.dot(a, a) * np.cross(b, n) + np.dot(b, b) * np.cross(n, a)) / (2.0 * nn)
+    r = float(np.linalg.norm(p0 - c))
+    e1 = (p0 - c) / r
+    axis = n / math.sqrt(nn)
+    e2 = np.cross(axis, e1)
+    end = p2 - c
+    phi = math.atan2(float(end @ e2), float(end @ e1))
+    if phi <= 0.0:
+        phi += 2.0 * math.pi
+    return _Arc(c, r, e1, e2, phi)
+
+
+class Path:
+    """Base of paths: pieces of analytic arc length and a slerp of the orientation along s.
+
+    Attributes
+    ----------
+    length : float, total arc length [m]
+    """
+
+    def __init__(self, pieces, R_start, R_end) -> None:
+        from scipy.spatial.transform import Rotation, Slerp
+
+        self._pieces = pieces
+        lengths = np.array([p.length for p in pieces])
+        self.length = float(lengths.sum())
+        if not (self.length > 1e-9):
+            raise PathError(f"path length is {self.length!r} m: a path needs length > 1e-9 m")
+        self._starts = np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
+        r0 = _rotation("start orientation", R_start)
+        r1 = _rotation("end orientation", R_end if R_end is not None else r0)
+        self._slerp = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))
+        self._rotvec = (r0.inv() * r1).as_rotvec()
+        self._r0 = r0
+        # Angular velocity along s (world axes) is constant for a slerp: R0 w_body.
+        self.angular_rate = r0.apply(self._rotvec)
+
+    # -- evaluation ---------------------------------------------------------------------
+    def _check_s(self, s) -> np.ndarray:
+        s = np.asarray(s, dtype=float)
+        if not np.all(np.isfinite(s)):
+            raise PathError("normalised arc length s is not finite")
+        return np.clip(s, 0.0, 1.0)
+
+    def positions(self, s) -> np.ndarray:
+        """Positions (N, 3) [m] at normalised arc lengths s (clamped to [0, 1])."""
+        s = np.atleast_1d(self._check_s(s))
+        ell = s * self.length
+        out = np.empty((ell.size, 3))
+        k = np.clip(np.searchsorted(self._starts, ell, side="right") - 1, 0, len(self._pieces) - 1)
+        for i, piece in enumerate(self._pieces):
+            sel = k == i
+            if np.any(sel):
+                out[sel] = piece.point(np.clip(ell[sel] - self._starts[i], 0.0, piece.length))
+        return out
+
+    def rotations(self, s) -> np.ndarray:
+        """Rotation matrices (N, 3, 3) at s: spherical interpolation from start to end."""
+        s = np.atleast_1d(self._check_s(s))
+        return self._slerp(s).as_matrix()
+
+    def pose(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) [m] and rotation (3, 3) at one normalised arc length s."""
+        return self.positions([s])[0], self.rotations([s])[0]
+
+    def tangent(self, s) -> np.ndarray:
+        """dp/ds (N, 3) [m]: unit tangent times the length (central difference of 1e-7)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        e = 1e-7
+        lo, hi = np.clip(s - e, 0.0, 1.0), np.clip(s + e, 0.0, 1.0)
+        return (self.positions(hi) - self.positions(lo)) / (hi - lo)[:, None]
+
+    # -- geometry -----------------------------------------------------------------------
+    def project(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Distance [m] of each point from the geometric path and s of its closest point."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        best = np.full(pts.shape[0], np.inf)
+        best_ell = np.zeros(pts.shape[0])
+        for start, piece in zip(self._starts, self._pieces, strict=True):
+            d, ell = piece.project(pts)
+            better = d < best
+            best[better] = d[better]
+            best_ell[better] = start + ell[better]
+        return best, best_ell / self.length
+
+
+class LinePath(Path):
+    """Straight line from p_start to p_end [m], orientation slerped from R_start to R_end.
+
+    Raises
+    ------
+    PathError
+        A non-finite point, or a zero-length line (with no orientation change).
+    """
+
+    def __init__(self, p_start, p_end, R_start=None, R_end=None) -> None:
+        a, b = _point("line start", p_start), _point("line end", p_end)
+        if np.linalg.norm(b - a) <= 1e-9:
+            raise PathError(
+                f"line from {a.tolist()} to {b.tolist()} has zero length: a path needs "
+                "length > 1e-9 m"
+            )
+        super().__init__([_Line(a, b)], R_start, R_end)
+
+
+class ArcPath(Path):
+    """Circular arc from p_start through p_via to p_end [m] (the circle through the three)."""
+
+    def __init__(self, p_start, p_via, p_end, R_start=None, R_end=None) -> None:
+        a = _point("arc start", p_start)
+        v = _point("arc via point", p_via)
+        b = _point("arc end", p_end)
+        for la, x, lb, y in (("start", a, "via", v), ("via", v, "end", b), ("start", a, "end", b)):
+            if np.linalg.norm(x - y) <= 1e-9:
+                raise PathError(f"arc {la} and {lb} points coincide at {x.tolist()}")
+        arc = _arc_from_three_points(a, v, b)
+        # The arc from start to end must pass the via point: choose the side that does.
+        d, _ = arc.project(v[None, :])
+        if d[0] > 1e-9 * max(1.0, arc.r):  # pragma: no cover - circumcircle holds v
+            raise PathError("arc via point is not on the arc")
+        super().__init__([arc], R_start, R_end)
+        self.radius = arc.r
+        self.angle = arc.phi
+        self.centre = arc.c
+
+
+class PolylinePath(Path):
+    """Polyline through waypoints [m] with each corner blended by a circular arc of radius R.
+
+    The blend of a corner with turning angle theta starts R tan(theta / 2) before the
+    waypoint and ends as far after it; the arc is tangent to both segments, so the path is
+    C1. Radius 0 keeps sharp corners.
+
+    Raises
+    ------
+    PathError
+        Fewer than 2 points, a non-finite point, coincident consecutive points, a negative
+        or non-finite radius, or blends that do not fit the segments (naming the corner).
+    """
+
+    def __init__(self, points, radius: float = 0.0, R_start=None, R_end=None) -> None:
+        pts = [_point(f"waypoint {i + 1}", p) for i, p in enumerate(points)]
+        if len(pts) < 2:
+            raise PathError(f"a polyline needs at least 2 points, got {len(pts)}")
+        r = float(radius)
+        if not (math.isfinite(r) and r >= 0.0):
+            raise PathError(f"blend radius R = {radius!r} m: it must be finite and >= 0")
+        for i in range(len(pts) - 1):
+            if np.linalg.norm(pts[i + 1] - pts[i]) <= 1e-9:
+                raise PathError(
+                    f"waypoints {i + 1} and {i + 2} coincide at {pts[i].tolist()}: "
+                    "zero-length segment"
+                )
+        # Tangent distance of each interior corner.
+        cut = [0.0] * len(pts)
+        turn = [0.0] * len(pts)
+        for i in range(1, len(pts) - 1):
+            u_in = pts[i] - pts[i - 1]
+            u_out = pts[i + 1] - pts[i]
+            u_in /= np.linalg.norm(u_in)
+            u_out /= np.linalg.norm(u_out)
+            c = float(np.clip(u_in @ u_out, -1.0, 1.0))
+            theta = math.acos(c)
+            if theta > math.pi - 1e-9:
+                raise PathError(f"waypoint {i + 1} reverses the path: a blend cannot turn 180 deg")
+            turn[i] = theta
+            cut[i] = r * math.tan(0.5 * theta) if theta > 1e-12 else 0.0
+        for i in range(len(pts) - 1):
+            seg = float(np.linalg.norm(pts[i + 1] - pts[i]))
+            if cut[i] + cut[i + 1] > seg + 1e-12:
+                raise PathError(
+                    f"blend radius R = {r!r} m is too large for segment {i + 1} (length "
+                    f"{seg:.6g} m): its corner blends need {cut[i] + cut[i + 1]:.6g} m"
+                )
+        pieces = []
+        start = pts[0]
+        for i in range(1, len(pts)):
+            u_in = (pts[i] - pts[i - 1]) / np.linalg.norm(pts[i] - pts[i - 1])
+            end = pts[i] - cut[i] * u_in if i < len(pts) - 1 else pts[i]
+            if np.linalg.norm(end - start) > 1e-12:
+                pieces.append(_Line(start, end))
+            if i < len(pts) - 1 and cut[i] > 0.0:
+                u_out = (pts[i + 1] - pts[i]) / np.linalg.norm(pts[i + 1] - pts[i])
+                # Centre along the inward normal of the corner, at distance R from both lines.
+                w = u_out - (u_out @ u_in) * u_in
+                w /= np.linalg.norm(w)
+                c = end + r * w
+                e1 = (end - c) / r
+                pieces.append(_Arc(c, r, e1, u_in, turn[i]))
+                start = pts[i] + cut[i] * u_out
+            else:
+                start = end
+        super().__init__(pieces, R_start, R_end)
+        self.radius = r
+        self.waypoints = np.array(pts)
+
+
+# ---- deviation -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class PathDeviation:
+    """Largest distance [m] of commanded positions from the path, largest orientation error
+    [rad] against the path's orientation at the closest point, and the mean distance [m]."""
+
+    position: float
+    orientation: float
+    mean_position: float
+
+
+def path_deviation(path: Path, positions, rotations=None) -> PathDeviation:
+    """Deviation of commanded TCP poses from the geometric path.
+
+    Parameters
+    ----------
+    path : Path
+    positions : array (N, 3), commanded TCP positions [m]
+    rotations : array (N, 3, 3), optional commanded TCP rotations
+    """
+    d, s = path.project(positions)
+    ori = 0.0
+    if rotations is not None:
+        R_path = path.rotations(s)
+        R_cmd = np.asarray(rotations, dtype=float)
+        # Angle of R_path^T R_cmd per sample: atan2 of the skew part's norm over the trace.
+        M = np.einsum("nji,njk->nik", R_path, R_cmd)
+        c = 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0)
+        sk = 0.5 * np.sqrt(
+            (M[:, 2, 1] - M[:, 1, 2]) ** 2
+            + (M[:, 0, 2] - M[:, 2, 0]) ** 2
+            + (M[:, 1, 0] - M[:, 0, 1]) ** 2
+        )
+        ori = float(np.max(np.arctan2(sk, np.clip(c, -1.0, 1.0))))
+    return PathDeviation(float(np.max(d)), ori, float(np.mean(d)))
+
+
+# ---- variants of paper Fig. 1 --------------------------------------------------------
+@dataclass
+class Variant:
+    """One commanded motion: time [s], s (nan where not defined), joint and TCP commands."""
+
+    name: str
+    t: np.ndarray
+    s: np.ndarray
+    q: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    end_time: float
+    deviation: PathDeviation = field(default=None)  # type: ignore[assignment]
+
+    def to_dict(self) -> dict:
+        return {
+            "end_time": self.end_time,
+            "path_deviation": self.deviation.position,
+            "orientation_deviation": self.deviation.orientation,
+        }
+
+
+def _fk_all(kin, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    P = np.empty((q.shape[0], 3))
+    R = np.empty((q.shape[0], 3, 3))
+    for i in range(q.shape[0]):
+        P[i], R[i] = kin.fk(q[i])
+    return P, R
+
+
+def _shape_samples(values_at, shaper: Shaper, t: np.ndarray) -> np.ndarray:
+    """Conventional shaping sum_i A_i x(t - t_i), x given as a function of time."""
+    out = None
+    for a_i, t_i in zip(shaper.amplitudes.tolist(), shaper.times.tolist(), strict=True):
+        x = values_at(t - t_i)
+        out = a_i * x if out is None else out + a_i * x
+    return out
+
+
+def compare_variants(
+    path: Path,
+    profile: Profile,
+    shaper: Shaper,
+    t_acc: float,
+    h: float,
+    kinematics,
+    q_start,
+) -> dict[str, Variant]:
+    """The five commands of paper Fig. 1 along one move, with their deviations.
+
+    Variants: "unshaped" s(t); "ztd" (compressed by k, then shaped, paper eq. 11-12);
+    "delayed" (s shaped without compression, ends at T + t_n); "joint" (the unshaped
+    joint command shaped joint by joint); "cartesian" (the unshaped TCP position and
+    rotation vector shaped axis by axis). Each commanded TCP pose is the forward
+    kinematics of the joint command, so IK error counts as deviation too.
+
+    Parameters
+    ----------
+    path, profile : the move; profile.duration = T [s]
+    shaper : Shaper
+    t_acc : float [s], t_n < t_acc < T
+    h : float > 0, step [s]
+    kinematics : zts_fmu.kinematics.Kinematics
+    q_start : array, IK start near the path's first pose [rad]
+    """
+    from scipy.spatial.transform import Rotation
+
+    h = check_step(h)
+    T = profile.duration
+    kin = kinematics
+    out: dict[str, Variant] = {}
+
+    def from_s(name, t, s, end_time):
+        P = path.positions(s)
+        R = path.rotations(s)
+        q = kin.ik_path(P, R, q_start)
+        Pc, Rc = _fk_all(kin, q)
+        out[name] = Variant(name, t, s, q, Pc, Rc, end_time)
+
+    n_T = math.ceil(T / h - 1e-9)
+    t_un = np.arange(n_T + 1) * h
+    from_s("unshaped", t_un, profile.evaluate(t_un)[0], n_T * h)
+    ztd = ztd_shape(profile, shaper, t_acc, h, "exact")
+    from_s("ztd", ztd.t, ztd.s, ztd.end_time)
+    delayed = delayed_shape(profile, shaper, h)
+    from_s("delayed", delayed.t, delayed.s, delayed.end_time)
+
+    t_d = delayed.t
+
+    # Joint shaping: IK of the unshaped move at each impulse's delayed times.
+    def q_at(tt):
+        s = profile.evaluate(tt)[0]
+        return kin.ik_path(path.positions(s), path.rotations(s), q_start)
+
+    qj = _shape_samples(q_at, shaper, t_d)
+    Pj, Rj = _fk_all(kin, qj)
+    out["joint"] = Variant("joint", t_d, np.full(t_d.size, np.nan), qj, Pj, Rj, delayed.end_time)
+
+    # Cartesian shaping: each position axis and each rotation-vector axis (about R_start).
+    r0 = path._r0
+
+    def x_at(tt):
+        s = profile.evaluate(tt)[0]
+        rv = (r0.inv() * Rotation.from_matrix(path.rotations(s))).as_rotvec()
+        return np.hstack([path.positions(s), rv])
+
+    xc = _shape_samples(x_at, shaper, t_d)
+    Rc_cmd = (r0 * Rotation.from_rotvec(xc[:, 3:])).as_matrix()
+    qc = kin.ik_path(xc[:, :3], Rc_cmd, q_start)
+    Pc, Rc = _fk_all(kin, qc)
+    out["cartesian"] = Variant(
+        "cartesian", t_d, np.full(t_d.size, np.nan), qc, Pc, Rc, delayed.end_time
+    )
+    for v in out.values():
+        v.deviation = path_deviation(path, v.positions, v.rotations)
+    return out
+
+
+# ---- automatic t_acc -----------------------------------------------------------------
+def _joint_path_derivatives(path: Path, kinematics, q_start, samples: int = 2001):
+    """Splines of q(s) and its first two derivatives along the path, from IK on a grid."""
+    from scipy.interpolate import CubicSpline
+
+    s = np.linspace(0.0, 1.0, samples)
+    q = kinematics.ik_path(path.positions(s), path.rotations(s), q_start)
+    spline = CubicSpline(s, q, axis=0)
+    return spline, spline.derivative(1), spline.derivative(2)
+
+
+def auto_t_acc(
+    path: Path,
+    profile: Profile,
+    shaper: Shaper,
+    h: float,
+    kinematics,
+    q_start,
+    joint_speed_limits,
+    joint_accel_limits=None,
+    *,
+    tol: float = 1e-4,
+) -> float:
+    """The largest t_acc whose ZTD-shaped joint command stays within the joint limits.
+
+    The joint command of a shaped S(t) is q(S), so q_dot = q'(S) dS/dt and
+    q_ddot = q''(S) (dS/dt)^2 + q'(S) d2S/dt2, with q(s) from IK along the path (a cubic
+    spline over 2001 samples of s). Feasibility shrinks as t_acc grows (more compression),
+    so the largest feasible t_acc is found by bisection on (t_n, T) to ``tol`` seconds.
+    The check samples at h, or finer when the compressed move kT is shorter than 400 h.
+
+    Parameters
+    ----------
+    path, profile, shaper : the move and the shaper
+    h : float > 0, step [s]
+    kinematics, q_start : IK of the path
+    joint_speed_limits : array (nq,), [rad/s]
+    joint_accel_limits : array (nq,) or None, [rad/s^2]
+    tol : float > 0, bisection tolerance [s]
+
+    Returns
+    -------
+    t_acc : float [s], t_n < t_acc <= T - 10 h, on the feasible side of the bisection
+
+    Raises
+    ------
+    ZtdError
+        Not even t_acc just above t_n keeps the command within the limits (naming the
+        joint and its peak against its limit).
+    """
+    h = check_step(h)
+    vmax = np.asarray(joint_speed_limits, dtype=float)
+    amax = None if joint_accel_limits is None else np.asarray(joint_accel_limits, dtype=float)
+    for label, arr in (("joint speed limits", vmax), ("joint acceleration limits", amax)):
+        if arr is not None and (arr.shape != (kinematics.nq,) or not np.all(arr > 0)):
+            raise ZtdError(f"{label} must be {kinematics.nq} numbers > 0, got {arr.tolist()}")
+    _, dq, ddq = _joint_path_derivatives(path, kinematics, q_start)
+    T, t_n = profile.duration, shaper.duration
+
+    def worst(t_acc: float) -> tuple[float, str]:
+        # Sample at least 400 times over the compressed move, so no peak falls between steps.
+        h_eval = min(h, (T - t_acc) / 400.0)
+        r = ztd_shape(profile, shaper, t_acc, h_eval, "exact")
+        q1 = dq(r.s)
+        qd = q1 * r.sd[:, None]
+        ratio = np.max(np.abs(qd), axis=0) / vmax
+        what = "speed"
+        if amax is not None:
+            qdd = ddq(r.s) * (r.sd**2)[:, None] + q1 * r.sdd[:, None]
+            ra = np.max(np.abs(qdd), axis=0) / amax
+            if ra.max() > ratio.max():
+                ratio, what = ra, "acceleration"
+        j = int(np.argmax(ratio))
+        return float(ratio[j]), f"joint {j + 1} {what} reaches {ratio[j]:.4g} x its limit"
+
+    lo = t_n + max(tol, 1e-9 * T)
+    # A compressed move shorter than 10 steps is no command a controller at step h can follow.
+    hi = T - 10.0 * h
+    if hi <= lo:
+        raise ZtdError(
+            f"no room for t_acc: t_n = {t_n!r} s and the move T = {T!r} s leave less than "
+            f"10 steps of h = {h!r} s for the compressed move"
+        )
+    r_lo, msg = worst(lo)
+    if r_lo > 1.0:
+        raise ZtdError(
+            f"no t_acc in (t_n = {t_n!r} s, T = {T!r} s) keeps the joint command within its "
+            f"limits: at t_acc = {lo:.6g} s {msg}; plan a slower move"
+        )
+    if worst(hi)[0] <= 1.0:
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if worst(mid)[0] <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+# ---- programs ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Move:
+    """One rest-to-rest move of a program, then a dwell [s] at its end (e.g. a weld)."""
+
+    path: Path
+    profile: Profile
+    dwell: float = 0.0
+
+
+@dataclass(frozen=True)
+class ProgramResult:
+    """A program run back to back at step h.
+
+    Attributes
+    ----------
+    t : array [s]; move : array of int, the move index per sample (-1 while dwelling)
+    s : array, S of the current move (1 while dwelling); positions : array (N, 3) [m]
+    end_time : float [s], unshaped_end_time : float [s] (the same program without shaping)
+    move_end_times : list of float [s], when each move is done
+    """
+
+    t: np.ndarray
+    move: np.ndarray
+    s: np.ndarray
+    positions: np.ndarray
+    end_time: float
+    unshaped_end_time: float
+    move_end_times: list[float]
+
+
+def run_program(moves: list[Move], shaper: Shaper, t_acc, h: float) -> ProgramResult:
+    """Run moves back to back, each shaped and compressed, with its dwell after it.
+
+    Parameters
+    ----------
+    moves : list of Move, each starting where the previous ended
+    shaper : Shaper
+    t_acc : float [s] for every move, or a sequence of one per move, or a callable
+        ``policy(move) -> t_acc``
+    h : float > 0, step [s]
+
+    Raises
+    ------
+    PathError
+        An empty program, a negative dwell, or a move not starting where the last ended.
+    ZtdError
+        A t_acc outside (t_n, T) for some move (naming the move).
+    """
+    h = check_step(h)
+    if not moves:
+        raise PathError("a program needs at least one move")
+    ts, ms, ss, ps = [], [], [], []
+    n0 = 0
+    unshaped = 0.0
+    ends = []
+    for i, mv in enumerate(moves):
+        if not (math.isfinite(mv.dwell) and mv.dwell >= 0.0):
+            raise PathError(f"move {i + 1} dwell = {mv.dwell!r} s: it must be finite and >= 0")
+        if i > 0:
+            last_end = moves[i - 1].path.positions([1.0])[0]
+            gap = float(np.linalg.norm(mv.path.positions([0.0])[0] - last_end))
+            if gap > 1e-9:
+                raise PathError(f"move {i + 1} starts {gap:.3g} m away from where move {i} ended")
+        if callable(t_acc):
+            ta = t_acc(mv)
+        elif np.ndim(t_acc) == 0:
+            ta = float(t_acc)
+        else:
+            ta = float(t_acc[i])
+        try:
+            r = ztd_shape(mv.profile, shaper, ta, h, "exact")
+        except ZtdError as exc:
+            raise ZtdError(f"move {i + 1}: {exc}") from None
+        n_dwell = math.ceil(mv.dwell / h - 1e-9)
+        # The next move's step 0 (at rest) is this move's last step: no double sample.
+        count = r.n_done + n_dwell + (1 if i == len(moves) - 1 else 0)
+        n = np.arange(count)
+        s = np.concatenate([r.s, np.ones(n_dwell)])[:count]
+        ts.append((n0 + n) * h)
+        ms.append(np.where(n <= r.n_done, i, -1))
+        ss.append(s)
+        ps.append(mv.path.positions(s))
+        ends.append((n0 + r.n_done) * h)
+        n0 += n.size
+        unshaped += mv.profile.duration + mv.dwell
+    return ProgramResult(
+        t=np.concatenate(ts),
+        move=np.concatenate(ms),
+        s=np.concatenate(ss),
+        positions=np.vstack(ps),
+        end_time=(n0 - 1) * h,
+        unshaped_end_time=unshaped,
+        move_end_times=ends,
+    )
