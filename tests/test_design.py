@@ -143,6 +143,21 @@ def test_ei_family_figures_on_the_paper_band(kind, duration):
     assert d.worst_residual == pytest.approx(0.050, abs=5e-4)
 
 
+@pytest.mark.parametrize("humps", [1, 2, 3])
+def test_ei_scales_with_frequency(humps):
+    # V depends on w t only: the design at f is the design at 1 Hz with times over f.
+    for z in (0.1, 0.25):
+        ref = ei_hump(1.0, z, 0.05, humps)
+        s = ei_hump(7.3, z, 0.05, humps)
+        np.testing.assert_allclose(s.times * 7.3, ref.times, atol=1e-10)
+        np.testing.assert_allclose(s.amplitudes, ref.amplitudes, atol=1e-10)
+
+
+def test_ei_branch_end_is_reported():
+    with pytest.raises(ShaperError, match="no solution beyond zeta"):
+        ei_hump(4.5, 0.35, 0.05, 3)
+
+
 def test_ei_insensitivity_grows_with_humps():
     widths = [insensitivity(ei_hump(F0, 0.0, 0.05, h), 0.05, F0) for h in (1, 2, 3)]
     assert widths[0] < widths[1] < widths[2]

@@ -315,6 +315,12 @@ def ei_hump(freq: float, zeta: float = 0.0, vtol: float = 0.05, humps: int = 1) 
     Returns
     -------
     Shaper with humps + 2 impulses
+
+    Raises
+    ------
+    ShaperError
+        On a bad value, or where the branch of exact solutions ends before ``zeta`` (zeros
+        and humps merge; at vtol = 0.05 near zeta 0.29 for 2 humps and 0.27 for 3 humps).
     """
     from scipy.optimize import fsolve
 
@@ -346,15 +352,35 @@ def ei_hump(freq: float, zeta: float = 0.0, vtol: float = 0.05, humps: int = 1) 
     alt[1::2] = bumps
     mid = alt.size // 2
     x = np.concatenate((a0[:-1], np.array(t0[1:]) * td0, np.delete(alt, mid)))
-    steps = max(2, math.ceil(z / 0.02))
-    for zk in np.linspace(0.0, z, steps + 1)[1:]:
-        x, _, ier, msg = fsolve(
-            _ei_residuals, x, args=(humps, v, w0, float(zk)), full_output=True, xtol=1e-13
+    # Continuation in zeta, halving the step where Newton loses the solution branch.
+    zk, dz = 0.0, min(0.02, z)
+    while zk < z:
+        ztry = min(z, zk + dz)
+        xt, _, _, msg = fsolve(
+            _ei_residuals, x, args=(humps, v, w0, ztry), full_output=True, xtol=1e-13
         )
-        if ier != 1:
-            raise ShaperError(
-                f"EI design ({humps} humps, V0 = {v!r}) did not converge at zeta = {zk:.4g}: {msg}"
-            )
+        ok = np.max(np.abs(_ei_residuals(xt, humps, v, w0, ztry))) < 1e-10
+        a_t = np.append(xt[: n - 1], 1.0 - np.sum(xt[: n - 1]))
+        alt_t = np.insert(xt[2 * n - 2 :], humps, w0)  # zero, hump, ..., zero in order
+        # Stay on one branch: positive impulses, ordered times and frequencies, small moves.
+        ok = (
+            ok
+            and np.all(a_t > 0)
+            and np.all(np.diff(np.concatenate(([0.0], xt[n - 1 : 2 * n - 2]))) > 0)
+            and alt_t[0] > 0
+            and np.all(np.diff(alt_t) > 0)
+            and np.max(np.abs(xt - x) / np.maximum(np.abs(x), 1e-3)) < 0.1
+        )
+        if ok:
+            x, zk = xt, ztry
+            dz = min(2 * dz, 0.05)
+        else:
+            dz /= 2
+            if dz < 1e-4:
+                raise ShaperError(
+                    f"EI design ({humps} humps, V0 = {v!r}) has no solution beyond zeta = "
+                    f"{zk:.4g} (asked {z!r}): lower the damping or the tolerance ({msg})"
+                )
     a = list(x[: n - 1]) + [1.0 - math.fsum(x[: n - 1])]
     t = [0.0] + list(x[n - 1 : 2 * n - 2])
     return Shaper(a, t, name=name)
