@@ -190,6 +190,41 @@ def test_paper_si_design():
     assert design("si").shaper.times == pytest.approx(d.shaper.times, abs=1e-9)
 
 
+def test_no_shorter_three_impulse_shaper_exists():
+    # Global check of the local optimiser: for fixed times, eq. 9 is convex in A (|sum A_i
+    # p_i| <= V0). Replacing each disc by the circumscribed 32-gon makes it a linear
+    # programme whose feasible set contains the true one; if that LP is infeasible for
+    # every t_2 on a fine grid, no 3-impulse shaper with that t_3 meets eq. 9.
+    from scipy.optimize import linprog
+
+    d = si(F0, Z0, 0.15, band=BAND)
+    w = 2 * math.pi * np.linspace(*BAND, d.samples)
+    wd = w * math.sqrt(1 - Z0**2)
+    theta = np.linspace(0, 2 * math.pi, 32, endpoint=False)
+
+    def relaxed_feasible(t2, t3):
+        t = np.array([0.0, t2, t3])
+        e = np.exp(-w[:, None] * Z0 * (t3 - t))
+        ph = wd[:, None] * t
+        rows = (e[:, None, :] * np.cos(ph[:, None, :] - theta[None, :, None])).reshape(-1, 3)
+        r = linprog(
+            np.zeros(3),
+            A_ub=rows,
+            b_ub=np.full(len(rows), 0.15),
+            A_eq=np.ones((1, 3)),
+            b_eq=[1.0],
+            bounds=[(0, None)] * 3,
+            method="highs",
+        )
+        return r.status == 0
+
+    assert relaxed_feasible(d.shaper.times[1], d.shaper.times[2])  # the LP sees feasibility
+    for shorter in (0.002, 0.01, 0.04):
+        t3 = d.shaper.duration - shorter
+        grid = np.linspace(0.002, t3 - 0.002, 100)
+        assert not any(relaxed_feasible(t2, t3) for t2 in grid), shorter
+
+
 def test_si_with_and_without_gradients_agree():
     a = si(F0, Z0, 0.15, band=BAND)
     b = si(F0, Z0, 0.15, band=BAND, use_gradients=False)
@@ -289,6 +324,7 @@ def test_design_returns_design_with_spec():
         (lambda: si(4.5, 0.0, 0.01, band=(2.0, 8.0)), "infeasible"),
         (lambda: design("zz"), "kind"),
         (lambda: design("zvd", impulses=4), "si only"),
+        (lambda: design("ei", samples=50), "si only"),
         (lambda: ei_hump(4.5, 0.0, 0.05, 4), "humps"),
         (lambda: zv_dk(4.5, 0.0, -1), "k"),
     ],

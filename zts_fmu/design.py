@@ -699,6 +699,8 @@ def design(
         zlo = zhi = z
     if kind != "si" and impulses is not None:
         raise ShaperError(f"--impulses / impulses = {impulses!r} applies to si only, not {kind}")
+    if kind != "si" and samples is not None:
+        raise ShaperError(f"--samples / samples = {samples!r} applies to si only, not {kind}")
     if kind == "si":
         return si(
             f0,
