@@ -1,0 +1,580 @@
+"""A mock CiA 402 servo drive on canopen's LocalNode: state machine, CSP, SYNC, PDOs, faults.
+
+canopen's LocalNode gives the object dictionary, the SDO server, NMT command handling and
+an EMCY producer. What it lacks is written here: SYNC handling (synchronous RPDO data is
+applied at SYNC, synchronous TPDOs are sent on SYNC), the RPDO -> object dictionary
+plumbing, a heartbeat producer that runs on the caller's clock (virtual or wall time), the
+heartbeat consumer's timeout, and the CiA 402 drive itself.
+
+Motion in cyclic synchronous position mode (CSP, 0x6060 = 8), with T the SYNC period and
+K the servo sub-steps per period (the internal servo rate is K / T):
+
+    at SYNC n:  target_n = 0x607A if an RPDO arrived since SYNC n-1,
+                else 2 target_{n-1} - target_{n-2} (linear extrapolation, counted lost)
+                demand at the servo ticks of (t_{n-1}, t_n]:
+                    p_k = target_{n-1} + (k / K) (target_n - target_{n-1}),  k = 1..K
+
+The target carried with SYNC n is the demand for SYNC n (a controller sends it one period
+ahead; the mock's bus takes no time inside a cycle), so on a clean bus the demand at the
+SYNC instants equals the targets exactly. In quick stop and fault reaction the demand
+decelerates at 0x6085 from its last velocity to rest, so neither a fault nor a missing
+frame puts a position step on the axis.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import canopen
+from canopen.nmt import NMT_STATES, NmtSlave
+
+from hil_mock.events import EventLog
+from hil_mock.od import MODE_CSP, SYNC_COB_ID, build_od, check_node_id
+
+__all__ = [
+    "Cia402Drive",
+    "STATES",
+    "statusword_for",
+    "EMCY_FOLLOWING_ERROR",
+    "EMCY_SYNC_LOSS",
+    "EMCY_RPDO_TIMEOUT",
+    "EMCY_HEARTBEAT",
+    "EMCY_DRIVE_FAULT",
+]
+
+# CiA 402 state names, spelt as canopen.profiles.p402.State402 spells them.
+NOT_READY = "NOT READY TO SWITCH ON"
+SOD = "SWITCH ON DISABLED"
+RTSO = "READY TO SWITCH ON"
+SO = "SWITCHED ON"
+OE = "OPERATION ENABLED"
+QSA = "QUICK STOP ACTIVE"
+FRA = "FAULT REACTION ACTIVE"
+FAULT = "FAULT"
+STATES = (NOT_READY, SOD, RTSO, SO, OE, QSA, FRA, FAULT)
+
+# Statusword bits 0-6 per state (CiA 402 table "state coding"); bit 4 voltage enabled.
+_SW_STATE = {
+    NOT_READY: 0x0000,
+    SOD: 0x0040,
+    RTSO: 0x0031,
+    SO: 0x0033,
+    OE: 0x0037,
+    QSA: 0x0017,
+    FRA: 0x001F,
+    FAULT: 0x0008,
+}
+SW_REMOTE = 1 << 9
+SW_TARGET_REACHED = 1 << 10
+SW_DRIVE_FOLLOWS = 1 << 12  # CSP: drive follows the command value
+SW_FOLLOWING_ERROR = 1 << 13  # CSP: following error
+
+# EMCY error codes (CiA 301 / CiA 402)
+EMCY_FOLLOWING_ERROR = 0x8611  # CiA 402: following error
+EMCY_SYNC_LOSS = 0x8700  # CiA 402: sync controller error (SYNC lost)
+EMCY_RPDO_TIMEOUT = 0x8250  # CiA 301: RPDO timeout
+EMCY_HEARTBEAT = 0x8130  # CiA 301: life guard or heartbeat error
+EMCY_DRIVE_FAULT = 0x2310  # CiA 402: continuous over current (the injected drive fault)
+
+# Error register 0x1001 bits: 0 generic, 1 current, 4 communication, 7 manufacturer
+_ERR_REG = {EMCY_DRIVE_FAULT: 0x03, EMCY_FOLLOWING_ERROR: 0x81}
+_ERR_REG_COMM = 0x11
+
+
+def statusword_for(state: str) -> int:
+    """The statusword bits 0-6 of a CiA 402 state (no mode-specific bits)."""
+    return _SW_STATE[state]
+
+
+class _DriveNmt(NmtSlave):
+    """NmtSlave whose heartbeat runs on the drive's own clock, not a python-can thread."""
+
+    def start_heartbeat(self, heartbeat_time_ms: int) -> None:
+        self._heartbeat_time_ms = heartbeat_time_ms
+
+    def stop_heartbeat(self) -> None:
+        pass
+
+    def update_heartbeat(self) -> None:
+        pass
+
+
+class Cia402Drive:
+    """One servo axis: a CiA 402 drive in CSP on a canopen LocalNode.
+
+    Parameters
+    ----------
+    node_id : int in 1..127
+    servo_substeps : int >= 1, internal servo ticks per SYNC period (K above)
+    initial_position_counts : int, the axis' position at power-on [counts]
+    events : EventLog or None, where the drive records its own fault causes
+    sync_late_factor : float > 0, a SYNC later than this many periods makes the drive
+        dead-reckon at its last velocity (0.5 in virtual time, where ticks land exactly
+        on the cycle instants; 1.5 in real time, to ride out jitter)
+    sync_loss_periods : float > 0, no SYNC for this many periods in OPERATION ENABLED is
+        a SYNC-loss fault (EMCY 0x8700); 2.5 means the third missing SYNC
+    max_missed_rpdo : int >= 1, consecutive SYNCs without a fresh target before the drive
+        faults with an RPDO timeout (EMCY 0x8250)
+
+    Notes
+    -----
+    The axis position comes from outside (``set_actual``, e.g. a co-simulated plant) or,
+    if never set, from an ideal servo that follows the demand exactly.
+    """
+
+    def __init__(
+        self,
+        node_id: int,
+        *,
+        servo_substeps: int = 4,
+        initial_position_counts: int = 0,
+        events: EventLog | None = None,
+        sync_late_factor: float = 0.5,
+        sync_loss_periods: float = 2.5,
+        max_missed_rpdo: int = 3,
+    ) -> None:
+        check_node_id(node_id)
+        self.node_id = node_id
+        self.node = canopen.LocalNode(node_id, build_od(node_id))
+        # The stock NmtSlave starts heartbeats on a python-can periodic thread: replace it
+        # before the node joins a network, and take 0x1017 writes ourselves.
+        self.node._write_callbacks.remove(self.node.nmt.on_write)
+        self.node.nmt = _DriveNmt(node_id, self.node)
+        self.node.add_write_callback(self._on_write)
+        self.node.add_read_callback(self._on_read)
+        self.events = events if events is not None else EventLog()
+        self.servo_substeps = int(servo_substeps)
+        self.sync_late_factor = float(sync_late_factor)
+        self.sync_loss_periods = float(sync_loss_periods)
+        self.max_missed_rpdo = int(max_missed_rpdo)
+        self._initial_position = int(initial_position_counts)
+        self.network = None
+        self._reset_state()
+
+    # ------------------------------------------------------------------ state
+    def _reset_state(self) -> None:
+        self.state = NOT_READY
+        self.controlword = 0
+        self.mode = 0
+        self.error_code = 0
+        self.error_register = 0
+        p = float(self._initial_position)
+        self.pos_demand = p  # counts
+        self.vel_demand = 0.0  # counts/s
+        self.target = [int(p), int(p)]  # target_{n-1}, target_{n-2}
+        self.actual_pos = p
+        self.actual_vel = 0.0
+        self._external_actual = False
+        self.following_error = 0.0
+        self._fe_since: float | None = None
+        self.last_sync: float | None = None
+        self._t_motion: float | None = None
+        self._rpdo_pending: dict[int, bytes] = {}
+        self._rpdo_fresh = False
+        self.missed_rpdo = 0  # RPDOs not there at their SYNC and never arriving later
+        self._missed_outstanding = 0
+        self._consecutive_missed = 0
+        self.duplicate_rpdo = 0
+        self.early_sync = 0
+        self.missed_sync = 0
+        self._next_hb: float | None = None
+        self._hb_consumer_last: float | None = None
+        self._hb_consumer_lost = False
+        self.fault_cause_until: float | None = None
+        self.servo_trace: list[float] = []  # demand at the servo ticks of the last period
+        self._params: dict[tuple[int, int], int] = {}
+        self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
+        self._tpdo_table: list[tuple[int, list[tuple[int, int, int]]]] = []
+
+    # ------------------------------------------------------------------ wiring
+    def attach(self, network: canopen.Network, t: float) -> None:
+        """Join ``network`` (canopen Network over a python-can bus) and boot at time t [s]."""
+        self.network = network
+        network.add_node(self.node)
+        network.subscribe(SYNC_COB_ID, self._on_sync_frame)
+        network.subscribe(0, self._on_nmt_after)
+        self._boot(t)
+
+    def _boot(self, t: float) -> None:
+        """Power-on / reset: boot-up message, PRE-OPERATIONAL, CiA 402 to SWITCH ON DISABLED."""
+        keep_pos = self.pos_demand if hasattr(self, "pos_demand") else None
+        ext = getattr(self, "_external_actual", False)
+        actual = getattr(self, "actual_pos", None)
+        self.node.data_store.clear()
+        self._reset_state()
+        if keep_pos is not None:  # a communication reset does not move the axis
+            self.pos_demand = keep_pos
+            self.target = [round(keep_pos)] * 2
+            self.actual_pos = actual if actual is not None else keep_pos
+            self._external_actual = ext
+        self.clock = t
+        self.node.nmt.send_command(0x80)  # INITIALISING -> PRE-OPERATIONAL, sends nothing
+        self.network.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
+        self.state = SOD  # transition 1 is automatic once the drive has initialised
+
+    def set_actual(self, pos_counts: float, vel_counts_s: float) -> None:
+        """Feed the axis' measured position [counts] and velocity [counts/s] (encoder)."""
+        self.actual_pos = float(pos_counts)
+        self.actual_vel = float(vel_counts_s)
+        self._external_actual = True
+
+    # ------------------------------------------------------------------ OD callbacks
+    def _on_read(self, index: int, subindex: int, od):
+        if index == 0x6041:
+            return self.statusword
+        if index == 0x6061:
+            return self.mode
+        if index == 0x6062:
+            return round(self.pos_demand)
+        if index == 0x6064:
+            return round(self.actual_pos)
+        if index == 0x606C:
+            return round(self.actual_vel)
+        if index == 0x60F4:
+            return round(self.following_error)
+        if index == 0x603F:
+            return self.error_code
+        if index == 0x1001:
+            return self.error_register
+        return None
+
+    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        # the value is stored after the callbacks run: drop the cache, read it when needed
+        self._params.pop((index, subindex), None)
+        if index == 0x6040:
+            self._controlword(struct.unpack_from("<H", data)[0])
+        elif index == 0x6060:
+            self.mode = struct.unpack_from("<b", data)[0]
+        elif index == 0x1017:
+            self._next_hb = None  # restart the producer at the next tick
+        elif index == 0x1016 and subindex == 1 and self.network is not None:
+            producer = (struct.unpack_from("<I", data)[0] >> 16) & 0x7F
+            if producer:
+                self.network.subscribe(0x700 + producer, self._on_hb_frame)
+
+    def _on_hb_frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+        self.on_heartbeat(can_id - 0x700, self.clock)
+
+    def _param(self, index: int, subindex: int = 0) -> int:
+        """A configuration value, cached until the object is written again."""
+        key = (index, subindex)
+        value = self._params.get(key)
+        if value is None:
+            value = self._params[key] = self._od_int(index, subindex)
+        return value
+
+    def _od_int(self, index: int, subindex: int = 0) -> int:
+        var = self.node.object_dictionary[index]
+        if not isinstance(var, canopen.objectdictionary.ODVariable):
+            var = var[subindex]
+        return var.decode_raw(self.node.get_data(index, subindex))
+
+    @property
+    def period_s(self) -> float:
+        """The SYNC / interpolation period from 0x60C2 (value * 10^index s)."""
+        return self._param(0x60C2, 1) * 10.0 ** self._param(0x60C2, 2)
+
+    @property
+    def statusword(self) -> int:
+        sw = _SW_STATE[self.state] | SW_REMOTE
+        if self.state == OE and self.mode == MODE_CSP:
+            sw |= SW_DRIVE_FOLLOWS
+        if self._fe_since is not None or self.error_code == EMCY_FOLLOWING_ERROR:
+            sw |= SW_FOLLOWING_ERROR
+        if abs(self.vel_demand) < 1e-9 and self.state in (OE, QSA):
+            sw |= SW_TARGET_REACHED
+        return sw
+
+    # ------------------------------------------------------------------ CiA 402 machine
+    def _set_state(self, new: str) -> None:
+        self.state = new
+
+    def _controlword(self, cw: int) -> None:
+        old = self.controlword
+        self.controlword = cw
+        s = self.state
+        if s == FAULT:
+            if cw & 0x80 and not old & 0x80:  # transition 15 on the rising edge
+                if self.fault_cause_until is None or self.clock >= self.fault_cause_until:
+                    self.error_code = 0
+                    self.error_register = 0
+                    self.fault_cause_until = None
+                    self._fe_since = None
+                    self._set_state(SOD)
+                    if self.network is not None:
+                        self.node.emcy.reset(0)  # CiA 301: EMCY "error reset / no error"
+            return
+        if s in (FRA, NOT_READY):
+            return
+        low = cw & 0x8F
+        disable_voltage = not cw & 0x02
+        quick_stop = (cw & 0x06) == 0x02
+        shutdown = (low & 0x87) == 0x06
+        switch_on = (low & 0x8F) == 0x07
+        enable = (low & 0x8F) == 0x0F
+        if s == SOD:
+            if shutdown:
+                self._set_state(RTSO)  # 2
+        elif s == RTSO:
+            if disable_voltage or quick_stop:
+                self._set_state(SOD)  # 7
+            elif switch_on:
+                self._set_state(SO)  # 3
+            elif enable:
+                self._set_state(SO)  # 3 then 4
+                self._enter_oe()
+        elif s == SO:
+            if disable_voltage or quick_stop:
+                self._set_state(SOD)  # 10
+            elif shutdown:
+                self._set_state(RTSO)  # 6
+            elif enable:
+                self._enter_oe()  # 4
+        elif s == OE:
+            if quick_stop:
+                self._set_state(QSA)  # 11
+                self._t_motion = self.clock
+            elif disable_voltage:
+                self._set_state(SOD)  # 9
+                self.vel_demand = 0.0
+            elif shutdown:
+                self._set_state(RTSO)  # 8
+                self.vel_demand = 0.0
+            elif switch_on:
+                self._set_state(SO)  # 5
+                self.vel_demand = 0.0
+        elif s == QSA:
+            if disable_voltage:
+                self._set_state(SOD)  # 12
+                self.vel_demand = 0.0
+
+    def _enter_oe(self) -> None:
+        # CSP starts from where the axis is: demand and interpolator history = actual.
+        p = round(self.actual_pos)
+        self.pos_demand = float(p)
+        self.vel_demand = 0.0
+        self.target = [p, p]
+        self._consecutive_missed = 0
+        self._fe_since = None
+        self._set_state(OE)
+
+    def raise_fault(self, code: int, t: float, detail: str = "", cause_s: float = 0.0) -> None:
+        """Enter FAULT REACTION ACTIVE with an EMCY, 0x603F and 0x1001 set (CiA 402 / 301).
+
+        Parameters
+        ----------
+        code : EMCY error code
+        t : time of the fault [s]
+        detail : text for the event log
+        cause_s : float >= 0, how long the cause persists [s]; a fault reset before then
+            leaves the drive in FAULT
+        """
+        if self.state in (FRA, FAULT):
+            return
+        self.clock = t
+        self.error_code = code
+        self.error_register = _ERR_REG.get(code, _ERR_REG_COMM)
+        self.fault_cause_until = t + cause_s if cause_s > 0 else None
+        self.events.record(t, self.node_id, "drive_fault", f"0x{code:04X} {detail}".strip())
+        moving = self.state in (OE, QSA)
+        self._set_state(FRA)
+        self._t_motion = t
+        if self.network is not None:
+            self.node.emcy.send(code, self.error_register)
+        if not moving:
+            self._set_state(FAULT)
+
+    # ------------------------------------------------------------------ frames
+    def _on_nmt_after(self, can_id: int, data: bytes, timestamp: float) -> None:
+        cmd, target = data[0], data[1]
+        if target not in (0, self.node_id):
+            return
+        if cmd in (0x81, 0x82):  # reset node / communication: boot again
+            self._boot(self.clock)
+        elif cmd == 0x01:
+            self._read_pdo_config()
+
+    def _read_pdo_config(self) -> None:
+        """Read the PDO tables from the own OD (what the master wrote by SDO)."""
+        for cob, _ in list(self._rpdo_table.items()):
+            self.network.unsubscribe(cob, self._on_rpdo)
+        self._rpdo_table = {}
+        self._tpdo_table = []
+        for com, mp, receive in ((0x1400, 0x1600, True), (0x1800, 0x1A00, False)):
+            for k in range(4):
+                if com + k not in self.node.object_dictionary:
+                    continue
+                cob = self._od_int(com + k, 1)
+                if cob & 0x80000000:
+                    continue  # PDO not valid
+                entries = []
+                for sub in range(1, self._od_int(mp + k, 0) + 1):
+                    m = self._od_int(mp + k, sub)
+                    entries.append((m >> 16, (m >> 8) & 0xFF, (m & 0xFF) // 8))
+                if receive:
+                    self._rpdo_table[cob & 0x7FF] = entries
+                    self.network.subscribe(cob & 0x7FF, self._on_rpdo)
+                else:
+                    self._tpdo_table.append((cob & 0x7FF, entries))
+
+    def _on_rpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
+        if self.node.nmt.state != "OPERATIONAL":
+            return
+        if can_id in self._rpdo_pending:
+            if self._missed_outstanding > 0:
+                self._missed_outstanding -= 1  # a late frame: lost for its cycle only
+            else:
+                self.duplicate_rpdo += 1
+        self._rpdo_pending[can_id] = bytes(data)
+
+    def _on_sync_frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+        self.on_sync(self.clock)
+
+    def on_sync(self, t: float) -> None:
+        """SYNC at time t [s]: apply RPDO data, latch the CSP target, send the TPDOs."""
+        if self.node.nmt.state != "OPERATIONAL":
+            return
+        period = self.period_s
+        if self.last_sync is not None:
+            gap = t - self.last_sync
+            if gap < 0.5 * period:
+                self.early_sync += 1  # a repeated SYNC inside the same period: ignored
+                return
+            self.missed_sync += max(0, round(gap / period) - 1)
+        self.clock = t
+        self._advance(t)
+        fresh = False
+        for cob, raw in self._rpdo_pending.items():
+            pos = 0
+            for index, subindex, nbytes in self._rpdo_table.get(cob, ()):
+                self.node.set_data(index, subindex, raw[pos : pos + nbytes])
+                pos += nbytes
+            fresh = True
+        self._rpdo_pending.clear()
+        if self.state == OE and self.mode == MODE_CSP:
+            prev = self.pos_demand
+            if fresh:
+                new = self._od_int(0x607A)
+                self._consecutive_missed = 0
+            else:
+                # no fresh target for this SYNC: continue the last segment's slope
+                new = 2 * self.target[0] - self.target[1]
+                self.missed_rpdo += 1
+                self._missed_outstanding += 1
+                self._consecutive_missed += 1
+            self.target = [new, self.target[0]]
+            k = self.servo_substeps
+            self.servo_trace = [prev + (j / k) * (new - prev) for j in range(1, k + 1)]
+            self.pos_demand = float(new)
+            self.vel_demand = (new - prev) / period
+            if not self._external_actual:
+                self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
+            if self._consecutive_missed > self.max_missed_rpdo:
+                self.raise_fault(EMCY_RPDO_TIMEOUT, t, "no target for several SYNCs")
+        elif not self._external_actual:
+            self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
+        self.last_sync = t
+        self._t_motion = t
+        self._check_following_error(t)
+        for cob, entries in self._tpdo_table:
+            payload = b"".join(self.node.get_data(i, s) for i, s, _ in entries)
+            self.network.send_message(cob, payload)
+
+    def on_heartbeat(self, producer_id: int, t: float) -> None:
+        """A heartbeat of ``producer_id`` was received at t [s] (consumer 0x1016)."""
+        entry = self._param(0x1016, 1)
+        if entry and (entry >> 16) & 0x7F == producer_id:
+            self._hb_consumer_last = t
+            self._hb_consumer_lost = False
+
+    # ------------------------------------------------------------------ time
+    def _check_following_error(self, t: float) -> None:
+        self.following_error = self.pos_demand - self.actual_pos
+        if self.state != OE:
+            self._fe_since = None
+            return
+        if abs(self.following_error) > self._param(0x6065):
+            if self._fe_since is None:
+                self._fe_since = t
+            elif t - self._fe_since >= self._param(0x6066) * 1e-3 - 1e-9:
+                self.raise_fault(
+                    EMCY_FOLLOWING_ERROR, t, f"following error {self.following_error:.0f} counts"
+                )
+        else:
+            self._fe_since = None
+
+    def _advance(self, t: float) -> None:
+        """Move the demand to time t [s] in quick stop / fault reaction (ramp to rest)."""
+        if self._t_motion is None:
+            self._t_motion = t
+        if self.state in (QSA, FRA):
+            decel = float(self._param(0x6085))
+            dt_servo = self.period_s / self.servo_substeps
+            trace = []
+            while self._t_motion < t - 1e-12:
+                dt = min(dt_servo, t - self._t_motion)
+                v = self.vel_demand
+                dv = math.copysign(min(abs(v), decel * dt), v)
+                # trapezoidal integration of a velocity ramp: the position has no kink
+                self.pos_demand += (v - 0.5 * dv) * dt
+                self.vel_demand = v - dv
+                self._t_motion += dt
+                trace.append(self.pos_demand)
+            if trace:
+                self.servo_trace = trace
+            if not self._external_actual:
+                self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
+            if self.vel_demand == 0.0:
+                if self.state == QSA and self._param(0x605A) in (1, 2, 3, 4):
+                    self._set_state(SOD)  # quick stop option 1-4: on to SWITCH ON DISABLED
+                elif self.state == FRA:
+                    self._set_state(FAULT)  # transition 14
+        self._t_motion = t
+
+    def tick(self, t: float) -> None:
+        """Time passes to t [s]: heartbeat producer and consumer, SYNC supervision, ramps."""
+        self.clock = t
+        nmt = self.node.nmt.state
+        hb_ms = self._param(0x1017)
+        if hb_ms > 0 and nmt != "INITIALISING":
+            if self._next_hb is None or t >= self._next_hb - 1e-9:
+                code = {v: k for k, v in NMT_STATES.items()}[nmt]
+                self.network.send_message(0x700 + self.node_id, bytes([code]))
+                self._next_hb = (t if self._next_hb is None else self._next_hb) + hb_ms * 1e-3
+        entry = self._param(0x1016, 1)
+        timeout = (entry & 0xFFFF) * 1e-3
+        if (
+            timeout > 0
+            and self._hb_consumer_last is not None
+            and not self._hb_consumer_lost
+            and t - self._hb_consumer_last > timeout
+        ):
+            self._hb_consumer_lost = True
+            self.events.record(t, self.node_id, "heartbeat_lost", "master heartbeat timed out")
+            self._abort_connection(t, EMCY_HEARTBEAT, "master heartbeat lost")
+        if nmt == "OPERATIONAL" and self.state == OE and self.last_sync is not None:
+            period = self.period_s
+            late = t - self.last_sync
+            if late > self.sync_late_factor * period:
+                # no SYNC this period: dead-reckon at the last velocity, no step
+                self.pos_demand = self.target[0] + self.vel_demand * late
+                if not self._external_actual:
+                    self.actual_pos = self.pos_demand
+            if late > self.sync_loss_periods * period:
+                self.raise_fault(EMCY_SYNC_LOSS, t, f"no SYNC for {late * 1e3:.1f} ms")
+        self._advance(t)
+        if self.state == OE:
+            self._check_following_error(t)
+
+    def _abort_connection(self, t: float, code: int, detail: str) -> None:
+        """CiA 402 0x6007: 0 nothing, 1 fault, 2 disable voltage, 3 quick stop."""
+        option = self._param(0x6007)
+        if option == 1:
+            self.raise_fault(code, t, detail)
+        elif option == 2 and self.state in (OE, QSA, SO, RTSO):
+            self._set_state(SOD)
+            self.vel_demand = 0.0
+        elif option == 3 and self.state == OE:
+            self._set_state(QSA)
+            self._t_motion = t

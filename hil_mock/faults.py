@@ -1,0 +1,263 @@
+"""Fault injection for the virtual CAN bus: SPEC parsing and per-frame decisions.
+
+SPEC is ``KIND:key=value,...;KIND:...`` with KIND one of drop, delay, duplicate, reorder
+(frame faults), silent (a node's transmitter is muted: bus-off, it still receives),
+drive_fault (the drive raises an internal fault with an EMCY), sync_loss (SYNC frames are
+lost). Keys: node (id 1..127), p (probability per frame), n (count of frames), t (start,
+s), dur (duration, s), ms (delay, ms). Example: ``drop:node=2,p=0.01;silent:node=4,t=1.0``.
+
+A frame fault applies to the frames of ``node`` (by the node id in the COB-ID; SYNC and
+NMT belong to no node) or to all frames if node is not given, inside [t, t + dur), to each
+frame with probability p, or to the first n frames, or to all of them if neither is given.
+Decisions come from one seeded generator in a fixed order, so two runs with the same seed
+make the same decisions.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import random
+import threading
+from dataclasses import dataclass
+
+from hil_mock.errors import FaultSpecError
+from hil_mock.od import SYNC_COB_ID
+
+__all__ = [
+    "FRAME_KINDS",
+    "KINDS",
+    "FaultRule",
+    "parse_faults",
+    "node_of_cob_id",
+    "FaultInjector",
+]
+
+FRAME_KINDS = ("drop", "delay", "duplicate", "reorder")
+KINDS = FRAME_KINDS + ("silent", "drive_fault", "sync_loss")
+_KEYS = {"node": int, "p": float, "n": int, "t": float, "dur": float, "ms": float}
+_ALLOWED = {
+    "drop": {"node", "p", "n", "t", "dur"},
+    "delay": {"node", "p", "n", "t", "dur", "ms"},
+    "duplicate": {"node", "p", "n", "t", "dur"},
+    "reorder": {"node", "p", "n", "t", "dur"},
+    "silent": {"node", "t", "dur"},
+    "drive_fault": {"node", "t", "dur"},
+    "sync_loss": {"t", "dur", "p", "n"},
+}
+_REQUIRED = {"delay": {"ms"}, "silent": {"node"}, "drive_fault": {"node"}}
+
+
+@dataclass(frozen=True)
+class FaultRule:
+    """One parsed fault: kind and its keys (None where not given)."""
+
+    kind: str
+    node: int | None = None
+    p: float | None = None
+    n: int | None = None
+    t: float = 0.0
+    dur: float | None = None
+    ms: float | None = None
+
+    def active(self, t: float) -> bool:
+        """True inside [t, t + dur) of this rule."""
+        return t >= self.t - 1e-12 and (self.dur is None or t < self.t + self.dur - 1e-12)
+
+    def describe(self) -> str:
+        keys = [f"{k}={getattr(self, k)}" for k in _KEYS if getattr(self, k) not in (None,)]
+        return f"{self.kind}:" + ",".join(k for k in keys if not k.startswith("t=0.0"))
+
+
+def parse_faults(spec: str | None) -> list[FaultRule]:
+    """Parse a fault SPEC into rules.
+
+    Parameters
+    ----------
+    spec : str or None, ``KIND:key=value,...;...`` (empty or None: no faults)
+
+    Returns
+    -------
+    list of FaultRule, in the order given
+
+    Raises
+    ------
+    FaultSpecError
+        Naming the bad part: an unknown kind, an unknown or repeated key, a key the kind
+        does not take, a value that is not a number or out of range, a missing required
+        key, or p and n given together.
+
+    Examples
+    --------
+    >>> [r.kind for r in parse_faults("drop:node=2,p=0.01;silent:node=4,t=1.0")]
+    ['drop', 'silent']
+    """
+    if spec is None or not spec.strip():
+        return []
+    rules = []
+    for part in spec.split(";"):
+        part = part.strip()
+        if not part:
+            continue
+        kind, sep, body = part.partition(":")
+        kind = kind.strip()
+        if kind not in KINDS:
+            raise FaultSpecError(
+                f"fault {part!r}: unknown kind {kind!r}, expected one of {', '.join(KINDS)}"
+            )
+        values: dict = {}
+        for item in body.split(",") if sep and body.strip() else []:
+            key, eq, raw = item.partition("=")
+            key = key.strip()
+            if not eq:
+                raise FaultSpecError(f"fault {part!r}: {item!r} is not key=value")
+            if key not in _KEYS:
+                raise FaultSpecError(
+                    f"fault {part!r}: unknown key {key!r}, expected one of {', '.join(_KEYS)}"
+                )
+            if key not in _ALLOWED[kind]:
+                raise FaultSpecError(f"fault {part!r}: kind {kind} takes no key {key!r}")
+            if key in values:
+                raise FaultSpecError(f"fault {part!r}: key {key!r} given twice")
+            try:
+                value = _KEYS[key](raw.strip())
+            except ValueError:
+                raise FaultSpecError(
+                    f"fault {part!r}: {key}={raw.strip()!r} is not a valid "
+                    f"{'integer' if _KEYS[key] is int else 'number'}"
+                ) from None
+            if isinstance(value, float) and not math.isfinite(value):
+                raise FaultSpecError(f"fault {part!r}: {key}={raw.strip()} is not finite")
+            _check_range(part, key, value)
+            values[key] = value
+        missing = _REQUIRED.get(kind, set()) - set(values)
+        if missing:
+            raise FaultSpecError(f"fault {part!r}: kind {kind} needs {', '.join(sorted(missing))}")
+        if "p" in values and "n" in values:
+            raise FaultSpecError(f"fault {part!r}: give p or n, not both")
+        rules.append(FaultRule(kind=kind, **values))
+    return rules
+
+
+def _check_range(part: str, key: str, value) -> None:
+    bad = (
+        (key == "node" and not 1 <= value <= 127)
+        or (key == "p" and not 0.0 <= value <= 1.0)
+        or (key == "n" and value < 1)
+        or (key == "t" and value < 0.0)
+        or (key in ("dur", "ms") and value <= 0.0)
+    )
+    if bad:
+        allowed = {
+            "node": "1..127",
+            "p": "0..1",
+            "n": ">= 1",
+            "t": ">= 0",
+            "dur": "> 0",
+            "ms": "> 0",
+        }[key]
+        raise FaultSpecError(f"fault {part!r}: {key}={value} is out of range ({allowed})")
+
+
+def node_of_cob_id(cob_id: int) -> int | None:
+    """The node id a COB-ID belongs to (EMCY, PDO, SDO, heartbeat), None for SYNC / NMT."""
+    if cob_id in (0, SYNC_COB_ID) or cob_id > 0x7FF:
+        return None
+    return (cob_id & 0x7F) or None
+
+
+class FaultInjector:
+    """Per-frame fault decisions for one run.
+
+    Parameters
+    ----------
+    rules : list of FaultRule (drive_fault rules are read by the system, not here)
+    seed : int, seed of the decisions' random generator
+    events : EventLog, where every injected fault is recorded (the first
+        ``max_events_per_rule`` of each rule, then a count at the end)
+    """
+
+    def __init__(self, rules, seed: int = 0, events=None, max_events_per_rule: int = 50):
+        self.rules = list(rules)
+        self._rng = random.Random(seed)
+        self._used = [0] * len(self.rules)
+        self._logged = [0] * len(self.rules)
+        self.events = events
+        self.max_events_per_rule = max_events_per_rule
+        self._delayed: list[tuple[float, int, object]] = []
+        self._seq = 0
+        self.counts = {k: 0 for k in FRAME_KINDS + ("silent", "sync_loss")}
+        self._lock = threading.Lock()  # master and drives send from two threads in real time
+        # off during bring-up: the fault windows are times of cyclic operation
+        self.enabled = False
+
+    def _hit(self, i: int, rule: FaultRule) -> bool:
+        if rule.n is not None:
+            if self._used[i] >= rule.n:
+                return False
+        elif rule.p is not None and self._rng.random() >= rule.p:
+            return False
+        self._used[i] += 1
+        return True
+
+    def _log(self, i: int, t: float, node, kind: str, detail: str) -> None:
+        self.counts[kind] += 1
+        if self.events is not None and self._logged[i] < self.max_events_per_rule:
+            self._logged[i] += 1
+            self.events.record(t, node or 0, "fault_injected", f"{kind} {detail}")
+
+    def decide(self, t: float, cob_id: int, sender: int | None = None) -> tuple[str, float]:
+        """What happens to a frame sent at t [s]: ("pass" | "drop" | "duplicate" |
+        "reorder" | "delay", delay [s]).
+
+        ``sender`` is the sending node's id if known (the master's id for master frames);
+        None means a drive, identified by the COB-ID. A silent node loses what it sends,
+        not what is sent to it.
+        """
+        with self._lock:
+            return self._decide(t, cob_id, sender)
+
+    def _decide(self, t: float, cob_id: int, sender: int | None) -> tuple[str, float]:
+        if not self.enabled:
+            return "pass", 0.0
+        node = node_of_cob_id(cob_id)
+        origin = sender if sender is not None else node
+        for i, rule in enumerate(self.rules):
+            kind = rule.kind
+            if kind == "drive_fault" or not rule.active(t):
+                continue
+            if kind == "silent":
+                if origin == rule.node:
+                    self._log(i, t, node, "silent", f"0x{cob_id:03X} muted")
+                    return "drop", 0.0
+                continue
+            if kind == "sync_loss":
+                if cob_id == SYNC_COB_ID and self._hit(i, rule):
+                    self._log(i, t, 0, "sync_loss", "SYNC lost")
+                    return "drop", 0.0
+                continue
+            if rule.node is not None and node != rule.node:
+                continue
+            if not self._hit(i, rule):
+                continue
+            self._log(i, t, node, kind, f"0x{cob_id:03X}")
+            return kind, (rule.ms or 0.0) * 1e-3
+        return "pass", 0.0
+
+    def hold(self, release_t: float, msg) -> None:
+        """Keep a delayed frame until release_t [s]."""
+        with self._lock:
+            heapq.heappush(self._delayed, (release_t, self._seq, msg))
+            self._seq += 1
+
+    def due(self, t: float) -> list:
+        """The delayed frames whose release time is at or before t [s], oldest first."""
+        out = []
+        with self._lock:
+            while self._delayed and self._delayed[0][0] <= t + 1e-12:
+                out.append(heapq.heappop(self._delayed)[2])
+        return out
+
+    def summary(self) -> dict:
+        """Injected-fault counts by kind."""
+        return dict(self.counts)

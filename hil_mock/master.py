@@ -1,0 +1,393 @@
+"""The controller-side CANopen master: bring-up, the CSP cycle, supervision, fault handling.
+
+Bring-up (all by SDO, canopen's client): heartbeat producer 0x1017 and consumer 0x1016,
+communication cycle period 0x1006 and interpolation period 0x60C2, the PDO mapping of
+``hil_mock.od`` (canopen's PdoMap.save), mode of operation 0x6060 = 8 (CSP), NMT start,
+then the CiA 402 shutdown / switch on / enable operation sequence with the target set to
+the actual position, so that enabling does not move the axis.
+
+Per cycle: one RPDO per drive (controlword and target in encoder counts), SYNC, the TPDOs
+collected until a timeout. After each cycle the master checks feedback (a TPDO missing at
+the deadline is late feedback; one never arriving is lost), heartbeats, EMCY and the
+drives' states. On any fault it quick-stops every axis (CiA 402 transition 11), waits for
+all to stand still, resets faults (controlword bit 7, rising edge), re-enables and holds
+the position it stopped at: the interrupted motion is not resumed. Every state change,
+fault and reaction is an event.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import canopen
+from canopen.profiles.p402 import State402
+
+from hil_mock.errors import BringUpError, CanConfigError
+from hil_mock.events import EventLog
+from hil_mock.od import DEVICE_TYPE, MODE_CSP, RPDO_MAPPING, TPDO_MAPPING, build_od
+
+__all__ = ["Cia402Master", "decode_state", "interpolation_period"]
+
+CW_QUICK_STOP = 0x0002
+CW_SHUTDOWN = 0x0006
+CW_ENABLE = 0x000F
+CW_FAULT_RESET = 0x0080
+_STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
+
+
+def decode_state(statusword: int) -> str:
+    """CiA 402 state of a statusword, by canopen's State402 table."""
+    for state, (mask, value) in State402.SW_MASK.items():
+        if statusword & mask == value:
+            return state
+    return "UNKNOWN"
+
+
+def interpolation_period(period_s: float) -> tuple[int, int]:
+    """0x60C2 (value, index) with value * 10^index = period_s exactly, value <= 255.
+
+    Raises
+    ------
+    CanConfigError
+        If the period is not representable (e.g. 1/3 ms) or not in 1 us .. 255 s.
+    """
+    for index in range(-6, 3):
+        value = period_s / 10.0**index
+        if round(value) <= 255 and abs(value - round(value)) < 1e-6 * max(1.0, value):
+            if round(value) >= 1:
+                return round(value), index
+    raise CanConfigError(
+        f"cycle period {period_s!r} s cannot be written to 0x60C2 as value * 10^index "
+        "with value 1..255"
+    )
+
+
+class Cia402Master:
+    """Master of ``node_ids`` on a canopen Network.
+
+    Parameters
+    ----------
+    network : canopen.Network whose bus is already set
+    node_ids : sequence of int, the drives, in the fixed order frames are sent
+    period_s : float > 0, SYNC period [s]
+    clock : callable returning the run's time [s]
+    events : EventLog
+    master_id : int, node id of the master's own heartbeat (CiA 301 allows 1..127)
+    heartbeat_ms : int > 0, heartbeat period of drives and master [ms]
+    heartbeat_timeout_factor : float > 1, consumer timeout in heartbeat periods
+    max_missed_feedback : int >= 1, consecutive cycles without a drive's TPDOs before the
+        master treats the drive as lost and stops all axes
+    auto_recover : bool, after a stop reset faults and re-enable holding position
+    """
+
+    def __init__(
+        self,
+        network: canopen.Network,
+        node_ids,
+        *,
+        period_s: float,
+        clock,
+        events: EventLog,
+        master_id: int = 127,
+        heartbeat_ms: int = 100,
+        heartbeat_timeout_factor: float = 2.5,
+        max_missed_feedback: int = 3,
+        auto_recover: bool = True,
+    ) -> None:
+        self.network = network
+        self.ids = list(node_ids)
+        self.period_s = float(period_s)
+        self.ip_value, self.ip_index = interpolation_period(self.period_s)
+        self.clock = clock
+        self.events = events
+        self.master_id = master_id
+        self.heartbeat_ms = int(heartbeat_ms)
+        self.hb_timeout_s = heartbeat_timeout_factor * heartbeat_ms * 1e-3
+        self.max_missed_feedback = int(max_missed_feedback)
+        self.auto_recover = auto_recover
+        self.lock = threading.Lock()
+        self.nodes: dict[int, canopen.RemoteNode] = {}
+        for nid in self.ids:
+            node = network.add_node(nid, build_od(nid))
+            self.nodes[nid] = node
+            node.emcy.add_callback(lambda entry, nid=nid: self._on_emcy(nid, entry))
+            network.subscribe(0x700 + nid, self._on_heartbeat)
+        self.state = {nid: "UNKNOWN" for nid in self.ids}
+        self.statusword = {nid: 0 for nid in self.ids}
+        self.position = {nid: 0 for nid in self.ids}  # counts
+        self.velocity = {nid: 0 for nid in self.ids}  # counts/s
+        self.following_error = {nid: 0 for nid in self.ids}  # counts
+        self.hold = {nid: 0 for nid in self.ids}
+        self._cw = {nid: CW_ENABLE for nid in self.ids}
+        self._got: dict[tuple[int, int], int] = {}
+        self._outstanding: dict[tuple[int, int], int] = {}
+        self._consecutive_missing = {nid: 0 for nid in self.ids}
+        self._lost_node = {nid: False for nid in self.ids}
+        self._last_hb: dict[int, float | None] = {nid: None for nid in self.ids}
+        self._hb_lost = {nid: False for nid in self.ids}
+        self._next_hb: float | None = None
+        self.mode = "idle"
+        self._reset_sent: set[int] = set()
+        self._mode_since = 0.0
+        self.late_feedback = 0
+        self.duplicate_feedback = 0
+        self.emcy_count = 0
+        self.cycles = 0
+        self.feedback_event = threading.Event()
+        self._streams = [(nid, k) for nid in self.ids for k in range(len(TPDO_MAPPING))]
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_emcy(self, nid: int, entry) -> None:
+        t = self.clock()
+        with self.lock:
+            if entry.code == 0:
+                self.events.record(t, nid, "emcy", "error reset")
+                return
+            self.emcy_count += 1
+            self.events.record(
+                t,
+                nid,
+                "emcy",
+                f"0x{entry.code:04X} {entry.get_desc()}, register 0x{entry.register:02X}",
+            )
+            self._stop_all(t, f"EMCY 0x{entry.code:04X} from node {nid}")
+
+    def _on_heartbeat(self, can_id: int, data: bytes, timestamp: float) -> None:
+        nid = can_id - 0x700
+        t = self.clock()
+        with self.lock:
+            self._last_hb[nid] = t
+            if self._hb_lost[nid]:
+                self._hb_lost[nid] = False
+                self.events.record(t, nid, "heartbeat_resumed", f"NMT state byte {data[0]}")
+
+    def _on_tpdo(self, nid: int, k: int, pdo_map) -> None:
+        with self.lock:
+            key = (nid, k)
+            if self._got.get(key, 0):
+                if self._outstanding.get(key, 0) > 0:
+                    self._outstanding[key] -= 1  # arrived, but after its cycle's deadline
+                else:
+                    self.duplicate_feedback += 1
+                    return
+            self._got[key] = self._got.get(key, 0) + 1
+            if k == 0:
+                sw = pdo_map[0x6041].raw
+                self.statusword[nid] = sw
+                self.position[nid] = pdo_map[0x6064].raw
+                new = decode_state(sw)
+                if new != self.state[nid]:
+                    self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {new}")
+                    self.state[nid] = new
+            else:
+                self.velocity[nid] = pdo_map[0x606C].raw
+                self.following_error[nid] = pdo_map[0x60F4].raw
+            if all(self._got.get(s, 0) for s in self._streams):
+                self.feedback_event.set()
+
+    # ------------------------------------------------------------------ bring-up
+    def _configure(self, nid: int) -> None:
+        node = self.nodes[nid]
+        sdo = node.sdo
+        device_type = sdo[0x1000].raw
+        if device_type != DEVICE_TYPE:
+            raise BringUpError(
+                f"node {nid}: device type 0x{device_type:08X} is not a CiA 402 servo drive"
+            )
+        if not sdo[0x6502].raw & (1 << 7):
+            raise BringUpError(f"node {nid}: supported drive modes 0x6502 lack CSP (bit 7)")
+        sdo[0x1017].raw = self.heartbeat_ms
+        sdo[0x1016][1].raw = (self.master_id << 16) | round(self.hb_timeout_s * 1e3)
+        sdo[0x1006].raw = round(self.period_s * 1e6)
+        sdo[0x60C2][1].raw = self.ip_value
+        sdo[0x60C2][2].raw = self.ip_index
+        node.rpdo.read()
+        node.tpdo.read()
+        for maps, table in ((node.rpdo, RPDO_MAPPING), (node.tpdo, TPDO_MAPPING)):
+            for number, _, entries in table:
+                pdo = maps[number]
+                pdo.clear()
+                for index, subindex, _ in entries:
+                    pdo.add_variable(index, subindex)
+                pdo.trans_type = 1  # synchronous, every SYNC
+                pdo.enabled = True
+            maps.save()
+        for k, (number, _, _) in enumerate(TPDO_MAPPING):
+            node.tpdo[number].add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
+        sdo[0x6060].raw = MODE_CSP
+        if sdo[0x6061].raw != MODE_CSP:
+            raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
+
+    def bring_up(self) -> None:
+        """Configure every drive, start NMT and enable all axes in CSP.
+
+        Raises
+        ------
+        BringUpError
+            Naming the node and the state it stopped in.
+        """
+        t = self.clock()
+        for nid in self.ids:
+            self._configure(nid)
+            self.events.record(self.clock(), nid, "configured", "PDO mapping, 0x60C2, CSP")
+        self.network.nmt.send_command(0x01)  # NMT start, all nodes
+        self.events.record(self.clock(), 0, "nmt", "start remote node (all)")
+        for nid in self.ids:
+            sdo = self.nodes[nid].sdo
+            actual = sdo[0x6064].raw
+            sdo[0x607A].raw = actual
+            self.hold[nid] = actual
+            self.position[nid] = actual
+            for cw, expected in (
+                (CW_SHUTDOWN, "READY TO SWITCH ON"),
+                (0x0007, "SWITCHED ON"),
+                (CW_ENABLE, "OPERATION ENABLED"),
+            ):
+                sdo[0x6040].raw = cw
+                state = decode_state(sdo[0x6041].raw)
+                if state != expected:
+                    raise BringUpError(
+                        f"node {nid}: controlword 0x{cw:04X} gave {state}, expected {expected}"
+                    )
+            with self.lock:
+                self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
+                self.state[nid] = state
+                self._last_hb[nid] = self.clock()
+        self.mode = "run"
+        self._mode_since = t
+        self._next_hb = self.clock()
+        with self.lock:
+            self._got = {}
+            self.feedback_event.clear()
+
+    # ------------------------------------------------------------------ the cycle
+    def send_cycle(self, targets_counts=None) -> None:
+        """Send every drive its RPDO (controlword, target [counts]) and then SYNC.
+
+        Parameters
+        ----------
+        targets_counts : mapping node id -> int, or None to hold; used only while the
+            master runs normally (after a fault it holds where the axes stopped)
+        """
+        with self.lock:
+            cws = dict(self._cw)
+            run = self.mode == "run"
+            targets = {
+                nid: int(targets_counts[nid])
+                if run and targets_counts is not None
+                else self.hold[nid]
+                for nid in self.ids
+            }
+            if run:
+                self.hold.update(targets)
+        for nid in self.ids:
+            pdo = self.nodes[nid].rpdo[1]
+            pdo[0x6040].raw = cws[nid]
+            pdo[0x607A].raw = targets[nid]
+            pdo.transmit()
+        self.network.sync.transmit()
+
+    def end_cycle(self, t: float) -> None:
+        """Supervise after the feedback deadline at t [s]; decide the next controlwords."""
+        with self.lock:
+            self.cycles += 1
+            for nid in self.ids:
+                missing = [k for k in range(len(TPDO_MAPPING)) if not self._got.get((nid, k), 0)]
+                for k in missing:
+                    self._outstanding[(nid, k)] = self._outstanding.get((nid, k), 0) + 1
+                if missing:
+                    self.late_feedback += 1
+                    self._consecutive_missing[nid] += 1
+                    if (
+                        self._consecutive_missing[nid] >= self.max_missed_feedback
+                        and not self._lost_node[nid]
+                    ):
+                        self._lost_node[nid] = True
+                        self.events.record(
+                            t,
+                            nid,
+                            "feedback_lost",
+                            f"no TPDO for {self.max_missed_feedback} cycles",
+                        )
+                        self._stop_all(t, f"feedback lost from node {nid}")
+                else:
+                    if self._lost_node[nid]:
+                        self.events.record(t, nid, "feedback_resumed", "TPDOs back")
+                    self._lost_node[nid] = False
+                    self._consecutive_missing[nid] = 0
+                last = self._last_hb[nid]
+                if last is not None and not self._hb_lost[nid] and t - last > self.hb_timeout_s:
+                    self._hb_lost[nid] = True
+                    self.events.record(
+                        t, nid, "heartbeat_lost", f"no heartbeat for {1e3 * (t - last):.0f} ms"
+                    )
+                    self._stop_all(t, f"heartbeat lost from node {nid}")
+            if self.mode == "run":
+                bad = [nid for nid in self.ids if self.state[nid] != "OPERATION ENABLED"]
+                if bad:
+                    self._stop_all(
+                        t, f"node {bad[0]} left OPERATION ENABLED ({self.state[bad[0]]})"
+                    )
+            self._advance_recovery(t)
+            # frames from now on count for the next cycle (late ones fill their gap there)
+            self._got = {}
+            self.feedback_event.clear()
+            send_hb = self._next_hb is not None and t >= self._next_hb - 1e-9
+            if send_hb:
+                self._next_hb += self.heartbeat_ms * 1e-3
+        if send_hb:
+            self.network.send_message(0x700 + self.master_id, bytes([0x05]))
+
+    def _stop_all(self, t: float, reason: str) -> None:
+        if self.mode in ("run", "hold", "enabling"):
+            self.events.record(t, 0, "quick_stop", f"all axes: {reason}")
+            self.mode = "stopping"
+            self._mode_since = t
+            for nid in self.ids:
+                self._cw[nid] = CW_QUICK_STOP
+                self.hold[nid] = self.position[nid]
+
+    def _reachable(self, nid: int) -> bool:
+        return not self._lost_node[nid] and not self._hb_lost[nid]
+
+    def _advance_recovery(self, t: float) -> None:
+        if self.mode == "stopping":
+            if all(self._reachable(n) and self.state[n] in _STILL for n in self.ids):
+                for nid in self.ids:
+                    self.hold[nid] = self.position[nid]
+                if self.auto_recover:
+                    self.mode = "resetting"
+                    self._mode_since = t
+                    self.events.record(t, 0, "stopped", "all axes at rest")
+        elif self.mode == "resetting":
+            faulted = [n for n in self.ids if self.state[n] == "FAULT"]
+            for nid in self.ids:
+                if nid in faulted:
+                    # bit 7 acts on its rising edge: alternate 0x00 / 0x80 until it takes
+                    self._cw[nid] = 0x0000 if self._cw[nid] & CW_FAULT_RESET else CW_FAULT_RESET
+                    if self._cw[nid] & CW_FAULT_RESET and nid not in self._reset_sent:
+                        self._reset_sent.add(nid)  # the first attempt; retries are silent
+                        self.events.record(t, nid, "fault_reset", "controlword bit 7")
+                else:
+                    self._cw[nid] = CW_QUICK_STOP
+            if not faulted and all(self.state[n] == "SWITCH ON DISABLED" for n in self.ids):
+                self._reset_sent.clear()
+                self.mode = "enabling"
+                self._mode_since = t
+                for nid in self.ids:
+                    self.hold[nid] = self.position[nid]
+                    self._cw[nid] = CW_SHUTDOWN
+        elif self.mode == "enabling":
+            for nid in self.ids:
+                if self.state[nid] == "READY TO SWITCH ON":
+                    self.hold[nid] = self.position[nid]
+                    self._cw[nid] = CW_ENABLE
+            if all(self.state[n] == "OPERATION ENABLED" for n in self.ids):
+                self.mode = "hold"
+                self.events.record(t, 0, "recovered", "all axes enabled, holding position")
+
+    # ------------------------------------------------------------------ figures
+    def lost_feedback_frames(self) -> int:
+        """TPDOs that missed their deadline and never arrived afterwards."""
+        with self.lock:
+            return sum(self._outstanding.values())

@@ -1,0 +1,294 @@
+"""The object dictionary of the mock CiA 402 servo drive, built with canopen, and its EDS export.
+
+The drive runs cyclic synchronous position mode (CSP, 0x6060 = 8) with this PDO mapping
+(the master writes the same mapping by SDO at bring-up, so the defaults and the
+configured values agree):
+
+- RPDO1 (COB-ID 0x200 + node): controlword 0x6040 (16 bit), target position 0x607A (32 bit);
+- TPDO1 (COB-ID 0x180 + node): statusword 0x6041 (16 bit), position actual value 0x6064 (32);
+- TPDO2 (COB-ID 0x280 + node): velocity actual value 0x606C (32), following error actual
+  value 0x60F4 (32).
+
+All three are synchronous (transmission type 1): RPDO data is applied at the next SYNC,
+TPDOs are sent on every SYNC. Positions are encoder counts, velocities counts/s.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from canopen import objectdictionary as cod
+from canopen.objectdictionary import datatypes as dt
+
+from hil_mock.errors import CanConfigError
+
+__all__ = [
+    "ENCODER_INCREMENTS",
+    "COUNTS_PER_RAD",
+    "MODE_CSP",
+    "SYNC_COB_ID",
+    "RPDO_MAPPING",
+    "TPDO_MAPPING",
+    "DEVICE_TYPE",
+    "build_od",
+    "export_eds",
+    "check_node_id",
+]
+
+# A 20-bit absolute encoder per joint revolution: one count is 5.99e-6 rad.
+ENCODER_INCREMENTS = 2**20
+COUNTS_PER_RAD = ENCODER_INCREMENTS / (2.0 * math.pi)
+MODE_CSP = 8  # CiA 402 modes of operation: cyclic synchronous position
+SYNC_COB_ID = 0x80
+DEVICE_TYPE = 0x00020192  # CiA 402 (0x0192), servo drive (additional information 0x0002)
+
+# (PDO number, COB-ID base, [(index, subindex, bits), ...])
+RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32)])]
+TPDO_MAPPING = [
+    (1, 0x180, [(0x6041, 0, 16), (0x6064, 0, 32)]),
+    (2, 0x280, [(0x606C, 0, 32), (0x60F4, 0, 32)]),
+]
+
+
+def check_node_id(node_id: int) -> int:
+    """Return ``node_id`` if it is a valid CANopen node id (1..127), else raise."""
+    if not isinstance(node_id, int) or isinstance(node_id, bool) or not 1 <= node_id <= 127:
+        raise CanConfigError(f"CANopen node id must be an integer in 1..127, got {node_id!r}")
+    return node_id
+
+
+def _var(
+    name: str,
+    index: int,
+    subindex: int,
+    data_type: int,
+    access: str,
+    default,
+    *,
+    pdo: bool = False,
+    unit: str = "",
+    relative_base: int | None = None,
+    node_id: int = 1,
+) -> cod.ODVariable:
+    var = cod.ODVariable(name, index, subindex)
+    var.data_type = data_type
+    var.access_type = access
+    var.pdo_mappable = pdo
+    var.unit = unit
+    if relative_base is not None:
+        # COB-IDs are relative to the node id: the EDS says $NODEID+base, the live OD holds
+        # the resolved value.
+        var.relative = True
+        var.default_raw = f"$NODEID+0x{relative_base:X}"
+        var.default = relative_base + node_id
+    else:
+        var.default = default
+    return var
+
+
+def _record(name: str, index: int, members: list[cod.ODVariable], array: bool = False):
+    obj = cod.ODArray(name, index) if array else cod.ODRecord(name, index)
+    for member in members:
+        obj.add_member(member)
+    return obj
+
+
+def _pdo_objects(od: cod.ObjectDictionary, node_id: int, *, receive: bool) -> None:
+    table = RPDO_MAPPING if receive else TPDO_MAPPING
+    com_base, map_base = (0x1400, 0x1600) if receive else (0x1800, 0x1A00)
+    label = "RPDO" if receive else "TPDO"
+    for number, cob_base, entries in table:
+        com = com_base + number - 1
+        od.add_object(
+            _record(
+                f"{label}{number} communication parameter",
+                com,
+                [
+                    _var("Highest sub-index supported", com, 0, dt.UNSIGNED8, "const", 5),
+                    _var(
+                        "COB-ID",
+                        com,
+                        1,
+                        dt.UNSIGNED32,
+                        "rw",
+                        None,
+                        relative_base=cob_base,
+                        node_id=node_id,
+                    ),
+                    _var("Transmission type", com, 2, dt.UNSIGNED8, "rw", 1),
+                    _var("Inhibit time", com, 3, dt.UNSIGNED16, "rw", 0, unit="100 us"),
+                    _var("Event timer", com, 5, dt.UNSIGNED16, "rw", 0, unit="ms"),
+                ],
+            )
+        )
+        mp = map_base + number - 1
+        members = [_var("Number of mapped objects", mp, 0, dt.UNSIGNED8, "rw", len(entries))]
+        for sub in range(1, 9):
+            value = 0
+            if sub <= len(entries):
+                idx, subidx, bits = entries[sub - 1]
+                value = (idx << 16) | (subidx << 8) | bits
+            members.append(_var(f"Mapped object {sub}", mp, sub, dt.UNSIGNED32, "rw", value))
+        od.add_object(_record(f"{label}{number} mapping parameter", mp, members))
+
+
+def build_od(node_id: int = 1) -> cod.ObjectDictionary:
+    """Build the object dictionary of one mock CiA 402 drive.
+
+    Parameters
+    ----------
+    node_id : int in 1..127, the drive's CANopen node id (COB-IDs are relative to it)
+
+    Returns
+    -------
+    canopen.objectdictionary.ObjectDictionary
+        With the CiA 301 communication objects (0x1000-0x1A01) and the CiA 402 objects
+        the drive uses; defaults are the values the drive starts with.
+
+    Raises
+    ------
+    CanConfigError
+        If ``node_id`` is not in 1..127.
+    """
+    check_node_id(node_id)
+    od = cod.ObjectDictionary()
+    od.node_id = node_id
+    od.bitrate = 1_000_000
+    od.device_information.vendor_name = "zts"
+    od.device_information.product_name = "zts mock CiA 402 servo drive"
+    od.device_information.nr_of_RXPDO = len(RPDO_MAPPING)
+    od.device_information.nr_of_TXPDO = len(TPDO_MAPPING)
+    add = od.add_object
+    add(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", DEVICE_TYPE))
+    add(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
+    add(_var("COB-ID SYNC", 0x1005, 0, dt.UNSIGNED32, "rw", SYNC_COB_ID))
+    add(_var("Communication cycle period", 0x1006, 0, dt.UNSIGNED32, "rw", 1000, unit="us"))
+    add(
+        _record(
+            "Consumer heartbeat time",
+            0x1016,
+            [
+                _var("Number of entries", 0x1016, 0, dt.UNSIGNED8, "ro", 1),
+                # bits 16..23 node id of the producer, bits 0..15 time [ms]; 0 = unused
+                _var("Consumer heartbeat time 1", 0x1016, 1, dt.UNSIGNED32, "rw", 0),
+            ],
+            array=True,
+        )
+    )
+    add(_var("Producer heartbeat time", 0x1017, 0, dt.UNSIGNED16, "rw", 0, unit="ms"))
+    add(
+        _record(
+            "Identity object",
+            0x1018,
+            [
+                _var("Number of entries", 0x1018, 0, dt.UNSIGNED8, "ro", 4),
+                _var("Vendor-ID", 0x1018, 1, dt.UNSIGNED32, "ro", 0),
+                _var("Product code", 0x1018, 2, dt.UNSIGNED32, "ro", 0x402),
+                _var("Revision number", 0x1018, 3, dt.UNSIGNED32, "ro", 0x00010000),
+                _var("Serial number", 0x1018, 4, dt.UNSIGNED32, "ro", node_id),
+            ],
+        )
+    )
+    _pdo_objects(od, node_id, receive=True)
+    _pdo_objects(od, node_id, receive=False)
+    # CiA 402 objects
+    add(_var("Abort connection option code", 0x6007, 0, dt.INTEGER16, "rw", 1))
+    add(_var("Error code", 0x603F, 0, dt.UNSIGNED16, "ro", 0, pdo=True))
+    add(_var("Controlword", 0x6040, 0, dt.UNSIGNED16, "rw", 0, pdo=True))
+    add(_var("Statusword", 0x6041, 0, dt.UNSIGNED16, "ro", 0, pdo=True))
+    add(_var("Quick stop option code", 0x605A, 0, dt.INTEGER16, "rw", 2))
+    add(_var("Fault reaction option code", 0x605E, 0, dt.INTEGER16, "rw", 2))
+    add(_var("Modes of operation", 0x6060, 0, dt.INTEGER8, "rw", 0, pdo=True))
+    add(_var("Modes of operation display", 0x6061, 0, dt.INTEGER8, "ro", 0, pdo=True))
+    add(_var("Position demand value", 0x6062, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc"))
+    add(_var("Position actual value", 0x6064, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc"))
+    # 0.05 rad of following error for 10 ms is a fault: far above normal CSP tracking.
+    add(
+        _var(
+            "Following error window",
+            0x6065,
+            0,
+            dt.UNSIGNED32,
+            "rw",
+            round(0.05 * COUNTS_PER_RAD),
+            unit="inc",
+        )
+    )
+    add(_var("Following error time out", 0x6066, 0, dt.UNSIGNED16, "rw", 10, unit="ms"))
+    add(_var("Velocity actual value", 0x606C, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc/s"))
+    add(_var("Target position", 0x607A, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc"))
+    # 20 rad/s^2: a stop from the reference robot's top joint speed (3.8 rad/s) in 0.19 s
+    add(
+        _var(
+            "Quick stop deceleration",
+            0x6085,
+            0,
+            dt.UNSIGNED32,
+            "rw",
+            round(20.0 * COUNTS_PER_RAD),
+            unit="inc/s^2",
+        )
+    )
+    add(
+        _record(
+            "Position encoder resolution",
+            0x608F,
+            [
+                _var("Highest sub-index supported", 0x608F, 0, dt.UNSIGNED8, "const", 2),
+                _var("Encoder increments", 0x608F, 1, dt.UNSIGNED32, "ro", ENCODER_INCREMENTS),
+                _var("Motor revolutions", 0x608F, 2, dt.UNSIGNED32, "ro", 1),
+            ],
+        )
+    )
+    add(
+        _record(
+            "Interpolation time period",
+            0x60C2,
+            [
+                _var("Highest sub-index supported", 0x60C2, 0, dt.UNSIGNED8, "const", 2),
+                # period = value * 10^index s
+                _var("Interpolation time period value", 0x60C2, 1, dt.UNSIGNED8, "rw", 1),
+                _var("Interpolation time index", 0x60C2, 2, dt.INTEGER8, "rw", -3),
+            ],
+        )
+    )
+    add(
+        _var("Following error actual value", 0x60F4, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc")
+    )
+    add(_var("Supported drive modes", 0x6502, 0, dt.UNSIGNED32, "ro", 1 << 7))  # bit 7: CSP
+    return od
+
+
+def export_eds(out: str | Path) -> Path:
+    """Write the drive's EDS (node-id relative COB-IDs) and return its path.
+
+    Parameters
+    ----------
+    out : path of a directory (the file is ``zts_cia402_drive.eds`` inside) or of a file
+
+    Returns
+    -------
+    pathlib.Path of the written file
+    """
+    from canopen.objectdictionary.eds import export_eds as _export
+
+    path = Path(out)
+    if path.suffix.lower() != ".eds":
+        path.mkdir(parents=True, exist_ok=True)
+        path = path / "zts_cia402_drive.eds"
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    # fixed dates make the exported file reproducible byte for byte
+    info = {
+        "CreationDate": "01-01-2026",
+        "CreationTime": "12:00AM",
+        "ModificationDate": "01-01-2026",
+        "ModificationTime": "12:00AM",
+        "EdsVersion": "4.2",
+        "Description": "zts mock CiA 402 servo drive, cyclic synchronous position",
+    }
+    od = build_od(1)
+    with open(path, "w", encoding="ascii") as fh:
+        _export(od, fh, file_info=info)
+    return path

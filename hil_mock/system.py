@@ -1,0 +1,323 @@
+"""Master and drives on one python-can virtual channel, stepped in virtual time or real time.
+
+Virtual time (deterministic, no threads): the run's clock is the cycle time n T. Every
+frame is delivered synchronously: after each send the channel is drained in a fixed order
+(drives first, then the master) until nothing moves, so an SDO request is answered before
+canopen waits for the answer, and two runs with the same inputs and seed give identical
+frame logs. One cycle at t_n:
+
+    1. delayed frames due by t_n go on the wire; scheduled drive faults fire
+    2. master: RPDO to every drive (fixed order), SYNC -> drives apply RPDOs, latch the
+       targets, answer with their TPDOs -> master collects them
+    3. drives tick (heartbeats, supervision, ramps); master supervises and decides
+
+Real time (``hil_mock.timing.run_realtime``): python-can Notifier threads deliver frames,
+a drive thread ticks every millisecond, the master cycles on the wall clock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+
+import can
+import canopen
+
+from hil_mock.busmodel import bus_load
+from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
+from hil_mock.errors import CanConfigError
+from hil_mock.events import EventLog
+from hil_mock.faults import FaultInjector, FaultRule, parse_faults
+from hil_mock.master import Cia402Master
+from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.wire import FrameLog, FrameRecord, InjectingBus
+
+__all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
+
+MASTER_ID = 127  # the master's node id (its heartbeat is 0x77F)
+
+
+class _RackDispatch(can.Listener):
+    """Real time: stamps the drives' clock and feeds frames to the drives' network."""
+
+    def __init__(self, system: CanServoSystem) -> None:
+        self.system = system
+
+    def on_message_received(self, msg: can.Message) -> None:
+        s = self.system
+        with s.rack_lock:
+            t = s.clock()
+            for d in s.drives:
+                d.clock = t
+            s.rack_net.notify(msg.arbitration_id, msg.data, t)
+
+
+class _MasterDispatch(can.Listener):
+    def __init__(self, system: CanServoSystem) -> None:
+        self.system = system
+
+    def on_message_received(self, msg: can.Message) -> None:
+        s = self.system
+        s.master_net.notify(msg.arbitration_id, msg.data, s.clock())
+
+
+class CanServoSystem:
+    """A CANopen master and ``axes`` CiA 402 drives (node ids 1..axes) on a virtual bus.
+
+    Parameters
+    ----------
+    axes : int in 1..126
+    period_s : float > 0, SYNC period [s] (default 1 ms)
+    bitrate : float > 0, modelled nominal bit rate [bit/s] (frame log times, bus load)
+    fd : bool, model CAN FD with bit-rate switch
+    data_bitrate : float or None, FD data-phase rate [bit/s]
+    faults : str (SPEC), list of FaultRule, or None
+    seed : int, seed of the fault decisions
+    realtime : bool, wall-clock mode (threads) instead of virtual time
+    initial_positions : sequence of float [rad] or None (zeros), axis positions at power-on
+    servo_substeps : int >= 1, drive servo ticks per SYNC period
+    heartbeat_ms : int > 0, heartbeat period of drives and master [ms]
+    auto_recover : bool, the master resets faults and re-enables (holding) after a stop
+    channel : str or None, virtual channel name (default: a fresh unique name)
+
+    Raises
+    ------
+    CanConfigError, FaultSpecError
+        For bad parameters or a bad fault SPEC (naming the bad part).
+    """
+
+    def __init__(
+        self,
+        axes: int = 6,
+        *,
+        period_s: float = 1e-3,
+        bitrate: float = 1_000_000,
+        fd: bool = False,
+        data_bitrate: float | None = None,
+        faults: str | list[FaultRule] | None = None,
+        seed: int = 0,
+        realtime: bool = False,
+        initial_positions=None,
+        servo_substeps: int = 4,
+        heartbeat_ms: int = 100,
+        auto_recover: bool = True,
+        channel: str | None = None,
+    ) -> None:
+        if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
+            raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
+        if not (isinstance(period_s, int | float) and period_s > 0):
+            raise CanConfigError(f"cycle period must be > 0 s, got {period_s!r}")
+        if not isinstance(servo_substeps, int) or servo_substeps < 1:
+            raise CanConfigError(f"servo_substeps must be an integer >= 1, got {servo_substeps!r}")
+        self.load = bus_load(axes, 1.0 / period_s, bitrate, fd=fd, data_bitrate=data_bitrate)
+        self.axes = axes
+        self.period_s = float(period_s)
+        self.realtime = realtime
+        self.rules = (
+            parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
+        )
+        q0 = [0.0] * axes if initial_positions is None else [float(x) for x in initial_positions]
+        if len(q0) != axes:
+            raise CanConfigError(f"initial_positions has {len(q0)} entries, expected {axes}")
+        self.events = EventLog()
+        self.injector = FaultInjector(self.rules, seed=seed, events=self.events)
+        self.log = FrameLog(bitrate, fd=fd, data_bitrate=self.load.data_bitrate if fd else None)
+        self.channel = channel or f"zts-can-{uuid.uuid4().hex}"
+        self.t = 0.0
+        self._t0_wall = time.perf_counter()
+        self.rack_lock = threading.RLock()
+        self._pumping = False
+        self._closed = False
+        kw = {"interface": "virtual", "channel": self.channel, "receive_own_messages": False}
+        # unbounded receive queues: a bounded virtual queue blocks its sender when full
+        self.master_bus = can.Bus(rx_queue_size=0, **kw)
+        self.rack_bus = can.Bus(rx_queue_size=0, **kw)
+        after = None if realtime else self._pump
+        self.master_net = canopen.Network()
+        self.master_net.bus = InjectingBus(
+            self.master_bus, self.clock, self.log, self.injector, after, sender=MASTER_ID
+        )
+        self.rack_net = canopen.Network()
+        self.rack_net.bus = InjectingBus(self.rack_bus, self.clock, self.log, self.injector, None)
+        self.drives = [
+            Cia402Drive(
+                i + 1,
+                servo_substeps=servo_substeps,
+                initial_position_counts=round(q0[i] * COUNTS_PER_RAD),
+                events=self.events,
+                sync_late_factor=1.5 if realtime else 0.5,
+                # a Python process on a shared machine stalls for milliseconds now and
+                # then: in real time, supervise over 10 periods instead of 2.5
+                sync_loss_periods=10.0 if realtime else 2.5,
+                max_missed_rpdo=10 if realtime else 3,
+            )
+            for i in range(axes)
+        ]
+        self._drive_faults = [r for r in self.rules if r.kind == "drive_fault"]
+        self._fired: set[int] = set()
+        self._notifiers: list[can.Notifier] = []
+        if realtime:
+            self._notifiers = [
+                can.Notifier(self.rack_bus, [_RackDispatch(self)], timeout=0.05),
+                can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05),
+            ]
+        with self.rack_lock:
+            for d in self.drives:
+                d.attach(self.rack_net, self.clock())
+        self.master = Cia402Master(
+            self.master_net,
+            [d.node_id for d in self.drives],
+            period_s=self.period_s,
+            clock=self.clock,
+            events=self.events,
+            heartbeat_ms=heartbeat_ms,
+            auto_recover=auto_recover,
+            master_id=MASTER_ID,
+            max_missed_feedback=10 if realtime else 3,
+        )
+        self._pump()
+
+    # ------------------------------------------------------------------ plumbing
+    def clock(self) -> float:
+        """The run's time [s]: the cycle time in virtual mode, wall time since start else."""
+        if self.realtime:
+            return time.perf_counter() - self._t0_wall
+        return self.t
+
+    def _pump(self) -> None:
+        """Virtual time: deliver every pending frame, drives first, until none is left."""
+        if self.realtime or self._pumping:
+            return
+        self._pumping = True
+        try:
+            moved = True
+            while moved:
+                moved = False
+                while (msg := self.rack_bus.recv(0)) is not None:
+                    moved = True
+                    if not (msg.is_error_frame or msg.is_remote_frame):
+                        for d in self.drives:
+                            d.clock = self.t
+                        self.rack_net.notify(msg.arbitration_id, msg.data, self.t)
+                while (msg := self.master_bus.recv(0)) is not None:
+                    moved = True
+                    if not (msg.is_error_frame or msg.is_remote_frame):
+                        self.master_net.notify(msg.arbitration_id, msg.data, self.t)
+        finally:
+            self._pumping = False
+
+    def release_and_fire(self, t: float) -> None:
+        """Put delayed frames due by t [s] on the wire and fire scheduled drive faults."""
+        for bus, msg in self.injector.due(t):
+            bus.wire(msg, t)
+        for i, rule in enumerate(self._drive_faults):
+            if i not in self._fired and t >= rule.t - 1e-12:
+                self._fired.add(i)
+                drive = self.drives[rule.node - 1] if rule.node <= self.axes else None
+                if drive is None:
+                    raise CanConfigError(
+                        f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
+                    )
+                with self.rack_lock:
+                    drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0.0)
+        self._pump()
+
+    # ------------------------------------------------------------------ use
+    def bring_up(self) -> None:
+        """NMT, SDO configuration and CiA 402 enable of every drive (see Cia402Master)."""
+        for rule in self.rules:
+            if rule.node is not None and rule.kind != "drive_fault" and rule.node > self.axes:
+                if rule.node != self.master.master_id:
+                    raise CanConfigError(
+                        f"fault {rule.kind}:node={rule.node}: no such node "
+                        f"(drives 1..{self.axes}, master {self.master.master_id})"
+                    )
+        for rule in self._drive_faults:
+            if rule.node > self.axes:
+                raise CanConfigError(
+                    f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
+                )
+        self.master.bring_up()
+        self._pump()
+        self.injector.enabled = True
+
+    def set_actual(self, positions_rad, velocities_rad_s) -> None:
+        """Feed the plant's joint positions [rad] and velocities [rad/s] to the encoders."""
+        with self.rack_lock:
+            for d, q, dq in zip(self.drives, positions_rad, velocities_rad_s, strict=True):
+                d.set_actual(q * COUNTS_PER_RAD, dq * COUNTS_PER_RAD)
+
+    def cycle(self, n: int, targets_rad=None) -> None:
+        """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)."""
+        if self.realtime:
+            raise CanConfigError(
+                "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
+            )
+        self.t = n * self.period_s
+        self.release_and_fire(self.t)
+        targets = None
+        if targets_rad is not None:
+            targets = {
+                d.node_id: round(q * COUNTS_PER_RAD)
+                for d, q in zip(self.drives, targets_rad, strict=True)
+            }
+        self.master.send_cycle(targets)
+        self._pump()
+        for d in self.drives:
+            d.tick(self.t)
+        self._pump()
+        self.master.end_cycle(self.t)
+        self._pump()
+
+    def demands_rad(self) -> list[float]:
+        """Each drive's position demand as delivered to its axis [rad]."""
+        return [d.pos_demand / COUNTS_PER_RAD for d in self.drives]
+
+    def demand_velocities_rad_s(self) -> list[float]:
+        """Each drive's velocity demand [rad/s]."""
+        return [d.vel_demand / COUNTS_PER_RAD for d in self.drives]
+
+    def frame_log(self) -> list[FrameRecord]:
+        """The frames on the wire so far as (t [s], id, flags, dlc, data) records."""
+        return list(self.log.records)
+
+    def lost_frames(self) -> int:
+        """PDO and SYNC frames that never reached their receiver (late ones excluded)."""
+        rpdo = sum(d._missed_outstanding for d in self.drives)
+        sync = max((d.missed_sync for d in self.drives), default=0)
+        return self.master.lost_feedback_frames() + rpdo + sync
+
+    def final_states(self) -> dict[str, str]:
+        """CiA 402 state of every drive, by node id."""
+        return {str(d.node_id): d.state for d in self.drives}
+
+    def summary(self) -> dict:
+        """Run figures: cycles, lost frames, late feedback, bus load, events, final states."""
+        return {
+            "rate_hz": 1.0 / self.period_s,
+            "cycles": self.master.cycles,
+            "lost_frames": self.lost_frames(),
+            "late_feedback": self.master.late_feedback,
+            "bus_load": self.load.to_dict(),
+            "frames": len(self.log),
+            "faults_injected": self.injector.summary(),
+            "events": self.events.as_list(),
+            "final_states": self.final_states(),
+        }
+
+    def close(self) -> None:
+        """Stop threads and release the buses (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for n in self._notifiers:
+            n.stop(timeout=1.0)
+        self.master_bus.shutdown()
+        self.rack_bus.shutdown()
+
+    def __enter__(self) -> CanServoSystem:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,152 @@
+"""Running the CAN servo system: virtual-time stepping and a real-time wall-clock cycle.
+
+``run_virtual`` steps cycles n = 1..N at t_n = n T with no threads and no wall clock, so
+the frame log depends only on the inputs and the seed. ``run_realtime`` runs the master
+on the wall clock (sleep to just before each cycle start, then a short spin for the last
+0.2 ms), with python-can Notifier threads delivering frames and a drive thread ticking
+every millisecond; it stops by itself after the requested duration. Its statistics:
+achieved rate, period jitter (|period - T|) p99, SYNC-to-all-feedback latency p99, late
+feedback (a drive's TPDOs not all in by the timeout) and lost frames.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from hil_mock.errors import CanConfigError
+from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
+
+__all__ = ["demo_trajectory", "run_virtual", "run_realtime"]
+
+
+def demo_trajectory(axes: int, duration_s: float) -> Callable[[float], list[float]]:
+    """Joint setpoints q(t) [rad] for a demo: a rest-to-rest quintic move of every axis.
+
+    Axis i moves by 0.2 (i + 1) rad over the first 80 % of ``duration_s`` and then rests;
+    peak speed 1.875 * 0.2 (i + 1) / (0.8 duration) rad/s.
+    """
+    move = 0.8 * duration_s
+
+    def q(t: float) -> list[float]:
+        u = min(max(t / move, 0.0), 1.0) if move > 0 else 1.0
+        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        return [0.2 * (i + 1) * s for i in range(axes)]
+
+    return q
+
+
+def _check_duration(duration_s: float, period_s: float) -> int:
+    if not (isinstance(duration_s, int | float) and math.isfinite(duration_s) and duration_s > 0):
+        raise CanConfigError(f"duration must be a finite number > 0 s, got {duration_s!r}")
+    return max(1, round(duration_s / period_s))
+
+
+def run_virtual(system: CanServoSystem, duration_s: float, trajectory=None, on_cycle=None) -> dict:
+    """Bring the system up and step it in virtual time for ``duration_s``.
+
+    Parameters
+    ----------
+    system : CanServoSystem in virtual-time mode, not yet brought up
+    duration_s : float > 0 [s]
+    trajectory : callable t [s] -> joint setpoints [rad], default ``demo_trajectory``
+    on_cycle : callable (n, system) or None, called after every cycle
+
+    Returns
+    -------
+    dict: ``system.summary()`` plus "wall_s" and "cost_per_cycle_us" (wall time per cycle)
+    """
+    cycles = _check_duration(duration_s, system.period_s)
+    traj = trajectory or demo_trajectory(system.axes, duration_s)
+    system.bring_up()
+    t0 = time.perf_counter()
+    for n in range(1, cycles + 1):
+        system.cycle(n, traj(n * system.period_s))
+        if on_cycle is not None:
+            on_cycle(n, system)
+    wall = time.perf_counter() - t0
+    out = system.summary()
+    out["wall_s"] = wall
+    out["cost_per_cycle_us"] = 1e6 * wall / cycles
+    return out
+
+
+def run_realtime(
+    system: CanServoSystem, duration_s: float, trajectory=None, feedback_timeout_s=None
+) -> dict:
+    """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
+
+    Parameters
+    ----------
+    system : CanServoSystem built with ``realtime=True``
+    duration_s : float > 0 [s]
+    trajectory : callable t [s] -> joint setpoints [rad], default ``demo_trajectory``
+    feedback_timeout_s : float or None, how long after SYNC the master waits for all
+        TPDOs (default 0.6 T)
+
+    Returns
+    -------
+    dict: ``system.summary()`` with "rate_hz" the achieved rate and "jitter_p99_us",
+    "jitter_max_us", "feedback_p99_us" (SYNC to the last TPDO), "overruns" (cycles that
+    started more than one period late)
+    """
+    if not system.realtime:
+        raise CanConfigError("run_realtime needs a CanServoSystem built with realtime=True")
+    period = system.period_s
+    cycles = _check_duration(duration_s, period)
+    traj = trajectory or demo_trajectory(system.axes, duration_s)
+    timeout = 0.6 * period if feedback_timeout_s is None else float(feedback_timeout_s)
+    system.bring_up()
+    stop = threading.Event()
+
+    def drive_ticks() -> None:
+        # drives' own time base: heartbeats, SYNC supervision, ramps
+        while not stop.is_set():
+            with system.rack_lock:
+                t = system.clock()
+                for d in system.drives:
+                    d.tick(t)
+            stop.wait(1e-3)
+
+    ticker = threading.Thread(target=drive_ticks, name="zts-can-drives", daemon=True)
+    ticker.start()
+    starts = np.empty(cycles)
+    feedback = np.full(cycles, np.nan)
+    master = system.master
+    ids = [d.node_id for d in system.drives]
+    try:
+        t_start = time.perf_counter() + 2 * period
+        for n in range(cycles):
+            deadline = t_start + n * period
+            remaining = deadline - time.perf_counter()
+            if remaining > 3e-4:
+                time.sleep(remaining - 2e-4)
+            while time.perf_counter() < deadline:
+                pass  # the last 0.2 ms: sleep() overshoots by more than that
+            now = time.perf_counter()
+            starts[n] = now
+            system.release_and_fire(system.clock())
+            q = traj(now - t_start)
+            master.send_cycle(
+                {nid: round(x * COUNTS_PER_RAD) for nid, x in zip(ids, q, strict=True)}
+            )
+            if master.feedback_event.wait(timeout):
+                feedback[n] = time.perf_counter() - now
+            master.end_cycle(system.clock())
+    finally:
+        stop.set()
+        ticker.join(timeout=1.0)
+    periods = np.diff(starts)
+    jitter = np.abs(periods - period) * 1e6
+    out = system.summary()
+    out["rate_hz"] = (cycles - 1) / (starts[-1] - starts[0]) if cycles > 1 else float("nan")
+    out["jitter_p99_us"] = float(np.percentile(jitter, 99)) if jitter.size else 0.0
+    out["jitter_max_us"] = float(jitter.max()) if jitter.size else 0.0
+    fb = feedback[np.isfinite(feedback)] * 1e6
+    out["feedback_p99_us"] = float(np.percentile(fb, 99)) if fb.size else float("nan")
+    out["overruns"] = int(np.sum(periods > 2 * period))
+    return out

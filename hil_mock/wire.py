@@ -1,0 +1,157 @@
+"""The wire between canopen and python-can: fault injection on send and the frame log.
+
+canopen's Network sends through ``network.bus.send``; an ``InjectingBus`` stands in for
+that bus, decides each frame's fate with the run's FaultInjector, writes what really goes
+on the wire into the FrameLog, and forwards it to the python-can virtual bus. Receiving
+stays with the python-can bus itself.
+
+The frame log stamps each frame with the run's clock when it goes on the wire (virtual
+time: the cycle time t_n; real time: seconds since the start) and keeps them in wire
+order. It also sums each frame's worst-case bus time from the busmodel (the virtual bus
+has no bit rate), so the load a run really put on the wire can be compared with the
+model. Records are ``(t, id, flags, dlc, data)`` after can_msgs/Frame.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import NamedTuple
+
+import can
+
+from hil_mock.busmodel import frame_time
+
+__all__ = [
+    "FLAG_EXTENDED",
+    "FLAG_RTR",
+    "FLAG_ERROR",
+    "FLAG_FD",
+    "FLAG_BRS",
+    "FrameRecord",
+    "FrameLog",
+    "InjectingBus",
+]
+
+FLAG_EXTENDED = 1
+FLAG_RTR = 2
+FLAG_ERROR = 4
+FLAG_FD = 8
+FLAG_BRS = 16
+
+
+class FrameRecord(NamedTuple):
+    """One frame on the wire: t [s], id (COB-ID), flags (FLAG_* bits), dlc, data."""
+
+    t: float
+    id: int
+    flags: int
+    dlc: int
+    data: bytes
+
+
+class FrameLog:
+    """Frames in wire order, with the summed worst-case bus time they take [s].
+
+    Parameters
+    ----------
+    bitrate : float > 0 [bit/s]
+    fd : bool, frames are CAN FD with bit-rate switch
+    data_bitrate : float or None, FD data-phase rate [bit/s]
+    """
+
+    def __init__(self, bitrate: float, fd: bool = False, data_bitrate: float | None = None):
+        self.bitrate = float(bitrate)
+        self.fd = fd
+        self.data_bitrate = data_bitrate
+        self.records: list[FrameRecord] = []
+        self._lock = threading.Lock()
+        self.bus_busy_s = 0.0
+
+    def append(self, t: float, msg: can.Message) -> None:
+        """Log ``msg`` sent at t [s]."""
+        data = bytes(msg.data)
+        duration = frame_time(
+            len(data),
+            self.bitrate,
+            fd=self.fd,
+            data_bitrate=self.data_bitrate,
+            extended=msg.is_extended_id,
+        )
+        flags = (
+            (FLAG_EXTENDED if msg.is_extended_id else 0)
+            | (FLAG_RTR if msg.is_remote_frame else 0)
+            | (FLAG_ERROR if msg.is_error_frame else 0)
+            | ((FLAG_FD | FLAG_BRS) if self.fd else 0)
+        )
+        with self._lock:
+            self.bus_busy_s += duration
+            self.records.append(
+                FrameRecord(round(t, 9), msg.arbitration_id, flags, len(data), data)
+            )
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+
+class InjectingBus:
+    """The bus object a canopen Network sends through.
+
+    Parameters
+    ----------
+    bus : can.BusABC, the python-can bus frames go out on
+    clock : callable returning the run's time [s]
+    log : FrameLog
+    injector : FaultInjector or None
+    after_send : callable or None, called after every send (virtual time uses it to
+        deliver frames synchronously, so an SDO request is answered before canopen waits)
+    sender : int or None, node id of the one node sending here (the master); None when
+        the sender is the drive named by each frame's COB-ID
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        clock,
+        log: FrameLog,
+        injector=None,
+        after_send=None,
+        sender: int | None = None,
+    ):
+        self.bus = bus
+        self.sender = sender
+        self.clock = clock
+        self.log = log
+        self.injector = injector
+        self.after_send = after_send
+        self._held: can.Message | None = None
+        self.channel_info = getattr(bus, "channel_info", "virtual")
+
+    def wire(self, msg: can.Message, t: float) -> None:
+        """Put ``msg`` on the wire now: log it and hand it to python-can."""
+        self.log.append(t, msg)
+        self.bus.send(msg)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """canopen's send: apply the fault decision, then wire the frame(s)."""
+        t = self.clock()
+        action, delay = ("pass", 0.0)
+        if self.injector is not None:
+            action, delay = self.injector.decide(t, msg.arbitration_id, self.sender)
+        if action == "drop":
+            pass
+        elif action == "delay":
+            self.injector.hold(t + delay, (self, msg))
+        elif action == "reorder" and self._held is None:
+            self._held = msg  # goes out right after the next frame from this sender
+        else:
+            self.wire(msg, t)
+            if action == "duplicate":
+                self.wire(msg, t)
+            if self._held is not None:
+                held, self._held = self._held, None
+                self.wire(held, t)
+        if self.after_send is not None:
+            self.after_send()
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()
