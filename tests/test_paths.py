@@ -143,7 +143,6 @@ def test_reference_move_variants(reference):
     assert np.all(np.diff(s) >= -1e-15) and s.min() >= -1e-15 and s.max() <= 1 + 1e-12
 
 
-@pytest.mark.slow
 def test_curved_paths_ztd_keeps_them_cartesian_does_not(kin):
     paths = [
         PolylinePath([START, [1.8, 0.0, 1.1], [1.5, 0.4, 0.8]], 0.1, R_TOOL_DOWN),

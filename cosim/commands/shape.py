@@ -1,0 +1,300 @@
+"""`zts shape`: zero-time-delay shaping of a Cartesian move on the reference robot.
+
+Compares the five commands of the paper's Fig. 1 along one move: unshaped, zero-time-delay
+(compressed by k, then shaped; paper eq. 11-12), conventional delayed shaping of s, shaping
+each joint, and shaping each Cartesian axis; reports each one's end time and its deviation
+from the geometric path, and draws the paper's Fig. 1 (paths) and Fig. 3 (arc velocity).
+Defaults: the reference move (1 m line at x = 1.8 m, z = 0.8 m, y from -0.5 to 0.5 m, tool
+down; jerk-limited 1 m/s, 2 m/s^2, 10 m/s^3), the paper's SI shaper, t_acc = 0.2 s, h = 1 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+from cosim.cli import CliError
+from cosim.commands.design import add_design_options, shaper_from_args
+
+__all__ = ["register", "run", "VARIANTS"]
+
+VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian")
+REFERENCE_FROM = (1.8, -0.5, 0.8)
+REFERENCE_TO = (1.8, 0.5, 0.8)
+
+
+def register(subparsers) -> None:
+    """Add `zts shape` to the dispatcher."""
+    p = subparsers.add_parser(
+        "shape",
+        help="zero-time-delay shaping of a Cartesian move on the reference robot",
+        description=(
+            "Shape the normalised arc length of a TCP path with zero time delay and compare "
+            "with unshaped, delayed, joint-space and Cartesian-axis shaping (paper Fig. 1, 3)."
+        ),
+    )
+    p.add_argument("--path", choices=("line", "polyline", "arc"), default="line")
+    p.add_argument(
+        "--from",
+        dest="p_from",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=list(REFERENCE_FROM),
+        help="start point [m] (1.8 -0.5 0.8)",
+    )
+    p.add_argument(
+        "--to",
+        dest="p_to",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=list(REFERENCE_TO),
+        help="end point [m] (1.8 0.5 0.8)",
+    )
+    p.add_argument(
+        "--via",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        action="append",
+        default=[],
+        help="via point [m]; repeat for a polyline, once for an arc",
+    )
+    p.add_argument(
+        "--radius",
+        type=float,
+        default=0.05,
+        metavar="R",
+        help="polyline corner blend radius [m] (0.05)",
+    )
+    p.add_argument("--profile", choices=("jerk", "trapezoid", "quintic"), default="jerk")
+    p.add_argument("--vmax", type=float, default=1.0, metavar="V", help="path speed [m/s] (1)")
+    p.add_argument(
+        "--amax", type=float, default=2.0, metavar="A", help="path acceleration [m/s^2] (2)"
+    )
+    p.add_argument("--jmax", type=float, default=10.0, metavar="J", help="path jerk [m/s^3] (10)")
+    add_design_options(p, shaper_flag=True)
+    p.add_argument(
+        "--t-acc",
+        dest="t_acc",
+        default="0.2",
+        metavar="T|auto",
+        help="compression t_acc [s], t_n < t_acc < T, or auto (largest within the "
+        "joint speed limits and --joint-amax) (0.2)",
+    )
+    p.add_argument(
+        "--joint-amax",
+        dest="joint_amax",
+        type=float,
+        nargs="+",
+        metavar="A",
+        help="joint acceleration limits [rad/s^2] for --t-acc auto: one for all "
+        "joints or one per joint (default: speed limits only)",
+    )
+    p.add_argument("--step", type=float, default=1e-3, metavar="H", help="step [s] (0.001)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="write paper Fig. 1 (paths) to PNG and Fig. 3 (arc velocity) beside it",
+    )
+    p.set_defaults(func=run)
+
+
+def _fig3_path(png: str) -> str:
+    stem, ext = os.path.splitext(png)
+    return f"{stem}-fig3{ext or '.png'}"
+
+
+def _build_path(args):
+    from modelica_like_models.robot import R_TOOL_DOWN
+    from zts_fmu.paths import ArcPath, LinePath, PolylinePath
+
+    if args.path == "line":
+        if args.via:
+            raise CliError("--via is for --path polyline or arc, not line")
+        return LinePath(args.p_from, args.p_to, R_TOOL_DOWN)
+    if args.path == "arc":
+        if len(args.via) != 1:
+            raise CliError(f"--path arc needs exactly one --via point, got {len(args.via)}")
+        return ArcPath(args.p_from, args.via[0], args.p_to, R_TOOL_DOWN)
+    return PolylinePath([args.p_from, *args.via, args.p_to], args.radius, R_TOOL_DOWN)
+
+
+def _parse_t_acc(text: str):
+    if text == "auto":
+        return "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"--t-acc {text!r}: give a time in seconds or 'auto'") from None
+    if not math.isfinite(value):
+        raise CliError(f"--t-acc {text!r}: it must be finite")
+    return value
+
+
+def _plot(png: str, path, variants, profile, ztd_result, delayed_result) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    # Fig. 1: the commanded TCP paths, in the plane that holds most of the move.
+    P = variants["unshaped"].positions
+    centre = P.mean(axis=0)
+    _, _, vt = np.linalg.svd(P - centre, full_matrices=False)
+    e1, e2 = vt[0], vt[1]
+    if abs(np.dot(P[-1] - P[0], e1)) < 1e-12:
+        e1, e2 = e2, e1
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    styles = {
+        "unshaped": ("k", "-"),
+        "ztd": ("tab:green", "--"),
+        "delayed": ("tab:olive", ":"),
+        "joint": ("tab:red", "-"),
+        "cartesian": ("tab:blue", "-."),
+    }
+    s_dense = np.linspace(0.0, 1.0, 2001)
+    G = path.positions(s_dense) - centre
+    # Deviations are sub-millimetre on a metre-long move: draw them magnified across the path.
+    gain = 100.0
+    for name, v in variants.items():
+        d, s_near = path.project(v.positions)
+        base = path.positions(s_near)
+        off = (v.positions - base) * gain + base - centre
+        colour, ls = styles[name]
+        ax.plot(
+            off @ e1,
+            off @ e2,
+            color=colour,
+            ls=ls,
+            label=f"{name}: {v.deviation.position * 1e3:.3g} mm",
+        )
+        ax2.semilogy(v.t, np.maximum(d, 1e-13), color=colour, ls=ls, label=name)
+    ax.plot(G @ e1, G @ e2, color="0.6", lw=4, alpha=0.4, zorder=0, label="geometric path")
+    ax.set_xlabel("along the move [m]")
+    ax.set_ylabel("across [m]")
+    ax.set_title(f"Fig. 1: commanded TCP paths (deviation x{gain:g})")
+    ax.axis("equal")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("distance from the path [m]")
+    ax2.set_title("path deviation of each command")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(png, format="png", dpi=110)
+    plt.close(fig)
+
+    # Fig. 3: arc velocity against time.
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    T = profile.duration
+    t = np.linspace(0.0, T, 2001)
+    ax.plot(t, profile.evaluate(t)[1], "k", label=f"unshaped (ends {T:.3f} s)")
+    k = ztd_result.k
+    tc = np.linspace(0.0, k * T, 2001)
+    ax.plot(
+        tc, profile.evaluate(tc / k)[1] / k, color="0.6", ls="--", label=f"compressed, k = {k:.3f}"
+    )
+    ax.plot(
+        delayed_result.t,
+        delayed_result.sd,
+        color="tab:olive",
+        ls=":",
+        label=f"delayed shaping (ends {delayed_result.end_time:.3f} s)",
+    )
+    ax.plot(
+        ztd_result.t,
+        ztd_result.sd,
+        color="tab:green",
+        label=f"zero time delay (ends {ztd_result.end_time:.3f} s)",
+    )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("arc velocity ds/dt [1/s]")
+    ax.set_title("Fig. 3: shape of arc velocity")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig3 = _fig3_path(png)
+    fig.savefig(fig3, format="png", dpi=110)
+    plt.close(fig)
+    return [png, fig3]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Shape the move, compare the variants, print (table or JSON), optionally plot."""
+    t_acc_arg = _parse_t_acc(args.t_acc)
+    if args.plot is not None:
+        parent = os.path.dirname(os.path.abspath(args.plot))
+        if not os.path.isdir(parent):
+            raise CliError(f"--plot {args.plot!r}: folder {parent!r} does not exist")
+    import numpy as np
+
+    from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import auto_t_acc, compare_variants
+    from zts_fmu.profiles import make_profile
+    from zts_fmu.ztd import check_step, delayed_shape, ztd_shape
+
+    h = check_step(args.step)
+    path = _build_path(args)
+    profile = make_profile(args.profile, path.length, args.vmax, args.amax, args.jmax)
+    shaper, info = shaper_from_args(args)
+    kin = Kinematics(build_model(), "tcp")
+    q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
+    if t_acc_arg == "auto":
+        amax = None
+        if args.joint_amax is not None:
+            vals = list(args.joint_amax)
+            if len(vals) == 1:
+                vals = vals * kin.nq
+            if len(vals) != kin.nq:
+                raise CliError(
+                    f"--joint-amax takes 1 or {kin.nq} values, got {len(args.joint_amax)}"
+                )
+            amax = np.array(vals)
+        t_acc = auto_t_acc(path, profile, shaper, h, kin, q_start, JOINT_MAX_SPEED, amax)
+        print(f"auto t_acc = {t_acc:.6f} s", file=sys.stderr)
+    else:
+        t_acc = t_acc_arg
+    print(
+        f"shaping a {path.length:.4g} m {args.path} over T = {profile.duration:.4g} s",
+        file=sys.stderr,
+    )
+    variants = compare_variants(path, profile, shaper, t_acc, h, kin, q_start)
+    result = {name: variants[name].to_dict() for name in VARIANTS}
+    result["t_acc"] = t_acc
+    result["shaper"] = info
+    result["T"] = profile.duration
+    if args.plot is not None:
+        written = _plot(
+            args.plot,
+            path,
+            variants,
+            profile,
+            ztd_shape(profile, shaper, t_acc, h),
+            delayed_shape(profile, shaper, h),
+        )
+        print("wrote " + ", ".join(written), file=sys.stderr)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"path {args.path}, {path.length:.6g} m; profile {args.profile}, "
+            f"T = {profile.duration:.6g} s; t_acc = {t_acc:.6g} s; shaper {info['kind']} "
+            f"(t_n = {shaper.duration:.6g} s)"
+        )
+        print(f"{'variant':<10} {'end [s]':>9} {'path dev [m]':>13} {'orient. dev [rad]':>18}")
+        for name in VARIANTS:
+            r = result[name]
+            print(
+                f"{name:<10} {r['end_time']:9.4f} {r['path_deviation']:13.4g} "
+                f"{r['orientation_deviation']:18.4g}"
+            )
+    return 0
