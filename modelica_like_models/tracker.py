@@ -1,5 +1,8 @@
 """Simulated laser-tracker measurements of rest-to-rest moves, for identifying plant modes.
 
+On the 6-axis robot a pose is one move ending there: a straight tool-down line of 0.4 m in
+a random direction, jerk-limited (v = 1 m/s, a = 2 m/s^2, j = 10 m/s^3).
+
 A tracker sees the TCP position only, with white noise of a given standard deviation per
 coordinate. On the decoupled linear plant, joints are observed three at a time through a
 lever-arm map p = p0 + L q (L a 3 x 3 matrix of a random rotation times lever arms of
@@ -16,7 +19,17 @@ import numpy as np
 from modelica_like_models.axis import DecoupledPlant, LinearPlantBlock, table_one_plant
 from modelica_like_models.components import ModelError
 
-__all__ = ["TrackerTrace", "linear_plant_traces", "random_lever_map"]
+__all__ = [
+    "TrackerTrace",
+    "linear_plant_traces",
+    "random_lever_map",
+    "robot_trace",
+    "random_robot_move",
+    "WORKSPACE",
+]
+
+# the robot figures' workspace for the tool-down poses [m]: x, y, z ranges
+WORKSPACE = ((1.3, 2.5), (-1.0, 1.0), (0.3, 1.5))
 
 
 @dataclass(frozen=True)
@@ -107,3 +120,66 @@ def linear_plant_traces(
             )
         )
     return traces
+
+
+def random_robot_move(rng: np.random.Generator, *, length_m: float = 0.4, tries: int = 50):
+    """Start and end points of a random tool-down line inside the workspace [m]."""
+    lo = np.array([w[0] for w in WORKSPACE])
+    hi = np.array([w[1] for w in WORKSPACE])
+    for _ in range(tries):
+        end = rng.uniform(lo, hi)
+        d = rng.normal(size=3)
+        start = end - length_m * d / np.linalg.norm(d)
+        if np.all(start >= lo) and np.all(start <= hi):
+            return start, end
+    raise ModelError(f"no {length_m} m line fits the workspace after {tries} draws")
+
+
+def robot_trace(
+    start,
+    end,
+    *,
+    noise_m: float = 5e-5,
+    rng: np.random.Generator | None = None,
+    h: float = 1e-3,
+    record_s: float = 2.5,
+    robot=None,
+    kinematics=None,
+) -> TrackerTrace:
+    """A tracker trace of the flexible robot moving from ``start`` to ``end`` (tool down).
+
+    The robot starts at rest at the line's start, follows the sampled reference with its
+    servos (the block at step ``h``) and records ``record_s`` after the move.
+    """
+    from modelica_like_models.flexible_robot import FlexibleJointRobot, reference_move
+    from modelica_like_models.robot import build_model
+    from zts_fmu.kinematics import Kinematics
+
+    if not (np.isfinite(noise_m) and noise_m >= 0):
+        raise ModelError(f"tracker noise must be finite and >= 0 m, got {noise_m!r}")
+    rng = rng or np.random.default_rng(0)
+    model = build_model()
+    kin = kinematics or Kinematics(model, "tcp")
+    move = reference_move(h, start=start, end=end, model=model)
+    robot = robot or FlexibleJointRobot(h, model=model)
+    robot.q_init = move.q[0].copy()
+    robot.reset()
+    n = move.t.size + int(round(record_s / h))
+    last = move.t.size - 1
+    p = np.empty((n, 3))
+    for k in range(n):
+        p[k] = robot.outputs["tcp_position"]
+        i = min(k, last)
+        robot.set_input("q_ref", move.q[i])
+        robot.set_input("qd_ref", move.qd[i] if k <= last else 0.0)
+        robot.set_input("qdd_ref", move.qdd[i] if k <= last else 0.0)
+        robot.step(k, h)
+    p += rng.normal(0.0, noise_m, p.shape)
+    return TrackerTrace(
+        t=np.arange(n) * h,
+        p=p,
+        q=move.q[-1].copy(),
+        jacobian=kin.jacobian,
+        joints=(1, 2, 3, 4, 5, 6),
+        t_move_end=move.duration,
+    )

@@ -140,3 +140,21 @@ def test_mode_spread_statistics_and_band():
     assert out["band_hz"] == pytest.approx([3.8, 5.2])
     assert out["pose_mean_hz"] == pytest.approx([4.5, 4.2, 4.5])
     assert mode_spread([[Mode(1, None, None)]])["band_hz"] is None
+
+
+def test_robot_dominant_mode_matches_the_linearised_robot_at_the_pose():
+    from modelica_like_models.flexible_robot import FlexibleJointRobot, linearized_modes
+    from modelica_like_models.tracker import random_robot_move, robot_trace
+
+    rng = np.random.default_rng(11)
+    start, end = random_robot_move(rng)
+    tr = robot_trace(start, end, noise_m=5e-5, rng=rng)
+    res = identify_modes(tr.t, tr.p, tr.q, tr.jacobian, t_start=tr.t_move_end)
+    lin = linearized_modes(FlexibleJointRobot(1e-3), tr.q)
+    m1 = res.modes[0]
+    assert m1.found
+    # joint 1 rings at the arm's lowest coupled mode (eigenvalues of the linearised model)
+    assert m1.freq_hz == pytest.approx(lin["freq_hz"][0], rel=0.02)
+    assert m1.zeta == pytest.approx(lin["zeta"][0], rel=0.15)
+    # the tool-down wrist: with no angular velocity eq. 13 leaves a joint without motion
+    assert any(not m.found for m in res.modes)

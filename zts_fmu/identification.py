@@ -457,7 +457,18 @@ def identify_modes(
         if not 1 <= j <= n:
             raise IdentificationError(f"joint {j} is outside 1..{n}")
     tw = t[i0:i1] - t[i0]
-    modes = tuple(fit_free_vibration(tw, qd[i0:i1, j - 1], joint=j, **fit_options) for j in sel)
+    window = qd[i0:i1]
+    peak = float(np.max(np.abs(window)))
+    modes = []
+    for j in sel:
+        # eq. 13 can map the TCP motion to exactly nothing on a joint (a wrist joint whose
+        # motion would rotate the tool): rounding noise there is no vibration
+        if np.max(np.abs(window[:, j - 1])) <= 1e-9 * peak:
+            reason = "flat trace: eq. 13 gives this joint no motion"
+            modes.append(Mode(j, None, None, reason=reason))
+            continue
+        modes.append(fit_free_vibration(tw, window[:, j - 1], joint=j, **fit_options))
+    modes = tuple(modes)
     return IdentificationResult(modes=modes, t=tw, qd=qd[i0:i1], t_start=float(t[i0]))
 
 

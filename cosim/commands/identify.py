@@ -1,0 +1,316 @@
+"""`zts identify`: vibration frequency and damping per joint from a TCP trace (paper IV-A).
+
+    zts identify TRACE.csv [--json] [--plot PNG]
+    zts identify --simulate [--plant linear|robot] [--poses N] [--noise M] [--seed S]
+                 [--json] [--plot PNG]
+
+A trace is a CSV file with a header naming the columns t [s], x, y, z [m] (the TCP
+positions a laser tracker measures) and q1..q6 [rad], the joint positions at the start
+(the first row; further rows may be empty). If the TCP moves by more than 1 cm, the pose
+of the residual vibration is found by inverse kinematics of the reference robot at the
+final position with the start orientation. --simulate measures moves of a plant (the Table I
+linear plant, or the 6-axis flexible robot) at N poses with tracker noise M [m] and reports
+the mean mode per joint, its spread over the poses, the band and, for the linear plant,
+the true modes. --json prints one object: "modes" (a list of {"joint", "freq_hz", "zeta",
+"freq_std_hz"}, null values and "no_mode_found" where no mode was found), and with
+--simulate "truth" (linear plant) and "band_hz" [lo, hi]. --plot writes one PNG: the
+estimated joint velocities with the fitted free vibrations (paper Fig. 7) and the
+histogram of the frequencies over the poses (paper Fig. 8).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+from cosim.cli import CliError
+
+__all__ = ["register", "run", "read_trace", "simulate"]
+
+PLANTS = ("linear", "robot")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "identify",
+        help="identify vibration modes per joint from a TCP trace (or simulate one)",
+        description="Frequency and damping per joint from a measured TCP position trace "
+        "(paper eq. 13-16), or from simulated tracker measurements over many poses.",
+    )
+    p.add_argument("trace", nargs="?", metavar="TRACE.csv", help="columns t, x, y, z, q1..q6")
+    p.add_argument("--simulate", action="store_true", help="simulate tracker measurements")
+    p.add_argument("--plant", choices=PLANTS, default="linear", help="simulated plant (linear)")
+    p.add_argument("--poses", type=int, default=10, metavar="N", help="poses to simulate (10)")
+    p.add_argument(
+        "--noise", type=float, default=5e-5, metavar="M", help="tracker noise std [m] (5e-5)"
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--plot", metavar="PNG", help="write Fig. 7 and Fig. 8 to this PNG file")
+    p.set_defaults(func=run)
+
+
+def read_trace(path: str):
+    """Read a trace CSV: (t [s], p (m, 3) [m], q_start (6,) [rad]).
+
+    Raises
+    ------
+    CliError
+        Missing file or column, unreadable number, or no finite q1..q6 in the first row.
+    """
+    import csv
+
+    import numpy as np
+
+    if not os.path.isfile(path):
+        raise CliError(f"trace file {path!r} does not exist")
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip().lower() for h in next(reader)]
+        except StopIteration:
+            raise CliError(f"trace file {path!r} is empty") from None
+        rows = [r for r in reader if any(c.strip() for c in r)]
+    need = ["t", "x", "y", "z"] + [f"q{i}" for i in range(1, 7)]
+    missing = [c for c in need if c not in header]
+    if missing:
+        raise CliError(f"trace {path!r} lacks the columns {missing} (header: {header})")
+    idx = [header.index(c) for c in need]
+
+    def num(row_no, row, i):
+        cell = row[i].strip() if i < len(row) else ""
+        if cell == "":
+            return math.nan
+        try:
+            return float(cell)
+        except ValueError:
+            raise CliError(
+                f"trace {path!r} row {row_no + 2} column {header[i]!r}: {cell!r} is no number"
+            ) from None
+
+    data = np.array([[num(k, r, i) for i in idx] for k, r in enumerate(rows)], dtype=float)
+    if data.size == 0:
+        raise CliError(f"trace {path!r} has no data rows")
+    q0 = data[0, 4:10]
+    if not np.all(np.isfinite(q0)):
+        raise CliError(f"trace {path!r}: q1..q6 of the first row must be numbers, got {q0}")
+    return data[:, 0], data[:, 1:4], q0
+
+
+def _pose_for_vibration(t, p, q_start):
+    import numpy as np
+
+    from modelica_like_models.robot import build_model
+    from zts_fmu.kinematics import Kinematics
+
+    kin = Kinematics(build_model(), "tcp")
+    finite = np.all(np.isfinite(p), axis=1)
+    if not finite.any():
+        return kin, q_start
+    p_end = np.median(p[finite][-max(finite.sum() // 10, 1) :], axis=0)
+    p_start = p[np.flatnonzero(finite)[0]]
+    if np.linalg.norm(p_end - p_start) <= 0.01:
+        return kin, q_start
+    # the tool keeps its orientation over a rest-to-rest line (the paper's moves)
+    _, rot = kin.fk(q_start)
+    return kin, kin.ik(p_end, rot, q_start)
+
+
+def _truth_linear():
+    from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
+
+    return [
+        {"joint": j + 1, "freq_hz": f, "zeta": z, "freq_std_hz": 0.0}
+        for j, (f, z) in enumerate(zip(TABLE_I_FREQ_HZ, TABLE_I_ZETA, strict=True))
+    ]
+
+
+def simulate(plant: str, poses: int, noise_m: float, seed: int, progress=None):
+    """Identify modes over ``poses`` simulated measurements.
+
+    Returns
+    -------
+    (per_pose, first) : a list of per-pose Mode lists (joints 1..6) and the first pose's
+    IdentificationResults (for the Fig. 7 plot)
+    """
+    import numpy as np
+
+    from modelica_like_models.tracker import (
+        linear_plant_traces,
+        random_robot_move,
+        robot_trace,
+    )
+    from zts_fmu.identification import identify_modes
+
+    rng = np.random.default_rng(seed)
+    per_pose, first = [], None
+    if plant == "linear":
+        from modelica_like_models.axis import table_one_plant
+
+        model = table_one_plant()
+    else:
+        from modelica_like_models.flexible_robot import FlexibleJointRobot
+        from modelica_like_models.robot import build_model
+        from zts_fmu.kinematics import Kinematics
+
+        robot_model = build_model()
+        robot = FlexibleJointRobot(1e-3, model=robot_model)
+        kin = Kinematics(robot_model, "tcp")
+    for k in range(poses):
+        if plant == "linear":
+            traces = linear_plant_traces(model, noise_m=noise_m, rng=rng)
+        else:
+            start, end = random_robot_move(rng)
+            traces = [
+                robot_trace(start, end, noise_m=noise_m, rng=rng, robot=robot, kinematics=kin)
+            ]
+        results = [
+            identify_modes(tr.t, tr.p, tr.q, tr.jacobian, t_start=tr.t_move_end) for tr in traces
+        ]
+        modes = []
+        for tr, res in zip(traces, results, strict=True):
+            for j, m in zip(tr.joints, res.modes, strict=True):
+                modes.append(m if m.joint == j else _renumber(m, j))
+        per_pose.append(modes)
+        if first is None:
+            first = (traces, results)
+        if progress:
+            found = sum(m.found for m in modes)
+            progress(f"pose {k + 1}/{poses}: {found} of {len(modes)} joints with a mode")
+    return per_pose, first
+
+
+def _renumber(mode, joint):
+    from dataclasses import replace
+
+    return replace(mode, joint=joint)
+
+
+def _plot(path, figure7, per_pose, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig = plt.figure(figsize=(12, 8), constrained_layout=True)
+    grid = fig.add_gridspec(3, 3)
+    panels = [(res, k, tr_joint) for tr, res in figure7 for k, tr_joint in enumerate(tr)]
+    for idx, (res, k, joint) in enumerate(panels[:6]):
+        ax = fig.add_subplot(grid[idx // 3, idx % 3])
+        ax.plot(res.t, res.qd[:, k], lw=0.8, label="estimated (eq. 13)")
+        fit = res.fitted(k + 1)
+        m = res.modes[k]
+        if fit is not None:
+            ax.plot(res.t, fit, lw=1.2, label=f"fit: {m.freq_hz:.2f} Hz, zeta {m.zeta:.3f}")
+        else:
+            ax.set_title(f"joint {joint}: no mode found", fontsize=9)
+        if fit is not None:
+            ax.set_title(f"joint {joint}", fontsize=9)
+        ax.set_xlabel("time after move [s]")
+        ax.set_ylabel("joint speed [rad/s]")
+        ax.legend(fontsize=7)
+    ax = fig.add_subplot(grid[2, :])
+    freqs = [m.freq_hz for modes in per_pose for m in modes if m.found]
+    means = [
+        np.mean([m.freq_hz for m in modes if m.found])
+        for modes in per_pose
+        if any(m.found for m in modes)
+    ]
+    if freqs:
+        bins = np.linspace(min(freqs) * 0.95, max(freqs) * 1.05, 25)
+        ax.hist(freqs, bins=bins, alpha=0.5, label="per joint and pose")
+        ax.hist(means, bins=bins, alpha=0.8, label="mean over joints, per pose (Fig. 8)")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("natural frequency [Hz]")
+    ax.set_ylabel("count")
+    fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from zts_fmu.identification import identify_modes, mode_spread
+
+    if args.simulate and args.trace:
+        raise CliError("give either TRACE.csv or --simulate, not both")
+    if not args.simulate and not args.trace:
+        raise CliError("give a TRACE.csv to identify, or --simulate")
+    if args.poses < 1:
+        raise CliError(f"--poses must be >= 1, got {args.poses}")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise CliError(f"--noise must be finite and >= 0 m, got {args.noise}")
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    if args.simulate:
+        per_pose, (traces, results) = simulate(
+            args.plant, args.poses, args.noise, args.seed, progress=log
+        )
+        spread = mode_spread(per_pose)
+        out = {
+            "plant": args.plant,
+            "poses": args.poses,
+            "noise_m": args.noise,
+            "seed": args.seed,
+            "modes": [
+                {k: m[k] for k in ("joint", "freq_hz", "zeta", "freq_std_hz")}
+                | ({"no_mode_found": True} if m.get("no_mode_found") else {})
+                | {"poses_found": m["poses_found"]}
+                for m in spread["modes"]
+            ],
+            "band_hz": spread["band_hz"],
+            "pose_mean_hz": spread["pose_mean_hz"],
+        }
+        if args.plant == "linear":
+            out["truth"] = _truth_linear()
+        else:
+            from modelica_like_models.flexible_robot import (
+                FlexibleJointRobot,
+                linearized_modes,
+            )
+
+            lin = linearized_modes(FlexibleJointRobot(1e-3))
+            out["linearized_modes_q0"] = [
+                {"freq_hz": f, "zeta": z}
+                for f, z in zip(lin["freq_hz"][:6], lin["zeta"][:6], strict=True)
+            ]
+        figure7 = [(tr.joints, res) for tr, res in zip(traces, results, strict=True)]
+        title = f"{args.plant} plant, {args.poses} poses, noise {args.noise * 1e3:.3g} mm"
+    else:
+        t, p, q_start = read_trace(args.trace)
+        kin, q = _pose_for_vibration(t, p, q_start)
+        res = identify_modes(t, p, q, kin)
+        per_pose = [list(res.modes)]
+        out = {
+            "trace": args.trace,
+            "samples": int(t.size),
+            "t_start_s": res.t_start,
+            "q_vibration": np.asarray(q).tolist(),
+            "modes": [m.as_json() for m in res.modes],
+        }
+        figure7 = [((1, 2, 3, 4, 5, 6), res)]
+        title = f"trace {os.path.basename(args.trace)}"
+    if args.plot:
+        _plot(args.plot, figure7, per_pose, title)
+        out["plot"] = args.plot
+        log(f"wrote {args.plot}")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for m in out["modes"]:
+            if m.get("freq_hz") is None:
+                print(f"joint {m['joint']}: no mode found")
+            else:
+                print(
+                    f"joint {m['joint']}: {m['freq_hz']:.3f} Hz +- {m['freq_std_hz']:.3f}, "
+                    f"zeta {m['zeta']:.3f}"
+                )
+        if out.get("band_hz"):
+            print(f"band: {out['band_hz'][0]:.3f} .. {out['band_hz'][1]:.3f} Hz")
+    return 0
