@@ -90,6 +90,7 @@ def compile_shared(
     *,
     include_dirs: Sequence[Path] = (),
     defines: Sequence[str] = (),
+    extra_flags: Sequence[str] = (),
 ) -> Path:
     """Compile C sources into one shared library with the house flags.
 
@@ -99,6 +100,7 @@ def compile_shared(
     output : path of the library to write
     include_dirs : extra ``-I`` directories
     defines : ``NAME`` or ``NAME=VALUE`` macro definitions
+    extra_flags : more compiler flags after the house ones
 
     Returns
     -------
@@ -112,7 +114,7 @@ def compile_shared(
     cc = find_c_compiler()
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, *C_FLAGS]
+    cmd = [cc, *C_FLAGS, *extra_flags]
     cmd += [f"-I{d}" for d in include_dirs]
     cmd += [f"-D{d}" for d in defines]
     cmd += [str(s) for s in sources]

@@ -324,7 +324,9 @@ void ztd_start(ztd_core *c)
     }
 }
 
-static void stream_step(ztd_core *c, double y_in, double dtau_in)
+/* Streaming rule: store sample n (the planner at tau_n) and shape S_n; n is not advanced,
+ * so a repeated call at the same n with new values only overwrites its own slot. */
+static void stream_eval(ztd_core *c, double y_in, double dtau_in)
 {
     const ztd_params *p = &c->p;
     const double T = p->move_duration;
@@ -361,10 +363,12 @@ static void stream_step(ztd_core *c, double y_in, double dtau_in)
     c->out.s_dot = sd;
     c->out.s_ddot = sdd;
     c->out.done = n >= c->n_done;
-    c->n = n + 1;
-    {
-        const double tau_next = (double)c->n * p->step_size / c->k;
-        c->out.tau_request = tau_next < T ? tau_next : T;
+}
+
+void ztd_sample(ztd_core *c, double s_planner, double s_dot_planner)
+{
+    if (c->moving && c->p.profile == ZTD_PROFILE_EXTERNAL) {
+        stream_eval(c, s_planner, s_dot_planner);
     }
 }
 
@@ -374,7 +378,12 @@ void ztd_step(ztd_core *c, double s_planner, double s_dot_planner)
         return; /* at rest: outputs hold */
     }
     if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
-        stream_step(c, s_planner, s_dot_planner);
+        const double T = c->p.move_duration;
+        double tau_next;
+        stream_eval(c, s_planner, s_dot_planner);
+        c->n += 1;
+        tau_next = (double)c->n * c->p.step_size / c->k; /* planner clock at 1/k */
+        c->out.tau_request = tau_next < T ? tau_next : T;
     } else {
         c->n += 1;
         exact_outputs(c);

@@ -128,6 +128,11 @@ void ztd_step(ztd_core *c, double s_planner, double s_dot_planner);
 /* sizeof(ztd_core) [bytes], for callers that place cores in their own memory pools. */
 size_t ztd_core_sizeof(void);
 
+/* Streaming form only: shape the current sample from the planner's answer at
+ * out.tau_request without advancing (repeatable: a new answer replaces the old one). An
+ * FMU uses it to evaluate its outputs when inputs are set; ztd_step then commits. */
+void ztd_sample(ztd_core *c, double s_planner, double s_dot_planner);
+
 /* The built-in profile and its two derivatives at planner time tau [s] (clamped). */
 void ztd_profile_eval(const ztd_params *p, double tau, double *s, double *s_dot, double *s_ddot);
 

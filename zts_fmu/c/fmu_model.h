@@ -1,0 +1,63 @@
+/* The interface between the shared FMI glue (fmi2_glue.c, fmi3_glue.c) and one model.
+ *
+ * As in the Modelica Association's Reference FMUs, a model is a few callbacks over a
+ * fixed-size state; the FMI state machine, status codes, logging, value-reference access
+ * and drift-free time t = t0 + n h live once in the glue. The generated config.h (one per
+ * FMU, written by zts_fmu/fmu_build.py from the variable table) supplies ModelVars (every
+ * FMI variable), the variable table VARIABLES[], the value-reference index and the start
+ * values; the model's own header supplies ModelPrivate (its state beyond the variables).
+ *
+ * Discrete-time contract (zts_fmu/contract.py): at t_n the importer sets the inputs u_n and
+ * reads the outputs y_n = g(x_n, u_n); doStep advances x_{n+1} = f(x_n, u_n).
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { ZV_FLOAT64, ZV_INT32, ZV_BOOLEAN } zv_type;
+
+typedef enum { ZV_PARAMETER, ZV_INPUT, ZV_OUTPUT, ZV_LOCAL, ZV_INDEPENDENT } zv_causality;
+
+typedef enum { ZV_FIXED, ZV_TUNABLE, ZV_DISCRETE, ZV_CONTINUOUS } zv_variability;
+
+/* One FMI variable: a scalar, or an array of count elements (FMI 3 array; FMI 2 name_1 ..
+ * name_count with value references vr .. vr + count - 1). Booleans are stored as int. */
+typedef struct {
+    const char *name;
+    unsigned int vr;
+    zv_type type;
+    zv_causality causality;
+    zv_variability variability;
+    size_t offset; /* into ModelVars */
+    unsigned int count;
+} zv_info;
+
+/* Size of the message buffer a model fills when its parameters are invalid. */
+#define FMU_MESSAGE_SIZE 256
+
+#include "config.h"
+
+/* Everything an FMU state snapshot copies: plain data, no pointers, so memcpy serialises. */
+typedef struct {
+    ModelVars v;
+    ModelPrivate priv;
+    int64_t n; /* steps since initialisation */
+    double t0; /* start time [s] */
+} ModelState;
+
+/* Validate the parameters in s->v and reset to the initial state, outputs valid.
+ * Returns 0, or -1 with a sentence naming the bad value in msg. */
+int model_initialize(ModelState *s, char *msg, size_t size);
+
+/* The fixed step h [s] (valid after a successful model_initialize). */
+double model_step_size(const ModelState *s);
+
+/* One step h with the inputs held: x_{n+1} = f(x_n, u_n), then the outputs at t_{n+1}. */
+void model_do_step(ModelState *s);
+
+/* Recompute the direct-feedthrough outputs after inputs were set (no-op without any). */
+void model_update_outputs(ModelState *s);
+
+#endif /* FMU_MODEL_H */

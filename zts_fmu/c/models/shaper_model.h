@@ -1,0 +1,13 @@
+/* The zero-time-delay shaper FMU: its private state over the C core. */
+#ifndef SHAPER_MODEL_H
+#define SHAPER_MODEL_H
+
+#include "ztd_core.h"
+
+typedef struct {
+    ztd_core core;  /* all the shaper's memory: fixed size, no heap */
+    int prev_start; /* start at the previous communication point (edge detection) */
+    int edge_taken; /* a move was started at the current communication point */
+} ModelPrivate;
+
+#endif /* SHAPER_MODEL_H */
