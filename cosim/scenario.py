@@ -128,7 +128,7 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     },
     "robot": {"model": (_str(("reference",)), "reference")},
     "plant": {
-        "kind": (_str(("python", "fmu")), "python"),
+        "kind": (_str(("python", "linear", "fmu")), "python"),
         "fmu": (_str(), ""),
         "frequency_scale": (_float(0.0), 1.0),
         "damping_scale": (_float(0.0, allow_zero=True), 1.0),

@@ -38,7 +38,7 @@ def test_missing_keys_take_defaults():
         ("[shaper]\nimpulses = 2.5\n", r"shaper.impulses = 2.5: expected an integer"),
         ("[shaper]\nband = [5.4, 3.6]\n", r"shaper.band .* lower edge"),
         ("[path]\nstart = [1, 2]\n", r"path.start = \[1, 2\]: expected 3 numbers"),
-        ("[plant]\nkind = 'modelica'\n", r"plant.kind = 'modelica': expected one of python, fmu"),
+        ("[plant]\nkind = 'modelica'\n", r"plant.kind = 'modelica': expected one of python, lin"),
         ("[plant]\nkind = 'fmu'\n", r"plant.kind = 'fmu' needs plant.fmu"),
         ("[scenario]\nvariants = ['ztd', 'zdt']\n", r"scenario.variants\[1\] = 'zdt'"),
         (

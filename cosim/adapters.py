@@ -1,0 +1,428 @@
+"""Python blocks that wire the product into a co-simulation: planners, path map + IK, sensors.
+
+Every class here follows zts_fmu.contract (named ports, reset, step at a fixed h, time as
+the step count n). The wiring of the runner's zero-time-delay variant, clock-driven form::
+
+    planner.s_plan, sd_plan --> shaper (ZeroDelayShaper, clock form) --s--> path_ik --q-->
+    shaper.tau -----------> planner                                   plant --q_link-->
+                                                                      tracker --p-->
+
+``planner`` and ``path_ik`` are feedthrough (static maps of their inputs); ``shaper.tau``
+is state-only, so the loop through the planner is not algebraic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from zts_fmu.contract import Block, Port, StepStatus
+from zts_fmu.errors import ZtsError
+
+__all__ = [
+    "AdapterError",
+    "ProfilePlanner",
+    "ProfileSource",
+    "ProgramSource",
+    "PathIk",
+    "Playback",
+    "JointOffset",
+    "TcpTracker",
+]
+
+
+class AdapterError(ZtsError, ValueError):
+    """An adapter block was built with bad arguments (shapes, noise, empty program)."""
+
+
+class ProfilePlanner(Block):
+    """The planner of the clock-driven shaper: answers s(tau) and ds/dtau for a given tau.
+
+    Ports: input ``tau`` [s] (planner time asked for); outputs ``s_plan`` [1] and
+    ``sd_plan`` [1/s], feedthrough of ``tau`` (a static map: no state).
+
+    Parameters
+    ----------
+    profile : zts_fmu.profiles.Profile, the planned rest-to-rest s(tau)
+    """
+
+    def __init__(self, profile, name: str = "planner") -> None:
+        super().__init__(
+            name,
+            input_ports={"tau": Port(1, default=(0.0,), unit="s")},
+            output_ports={"s_plan": Port(1, unit="1"), "sd_plan": Port(1, unit="1/s")},
+            feedthrough={"s_plan": ("tau",), "sd_plan": ("tau",)},
+        )
+        self.profile = profile
+        self._eval = profile.eval
+
+    def compute_outputs(self, n: int) -> None:
+        s, sd, _ = self._eval(float(self.inputs["tau"][0]))
+        self.outputs["s_plan"][0] = s
+        self.outputs["sd_plan"][0] = sd
+
+    def reset(self) -> None:
+        self.compute_outputs(0)
+
+    def step(self, n: int, h: float) -> int:
+        return StepStatus.OK
+
+
+class ProfileSource(Block):
+    """An unshaped (or offline-shaped) arc-length command: s, sd, sdd at t_n = n h.
+
+    State-only outputs (the planner's clock is the step count). Either a profile
+    (``eval(t) -> (s, sd, sdd)``, sampled at t_n = n h) or sampled arrays (m, 3), held at
+    their last s (at rest) after the last row.
+    """
+
+    def __init__(
+        self,
+        profile=None,
+        *,
+        h: float | None = None,
+        samples: np.ndarray | None = None,
+        name: str = "source",
+    ) -> None:
+        if profile is not None and not (h is not None and h > 0):
+            raise AdapterError(f"ProfileSource with a profile needs the step h > 0, got {h!r}")
+        if (profile is None) == (samples is None):
+            raise AdapterError("ProfileSource needs exactly one of a profile or samples (m, 3)")
+        if samples is not None:
+            samples = np.asarray(samples, dtype=float)
+            if samples.ndim != 2 or samples.shape[1] != 3 or samples.shape[0] < 1:
+                raise AdapterError(
+                    f"samples must have shape (m, 3) for s, sd, sdd, got {samples.shape}"
+                )
+        super().__init__(
+            name,
+            output_ports={
+                "s": Port(1, unit="1"),
+                "sd": Port(1, unit="1/s"),
+                "sdd": Port(1, unit="1/s^2"),
+            },
+        )
+        self.profile = profile
+        self.samples = samples
+        self.h = h
+
+    def _write(self, n: int) -> None:
+        if self.samples is not None:
+            row = self.samples[min(n, self.samples.shape[0] - 1)]
+            if n >= self.samples.shape[0]:
+                row = (row[0], 0.0, 0.0)  # held at rest after the last sample
+            s, sd, sdd = row
+        else:
+            s, sd, sdd = self.profile.eval(n * self.h)
+        self.outputs["s"][0] = s
+        self.outputs["sd"][0] = sd
+        self.outputs["sdd"][0] = sdd
+
+    def reset(self) -> None:
+        self._write(0)
+
+    def step(self, n: int, h: float) -> int:
+        self._write(n + 1)
+        return StepStatus.OK
+
+
+class ProgramSource(Block):
+    """A program of moves with dwells: the active move's index and its s at t_n.
+
+    Outputs ``segment`` (index of the move in progress, held during the dwell after it)
+    and ``s`` (its arc length). The moves run back to back: move i starts when move i - 1
+    is done plus its dwell. ``commands`` are sampled arrays (one per move, (m_i,) of s at
+    the step), so shaped and unshaped programs share this block.
+    """
+
+    def __init__(
+        self, commands: Sequence[np.ndarray], dwell_steps: Sequence[int], name: str = "program"
+    ) -> None:
+        if not commands:
+            raise AdapterError("a program needs at least one move")
+        if len(dwell_steps) != len(commands) - 1:
+            raise AdapterError(
+                f"a program of {len(commands)} moves needs {len(commands) - 1} dwells, "
+                f"got {len(dwell_steps)}"
+            )
+        super().__init__(name, output_ports={"segment": Port(1), "s": Port(1, unit="1")})
+        timeline_seg: list[np.ndarray] = []
+        timeline_s: list[np.ndarray] = []
+        for i, cmd in enumerate(commands):
+            cmd = np.asarray(cmd, dtype=float).reshape(-1)
+            timeline_seg.append(np.full(cmd.size, float(i)))
+            timeline_s.append(cmd)
+            if i < len(dwell_steps):
+                d = int(dwell_steps[i])
+                timeline_seg.append(np.full(d, float(i)))
+                timeline_s.append(np.full(d, cmd[-1]))
+        self.segment = np.concatenate(timeline_seg)
+        self.s = np.concatenate(timeline_s)
+        self.starts = np.flatnonzero(np.diff(self.segment, prepend=-1.0)).tolist()
+
+    def _write(self, n: int) -> None:
+        i = min(n, self.s.size - 1)
+        self.outputs["segment"][0] = self.segment[i]
+        self.outputs["s"][0] = self.s[i]
+
+    def reset(self) -> None:
+        self._write(0)
+
+    def step(self, n: int, h: float) -> int:
+        self._write(n + 1)
+        return StepStatus.OK
+
+
+class PathIk(Block):
+    """Path map and inverse kinematics: s, dS/dt, d2S/dt2 -> joint setpoints q, q', q''.
+
+    Ports: inputs ``s`` [1], ``sd`` [1/s] and ``sdd`` [1/s^2] (default 0) and, with several
+    paths, ``segment`` (which path); outputs ``q`` [rad], ``qd`` [rad/s], ``qdd``
+    [rad/s^2] and ``position`` [m], feedthrough of the inputs. IK is warm-started from the
+    previous sample (the first from ``q_warm``). The rates follow the chain rule through
+    the path: the TCP twist is (dp/ds, w_s) dS/dt, so q' = J^-1 twist, and
+    q'' = J^-1 (twist' - dJ/dt q'), with dJ/dt q' the frame's classical acceleration at
+    zero q'' (pinocchio); d2p/ds2 by a central difference of the path's tangent.
+
+    Parameters
+    ----------
+    paths : one path or a sequence of paths, each with ``pose(s) -> (p (3,), R (3, 3))``,
+        ``tangent(s) -> (1, 3)`` and ``angular_rate`` (3,) [rad per unit s]
+    kinematics : zts_fmu.kinematics.Kinematics
+    q_warm : array (nq,), IK start of the first sample [rad]
+    rates : bool, compute q' and q'' (False leaves them 0: cheaper)
+    """
+
+    def __init__(
+        self, paths, kinematics, q_warm, name: str = "path_ik", rates: bool = True
+    ) -> None:
+        paths = list(paths) if isinstance(paths, list | tuple) else [paths]
+        for i, p in enumerate(paths):
+            if not callable(getattr(p, "pose", None)):
+                raise AdapterError(f"path {i} has no pose(s) method")
+        q_warm = np.array(q_warm, dtype=float).reshape(-1)
+        if q_warm.size != kinematics.nq:
+            raise AdapterError(
+                f"q_warm has {q_warm.size} entries, the robot {kinematics.nq} joints"
+            )
+        inputs = {
+            "s": Port(1, unit="1"),
+            "sd": Port(1, default=(0.0,), unit="1/s"),
+            "sdd": Port(1, default=(0.0,), unit="1/s^2"),
+        }
+        deps: tuple[str, ...] = ("s", "sd", "sdd")
+        if len(paths) > 1:
+            inputs["segment"] = Port(1, default=(0.0,))
+            deps = deps + ("segment",)
+        nq = kinematics.nq
+        super().__init__(
+            name,
+            input_ports=inputs,
+            output_ports={
+                "q": Port(nq, unit="rad"),
+                "qd": Port(nq, unit="rad/s"),
+                "qdd": Port(nq, unit="rad/s^2"),
+                "position": Port(3, unit="m"),
+            },
+            feedthrough={k: deps for k in ("q", "qd", "qdd", "position")},
+        )
+        self.paths = paths
+        self.kinematics = kinematics
+        self.rates = bool(rates)
+        self._q0 = q_warm
+        self._q = q_warm.copy()
+        if self.rates:
+            import pinocchio as pin
+
+            self._pin = pin
+            self._model = kinematics.model
+            self._data = kinematics.model.createData()
+            self._fid = kinematics.frame_id
+            self._zero = np.zeros(nq)
+            self._twist = np.zeros(6)
+            self._e = 1e-4  # stencil half-width in s for dp/ds and d2p/ds2
+            self._w_s = {
+                id(p): np.asarray(getattr(p, "angular_rate", np.zeros(3)), dtype=float)
+                for p in paths
+            }
+            self._R0 = {id(p): np.asarray(p.pose(0.0)[1], dtype=float) for p in paths}
+
+    def _pose_rates(self, path, s: float):
+        # One vectorised call for p(s) and a 3-point stencil: scipy's Slerp costs ~90 us a
+        # call in a 1 kHz loop, so R(s) = exp(s [w_s]x) R(0) by Rodrigues (a slerp from R(0)
+        # turns at the constant world rate w_s), cross-checked against path.rotations in tests.
+        e = self._e
+        s0 = min(max(s, e), 1.0 - e)
+        pts = path.positions(np.array([s, s0 - e, s0 + e]))
+        w = self._w_s[id(path)]
+        R0 = self._R0[id(path)]
+        th = float(np.linalg.norm(w)) * s
+        if th == 0.0:
+            R = R0
+        else:
+            k = w / np.linalg.norm(w)
+            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            R = (np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)) @ R0
+        p = pts[0]
+        dp = (pts[2] - pts[1]) / (2 * e)
+        ps0 = pts[0] if s0 == s else path.positions(np.array([s0]))[0]
+        ddp = (pts[2] - 2 * ps0 + pts[1]) / (e * e)
+        return p, R, dp, ddp, w
+
+    def compute_outputs(self, n: int) -> None:
+        i = int(self.inputs["segment"][0]) if "segment" in self.inputs else 0
+        path = self.paths[i]
+        s = float(self.inputs["s"][0])
+        if not self.rates:
+            p, R = path.pose(s)
+            self._q = self.kinematics.ik(p, R, self._q)  # KinematicsError names the pose
+            self.outputs["q"][:] = self._q
+            self.outputs["position"][:] = p
+            return
+        p, R, dp, ddp, w_s = self._pose_rates(path, s)
+        self._q = self.kinematics.ik(p, R, self._q)
+        self.outputs["q"][:] = self._q
+        self.outputs["position"][:] = p
+        sd = float(self.inputs["sd"][0])
+        sdd = float(self.inputs["sdd"][0])
+        if sd == 0.0 and sdd == 0.0:
+            self.outputs["qd"][:] = 0.0
+            self.outputs["qdd"][:] = 0.0
+            return
+        pin = self._pin
+        J = self.kinematics.jacobian(self._q)
+        twist = self._twist
+        twist[:3] = dp * sd
+        twist[3:] = w_s * sd
+        qd = np.linalg.solve(J, twist)
+        # dJ/dt q': the frame's classical acceleration with q'' = 0
+        pin.forwardKinematics(self._model, self._data, self._q, qd, self._zero)
+        drift = pin.getFrameClassicalAcceleration(
+            self._model, self._data, self._fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        twist[:3] = ddp * sd * sd + dp * sdd - drift.linear
+        twist[3:] = w_s * sdd - drift.angular
+        self.outputs["qd"][:] = qd
+        self.outputs["qdd"][:] = np.linalg.solve(J, twist)
+
+    def reset(self) -> None:
+        self._q = self._q0.copy()
+
+    def step(self, n: int, h: float) -> int:
+        return StepStatus.OK
+
+
+class Playback(Block):
+    """Precomputed signals played back at the step: row n of each array at t_n (held after).
+
+    State-only outputs, for commands computed offline (joint- or Cartesian-shaped
+    baselines) that a planner would stream.
+
+    Parameters
+    ----------
+    signals : mapping port -> array (m, size) (or (m,) for size 1)
+    units : mapping port -> unit, optional
+    """
+
+    def __init__(
+        self,
+        signals: Mapping[str, np.ndarray],
+        units: Mapping[str, str] | None = None,
+        name: str = "playback",
+    ) -> None:
+        if not signals:
+            raise AdapterError("Playback needs at least one signal")
+        arrays = {}
+        for k, v in signals.items():
+            a = np.asarray(v, dtype=float)
+            a = a.reshape(-1, 1) if a.ndim == 1 else a
+            if a.ndim != 2 or a.shape[0] < 1:
+                raise AdapterError(f"signal {k!r} must be (m, size), got shape {np.shape(v)}")
+            arrays[k] = a
+        units = units or {}
+        super().__init__(
+            name,
+            output_ports={k: Port(a.shape[1], unit=units.get(k, "")) for k, a in arrays.items()},
+        )
+        self.signals = arrays
+
+    def _write(self, n: int) -> None:
+        for k, a in self.signals.items():
+            self.outputs[k][:] = a[min(n, a.shape[0] - 1)]
+
+    def reset(self) -> None:
+        self._write(0)
+
+    def step(self, n: int, h: float) -> int:
+        self._write(n + 1)
+        return StepStatus.OK
+
+
+class JointOffset(Block):
+    """y = u + offset (or u - offset): absolute joint angles to a plant linearised about q0.
+
+    Feedthrough of ``u``; the linear plants of modelica_like_models move about zero.
+    """
+
+    def __init__(self, offset, *, subtract: bool, unit: str = "rad", name: str = "offset") -> None:
+        off = np.array(offset, dtype=float).reshape(-1)
+        super().__init__(
+            name,
+            input_ports={"u": Port(off.size, unit=unit)},
+            output_ports={"y": Port(off.size, unit=unit)},
+            feedthrough={"y": ("u",)},
+        )
+        self._off = -off if subtract else off
+
+    def compute_outputs(self, n: int) -> None:
+        np.add(self.inputs["u"], self._off, out=self.outputs["y"])
+
+    def reset(self) -> None:
+        self.compute_outputs(0)
+
+    def step(self, n: int, h: float) -> int:
+        return StepStatus.OK
+
+
+class TcpTracker(Block):
+    """A laser tracker on the TCP: forward kinematics of the link angles plus white noise.
+
+    Ports: input ``q`` [rad] (link-side joint angles); outputs ``p`` [m] (measured, with
+    noise) and ``p_true`` [m] (noise-free), feedthrough of ``q``. The noise is Gaussian,
+    independent per coordinate and sample, standard deviation ``noise_mm``, from a seeded
+    generator that ``reset`` restarts (runs are reproducible).
+    """
+
+    def __init__(
+        self, kinematics, noise_mm: float = 0.0, seed: int = 0, name: str = "tracker"
+    ) -> None:
+        noise = float(noise_mm)
+        if not (np.isfinite(noise) and noise >= 0):
+            raise AdapterError(f"tracker noise_mm = {noise_mm!r}: it must be a finite number >= 0")
+        nq = kinematics.nq
+        super().__init__(
+            name,
+            input_ports={"q": Port(nq, unit="rad")},
+            output_ports={"p": Port(3, unit="m"), "p_true": Port(3, unit="m")},
+            feedthrough={"p": ("q",), "p_true": ("q",)},
+        )
+        self.kinematics = kinematics
+        self.sigma = noise * 1e-3
+        self.seed = int(seed)
+        self._rng = np.random.default_rng(self.seed)
+
+    def compute_outputs(self, n: int) -> None:
+        p, _R = self.kinematics.fk(self.inputs["q"])
+        self.outputs["p_true"][:] = p
+        if self.sigma:
+            self.outputs["p"][:] = p + self._rng.normal(0.0, self.sigma, 3)
+        else:
+            self.outputs["p"][:] = p
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+
+    def step(self, n: int, h: float) -> int:
+        return StepStatus.OK

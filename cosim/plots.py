@@ -1,0 +1,140 @@
+"""PNG figures of a run, after the seed paper's Fig. 1, 3, 10, 11 and 12 (matplotlib, Agg).
+
+- fig01_paths.png: commanded TCP paths of the shaping variants, drawn as the deviation
+  from the straight line against the position along it (paper Fig. 1);
+- fig03_arc_velocity.png: dS/dt of the unshaped, delayed and zero-time-delay commands
+  (paper Fig. 3: the shaped command ends earlier than the unshaped one);
+- fig10_motion.png: motion command and measured TCP of the unshaped and shaped moves, y
+  and z against time (paper Fig. 10);
+- fig11_z.png: z error around the end of the move (paper Fig. 11);
+- fig12_y.png: y error around the end of the move, delayed SI included (paper Fig. 12).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["write_figures", "FIGURES"]
+
+FIGURES = (
+    "fig01_paths.png",
+    "fig03_arc_velocity.png",
+    "fig10_motion.png",
+    "fig11_z.png",
+    "fig12_y.png",
+)
+
+_STYLE = {
+    "unshaped": dict(color="0.35", lw=1.4),
+    "joint": dict(color="tab:orange", lw=1.2),
+    "cartesian": dict(color="tab:purple", lw=1.2),
+    "delayed": dict(color="tab:brown", lw=1.2, ls="--"),
+    "ztd": dict(color="tab:blue", lw=1.6),
+    "ztd_identified": dict(color="tab:green", lw=1.6),
+    "jerk_limited": dict(color="tab:red", lw=1.2, ls=":"),
+}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _along_and_off(p: np.ndarray, a: np.ndarray, b: np.ndarray):
+    # position along the line a-b [m] and the distance from it [m]
+    d = (b - a) / np.linalg.norm(b - a)
+    rel = p - a
+    along = rel @ d
+    off = np.linalg.norm(rel - np.outer(along, d), axis=1)
+    return along, off
+
+
+def write_figures(out_dir: str, setup, runs: dict) -> list[str]:
+    """Write the five figures into out_dir; returns their file names (those drawn)."""
+    plt = _plt()
+    a = np.asarray(setup.path.positions([0.0])[0])
+    b = np.asarray(setup.path.positions([1.0])[0])
+    p_end = b
+    written: list[str] = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        fig.savefig(os.path.join(out_dir, name), dpi=110)
+        plt.close(fig)
+        written.append(name)
+
+    # Fig. 1: the commanded paths
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for name in ("unshaped", "joint", "cartesian", "ztd"):
+        if name in runs:
+            along, off = _along_and_off(runs[name].p_cmd, a, b)
+            ax.plot(along, off * 1e3, label=name, **_STYLE[name])
+    ax.set_xlabel("position along the line [m]")
+    ax.set_ylabel("commanded TCP off the path [mm]")
+    ax.set_title("Commanded paths (paper Fig. 1): only s-shaping keeps the line")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    save(fig, "fig01_paths.png")
+
+    # Fig. 3: arc velocity
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for name in ("unshaped", "delayed", "ztd", "ztd_identified"):
+        r = runs.get(name)
+        if r is not None and r.sd is not None:
+            ax.plot(r.t, r.sd, label=name, **_STYLE[name])
+    ax.axvline(setup.profile.duration, color="0.6", lw=0.8, ls=":")
+    ax.set_xlim(0, setup.profile.duration + 0.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("dS/dt [1/s]")
+    ax.set_title(f"Arc velocity (paper Fig. 3), t_acc = {setup.t_acc:g} s")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    save(fig, "fig03_arc_velocity.png")
+
+    # Fig. 10: command and measured motion
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    cmd = runs.get("unshaped")
+    for ax, k, lab in ((axes[0], 1, "y"), (axes[1], 2, "z")):
+        if cmd is not None:
+            ax.plot(cmd.t, cmd.p_cmd[:, k], color="k", lw=0.8, ls="--", label="command (unshaped)")
+        for name in ("unshaped", "ztd", "ztd_identified"):
+            if name in runs:
+                ax.plot(
+                    runs[name].t,
+                    runs[name].p_meas[:, k],
+                    label=f"{name} (measured)",
+                    **_STYLE[name],
+                )
+        ax.set_ylabel(f"{lab} [m]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    axes[0].set_title("Motion command, unshaped and shaped motion (paper Fig. 10)")
+    save(fig, "fig10_motion.png")
+
+    # Fig. 11 and 12: errors near the end
+    t0 = max(0.0, setup.profile.duration - 0.5)
+    for fig_name, k, lab, names in (
+        ("fig11_z.png", 2, "z", ("unshaped", "ztd", "ztd_identified")),
+        ("fig12_y.png", 1, "y", ("unshaped", "delayed", "ztd", "ztd_identified", "jerk_limited")),
+    ):
+        fig, ax = plt.subplots(figsize=(7.0, 4.0))
+        for name in names:
+            if name in runs:
+                r = runs[name]
+                sel = r.t >= t0
+                ax.plot(r.t[sel], (r.p_meas[sel, k] - p_end[k]) * 1e3, label=name, **_STYLE[name])
+        ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.08, label="within 1 mm")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"{lab} - {lab}_end [mm]")
+        ax.set_title(f"Effect in {lab} direction (paper Fig. {11 if k == 2 else 12})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        save(fig, fig_name)
+    return written

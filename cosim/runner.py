@@ -1,0 +1,555 @@
+"""The main job: the seed paper's experiment (section IV-C) as a co-simulation, all variants.
+
+For each variant the master runs one closed loop at the scenario's step::
+
+    command source --s, sd, sdd--> path map + IK --q, q', q''--> plant --q--> tracker --p-->
+
+with these command sources:
+
+- unshaped: the planned profile (time-optimal under the path speed and acceleration
+  limits when it is the trapezoid);
+- delayed: conventional shaping of s with the paper's SI shaper, no compression (ends
+  t_n late);
+- ztd: the clock-driven ZeroDelayShaper block with its planner in the loop (paper eq.
+  11-12, t_acc from the scenario);
+- ztd_identified: the same block with a shaper designed for the modes that
+  identification (paper IV-A) finds on this plant's unshaped run;
+- jerk_limited: a jerk-limited profile with the same speed and acceleration limits;
+- joint and cartesian: the unshaped joint (or Cartesian) command shaped axis by axis
+  (paper Fig. 1), played back with its derivatives.
+
+Every variant is measured the same way (cosim.metrics) on the tracker's TCP trace.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cosim.scenario import VARIANTS, Scenario
+from zts_fmu.errors import ZtsError
+
+__all__ = [
+    "RunnerError",
+    "Setup",
+    "VariantRun",
+    "build_setup",
+    "run_variant",
+    "run_scenario",
+    "sweep_job",
+    "identified_design",
+]
+
+
+class RunnerError(ZtsError, RuntimeError):
+    """A variant could not be built or its co-simulation failed (names variant and block)."""
+
+
+@dataclass
+class Setup:
+    """What every variant of one scenario shares: robot, path, profiles, shapers, plant."""
+
+    scenario: Scenario
+    h: float
+    n_steps: int
+    model: object
+    kinematics: object
+    path: object
+    q_start: np.ndarray
+    profile: object
+    jerk_profile: object
+    shaper: object
+    t_acc: float
+    rigid_bound_s: float
+    plant_factory: Callable[[], dict]
+    baselines: dict = field(default_factory=dict)
+    identified: dict | None = None
+
+
+@dataclass
+class VariantRun:
+    """One variant's recorded run and its metrics."""
+
+    name: str
+    t: np.ndarray
+    q_cmd: np.ndarray
+    p_cmd: np.ndarray
+    p_meas: np.ndarray
+    p_true: np.ndarray
+    q_link: np.ndarray
+    s: np.ndarray | None
+    sd: np.ndarray | None
+    metrics: dict
+    order: list[str]
+    events: list
+    wall_s: float
+    shaper: dict | None = None
+
+
+def _shaper_from_scenario(sc: Scenario):
+    from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+
+    kind = sc["shaper.kind"]
+    if kind == "paper":
+        return Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si (paper)")  # paper IV-B
+    if kind == "custom":
+        return Shaper(sc["shaper.amplitudes"], sc["shaper.times"], name="custom")
+    from zts_fmu.design import design
+
+    kw = {"freq": sc["shaper.freq"], "zeta": sc["shaper.zeta"]}
+    if kind == "si":
+        kw.update(band=sc["shaper.band"], vtol=sc["shaper.vtol"], impulses=sc["shaper.impulses"])
+    return design(kind, **kw).shaper
+
+
+def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
+    kind = sc["plant.kind"]
+    fscale, dscale = sc["plant.frequency_scale"], sc["plant.damping_scale"]
+    if kind == "python":
+        from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
+        from modelica_like_models.flexible_robot import FlexibleJointRobot, default_parameters
+
+        params = default_parameters(
+            model,
+            freq_hz=np.asarray(TABLE_I_FREQ_HZ) * fscale,
+            zeta=np.asarray(TABLE_I_ZETA) * dscale,
+        )
+
+        def make():
+            blk = FlexibleJointRobot(h, params, q_init=q_start, model=model, name="plant")
+            return {
+                "block": blk,
+                "q_ref": "q_ref",
+                "qd_ref": "qd_ref",
+                "qdd_ref": "qdd_ref",
+                "q_out": "q",
+                "offset": False,
+            }
+
+        return make
+    if kind == "linear":
+        from modelica_like_models.axis import (
+            TABLE_I_FREQ_HZ,
+            TABLE_I_ZETA,
+            LinearPlantBlock,
+            table_one_plant,
+        )
+
+        plant = table_one_plant(
+            freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * fscale),
+            zeta=tuple(np.asarray(TABLE_I_ZETA) * dscale),
+        )
+        blk_proto = LinearPlantBlock(plant, h, name="plant")
+
+        def make():
+            return {
+                "block": blk_proto,
+                "q_ref": "q_ref",
+                "qd_ref": "v_ff",
+                "qdd_ref": None,
+                "q_out": "q_link",
+                "offset": True,
+            }
+
+        return make
+    if kind == "fmu":
+        from cosim.fmu_block import FmuBlock
+
+        path = sc["plant.fmu"]
+        if fscale != 1.0 or dscale != 1.0:
+            raise RunnerError(
+                "plant.frequency_scale and plant.damping_scale apply to the Python plants; "
+                "the plant FMU carries its own modes (rebuild it to change them)"
+            )
+
+        def make():
+            blk = FmuBlock(path, name="plant")
+            for port in ("q_ref", "q_link"):
+                if port not in blk.input_ports and port not in blk.output_ports:
+                    raise RunnerError(f"plant FMU {path!r} has no port {port!r}")
+            return {
+                "block": blk,
+                "q_ref": "q_ref",
+                "qd_ref": "v_ff" if "v_ff" in blk.input_ports else None,
+                "qdd_ref": None,
+                "q_out": "q_link",
+                "offset": True,
+            }
+
+        return make
+    raise RunnerError(f"plant.kind = {kind!r} is not supported")  # the scenario checks first
+
+
+def build_setup(sc: Scenario) -> Setup:
+    """Robot, path, profiles, shaper and plant of a scenario (shared by its variants)."""
+    from cosim.metrics import rigid_bound
+    from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import LinePath
+    from zts_fmu.profiles import JerkLimitedProfile, make_profile
+
+    if sc["path.kind"] != "line":
+        raise RunnerError("path.kind = 'program' runs through run_program; use a line here")
+    h = sc["scenario.step"]
+    model = build_model()
+    kin = Kinematics(model)
+    path = LinePath(sc["path.start"], sc["path.end"], R_TOOL_DOWN, R_TOOL_DOWN)
+    p0, _ = path.pose(0.0)
+    q_start = kin.ik(p0, R_TOOL_DOWN, np.array(Q0))
+    L = path.length
+    v, a, j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
+    kind = {"jerk_limited": "jerk"}.get(sc["profile.kind"], sc["profile.kind"])
+    profile = make_profile(kind, L, v, a, j)
+    jerk = JerkLimitedProfile(L, v, a, j)
+    shaper = _shaper_from_scenario(sc)
+    return Setup(
+        scenario=sc,
+        h=h,
+        n_steps=sc.n_steps,
+        model=model,
+        kinematics=kin,
+        path=path,
+        q_start=q_start,
+        profile=profile,
+        jerk_profile=jerk,
+        shaper=shaper,
+        t_acc=sc["ztd.t_acc"],
+        rigid_bound_s=rigid_bound(L, v, a),
+        plant_factory=_plant_factory(sc, h, q_start, model),
+    )
+
+
+def _baselines(setup: Setup) -> dict:
+    # joint and Cartesian shaping of paper Fig. 1 (zts_fmu.paths), computed once
+    if not setup.baselines:
+        from zts_fmu.paths import compare_variants
+
+        setup.baselines = compare_variants(
+            setup.path,
+            setup.profile,
+            setup.shaper,
+            setup.t_acc,
+            setup.h,
+            setup.kinematics,
+            setup.q_start,
+        )
+    return setup.baselines
+
+
+def _rates(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    # second-order central differences of a sampled joint command (np.gradient)
+    qd = np.gradient(q, h, axis=0)
+    qdd = np.gradient(qd, h, axis=0)
+    return qd, qdd
+
+
+def _wire(setup: Setup, variant: str, shaper=None):
+    """The master and blocks of one variant; returns (master, n_steps, shaper used)."""
+    from cosim.adapters import (
+        JointOffset,
+        PathIk,
+        Playback,
+        ProfilePlanner,
+        ProfileSource,
+        TcpTracker,
+    )
+    from cosim.master import Master
+    from zts_fmu.block import ZeroDelayShaper
+    from zts_fmu.ztd import delayed_shape
+
+    sc = setup.scenario
+    h = setup.h
+    m = Master(h)
+    used = None
+    if variant in ("joint", "cartesian"):
+        base = _baselines(setup)[variant]
+        qd, qdd = _rates(base.q, h)
+        cmd = Playback(
+            {"q": base.q, "qd": qd, "qdd": qdd, "position": base.positions},
+            units={"q": "rad", "qd": "rad/s", "qdd": "rad/s^2", "position": "m"},
+            name="command",
+        )
+        m.add(cmd)
+        used = setup.shaper
+    else:
+        cmd = m.add(PathIk(setup.path, setup.kinematics, setup.q_start, name="command"))
+        if variant in ("unshaped", "jerk_limited"):
+            prof = setup.profile if variant == "unshaped" else setup.jerk_profile
+            m.add(ProfileSource(prof, h=h, name="source"))
+        elif variant == "delayed":
+            r = delayed_shape(setup.profile, setup.shaper, h)
+            m.add(ProfileSource(samples=np.c_[r.s, r.sd, r.sdd], name="source"))
+            used = setup.shaper
+        elif variant in ("ztd", "ztd_identified"):
+            used = setup.shaper if variant == "ztd" else shaper
+            blk = ZeroDelayShaper(used, h, setup.t_acc, form="clock", name="source")
+            blk.begin(setup.profile.duration)
+            m.add(blk)
+            m.add(ProfilePlanner(setup.profile, name="planner"))
+            m.connect("source.tau", "planner.tau")
+            m.connect("planner.s_plan", "source.s_plan")
+            m.connect("planner.sd_plan", "source.sd_plan")
+        else:
+            raise RunnerError(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)})")
+        for port in ("s", "sd", "sdd"):
+            m.connect(f"source.{port}", f"command.{port}")
+        m.record("source.s", "source.sd")
+    plant = setup.plant_factory()
+    pb = m.add(plant["block"])
+    if plant["offset"]:
+        # the linear plants move about zero: subtract the start pose, add it back after
+        m.add(JointOffset(setup.q_start, subtract=True, name="to_plant"))
+        m.add(JointOffset(setup.q_start, subtract=False, name="from_plant"))
+        m.connect("command.q", "to_plant.u")
+        m.connect("to_plant.y", f"plant.{plant['q_ref']}")
+        m.connect(f"plant.{plant['q_out']}", "from_plant.u")
+        q_link = "from_plant.y"
+    else:
+        m.connect("command.q", f"plant.{plant['q_ref']}")
+        q_link = f"plant.{plant['q_out']}"
+    if plant["qd_ref"]:
+        m.connect("command.qd", f"plant.{plant['qd_ref']}")
+    if plant["qdd_ref"]:
+        m.connect("command.qdd", f"plant.{plant['qdd_ref']}")
+    m.add(TcpTracker(setup.kinematics, sc["tracker.noise_mm"], sc["tracker.seed"], name="tracker"))
+    m.connect(q_link, "tracker.q")
+    m.record("command.q", "command.position", "tracker.p", "tracker.p_true", q_link)
+    del pb
+    return m, used, q_link
+
+
+def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
+    """Run one variant's co-simulation and measure it.
+
+    Raises
+    ------
+    RunnerError
+        The co-simulation stopped (naming the block and time) or the variant is unknown.
+    """
+    from cosim.metrics import move_metrics
+    from zts_fmu.paths import path_deviation
+
+    m, used, q_link = _wire(setup, variant, shaper)
+    res = m.run(setup.n_steps)
+    if not res.ok:
+        raise RunnerError(f"variant {variant!r}: {res.error}")
+    p_cmd = res["command.position"]
+    q_cmd = res["command.q"]
+    # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
+    p_fk = np.array([setup.kinematics.fk(q)[0] for q in q_cmd])
+    dev = path_deviation(setup.path, p_fk).position
+    metrics = move_metrics(res.t, res["tracker.p"], p_fk, dev)
+    del p_cmd
+    return VariantRun(
+        name=variant,
+        t=res.t,
+        q_cmd=q_cmd,
+        p_cmd=p_fk,
+        p_meas=res["tracker.p"],
+        p_true=res["tracker.p_true"],
+        q_link=res[q_link],
+        s=res.signals.get("source.s", None)[:, 0] if "source.s" in res.signals else None,
+        sd=res.signals.get("source.sd", None)[:, 0] if "source.sd" in res.signals else None,
+        metrics=metrics,
+        order=res.order,
+        events=[e.__dict__ for e in res.events],
+        wall_s=res.wall_s,
+        shaper=None if used is None else used.to_dict(),
+    )
+
+
+def identified_design(setup: Setup, unshaped: VariantRun) -> dict:
+    """Identify the plant's modes from the unshaped run (paper IV-A) and design a shaper.
+
+    The unshaped run's tracker trace after the move end is fitted joint by joint (joint
+    velocities through the Jacobian, paper eq. 13; FFT then least squares, eq. 14-16). The
+    modes found with a vibration amplitude of at least a fifth of the largest are kept;
+    an SI shaper (paper eq. 9, 15 % on the band) is designed over their frequency band
+    widened by 10 % each side, at their smallest damping. With no mode found, the
+    scenario's shaper is kept and the summary says so.
+    """
+    from zts_fmu.design import design
+    from zts_fmu.identification import identify_modes
+
+    t_end = unshaped.metrics["move_end_s"]
+    q_rest = unshaped.q_cmd[-1]
+    window = float(unshaped.t[-1] - t_end) - 0.05
+    info: dict = {"modes": [], "kept": [], "band_hz": None, "shaper": None, "fallback": ""}
+    try:
+        ident = identify_modes(
+            unshaped.t,
+            unshaped.p_meas,
+            q_rest,
+            setup.kinematics,
+            t_start=t_end,
+            window_s=min(2.5, window),
+        )
+    except ZtsError as exc:
+        info["fallback"] = f"identification failed: {exc}"
+        return {**info, "shaper_obj": setup.shaper}
+    info["modes"] = [mo.as_json() for mo in ident.modes]
+    found = [mo for mo in ident.modes if mo.found]
+    if not found:
+        info["fallback"] = "no mode found: the scenario's shaper is used"
+        return {**info, "shaper_obj": setup.shaper}
+    amp = max(mo.amplitude for mo in found)
+    kept = [mo for mo in found if mo.amplitude >= 0.2 * amp]
+    f_lo = min(mo.freq_hz for mo in kept) * 0.9
+    f_hi = max(mo.freq_hz for mo in kept) * 1.1
+    zeta = max(0.0, min(min(mo.zeta for mo in kept), 0.3))
+    d = design(
+        "si", band=(f_lo, f_hi), zeta=zeta, vtol=0.15, impulses=3 if f_hi / f_lo < 1.6 else 4
+    )
+    info.update(
+        kept=[mo.joint for mo in kept],
+        band_hz=[f_lo, f_hi],
+        zeta=zeta,
+        worst_residual=d.worst_residual,
+        shaper=d.shaper.to_dict(),
+    )
+    return {**info, "shaper_obj": d.shaper}
+
+
+def _progress(msg: str, quiet: bool) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def run_scenario(
+    sc: Scenario,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    plots: bool = True,
+    mcap: bool = True,
+    quiet: bool = False,
+    variants: list[str] | None = None,
+) -> dict:
+    """Run every variant of a scenario side by side; write the run folder.
+
+    Returns
+    -------
+    dict, the summary: "variants" (name -> metrics), "rigid_bound_s", "run_dir", "mcap",
+    and details ("scenario", "shapers", "identification", "timing", "orders").
+    """
+    t_start = time.perf_counter()
+    names = list(variants or sc["scenario.variants"])
+    _progress(
+        f"zts run: {sc['scenario.name']}: {len(names)} variants, "
+        f"{sc.n_steps} steps of {sc['scenario.step'] * 1e3:g} ms each",
+        quiet,
+    )
+    setup = build_setup(sc)
+    runs: dict[str, VariantRun] = {}
+    order = list(names)
+    if "ztd_identified" in order and "unshaped" not in order:
+        order.insert(0, "unshaped")  # identification measures the unshaped run
+    for i, name in enumerate(order):
+        t0 = time.perf_counter()
+        shaper = None
+        if name == "ztd_identified":
+            setup.identified = identified_design(setup, runs["unshaped"])
+            shaper = setup.identified["shaper_obj"]
+        runs[name] = run_variant(setup, name, shaper)
+        mt = runs[name].metrics
+        settle = "never" if mt["settle_s"] is None else f"{mt['settle_s']:.3f} s"
+        _progress(
+            f"  [{i + 1}/{len(order)}] {name:<15} settled {settle}, overshoot "
+            f"{mt['overshoot_mm']:.2f} mm ({time.perf_counter() - t0:.1f} s)",
+            quiet,
+        )
+    out = None
+    if out_dir is not None or plots or mcap:
+        out = (
+            os.fspath(out_dir)
+            if out_dir is not None
+            else os.path.join("runs", time.strftime("%Y%m%d-%H%M%S"))
+        )
+        os.makedirs(out, exist_ok=True)
+    summary = {
+        "variants": {n: runs[n].metrics for n in names},
+        "rigid_bound_s": setup.rigid_bound_s,
+        "run_dir": None if out is None else os.path.abspath(out),
+        "mcap": None,
+        "scenario": sc.to_dict(),
+        "shapers": {n: runs[n].shaper for n in names if runs[n].shaper},
+        "identification": None
+        if setup.identified is None
+        else {k: v for k, v in setup.identified.items() if k != "shaper_obj"},
+        "orders": {n: runs[n].order for n in names},
+        "unshaped_T_s": setup.profile.duration,
+        "timing": {n: runs[n].wall_s for n in names},
+    }
+    if out is not None and mcap:
+
+        mpath = os.path.join(out, "run.mcap")
+        write_mcap(mpath, sc, runs, summary)
+        summary["mcap"] = os.path.abspath(mpath)
+    if out is not None and plots:
+        from cosim.plots import write_figures
+
+        summary["figures"] = write_figures(out, setup, runs)
+    summary["wall_s"] = time.perf_counter() - t_start
+    if out is not None:
+        with open(os.path.join(out, "summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+    _progress(
+        f"zts run: done in {summary['wall_s']:.1f} s" + (f", results in {out}" if out else ""),
+        quiet,
+    )
+    return summary
+
+
+def write_mcap(path: str, sc: Scenario, runs: dict, summary: dict, every: int = 10) -> None:
+    """The run log: per variant joint setpoints and link states, TCP poses, s; metrics."""
+    from cosim.mcap_log import RunLog
+    from modelica_like_models.robot import JOINT_NAMES
+
+    with RunLog(path, scenario=sc.to_dict(), scenario_toml=sc.text) as rl:
+        for name, r in runs.items():
+            sel = slice(None, None, every)  # 100 Hz of a 1 kHz run: enough to view
+            t = r.t[sel]
+            rl.joint_states(f"/{name}/joint_setpoints", t, JOINT_NAMES, r.q_cmd[sel])
+            rl.joint_states(f"/{name}/joint_states", t, JOINT_NAMES, r.q_link[sel])
+            rl.frame_transforms(f"/{name}/tcp", t, "base_link", "tcp", r.p_meas[sel])
+            rl.frame_transforms(
+                f"/{name}/tcp_setpoint", t, "base_link", "tcp_setpoint", r.p_cmd[sel]
+            )
+            if r.s is not None:
+                rl.scalars(f"/{name}/setpoint", t, {"s": r.s[sel], "sd": r.sd[sel]})
+            for ev in r.events:
+                rl.log(ev["t"], ev["level"], ev["message"], name=f"{name}/{ev['block']}")
+            rl.log(r.metrics["move_end_s"], "info", f"{name}: move end", name=name)
+            if r.metrics["settle_s"] is not None:
+                rl.log(r.metrics["settle_s"], "info", f"{name}: settled within 1 mm", name=name)
+            rl.metrics(name, r.metrics)
+        rl.metrics("run", {"rigid_bound_s": summary["rigid_bound_s"]})
+
+
+def sweep_job(sc: Scenario, variants: tuple[str, ...] = ("ztd",)) -> dict:
+    """One sweep point: the given variants' metrics as flat "variant.metric" keys."""
+    setup = build_setup(sc)
+    out: dict[str, float | None] = {"rigid_bound_s": setup.rigid_bound_s}
+    runs: dict[str, VariantRun] = {}
+    need = list(variants)
+    if "ztd_identified" in need and "unshaped" not in need:
+        need.insert(0, "unshaped")
+    for name in need:
+        shaper = None
+        if name == "ztd_identified":
+            shaper = identified_design(setup, runs["unshaped"])["shaper_obj"]
+        runs[name] = run_variant(setup, name, shaper)
+    for name in variants:
+        for k, v in runs[name].metrics.items():
+            out[f"{name}.{k}"] = v
+    return out
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
