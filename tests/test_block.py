@@ -172,3 +172,33 @@ def test_bad_input_is_caught_at_construction_or_load():
         clk.load(PROFILES[0])
     with pytest.raises(ZtdError, match="before reset"):
         ZeroDelayShaper(SI, H, 0.2).reset()
+
+
+def test_block_against_c_core():
+    # The C core implements the same rule with its built-in quintic and trapezoid.
+    core_mod = pytest.importorskip("zts_fmu.core")
+    try:
+        core_mod.core_library()
+    except core_mod.CCompilerError as exc:  # pragma: no cover - machine without a compiler
+        pytest.skip(str(exc))
+    for name, prof in (("quintic", QuinticProfile(1.7)), ("trapezoid", TrapezoidProfile(1.7))):
+        core = core_mod.CCore(SI, step=H, t_acc=0.2, move_duration=1.7, profile=name)
+        s, sd, sdd, done = core.run_exact(1700)
+        blk = ZeroDelayShaper(SI, H, 0.2)
+        blk.load(prof)
+        rows = blk.run(1700)
+        np.testing.assert_allclose(rows[:, 0], s, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rows[:, 1], sd, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rows[:, 2], sdd, rtol=0, atol=1e-12)
+        assert int(np.argmax(done)) == blk.n_done
+        clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
+        clk.begin(1.7)
+        rows = _run_clock(clk, prof, 1700)
+        ext = core_mod.CCore(SI, step=H, t_acc=0.2, move_duration=1.7, profile="external")
+        s, sd, sdd, done, _ = ext.run_streaming(lambda t, p=prof: p.eval(t)[:2], 1700)
+        np.testing.assert_allclose(rows[:, 0], s, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rows[:, 1], sd, rtol=0, atol=1e-11)
+        # Curvature: Hermite second differences carry round-off times 1/h^2 = 1e6, and the
+        # two implementations sum in different orders.
+        np.testing.assert_allclose(rows[:, 2], sdd, rtol=0, atol=1e-7)
+        assert int(np.argmax(done)) == clk.n_done

@@ -1,0 +1,135 @@
+"""Per-step cost of the Python ZeroDelayShaper block (scalar s), beside its peers.
+
+Peers, measured in the same run: the C core through ctypes (one ztd_step call per step
+from Python), and a Ruckig 1-DOF online update per step (what a user would run instead
+of shaping: a jerk-limited generator). Prints medians over repeats, in microseconds.
+
+    python benchmarks/bench_block.py [--repeats N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from zts_fmu.block import ZeroDelayShaper
+from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile
+from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+
+H = 1e-3
+T_ACC = 0.2
+
+
+def _per_step(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        steps = fn()
+        times.append((time.perf_counter() - t0) / steps * 1e6)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    args = ap.parse_args()
+    shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+    rows = []
+    for name, prof in (
+        ("quintic", QuinticProfile(1.7)),
+        ("jerk", JerkLimitedProfile(1.0, 1.0, 2.0, 10.0)),
+    ):
+        seg = ZeroDelayShaper(shaper, H, T_ACC)
+
+        def run_segment(seg=seg, prof=prof):
+            seg.load(prof)
+            n = 0
+            advance = seg.advance
+            while not advance():
+                n += 1
+            return n + 1
+
+        clk = ZeroDelayShaper(shaper, H, T_ACC, form="clock")
+
+        def run_clock(clk=clk, prof=prof):
+            clk.begin(prof.duration)
+            ev, tau_next, push = prof.eval, clk.tau_next, clk.push
+            n = 0
+            done = False
+            while not done:
+                s, sd, _ = ev(tau_next())
+                done = push(s, sd)
+                n += 1
+            return n
+
+        def planner_only(clk=clk, prof=prof):
+            ev = prof.eval
+            n = round((prof.duration - T_ACC + shaper.duration) / H) + 2
+            k = (prof.duration - T_ACC) / prof.duration
+            for m in range(n):
+                ev(min(m * H / k, prof.duration))
+            return n
+
+        rows.append(
+            (f"python block, segment form (exact), {name}", _per_step(run_segment, args.repeats))
+        )
+        rows.append(
+            (
+                f"python block, clock form (streaming) incl. planner, {name}",
+                _per_step(run_clock, args.repeats),
+            )
+        )
+        rows.append(
+            (
+                f"  of which the planner's s(tau) evaluation, {name}",
+                _per_step(planner_only, args.repeats),
+            )
+        )
+
+    try:
+        from zts_fmu.core import CCore
+
+        core = CCore(shaper, step=H, t_acc=T_ACC, move_duration=1.7, profile="quintic")
+        lib, ref = core._lib, core._ref
+
+        def run_c():
+            core.start()
+            n = 1700
+            step = lib.ztd_step
+            for _ in range(n):
+                step(ref, 0.0, 0.0)
+            return n
+
+        rows.append(("peer: C core via ctypes, exact, quintic", _per_step(run_c, args.repeats)))
+    except Exception as exc:  # no compiler: report and go on
+        rows.append((f"peer: C core unavailable ({exc})", float("nan")))
+
+    from ruckig import InputParameter, OutputParameter, Result, Ruckig
+
+    def run_ruckig():
+        otg = Ruckig(1, H)
+        inp = InputParameter(1)
+        out = OutputParameter(1)
+        inp.current_position = [0.0]
+        inp.target_position = [1.0]
+        inp.max_velocity = [1.0]
+        inp.max_acceleration = [2.0]
+        inp.max_jerk = [10.0]
+        n = 0
+        while otg.update(inp, out) == Result.Working:
+            out.pass_to_input(inp)
+            n += 1
+        return max(n, 1)
+
+    rows.append(
+        ("peer: Ruckig 1-DOF online update (Python binding)", _per_step(run_ruckig, args.repeats))
+    )
+    width = max(len(r[0]) for r in rows)
+    print(f"{'per step, median of ' + str(args.repeats) + ' runs':<{width}}  [us]")
+    for label, us in rows:
+        print(f"{label:<{width}}  {us:8.3f}")
+
+
+if __name__ == "__main__":
+    main()
