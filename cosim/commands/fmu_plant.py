@@ -1,0 +1,197 @@
+"""`zts fmu build-plant`: the linear Table I plant as a co-simulation FMU (FMI 2.0 or 3.0).
+
+    zts fmu build-plant [--fmi 2|3] [--out DIR] [--step H] [--json]
+
+The decoupled six-axis plant (``modelica_like_models.axis.table_one_plant``) is discretised
+exactly with a zero-order hold at the step H (python-control ``sample_system``) and
+compiled into an FMU whose inputs are the joint position setpoints ``j<i>_q_ref`` [rad] and
+velocity feedforwards ``j<i>_v_ff`` [rad/s], and whose outputs are the link positions
+``j<i>_q_link`` [rad], link velocities ``j<i>_qd_link`` [rad/s] and motor positions
+``j<i>_q_motor`` [rad, link units]. After building, the FMU is checked by fmpy's validation
+and run through fmpy against the Python block on a test move; --json prints one object
+with the path, the variable names, the validation problems and that largest deviation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from cosim.cli import CliError
+
+__all__ = ["register", "run", "build_plant_fmu", "run_plant_fmu", "move_inputs"]
+
+MODEL_IDENTIFIER = "zts_plant"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "build-plant",
+        help="build the linear Table I plant as an FMU",
+        description="Build the six-axis decoupled flexible-joint plant as a C co-simulation "
+        "FMU (exact zero-order-hold discretisation), validate it with fmpy and compare it "
+        "with the Python model.",
+    )
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (2)")
+    p.add_argument("--out", default=".", metavar="DIR", help="output folder (.)")
+    p.add_argument("--step", type=float, default=1e-3, metavar="H", help="step [s] (1e-3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def build_plant_fmu(fmi_version: int = 2, out_dir=".", h: float = 1e-3, plant=None):
+    """Build the plant FMU; returns (path, continuous python-control system, ZOH system)."""
+    import control as ct
+
+    from modelica_like_models.axis import table_one_plant
+    from zts_fmu.fmu_build import build_lti_fmu
+
+    sys_c = (plant or table_one_plant()).state_space()
+    sys_d = ct.sample_system(sys_c, h, method="zoh")
+    path = build_lti_fmu(
+        sys_d.A,
+        sys_d.B,
+        sys_d.C,
+        sys_d.D,
+        step=h,
+        input_names=list(sys_c.input_labels),
+        output_names=list(sys_c.output_labels),
+        fmi_version=fmi_version,
+        out_dir=out_dir,
+        model_identifier=MODEL_IDENTIFIER,
+        description="six-axis flexible-joint servo plant ringing at the paper's Table I "
+        "modes, exact zero-order-hold discretisation",
+        stop_time=2.0,
+    )
+    return path, sys_c, sys_d
+
+
+def move_inputs(n_steps: int, h: float, n_axes: int = 6):
+    """A test move: quintic setpoints (0.1 i rad on joint i over 0.5 s) with feedforward.
+
+    Returns (n_steps, 2 n_axes): q_ref columns, then v_ff columns.
+    """
+    import numpy as np
+
+    t = np.arange(n_steps) * h
+    u = np.clip(t / 0.5, 0.0, 1.0)
+    s = u**3 * (10 - 15 * u + 6 * u * u)
+    sd = 30 * u**2 * (1 - u) ** 2 / 0.5
+    amp = 0.1 * np.arange(1, n_axes + 1)
+    return np.hstack([np.outer(s, amp), np.outer(sd, amp)])
+
+
+def run_plant_fmu(path, inputs, h: float, *, timer=None):
+    """Run an FMU through fmpy's FMU2Slave/FMU3Slave, the block contract's order.
+
+    At t_n: set the inputs u_n, read the outputs y_n, doStep. Returns (n_steps, n_outputs).
+    ``timer`` (a callable returning seconds), if given, makes the function return
+    (outputs, seconds spent in the stepping loop) as well.
+    """
+    import shutil
+
+    import numpy as np
+    from fmpy import extract, read_model_description
+
+    md = read_model_description(str(path))
+    unzip = extract(str(path))
+    ins = [v for v in md.modelVariables if v.causality == "input"]
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    vr_in = [v.valueReference for v in ins]
+    vr_out = [v.valueReference for v in outs]
+    fmi3 = md.fmiVersion.startswith("3")
+    try:
+        if fmi3:
+            from fmpy.fmi3 import FMU3Slave
+
+            fmu = FMU3Slave(
+                guid=md.guid,
+                unzipDirectory=unzip,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="plant",
+            )
+            fmu.instantiate()
+            fmu.enterInitializationMode(startTime=0.0)
+            fmu.exitInitializationMode()
+            set_, get_ = fmu.setFloat64, fmu.getFloat64
+        else:
+            from fmpy.fmi2 import FMU2Slave
+
+            fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=unzip,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="plant",
+            )
+            fmu.instantiate()
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            set_, get_ = fmu.setReal, fmu.getReal
+        inputs = np.asarray(inputs, dtype=float)
+        out = np.empty((inputs.shape[0], len(vr_out)))
+        rows = inputs.tolist()
+        start = timer() if timer else 0.0
+        for n, row in enumerate(rows):
+            set_(vr_in, row)
+            out[n] = get_(vr_out)
+            fmu.doStep(currentCommunicationPoint=n * h, communicationStepSize=h)
+        elapsed = (timer() - start) if timer else 0.0
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        shutil.rmtree(unzip, ignore_errors=True)
+    return (out, elapsed) if timer else out
+
+
+def _python_outputs(sys_c, inputs, h):
+    import numpy as np
+
+    from modelica_like_models.axis import LinearPlantBlock
+
+    block = LinearPlantBlock(sys_c, h)
+    block.reset()
+    n = block.n_axes
+    out = np.empty((inputs.shape[0], 3 * n))
+    for k, row in enumerate(inputs):
+        block.set_input("q_ref", row[:n])
+        block.set_input("v_ff", row[n:])
+        out[k, :n] = block.outputs["q_link"]
+        out[k, n : 2 * n] = block.outputs["qd_link"]
+        out[k, 2 * n :] = block.outputs["q_motor"]
+        block.step(k, h)
+    return out
+
+
+def run(args) -> int:
+    import numpy as np
+    from fmpy.validation import validate_fmu
+
+    if not (math.isfinite(args.step) and 0 < args.step <= 0.1):
+        raise CliError(f"--step must be in (0, 0.1] s, got {args.step}")
+    print(f"building the plant FMU (FMI {args.fmi}) in {args.out}", file=sys.stderr)
+    path, sys_c, _ = build_plant_fmu(args.fmi, args.out, args.step)
+    problems = list(validate_fmu(str(path)))
+    n_steps = int(round(2.0 / args.step))
+    u = move_inputs(n_steps, args.step)
+    y_fmu = run_plant_fmu(path, u, args.step)
+    y_py = _python_outputs(sys_c, u, args.step)
+    err = float(np.max(np.abs(y_fmu - y_py)))
+    out = {
+        "fmu": str(path),
+        "fmi": args.fmi,
+        "step": args.step,
+        "model_identifier": MODEL_IDENTIFIER,
+        "inputs": list(sys_c.input_labels),
+        "outputs": list(sys_c.output_labels),
+        "states": int(sys_c.nstates),
+        "validation_problems": problems,
+        "max_abs_error_vs_python": err,
+        "compared_steps": n_steps,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{path}: {len(problems)} validation problems, max |FMU - Python| = {err:.3g}")
+    return 0 if not problems else 1
