@@ -249,6 +249,14 @@ def test_si_free_impulses_5_percent_figure():
     assert d.worst_residual <= 0.05 + 1e-3
 
 
+def test_si_wide_band_reaches_the_short_optimum():
+    # 2-8 Hz with 4 impulses: 200 random SLSQP starts find 0.5219 s; the structured
+    # starts alone stop in a local optimum at 0.7265 s, so this needs the wide-band search.
+    d = si(vtol=0.15, zeta=0.1, band=(2.0, 8.0), impulses=4)
+    assert d.worst_residual <= 0.15 + 1e-3
+    assert d.shaper.duration == pytest.approx(0.5219, abs=2e-3)
+
+
 def test_si_damping_range_holds_its_worst_case():
     nominal = si(F0, Z0, 0.15, band=BAND)
     ranged = si(F0, vtol=0.15, band=BAND, zeta_range=(0.0, 0.2))

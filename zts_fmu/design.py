@@ -44,6 +44,7 @@ VERIFY_FACTOR = 10  # dense verification grid: at least this many times the desi
 MIN_VERIFY_POINTS = 1000
 # SI's worst V on the dense grid may exceed V0 by this much before the samples are refined.
 SI_VERIFY_SLACK = 1e-4
+SI_RANDOM_STARTS = 24  # fallback starts when the structured ones find nothing feasible
 
 
 @dataclass(frozen=True)
@@ -432,10 +433,14 @@ def _si_starts(n: int, f0: float, z0: float, v0: float, lo: float, hi: float):
         except ShaperError:
             pass
     starts.append((base.amplitudes, base.times))
-    # Narrower tolerances and bands allow shorter shapers: squeezed guesses reach them.
+    # Narrower tolerances and bands allow shorter shapers: squeezed guesses reach them;
+    # wide bands need the long periods of the low end: a guess designed there.
     width = (hi - lo) / f0
     for scale in (0.8, 0.65) if width < 0.6 else (0.9,):
         starts.append((base.amplitudes, base.times * scale))
+    if width >= 0.6:
+        low = zv_dk(math.sqrt(lo * hi), z0, n - 2)
+        starts.append((low.amplitudes, low.times))
     return starts
 
 
@@ -578,18 +583,30 @@ def si(
             options={"maxiter": 300, "ftol": 1e-12},
         )
 
-    best = None
-    guesses = _si_starts(n, f0, z_mid, v0, lo, hi)
+    guesses = [
+        np.concatenate((np.asarray(a, float), np.asarray(t, float)[1:] / td))
+        for a, t in _si_starts(n, f0, z_mid, v0, lo, hi)
+    ]
     if starts is not None:
         guesses = guesses[: max(1, int(starts))]
-    w_cur, z_cur = w_s, z_s
+    else:
+        # Wide bands need shapers far from the structured guesses: seeded random starts
+        # (amplitudes on the simplex, times up to n periods) are tried only if those fail.
+        rng = np.random.default_rng(0)
+        for _ in range(SI_RANDOM_STARTS):
+            a = rng.dirichlet(np.ones(n))
+            t = np.sort(rng.uniform(0.0, rng.uniform(0.5, n), nt)) + tmin * np.arange(1, n)
+            guesses.append(np.concatenate((a, t)))
+    # On wide bands (+-30 % and more) local optima multiply: every start is tried.
+    wide = (hi - lo) / f0 >= 0.6
+    n_structured = len(guesses) - (0 if starts is not None else SI_RANDOM_STARTS)
+    best = None
     tried = 0
-    agreed = False
-    for a_init, t_init in guesses:
-        if agreed:
-            break
-        x0 = np.concatenate((np.asarray(a_init, float), np.asarray(t_init, float)[1:] / td))
+    for k, x0 in enumerate(guesses):
+        if k >= n_structured and best is not None and not wide:
+            break  # a structured start succeeded: the random ones are a fallback only
         w_cur, z_cur = w_s, z_s
+        agreed = False
         for _refine in range(4):
             tried += 1
             r = solve(x0, w_cur, z_cur)
@@ -615,6 +632,8 @@ def si(
             w_cur = np.concatenate((w_cur, wd_grid[worst]))
             z_cur = np.concatenate((z_cur, zd_grid[worst]))
             x0 = x
+        if agreed and not wide:
+            break
     if best is None:
         zdesc = f"zeta = {zlo:g}" if zhi == zlo else f"zeta in [{zlo:g}, {zhi:g}]"
         raise ShaperError(
