@@ -202,3 +202,91 @@ def test_block_against_c_core():
         # two implementations sum in different orders.
         np.testing.assert_allclose(rows[:, 2], sdd, rtol=0, atol=1e-7)
         assert int(np.argmax(done)) == clk.n_done
+
+
+def test_segment_form_with_path_and_robot_gives_joint_setpoints():
+    from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import LinePath
+
+    kin = Kinematics(build_model())
+    line = LinePath([1.8, -0.5, 0.8], [1.8, 0.5, 0.8], R_TOOL_DOWN)
+    q_start = kin.ik(line.positions([0.0])[0], R_TOOL_DOWN, Q0)
+    prof = PROFILES[0]
+    blk = ZeroDelayShaper(SI, H, 0.2, path=line, kinematics=kin, q_warm=q_start)
+    assert blk.output_ports["q"].size == 6
+    blk.load(prof)
+    ref = ztd_shape(prof, SI, 0.2, H)
+    done = False
+    n = 0
+    while not done:
+        done = blk.advance()
+        assert blk.status == StepStatus.OK
+        p = blk.outputs["position"]
+        np.testing.assert_allclose(p, line.positions([ref.s[n]])[0], atol=1e-15)
+        tcp, _ = kin.fk(blk.outputs["q"])
+        assert np.linalg.norm(tcp - p) < 1e-9
+        n += 1
+    assert n == ref.n_done + 1
+    np.testing.assert_allclose(blk.outputs["position"], [1.8, 0.5, 0.8], atol=1e-12)
+
+
+def test_unreachable_pose_in_step_returns_error_status():
+    from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import LinePath
+
+    kin = Kinematics(build_model())
+    far = LinePath([1.8, 0.0, 0.8], [4.5, 0.0, 0.8], R_TOOL_DOWN)
+    q_start = kin.ik([1.8, 0.0, 0.8], R_TOOL_DOWN, Q0)
+    blk = ZeroDelayShaper(SI, H, 0.5, path=far, kinematics=kin, q_warm=q_start)
+    blk.load(QuinticProfile(2.0))
+    status = StepStatus.OK
+    for n in range(3000):
+        status = blk.step(n, H)
+        if status != StepStatus.OK:
+            break
+    assert status == StepStatus.ERROR
+    assert "out of reach" in blk.message
+
+
+def test_seeded_random_cases():
+    # Random positive shapers, moves and t_acc; ZTS_RANDOM_CASES raises the count.
+    import os
+
+    cases = int(os.environ.get("ZTS_RANDOM_CASES", "40"))
+    rng = np.random.default_rng(20240607)
+    for case in range(cases):
+        n_imp = int(rng.integers(1, 6))
+        amps = rng.uniform(0.05, 1.0, n_imp)
+        amps /= amps.sum()
+        amps[-1] = 1.0 - amps[:-1].sum()
+        times = np.concatenate(([0.0], np.cumsum(rng.uniform(0.0003, 0.08, n_imp - 1))))
+        shaper = Shaper(amps, times)
+        kind = case % 3
+        if kind == 0:
+            prof = QuinticProfile(rng.uniform(0.4, 2.0))
+        elif kind == 1:
+            prof = TrapezoidProfile(rng.uniform(0.4, 2.0), rng.uniform(0.05, 0.5))
+        else:
+            prof = JerkLimitedProfile(rng.uniform(0.01, 2.0), 1.0, 2.0, 10.0)
+        T, t_n = prof.duration, shaper.duration
+        if T <= t_n + 0.01:
+            continue
+        t_acc = rng.uniform(t_n + 1e-3, T - 0.01)
+        h = float(rng.choice([5e-4, 1e-3, 2e-3]))
+        info = f"case {case}: A={amps.tolist()} t={times.tolist()} T={T} t_acc={t_acc} h={h}"
+        ex = ztd_shape(prof, shaper, t_acc, h, "exact")
+        assert np.all(np.diff(ex.s) >= -1e-14), info
+        assert ex.s.min() >= -1e-15 and ex.s.max() <= 1 + 1e-12, info
+        assert 0.0 <= ex.end_time - (T - t_acc + t_n) <= h + 1e-12, info
+        blk = ZeroDelayShaper(shaper, h, t_acc)
+        blk.load(prof)
+        rows = blk.run(ex.n_done + 1)
+        np.testing.assert_allclose(rows[:, 0], ex.s, rtol=0, atol=1e-12, err_msg=info)
+        st = ztd_shape(prof, shaper, t_acc, h, "streaming")
+        clk = ZeroDelayShaper(shaper, h, t_acc, form="clock")
+        clk.begin(T)
+        got = _run_clock(clk, prof)
+        np.testing.assert_allclose(got[:, 0], st.s, rtol=0, atol=1e-12, err_msg=info)
+        np.testing.assert_allclose(got[:, 1], st.sd, rtol=0, atol=1e-12 / h, err_msg=info)

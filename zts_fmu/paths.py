@@ -34,6 +34,7 @@ __all__ = [
     "Variant",
     "compare_variants",
     "auto_t_acc",
+    "auto_t_acc_policy",
     "Move",
     "ProgramResult",
     "run_program",
@@ -563,6 +564,28 @@ def auto_t_acc(
         else:
             hi = mid
     return lo
+
+
+def auto_t_acc_policy(
+    path: Path,
+    shaper: Shaper,
+    h: float,
+    kinematics,
+    q_start,
+    joint_speed_limits,
+    joint_accel_limits=None,
+):
+    """A t_acc policy for ``ZeroDelayShaper``: ``policy(profile) -> auto_t_acc(...)``.
+
+    The block calls it at each segment load with the planned profile along ``path``.
+    """
+
+    def policy(profile: Profile) -> float:
+        return auto_t_acc(
+            path, profile, shaper, h, kinematics, q_start, joint_speed_limits, joint_accel_limits
+        )
+
+    return policy
 
 
 # ---- programs ------------------------------------------------------------------------
