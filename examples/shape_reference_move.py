@@ -49,7 +49,9 @@ while not done:
     s_clock.append(clock.s)
 print(f"clock-driven form ends at {(len(s_clock) - 1) * H:.3f} s, one step after the segment form")
 
-# Automatic t_acc: the largest compression that keeps the joints within their speed limits.
-auto = ZeroDelayShaper(shaper, H, auto_t_acc_policy(line, shaper, H, kin, q_start, JOINT_MAX_SPEED))
+# Automatic t_acc: the largest compression that keeps the joints within their speed limits
+# and within joint acceleration limits the user gives (here 5 rad/s^2 on every joint).
+policy = auto_t_acc_policy(line, shaper, H, kin, q_start, JOINT_MAX_SPEED, np.full(6, 5.0))
+auto = ZeroDelayShaper(shaper, H, policy)
 auto.load(profile)
 print(f"auto t_acc = {auto.t_acc:.3f} s: the move ends at {auto.n_done * H:.3f} s")
