@@ -105,3 +105,15 @@ def test_to_dict_round_trips():
     assert d["kind"] == "zvd"
     assert Shaper(d["amplitudes"], d["times"]) == s
     assert d["duration"] == s.duration and d["centroid"] == s.centroid
+
+
+def test_docstring_examples_of_the_design_modules():
+    import doctest
+
+    import zts_fmu.analysis
+    import zts_fmu.design
+    import zts_fmu.shaper
+
+    for module in (zts_fmu.shaper, zts_fmu.analysis, zts_fmu.design):
+        result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
+        assert result.attempted > 0 and result.failed == 0, module.__name__

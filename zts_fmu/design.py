@@ -422,7 +422,7 @@ def _v2_grad(x: np.ndarray, n: int, w: np.ndarray, z: np.ndarray):
 
 
 def _si_starts(n: int, f0: float, z0: float, v0: float, lo: float, hi: float):
-    """Initial guesses: ZV-D^(n-2), EI-like and squeezed versions of them (fewer SLSQP steps)."""
+    """Structured initial guesses: EI-like, ZV-D^(n-2), squeezed and (wide bands) low ones."""
     td = _damped_period(f0, z0)
     base = zv_dk(f0, z0, n - 2)
     starts = []
@@ -463,11 +463,13 @@ def si(
 
     Minimises t_n subject to A_i > 0, sum A_i = 1, t_{i+1} > t_i and V(w_j, D) <= V0 on
     ``samples`` frequencies spread evenly over the band (paper eq. 9) with scipy's SLSQP
-    and analytic gradients, from several starts (ZV-D^k, EI-like, squeezed); the shortest
-    feasible result wins. With a damping range, V is constrained on a grid of damping too,
-    so the design holds for the worst case of the range. The result is then checked on a
-    dense grid (>= 10 x the samples); where it exceeds V0 the worst points are added to the
-    samples and the design is repeated.
+    and analytic gradients, from several starts (EI-like, ZV-D^k, squeezed; on bands of
+    +-30 % and wider also one designed at the geometric mean and seeded random ones, which
+    are otherwise only a fallback); the shortest feasible result wins, and the search
+    stops early once two starts reach the same t_n. With a damping range, V is constrained
+    on a grid of damping too, so the design holds for the worst case of the range. The
+    result is then checked on a dense grid (>= 10 x the samples); where it exceeds V0 the
+    worst points are added to the samples and the design is repeated.
 
     Parameters
     ----------
