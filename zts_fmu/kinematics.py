@@ -165,7 +165,8 @@ class Kinematics:
 
     def _pose_error(self, q, p, R, err) -> float:
         pin = self._pin
-        pin.forwardKinematics(self.model, self.data, q)
+        # One pass gives the placements and the joint Jacobians the next iteration needs.
+        pin.computeJointJacobians(self.model, self.data, q)
         oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)
         err[:3] = p - oMf.translation
         # World-axes rotation vector taking the current orientation to the target.
@@ -214,13 +215,16 @@ class Kinematics:
         cost = self._pose_error(q, p, R, err)
         lam = self.damping
         stalls = 0
+        data_at_q = True  # self.data holds the kinematics of q (not of a rejected step)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for it in range(self.max_iterations):
             if cost <= 1.0:
                 self.last_iterations = it
                 break
-            J = pin.computeFrameJacobian(
-                self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )
+            if data_at_q:
+                J = pin.getFrameJacobian(self.model, self.data, self.frame_id, lwa)
+            else:
+                J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, lwa)
             # Damped least squares dq = J^T (J J^T + lam^2 I)^-1 e (well posed at singularities).
             dq = J.T @ np.linalg.solve(J @ J.T + (lam * lam) * self._eye, err)
             big = float(np.max(np.abs(dq)))
@@ -233,7 +237,9 @@ class Kinematics:
                 q, err, cost = q_new, err_new, cost_new
                 lam = max(lam * 0.1, self.damping)
                 stalls = 0
+                data_at_q = True
             else:
+                data_at_q = False
                 lam = max(lam * 10.0, 1e-6)
                 stalls += 1
                 if stalls >= 12:  # damping grew 1e12-fold without progress: a local minimum
