@@ -340,3 +340,28 @@ def test_design_returns_design_with_spec():
 def test_bad_input_raises_shaper_error(call, words):
     with pytest.raises(ShaperError, match=words):
         call()
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(
+    kind=st.sampled_from(["zv", "zvd", "zvdd", "ei", "ei2", "ei3"]),
+    f=st.floats(0.2, 100.0),
+    zeta=st.floats(0.0, 0.2),
+    vtol=st.floats(0.01, 0.15),
+)
+def test_closed_form_and_ei_properties(kind, f, zeta, vtol):
+    d = design(kind, freq=f, zeta=zeta, vtol=vtol if kind.startswith("ei") else None)
+    s = d.shaper
+    assert math.fsum(s.amplitudes.tolist()) == pytest.approx(1.0, abs=1e-12)
+    assert np.all(s.amplitudes > 0)
+    v = residual_vibration(s, np.linspace(0.1 * f, 3 * f, 200), zeta)
+    assert np.all(v >= 0) and np.all(v <= 1 + 1e-12)
+    if kind.startswith("zv"):
+        assert residual_vibration(s, f, zeta) <= 1e-10  # zero at the design point
+    else:
+        # Between its outer zeros an EI shaper's V peaks at vtol exactly (its humps).
+        fg = np.linspace(0.3 * f, 1.7 * f, 8001)
+        vg = residual_vibration(s, fg, zeta)
+        dips = np.flatnonzero((vg[1:-1] < vg[:-2]) & (vg[1:-1] < vg[2:])) + 1
+        inner = vg[dips[0] : dips[-1] + 1]
+        assert inner.max() == pytest.approx(vtol, abs=1e-6)
