@@ -290,3 +290,21 @@ def test_seeded_random_cases():
         got = _run_clock(clk, prof)
         np.testing.assert_allclose(got[:, 0], st.s, rtol=0, atol=1e-12, err_msg=info)
         np.testing.assert_allclose(got[:, 1], st.sd, rtol=0, atol=1e-12 / h, err_msg=info)
+
+
+def test_one_block_runs_a_program_of_paths():
+    from zts_fmu.paths import LinePath
+
+    a = LinePath([1.8, -0.5, 0.8], [1.8, 0.0, 0.8])
+    b = LinePath([1.8, 0.0, 0.8], [1.6, 0.3, 0.9])
+    blk = ZeroDelayShaper(SI, H, 0.25, path=a)
+    ends = []
+    for path in (a, b):
+        blk.load(QuinticProfile(1.0), path=path)
+        while not blk.advance():
+            pass
+        ends.append(blk.outputs["position"].copy())
+    np.testing.assert_allclose(ends[0], [1.8, 0.0, 0.8], atol=1e-12)
+    np.testing.assert_allclose(ends[1], [1.6, 0.3, 0.9], atol=1e-12)
+    with pytest.raises(ZtdError, match="built without a path"):
+        ZeroDelayShaper(SI, H, 0.25).load(QuinticProfile(1.0), path=a)

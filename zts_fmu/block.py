@@ -166,7 +166,6 @@ class ZeroDelayShaper(Block):
         self.sd = 0.0
         self.sdd = 0.0
         self.done = True
-        self.tau = 0.0
         self.status = StepStatus.OK
         self._loaded = False
 
@@ -176,12 +175,14 @@ class ZeroDelayShaper(Block):
         t_acc = policy(arg) if callable(policy) else policy
         return check_t_acc(t_acc, self.shaper.duration, T)
 
-    def load(self, profile: Profile, *, q_warm=None) -> None:
+    def load(self, profile: Profile, *, path=None, q_warm=None) -> None:
         """Segment form: load a planned move and reset to its first step (validates t_acc).
 
         Parameters
         ----------
         profile : Profile, the planned s(tau), tau in [0, T]
+        path : object with ``pose(s)``, optional: this move's path (the block must have
+            been built with a path, which fixes its pose ports)
         q_warm : array, optional IK start (default: the last joint setpoint, else the
             constructor's q_warm)
 
@@ -194,6 +195,10 @@ class ZeroDelayShaper(Block):
             raise ZtdError("load() is the segment form; the clock form starts with begin(T)")
         if not isinstance(profile, Profile):
             raise ZtdError(f"profile must be a Profile, got {type(profile).__name__}")
+        if path is not None:
+            if self.path is None:
+                raise ZtdError("this block was built without a path: it has no pose outputs")
+            self.path = path
         T = float(profile.duration)
         t_acc = self._resolve_t_acc(profile, T)
         self.profile = profile
@@ -227,7 +232,6 @@ class ZeroDelayShaper(Block):
         self._inv_k = 1.0 / self.k
         self.n_done = done_step(self.k, T, self.shaper.duration, self.h, rule)
         self.n = 0
-        self.tau = 0.0
         self.done = False
         self._loaded = True
 
