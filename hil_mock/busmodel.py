@@ -128,7 +128,7 @@ def csp_cycle_frames(axes: int) -> list[int]:
     if not isinstance(axes, int) or not 1 <= axes <= 126:
         raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
     per_axis = [sum(b for _, _, b in e) // 8 for _, _, e in RPDO_MAPPING + TPDO_MAPPING]
-    return per_axis * axes + [0]
+    return per_axis * axes + [1]  # SYNC with its 1-byte counter
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,7 @@ class Cia402Drive:
         self.following_error = 0.0
         self._fe_since: float | None = None
         self.last_sync: float | None = None
+        self._sync_counter: int | None = None
         self._t_motion: float | None = None
         self._rpdo_pending: dict[int, bytes] = {}
         self._rpdo_fresh = False
@@ -429,19 +430,30 @@ class Cia402Drive:
         self._rpdo_pending[can_id] = bytes(data)
 
     def _on_sync_frame(self, can_id: int, data: bytes, timestamp: float) -> None:
-        self.on_sync(self.clock)
+        self.on_sync(self.clock, data[0] if len(data) else None)
 
-    def on_sync(self, t: float) -> None:
-        """SYNC at time t [s]: apply RPDO data, latch the CSP target, send the TPDOs."""
+    def on_sync(self, t: float, counter: int | None = None) -> None:
+        """SYNC at time t [s]: apply RPDO data, latch the CSP target, send the TPDOs.
+
+        ``counter`` is the SYNC counter (CiA 301, 0x1019 > 0) or None. A SYNC with the
+        counter of the last one is a repeat and is ignored; without a counter a SYNC
+        less than half a period after the last one is taken for a repeat.
+        """
         if self.node.nmt.state != "OPERATIONAL":
             return
         period = self.period_s
         if self.last_sync is not None:
             gap = t - self.last_sync
-            if gap < 0.5 * period:
-                self.early_sync += 1  # a repeated SYNC inside the same period: ignored
+            repeat = counter == self._sync_counter if counter is not None else gap < 0.5 * period
+            if repeat:
+                self.early_sync += 1
                 return
-            self.missed_sync += max(0, round(gap / period) - 1)
+            if counter is not None and self._sync_counter is not None:
+                overflow = self._param(0x1019) or 256
+                self.missed_sync += (counter - self._sync_counter - 1) % overflow
+            else:
+                self.missed_sync += max(0, round(gap / period) - 1)
+        self._sync_counter = counter
         self.clock = t
         self._advance(t)
         fresh = False

@@ -32,6 +32,7 @@ CW_QUICK_STOP = 0x0002
 CW_SHUTDOWN = 0x0006
 CW_ENABLE = 0x000F
 CW_FAULT_RESET = 0x0080
+SYNC_COUNTER_OVERFLOW = 240  # SYNC carries a counter 1..240 (CiA 301, 0x1019)
 _STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
 
 
@@ -127,6 +128,7 @@ class Cia402Master:
         self._hb_lost = {nid: False for nid in self.ids}
         self._next_hb: float | None = None
         self.mode = "idle"
+        self._sync_count = 0
         self._reset_sent: set[int] = set()
         self._mode_since = 0.0
         self.late_feedback = 0
@@ -199,6 +201,7 @@ class Cia402Master:
         sdo[0x1017].raw = self.heartbeat_ms
         sdo[0x1016][1].raw = (self.master_id << 16) | round(self.hb_timeout_s * 1e3)
         sdo[0x1006].raw = round(self.period_s * 1e6)
+        sdo[0x1019].raw = SYNC_COUNTER_OVERFLOW
         sdo[0x60C2][1].raw = self.ip_value
         sdo[0x60C2][2].raw = self.ip_index
         node.rpdo.read()
@@ -285,7 +288,8 @@ class Cia402Master:
             pdo[0x6040].raw = cws[nid]
             pdo[0x607A].raw = targets[nid]
             pdo.transmit()
-        self.network.sync.transmit()
+        self._sync_count = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
+        self.network.sync.transmit(self._sync_count)
 
     def end_cycle(self, t: float) -> None:
         """Supervise after the feedback deadline at t [s]; decide the next controlwords."""

@@ -164,6 +164,8 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     add(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
     add(_var("COB-ID SYNC", 0x1005, 0, dt.UNSIGNED32, "rw", SYNC_COB_ID))
     add(_var("Communication cycle period", 0x1006, 0, dt.UNSIGNED32, "rw", 1000, unit="us"))
+    # SYNC with a counter 1..overflow lets a drive tell a late SYNC from a repeated one
+    add(_var("Synchronous counter overflow value", 0x1019, 0, dt.UNSIGNED8, "rw", 0))
     add(
         _record(
             "Consumer heartbeat time",

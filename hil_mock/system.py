@@ -29,7 +29,7 @@ from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FaultInjector, FaultRule, parse_faults
-from hil_mock.master import Cia402Master
+from hil_mock.master import Cia402Master, interpolation_period
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.wire import FrameLog, FrameRecord, InjectingBus
 
@@ -110,6 +110,7 @@ class CanServoSystem:
             raise CanConfigError(f"cycle period must be > 0 s, got {period_s!r}")
         if not isinstance(servo_substeps, int) or servo_substeps < 1:
             raise CanConfigError(f"servo_substeps must be an integer >= 1, got {servo_substeps!r}")
+        interpolation_period(period_s)  # fail before any bus exists if 0x60C2 cannot hold it
         self.load = bus_load(axes, 1.0 / period_s, bitrate, fd=fd, data_bitrate=data_bitrate)
         self.axes = axes
         self.period_s = float(period_s)

@@ -1,0 +1,170 @@
+"""`zts can demo|eds|dbc`: run the virtual-CAN CiA 402 servo mock, export its EDS and DBC."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from cosim.cli import CliError
+
+__all__ = ["register", "run_demo", "run_eds", "run_dbc"]
+
+
+def _positive(kind: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{kind} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{kind} must be a finite number > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def register(subparsers) -> None:
+    """Add ``demo``, ``eds`` and ``dbc`` to the ``zts can`` group."""
+    demo = subparsers.add_parser(
+        "demo",
+        help="master and CiA 402 drives in CSP on a virtual CAN bus, with faults",
+        description="Bring up N CiA 402 drives in cyclic synchronous position mode and run "
+        "a rest-to-rest move over a python-can virtual bus, in virtual time (default, "
+        "deterministic) or on the wall clock (--realtime).",
+    )
+    demo.add_argument("--axes", type=int, default=6, help="number of drives (default 6)")
+    demo.add_argument("--rate", type=_positive("rate"), default=1000.0, help="SYNC rate [Hz]")
+    demo.add_argument("--duration", type=_positive("duration"), default=2.0, help="run time [s]")
+    demo.add_argument("--realtime", action="store_true", help="wall-clock cycle with statistics")
+    demo.add_argument(
+        "--bitrate", type=_positive("bitrate"), default=1e6, help="modelled bit rate [bit/s]"
+    )
+    demo.add_argument("--fd", action="store_true", help="model CAN FD with bit-rate switch")
+    demo.add_argument(
+        "--data-bitrate",
+        type=_positive("data bitrate"),
+        default=None,
+        help="CAN FD data-phase bit rate [bit/s] (default 5e6)",
+    )
+    demo.add_argument(
+        "--faults",
+        default=None,
+        metavar="SPEC",
+        help="e.g. 'drop:node=2,p=0.01;silent:node=4,t=1.0'",
+    )
+    demo.add_argument("--seed", type=int, default=0, help="seed of the fault decisions")
+    demo.add_argument(
+        "--strict-load", action="store_true", help="a bus load above 100 %% is an error (exit 2)"
+    )
+    demo.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    demo.set_defaults(func=run_demo)
+
+    eds = subparsers.add_parser("eds", help="export the drive's EDS file")
+    eds.add_argument("--out", required=True, metavar="DIR", help="directory (or .eds file)")
+    eds.set_defaults(func=run_eds)
+
+    dbc = subparsers.add_parser("dbc", help="export a DBC of the PDO mapping")
+    dbc.add_argument("--out", required=True, metavar="FILE", help="the .dbc file to write")
+    dbc.add_argument("--axes", type=int, default=6, help="number of drives (default 6)")
+    dbc.set_defaults(func=run_dbc)
+
+
+def run_demo(args) -> int:
+    """Run the demo; print a summary (or one JSON object with --json)."""
+    from hil_mock.busmodel import bus_load
+    from hil_mock.faults import parse_faults
+    from hil_mock.system import CanServoSystem
+    from hil_mock.timing import run_realtime, run_virtual
+
+    if not 1 <= args.axes <= 126:
+        raise CliError(f"--axes must be in 1..126, got {args.axes}")
+    rules = parse_faults(args.faults)  # a bad SPEC fails here, naming the bad part
+    load = bus_load(
+        args.axes,
+        args.rate,
+        args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        error_above_100=args.strict_load,
+    )
+    if load.warning:
+        print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
+    system = CanServoSystem(
+        args.axes,
+        period_s=1.0 / args.rate,
+        bitrate=args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        faults=rules,
+        seed=args.seed,
+        realtime=args.realtime,
+    )
+    try:
+        if args.realtime:
+            print(f"zts can demo: real time, {args.duration:g} s ...", file=sys.stderr)
+            out = run_realtime(system, args.duration)
+        else:
+            out = run_virtual(system, args.duration)
+            out["jitter_p99_us"] = None  # virtual time has no jitter
+    finally:
+        system.close()
+    out["mode"] = "realtime" if args.realtime else "virtual"
+    out["rate_hz"] = float(out["rate_hz"])
+    result = {
+        "mode": out["mode"],
+        "rate_hz": out["rate_hz"],
+        "cycles": out["cycles"],
+        "lost_frames": out["lost_frames"],
+        "late_feedback": out["late_feedback"],
+        "jitter_p99_us": out["jitter_p99_us"],
+        "bus_load": out["bus_load"],
+        "events": out["events"],
+        "final_states": out["final_states"],
+        "frames": out["frames"],
+        "faults_injected": out["faults_injected"],
+    }
+    for extra in ("cost_per_cycle_us", "feedback_p99_us", "jitter_max_us", "overruns"):
+        if extra in out:
+            result[extra] = float(out[extra])
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    bl = result["bus_load"]
+    print(
+        f"{result['mode']}: {args.axes} axes, {result['cycles']} cycles at "
+        f"{result['rate_hz']:.1f} Hz, {result['frames']} frames, lost {result['lost_frames']}, "
+        f"late feedback {result['late_feedback']}"
+    )
+    if result["jitter_p99_us"] is not None:
+        print(f"period jitter p99 {result['jitter_p99_us']:.0f} us")
+    print(
+        f"bus load {bl['load_percent']:.1f} % (fits up to {bl['max_rate_hz']:.0f} Hz at 100 %, "
+        f"{bl['max_rate_warn_hz']:.0f} Hz at 70 %)"
+    )
+    notable = [e for e in result["events"] if e["kind"] not in ("configured", "fault_injected")]
+    for e in notable[:40]:
+        print(f"  t={e['t']:.4f} node {e['node']}: {e['kind']} {e['detail']}")
+    if len(notable) > 40:
+        print(f"  ... {len(notable) - 40} more events")
+    print("final states: " + ", ".join(f"{k}: {v}" for k, v in result["final_states"].items()))
+    return 0
+
+
+def run_eds(args) -> int:
+    """Export the EDS; print its path."""
+    from hil_mock.od import export_eds
+
+    print(export_eds(args.out))
+    return 0
+
+
+def run_dbc(args) -> int:
+    """Export the DBC; print its path."""
+    from hil_mock.dbc import export_dbc
+
+    if not 1 <= args.axes <= 126:
+        raise CliError(f"--axes must be in 1..126, got {args.axes}")
+    print(export_dbc(args.out, axes=args.axes))
+    return 0

@@ -1,0 +1,178 @@
+"""The CAN servo interface as a co-simulation block: setpoints in, delivered setpoints out.
+
+Wiring (zts_fmu.contract: sampled data, zero-order hold, integer steps):
+
+    IK --q_d--> [CanServoBlock: master -RPDO/SYNC-> virtual CAN -> CiA 402 drives] --q_cmd--> plant
+    plant --q, dq--> [CanServoBlock] (encoders: position and velocity actual values)
+
+At t_n the block runs one CAN cycle in virtual time: the master sends q_d(t_n) in encoder
+counts, SYNC, the drives latch it and answer with their actual values; the outputs are the
+drives' demands at t_n. On a clean bus
+
+    q_cmd_n = round(q_d_n * COUNTS_PER_RAD) / COUNTS_PER_RAD,
+    |q_cmd_n - q_d_n| <= 0.5 / COUNTS_PER_RAD = 2.996e-6 rad  (20-bit encoder per revolution)
+
+q_cmd depends on q_d, q and dq at the same step (feedthrough); the plant's outputs depend
+on its state only, so the loop plant -> block -> plant has no algebraic loop. One SYNC per
+step: the step h must equal the block's cycle period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hil_mock.errors import CanConfigError
+from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.system import CanServoSystem
+from hil_mock.wire import FrameRecord
+from zts_fmu.contract import Block, Port, StepStatus
+
+__all__ = ["CanServoBlock", "QUANTISATION_RAD"]
+
+QUANTISATION_RAD = 0.5 / COUNTS_PER_RAD  # largest rounding error of a setpoint [rad]
+
+
+class CanServoBlock(Block):
+    """Master and ``axes`` CiA 402 drives on a virtual CAN bus, as one block.
+
+    Parameters
+    ----------
+    name : str, block name
+    axes : int in 1..126
+    h : float > 0, cycle period = co-simulation step [s]
+    q0 : sequence of float [rad] or None (zeros), joint positions at power-on; should
+        equal the plant's initial positions and q_d at t = 0
+    faults : str (fault SPEC) or None
+    seed : int, seed of the fault decisions
+    bitrate, fd, data_bitrate : bus model of the frame log (see CanServoSystem)
+    servo_substeps : int >= 1, drive servo ticks per cycle
+
+    Ports
+    -----
+    inputs: ``q_d`` (axes) [rad] joint setpoints, ``q`` (axes) [rad] and ``dq`` (axes)
+    [rad/s] the plant's joint positions and velocities;
+    outputs: ``q_cmd`` (axes) [rad] and ``dq_cmd`` (axes) [rad/s] the drives' position and
+    velocity demands, ``enabled`` (axes) 1.0 where the drive is in OPERATION ENABLED.
+
+    Examples
+    --------
+    >>> blk = CanServoBlock(axes=2, h=1e-3)
+    >>> blk.reset()
+    >>> blk.set_input("q_d", [0.1, -0.2]); blk.compute_outputs(1)
+    >>> bool(np.all(np.abs(blk.outputs["q_cmd"] - [0.1, -0.2]) <= QUANTISATION_RAD))
+    True
+    >>> blk.close()
+    """
+
+    def __init__(
+        self,
+        name: str = "can",
+        axes: int = 6,
+        *,
+        h: float = 1e-3,
+        q0=None,
+        faults: str | None = None,
+        seed: int = 0,
+        bitrate: float = 1_000_000,
+        fd: bool = False,
+        data_bitrate: float | None = None,
+        servo_substeps: int = 4,
+    ) -> None:
+        if not isinstance(axes, int) or not 1 <= axes <= 126:
+            raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
+        if not (isinstance(h, int | float) and h > 0):
+            raise CanConfigError(f"cycle period h must be > 0 s, got {h!r}")
+        q0 = np.zeros(axes) if q0 is None else np.asarray(q0, dtype=float).reshape(-1)
+        if q0.size != axes or not np.all(np.isfinite(q0)):
+            raise CanConfigError(f"q0 must be {axes} finite joint positions [rad], got {q0!r}")
+        zeros = tuple(float(x) for x in q0)
+        super().__init__(
+            name=name,
+            input_ports={
+                "q_d": Port(axes, zeros, "rad", "joint setpoints"),
+                "q": Port(axes, zeros, "rad", "plant joint positions"),
+                "dq": Port(axes, (0.0,) * axes, "rad/s", "plant joint velocities"),
+            },
+            output_ports={
+                "q_cmd": Port(axes, None, "rad", "position demand the drives deliver"),
+                "dq_cmd": Port(axes, None, "rad/s", "velocity demand the drives deliver"),
+                "enabled": Port(axes, None, "", "1 where the drive is OPERATION ENABLED"),
+            },
+            feedthrough={
+                "q_cmd": ("q_d", "q", "dq"),
+                "dq_cmd": ("q_d", "q", "dq"),
+                "enabled": ("q_d", "q", "dq"),
+            },
+        )
+        self.axes = axes
+        self.h = float(h)
+        self.q0 = q0
+        self._options = dict(
+            period_s=self.h,
+            faults=faults,
+            seed=seed,
+            bitrate=bitrate,
+            fd=fd,
+            data_bitrate=data_bitrate,
+            servo_substeps=servo_substeps,
+            initial_positions=list(q0),
+        )
+        self.system: CanServoSystem | None = None
+        self._done = -1
+        self._events_seen = 0
+
+    def _write_outputs(self) -> None:
+        s = self.system
+        self.outputs["q_cmd"][...] = s.demands_rad()
+        self.outputs["dq_cmd"][...] = s.demand_velocities_rad_s()
+        self.outputs["enabled"][...] = [d.state == "OPERATION ENABLED" for d in s.drives]
+
+    def reset(self) -> None:
+        """Fresh bus, drives and master; bring-up to OPERATION ENABLED at t = 0."""
+        self.close()
+        self.system = CanServoSystem(self.axes, **self._options)
+        self.system.set_actual(self.q0, np.zeros(self.axes))
+        self.system.bring_up()
+        self._done = -1
+        self._events_seen = len(self.system.events)
+        self._write_outputs()
+
+    def compute_outputs(self, n: int) -> None:
+        """Run CAN cycle n at t_n = n h with the inputs just set (once per n)."""
+        if self.system is None:
+            raise CanConfigError(f"block {self.name!r}: reset() must come before step {n}")
+        if n == self._done:
+            return
+        self.system.set_actual(self.inputs["q"], self.inputs["dq"])
+        self.system.cycle(n, self.inputs["q_d"])
+        self._done = n
+        self._write_outputs()
+
+    def step(self, n: int, h: float) -> int:
+        """Finish step n (runs the cycle if the master did not ask for outputs)."""
+        if abs(h - self.h) > 1e-9 * self.h:
+            self.message = f"step {h!r} s differs from the CAN cycle period {self.h!r} s"
+            return StepStatus.ERROR
+        self.compute_outputs(n)
+        events = self.system.events.as_list()[self._events_seen :]
+        self._events_seen += len(events)
+        faults = [e for e in events if e["kind"] in ("drive_fault", "emcy", "quick_stop")]
+        if faults:
+            e = faults[0]
+            self.message = f"t={e['t']:.3f} s node {e['node']}: {e['kind']} {e['detail']}"
+            return StepStatus.WARNING
+        return StepStatus.OK
+
+    def frame_log(self) -> list[FrameRecord]:
+        """Frames on the wire since reset: (t [s], id, flags, dlc, data) records."""
+        return [] if self.system is None else self.system.frame_log()
+
+    def events(self) -> list[dict]:
+        """The run's events ({"t", "node", "kind", "detail"})."""
+        return [] if self.system is None else self.system.events.as_list()
+
+    def close(self) -> None:
+        """Release the virtual bus (also done by the next reset)."""
+        if self.system is not None:
+            self.system.close()
+            self.system = None

@@ -1,0 +1,128 @@
+"""A cantools DBC of the CANopen frames the mock puts on the bus, so logged frames decode.
+
+Messages per drive n: RPDO1 (0x200 + n: controlword, target position), TPDO1 (0x180 + n:
+statusword, position actual value), TPDO2 (0x280 + n: velocity actual value, following
+error actual value), EMCY (0x80 + n) and heartbeat (0x700 + n); plus SYNC (0x80) and the
+master's heartbeat. Positions are scaled from encoder counts to rad (factor
+1 / COUNTS_PER_RAD), velocities to rad/s; the layout follows ``hil_mock.od``.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+from cantools.database.can import Database, Message, Node, Signal
+from cantools.database.conversion import BaseConversion
+
+from hil_mock.errors import CanConfigError
+from hil_mock.od import COUNTS_PER_RAD, RPDO_MAPPING, SYNC_COB_ID, TPDO_MAPPING
+
+__all__ = ["SIGNALS", "build_dbc", "export_dbc"]
+
+# OD index -> (signal name, signed, scale, unit)
+SIGNALS = {
+    0x6040: ("Controlword", False, 1.0, ""),
+    0x607A: ("TargetPosition", True, 1.0 / COUNTS_PER_RAD, "rad"),
+    0x6041: ("Statusword", False, 1.0, ""),
+    0x6064: ("PositionActual", True, 1.0 / COUNTS_PER_RAD, "rad"),
+    0x606C: ("VelocityActual", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
+    0x60F4: ("FollowingError", True, 1.0 / COUNTS_PER_RAD, "rad"),
+}
+_NMT_CHOICES = OrderedDict(
+    [(0, "BootUp"), (4, "Stopped"), (5, "Operational"), (127, "PreOperational")]
+)
+
+
+def _signal(name: str, start: int, length: int, signed=False, scale=1.0, unit="", choices=None):
+    return Signal(
+        name,
+        start,
+        length,
+        byte_order="little_endian",
+        is_signed=signed,
+        conversion=BaseConversion.factory(scale=scale, offset=0, choices=choices),
+        unit=unit or None,
+    )
+
+
+def _pdo_message(prefix: str, number: int, cob: int, entries, sender: str, receiver: str):
+    signals, bit = [], 0
+    for index, _subindex, bits in entries:
+        name, signed, scale, unit = SIGNALS[index]
+        sig = _signal(name, bit, bits, signed, scale, unit)
+        sig.receivers.append(receiver)
+        signals.append(sig)
+        bit += bits
+    node = cob & 0x7F
+    return Message(
+        cob,
+        f"{prefix}{number}_node{node}",
+        bit // 8,
+        signals,
+        senders=[sender],
+        send_type="Cyclic",
+    )
+
+
+def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
+    """The cantools database of ``axes`` drives (node ids 1..axes) and the master.
+
+    Raises
+    ------
+    CanConfigError
+        If ``axes`` is not in 1..126 or the master id collides with a drive.
+    """
+    if not isinstance(axes, int) or not 1 <= axes <= 126:
+        raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
+    if not axes < master_id <= 127:
+        raise CanConfigError(f"master id {master_id} must be in {axes + 1}..127")
+    messages = [Message(SYNC_COB_ID, "SYNC", 0, [], senders=["master"])]
+    nodes = [Node("master")]
+    for n in range(1, axes + 1):
+        drive = f"drive{n}"
+        nodes.append(Node(drive))
+        for number, base, entries in RPDO_MAPPING:
+            messages.append(_pdo_message("RPDO", number, base + n, entries, "master", drive))
+        for number, base, entries in TPDO_MAPPING:
+            messages.append(_pdo_message("TPDO", number, base + n, entries, drive, "master"))
+        messages.append(
+            Message(
+                0x80 + n,
+                f"EMCY_node{n}",
+                8,
+                [
+                    _signal("ErrorCode", 0, 16),
+                    _signal("ErrorRegister", 16, 8),
+                    _signal("VendorError", 24, 40),
+                ],
+                senders=[drive],
+            )
+        )
+        messages.append(
+            Message(
+                0x700 + n,
+                f"Heartbeat_node{n}",
+                1,
+                [_signal("NmtState", 0, 7, choices=_NMT_CHOICES)],
+                senders=[drive],
+            )
+        )
+    messages.append(
+        Message(
+            0x700 + master_id,
+            "Heartbeat_master",
+            1,
+            [_signal("NmtState", 0, 7, choices=_NMT_CHOICES)],
+            senders=["master"],
+        )
+    )
+    return Database(messages=messages, nodes=nodes)
+
+
+def export_dbc(out: str | Path, axes: int = 6) -> Path:
+    """Write the DBC to ``out`` (a file path) and return it."""
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(build_dbc(axes).as_dbc_string(), encoding="ascii")
+    return path
