@@ -1,0 +1,351 @@
+"""The shaper FMU (FMI 2.0 and 3.0 co-simulation) through fmpy, against the Python block.
+
+Wiring under test::
+
+    built-in profile:   start -> [ztd_shaper FMU] -> s, s_dot, s_ddot, done
+    external planner:   [FMU] -> tau_request -> planner(tau) -> s_planner, s_dot_planner
+                        -> [FMU] -> s, s_dot, s_ddot, done   (same communication point)
+
+Tolerances: s and s_dot to 1e-12; the curvature of the exact rule to 1e-12 relative to
+its peak; the streaming curvature (a second difference over h^2) to 64 eps / h^2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import fmpy
+import numpy as np
+import psutil
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+from fmu_helpers import Driver
+
+from zts_fmu.block import ZeroDelayShaper
+from zts_fmu.fmu_build import MAX_IMPULSES, build_lti_fmu, build_shaper_fmu
+from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
+from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.ztd import ztd_shape
+
+TOL = 1e-12
+H = 1e-3
+SI = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+OUT = ["s", "s_dot", "s_ddot"]
+# the variable names the issue fixes (arrays A and t aside)
+CONTRACT_NAMES = (
+    "step_size", "t_acc", "n_impulses", "profile", "move_duration", "start", "s_planner",
+    "s_dot_planner", "s", "s_dot", "s_ddot", "tau_request", "done",
+)  # fmt: skip
+
+
+def curv_tol(h):
+    return 64 * np.finfo(float).eps / h**2
+
+
+def _close(got, want, what, tol=TOL):
+    err = float(np.max(np.abs(np.asarray(got) - np.asarray(want))))
+    assert err <= tol, f"{what}: max error {err:.3e} > {tol:.3e}"
+
+
+def _padded(values):
+    values = list(values)
+    return values + [0.0] * (MAX_IMPULSES - len(values))
+
+
+def _block_exact(profile, shaper, t_acc, n):
+    blk = ZeroDelayShaper(shaper, H, t_acc)
+    blk.load(profile)
+    out = np.empty((n, 4))
+    for k in range(n):
+        blk.advance()
+        out[k] = (blk.s, blk.sd, blk.sdd, blk.done)
+    return out
+
+
+def _run_loop(drv, n, h=H):
+    """n samples at t = k h, k = 0 .. n-1, from a hand loop of get/doStep."""
+    out = np.empty((n, 4))
+    for k in range(n):
+        out[k, :3] = drv.get_real(OUT)
+        out[k, 3] = drv.get_bool("done")
+        drv.do_step(k * h, h)
+    return out
+
+
+# ---- standard checks ---------------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_validation_finds_no_problems(version, shaper_fmus, passthrough_fmus, fmu_dir):
+    lti = build_lti_fmu(
+        [[0.9]], [[0.1]], [[1.0]], [[0.0]], step=H, input_names=["u"], output_names=["y"],
+        fmi_version=version, out_dir=fmu_dir, model_identifier="lti_check",
+    )  # fmt: skip
+    for path in (shaper_fmus[version].path, passthrough_fmus[version].path, lti):
+        assert validate_fmu(str(path)) == [], path.name
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_fmu_contents(version, shaper_fmus):
+    import zipfile
+
+    names = set(zipfile.ZipFile(shaper_fmus[version].path).namelist())
+    plat = "linux64" if version == 2 else "x86_64-linux"
+    assert f"binaries/{plat}/ztd_shaper.so" in names
+    for src in ("ztd_core.c", "ztd_core.h", f"fmi{version}_glue.c", "config.h", "config.c"):
+        assert f"sources/{src}" in names
+    assert ("sources/buildDescription.xml" in names) == (version == 3)
+    md = fmpy.read_model_description(str(shaper_fmus[version].path))
+    names_md = [v.name for v in md.modelVariables]
+    if version == 2:
+        assert "A_1" in names_md and f"t_{MAX_IMPULSES}" in names_md and "A" not in names_md
+    else:
+        assert "A" in names_md and "t" in names_md and "A_1" not in names_md
+    for name in CONTRACT_NAMES:
+        assert name in names_md
+
+
+# ---- the built-in quintic move against the Python implementations -----------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_simulate_fmu_matches_ztd_shape(version, shaper_fmus):
+    ref = ztd_shape(QuinticProfile(1.0), SI, 0.2, H)
+    res = fmpy.simulate_fmu(
+        str(shaper_fmus[version].path), stop_time=1.2, output_interval=H, fmi_call_logger=None
+    )
+    n = ref.s.size
+    np.testing.assert_allclose(res["time"][:n], ref.t, rtol=0, atol=1e-12)
+    _close(res["s"][:n], ref.s, "s")
+    _close(res["s_dot"][:n], ref.sd, "s_dot")
+    _close(res["s_ddot"][:n], ref.sdd, "s_ddot", TOL * np.abs(ref.sdd).max())
+    assert int(np.argmax(res["done"])) == ref.n_done
+    # held at the end: S = 1 within the amplitudes' rounding
+    _close(res["s"][n:], 1.0, "s after the move")
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_slave_loop_matches_block(version, shaper_fmus, tmp_path):
+    n = 1100
+    want = _block_exact(QuinticProfile(1.0), SI, 0.2, n)
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize()
+    got = _run_loop(drv, n)
+    drv.close()
+    _close(got[:, 0], want[:, 0], "s")
+    _close(got[:, 1], want[:, 1], "s_dot")
+    _close(got[:, 2], want[:, 2], "s_ddot", TOL * np.abs(want[:, 2]).max())
+    assert np.array_equal(got[:, 3], want[:, 3])
+    assert drv.log == []  # nothing to report on a good run
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_trapezoid_and_other_shaper_as_parameters(version, shaper_fmus, tmp_path):
+    zvd = Shaper([0.25, 0.5, 0.25], [0.0, 0.1111, 0.2222], name="zvd")
+    T, t_acc, r = 1.5, 0.3, 0.3
+    ref = ztd_shape(TrapezoidProfile(T, r), zvd, t_acc, H)
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize(
+        {"profile": 2, "ramp_fraction": r, "move_duration": T, "t_acc": t_acc,
+         "n_impulses": 3, "A": _padded(zvd.amplitudes), "t": _padded(zvd.times)}
+    )  # fmt: skip
+    got = _run_loop(drv, ref.s.size)
+    drv.close()
+    _close(got[:, 0], ref.s, "s")
+    _close(got[:, 1], ref.sd, "s_dot")
+    _close(got[:, 2], ref.sdd, "s_ddot", TOL * np.abs(ref.sdd).max())
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_streaming_loop_matches_block_clock_form(version, shaper_fmus, tmp_path):
+    prof = QuinticProfile(1.0)
+    ref = ztd_shape(prof, SI, 0.2, H, rule="streaming")
+    n = ref.s.size
+    blk = ZeroDelayShaper(SI, H, 0.2, form="clock")
+    blk.begin(1.0)
+    want = np.empty((n, 3))
+    for k in range(n):
+        y, d, _ = prof.eval(blk.tau_next())
+        blk.push(y, d)
+        want[k] = (blk.s, blk.sd, blk.sdd)
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize({"profile": 0})
+    got = np.empty((n, 4))
+    for k in range(n):
+        (tau,) = drv.get_real(["tau_request"])
+        y, d, _ = prof.eval(tau)
+        drv.set("s_planner", y)
+        drv.set("s_dot_planner", d)
+        got[k, :3] = drv.get_real(OUT)  # feedthrough: the sample set at this point
+        got[k, 3] = tau
+        drv.do_step(k * H, H)
+    drv.close()
+    np.testing.assert_allclose(got[:, 3], np.minimum(np.arange(n) * H / 0.8, 1.0), atol=1e-12)
+    for ref_s, name in ((ref.s, "ztd_shape"), (want[:, 0], "block")):
+        _close(got[:, 0], ref_s, f"s vs {name}")
+    _close(got[:, 1], want[:, 1], "s_dot vs block")
+    _close(got[:, 2], want[:, 2], "s_ddot vs block", curv_tol(H))
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_rising_edge_starts_the_move(version, shaper_fmus, tmp_path):
+    n0, n = 250, 1400
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize({"start": False})
+    out = np.empty((n, 3))
+    for k in range(n):
+        drv.set("start", k >= n0)
+        out[k] = drv.get_real(OUT)
+        drv.do_step(k * H, H)
+    drv.close()
+    ref = ztd_shape(QuinticProfile(1.0), SI, 0.2, H)
+    assert np.all(out[:n0] == 0.0)
+    _close(out[n0 : n0 + ref.s.size, 0], ref.s, "s after a delayed edge")
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_step_of_several_h_equals_single_steps(version, shaper_fmus, tmp_path):
+    a = Driver(shaper_fmus[version].path, tmp_path / "a")
+    b = Driver(shaper_fmus[version].path, tmp_path / "b")
+    a.initialize()
+    b.initialize()
+    for k in range(0, 600, 3):
+        a.do_step(k * H, 3 * H)
+        for j in range(3):
+            b.do_step((k + j) * H, H)
+        assert a.get_real(OUT) == b.get_real(OUT)
+    a.close()
+    b.close()
+
+
+# ---- FMU state -----------------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("profile", [1, 0])
+def test_fmu_state_get_set_and_serialize(version, profile, shaper_fmus, tmp_path):
+    prof = QuinticProfile(1.0)
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize({"profile": profile})
+
+    def run(k0, count):
+        rows = []
+        for k in range(k0, k0 + count):
+            (tau,) = drv.get_real(["tau_request"])
+            y, d, _ = prof.eval(tau)
+            drv.set("s_planner", y)
+            drv.set("s_dot_planner", d)
+            rows.append(drv.get_real(OUT))
+            drv.do_step(k * H, H)
+        return np.array(rows)
+
+    run(0, 300)
+    state = drv.get_state()
+    first = run(300, 200)
+    drv.set_state(state)
+    again = run(300, 200)
+    blob = drv.serialize(state)
+    drv.free_state(state)
+    restored = drv.deserialize(blob)
+    drv.set_state(restored)
+    third = run(300, 200)
+    drv.free_state(restored)
+    drv.close()
+    assert np.array_equal(first, again) and np.array_equal(first, third)
+    assert first[-1, 0] > first[0, 0]  # the move went on in the window
+
+
+# ---- bad parameters: an error status and a message naming the value ---------------------
+BAD = [
+    ({"A": _padded([0.3369, 0.4069, 0.2542])}, "sum to 0.998"),
+    ({"t": _padded([0.0, 0.0891, 0.05])}, "t_3 = 0.05"),
+    ({"t": _padded([0.01, 0.0891, 0.1766])}, "t_1 = 0.01"),
+    ({"t_acc": 0.1}, "t_acc = 0.1 s"),
+    ({"t_acc": 1.5}, "t_acc = 1.5 s"),
+    ({"step_size": 0.0}, "step_size = 0 s"),
+    ({"step_size": -0.001}, "step_size = -0.001 s"),
+    ({"n_impulses": 0}, "n_impulses = 0"),
+    ({"n_impulses": MAX_IMPULSES + 1}, f"n_impulses = {MAX_IMPULSES + 1}"),
+    ({"profile": 5}, "profile = 5"),
+    ({"move_duration": -2.0}, "move_duration = -2 s"),
+    ({"profile": 2, "ramp_fraction": 0.7}, "ramp_fraction = 0.7"),
+]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize(("change", "needle"), BAD)
+def test_bad_parameters_give_error_and_log(version, change, needle, shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.enter_init()
+    for name, value in change.items():
+        drv.set(name, value)
+    with pytest.raises(FMICallException, match="status 3"):
+        drv.exit_init()
+    assert any(st == 3 and needle in msg for st, msg in drv.log), drv.messages()
+    assert "ExitInitializationMode" in drv.messages()
+    # the instance is in the error state: stepping is refused, freeing is fine
+    with pytest.raises(FMICallException):
+        drv.do_step(0.0, H)
+    drv.slave.freeInstance()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_state_machine_refuses_bad_calls(version, shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    with pytest.raises(FMICallException):
+        drv.do_step(0.0, H)  # before initialisation
+    assert "not allowed in instantiated" in drv.messages()
+    drv.initialize()
+    with pytest.raises(FMICallException):
+        drv.set("t_acc", 0.3)  # fixed parameter after initialisation
+    assert "t_acc is a fixed parameter" in drv.messages()
+    with pytest.raises(FMICallException):
+        drv.set("s", 0.5)  # an output
+    assert "s is not a parameter or an input" in drv.messages()
+    with pytest.raises(FMICallException):
+        drv.do_step(0.5, H)  # not the FMU's time
+    assert "currentCommunicationPoint = 0.5 s" in drv.messages()
+    with pytest.raises(FMICallException):
+        drv.do_step(0.0, 1.5 * H)  # not a whole number of steps
+    assert "not a positive whole multiple" in drv.messages()
+    drv.do_step(0.0, H)  # still usable after refused calls
+    drv.close()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_wrong_token_is_refused(version, shaper_fmus, tmp_path):
+    bad = "{00000000-0000-0000-0000-000000000000}"
+    drv = Driver(shaper_fmus[version].path, tmp_path, guid=bad, instantiate=False)
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        drv.instantiate()
+    assert "does not match" in drv.messages()
+
+
+# ---- memory: 1000 instantiate/free cycles ---------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_instantiate_free_cycles_do_not_grow_memory(version, shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.free_instance()
+    proc = psutil.Process()
+
+    def cycles(count):
+        for _ in range(count):
+            drv.instantiate()
+            drv.initialize()
+            drv.do_step(0.0, H)
+            drv.slave.terminate()
+            drv.free_instance()
+
+    cycles(100)  # warm up the allocator and ctypes caches
+    before = proc.memory_info().rss
+    cycles(1000)
+    growth = proc.memory_info().rss - before
+    drv.instantiate()
+    drv.slave.freeInstance()
+    # one leaked instance (state + snapshot pool) is about 0.35 MB: 1000 would be 350 MB
+    assert growth < 2 * 2**20, f"RSS grew by {growth / 2**20:.2f} MB over 1000 cycles"
+
+
+def test_shaper_with_too_many_impulses_is_refused_at_build(tmp_path):
+    from zts_fmu.fmu_build import FmuBuildError
+
+    n = MAX_IMPULSES + 1
+    a = np.full(n, 1.0 / n)
+    a[-1] = 1.0 - math.fsum(a[:-1])
+    with pytest.raises(FmuBuildError, match=f"{n} impulses"):
+        build_shaper_fmu(Shaper(a, np.arange(n) * 0.01), out_dir=tmp_path)
