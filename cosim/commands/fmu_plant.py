@@ -89,6 +89,7 @@ def run_plant_fmu(path, inputs, h: float, *, timer=None):
     ``timer`` (a callable returning seconds), if given, makes the function return
     (outputs, seconds spent in the stepping loop) as well.
     """
+    import ctypes
     import shutil
 
     import numpy as np
@@ -101,43 +102,71 @@ def run_plant_fmu(path, inputs, h: float, *, timer=None):
     vr_in = [v.valueReference for v in ins]
     vr_out = [v.valueReference for v in outs]
     fmi3 = md.fmiVersion.startswith("3")
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+    n_in, n_out = len(vr_in), len(vr_out)
+    out = np.empty((inputs.shape[0], n_out))
+    vr_in_c = (ctypes.c_uint32 * n_in)(*vr_in)
+    vr_out_c = (ctypes.c_uint32 * n_out)(*vr_out)
+    kwargs = dict(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="plant",
+    )
+    vp, sz, dbl = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double
     try:
         if fmi3:
             from fmpy.fmi3 import FMU3Slave
 
-            fmu = FMU3Slave(
-                guid=md.guid,
-                unzipDirectory=unzip,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName="plant",
-            )
+            fmu = FMU3Slave(**kwargs)
             fmu.instantiate()
             fmu.enterInitializationMode(startTime=0.0)
             fmu.exitInitializationMode()
-            set_, get_ = fmu.setFloat64, fmu.getFloat64
         else:
             from fmpy.fmi2 import FMU2Slave
 
-            fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=unzip,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName="plant",
-            )
+            fmu = FMU2Slave(**kwargs)
             fmu.instantiate()
             fmu.setupExperiment(startTime=0.0)
             fmu.enterInitializationMode()
             fmu.exitInitializationMode()
-            set_, get_ = fmu.setReal, fmu.getReal
-        inputs = np.asarray(inputs, dtype=float)
-        out = np.empty((inputs.shape[0], len(vr_out)))
-        rows = inputs.tolist()
+        # The hot loop calls the FMU's C functions through fresh ctypes prototypes that take
+        # plain addresses: fmpy's setReal/getReal build new ctypes arrays on every call, and
+        # its status wrapper costs about a microsecond a call (statuses are checked below).
+        lib = ctypes.CDLL(None, handle=fmu.dll._handle)
+        inst = fmu.component
+        if fmi3:
+            set_f, get_f, do_f = lib.fmi3SetFloat64, lib.fmi3GetFloat64, lib.fmi3DoStep
+            set_f.argtypes = get_f.argtypes = [vp, vp, sz, vp, sz]
+            do_f.argtypes = [vp, dbl, dbl, ctypes.c_bool, vp, vp, vp, vp]
+            flags = (ctypes.c_bool * 3)()
+            last_t = ctypes.c_double()
+            a_flags = ctypes.addressof(flags)
+            extra = (a_flags, a_flags + 1, a_flags + 2, ctypes.addressof(last_t))
+        else:
+            set_f, get_f, do_f = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+            set_f.argtypes = get_f.argtypes = [vp, vp, sz, vp]
+            do_f.argtypes = [vp, dbl, dbl, ctypes.c_int]
+        for f in (set_f, get_f, do_f):
+            f.restype = ctypes.c_int
+        a_vin, a_vout = ctypes.addressof(vr_in_c), ctypes.addressof(vr_out_c)
+        a_u, a_y = inputs.ctypes.data, out.ctypes.data
+        su, sy = 8 * n_in, 8 * n_out
+        status = 0
         start = timer() if timer else 0.0
-        for n, row in enumerate(rows):
-            set_(vr_in, row)
-            out[n] = get_(vr_out)
-            fmu.doStep(currentCommunicationPoint=n * h, communicationStepSize=h)
+        if fmi3:
+            for n in range(inputs.shape[0]):
+                status |= set_f(inst, a_vin, n_in, a_u + n * su, n_in)
+                status |= get_f(inst, a_vout, n_out, a_y + n * sy, n_out)
+                status |= do_f(inst, n * h, h, True, *extra)
+        else:
+            for n in range(inputs.shape[0]):
+                status |= set_f(inst, a_vin, n_in, a_u + n * su)
+                status |= get_f(inst, a_vout, n_out, a_y + n * sy)
+                status |= do_f(inst, n * h, h, 1)
         elapsed = (timer() - start) if timer else 0.0
+        if status > 1:  # OK = 0, Warning = 1; Discard/Error/Fatal above
+            raise RuntimeError(f"the plant FMU returned status {status} while stepping")
         fmu.terminate()
         fmu.freeInstance()
     finally:
