@@ -19,7 +19,8 @@ Accuracy: on the reference move (1 m line, jerk-limited v = 1 m/s, a = 2 m/s^2,
 j = 10 m/s^3, 3 s simulated) the TCP of the 1 kHz run (one RK4 step per step) and of a
 10 kHz run (ten RK4 substeps, the same held inputs) differ by at most 2e-10 m. With the
 default servo the TCP then overshoots by 6.4 mm after the move and stays within 1 mm from
-3.45 s on; the lowest closed-loop mode at q0 is 2.78 Hz with damping 0.067.
+3.45 s on (without velocity feedforward: 4.46 mm and 3.15 s);
+the lowest closed-loop mode at q0 is 2.78 Hz with damping 0.067.
 """
 
 from __future__ import annotations
@@ -120,6 +121,9 @@ class FlexibleJointRobot(Block):
     q_init : (6,) rest pose at reset [rad], default the reference pose Q0
     substeps : int >= 1, RK4 substeps per step
     model : pinocchio.Model, default the reference robot
+    torque_feedforward : "inverse_dynamics" (RNEA at the reference plus B q_ref'') or
+        "gravity" (g(q_ref) only)
+    velocity_feedforward : bool, add q_ref' to the velocity-loop setpoint
     """
 
     def __init__(
@@ -131,6 +135,8 @@ class FlexibleJointRobot(Block):
         substeps: int = 1,
         model=None,
         name: str = "robot",
+        torque_feedforward: str = "inverse_dynamics",
+        velocity_feedforward: bool = True,
     ) -> None:
         import pinocchio as pin
 
@@ -140,6 +146,13 @@ class FlexibleJointRobot(Block):
             raise ModelError(f"step h must be finite and > 0 s, got {h!r}")
         if int(substeps) != substeps or substeps < 1:
             raise ModelError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if torque_feedforward not in ("inverse_dynamics", "gravity"):
+            raise ModelError(
+                f"torque_feedforward must be 'inverse_dynamics' or 'gravity', "
+                f"got {torque_feedforward!r}"
+            )
+        self.torque_feedforward = torque_feedforward
+        self.velocity_feedforward = bool(velocity_feedforward)
         self._pin = pin
         self.model = model or build_model()
         self.data = self.model.createData()
@@ -205,8 +218,13 @@ class FlexibleJointRobot(Block):
         q_r, qd_r, qdd_r = self.inputs["q_ref"], self.inputs["qd_ref"], self.inputs["qdd_ref"]
         g = pin.computeGeneralizedGravity(self.model, self.data, q_r)
         theta_d = q_r + g / p.K  # motor setpoint: the spring's static deflection added
-        tau_ff = pin.rnea(self.model, self.data, q_r, qd_r, qdd_r) + p.B * qdd_r
-        e_const = p.kp * theta_d + qd_r  # setpoint part of e_w
+        if self.torque_feedforward == "inverse_dynamics":
+            tau_ff = pin.rnea(self.model, self.data, q_r, qd_r, qdd_r) + p.B * qdd_r
+        else:
+            tau_ff = g
+        e_const = p.kp * theta_d  # setpoint part of e_w
+        if self.velocity_feedforward:
+            e_const = e_const + qd_r
         self._c[18:24] = (p.kv * e_const + tau_ff) / p.B
         self._c[24:30] = e_const
 

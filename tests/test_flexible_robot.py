@@ -108,6 +108,15 @@ def test_one_and_ten_kilohertz_agree_on_the_reference_move(move):
     assert m["final_error_m"] < 2e-3
 
 
+def test_gravity_feedforward_holds_the_pose_too():
+    # at rest the two feedforward choices are the same torque g(q)
+    robot = FlexibleJointRobot(1e-3, torque_feedforward="gravity", velocity_feedforward=False)
+    robot.reset()
+    for n in range(200):
+        assert robot.step(n, 1e-3) == StepStatus.OK
+    assert robot.outputs["q"] == pytest.approx(Q0, abs=1e-10)
+
+
 def test_reference_move_reaches_the_line(move):
     assert move.duration == pytest.approx(1.7, abs=1e-9)
     kin_tcp = move.tcp
@@ -124,6 +133,8 @@ def test_bad_values():
     p = default_parameters()
     with pytest.raises(ModelError, match="K ="):
         RobotParameters(K=-p.K, D=p.D, B=p.B, kp=p.kp, kv=p.kv, Ti=p.Ti)
+    with pytest.raises(ModelError, match="'pid'"):
+        FlexibleJointRobot(1e-3, torque_feedforward="pid")
     robot = FlexibleJointRobot(1e-3)
     robot.reset()
     assert robot.step(0, 1e-4) == StepStatus.ERROR
