@@ -1,0 +1,101 @@
+"""`zts fmu build`: the zero-time-delay shaper as an FMI 2.0 or 3.0 co-simulation FMU.
+
+    zts fmu build [--fmi 2|3] [--out DIR] [--step H] [--t-acc T] [design options] [--json]
+
+The shaper is designed with the options of ``zts design`` (``--shaper KIND``, default the
+paper's SI case) and written into the FMU as the start values of ``A``/``t`` (``A_1`` ..
+in FMI 2) and ``n_impulses``; ``--profile``, ``--move-duration`` and ``--ramp-fraction``
+set the built-in move. The FMU is compiled with the machine's C compiler. Prints the
+FMU's path, or with --json one object: "fmu" (path), "fmi_version" ("2.0" or "3.0"),
+"model_identifier" and "variables" (name, causality, value_reference), plus "shaper".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from cosim.cli import CliError
+from cosim.commands.design import add_design_options, shaper_from_args
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    """Add `zts fmu build` to the dispatcher."""
+    p = subparsers.add_parser(
+        "build",
+        help="build the shaper FMU (FMI 2.0 or 3.0 co-simulation)",
+        description=(
+            "Design a shaper and compile the zero-time-delay shaper FMU over the C core, "
+            "with the design as start values."
+        ),
+    )
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (2)")
+    p.add_argument("--out", default=".", metavar="DIR", help="output folder (.)")
+    p.add_argument("--step", type=float, default=1e-3, metavar="H", help="fixed step [s] (1e-3)")
+    p.add_argument(
+        "--t-acc",
+        type=float,
+        default=0.2,
+        metavar="T",
+        help="compression time t_acc [s], t_n < t_acc < move duration (0.2; paper eq. 11)",
+    )
+    p.add_argument(
+        "--profile",
+        choices=("quintic", "trapezoid", "external"),
+        default="quintic",
+        help="built-in move, or external for a planner driven through tau_request (quintic)",
+    )
+    p.add_argument(
+        "--move-duration", type=float, default=1.0, metavar="T", help="move duration [s] (1.0)"
+    )
+    p.add_argument(
+        "--ramp-fraction",
+        type=float,
+        default=0.25,
+        metavar="R",
+        help="trapezoid ramp time over the move duration, in (0, 0.5] (0.25)",
+    )
+    add_design_options(p, shaper_flag=True)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Design, check, build; print the path or the JSON object. Returns the exit status."""
+    import math
+
+    from zts_fmu.fmu_build import MAX_IMPULSES, build_shaper_fmu
+    from zts_fmu.ztd import check_step, check_t_acc
+
+    step = check_step(args.step)
+    T = float(args.move_duration)
+    if not (math.isfinite(T) and T > 0.0):
+        raise CliError(f"--move-duration {args.move_duration!r}: it must be a number > 0 [s]")
+    r = float(args.ramp_fraction)
+    if not (0.0 < r <= 0.5):
+        raise CliError(f"--ramp-fraction {args.ramp_fraction!r}: it must be in (0, 0.5]")
+    shaper, info = shaper_from_args(args)
+    if shaper.n > MAX_IMPULSES:
+        raise CliError(f"the shaper has {shaper.n} impulses; the FMU holds at most {MAX_IMPULSES}")
+    check_t_acc(args.t_acc, shaper.duration, T)  # names t_acc, t_n and T when it fails
+    print(f"building the shaper FMU (FMI {args.fmi}) in {args.out}", file=sys.stderr)
+    built = build_shaper_fmu(
+        shaper,
+        fmi_version=args.fmi,
+        out_dir=args.out,
+        step=step,
+        t_acc=float(args.t_acc),
+        move_duration=T,
+        profile=args.profile,
+        ramp_fraction=r,
+    )
+    if args.json:
+        out = built.to_dict()
+        out["shaper"] = info
+        print(json.dumps(out))
+    else:
+        print(built.path)
+    return 0
