@@ -113,6 +113,14 @@ class RunResult:
             ) from None
 
 
+_DIMENSIONLESS = {"1", "rad"}  # SI: the radian is a dimensionless derived unit
+
+
+def _units_compatible(a: str, b: str) -> bool:
+    """Equal units, an unspecified one, or two dimensionless ones."""
+    return not a or not b or a == b or (a in _DIMENSIONLESS and b in _DIMENSIONLESS)
+
+
 def _split(ref: str) -> tuple[str, str]:
     if not isinstance(ref, str) or ref.count(".") < 1:
         raise WiringError(f"port reference {ref!r} must be 'block.port'")
@@ -211,7 +219,7 @@ class Master:
                     f"{ref}: size mismatch, output {sb}.{sp} has {so.size} entries, "
                     f"input {db}.{dp} has {di.size}"
                 )
-            if so.unit and di.unit and so.unit != di.unit:
+            if not _units_compatible(so.unit, di.unit):
                 raise WiringError(
                     f"{ref}: unit mismatch, output {sb}.{sp} is in {so.unit!r}, "
                     f"input {db}.{dp} in {di.unit!r}"

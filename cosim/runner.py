@@ -170,7 +170,7 @@ def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
             )
 
         def make():
-            blk = FmuBlock(path, name="plant")
+            blk = FmuBlock(path, name="plant", pattern=r"^j(?P<i>\d+)_(?P<base>.+)$")
             for port in ("q_ref", "q_link"):
                 if port not in blk.input_ports and port not in blk.output_ports:
                     raise RunnerError(f"plant FMU {path!r} has no port {port!r}")
@@ -487,7 +487,6 @@ def run_scenario(
         "timing": {n: runs[n].wall_s for n in names},
     }
     if out is not None and mcap:
-
         mpath = os.path.join(out, "run.mcap")
         write_mcap(mpath, sc, runs, summary)
         summary["mcap"] = os.path.abspath(mpath)
