@@ -349,3 +349,45 @@ def test_shaper_with_too_many_impulses_is_refused_at_build(tmp_path):
     a[-1] = 1.0 - math.fsum(a[:-1])
     with pytest.raises(FmuBuildError, match=f"{n} impulses"):
         build_shaper_fmu(Shaper(a, np.arange(n) * 0.01), out_dir=tmp_path)
+
+
+@pytest.mark.slow
+def test_valgrind_finds_no_leak_and_one_allocation_per_instance(shaper_fmus, tmp_path):
+    """1000 cycles of a C importer under valgrind (every 100th with a bad t_acc)."""
+    import re
+    import shutil
+    import subprocess
+    import zipfile
+    from pathlib import Path
+
+    from zts_fmu.core import C_SOURCE_DIR, find_c_compiler
+
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind is not installed")
+    driver = tmp_path / "fmi2_cycles"
+    subprocess.run(
+        [find_c_compiler(), "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
+         f"-I{C_SOURCE_DIR / 'fmi'}", "-o", str(driver),
+         str(Path(__file__).with_name("c") / "fmi2_cycles.c"), "-ldl"],
+        check=True,
+    )  # fmt: skip
+    built = shaper_fmus[2]
+    zipfile.ZipFile(built.path).extractall(tmp_path / "fmu")
+    md = fmpy.read_model_description(str(built.path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    cycles = 1000
+    proc = subprocess.run(
+        ["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
+         "--error-exitcode=3", str(driver),
+         str(tmp_path / "fmu" / "binaries" / "linux64" / "ztd_shaper.so"), md.guid,
+         str(cycles), str(vr["t_acc"])],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr
+    allocs, frees = map(int, re.search(r"([\d,]+) allocs, ([\d,]+) frees", proc.stderr)
+                        .group(0).replace(",", "").split()[::2])  # fmt: skip
+    assert allocs == frees
+    # the instance is the only allocation (the FMU-state pool lives inside it); the rest
+    # is the dynamic loader
+    assert cycles <= allocs <= cycles + 30, proc.stderr[-1500:]
