@@ -1,0 +1,167 @@
+"""The main job: `zts run` end to end, its JSON contract, the run folder, and the metrics.
+
+Wiring of every variant (cosim.runner)::
+
+    source --s, sd, sdd--> command (path + IK) --q, q', q''--> plant --q--> tracker --p-->
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.mcap_log import read_summary
+from cosim.metrics import (
+    MetricsError,
+    move_end,
+    move_metrics,
+    overshoot,
+    rigid_bound,
+    settle_time,
+)
+from cosim.plots import FIGURES
+from cosim.scenario import VARIANTS
+from zts_fmu.shaper import PAPER_SI_TIMES
+
+KEYS = {
+    "move_end_s",
+    "settle_s",
+    "overshoot_mm",
+    "overshoot_z_mm",
+    "overshoot_y_mm",
+    "residual_mm",
+    "path_deviation_m",
+}
+
+
+# ---------------------------------------------------------------- metrics on known traces
+def test_metrics_of_a_decaying_oscillation():
+    # p_y = 1 + A e^{-a t'} sin(w t') after the command stops at t_end = 1 s
+    h, t_end, A, a, w = 1e-3, 1.0, 5e-3, 1.5, 2 * math.pi * 3.0
+    t = np.arange(0, 4.0 + h / 2, h)
+    cmd = np.zeros((t.size, 3))
+    cmd[:, 1] = np.clip(t / t_end, 0, 1)
+    meas = cmd.copy()
+    tp = np.maximum(t - t_end, 0)
+    meas[:, 1] += np.where(t >= t_end, A * np.exp(-a * tp) * np.sin(w * tp), 0)
+    assert move_end(t, cmd) == pytest.approx(t_end, abs=h)
+    m = move_metrics(t, meas, cmd, 0.0)
+    # the first peak: d/dt' = 0 at tan(w t') = w / a
+    tpk = math.atan2(w, a) / w
+    assert m["overshoot_y_mm"] == pytest.approx(
+        1e3 * A * math.exp(-a * tpk) * math.sin(w * tpk), rel=1e-4
+    )
+    assert m["overshoot_mm"] == m["overshoot_y_mm"] and m["overshoot_z_mm"] == 0.0
+    # settled for good once the envelope's peaks stay below 1 mm: the last sample at or
+    # above 1 mm is within one period of where the envelope crosses 1 mm
+    t_env = t_end + math.log(A / 1e-3) / a
+    assert t_env - 1.0 / 3.0 <= m["settle_s"] <= t_env + h
+    err = np.abs(meas[:, 1] - 1.0)
+    i = np.searchsorted(t, m["settle_s"])
+    assert err[i:].max() < 1e-3 and err[i - 1] >= 1e-3
+    assert m["residual_mm"] == pytest.approx(1e3 * np.max(err[t >= t_end + 0.5 - 1e-12]), rel=1e-12)
+
+
+def test_settle_none_when_never_within_tolerance_and_rigid_bound():
+    t = np.arange(10) * 0.1
+    p = np.zeros((10, 3))
+    p[:, 0] = 0.01
+    assert settle_time(t, p, np.zeros(3)) is None
+    assert settle_time(t, np.zeros((10, 3)), np.zeros(3)) == 0.0
+    # cruise reached: L/v + v/a; triangle: 2 sqrt(L/a)
+    assert rigid_bound(1.0, 1.0, 2.0) == 1.5
+    assert rigid_bound(0.1, 1.0, 2.0) == pytest.approx(2 * math.sqrt(0.05), rel=1e-15)
+    with pytest.raises(MetricsError, match="v_max = 0"):
+        rigid_bound(1.0, 0, 2.0)
+    with pytest.raises(MetricsError, match="no samples at or after"):
+        overshoot(t, p, np.zeros(3), 5.0)
+
+
+# ---------------------------------------------------------------- the main job
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["run", "--out", str(out / "r"), "--json"])
+    return code, out / "r", buf.getvalue()
+
+
+@pytest.mark.slow
+def test_zts_run_json_contract_and_run_folder(default_run):
+    code, run_dir, out = default_run
+    assert code == 0
+    doc = json.loads(out)  # exactly one JSON object on stdout (progress went to stderr)
+    assert set(doc) == {"variants", "rigid_bound_s", "run_dir", "mcap"}
+    assert set(doc["variants"]) == set(VARIANTS)
+    for v in doc["variants"].values():
+        assert set(v) == KEYS
+    assert doc["run_dir"] == os.path.abspath(run_dir)
+    for name in FIGURES:
+        assert (run_dir / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["variants"] == doc["variants"]
+    log = read_summary(doc["mcap"])  # CRCs validated
+    topics = {c["topic"] for c in log["channels"]}
+    for v in VARIANTS:
+        assert {f"/{v}/joint_setpoints", f"/{v}/tcp"} <= topics
+    assert "scenario" in log["metadata"] and "metrics/ztd" in log["metadata"]
+
+
+@pytest.mark.slow
+def test_zts_run_reproduces_the_paper_claims(default_run):
+    _code, run_dir, _out = default_run
+    s = json.loads((run_dir / "summary.json").read_text())
+    v = s["variants"]
+    h = s["scenario"]["scenario"]["step"]
+    T = s["unshaped_T_s"]
+    t_acc = s["scenario"]["ztd"]["t_acc"]
+    t_n = PAPER_SI_TIMES[-1]
+    # the unshaped trapezoid at the limits is the rigid bound: T = L / v + v / a (1 m, 1, 2)
+    assert s["rigid_bound_s"] == pytest.approx(1.5, abs=1e-12)
+    assert T == pytest.approx(1.5, abs=1e-12)
+    # zero time delay: the shaped move ends at T - t_acc + t_n < T (paper III-B)
+    assert v["ztd"]["move_end_s"] == pytest.approx(T - t_acc + t_n, abs=h + 1e-9)
+    assert v["ztd"]["move_end_s"] < v["unshaped"]["move_end_s"]
+    # conventional shaping is delayed by t_n (paper IV-C: "about 0.2 s")
+    assert v["delayed"]["move_end_s"] == pytest.approx(T + t_n, abs=h + 1e-9)
+    # the path is kept by shaping s; joint-space shaping bends it (paper Fig. 1)
+    assert v["ztd"]["path_deviation_m"] < 1e-6
+    assert v["joint"]["path_deviation_m"] > 0.5e-3
+    # shaping reduces the overshoot; the shaper designed for this plant's modes most
+    for name in ("ztd", "delayed", "ztd_identified"):
+        assert v[name]["overshoot_mm"] < 0.5 * v["unshaped"]["overshoot_mm"], name
+    assert v["ztd_identified"]["overshoot_mm"] < v["ztd"]["overshoot_mm"]
+    assert v["ztd_identified"]["settle_s"] is not None
+    ident = s["identification"]
+    assert ident["band_hz"] is not None and ident["shaper"]["duration"] < t_acc
+
+
+def test_zts_run_bad_scenario_exits_2_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant]\nfrequency_scle = 1.1\n")
+    assert main(["run", str(bad), "--json", "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown scenario key 'plant.frequency_scle'" in err[0]
+    assert main(["run", str(tmp_path / "none.toml")]) == 2
+    assert "cannot read scenario file" in capsys.readouterr().err
+
+
+def test_short_scenario_on_the_linear_plant(tmp_path, capsys):
+    sc = tmp_path / "short.toml"
+    sc.write_text(
+        '[scenario]\nduration = 2.0\nvariants = ["unshaped", "ztd"]\n'
+        '[plant]\nkind = "linear"\n[tracker]\nnoise_mm = 0.0\n'
+    )
+    assert main(["run", str(sc), "--json", "--no-plots", "--out", str(tmp_path / "o")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["variants"]) == {"unshaped", "ztd"}
+    assert doc["variants"]["ztd"]["move_end_s"] < doc["variants"]["unshaped"]["move_end_s"]
+    assert os.path.isfile(doc["mcap"])
