@@ -299,3 +299,31 @@ def test_matches_python_ztd_shape(rule, kind):
     assert err <= curv, f"s_ddot {rule}: {err:.3e}"
     assert int(np.argmax(done)) == res.n_done
     _assert_close(s[m:], np.full(n - m, res.s[-1]), "held end")
+
+
+def test_controller_example_matches_ztd_shape(tmp_path):
+    """examples/ztd_controller.c, built with the house flags, against zts_fmu.ztd."""
+    import subprocess
+    from pathlib import Path
+
+    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
+    from zts_fmu.profiles import QuinticProfile
+    from zts_fmu.ztd import ztd_shape
+
+    root = Path(__file__).resolve().parents[1]
+    exe = tmp_path / "ztd_ctl"
+    flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC")]
+    subprocess.run(
+        [find_c_compiler(), *flags, f"-I{C_SOURCE_DIR}", str(root / "examples/ztd_controller.c"),
+         str(C_SOURCE_DIR / "ztd_core.c"), "-lm", "-o", str(exe)],
+        check=True,
+    )  # fmt: skip
+    ref = ztd_shape(QuinticProfile(1.0), PAPER_SI, 0.2, 1e-3, rule="streaming")
+    out = subprocess.run([str(exe), str(ref.s.size)], capture_output=True, text=True, check=True)
+    rows = np.array([[float(x) for x in line.split()] for line in out.stdout.splitlines()])
+    _assert_close(rows[:, 2], ref.s, "s, controller example vs ztd_shape")
+    # the example's planner rounds differently from zts_fmu.profiles; the Hermite slope
+    # weights scale sample rounding by 1/h
+    err = float(np.max(np.abs(rows[:, 3] - ref.sd)))
+    assert err <= 16 * np.finfo(float).eps / 1e-3, f"s_dot: {err:.3e}"
+    assert int(np.argmax(rows[:, 5])) == ref.n_done
