@@ -8,7 +8,7 @@ point, t_end the move end: the last time the commanded TCP position changes):
   same for one coordinate (paper Fig. 11: z, Fig. 12: y);
 - settle_s: the first time after which |p - p_end| stays below the tolerance (1 mm, paper
   IV-C: "settled when the residual vibration is less than 1 mm") until the end of the
-  record; None if the trace never settles in the record;
+  record; None if the trace does not settle with at least 0.25 s of record left;
 - residual_mm: the largest |p - p_end| from half a second after the move end on (the
   vibration left once the first swings are over, about two periods of a 4.5 Hz mode);
 - path_deviation_m: the largest distance of the commanded TCP positions from the
@@ -32,6 +32,7 @@ __all__ = [
     "MetricsError",
     "SETTLE_TOL_M",
     "RESIDUAL_AFTER_S",
+    "MIN_HOLD_S",
     "move_end",
     "settle_time",
     "overshoot",
@@ -44,6 +45,7 @@ __all__ = [
 
 SETTLE_TOL_M = 1e-3  # paper IV-C: settled when the vibration is below 1 mm
 RESIDUAL_AFTER_S = 0.5
+MIN_HOLD_S = 0.25  # a settle time needs this much record inside the band after it
 
 
 class MetricsError(ZtsError, ValueError):
@@ -70,16 +72,22 @@ def move_end(t, p_cmd, *, tol: float = 1e-12) -> float:
     return float(t[min(i, t.size - 1)])
 
 
-def settle_time(t, p, p_end, tol_m: float = SETTLE_TOL_M) -> float | None:
-    """First time [s] after which |p - p_end| < tol_m for the rest of the record (or None)."""
+def settle_time(
+    t, p, p_end, tol_m: float = SETTLE_TOL_M, min_hold_s: float = MIN_HOLD_S
+) -> float | None:
+    """First time [s] after which |p - p_end| < tol_m for the rest of the record.
+
+    None when the record does not show it: still outside at the end, or inside for less
+    than ``min_hold_s`` before the record ends (a trough of a vibration is not settling).
+    """
     t, p = _trace(t, p)
     err = np.linalg.norm(p - np.asarray(p_end, dtype=float), axis=1)
     out = np.flatnonzero(err >= tol_m)
     if out.size == 0:
         return float(t[0])
     i = int(out[-1]) + 1
-    if i >= t.size:
-        return None  # still outside at the end of the record
+    if i >= t.size or t[-1] - t[i] < min_hold_s:
+        return None
     return float(t[i])
 
 

@@ -118,11 +118,12 @@ def _variants(key, v):
     return out
 
 
-# section -> key -> (check, default). One table: parsing, overrides and docs use it.
+# section -> key -> (check, default). One table: parsing, overrides and docs use it. The
+# defaults are the built-in scenario's values (a test keeps default.toml equal to them).
 SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "scenario": {
-        "name": (_str(), "scenario"),
-        "duration": (_float(0.0), 3.5),
+        "name": (_str(), "spot-weld line"),
+        "duration": (_float(0.0), 4.5),
         "step": (_float(0.0, 0.1), 0.001),
         "variants": (_variants, list(VARIANTS)),
     },
@@ -142,8 +143,8 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "profile": {
         "kind": (_str(("trapezoid", "quintic", "jerk_limited")), "trapezoid"),
         "v_max": (_float(0.0), 1.0),
-        "a_max": (_float(0.0), 5.0),
-        "j_max": (_float(0.0), 50.0),
+        "a_max": (_float(0.0), 2.0),
+        "j_max": (_float(0.0), 10.0),
     },
     "shaper": {
         "kind": (_str(("paper", "si", "zv", "zvd", "zvdd", "ei", "custom")), "paper"),
@@ -158,12 +159,15 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "ztd": {"t_acc": (_float(0.0), 0.2)},
     "can": {"enabled": (_bool, False)},
     "tracker": {
-        "noise_mm": (_float(0.0, allow_zero=True), 0.0),
-        "seed": (_int(0), 0),
+        "noise_mm": (_float(0.0, allow_zero=True), 0.02),
+        "seed": (_int(0), 1),
     },
     "program": {
-        "points": (_points, [[1.8, -0.5, 0.8], [1.8, 0.5, 0.8]]),
-        "dwell": (_floats(), []),
+        "points": (
+            _points,
+            [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, 0.5, 0.8]],
+        ),
+        "dwell": (_floats(), [0.4, 0.4, 0.4]),
     },
 }
 

@@ -18,6 +18,13 @@ def test_builtin_scenario_loads_and_has_every_variant():
     assert sc.text is not None and "[scenario]" in sc.text
 
 
+def test_builtin_file_holds_exactly_the_defaults():
+    sc = load_scenario()
+    for section, keys in SPEC.items():
+        for key, (_check, default) in keys.items():
+            assert sc[f"{section}.{key}"] == default, f"{section}.{key}"
+
+
 def test_missing_keys_take_defaults():
     sc = parse_scenario("[ztd]\nt_acc = 0.25\n")
     assert sc["ztd.t_acc"] == 0.25

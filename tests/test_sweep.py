@@ -7,6 +7,7 @@ at the plant's scaled frequency, so the expected table is known exactly.
 from __future__ import annotations
 
 import csv
+import json
 import os
 
 import numpy as np
@@ -122,3 +123,25 @@ def test_dask_local_cluster_two_workers():
     np.testing.assert_array_equal(res.column("v"), serial.column("v"))
     assert [f["params"] for f in res.failed] == [f["params"] for f in serial.failed]
     assert len(via_address.rows) == 3 and not via_address.failed
+
+
+def test_cli_sweep_reports_a_failed_point_and_keeps_the_other(tmp_path, capsys):
+    from cosim.cli import main
+
+    sc = tmp_path / "s.toml"
+    sc.write_text("[scenario]\nduration = 2.0\n[tracker]\nnoise_mm = 0.0\n")
+    out = tmp_path / "out"
+    # t_acc = 0.1 s is below the paper shaper's t_n = 0.1766 s: that point must fail
+    args = ["sweep", str(sc), "--vary", "ztd.t_acc=0.1:0.25:2", "--workers", "1"]
+    assert main(args + ["--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert doc["points"] == 2 and doc["metric"] == "ztd.residual_mm"
+    assert [f["params"] for f in doc["failed"]] == [{"ztd.t_acc": 0.1}]
+    assert "t_acc" in doc["failed"][0]["error"]
+    assert np.isnan(doc["values"][0]) and doc["values"][1] > 0
+    assert "point {'ztd.t_acc': 0.1} failed" in captured.err
+    for name in ("sweep.csv", "sweep.npz", "heatmap.png"):
+        assert (out / name).stat().st_size > 0
+    assert main(["sweep", str(sc), "--vary", "ztd.tacc=0:1:2"]) == 2
+    assert "unknown scenario key 'ztd.tacc'" in capsys.readouterr().err
