@@ -72,10 +72,11 @@ def test_csv_trace_round_trip(capsys, tmp_path):
         w.writerow(["t", "x", "y", "z", "q1", "q2", "q3", "q4", "q5", "q6"])
         for k in range(tr.t.size):
             w.writerow([tr.t[k], *tr.p[k], *(q_start if k == 0 else [""] * 6)])
-    out, _ = _json(capsys, ["identify", str(path), "--json"])
+    out, _ = _json(capsys, ["identify", str(path), "--json", "--t-start", "1.2"])
+    assert out["t_start_s"] == pytest.approx(1.2)
     # the pose of the vibration comes from IK at the measured (noisy) end: near the true one
     assert out["q_vibration"] == pytest.approx(tr.q.tolist(), abs=1e-4)
-    direct = identify_modes(tr.t, tr.p, tr.q, tr.jacobian)
+    direct = identify_modes(tr.t, tr.p, tr.q, tr.jacobian, t_start=1.2)
     for m, d in zip(out["modes"], direct.modes, strict=True):
         if d.found:
             assert m["freq_hz"] == pytest.approx(d.freq_hz, rel=1e-3)
@@ -98,6 +99,7 @@ def test_errors_exit_2_with_one_line(capsys, tmp_path):
     _one_line_error(capsys, ["identify"], "--simulate")
     _one_line_error(capsys, ["identify", "--simulate", "--poses", "0"], "--poses")
     _one_line_error(capsys, ["identify", "--simulate", "--noise", "-1"], "--noise")
+    _one_line_error(capsys, ["identify", "--simulate", "--t-start", "1"], "--t-start")
     _one_line_error(capsys, ["identify", "--simulate", "--plant", "crane"], "crane")
     bad = tmp_path / "bad.csv"
     rows = ["t,x,y,z,q1,q2,q3,q4,q5,q6", "0,1.8,0,0.8,0,-0.09,0.4,0,1.26,0"]

@@ -158,3 +158,14 @@ def test_robot_dominant_mode_matches_the_linearised_robot_at_the_pose():
     assert m1.zeta == pytest.approx(lin["zeta"][0], rel=0.15)
     # the tool-down wrist: with no angular velocity eq. 13 leaves a joint without motion
     assert any(not m.found for m in res.modes)
+
+
+def test_free_vibration_start_estimates_the_move_end():
+    from zts_fmu.identification import free_vibration_start
+
+    tr = linear_plant_traces(table_one_plant(), rng=np.random.default_rng(8))[0]
+    # symmetric-profile estimate from the measured progress: within 60 ms of the end
+    assert abs(free_vibration_start(tr.t, tr.p) - tr.t_move_end) < 0.06
+    # a trace that holds only the vibration starts at its first sample
+    after = tr.t >= tr.t_move_end
+    assert free_vibration_start(tr.t[after], tr.p[after]) == tr.t[after][0]

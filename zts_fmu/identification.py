@@ -207,13 +207,18 @@ def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -
     )
 
 
-def free_vibration_start(t, p, *, settle_fraction: float = 0.002) -> float:
+def free_vibration_start(t, p, *, start_fraction: float = 1e-3) -> float:
     """Start of the residual vibration in a trace of a rest-to-rest move [s].
 
     The end position is the median of the last tenth of the trace. When the trace moves
-    by less than 50 times its end scatter it holds only the vibration and starts at t[0];
-    otherwise the window starts where the TCP first comes within ``settle_fraction`` of
-    the travel of its end position (the end of the commanded motion, closely).
+    by less than 50 times its end scatter, or is already moving in its first 20 samples,
+    it holds only the vibration and starts at t[0]. Otherwise the trace starts at rest
+    before the move, and the end of the motion is
+    estimated from the progress along the line start -> end, taking the profile as
+    symmetric about its midpoint (jerk-limited, trapezoid and quintic rest-to-rest profiles
+    are): t_end = 2 t_half - t_0, with t_half where the progress first reaches 1/2 and t_0
+    where it first exceeds ``start_fraction`` (positions are far less noisy than speeds).
+    Give the window start explicitly where the command is known.
     """
     t, _ = _check_time(t)
     p = np.asarray(p, dtype=float)
@@ -222,10 +227,17 @@ def free_vibration_start(t, p, *, settle_fraction: float = 0.002) -> float:
     d = np.linalg.norm(p - p_end, axis=1)
     scatter = float(np.std(np.linalg.norm(tail - p_end, axis=1))) + 1e-15
     travel = float(d[0])
-    if travel < 50 * scatter:
+    head = p[: max(min(t.size // 50, 20), 3)]
+    moving_at_start = np.ptp(np.linalg.norm(head - p_end, axis=1)) > 0.01 * travel
+    if travel < 50 * scatter or moving_at_start:
         return float(t[0])
-    inside = np.flatnonzero(d < settle_fraction * travel)
-    return float(t[inside[0]]) if inside.size else float(t[-1])
+    p_start = np.median(head, axis=0)
+    line = p_end - p_start
+    progress = (p - p_start) @ line / float(line @ line)
+    half = np.flatnonzero(progress >= 0.5)
+    started = np.flatnonzero(progress[: half[0] + 1] > start_fraction)
+    t_end = 2 * t[half[0]] - t[started[0]]
+    return float(min(max(t_end, t[0]), t[-1]))
 
 
 def fit_free_vibration(

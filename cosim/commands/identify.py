@@ -1,6 +1,6 @@
 """`zts identify`: vibration frequency and damping per joint from a TCP trace (paper IV-A).
 
-    zts identify TRACE.csv [--json] [--plot PNG]
+    zts identify TRACE.csv [--t-start S] [--json] [--plot PNG]
     zts identify --simulate [--plant linear|robot] [--poses N] [--noise M] [--seed S]
                  [--json] [--plot PNG]
 
@@ -8,14 +8,18 @@ A trace is a CSV file with a header naming the columns t [s], x, y, z [m] (the T
 positions a laser tracker measures) and q1..q6 [rad], the joint positions at the start
 (the first row; further rows may be empty). If the TCP moves by more than 1 cm, the pose
 of the residual vibration is found by inverse kinematics of the reference robot at the
-final position with the start orientation. --simulate measures moves of a plant (the Table I
-linear plant, or the 6-axis flexible robot) at N poses with tracker noise M [m] and reports
-the mean mode per joint, its spread over the poses, the band and, for the linear plant,
-the true modes. --json prints one object: "modes" (a list of {"joint", "freq_hz", "zeta",
-"freq_std_hz"}, null values and "no_mode_found" where no mode was found), and with
---simulate "truth" (linear plant) and "band_hz" [lo, hi]. --plot writes one PNG: the
-estimated joint velocities with the fitted free vibrations (paper Fig. 7) and the
-histogram of the frequencies over the poses (paper Fig. 8).
+final position with the start orientation; the residual vibration starts at --t-start S
+[s], or where the end of the move is estimated (see free_vibration_start).
+
+--simulate measures moves of a plant (the Table I linear plant, or the 6-axis flexible
+robot) at N poses with tracker noise M [m] and reports the mean mode per joint, its spread
+over the poses, the band and, for the linear plant, the true modes.
+
+--json prints one object: "modes" (a list of {"joint", "freq_hz", "zeta", "freq_std_hz"},
+null values and "no_mode_found" where no mode was found), and with --simulate "truth"
+(linear plant) and "band_hz" [lo, hi]. --plot writes one PNG: the estimated joint
+velocities with the fitted free vibrations (paper Fig. 7) and the histogram of the
+frequencies over the poses (paper Fig. 8).
 """
 
 from __future__ import annotations
@@ -47,6 +51,12 @@ def register(subparsers) -> None:
         "--noise", type=float, default=5e-5, metavar="M", help="tracker noise std [m] (5e-5)"
     )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument(
+        "--t-start",
+        type=float,
+        metavar="S",
+        help="start of the residual vibration in TRACE.csv [s] (default: estimated)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plot", metavar="PNG", help="write Fig. 7 and Fig. 8 to this PNG file")
     p.set_defaults(func=run)
@@ -242,6 +252,8 @@ def run(args) -> int:
         raise CliError("give a TRACE.csv to identify, or --simulate")
     if args.poses < 1:
         raise CliError(f"--poses must be >= 1, got {args.poses}")
+    if args.simulate and args.t_start is not None:
+        raise CliError("--t-start applies to a TRACE.csv; --simulate knows its move's end")
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise CliError(f"--noise must be finite and >= 0 m, got {args.noise}")
 
@@ -285,7 +297,7 @@ def run(args) -> int:
     else:
         t, p, q_start = read_trace(args.trace)
         kin, q = _pose_for_vibration(t, p, q_start)
-        res = identify_modes(t, p, q, kin)
+        res = identify_modes(t, p, q, kin, t_start=args.t_start)
         per_pose = [list(res.modes)]
         out = {
             "trace": args.trace,
