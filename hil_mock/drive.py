@@ -351,8 +351,9 @@ class Cia402Drive:
                 self.vel_demand = 0.0
 
     def _enter_oe(self) -> None:
-        # CSP starts from where the axis is: demand and interpolator history = actual.
-        p = round(self.actual_pos)
+        # CSP starts from the demand the axis has been held at (the plant saw it all
+        # along, so no step); the master reads it back as actual + following error.
+        p = round(self.pos_demand)
         self.pos_demand = float(p)
         self.vel_demand = 0.0
         self.target = [p, p]

@@ -11,7 +11,8 @@ collected until a timeout. After each cycle the master checks feedback (a TPDO m
 the deadline is late feedback; one never arriving is lost), heartbeats, EMCY and the
 drives' states. On any fault it quick-stops every axis (CiA 402 transition 11), waits for
 all to stand still, resets faults (controlword bit 7, rising edge), re-enables and holds
-the position it stopped at: the interrupted motion is not resumed. Every state change,
+the position it stopped at (the drives' demand, known from position actual value plus
+following error): the interrupted motion is not resumed. Every state change,
 fault and reaction is an event.
 """
 
@@ -52,7 +53,7 @@ def interpolation_period(period_s: float) -> tuple[int, int]:
     CanConfigError
         If the period is not representable (e.g. 1/3 ms) or not in 1 us .. 255 s.
     """
-    for index in range(-6, 3):
+    for index in range(2, -7, -1):  # the coarsest unit first: 1 ms is (1, -3)
         value = period_s / 10.0**index
         if round(value) <= 255 and abs(value - round(value)) < 1e-6 * max(1.0, value):
             if round(value) >= 1:
@@ -349,7 +350,11 @@ class Cia402Master:
             self._mode_since = t
             for nid in self.ids:
                 self._cw[nid] = CW_QUICK_STOP
-                self.hold[nid] = self.position[nid]
+                self.hold[nid] = self._demand(nid)
+
+    def _demand(self, nid: int) -> int:
+        """The drive's position demand [counts]: actual position + following error (TPDOs)."""
+        return self.position[nid] + self.following_error[nid]
 
     def _reachable(self, nid: int) -> bool:
         return not self._lost_node[nid] and not self._hb_lost[nid]
@@ -358,7 +363,7 @@ class Cia402Master:
         if self.mode == "stopping":
             if all(self._reachable(n) and self.state[n] in _STILL for n in self.ids):
                 for nid in self.ids:
-                    self.hold[nid] = self.position[nid]
+                    self.hold[nid] = self._demand(nid)
                 if self.auto_recover:
                     self.mode = "resetting"
                     self._mode_since = t
@@ -379,12 +384,12 @@ class Cia402Master:
                 self.mode = "enabling"
                 self._mode_since = t
                 for nid in self.ids:
-                    self.hold[nid] = self.position[nid]
+                    self.hold[nid] = self._demand(nid)
                     self._cw[nid] = CW_SHUTDOWN
         elif self.mode == "enabling":
             for nid in self.ids:
                 if self.state[nid] == "READY TO SWITCH ON":
-                    self.hold[nid] = self.position[nid]
+                    self.hold[nid] = self._demand(nid)
                     self._cw[nid] = CW_ENABLE
             if all(self.state[n] == "OPERATION ENABLED" for n in self.ids):
                 self.mode = "hold"

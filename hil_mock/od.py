@@ -205,7 +205,8 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     add(_var("Modes of operation display", 0x6061, 0, dt.INTEGER8, "ro", 0, pdo=True))
     add(_var("Position demand value", 0x6062, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc"))
     add(_var("Position actual value", 0x6064, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc"))
-    # 0.05 rad of following error for 10 ms is a fault: far above normal CSP tracking.
+    # 0.5 rad of following error for 10 ms is a fault: a gross error, well above the lag
+    # of a plant-side servo (position gain 15 1/s at 3.8 rad/s lags 0.25 rad)
     add(
         _var(
             "Following error window",
@@ -213,7 +214,7 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
             0,
             dt.UNSIGNED32,
             "rw",
-            round(0.05 * COUNTS_PER_RAD),
+            round(0.5 * COUNTS_PER_RAD),
             unit="inc",
         )
     )

@@ -1,0 +1,146 @@
+"""The co-simulation block: a run through CAN agrees with the run without it within the
+encoder quantisation; frames decode with the exported DBC.
+
+Wiring of the closed loop in these tests (h = 1 ms, Gauss-Seidel: the plant's outputs are
+state-only, the block is feedthrough):
+
+    q_d(t_n) --> CanServoBlock --q_cmd--> plant (per axis, ZOH discretised servo) --q, dq--+
+                      ^-------------------------------------------------------------------+
+"""
+
+import cantools
+import numpy as np
+import pytest
+from scipy import signal
+
+from hil_mock.block import QUANTISATION_RAD, CanServoBlock
+from hil_mock.dbc import build_dbc, export_dbc
+from hil_mock.errors import CanConfigError
+from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.timing import demo_trajectory
+from zts_fmu.contract import StepStatus
+
+H = 1e-3
+AXES = 6
+
+
+class ServoPlant:
+    """Per-axis critically damped servo, wn = 2 pi 8 rad/s: G(s) = wn^2 / (s + wn)^2,
+    discretised with zero-order hold (state x = [q, dq])."""
+
+    def __init__(self, axes):
+        wn = 2 * np.pi * 8.0
+        a = np.array([[0.0, 1.0], [-(wn**2), -2 * wn]])
+        b = np.array([[0.0], [wn**2]])
+        c = np.eye(2)
+        self.ad, self.bd, *_ = signal.cont2discrete((a, b, c, np.zeros((2, 1))), H, "zoh")
+        self.x = np.zeros((axes, 2))
+
+    def output(self):
+        return self.x[:, 0].copy(), self.x[:, 1].copy()
+
+    def step(self, u):
+        self.x = self.x @ self.ad.T + np.outer(u, self.bd[:, 0])
+
+    def l1_gain(self):
+        """sum_k |g_k| of the discrete impulse response input -> position."""
+        x, total = self.bd[:, 0].copy(), 0.0
+        for _ in range(20000):
+            total += abs(x[0])
+            x = self.ad @ x
+        return total
+
+
+def closed_loop(use_can, steps=1200, faults=None):
+    traj = demo_trajectory(AXES, max(steps * H, 0.6))
+    plant = ServoPlant(AXES)
+    blk = CanServoBlock(axes=AXES, h=H, faults=faults, seed=3) if use_can else None
+    q_log, cmd_log, status = np.empty((steps, AXES)), np.empty((steps, AXES)), []
+    if blk:
+        blk.reset()
+    try:
+        for n in range(steps):
+            q_d = np.array(traj(n * H))
+            q, dq = plant.output()
+            if blk:
+                blk.set_input("q_d", q_d)
+                blk.set_input("q", q)
+                blk.set_input("dq", dq)
+                blk.compute_outputs(n)
+                u = blk.outputs["q_cmd"].copy()
+                status.append(blk.step(n, H))
+            else:
+                u = q_d
+            q_log[n], cmd_log[n] = q, u
+            plant.step(u)
+        frames = blk.frame_log() if blk else []
+        events = blk.events() if blk else []
+    finally:
+        if blk:
+            blk.close()
+    return q_log, cmd_log, status, frames, events, plant
+
+
+def test_clean_bus_output_is_the_setpoint_rounded_to_counts():
+    _, cmd, status, _, _, _ = closed_loop(True, steps=600)
+    traj = demo_trajectory(AXES, 0.6)
+    q_d = np.array([traj(n * H) for n in range(600)])
+    assert np.array_equal(cmd, np.round(q_d * COUNTS_PER_RAD) / COUNTS_PER_RAD)
+    assert np.max(np.abs(cmd - q_d)) <= QUANTISATION_RAD
+    assert QUANTISATION_RAD == pytest.approx(2.996e-6, rel=1e-3)
+    assert set(status) == {StepStatus.OK}
+
+
+def test_cosim_with_and_without_can_agree_within_quantisation():
+    q_can, _, _, _, _, plant = closed_loop(True)
+    q_ref, _, _, _, _, _ = closed_loop(False)
+    bound = QUANTISATION_RAD * plant.l1_gain()  # |y1 - y2| <= ||g||_1 max|u1 - u2|
+    assert plant.l1_gain() == pytest.approx(1.0, abs=1e-6)  # critically damped: g >= 0
+    diff = np.max(np.abs(q_can - q_ref))
+    assert diff <= bound
+    # the run's metrics: final error and peak overshoot of each axis
+    final = demo_trajectory(AXES, 1.2)(1.2)
+    for q in (q_can, q_ref):
+        assert np.max(np.abs(q[-1] - final)) < 1e-3
+    over_can = np.max(q_can - final, axis=0)
+    over_ref = np.max(q_ref - final, axis=0)
+    assert np.max(np.abs(over_can - over_ref)) <= bound
+
+
+def test_faults_reach_the_plant_without_a_jump_and_warn():
+    _, cmd_clean, _, _, _, _ = closed_loop(True, steps=800)
+    _, cmd, status, _, events, _ = closed_loop(
+        True, steps=800, faults="drop:p=0.01;drive_fault:node=3,t=0.5"
+    )
+    clean_step = np.max(np.abs(np.diff(cmd_clean, axis=0)))
+    assert np.max(np.abs(np.diff(cmd, axis=0))) <= clean_step * 1.01
+    assert StepStatus.WARNING in status
+    assert any(e["kind"] == "emcy" and e["node"] == 3 for e in events)
+
+
+def test_frames_decode_with_the_dbc(tmp_path):
+    _, cmd, _, frames, _, _ = closed_loop(True, steps=50)
+    db = cantools.database.load_file(str(export_dbc(tmp_path / "zts.dbc")))
+    assert len(db.messages) == len(build_dbc().messages) == 1 + 6 * 5 + 1
+    t, can_id, flags, dlc, data = frames[-1]
+    assert isinstance(t, float) and flags == 0 and dlc == len(data)
+    rpdo = [f for f in frames if f.id == 0x203 and abs(f.t - 49 * H) < 1e-9]
+    decoded = db.decode_message(rpdo[0].id, rpdo[0].data)
+    assert decoded["Controlword"] == 0x0F
+    assert decoded["TargetPosition"] == pytest.approx(cmd[49, 2], abs=1e-12)
+    tpdo = [f for f in frames if f.id == 0x183 and abs(f.t - 49 * H) < 1e-9]
+    sw = db.decode_message(tpdo[0].id, tpdo[0].data)["Statusword"]
+    assert sw & 0x6F == 0x27  # OPERATION ENABLED
+
+
+def test_step_size_must_match_and_bad_parameters():
+    blk = CanServoBlock(axes=2, h=H)
+    blk.reset()
+    try:
+        assert blk.step(0, 2 * H) == StepStatus.ERROR and "period" in blk.message
+    finally:
+        blk.close()
+    with pytest.raises(CanConfigError, match="q0"):
+        CanServoBlock(axes=2, q0=[0.0])
+    with pytest.raises(CanConfigError, match="h"):
+        CanServoBlock(axes=2, h=0)
