@@ -1,0 +1,116 @@
+"""Adapter blocks: path map + IK rates against finite differences, the tracker's noise,
+playback and offsets.
+
+Wiring::
+
+    source (profile) --s, sd, sdd--> path_ik --q, qd, qdd-->  (recorded)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.adapters import (
+    AdapterError,
+    JointOffset,
+    PathIk,
+    Playback,
+    ProfileSource,
+    ProgramSource,
+    TcpTracker,
+)
+from cosim.master import Master
+from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+from zts_fmu.kinematics import Kinematics
+from zts_fmu.paths import LinePath
+from zts_fmu.profiles import QuinticProfile
+
+H = 1e-3
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return Kinematics(build_model())
+
+
+def tilted_line():
+    # the tool tilts by 0.3 rad about x along the move: the orientation rates count too
+    c, s = np.cos(0.3), np.sin(0.3)
+    R1 = np.array([[1, 0, 0], [0, c, -s], [0, s, c]]) @ R_TOOL_DOWN
+    return LinePath([1.8, -0.3, 0.8], [1.7, 0.3, 1.0], R_TOOL_DOWN, R1)
+
+
+def test_ik_rates_match_finite_differences_of_the_joint_command(kin):
+    path = tilted_line()
+    q_start = kin.ik(path.pose(0.0)[0], path.pose(0.0)[1], np.array(Q0))
+    m = Master(H)
+    m.add(ProfileSource(QuinticProfile(0.8), h=H, name="source"))
+    m.add(PathIk(path, kin, q_start, name="ik"))
+    for p in ("s", "sd", "sdd"):
+        m.connect(f"source.{p}", f"ik.{p}")
+    m.record("ik.q", "ik.qd", "ik.qdd", "ik.position")
+    res = m.run(900)
+    q, qd, qdd = res["ik.q"], res["ik.qd"], res["ik.qdd"]
+    # central differences are O(h^2): with joint jerks of order 10 rad/s^3, ~1e-6 here
+    fd = (q[2:] - q[:-2]) / (2 * H)
+    np.testing.assert_allclose(qd[1:-1], fd, rtol=0, atol=2e-5)
+    fdd = (qd[2:] - qd[:-2]) / (2 * H)
+    inside = slice(1, 798)  # the stencil straddles the move's end at step 800: skip it
+    np.testing.assert_allclose(qdd[1:-1][inside], fdd[inside], rtol=0, atol=2e-4)
+    assert np.abs(qd).max() > 0.5  # the check is not vacuous
+    # the pose map: positions and the Rodrigues rotation equal the path's own slerp
+    ik = m.blocks["ik"]
+    for s in (0.0, 0.123, 0.5, 0.987, 1.0):
+        p, R, *_ = ik._pose_rates(path, s)
+        np.testing.assert_allclose(p, path.positions([s])[0], atol=1e-15)
+        np.testing.assert_allclose(R, path.rotations([s])[0], atol=1e-12)
+    np.testing.assert_allclose(res["ik.position"][-1], path.positions([1.0])[0], atol=1e-15)
+
+
+def test_tracker_noise_is_seeded_and_has_its_standard_deviation(kin):
+    tr = TcpTracker(kin, noise_mm=0.05, seed=7)
+    tr.reset()
+    tr.set_input("q", Q0)
+    draws = []
+    for n in range(4000):
+        tr.compute_outputs(n)
+        draws.append(tr.outputs["p"] - tr.outputs["p_true"])
+    d = np.array(draws)
+    np.testing.assert_allclose(tr.outputs["p_true"], kin.fk(Q0)[0], atol=0)
+    # sample std of 12000 normal draws: within 3 % of 0.05 mm (about 5 sigma)
+    assert d.std() == pytest.approx(5e-5, rel=0.03)
+    assert abs(d.mean()) < 5e-6
+    tr.reset()
+    tr.compute_outputs(0)
+    np.testing.assert_array_equal(tr.outputs["p"] - tr.outputs["p_true"], d[0])
+    with pytest.raises(AdapterError, match="noise_mm = -1"):
+        TcpTracker(kin, noise_mm=-1)
+
+
+def test_playback_offsets_and_program():
+    pb = Playback({"q": np.arange(6.0).reshape(3, 2), "x": [1.0, 2.0, 3.0]})
+    assert pb.output_ports["q"].size == 2
+    pb.reset()
+    seen = [pb.outputs["x"][0]]
+    for n in range(4):
+        pb.step(n, H)
+        seen.append(pb.outputs["x"][0])
+    assert seen == [1.0, 2.0, 3.0, 3.0, 3.0]  # held after the last row
+    off = JointOffset([1.0, 2.0], subtract=True)
+    off.set_input("u", [1.5, 1.5])
+    off.compute_outputs(0)
+    np.testing.assert_array_equal(off.outputs["y"], [0.5, -0.5])
+    src = ProfileSource(samples=np.array([[0.0, 0, 0], [0.5, 1, 0], [1.0, 2, 0]]))
+    src.reset()
+    for n in range(3):
+        src.step(n, H)
+    assert (src.outputs["s"][0], src.outputs["sd"][0]) == (1.0, 0.0)  # at rest afterwards
+    prog = ProgramSource([np.array([0.0, 0.5, 1.0]), np.array([0.0, 1.0])], [2])
+    np.testing.assert_array_equal(prog.segment, [0, 0, 0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(prog.s, [0, 0.5, 1, 1, 1, 0, 1])
+    assert prog.starts == [0, 5]
+    with pytest.raises(AdapterError, match="needs 1 dwells, got 0"):
+        ProgramSource([np.zeros(2), np.zeros(2)], [])
+    with pytest.raises(AdapterError, match="needs the step h"):
+        ProfileSource(QuinticProfile(1.0))
