@@ -391,3 +391,80 @@ def test_valgrind_finds_no_leak_and_one_allocation_per_instance(shaper_fmus, tmp
     # the instance is the only allocation (the FMU-state pool lives inside it); the rest
     # is the dynamic loader
     assert cycles <= allocs <= cycles + 30, proc.stderr[-1500:]
+
+
+# ---- more of the FMI surface -------------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_sources_in_the_fmu_rebuild_the_binary(version, shaper_fmus, tmp_path):
+    """sources/ alone (no zts on the path) compiles into a binary that behaves the same."""
+    import subprocess
+    import zipfile
+
+    from zts_fmu.core import C_FLAGS, find_c_compiler
+
+    built = shaper_fmus[version]
+    unzip = tmp_path / "fmu"
+    zipfile.ZipFile(built.path).extractall(unzip)
+    src = unzip / "sources"
+    plat = "linux64" if version == 2 else "x86_64-linux"
+    lib = unzip / "binaries" / plat / "ztd_shaper.so"
+    lib.unlink()
+    subprocess.run(
+        [find_c_compiler(), *C_FLAGS, f"-I{src}", *map(str, sorted(src.glob("*.c"))),
+         "-o", str(lib), "-lm"],
+        check=True,
+    )  # fmt: skip
+    rebuilt = tmp_path / "rebuilt.fmu"
+    with zipfile.ZipFile(rebuilt, "w") as zf:
+        for path in sorted(unzip.rglob("*")):
+            if path.is_file():
+                zf.write(path, path.relative_to(unzip).as_posix())
+    runs = []
+    for path in (built.path, rebuilt):
+        drv = Driver(path, tmp_path / path.stem)
+        drv.initialize()
+        runs.append(_run_loop(drv, 1000))
+        drv.close()
+    assert np.array_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_reset_gives_the_same_run_again(version, shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize({"t_acc": 0.3})
+    first = _run_loop(drv, 600)
+    drv.slave.reset()
+    drv.initialize({"t_acc": 0.3})
+    second = _run_loop(drv, 600)
+    drv.close()
+    assert np.array_equal(first, second)
+    assert drv.log == []
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_state_pool_exhaustion_is_an_error_not_a_crash(version, shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize()
+    states = [drv.get_state() for _ in range(4)]  # the fixed pool: no heap after instantiation
+    with pytest.raises(FMICallException):
+        drv.get_state()
+    assert "FMU-state slots are in use" in drv.messages()
+    drv.free_state(states.pop())
+    states.append(drv.get_state())  # a freed slot is reused
+    for st in states:
+        drv.free_state(st)
+    drv.close()
+
+
+def test_fmi3_event_mode_when_the_importer_asks_for_it(shaper_fmus, tmp_path):
+    drv = Driver(shaper_fmus[3].path, tmp_path, instantiate=False)
+    drv.slave.instantiate(eventModeUsed=True, logMessage=drv._log3)
+    drv.initialize()  # ends in event mode
+    with pytest.raises(FMICallException):
+        drv.do_step(0.0, H)
+    drv.slave.updateDiscreteStates()
+    drv.slave.enterStepMode()
+    ref = _run_loop(drv, 300)
+    drv.close()
+    want = ztd_shape(QuinticProfile(1.0), SI, 0.2, H)
+    _close(ref[:, 0], want.s[:300], "s after event mode")
