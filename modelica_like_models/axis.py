@@ -205,12 +205,16 @@ def design_axis(
     ratio: float = 100.0,
     vel_bandwidth_hz: float = 40.0,
     kp: float = 15.0,
+    integral_time_s: float | None = None,
 ) -> AxisParameters:
     """Axis parameters whose closed loop rings at (freq_hz, zeta).
 
     The servo follows the robot figures: motor inertia ``motor_fraction * J_link`` (link
-    side), velocity gain kv = B w_v with w_v = 2 pi ``vel_bandwidth_hz``, integral time
-    4 / w_v, position gain ``kp``. The joint stiffness and damping are then solved (scipy
+    side), velocity gain kv = B w_v with w_v = 2 pi ``vel_bandwidth_hz``, velocity-loop
+    integral time ``integral_time_s`` (default 4 / w_v, a stiff drive), position gain
+    ``kp``. The stiff integral is the default because a soft servo (the 6-axis robot's,
+    integral time 2 s) adds damping of its own: no joint damper then brings joint 3 down
+    to the paper's zeta = 0.07. The joint stiffness and damping are then solved (scipy
     least squares on the closed-loop pole) so that the servo-plus-joint pole pair sits at
     the design mode; the locked-motor values K = J w^2, D = 2 zeta w J are the start.
 
@@ -244,7 +248,7 @@ def design_axis(
         J_link=J_link,
         kp=kp,
         kv=b_link * wv,
-        Ti=4.0 / wv,
+        Ti=4.0 / wv if integral_time_s is None else integral_time_s,
     )
     target = complex(-zeta * w, w * math.sqrt(1 - zeta**2))
 

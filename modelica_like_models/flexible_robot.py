@@ -18,9 +18,10 @@ D_i = 2 zeta_i w_i M_ii(q0) with the paper's Table I modes (w_i, zeta_i).
 Accuracy: on the reference move (1 m line, jerk-limited v = 1 m/s, a = 2 m/s^2,
 j = 10 m/s^3, 3 s simulated) the TCP of the 1 kHz run (one RK4 step per step) and of a
 10 kHz run (ten RK4 substeps, the same held inputs) differ by at most 2e-10 m. With the
-default servo the TCP then overshoots by 6.4 mm after the move and stays within 1 mm from
-3.45 s on (without velocity feedforward: 4.46 mm and 3.15 s);
-the lowest closed-loop mode at q0 is 2.78 Hz with damping 0.067.
+default servo (:func:`default_parameters`) the TCP overshoots by 4.42 mm after the move
+and stays within 1 mm from 2.447 s on (the figures: 4.4 mm, 2.44 s); without velocity
+feedforward 3.38 mm and 2.154 s. The lowest closed-loop mode at q0 is 2.58 Hz with
+damping 0.15 (motors locked: 2.84 Hz).
 """
 
 from __future__ import annotations
@@ -80,10 +81,16 @@ def default_parameters(
     motor_fraction: float = 0.5,
     vel_bandwidth_hz: float = 40.0,
     kp: float = 15.0,
+    integral_time_s: float = 2.0,
 ) -> RobotParameters:
     """The robot figures' elasticity and servo: K, D from Table I at q0, B = 0.5 M_ii(q0).
 
-    Velocity gain kv = B w_v (w_v = 2 pi ``vel_bandwidth_hz``), integral time 4 / w_v.
+    Velocity gain kv = B w_v (w_v = 2 pi ``vel_bandwidth_hz``), position gain ``kp``,
+    velocity-loop integral time ``integral_time_s``: a weak integral that only removes
+    static errors, so the loop acts as a P loop at the modes. That servo is what the robot
+    figures describe (modes lowered by 8-13 %, damping added, the reference move
+    overshooting 4.4 mm and settling at 2.44 s); a fast integral (4 / w_v = 16 ms) makes
+    the motor nearly locked (modes lowered 2-7 %, 6.4 mm, settled at 3.45 s).
     """
     import pinocchio as pin
 
@@ -101,7 +108,7 @@ def default_parameters(
         B=b,
         kp=np.full(6, kp),
         kv=b * wv,
-        Ti=np.full(6, 4.0 / wv),
+        Ti=np.full(6, float(integral_time_s)),
     )
 
 

@@ -102,10 +102,12 @@ def test_one_and_ten_kilohertz_agree_on_the_reference_move(move):
     t, tcp1 = _run(FlexibleJointRobot(1e-3, q_init=move.q[0]), move, 3.0)
     _, tcp10 = _run(FlexibleJointRobot(1e-3, q_init=move.q[0], substeps=10), move, 3.0)
     assert np.max(np.linalg.norm(tcp1 - tcp10, axis=1)) < 1e-6
-    # the move does ring and settles towards the end point
+    # the robot figures: about 4.4 mm overshoot, within 1 mm from about 2.44 s
+    # (we get 4.42 mm and 2.447 s; 10 % bands guard against regressions)
     m = settling_metrics(t, tcp1, move.tcp[-1], move.duration)
-    assert 2e-3 < m["peak_error_after_move_m"] < 15e-3
-    assert m["final_error_m"] < 2e-3
+    assert m["peak_error_after_move_m"] == pytest.approx(4.4e-3, rel=0.1)
+    assert m["settled_at_s"] == pytest.approx(2.44, abs=0.1)
+    assert m["final_error_m"] < 1e-4
 
 
 def test_gravity_feedforward_holds_the_pose_too():
