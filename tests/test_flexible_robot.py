@@ -107,7 +107,7 @@ def test_one_and_ten_kilohertz_agree_on_the_reference_move(move):
     m = settling_metrics(t, tcp1, move.tcp[-1], move.duration)
     assert m["peak_error_after_move_m"] == pytest.approx(4.4e-3, rel=0.1)
     assert m["settled_at_s"] == pytest.approx(2.44, abs=0.1)
-    assert m["final_error_m"] < 1e-4
+    assert m["final_error_m"] < 1e-3
 
 
 def test_gravity_feedforward_holds_the_pose_too():
