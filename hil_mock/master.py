@@ -129,6 +129,9 @@ class Cia402Master:
         self._hb_lost = {nid: False for nid in self.ids}
         self._next_hb: float | None = None
         self.mode = "idle"
+        self._n_got = 0
+        self._tpdo_vars: dict[tuple[int, int], tuple] = {}
+        self._rpdo_vars: dict[int, tuple] = {}
         self._sync_count = 0
         self._reset_sent: set[int] = set()
         self._mode_since = 0.0
@@ -173,19 +176,22 @@ class Cia402Master:
                 else:
                     self.duplicate_feedback += 1
                     return
+            if not self._got.get(key, 0):
+                self._n_got += 1
             self._got[key] = self._got.get(key, 0) + 1
+            a, b = self._tpdo_vars[key]
             if k == 0:
-                sw = pdo_map[0x6041].raw
+                sw = a.raw
                 self.statusword[nid] = sw
-                self.position[nid] = pdo_map[0x6064].raw
+                self.position[nid] = b.raw
                 new = decode_state(sw)
                 if new != self.state[nid]:
                     self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {new}")
                     self.state[nid] = new
             else:
-                self.velocity[nid] = pdo_map[0x606C].raw
-                self.following_error[nid] = pdo_map[0x60F4].raw
-            if all(self._got.get(s, 0) for s in self._streams):
+                self.velocity[nid] = a.raw
+                self.following_error[nid] = b.raw
+            if self._n_got == len(self._streams):
                 self.feedback_event.set()
 
     # ------------------------------------------------------------------ bring-up
@@ -216,8 +222,13 @@ class Cia402Master:
                 pdo.trans_type = 1  # synchronous, every SYNC
                 pdo.enabled = True
             maps.save()
-        for k, (number, _, _) in enumerate(TPDO_MAPPING):
-            node.tpdo[number].add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
+        for k, (number, _, entries) in enumerate(TPDO_MAPPING):
+            pdo = node.tpdo[number]
+            # the two mapped variables of each TPDO, looked up once (lookups scan the map)
+            self._tpdo_vars[(nid, k)] = tuple(pdo[index] for index, _, _ in entries)
+            pdo.add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
+        rpdo = node.rpdo[RPDO_MAPPING[0][0]]
+        self._rpdo_vars[nid] = (rpdo, rpdo[0x6040], rpdo[0x607A])
         sdo[0x6060].raw = MODE_CSP
         if sdo[0x6061].raw != MODE_CSP:
             raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
@@ -262,6 +273,7 @@ class Cia402Master:
         self._next_hb = self.clock()
         with self.lock:
             self._got = {}
+            self._n_got = 0
             self.feedback_event.clear()
 
     # ------------------------------------------------------------------ the cycle
@@ -285,9 +297,9 @@ class Cia402Master:
             if run:
                 self.hold.update(targets)
         for nid in self.ids:
-            pdo = self.nodes[nid].rpdo[1]
-            pdo[0x6040].raw = cws[nid]
-            pdo[0x607A].raw = targets[nid]
+            pdo, controlword, target = self._rpdo_vars[nid]
+            controlword.raw = cws[nid]
+            target.raw = targets[nid]
             pdo.transmit()
         self._sync_count = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
         self.network.sync.transmit(self._sync_count)
@@ -336,6 +348,7 @@ class Cia402Master:
             self._advance_recovery(t)
             # frames from now on count for the next cycle (late ones fill their gap there)
             self._got = {}
+            self._n_got = 0
             self.feedback_event.clear()
             send_hb = self._next_hb is not None and t >= self._next_hb - 1e-9
             if send_hb:

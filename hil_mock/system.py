@@ -129,12 +129,16 @@ class CanServoSystem:
         self._t0_wall = time.perf_counter()
         self.rack_lock = threading.RLock()
         self._pumping = False
+        self._delivered = 0
+        # outside cycle() frames are delivered after every master send, so canopen's
+        # blocking SDO client finds its answer; inside, the cycle pumps at fixed points
+        self._auto = True
         self._closed = False
         kw = {"interface": "virtual", "channel": self.channel, "receive_own_messages": False}
         # unbounded receive queues: a bounded virtual queue blocks its sender when full
         self.master_bus = can.Bus(rx_queue_size=0, **kw)
         self.rack_bus = can.Bus(rx_queue_size=0, **kw)
-        after = None if realtime else self._pump
+        after = None if realtime else self._auto_pump
         self.master_net = canopen.Network()
         self.master_net.bus = InjectingBus(
             self.master_bus, self.clock, self.log, self.injector, after, sender=MASTER_ID
@@ -186,23 +190,27 @@ class CanServoSystem:
             return time.perf_counter() - self._t0_wall
         return self.t
 
+    def _auto_pump(self) -> None:
+        if self._auto:
+            self._pump()
+
     def _pump(self) -> None:
         """Virtual time: deliver every pending frame, drives first, until none is left."""
         if self.realtime or self._pumping:
             return
         self._pumping = True
         try:
-            moved = True
-            while moved:
-                moved = False
+            # Each wired frame reaches exactly one of the channel's two buses: poll only
+            # while some are still in flight (an empty poll costs as much as a frame).
+            while len(self.log.records) > self._delivered:
                 while (msg := self.rack_bus.recv(0)) is not None:
-                    moved = True
+                    self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
                         for d in self.drives:
                             d.clock = self.t
                         self.rack_net.notify(msg.arbitration_id, msg.data, self.t)
                 while (msg := self.master_bus.recv(0)) is not None:
-                    moved = True
+                    self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
                         self.master_net.notify(msg.arbitration_id, msg.data, self.t)
         finally:
@@ -256,6 +264,13 @@ class CanServoSystem:
                 "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
             )
         self.t = n * self.period_s
+        self._auto = False
+        try:
+            self._cycle(targets_rad)
+        finally:
+            self._auto = True
+
+    def _cycle(self, targets_rad) -> None:
         self.release_and_fire(self.t)
         targets = None
         if targets_rad is not None:

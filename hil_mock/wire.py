@@ -66,17 +66,21 @@ class FrameLog:
         self.records: list[FrameRecord] = []
         self._lock = threading.Lock()
         self.bus_busy_s = 0.0
+        self._durations: dict[tuple[int, bool], float] = {}
 
     def append(self, t: float, msg: can.Message) -> None:
         """Log ``msg`` sent at t [s]."""
         data = bytes(msg.data)
-        duration = frame_time(
-            len(data),
-            self.bitrate,
-            fd=self.fd,
-            data_bitrate=self.data_bitrate,
-            extended=msg.is_extended_id,
-        )
+        key = (len(data), msg.is_extended_id)
+        duration = self._durations.get(key)
+        if duration is None:
+            duration = self._durations[key] = frame_time(
+                len(data),
+                self.bitrate,
+                fd=self.fd,
+                data_bitrate=self.data_bitrate,
+                extended=msg.is_extended_id,
+            )
         flags = (
             (FLAG_EXTENDED if msg.is_extended_id else 0)
             | (FLAG_RTR if msg.is_remote_frame else 0)
