@@ -19,6 +19,15 @@ from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 TOL = 1e-12
 
 
+def SLOPE_TOL(h):  # noqa: N802 - a tolerance, read like a constant
+    """Tolerance on the streaming slope against the transcription below: 16 eps / h.
+
+    The transcription sums in another order than the core, and the Hermite slope weights
+    scale the rounding of the samples by 1/h.
+    """
+    return 16 * np.finfo(float).eps / h
+
+
 def CURV_TOL(h):  # noqa: N802 - a tolerance, read like a constant
     """Tolerance on the streaming curvature: 64 eps / h^2.
 
@@ -124,9 +133,9 @@ def planner_for(kind, T, r=0.25):
     return planner
 
 
-def _assert_close(got, want, what):
+def _assert_close(got, want, what, tol=TOL):
     err = float(np.max(np.abs(np.asarray(got) - np.asarray(want))))
-    assert err <= TOL, f"{what}: max error {err:.3e} > {TOL:g}"
+    assert err <= tol, f"{what}: max error {err:.3e} > {tol:g}"
 
 
 # ---- exact form ----------------------------------------------------------------------
@@ -179,7 +188,7 @@ def test_streaming_matches_rule_and_exact(kind):
     s, sd, sdd, done, tau = core.run_streaming(planner_for(kind, T), n)
     want = streaming_reference(PAPER_SI, h, t_acc, T, kind, n)
     _assert_close(s, want[0], "s")
-    _assert_close(sd, want[1], "s_dot")
+    _assert_close(sd, want[1], "s_dot", SLOPE_TOL(h))
     # the curvature is a second difference over h^2: rounding eps in the samples becomes
     # eps / h^2 there, whatever the order of operations
     err = float(np.max(np.abs(sdd - want[2])))
@@ -202,7 +211,7 @@ def test_streaming_on_grid_impulses_reads_samples():
     s, sd, _, _, _ = core.run_streaming(planner_for("quintic", T), 900)
     ex = exact_reference(sh, h, 0.3, T, "quintic", 900)
     _assert_close(s, ex[0], "s on grid")
-    _assert_close(sd, ex[1], "s_dot on grid")
+    _assert_close(sd, ex[1], "s_dot on grid", SLOPE_TOL(h))
 
 
 def test_streaming_holds_rest_before_start_and_after_reset():
@@ -294,7 +303,9 @@ def test_matches_python_ztd_shape(rule, kind):
     m = res.s.size
     _assert_close(s[:m], res.s, f"s, C core vs ztd_shape ({rule})")
     _assert_close(sd[:m], res.sd, f"s_dot, C core vs ztd_shape ({rule})")
-    curv = CURV_TOL(h) if rule == "streaming" else TOL * max(1.0, float(np.abs(res.sdd).max()))
+    # the core evaluates in the Python reference's operation order: equal to the last bit
+    # here, and 1e-12 (absolute, also on the curvature) is the stated bound
+    curv = TOL
     err = float(np.max(np.abs(sdd[:m] - res.sdd)))
     assert err <= curv, f"s_ddot {rule}: {err:.3e}"
     assert int(np.argmax(done)) == res.n_done

@@ -6,8 +6,9 @@ Wiring under test::
     external planner:   [FMU] -> tau_request -> planner(tau) -> s_planner, s_dot_planner
                         -> [FMU] -> s, s_dot, s_ddot, done   (same communication point)
 
-Tolerances: s and s_dot to 1e-12; the curvature of the exact rule to 1e-12 relative to
-its peak; the streaming curvature (a second difference over h^2) to 64 eps / h^2.
+Tolerances: 1e-12 on s, s_dot and the streaming curvature (the C core evaluates in the
+Python reference's operation order); the curvature of the exact rule to 1e-12 relative to
+its peak.
 """
 
 from __future__ import annotations
@@ -37,10 +38,6 @@ CONTRACT_NAMES = (
     "step_size", "t_acc", "n_impulses", "profile", "move_duration", "start", "s_planner",
     "s_dot_planner", "s", "s_dot", "s_ddot", "tau_request", "done",
 )  # fmt: skip
-
-
-def curv_tol(h):
-    return 64 * np.finfo(float).eps / h**2
 
 
 def _close(got, want, what, tol=TOL):
@@ -181,7 +178,8 @@ def test_streaming_loop_matches_block_clock_form(version, shaper_fmus, tmp_path)
     for ref_s, name in ((ref.s, "ztd_shape"), (want[:, 0], "block")):
         _close(got[:, 0], ref_s, f"s vs {name}")
     _close(got[:, 1], want[:, 1], "s_dot vs block")
-    _close(got[:, 2], want[:, 2], "s_ddot vs block", curv_tol(H))
+    _close(got[:, 2], want[:, 2], "s_ddot vs block")
+    _close(got[:, 2], ref.sdd, "s_ddot vs ztd_shape")
 
 
 @pytest.mark.parametrize("version", [2, 3])

@@ -175,6 +175,7 @@ class _Core(ctypes.Structure):
     _fields_ = [
         ("p", _Params),
         ("k", ctypes.c_double),
+        ("inv_k", ctypes.c_double),
         ("n", ctypes.c_int64),
         ("n_done", ctypes.c_int64),
         ("moving", ctypes.c_int),
@@ -182,7 +183,7 @@ class _Core(ctypes.Structure):
         ("m", ctypes.c_int * MAX_IMPULSES),
         ("w", (ctypes.c_double * 12) * MAX_IMPULSES),
         ("y", ctypes.c_double * MAX_BUFFER),
-        ("d", ctypes.c_double * MAX_BUFFER),
+        ("hd", ctypes.c_double * MAX_BUFFER),
         ("y_rest", ctypes.c_double),
         ("out", _Output),
     ]

@@ -194,33 +194,36 @@ void ztd_profile_eval(const ztd_params *p, double tau, double *s, double *s_dot,
         return;
     }
     {
-        /* quintic rest-to-rest, Horner form */
+        /* quintic rest-to-rest; written in the same operation order as the Python
+         * profile so that the two agree to the last bit, not just to rounding */
         const double u = tau / T;
-        *s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
-        *s_dot = u * u * (30.0 + u * (-60.0 + 30.0 * u)) / T;
-        *s_ddot = u * (60.0 + u * (-180.0 + 120.0 * u)) / (T * T);
+        const double u2 = u * u;
+        *s = u2 * u * (10.0 - 15.0 * u + 6.0 * u2);
+        *s_dot = 30.0 * u2 * (1.0 - 2.0 * u + u2) / T;
+        *s_ddot = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / (T * T);
     }
 }
 
-/* Cubic Hermite basis on [0, 1] and its first two derivatives at u (rule text). */
+/* Cubic Hermite basis on [0, 1] and its first two derivatives at u (rule text), applied
+ * to (y_j, h d_j, y_j+1, h d_j+1); the derivative rows are scaled by 1/h and 1/h^2. */
 static void hermite_weights(double u, double h, double *w)
 {
     const double u2 = u * u, u3 = u2 * u;
-    /* value: y_j, d_j, y_j1, d_j1 (d are slopes per second, so scaled by h) */
+    /* value p(u) */
     w[0] = 2.0 * u3 - 3.0 * u2 + 1.0;
-    w[1] = (u3 - 2.0 * u2 + u) * h;
+    w[1] = u3 - 2.0 * u2 + u;
     w[2] = -2.0 * u3 + 3.0 * u2;
-    w[3] = (u3 - u2) * h;
-    /* slope: p'(u) / h */
+    w[3] = u3 - u2;
+    /* slope p'(u) / h */
     w[4] = (6.0 * u2 - 6.0 * u) / h;
-    w[5] = 3.0 * u2 - 4.0 * u + 1.0;
+    w[5] = (3.0 * u2 - 4.0 * u + 1.0) / h;
     w[6] = (-6.0 * u2 + 6.0 * u) / h;
-    w[7] = 3.0 * u2 - 2.0 * u;
-    /* curvature: p''(u) / h^2 */
+    w[7] = (3.0 * u2 - 2.0 * u) / h;
+    /* curvature p''(u) / h^2 */
     w[8] = (12.0 * u - 6.0) / (h * h);
-    w[9] = (6.0 * u - 4.0) / h;
+    w[9] = (6.0 * u - 4.0) / (h * h);
     w[10] = (-12.0 * u + 6.0) / (h * h);
-    w[11] = (6.0 * u - 2.0) / h;
+    w[11] = (6.0 * u - 2.0) / (h * h);
 }
 
 static void exact_outputs(ztd_core *c)
@@ -244,12 +247,10 @@ static void exact_outputs(ztd_core *c)
             sddi = 0.0;
         } else {
             ztd_profile_eval(p, tau, &si, &sdi, &sddi);
-            sdi /= k;
-            sddi /= k * k;
         }
         s += p->A[i] * si;
-        sd += p->A[i] * sdi;
-        sdd += p->A[i] * sddi;
+        sd += p->A[i] * sdi / k;
+        sdd += p->A[i] * sddi / (k * k);
     }
     c->out.s = s;
     c->out.s_dot = sd;
@@ -267,6 +268,7 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
     }
     c->p = *p;
     c->k = (p->move_duration - p->t_acc) / p->move_duration; /* paper eq. 11 */
+    c->inv_k = 1.0 / c->k;
     tn = p->t[p->n_impulses - 1];
     for (i = 0; i < p->n_impulses; i++) {
         const double r = p->t[i] / p->step_size;
@@ -332,7 +334,7 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
     const double T = p->move_duration;
     const int L = c->L;
     const int64_t n = c->n;
-    const double tau_n = (double)n * p->step_size / c->k;
+    const double tau_n = (double)n * p->step_size * c->inv_k;
     double s = 0.0, sd = 0.0, sdd = 0.0;
     int slot, i;
 
@@ -340,12 +342,13 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
         /* samples before the start are the planner at rest: y_m = y_0, d_m = 0 */
         for (i = 0; i < L; i++) {
             c->y[i] = y_in;
-            c->d[i] = 0.0;
+            c->hd[i] = 0.0;
         }
     }
     slot = (int)(n % L);
     c->y[slot] = y_in;
-    c->d[slot] = tau_n >= T ? 0.0 : dtau_in / c->k; /* compressed slope; 0 past the move end */
+    /* h times the compressed slope; the planner is at rest once tau reaches T */
+    c->hd[slot] = p->step_size * ((tau_n >= T ? 0.0 : dtau_in) * c->inv_k);
 
     for (i = 0; i < p->n_impulses; i++) {
         const int64_t j = n - c->m[i] - 1;
@@ -353,7 +356,7 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
         const int s0 = (int)((j + L) % L);
         const int s1 = s0 + 1 == L ? 0 : s0 + 1;
         const double *w = c->w[i];
-        const double y0 = c->y[s0], d0 = c->d[s0], y1 = c->y[s1], d1 = c->d[s1];
+        const double y0 = c->y[s0], d0 = c->hd[s0], y1 = c->y[s1], d1 = c->hd[s1];
         const double a = p->A[i];
         s += a * (w[0] * y0 + w[1] * d0 + w[2] * y1 + w[3] * d1);
         sd += a * (w[4] * y0 + w[5] * d0 + w[6] * y1 + w[7] * d1);
@@ -382,7 +385,7 @@ void ztd_step(ztd_core *c, double s_planner, double s_dot_planner)
         double tau_next;
         stream_eval(c, s_planner, s_dot_planner);
         c->n += 1;
-        tau_next = (double)c->n * c->p.step_size / c->k; /* planner clock at 1/k */
+        tau_next = (double)c->n * c->p.step_size * c->inv_k; /* planner clock at 1/k */
         c->out.tau_request = tau_next < T ? tau_next : T;
     } else {
         c->n += 1;

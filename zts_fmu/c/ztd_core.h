@@ -94,15 +94,16 @@ typedef struct {
 typedef struct {
     ztd_params p;
     double k;            /* time scale (T - t_acc) / T (paper eq. 11) */
+    double inv_k;        /* 1 / k, the planner's speed override */
     int64_t n;           /* exact: index of the current output; streaming: next sample */
     int64_t n_done;      /* first output index at which the move is done */
     int moving;          /* a move was started */
     /* streaming form, fixed at ztd_init */
     int L;                          /* ring buffer length m_N + 2 */
     int m[ZTD_MAX_IMPULSES];        /* whole steps of each impulse's delay */
-    double w[ZTD_MAX_IMPULSES][12]; /* Hermite weights: s, s', s'' rows of (y_j, d_j, y_j1, d_j1) */
+    double w[ZTD_MAX_IMPULSES][12]; /* Hermite weights: s, s', s'' rows on (y, h d) pairs */
     double y[ZTD_MAX_BUFFER];       /* planner samples s(tau_m) */
-    double d[ZTD_MAX_BUFFER];       /* compressed slopes (ds/dtau)(tau_m) / k [1/s] */
+    double hd[ZTD_MAX_BUFFER];      /* h times the compressed slope (ds/dtau)(tau_m) / k */
     double y_rest;                  /* held output before a streaming move */
     ztd_output out;
 } ztd_core;
