@@ -112,9 +112,9 @@ typedef struct {
  * t_acc = 0.2 s, ramp_fraction 0.25. */
 void ztd_default_params(ztd_params *p);
 
-/* Validate p and make c ready (at rest, S = 0). On an error c is left at rest with the last
- * valid state untouched only in the sense that no output is computed; msg (if not NULL)
- * receives a sentence naming the bad value. */
+/* Validate p and make c ready (at rest, S = 0). On an error c is not touched and msg (if
+ * not NULL) receives one sentence naming the bad value, e.g. "t_acc = 0.1 s: it must lie
+ * strictly between t_3 = 0.1766 s and move_duration = 1 s". */
 ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size);
 
 /* Back to rest before any move (S = s_rest, derivatives 0, done = 0). */
