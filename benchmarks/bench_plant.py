@@ -2,7 +2,8 @@
 
 Prints medians over repeats, each beside its peer: the robot step beside four bare
 pinocchio ABA calls (the floor of an RK4 step), the plant FMU through fmpy (FMI 2.0 and
-3.0 hand loops) beside the Python exact-ZOH block of the same plant.
+3.0 hand loops) beside fmpy's own high-level calls, libcosim (FMI 2.0, pinned to one CPU)
+and the Python exact-ZOH block of the same plant.
 Targets: robot <= 40 us a step, plant FMU through fmpy <= 3 us a step.
 """
 
@@ -117,6 +118,14 @@ def main() -> None:
             if fmi == 2:
                 api = [fmpy_api_step_us(path, u[:5000]) for _ in range(REPEATS)]
                 print(f"  peer: fmpy setReal/getReal median {statistics.median(api):7.2f} us")
+            if fmi == 2:
+                from cosim.libcosim_ref import run_libcosim
+
+                lc = [
+                    run_libcosim({"p": str(path)}, [], H, n, [], timing_only=True)["per_step_us"]
+                    for _ in range(REPEATS)
+                ]
+                print(f"  peer: libcosim (pinned)    median {statistics.median(lc):7.2f} us")
         py = [block_step_us(sys_c, u[:5000]) for _ in range(REPEATS)]
         print(f"  peer: Python ZOH block     median {statistics.median(py):7.2f} us")
 

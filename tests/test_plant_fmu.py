@@ -67,3 +67,28 @@ def test_build_plant_bad_step(capsys, tmp_path):
     rc = main(["fmu", "build-plant", "--step", "-1", "--out", str(tmp_path)])
     _, err = capsys.readouterr()
     assert rc == 2 and "--step" in err and err.count("\n") == 1
+
+
+def test_fmi2_plant_under_libcosim_equals_continuous_step(tmp_path):
+    # an independent importer: libcosim (pinned child process) runs the FMI 2.0 plant
+    pytest.importorskip("libcosimpy")
+    from cosim.libcosim_ref import run_libcosim
+
+    path, sys_c, _ = build_plant_fmu(2, tmp_path, H)
+    n = 1000
+    names = ["j3_q_link", "j3_qd_link", "j3_q_motor"]
+    out = run_libcosim(
+        {"plant": str(path)},
+        [],
+        H,
+        n,
+        [f"plant.{v}" for v in names],
+        initial={"plant.j3_q_ref": 1.0},
+    )
+    # libcosim records after each step: samples at t = h, 2h, ..., n h
+    assert out["t"][0] == pytest.approx(H) and len(out["t"]) == n
+    step = ct.step_response(sys_c, T=np.arange(n + 1) * H, input=2)
+    ref = np.squeeze(step.outputs)
+    for v in names:
+        row = sys_c.output_labels.index(v)
+        assert np.max(np.abs(np.array(out["signals"][f"plant.{v}"]) - ref[row, 1:])) < 1e-9
