@@ -246,24 +246,13 @@ class FmuBlock:
 
         self._in_vr, self._n_in_vr, self._in_val, self._n_in, self.inputs = buffers(ins)
         self._out_vr, self._n_out_vr, self._out_val, self._n_out, self.outputs = buffers(outs)
-        ft_vars = [v for p in ft for v in outs[p]]
-        self._ft_vr = (ctypes.c_uint32 * max(len(ft_vars), 1))(*[v.vr for v in ft_vars])
-        self._ft_val = (ctypes.c_double * max(sum(v.size for v in ft_vars), 1))()
-        self._ft_n, self._ft_nval = len(ft_vars), sum(v.size for v in ft_vars)
-        # where each feedthrough variable's values sit in the output buffer
-        out_offsets, off = {}, 0
-        for vs in outs.values():
-            for v in vs:
-                out_offsets[v.name] = off
-                off += v.size
-        self._ft_slices = []
-        off = 0
-        for v in ft_vars:
-            self._ft_slices.append((out_offsets[v.name], off, v.size))
-            off += v.size
-        self._ft_np = np.ctypeslib.as_array(self._ft_val)
+        self._ft_n = len(ft)
         self._out_np = np.ctypeslib.as_array(self._out_val)
         self._in_np = np.ctypeslib.as_array(self._in_val)
+        self._push_needed = True  # until the master says which inputs it drives
+        self._pull_needed = True
+        self._read_after_step = True
+        self._pushed_at = -1
         for p, port in self.input_ports.items():
             if port.default is not None:
                 self.inputs[p][...] = port.default
@@ -320,6 +309,9 @@ class FmuBlock:
             self._b_term = ctypes.c_bool()
             self._b_early = ctypes.c_bool()
             self._last_t = ctypes.c_double()
+            self._step_refs = tuple(
+                ctypes.byref(x) for x in (self._b_event, self._b_term, self._b_early, self._last_t)
+            )
         self._comp = slave.component
         self._slave = slave
         self._instantiated = True
@@ -334,6 +326,7 @@ class FmuBlock:
             self._check(self._slave.reset(), "reset")
         s = self._slave
         self.messages.clear()
+        self._pushed_at = -1
         for vr, value, pname in self._params:
             try:
                 if self.fmi_version == "2.0":
@@ -382,41 +375,46 @@ class FmuBlock:
         return self._get(self._comp, vr, nvr, val, nval)
 
     # ------------------------------------------------------------ contract
+    def prepare(self, connected=frozenset(), used=None, scheme: str = "gauss-seidel") -> None:
+        """Called by the master before reset: the inputs it drives, the outputs it reads.
+
+        Inputs nobody drives keep the values pushed at initialisation, so they are not
+        pushed again each step; outputs nobody reads (no connection, not recorded) are not
+        fetched (``used`` None: all are). Under Gauss-Seidel a feedthrough FMU's outputs are
+        read in ``compute_outputs`` at every t_n, so ``step`` need not read them again.
+        """
+        self._push_needed = bool(connected)
+        self._pull_needed = used is None or bool(used)
+        self._read_after_step = self._pull_needed and not (scheme == "gauss-seidel" and self._ft_n)
+
     def set_input(self, port: str, value) -> None:
         """Copy a value into an input port (it reaches the FMU on the next evaluation)."""
         self.inputs[port][...] = value
 
     def compute_outputs(self, n: int) -> None:
-        """Push the inputs and read the feedthrough outputs at t_n."""
+        """Push the inputs and read the outputs at t_n (the FMU evaluates feedthrough)."""
         if not self._ft_n:
             return
-        st = self._push_inputs()
-        st = max(st, self._pull(self._ft_vr, self._ft_n, self._ft_val, self._ft_nval, "get"))
+        st = self._push_inputs() if self._push_needed else 0
+        if self._pull_needed:
+            # all outputs in one call: the state-only ones read the same as after doStep
+            st = max(
+                st, self._pull(self._out_vr, self._n_out_vr, self._out_val, self._n_out, "get")
+            )
         if st > 1:
             raise FmuError(f"FMU {self.name!r} returned status {st} evaluating outputs at step {n}")
-        for out_off, ft_off, size in self._ft_slices:
-            self._out_np[out_off : out_off + size] = self._ft_np[ft_off : ft_off + size]
+        self._pushed_at = n
 
     def step(self, n: int, h: float) -> int:
         """Push inputs, doStep from n h to (n + 1) h, read outputs; return a StepStatus."""
-        st = self._push_inputs()
+        st = 0
+        if self._push_needed and self._pushed_at != n:
+            st = self._push_inputs()
         if self.fmi_version == "2.0":
             st = max(st, self._do_step(self._comp, n * h, h, 1))
         else:
-            st = max(
-                st,
-                self._do_step(
-                    self._comp,
-                    n * h,
-                    h,
-                    True,
-                    ctypes.byref(self._b_event),
-                    ctypes.byref(self._b_term),
-                    ctypes.byref(self._b_early),
-                    ctypes.byref(self._last_t),
-                ),
-            )
-        if st <= 1:
+            st = max(st, self._do_step(self._comp, n * h, h, True, *self._step_refs))
+        if st <= 1 and self._read_after_step:
             st = max(
                 st, self._pull(self._out_vr, self._n_out_vr, self._out_val, self._n_out, "get")
             )

@@ -121,6 +121,20 @@ def _units_compatible(a: str, b: str) -> bool:
     return not a or not b or a == b or (a in _DIMENSIONLESS and b in _DIMENSIONLESS)
 
 
+def _check_port_array(block: str, port: str, arr) -> None:
+    # the loop copies into and out of these arrays in place for the whole run
+    if not (
+        isinstance(arr, np.ndarray)
+        and arr.dtype == np.float64
+        and arr.flags.c_contiguous
+        and arr.ndim == 1
+    ):
+        raise WiringError(
+            f"port {block}.{port} is not a contiguous 1-D float64 array "
+            f"(got {type(arr).__name__} {getattr(arr, 'dtype', '')}): the contract needs one"
+        )
+
+
 def _split(ref: str) -> tuple[str, str]:
     if not isinstance(ref, str) or ref.count(".") < 1:
         raise WiringError(f"port reference {ref!r} must be 'block.port'")
@@ -346,24 +360,51 @@ class Master:
             incoming[db].append((self.blocks[db].inputs[dp], self.blocks[sb].outputs[sp]))
         rows = n_steps + 1
         signals: dict[str, np.ndarray] = {}
-        rec_pairs: list[tuple[np.ndarray, np.ndarray]] = []
-        for s in self.recorded:
-            bn, pn = _split(s)
+        rec: list[tuple[np.ndarray, np.ndarray]] = []  # (record array, source port)
+        for sig in self.recorded:
+            bn, pn = _split(sig)
             b = self.blocks[bn]
             src = b.outputs[pn] if pn in b.outputs else b.inputs[pn]
+            _check_port_array(bn, pn, src)
             arr = np.zeros((rows, src.size))
-            signals[s] = arr
-            rec_pairs.append((arr, src))
+            signals[sig] = arr
+            rec.append((arr, src))
+        for sb, sp, db, dp in self.connections:
+            _check_port_array(db, dp, self.blocks[db].inputs[dp])
+            _check_port_array(sb, sp, self.blocks[sb].outputs[sp])
+        # Copies are slice assignments between the arrays the blocks own and never rebind
+        # (zts_fmu.contract): measured faster than np.copyto or ctypes.memmove for the
+        # small vectors ports carry.
+        gs = self.scheme == GAUSS_SEIDEL
+        plan = []  # Gauss-Seidel: per block in order, its copies, then its evaluation
+        for b, name in zip(blocks, order, strict=True):
+            ft = bool(b.feedthrough)
+            cps = tuple(incoming[name])
+            if cps or ft:
+                plan.append((cps, b.compute_outputs if ft else None, name))
+        all_copies = [p for name in order for p in incoming[name]]
+        evals = [(b.compute_outputs, b.name) for b in blocks if b.feedthrough]
+        # Jacobi: every source into a snapshot first, then the snapshot into the inputs
+        jac = [(dst, src, np.empty_like(src)) for dst, src in all_copies]
+        steps = [(b.step, b.name, b) for b in blocks]
+        connected: dict[str, set[str]] = {name: set() for name in order}
+        used: dict[str, set[str]] = {name: set() for name in order}
+        for sb, sp, db, dp in self.connections:
+            connected[db].add(dp)
+            used[sb].add(sp)
+        for sig in self.recorded:
+            bn, pn = _split(sig)
+            used[bn].add(pn)
         events: list[RunEvent] = []
         error: BlockFailure | None = None
-        copyto = np.copyto
-        has_ft = [bool(b.feedthrough) for b in blocks]
-        if self.scheme == GAUSS_SEIDEL:
-            plan = [(b, incoming[n], ft) for b, n, ft in zip(blocks, order, has_ft, strict=True)]
-        else:
-            all_pairs = [p for n in order for p in incoming[n]]
-
         for b in blocks:
+            prepare = getattr(b, "prepare", None)
+            if prepare is not None:  # lets an FMU skip transfers nobody needs
+                prepare(
+                    connected=frozenset(connected[b.name]),
+                    used=frozenset(used[b.name]),
+                    scheme=self.scheme,
+                )
             b.reset()
         n = 0
         last_row = -1
@@ -371,39 +412,36 @@ class Master:
         t0 = _time.perf_counter()
         try:
             while True:
-                if self.scheme == GAUSS_SEIDEL:
-                    for b, pairs, ft in plan:
-                        for dst, src in pairs:
-                            copyto(dst, src)
-                        if ft:
-                            current = b.name
-                            b.compute_outputs(n)
+                if gs:
+                    for cps, compute, current in plan:  # noqa: B007 - read on error
+                        for dst, src in cps:
+                            dst[:] = src
+                        if compute is not None:
+                            compute(n)
                 else:
-                    snap = [src.copy() for _dst, src in all_pairs]
-                    for (dst, _src), val in zip(all_pairs, snap, strict=True):
-                        copyto(dst, val)
-                    for b, ft in zip(blocks, has_ft, strict=True):
-                        if ft:
-                            current = b.name
-                            b.compute_outputs(n)
-                for arr, src in rec_pairs:
+                    for _dst, src, tmp in jac:
+                        tmp[:] = src
+                    for dst, _src, tmp in jac:
+                        dst[:] = tmp
+                    for compute, current in evals:  # noqa: B007 - read on error
+                        compute(n)
+                for arr, src in rec:
                     arr[n] = src
                 last_row = n
                 if n == n_steps:
                     break
-                for b in blocks:
-                    current = b.name
-                    status = b.step(n, h)
+                for step, current, b in steps:
+                    status = step(n, h)
                     if status:
                         msg = getattr(b, "message", "") or "no message"
                         if status == StepStatus.WARNING:
-                            events.append(RunEvent(n, n * h, b.name, "warning", msg))
+                            events.append(RunEvent(n, n * h, current, "warning", msg))
                             log.warning(
-                                "block %r at t = %.6g s (step %d): %s", b.name, n * h, n, msg
+                                "block %r at t = %.6g s (step %d): %s", current, n * h, n, msg
                             )
                             b.message = ""
                         else:
-                            raise BlockFailure(b.name, n, n * h, msg)
+                            raise BlockFailure(current, n, n * h, msg)
                 n += 1
                 if progress is not None and progress_every and n % progress_every == 0:
                     progress(n, n_steps)
