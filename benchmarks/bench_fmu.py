@@ -7,6 +7,7 @@ Prints medians over R repeats, side by side:
 - per-step cost of an fmpy FMU2Slave hand loop (doStep + getReal of s, s_dot, s_ddot) over
   the shaper FMU and over the pass-through FMU (same glue, flags and ports), and their
   ratio (target: shaper <= 1.2 x pass-through); the same for FMU3Slave;
+- the same over libcosim (FMI 2, pinned to one CPU, 5 runs), when libcosimpy is there;
 - the C core's ztd_step in each form (target: <= 100 ns).
 """
 
@@ -71,6 +72,39 @@ class Loop:
         self.fmu.freeLibrary()
 
 
+# libcosim in a child process pinned to one CPU (it spins otherwise); prints s per step.
+LIBCOSIM_TIMING = r"""
+import os, sys, time
+os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimSlave import CosimLocalSlave
+log_output_level(CosimLogLevel.ERROR)
+path, steps = sys.argv[1], int(sys.argv[2])
+ex = CosimExecution.from_step_size(1_000_000)
+slave = CosimLocalSlave(fmu_path=path, instance_name="x")
+if not slave.ptr() or ex.add_local_slave(slave) < 0:
+    sys.exit(3)
+ex.step(10)
+t0 = time.perf_counter()
+ex.step(steps)
+print((time.perf_counter() - t0) / steps)
+"""
+
+
+def libcosim_step(path: Path, steps: int) -> float | None:
+    """Seconds per step of libcosim over one FMI 2 FMU, or None without libcosimpy."""
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", LIBCOSIM_TIMING, str(path), str(steps)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        return None
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
 def core_step(tmp: Path, steps: int, repeats: int) -> dict[str, float]:
     """Median ns per ztd_step from the C driver, per form."""
     exe = tmp / "bench_core"
@@ -110,6 +144,15 @@ def main() -> None:
             ma, mb = statistics.median(a) * 1e6, statistics.median(b) * 1e6
             name = f"fmpy FMU{version}Slave loop"
             print(f"{name:<22}{ma:>18.3f}{mb:>16.3f}{ma / mb:>8.3f}")
+            if version == 2:
+                a, b = [], []
+                for _ in range(5):
+                    a.append(libcosim_step(ours, 10 * args.steps))
+                    b.append(libcosim_step(trivial, 10 * args.steps))
+                if None not in a + b:
+                    ma, mb = statistics.median(a) * 1e6, statistics.median(b) * 1e6
+                    name = "libcosim (1 CPU)"
+                    print(f"{name:<22}{ma:>18.3f}{mb:>16.3f}{ma / mb:>8.3f}")
         print()
         print(f"{'C core ztd_step':<22}{'median [ns/step]':>18}")
         for form, ns in core_step(tmp, args.core_steps, min(args.repeats, 15)).items():
