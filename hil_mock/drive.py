@@ -186,7 +186,7 @@ class Cia402Drive:
         self.servo_trace: list[float] = []  # demand at the servo ticks of the last period
         self._params: dict[tuple[int, int], int] = {}
         self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
-        self._tpdo_table: list[tuple[int, list[tuple[int, int, int]]]] = []
+        self._tpdo_table: list[tuple[int, str, list[tuple[int, int, int]]]] = []
 
     # ------------------------------------------------------------------ wiring
     def attach(self, network: canopen.Network, t: float) -> None:
@@ -221,7 +221,8 @@ class Cia402Drive:
         self._external_actual = True
 
     # ------------------------------------------------------------------ OD callbacks
-    def _on_read(self, index: int, subindex: int, od):
+    def _live_value(self, index: int):
+        """Values the drive computes (statusword, actual values, ...), None for stored ones."""
         if index == 0x6041:
             return self.statusword
         if index == 0x6061:
@@ -239,6 +240,9 @@ class Cia402Drive:
         if index == 0x1001:
             return self.error_register
         return None
+
+    def _on_read(self, index: int, subindex: int, od):
+        return self._live_value(index)
 
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
         # the value is stored after the callbacks run: drop the cache, read it when needed
@@ -418,7 +422,14 @@ class Cia402Drive:
                     self._rpdo_table[cob & 0x7FF] = entries
                     self.network.subscribe(cob & 0x7FF, self._on_rpdo)
                 else:
-                    self._tpdo_table.append((cob & 0x7FF, entries))
+                    fmt = "<" + "".join(self._struct_code(i, s) for i, s, _ in entries)
+                    self._tpdo_table.append((cob & 0x7FF, fmt, entries))
+
+    def _struct_code(self, index: int, subindex: int) -> str:
+        var = self.node.object_dictionary[index]
+        if not isinstance(var, canopen.objectdictionary.ODVariable):
+            var = var[subindex]
+        return var.STRUCT_TYPES[var.data_type].format[-1]
 
     def _on_rpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         if self.node.nmt.state != "OPERATIONAL":
@@ -490,8 +501,14 @@ class Cia402Drive:
         self.last_sync = t
         self._t_motion = t
         self._check_following_error(t)
-        for cob, entries in self._tpdo_table:
-            payload = b"".join(self.node.get_data(i, s) for i, s, _ in entries)
+        for cob, fmt, entries in self._tpdo_table:
+            # packed here rather than by LocalNode.get_data per entry: this runs for every
+            # drive at every SYNC and the generic path costs more than the rest of the cycle
+            values = [self._live_value(i) for i, _, _ in entries]
+            if None in values:
+                payload = b"".join(self.node.get_data(i, s) for i, s, _ in entries)
+            else:
+                payload = struct.pack(fmt, *values)
             self.network.send_message(cob, payload)
 
     def on_heartbeat(self, producer_id: int, t: float) -> None:
