@@ -2,8 +2,8 @@
 
 Messages per drive n: RPDO1 (0x200 + n: controlword, target position), TPDO1 (0x180 + n:
 statusword, position actual value), TPDO2 (0x280 + n: velocity actual value, following
-error actual value), EMCY (0x80 + n) and heartbeat (0x700 + n); plus SYNC (0x80) and the
-master's heartbeat. Positions are scaled from encoder counts to rad (factor
+error actual value), EMCY (0x80 + n) and heartbeat (0x700 + n); plus SYNC (0x80, with its
+counter) and the master's heartbeat. Positions are scaled from encoder counts to rad (factor
 1 / COUNTS_PER_RAD), velocities to rad/s; the layout follows ``hil_mock.od``.
 """
 
@@ -77,7 +77,7 @@ def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
         raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
     if not axes < master_id <= 127:
         raise CanConfigError(f"master id {master_id} must be in {axes + 1}..127")
-    messages = [Message(SYNC_COB_ID, "SYNC", 0, [], senders=["master"])]
+    messages = [Message(SYNC_COB_ID, "SYNC", 1, [_signal("Counter", 0, 8)], senders=["master"])]
     nodes = [Node("master")]
     for n in range(1, axes + 1):
         drive = f"drive{n}"

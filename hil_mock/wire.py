@@ -29,6 +29,8 @@ __all__ = [
     "FLAG_BRS",
     "FrameRecord",
     "FrameLog",
+    "CAN_FRAME_SCHEMA",
+    "frame_message",
     "InjectingBus",
 ]
 
@@ -47,6 +49,44 @@ class FrameRecord(NamedTuple):
     flags: int
     dlc: int
     data: bytes
+
+
+# JSON Schema of one logged frame, modelled on ROS can_msgs/Frame (header stamp, id,
+# is_rtr, is_extended, is_error, dlc, data), for an MCAP channel with JSON encoding.
+CAN_FRAME_SCHEMA = {
+    "title": "zts.can.Frame",
+    "description": "A CAN frame as on the wire, after can_msgs/Frame",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "id": {"type": "integer", "description": "arbitration id (COB-ID)"},
+        "is_rtr": {"type": "boolean"},
+        "is_extended": {"type": "boolean"},
+        "is_error": {"type": "boolean"},
+        "is_fd": {"type": "boolean"},
+        "dlc": {"type": "integer"},
+        "data": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 255}},
+    },
+}
+
+
+def frame_message(record: FrameRecord) -> dict:
+    """One frame record as a dict following ``CAN_FRAME_SCHEMA`` (time split into sec,
+    nsec of the run's clock)."""
+    ns = round(record.t * 1e9)
+    return {
+        "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "id": record.id,
+        "is_rtr": bool(record.flags & FLAG_RTR),
+        "is_extended": bool(record.flags & FLAG_EXTENDED),
+        "is_error": bool(record.flags & FLAG_ERROR),
+        "is_fd": bool(record.flags & FLAG_FD),
+        "dlc": record.dlc,
+        "data": list(record.data),
+    }
 
 
 class FrameLog:

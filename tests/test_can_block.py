@@ -18,6 +18,7 @@ from hil_mock.dbc import build_dbc, export_dbc
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.timing import demo_trajectory
+from hil_mock.wire import CAN_FRAME_SCHEMA, frame_message
 from zts_fmu.contract import StepStatus
 
 H = 1e-3
@@ -128,6 +129,13 @@ def test_frames_decode_with_the_dbc(tmp_path):
     decoded = db.decode_message(rpdo[0].id, rpdo[0].data)
     assert decoded["Controlword"] == 0x0F
     assert decoded["TargetPosition"] == pytest.approx(cmd[49, 2], abs=1e-12)
+    sync = [f for f in frames if f.id == 0x80]
+    counters = [db.decode_message(0x80, f.data)["Counter"] for f in sync[:3]]
+    assert counters == [1, 2, 3]  # counter 1..240, one per cycle (CiA 301 0x1019)
+    msg = frame_message(rpdo[0])
+    assert msg["id"] == 0x203 and msg["dlc"] == 6 and bytes(msg["data"]) == rpdo[0].data
+    assert msg["timestamp"] == {"sec": 0, "nsec": 49_000_000}
+    assert set(msg) == set(CAN_FRAME_SCHEMA["properties"])
     tpdo = [f for f in frames if f.id == 0x183 and abs(f.t - 49 * H) < 1e-9]
     sw = db.decode_message(tpdo[0].id, tpdo[0].data)["Statusword"]
     assert sw & 0x6F == 0x27  # OPERATION ENABLED

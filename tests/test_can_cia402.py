@@ -141,3 +141,45 @@ def test_bad_ids_and_periods():
     assert interpolation_period(4e-3) == (4, -3)
     with pytest.raises(CanConfigError, match="0x60C2"):
         interpolation_period(1 / 3000)
+
+
+def test_csp_interpolates_to_the_servo_rate(one_drive):
+    s, sdo, drive = one_drive
+    s.bring_up()
+    targets = [0, 400, 1000, 1000]
+    for n, target in enumerate(targets, start=1):
+        s.cycle(n, [target / COUNTS_PER_RAD])
+        prev = targets[n - 2] if n > 1 else 0
+        k = drive.servo_substeps
+        expected = [prev + (j / k) * (target - prev) for j in range(1, k + 1)]
+        assert drive.servo_trace == pytest.approx(expected, abs=1e-9)
+        assert drive.pos_demand == target  # the servo ticks end on the latched target
+
+
+def test_heartbeat_consumer_timeout_faults_the_drives():
+    # only the master's heartbeat 0x77F carries node id 127: drop it, keep SYNC and PDOs
+    s = CanServoSystem(2, faults="drop:node=127,t=0.1")
+    try:
+        s.bring_up()
+        for n in range(1, 500):
+            s.cycle(n, [0.0, 0.0])
+        lost = s.events.of_kind("heartbeat_lost")
+        assert [e["node"] for e in lost] == [1, 2]
+        # the master's heartbeats go out at the end of cycle 1 (0.001 s) and then every
+        # 100 ms; from 0.1 s they are dropped: timeout when t - 0.001 > 0.25, at 0.252 s
+        assert lost[0]["t"] == pytest.approx(0.252, abs=1e-9)
+        emcy = [e for e in s.events.of_kind("emcy") if e["detail"].startswith("0x8130")]
+        assert [e["node"] for e in emcy] == [1, 2]  # 0x6007 = 1: abort connection -> fault
+    finally:
+        s.close()
+
+
+def test_nmt_reset_boots_the_drive_again(one_drive):
+    s, sdo, drive = one_drive
+    s.bring_up()
+    start = len(s.log)
+    s.master.nodes[1].nmt.send_command(0x81)  # reset node
+    boot = [r for r in s.frame_log()[start:] if r.id == 0x701]
+    assert boot and boot[0].data == b"\x00"  # boot-up message
+    assert drive.node.nmt.state == "PRE-OPERATIONAL" and drive.state == "SWITCH ON DISABLED"
+    assert sdo[0x1017].raw == 0  # communication parameters back to their defaults
