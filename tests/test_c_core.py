@@ -338,3 +338,8 @@ def test_controller_example_matches_ztd_shape(tmp_path):
     err = float(np.max(np.abs(rows[:, 3] - ref.sd)))
     assert err <= 16 * np.finfo(float).eps / 1e-3, f"s_dot: {err:.3e}"
     assert int(np.argmax(rows[:, 5])) == ref.n_done
+
+
+def test_step_too_small_for_the_move_is_refused():
+    with pytest.raises(CoreParameterError, match="too small"):
+        CCore.from_params(_params(step_size=1e-16))

@@ -301,6 +301,9 @@ def test_state_machine_refuses_bad_calls(version, shaper_fmus, tmp_path):
     with pytest.raises(FMICallException):
         drv.do_step(0.0, 1.5 * H)  # not a whole number of steps
     assert "not a positive whole multiple" in drv.messages()
+    for bad_step in (float("nan"), -H, 1e300):
+        with pytest.raises(FMICallException):
+            drv.do_step(0.0, bad_step)
     drv.do_step(0.0, H)  # still usable after refused calls
     drv.close()
 

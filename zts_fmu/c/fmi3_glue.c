@@ -965,7 +965,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return fail(c, "fmi3DoStep", buf);
     }
     q = communicationStepSize / h;
-    steps = (long long)floor(q + 0.5);
+    /* range check first: converting NaN or a huge double to an integer is undefined */
+    steps = q >= 0.5 && q < 1e15 ? (long long)floor(q + 0.5) : 0;
     if (!(steps >= 1 && fabs(q - (double)steps) <= FMU_GRID_TOL)) {
         snprintf(buf, sizeof buf,
                  "communicationStepSize = %.17g s is not a positive whole multiple of "

@@ -142,6 +142,14 @@ static ztd_status validate(const ztd_params *p, char *msg, size_t size)
         set_msg(msg, size, buf);
         return ZTD_ERR_RAMP;
     }
+    /* step indices are int64_t: keep the move's step count far from overflow */
+    if ((p->move_duration + p->t[n - 1]) / p->step_size > 1e15) {
+        snprintf(buf, sizeof buf,
+                 "step_size = %s s is too small: the move would take more than 1e15 steps",
+                 num(n1, p->step_size));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_STEP_SIZE;
+    }
     if (p->profile == ZTD_PROFILE_EXTERNAL) {
         double mn = floor(p->t[n - 1] / p->step_size + ZTD_GRID_TOL);
         if (mn + 2.0 > (double)ZTD_MAX_BUFFER) {
@@ -271,7 +279,9 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
     c->inv_k = 1.0 / c->k;
     tn = p->t[p->n_impulses - 1];
     for (i = 0; i < p->n_impulses; i++) {
-        const double r = p->t[i] / p->step_size;
+        /* validate() bounded t_i / h (by the buffer for the streaming form, by 1e15 steps
+         * otherwise), but only the streaming form needs it to fit an int */
+        const double r = p->profile == ZTD_PROFILE_EXTERNAL ? p->t[i] / p->step_size : 0.0;
         const double rr = floor(r + 0.5);
         double f;
         int m;
