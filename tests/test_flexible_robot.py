@@ -140,3 +140,22 @@ def test_bad_values():
     robot = FlexibleJointRobot(1e-3)
     robot.reset()
     assert robot.step(0, 1e-4) == StepStatus.ERROR
+
+
+def test_servo_rows_match_the_blocks_cascade_controller():
+    # the robot's inline servo against the Modelica.Blocks-like CascadeController
+    from modelica_like_models.components import CascadeController
+
+    robot = FlexibleJointRobot(1e-3)
+    a = linearized_modes(robot)["A"]
+    p = robot.params
+    for i in range(6):
+        ctrl = CascadeController("s", p.kp[i], p.kv[i], p.Ti[i]).state_space()
+        d = np.asarray(ctrl.D)[0]  # tau per (q_ref, v_ff, tau_ff, q_meas, w_meas)
+        c = float(np.asarray(ctrl.C)[0, 0])  # tau per integrator state
+        b = p.B[i]
+        # theta'' = (tau_m - K (theta - q) - D (theta' - q')) / B
+        assert a[18 + i, 12 + i] == pytest.approx((d[3] - p.K[i]) / b, rel=1e-6)
+        assert a[18 + i, 18 + i] == pytest.approx((d[4] - p.D[i]) / b, rel=1e-6)
+        assert a[18 + i, 24 + i] == pytest.approx(c / b, rel=1e-6)
+        assert a[18 + i, 0 + i] == pytest.approx(p.K[i] / b, rel=1e-6)

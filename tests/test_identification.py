@@ -169,3 +169,22 @@ def test_free_vibration_start_estimates_the_move_end():
     # a trace that holds only the vibration starts at its first sample
     after = tr.t >= tr.t_move_end
     assert free_vibration_start(tr.t[after], tr.p[after]) == tr.t[after][0]
+
+
+def test_seeded_random_free_vibrations_are_recovered():
+    # seeded random cases (raise the count with ZTS_RANDOM_CASES); prints the failing input
+    import os
+
+    rng = np.random.default_rng(20261212)
+    t = np.arange(0.0, 2.5, H)
+    for case in range(int(os.environ.get("ZTS_RANDOM_CASES", "25"))):
+        f = rng.uniform(2.0, 10.0)
+        z = rng.uniform(0.03, 0.3)
+        c1, c2 = rng.normal(0.0, 1e-3, 2)
+        v = free_vibration_velocity(t, 2 * math.pi * f, z, c1, c2)
+        noisy = v + rng.normal(0.0, 0.02 * np.max(np.abs(v)), t.size)
+        m = fit_free_vibration(t, noisy)
+        msg = f"case {case}: f={f!r} zeta={z!r} c1={c1!r} c2={c2!r} -> {m}"
+        assert m.found, msg
+        assert m.freq_hz == pytest.approx(f, rel=0.01), msg
+        assert m.zeta == pytest.approx(z, rel=0.1), msg

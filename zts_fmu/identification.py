@@ -301,6 +301,10 @@ def fit_free_vibration(
     if scale == 0.0 or np.ptp(v) <= 1e-12 * scale:
         return Mode(joint, None, None, reason="flat trace: no vibration")
     y = v / scale
+    # a strongly damped vibration dies out early: past where it sinks into the noise the
+    # window adds only noise, which flattens the FFT peak and weakens the fit
+    keep = _vibration_extent(y, h, f_min_hz)
+    y, tt = y[:keep], tt[:keep]
     nfft = 8 * (1 << int(math.ceil(math.log2(y.size))))
     spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(y.size), nfft))
     freqs = np.fft.rfftfreq(nfft, h)
@@ -404,6 +408,25 @@ def fit_free_vibration(
         fit_r2=r2,
         c1_c2=(c1 * scale, c2 * scale),
     )
+
+
+def _vibration_extent(y: np.ndarray, h: float, f_min_hz: float) -> int:
+    """Samples to keep: up to where the moving RMS falls below 3x the tail's, plus 25 %.
+
+    Only when the tail (last quarter) is ten times quieter than the loudest stretch, i.e.
+    the vibration has decayed into noise; at least one period at f_min is kept.
+    """
+    n = y.size
+    tail = y[-max(n // 4, 16) :]
+    noise_ms = float(np.mean((tail - tail.mean()) ** 2))
+    win = max(int(round(0.1 / h)), 8)
+    ms = np.convolve(y * y, np.ones(win) / win, mode="valid")
+    if noise_ms <= 0 or ms.max() < 100 * noise_ms:
+        return n
+    loud = np.flatnonzero(ms > 9 * noise_ms)
+    end = loud[-1] + win
+    keep = int(end + 0.25 * end)
+    return int(min(n, max(keep, MIN_SAMPLES, int(math.ceil(1.0 / (f_min_hz * h))) + 1)))
 
 
 def _first_negative(rho: np.ndarray) -> int:
