@@ -1,0 +1,74 @@
+"""The CAN servo interface in front of the project's flexible-joint plant (Table I modes):
+runs with and without CAN agree within the encoder quantisation times the plant's gain.
+
+    q_d --> CanServoBlock --q_cmd--> LinearPlantBlock(table_one_plant) --q_link--> metrics
+                 ^---- q_motor (drive encoder), qd_link ----+
+"""
+
+import numpy as np
+
+from hil_mock.block import QUANTISATION_RAD, CanServoBlock
+from hil_mock.timing import demo_trajectory
+from modelica_like_models.axis import LinearPlantBlock, table_one_plant
+
+H = 1e-3
+STEPS = 1500
+MOVE = 1.0  # demo move: 0.8 s of motion, then rest
+
+
+def l1_gains(plant_block, steps=6000):
+    """Per axis sum_k |g_k| of the pulse response q_ref -> q_link (u = 1 for one step)."""
+    n = plant_block.n_axes
+    plant_block.reset()
+    total = np.zeros(n)
+    for k in range(steps):
+        plant_block.set_input("q_ref", np.ones(n) if k == 0 else np.zeros(n))
+        plant_block.step(k, H)
+        total += np.abs(plant_block.outputs["q_link"])
+    return total
+
+
+def run(use_can):
+    traj = demo_trajectory(6, MOVE)
+    plant = LinearPlantBlock(table_one_plant(), H)
+    plant.reset()
+    blk = CanServoBlock(axes=6, h=H) if use_can else None
+    if blk:
+        blk.reset()
+    q_link = np.empty((STEPS, 6))
+    try:
+        for n in range(STEPS):
+            q_d = np.array(traj(n * H))
+            if blk:
+                blk.set_input("q_d", q_d)
+                blk.set_input("q", plant.outputs["q_motor"])
+                blk.set_input("dq", plant.outputs["qd_link"])
+                blk.compute_outputs(n)
+                assert blk.step(n, H) == 0
+                q_ref = blk.outputs["q_cmd"]
+            else:
+                q_ref = q_d
+            plant.set_input("q_ref", q_ref)
+            plant.step(n, H)
+            q_link[n] = plant.outputs["q_link"]
+        states = [d.state for d in blk.system.drives] if blk else None
+    finally:
+        if blk:
+            blk.close()
+    return q_link, states, plant
+
+
+def test_with_and_without_can_agree_within_quantisation():
+    q_can, states, plant = run(True)
+    q_ref, _, _ = run(False)
+    assert states == ["OPERATION ENABLED"] * 6  # no following-error fault on the way
+    bound = QUANTISATION_RAD * l1_gains(plant)  # |dy| <= ||g||_1 max|du| per axis
+    diff = np.max(np.abs(q_can - q_ref), axis=0)
+    assert np.all(diff <= bound)
+    # the run's metrics: residual vibration after the move, and the final error
+    final = np.array(demo_trajectory(6, MOVE)(MOVE))
+    after = slice(round(0.8 * MOVE / H), STEPS)
+    resid_can = np.max(np.abs(q_can[after] - final), axis=0)
+    resid_ref = np.max(np.abs(q_ref[after] - final), axis=0)
+    assert np.all(np.abs(resid_can - resid_ref) <= bound)
+    assert np.all(np.abs(q_can[-1] - q_ref[-1]) <= bound)
