@@ -233,6 +233,8 @@ class PathIk(Block):
         self.rates = bool(rates)
         self._q0 = q_warm
         self._q = q_warm.copy()
+        self._last = None
+        self._h = 0.0
         if self.rates:
             import pinocchio as pin
 
@@ -273,8 +275,12 @@ class PathIk(Block):
 
     def compute_outputs(self, n: int) -> None:
         i = int(self.inputs["segment"][0]) if "segment" in self.inputs else 0
-        path = self.paths[i]
         s = float(self.inputs["s"][0])
+        key = (i, s, float(self.inputs["sd"][0]), float(self.inputs["sdd"][0]))
+        if key == self._last:
+            return  # same inputs, same outputs: a command at rest costs no IK
+        self._last = key
+        path = self.paths[i]
         if not self.rates:
             p, R = path.pose(s)
             self._q = self.kinematics.ik(p, R, self._q)  # KinematicsError names the pose
@@ -282,6 +288,11 @@ class PathIk(Block):
             self.outputs["position"][:] = p
             return
         p, R, dp, ddp, w_s = self._pose_rates(path, s)
+        if self._h:
+            # warm start from the previous sample's Taylor step: one Newton step instead
+            # of three, the same solution to the IK tolerance
+            h = self._h
+            self._q = self._q + h * self.outputs["qd"] + (0.5 * h * h) * self.outputs["qdd"]
         self._q = self.kinematics.ik(p, R, self._q)
         self.outputs["q"][:] = self._q
         self.outputs["position"][:] = p
@@ -309,8 +320,13 @@ class PathIk(Block):
 
     def reset(self) -> None:
         self._q = self._q0.copy()
+        self._last = None
+        self._h = 0.0
+        self.outputs["qd"][:] = 0.0
+        self.outputs["qdd"][:] = 0.0
 
     def step(self, n: int, h: float) -> int:
+        self._h = h
         return StepStatus.OK
 
 

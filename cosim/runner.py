@@ -13,7 +13,8 @@ with these command sources:
 - ztd: the clock-driven ZeroDelayShaper block with its planner in the loop (paper eq.
   11-12, t_acc from the scenario);
 - ztd_identified: the same block with a shaper designed for the modes that
-  identification (paper IV-A) finds on this plant's unshaped run;
+  identification (paper IV-A) finds on this plant's unshaped run (t_acc raised to
+  t_n + 20 ms if that shaper outlasts the scenario's t_acc);
 - jerk_limited: a jerk-limited profile with the same speed and acceleration limits;
 - joint and cartesian: the unshaped joint (or Cartesian) command shaped axis by axis
   (paper Fig. 1), played back with its derivatives.
@@ -45,6 +46,7 @@ __all__ = [
     "run_scenario",
     "sweep_job",
     "identified_design",
+    "ztd_t_acc",
 ]
 
 
@@ -289,7 +291,7 @@ def _wire(setup: Setup, variant: str, shaper=None):
             used = setup.shaper
         elif variant in ("ztd", "ztd_identified"):
             used = setup.shaper if variant == "ztd" else shaper
-            blk = ZeroDelayShaper(used, h, setup.t_acc, form="clock", name="source")
+            blk = ZeroDelayShaper(used, h, ztd_t_acc(setup, used), form="clock", name="source")
             blk.begin(setup.profile.duration)
             m.add(blk)
             m.add(ProfilePlanner(setup.profile, name="planner"))
@@ -323,6 +325,18 @@ def _wire(setup: Setup, variant: str, shaper=None):
     m.record("command.q", "command.position", "tracker.p", "tracker.p_true", q_link)
     del pb
     return m, used, q_link
+
+
+T_ACC_MARGIN_S = 0.02
+
+
+def ztd_t_acc(setup: Setup, shaper) -> float:
+    """t_acc for a zero-time-delay variant: the scenario's, or t_n + 20 ms if that is larger.
+
+    A shaper designed for a low mode can outlast the scenario's t_acc; paper eq. 11 needs
+    t_n < t_acc, and t_acc = t_n + margin keeps the move ending before the unshaped one.
+    """
+    return max(setup.t_acc, shaper.duration + T_ACC_MARGIN_S)
 
 
 def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
@@ -408,6 +422,7 @@ def identified_design(setup: Setup, unshaped: VariantRun) -> dict:
         "si", band=(f_lo, f_hi), zeta=zeta, vtol=0.15, impulses=3 if f_hi / f_lo < 1.6 else 4
     )
     info.update(
+        t_acc_s=ztd_t_acc(setup, d.shaper),
         kept=[mo.joint for mo in kept],
         band_hz=[f_lo, f_hi],
         zeta=zeta,

@@ -141,7 +141,13 @@ def test_zts_run_reproduces_the_paper_claims(default_run):
     assert v["ztd_identified"]["overshoot_mm"] < v["ztd"]["overshoot_mm"]
     assert v["ztd_identified"]["settle_s"] is not None
     ident = s["identification"]
-    assert ident["band_hz"] is not None and ident["shaper"]["duration"] < t_acc
+    assert ident["band_hz"] is not None
+    # a shaper for this plant's lower modes may outlast t_acc: t_acc then is t_n + 20 ms,
+    # and the move still ends before the unshaped one (eq. 11-12 with that t_acc)
+    t_n_id, t_acc_id = ident["shaper"]["duration"], ident["t_acc_s"]
+    assert t_acc_id == pytest.approx(max(t_acc, t_n_id + 0.02), abs=1e-12)
+    assert v["ztd_identified"]["move_end_s"] == pytest.approx(T - t_acc_id + t_n_id, abs=h + 1e-9)
+    assert v["ztd_identified"]["move_end_s"] < T
 
 
 def test_zts_run_bad_scenario_exits_2_with_one_line(tmp_path, capsys):

@@ -1,0 +1,54 @@
+"""Real-time factor of the default scenario (`zts run`): simulated time over wall time.
+
+Runs the built-in scenario (seven variants of 4.5 s at 1 ms) without figures and MCAP, and
+once with both; prints the median over repeats of the whole run, per variant, and the
+real-time factor (target: 10x real time or faster).
+
+    python benchmarks/bench_run.py [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+
+from cosim.runner import run_scenario
+from cosim.scenario import load_scenario
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    sc = load_scenario()
+    sim_s = sc["scenario.duration"]
+    n_var = len(sc["scenario.variants"])
+    walls, per_variant = [], {}
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        s = run_scenario(sc, None, plots=False, mcap=False, quiet=True)
+        walls.append(time.perf_counter() - t0)
+        for k, v in s["timing"].items():
+            per_variant.setdefault(k, []).append(v)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run_scenario(sc, tmp, plots=True, mcap=True, quiet=True)
+        full = time.perf_counter() - t0
+    med = statistics.median(walls)
+    print(f"default scenario: {n_var} variants x {sim_s:g} s simulated at "
+          f"{sc['scenario.step'] * 1e3:g} ms, median of {args.repeats}")  # fmt: skip
+    print(f"  whole run (no figures, no MCAP)  {med:6.2f} s   real-time factor "
+          f"{n_var * sim_s / med:5.1f}x")  # fmt: skip
+    print(f"  whole run with figures and MCAP  {full:6.2f} s   (limit 60 s)")
+    for k, v in per_variant.items():
+        m = statistics.median(v)
+        print(f"  {k:<16} loop {m:5.2f} s  {sim_s / m:5.1f}x real time  "
+              f"{m / (sim_s / sc['scenario.step']) * 1e6:6.1f} us/step")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
