@@ -171,3 +171,23 @@ def test_short_scenario_on_the_linear_plant(tmp_path, capsys):
     assert set(doc["variants"]) == {"unshaped", "ztd"}
     assert doc["variants"]["ztd"]["move_end_s"] < doc["variants"]["unshaped"]["move_end_s"]
     assert os.path.isfile(doc["mcap"])
+
+
+def test_plant_fmu_in_the_loop_equals_the_python_plant(tmp_path):
+    # the same linear Table I plant as a Python block and as an FMU, one closed loop each
+    from cosim.commands.fmu_plant import build_plant_fmu
+    from cosim.runner import build_setup, run_variant
+    from cosim.scenario import load_scenario
+
+    path, _, _ = build_plant_fmu(2, tmp_path, 1e-3)
+    base = load_scenario().replace(
+        {"scenario.duration": 2.0, "tracker.noise_mm": 0.0, "plant.fmu": str(path)}
+    )
+    runs = {
+        k: run_variant(build_setup(base.replace({"plant.kind": k})), "ztd")
+        for k in ("linear", "fmu")
+    }
+    assert runs["fmu"].order == runs["linear"].order
+    np.testing.assert_allclose(runs["fmu"].q_link, runs["linear"].q_link, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs["fmu"].p_meas, runs["linear"].p_meas, rtol=0, atol=1e-9)
+    assert np.ptp(runs["fmu"].p_meas[:, 1]) > 0.99  # the TCP made the 1 m move
