@@ -132,6 +132,7 @@ def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
                 "qd_ref": "qd_ref",
                 "qdd_ref": "qdd_ref",
                 "q_out": "q",
+                "qd_out": "qd",
                 "offset": False,
             }
 
@@ -157,6 +158,7 @@ def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
                 "qd_ref": "v_ff",
                 "qdd_ref": None,
                 "q_out": "q_link",
+                "qd_out": "qd_link",
                 "offset": True,
             }
 
@@ -182,6 +184,7 @@ def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
                 "qd_ref": "v_ff" if "v_ff" in blk.input_ports else None,
                 "qdd_ref": None,
                 "q_out": "q_link",
+                "qd_out": "qd_link",
                 "offset": True,
             }
 
@@ -304,26 +307,38 @@ def _wire(setup: Setup, variant: str, shaper=None):
             m.connect(f"source.{port}", f"command.{port}")
         m.record("source.s", "source.sd")
     plant = setup.plant_factory()
-    pb = m.add(plant["block"])
+    m.add(plant["block"])
+    q_cmd, qd_cmd, qdd_cmd = "command.q", "command.qd", "command.qdd"
+    if sc["can.enabled"]:
+        # CiA 402 drives on a virtual CAN bus between the controller and the plant: the
+        # position setpoint goes over the bus (CSP), the drives' velocity demand is the
+        # plant's velocity reference, and no acceleration feedforward crosses the bus
+        from hil_mock.block import CanServoBlock
+
+        m.add(CanServoBlock("can", axes=setup.kinematics.nq, h=h, q0=setup.q_start))
+        m.connect("command.q", "can.q_d")
+        q_cmd, qd_cmd, qdd_cmd = "can.q_cmd", "can.dq_cmd", None
     if plant["offset"]:
         # the linear plants move about zero: subtract the start pose, add it back after
         m.add(JointOffset(setup.q_start, subtract=True, name="to_plant"))
         m.add(JointOffset(setup.q_start, subtract=False, name="from_plant"))
-        m.connect("command.q", "to_plant.u")
+        m.connect(q_cmd, "to_plant.u")
         m.connect("to_plant.y", f"plant.{plant['q_ref']}")
         m.connect(f"plant.{plant['q_out']}", "from_plant.u")
         q_link = "from_plant.y"
     else:
-        m.connect("command.q", f"plant.{plant['q_ref']}")
+        m.connect(q_cmd, f"plant.{plant['q_ref']}")
         q_link = f"plant.{plant['q_out']}"
     if plant["qd_ref"]:
-        m.connect("command.qd", f"plant.{plant['qd_ref']}")
-    if plant["qdd_ref"]:
-        m.connect("command.qdd", f"plant.{plant['qdd_ref']}")
+        m.connect(qd_cmd, f"plant.{plant['qd_ref']}")
+    if plant["qdd_ref"] and qdd_cmd:
+        m.connect(qdd_cmd, f"plant.{plant['qdd_ref']}")
+    if sc["can.enabled"]:
+        m.connect(q_link, "can.q")  # the drives' encoders
+        m.connect(f"plant.{plant['qd_out']}", "can.dq")
     m.add(TcpTracker(setup.kinematics, sc["tracker.noise_mm"], sc["tracker.seed"], name="tracker"))
     m.connect(q_link, "tracker.q")
     m.record("command.q", "command.position", "tracker.p", "tracker.p_true", q_link)
-    del pb
     return m, used, q_link
 
 
@@ -351,7 +366,13 @@ def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
     from zts_fmu.paths import path_deviation
 
     m, used, q_link = _wire(setup, variant, shaper)
-    res = m.run(setup.n_steps)
+    try:
+        res = m.run(setup.n_steps)
+    finally:
+        for blk in m.blocks.values():  # CAN buses and FMU instances are released here
+            close = getattr(blk, "close", None)
+            if close is not None:
+                close()
     if not res.ok:
         raise RunnerError(f"variant {variant!r}: {res.error}")
     p_cmd = res["command.position"]

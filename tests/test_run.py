@@ -191,3 +191,23 @@ def test_plant_fmu_in_the_loop_equals_the_python_plant(tmp_path):
     np.testing.assert_allclose(runs["fmu"].q_link, runs["linear"].q_link, rtol=0, atol=1e-9)
     np.testing.assert_allclose(runs["fmu"].p_meas, runs["linear"].p_meas, rtol=0, atol=1e-9)
     assert np.ptp(runs["fmu"].p_meas[:, 1]) > 0.99  # the TCP made the 1 m move
+
+
+@pytest.mark.slow
+def test_can_bus_between_controller_and_plant():
+    # CiA 402 drives on the virtual bus: 20-bit setpoints, no acceleration feedforward
+    from cosim.runner import build_setup, run_variant
+    from cosim.scenario import load_scenario
+
+    base = load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0})
+    direct = run_variant(build_setup(base), "ztd")
+    can = run_variant(build_setup(base.replace({"can.enabled": True})), "ztd")
+    assert can.order.index("command") < can.order.index("can") < can.order.index("plant")
+    assert can.metrics["move_end_s"] == direct.metrics["move_end_s"]
+    # the bus sits after the controller: the joint commands are the same to the bit
+    np.testing.assert_array_equal(can.q_cmd, direct.q_cmd)
+    # it drops the acceleration feedforward (CSP carries positions), so the arm lags by
+    # millimetres during the move, not centimetres, and comes to the same end point
+    lag = np.max(np.linalg.norm(can.p_true - direct.p_true, axis=1))
+    assert 1e-5 < lag < 1e-2
+    assert np.linalg.norm(can.p_true[-1] - direct.p_cmd[-1]) < 2e-3
