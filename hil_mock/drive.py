@@ -87,6 +87,11 @@ def statusword_for(state: str) -> int:
     return _SW_STATE[state]
 
 
+def _int32(value: float) -> int:
+    """Round and saturate to INTEGER32, as a drive's 32-bit registers do."""
+    return max(-(2**31), min(2**31 - 1, round(value)))
+
+
 class _DriveNmt(NmtSlave):
     """NmtSlave whose heartbeat runs on the drive's own clock, not a python-can thread."""
 
@@ -228,13 +233,13 @@ class Cia402Drive:
         if index == 0x6061:
             return self.mode
         if index == 0x6062:
-            return round(self.pos_demand)
+            return _int32(self.pos_demand)
         if index == 0x6064:
-            return round(self.actual_pos)
+            return _int32(self.actual_pos)
         if index == 0x606C:
-            return round(self.actual_vel)
+            return _int32(self.actual_vel)
         if index == 0x60F4:
-            return round(self.following_error)
+            return _int32(self.following_error)
         if index == 0x603F:
             return self.error_code
         if index == 0x1001:
@@ -487,11 +492,17 @@ class Cia402Drive:
                 self.missed_rpdo += 1
                 self._missed_outstanding += 1
                 self._consecutive_missed += 1
+            # over the time since the last SYNC: after missed SYNCs the target moved by
+            # several periods' worth
+            elapsed = period if self.last_sync is None else max(t - self.last_sync, period)
+            slope = (new - self.target[0]) / elapsed
             self.target = [new, self.target[0]]
             k = self.servo_substeps
             self.servo_trace = [prev + (j / k) * (new - prev) for j in range(1, k + 1)]
             self.pos_demand = float(new)
-            self.vel_demand = (new - prev) / period
+            # the commanded slope, not the demand's last step: after dead reckoning the
+            # demand catches up in one step, and that step is no velocity to go on with
+            self.vel_demand = slope
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self._consecutive_missed > self.max_missed_rpdo:

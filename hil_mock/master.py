@@ -109,11 +109,6 @@ class Cia402Master:
         self.auto_recover = auto_recover
         self.lock = threading.Lock()
         self.nodes: dict[int, canopen.RemoteNode] = {}
-        for nid in self.ids:
-            node = network.add_node(nid, build_od(nid))
-            self.nodes[nid] = node
-            node.emcy.add_callback(lambda entry, nid=nid: self._on_emcy(nid, entry))
-            network.subscribe(0x700 + nid, self._on_heartbeat)
         self.state = {nid: "UNKNOWN" for nid in self.ids}
         self.statusword = {nid: 0 for nid in self.ids}
         self.position = {nid: 0 for nid in self.ids}  # counts
@@ -141,6 +136,12 @@ class Cia402Master:
         self.cycles = 0
         self.feedback_event = threading.Event()
         self._streams = [(nid, k) for nid in self.ids for k in range(len(TPDO_MAPPING))]
+        # subscribe last: in real time a notifier thread may call back at once
+        for nid in self.ids:
+            node = network.add_node(nid, build_od(nid))
+            self.nodes[nid] = node
+            node.emcy.add_callback(lambda entry, nid=nid: self._on_emcy(nid, entry))
+            network.subscribe(0x700 + nid, self._on_heartbeat)
 
     # ------------------------------------------------------------------ callbacks
     def _on_emcy(self, nid: int, entry) -> None:

@@ -238,3 +238,25 @@ def test_bad_parameters_name_the_value():
             s.bring_up()
     finally:
         s.close()
+
+
+def test_repeated_short_sync_gaps_stay_bounded():
+    """Two SYNCs missing, again and again (below the 3-SYNC fault limit): the drives
+    dead-reckon on the commanded slope, so the velocity demand never runs away."""
+    spec = ";".join(f"sync_loss:t={0.05 + 0.02 * k:.3f},dur=0.0015" for k in range(20))
+    s = CanServoSystem(6, faults=spec)
+    try:
+        s.bring_up()
+        vmax, dem = 0.0, []
+        for n in range(1, 500):
+            s.cycle(n, sine(n * 1e-3))
+            dem.append(s.demands_rad())
+            vmax = max(vmax, max(abs(v) for v in s.demand_velocities_rad_s()))
+        out = s.summary()
+    finally:
+        s.close()
+    assert out["faults_injected"]["sync_loss"] == 40
+    assert not kinds(out, "drive_fault")
+    top_speed = 0.3 * 2 * math.pi * 0.5
+    assert vmax <= top_speed * 1.01 + 1e3 / COUNTS_PER_RAD
+    assert max_step(np.array(dem)) <= 2 * CLEAN_STEP
