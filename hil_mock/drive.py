@@ -115,7 +115,7 @@ class Cia402Drive:
     initial_position_counts : int, the axis' position at power-on [counts]
     events : EventLog or None, where the drive records its own fault causes
     sync_late_factor : float > 0, a SYNC later than this many periods makes the drive
-        dead-reckon at its last velocity (0.5 in virtual time, where ticks land exactly
+        dead-reckon on the commanded slope (0.5 in virtual time, where ticks land exactly
         on the cycle instants; 1.5 in real time, to ride out jitter)
     sync_loss_periods : float > 0, no SYNC for this many periods in OPERATION ENABLED is
         a SYNC-loss fault (EMCY 0x8700); 2.5 means the third missing SYNC
@@ -155,6 +155,7 @@ class Cia402Drive:
         self.max_missed_rpdo = int(max_missed_rpdo)
         self._initial_position = int(initial_position_counts)
         self.network = None
+        self.clock = 0.0  # the run's time [s] as last seen (frames carry no time)
         self._reset_state()
 
     # ------------------------------------------------------------------ state
@@ -177,7 +178,6 @@ class Cia402Drive:
         self._sync_counter: int | None = None
         self._t_motion: float | None = None
         self._rpdo_pending: dict[int, bytes] = {}
-        self._rpdo_fresh = False
         self.missed_rpdo = 0  # RPDOs not there at their SYNC and never arriving later
         self._missed_outstanding = 0
         self._consecutive_missed = 0
@@ -204,16 +204,13 @@ class Cia402Drive:
 
     def _boot(self, t: float) -> None:
         """Power-on / reset: boot-up message, PRE-OPERATIONAL, CiA 402 to SWITCH ON DISABLED."""
-        keep_pos = self.pos_demand if hasattr(self, "pos_demand") else None
-        ext = getattr(self, "_external_actual", False)
-        actual = getattr(self, "actual_pos", None)
+        # a reset clears the OD and the drive's state but does not move the axis
+        keep_pos, actual, ext = self.pos_demand, self.actual_pos, self._external_actual
         self.node.data_store.clear()
         self._reset_state()
-        if keep_pos is not None:  # a communication reset does not move the axis
-            self.pos_demand = keep_pos
-            self.target = [round(keep_pos)] * 2
-            self.actual_pos = actual if actual is not None else keep_pos
-            self._external_actual = ext
+        self.pos_demand = keep_pos
+        self.target = [round(keep_pos)] * 2
+        self.actual_pos, self._external_actual = actual, ext
         self.clock = t
         self.node.nmt.send_command(0x80)  # INITIALISING -> PRE-OPERATIONAL, sends nothing
         self.network.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
@@ -567,8 +564,8 @@ class Cia402Drive:
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self.vel_demand == 0.0:
-                if self.state == QSA and self._param(0x605A) in (1, 2, 3, 4):
-                    self._set_state(SOD)  # quick stop option 1-4: on to SWITCH ON DISABLED
+                if self.state == QSA and self._param(0x605A) in (0, 1, 2, 3, 4):
+                    self._set_state(SOD)  # options 0-4 end in SWITCH ON DISABLED, 5-8 stay
                 elif self.state == FRA:
                     self._set_state(FAULT)  # transition 14
         self._t_motion = t
@@ -598,7 +595,7 @@ class Cia402Drive:
             period = self.period_s
             late = t - self.last_sync
             if late > self.sync_late_factor * period:
-                # no SYNC this period: dead-reckon at the last velocity, no step
+                # no SYNC this period: dead-reckon on the commanded slope, no step
                 self.pos_demand = self.target[0] + self.vel_demand * late
                 if not self._external_actual:
                     self.actual_pos = self.pos_demand
