@@ -7,7 +7,8 @@
 - fig10_motion.png: motion command and measured TCP of the unshaped and shaped moves, y
   and z against time (paper Fig. 10);
 - fig11_z.png: z error around the end of the move (paper Fig. 11);
-- fig12_y.png: y error around the end of the move, delayed SI included (paper Fig. 12).
+- fig12_y.png: y error around the end of the move, delayed SI included (paper Fig. 12);
+- program.png: the spot-weld program, distance of the TCP to each move's target.
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ def _along_and_off(p: np.ndarray, a: np.ndarray, b: np.ndarray):
     return along, off
 
 
-def write_figures(out_dir: str, setup, runs: dict) -> list[str]:
-    """Write the five figures into out_dir; returns their file names (those drawn)."""
+def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None) -> list[str]:
+    """Write the figures into out_dir; returns their file names (those drawn)."""
     plt = _plt()
     a = np.asarray(setup.path.positions([0.0])[0])
     b = np.asarray(setup.path.positions([1.0])[0])
@@ -131,10 +132,48 @@ def write_figures(out_dir: str, setup, runs: dict) -> list[str]:
                 sel = r.t >= t0
                 ax.plot(r.t[sel], (r.p_meas[sel, k] - p_end[k]) * 1e3, label=name, **_STYLE[name])
         ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.08, label="within 1 mm")
+        # zoom on the overshoot: the approach from far away would flatten it
+        lim = 1.0
+        for name in names:
+            if name in runs:
+                r = runs[name]
+                after = r.t >= r.metrics["move_end_s"]
+                lim = max(lim, float(np.max(np.abs(r.p_meas[after, k] - p_end[k]))) * 1e3)
+        ax.set_ylim(-1.3 * lim, 1.3 * lim)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{lab} - {lab}_end [mm]")
         ax.set_title(f"Effect in {lab} direction (paper Fig. {11 if k == 2 else 12})")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
         save(fig, fig_name)
+
+    # the spot-weld program: distance to the move's target, weld points marked
+    if programs:
+        fig, ax = plt.subplots(figsize=(7.0, 4.0))
+        for name, pr in programs.items():
+            t, p, cmd = pr["t"], pr["p_meas"], pr["p_cmd"]
+            err = np.zeros(t.size)
+            for k, mv in enumerate(pr["moves"]):
+                lo = int(round(mv["move_start_s"] / setup.h))
+                hi = (
+                    int(round(pr["moves"][k + 1]["move_start_s"] / setup.h))
+                    if k + 1 < len(pr["moves"])
+                    else t.size
+                )
+                err[lo:hi] = np.linalg.norm(p[lo:hi] - cmd[hi - 1], axis=1)
+            ax.semilogy(t, np.maximum(err, 1e-5) * 1e3, label=name, **_STYLE.get(name, {}))
+            for mv in pr["moves"]:
+                ax.axvline(
+                    mv["move_end_s"],
+                    color=_STYLE.get(name, {}).get("color", "k"),
+                    lw=0.5,
+                    alpha=0.5,
+                )
+        ax.axhline(1.0, color="tab:green", lw=0.8, ls="--", label="1 mm")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("distance to the move's target [mm]")
+        ax.set_title("Spot-weld program: moves with dwells (vertical lines: move ends)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        save(fig, "program.png")
     return written

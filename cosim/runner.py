@@ -47,6 +47,7 @@ __all__ = [
     "sweep_job",
     "identified_design",
     "ztd_t_acc",
+    "run_program_variant",
 ]
 
 
@@ -200,8 +201,6 @@ def build_setup(sc: Scenario) -> Setup:
     from zts_fmu.paths import LinePath
     from zts_fmu.profiles import JerkLimitedProfile, make_profile
 
-    if sc["path.kind"] != "line":
-        raise RunnerError("path.kind = 'program' runs through run_program; use a line here")
     h = sc["scenario.step"]
     model = build_model()
     kin = Kinematics(model)
@@ -400,6 +399,130 @@ def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
     )
 
 
+PROGRAM_TAIL_S = 1.0  # record kept after the last move of a program [s]
+
+
+def run_program_variant(setup: Setup, variant: str, shaper=None) -> dict:
+    """Run the scenario's program (moves with dwells) for one variant; metrics per move.
+
+    Each move is a line between consecutive program points, timed like the scenario's
+    line (same profile kind and limits). Its arc-length command is computed offline
+    (``ztd_shape``, ``delayed_shape`` or the profile itself, all at exact impulse times)
+    and played back; path map, IK, plant and tracker run in the loop as for the line.
+    Per move: the metrics of cosim.metrics on the window from its start to the next
+    move's start (the dwell is where the weld waits for the settling).
+    """
+    from cosim.adapters import JointOffset, PathIk, Playback, TcpTracker
+    from cosim.master import Master
+    from cosim.metrics import move_metrics
+    from modelica_like_models.robot import R_TOOL_DOWN
+    from zts_fmu.paths import LinePath, path_deviation
+    from zts_fmu.profiles import JerkLimitedProfile, make_profile
+    from zts_fmu.ztd import delayed_shape, ztd_shape
+
+    sc = setup.scenario
+    h = setup.h
+    pts = sc["program.points"]
+    dwell = sc["program.dwell"] or [0.0] * (len(pts) - 1)
+    v, a, j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
+    kind = {"jerk_limited": "jerk"}.get(sc["profile.kind"], sc["profile.kind"])
+    used = setup.shaper if shaper is None else shaper
+    paths, cols, starts, ends = [], [], [], []
+    n0 = 0
+    for i in range(len(pts) - 1):
+        path = LinePath(pts[i], pts[i + 1], R_TOOL_DOWN, R_TOOL_DOWN)
+        prof = make_profile(kind, path.length, v, a, j)
+        if variant in ("unshaped", "jerk_limited"):
+            if variant == "jerk_limited":
+                prof = JerkLimitedProfile(path.length, v, a, j)
+            n_move = int(math.ceil(prof.duration / h - 1e-9))
+            ss, sd, sdd = prof.evaluate(np.arange(n_move + 1) * h)
+        elif variant == "delayed":
+            r = delayed_shape(prof, used, h)
+            ss, sd, sdd = r.s, r.sd, r.sdd
+        elif variant in ("ztd", "ztd_identified"):
+            r = ztd_shape(prof, used, ztd_t_acc(setup, used), h, "exact")
+            ss, sd, sdd = r.s, r.sd, r.sdd
+        else:
+            raise RunnerError(
+                f"program variant {variant!r}: programs run unshaped, delayed, ztd, "
+                "ztd_identified or jerk_limited"
+            )
+        n_dw = int(round(dwell[i] / h)) if i < len(pts) - 2 else int(round(PROGRAM_TAIL_S / h))
+        seg = np.full(ss.size + n_dw, float(i))
+        cols.append(
+            np.c_[
+                np.r_[ss, np.full(n_dw, ss[-1])],
+                np.r_[sd, np.zeros(n_dw)],
+                np.r_[sdd, np.zeros(n_dw)],
+                seg,
+            ]
+        )
+        paths.append(path)
+        starts.append(n0)
+        ends.append(n0 + ss.size - 1)
+        n0 += ss.size + n_dw
+    table = np.vstack(cols)
+    m = Master(h)
+    m.add(
+        Playback(
+            {"s": table[:, 0], "sd": table[:, 1], "sdd": table[:, 2], "segment": table[:, 3]},
+            name="source",
+        )
+    )
+    m.add(PathIk(paths, setup.kinematics, setup.q_start, name="command"))
+    for port in ("s", "sd", "sdd", "segment"):
+        m.connect(f"source.{port}", f"command.{port}")
+    plant = setup.plant_factory()
+    m.add(plant["block"])
+    if plant["offset"]:
+        m.add(JointOffset(setup.q_start, subtract=True, name="to_plant"))
+        m.add(JointOffset(setup.q_start, subtract=False, name="from_plant"))
+        m.connect("command.q", "to_plant.u")
+        m.connect("to_plant.y", f"plant.{plant['q_ref']}")
+        m.connect(f"plant.{plant['q_out']}", "from_plant.u")
+        q_link = "from_plant.y"
+    else:
+        m.connect("command.q", f"plant.{plant['q_ref']}")
+        q_link = f"plant.{plant['q_out']}"
+    if plant["qd_ref"]:
+        m.connect("command.qd", f"plant.{plant['qd_ref']}")
+    if plant["qdd_ref"]:
+        m.connect("command.qdd", f"plant.{plant['qdd_ref']}")
+    m.add(TcpTracker(setup.kinematics, sc["tracker.noise_mm"], sc["tracker.seed"], name="tracker"))
+    m.connect(q_link, "tracker.q")
+    m.record("command.q", "tracker.p")
+    try:
+        res = m.run(table.shape[0] - 1)
+    finally:
+        for blk in m.blocks.values():
+            close = getattr(blk, "close", None)
+            if close is not None:
+                close()
+    if not res.ok:
+        raise RunnerError(f"program variant {variant!r}: {res.error}")
+    p_fk = np.array([setup.kinematics.fk(q)[0] for q in res["command.q"]])
+    moves = []
+    for i, path in enumerate(paths):
+        lo = starts[i]
+        hi = starts[i + 1] if i + 1 < len(paths) else res.t.size
+        win = slice(lo, hi)
+        dev = path_deviation(path, p_fk[win]).position
+        mt = move_metrics(res.t[win], res["tracker.p"][win], p_fk[win], dev)
+        mt["move_start_s"] = float(res.t[lo])
+        mt["move_time_s"] = float(res.t[ends[i]] - res.t[lo])
+        moves.append(mt)
+    return {
+        "moves": moves,
+        "program_end_s": float(res.t[ends[-1]]),
+        "settled_end_s": moves[-1]["settle_s"],
+        "wall_s": res.wall_s,
+        "t": res.t,
+        "p_meas": res["tracker.p"],
+        "p_cmd": p_fk,
+    }
+
+
 def identified_design(setup: Setup, unshaped: VariantRun) -> dict:
     """Identify the plant's modes from the unshaped run (paper IV-A) and design a shaper.
 
@@ -466,6 +589,7 @@ def run_scenario(
     mcap: bool = True,
     quiet: bool = False,
     variants: list[str] | None = None,
+    program: bool = True,
 ) -> dict:
     """Run every variant of a scenario side by side; write the run folder.
 
@@ -500,6 +624,27 @@ def run_scenario(
             f"{mt['overshoot_mm']:.2f} mm ({time.perf_counter() - t0:.1f} s)",
             quiet,
         )
+    programs: dict[str, dict] = {}
+    if program and sc["program.run"]:
+        pv = sc["program.variants"]
+        for i, name in enumerate(pv):
+            t0 = time.perf_counter()
+            shaper = None
+            if name == "ztd_identified":
+                if setup.identified is None:
+                    if "unshaped" not in runs:
+                        runs["unshaped"] = run_variant(setup, "unshaped")
+                    setup.identified = identified_design(setup, runs["unshaped"])
+                shaper = setup.identified["shaper_obj"]
+            programs[name] = run_program_variant(setup, name, shaper)
+            last = programs[name]["moves"][-1]["settle_s"]
+            settle = "never" if last is None else f"{last:.3f} s"
+            end = programs[name]["program_end_s"]
+            _progress(
+                f"  program [{i + 1}/{len(pv)}] {name:<15} ends {end:.3f} s, last weld "
+                f"point settled {settle} ({time.perf_counter() - t0:.1f} s)",
+                quiet,
+            )
     out = None
     if out_dir is not None or plots or mcap:
         out = (
@@ -521,15 +666,19 @@ def run_scenario(
         "orders": {n: runs[n].order for n in names},
         "unshaped_T_s": setup.profile.duration,
         "timing": {n: runs[n].wall_s for n in names},
+        "program": {
+            n: {k: v for k, v in r.items() if k in ("moves", "program_end_s", "settled_end_s")}
+            for n, r in programs.items()
+        },
     }
     if out is not None and mcap:
         mpath = os.path.join(out, "run.mcap")
-        write_mcap(mpath, sc, runs, summary)
+        write_mcap(mpath, sc, runs, summary, programs)
         summary["mcap"] = os.path.abspath(mpath)
     if out is not None and plots:
         from cosim.plots import write_figures
 
-        summary["figures"] = write_figures(out, setup, runs)
+        summary["figures"] = write_figures(out, setup, runs, programs)
     summary["wall_s"] = time.perf_counter() - t_start
     if out is not None:
         with open(os.path.join(out, "summary.json"), "w", encoding="utf-8") as f:
@@ -541,7 +690,14 @@ def run_scenario(
     return summary
 
 
-def write_mcap(path: str, sc: Scenario, runs: dict, summary: dict, every: int = 10) -> None:
+def write_mcap(
+    path: str,
+    sc: Scenario,
+    runs: dict,
+    summary: dict,
+    programs: dict | None = None,
+    every: int = 10,
+) -> None:
     """The run log: per variant joint setpoints and link states, TCP poses, s; metrics."""
     from cosim.mcap_log import RunLog
     from modelica_like_models.robot import JOINT_NAMES
@@ -564,6 +720,15 @@ def write_mcap(path: str, sc: Scenario, runs: dict, summary: dict, every: int = 
             if r.metrics["settle_s"] is not None:
                 rl.log(r.metrics["settle_s"], "info", f"{name}: settled within 1 mm", name=name)
             rl.metrics(name, r.metrics)
+        for name, pr in (programs or {}).items():
+            sel = slice(None, None, every)
+            rl.frame_transforms(
+                f"/program/{name}/tcp", pr["t"][sel], "base_link", "tcp", pr["p_meas"][sel]
+            )
+            for k, mv in enumerate(pr["moves"]):
+                rl.log(
+                    mv["move_start_s"], "info", f"program {name}: move {k + 1} starts", name=name
+                )
         rl.metrics("run", {"rigid_bound_s": summary["rigid_bound_s"]})
 
 

@@ -136,7 +136,7 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "servo": (_bool, True),
     },
     "path": {
-        "kind": (_str(("line", "program")), "line"),
+        "kind": (_str(("line",)), "line"),
         "start": (_floats(3), [1.8, -0.5, 0.8]),
         "end": (_floats(3), [1.8, 0.5, 0.8]),
     },
@@ -163,6 +163,8 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "seed": (_int(0), 1),
     },
     "program": {
+        "run": (_bool, True),
+        "variants": (_variants, ["unshaped", "ztd", "ztd_identified"]),
         "points": (
             _points,
             [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, 0.5, 0.8]],

@@ -113,6 +113,7 @@ def test_zts_run_json_contract_and_run_folder(default_run):
     for v in VARIANTS:
         assert {f"/{v}/joint_setpoints", f"/{v}/tcp"} <= topics
     assert "scenario" in log["metadata"] and "metrics/ztd" in log["metadata"]
+    assert "/program/ztd/tcp" in topics
 
 
 @pytest.mark.slow
@@ -148,6 +149,14 @@ def test_zts_run_reproduces_the_paper_claims(default_run):
     assert t_acc_id == pytest.approx(max(t_acc, t_n_id + 0.02), abs=1e-12)
     assert v["ztd_identified"]["move_end_s"] == pytest.approx(T - t_acc_id + t_n_id, abs=h + 1e-9)
     assert v["ztd_identified"]["move_end_s"] < T
+    # the spot-weld program: three moves with dwells, each compressed and shaped
+    prog = s["program"]
+    assert set(prog) == set(s["scenario"]["program"]["variants"])
+    for name, pr in prog.items():
+        assert len(pr["moves"]) == 3, name
+        for mv in pr["moves"]:
+            assert mv["path_deviation_m"] < 1e-6
+    assert prog["ztd"]["program_end_s"] < prog["unshaped"]["program_end_s"]
 
 
 def test_zts_run_bad_scenario_exits_2_with_one_line(tmp_path, capsys):

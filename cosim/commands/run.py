@@ -81,5 +81,16 @@ def run(args) -> int:
         print(f"ztd_identified: shaper designed for {lo:.2f}-{hi:.2f} Hz (joints {joints})")
     elif ident and ident.get("fallback"):
         print(f"ztd_identified: {ident['fallback']}")
+    for name, pr in summary.get("program", {}).items():
+        settles = []
+        for k, mv in enumerate(pr["moves"]):
+            st = mv["settle_s"]
+            settles.append(
+                f"{k + 1}: " + ("-" if st is None else f"{st - mv['move_end_s']:+.3f} s")
+            )
+        print(
+            f"program {name:<15} ends {pr['program_end_s']:.3f} s; settle after each move "
+            + ", ".join(settles)
+        )
     print(f"run folder: {summary['run_dir']}", file=sys.stdout)
     return 0
