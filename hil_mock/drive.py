@@ -450,21 +450,26 @@ class Cia402Drive:
         """SYNC at time t [s]: apply RPDO data, latch the CSP target, send the TPDOs.
 
         ``counter`` is the SYNC counter (CiA 301, 0x1019 > 0) or None. A SYNC with the
-        counter of the last one is a repeat and is ignored; without a counter a SYNC
-        less than half a period after the last one is taken for a repeat.
+        counter of the last one (a repeat) or an older one (late) is ignored; without a
+        counter a SYNC less than half a period after the last one is taken for a repeat.
         """
         if self.node.nmt.state != "OPERATIONAL":
             return
         period = self.period_s
         if self.last_sync is not None:
             gap = t - self.last_sync
-            repeat = counter == self._sync_counter if counter is not None else gap < 0.5 * period
-            if repeat:
-                self.early_sync += 1
-                return
             if counter is not None and self._sync_counter is not None:
                 overflow = self._param(0x1019) or 256
-                self.missed_sync += (counter - self._sync_counter - 1) % overflow
+                ahead = (counter - self._sync_counter) % overflow
+                if ahead == 0 or ahead > overflow // 2:
+                    # a repeat, or an older SYNC arriving late: acting on it would move
+                    # the axis on stale data
+                    self.early_sync += 1
+                    return
+                self.missed_sync += ahead - 1
+            elif gap < 0.5 * period:
+                self.early_sync += 1  # no counter: a SYNC this soon is taken for a repeat
+                return
             else:
                 self.missed_sync += max(0, round(gap / period) - 1)
         self._sync_counter = counter
