@@ -1,8 +1,9 @@
 """Real-time factor of the default scenario (`zts run`): simulated time over wall time.
 
-Runs the built-in scenario (seven variants of 4.5 s at 1 ms) without figures and MCAP, and
-once with both; prints the median over repeats of the whole run, per variant, and the
-real-time factor (target: 10x real time or faster).
+Runs the built-in scenario (seven variants of 4.5 s at 1 ms and the spot-weld program)
+without figures and MCAP, and once with both; prints the median over repeats of the whole
+run (set-up, identification and design included) and of each variant's co-simulation
+loop, as real-time factors (target: 10x real time or faster).
 
     python benchmarks/bench_run.py [--repeats R]
 """
@@ -33,6 +34,11 @@ def main() -> int:
         walls.append(time.perf_counter() - t0)
         for k, v in s["timing"].items():
             per_variant.setdefault(k, []).append(v)
+    # the program's moves, dwells and tail are simulated too
+    prog_s = sum(
+        pr["moves"][-1]["move_start_s"] + pr["moves"][-1]["move_time_s"] + 1.0
+        for pr in s["program"].values()
+    )
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         run_scenario(sc, tmp, plots=True, mcap=True, quiet=True)
@@ -40,8 +46,9 @@ def main() -> int:
     med = statistics.median(walls)
     print(f"default scenario: {n_var} variants x {sim_s:g} s simulated at "
           f"{sc['scenario.step'] * 1e3:g} ms, median of {args.repeats}")  # fmt: skip
+    total = n_var * sim_s + prog_s
     print(f"  whole run (no figures, no MCAP)  {med:6.2f} s   real-time factor "
-          f"{n_var * sim_s / med:5.1f}x")  # fmt: skip
+          f"{total / med:5.1f}x ({total:.1f} s simulated, program included)")  # fmt: skip
     print(f"  whole run with figures and MCAP  {full:6.2f} s   (limit 60 s)")
     for k, v in per_variant.items():
         m = statistics.median(v)

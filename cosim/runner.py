@@ -247,6 +247,16 @@ def _baselines(setup: Setup) -> dict:
     return setup.baselines
 
 
+def _fk_rows(kin, q: np.ndarray) -> np.ndarray:
+    """TCP positions of joint rows; a row equal to the one before reuses its position."""
+    out = np.empty((q.shape[0], 3))
+    same = np.zeros(q.shape[0], dtype=bool)
+    same[1:] = np.all(q[1:] == q[:-1], axis=1)  # a command at rest repeats its row
+    for i in range(q.shape[0]):
+        out[i] = out[i - 1] if same[i] else kin.fk(q[i])[0]
+    return out
+
+
 def _rates(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     # second-order central differences of a sampled joint command (np.gradient)
     qd = np.gradient(q, h, axis=0)
@@ -377,7 +387,7 @@ def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
     p_cmd = res["command.position"]
     q_cmd = res["command.q"]
     # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
-    p_fk = np.array([setup.kinematics.fk(q)[0] for q in q_cmd])
+    p_fk = _fk_rows(setup.kinematics, q_cmd)
     dev = path_deviation(setup.path, p_fk).position
     metrics = move_metrics(res.t, res["tracker.p"], p_fk, dev)
     del p_cmd
@@ -501,7 +511,7 @@ def run_program_variant(setup: Setup, variant: str, shaper=None) -> dict:
                 close()
     if not res.ok:
         raise RunnerError(f"program variant {variant!r}: {res.error}")
-    p_fk = np.array([setup.kinematics.fk(q)[0] for q in res["command.q"]])
+    p_fk = _fk_rows(setup.kinematics, res["command.q"])
     moves = []
     for i, path in enumerate(paths):
         lo = starts[i]
@@ -540,10 +550,13 @@ def identified_design(setup: Setup, unshaped: VariantRun) -> dict:
     q_rest = unshaped.q_cmd[-1]
     window = float(unshaped.t[-1] - t_end) - 0.05
     info: dict = {"modes": [], "kept": [], "band_hz": None, "shaper": None, "fallback": ""}
+    # only the free vibration is fitted: hand over the trace from just before the move end
+    # (eq. 13 costs a Jacobian per sample)
+    keep = unshaped.t >= t_end - 0.1
     try:
         ident = identify_modes(
-            unshaped.t,
-            unshaped.p_meas,
+            unshaped.t[keep],
+            unshaped.p_meas[keep],
             q_rest,
             setup.kinematics,
             t_start=t_end,
