@@ -303,7 +303,10 @@ def _wire(setup: Setup, variant: str, shaper=None):
             used = setup.shaper
         elif variant in ("ztd", "ztd_identified"):
             used = setup.shaper if variant == "ztd" else shaper
-            blk = ZeroDelayShaper(used, h, ztd_t_acc(setup, used), form="clock", name="source")
+            # the scenario's t_acc holds for its own shaper (and fails loudly if t_acc <= t_n);
+            # the identified shaper is designed here, so its t_acc follows it
+            t_acc = setup.t_acc if variant == "ztd" else ztd_t_acc(setup, used)
+            blk = ZeroDelayShaper(used, h, t_acc, form="clock", name="source")
             blk.begin(setup.profile.duration)
             m.add(blk)
             m.add(ProfilePlanner(setup.profile, name="planner"))
@@ -355,7 +358,7 @@ T_ACC_MARGIN_S = 0.02
 
 
 def ztd_t_acc(setup: Setup, shaper) -> float:
-    """t_acc for a zero-time-delay variant: the scenario's, or t_n + 20 ms if that is larger.
+    """t_acc for the identified variant: the scenario's, or t_n + 20 ms if that is larger.
 
     A shaper designed for a low mode can outlast the scenario's t_acc; paper eq. 11 needs
     t_n < t_acc, and t_acc = t_n + margin keeps the move ending before the unshaped one.
@@ -451,7 +454,8 @@ def run_program_variant(setup: Setup, variant: str, shaper=None) -> dict:
             r = delayed_shape(prof, used, h)
             ss, sd, sdd = r.s, r.sd, r.sdd
         elif variant in ("ztd", "ztd_identified"):
-            r = ztd_shape(prof, used, ztd_t_acc(setup, used), h, "exact")
+            t_acc = setup.t_acc if variant == "ztd" else ztd_t_acc(setup, used)
+            r = ztd_shape(prof, used, t_acc, h, "exact")
             ss, sd, sdd = r.s, r.sd, r.sdd
         else:
             raise RunnerError(
