@@ -141,3 +141,32 @@ def test_fmu_initialisation_error_names_the_fmu(fmus):
     with FmuBlock(fmus["shaper2"], "bad", parameters={"t_acc": 5.0}) as b:
         with pytest.raises(FmuError, match=r"FMU 'bad' failed to initialise"):
             b.reset()
+
+
+def test_fmu_warning_is_logged_with_block_and_time(fmus, caplog):
+    # None of the project's FMUs warns; this one's doStep returns fmi2Warning at t = 3 ms
+    # after logging through the FMI logger callback, as an FMU would
+    class WarningAtThreeMs(FmuBlock):
+        def _make_slave(self):
+            super()._make_slave()
+            real = self._do_step
+
+            def do_step(comp, t, h, flag):
+                status = real(comp, t, h, flag)
+                if abs(t - 3 * H) < 1e-12:
+                    self._log(1, b"logStatusWarning", b"input clamped to its range")
+                    return 1
+                return status
+
+            self._do_step = do_step
+
+    m = Master(H)
+    m.add(WarningAtThreeMs(fmus["ramp2"], "ramp"))
+    m.record("ramp.y")
+    with caplog.at_level("WARNING", logger="cosim.master"):
+        res = m.run(6)
+    assert res.ok and res["ramp.y"].shape == (7, 1)  # a warning does not stop the run
+    assert [(e.block, e.n, e.level, e.message) for e in res.events] == [
+        ("ramp", 3, "warning", "input clamped to its range")
+    ]
+    assert "block 'ramp' at t = 0.003 s (step 3): input clamped to its range" in caplog.text
