@@ -46,11 +46,15 @@ class CanServoBlock(Block):
     seed : int, seed of the fault decisions
     bitrate, fd, data_bitrate : bus model of the frame log (see CanServoSystem)
     servo_substeps : int >= 1, drive servo ticks per cycle
+    velocity_feedforward : bool, send ``dq_d`` over the bus as the drives' velocity offset
+        0x60B1 (a second RPDO per drive); ``dq_cmd`` is then dq_d rounded to 1 count/s
+        (within 0.5 / COUNTS_PER_RAD rad/s), else the slope between successive targets
 
     Ports
     -----
-    inputs: ``q_d`` (axes) [rad] joint setpoints, ``q`` (axes) [rad] and ``dq`` (axes)
-    [rad/s] the plant's joint positions and velocities;
+    inputs: ``q_d`` (axes) [rad] joint setpoints, ``dq_d`` (axes) [rad/s] their velocities
+    (used with velocity feedforward), ``q`` (axes) [rad] and ``dq`` (axes) [rad/s] the
+    plant's joint positions and velocities;
     outputs: ``q_cmd`` (axes) [rad] and ``dq_cmd`` (axes) [rad/s] the drives' position and
     velocity demands, ``enabled`` (axes) 1.0 where the drive is in OPERATION ENABLED.
 
@@ -77,6 +81,7 @@ class CanServoBlock(Block):
         fd: bool = False,
         data_bitrate: float | None = None,
         servo_substeps: int = 4,
+        velocity_feedforward: bool = False,
     ) -> None:
         if not isinstance(axes, int) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
@@ -90,6 +95,7 @@ class CanServoBlock(Block):
             name=name,
             input_ports={
                 "q_d": Port(axes, zeros, "rad", "joint setpoints"),
+                "dq_d": Port(axes, (0.0,) * axes, "rad/s", "joint velocity setpoints"),
                 "q": Port(axes, zeros, "rad", "plant joint positions"),
                 "dq": Port(axes, (0.0,) * axes, "rad/s", "plant joint velocities"),
             },
@@ -99,9 +105,9 @@ class CanServoBlock(Block):
                 "enabled": Port(axes, None, "", "1 where the drive is OPERATION ENABLED"),
             },
             feedthrough={
-                "q_cmd": ("q_d", "q", "dq"),
-                "dq_cmd": ("q_d", "q", "dq"),
-                "enabled": ("q_d", "q", "dq"),
+                "q_cmd": ("q_d", "dq_d", "q", "dq"),
+                "dq_cmd": ("q_d", "dq_d", "q", "dq"),
+                "enabled": ("q_d", "dq_d", "q", "dq"),
             },
         )
         self.axes = axes
@@ -116,7 +122,9 @@ class CanServoBlock(Block):
             data_bitrate=data_bitrate,
             servo_substeps=servo_substeps,
             initial_positions=list(q0),
+            velocity_feedforward=velocity_feedforward,
         )
+        self.velocity_feedforward = velocity_feedforward
         self.system: CanServoSystem | None = None
         self._done = -1
         self._events_seen = 0
@@ -144,7 +152,8 @@ class CanServoBlock(Block):
         if n == self._done:
             return
         self.system.set_actual(self.inputs["q"], self.inputs["dq"])
-        self.system.cycle(n, self.inputs["q_d"])
+        dq_d = self.inputs["dq_d"] if self.velocity_feedforward else None
+        self.system.cycle(n, self.inputs["q_d"], dq_d)
         self._done = n
         self._write_outputs()
 

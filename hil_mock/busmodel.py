@@ -24,7 +24,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from hil_mock.errors import BusLoadError, CanConfigError
-from hil_mock.od import RPDO_MAPPING, TPDO_MAPPING
+from hil_mock.od import FEEDFORWARD_RPDO, RPDO_MAPPING, TPDO_MAPPING
 
 __all__ = [
     "WARN_LOAD",
@@ -119,15 +119,17 @@ def frame_time(
     return nominal / bitrate + data / dbr
 
 
-def csp_cycle_frames(axes: int) -> list[int]:
+def csp_cycle_frames(axes: int, feedforward: bool = False) -> list[int]:
     """Payload sizes [bytes] of the frames one CSP cycle puts on the bus for ``axes`` drives.
 
     Per axis the RPDOs (controlword + target) and the TPDOs (statusword + position, velocity
-    + following error) of the mapping in ``hil_mock.od``, plus one SYNC (no data).
+    + following error) of the mapping in ``hil_mock.od``, plus one SYNC (1-byte counter);
+    with ``feedforward`` one more RPDO per axis (velocity offset, 4 bytes).
     """
     if not isinstance(axes, int) or not 1 <= axes <= 126:
         raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
-    per_axis = [sum(b for _, _, b in e) // 8 for _, _, e in RPDO_MAPPING + TPDO_MAPPING]
+    pdos = RPDO_MAPPING + TPDO_MAPPING + ([FEEDFORWARD_RPDO] if feedforward else [])
+    per_axis = [sum(b for _, _, b in e) // 8 for _, _, e in pdos]
     return per_axis * axes + [1]  # SYNC with its 1-byte counter
 
 
@@ -176,6 +178,7 @@ def bus_load(
     data_bitrate: float | None = None,
     heartbeat_ms: float = 100.0,
     error_above_100: bool = False,
+    feedforward: bool = False,
 ) -> BusLoad:
     """Bus load of ``axes`` CiA 402 drives in CSP at ``rate_hz`` on a bus of ``bitrate``.
 
@@ -188,6 +191,7 @@ def bus_load(
     data_bitrate : float, FD data-phase bit rate [bit/s] (default 5 Mbit/s with fd)
     heartbeat_ms : float > 0, heartbeat period of every drive and the master [ms]
     error_above_100 : bool, raise BusLoadError instead of warning above 100 %
+    feedforward : bool, one more RPDO per axis carrying the velocity offset 0x60B1
 
     Returns
     -------
@@ -206,7 +210,7 @@ def bus_load(
         raise CanConfigError(f"heartbeat period must be > 0 ms, got {heartbeat_ms!r}")
     if fd and data_bitrate is None:
         data_bitrate = max(5_000_000.0, float(bitrate))
-    frames = csp_cycle_frames(axes)
+    frames = csp_cycle_frames(axes, feedforward)
     kw = {"fd": fd, "data_bitrate": data_bitrate}
     cycle_time = sum(frame_time(b, bitrate, **kw) for b in frames)
     background = (axes + 1) * frame_time(1, bitrate, **kw) / (heartbeat_ms * 1e-3)

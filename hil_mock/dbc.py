@@ -1,6 +1,7 @@
 """A cantools DBC of the CANopen frames the mock puts on the bus, so logged frames decode.
 
-Messages per drive n: RPDO1 (0x200 + n: controlword, target position), TPDO1 (0x180 + n:
+Messages per drive n: RPDO1 (0x200 + n: controlword, target position), RPDO2 (0x300 + n:
+velocity offset, sent with velocity feedforward only), TPDO1 (0x180 + n:
 statusword, position actual value), TPDO2 (0x280 + n: velocity actual value, following
 error actual value), EMCY (0x80 + n) and heartbeat (0x700 + n); plus SYNC (0x80, with its
 counter) and the master's heartbeat. Positions are scaled from encoder counts to rad (factor
@@ -16,7 +17,13 @@ from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
 
 from hil_mock.errors import CanConfigError
-from hil_mock.od import COUNTS_PER_RAD, RPDO_MAPPING, SYNC_COB_ID, TPDO_MAPPING
+from hil_mock.od import (
+    COUNTS_PER_RAD,
+    FEEDFORWARD_RPDO,
+    RPDO_MAPPING,
+    SYNC_COB_ID,
+    TPDO_MAPPING,
+)
 
 __all__ = ["SIGNALS", "build_dbc", "export_dbc"]
 
@@ -24,6 +31,7 @@ __all__ = ["SIGNALS", "build_dbc", "export_dbc"]
 SIGNALS = {
     0x6040: ("Controlword", False, 1.0, ""),
     0x607A: ("TargetPosition", True, 1.0 / COUNTS_PER_RAD, "rad"),
+    0x60B1: ("VelocityOffset", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
     0x6041: ("Statusword", False, 1.0, ""),
     0x6064: ("PositionActual", True, 1.0 / COUNTS_PER_RAD, "rad"),
     0x606C: ("VelocityActual", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
@@ -82,7 +90,7 @@ def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
     for n in range(1, axes + 1):
         drive = f"drive{n}"
         nodes.append(Node(drive))
-        for number, base, entries in RPDO_MAPPING:
+        for number, base, entries in RPDO_MAPPING + [FEEDFORWARD_RPDO]:
             messages.append(_pdo_message("RPDO", number, base + n, entries, "master", drive))
         for number, base, entries in TPDO_MAPPING:
             messages.append(_pdo_message("TPDO", number, base + n, entries, drive, "master"))

@@ -409,6 +409,7 @@ class Cia402Drive:
             self.network.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table = {}
         self._tpdo_table = []
+        self._target_cob = self._feedforward_cob = None
         for com, mp, receive in ((0x1400, 0x1600, True), (0x1800, 0x1A00, False)):
             for k in range(4):
                 if com + k not in self.node.object_dictionary:
@@ -423,6 +424,11 @@ class Cia402Drive:
                 if receive:
                     self._rpdo_table[cob & 0x7FF] = entries
                     self.network.subscribe(cob & 0x7FF, self._on_rpdo)
+                    mapped = {i for i, _, _ in entries}
+                    if 0x607A in mapped:
+                        self._target_cob = cob & 0x7FF
+                    if 0x60B1 in mapped:
+                        self._feedforward_cob = cob & 0x7FF
                 else:
                     fmt = "<" + "".join(self._struct_code(i, s) for i, s, _ in entries)
                     self._tpdo_table.append((cob & 0x7FF, fmt, entries))
@@ -475,13 +481,18 @@ class Cia402Drive:
         self._sync_counter = counter
         self.clock = t
         self._advance(t)
-        fresh = False
         for cob, raw in self._rpdo_pending.items():
             pos = 0
             for index, subindex, nbytes in self._rpdo_table.get(cob, ()):
                 self.node.set_data(index, subindex, raw[pos : pos + nbytes])
                 pos += nbytes
-            fresh = True
+        fresh = self._target_cob in self._rpdo_pending
+        fresh_ff = self._feedforward_cob is not None and self._feedforward_cob in self._rpdo_pending
+        if self.state == OE and self.mode == MODE_CSP:
+            for cob in self._rpdo_table:
+                if cob not in self._rpdo_pending:
+                    self.missed_rpdo += 1
+                    self._missed_outstanding += 1
         self._rpdo_pending.clear()
         if self.state == OE and self.mode == MODE_CSP:
             prev = self.pos_demand
@@ -491,8 +502,6 @@ class Cia402Drive:
             else:
                 # no fresh target for this SYNC: continue the last segment's slope
                 new = 2 * self.target[0] - self.target[1]
-                self.missed_rpdo += 1
-                self._missed_outstanding += 1
                 self._consecutive_missed += 1
             # over the time since the last SYNC: after missed SYNCs the target moved by
             # several periods' worth
@@ -502,9 +511,10 @@ class Cia402Drive:
             k = self.servo_substeps
             self.servo_trace = [prev + (j / k) * (new - prev) for j in range(1, k + 1)]
             self.pos_demand = float(new)
-            # the commanded slope, not the demand's last step: after dead reckoning the
-            # demand catches up in one step, and that step is no velocity to go on with
-            self.vel_demand = slope
+            # the velocity offset 0x60B1 if the master sends it, else the commanded slope
+            # (not the demand's last step: after dead reckoning the demand catches up in
+            # one step, and that step is no velocity to go on with)
+            self.vel_demand = float(self._od_int(0x60B1)) if fresh_ff else slope
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self._consecutive_missed > self.max_missed_rpdo:

@@ -25,7 +25,14 @@ from canopen.profiles.p402 import State402
 
 from hil_mock.errors import BringUpError, CanConfigError
 from hil_mock.events import EventLog
-from hil_mock.od import DEVICE_TYPE, MODE_CSP, RPDO_MAPPING, TPDO_MAPPING, build_od
+from hil_mock.od import (
+    DEVICE_TYPE,
+    FEEDFORWARD_RPDO,
+    MODE_CSP,
+    RPDO_MAPPING,
+    TPDO_MAPPING,
+    build_od,
+)
 
 __all__ = ["Cia402Master", "decode_state", "interpolation_period"]
 
@@ -80,6 +87,7 @@ class Cia402Master:
     max_missed_feedback : int >= 1, consecutive cycles without a drive's TPDOs before the
         master treats the drive as lost and stops all axes
     auto_recover : bool, after a stop reset faults and re-enable holding position
+    velocity_feedforward : bool, also send the velocity offset 0x60B1 (RPDO2) each cycle
     """
 
     def __init__(
@@ -95,7 +103,9 @@ class Cia402Master:
         heartbeat_timeout_factor: float = 2.5,
         max_missed_feedback: int = 3,
         auto_recover: bool = True,
+        velocity_feedforward: bool = False,
     ) -> None:
+        self.velocity_feedforward = velocity_feedforward
         self.network = network
         self.ids = list(node_ids)
         self.period_s = float(period_s)
@@ -127,6 +137,7 @@ class Cia402Master:
         self._n_got = 0
         self._tpdo_vars: dict[tuple[int, int], tuple] = {}
         self._rpdo_vars: dict[int, tuple] = {}
+        self._ff_vars: dict[int, tuple] = {}
         self._sync_count = 0
         self._reset_sent: set[int] = set()
         self._mode_since = 0.0
@@ -214,14 +225,16 @@ class Cia402Master:
         sdo[0x60C2][2].raw = self.ip_index
         node.rpdo.read()
         node.tpdo.read()
-        for maps, table in ((node.rpdo, RPDO_MAPPING), (node.tpdo, TPDO_MAPPING)):
-            for number, _, entries in table:
+        rpdos = RPDO_MAPPING + [FEEDFORWARD_RPDO]
+        for maps, table in ((node.rpdo, rpdos), (node.tpdo, TPDO_MAPPING)):
+            for number, base, entries in table:
                 pdo = maps[number]
                 pdo.clear()
                 for index, subindex, _ in entries:
                     pdo.add_variable(index, subindex)
                 pdo.trans_type = 1  # synchronous, every SYNC
-                pdo.enabled = True
+                optional = (number, base, entries) == FEEDFORWARD_RPDO
+                pdo.enabled = self.velocity_feedforward if optional else True
             maps.save()
         for k, (number, _, entries) in enumerate(TPDO_MAPPING):
             pdo = node.tpdo[number]
@@ -230,6 +243,8 @@ class Cia402Master:
             pdo.add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
         rpdo = node.rpdo[RPDO_MAPPING[0][0]]
         self._rpdo_vars[nid] = (rpdo, rpdo[0x6040], rpdo[0x607A])
+        ff = node.rpdo[FEEDFORWARD_RPDO[0]]
+        self._ff_vars[nid] = (ff, ff[0x60B1])
         sdo[0x6060].raw = MODE_CSP
         if sdo[0x6061].raw != MODE_CSP:
             raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
@@ -278,13 +293,15 @@ class Cia402Master:
             self.feedback_event.clear()
 
     # ------------------------------------------------------------------ the cycle
-    def send_cycle(self, targets_counts=None) -> None:
+    def send_cycle(self, targets_counts=None, velocities_counts_s=None) -> None:
         """Send every drive its RPDO (controlword, target [counts]) and then SYNC.
 
         Parameters
         ----------
         targets_counts : mapping node id -> int, or None to hold; used only while the
             master runs normally (after a fault it holds where the axes stopped)
+        velocities_counts_s : mapping node id -> int or None, velocity offsets [counts/s]
+            sent in RPDO2 when the master runs with velocity feedforward (0 when holding)
         """
         with self.lock:
             cws = dict(self._cw)
@@ -297,11 +314,16 @@ class Cia402Master:
             }
             if run:
                 self.hold.update(targets)
+            feed = run and velocities_counts_s is not None
         for nid in self.ids:
             pdo, controlword, target = self._rpdo_vars[nid]
             controlword.raw = cws[nid]
             target.raw = targets[nid]
             pdo.transmit()
+            if self.velocity_feedforward:
+                ff, offset = self._ff_vars[nid]
+                offset.raw = int(velocities_counts_s[nid]) if feed else 0
+                ff.transmit()
         self._sync_count = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
         self.network.sync.transmit(self._sync_count)
 

@@ -7,7 +7,9 @@ configured values agree):
 - RPDO1 (COB-ID 0x200 + node): controlword 0x6040 (16 bit), target position 0x607A (32 bit);
 - TPDO1 (COB-ID 0x180 + node): statusword 0x6041 (16 bit), position actual value 0x6064 (32);
 - TPDO2 (COB-ID 0x280 + node): velocity actual value 0x606C (32), following error actual
-  value 0x60F4 (32).
+  value 0x60F4 (32);
+- RPDO2 (COB-ID 0x300 + node, not valid unless the master enables it): velocity offset
+  0x60B1 (32), the velocity feedforward of CSP.
 
 All three are synchronous (transmission type 1): RPDO data is applied at the next SYNC,
 TPDOs are sent on every SYNC. Positions are encoder counts, velocities counts/s.
@@ -29,6 +31,8 @@ __all__ = [
     "MODE_CSP",
     "SYNC_COB_ID",
     "RPDO_MAPPING",
+    "FEEDFORWARD_RPDO",
+    "PDO_NOT_VALID",
     "TPDO_MAPPING",
     "DEVICE_TYPE",
     "build_od",
@@ -45,6 +49,8 @@ DEVICE_TYPE = 0x00020192  # CiA 402 (0x0192), servo drive (additional informatio
 
 # (PDO number, COB-ID base, [(index, subindex, bits), ...])
 RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32)])]
+FEEDFORWARD_RPDO = (2, 0x300, [(0x60B1, 0, 32)])  # optional: velocity offset [inc/s]
+PDO_NOT_VALID = 0x80000000
 TPDO_MAPPING = [
     (1, 0x180, [(0x6041, 0, 16), (0x6064, 0, 32)]),
     (2, 0x280, [(0x606C, 0, 32), (0x60F4, 0, 32)]),
@@ -70,6 +76,7 @@ def _var(
     unit: str = "",
     relative_base: int | None = None,
     node_id: int = 1,
+    not_valid: bool = False,
 ) -> cod.ODVariable:
     var = cod.ODVariable(name, index, subindex)
     var.data_type = data_type
@@ -80,8 +87,9 @@ def _var(
         # COB-IDs are relative to the node id: the EDS says $NODEID+base, the live OD holds
         # the resolved value.
         var.relative = True
-        var.default_raw = f"$NODEID+0x{relative_base:X}"
-        var.default = relative_base + node_id
+        base = relative_base | (PDO_NOT_VALID if not_valid else 0)
+        var.default_raw = f"$NODEID+0x{base:X}"
+        var.default = base + node_id
     else:
         var.default = default
     return var
@@ -95,10 +103,11 @@ def _record(name: str, index: int, members: list[cod.ODVariable], array: bool = 
 
 
 def _pdo_objects(od: cod.ObjectDictionary, node_id: int, *, receive: bool) -> None:
-    table = RPDO_MAPPING if receive else TPDO_MAPPING
+    table = RPDO_MAPPING + [FEEDFORWARD_RPDO] if receive else TPDO_MAPPING
     com_base, map_base = (0x1400, 0x1600) if receive else (0x1800, 0x1A00)
     label = "RPDO" if receive else "TPDO"
     for number, cob_base, entries in table:
+        optional = (number, cob_base, entries) == FEEDFORWARD_RPDO
         com = com_base + number - 1
         od.add_object(
             _record(
@@ -115,6 +124,7 @@ def _pdo_objects(od: cod.ObjectDictionary, node_id: int, *, receive: bool) -> No
                         None,
                         relative_base=cob_base,
                         node_id=node_id,
+                        not_valid=optional,
                     ),
                     _var("Transmission type", com, 2, dt.UNSIGNED8, "rw", 1),
                     _var("Inhibit time", com, 3, dt.UNSIGNED16, "rw", 0, unit="100 us"),
@@ -157,7 +167,7 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     od.bitrate = 1_000_000
     od.device_information.vendor_name = "zts"
     od.device_information.product_name = "zts mock CiA 402 servo drive"
-    od.device_information.nr_of_RXPDO = len(RPDO_MAPPING)
+    od.device_information.nr_of_RXPDO = len(RPDO_MAPPING) + 1
     od.device_information.nr_of_TXPDO = len(TPDO_MAPPING)
     add = od.add_object
     add(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", DEVICE_TYPE))
@@ -221,6 +231,7 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     add(_var("Following error time out", 0x6066, 0, dt.UNSIGNED16, "rw", 10, unit="ms"))
     add(_var("Velocity actual value", 0x606C, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc/s"))
     add(_var("Target position", 0x607A, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc"))
+    add(_var("Velocity offset", 0x60B1, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc/s"))
     # 20 rad/s^2: a stop from the reference robot's top joint speed (3.8 rad/s) in 0.19 s
     add(
         _var(

@@ -79,6 +79,9 @@ class CanServoSystem:
     servo_substeps : int >= 1, drive servo ticks per SYNC period
     heartbeat_ms : int > 0, heartbeat period of drives and master [ms]
     auto_recover : bool, the master resets faults and re-enables (holding) after a stop
+    velocity_feedforward : bool, send the joint velocities as velocity offset 0x60B1 in a
+        second RPDO per drive (6 more frames a cycle); the drives' velocity demand is then
+        that offset instead of the slope between targets
     channel : str or None, virtual channel name (default: a fresh unique name)
 
     Raises
@@ -102,6 +105,7 @@ class CanServoSystem:
         servo_substeps: int = 4,
         heartbeat_ms: int = 100,
         auto_recover: bool = True,
+        velocity_feedforward: bool = False,
         channel: str | None = None,
     ) -> None:
         if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
@@ -111,7 +115,14 @@ class CanServoSystem:
         if not isinstance(servo_substeps, int) or servo_substeps < 1:
             raise CanConfigError(f"servo_substeps must be an integer >= 1, got {servo_substeps!r}")
         interpolation_period(period_s)  # fail before any bus exists if 0x60C2 cannot hold it
-        self.load = bus_load(axes, 1.0 / period_s, bitrate, fd=fd, data_bitrate=data_bitrate)
+        self.load = bus_load(
+            axes,
+            1.0 / period_s,
+            bitrate,
+            fd=fd,
+            data_bitrate=data_bitrate,
+            feedforward=velocity_feedforward,
+        )
         self.axes = axes
         self.period_s = float(period_s)
         self.realtime = realtime
@@ -178,6 +189,7 @@ class CanServoSystem:
             events=self.events,
             heartbeat_ms=heartbeat_ms,
             auto_recover=auto_recover,
+            velocity_feedforward=velocity_feedforward,
             master_id=MASTER_ID,
             max_missed_feedback=10 if realtime else 3,
         )
@@ -257,8 +269,9 @@ class CanServoSystem:
             for d, q, dq in zip(self.drives, positions_rad, velocities_rad_s, strict=True):
                 d.set_actual(q * COUNTS_PER_RAD, dq * COUNTS_PER_RAD)
 
-    def cycle(self, n: int, targets_rad=None) -> None:
-        """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)."""
+    def cycle(self, n: int, targets_rad=None, velocities_rad_s=None) -> None:
+        """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)
+        and, with velocity feedforward, joint velocities [rad/s]."""
         if self.realtime:
             raise CanConfigError(
                 "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
@@ -266,11 +279,11 @@ class CanServoSystem:
         self.t = n * self.period_s
         self._auto = False
         try:
-            self._cycle(targets_rad)
+            self._cycle(targets_rad, velocities_rad_s)
         finally:
             self._auto = True
 
-    def _cycle(self, targets_rad) -> None:
+    def _cycle(self, targets_rad, velocities_rad_s) -> None:
         self.release_and_fire(self.t)
         targets = None
         if targets_rad is not None:
@@ -278,7 +291,13 @@ class CanServoSystem:
                 d.node_id: round(q * COUNTS_PER_RAD)
                 for d, q in zip(self.drives, targets_rad, strict=True)
             }
-        self.master.send_cycle(targets)
+        velocities = None
+        if velocities_rad_s is not None:
+            velocities = {
+                d.node_id: round(v * COUNTS_PER_RAD)
+                for d, v in zip(self.drives, velocities_rad_s, strict=True)
+            }
+        self.master.send_cycle(targets, velocities)
         self._pump()
         for d in self.drives:
             d.tick(self.t)

@@ -21,7 +21,7 @@ import numpy as np
 from hil_mock.errors import CanConfigError
 from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
 
-__all__ = ["demo_trajectory", "run_virtual", "run_realtime"]
+__all__ = ["demo_trajectory", "demo_velocity", "run_virtual", "run_realtime"]
 
 
 def demo_trajectory(axes: int, duration_s: float) -> Callable[[float], list[float]]:
@@ -40,13 +40,29 @@ def demo_trajectory(axes: int, duration_s: float) -> Callable[[float], list[floa
     return q
 
 
+def demo_velocity(axes: int, duration_s: float) -> Callable[[float], list[float]]:
+    """The joint velocities dq(t) [rad/s] of ``demo_trajectory`` (its exact derivative)."""
+    move = 0.8 * duration_s
+
+    def dq(t: float) -> list[float]:
+        if move <= 0 or not 0.0 < t < move:
+            return [0.0] * axes
+        u = t / move
+        ds = 30.0 * u * u * (1.0 - u) ** 2 / move
+        return [0.2 * (i + 1) * ds for i in range(axes)]
+
+    return dq
+
+
 def _check_duration(duration_s: float, period_s: float) -> int:
     if not (isinstance(duration_s, int | float) and math.isfinite(duration_s) and duration_s > 0):
         raise CanConfigError(f"duration must be a finite number > 0 s, got {duration_s!r}")
     return max(1, round(duration_s / period_s))
 
 
-def run_virtual(system: CanServoSystem, duration_s: float, trajectory=None, on_cycle=None) -> dict:
+def run_virtual(
+    system: CanServoSystem, duration_s: float, trajectory=None, on_cycle=None, velocity=None
+) -> dict:
     """Bring the system up and step it in virtual time for ``duration_s``.
 
     Parameters
@@ -55,6 +71,8 @@ def run_virtual(system: CanServoSystem, duration_s: float, trajectory=None, on_c
     duration_s : float > 0 [s]
     trajectory : callable t [s] -> joint setpoints [rad], default ``demo_trajectory``
     on_cycle : callable (n, system) or None, called after every cycle
+    velocity : callable t [s] -> joint velocities [rad/s] or None; sent as velocity
+        offsets when the system runs with velocity feedforward (default: the demo's)
 
     Returns
     -------
@@ -62,10 +80,14 @@ def run_virtual(system: CanServoSystem, duration_s: float, trajectory=None, on_c
     """
     cycles = _check_duration(duration_s, system.period_s)
     traj = trajectory or demo_trajectory(system.axes, duration_s)
+    vel = velocity
+    if vel is None and trajectory is None and system.master.velocity_feedforward:
+        vel = demo_velocity(system.axes, duration_s)
     system.bring_up()
     t0 = time.perf_counter()
     for n in range(1, cycles + 1):
-        system.cycle(n, traj(n * system.period_s))
+        t = n * system.period_s
+        system.cycle(n, traj(t), None if vel is None else vel(t))
         if on_cycle is not None:
             on_cycle(n, system)
     wall = time.perf_counter() - t0

@@ -17,7 +17,7 @@ from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.dbc import build_dbc, export_dbc
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
-from hil_mock.timing import demo_trajectory
+from hil_mock.timing import demo_trajectory, demo_velocity
 from hil_mock.wire import CAN_FRAME_SCHEMA, frame_message
 from zts_fmu.contract import StepStatus
 
@@ -122,7 +122,7 @@ def test_faults_reach_the_plant_without_a_jump_and_warn():
 def test_frames_decode_with_the_dbc(tmp_path):
     _, cmd, _, frames, _, _ = closed_loop(True, steps=50)
     db = cantools.database.load_file(str(export_dbc(tmp_path / "zts.dbc")))
-    assert len(db.messages) == len(build_dbc().messages) == 1 + 6 * 5 + 1
+    assert len(db.messages) == len(build_dbc().messages) == 1 + 6 * 6 + 1
     t, can_id, flags, dlc, data = frames[-1]
     assert isinstance(t, float) and flags == 0 and dlc == len(data)
     rpdo = [f for f in frames if f.id == 0x203 and abs(f.t - 49 * H) < 1e-9]
@@ -139,6 +139,35 @@ def test_frames_decode_with_the_dbc(tmp_path):
     tpdo = [f for f in frames if f.id == 0x183 and abs(f.t - 49 * H) < 1e-9]
     sw = db.decode_message(tpdo[0].id, tpdo[0].data)["Statusword"]
     assert sw & 0x6F == 0x27  # OPERATION ENABLED
+
+
+def test_velocity_feedforward_delivers_dq_d_rounded_to_counts_per_second(tmp_path):
+    traj, vel = demo_trajectory(AXES, 0.6), demo_velocity(AXES, 0.6)
+    blk = CanServoBlock(axes=AXES, h=H, velocity_feedforward=True)
+    blk.reset()
+    cmd, dq_cmd, dq_d = np.empty((400, AXES)), np.empty((400, AXES)), np.empty((400, AXES))
+    try:
+        for n in range(400):
+            dq_d[n] = vel(n * H)
+            blk.set_input("q_d", traj(n * H))
+            blk.set_input("dq_d", dq_d[n])
+            blk.set_input("q", traj(n * H))
+            blk.compute_outputs(n)
+            assert blk.step(n, H) == StepStatus.OK
+            cmd[n], dq_cmd[n] = blk.outputs["q_cmd"], blk.outputs["dq_cmd"]
+        frames = blk.frame_log()
+    finally:
+        blk.close()
+    assert np.array_equal(dq_cmd[1:], np.round(dq_d[1:] * COUNTS_PER_RAD) / COUNTS_PER_RAD)
+    assert np.max(np.abs(dq_cmd[1:] - dq_d[1:])) <= QUANTISATION_RAD  # [rad/s]
+    assert np.max(dq_d) > 2.0  # the check covers real motion
+    # 6 RPDO1 + 6 RPDO2 + SYNC + 12 TPDO a cycle
+    assert sum(1 for f in frames if 0x301 <= f.id <= 0x306) == 6 * 400
+    db = cantools.database.load_file(str(export_dbc(tmp_path / "ff.dbc")))
+    last = [f for f in frames if f.id == 0x306][-1]
+    assert db.decode_message(last.id, last.data)["VelocityOffset"] == pytest.approx(
+        dq_cmd[-1, 5], abs=1e-12
+    )
 
 
 def test_step_size_must_match_and_bad_parameters():

@@ -97,6 +97,13 @@ def test_six_axes_csp_at_1khz_on_1mbit_is_over_200_percent():
         bus_load(6, 1000.0, 1e6, error_above_100=True)
 
 
+def test_velocity_feedforward_adds_an_rpdo_per_axis():
+    frames = csp_cycle_frames(6, feedforward=True)
+    assert len(frames) == 25 and frames.count(4) == 6
+    plain, ff = bus_load(6, 1000.0, 1e6), bus_load(6, 1000.0, 1e6, feedforward=True)
+    assert ff.cycle_bus_time_s - plain.cycle_bus_time_s == pytest.approx(6 * 95e-6, rel=1e-12)
+
+
 def test_warning_only_above_70_percent_and_fd_helps():
     assert bus_load(6, 250.0, 1e6).warning is None
     assert bus_load(6, 350.0, 1e6).warning is not None

@@ -116,6 +116,8 @@ def test_od_holds_the_issue_objects_and_eds_round_trips(tmp_path):
     assert imported[0x1400][1].default == 0x205
     assert imported[0x1A01][1].default == (0x606C << 16) | 32
     assert imported[0x6502].default == 1 << 7
+    assert imported[0x1401][1].default == 0x80000305  # RPDO2 (velocity offset): not valid
+    assert imported[0x1601][1].default == (0x60B1 << 16) | 32
 
 
 def test_a_drive_from_the_exported_eds_serves_the_master(tmp_path):

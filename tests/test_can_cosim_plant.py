@@ -8,7 +8,7 @@ runs with and without CAN agree within the encoder quantisation times the plant'
 import numpy as np
 
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
-from hil_mock.timing import demo_trajectory
+from hil_mock.timing import demo_trajectory, demo_velocity
 from modelica_like_models.axis import LinearPlantBlock, table_one_plant
 
 H = 1e-3
@@ -16,39 +16,46 @@ STEPS = 1500
 MOVE = 1.0  # demo move: 0.8 s of motion, then rest
 
 
-def l1_gains(plant_block, steps=6000):
-    """Per axis sum_k |g_k| of the pulse response q_ref -> q_link (u = 1 for one step)."""
+def l1_gains(plant_block, port="q_ref", steps=6000):
+    """Per axis sum_k |g_k| of the pulse response port -> q_link (u = 1 for one step)."""
     n = plant_block.n_axes
     plant_block.reset()
     total = np.zeros(n)
     for k in range(steps):
-        plant_block.set_input("q_ref", np.ones(n) if k == 0 else np.zeros(n))
+        plant_block.set_input("q_ref", np.zeros(n))
+        plant_block.set_input("v_ff", np.zeros(n))
+        plant_block.set_input(port, np.ones(n) if k == 0 else np.zeros(n))
         plant_block.step(k, H)
         total += np.abs(plant_block.outputs["q_link"])
     return total
 
 
-def run(use_can):
-    traj = demo_trajectory(6, MOVE)
+def run(use_can, feedforward=False):
+    traj, vel = demo_trajectory(6, MOVE), demo_velocity(6, MOVE)
     plant = LinearPlantBlock(table_one_plant(), H)
     plant.reset()
-    blk = CanServoBlock(axes=6, h=H) if use_can else None
+    blk = CanServoBlock(axes=6, h=H, velocity_feedforward=feedforward) if use_can else None
     if blk:
         blk.reset()
     q_link = np.empty((STEPS, 6))
     try:
         for n in range(STEPS):
-            q_d = np.array(traj(n * H))
+            q_d, dq_d = np.array(traj(n * H)), np.array(vel(n * H))
+            v_ff = dq_d
             if blk:
                 blk.set_input("q_d", q_d)
+                blk.set_input("dq_d", dq_d)
                 blk.set_input("q", plant.outputs["q_motor"])
                 blk.set_input("dq", plant.outputs["qd_link"])
                 blk.compute_outputs(n)
                 assert blk.step(n, H) == 0
                 q_ref = blk.outputs["q_cmd"]
+                v_ff = blk.outputs["dq_cmd"]
             else:
                 q_ref = q_d
             plant.set_input("q_ref", q_ref)
+            if feedforward:
+                plant.set_input("v_ff", v_ff)
             plant.step(n, H)
             q_link[n] = plant.outputs["q_link"]
         states = [d.state for d in blk.system.drives] if blk else None
@@ -72,3 +79,14 @@ def test_with_and_without_can_agree_within_quantisation():
     resid_ref = np.max(np.abs(q_ref[after] - final), axis=0)
     assert np.all(np.abs(resid_can - resid_ref) <= bound)
     assert np.all(np.abs(q_can[-1] - q_ref[-1]) <= bound)
+
+
+def test_with_velocity_feedforward_over_the_bus_too():
+    """v_ff crosses the bus as 0x60B1: both setpoints are rounded, position to 1 count,
+    velocity to 1 count/s, and the bound adds the two paths' gains."""
+    q_can, states, plant = run(True, feedforward=True)
+    q_ref, _, _ = run(False, feedforward=True)
+    assert states == ["OPERATION ENABLED"] * 6
+    bound = QUANTISATION_RAD * (l1_gains(plant, "q_ref") + l1_gains(plant, "v_ff"))
+    diff = np.max(np.abs(q_can - q_ref), axis=0)
+    assert np.all(diff <= bound)

@@ -56,6 +56,11 @@ def register(subparsers) -> None:
     )
     demo.add_argument("--seed", type=int, default=0, help="seed of the fault decisions")
     demo.add_argument(
+        "--velocity-feedforward",
+        action="store_true",
+        help="send joint velocities as velocity offset 0x60B1 (a second RPDO per drive)",
+    )
+    demo.add_argument(
         "--strict-load", action="store_true", help="a bus load above 100 %% is an error (exit 2)"
     )
     demo.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -88,6 +93,7 @@ def run_demo(args) -> int:
         fd=args.fd,
         data_bitrate=args.data_bitrate,
         error_above_100=args.strict_load,
+        feedforward=args.velocity_feedforward,
     )
     if load.warning:
         print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
@@ -100,6 +106,7 @@ def run_demo(args) -> int:
         faults=rules,
         seed=args.seed,
         realtime=args.realtime,
+        velocity_feedforward=args.velocity_feedforward,
     )
     try:
         if args.realtime:
