@@ -140,7 +140,6 @@ class Cia402Master:
         self._ff_vars: dict[int, tuple] = {}
         self._sync_count = 0
         self._reset_sent: set[int] = set()
-        self._mode_since = 0.0
         self.late_feedback = 0
         self.duplicate_feedback = 0
         self.emcy_count = 0
@@ -257,7 +256,6 @@ class Cia402Master:
         BringUpError
             Naming the node and the state it stopped in.
         """
-        t = self.clock()
         for nid in self.ids:
             self._configure(nid)
             self.events.record(self.clock(), nid, "configured", "PDO mapping, 0x60C2, CSP")
@@ -285,7 +283,6 @@ class Cia402Master:
                 self.state[nid] = state
                 self._last_hb[nid] = self.clock()
         self.mode = "run"
-        self._mode_since = t
         self._next_hb = self.clock()
         with self.lock:
             self._got = {}
@@ -383,7 +380,6 @@ class Cia402Master:
         if self.mode in ("run", "hold", "enabling"):
             self.events.record(t, 0, "quick_stop", f"all axes: {reason}")
             self.mode = "stopping"
-            self._mode_since = t
             for nid in self.ids:
                 self._cw[nid] = CW_QUICK_STOP
                 self.hold[nid] = self._demand(nid)
@@ -402,7 +398,6 @@ class Cia402Master:
                     self.hold[nid] = self._demand(nid)
                 if self.auto_recover:
                     self.mode = "resetting"
-                    self._mode_since = t
                     self.events.record(t, 0, "stopped", "all axes at rest")
         elif self.mode == "resetting":
             faulted = [n for n in self.ids if self.state[n] == "FAULT"]
@@ -418,7 +413,6 @@ class Cia402Master:
             if not faulted and all(self.state[n] == "SWITCH ON DISABLED" for n in self.ids):
                 self._reset_sent.clear()
                 self.mode = "enabling"
-                self._mode_since = t
                 for nid in self.ids:
                     self.hold[nid] = self._demand(nid)
                     self._cw[nid] = CW_SHUTDOWN

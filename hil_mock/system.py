@@ -45,6 +45,8 @@ class _RackDispatch(can.Listener):
         self.system = system
 
     def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.is_remote_frame:
+            return  # as canopen's own listener: neither carries CANopen data
         s = self.system
         with s.rack_lock:
             t = s.clock()
@@ -54,10 +56,14 @@ class _RackDispatch(can.Listener):
 
 
 class _MasterDispatch(can.Listener):
+    """Real time: feeds frames to the master's network, stamped with the run's clock."""
+
     def __init__(self, system: CanServoSystem) -> None:
         self.system = system
 
     def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_error_frame or msg.is_remote_frame:
+            return
         s = self.system
         s.master_net.notify(msg.arbitration_id, msg.data, s.clock())
 
@@ -334,6 +340,8 @@ class CanServoSystem:
             "cycles": self.master.cycles,
             "lost_frames": self.lost_frames(),
             "late_feedback": self.master.late_feedback,
+            "duplicate_feedback": self.master.duplicate_feedback,
+            "emcy": self.master.emcy_count,
             "bus_load": self.load.to_dict(),
             "frames": len(self.log),
             "faults_injected": self.injector.summary(),
