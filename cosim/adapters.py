@@ -319,9 +319,12 @@ class PathIk(Block):
         self.outputs["qdd"][:] = np.linalg.solve(J, twist)
 
     def reset(self) -> None:
+        # at rest at the start pose: what a Jacobi master hands on before the first update
         self._q = self._q0.copy()
         self._last = None
         self._h = 0.0
+        self.outputs["q"][:] = self._q0
+        self.outputs["position"][:] = self.paths[0].pose(0.0)[0]
         self.outputs["qd"][:] = 0.0
         self.outputs["qdd"][:] = 0.0
 

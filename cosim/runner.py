@@ -264,7 +264,7 @@ def _rates(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     return qd, qdd
 
 
-def _wire(setup: Setup, variant: str, shaper=None):
+def _wire(setup: Setup, variant: str, shaper=None, scheme: str = "gauss-seidel"):
     """The master and blocks of one variant; returns (master, n_steps, shaper used)."""
     from cosim.adapters import (
         JointOffset,
@@ -280,7 +280,7 @@ def _wire(setup: Setup, variant: str, shaper=None):
 
     sc = setup.scenario
     h = setup.h
-    m = Master(h)
+    m = Master(h, scheme=scheme)
     used = None
     if variant in ("joint", "cartesian"):
         base = _baselines(setup)[variant]
@@ -366,7 +366,9 @@ def ztd_t_acc(setup: Setup, shaper) -> float:
     return max(setup.t_acc, shaper.duration + T_ACC_MARGIN_S)
 
 
-def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
+def run_variant(
+    setup: Setup, variant: str, shaper=None, *, scheme: str = "gauss-seidel"
+) -> VariantRun:
     """Run one variant's co-simulation and measure it.
 
     Raises
@@ -377,7 +379,7 @@ def run_variant(setup: Setup, variant: str, shaper=None) -> VariantRun:
     from cosim.metrics import move_metrics
     from zts_fmu.paths import path_deviation
 
-    m, used, q_link = _wire(setup, variant, shaper)
+    m, used, q_link = _wire(setup, variant, shaper, scheme)
     try:
         res = m.run(setup.n_steps)
     finally:

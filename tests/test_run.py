@@ -220,3 +220,18 @@ def test_can_bus_between_controller_and_plant():
     lag = np.max(np.linalg.norm(can.p_true - direct.p_true, axis=1))
     assert 1e-5 < lag < 1e-2
     assert np.linalg.norm(can.p_true[-1] - direct.p_cmd[-1]) < 2e-3
+
+
+def test_jacobi_on_the_closed_loop_delays_the_robot_by_one_step():
+    # delayed variant: source (state-only samples) -> command (IK, feedthrough) -> robot.
+    # Under Jacobi the command is the same (its input is state-only), and the robot reads
+    # it one step late: the feedthrough connection command -> robot is the only delay.
+    from cosim.runner import build_setup, run_variant
+    from cosim.scenario import load_scenario
+
+    st = build_setup(load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0}))
+    gs = run_variant(st, "delayed")
+    jac = run_variant(st, "delayed", scheme="jacobi")
+    np.testing.assert_array_equal(jac.q_cmd, gs.q_cmd)
+    np.testing.assert_allclose(jac.q_link[1:], gs.q_link[:-1], rtol=0, atol=1e-12)
+    assert np.max(np.abs(jac.q_link - gs.q_link)) > 1e-4  # unshifted they differ
