@@ -7,7 +7,7 @@ import pytest
 from canopen.profiles.p402 import State402
 
 from hil_mock.drive import EMCY_DRIVE_FAULT, STATES, Cia402Drive, statusword_for
-from hil_mock.errors import CanConfigError
+from hil_mock.errors import BringUpError, CanConfigError
 from hil_mock.master import decode_state, interpolation_period
 from hil_mock.od import COUNTS_PER_RAD, DEVICE_TYPE, build_od, export_eds
 from hil_mock.system import CanServoSystem
@@ -185,3 +185,13 @@ def test_nmt_reset_boots_the_drive_again(one_drive):
     assert boot and boot[0].data == b"\x00"  # boot-up message
     assert drive.node.nmt.state == "PRE-OPERATIONAL" and drive.state == "SWITCH ON DISABLED"
     assert sdo[0x1017].raw == 0  # communication parameters back to their defaults
+
+
+def test_bring_up_refuses_a_node_that_is_no_servo_drive():
+    s = CanServoSystem(2)
+    try:
+        s.drives[1].node.object_dictionary[0x1000].default = 0x00010191  # a CiA 401 device
+        with pytest.raises(BringUpError, match="node 2: device type 0x00010191"):
+            s.bring_up()
+    finally:
+        s.close()
