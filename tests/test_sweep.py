@@ -145,3 +145,30 @@ def test_cli_sweep_reports_a_failed_point_and_keeps_the_other(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     assert main(["sweep", str(sc), "--vary", "ztd.tacc=0:1:2"]) == 2
     assert "unknown scenario key 'ztd.tacc'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_closed_loop_sweep_on_dask_equals_serial():
+    # the real job (build the setup, run the ztd variant, measure) on two Dask workers
+    import functools
+
+    from distributed import Client, LocalCluster
+
+    from cosim.runner import sweep_job
+
+    sc = load_scenario().replace(
+        {"scenario.duration": 1.8, "tracker.noise_mm": 0.0, "program.run": False}
+    )
+    axes = [parse_vary("plant.damping_scale=0.5:1.5:2")]
+    job = functools.partial(sweep_job, variants=("ztd",))
+    serial = run_sweep(sc, axes, job, workers=1)
+    with LocalCluster(
+        n_workers=2, processes=False, threads_per_worker=1, dashboard_address=None
+    ) as cl:
+        with Client(cl) as client:
+            res = run_sweep(sc, axes, job, dask_client=client)
+    assert not res.failed and res.workers == 2
+    for m in ("ztd.overshoot_mm", "ztd.move_end_s", "ztd.path_deviation_m"):
+        np.testing.assert_array_equal(res.column(m), serial.column(m))
+    # more joint damping, less overshoot
+    assert res.column("ztd.overshoot_mm")[1] < res.column("ztd.overshoot_mm")[0]
