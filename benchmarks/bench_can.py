@@ -123,7 +123,7 @@ def bare_realtime(duration: float) -> dict:
             for m in rpdo:
                 master.send(m)
             master.send(sync)
-            if not got.wait(0.6e-3):
+            if not got.wait(0.8e-3):
                 late += 1
     finally:
         for nt in notifiers:

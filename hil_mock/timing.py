@@ -108,7 +108,7 @@ def run_realtime(
     duration_s : float > 0 [s]
     trajectory : callable t [s] -> joint setpoints [rad], default ``demo_trajectory``
     feedback_timeout_s : float or None, how long after SYNC the master waits for all
-        TPDOs (default 0.6 T)
+        TPDOs (default 0.8 T, leaving the rest of the period to supervision)
 
     Returns
     -------
@@ -121,7 +121,7 @@ def run_realtime(
     period = system.period_s
     cycles = _check_duration(duration_s, period)
     traj = trajectory or demo_trajectory(system.axes, duration_s)
-    timeout = 0.6 * period if feedback_timeout_s is None else float(feedback_timeout_s)
+    timeout = 0.8 * period if feedback_timeout_s is None else float(feedback_timeout_s)
     system.bring_up()
     stop = threading.Event()
 
