@@ -159,11 +159,14 @@ class CanServoBlock(Block):
 
     def step(self, n: int, h: float) -> int:
         """Finish step n (runs the cycle if the master did not ask for outputs)."""
+        if self.system is None:
+            self.message = f"block {self.name!r}: step {n} before reset()"
+            return StepStatus.ERROR
         if abs(h - self.h) > 1e-9 * self.h:
             self.message = f"step {h!r} s differs from the CAN cycle period {self.h!r} s"
             return StepStatus.ERROR
         self.compute_outputs(n)
-        events = self.system.events.as_list()[self._events_seen :]
+        events = self.system.events.since(self._events_seen)
         self._events_seen += len(events)
         faults = [e for e in events if e["kind"] in ("drive_fault", "emcy", "quick_stop")]
         if faults:
@@ -173,8 +176,13 @@ class CanServoBlock(Block):
         return StepStatus.OK
 
     def frame_log(self) -> list[FrameRecord]:
-        """Frames on the wire since reset: (t [s], id, flags, dlc, data) records."""
+        """Frames on the wire since reset (or the last drain): (t [s], id, flags, dlc, data)."""
         return [] if self.system is None else self.system.frame_log()
+
+    def drain_frames(self) -> list[FrameRecord]:
+        """Frames since the last drain, then forgotten by the block: a long run that streams
+        them to a log calls this every so often and keeps memory bounded."""
+        return [] if self.system is None else self.system.drain_frames()
 
     def events(self) -> list[dict]:
         """The run's events ({"t", "node", "kind", "detail"})."""

@@ -31,6 +31,11 @@ class EventLog:
         with self._lock:
             return [dict(e) for e in self._events]
 
+    def since(self, index: int) -> list[dict]:
+        """Copies of the events from position ``index`` on (cheap for a few new ones)."""
+        with self._lock:
+            return [dict(e) for e in self._events[index:]]
+
     def of_kind(self, kind: str) -> list[dict]:
         """The events of one kind."""
         return [e for e in self.as_list() if e["kind"] == kind]

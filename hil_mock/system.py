@@ -220,7 +220,7 @@ class CanServoSystem:
         try:
             # Each wired frame reaches exactly one of the channel's two buses: poll only
             # while some are still in flight (an empty poll costs as much as a frame).
-            while len(self.log.records) > self._delivered:
+            while self.log.count > self._delivered:
                 while (msg := self.rack_bus.recv(0)) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
@@ -320,8 +320,12 @@ class CanServoSystem:
         return [d.vel_demand / COUNTS_PER_RAD for d in self.drives]
 
     def frame_log(self) -> list[FrameRecord]:
-        """The frames on the wire so far as (t [s], id, flags, dlc, data) records."""
+        """The frames on the wire so far (not yet drained) as (t [s], id, flags, dlc, data)."""
         return list(self.log.records)
+
+    def drain_frames(self) -> list[FrameRecord]:
+        """The frames since the last drain, forgotten here afterwards (for streaming logs)."""
+        return self.log.drain()
 
     def lost_frames(self) -> int:
         """PDO and SYNC frames that never reached their receiver (late ones excluded)."""

@@ -104,6 +104,7 @@ class FrameLog:
         self.fd = fd
         self.data_bitrate = data_bitrate
         self.records: list[FrameRecord] = []
+        self.count = 0  # frames wired since the start, drained ones included
         self._lock = threading.Lock()
         self.bus_busy_s = 0.0
         self._durations: dict[tuple[int, bool], float] = {}
@@ -129,12 +130,19 @@ class FrameLog:
         )
         with self._lock:
             self.bus_busy_s += duration
+            self.count += 1
             self.records.append(
                 FrameRecord(round(t, 9), msg.arbitration_id, flags, len(data), data)
             )
 
+    def drain(self) -> list[FrameRecord]:
+        """Hand over the records kept so far and forget them (bounded memory on long runs)."""
+        with self._lock:
+            out, self.records = self.records, []
+        return out
+
     def __len__(self) -> int:
-        return len(self.records)
+        return self.count
 
 
 class InjectingBus:

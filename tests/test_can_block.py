@@ -181,3 +181,25 @@ def test_step_size_must_match_and_bad_parameters():
         CanServoBlock(axes=2, q0=[0.0])
     with pytest.raises(CanConfigError, match="h"):
         CanServoBlock(axes=2, h=0)
+
+
+def test_draining_frames_streams_the_same_log():
+    def run(drain_every):
+        blk = CanServoBlock(axes=2, h=H, faults="drop:p=0.02", seed=5)
+        blk.reset()
+        got = []
+        try:
+            for n in range(200):
+                blk.set_input("q_d", [1e-3 * n, -1e-3 * n])
+                blk.compute_outputs(n)
+                blk.step(n, H)
+                if drain_every and n % drain_every == 0:
+                    got += blk.drain_frames()
+            return got + blk.frame_log()
+        finally:
+            blk.close()
+
+    whole = run(0)
+    assert len(whole) > 2000 and run(7) == whole
+    blk = CanServoBlock(axes=1, h=H)
+    assert blk.step(0, H) == StepStatus.ERROR and "reset" in blk.message
