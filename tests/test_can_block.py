@@ -200,6 +200,6 @@ def test_draining_frames_streams_the_same_log():
             blk.close()
 
     whole = run(0)
-    assert len(whole) > 2000 and run(7) == whole
+    assert len(whole) > 200 * 7 and run(7) == whole  # 2 RPDO, SYNC, 4 TPDO a cycle
     blk = CanServoBlock(axes=1, h=H)
     assert blk.step(0, H) == StepStatus.ERROR and "reset" in blk.message
