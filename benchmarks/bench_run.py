@@ -27,11 +27,14 @@ def main() -> int:
     sc = load_scenario()
     sim_s = sc["scenario.duration"]
     n_var = len(sc["scenario.variants"])
-    walls, per_variant = [], {}
+    walls, serial, per_variant = [], [], {}
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         s = run_scenario(sc, None, plots=False, mcap=False, quiet=True)
         walls.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_scenario(sc, None, plots=False, mcap=False, quiet=True, workers=1)
+        serial.append(time.perf_counter() - t0)
         for k, v in s["timing"].items():
             per_variant.setdefault(k, []).append(v)
     # the program's moves, dwells and tail are simulated too
@@ -47,8 +50,11 @@ def main() -> int:
     print(f"default scenario: {n_var} variants x {sim_s:g} s simulated at "
           f"{sc['scenario.step'] * 1e3:g} ms, median of {args.repeats}")  # fmt: skip
     total = n_var * sim_s + prog_s
+    ser = statistics.median(serial)
     print(f"  whole run (no figures, no MCAP)  {med:6.2f} s   real-time factor "
-          f"{total / med:5.1f}x ({total:.1f} s simulated, program included)")  # fmt: skip
+          f"{total / med:5.1f}x ({total:.1f} s simulated with the program; 2 workers)")  # fmt: skip
+    print(f"  the same on one process          {ser:6.2f} s   real-time factor "
+          f"{total / ser:5.1f}x")  # fmt: skip
     print(f"  whole run with figures and MCAP  {full:6.2f} s   (limit 60 s)")
     for k, v in per_variant.items():
         m = statistics.median(v)

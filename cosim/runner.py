@@ -600,6 +600,123 @@ def _progress(msg: str, quiet: bool) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+_FORKED_SETUP: Setup | None = None  # the set-up a forked worker inherits
+
+
+def _workers(workers: int | None) -> int:
+    import multiprocessing
+
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise RunnerError(f"workers = {workers!r}: it must be an integer >= 1")
+        return workers
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    return min(2, os.cpu_count() or 1)
+
+
+def _task(kind: str, names: list[str], shaper=None) -> list[tuple]:
+    """Worker side: run variants (or program variants) on the inherited set-up."""
+    setup = _FORKED_SETUP
+    out = []
+    for name in names:
+        t0 = time.perf_counter()
+        if kind == "variant":
+            r = run_variant(setup, name, shaper)
+        else:
+            r = run_program_variant(setup, name, shaper)
+        out.append((kind, name, r, time.perf_counter() - t0))
+    return out
+
+
+def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool) -> None:
+    if kind == "variant":
+        mt = r.metrics
+        settle = "never" if mt["settle_s"] is None else f"{mt['settle_s']:.3f} s"
+        _progress(
+            f"  [{k}/{total}] {name:<15} settled {settle}, overshoot "
+            f"{mt['overshoot_mm']:.2f} mm ({dt:.1f} s)",
+            quiet,
+        )
+    else:
+        last = r["moves"][-1]["settle_s"]
+        settle = "never" if last is None else f"{last:.3f} s"
+        _progress(
+            f"  [{k}/{total}] program {name:<15} ends {r['program_end_s']:.3f} s, last weld "
+            f"point settled {settle} ({dt:.1f} s)",
+            quiet,
+        )
+
+
+def _execute(setup: Setup, names, prog_names, workers: int, quiet: bool):
+    """Run the variants and program variants, serially or on forked workers."""
+    global _FORKED_SETUP
+    need_ident = "ztd_identified" in names or "ztd_identified" in prog_names
+    order = list(names)
+    if need_ident and "unshaped" not in order:
+        order.insert(0, "unshaped")  # identification measures the unshaped run
+    total = len(order) + len(prog_names)
+    runs: dict[str, VariantRun] = {}
+    programs: dict[str, dict] = {}
+    done = 0
+
+    def identified_shaper():
+        if setup.identified is None:
+            setup.identified = identified_design(setup, runs["unshaped"])
+        return setup.identified["shaper_obj"]
+
+    def keep(kind, name, r, dt):
+        nonlocal done
+        done += 1
+        if kind == "variant":
+            runs[name] = r
+        else:
+            programs[name] = r
+        _report(kind, name, r, dt, done, total, quiet)
+
+    if workers <= 1:
+        for name in order:
+            t0 = time.perf_counter()
+            shaper = identified_shaper() if name == "ztd_identified" else None
+            keep("variant", name, run_variant(setup, name, shaper), time.perf_counter() - t0)
+        for name in prog_names:
+            t0 = time.perf_counter()
+            shaper = identified_shaper() if name == "ztd_identified" else None
+            r = run_program_variant(setup, name, shaper)
+            keep("program", name, r, time.perf_counter() - t0)
+        return runs, programs
+
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    _FORKED_SETUP = setup
+    first = [["unshaped"]] if "unshaped" in order else []
+    pairs = [n for n in order if n in ("joint", "cartesian")]  # one task: one baseline
+    rest = [[n] for n in order if n not in ("unshaped", "ztd_identified", "joint", "cartesian")]
+    waves = first + ([pairs] if pairs else []) + rest
+    later = [("variant", ["ztd_identified"])] if "ztd_identified" in order else []
+    prog_now = [("program", [n]) for n in prog_names if n != "ztd_identified"]
+    if "ztd_identified" in prog_names:
+        later.append(("program", ["ztd_identified"]))
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            pending = {pool.submit(_task, "variant", w) for w in waves}
+            pending |= {pool.submit(_task, k, w) for k, w in prog_now}
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    for kind, name, r, dt in fut.result():
+                        keep(kind, name, r, dt)
+                        if kind == "variant" and name == "unshaped" and later:
+                            shaper = identified_shaper()
+                            pending |= {pool.submit(_task, k, w, shaper) for k, w in later}
+                            later = []
+    finally:
+        _FORKED_SETUP = None
+    return runs, programs
+
+
 def run_scenario(
     sc: Scenario,
     out_dir: str | os.PathLike | None = None,
@@ -609,8 +726,13 @@ def run_scenario(
     quiet: bool = False,
     variants: list[str] | None = None,
     program: bool = True,
+    workers: int | None = None,
 ) -> dict:
     """Run every variant of a scenario side by side; write the run folder.
+
+    The variants are independent co-simulations: with ``workers`` > 1 (default: 2 where
+    the machine has two CPUs and fork) they run in forked worker processes, the unshaped
+    run first since identification needs it; results are the same as a serial run.
 
     Returns
     -------
@@ -625,45 +747,8 @@ def run_scenario(
         quiet,
     )
     setup = build_setup(sc)
-    runs: dict[str, VariantRun] = {}
-    order = list(names)
-    if "ztd_identified" in order and "unshaped" not in order:
-        order.insert(0, "unshaped")  # identification measures the unshaped run
-    for i, name in enumerate(order):
-        t0 = time.perf_counter()
-        shaper = None
-        if name == "ztd_identified":
-            setup.identified = identified_design(setup, runs["unshaped"])
-            shaper = setup.identified["shaper_obj"]
-        runs[name] = run_variant(setup, name, shaper)
-        mt = runs[name].metrics
-        settle = "never" if mt["settle_s"] is None else f"{mt['settle_s']:.3f} s"
-        _progress(
-            f"  [{i + 1}/{len(order)}] {name:<15} settled {settle}, overshoot "
-            f"{mt['overshoot_mm']:.2f} mm ({time.perf_counter() - t0:.1f} s)",
-            quiet,
-        )
-    programs: dict[str, dict] = {}
-    if program and sc["program.run"]:
-        pv = sc["program.variants"]
-        for i, name in enumerate(pv):
-            t0 = time.perf_counter()
-            shaper = None
-            if name == "ztd_identified":
-                if setup.identified is None:
-                    if "unshaped" not in runs:
-                        runs["unshaped"] = run_variant(setup, "unshaped")
-                    setup.identified = identified_design(setup, runs["unshaped"])
-                shaper = setup.identified["shaper_obj"]
-            programs[name] = run_program_variant(setup, name, shaper)
-            last = programs[name]["moves"][-1]["settle_s"]
-            settle = "never" if last is None else f"{last:.3f} s"
-            end = programs[name]["program_end_s"]
-            _progress(
-                f"  program [{i + 1}/{len(pv)}] {name:<15} ends {end:.3f} s, last weld "
-                f"point settled {settle} ({time.perf_counter() - t0:.1f} s)",
-                quiet,
-            )
+    prog_names = list(sc["program.variants"]) if program and sc["program.run"] else []
+    runs, programs = _execute(setup, names, prog_names, _workers(workers), quiet)
     out = None
     if out_dir is not None or plots or mcap:
         out = (
