@@ -235,3 +235,22 @@ def test_jacobi_on_the_closed_loop_delays_the_robot_by_one_step():
     np.testing.assert_array_equal(jac.q_cmd, gs.q_cmd)
     np.testing.assert_allclose(jac.q_link[1:], gs.q_link[:-1], rtol=0, atol=1e-12)
     assert np.max(np.abs(jac.q_link - gs.q_link)) > 1e-4  # unshifted they differ
+
+
+@pytest.mark.slow
+def test_forked_workers_give_the_serial_results():
+    from cosim.runner import run_scenario
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario().replace(
+        {
+            "scenario.duration": 2.0,
+            "scenario.variants": ["joint", "cartesian", "ztd_identified"],
+            "program.run": False,
+        }
+    )
+    kw = {"plots": False, "mcap": False, "quiet": True}
+    serial = run_scenario(sc, None, workers=1, **kw)
+    forked = run_scenario(sc, None, workers=2, **kw)
+    assert forked["variants"] == serial["variants"]
+    assert forked["identification"]["shaper"] == serial["identification"]["shaper"]
