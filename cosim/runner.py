@@ -853,7 +853,3 @@ def sweep_job(sc: Scenario, variants: tuple[str, ...] = ("ztd",)) -> dict:
         for k, v in runs[name].metrics.items():
             out[f"{name}.{k}"] = v
     return out
-
-
-def _finite(x) -> bool:
-    return x is not None and math.isfinite(x)
