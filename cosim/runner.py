@@ -87,6 +87,7 @@ class VariantRun:
     p_meas: np.ndarray
     p_true: np.ndarray
     q_link: np.ndarray
+    qd_link: np.ndarray
     s: np.ndarray | None
     sd: np.ndarray | None
     metrics: dict
@@ -265,7 +266,10 @@ def _rates(q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _wire(setup: Setup, variant: str, shaper=None, scheme: str = "gauss-seidel"):
-    """The master and blocks of one variant; returns (master, n_steps, shaper used)."""
+    """The master and blocks of one variant.
+
+    Returns (master, shaper used or None, link-position signal, link-velocity signal).
+    """
     from cosim.adapters import (
         JointOffset,
         PathIk,
@@ -351,7 +355,9 @@ def _wire(setup: Setup, variant: str, shaper=None, scheme: str = "gauss-seidel")
     m.add(TcpTracker(setup.kinematics, sc["tracker.noise_mm"], sc["tracker.seed"], name="tracker"))
     m.connect(q_link, "tracker.q")
     m.record("command.q", "command.position", "tracker.p", "tracker.p_true", q_link)
-    return m, used, q_link
+    qd_link = f"plant.{plant['qd_out']}"  # link velocities, for the log
+    m.record(qd_link)
+    return m, used, q_link, qd_link
 
 
 T_ACC_MARGIN_S = 0.02
@@ -379,7 +385,7 @@ def run_variant(
     from cosim.metrics import move_metrics
     from zts_fmu.paths import path_deviation
 
-    m, used, q_link = _wire(setup, variant, shaper, scheme)
+    m, used, q_link, qd_link = _wire(setup, variant, shaper, scheme)
     try:
         res = m.run(setup.n_steps)
     finally:
@@ -404,6 +410,7 @@ def run_variant(
         p_meas=res["tracker.p"],
         p_true=res["tracker.p_true"],
         q_link=res[q_link],
+        qd_link=res[qd_link],
         s=res.signals.get("source.s", None)[:, 0] if "source.s" in res.signals else None,
         sd=res.signals.get("source.sd", None)[:, 0] if "source.sd" in res.signals else None,
         metrics=metrics,
@@ -811,7 +818,9 @@ def write_mcap(
             sel = slice(None, None, every)  # 100 Hz of a 1 kHz run: enough to view
             t = r.t[sel]
             rl.joint_states(f"/{name}/joint_setpoints", t, JOINT_NAMES, r.q_cmd[sel])
-            rl.joint_states(f"/{name}/joint_states", t, JOINT_NAMES, r.q_link[sel])
+            rl.joint_states(
+                f"/{name}/joint_states", t, JOINT_NAMES, r.q_link[sel], velocity=r.qd_link[sel]
+            )
             rl.frame_transforms(f"/{name}/tcp", t, "base_link", "tcp", r.p_meas[sel])
             rl.frame_transforms(
                 f"/{name}/tcp_setpoint", t, "base_link", "tcp_setpoint", r.p_cmd[sel]
