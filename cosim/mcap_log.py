@@ -8,7 +8,9 @@ Channels (JSON message encoding, JSON Schema schemas):
   arrays per time, the fields of ROS ``sensor_msgs/JointState`` with a Foxglove timestamp;
 - ``zts.Scalars``: named scalar series (setpoint s, its rates, errors), one object a time;
 - ``foxglove.Log``: events (warnings, errors, move start and end) with Foxglove's levels;
-- ``zts.Metrics``: one message per variant with its scalar metrics.
+- ``zts.Metrics``: one message per variant with its scalar metrics;
+- ``zts.CanFrame``: frames on the virtual CAN bus (after ROS can_msgs/Frame; Foxglove has
+  no CAN schema of its own).
 
 The scenario goes into a metadata record ``scenario`` (TOML text and JSON), the metrics
 of every variant into metadata records ``metrics/<variant>``.
@@ -105,6 +107,21 @@ SCHEMAS: dict[str, dict] = {
             "name": {"type": "string"},
             "file": {"type": "string"},
             "line": {"type": "integer", "minimum": 0},
+        },
+    },
+    "zts.CanFrame": {
+        "title": "zts.CanFrame",
+        "description": "A CAN (FD) frame on the wire, after ROS can_msgs/Frame",
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME,
+            "id": {"type": "integer", "minimum": 0},
+            "is_extended": {"type": "boolean"},
+            "is_rtr": {"type": "boolean"},
+            "is_error": {"type": "boolean"},
+            "is_fd": {"type": "boolean"},
+            "dlc": {"type": "integer", "minimum": 0},
+            "data": {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 255}},
         },
     },
     "zts.Metrics": {
@@ -314,6 +331,32 @@ class RunLog:
                 "line": 0,
             },
         )
+
+    def can_frames(self, topic: str, frames) -> None:
+        """CAN frames (t [s], id, flags, dlc, data) as zts.CanFrame messages.
+
+        Flags are bit 0 extended id, bit 1 remote frame, bit 2 error frame, bit 3 CAN FD
+        (Foxglove has no CAN schema; this follows ROS can_msgs/Frame).
+        """
+        cid = self._channel(topic, "zts.CanFrame")
+        for t, fid, flags, dlc, data in frames:
+            stamp = int(round(float(t) * 1e9))
+            if stamp < 0:
+                raise McapLogError(f"CAN frame at t = {t!r} s on {topic!r}: time must be >= 0")
+            self._add(
+                cid,
+                stamp,
+                {
+                    "timestamp": _stamp(stamp),
+                    "id": int(fid),
+                    "is_extended": bool(flags & 1),
+                    "is_rtr": bool(flags & 2),
+                    "is_error": bool(flags & 4),
+                    "is_fd": bool(flags & 8),
+                    "dlc": int(dlc),
+                    "data": list(bytes(data)),
+                },
+            )
 
     def metrics(self, variant: str, values: Mapping[str, float], t: float = 0.0) -> None:
         """Scalar metrics of one variant: a zts.Metrics message and a metadata record."""

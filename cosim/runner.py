@@ -95,6 +95,7 @@ class VariantRun:
     events: list
     wall_s: float
     shaper: dict | None = None
+    can_frames: list | None = None  # (t, id, flags, dlc, data) of the ztd run with CAN on
 
 
 def _shaper_from_scenario(sc: Scenario):
@@ -386,8 +387,11 @@ def run_variant(
     from zts_fmu.paths import path_deviation
 
     m, used, q_link, qd_link = _wire(setup, variant, shaper, scheme)
+    frames = None
     try:
         res = m.run(setup.n_steps)
+        if "can" in m.blocks and variant == "ztd":
+            frames = m.blocks["can"].frame_log()  # the product's setpoints on the wire
     finally:
         for blk in m.blocks.values():  # CAN buses and FMU instances are released here
             close = getattr(blk, "close", None)
@@ -418,6 +422,7 @@ def run_variant(
         events=[e.__dict__ for e in res.events],
         wall_s=res.wall_s,
         shaper=None if used is None else used.to_dict(),
+        can_frames=frames,
     )
 
 
@@ -832,6 +837,8 @@ def write_mcap(
             rl.log(r.metrics["move_end_s"], "info", f"{name}: move end", name=name)
             if r.metrics["settle_s"] is not None:
                 rl.log(r.metrics["settle_s"], "info", f"{name}: settled within 1 mm", name=name)
+            if r.can_frames:
+                rl.can_frames(f"/{name}/can", r.can_frames)
             rl.metrics(name, r.metrics)
         for name, pr in (programs or {}).items():
             sel = slice(None, None, every)

@@ -119,3 +119,22 @@ def test_cli_log_summary(tmp_path, capsys):
     assert "/ztd/joints" in text and "zts.JointStates" in text and "35 messages" in text
     assert main(["log", "summary", str(tmp_path / "none.mcap")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_can_frames_round_trip(tmp_path):
+    path = tmp_path / "can.mcap"
+    frames = [
+        (0.001, 0x080, 0, 0, b""),
+        (0.001, 0x201, 0, 8, bytes(range(8))),
+        (0.002, 0x1ABCDE, 1, 2, b"\xff\x00"),
+    ]
+    with RunLog(path) as rl:
+        rl.can_frames("/can", frames)
+    got = read_messages(path, "/can")
+    assert [ns for ns, _ in got] == [1_000_000, 1_000_000, 2_000_000]
+    assert got[1][1]["data"] == list(range(8)) and got[1][1]["dlc"] == 8
+    assert (
+        got[2][1]["is_extended"] and got[2][1]["id"] == 0x1ABCDE and got[2][1]["data"] == [255, 0]
+    )
+    assert not got[0][1]["is_rtr"] and not got[0][1]["is_fd"]
+    assert read_summary(path)["channels"][0]["schema"] == "zts.CanFrame"

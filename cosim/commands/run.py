@@ -40,7 +40,8 @@ def register(subparsers) -> None:
 
 
 def _fmt(x, spec: str) -> str:
-    return "-" if x is None else format(x, spec)
+    width = int(spec.split(".")[0])
+    return f"{'-':>{width}}" if x is None else format(x, spec)
 
 
 def run(args) -> int:
