@@ -49,14 +49,18 @@ class CanServoBlock(Block):
     velocity_feedforward : bool, send ``dq_d`` over the bus as the drives' velocity offset
         0x60B1 (a second RPDO per drive); ``dq_cmd`` is then dq_d rounded to 1 count/s
         (within 0.5 / COUNTS_PER_RAD rad/s), else the slope between successive targets
+    acceleration_feedforward : bool, send ``ddq_d`` too (acceleration offset 0x2001 in the
+        same RPDO; needs velocity_feedforward); ``ddq_cmd`` is then ddq_d rounded to
+        1 count/s^2, else 0 while moving (and the stopping ramp's deceleration)
 
     Ports
     -----
-    inputs: ``q_d`` (axes) [rad] joint setpoints, ``dq_d`` (axes) [rad/s] their velocities
-    (used with velocity feedforward), ``q`` (axes) [rad] and ``dq`` (axes) [rad/s] the
-    plant's joint positions and velocities;
+    inputs: ``q_d`` (axes) [rad] joint setpoints, ``dq_d`` (axes) [rad/s] and ``ddq_d``
+    (axes) [rad/s^2] their velocities and accelerations (used with feedforward), ``q``
+    (axes) [rad] and ``dq`` (axes) [rad/s] the plant's joint positions and velocities;
     outputs: ``q_cmd`` (axes) [rad] and ``dq_cmd`` (axes) [rad/s] the drives' position and
-    velocity demands, ``enabled`` (axes) 1.0 where the drive is in OPERATION ENABLED.
+    velocity demands, ``ddq_cmd`` (axes) [rad/s^2] their acceleration demands, ``enabled``
+    (axes) 1.0 where the drive is in OPERATION ENABLED.
 
     Examples
     --------
@@ -82,6 +86,7 @@ class CanServoBlock(Block):
         data_bitrate: float | None = None,
         servo_substeps: int = 4,
         velocity_feedforward: bool = False,
+        acceleration_feedforward: bool = False,
     ) -> None:
         if not isinstance(axes, int) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
@@ -96,18 +101,21 @@ class CanServoBlock(Block):
             input_ports={
                 "q_d": Port(axes, zeros, "rad", "joint setpoints"),
                 "dq_d": Port(axes, (0.0,) * axes, "rad/s", "joint velocity setpoints"),
+                "ddq_d": Port(axes, (0.0,) * axes, "rad/s^2", "joint acceleration setpoints"),
                 "q": Port(axes, zeros, "rad", "plant joint positions"),
                 "dq": Port(axes, (0.0,) * axes, "rad/s", "plant joint velocities"),
             },
             output_ports={
                 "q_cmd": Port(axes, None, "rad", "position demand the drives deliver"),
                 "dq_cmd": Port(axes, None, "rad/s", "velocity demand the drives deliver"),
+                "ddq_cmd": Port(axes, None, "rad/s^2", "acceleration demand of the drives"),
                 "enabled": Port(axes, None, "", "1 where the drive is OPERATION ENABLED"),
             },
             feedthrough={
-                "q_cmd": ("q_d", "dq_d", "q", "dq"),
-                "dq_cmd": ("q_d", "dq_d", "q", "dq"),
-                "enabled": ("q_d", "dq_d", "q", "dq"),
+                "q_cmd": ("q_d", "dq_d", "ddq_d", "q", "dq"),
+                "dq_cmd": ("q_d", "dq_d", "ddq_d", "q", "dq"),
+                "ddq_cmd": ("q_d", "dq_d", "ddq_d", "q", "dq"),
+                "enabled": ("q_d", "dq_d", "ddq_d", "q", "dq"),
             },
         )
         self.axes = axes
@@ -123,8 +131,15 @@ class CanServoBlock(Block):
             servo_substeps=servo_substeps,
             initial_positions=list(q0),
             velocity_feedforward=velocity_feedforward,
+            acceleration_feedforward=acceleration_feedforward,
         )
+        if acceleration_feedforward and not velocity_feedforward:
+            raise CanConfigError(
+                "acceleration_feedforward=True needs velocity_feedforward=True: both offsets "
+                "travel in RPDO2"
+            )
         self.velocity_feedforward = velocity_feedforward
+        self.acceleration_feedforward = acceleration_feedforward
         self.system: CanServoSystem | None = None
         self._done = -1
         self._events_seen = 0
@@ -133,6 +148,7 @@ class CanServoBlock(Block):
         s = self.system
         self.outputs["q_cmd"][...] = s.demands_rad()
         self.outputs["dq_cmd"][...] = s.demand_velocities_rad_s()
+        self.outputs["ddq_cmd"][...] = s.demand_accelerations_rad_s2()
         self.outputs["enabled"][...] = [d.state == "OPERATION ENABLED" for d in s.drives]
 
     def reset(self) -> None:
@@ -153,7 +169,8 @@ class CanServoBlock(Block):
             return
         self.system.set_actual(self.inputs["q"], self.inputs["dq"])
         dq_d = self.inputs["dq_d"] if self.velocity_feedforward else None
-        self.system.cycle(n, self.inputs["q_d"], dq_d)
+        ddq_d = self.inputs["ddq_d"] if self.acceleration_feedforward else None
+        self.system.cycle(n, self.inputs["q_d"], dq_d, ddq_d)
         self._done = n
         self._write_outputs()
 

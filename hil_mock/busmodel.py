@@ -24,7 +24,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from hil_mock.errors import BusLoadError, CanConfigError
-from hil_mock.od import FEEDFORWARD_RPDO, RPDO_MAPPING, TPDO_MAPPING
+from hil_mock.od import ACCELERATION_OFFSET, FEEDFORWARD_RPDO, RPDO_MAPPING, TPDO_MAPPING
 
 __all__ = [
     "WARN_LOAD",
@@ -119,16 +119,20 @@ def frame_time(
     return nominal / bitrate + data / dbr
 
 
-def csp_cycle_frames(axes: int, feedforward: bool = False) -> list[int]:
+def csp_cycle_frames(axes: int, feedforward: bool = False, acceleration: bool = False) -> list[int]:
     """Payload sizes [bytes] of the frames one CSP cycle puts on the bus for ``axes`` drives.
 
     Per axis the RPDOs (controlword + target) and the TPDOs (statusword + position, velocity
     + following error) of the mapping in ``hil_mock.od``, plus one SYNC (1-byte counter);
-    with ``feedforward`` one more RPDO per axis (velocity offset, 4 bytes).
+    with ``feedforward`` one more RPDO per axis (velocity offset, 4 bytes; 8 bytes with
+    the acceleration offset too).
     """
     if not isinstance(axes, int) or not 1 <= axes <= 126:
         raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
-    pdos = RPDO_MAPPING + TPDO_MAPPING + ([FEEDFORWARD_RPDO] if feedforward else [])
+    pdos = RPDO_MAPPING + TPDO_MAPPING
+    if feedforward or acceleration:
+        number, base, entries = FEEDFORWARD_RPDO
+        pdos = pdos + [(number, base, entries + ([ACCELERATION_OFFSET] if acceleration else []))]
     per_axis = [sum(b for _, _, b in e) // 8 for _, _, e in pdos]
     return per_axis * axes + [1]  # SYNC with its 1-byte counter
 
@@ -179,6 +183,7 @@ def bus_load(
     heartbeat_ms: float = 100.0,
     error_above_100: bool = False,
     feedforward: bool = False,
+    acceleration_feedforward: bool = False,
 ) -> BusLoad:
     """Bus load of ``axes`` CiA 402 drives in CSP at ``rate_hz`` on a bus of ``bitrate``.
 
@@ -192,6 +197,7 @@ def bus_load(
     heartbeat_ms : float > 0, heartbeat period of every drive and the master [ms]
     error_above_100 : bool, raise BusLoadError instead of warning above 100 %
     feedforward : bool, one more RPDO per axis carrying the velocity offset 0x60B1
+    acceleration_feedforward : bool, that RPDO also carries the acceleration offset 0x2001
 
     Returns
     -------
@@ -210,7 +216,7 @@ def bus_load(
         raise CanConfigError(f"heartbeat period must be > 0 ms, got {heartbeat_ms!r}")
     if fd and data_bitrate is None:
         data_bitrate = max(5_000_000.0, float(bitrate))
-    frames = csp_cycle_frames(axes, feedforward)
+    frames = csp_cycle_frames(axes, feedforward, acceleration_feedforward)
     kw = {"fd": fd, "data_bitrate": data_bitrate}
     cycle_time = sum(frame_time(b, bitrate, **kw) for b in frames)
     background = (axes + 1) * frame_time(1, bitrate, **kw) / (heartbeat_ms * 1e-3)

@@ -18,6 +18,7 @@ from cantools.database.conversion import BaseConversion
 
 from hil_mock.errors import CanConfigError
 from hil_mock.od import (
+    ACCELERATION_OFFSET,
     COUNTS_PER_RAD,
     FEEDFORWARD_RPDO,
     RPDO_MAPPING,
@@ -32,6 +33,7 @@ SIGNALS = {
     0x6040: ("Controlword", False, 1.0, ""),
     0x607A: ("TargetPosition", True, 1.0 / COUNTS_PER_RAD, "rad"),
     0x60B1: ("VelocityOffset", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
+    0x2001: ("AccelerationOffset", True, 1.0 / COUNTS_PER_RAD, "rad/s^2"),
     0x6041: ("Statusword", False, 1.0, ""),
     0x6064: ("PositionActual", True, 1.0 / COUNTS_PER_RAD, "rad"),
     0x606C: ("VelocityActual", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
@@ -73,8 +75,13 @@ def _pdo_message(prefix: str, number: int, cob: int, entries, sender: str, recei
     )
 
 
-def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
+def build_dbc(
+    axes: int = 6, master_id: int = 127, acceleration_feedforward: bool = False
+) -> Database:
     """The cantools database of ``axes`` drives (node ids 1..axes) and the master.
+
+    ``acceleration_feedforward`` describes RPDO2 with the acceleration offset (8 bytes)
+    instead of the velocity offset alone (4 bytes).
 
     Raises
     ------
@@ -90,7 +97,10 @@ def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
     for n in range(1, axes + 1):
         drive = f"drive{n}"
         nodes.append(Node(drive))
-        for number, base, entries in RPDO_MAPPING + [FEEDFORWARD_RPDO]:
+        ff_number, ff_base, ff_entries = FEEDFORWARD_RPDO
+        extra = [ACCELERATION_OFFSET] if acceleration_feedforward else []
+        rpdos = RPDO_MAPPING + [(ff_number, ff_base, ff_entries + extra)]
+        for number, base, entries in rpdos:
             messages.append(_pdo_message("RPDO", number, base + n, entries, "master", drive))
         for number, base, entries in TPDO_MAPPING:
             messages.append(_pdo_message("TPDO", number, base + n, entries, drive, "master"))
@@ -128,9 +138,10 @@ def build_dbc(axes: int = 6, master_id: int = 127) -> Database:
     return Database(messages=messages, nodes=nodes)
 
 
-def export_dbc(out: str | Path, axes: int = 6) -> Path:
+def export_dbc(out: str | Path, axes: int = 6, acceleration_feedforward: bool = False) -> Path:
     """Write the DBC to ``out`` (a file path) and return it."""
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(build_dbc(axes).as_dbc_string(), encoding="ascii")
+    db = build_dbc(axes, acceleration_feedforward=acceleration_feedforward)
+    path.write_text(db.as_dbc_string(), encoding="ascii")
     return path

@@ -168,6 +168,7 @@ class Cia402Drive:
         p = float(self._initial_position)
         self.pos_demand = p  # counts
         self.vel_demand = 0.0  # counts/s
+        self.acc_demand = 0.0  # counts/s^2, the acceleration offset (feedforward) or ramp
         self.target = [int(p), int(p)]  # target_{n-1}, target_{n-2}
         self.actual_pos = p
         self.actual_vel = 0.0
@@ -345,16 +346,20 @@ class Cia402Drive:
             elif disable_voltage:
                 self._set_state(SOD)  # 9
                 self.vel_demand = 0.0
+                self.acc_demand = 0.0
             elif shutdown:
                 self._set_state(RTSO)  # 8
                 self.vel_demand = 0.0
+                self.acc_demand = 0.0
             elif switch_on:
                 self._set_state(SO)  # 5
                 self.vel_demand = 0.0
+                self.acc_demand = 0.0
         elif s == QSA:
             if disable_voltage:
                 self._set_state(SOD)  # 12
                 self.vel_demand = 0.0
+                self.acc_demand = 0.0
 
     def _enter_oe(self) -> None:
         # CSP starts from the demand the axis has been held at (the plant saw it all
@@ -362,6 +367,7 @@ class Cia402Drive:
         p = round(self.pos_demand)
         self.pos_demand = float(p)
         self.vel_demand = 0.0
+        self.acc_demand = 0.0
         self.target = [p, p]
         self._consecutive_missed = 0
         self._fe_since = None
@@ -410,6 +416,7 @@ class Cia402Drive:
         self._rpdo_table = {}
         self._tpdo_table = []
         self._target_cob = self._feedforward_cob = None
+        self._acceleration_mapped = False
         for com, mp, receive in ((0x1400, 0x1600, True), (0x1800, 0x1A00, False)):
             for k in range(4):
                 if com + k not in self.node.object_dictionary:
@@ -429,6 +436,7 @@ class Cia402Drive:
                         self._target_cob = cob & 0x7FF
                     if 0x60B1 in mapped:
                         self._feedforward_cob = cob & 0x7FF
+                        self._acceleration_mapped = 0x2001 in mapped
                 else:
                     fmt = "<" + "".join(self._struct_code(i, s) for i, s, _ in entries)
                     self._tpdo_table.append((cob & 0x7FF, fmt, entries))
@@ -515,6 +523,8 @@ class Cia402Drive:
             # (not the demand's last step: after dead reckoning the demand catches up in
             # one step, and that step is no velocity to go on with)
             self.vel_demand = float(self._od_int(0x60B1)) if fresh_ff else slope
+            ff_acc = fresh_ff and self._acceleration_mapped
+            self.acc_demand = float(self._od_int(0x2001)) if ff_acc else 0.0
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self._consecutive_missed > self.max_missed_rpdo:
@@ -572,6 +582,7 @@ class Cia402Drive:
                 # trapezoidal integration of a velocity ramp: the position has no kink
                 self.pos_demand += (v - 0.5 * dv) * dt
                 self.vel_demand = v - dv
+                self.acc_demand = -dv / dt
                 self._t_motion += dt
                 trace.append(self.pos_demand)
             if trace:
@@ -579,6 +590,7 @@ class Cia402Drive:
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self.vel_demand == 0.0:
+                self.acc_demand = 0.0  # at rest
                 if self.state == QSA and self._param(0x605A) in (0, 1, 2, 3, 4):
                     self._set_state(SOD)  # options 0-4 end in SWITCH ON DISABLED, 5-8 stay
                 elif self.state == FRA:
@@ -628,6 +640,7 @@ class Cia402Drive:
         elif option == 2 and self.state in (OE, QSA, SO, RTSO):
             self._set_state(SOD)
             self.vel_demand = 0.0
+            self.acc_demand = 0.0
         elif option == 3 and self.state == OE:
             self._set_state(QSA)
             self._t_motion = t

@@ -26,6 +26,7 @@ from canopen.profiles.p402 import State402
 from hil_mock.errors import BringUpError, CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.od import (
+    ACCELERATION_OFFSET,
     DEVICE_TYPE,
     FEEDFORWARD_RPDO,
     MODE_CSP,
@@ -88,6 +89,8 @@ class Cia402Master:
         master treats the drive as lost and stops all axes
     auto_recover : bool, after a stop reset faults and re-enable holding position
     velocity_feedforward : bool, also send the velocity offset 0x60B1 (RPDO2) each cycle
+    acceleration_feedforward : bool, RPDO2 also carries the acceleration offset 0x2001
+        (needs velocity_feedforward)
     """
 
     def __init__(
@@ -104,8 +107,15 @@ class Cia402Master:
         max_missed_feedback: int = 3,
         auto_recover: bool = True,
         velocity_feedforward: bool = False,
+        acceleration_feedforward: bool = False,
     ) -> None:
+        if acceleration_feedforward and not velocity_feedforward:
+            raise CanConfigError(
+                "acceleration_feedforward=True needs velocity_feedforward=True: both offsets "
+                "travel in RPDO2"
+            )
         self.velocity_feedforward = velocity_feedforward
+        self.acceleration_feedforward = acceleration_feedforward
         self.network = network
         self.ids = list(node_ids)
         self.period_s = float(period_s)
@@ -229,10 +239,12 @@ class Cia402Master:
             for number, base, entries in table:
                 pdo = maps[number]
                 pdo.clear()
+                optional = (number, base, entries) == FEEDFORWARD_RPDO
+                if optional and self.acceleration_feedforward:
+                    entries = entries + [ACCELERATION_OFFSET]
                 for index, subindex, _ in entries:
                     pdo.add_variable(index, subindex)
                 pdo.trans_type = 1  # synchronous, every SYNC
-                optional = (number, base, entries) == FEEDFORWARD_RPDO
                 pdo.enabled = self.velocity_feedforward if optional else True
             maps.save()
         for k, (number, _, entries) in enumerate(TPDO_MAPPING):
@@ -243,7 +255,8 @@ class Cia402Master:
         rpdo = node.rpdo[RPDO_MAPPING[0][0]]
         self._rpdo_vars[nid] = (rpdo, rpdo[0x6040], rpdo[0x607A])
         ff = node.rpdo[FEEDFORWARD_RPDO[0]]
-        self._ff_vars[nid] = (ff, ff[0x60B1])
+        acc = ff[ACCELERATION_OFFSET[0]] if self.acceleration_feedforward else None
+        self._ff_vars[nid] = (ff, ff[0x60B1], acc)
         sdo[0x6060].raw = MODE_CSP
         if sdo[0x6061].raw != MODE_CSP:
             raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
@@ -290,7 +303,9 @@ class Cia402Master:
             self.feedback_event.clear()
 
     # ------------------------------------------------------------------ the cycle
-    def send_cycle(self, targets_counts=None, velocities_counts_s=None) -> None:
+    def send_cycle(
+        self, targets_counts=None, velocities_counts_s=None, accelerations_counts_s2=None
+    ) -> None:
         """Send every drive its RPDO (controlword, target [counts]) and then SYNC.
 
         Parameters
@@ -299,6 +314,8 @@ class Cia402Master:
             master runs normally (after a fault it holds where the axes stopped)
         velocities_counts_s : mapping node id -> int or None, velocity offsets [counts/s]
             sent in RPDO2 when the master runs with velocity feedforward (0 when holding)
+        accelerations_counts_s2 : mapping node id -> int or None, acceleration offsets
+            [counts/s^2], sent with acceleration feedforward (0 when holding)
         """
         with self.lock:
             cws = dict(self._cw)
@@ -312,14 +329,17 @@ class Cia402Master:
             if run:
                 self.hold.update(targets)
             feed = run and velocities_counts_s is not None
+            feed_acc = run and accelerations_counts_s2 is not None
         for nid in self.ids:
             pdo, controlword, target = self._rpdo_vars[nid]
             controlword.raw = cws[nid]
             target.raw = targets[nid]
             pdo.transmit()
             if self.velocity_feedforward:
-                ff, offset = self._ff_vars[nid]
+                ff, offset, acc = self._ff_vars[nid]
                 offset.raw = int(velocities_counts_s[nid]) if feed else 0
+                if acc is not None:
+                    acc.raw = int(accelerations_counts_s2[nid]) if feed_acc else 0
                 ff.transmit()
         self._sync_count = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
         self.network.sync.transmit(self._sync_count)

@@ -9,7 +9,8 @@ configured values agree):
 - TPDO2 (COB-ID 0x280 + node): velocity actual value 0x606C (32), following error actual
   value 0x60F4 (32);
 - RPDO2 (COB-ID 0x300 + node, not valid unless the master enables it): velocity offset
-  0x60B1 (32), the velocity feedforward of CSP.
+  0x60B1 (32), the velocity feedforward of CSP, and optionally the manufacturer-specific
+  acceleration offset 0x2001 (32) [inc/s^2] (CiA 402 has no acceleration offset object).
 
 All three are synchronous (transmission type 1): RPDO data is applied at the next SYNC,
 TPDOs are sent on every SYNC. Positions are encoder counts, velocities counts/s.
@@ -32,6 +33,7 @@ __all__ = [
     "SYNC_COB_ID",
     "RPDO_MAPPING",
     "FEEDFORWARD_RPDO",
+    "ACCELERATION_OFFSET",
     "PDO_NOT_VALID",
     "TPDO_MAPPING",
     "DEVICE_TYPE",
@@ -50,6 +52,7 @@ DEVICE_TYPE = 0x00020192  # CiA 402 (0x0192), servo drive (additional informatio
 # (PDO number, COB-ID base, [(index, subindex, bits), ...])
 RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32)])]
 FEEDFORWARD_RPDO = (2, 0x300, [(0x60B1, 0, 32)])  # optional: velocity offset [inc/s]
+ACCELERATION_OFFSET = (0x2001, 0, 32)  # optional second entry of RPDO2 [inc/s^2]
 PDO_NOT_VALID = 0x80000000
 TPDO_MAPPING = [
     (1, 0x180, [(0x6041, 0, 16), (0x6064, 0, 32)]),
@@ -232,6 +235,7 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     add(_var("Velocity actual value", 0x606C, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc/s"))
     add(_var("Target position", 0x607A, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc"))
     add(_var("Velocity offset", 0x60B1, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc/s"))
+    add(_var("Acceleration offset", 0x2001, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc/s^2"))
     # 20 rad/s^2: a stop from the reference robot's top joint speed (3.8 rad/s) in 0.19 s
     add(
         _var(

@@ -88,6 +88,8 @@ class CanServoSystem:
     velocity_feedforward : bool, send the joint velocities as velocity offset 0x60B1 in a
         second RPDO per drive (6 more frames a cycle); the drives' velocity demand is then
         that offset instead of the slope between targets
+    acceleration_feedforward : bool, the second RPDO also carries the joint accelerations
+        (manufacturer-specific acceleration offset 0x2001); needs velocity_feedforward
     channel : str or None, virtual channel name (default: a fresh unique name)
 
     Raises
@@ -112,6 +114,7 @@ class CanServoSystem:
         heartbeat_ms: int = 100,
         auto_recover: bool = True,
         velocity_feedforward: bool = False,
+        acceleration_feedforward: bool = False,
         channel: str | None = None,
     ) -> None:
         if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
@@ -128,7 +131,13 @@ class CanServoSystem:
             fd=fd,
             data_bitrate=data_bitrate,
             feedforward=velocity_feedforward,
+            acceleration_feedforward=acceleration_feedforward,
         )
+        if acceleration_feedforward and not velocity_feedforward:
+            raise CanConfigError(
+                "acceleration_feedforward=True needs velocity_feedforward=True: both offsets "
+                "travel in RPDO2"
+            )
         self.axes = axes
         self.period_s = float(period_s)
         self.realtime = realtime
@@ -196,6 +205,7 @@ class CanServoSystem:
             heartbeat_ms=heartbeat_ms,
             auto_recover=auto_recover,
             velocity_feedforward=velocity_feedforward,
+            acceleration_feedforward=acceleration_feedforward,
             master_id=MASTER_ID,
             max_missed_feedback=10 if realtime else 3,
         )
@@ -275,9 +285,11 @@ class CanServoSystem:
             for d, q, dq in zip(self.drives, positions_rad, velocities_rad_s, strict=True):
                 d.set_actual(q * COUNTS_PER_RAD, dq * COUNTS_PER_RAD)
 
-    def cycle(self, n: int, targets_rad=None, velocities_rad_s=None) -> None:
+    def cycle(
+        self, n: int, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+    ) -> None:
         """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)
-        and, with velocity feedforward, joint velocities [rad/s]."""
+        and, with feedforward, joint velocities [rad/s] and accelerations [rad/s^2]."""
         if self.realtime:
             raise CanConfigError(
                 "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
@@ -285,11 +297,11 @@ class CanServoSystem:
         self.t = n * self.period_s
         self._auto = False
         try:
-            self._cycle(targets_rad, velocities_rad_s)
+            self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
         finally:
             self._auto = True
 
-    def _cycle(self, targets_rad, velocities_rad_s) -> None:
+    def _cycle(self, targets_rad, velocities_rad_s, accelerations_rad_s2) -> None:
         self.release_and_fire(self.t)
         targets = None
         if targets_rad is not None:
@@ -297,13 +309,18 @@ class CanServoSystem:
                 d.node_id: round(q * COUNTS_PER_RAD)
                 for d, q in zip(self.drives, targets_rad, strict=True)
             }
-        velocities = None
+        velocities = accelerations = None
         if velocities_rad_s is not None:
             velocities = {
                 d.node_id: round(v * COUNTS_PER_RAD)
                 for d, v in zip(self.drives, velocities_rad_s, strict=True)
             }
-        self.master.send_cycle(targets, velocities)
+        if accelerations_rad_s2 is not None:
+            accelerations = {
+                d.node_id: round(a * COUNTS_PER_RAD)
+                for d, a in zip(self.drives, accelerations_rad_s2, strict=True)
+            }
+        self.master.send_cycle(targets, velocities, accelerations)
         self._pump()
         for d in self.drives:
             d.tick(self.t)
@@ -318,6 +335,10 @@ class CanServoSystem:
     def demand_velocities_rad_s(self) -> list[float]:
         """Each drive's velocity demand [rad/s]."""
         return [d.vel_demand / COUNTS_PER_RAD for d in self.drives]
+
+    def demand_accelerations_rad_s2(self) -> list[float]:
+        """Each drive's acceleration demand [rad/s^2] (feedforward, or its stopping ramp)."""
+        return [d.acc_demand / COUNTS_PER_RAD for d in self.drives]
 
     def frame_log(self) -> list[FrameRecord]:
         """The frames on the wire so far (not yet drained) as (t [s], id, flags, dlc, data)."""

@@ -170,6 +170,43 @@ def test_velocity_feedforward_delivers_dq_d_rounded_to_counts_per_second(tmp_pat
     )
 
 
+def test_acceleration_feedforward_delivers_ddq_d_rounded(tmp_path):
+    move = 0.48  # demo_trajectory(6, 0.6) moves for 80 % of 0.6 s
+
+    def ddq(t):
+        u = min(max(t / move, 0.0), 1.0)
+        return [0.2 * (i + 1) * 60 * u * (1 - u) * (1 - 2 * u) / move**2 for i in range(AXES)]
+
+    traj, vel = demo_trajectory(AXES, 0.6), demo_velocity(AXES, 0.6)
+    blk = CanServoBlock(axes=AXES, h=H, velocity_feedforward=True, acceleration_feedforward=True)
+    blk.reset()
+    acc_cmd, acc_d = np.empty((300, AXES)), np.empty((300, AXES))
+    try:
+        for n in range(300):
+            acc_d[n] = ddq(n * H)
+            blk.set_input("q_d", traj(n * H))
+            blk.set_input("dq_d", vel(n * H))
+            blk.set_input("ddq_d", acc_d[n])
+            blk.set_input("q", traj(n * H))
+            blk.compute_outputs(n)
+            assert blk.step(n, H) == StepStatus.OK
+            acc_cmd[n] = blk.outputs["ddq_cmd"]
+        frames = blk.frame_log()
+    finally:
+        blk.close()
+    assert np.array_equal(acc_cmd[1:], np.round(acc_d[1:] * COUNTS_PER_RAD) / COUNTS_PER_RAD)
+    assert np.max(np.abs(acc_d)) > 10.0
+    rpdo2 = [f for f in frames if f.id == 0x304]
+    assert rpdo2 and all(f.dlc == 8 for f in rpdo2)
+    db = cantools.database.load_file(
+        str(export_dbc(tmp_path / "acc.dbc", acceleration_feedforward=True))
+    )
+    sig = db.decode_message(rpdo2[-1].id, rpdo2[-1].data)
+    assert sig["AccelerationOffset"] == pytest.approx(acc_cmd[-1, 3], abs=1e-12)
+    with pytest.raises(CanConfigError, match="velocity_feedforward"):
+        CanServoBlock(axes=2, acceleration_feedforward=True)
+
+
 def test_step_size_must_match_and_bad_parameters():
     blk = CanServoBlock(axes=2, h=H)
     blk.reset()

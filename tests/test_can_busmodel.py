@@ -102,6 +102,10 @@ def test_velocity_feedforward_adds_an_rpdo_per_axis():
     assert len(frames) == 25 and frames.count(4) == 6
     plain, ff = bus_load(6, 1000.0, 1e6), bus_load(6, 1000.0, 1e6, feedforward=True)
     assert ff.cycle_bus_time_s - plain.cycle_bus_time_s == pytest.approx(6 * 95e-6, rel=1e-12)
+    both = csp_cycle_frames(6, feedforward=True, acceleration=True)
+    assert len(both) == 25 and both.count(8) == 12  # RPDO2 with velocity + acceleration
+    acc = bus_load(6, 1000.0, 1e6, feedforward=True, acceleration_feedforward=True)
+    assert acc.cycle_bus_time_s - plain.cycle_bus_time_s == pytest.approx(6 * 135e-6, rel=1e-12)
 
 
 def test_warning_only_above_70_percent_and_fd_helps():

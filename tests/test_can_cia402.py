@@ -75,6 +75,8 @@ def test_quick_stop_ramps_to_switch_on_disabled(one_drive):
     stop_t = None
     for k in range(1, 100):
         drive.tick(t0 + k * 1e-3)
+        if k == 20:  # mid-ramp: the acceleration demand is the quick stop deceleration
+            assert drive.acc_demand / COUNTS_PER_RAD == pytest.approx(-20.0, rel=1e-5)
         if drive.state == "SWITCH ON DISABLED" and stop_t is None:
             stop_t = k * 1e-3
     # 1 rad/s at 20 rad/s^2 (0x6085): 50 ms and v^2 / (2 a) = 0.025 rad of travel
