@@ -1,7 +1,7 @@
 """PNG figures of a run, after the seed paper's Fig. 1, 3, 10, 11 and 12 (matplotlib, Agg).
 
-- fig01_paths.png: commanded TCP paths of the shaping variants, drawn as the deviation
-  from the straight line against the position along it (paper Fig. 1);
+- fig01_paths.png: commanded TCP paths of the shaping variants, drawn as the distance
+  from the geometric path against the arc length (paper Fig. 1);
 - fig03_arc_velocity.png: dS/dt of the unshaped, delayed and zero-time-delay commands
   (paper Fig. 3: the shaped command ends earlier than the unshaped one);
 - fig10_motion.png: motion command and measured TCP of the unshaped and shaped moves, y
@@ -47,21 +47,10 @@ def _plt():
     return plt
 
 
-def _along_and_off(p: np.ndarray, a: np.ndarray, b: np.ndarray):
-    # position along the line a-b [m] and the distance from it [m]
-    d = (b - a) / np.linalg.norm(b - a)
-    rel = p - a
-    along = rel @ d
-    off = np.linalg.norm(rel - np.outer(along, d), axis=1)
-    return along, off
-
-
 def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None) -> list[str]:
     """Write the figures into out_dir; returns their file names (those drawn)."""
     plt = _plt()
-    a = np.asarray(setup.path.positions([0.0])[0])
-    b = np.asarray(setup.path.positions([1.0])[0])
-    p_end = b
+    p_end = np.asarray(setup.path.positions([1.0])[0])
     written: list[str] = []
 
     def save(fig, name):
@@ -74,11 +63,12 @@ def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None)
     fig, ax = plt.subplots(figsize=(7.0, 4.0))
     for name in ("unshaped", "joint", "cartesian", "ztd"):
         if name in runs:
-            along, off = _along_and_off(runs[name].p_cmd, a, b)
-            ax.plot(along, off * 1e3, label=name, **_STYLE[name])
-    ax.set_xlabel("position along the line [m]")
+            # distance from the geometric path against the arc length of the closest point
+            off, s_near = setup.path.project(runs[name].p_cmd)
+            ax.plot(s_near * setup.path.length, off * 1e3, label=name, **_STYLE[name])
+    ax.set_xlabel("arc length along the path [m]")
     ax.set_ylabel("commanded TCP off the path [mm]")
-    ax.set_title("Commanded paths (paper Fig. 1): only s-shaping keeps the line")
+    ax.set_title("Commanded paths (paper Fig. 1): only shaping s keeps the path")
     ax.grid(True, alpha=0.3)
     ax.legend()
     save(fig, "fig01_paths.png")

@@ -195,18 +195,29 @@ def _plant_factory(sc: Scenario, h: float, q_start: np.ndarray, model):
     raise RunnerError(f"plant.kind = {kind!r} is not supported")  # the scenario checks first
 
 
+def _make_path(sc: Scenario, R):
+    """The scenario's TCP path, tool orientation R all along (zts_fmu.paths)."""
+    from zts_fmu.paths import ArcPath, LinePath, PolylinePath
+
+    kind, a, b, via = sc["path.kind"], sc["path.start"], sc["path.end"], sc["path.via"]
+    if kind == "line":
+        return LinePath(a, b, R, R)
+    if kind == "arc":
+        return ArcPath(a, via[0], b, R, R)
+    return PolylinePath([a, *via, b], sc["path.radius"], R, R)
+
+
 def build_setup(sc: Scenario) -> Setup:
     """Robot, path, profiles, shaper and plant of a scenario (shared by its variants)."""
     from cosim.metrics import rigid_bound
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
     from zts_fmu.kinematics import Kinematics
-    from zts_fmu.paths import LinePath
     from zts_fmu.profiles import JerkLimitedProfile, make_profile
 
     h = sc["scenario.step"]
     model = build_model()
     kin = Kinematics(model)
-    path = LinePath(sc["path.start"], sc["path.end"], R_TOOL_DOWN, R_TOOL_DOWN)
+    path = _make_path(sc, R_TOOL_DOWN)
     p0, _ = path.pose(0.0)
     q_start = kin.ik(p0, R_TOOL_DOWN, np.array(Q0))
     L = path.length

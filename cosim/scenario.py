@@ -106,6 +106,12 @@ def _points(key, v):
     return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
 
 
+def _via(key, v):
+    if not isinstance(v, list):
+        raise ScenarioError(f"{key} = {v!r}: expected an array of points [x, y, z]")
+    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+
+
 def _variants(key, v):
     if not isinstance(v, list) or not v:
         raise ScenarioError(f"{key} = {v!r}: expected a non-empty array of variant names")
@@ -136,9 +142,11 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "servo": (_bool, True),
     },
     "path": {
-        "kind": (_str(("line",)), "line"),
+        "kind": (_str(("line", "polyline", "arc")), "line"),
         "start": (_floats(3), [1.8, -0.5, 0.8]),
         "end": (_floats(3), [1.8, 0.5, 0.8]),
+        "via": (_via, []),
+        "radius": (_float(0.0, allow_zero=True), 0.0),
     },
     "profile": {
         "kind": (_str(("trapezoid", "quintic", "jerk_limited")), "trapezoid"),
@@ -248,10 +256,15 @@ def _cross_check(vals) -> None:
             )
     if vals["plant"]["kind"] == "fmu" and not vals["plant"]["fmu"]:
         raise ScenarioError("plant.kind = 'fmu' needs plant.fmu, the path of the plant FMU")
-    if vals["path"]["start"] == vals["path"]["end"] and vals["path"]["kind"] == "line":
+    path = vals["path"]
+    if path["start"] == path["end"] and path["kind"] in ("line", "arc"):
         raise ScenarioError(
-            f"path.start = path.end = {vals['path']['start']!r}: a zero-length line"
+            f"path.start = path.end = {path['start']!r}: a zero-length {path['kind']}"
         )
+    if path["kind"] == "arc" and len(path["via"]) != 1:
+        raise ScenarioError(f"path.kind = 'arc' needs one path.via point, got {len(path['via'])}")
+    if path["kind"] == "polyline" and not path["via"]:
+        raise ScenarioError("path.kind = 'polyline' needs at least one path.via point")
     pts, dwell = vals["program"]["points"], vals["program"]["dwell"]
     if dwell and len(dwell) != len(pts) - 1:
         raise ScenarioError(

@@ -254,3 +254,20 @@ def test_forked_workers_give_the_serial_results():
     forked = run_scenario(sc, None, workers=2, **kw)
     assert forked["variants"] == serial["variants"]
     assert forked["identification"]["shaper"] == serial["identification"]["shaper"]
+
+
+@pytest.mark.slow
+def test_blended_corner_bends_joint_and_cartesian_shaping_not_ztd(tmp_path, capsys):
+    # paper Fig. 1 on a polyline with a blended corner: shaping each Cartesian axis (or
+    # joint) cuts the corner; shaping s keeps the path to the IK tolerance
+    sc = tmp_path / "corner.toml"
+    sc.write_text(
+        '[scenario]\nduration = 2.5\nvariants = ["joint", "cartesian", "ztd"]\n'
+        '[path]\nkind = "polyline"\nvia = [[1.8, 0.0, 0.8]]\nend = [1.5, 0.3, 0.8]\n'
+        "radius = 0.1\n[program]\nrun = false\n[tracker]\nnoise_mm = 0.0\n"
+    )
+    assert main(["run", str(sc), "--json", "--no-plots", "--out", str(tmp_path / "o")]) == 0
+    v = json.loads(capsys.readouterr().out)["variants"]
+    assert v["ztd"]["path_deviation_m"] < 1e-6
+    assert v["cartesian"]["path_deviation_m"] > 1e-3
+    assert v["joint"]["path_deviation_m"] > 1e-3

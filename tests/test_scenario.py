@@ -53,6 +53,9 @@ def test_missing_keys_take_defaults():
             r"program.dwell has 1 entries: expected one per move, 2",
         ),
         ("ztd = 3\n", r"ztd must be a table"),
+        ("[path]\nkind = 'arc'\n", r"path.kind = 'arc' needs one path.via point, got 0"),
+        ("[path]\nkind = 'polyline'\n", r"path.kind = 'polyline' needs at least one path.via"),
+        ("[path]\nvia = [[1, 2]]\n", r"path.via\[0\] = \[1, 2\]: expected 3 numbers"),
         ("[ztd\n", r"not valid TOML"),
     ],
 )
