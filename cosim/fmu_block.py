@@ -1,11 +1,13 @@
 """FMI 2.0 / 3.0 co-simulation FMUs as blocks of the master (through fmpy's slaves).
 
 An FMU maps onto the block contract directly (zts_fmu.contract): the master writes the
-input port arrays, which are views of one ctypes buffer; ``compute_outputs`` pushes them
-and reads the feedthrough outputs (the FMU evaluates those on get), ``step`` pushes the
-inputs, calls doStep from t_n = n h and reads every output. Which outputs are
-feedthrough comes from the modelDescription's ModelStructure: an output whose listed
-dependencies include an input (or that lists none, which FMI reads as "depends on all").
+input port arrays, which are views of one ctypes buffer; for an FMU with feedthrough
+outputs ``compute_outputs`` pushes them and reads the outputs at t_n (the FMU evaluates
+feedthrough on get), ``step`` pushes the inputs, calls doStep from t_n = n h and reads the
+outputs. Before a run the master says which inputs it drives and which outputs it reads
+(``prepare``), so transfers nobody needs are skipped. Which outputs are feedthrough comes
+from the modelDescription's ModelStructure: an output whose listed dependencies include
+an input (or that lists none, which FMI reads as "depends on all").
 
 Scalar variables named ``x[1]``, ``x[2]``, ... are gathered into one port ``x`` in index
 order (another naming, such as ``j1_x``, ``j2_x``, by a regular expression with groups
@@ -247,8 +249,6 @@ class FmuBlock:
         self._in_vr, self._n_in_vr, self._in_val, self._n_in, self.inputs = buffers(ins)
         self._out_vr, self._n_out_vr, self._out_val, self._n_out, self.outputs = buffers(outs)
         self._ft_n = len(ft)
-        self._out_np = np.ctypeslib.as_array(self._out_val)
-        self._in_np = np.ctypeslib.as_array(self._in_val)
         self._push_needed = True  # until the master says which inputs it drives
         self._pull_needed = True
         self._read_after_step = True
