@@ -339,6 +339,10 @@ class Master:
     ) -> RunResult:
         """Reset every block and run n_steps steps; record rows at t_0 .. t_N.
 
+        Before the resets, a block with a ``prepare(connected, used, scheme)`` method is
+        told which of its inputs are connected, which of its outputs are connected or
+        recorded, and the scheme (an FMU block skips the transfers nobody needs).
+
         Parameters
         ----------
         n_steps : int >= 0, number of steps; N + 1 rows are recorded
