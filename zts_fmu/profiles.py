@@ -204,27 +204,14 @@ class JerkLimitedProfile(Profile):
     """
 
     def __init__(self, length: float, vmax: float, amax: float, jmax: float) -> None:
-        from ruckig import InputParameter, Result, Ruckig, Trajectory
-
         L = _positive("length", length)
         self.vmax = _positive("vmax", vmax)
         self.amax = _positive("amax", amax)
         self.jmax = _positive("jmax", jmax)
         self.length = L
-        inp = InputParameter(1)
-        inp.current_position = [0.0]
-        inp.target_position = [L]
-        inp.max_velocity = [self.vmax]
-        inp.max_acceleration = [self.amax]
-        inp.max_jerk = [self.jmax]
-        traj = Trajectory(1)
-        result = Ruckig(1).calculate(inp, traj)
-        if result != Result.Working:
-            raise ProfileError(
-                f"Ruckig could not plan length = {L!r} m with vmax = {vmax!r}, amax = {amax!r}, "
-                f"jmax = {jmax!r}: {result}"
-            )
-        self._trajectory = traj
+        # The Ruckig trajectory is not kept: only its phase polynomials are (a nanobind object
+        # held by a long-lived profile is reported as a leak when the interpreter exits).
+        traj = self._plan()
         prof = traj.profiles[0][0]
         # Phase start times and the state at each phase start, normalised by the length.
         durations = np.array(prof.t, dtype=float)
@@ -239,9 +226,27 @@ class JerkLimitedProfile(Profile):
             zip(self._p.tolist(), self._v.tolist(), self._a.tolist(), self._j.tolist(), strict=True)
         )
 
+    def _plan(self):
+        from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+        inp = InputParameter(1)
+        inp.current_position = [0.0]
+        inp.target_position = [self.length]
+        inp.max_velocity = [self.vmax]
+        inp.max_acceleration = [self.amax]
+        inp.max_jerk = [self.jmax]
+        traj = Trajectory(1)
+        result = Ruckig(1).calculate(inp, traj)
+        if result != Result.Working:
+            raise ProfileError(
+                f"Ruckig could not plan length = {self.length!r} m with vmax = {self.vmax!r}, "
+                f"amax = {self.amax!r}, jmax = {self.jmax!r}: {result}"
+            )
+        return traj
+
     def ruckig_at_time(self, t: float) -> tuple[float, float, float]:
         """Ruckig's own evaluation at t [s], normalised (for cross-checks)."""
-        p, v, a = self._trajectory.at_time(float(t))
+        p, v, a = self._plan().at_time(float(t))
         L = self.length
         return p[0] / L, v[0] / L, a[0] / L
 
