@@ -117,7 +117,22 @@ class Kinematics:
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
         self._first_joint, self._reach = reach_bound(model, self.frame_id)
-        self._eye = np.eye(6)
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        # Views into self.data: pinocchio updates them in place, so reading a pose makes no
+        # SE3 object and no copy.
+        placement = self.data.oMf[self.frame_id]
+        self._p_f, self._R_f = placement.translation, placement.rotation
+        self._origin = self.data.oMi[self._first_joint].translation
+        nv = model.nv
+        self._A = np.empty((6, 6))  # J J^T + lam^2 I
+        self._dq = np.empty(nv)
+        self._err_new = np.empty(6)
+        self._R_tmp = np.empty((3, 3))
+        self._lower_list = self.lower.tolist()
+        self._upper_list = self.upper.tolist()
+        from scipy.linalg.lapack import dgesv
+
+        self._dgesv = dgesv
         self.last_iterations = 0
         """IK iterations of the last successful ``ik`` call."""
 
@@ -130,7 +145,8 @@ class Kinematics:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.size != self.model.nq:
             raise KinematicsError(f"{label} has {q.size} entries, the model has {self.model.nq}")
-        if not np.all(np.isfinite(q)):
+        # one reduction in the common case; a sum can only overflow if an entry is huge
+        if not math.isfinite(q.sum()) and not np.isfinite(q).all():
             raise KinematicsError(f"{label} = {q.tolist()} is not finite")
         return q
 
@@ -148,8 +164,19 @@ class Kinematics:
         q = self._check_q(q, "q")
         pin = self._pin
         pin.forwardKinematics(self.model, self.data, q)
-        oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        return oMf.translation.copy(), oMf.rotation.copy()
+        pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        return self._p_f.copy(), self._R_f.copy()
+
+    def position(self, q, out: np.ndarray | None = None) -> np.ndarray:
+        """Frame position (3,) [m] at joint position q, written into ``out`` if given."""
+        q = self._check_q(q, "q")
+        pin = self._pin
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        if out is None:
+            return self._p_f.copy()
+        out[:] = self._p_f
+        return out
 
     def jacobian(self, q) -> np.ndarray:
         """Frame Jacobian (6, nv) at q, LOCAL_WORLD_ALIGNED: rows (v_x, v_y, v_z, w_x, w_y, w_z).
@@ -159,21 +186,28 @@ class Kinematics:
         """
         q = self._check_q(q, "q")
         pin = self._pin
-        return pin.computeFrameJacobian(
-            self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        ).copy()
+        return pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, self._lwa)
+
+    def last_jacobian(self) -> np.ndarray:
+        """Frame Jacobian (6, nv) at the solution of the last successful ``ik`` call.
+
+        The same matrix as ``jacobian(q)`` of that solution, without recomputing it (valid
+        until the next call of any method of this object).
+        """
+        return self._pin.getFrameJacobian(self.model, self.data, self.frame_id, self._lwa)
 
     def _pose_error(self, q, p, R, err) -> float:
         pin = self._pin
         # One pass gives the placements and the joint Jacobians the next iteration needs.
         pin.computeJointJacobians(self.model, self.data, q)
-        oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        err[:3] = p - oMf.translation
+        pin.updateFramePlacement(self.model, self.data, self.frame_id)
+        np.subtract(p, self._p_f, out=err[:3])
         # World-axes rotation vector taking the current orientation to the target.
-        err[3:] = pin.log3(R @ oMf.rotation.T)
-        ep = math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
-        er = math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2)
-        return max(ep / self.tol_position, er / self.tol_rotation)
+        np.matmul(R, self._R_f.T, out=self._R_tmp)
+        err[3:] = pin.log3(self._R_tmp)
+        ep2 = err[0] * err[0] + err[1] * err[1] + err[2] * err[2]
+        er2 = err[3] * err[3] + err[4] * err[4] + err[5] * err[5]
+        return max(math.sqrt(ep2) / self.tol_position, math.sqrt(er2) / self.tol_rotation)
 
     def ik(self, p, R, q_warm, *, check_limits: bool = True) -> np.ndarray:
         """Joint positions that put the frame at pose (p, R), starting from q_warm.
@@ -199,42 +233,55 @@ class Kinematics:
         pin = self._pin
         p = np.asarray(p, dtype=float).reshape(3)
         R = np.asarray(R, dtype=float).reshape(3, 3)
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+        if not math.isfinite(p.sum() + R.sum()) and not (
+            np.isfinite(p).all() and np.isfinite(R).all()
+        ):
             raise KinematicsError(f"target pose p = {p.tolist()}, R = {R.tolist()} is not finite")
         q = self._check_q(q_warm, "q_warm").copy()
-        pin.forwardKinematics(self.model, self.data, q)
-        origin = self.data.oMi[self._first_joint]
-        dist = float(np.linalg.norm(p - origin.translation))
+        # The first pose error's pass also places the first joint for the reach test.
+        err = np.empty(6)
+        cost = self._pose_error(q, p, R, err)
+        d = p - self._origin
+        dist = math.sqrt(float(d @ d))
         if dist > self._reach:
             raise KinematicsError(
                 f"pose p = {p.tolist()} m is out of reach: {dist:.4g} m from joint "
                 f"{self.model.names[self._first_joint]!r}, the arm reaches at most "
                 f"{self._reach:.4g} m"
             )
-        err = np.zeros(6)
-        cost = self._pose_error(q, p, R, err)
         lam = self.damping
         stalls = 0
         data_at_q = True  # self.data holds the kinematics of q (not of a rejected step)
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        lwa = self._lwa
+        model, data, fid = self.model, self.data, self.frame_id
+        A, dq, err_new = self._A, self._dq, self._err_new
+        diag = A.reshape(-1)[:: A.shape[0] + 1]  # view of the diagonal of J J^T + lam^2 I
+        dgesv = self._dgesv
         for it in range(self.max_iterations):
             if cost <= 1.0:
                 self.last_iterations = it
                 break
             if data_at_q:
-                J = pin.getFrameJacobian(self.model, self.data, self.frame_id, lwa)
+                J = pin.getFrameJacobian(model, data, fid, lwa)
             else:
-                J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, lwa)
-            # Damped least squares dq = J^T (J J^T + lam^2 I)^-1 e (well posed at singularities).
-            dq = J.T @ np.linalg.solve(J @ J.T + (lam * lam) * self._eye, err)
-            big = float(np.max(np.abs(dq)))
+                J = pin.computeFrameJacobian(model, data, q, fid, lwa)
+            # Damped least squares dq = J^T (J J^T + lam^2 I)^-1 e (well posed at
+            # singularities): one LU factorisation and solve of the 6 x 6 system (LAPACK
+            # gesv, as numpy.linalg.solve), called directly to skip the wrapper's checks.
+            np.matmul(J, J.T, out=A)
+            diag += lam * lam
+            _lu, _piv, x, info = dgesv(A, err)
+            if info != 0:  # exactly singular: numpy's solve raises LinAlgError
+                x = np.linalg.solve(A, err)
+            np.matmul(J.T, x, out=dq)
+            big = max(dq.max(), -dq.min())
             if big > self.max_step:
                 dq *= self.max_step / big
             q_new = q + dq
-            err_new = np.empty(6)
             cost_new = self._pose_error(q_new, p, R, err_new)
             if cost_new < cost:
-                q, err, cost = q_new, err_new, cost_new
+                q, cost = q_new, cost_new
+                err, err_new = err_new, err
                 lam = max(lam * 0.1, self.damping)
                 stalls = 0
                 data_at_q = True
@@ -246,12 +293,11 @@ class Kinematics:
                     break
         else:
             self.last_iterations = self.max_iterations
+        self._err_new = err_new
         if cost > 1.0:
             ep = float(np.linalg.norm(err[:3]))
             er = float(np.linalg.norm(err[3:]))
-            J = pin.computeFrameJacobian(
-                self.model, self.data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )
+            J = pin.computeFrameJacobian(model, data, q, fid, lwa)
             sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
             if sigma < 1e-2:  # stretched or folded at the workspace boundary
                 raise KinematicsError(
@@ -268,6 +314,8 @@ class Kinematics:
                 f"inverse kinematics did not converge in {self.max_iterations} iterations for "
                 f"p = {p.tolist()} m: error {ep:.3g} m and {er:.3g} rad"
             )
+        if not data_at_q:  # leave the kinematics of the solution for last_jacobian()
+            pin.computeJointJacobians(model, data, q)
         if check_limits:
             self.check_limits(q)
         return q
@@ -275,13 +323,15 @@ class Kinematics:
     def check_limits(self, q) -> None:
         """Raise KinematicsError naming the first joint outside its limits."""
         q = np.asarray(q, dtype=float)
-        bad = np.flatnonzero((q < self.lower) | (q > self.upper))
-        if bad.size:
-            i = int(bad[0])
-            raise KinematicsError(
-                f"joint {self.model.names[i + 1]!r} would reach {q[i]:.6g} rad, outside its "
-                f"limits [{self.lower[i]:.6g}, {self.upper[i]:.6g}] rad"
-            )
+        # six comparisons on Python floats cost less than two array comparisons
+        for i, (v, lo, hi) in enumerate(
+            zip(q.tolist(), self._lower_list, self._upper_list, strict=True)
+        ):
+            if v < lo or v > hi:
+                raise KinematicsError(
+                    f"joint {self.model.names[i + 1]!r} would reach {q[i]:.6g} rad, outside "
+                    f"its limits [{self.lower[i]:.6g}, {self.upper[i]:.6g}] rad"
+                )
 
     def ik_path(self, positions, rotations, q_warm) -> np.ndarray:
         """IK for a sequence of poses, each warm-started from the previous solution.
