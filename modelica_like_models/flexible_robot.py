@@ -206,9 +206,20 @@ class FlexibleJointRobot(Block):
         self._kmat = kmat
         self._c = np.zeros(30)
         self._x = np.zeros(30)
-        self._k = [np.zeros(30) for _ in range(4)]
         self._xs = np.zeros(30)
         self._tau_j = np.zeros(6)
+        # The RK4 stages: one product with [A; kmat] gives the linear part of x' and the
+        # joint torque together; each stage row holds x' (30) then tau_j (6). Views are
+        # made once: slicing in the loop costs as much as the arithmetic on 6 entries.
+        self._A_tau = np.vstack([a, kmat])
+        self._stages = np.zeros((4, 36))
+        self._k = [row[:30] for row in self._stages]
+        self._k_tau = [row[30:] for row in self._stages]
+        self._k_acc = [row[6:12] for row in self._stages]
+        self._qv = {id(v): (v[0:6], v[6:12]) for v in (self._x, self._xs)}
+        self._tmp6 = [np.zeros(6) for _ in range(3)]
+        self._x_views = (self._x[0:6], self._x[6:12], self._x[12:18])
+        self._tcp_placement = self.data.oMf[self.tcp_id]  # updated in place by pinocchio
 
     # -- the continuous model ---------------------------------------------------------------
     def _rhs(self, x: np.ndarray, out: np.ndarray) -> None:
@@ -218,33 +229,51 @@ class FlexibleJointRobot(Block):
         # link side by ABA: M(q) q'' = tau_j - C(q, q') q' - g(q)
         out[6:12] = self._pin.aba(self.model, self.data, x[0:6], x[6:12], self._tau_j)
 
+    def _stage(self, x: np.ndarray, i: int) -> None:
+        # _rhs(x, self._k[i]) with the two products in one and the views made up front
+        row = self._stages[i]
+        self._A_tau.dot(x, out=row)
+        k = self._k[i]
+        k += self._c
+        q, v = self._qv[id(x)]
+        self._k_acc[i][:] = self._pin.aba(self.model, self.data, q, v, self._k_tau[i])
+
     def _hold_inputs(self) -> None:
         # once per step (inputs are held): static deflection and inverse-dynamics feedforward
         pin = self._pin
         p = self.params
         q_r, qd_r, qdd_r = self.inputs["q_ref"], self.inputs["qd_ref"], self.inputs["qdd_ref"]
+        theta_d, e_const, t = self._tmp6
         g = pin.computeGeneralizedGravity(self.model, self.data, q_r)
-        theta_d = q_r + g / p.K  # motor setpoint: the spring's static deflection added
+        # motor setpoint: the spring's static deflection added
+        np.divide(g, p.K, out=theta_d)
+        theta_d += q_r
         if self.torque_feedforward == "inverse_dynamics":
-            tau_ff = pin.rnea(self.model, self.data, q_r, qd_r, qdd_r) + p.B * qdd_r
+            tau_ff = pin.rnea(self.model, self.data, q_r, qd_r, qdd_r)
+            np.multiply(p.B, qdd_r, out=t)
+            tau_ff += t
         else:
             tau_ff = g
-        e_const = p.kp * theta_d  # setpoint part of e_w
+        np.multiply(p.kp, theta_d, out=e_const)  # setpoint part of e_w
         if self.velocity_feedforward:
-            e_const = e_const + qd_r
-        self._c[18:24] = (p.kv * e_const + tau_ff) / p.B
+            e_const += qd_r
+        np.multiply(p.kv, e_const, out=t)
+        t += tau_ff
+        np.divide(t, p.B, out=self._c[18:24])
         self._c[24:30] = e_const
 
     def _write_outputs(self) -> None:
         pin = self._pin
-        x = self._x
-        self.outputs["q"][:] = x[0:6]
-        self.outputs["qd"][:] = x[6:12]
-        self.outputs["theta"][:] = x[12:18]
-        pin.forwardKinematics(self.model, self.data, x[0:6])
-        pose = pin.updateFramePlacement(self.model, self.data, self.tcp_id)
-        self.outputs["tcp_position"][:] = pose.translation
-        self.outputs["tcp_quaternion"][:] = pin.Quaternion(pose.rotation).coeffs()
+        q, qd, theta = self._x_views
+        out = self.outputs
+        out["q"][:] = q
+        out["qd"][:] = qd
+        out["theta"][:] = theta
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacement(self.model, self.data, self.tcp_id)
+        xyz_quat = pin.SE3ToXYZQUAT(self._tcp_placement)  # position, then (x, y, z, w)
+        out["tcp_position"][:] = xyz_quat[:3]
+        out["tcp_quaternion"][:] = xyz_quat[3:]
 
     # -- block contract ---------------------------------------------------------------------
     def reset(self) -> None:
@@ -272,26 +301,29 @@ class FlexibleJointRobot(Block):
             return StepStatus.ERROR
         self._hold_inputs()
         dt = self.h / self.substeps
+        half, sixth = 0.5 * dt, dt / 6.0
         x, xs, (k1, k2, k3, k4) = self._x, self._xs, self._k
+        stage = self._stage
         for _ in range(self.substeps):
             # classical RK4
-            self._rhs(x, k1)
-            np.multiply(k1, 0.5 * dt, out=xs)
+            stage(x, 0)
+            np.multiply(k1, half, out=xs)
             xs += x
-            self._rhs(xs, k2)
-            np.multiply(k2, 0.5 * dt, out=xs)
+            stage(xs, 1)
+            np.multiply(k2, half, out=xs)
             xs += x
-            self._rhs(xs, k3)
+            stage(xs, 2)
             np.multiply(k3, dt, out=xs)
             xs += x
-            self._rhs(xs, k4)
+            stage(xs, 3)
             k2 += k3
             k2 *= 2.0
             k1 += k2
             k1 += k4
-            k1 *= dt / 6.0
+            k1 *= sixth
             x += k1
-        if not np.all(np.isfinite(x)):
+        # one reduction in the common case; a sum can only overflow if an entry is huge
+        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             self.message = f"state became non-finite at step {n}"
             return StepStatus.ERROR
         self._write_outputs()
