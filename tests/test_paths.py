@@ -143,6 +143,21 @@ def test_reference_move_variants(reference):
     assert np.all(np.diff(s) >= -1e-15) and s.min() >= -1e-15 and s.max() <= 1 + 1e-12
 
 
+def test_selected_variants_equal_the_full_comparison(kin, reference):
+    prof, full = reference
+    path = LinePath(START, END, R_TOOL_DOWN)
+    q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
+    some = compare_variants(path, prof, SI, 0.2, H, kin, q_start, variants=("joint", "cartesian"))
+    assert list(some) == ["joint", "cartesian"]
+    for name, v in some.items():
+        np.testing.assert_array_equal(v.t, full[name].t)
+        np.testing.assert_array_equal(v.q, full[name].q)
+        assert v.end_time == full[name].end_time
+        assert v.deviation == full[name].deviation
+    with pytest.raises(PathError, match="unknown variant.*'jont'"):
+        compare_variants(path, prof, SI, 0.2, H, kin, q_start, variants=("jont",))
+
+
 def test_curved_paths_ztd_keeps_them_cartesian_does_not(kin):
     paths = [
         PolylinePath([START, [1.8, 0.0, 1.1], [1.5, 0.4, 0.8]], 0.1, R_TOOL_DOWN),

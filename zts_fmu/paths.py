@@ -14,6 +14,7 @@ limits, and programs of several moves with dwells.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,7 @@ __all__ = [
     "PathDeviation",
     "path_deviation",
     "Variant",
+    "FIG1_VARIANTS",
     "compare_variants",
     "auto_t_acc",
     "auto_t_acc_policy",
@@ -154,7 +156,7 @@ class Path:
     # -- evaluation ---------------------------------------------------------------------
     def _check_s(self, s) -> np.ndarray:
         s = np.asarray(s, dtype=float)
-        if not np.all(np.isfinite(s)):
+        if not np.isfinite(s).all():
             raise PathError("normalised arc length s is not finite")
         return np.clip(s, 0.0, 1.0)
 
@@ -162,6 +164,9 @@ class Path:
         """Positions (N, 3) [m] at normalised arc lengths s (clamped to [0, 1])."""
         s = np.atleast_1d(self._check_s(s))
         ell = s * self.length
+        if len(self._pieces) == 1:  # a line or an arc: no piece lookup (a loop calls this)
+            piece = self._pieces[0]
+            return piece.point(np.clip(ell, 0.0, piece.length))
         out = np.empty((ell.size, 3))
         k = np.clip(np.searchsorted(self._starts, ell, side="right") - 1, 0, len(self._pieces) - 1)
         for i, piece in enumerate(self._pieces):
@@ -349,6 +354,10 @@ def path_deviation(path: Path, positions, rotations=None) -> PathDeviation:
 
 
 # ---- variants of paper Fig. 1 --------------------------------------------------------
+FIG1_VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian")
+"""The commands :func:`compare_variants` computes, in its order."""
+
+
 @dataclass
 class Variant:
     """One commanded motion: time [s], s (nan where not defined), joint and TCP commands."""
@@ -395,6 +404,7 @@ def compare_variants(
     h: float,
     kinematics,
     q_start,
+    variants: Sequence[str] | None = None,
 ) -> dict[str, Variant]:
     """The five commands of paper Fig. 1 along one move, with their deviations.
 
@@ -412,10 +422,24 @@ def compare_variants(
     h : float > 0, step [s]
     kinematics : zts_fmu.kinematics.Kinematics
     q_start : array, IK start near the path's first pose [rad]
+    variants : names of the variants to compute, default all five (each costs IK along
+        the whole move; a caller that needs only some skips the others)
+
+    Raises
+    ------
+    PathError
+        ``variants`` names an unknown variant.
     """
     from scipy.spatial.transform import Rotation
 
     h = check_step(h)
+    wanted = set(FIG1_VARIANTS if variants is None else variants)
+    unknown = sorted(wanted - set(FIG1_VARIANTS))
+    if unknown:
+        raise PathError(
+            f"unknown variant(s) {', '.join(map(repr, unknown))}: "
+            f"known are {', '.join(FIG1_VARIANTS)}"
+        )
     T = profile.duration
     kin = kinematics
     out: dict[str, Variant] = {}
@@ -427,13 +451,16 @@ def compare_variants(
         Pc, Rc = _fk_all(kin, q)
         out[name] = Variant(name, t, s, q, Pc, Rc, end_time)
 
-    n_T = math.ceil(T / h - 1e-9)
-    t_un = np.arange(n_T + 1) * h
-    from_s("unshaped", t_un, profile.evaluate(t_un)[0], n_T * h)
-    ztd = ztd_shape(profile, shaper, t_acc, h, "exact")
-    from_s("ztd", ztd.t, ztd.s, ztd.end_time)
-    delayed = delayed_shape(profile, shaper, h)
-    from_s("delayed", delayed.t, delayed.s, delayed.end_time)
+    if "unshaped" in wanted:
+        n_T = math.ceil(T / h - 1e-9)
+        t_un = np.arange(n_T + 1) * h
+        from_s("unshaped", t_un, profile.evaluate(t_un)[0], n_T * h)
+    if "ztd" in wanted:
+        ztd = ztd_shape(profile, shaper, t_acc, h, "exact")
+        from_s("ztd", ztd.t, ztd.s, ztd.end_time)
+    delayed = delayed_shape(profile, shaper, h)  # the time base of joint and cartesian too
+    if "delayed" in wanted:
+        from_s("delayed", delayed.t, delayed.s, delayed.end_time)
 
     t_d = delayed.t
 
@@ -442,9 +469,12 @@ def compare_variants(
         s = profile.evaluate(tt)[0]
         return kin.ik_path(path.positions(s), path.rotations(s), q_start)
 
-    qj = _shape_samples(q_at, shaper, t_d)
-    Pj, Rj = _fk_all(kin, qj)
-    out["joint"] = Variant("joint", t_d, np.full(t_d.size, np.nan), qj, Pj, Rj, delayed.end_time)
+    if "joint" in wanted:
+        qj = _shape_samples(q_at, shaper, t_d)
+        Pj, Rj = _fk_all(kin, qj)
+        out["joint"] = Variant(
+            "joint", t_d, np.full(t_d.size, np.nan), qj, Pj, Rj, delayed.end_time
+        )
 
     # Cartesian shaping: each position axis and each rotation-vector axis (about R_start).
     r0 = path._r0
@@ -454,13 +484,14 @@ def compare_variants(
         rv = (r0.inv() * Rotation.from_matrix(path.rotations(s))).as_rotvec()
         return np.hstack([path.positions(s), rv])
 
-    xc = _shape_samples(x_at, shaper, t_d)
-    Rc_cmd = (r0 * Rotation.from_rotvec(xc[:, 3:])).as_matrix()
-    qc = kin.ik_path(xc[:, :3], Rc_cmd, q_start)
-    Pc, Rc = _fk_all(kin, qc)
-    out["cartesian"] = Variant(
-        "cartesian", t_d, np.full(t_d.size, np.nan), qc, Pc, Rc, delayed.end_time
-    )
+    if "cartesian" in wanted:
+        xc = _shape_samples(x_at, shaper, t_d)
+        Rc_cmd = (r0 * Rotation.from_rotvec(xc[:, 3:])).as_matrix()
+        qc = kin.ik_path(xc[:, :3], Rc_cmd, q_start)
+        Pc, Rc = _fk_all(kin, qc)
+        out["cartesian"] = Variant(
+            "cartesian", t_d, np.full(t_d.size, np.nan), qc, Pc, Rc, delayed.end_time
+        )
     for v in out.values():
         v.deviation = path_deviation(path, v.positions, v.rotations)
     return out
