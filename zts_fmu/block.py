@@ -7,7 +7,9 @@ Difference equations (docs/ztd-discrete.md; k = (T - t_acc) / T, paper eq. 11):
 - clock-driven form (streaming rule): the block asks the planner for s and ds/dtau at
   tau_n = n h / k (a speed override of 1/k), keeps the samples in a ring buffer of
   m_N + 2 entries and outputs S_n = sum_i A_i p_i, p_i the cubic Hermite interpolant of
-  the samples at n h - t_i.
+  the samples at n h - t_i. With a planner latency L (the answer to a request arrives L
+  steps later: a Jacobi importer, or an interpolator that answers late) it announces
+  tau_{n+L} at step n and consumes y_n then; until the first answer it holds y_0.
 
 Both forms validate at construction and at segment load, then step without raising and
 without allocating arrays: state is a few Python floats and a preallocated ring buffer.
@@ -34,6 +36,7 @@ from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import (
     ZtdError,
+    check_planner_latency,
     check_step,
     check_t_acc,
     done_step,
@@ -61,6 +64,9 @@ class ZeroDelayShaper(Block):
     path : object with ``pose(s) -> (p, R)``, optional (segment form): adds the pose outputs
     kinematics : zts_fmu.kinematics.Kinematics, optional (with path): adds joint setpoints
     q_warm : array (nq,), IK start for the first sample (needed with kinematics)
+    planner_latency : int >= 0, clock form: steps between announcing a planner time and
+        receiving its answer (0: the same step, a Gauss-Seidel master; 1: a Jacobi
+        importer such as libcosim). The block announces tau_{n+L} at step n.
     name : str, block name
 
     Raises
@@ -89,6 +95,7 @@ class ZeroDelayShaper(Block):
         path=None,
         kinematics=None,
         q_warm=None,
+        planner_latency: int = 0,
         name: str = "ztd_shaper",
     ) -> None:
         if not isinstance(shaper, Shaper):
@@ -101,6 +108,9 @@ class ZeroDelayShaper(Block):
         if form not in ("segment", "clock"):
             raise ZtdError(f"form {form!r} is not 'segment' or 'clock'")
         h = check_step(h)
+        latency = check_planner_latency(planner_latency)
+        if latency and form != "clock":
+            raise ZtdError("planner_latency is a property of the clock form's planner")
         if not callable(t_acc):
             t_acc = float(t_acc)
             if not (math.isfinite(t_acc) and t_acc > shaper.duration):
@@ -141,6 +151,7 @@ class ZeroDelayShaper(Block):
         self.shaper = shaper
         self.h = h
         self.form = form
+        self.planner_latency = latency
         self.t_acc_policy = t_acc
         self.path = path
         self.kinematics = kinematics
@@ -167,6 +178,8 @@ class ZeroDelayShaper(Block):
         self.sdd = 0.0
         self.done = True
         self.status = StepStatus.OK
+        self._sample_status = StepStatus.OK  # what the newest planner sample looked like
+        self._sample_message = ""
         self._loaded = False
 
     # ---- segment load -----------------------------------------------------------------
@@ -223,7 +236,7 @@ class ZeroDelayShaper(Block):
             raise ZtdError(f"move duration T = {duration!r} s: it must be a finite number > 0")
         t_acc = self._resolve_t_acc(T, T)
         self._begin(T, t_acc, "streaming")
-        self.outputs["tau"][0] = 0.0
+        self.outputs["tau"][0] = self.tau_next()
 
     def _begin(self, T: float, t_acc: float, rule: str) -> None:
         self.duration = T
@@ -285,16 +298,23 @@ class ZeroDelayShaper(Block):
 
     # ---- clock form, streaming rule -----------------------------------------------------
     def tau_next(self) -> float:
-        """Clock form: planner time [s] whose s and ds/dtau the next push() needs."""
-        tau = self.n * self.h * self._inv_k
+        """Clock form: planner time [s] to announce at the current step.
+
+        With planner latency L this is tau_{n+L}: the push() L steps later needs its answer
+        (L = 0: the next push() itself).
+        """
+        tau = (self.n + self.planner_latency) * self.h * self._inv_k
         return tau if tau < self.duration else self.duration
 
     def push(self, s_tau: float, sd_tau: float) -> bool:
-        """Clock form: take the planner's s(tau) and ds/dtau at ``tau_next()``, shape one step.
+        """Clock form: take the planner's answer due now and shape one step.
 
+        The answer due at step n is s and ds/dtau at the tau_next() announced L steps
+        before (L = planner_latency; with L = 0 the one just read); at steps n < L no
+        answer is due and the inputs are ignored except at n = 0 (the planner at rest).
         Returns True with the sample at which the move is done. Reads ``self.s``,
         ``self.sd``, ``self.sdd`` afterwards; the samples match
-        ``ztd_shape(..., rule="streaming")``.
+        ``ztd_shape(..., rule="streaming", planner_latency=L)``.
         """
         self._shape_sample(self.n, s_tau, sd_tau)
         self.n += 1
@@ -306,6 +326,10 @@ class ZeroDelayShaper(Block):
         hd = self._hd
         if n * self.h * self._inv_k >= self.duration:
             sd_tau = 0.0  # the planner is at rest once tau reaches T
+        if n < self.planner_latency:  # no answer yet: the planner at rest at y_0
+            if n > 0:
+                s_tau = y[0]
+            sd_tau = 0.0
         if n == 0:  # samples before the start: the planner at rest at y_0
             for i in range(L):
                 y[i] = s_tau
@@ -373,7 +397,7 @@ class ZeroDelayShaper(Block):
             if status != StepStatus.OK:
                 raise KinematicsError(self.message)
         else:
-            self.outputs["tau"][0] = 0.0
+            self.outputs["tau"][0] = self.tau_next()
 
     def compute_outputs(self, n: int) -> None:
         """Clock form: shape step n from the planner's answer in s_plan and sd_plan.

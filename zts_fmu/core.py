@@ -158,6 +158,7 @@ class _Params(ctypes.Structure):
         ("n_impulses", ctypes.c_int),
         ("A", ctypes.c_double * MAX_IMPULSES),
         ("t", ctypes.c_double * MAX_IMPULSES),
+        ("planner_latency", ctypes.c_int),
     ]
 
 
@@ -168,6 +169,9 @@ class _Output(ctypes.Structure):
         ("s_ddot", ctypes.c_double),
         ("tau_request", ctypes.c_double),
         ("done", ctypes.c_int),
+        ("sample", ctypes.c_int),
+        ("sample_value", ctypes.c_double),
+        ("sample_ds", ctypes.c_double),
     ]
 
 
@@ -185,6 +189,7 @@ class _Core(ctypes.Structure):
         ("y", ctypes.c_double * MAX_BUFFER),
         ("hd", ctypes.c_double * MAX_BUFFER),
         ("y_rest", ctypes.c_double),
+        ("y_first", ctypes.c_double),
         ("out", _Output),
     ]
 
@@ -237,6 +242,7 @@ class CCore:
     move_duration : float > 0, T of the unshaped move [s]
     profile : {"quintic", "trapezoid", "external"} or 0/1/2
     ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
+    planner_latency : int >= 0, external profile: steps from a tau_request to its answer
 
     Raises
     ------
@@ -253,6 +259,7 @@ class CCore:
         move_duration: float,
         profile: str | int = "quintic",
         ramp_fraction: float = 0.25,
+        planner_latency: int = 0,
     ) -> None:
         self._lib = core_library()
         if isinstance(profile, str):
@@ -274,6 +281,7 @@ class CCore:
         p.ramp_fraction = float(ramp_fraction)
         p.profile = int(profile)
         p.n_impulses = len(amps)
+        p.planner_latency = int(planner_latency)
         for i, (a, t) in enumerate(zip(amps, times, strict=True)):
             p.A[i] = a
             p.t[i] = t
@@ -318,6 +326,10 @@ class CCore:
         """Advance one step h (the inputs matter only with the external profile)."""
         self._lib.ztd_step(self._ref, s_planner, s_dot_planner)
 
+    def sample_status(self) -> int:
+        """What the newest planner sample was: 0 OK, 1 clamped, 2 not finite (ztd_core.h)."""
+        return int(self._core.out.sample)
+
     def outputs(self) -> tuple[float, float, float, float, bool]:
         """(s, s_dot [1/s], s_ddot [1/s^2], tau_request [s], done) of the current sample."""
         o = self._core.out
@@ -349,17 +361,23 @@ class CCore:
         planner : tau [s] -> (s(tau), ds/dtau [1/s]), asked at the core's tau_request
         n_samples : number of shaped samples
 
+        The planner's answers reach the core ``planner_latency`` steps after the request
+        (a queue); before the first one arrives the planner answers at rest, at tau = 0.
+
         Returns
         -------
-        s, s_dot, s_ddot, done, tau : arrays of n_samples; tau[m] is the planner time of
-        sample m
+        s, s_dot, s_ddot, done, tau : arrays of n_samples; tau[m] is the planner time
+        announced at sample m
         """
         out = np.empty((n_samples, 5))
+        latency = int(self.params.planner_latency)
         self.start()
         o = self._core.out
+        pending = [planner(0.0)] * latency  # the planner at rest until answers arrive
         for m in range(n_samples):
             tau = o.tau_request
-            y, d = planner(tau)
+            pending.append(planner(tau))
+            y, d = pending.pop(0)
             self._lib.ztd_step(self._ref, y, d)
             out[m] = (o.s, o.s_dot, o.s_ddot, o.done, tau)
         return out[:, 0], out[:, 1], out[:, 2], out[:, 3].astype(bool), out[:, 4]

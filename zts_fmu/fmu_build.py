@@ -9,7 +9,8 @@ FMI 3) so that an importer can rebuild them.
 
 Models: the zero-time-delay shaper (``build_shaper_fmu``), a discrete linear plant
 (``build_lti_fmu``) and a trivial pass-through with the shaper's ports
-(``build_passthrough_fmu``, the benchmark's baseline).
+(``build_passthrough_fmu``, the benchmark's baseline), and a rest-to-rest planner
+(``build_planner_fmu``: tau -> s(tau), ds/dtau) for the shaper's external-planner form.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ __all__ = [
     "shaper_spec",
     "lti_spec",
     "passthrough_spec",
+    "planner_spec",
     "value_references",
     "render_config_h",
     "render_config_c",
@@ -54,6 +56,7 @@ __all__ = [
     "build_shaper_fmu",
     "build_lti_fmu",
     "build_passthrough_fmu",
+    "build_planner_fmu",
 ]
 
 GENERATION_TOOL = "zts fmu_build"
@@ -350,6 +353,7 @@ def _log_categories() -> list[str]:
     return [
         "  <LogCategories>",
         '    <Category name="logEvents" description="initialisation and other events"/>',
+        '    <Category name="logStatusWarning" description="warnings: corrected inputs"/>',
         '    <Category name="logStatusError" description="errors: bad values, bad calls"/>',
         "  </LogCategories>",
     ]
@@ -640,12 +644,14 @@ _SHAPER_FIELDS = (
     Field("s_ddot", "double"),
     Field("tau_request", "double"),
     Field("done", "int"),
+    Field("planner_latency", "int"),
 )
 
 _START_TEXT = (
     "a move starts where start is true and was false at the previous communication point; "
     "before the first step it counts as false, so true (the default) starts the move at "
-    "t = 0 and false waits for a later rising edge; a new edge restarts s from 0"
+    "t = 0 and false waits for a later rising edge; an edge while a move is running is "
+    "ignored with a warning, one after it ended starts the next move"
 )
 
 
@@ -657,6 +663,7 @@ def shaper_spec(
     move_duration: float = 1.0,
     profile: str | int = "quintic",
     ramp_fraction: float = 0.25,
+    planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
 ) -> ModelSpec:
     """The shaper FMU's table with the given values as start values.
@@ -669,6 +676,8 @@ def shaper_spec(
     move_duration : float > 0, T of the unshaped move [s]
     profile : "quintic", "trapezoid" or "external" (or 1, 2, 0)
     ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
+    planner_latency : int >= 0, external planner: steps from a tau_request to its answer
+        (0 under a Gauss-Seidel master, 1 under a Jacobi importer such as libcosim)
     model_identifier : C identifier
 
     Raises
@@ -732,6 +741,11 @@ def shaper_spec(
         V("done", "Boolean", "output", "discrete",
           "true once the started move has ended (S = 1 for the built-in profiles)", "done",
           depends_on=ins),
+        # last in the table so that the older variables keep their value references
+        V("planner_latency", "Int32", "parameter", "fixed",
+          "external planner: steps from a tau_request to its answer (0: the same "
+          "communication point, Gauss-Seidel; 1: a Jacobi importer); tau_request announces "
+          "tau_{n+L} [steps]", "planner_latency", start=(int(planner_latency),)),
     )  # fmt: skip
     return ModelSpec(
         model_identifier=model_identifier,
@@ -760,6 +774,7 @@ def build_shaper_fmu(
     move_duration: float = 1.0,
     profile: str | int = "quintic",
     ramp_fraction: float = 0.25,
+    planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
 ) -> BuiltFmu:
     """Build the zero-time-delay shaper FMU (arguments as ``shaper_spec``, plus the version
@@ -768,6 +783,96 @@ def build_shaper_fmu(
         shaper,
         step=step,
         t_acc=t_acc,
+        move_duration=move_duration,
+        profile=profile,
+        ramp_fraction=ramp_fraction,
+        planner_latency=planner_latency,
+        model_identifier=model_identifier,
+    )
+    return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir)
+
+
+# ---- the rest-to-rest planner -----------------------------------------------------------
+def planner_spec(
+    *,
+    step: float = 1e-3,
+    move_duration: float = 1.0,
+    profile: str | int = "quintic",
+    ramp_fraction: float = 0.25,
+    model_identifier: str = "ztd_planner",
+) -> ModelSpec:
+    """The planner FMU's table: input tau, outputs s(tau) and ds/dtau (direct feedthrough).
+
+    Parameters
+    ----------
+    step : float > 0, fixed step h [s]
+    move_duration : float > 0, T of the move [s]
+    profile : "quintic" or "trapezoid" (or 1, 2): the C core's built-in profiles
+    ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
+    model_identifier : C identifier
+
+    Raises
+    ------
+    FmuBuildError
+        A profile that is not quintic or trapezoid.
+    """
+    if profile not in _PROFILE_CODES or _PROFILE_CODES[profile] == 0:
+        raise FmuBuildError(f"profile = {profile!r}: the planner is quintic or trapezoid")
+    fields = (
+        Field("step_size", "double"),
+        Field("move_duration", "double"),
+        Field("ramp_fraction", "double"),
+        Field("profile", "int"),
+        Field("tau", "double"),
+        Field("s", "double"),
+        Field("s_dot", "double"),
+    )
+    V = Variable
+    variables = (
+        V("step_size", "Float64", "parameter", "fixed", "fixed step h [s]", "step_size",
+          start=(float(step),)),
+        V("move_duration", "Float64", "parameter", "fixed", "duration T of the move [s]",
+          "move_duration", start=(float(move_duration),)),
+        V("ramp_fraction", "Float64", "parameter", "fixed",
+          "trapezoid ramp time over T, in (0, 0.5]", "ramp_fraction",
+          start=(float(ramp_fraction),)),
+        V("profile", "Int32", "parameter", "fixed", "1 = quintic, 2 = trapezoid", "profile",
+          start=(_PROFILE_CODES[profile],)),
+        V("tau", "Float64", "input", "discrete", "planner time to evaluate, clamped to "
+          "[0, move_duration] [s]", "tau", start=(0.0,)),
+        V("s", "Float64", "output", "discrete", "s(tau), normalised arc length [1]", "s",
+          depends_on=("tau",)),
+        V("s_dot", "Float64", "output", "discrete", "ds/dtau at tau, 0 from T on [1/s]",
+          "s_dot", depends_on=("tau",)),
+    )  # fmt: skip
+    return ModelSpec(
+        model_identifier=model_identifier,
+        model_name="RestToRestPlanner",
+        description="Rest-to-rest segment planner: s(tau) and ds/dtau of a quintic or "
+        "trapezoidal profile at the requested planner time",
+        fields=fields,
+        variables=variables,
+        model_source="planner_model.c",
+        model_header="planner_model.h",
+        extra_sources=("ztd_core.c", "ztd_core.h"),
+        step=float(step),
+        stop_time=float(move_duration) + 0.5,
+    )
+
+
+def build_planner_fmu(
+    *,
+    fmi_version: int = 2,
+    out_dir: Path | str = ".",
+    step: float = 1e-3,
+    move_duration: float = 1.0,
+    profile: str | int = "quintic",
+    ramp_fraction: float = 0.25,
+    model_identifier: str = "ztd_planner",
+) -> BuiltFmu:
+    """Build the rest-to-rest planner FMU (arguments as ``planner_spec``)."""
+    spec = planner_spec(
+        step=step,
         move_duration=move_duration,
         profile=profile,
         ramp_fraction=ramp_fraction,

@@ -25,16 +25,21 @@ __all__ = [
     "time_scale",
     "check_t_acc",
     "check_step",
+    "check_planner_latency",
     "done_step",
     "impulse_grid",
     "streaming_weights",
     "ztd_shape",
     "delayed_shape",
     "DONE_TOL",
+    "MAX_PLANNER_LATENCY",
 ]
 
 DONE_TOL = 1e-9
 """Tolerance of the done test, in steps (docs/ztd-discrete.md)."""
+
+MAX_PLANNER_LATENCY = 1_000_000
+"""Largest planner latency [steps] (as ZTD_MAX_LATENCY in the C core)."""
 
 
 class ZtdError(ZtsError, ValueError):
@@ -66,6 +71,17 @@ def check_t_acc(t_acc: float, t_n: float, T: float) -> float:
             f"t_n = {t_n!r} s and the move duration T = {T!r} s"
         )
     return t_acc
+
+
+def check_planner_latency(latency) -> int:
+    """Validate the planner latency L [steps]: a whole number, 0 <= L <= MAX_PLANNER_LATENCY."""
+    if isinstance(latency, bool) or not isinstance(latency, (int, np.integer)):
+        raise ZtdError(f"planner_latency = {latency!r}: it must be a whole number of steps")
+    if not 0 <= int(latency) <= MAX_PLANNER_LATENCY:
+        raise ZtdError(
+            f"planner_latency = {latency!r} steps: it must be in 0..{MAX_PLANNER_LATENCY}"
+        )
+    return int(latency)
 
 
 def time_scale(T: float, t_acc: float) -> float:
@@ -152,6 +168,8 @@ def ztd_shape(
     t_acc: float,
     h: float,
     rule: str = "exact",
+    *,
+    planner_latency: int = 0,
 ) -> ZtdResult:
     """Zero-time-delay shaped profile at a fixed step, per docs/ztd-discrete.md.
 
@@ -163,6 +181,9 @@ def ztd_shape(
     h : float > 0, step [s]
     rule : "exact" (impulses at exact times) or "streaming" (one planner sample per step
         at tau_m = m h / k, cubic Hermite between samples)
+    planner_latency : int >= 0, streaming rule only: steps L between a request and its
+        answer; samples 1 .. L - 1 are never asked for, so the block holds the planner at
+        rest there (y_m = y_0, d_m = 0 for m < L; docs/ztd-discrete.md)
 
     Returns
     -------
@@ -173,7 +194,8 @@ def ztd_shape(
     Raises
     ------
     ZtdError
-        t_acc outside (t_n, T), a non-finite or non-positive step, an unknown rule.
+        t_acc outside (t_n, T), a non-finite or non-positive step, an unknown rule, a
+        planner latency that is not a whole number >= 0.
     """
     if not isinstance(shaper, Shaper):
         raise ShaperError(f"shaper must be a Shaper, got {type(shaper).__name__}")
@@ -183,6 +205,7 @@ def ztd_shape(
     t_acc = check_t_acc(t_acc, t_n, T)
     if rule not in ("exact", "streaming"):
         raise ZtdError(f"rule {rule!r} is not 'exact' or 'streaming'")
+    latency = check_planner_latency(planner_latency)
     k = time_scale(T, t_acc)  # paper eq. 11
     n_done = done_step(k, T, t_n, h, rule)
     n = np.arange(n_done + 1)
@@ -209,6 +232,10 @@ def ztd_shape(
         d = np.where(tau_raw >= T, 0.0, d)  # the planner is at rest once tau reaches T
         hd = h * (d * inv_k)  # h times the compressed slope
         hd[m_all < 0] = 0.0
+        if latency > 0:  # never requested before the first answer: the planner at rest
+            early = (m_all > 0) & (m_all < latency)
+            y[early] = y[off]
+            hd[m_all < latency] = 0.0
         for a_i, m_i, w in zip(A.tolist(), ms, weights, strict=True):
             j = n - m_i - 1 + off
             yj, dj, yk, dk = y[j], hd[j], y[j + 1], hd[j + 1]

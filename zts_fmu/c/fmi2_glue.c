@@ -140,6 +140,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
     }
     for (i = 0; i < nCategories; i++) {
         if (strcmp(categories[i], "logEvents") != 0 &&
+            strcmp(categories[i], "logStatusWarning") != 0 &&
             strcmp(categories[i], "logStatusError") != 0) {
             char buf[160];
             snprintf(buf, sizeof buf, "unknown log category \"%.100s\"", categories[i]);
@@ -346,6 +347,7 @@ static fmi2Status set_values(Instance *c, const char *fn, const fmi2ValueReferen
         }
     }
     c->dirty = 1;
+    c->s.inputs_set = 1;
     return fmi2OK;
 }
 
@@ -603,6 +605,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     double h, t, q;
     long long steps, k;
     char buf[300];
+    fmi2Status result = fmi2OK;
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK(c, "fmi2DoStep", MODE_STEP);
     h = model_step_size(&c->s);
@@ -625,12 +628,23 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     }
     refresh(c);
     for (k = 0; k < steps; k++) {
+        c->s.step_status = FMU_STEP_OK;
+        c->s.step_message[0] = '\0';
         model_do_step(&c->s);
         c->s.n += 1;
+        if (c->s.step_status == FMU_STEP_WARNING) {
+            log_msg(c, fmi2Warning, "logStatusWarning", c->s.step_message);
+            result = fmi2Warning;
+        } else if (c->s.step_status != FMU_STEP_OK) {
+            log_msg(c, fmi2Error, "logStatusError", c->s.step_message);
+            result = fmi2Error; /* the outputs keep the step's values for inspection */
+            break;
+        }
     }
     /* feedthrough outputs at t_{n+1} follow from the inputs held or set there */
     c->dirty = 1;
-    return fmi2OK;
+    c->s.inputs_set = 0;
+    return result;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component comp)

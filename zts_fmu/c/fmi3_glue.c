@@ -132,6 +132,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     }
     for (i = 0; i < nCategories; i++) {
         if (strcmp(categories[i], "logEvents") != 0 &&
+            strcmp(categories[i], "logStatusWarning") != 0 &&
             strcmp(categories[i], "logStatusError") != 0) {
             char buf[160];
             snprintf(buf, sizeof buf, "unknown log category \"%.100s\"", categories[i]);
@@ -429,6 +430,7 @@ static fmi3Status set_values(Instance *c, const char *fn, const fmi3ValueReferen
         return fail(c, fn, "nValues is larger than the total size of the variables");
     }
     c->dirty = 1;
+    c->s.inputs_set = 1;
     return fmi3OK;
 }
 
@@ -954,6 +956,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     double h, t, q;
     long long steps, k;
     char buf[300];
+    fmi3Status result = fmi3OK;
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK(c, "fmi3DoStep", MODE_STEP);
     h = model_step_size(&c->s);
@@ -976,16 +979,27 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     }
     refresh(c);
     for (k = 0; k < steps; k++) {
+        c->s.step_status = FMU_STEP_OK;
+        c->s.step_message[0] = '\0';
         model_do_step(&c->s);
         c->s.n += 1;
+        if (c->s.step_status == FMU_STEP_WARNING) {
+            log_msg(c, fmi3Warning, "logStatusWarning", c->s.step_message);
+            result = fmi3Warning;
+        } else if (c->s.step_status != FMU_STEP_OK) {
+            log_msg(c, fmi3Error, "logStatusError", c->s.step_message);
+            result = fmi3Error; /* the outputs keep the step's values for inspection */
+            break;
+        }
     }
     /* feedthrough outputs at t_{n+1} follow from the inputs held or set there */
     c->dirty = 1;
+    c->s.inputs_set = 0;
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
     if (lastSuccessfulTime) *lastSuccessfulTime = current_time(c);
-    return fmi3OK;
+    return result;
 }
 
 /* ---- scheduled execution: not provided ----------------------------------------------- */

@@ -45,7 +45,17 @@ typedef struct {
     ModelPrivate priv;
     int64_t n; /* steps since initialisation */
     double t0; /* start time [s] */
+    /* What the last model_do_step found, reported by the glue through the importer's
+     * logger and doStep's status: FMU_STEP_OK, or a warning (the step was taken, with a
+     * correction the message names) or an error (the step's output is not trustworthy). */
+    int step_status;
+    char step_message[FMU_MESSAGE_SIZE];
+    /* 1 when the importer set a variable since the last doStep (kept by the glue): a
+     * model whose input answers an earlier request can tell a new answer from a held one */
+    int inputs_set;
 } ModelState;
+
+enum { FMU_STEP_OK = 0, FMU_STEP_WARNING = 1, FMU_STEP_ERROR = 2 };
 
 /* Validate the parameters in s->v and reset to the initial state, outputs valid.
  * Returns 0, or -1 with a sentence naming the bad value in msg. */
@@ -54,7 +64,8 @@ int model_initialize(ModelState *s, char *msg, size_t size);
 /* The fixed step h [s] (valid after a successful model_initialize). */
 double model_step_size(const ModelState *s);
 
-/* One step h with the inputs held: x_{n+1} = f(x_n, u_n), then the outputs at t_{n+1}. */
+/* One step h with the inputs held: x_{n+1} = f(x_n, u_n), then the outputs at t_{n+1}.
+ * The glue clears step_status before the call; a model may set it with step_message. */
 void model_do_step(ModelState *s);
 
 /* Recompute the direct-feedthrough outputs after inputs were set (no-op without any). */

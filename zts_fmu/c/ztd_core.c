@@ -150,6 +150,12 @@ static ztd_status validate(const ztd_params *p, char *msg, size_t size)
         set_msg(msg, size, buf);
         return ZTD_ERR_STEP_SIZE;
     }
+    if (p->planner_latency < 0 || p->planner_latency > ZTD_MAX_LATENCY) {
+        snprintf(buf, sizeof buf, "planner_latency = %d steps: it must be in 0..%d",
+                 p->planner_latency, ZTD_MAX_LATENCY);
+        set_msg(msg, size, buf);
+        return ZTD_ERR_LATENCY;
+    }
     if (p->profile == ZTD_PROFILE_EXTERNAL) {
         double mn = floor(p->t[n - 1] / p->step_size + ZTD_GRID_TOL);
         if (mn + 2.0 > (double)ZTD_MAX_BUFFER) {
@@ -320,6 +326,16 @@ void ztd_reset(ztd_core *c, double s_rest)
     c->out.s_ddot = 0.0;
     c->out.tau_request = 0.0;
     c->out.done = 0;
+    c->out.sample = ZTD_SAMPLE_OK;
+    c->out.sample_value = s_rest;
+    c->out.sample_ds = 0.0;
+}
+
+/* The planner time announced at sample n: tau_{n+L}, clamped to T. */
+static double tau_announce(const ztd_core *c)
+{
+    const double tau = (double)(c->n + c->p.planner_latency) * c->p.step_size * c->inv_k;
+    return tau < c->p.move_duration ? tau : c->p.move_duration;
 }
 
 void ztd_start(ztd_core *c)
@@ -330,7 +346,7 @@ void ztd_start(ztd_core *c)
     if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
         /* the held output stays until sample 0 arrives; the planner starts at tau = 0 */
         c->y_rest = c->out.s;
-        c->out.tau_request = 0.0;
+        c->out.tau_request = tau_announce(c);
     } else {
         exact_outputs(c);
     }
@@ -347,6 +363,38 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
     const double tau_n = (double)n * p->step_size * c->inv_k;
     double s = 0.0, sd = 0.0, sdd = 0.0;
     int slot, i;
+    int status = ZTD_SAMPLE_OK;
+
+    c->out.sample_value = y_in;
+    c->out.sample_ds = dtau_in;
+    if (n < p->planner_latency) {
+        /* no answer has arrived yet: the planner at rest at y_0 */
+        if (n > 0) {
+            y_in = c->y_first;
+        }
+        dtau_in = 0.0;
+    } else if (!isfinite(y_in) || !isfinite(dtau_in)) {
+        /* hold the previous sample (at n = 0 the held rest value) */
+        status = ZTD_SAMPLE_NONFINITE;
+        y_in = n == 0 ? c->y_rest : c->y[(int)((n - 1) % L)];
+        dtau_in = 0.0;
+    } else if (n == 0) {
+        if (y_in < -ZTD_SAMPLE_TOL || y_in > 1.0 + ZTD_SAMPLE_TOL) {
+            status = ZTD_SAMPLE_CLAMPED;
+            y_in = y_in < 0.0 ? 0.0 : 1.0;
+            dtau_in = 0.0;
+        }
+    } else {
+        const double prev = c->y[(int)((n - 1) % L)];
+        if (y_in < c->y_first - ZTD_SAMPLE_TOL || y_in > 1.0 + ZTD_SAMPLE_TOL ||
+            y_in < prev - ZTD_SAMPLE_TOL) {
+            /* keep S monotonic and inside [0, 1]: the planner stands at the clamped value */
+            status = ZTD_SAMPLE_CLAMPED;
+            y_in = y_in < prev ? prev : (y_in > 1.0 ? 1.0 : y_in);
+            dtau_in = 0.0;
+        }
+    }
+    c->out.sample = status;
 
     if (n == 0) {
         /* samples before the start are the planner at rest: y_m = y_0, d_m = 0 */
@@ -354,6 +402,7 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
             c->y[i] = y_in;
             c->hd[i] = 0.0;
         }
+        c->y_first = y_in;
     }
     slot = (int)(n % L);
     c->y[slot] = y_in;
@@ -391,12 +440,9 @@ void ztd_step(ztd_core *c, double s_planner, double s_dot_planner)
         return; /* at rest: outputs hold */
     }
     if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
-        const double T = c->p.move_duration;
-        double tau_next;
         stream_eval(c, s_planner, s_dot_planner);
         c->n += 1;
-        tau_next = (double)c->n * c->p.step_size * c->inv_k; /* planner clock at 1/k */
-        c->out.tau_request = tau_next < T ? tau_next : T;
+        c->out.tau_request = tau_announce(c); /* planner clock at 1/k, L steps ahead */
     } else {
         c->n += 1;
         exact_outputs(c);

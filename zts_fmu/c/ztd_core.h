@@ -23,8 +23,11 @@
  *
  * Exact form: after ztd_start the outputs are S_0; the k-th ztd_step gives S_k.
  * Streaming form: after ztd_start the outputs are still the rest value and
- * out.tau_request = 0; the k-th ztd_step consumes sample k-1 (the planner evaluated at the
- * tau_request read before the call) and gives S_{k-1}.
+ * out.tau_request = tau_L; the k-th ztd_step consumes sample k-1 and gives S_{k-1}.
+ * With planner_latency L = 0 sample k-1 is the planner evaluated at the tau_request read
+ * before the call; with L > 0 it is the answer to the tau_request read L calls earlier
+ * (a Jacobi importer, L = 1), and the calls before the first answer take the planner at
+ * rest (the first call's input, slope 0).
  *
  * Nothing here allocates, and ztd_step never fails: all checks happen once in ztd_init.
  */
@@ -48,6 +51,12 @@ extern "C" {
 /* Size of the message buffer ztd_init fills on an error, including the terminating NUL. */
 #define ZTD_MESSAGE_SIZE 256
 
+/* Largest planner latency [steps] (as zts_fmu.ztd.MAX_PLANNER_LATENCY). */
+#define ZTD_MAX_LATENCY 1000000
+
+/* Slack on the planner's samples before they count as out of range or backwards [1]. */
+#define ZTD_SAMPLE_TOL 1e-9
+
 /* Tolerance on sum A_i = 1 (as zts_fmu.shaper.AMPLITUDE_SUM_TOL). */
 #define ZTD_AMPLITUDE_SUM_TOL 1e-12
 
@@ -69,8 +78,17 @@ typedef enum {
     ZTD_ERR_DURATION,      /* move_duration not finite or <= 0 */
     ZTD_ERR_T_ACC,         /* t_acc not in (t_N, move_duration) */
     ZTD_ERR_RAMP,          /* ramp_fraction not in (0, 0.5] (trapezoid) */
-    ZTD_ERR_BUFFER         /* streaming buffer m_N + 2 exceeds ZTD_MAX_BUFFER */
+    ZTD_ERR_BUFFER,        /* streaming buffer m_N + 2 exceeds ZTD_MAX_BUFFER */
+    ZTD_ERR_LATENCY        /* planner_latency not in 0..ZTD_MAX_LATENCY */
 } ztd_status;
+
+/* What the streaming form found in the newest planner sample (out.sample). */
+typedef enum {
+    ZTD_SAMPLE_OK = 0,
+    ZTD_SAMPLE_CLAMPED = 1,  /* outside [y_0 - tol, 1 + tol] or backwards by more than tol:
+                                clamped to [y_prev, 1], slope 0 */
+    ZTD_SAMPLE_NONFINITE = 2 /* s or ds/dtau not finite: the previous sample held, slope 0 */
+} ztd_sample_status;
 
 typedef struct {
     double step_size;     /* h > 0 [s] */
@@ -81,6 +99,7 @@ typedef struct {
     int n_impulses;       /* 1..ZTD_MAX_IMPULSES */
     double A[ZTD_MAX_IMPULSES]; /* amplitudes, sum 1 */
     double t[ZTD_MAX_IMPULSES]; /* times [s], t[0] = 0, strictly increasing */
+    int planner_latency;        /* streaming: steps from a request to its answer, >= 0 */
 } ztd_params;
 
 typedef struct {
@@ -89,6 +108,9 @@ typedef struct {
     double s_ddot;      /* d2S/dt2 [1/s^2] */
     double tau_request; /* streaming: planner time [s] of the sample the next ztd_step needs */
     int done;           /* 1 once the started move has ended (S = s_end), else 0 */
+    int sample;         /* streaming: a ztd_sample_status for the newest planner sample */
+    double sample_value; /* streaming: the planner's s as it arrived (before any clamp) */
+    double sample_ds;    /* streaming: the planner's ds/dtau as it arrived */
 } ztd_output;
 
 typedef struct {
@@ -105,6 +127,7 @@ typedef struct {
     double y[ZTD_MAX_BUFFER];       /* planner samples s(tau_m) */
     double hd[ZTD_MAX_BUFFER];      /* h times the compressed slope (ds/dtau)(tau_m) / k */
     double y_rest;                  /* held output before a streaming move */
+    double y_first;                 /* streaming: sample 0 of the running move (y_0) */
     ztd_output out;
 } ztd_core;
 

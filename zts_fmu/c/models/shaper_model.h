@@ -8,6 +8,7 @@ typedef struct {
     ztd_core core;  /* all the shaper's memory: fixed size, no heap */
     int prev_start; /* start at the previous communication point (edge detection) */
     int edge_taken; /* a move was started at the current communication point */
+    int edge_ignored; /* a rising edge came while a move was running (a warning) */
 } ModelPrivate;
 
 #endif /* SHAPER_MODEL_H */
