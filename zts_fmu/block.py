@@ -45,7 +45,10 @@ from zts_fmu.ztd import (
     time_scale,
 )
 
-__all__ = ["ZeroDelayShaper", "ZtdError"]
+__all__ = ["ZeroDelayShaper", "ZtdError", "SAMPLE_TOL"]
+
+SAMPLE_TOL = 1e-9
+"""Slack on planner samples before they count as out of range or backwards (ZTD_SAMPLE_TOL)."""
 
 TAccPolicy = float | Callable[..., float]
 
@@ -180,6 +183,8 @@ class ZeroDelayShaper(Block):
         self.status = StepStatus.OK
         self._sample_status = StepStatus.OK  # what the newest planner sample looked like
         self._sample_message = ""
+        self._edge_message = ""  # a begin() ignored while a move runs (a warning)
+        self._y_first = 0.0  # sample 0 of the running move
         self._loaded = False
 
     # ---- segment load -----------------------------------------------------------------
@@ -235,6 +240,13 @@ class ZeroDelayShaper(Block):
         if not (math.isfinite(T) and T > 0.0):
             raise ZtdError(f"move duration T = {duration!r} s: it must be a finite number > 0")
         t_acc = self._resolve_t_acc(T, T)
+        if self._loaded and self.n > 0 and not self.done:
+            # a drive does not jump back to the start of a path mid-move (as the FMU's start)
+            self._edge_message = (
+                f"t = {self.n * self.h!r} s (step {self.n}): a new move (T = {T!r} s) was "
+                "begun while the move is still running: it is ignored"
+            )
+            return
         self._begin(T, t_acc, "streaming")
         self.outputs["tau"][0] = self.tau_next()
 
@@ -314,9 +326,12 @@ class ZeroDelayShaper(Block):
         answer is due and the inputs are ignored except at n = 0 (the planner at rest).
         Returns True with the sample at which the move is done. Reads ``self.s``,
         ``self.sd``, ``self.sdd`` afterwards; the samples match
-        ``ztd_shape(..., rule="streaming", planner_latency=L)``.
+        ``ztd_shape(..., rule="streaming", planner_latency=L)``. ``self.status`` says
+        whether the sample was taken as it came (StepStatus.OK), clamped
+        (WARNING) or not finite (ERROR), with ``self.message``.
         """
         self._shape_sample(self.n, s_tau, sd_tau)
+        self.status = self._clock_status()
         self.n += 1
         return self.done
 
@@ -326,14 +341,19 @@ class ZeroDelayShaper(Block):
         hd = self._hd
         if n * self.h * self._inv_k >= self.duration:
             sd_tau = 0.0  # the planner is at rest once tau reaches T
+        status = StepStatus.OK
         if n < self.planner_latency:  # no answer yet: the planner at rest at y_0
             if n > 0:
                 s_tau = y[0]
             sd_tau = 0.0
+        else:
+            status, s_tau, sd_tau = self._check_sample(n, s_tau, sd_tau)
+        self._sample_status = status
         if n == 0:  # samples before the start: the planner at rest at y_0
             for i in range(L):
                 y[i] = s_tau
                 hd[i] = 0.0
+            self._y_first = s_tau
         slot = n % L
         y[slot] = s_tau
         hd[slot] = self.h * (sd_tau * self._inv_k)
@@ -355,6 +375,37 @@ class ZeroDelayShaper(Block):
         self.sd = dS
         self.sdd = ddS
         self.done = n >= self.n_done
+
+    def _check_sample(self, n: int, s_tau: float, sd_tau: float) -> tuple[int, float, float]:
+        """Planner sample n as the drive takes it: (status, s, ds/dtau) (as ztd_core.c).
+
+        Not finite: an error, the previous sample held with slope 0. Outside
+        [s_0 - 1e-9, 1 + 1e-9] or backwards by more than 1e-9: a warning, clamped to
+        [y_{n-1}, 1] with slope 0, so that S stays monotonic and inside [0, 1].
+        """
+        tol = SAMPLE_TOL
+        if not (math.isfinite(s_tau) and math.isfinite(sd_tau)):
+            held = 0.0 if n == 0 else self._y[(n - 1) % self._len]
+            self._sample_message = (
+                f"t = {n * self.h!r} s (step {n}): s_planner = {s_tau!r}, s_dot_planner = "
+                f"{sd_tau!r}: the planner's answer must be finite"
+            )
+            return StepStatus.ERROR, held, 0.0
+        if n == 0:
+            if -tol <= s_tau <= 1.0 + tol:
+                return StepStatus.OK, s_tau, sd_tau
+            clamped = 0.0 if s_tau < 0.0 else 1.0
+        else:
+            prev = self._y[(n - 1) % self._len]
+            if self._y_first - tol <= s_tau <= 1.0 + tol and s_tau >= prev - tol:
+                return StepStatus.OK, s_tau, sd_tau
+            clamped = prev if s_tau < prev else min(s_tau, 1.0)
+        self._sample_message = (
+            f"t = {n * self.h!r} s (step {n}): s_planner = {s_tau!r} is outside "
+            f"[s_0 - 1e-9, 1 + 1e-9] or runs backwards by more than 1e-9; clamped to "
+            f"{clamped!r}"
+        )
+        return StepStatus.WARNING, clamped, 0.0
 
     # ---- block contract (zts_fmu.contract) ----------------------------------------------
     def _write_outputs(self) -> int:
@@ -420,7 +471,21 @@ class ZeroDelayShaper(Block):
             self._compute_segment(self.n)
             return self._write_outputs()
         self.outputs["tau"][0] = self.tau_next()
-        return StepStatus.OK
+        return self._clock_status()
+
+    def _clock_status(self) -> int:
+        """The worst of the consumed sample's status and an ignored begin(), with message."""
+        status = self._sample_status
+        message = self._sample_message if status else ""
+        if self._edge_message:
+            if status == StepStatus.OK:
+                status = StepStatus.WARNING
+                message = self._edge_message
+            self._edge_message = ""
+        self._sample_status = StepStatus.OK
+        if status:
+            self.message = message
+        return status
 
     # ---- state --------------------------------------------------------------------------
     def get_state(self) -> tuple:
