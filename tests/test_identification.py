@@ -10,6 +10,7 @@ from modelica_like_models.tracker import linear_plant_traces
 from zts_fmu.identification import (
     IdentificationError,
     Mode,
+    _savgol_derivative,
     fit_free_vibration,
     free_vibration_velocity,
     identify_modes,
@@ -83,6 +84,45 @@ def test_eq13_joint_velocities_through_a_linear_map():
     jac = np.vstack([lever, np.zeros((3, 3))])
     qd = joint_velocities_from_tcp(t, q @ lever.T, q[0], lambda _q: jac)
     assert np.max(np.abs(qd - qd_true)) < 1e-9
+
+
+def test_savitzky_golay_derivative_equals_scipy():
+    from scipy.signal import savgol_filter
+
+    rng = np.random.default_rng(5)
+    for window, m in ((31, 4500), (31, 31), (5, 40), (7, 8)):
+        x = 1.8 + np.cumsum(rng.normal(0, 1e-3, (m, 3)), axis=0)
+        ref = savgol_filter(x, window, 3, deriv=1, delta=H, axis=0)
+        got = _savgol_derivative(x, window, H)
+        assert np.max(np.abs(got - ref)) <= 1e-11 * np.max(np.abs(ref)), (window, m)
+
+
+def test_per_sample_jacobians_equal_one_lstsq_per_sample():
+    # the stacked solve of eq. 13 against numpy's lstsq row by row: a square, a tall
+    # (6 x 3, least squares) and a rank-deficient Jacobian (minimum-norm solution)
+    rng = np.random.default_rng(6)
+    t = np.arange(0.0, 0.3, H)
+    p = np.cumsum(rng.normal(0, 1e-4, (t.size, 3)), axis=0)
+    q = rng.normal(size=(t.size, 3))
+    v = _savgol_derivative(p, 31, H)
+    twist = np.column_stack([v, np.zeros_like(v)])
+
+    def square(qi):
+        diag = np.diag(np.r_[2.0 + np.cos(qi), 1.0, 1.0, 1.0])
+        return diag + 0.1 * np.outer(np.r_[qi, qi], np.ones(6))
+
+    def tall(qi):
+        return np.vstack([np.diag(1.0 + qi**2), np.outer(np.ones(3), qi)])
+
+    def flat(qi):
+        return np.column_stack([tall(qi)[:, :2], tall(qi)[:, :1]])
+
+    for jac in (square, tall, flat):
+        got = joint_velocities_from_tcp(t, p, q, jac)
+        ref = np.array(
+            [np.linalg.lstsq(jac(qi), twist[i], rcond=None)[0] for i, qi in enumerate(q)]
+        )
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
 
 
 def test_flat_noise_and_rigid_traces_give_no_mode():

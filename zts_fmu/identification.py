@@ -157,6 +157,28 @@ def _smoothing_window(h: float, window_s: float) -> int:
     return n
 
 
+def _savgol_derivative(x: np.ndarray, window: int, delta: float) -> np.ndarray:
+    """First derivative of a cubic Savitzky-Golay fit along axis 0 (odd ``window``).
+
+    What ``scipy.signal.savgol_filter(x, window, 3, deriv=1, delta=delta, axis=0)`` gives
+    (mode "interp": the first and last half windows take the derivative of the cubic
+    fitted to the first and last whole window), in numpy alone: scipy.signal costs about
+    half a second to import, more than the whole identification.
+    """
+    half = window // 2
+    u = np.arange(window, dtype=float) - half  # centred: a well-conditioned Vandermonde
+    fit = np.linalg.pinv(np.vander(u, 4, increasing=True))  # samples -> cubic coefficients
+    # d/du of c0 + c1 u + c2 u^2 + c3 u^3 at each position of the window
+    slope = np.column_stack([np.zeros(window), np.ones(window), 2.0 * u, 3.0 * u * u]) @ fit
+    out = np.empty_like(x)
+    windows = np.lib.stride_tricks.sliding_window_view(x, window, axis=0)  # (m - w + 1, .., w)
+    out[half : x.shape[0] - half] = windows @ slope[half]
+    out[:half] = slope[:half] @ x[:window]
+    out[x.shape[0] - half :] = slope[half + 1 :] @ x[-window:]
+    out /= delta
+    return out
+
+
 def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -> np.ndarray:
     """Joint velocities from a TCP position trace, angular velocity taken as zero (eq. 13).
 
@@ -176,8 +198,6 @@ def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -
     -------
     (m, n) joint velocities [rad/s]
     """
-    from scipy.signal import savgol_filter
-
     t, h = _check_time(t)
     p = np.asarray(p, dtype=float)
     if p.ndim != 2 or p.shape != (t.size, 3):
@@ -188,7 +208,7 @@ def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -
     win = _smoothing_window(h, smooth_s)
     if win >= t.size:
         raise IdentificationError(f"trace of {t.size} samples is shorter than the smoothing")
-    v = savgol_filter(p, win, 3, deriv=1, delta=h, axis=0)
+    v = _savgol_derivative(p, win, h)
     jac = _jacobian_of(kinematics)
     q = np.asarray(q, dtype=float)
     if not np.all(np.isfinite(q)):
@@ -202,9 +222,24 @@ def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -
         return np.linalg.lstsq(jq, twist, rcond=None)[0].T
     if q.shape[0] != t.size:
         raise IdentificationError(f"per-sample q must have {t.size} rows, got {q.shape[0]}")
-    return np.array(
-        [np.linalg.lstsq(jac(qi), twist[:, i], rcond=None)[0] for i, qi in enumerate(q)]
-    )
+    jacs = np.array([np.asarray(jac(qi), dtype=float) for qi in q])
+    if jacs.ndim != 3 or jacs.shape[1] != 6:
+        raise IdentificationError(f"Jacobians must be 6 x n, got shape {jacs.shape[1:]}")
+    return _lstsq_stacked(jacs, twist.T)
+
+
+def _lstsq_stacked(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Minimum-norm least squares of each a[i] x[i] = b[i], all at once: (m, r, n), (m, r).
+
+    What ``numpy.linalg.lstsq(a[i], b[i], rcond=None)`` gives per row (singular values
+    below eps max(r, n) times the largest count as zero), by one stacked SVD instead of m
+    calls.
+    """
+    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    ub = np.matmul(np.swapaxes(u, 1, 2), b[:, :, None])[:, :, 0]
+    keep = s > (np.finfo(float).eps * max(a.shape[1:])) * s[:, :1]
+    coef = np.divide(ub, s, out=np.zeros_like(ub), where=keep)
+    return np.matmul(np.swapaxes(vt, 1, 2), coef[:, :, None])[:, :, 0]
 
 
 def free_vibration_start(t, p, *, start_fraction: float = 1e-3) -> float:
