@@ -250,6 +250,21 @@ class PathIk(Block):
                 for p in paths
             }
             self._R0 = {id(p): np.asarray(p.pose(0.0)[1], dtype=float) for p in paths}
+            # Rodrigues' matrices of each path's constant rotation axis, made once
+            self._rodrigues = {}
+            for p in paths:
+                w = self._w_s[id(p)]
+                wn = float(np.linalg.norm(w))
+                if wn == 0.0:
+                    continue
+                k = w / np.linalg.norm(w)
+                K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+                self._rodrigues[id(p)] = (wn, K, K @ K)
+            self._eye3 = np.eye(3)
+            self._stencil = np.empty(3)
+            from scipy.linalg.lapack import dgetrf, dgetrs
+
+            self._dgetrf, self._dgetrs = dgetrf, dgetrs
 
     def _pose_rates(self, path, s: float):
         # One vectorised call for p(s) and a 3-point stencil: scipy's Slerp costs ~90 us a
@@ -257,16 +272,18 @@ class PathIk(Block):
         # turns at the constant world rate w_s), cross-checked against path.rotations in tests.
         e = self._e
         s0 = min(max(s, e), 1.0 - e)
-        pts = path.positions(np.array([s, s0 - e, s0 + e]))
+        st = self._stencil
+        st[0], st[1], st[2] = s, s0 - e, s0 + e
+        pts = path.positions(st)
         w = self._w_s[id(path)]
         R0 = self._R0[id(path)]
-        th = float(np.linalg.norm(w)) * s
+        rod = self._rodrigues.get(id(path))
+        th = 0.0 if rod is None else rod[0] * s
         if th == 0.0:
             R = R0
         else:
-            k = w / np.linalg.norm(w)
-            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-            R = (np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)) @ R0
+            _, K, KK = rod
+            R = (self._eye3 + math.sin(th) * K + (1.0 - math.cos(th)) * KK) @ R0
         p = pts[0]
         dp = (pts[2] - pts[1]) / (2 * e)
         ps0 = pts[0] if s0 == s else path.positions(np.array([s0]))[0]
@@ -303,11 +320,15 @@ class PathIk(Block):
             self.outputs["qdd"][:] = 0.0
             return
         pin = self._pin
-        J = self.kinematics.jacobian(self._q)
+        J = self.kinematics.last_jacobian()  # at the solution just found: no recomputation
+        # one LU factorisation of J for both solves (LAPACK getrf/getrs, as numpy's solve)
+        lu, piv, info = self._dgetrf(J)
+        if info != 0:
+            raise np.linalg.LinAlgError("Singular matrix")  # what numpy's solve raises
         twist = self._twist
         twist[:3] = dp * sd
         twist[3:] = w_s * sd
-        qd = np.linalg.solve(J, twist)
+        qd = self._dgetrs(lu, piv, twist)[0]
         # dJ/dt q': the frame's classical acceleration with q'' = 0
         pin.forwardKinematics(self._model, self._data, self._q, qd, self._zero)
         drift = pin.getFrameClassicalAcceleration(
@@ -316,7 +337,7 @@ class PathIk(Block):
         twist[:3] = ddp * sd * sd + dp * sdd - drift.linear
         twist[3:] = w_s * sdd - drift.angular
         self.outputs["qd"][:] = qd
-        self.outputs["qdd"][:] = np.linalg.solve(J, twist)
+        self.outputs["qdd"][:] = self._dgetrs(lu, piv, twist)[0]
 
     def reset(self) -> None:
         # at rest at the start pose: what a Jacobi master hands on before the first update
@@ -433,10 +454,9 @@ class TcpTracker(Block):
         self._rng = np.random.default_rng(self.seed)
 
     def compute_outputs(self, n: int) -> None:
-        p, _R = self.kinematics.fk(self.inputs["q"])
-        self.outputs["p_true"][:] = p
+        p = self.kinematics.position(self.inputs["q"], self.outputs["p_true"])
         if self.sigma:
-            self.outputs["p"][:] = p + self._rng.normal(0.0, self.sigma, 3)
+            np.add(p, self._rng.normal(0.0, self.sigma, 3), out=self.outputs["p"])
         else:
             self.outputs["p"][:] = p
 

@@ -244,7 +244,8 @@ def build_setup(sc: Scenario) -> Setup:
 
 
 def _baselines(setup: Setup) -> dict:
-    # joint and Cartesian shaping of paper Fig. 1 (zts_fmu.paths), computed once
+    # joint and Cartesian shaping of paper Fig. 1 (zts_fmu.paths), computed once; the
+    # other commands of Fig. 1 run in the loop, so their offline IK is skipped
     if not setup.baselines:
         from zts_fmu.paths import compare_variants
 
@@ -256,6 +257,7 @@ def _baselines(setup: Setup) -> dict:
             setup.h,
             setup.kinematics,
             setup.q_start,
+            variants=("joint", "cartesian"),
         )
     return setup.baselines
 
@@ -265,8 +267,12 @@ def _fk_rows(kin, q: np.ndarray) -> np.ndarray:
     out = np.empty((q.shape[0], 3))
     same = np.zeros(q.shape[0], dtype=bool)
     same[1:] = np.all(q[1:] == q[:-1], axis=1)  # a command at rest repeats its row
+    position = kin.position
     for i in range(q.shape[0]):
-        out[i] = out[i - 1] if same[i] else kin.fk(q[i])[0]
+        if same[i]:
+            out[i] = out[i - 1]
+        else:
+            position(q[i], out[i])
     return out
 
 
