@@ -8,6 +8,11 @@ Rows, measured in one run:
   spaced times, t_n from 0.3 to 1.5 damped periods), the shortest feasible result kept.
 Each prints the median wall time over repeats and the duration it found.
 
+A second table times zts si() on wide bands (a robot's modes spread over its poses), where
+local optima multiply: 1-10 Hz with 8 impulses (V0 0.15 and 0.05), 2-8 Hz with 4, 3-6 Hz
+with 3, and a truly infeasible spec (2 impulses, V0 0.01, +-40 %, zeta 0), with the SLSQP
+solves each took.
+
 Run: python benchmarks/bench_si_design.py [--repeats N]
 """
 
@@ -23,8 +28,17 @@ from scipy.optimize import minimize
 
 from zts_fmu.analysis import worst_residual
 from zts_fmu.design import si
+from zts_fmu.errors import ShaperError
 
 F0, ZETA, BAND, V0, N, M = 4.5, 0.05, (3.6, 5.4), 0.15, 3, 31
+# Wide-band specs: (label, band [Hz], impulses, zeta, V0).
+WIDE = [
+    ("1-10 Hz, n 8, V0 0.15", (1.0, 10.0), 8, 0.05, 0.15),
+    ("1-10 Hz, n 8, V0 0.05", (1.0, 10.0), 8, 0.05, 0.05),
+    ("2-8 Hz, n 4, zeta 0.1", (2.0, 8.0), 4, 0.1, 0.15),
+    ("3-6 Hz, n 3", (3.0, 6.0), 3, 0.05, 0.15),
+    ("2.7-6.3 Hz, n 2, V0 0.01, zeta 0", (2.7, 6.3), 2, 0.0, 0.01),
+]
 
 
 def plain_multistart() -> tuple[float, float]:
@@ -104,6 +118,26 @@ def main() -> None:
         f"dense-grid worst V of zts si() (1000 points): "
         f"{worst_residual(d.shaper, BAND, ZETA, num=1000):.5f}"
     )
+
+    print()
+    print("zts si() on wide bands")
+    print(f"{'spec':44s} {'median [ms]':>12s} {'repeats':>8s} {'t_n [s]':>10s} {'worst V':>9s}")
+    for label, band, n, zeta, v0 in WIDE:
+
+        def run(band=band, n=n, zeta=zeta, v0=v0):
+            try:
+                return si(zeta=zeta, vtol=v0, band=band, impulses=n)
+            except ShaperError as exc:
+                return exc
+
+        t, out = median_time(run, slow)
+        if isinstance(out, ShaperError):
+            tried = str(out).split(" after ")[1].split(";")[0]
+            tail = f"{'infeasible':>10s} {'-':>9s}  ({tried})"
+        else:
+            solves = out.info["solves"]
+            tail = f"{out.shaper.duration:10.5f} {out.worst_residual:9.4f}  ({solves} solves)"
+        print(f"{label:44s} {1e3 * t:12.2f} {slow:8d} {tail}")
 
 
 if __name__ == "__main__":

@@ -249,12 +249,45 @@ def test_si_free_impulses_5_percent_figure():
     assert d.worst_residual <= 0.05 + 1e-3
 
 
-def test_si_wide_band_reaches_the_short_optimum():
-    # 2-8 Hz with 4 impulses: 200 random SLSQP starts find 0.5219 s; the structured
-    # starts alone stop in a local optimum at 0.7265 s, so this needs the wide-band search.
-    d = si(vtol=0.15, zeta=0.1, band=(2.0, 8.0), impulses=4)
-    assert d.worst_residual <= 0.15 + 1e-3
-    assert d.shaper.duration == pytest.approx(0.5219, abs=2e-3)
+# Wide bands (a robot's modes spread over its poses). Bounds: the shortest t_n of 100
+# seeded random SLSQP starts (numpy default_rng(12345), amplitudes on the simplex, times up
+# to n periods of the band's middle, each refined against a 1000-point grid), 0.74 s for
+# 1-10 Hz being the figure the structured starts alone once missed (reported infeasible).
+WIDE_CASES = [
+    # (band [Hz], impulses, zeta, V0, multi-start best t_n [s])
+    ((1.0, 10.0), 8, 0.05, 0.15, 0.73894),
+    ((2.0, 8.0), 4, 0.1, 0.15, 0.52190),
+    ((3.0, 6.0), 3, 0.05, 0.15, 0.21265),
+]
+
+
+@pytest.mark.parametrize(("band", "n", "zeta", "v0", "reference"), WIDE_CASES)
+def test_si_wide_band_is_feasible_and_as_short_as_multistart(band, n, zeta, v0, reference):
+    d = si(vtol=v0, zeta=zeta, band=band, impulses=n)
+    assert d.shaper.n == n
+    assert np.all(d.shaper.amplitudes > 0) and np.all(np.diff(d.shaper.times) > 0)
+    fd = np.linspace(*band, 20 * d.samples)
+    assert residual_vibration(d.shaper, fd, zeta).max() <= v0 + 1e-3
+    assert worst_residual(d.shaper, band, zeta, num=2000) <= v0 + 1e-3
+    assert d.shaper.duration <= reference + 1e-4
+
+
+def test_si_structured_starts_alone_miss_the_wide_band_optimum():
+    # 2-8 Hz, 4 impulses: no structured start reaches a feasible point, so the optimum
+    # above comes from the wider search; limited to them the report is an honest one.
+    with pytest.raises(ShaperError, match="from 4 structured ZV-D/EI starts;"):
+        si(vtol=0.15, zeta=0.1, band=(2.0, 8.0), impulses=4, starts=4)
+
+
+def test_si_truly_infeasible_wide_spec_says_what_was_tried():
+    # Two impulses, zeta = 0: V = |1 - a + a exp(j w t_2)|. V <= 0.01 at one w needs
+    # |1 - 2a| <= 0.01 and w t_2 within 0.03 rad of an odd multiple of pi; over +-40 %
+    # w t_2 spans (1.4 - 0.6) w0 t_2, more than 0.06 rad unless t_2 < 0.06 / (0.8 w0),
+    # where w t_2 < pi. So no 2-impulse shaper of any duration meets it.
+    with pytest.raises(ShaperError, match="infeasible") as err:
+        si(4.5, 0.0, 0.01, fraction=0.4, impulses=2)
+    msg = str(err.value)
+    assert "random starts" in msg and "continuation" in msg and "more impulses" in msg
 
 
 def test_si_damping_range_holds_its_worst_case():

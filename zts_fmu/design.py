@@ -44,7 +44,9 @@ VERIFY_FACTOR = 10  # dense verification grid: at least this many times the desi
 MIN_VERIFY_POINTS = 1000
 # SI's worst V on the dense grid may exceed V0 by this much before the samples are refined.
 SI_VERIFY_SLACK = 1e-4
-SI_RANDOM_STARTS = 24  # fallback starts when the structured ones find nothing feasible
+SI_RANDOM_STARTS = 32  # seeded random starts: wide bands, or when the structured ones fail
+SI_WIDE_BAND = 0.6  # (f_hi - f_lo) / f over which a band counts as wide (+-30 %)
+SI_CONFIRM = 4  # wide bands: feasible results needed before the best is taken as found
 
 
 @dataclass(frozen=True)
@@ -444,6 +446,121 @@ def _si_starts(n: int, f0: float, z0: float, v0: float, lo: float, hi: float):
     return starts
 
 
+class _SIProblem:
+    """Paper eq. 9 with n impulses and tolerance V0, times in units of ``td``.
+
+    ``solve`` runs SLSQP on given samples (w td, zeta); ``polish`` repeats it with the worst
+    points of a dense grid added to the samples until the dense grid meets V0.
+    """
+
+    tmin = 1e-6  # strictly increasing times, paper eq. 4
+    amin = 1e-9
+
+    def __init__(self, n: int, v0: float, use_gradients: bool = True):
+        self.n, self.v0, self.v02 = n, v0, v0 * v0
+        self.use_gradients = use_gradients
+        nt = n - 1
+        # Linear pieces: sum A = 1, t_{i+1} - t_i >= tmin (times start at t_2; t_1 = 0).
+        self.dmat = np.zeros((nt, n + nt))
+        for i in range(nt):
+            self.dmat[i, n + i] = 1.0
+            if i > 0:
+                self.dmat[i, n + i - 1] = -1.0
+        self.obj_grad = np.zeros(n + nt)
+        self.obj_grad[-1] = 1.0
+        # Upper time bound keeps SLSQP's trial steps away from overflowing exp() terms.
+        self.bounds = [(self.amin, 1.0)] * n + [(self.tmin, 10.0 * n)] * nt
+        self.solves = 0
+
+    def solve(self, x0: np.ndarray, w: np.ndarray, z: np.ndarray):
+        from scipy.optimize import minimize
+
+        n, nt, v02, dmat = self.n, self.n - 1, self.v02, self.dmat
+        self.solves += 1
+        # SLSQP asks for the constraint and its Jacobian at the same x: compute both once.
+        cache: dict = {}
+
+        def v2g(x):
+            key = x.tobytes()
+            if key not in cache:
+                cache.clear()
+                cache[key] = _v2_grad(x, n, w, z)
+            return cache[key]
+
+        cons = [
+            {
+                "type": "eq",
+                "fun": lambda x: np.sum(x[:n]) - 1.0,
+                "jac": (lambda x: np.concatenate((np.ones(n), np.zeros(nt)))),
+            },
+            {
+                "type": "ineq",
+                "fun": lambda x: dmat @ x - self.tmin,
+                "jac": (lambda x: dmat),
+            },
+            {
+                "type": "ineq",
+                "fun": lambda x: (v02 - v2g(x)[0]) / v02,
+                "jac": (lambda x: -v2g(x)[1] / v02),
+            },
+        ]
+        if not self.use_gradients:
+            for c in cons:
+                c.pop("jac")
+        return minimize(
+            lambda x: x[-1],
+            x0,
+            jac=(lambda x: self.obj_grad) if self.use_gradients else None,
+            method="SLSQP",
+            bounds=self.bounds,
+            constraints=cons,
+            options={"maxiter": 300, "ftol": 1e-12},
+        )
+
+    def polish(self, x0, w_s, z_s, w_d, z_d, nz: int = 1, rounds: int = 4, vtol=None):
+        """SLSQP with exchange steps; (x, worst V on the dense grid) or None if infeasible.
+
+        The dense grid runs over frequency, with ``nz`` damping values at each frequency;
+        ``vtol`` replaces V0 for this call (continuation in the tolerance).
+        """
+        saved = self.v0
+        if vtol is not None:
+            self.v0, self.v02 = vtol, vtol * vtol
+        try:
+            return self._polish(x0, w_s, z_s, w_d, z_d, nz, rounds)
+        finally:
+            self.v0, self.v02 = saved, saved * saved
+
+    def _polish(self, x0, w_s, z_s, w_d, z_d, nz, rounds):
+        n, v0, v02 = self.n, self.v0, self.v02
+        w_cur, z_cur = w_s, z_s
+        for _ in range(rounds):
+            x = self.solve(x0, w_cur, z_cur).x
+            # SLSQP may stop on "positive directional derivative" at a feasible optimum it
+            # cannot polish further: judge the point itself, not the status.
+            if not (
+                np.all(np.isfinite(x))
+                and np.max(_v2_grad(x, n, w_cur, z_cur)[0]) <= v02 * (1 + 1e-6)
+                and abs(np.sum(x[:n]) - 1.0) < 1e-8
+            ):
+                return None
+            vd = np.sqrt(_v2_grad(x, n, w_d, z_d)[0])
+            if np.max(vd) <= v0 + SI_VERIFY_SLACK:
+                return x, float(np.max(vd))
+            # Exchange step: the dense grid's worst points, and every local peak above
+            # V0, join the samples.
+            vm = vd.reshape(-1, nz)
+            vf = vm.max(axis=1)
+            vp = np.concatenate(([-np.inf], vf, [-np.inf]))
+            peaks = np.flatnonzero((vf > v0) & (vf >= vp[:-2]) & (vf >= vp[2:]))
+            over = peaks * nz + np.argmax(vm[peaks], axis=1)
+            worst = np.union1d(np.argsort(vd)[-3:], over)
+            w_cur = np.concatenate((w_cur, w_d[worst]))
+            z_cur = np.concatenate((z_cur, z_d[worst]))
+            x0 = x
+        return None
+
+
 def si(
     freq: float | None = None,
     zeta: float = 0.0,
@@ -463,13 +580,23 @@ def si(
 
     Minimises t_n subject to A_i > 0, sum A_i = 1, t_{i+1} > t_i and V(w_j, D) <= V0 on
     ``samples`` frequencies spread evenly over the band (paper eq. 9) with scipy's SLSQP
-    and analytic gradients, from several starts (EI-like, ZV-D^k, squeezed; on bands of
-    +-30 % and wider also one designed at the geometric mean and seeded random ones, which
-    are otherwise only a fallback); the shortest feasible result wins, and the search
-    stops early once two starts reach the same t_n. With a damping range, V is constrained
-    on a grid of damping too, so the design holds for the worst case of the range. The
-    result is then checked on a dense grid (>= 10 x the samples); where it exceeds V0 the
-    worst points are added to the samples and the design is repeated.
+    and analytic gradients. Each result is checked on a dense grid (>= 10 x the samples);
+    where it exceeds V0, the grid's worst points and every local peak above V0 join the
+    samples and the design is repeated (up to 4 rounds). With a damping range, V is
+    constrained on a grid of damping too, so the design holds for the worst case of the
+    range. The shortest verified result of these searches wins:
+
+    1. structured starts (EI-like, ZV-D^(n-2), squeezed; on wide bands, +-30 % and more,
+       also one at the band's geometric mean); on narrow bands the search stops once two
+       starts reach the same t_n;
+    2. on wide bands, or when step 1 found nothing, seeded random starts (up to 32); on a
+       wide band until the best t_n has been reached twice among >= 4 feasible results,
+       elsewhere until the first feasible one;
+    3. when nothing is feasible yet, or a wide band's best is still unconfirmed,
+       continuation in band width: the design of a +-5 % band around the geometric centre,
+       widened geometrically to the full band, each step warm-started from the last.
+
+    Only when all of them fail is the specification reported infeasible.
 
     Parameters
     ----------
@@ -484,19 +611,20 @@ def si(
     zeta_samples : int >= 2, damping samples across ``zeta_range``
     verify_points : int or None, dense grid points (default max(1000, 10 m))
     use_gradients : bool, give SLSQP the analytic Jacobians (False: finite differences)
-    starts : int or None, how many initial guesses to try (default all)
+    starts : int or None, how many structured starts to try, and nothing else (default
+        all, then steps 2 and 3)
 
     Returns
     -------
-    Design, with ``worst_residual`` on the dense grid
+    Design, with ``worst_residual`` on the dense grid; ``info`` holds the number of SLSQP
+    solves and the searches that ran
 
     Raises
     ------
     ShaperError
-        On a bad value, or when no n-impulse shaper meets V0 on the band (infeasible).
+        On a bad value, or when no n-impulse shaper meeting V0 on the band was found by any
+        of the searches (infeasible); the message lists what was tried.
     """
-    from scipy.optimize import minimize
-
     lo, hi, f0 = resolve_band(freq, band, fraction)
     if zeta_range is not None:
         zlo, zhi = _check_zeta_range(zeta_range)
@@ -522,125 +650,92 @@ def si(
     # Times are optimised in units of the damped period (V depends on w t only), so the
     # problem is equally well scaled at 0.5 Hz and at 50 Hz.
     td = _damped_period(f0, z_mid)
-    fs = np.linspace(lo, hi, m)
-    w_s = np.repeat(2.0 * math.pi * td * fs, zs.size)
-    z_s = np.tile(zs, fs.size)
-    fd = np.linspace(lo, hi, nverify)
-    wd_grid = np.repeat(2.0 * math.pi * td * fd, zdense.size)
-    zd_grid = np.tile(zdense, fd.size)
-    v02 = v0 * v0
-    tmin = 1e-6  # strictly increasing times, paper eq. 4
-    amin = 1e-9
 
-    # Linear pieces: sum A = 1, t_{i+1} - t_i >= tmin (times start at t_2; t_1 = 0).
-    nt = n - 1
-    dmat = np.zeros((nt, n + nt))
-    for i in range(nt):
-        dmat[i, n + i] = 1.0
-        if i > 0:
-            dmat[i, n + i - 1] = -1.0
-    obj_grad = np.zeros(n + nt)
-    obj_grad[-1] = 1.0
-    # Upper time bound keeps SLSQP's trial steps away from overflowing exp() terms.
-    bounds = [(amin, 1.0)] * n + [(tmin, 10.0 * n)] * nt
-
-    def solve(x0, w, z):
-        # SLSQP asks for the constraint and its Jacobian at the same x: compute both once.
-        cache: dict = {}
-
-        def v2g(x):
-            key = x.tobytes()
-            if key not in cache:
-                cache.clear()
-                cache[key] = _v2_grad(x, n, w, z)
-            return cache[key]
-
-        cons = [
-            {
-                "type": "eq",
-                "fun": lambda x: np.sum(x[:n]) - 1.0,
-                "jac": (lambda x: np.concatenate((np.ones(n), np.zeros(nt)))),
-            },
-            {
-                "type": "ineq",
-                "fun": lambda x: dmat @ x - tmin,
-                "jac": (lambda x: dmat),
-            },
-            {
-                "type": "ineq",
-                "fun": lambda x: (v02 - v2g(x)[0]) / v02,
-                "jac": (lambda x: -v2g(x)[1] / v02),
-            },
-        ]
-        if not use_gradients:
-            for c in cons:
-                c.pop("jac")
-        return minimize(
-            lambda x: x[-1],
-            x0,
-            jac=(lambda x: obj_grad) if use_gradients else None,
-            method="SLSQP",
-            bounds=bounds,
-            constraints=cons,
-            options={"maxiter": 300, "ftol": 1e-12},
+    def grids(b_lo: float, b_hi: float):
+        """Design samples and dense grid over [b_lo, b_hi] as (w td, zeta) pairs."""
+        fs = np.linspace(b_lo, b_hi, m)
+        fd = np.linspace(b_lo, b_hi, nverify)
+        return (
+            np.repeat(2.0 * math.pi * td * fs, zs.size),
+            np.tile(zs, fs.size),
+            np.repeat(2.0 * math.pi * td * fd, zdense.size),
+            np.tile(zdense, fd.size),
         )
 
-    guesses = [
-        np.concatenate((np.asarray(a, float), np.asarray(t, float)[1:] / td))
-        for a, t in _si_starts(n, f0, z_mid, v0, lo, hi)
-    ]
+    prob = _SIProblem(n, v0, use_gradients)
+    full = grids(lo, hi)
+    nz = zdense.size
+    wide = (hi - lo) / f0 >= SI_WIDE_BAND
+    best = None
+    hits = feasible = 0  # starts that reached the best t_n; starts that met V0
+
+    def run(x0) -> None:
+        """Polish one start on the full band and keep the shortest feasible result."""
+        nonlocal best, hits, feasible
+        res = prob.polish(x0, *full, nz=nz)
+        if res is None:
+            return
+        feasible += 1
+        # One optimum reached twice: to 1e-7 periods, on wide bands to 2e-4 of t_n (their
+        # neighbouring optima lie that close and the slack on the dense grid blurs them).
+        tol = 2e-4 * res[0][-1] if wide else 1e-7
+        if best is None or res[0][-1] < best[0][-1] - tol:
+            best, hits = res, 1
+        elif abs(res[0][-1] - best[0][-1]) <= tol:
+            hits += 1
+            if res[0][-1] < best[0][-1]:
+                best = res
+
+    def to_x(a, t):
+        return np.concatenate((np.asarray(a, float), np.asarray(t, float)[1:] / td))
+
+    guesses = [to_x(a, t) for a, t in _si_starts(n, f0, z_mid, v0, lo, hi)]
     if starts is not None:
         guesses = guesses[: max(1, int(starts))]
-    else:
-        # Wide bands need shapers far from the structured guesses: seeded random starts
-        # (amplitudes on the simplex, times up to n periods) are tried only if those fail.
+    tried = [f"{len(guesses)} structured ZV-D/EI starts"]
+    for x0 in guesses:
+        run(x0)
+        if hits >= 2 and not wide:
+            break  # two starts reached one optimum: take it as the shortest
+    if starts is None and (wide or best is None):
+        # Seeded random starts (amplitudes on the simplex, times up to n periods): on wide
+        # bands, where local optima multiply, until the best has been reached twice among
+        # at least SI_CONFIRM feasible results; elsewhere a fallback that stops at the first.
         rng = np.random.default_rng(0)
-        for _ in range(SI_RANDOM_STARTS):
+        k = 0
+        while k < SI_RANDOM_STARTS and not (
+            best is not None and (not wide or (hits >= 2 and feasible >= SI_CONFIRM))
+        ):
+            k += 1
             a = rng.dirichlet(np.ones(n))
-            t = np.sort(rng.uniform(0.0, rng.uniform(0.5, n), nt)) + tmin * np.arange(1, n)
-            guesses.append(np.concatenate((a, t)))
-    # On wide bands (+-30 % and more) local optima multiply: every start is tried.
-    wide = (hi - lo) / f0 >= 0.6
-    n_structured = len(guesses) - (0 if starts is not None else SI_RANDOM_STARTS)
-    best = None
-    tried = 0
-    for k, x0 in enumerate(guesses):
-        if k >= n_structured and best is not None and not wide:
-            break  # a structured start succeeded: the random ones are a fallback only
-        w_cur, z_cur = w_s, z_s
-        agreed = False
-        for _refine in range(4):
-            tried += 1
-            r = solve(x0, w_cur, z_cur)
-            x = r.x
-            # SLSQP may stop on "positive directional derivative" at a feasible optimum it
-            # cannot polish further: judge the point itself, not the status.
-            feasible_s = (
-                np.all(np.isfinite(x))
-                and np.max(_v2_grad(x, n, w_cur, z_cur)[0]) <= v02 * (1 + 1e-6)
-                and abs(np.sum(x[:n]) - 1.0) < 1e-8
-            )
-            if not feasible_s:
-                break
-            vd = np.sqrt(_v2_grad(x, n, wd_grid, zd_grid)[0])
-            if np.max(vd) <= v0 + SI_VERIFY_SLACK:
-                if best is not None and abs(x[-1] - best[0][-1]) <= 1e-7:
-                    agreed = True  # two starts reached one optimum: take it as the shortest
-                if best is None or x[-1] < best[0][-1]:
-                    best = (x, float(np.max(vd)))
-                break
-            # Exchange step: the dense grid's worst points join the samples.
-            worst = np.argsort(vd)[-3:]
-            w_cur = np.concatenate((w_cur, wd_grid[worst]))
-            z_cur = np.concatenate((z_cur, zd_grid[worst]))
-            x0 = x
-        if agreed and not wide:
-            break
+            t = np.sort(rng.uniform(0.0, rng.uniform(0.5, n), n - 1))
+            run(np.concatenate((a, t + prob.tmin * np.arange(1, n))))
+        if k:
+            tried.append(f"{k} seeded random starts")
+    if starts is None and (best is None or (wide and (hits < 2 or feasible < SI_CONFIRM))):
+        # Continuation in band width: the minimum-duration design of a narrow band around
+        # the geometric centre (where ZV-D/EI are feasible), widened geometrically to the
+        # full band, each step warm-started from the last.
+        fc = math.sqrt(lo * hi)
+        r = 0.5 * math.log(hi / lo)
+        h0 = min(0.05, r)
+
+        def band_at(s):
+            h = h0 * (r / h0) ** s
+            return grids(fc * math.exp(-h), fc * math.exp(h)), v0
+
+        for a, t in _si_starts(n, fc, z_mid, v0, fc / 1.05, fc * 1.05)[:2]:
+            res = _continue(prob, to_x(a, t), band_at, nz)
+            if res is not None and (best is None or res[0][-1] < best[0][-1]):
+                best = res
+        tried.append("continuation in band width from the geometric centre")
     if best is None:
         zdesc = f"zeta = {zlo:g}" if zhi == zlo else f"zeta in [{zlo:g}, {zhi:g}]"
         raise ShaperError(
             f"infeasible SI specification: no {n}-impulse shaper found with V <= {v0:g} on "
-            f"{lo:g}-{hi:g} Hz at {zdesc} (widen V0, narrow the band or add impulses)"
+            f"{lo:g}-{hi:g} Hz at {zdesc} and t_n <= {10 * n} damped periods of {f0:g} Hz, after "
+            f"{prob.solves} SLSQP solves from {', '.join(tried)}; more impulses may help "
+            f"(or a wider V0, a narrower band)"
         )
     x, worst_v = best
     a = np.clip(x[:n], 0.0, None)
@@ -656,10 +751,35 @@ def si(
         zeta=(zlo, zhi),
         vtol=v0,
         worst_residual=worst_v,
-        verify_points=int(wd_grid.size),
+        verify_points=int(full[2].size),
         samples=m,
-        info={"solves": tried},
+        info={"solves": prob.solves, "tried": tried},
     )
+
+
+def _continue(prob, x, spec, nz, first=0.0, min_step=1.0 / 64):
+    """Follow a minimum-duration design along spec(s), s from ``first`` to 1, warm-started.
+
+    ``spec(s)`` gives (design samples and dense grid, tolerance); the step doubles after a
+    success and halves after a failure. Returns (x, worst V) at s = 1, or None.
+    """
+    s_ok, ds, s = None, 1.0 / 8, first
+    while True:
+        g, v = spec(s)
+        out = prob.polish(x, *g, nz=nz, vtol=v)
+        if out is None:
+            if s_ok is None:
+                return None
+            ds *= 0.5
+            if ds < min_step:
+                return None
+            s = s_ok + ds
+            continue
+        x, s_ok = out[0], s
+        if s >= 1.0:
+            return out
+        ds = min(2 * ds, 0.5)
+        s = min(1.0, s + ds)
 
 
 # ---------------------------------------------------------------- one entry point
