@@ -216,7 +216,7 @@ class FlexibleJointRobot(Block):
         self._k = [row[:30] for row in self._stages]
         self._k_tau = [row[30:] for row in self._stages]
         self._k_acc = [row[6:12] for row in self._stages]
-        self._qv = {id(v): (v[0:6], v[6:12]) for v in (self._x, self._xs)}
+        self._qv = {id(v): (v[0:6], v[6:12]) for v in (self._x, self._xs)}  # q, q' views
         self._tmp6 = [np.zeros(6) for _ in range(3)]
         self._x_views = (self._x[0:6], self._x[6:12], self._x[12:18])
         self._tcp_placement = self.data.oMf[self.tcp_id]  # updated in place by pinocchio
@@ -228,15 +228,6 @@ class FlexibleJointRobot(Block):
         np.dot(self._kmat, x, out=self._tau_j)
         # link side by ABA: M(q) q'' = tau_j - C(q, q') q' - g(q)
         out[6:12] = self._pin.aba(self.model, self.data, x[0:6], x[6:12], self._tau_j)
-
-    def _stage(self, x: np.ndarray, i: int) -> None:
-        # _rhs(x, self._k[i]) with the two products in one and the views made up front
-        row = self._stages[i]
-        self._A_tau.dot(x, out=row)
-        k = self._k[i]
-        k += self._c
-        q, v = self._qv[id(x)]
-        self._k_acc[i][:] = self._pin.aba(self.model, self.data, q, v, self._k_tau[i])
 
     def _hold_inputs(self) -> None:
         # once per step (inputs are held): static deflection and inverse-dynamics feedforward
@@ -303,27 +294,38 @@ class FlexibleJointRobot(Block):
         dt = self.h / self.substeps
         half, sixth = 0.5 * dt, dt / 6.0
         x, xs, (k1, k2, k3, k4) = self._x, self._xs, self._k
-        stage = self._stage
+        # each stage is _rhs(., k_i): the two products in one, the views made up front
+        rows, taus, accs = self._stages, self._k_tau, self._k_acc
+        a_tau, c, aba, model, data = self._A_tau, self._c, self._pin.aba, self.model, self.data
+        (xq, xv), (sq, sv) = self._qv[id(x)], self._qv[id(xs)]
         for _ in range(self.substeps):
             # classical RK4
-            stage(x, 0)
+            a_tau.dot(x, out=rows[0])
+            k1 += c
+            accs[0][:] = aba(model, data, xq, xv, taus[0])
             np.multiply(k1, half, out=xs)
             xs += x
-            stage(xs, 1)
+            a_tau.dot(xs, out=rows[1])
+            k2 += c
+            accs[1][:] = aba(model, data, sq, sv, taus[1])
             np.multiply(k2, half, out=xs)
             xs += x
-            stage(xs, 2)
+            a_tau.dot(xs, out=rows[2])
+            k3 += c
+            accs[2][:] = aba(model, data, sq, sv, taus[2])
             np.multiply(k3, dt, out=xs)
             xs += x
-            stage(xs, 3)
+            a_tau.dot(xs, out=rows[3])
+            k4 += c
+            accs[3][:] = aba(model, data, sq, sv, taus[3])
             k2 += k3
             k2 *= 2.0
             k1 += k2
             k1 += k4
             k1 *= sixth
             x += k1
-        # one reduction in the common case; a sum can only overflow if an entry is huge
-        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
+        # one dot product in the common case (it overflows only if an entry is huge)
+        if not math.isfinite(x.dot(x)) and not np.isfinite(x).all():
             self.message = f"state became non-finite at step {n}"
             return StepStatus.ERROR
         self._write_outputs()

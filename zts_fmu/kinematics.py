@@ -145,8 +145,8 @@ class Kinematics:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.size != self.model.nq:
             raise KinematicsError(f"{label} has {q.size} entries, the model has {self.model.nq}")
-        # one reduction in the common case; a sum can only overflow if an entry is huge
-        if not math.isfinite(q.sum()) and not np.isfinite(q).all():
+        # one dot product in the common case (it overflows only if an entry is huge)
+        if not math.isfinite(q.dot(q)) and not np.isfinite(q).all():
             raise KinematicsError(f"{label} = {q.tolist()} is not finite")
         return q
 
@@ -233,7 +233,8 @@ class Kinematics:
         pin = self._pin
         p = np.asarray(p, dtype=float).reshape(3)
         R = np.asarray(R, dtype=float).reshape(3, 3)
-        if not math.isfinite(p.sum() + R.sum()) and not (
+        r = R.reshape(9)
+        if not math.isfinite(p.dot(p) + r.dot(r)) and not (
             np.isfinite(p).all() and np.isfinite(R).all()
         ):
             raise KinematicsError(f"target pose p = {p.tolist()}, R = {R.tolist()} is not finite")

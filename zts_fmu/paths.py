@@ -158,7 +158,8 @@ class Path:
         s = np.asarray(s, dtype=float)
         if not np.isfinite(s).all():
             raise PathError("normalised arc length s is not finite")
-        return np.clip(s, 0.0, 1.0)
+        # np.clip on finite values, without its wrapper's cost (2 us a call in a 1 kHz loop)
+        return np.minimum(np.maximum(s, 0.0), 1.0)
 
     def positions(self, s) -> np.ndarray:
         """Positions (N, 3) [m] at normalised arc lengths s (clamped to [0, 1])."""
@@ -166,7 +167,7 @@ class Path:
         ell = s * self.length
         if len(self._pieces) == 1:  # a line or an arc: no piece lookup (a loop calls this)
             piece = self._pieces[0]
-            return piece.point(np.clip(ell, 0.0, piece.length))
+            return piece.point(np.minimum(np.maximum(ell, 0.0), piece.length))
         out = np.empty((ell.size, 3))
         k = np.clip(np.searchsorted(self._starts, ell, side="right") - 1, 0, len(self._pieces) - 1)
         for i, piece in enumerate(self._pieces):
