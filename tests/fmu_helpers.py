@@ -6,7 +6,10 @@ shaper's arrays (A_1..A_N in FMI 2, A in FMI 3) so that tests read the same for 
 
 from __future__ import annotations
 
+import ctypes
+
 import fmpy
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -96,6 +99,22 @@ class Driver:
 
     def do_step(self, t, h):
         self.slave.doStep(t, h)
+
+    def do_step_status(self, t, h) -> int:
+        """doStep returning the FMI status (0 OK, 1 warning, 3 error) instead of raising."""
+        try:
+            if self.version == 2:
+                return int(self.slave.fmi2DoStep(self.slave.component, t, h, True))
+            flags = [ctypes.c_bool(False) for _ in range(3)]
+            last = ctypes.c_double(0.0)
+            return int(
+                self.slave.fmi3DoStep(
+                    self.slave.component, t, h, True, *map(ctypes.byref, flags),
+                    ctypes.byref(last),
+                )
+            )  # fmt: skip
+        except FMICallException as exc:
+            return int(exc.status)
 
     def close(self):
         try:

@@ -53,6 +53,15 @@ SAMPLE_TOL = 1e-9
 TAccPolicy = float | Callable[..., float]
 
 
+def _num(x: float) -> str:
+    """The shortest of %.15g .. %.17g that reads back as x: the C core's message format."""
+    for prec in (15, 16):
+        text = f"{x:.{prec}g}"
+        if float(text) == x:
+            return text
+    return f"{x:.17g}"
+
+
 class ZeroDelayShaper(Block):
     """Zero-time-delay shaper of the normalised arc length at a fixed step h.
 
@@ -185,6 +194,11 @@ class ZeroDelayShaper(Block):
         self._sample_message = ""
         self._edge_message = ""  # a begin() ignored while a move runs (a warning)
         self._y_first = 0.0  # sample 0 of the running move
+        self._clamp_first = -2  # first and last sample of the latest clamped run
+        self._clamp_last = -2
+        self._corrected_last = -2  # latest sample clamped or held (not as it came)
+        self._hd_saved_n = -2  # sample whose evaluation limited the slope before it
+        self._hd_saved = 0.0
         self._loaded = False
 
     # ---- segment load -----------------------------------------------------------------
@@ -251,6 +265,7 @@ class ZeroDelayShaper(Block):
         self.outputs["tau"][0] = self.tau_next()
 
     def _begin(self, T: float, t_acc: float, rule: str) -> None:
+        self._clamp_first = self._clamp_last = self._corrected_last = self._hd_saved_n = -2
         self.duration = T
         self.t_acc = t_acc
         self.k = time_scale(T, t_acc)  # paper eq. 11
@@ -339,8 +354,9 @@ class ZeroDelayShaper(Block):
         L = self._len
         y = self._y
         hd = self._hd
-        if n * self.h * self._inv_k >= self.duration:
-            sd_tau = 0.0  # the planner is at rest once tau reaches T
+        if self._hd_saved_n == n:  # evaluated again: undo what the last evaluation did
+            hd[(n - 1) % L] = self._hd_saved
+            self._hd_saved_n = -2
         status = StepStatus.OK
         if n < self.planner_latency:  # no answer yet: the planner at rest at y_0
             if n > 0:
@@ -348,7 +364,14 @@ class ZeroDelayShaper(Block):
             sd_tau = 0.0
         else:
             status, s_tau, sd_tau = self._check_sample(n, s_tau, sd_tau)
+        corrected = status != StepStatus.OK
+        if corrected:
+            status = self._report_clamp_runs_once(n, status)
+        elif self._clamp_last == n:
+            self._clamp_last = -2
         self._sample_status = status
+        if n * self.h * self._inv_k >= self.duration:
+            sd_tau = 0.0  # the planner is at rest once tau reaches T
         if n == 0:  # samples before the start: the planner at rest at y_0
             for i in range(L):
                 y[i] = s_tau
@@ -357,6 +380,24 @@ class ZeroDelayShaper(Block):
         slot = n % L
         y[slot] = s_tau
         hd[slot] = self.h * (sd_tau * self._inv_k)
+        if n > 0:
+            # around a corrected sample (slope 0) limit the neighbours' slopes to 3 times
+            # the rise of their interval (Fritsch-Carlson): the Hermite pieces stay monotonic
+            prev = (n - 1) % L
+            bound = 3.0 * (y[slot] - y[prev])
+            if corrected:
+                self._hd_saved = hd[prev]
+                self._hd_saved_n = n
+                if hd[prev] > bound:
+                    hd[prev] = bound
+                self._corrected_last = n
+            else:
+                if self._corrected_last == n:
+                    self._corrected_last = -2
+                if self._corrected_last == n - 1 and hd[slot] > bound:
+                    hd[slot] = bound
+        else:
+            self._corrected_last = 0 if corrected else -2
         S = 0.0
         dS = 0.0
         ddS = 0.0
@@ -376,6 +417,20 @@ class ZeroDelayShaper(Block):
         self.sdd = ddS
         self.done = n >= self.n_done
 
+    def _report_clamp_runs_once(self, n: int, status: int) -> int:
+        """A run of clamped samples warns at its first sample only (as ZTD_SAMPLE_HELD);
+        re-evaluating one sample gives the same answer."""
+        if status == StepStatus.WARNING:
+            if self._clamp_last != n:
+                if self._clamp_last != n - 1:
+                    self._clamp_first = n
+                self._clamp_last = n
+            if self._clamp_first != n:
+                return StepStatus.OK
+        elif self._clamp_last == n:
+            self._clamp_last = -2
+        return status
+
     def _check_sample(self, n: int, s_tau: float, sd_tau: float) -> tuple[int, float, float]:
         """Planner sample n as the drive takes it: (status, s, ds/dtau) (as ztd_core.c).
 
@@ -387,8 +442,8 @@ class ZeroDelayShaper(Block):
         if not (math.isfinite(s_tau) and math.isfinite(sd_tau)):
             held = 0.0 if n == 0 else self._y[(n - 1) % self._len]
             self._sample_message = (
-                f"t = {n * self.h!r} s (step {n}): s_planner = {s_tau!r}, s_dot_planner = "
-                f"{sd_tau!r}: the planner's answer must be finite"
+                f"t = {_num(n * self.h)} s (step {n}): s_planner = {_num(s_tau)}, "
+                f"s_dot_planner = {_num(sd_tau)}: the planner's answer must be finite"
             )
             return StepStatus.ERROR, held, 0.0
         if n == 0:
@@ -401,9 +456,9 @@ class ZeroDelayShaper(Block):
                 return StepStatus.OK, s_tau, sd_tau
             clamped = prev if s_tau < prev else min(s_tau, 1.0)
         self._sample_message = (
-            f"t = {n * self.h!r} s (step {n}): s_planner = {s_tau!r} is outside "
+            f"t = {_num(n * self.h)} s (step {n}): s_planner = {_num(s_tau)} is outside "
             f"[s_0 - 1e-9, 1 + 1e-9] or runs backwards by more than 1e-9; clamped to "
-            f"{clamped!r}"
+            f"{_num(clamped)}"
         )
         return StepStatus.WARNING, clamped, 0.0
 
@@ -439,6 +494,7 @@ class ZeroDelayShaper(Block):
         if not self._loaded:
             raise ZtdError(f"block {self.name!r}: load(profile) or begin(T) before reset()")
         self.n = 0
+        self._clamp_first = self._clamp_last = self._corrected_last = self._hd_saved_n = -2
         self.done = False
         if self._q_start is not None:
             self._q = self._q_start.copy()
@@ -491,11 +547,16 @@ class ZeroDelayShaper(Block):
     def get_state(self) -> tuple:
         """A snapshot of the discrete state (step count and ring buffer): cheap to copy."""
         q = None if self._q is None else self._q.copy()
-        return (self.n, tuple(self._y), tuple(self._hd), self.s, self.sd, self.sdd, self.done, q)
+        checks = (self._y_first, self._clamp_first, self._clamp_last, self._corrected_last,
+                  self._hd_saved_n, self._hd_saved)  # fmt: skip
+        return (self.n, tuple(self._y), tuple(self._hd), self.s, self.sd, self.sdd, self.done, q,
+                checks)  # fmt: skip
 
     def set_state(self, state: tuple) -> None:
         """Restore a snapshot from ``get_state`` (same loaded move)."""
-        n, y, hd, self.s, self.sd, self.sdd, self.done, q = state
+        n, y, hd, self.s, self.sd, self.sdd, self.done, q, checks = state
+        (self._y_first, self._clamp_first, self._clamp_last, self._corrected_last,
+         self._hd_saved_n, self._hd_saved) = checks  # fmt: skip
         self.n = n
         self._y[:] = y
         self._hd[:] = hd

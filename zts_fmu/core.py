@@ -190,6 +190,11 @@ class _Core(ctypes.Structure):
         ("hd", ctypes.c_double * MAX_BUFFER),
         ("y_rest", ctypes.c_double),
         ("y_first", ctypes.c_double),
+        ("clamp_first", ctypes.c_int64),
+        ("clamp_last", ctypes.c_int64),
+        ("corrected_last", ctypes.c_int64),
+        ("hd_saved_n", ctypes.c_int64),
+        ("hd_saved", ctypes.c_double),
         ("out", _Output),
     ]
 
@@ -327,7 +332,8 @@ class CCore:
         self._lib.ztd_step(self._ref, s_planner, s_dot_planner)
 
     def sample_status(self) -> int:
-        """What the newest planner sample was: 0 OK, 1 clamped, 2 not finite (ztd_core.h)."""
+        """The newest planner sample: 0 OK, 1 clamped, 2 not finite, 3 clamped as the
+        run of clamped samples before it (ztd_core.h)."""
         return int(self._core.out.sample)
 
     def outputs(self) -> tuple[float, float, float, float, bool]:

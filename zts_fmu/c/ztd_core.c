@@ -327,6 +327,11 @@ void ztd_reset(ztd_core *c, double s_rest)
     c->out.tau_request = 0.0;
     c->out.done = 0;
     c->out.sample = ZTD_SAMPLE_OK;
+    c->clamp_first = -2;
+    c->clamp_last = -2;
+    c->corrected_last = -2;
+    c->hd_saved_n = -2;
+    c->hd_saved = 0.0;
     c->out.sample_value = s_rest;
     c->out.sample_ds = 0.0;
 }
@@ -343,6 +348,10 @@ void ztd_start(ztd_core *c)
     c->moving = 1;
     c->n = 0;
     c->out.done = 0;
+    c->clamp_first = -2;
+    c->clamp_last = -2;
+    c->corrected_last = -2;
+    c->hd_saved_n = -2;
     if (c->p.profile == ZTD_PROFILE_EXTERNAL) {
         /* the held output stays until sample 0 arrives; the planner starts at tau = 0 */
         c->y_rest = c->out.s;
@@ -364,7 +373,13 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
     double s = 0.0, sd = 0.0, sdd = 0.0;
     int slot, i;
     int status = ZTD_SAMPLE_OK;
+    int corrected;
 
+    if (c->hd_saved_n == n) {
+        /* sample n is evaluated again: undo what its last evaluation did to sample n - 1 */
+        c->hd[(int)((n - 1) % L)] = c->hd_saved;
+        c->hd_saved_n = -2;
+    }
     c->out.sample_value = y_in;
     c->out.sample_ds = dtau_in;
     if (n < p->planner_latency) {
@@ -394,7 +409,23 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
             dtau_in = 0.0;
         }
     }
+    /* a run of clamped samples is reported once, at its first sample; re-evaluating the
+     * same sample (ztd_sample, then ztd_step) gives the same answer */
+    if (status == ZTD_SAMPLE_CLAMPED) {
+        if (c->clamp_last != n) {
+            if (c->clamp_last != n - 1) {
+                c->clamp_first = n;
+            }
+            c->clamp_last = n;
+        }
+        if (c->clamp_first != n) {
+            status = ZTD_SAMPLE_HELD;
+        }
+    } else if (c->clamp_last == n) {
+        c->clamp_last = -2; /* the new answer for sample n needs no clamp */
+    }
     c->out.sample = status;
+    corrected = status != ZTD_SAMPLE_OK;
 
     if (n == 0) {
         /* samples before the start are the planner at rest: y_m = y_0, d_m = 0 */
@@ -408,6 +439,30 @@ static void stream_eval(ztd_core *c, double y_in, double dtau_in)
     c->y[slot] = y_in;
     /* h times the compressed slope; the planner is at rest once tau reaches T */
     c->hd[slot] = p->step_size * ((tau_n >= T ? 0.0 : dtau_in) * c->inv_k);
+    if (n > 0) {
+        /* around a corrected sample (slope 0) limit the neighbours' slopes to 3 times the
+         * rise of their interval (Fritsch-Carlson), so that the Hermite pieces stay
+         * monotonic; a planner that needs no correction is not touched */
+        const int prev = (int)((n - 1) % L);
+        const double bound = 3.0 * (c->y[slot] - c->y[prev]);
+        if (corrected) {
+            c->hd_saved = c->hd[prev];
+            c->hd_saved_n = n;
+            if (c->hd[prev] > bound) {
+                c->hd[prev] = bound;
+            }
+            c->corrected_last = n;
+        } else {
+            if (c->corrected_last == n) {
+                c->corrected_last = -2;
+            }
+            if (c->corrected_last == n - 1 && c->hd[slot] > bound) {
+                c->hd[slot] = bound;
+            }
+        }
+    } else {
+        c->corrected_last = corrected ? 0 : -2;
+    }
 
     for (i = 0; i < p->n_impulses; i++) {
         const int64_t j = n - c->m[i] - 1;

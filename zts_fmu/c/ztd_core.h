@@ -87,7 +87,9 @@ typedef enum {
     ZTD_SAMPLE_OK = 0,
     ZTD_SAMPLE_CLAMPED = 1,  /* outside [y_0 - tol, 1 + tol] or backwards by more than tol:
                                 clamped to [y_prev, 1], slope 0 */
-    ZTD_SAMPLE_NONFINITE = 2 /* s or ds/dtau not finite: the previous sample held, slope 0 */
+    ZTD_SAMPLE_NONFINITE = 2, /* s or ds/dtau not finite: the previous sample held, slope 0 */
+    ZTD_SAMPLE_HELD = 3      /* clamped as 1, continuing a run of clamped samples that was
+                                reported at its first sample (the planner catching up) */
 } ztd_sample_status;
 
 typedef struct {
@@ -128,6 +130,11 @@ typedef struct {
     double hd[ZTD_MAX_BUFFER];      /* h times the compressed slope (ds/dtau)(tau_m) / k */
     double y_rest;                  /* held output before a streaming move */
     double y_first;                 /* streaming: sample 0 of the running move (y_0) */
+    int64_t clamp_first;            /* first and last sample of the latest clamped run */
+    int64_t clamp_last;
+    int64_t corrected_last;         /* latest sample clamped or held (not as it came) */
+    int64_t hd_saved_n;             /* sample whose evaluation limited the slope before it */
+    double hd_saved;                /* that slope as it was */
     ztd_output out;
 } ztd_core;
 
