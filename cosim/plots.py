@@ -47,6 +47,25 @@ def _plt():
     return plt
 
 
+def _end_window(runs, k: int, end: float) -> tuple[float, float, float]:
+    """Time window [s] and half-height [mm] that show the settling of coordinate k.
+
+    From 0.3 s before the earliest move end to 0.5 s after the latest settling (or the end
+    of the record); the height covers the largest error after any move end, at least
+    1.5 mm so the 1 mm band reads as a band.
+    """
+    t_first = min(r.metrics["move_end_s"] for r in runs)
+    settle = [r.metrics.get("settle_s") for r in runs]
+    t_end = min(float(r.t[-1]) for r in runs)
+    t_last = t_end if any(s is None for s in settle) else max(s for s in settle) + 0.5
+    lim = 1.5
+    for r in runs:
+        after = r.t >= r.metrics["move_end_s"]
+        if after.any():
+            lim = max(lim, float(np.max(np.abs(r.p_meas[after, k] - end))) * 1e3)
+    return max(0.0, t_first - 0.3), min(t_end, max(t_last, t_first + 0.5)), lim
+
+
 def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None) -> list[str]:
     """Write the figures into out_dir; returns their file names (those drawn)."""
     plt = _plt()
@@ -65,10 +84,12 @@ def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None)
         if name in runs:
             # distance from the geometric path against the arc length of the closest point
             off, s_near = setup.path.project(runs[name].p_cmd)
-            ax.plot(s_near * setup.path.length, off * 1e3, label=name, **_STYLE[name])
+            # the largest offset in the label: curves on the path lie on top of each other
+            label = f"{name} (max {off.max() * 1e3:.2g} mm)"
+            ax.plot(s_near * setup.path.length, off * 1e3, label=label, **_STYLE[name])
     ax.set_xlabel("arc length along the path [m]")
     ax.set_ylabel("commanded TCP off the path [mm]")
-    ax.set_title("Commanded paths (paper Fig. 1): only shaping s keeps the path")
+    ax.set_title("Commanded paths (paper Fig. 1): distance from the geometric path")
     ax.grid(True, alpha=0.3)
     ax.legend()
     save(fig, "fig01_paths.png")
@@ -79,7 +100,7 @@ def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None)
         r = runs.get(name)
         if r is not None and r.sd is not None:
             ax.plot(r.t, r.sd, label=name, **_STYLE[name])
-    ax.axvline(setup.profile.duration, color="0.6", lw=0.8, ls=":")
+    ax.axvline(setup.profile.duration, color="0.6", lw=0.8, ls=":", label="unshaped end T")
     ax.set_xlim(0, setup.profile.duration + 0.5)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("dS/dt [1/s]")
@@ -109,32 +130,49 @@ def write_figures(out_dir: str, setup, runs: dict, programs: dict | None = None)
     axes[0].set_title("Motion command, unshaped and shaped motion (paper Fig. 10)")
     save(fig, "fig10_motion.png")
 
-    # Fig. 11 and 12: errors near the end
-    t0 = max(0.0, setup.profile.duration - 0.5)
+    # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
+    # approach from far away, hundreds of mm in y, would flatten the residual vibration)
     for fig_name, k, lab, names in (
         ("fig11_z.png", 2, "z", ("unshaped", "ztd", "ztd_identified")),
         ("fig12_y.png", 1, "y", ("unshaped", "delayed", "ztd", "ztd_identified", "jerk_limited")),
     ):
+        shown = [n for n in names if n in runs]
         fig, ax = plt.subplots(figsize=(7.0, 4.0))
-        for name in names:
-            if name in runs:
-                r = runs[name]
-                sel = r.t >= t0
-                ax.plot(r.t[sel], (r.p_meas[sel, k] - p_end[k]) * 1e3, label=name, **_STYLE[name])
-        ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.08, label="within 1 mm")
-        # zoom on the overshoot: the approach from far away would flatten it
-        lim = 1.0
-        for name in names:
-            if name in runs:
-                r = runs[name]
-                after = r.t >= r.metrics["move_end_s"]
-                lim = max(lim, float(np.max(np.abs(r.p_meas[after, k] - p_end[k]))) * 1e3)
+        if not shown:
+            plt.close(fig)
+            continue
+        t0, t1, lim = _end_window([runs[n] for n in shown], k, p_end[k])
+        clipped = 0.0
+        for name in shown:
+            r = runs[name]
+            sel = (r.t >= t0) & (r.t <= t1)
+            err = (r.p_meas[sel, k] - p_end[k]) * 1e3
+            far = err[np.abs(err) > 1.3 * lim]
+            if far.size:
+                clipped = max(clipped, float(np.max(np.abs(far))))
+            settle = r.metrics.get("settle_s")
+            when = "never" if settle is None else f"{settle:.3f} s"
+            ax.plot(r.t[sel], err, label=f"{name}: {when}", **_STYLE[name])
+        ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_xlim(t0, t1)
         ax.set_ylim(-1.3 * lim, 1.3 * lim)
+        if clipped:
+            ax.text(
+                0.01,
+                0.02,
+                f"approach clipped (up to {clipped:.0f} mm away)",
+                transform=ax.transAxes,
+                fontsize=8,
+                color="0.3",
+            )
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{lab} - {lab}_end [mm]")
-        ax.set_title(f"Effect in {lab} direction (paper Fig. {11 if k == 2 else 12})")
+        ax.set_title(
+            f"Effect in {lab} direction (paper Fig. {11 if k == 2 else 12}): residual vibration"
+        )
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper right", title="TCP within 1 mm from", title_fontsize=8)
         save(fig, fig_name)
 
     # the spot-weld program: distance to the move's target, weld points marked
