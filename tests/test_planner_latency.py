@@ -343,3 +343,35 @@ def test_libcosim_with_latency_one_equals_offline(libcosim_latency_run, latency_
     jac = _fmu_system("jacobi", latency_fmus[("shaper", 2, 1)], latency_fmus[("quintic", 2)])
     res = jac.run(LIBCOSIM_STEPS).raise_for_error()
     np.testing.assert_array_equal(rows[:, 0], res["shaper.s"][:m, 0])
+
+
+# ---- the builder's command line -------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_cli_builds_the_latency_into_both_descriptions(version, tmp_path, capsys):
+    import json
+
+    import fmpy
+
+    from cosim.cli import main
+
+    argv = ["fmu", "build", "--fmi", str(version), "--out", str(tmp_path), "--json",
+            "--profile", "external", "--planner-latency", "1"]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    md = fmpy.read_model_description(out["fmu"])
+    (var,) = [v for v in md.modelVariables if v.name == "planner_latency"]
+    assert (var.causality, var.variability, int(var.start)) == ("parameter", "fixed", 1)
+    # appended to the table: the older variables keep their value references
+    assert var.valueReference == max(v.valueReference for v in md.modelVariables)
+    assert main(["fmu", "build", "--out", str(tmp_path), "--planner-latency", "-1"]) == 2
+    assert "--planner-latency -1" in capsys.readouterr().err
+
+
+def test_fmu_refuses_a_bad_latency_at_initialisation(latency_fmus, tmp_path):
+    drv = Driver(latency_fmus[("shaper", 2, 0)], tmp_path)
+    drv.enter_init()
+    drv.set("planner_latency", -3)
+    with pytest.raises(Exception, match="exitInitializationMode|status"):
+        drv.exit_init()
+    assert "planner_latency = -3 steps: it must be in 0..1000000" in drv.messages()
+    drv.slave.freeInstance()

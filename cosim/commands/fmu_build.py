@@ -58,6 +58,14 @@ def register(subparsers) -> None:
         metavar="R",
         help="trapezoid ramp time over the move duration, in (0, 0.5] (0.25)",
     )
+    p.add_argument(
+        "--planner-latency",
+        type=int,
+        default=0,
+        metavar="L",
+        help="external planner: steps from a tau_request to its answer (0 under a "
+        "Gauss-Seidel master, 1 under a Jacobi importer such as libcosim) (0)",
+    )
     add_design_options(p, shaper_flag=True)
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -68,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     import math
 
     from zts_fmu.fmu_build import MAX_IMPULSES, build_shaper_fmu
-    from zts_fmu.ztd import check_step, check_t_acc
+    from zts_fmu.ztd import MAX_PLANNER_LATENCY, check_step, check_t_acc
 
     step = check_step(args.step)
     T = float(args.move_duration)
@@ -77,6 +85,10 @@ def run(args: argparse.Namespace) -> int:
     r = float(args.ramp_fraction)
     if not (0.0 < r <= 0.5):
         raise CliError(f"--ramp-fraction {args.ramp_fraction!r}: it must be in (0, 0.5]")
+    if not 0 <= args.planner_latency <= MAX_PLANNER_LATENCY:
+        raise CliError(
+            f"--planner-latency {args.planner_latency}: it must be in 0..{MAX_PLANNER_LATENCY}"
+        )
     shaper, info = shaper_from_args(args)
     if shaper.n > MAX_IMPULSES:
         raise CliError(f"the shaper has {shaper.n} impulses; the FMU holds at most {MAX_IMPULSES}")
@@ -91,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         move_duration=T,
         profile=args.profile,
         ramp_fraction=r,
+        planner_latency=args.planner_latency,
     )
     if args.json:
         out = built.to_dict()
