@@ -29,7 +29,10 @@
  * (a Jacobi importer, L = 1), and the calls before the first answer take the planner at
  * rest (the first call's input, slope 0).
  *
- * Nothing here allocates, and ztd_step never fails: all checks happen once in ztd_init.
+ * Nothing here allocates, and ztd_step never fails: the parameters are checked once in
+ * ztd_init, and a planner sample that a drive cannot take as it comes (not finite, out of
+ * [s_0, 1], running backwards) is held or clamped, with out.sample saying which
+ * (docs/ztd-discrete.md); the caller decides whether that is a warning or an error.
  */
 #ifndef ZTD_CORE_H
 #define ZTD_CORE_H
