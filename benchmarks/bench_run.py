@@ -3,7 +3,8 @@
 Runs the built-in scenario (seven variants of 4.5 s at 1 ms and the spot-weld program)
 without figures and MCAP, and once with both; prints the median over repeats of the whole
 run (set-up, identification and design included) and of each variant's co-simulation
-loop, as real-time factors (target: 10x real time or faster).
+loop, as real-time factors (target: 10x real time or faster), and the CPU time of the
+one-process run beside its wall time (other jobs on a shared machine inflate the latter).
 
     python benchmarks/bench_run.py [--repeats R]
 """
@@ -27,14 +28,15 @@ def main() -> int:
     sc = load_scenario()
     sim_s = sc["scenario.duration"]
     n_var = len(sc["scenario.variants"])
-    walls, serial, per_variant = [], [], {}
+    walls, serial, serial_cpu, per_variant = [], [], [], {}
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         s = run_scenario(sc, None, plots=False, mcap=False, quiet=True)
         walls.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_scenario(sc, None, plots=False, mcap=False, quiet=True, workers=1)
         serial.append(time.perf_counter() - t0)
+        serial_cpu.append(time.process_time() - c0)
         for k, v in s["timing"].items():
             per_variant.setdefault(k, []).append(v)
     # the program's moves, dwells and tail are simulated too
@@ -53,8 +55,13 @@ def main() -> int:
     ser = statistics.median(serial)
     print(f"  whole run (no figures, no MCAP)  {med:6.2f} s   real-time factor "
           f"{total / med:5.1f}x ({total:.1f} s simulated with the program; 2 workers)")  # fmt: skip
+    cpu = statistics.median(serial_cpu)
     print(f"  the same on one process          {ser:6.2f} s   real-time factor "
           f"{total / ser:5.1f}x")  # fmt: skip
+    # on a shared machine the wall time counts other jobs' turns too; the CPU time of the
+    # one-process run is what that run itself costs
+    print(f"    its CPU time                   {cpu:6.2f} s   ({total / cpu:5.1f}x; "
+          f"wall/CPU {ser / cpu:4.2f})")  # fmt: skip
     print(f"  whole run with figures and MCAP  {full:6.2f} s   (limit 60 s)")
     for k, v in per_variant.items():
         m = statistics.median(v)
