@@ -313,3 +313,19 @@ def test_c_core_and_block_take_faulty_samples_alike():
             assert np.all(err <= 1e-12 * np.maximum(np.abs(py[n]), 1.0)), (case, n, err)
         if py_status[-1] != StepStatus.ERROR:
             assert np.all(np.diff(py[:, 0]) >= -1e-15) and py[:, 0].max() <= 1.0
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_after_an_error_only_inspection_and_reset_are_allowed(external_fmus, version, tmp_path):
+    drv = Driver(external_fmus[(version, 0)], tmp_path)
+    drv.initialize()
+    drv.set("s_planner", math.nan)
+    assert drv.do_step_status(0.0, H) == FMI_ERROR
+    (s,) = drv.get_real(["s"])  # the held rest value, readable for debugging
+    assert s == 0.0
+    assert drv.do_step_status(H, H) == FMI_ERROR  # the error state refuses further steps
+    assert "not allowed in error" in drv.messages()
+    drv.slave.reset()  # and reset brings the instance back
+    drv.initialize()
+    assert drv.do_step_status(0.0, H) == FMI_OK
+    drv.close()

@@ -637,7 +637,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
             result = fmi2Warning;
         } else if (c->s.step_status != FMU_STEP_OK) {
             log_msg(c, fmi2Error, "logStatusError", c->s.step_message);
-            result = fmi2Error; /* the outputs keep the step's values for inspection */
+            /* the outputs keep the step's values for inspection (get is allowed in the
+             * error state); only terminate, reset and free bring the instance back */
+            c->mode = MODE_ERROR;
+            result = fmi2Error;
             break;
         }
     }

@@ -988,7 +988,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
             result = fmi3Warning;
         } else if (c->s.step_status != FMU_STEP_OK) {
             log_msg(c, fmi3Error, "logStatusError", c->s.step_message);
-            result = fmi3Error; /* the outputs keep the step's values for inspection */
+            /* the outputs keep the step's values for inspection (get is allowed in the
+             * error state); only terminate, reset and free bring the instance back */
+            c->mode = MODE_ERROR;
+            result = fmi3Error;
             break;
         }
     }
