@@ -424,7 +424,7 @@ def _v2_grad(x: np.ndarray, n: int, w: np.ndarray, z: np.ndarray):
 
 
 def _si_starts(n: int, f0: float, z0: float, v0: float, lo: float, hi: float):
-    """Structured initial guesses: EI-like, ZV-D^(n-2), squeezed and (wide bands) low ones."""
+    """Structured initial guesses: EI-like, ZV-D^(n-2), squeezed and (wide bands) long ones."""
     td = _damped_period(f0, z0)
     base = zv_dk(f0, z0, n - 2)
     starts = []
@@ -443,6 +443,11 @@ def _si_starts(n: int, f0: float, z0: float, v0: float, lo: float, hi: float):
     if width >= 0.6:
         low = zv_dk(math.sqrt(lo * hi), z0, n - 2)
         starts.append((low.amplitudes, low.times))
+        # Wide bands at small V0 need long shapers: binomial amplitudes (the undamped
+        # ZV-D^(n-2)) spread evenly over n/2, 3n/4 and n damped periods.
+        binom = np.array([math.comb(n - 1, i) for i in range(n)], float) / 2.0 ** (n - 1)
+        for periods in (0.5 * n, 0.75 * n, 1.0 * n):
+            starts.append((binom, np.linspace(0.0, periods * td, n)))
     return starts
 
 
@@ -692,27 +697,33 @@ def si(
     guesses = [to_x(a, t) for a, t in _si_starts(n, f0, z_mid, v0, lo, hi)]
     if starts is not None:
         guesses = guesses[: max(1, int(starts))]
-    tried = [f"{len(guesses)} structured ZV-D/EI starts"]
+
+    def confirmed() -> bool:
+        # Narrow bands: two starts reached one optimum. Wide bands: also >= SI_CONFIRM
+        # feasible results, the best among them reached twice.
+        return hits >= 2 and (not wide or feasible >= SI_CONFIRM)
+
+    ran = 0
     for x0 in guesses:
         run(x0)
-        if hits >= 2 and not wide:
-            break  # two starts reached one optimum: take it as the shortest
+        ran += 1
+        if confirmed():
+            break
+    tried = [f"{ran} structured ZV-D/EI starts"]
     if starts is None and (wide or best is None):
         # Seeded random starts (amplitudes on the simplex, times up to n periods): on wide
         # bands, where local optima multiply, until the best has been reached twice among
         # at least SI_CONFIRM feasible results; elsewhere a fallback that stops at the first.
         rng = np.random.default_rng(0)
         k = 0
-        while k < SI_RANDOM_STARTS and not (
-            best is not None and (not wide or (hits >= 2 and feasible >= SI_CONFIRM))
-        ):
+        while k < SI_RANDOM_STARTS and not (best is not None and (not wide or confirmed())):
             k += 1
             a = rng.dirichlet(np.ones(n))
             t = np.sort(rng.uniform(0.0, rng.uniform(0.5, n), n - 1))
             run(np.concatenate((a, t + prob.tmin * np.arange(1, n))))
         if k:
             tried.append(f"{k} seeded random starts")
-    if starts is None and (best is None or (wide and (hits < 2 or feasible < SI_CONFIRM))):
+    if starts is None and (best is None or (wide and not confirmed())):
         # Continuation in band width: the minimum-duration design of a narrow band around
         # the geometric centre (where ZV-D/EI are feasible), widened geometrically to the
         # full band, each step warm-started from the last.
