@@ -10,6 +10,7 @@ from modelica_like_models.tracker import linear_plant_traces
 from zts_fmu.identification import (
     IdentificationError,
     Mode,
+    _free_vibration_basis,
     _savgol_derivative,
     fit_free_vibration,
     free_vibration_velocity,
@@ -84,6 +85,14 @@ def test_eq13_joint_velocities_through_a_linear_map():
     jac = np.vstack([lever, np.zeros((3, 3))])
     qd = joint_velocities_from_tcp(t, q @ lever.T, q[0], lambda _q: jac)
     assert np.max(np.abs(qd - qd_true)) < 1e-9
+
+
+def test_fit_basis_equals_eq16_with_unit_coefficients():
+    t = np.arange(0.0, 2.5, H)
+    for w0, zeta in ((2 * math.pi * 4.5, 0.05), (60.0, 0.6), (10.0, 0.0)):
+        basis = _free_vibration_basis(t, w0, zeta)
+        np.testing.assert_array_equal(basis[:, 0], free_vibration_velocity(t, w0, zeta, 1, 0))
+        np.testing.assert_array_equal(basis[:, 1], free_vibration_velocity(t, w0, zeta, 0, 1))
 
 
 def test_savitzky_golay_derivative_equals_scipy():

@@ -123,6 +123,18 @@ def free_vibration_velocity(t, w0: float, zeta: float, c1: float, c2: float) -> 
     return -zeta * w0 * e * (c1 * c + c2 * s) + wd * e * (c2 * c - c1 * s)
 
 
+def _free_vibration_basis(t: np.ndarray, w0: float, zeta: float) -> np.ndarray:
+    """(m, 2): eq. 16 with (C1, C2) = (1, 0) and (0, 1), one exp, cos and sin for both.
+
+    The same numbers as two :func:`free_vibration_velocity` calls (up to the sign of zero).
+    """
+    wd = w0 * math.sqrt(1.0 - zeta * zeta)
+    e = np.exp(-zeta * w0 * t)
+    c, s = np.cos(wd * t), np.sin(wd * t)
+    a, b = -zeta * w0 * e, wd * e
+    return np.column_stack([a * c - b * s, a * s + b * c])
+
+
 def _check_time(t) -> tuple[np.ndarray, float]:
     t = np.asarray(t, dtype=float).reshape(-1)
     if t.size < MIN_SAMPLES:
@@ -360,12 +372,7 @@ def fit_free_vibration(
 
     def linear_c(w0, z):
         # for fixed w0, D the model is linear in C1, C2 (variable projection start)
-        basis = np.column_stack(
-            [
-                free_vibration_velocity(tt, w0, z, 1.0, 0.0),
-                free_vibration_velocity(tt, w0, z, 0.0, 1.0),
-            ]
-        )
+        basis = _free_vibration_basis(tt, w0, z)
         c, *_ = np.linalg.lstsq(basis, y, rcond=None)
         return c, float(np.sum((basis @ c - y) ** 2))
 
