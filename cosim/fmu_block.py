@@ -381,11 +381,18 @@ class FmuBlock:
         Inputs nobody drives keep the values pushed at initialisation, so they are not
         pushed again each step; outputs nobody reads (no connection, not recorded) are not
         fetched (``used`` None: all are). Under Gauss-Seidel a feedthrough FMU's outputs are
-        read in ``compute_outputs`` at every t_n, so ``step`` need not read them again.
+        read in ``compute_outputs`` at every t_n, so ``step`` need not read them again, unless
+        a state-only output is used: a block ordered before this one reads it at t_n before
+        ``compute_outputs`` runs (a shaper's tau_request feeding its planner), so it must be
+        fresh from doStep.
         """
         self._push_needed = bool(connected)
         self._pull_needed = used is None or bool(used)
-        self._read_after_step = self._pull_needed and not (scheme == "gauss-seidel" and self._ft_n)
+        state_only_used = any(
+            p not in self.feedthrough and (used is None or p in used) for p in self.output_ports
+        )
+        skip = scheme == "gauss-seidel" and self._ft_n and not state_only_used
+        self._read_after_step = self._pull_needed and not skip
 
     def set_input(self, port: str, value) -> None:
         """Copy a value into an input port (it reaches the FMU on the next evaluation)."""

@@ -252,31 +252,13 @@ def test_planner_fmu_equals_the_profile(latency_fmus, kind, version, tmp_path):
     drv.close()
 
 
-class _FreshTauFmuBlock:
-    """FmuBlock that reads its outputs after every doStep, also under Gauss-Seidel.
-
-    cosim.fmu_block.FmuBlock skips that read for an FMU with feedthrough outputs under
-    Gauss-Seidel, so a state-only output such as tau_request would reach a block ordered
-    before the shaper one step late (raised with the maintainers of cosim/fmu_block.py).
-    """
-
-    def __new__(cls, *args, **kwargs):
-        from cosim.fmu_block import FmuBlock
-
-        class Fresh(FmuBlock):
-            def prepare(self, connected=frozenset(), used=None, scheme="gauss-seidel"):
-                super().prepare(connected, used, scheme)
-                self._read_after_step = self._pull_needed
-
-        return Fresh(*args, **kwargs)
-
-
 def _fmu_system(scheme, shaper_path, planner_path):
+    from cosim.fmu_block import FmuBlock
     from cosim.master import Master
 
     m = Master(H, scheme=scheme)
-    m.add(_FreshTauFmuBlock(shaper_path, "shaper"))
-    m.add(_FreshTauFmuBlock(planner_path, "planner"))
+    m.add(FmuBlock(shaper_path, "shaper"))
+    m.add(FmuBlock(planner_path, "planner"))
     m.connect("shaper.tau_request", "planner.tau")
     m.connect("planner.s", "shaper.s_planner")
     m.connect("planner.s_dot", "shaper.s_dot_planner")
