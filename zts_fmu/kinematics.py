@@ -205,8 +205,9 @@ class Kinematics:
         # World-axes rotation vector taking the current orientation to the target.
         np.matmul(R, self._R_f.T, out=self._R_tmp)
         err[3:] = pin.log3(self._R_tmp)
-        ep2 = err[0] * err[0] + err[1] * err[1] + err[2] * err[2]
-        er2 = err[3] * err[3] + err[4] * err[4] + err[5] * err[5]
+        e0, e1, e2, e3, e4, e5 = err.tolist()  # Python floats: cheaper than six indexings
+        ep2 = e0 * e0 + e1 * e1 + e2 * e2
+        er2 = e3 * e3 + e4 * e4 + e5 * e5
         return max(math.sqrt(ep2) / self.tol_position, math.sqrt(er2) / self.tol_rotation)
 
     def ik(self, p, R, q_warm, *, check_limits: bool = True) -> np.ndarray:
@@ -275,7 +276,7 @@ class Kinematics:
             if info != 0:  # exactly singular: numpy's solve raises LinAlgError
                 x = np.linalg.solve(A, err)
             np.matmul(J.T, x, out=dq)
-            big = max(dq.max(), -dq.min())
+            big = max(map(abs, dq.tolist()))  # a NaN step is rejected below either way
             if big > self.max_step:
                 dq *= self.max_step / big
             q_new = q + dq
