@@ -218,8 +218,13 @@ class FlexibleJointRobot(Block):
         self._k_acc = [row[6:12] for row in self._stages]
         self._qv = {id(v): (v[0:6], v[6:12]) for v in (self._x, self._xs)}  # q, q' views
         self._tmp6 = [np.zeros(6) for _ in range(3)]
-        self._x_views = (self._x[0:6], self._x[6:12], self._x[12:18])
         self._tcp_placement = self.data.oMf[self.tcp_id]  # updated in place by pinocchio
+        # The state outputs are views of x (the step updates them in place, no copies) and
+        # the TCP pose outputs views of one (position, quaternion) vector.
+        self._pose7 = np.zeros(7)
+        out = self.outputs
+        out["q"], out["qd"], out["theta"] = self._x[0:6], self._x[6:12], self._x[12:18]
+        out["tcp_position"], out["tcp_quaternion"] = self._pose7[:3], self._pose7[3:]
 
     # -- the continuous model ---------------------------------------------------------------
     def _rhs(self, x: np.ndarray, out: np.ndarray) -> None:
@@ -254,17 +259,11 @@ class FlexibleJointRobot(Block):
         self._c[24:30] = e_const
 
     def _write_outputs(self) -> None:
+        # q, qd and theta are views of the state; the TCP pose is written here
         pin = self._pin
-        q, qd, theta = self._x_views
-        out = self.outputs
-        out["q"][:] = q
-        out["qd"][:] = qd
-        out["theta"][:] = theta
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self.outputs["q"])
         pin.updateFramePlacement(self.model, self.data, self.tcp_id)
-        xyz_quat = pin.SE3ToXYZQUAT(self._tcp_placement)  # position, then (x, y, z, w)
-        out["tcp_position"][:] = xyz_quat[:3]
-        out["tcp_quaternion"][:] = xyz_quat[3:]
+        self._pose7[:] = pin.SE3ToXYZQUAT(self._tcp_placement)  # position, then (x, y, z, w)
 
     # -- block contract ---------------------------------------------------------------------
     def reset(self) -> None:
