@@ -44,7 +44,7 @@ VERIFY_FACTOR = 10  # dense verification grid: at least this many times the desi
 MIN_VERIFY_POINTS = 1000
 # SI's worst V on the dense grid may exceed V0 by this much before the samples are refined.
 SI_VERIFY_SLACK = 1e-4
-SI_RANDOM_STARTS = 32  # seeded random starts: wide bands, or when the structured ones fail
+SI_RANDOM_STARTS = 24  # seeded random starts: wide bands, or when the structured ones fail
 SI_WIDE_BAND = 0.6  # (f_hi - f_lo) / f over which a band counts as wide (+-30 %)
 SI_CONFIRM = 4  # wide bands: feasible results needed before the best is taken as found
 
@@ -592,14 +592,14 @@ def si(
     range. The shortest verified result of these searches wins:
 
     1. structured starts (EI-like, ZV-D^(n-2), squeezed; on wide bands, +-30 % and more,
-       also one at the band's geometric mean); on narrow bands the search stops once two
-       starts reach the same t_n;
-    2. on wide bands, or when step 1 found nothing, seeded random starts (up to 32); on a
-       wide band until the best t_n has been reached twice among >= 4 feasible results,
-       elsewhere until the first feasible one;
-    3. when nothing is feasible yet, or a wide band's best is still unconfirmed,
-       continuation in band width: the design of a +-5 % band around the geometric centre,
-       widened geometrically to the full band, each step warm-started from the last.
+       also ZV-D^(n-2) at the band's geometric mean and binomial amplitudes spread over
+       n/2, 3n/4 and n damped periods), until two starts reach the best t_n (on wide
+       bands: within 2e-4 of t_n, among >= 4 feasible results);
+    2. on wide bands not settled by step 1, or when it found nothing, seeded random
+       starts (up to 24) under the same rule (elsewhere until the first feasible one);
+    3. when nothing is feasible yet, continuation in band width: the design of a +-5 %
+       band around the geometric centre, widened geometrically to the full band, each step
+       warm-started from the last.
 
     Only when all of them fail is the specification reported infeasible.
 
@@ -723,7 +723,7 @@ def si(
             run(np.concatenate((a, t + prob.tmin * np.arange(1, n))))
         if k:
             tried.append(f"{k} seeded random starts")
-    if starts is None and (best is None or (wide and not confirmed())):
+    if starts is None and best is None:
         # Continuation in band width: the minimum-duration design of a narrow band around
         # the geometric centre (where ZV-D/EI are feasible), widened geometrically to the
         # full band, each step warm-started from the last.
@@ -735,10 +735,8 @@ def si(
             h = h0 * (r / h0) ** s
             return grids(fc * math.exp(-h), fc * math.exp(h)), v0
 
-        for a, t in _si_starts(n, fc, z_mid, v0, fc / 1.05, fc * 1.05)[:2]:
-            res = _continue(prob, to_x(a, t), band_at, nz)
-            if res is not None and (best is None or res[0][-1] < best[0][-1]):
-                best = res
+        a, t = _si_starts(n, fc, z_mid, v0, fc / 1.05, fc * 1.05)[0]  # EI-like or ZV-D
+        best = _continue(prob, to_x(a, t), band_at, nz)
         tried.append("continuation in band width from the geometric centre")
     if best is None:
         zdesc = f"zeta = {zlo:g}" if zhi == zlo else f"zeta in [{zlo:g}, {zhi:g}]"
@@ -768,7 +766,7 @@ def si(
     )
 
 
-def _continue(prob, x, spec, nz, first=0.0, min_step=1.0 / 64):
+def _continue(prob, x, spec, nz, first=0.0, min_step=1.0 / 16):
     """Follow a minimum-duration design along spec(s), s from ``first`` to 1, warm-started.
 
     ``spec(s)`` gives (design samples and dense grid, tolerance); the step doubles after a
