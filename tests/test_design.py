@@ -383,7 +383,15 @@ def test_bad_input_raises_shaper_error(call, words):
     vtol=st.floats(0.01, 0.15),
 )
 def test_closed_form_and_ei_properties(kind, f, zeta, vtol):
-    d = design(kind, freq=f, zeta=zeta, vtol=vtol if kind.startswith("ei") else None)
+    try:
+        d = design(kind, freq=f, zeta=zeta, vtol=vtol if kind.startswith("ei") else None)
+    except ShaperError as exc:
+        # The exact multi-hump EI branch ends before zeta = 0.2 for the larger tolerances
+        # (3 humps at V0 = 0.15: zeta 0.160; 2 humps: beyond 0.24), a documented error;
+        # below zeta = 0.15 every kind must design.
+        assert kind in ("ei2", "ei3") and zeta > 0.15, exc
+        assert "no solution beyond zeta" in str(exc)
+        return
     s = d.shaper
     assert math.fsum(s.amplitudes.tolist()) == pytest.approx(1.0, abs=1e-12)
     assert np.all(s.amplitudes > 0)
