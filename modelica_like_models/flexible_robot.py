@@ -219,6 +219,7 @@ class FlexibleJointRobot(Block):
         self._qv = {id(v): (v[0:6], v[6:12]) for v in (self._x, self._xs)}  # q, q' views
         self._tmp6 = [np.zeros(6) for _ in range(3)]
         self._tcp_placement = self.data.oMf[self.tcp_id]  # updated in place by pinocchio
+        self._held_key = b""  # the reference inputs c was computed for
         # The state outputs are views of x (the step updates them in place, no copies) and
         # the TCP pose outputs views of one (position, quaternion) vector.
         self._pose7 = np.zeros(7)
@@ -239,6 +240,10 @@ class FlexibleJointRobot(Block):
         pin = self._pin
         p = self.params
         q_r, qd_r, qdd_r = self.inputs["q_ref"], self.inputs["qd_ref"], self.inputs["qdd_ref"]
+        key = q_r.tobytes() + qd_r.tobytes() + qdd_r.tobytes()
+        if key == self._held_key:
+            return  # the same reference as the last step (at rest): c holds its terms
+        self._held_key = key
         theta_d, e_const, t = self._tmp6
         g = pin.computeGeneralizedGravity(self.model, self.data, q_r)
         # motor setpoint: the spring's static deflection added
@@ -272,6 +277,7 @@ class FlexibleJointRobot(Block):
         With q_ref = q_init held, the robot stays there (the feedforward carries g).
         """
         g = self._pin.computeGeneralizedGravity(self.model, self.data, self.q_init)
+        self._held_key = b""
         self._x[:] = 0.0
         self._x[0:6] = self.q_init
         self._x[12:18] = self.q_init + g / self._K
