@@ -328,7 +328,11 @@ def _wire(setup: Setup, variant: str, shaper=None, scheme: str = "gauss-seidel")
             # the scenario's t_acc holds for its own shaper (and fails loudly if t_acc <= t_n);
             # the identified shaper is designed here, so its t_acc follows it
             t_acc = setup.t_acc if variant == "ztd" else ztd_t_acc(setup, used)
-            blk = ZeroDelayShaper(used, h, t_acc, form="clock", name="source")
+            # under Jacobi the planner's answer arrives one step late: the block asks one ahead
+            latency = 1 if scheme == "jacobi" else 0
+            blk = ZeroDelayShaper(
+                used, h, t_acc, form="clock", name="source", planner_latency=latency
+            )
             blk.begin(setup.profile.duration)
             m.add(blk)
             m.add(ProfilePlanner(setup.profile, name="planner"))

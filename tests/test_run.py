@@ -237,6 +237,22 @@ def test_jacobi_on_the_closed_loop_delays_the_robot_by_one_step():
     assert np.max(np.abs(jac.q_link - gs.q_link)) > 1e-4  # unshifted they differ
 
 
+def test_jacobi_ztd_asks_its_planner_one_step_ahead_and_keeps_the_command():
+    # ztd variant: shaper (clock form) <-> planner, then IK -> robot. Under Jacobi the
+    # planner answers one step late, so the runner builds the shaper with planner_latency 1:
+    # the shaped s then equals the Gauss-Seidel one, and what remains is exactly one step per
+    # feedthrough connection downstream (shaper s -> IK, IK -> robot), no distortion.
+    from cosim.runner import build_setup, run_variant
+    from cosim.scenario import load_scenario
+
+    st = build_setup(load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0}))
+    gs = run_variant(st, "ztd")
+    jac = run_variant(st, "ztd", scheme="jacobi")
+    np.testing.assert_allclose(jac.q_cmd[1:], gs.q_cmd[:-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jac.q_link[2:], gs.q_link[:-2], rtol=0, atol=1e-12)
+    assert np.max(np.abs(jac.q_cmd - gs.q_cmd)) > 1e-4  # unshifted they differ
+
+
 @pytest.mark.slow
 def test_forked_workers_give_the_serial_results():
     from cosim.runner import run_scenario
