@@ -3,18 +3,30 @@
 Each command module defines ``register(subparsers)``, which adds its parser and sets
 ``func`` (called with the parsed namespace, returns an exit status). Modules import heavy
 dependencies inside their functions so that ``zts --help`` stays fast. A ZtsError (bad
-input, infeasible request) or an argparse error becomes one line on stderr and exit 2.
+input, infeasible request), an OSError on a file the user named, or an argparse error
+becomes one line on stderr and exit 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import math
+import os
 import sys
 
 from zts_fmu.errors import ZtsError
 
-__all__ = ["main", "ArgumentParser", "CliError"]
+__all__ = [
+    "main",
+    "ArgumentParser",
+    "CliError",
+    "check_out_dir",
+    "check_out_file",
+    "check_range",
+    "replace_atomically",
+]
 
 # (group or None, module): groups become `zts GROUP SUB ...`.
 COMMAND_MODULES: list[tuple[str | None, str]] = [
@@ -45,6 +57,62 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def check_range(flag: str, value, lo=None, hi=None, *, unit: str = "") -> float:
+    """Return ``value`` as a float if it is finite and in [lo, hi], else raise CliError."""
+    v = float(value)
+    where = f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
+    if not (math.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi)):
+        raise CliError(f"{flag} {value!r}: it must be a finite number in {where}{unit}")
+    return v
+
+
+def check_out_dir(flag: str, path: str) -> str:
+    """An output folder: it exists, or its parent does (then it is created when written).
+
+    A typo deep in a path is an error here rather than a tree of new folders.
+    """
+    full = os.path.abspath(path)
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise CliError(f"{flag} {path!r}: it is a file, not a folder")
+    parent = full if os.path.isdir(full) else os.path.dirname(full)
+    if not os.path.isdir(parent):
+        raise CliError(f"{flag} {path!r}: {parent!r} is not an existing folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CliError(f"{flag} {path!r}: folder {parent!r} is not writable")
+    return path
+
+
+def check_out_file(flag: str, path: str, suffix: str | None = None) -> str:
+    """An output file: its folder exists and is writable, it is no folder itself."""
+    full = os.path.abspath(path)
+    if os.path.isdir(full):
+        raise CliError(f"{flag} {path!r}: it is a folder; give a file name")
+    if suffix is not None and not full.lower().endswith(suffix):
+        raise CliError(f"{flag} {path!r}: the file name must end in {suffix}")
+    parent = os.path.dirname(full)
+    if not os.path.isdir(parent):
+        raise CliError(f"{flag} {path!r}: {parent!r} is not an existing folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CliError(f"{flag} {path!r}: folder {parent!r} is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def replace_atomically(path: str):
+    """Yield a temporary name beside ``path``; on success it replaces ``path`` in one step.
+
+    A failure half-way leaves an existing ``path`` as it was.
+    """
+    stem, ext = os.path.splitext(path)
+    tmp = f"{stem}.part-{os.getpid()}{ext}"
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
 
 
 def build_parser() -> ArgumentParser:
@@ -82,14 +150,18 @@ def main(argv: list[str] | None = None) -> int:
         group_parser = getattr(args, "_group_parser", None)
         (group_parser or parser).print_help(sys.stderr)
         return 2
+    prog = "zts " + " ".join(
+        x for x in (args.command, getattr(args, f"{args.command}_command", None)) if x
+    )
     try:
         return int(func(args) or 0)
     except ZtsError as exc:
-        prog = "zts " + " ".join(
-            x for x in (args.command, getattr(args, f"{args.command}_command", None)) if x
-        )
         msg = " ".join(str(exc).split())  # one line, whatever the message held
         print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file that cannot be read or written: the user's to fix
+        where = f": {exc.filename!r}" if exc.filename else ""
+        print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("zts: interrupted", file=sys.stderr)

@@ -7,9 +7,12 @@ import json
 import math
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_dir, check_out_file
 
 __all__ = ["register", "run_demo", "run_eds", "run_dbc"]
+
+MAX_CYCLES = 1_000_000  # a virtual run of this many cycles already takes minutes
+MAX_REALTIME_S = 3600.0
 
 
 def _positive(kind: str):
@@ -85,6 +88,15 @@ def run_demo(args) -> int:
 
     if not 1 <= args.axes <= 126:
         raise CliError(f"--axes must be in 1..126, got {args.axes}")
+    if args.rate * args.duration > MAX_CYCLES:
+        raise CliError(
+            f"--duration {args.duration:g} s at --rate {args.rate:g} Hz is "
+            f"{args.rate * args.duration:.3g} cycles, more than {MAX_CYCLES:g}"
+        )
+    if args.data_bitrate is not None and not args.fd:
+        raise CliError(f"--data-bitrate {args.data_bitrate:g} applies to CAN FD: add --fd")
+    if args.realtime and args.duration > MAX_REALTIME_S:
+        raise CliError(f"--duration {args.duration:g} s: a real-time run lasts at most 1 h")
     rules = parse_faults(args.faults)  # a bad SPEC fails here, naming the bad part
     load = bus_load(
         args.axes,
@@ -95,8 +107,6 @@ def run_demo(args) -> int:
         error_above_100=args.strict_load,
         feedforward=args.velocity_feedforward,
     )
-    if load.warning:
-        print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
     system = CanServoSystem(
         args.axes,
         period_s=1.0 / args.rate,
@@ -108,6 +118,17 @@ def run_demo(args) -> int:
         realtime=args.realtime,
         velocity_feedforward=args.velocity_feedforward,
     )
+    # warn once the system and its faults are checked: a bad value is then the only line
+    for rule in rules:
+        master_node = rule.node == system.master.master_id and rule.kind != "drive_fault"
+        if rule.node is not None and rule.node > args.axes and not master_node:
+            system.close()
+            raise CliError(
+                f"--faults {rule.kind}:node={rule.node}: no such node "
+                f"(drives 1..{args.axes}, master {system.master.master_id})"
+            )
+    if load.warning:
+        print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
     try:
         if args.realtime:
             print(f"zts can demo: real time, {args.duration:g} s ...", file=sys.stderr)
@@ -163,6 +184,10 @@ def run_eds(args) -> int:
     """Export the EDS; print its path."""
     from hil_mock.od import export_eds
 
+    if args.out.lower().endswith(".eds"):
+        check_out_file("--out", args.out)
+    else:
+        check_out_dir("--out", args.out)
     print(export_eds(args.out))
     return 0
 
@@ -173,5 +198,6 @@ def run_dbc(args) -> int:
 
     if not 1 <= args.axes <= 126:
         raise CliError(f"--axes must be in 1..126, got {args.axes}")
+    check_out_file("--out", args.out, ".dbc")
     print(export_dbc(args.out, axes=args.axes))
     return 0

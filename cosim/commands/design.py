@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_file, replace_atomically
 
 __all__ = ["register", "run", "add_design_options", "shaper_from_args", "KINDS"]
 
 # Kept here as well as in zts_fmu.design so that building the parser imports no numpy.
 KINDS = ("zv", "zvd", "zvdd", "ei", "ei2", "ei3", "si")
+ZV_FAMILY = ("zv", "zvd", "zvdd")
+# Bounds that keep a design within seconds and memory: the dense grid has 10 x the samples
+# points per damping sample, and the C core and FMUs hold at most 32 impulses.
+MAX_IMPULSES = 32
+MAX_SAMPLES = 10_000
 
 
 def add_design_options(parser: argparse.ArgumentParser, *, shaper_flag: bool = False) -> None:
@@ -83,6 +87,15 @@ def shaper_from_args(args: argparse.Namespace, kind: str | None = None):
 
     if kind is None:
         kind = getattr(args, "shaper", None) or getattr(args, "kind", None) or "si"
+    vtol = getattr(args, "vtol", None)
+    if kind in ZV_FAMILY and vtol is not None:
+        raise CliError(f"--vtol {vtol!r} applies to si and the ei family, not {kind}")
+    impulses = getattr(args, "impulses", None)
+    if impulses is not None and impulses > MAX_IMPULSES:
+        raise CliError(f"--impulses {impulses}: at most {MAX_IMPULSES} impulses")
+    samples = getattr(args, "samples", None)
+    if samples is not None and samples > MAX_SAMPLES:
+        raise CliError(f"--samples {samples}: at most {MAX_SAMPLES} frequency samples")
     d = design(
         kind,
         freq=getattr(args, "freq", None),
@@ -178,12 +191,11 @@ def _plot(shaper, info: dict, path: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Design, print (table or JSON), optionally plot. Returns the exit status."""
     if args.plot is not None:
-        parent = os.path.dirname(os.path.abspath(args.plot))
-        if not os.path.isdir(parent):
-            raise CliError(f"--plot {args.plot!r}: folder {parent!r} does not exist")
+        check_out_file("--plot", args.plot, ".png")
     shaper, info = shaper_from_args(args, args.kind)
     if args.plot is not None:
-        _plot(shaper, info, args.plot)
+        with replace_atomically(args.plot) as tmp:
+            _plot(shaper, info, tmp)
         print(f"wrote {args.plot}", file=sys.stderr)
     if args.json:
         print(json.dumps(info))

@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_dir
 from cosim.commands.design import add_design_options, shaper_from_args
 
 __all__ = ["register", "run"]
@@ -89,10 +89,28 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(
             f"--planner-latency {args.planner_latency}: it must be in 0..{MAX_PLANNER_LATENCY}"
         )
+    check_out_dir("--out", args.out)
+    if step * 10 > T:
+        raise CliError(
+            f"--step {args.step!r} s: the {T:g} s move needs at least 10 steps (h <= {T / 10:g} s)"
+        )
     shaper, info = shaper_from_args(args)
     if shaper.n > MAX_IMPULSES:
         raise CliError(f"the shaper has {shaper.n} impulses; the FMU holds at most {MAX_IMPULSES}")
     check_t_acc(args.t_acc, shaper.duration, T)  # names t_acc, t_n and T when it fails
+    # The C core's own checks (buffer length of the external form, step count) run at the
+    # FMU's initialisation; run them now, so that a set the FMU would refuse is not built.
+    from zts_fmu.core import CCore
+
+    CCore(
+        shaper,
+        step=step,
+        t_acc=float(args.t_acc),
+        move_duration=T,
+        profile=args.profile,
+        ramp_fraction=r,
+        planner_latency=args.planner_latency,
+    )
     print(f"building the shaper FMU (FMI {args.fmi}) in {args.out}", file=sys.stderr)
     built = build_shaper_fmu(
         shaper,

@@ -18,7 +18,7 @@ import json
 import math
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_dir
 
 __all__ = ["register", "run", "build_plant_fmu", "run_plant_fmu", "move_inputs"]
 
@@ -197,8 +197,10 @@ def run(args) -> int:
     import numpy as np
     from fmpy.validation import validate_fmu
 
-    if not (math.isfinite(args.step) and 0 < args.step <= 0.1):
-        raise CliError(f"--step must be in (0, 0.1] s, got {args.step}")
+    # the check runs the FMU for 2 s: 1e-5 s keeps that at 2e5 steps
+    if not (math.isfinite(args.step) and 1e-5 <= args.step <= 0.1):
+        raise CliError(f"--step must be in [1e-05, 0.1] s, got {args.step}")
+    check_out_dir("--out", args.out)
     print(f"building the plant FMU (FMI {args.fmi}) in {args.out}", file=sys.stderr)
     path, sys_c, _ = build_plant_fmu(args.fmi, args.out, args.step)
     problems = list(validate_fmu(str(path)))

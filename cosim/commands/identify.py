@@ -29,11 +29,14 @@ import math
 import os
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_file, replace_atomically
 
 __all__ = ["register", "run", "read_trace", "simulate"]
 
 PLANTS = ("linear", "robot")
+MAX_POSES = 1000  # each pose simulates a move: keep a run within minutes
+# --simulate's options and their defaults; None on the parser tells "not given" apart.
+SIMULATE_DEFAULTS = {"plant": "linear", "poses": 10, "noise": 5e-5, "seed": 0}
 
 
 def register(subparsers) -> None:
@@ -45,12 +48,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("trace", nargs="?", metavar="TRACE.csv", help="columns t, x, y, z, q1..q6")
     p.add_argument("--simulate", action="store_true", help="simulate tracker measurements")
-    p.add_argument("--plant", choices=PLANTS, default="linear", help="simulated plant (linear)")
-    p.add_argument("--poses", type=int, default=10, metavar="N", help="poses to simulate (10)")
+    p.add_argument("--plant", choices=PLANTS, default=None, help="simulated plant (linear)")
+    p.add_argument("--poses", type=int, default=None, metavar="N", help="poses to simulate (10)")
     p.add_argument(
-        "--noise", type=float, default=5e-5, metavar="M", help="tracker noise std [m] (5e-5)"
+        "--noise", type=float, default=None, metavar="M", help="tracker noise std [m] (5e-5)"
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (0)")
     p.add_argument(
         "--t-start",
         type=float,
@@ -76,13 +79,16 @@ def read_trace(path: str):
 
     if not os.path.isfile(path):
         raise CliError(f"trace file {path!r} does not exist")
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip().lower() for h in next(reader)]
-        except StopIteration:
-            raise CliError(f"trace file {path!r} is empty") from None
-        rows = [r for r in reader if any(c.strip() for c in r)]
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            try:
+                header = [h.strip().lower() for h in next(reader)]
+            except StopIteration:
+                raise CliError(f"trace file {path!r} is empty") from None
+            rows = [r for r in reader if any(c.strip() for c in r)]
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise CliError(f"trace file {path!r} is not a readable CSV text file ({exc})") from None
     need = ["t", "x", "y", "z"] + [f"q{i}" for i in range(1, 7)]
     missing = [c for c in need if c not in header]
     if missing:
@@ -237,7 +243,7 @@ def _plot(path, figure7, per_pose, title):
     ax.set_xlabel("natural frequency [Hz]")
     ax.set_ylabel("count")
     fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, format="png", dpi=110)
     plt.close(fig)
 
 
@@ -250,12 +256,23 @@ def run(args) -> int:
         raise CliError("give either TRACE.csv or --simulate, not both")
     if not args.simulate and not args.trace:
         raise CliError("give a TRACE.csv to identify, or --simulate")
-    if args.poses < 1:
-        raise CliError(f"--poses must be >= 1, got {args.poses}")
+    if not args.simulate:
+        given = [k for k in SIMULATE_DEFAULTS if getattr(args, k) is not None]
+        if given:
+            raise CliError(f"--{given[0]} applies to --simulate, not to a TRACE.csv")
+    for key, default in SIMULATE_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, default)
+    if not 1 <= args.poses <= MAX_POSES:
+        raise CliError(f"--poses must be in 1..{MAX_POSES}, got {args.poses}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
     if args.simulate and args.t_start is not None:
         raise CliError("--t-start applies to a TRACE.csv; --simulate knows its move's end")
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise CliError(f"--noise must be finite and >= 0 m, got {args.noise}")
+    if args.plot:
+        check_out_file("--plot", args.plot, ".png")
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
@@ -309,7 +326,8 @@ def run(args) -> int:
         figure7 = [((1, 2, 3, 4, 5, 6), res)]
         title = f"trace {os.path.basename(args.trace)}"
     if args.plot:
-        _plot(args.plot, figure7, per_pose, title)
+        with replace_atomically(args.plot) as tmp:
+            _plot(tmp, figure7, per_pose, title)
         out["plot"] = args.plot
         log(f"wrote {args.plot}")
     if args.json:

@@ -16,7 +16,7 @@ import math
 import os
 import sys
 
-from cosim.cli import CliError
+from cosim.cli import CliError, check_out_file, replace_atomically
 from cosim.commands.design import add_design_options, shaper_from_args
 
 __all__ = ["register", "run", "VARIANTS"]
@@ -24,6 +24,10 @@ __all__ = ["register", "run", "VARIANTS"]
 VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian")
 REFERENCE_FROM = (1.8, -0.5, 0.8)
 REFERENCE_TO = (1.8, 0.5, 0.8)
+# Every variant is sampled over the move at the step: bound the samples (memory) and ask
+# for at least a few steps per move.
+MAX_SAMPLES = 2_000_000
+MIN_STEPS_PER_MOVE = 10
 
 
 def register(subparsers) -> None:
@@ -137,7 +141,7 @@ def _parse_t_acc(text: str):
     return value
 
 
-def _plot(png: str, path, variants, profile, ztd_result, delayed_result) -> list[str]:
+def _plot(png: str, fig3: str, path, variants, profile, ztd_result, delayed_result) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -178,7 +182,8 @@ def _plot(png: str, path, variants, profile, ztd_result, delayed_result) -> list
         ax2.semilogy(v.t, np.maximum(d, 1e-13), color=colour, ls=ls, label=name)
     ax.plot(G @ e1, G @ e2, color="0.6", lw=4, alpha=0.4, zorder=0, label="geometric path")
     ax.set_xlabel("along the move [m]")
-    ax.set_ylabel("across [m]")
+    # the axis holds the path in metres plus its deviation drawn 100 times larger: say so
+    ax.set_ylabel(f"across [m], deviation from the path x{gain:g}")
     ax.set_title(f"Fig. 1: commanded TCP paths (deviation x{gain:g})")
     ax.axis("equal")
     ax.legend(fontsize=8)
@@ -221,31 +226,46 @@ def _plot(png: str, path, variants, profile, ztd_result, delayed_result) -> list
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig3 = _fig3_path(png)
     fig.savefig(fig3, format="png", dpi=110)
     plt.close(fig)
-    return [png, fig3]
 
 
 def run(args: argparse.Namespace) -> int:
     """Shape the move, compare the variants, print (table or JSON), optionally plot."""
     t_acc_arg = _parse_t_acc(args.t_acc)
+    if args.joint_amax is not None and t_acc_arg != "auto":
+        raise CliError("--joint-amax applies to --t-acc auto only")
+    for name, value in (("vmax", args.vmax), ("amax", args.amax), ("jmax", args.jmax)):
+        if not (math.isfinite(value) and value > 0):  # also where the profile ignores it
+            raise CliError(f"{name} = {value!r}: it must be a finite number > 0")
     if args.plot is not None:
-        parent = os.path.dirname(os.path.abspath(args.plot))
-        if not os.path.isdir(parent):
-            raise CliError(f"--plot {args.plot!r}: folder {parent!r} does not exist")
+        check_out_file("--plot", args.plot, ".png")
+        check_out_file("--plot", _fig3_path(args.plot), ".png")
     import numpy as np
 
     from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, build_model
     from zts_fmu.kinematics import Kinematics
     from zts_fmu.paths import auto_t_acc, compare_variants
     from zts_fmu.profiles import make_profile
-    from zts_fmu.ztd import check_step, delayed_shape, ztd_shape
+    from zts_fmu.ztd import check_step, check_t_acc, delayed_shape, ztd_shape
 
     h = check_step(args.step)
     path = _build_path(args)
     profile = make_profile(args.profile, path.length, args.vmax, args.amax, args.jmax)
+    T = profile.duration
+    if T / h > MAX_SAMPLES:
+        raise CliError(
+            f"the move takes T = {T:.6g} s: at --step {args.step!r} s that is "
+            f"{T / h:.3g} steps, more than {MAX_SAMPLES:g} (raise --step, --vmax or --amax)"
+        )
+    if h * MIN_STEPS_PER_MOVE > T:
+        raise CliError(
+            f"--step {args.step!r} s: the {T:.6g} s move needs at least "
+            f"{MIN_STEPS_PER_MOVE} steps (h <= {T / MIN_STEPS_PER_MOVE:.6g} s)"
+        )
     shaper, info = shaper_from_args(args)
+    if t_acc_arg != "auto":
+        check_t_acc(t_acc_arg, shaper.duration, T)  # before any work, naming the values
     kin = Kinematics(build_model(), "tcp")
     q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
     if t_acc_arg == "auto":
@@ -263,25 +283,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"auto t_acc = {t_acc:.6f} s", file=sys.stderr)
     else:
         t_acc = t_acc_arg
-    print(
-        f"shaping a {path.length:.4g} m {args.path} over T = {profile.duration:.4g} s",
-        file=sys.stderr,
-    )
     variants = compare_variants(path, profile, shaper, t_acc, h, kin, q_start)
     result = {name: variants[name].to_dict() for name in VARIANTS}
     result["t_acc"] = t_acc
     result["shaper"] = info
     result["T"] = profile.duration
     if args.plot is not None:
-        written = _plot(
-            args.plot,
-            path,
-            variants,
-            profile,
-            ztd_shape(profile, shaper, t_acc, h),
-            delayed_shape(profile, shaper, h),
-        )
-        print("wrote " + ", ".join(written), file=sys.stderr)
+        fig3 = _fig3_path(args.plot)
+        with replace_atomically(args.plot) as tmp1, replace_atomically(fig3) as tmp3:
+            _plot(
+                tmp1,
+                tmp3,
+                path,
+                variants,
+                profile,
+                ztd_shape(profile, shaper, t_acc, h),
+                delayed_shape(profile, shaper, h),
+            )
+        print(f"wrote {args.plot}, {fig3}", file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:

@@ -1,0 +1,204 @@
+"""Bad command-line input: exit status 2, one line on stderr naming the value, no traceback.
+
+Every case runs the dispatcher in-process (``cosim.cli.main``); a few end-to-end checks run
+the installed entry point in a subprocess. Outputs that exist before a failing command
+must come out of it unchanged.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from cosim.cli import main, replace_atomically
+
+
+def _fail(capsys, argv):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse errors exit from inside parse_args
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _assert_one_line(rc, out, err, word):
+    assert rc == 2, (rc, err)
+    assert out == ""
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert "Traceback" not in err
+    assert word in err, err
+
+
+@pytest.fixture
+def files(tmp_path):
+    """Paths the cases refer to: a file, a folder, a binary and a column-less CSV."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder\n")
+    binary = tmp_path / "binary.csv"
+    binary.write_bytes(b"\xff\xfe\x00garbage\x00\n\x01\x02")
+    nocol = tmp_path / "nocol.csv"
+    nocol.write_text("t,x,y,q1,q2,q3,q4,q5,q6\n0,1.8,0,0,0,0,0,0,0\n")
+    return {
+        "FILE": str(a_file),
+        "DIR": str(tmp_path),
+        "MISSING": str(tmp_path / "no" / "such" / "folder"),
+        "BINARY": str(binary),
+        "NOCOL": str(nocol),
+    }
+
+
+# (argv with placeholders from the fixture, a word the one line must hold)
+CASES = [
+    # design
+    (["design", "zv", "--vtol", "0.1"], "--vtol"),
+    (["design", "si", "--samples", "100000000"], "--samples"),
+    (["design", "si", "--impulses", "40"], "--impulses"),
+    (["design", "si", "--freq", "nan"], "frequency nan"),
+    (["design", "si", "--plot", "DIR"], "it is a folder"),
+    (["design", "si", "--plot", "DIR/noext"], ".png"),
+    (["design", "si", "--plot", "MISSING/v.png"], "not an existing folder"),
+    (["design", "si", "--plot", "FILE/v.png"], "not an existing folder"),
+    # shape
+    (["shape", "--step", "10"], "--step 10.0"),
+    (["shape", "--vmax", "1e-9"], "T = 1e+09 s"),
+    (["shape", "--t-acc", "0.1"], "t_acc = 0.1"),
+    (["shape", "--t-acc", "5"], "t_acc = 5.0"),
+    (["shape", "--profile", "quintic", "--jmax", "nan"], "jmax = nan"),
+    (["shape", "--joint-amax", "1"], "--joint-amax"),
+    (["shape", "--plot", "DIR"], "it is a folder"),
+    (["shape", "--plot", "MISSING/f1.png"], "not an existing folder"),
+    # fmu build, build-plant
+    (["fmu", "build", "--out", "MISSING"], "not an existing folder"),
+    (["fmu", "build", "--out", "FILE"], "it is a file"),
+    (["fmu", "build", "--step", "5"], "--step 5.0"),
+    (["fmu", "build", "--profile", "external", "--step", "1e-7", "--out", "DIR"], "buffer"),
+    (["fmu", "build", "--move-duration", "1e12", "--out", "DIR"], "1e15 steps"),
+    (["fmu", "build-plant", "--step", "1e-12"], "1e-12"),
+    (["fmu", "build-plant", "--out", "FILE"], "it is a file"),
+    (["fmu", "build-plant", "--out", "MISSING"], "not an existing folder"),
+    # identify
+    (["identify", "BINARY"], "not a readable CSV"),
+    (["identify", "NOCOL"], "'z'"),
+    (["identify", "NOCOL", "--poses", "3"], "--poses"),
+    (["identify", "NOCOL", "--seed", "1"], "--seed"),
+    (["identify", "--simulate", "--seed", "-1"], "--seed"),
+    (["identify", "--simulate", "--poses", "100000000"], "--poses"),
+    (["identify", "--simulate", "--plot", "MISSING/i.png"], "not an existing folder"),
+    (["identify", "--simulate", "--plot", "DIR"], "it is a folder"),
+    # can
+    (["can", "demo", "--duration", "1e9"], "--duration"),
+    (["can", "demo", "--realtime", "--rate", "1", "--duration", "1e5"], "--duration"),
+    (["can", "demo", "--data-bitrate", "5e6"], "--fd"),
+    (["can", "demo", "--duration", "0.01", "--faults", "drop:node=99,p=0.5"], "node=99"),
+    (["can", "eds", "--out", "MISSING"], "not an existing folder"),
+    (["can", "eds", "--out", "FILE/x"], "not an existing folder"),
+    (["can", "dbc", "--out", "DIR"], "it is a folder"),
+    (["can", "dbc", "--out", "DIR/x.txt"], ".dbc"),
+    (["can", "dbc", "--out", "MISSING/x.dbc"], "not an existing folder"),
+]
+
+
+def _fill(argv, files):
+    out = []
+    for a in argv:
+        for key, value in files.items():
+            if a == key or a.startswith(key + "/"):
+                a = value + a[len(key) :]
+        out.append(a)
+    return out
+
+
+@pytest.mark.parametrize(("argv", "word"), CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_input_is_one_line_and_exit_2(capsys, files, argv, word):
+    _assert_one_line(*_fail(capsys, _fill(argv, files)), word)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["design", "si", "--freq", "-1", "--plot", "OUT.png"],
+        ["shape", "--t-acc", "0.1", "--plot", "OUT.png"],
+        ["identify", "--simulate", "--seed", "-1", "--plot", "OUT.png"],
+    ],
+    ids=["design", "shape", "identify"],
+)
+def test_failing_command_keeps_an_existing_plot(capsys, tmp_path, argv):
+    png = tmp_path / "OUT.png"
+    png.write_bytes(b"an earlier figure")
+    argv = [str(png) if a == "OUT.png" else a for a in argv]
+    rc, out, err = _fail(capsys, argv)
+    assert rc == 2, err
+    assert png.read_bytes() == b"an earlier figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["OUT.png"]
+
+
+def test_failing_dbc_export_keeps_an_existing_file(capsys, tmp_path):
+    dbc = tmp_path / "bus.dbc"
+    dbc.write_text("earlier\n")
+    rc, _, err = _fail(capsys, ["can", "dbc", "--out", str(dbc), "--axes", "0"])
+    assert rc == 2 and "--axes" in err
+    assert dbc.read_text() == "earlier\n"
+
+
+def test_replace_atomically_keeps_the_old_file_when_writing_fails(tmp_path):
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError), replace_atomically(str(target)) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(b"half")
+        raise RuntimeError("the plot failed half-way")
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png"]
+    with replace_atomically(str(target)) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(b"new")
+    assert target.read_bytes() == b"new"
+
+
+def test_an_os_error_in_a_command_is_one_line(capsys, monkeypatch, tmp_path):
+    """The last resort: a file error the checks did not foresee is still one line."""
+    import cosim.commands.design as design_cmd
+
+    def unwritable(shaper, info, path):
+        raise PermissionError(13, "Permission denied", path)
+
+    monkeypatch.setattr(design_cmd, "_plot", unwritable)
+    rc, out, err = _fail(capsys, ["design", "zv", "--plot", str(tmp_path / "v.png")])
+    _assert_one_line(rc, out, err, "Permission denied")
+
+
+def _zts(*args):
+    exe = os.path.join(os.path.dirname(sys.executable), "zts")
+    cmd = [exe, *args] if os.path.exists(exe) else [sys.executable, "-m", "cosim", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+def test_end_to_end_no_arguments_help_and_group_without_subcommand():
+    r = _zts()
+    assert r.returncode == 2 and "COMMAND" in r.stderr
+    r = _zts("--help")
+    assert r.returncode == 0 and "design" in r.stdout and "identify" in r.stdout
+    r = _zts("fmu")
+    assert r.returncode == 2 and "build-plant" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_end_to_end_bad_value_has_no_traceback():
+    r = _zts("design", "si", "--zeta", "inf")
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.count("\n") == 1 and "damping ratio inf" in r.stderr
+
+
+def test_building_the_parser_imports_no_numerics():
+    """`zts --help` stays fast: the command modules import numpy etc. only when they run."""
+    code = (
+        "import sys; from cosim.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('numpy', 'scipy', 'matplotlib', 'pinocchio', 'fmpy', "
+        "'can', 'canopen') if m in sys.modules))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
