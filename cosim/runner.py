@@ -349,13 +349,25 @@ def _wire(setup: Setup, variant: str, shaper=None, scheme: str = "gauss-seidel")
     q_cmd, qd_cmd, qdd_cmd = "command.q", "command.qd", "command.qdd"
     if sc["can.enabled"]:
         # CiA 402 drives on a virtual CAN bus between the controller and the plant: the
-        # position setpoint goes over the bus (CSP), the drives' velocity demand is the
-        # plant's velocity reference, and no acceleration feedforward crosses the bus
+        # position setpoint goes over the bus (CSP, 0x607A), with velocity (0x60B1) and
+        # acceleration (0x2001) feedforward, so on a clean bus the plant gets the controller's
+        # setpoints apart from the encoder quantisation
         from hil_mock.block import CanServoBlock
 
-        m.add(CanServoBlock("can", axes=setup.kinematics.nq, h=h, q0=setup.q_start))
+        m.add(
+            CanServoBlock(
+                "can",
+                axes=setup.kinematics.nq,
+                h=h,
+                q0=setup.q_start,
+                velocity_feedforward=True,
+                acceleration_feedforward=True,
+            )
+        )
         m.connect("command.q", "can.q_d")
-        q_cmd, qd_cmd, qdd_cmd = "can.q_cmd", "can.dq_cmd", None
+        m.connect("command.qd", "can.dq_d")
+        m.connect("command.qdd", "can.ddq_d")
+        q_cmd, qd_cmd, qdd_cmd = "can.q_cmd", "can.dq_cmd", "can.ddq_cmd"
     if plant["offset"]:
         # the linear plants move about zero: subtract the start pose, add it back after
         m.add(JointOffset(setup.q_start, subtract=True, name="to_plant"))

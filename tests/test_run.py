@@ -204,22 +204,31 @@ def test_plant_fmu_in_the_loop_equals_the_python_plant(tmp_path):
 
 @pytest.mark.slow
 def test_can_bus_between_controller_and_plant():
-    # CiA 402 drives on the virtual bus: 20-bit setpoints, no acceleration feedforward
+    # CiA 402 drives on the virtual bus (CSP with velocity and acceleration feedforward,
+    # 20-bit encoders): on a clean bus the plant gets the controller's setpoints apart from
+    # the encoder quantisation q_s = 0.5 count = 2.996e-6 rad, so the run agrees within it
     from cosim.runner import build_setup, run_variant
     from cosim.scenario import load_scenario
+    from hil_mock.block import QUANTISATION_RAD
 
     base = load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0})
-    direct = run_variant(build_setup(base), "ztd")
+    setup = build_setup(base)
+    direct = run_variant(setup, "ztd")
     can = run_variant(build_setup(base.replace({"can.enabled": True})), "ztd")
     assert can.order.index("command") < can.order.index("can") < can.order.index("plant")
     assert can.metrics["move_end_s"] == direct.metrics["move_end_s"]
+    assert can.metrics["path_deviation_m"] == direct.metrics["path_deviation_m"]
     # the bus sits after the controller: the joint commands are the same to the bit
     np.testing.assert_array_equal(can.q_cmd, direct.q_cmd)
-    # it drops the acceleration feedforward (CSP carries positions), so the arm lags by
-    # millimetres during the move, not centimetres, and comes to the same end point
-    lag = np.max(np.linalg.norm(can.p_true - direct.p_true, axis=1))
-    assert 1e-5 < lag < 1e-2
-    assert np.linalg.norm(can.p_true[-1] - direct.p_cmd[-1]) < 2e-3
+    # the servo loop passes a setpoint error on with a gain below 2 (its step overshoot):
+    # a bound of 2 q_s per joint, and at the TCP the joints' lever arms times that
+    gain = 2.0
+    assert np.max(np.abs(can.q_link - direct.q_link)) <= gain * QUANTISATION_RAD
+    J = setup.kinematics.jacobian(setup.q_start)[:3]
+    tcp_bound_m = gain * QUANTISATION_RAD * float(np.sum(np.linalg.norm(J, axis=0)))
+    assert np.max(np.linalg.norm(can.p_true - direct.p_true, axis=1)) <= tcp_bound_m
+    for key in ("overshoot_mm", "overshoot_z_mm", "overshoot_y_mm", "residual_mm"):
+        assert abs(can.metrics[key] - direct.metrics[key]) <= 1e3 * tcp_bound_m, key
 
 
 def test_jacobi_on_the_closed_loop_delays_the_robot_by_one_step():
