@@ -397,6 +397,8 @@ def read_summary(path: str | os.PathLike) -> dict:
     "message_count", "start_s", "end_s", "metadata" (record names), "library"
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise McapLogError(f"{path!r} is a folder: give the MCAP file in it (run.mcap)")
     if not os.path.isfile(path):
         raise McapLogError(f"MCAP file {path!r} does not exist")
     counts: dict[int, int] = {}

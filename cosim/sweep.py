@@ -83,6 +83,10 @@ def parse_vary(spec: str) -> SweepAxis:
         raise SweepError(f"--vary {spec!r}: N = {n} must be >= 1")
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise SweepError(f"--vary {spec!r}: LO and HI must be finite")
+    if n > 1 and not lo < hi:
+        raise SweepError(f"--vary {spec!r}: LO = {lo:g} must be below HI = {hi:g} for N = {n}")
+    if n > 10_000:
+        raise SweepError(f"--vary {spec!r}: N = {n} values on one axis is more than 10000")
     values = (lo,) if n == 1 else tuple(float(v) for v in np.linspace(lo, hi, n))
     return SweepAxis(key, values)
 
@@ -342,6 +346,9 @@ def _run_dask(scenario, points, job, address, client, finish) -> int:
 
 
 def print_progress(done: int, total: int) -> None:
-    """Progress on stderr, one line updated in place."""
-    end = "\n" if done == total else ""
-    print(f"\rsweep: {done}/{total} runs", end=end, file=sys.stderr, flush=True)
+    """Progress on stderr: one line updated in place on a terminal, a line a run otherwise."""
+    if sys.stderr.isatty():
+        end = "\n" if done == total else ""
+        print(f"\rsweep: {done}/{total} runs", end=end, file=sys.stderr, flush=True)
+    else:
+        print(f"sweep: {done}/{total} runs", file=sys.stderr, flush=True)

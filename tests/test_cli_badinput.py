@@ -202,3 +202,26 @@ def test_building_the_parser_imports_no_numerics():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+# --- the runner's commands: checked before any co-simulation runs -----------------------
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--out", "/nonexistent-zts/deeper/run"], "is not an existing folder"),
+        (["sweep", "SCEN", "--vary", "plant.frequency_scale=1.2:0.8:5"], "must be below HI"),
+        (["sweep", "SCEN", "--vary", "plant.frequency_scale=0.8:1.2:0"], "must be >= 1"),
+        (["log", "summary", "DIR"], "is a folder"),
+    ],
+)
+def test_runner_commands_refuse_bad_arguments_first(tmp_path, capsys, argv, needle):
+    from cosim.cli import main
+
+    scen = tmp_path / "s.toml"
+    scen.write_text('[scenario]\nname = "x"\n')
+    argv = [str(scen) if a == "SCEN" else str(tmp_path) if a == "DIR" else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

@@ -46,9 +46,12 @@ def _fmt(x, spec: str) -> str:
 
 def run(args) -> int:
     """Run the scenario; print the table (or JSON); exit 0."""
+    from cosim.cli import check_out_dir
     from cosim.runner import run_scenario
     from cosim.scenario import load_scenario
 
+    if args.out is not None:
+        check_out_dir("--out", args.out)  # before minutes of co-simulation, not after
     sc = load_scenario(args.scenario)
     summary = run_scenario(sc, args.out, plots=not args.no_plots, quiet=False)
     if args.json:

@@ -44,11 +44,13 @@ def run(args) -> int:
     """Run the sweep; exit 0 (also when some points failed: they are in the table)."""
     import functools
 
-    from cosim.cli import CliError
+    from cosim.cli import CliError, check_out_dir
     from cosim.runner import sweep_job
     from cosim.scenario import VARIANTS, load_scenario
     from cosim.sweep import parse_vary, print_progress, run_sweep
 
+    if args.out is not None:
+        check_out_dir("--out", args.out)  # before the runs, not after
     sc = load_scenario(args.scenario)
     axes = [parse_vary(v) for v in args.vary]
     variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
