@@ -121,6 +121,12 @@ class Cia402Drive:
         a SYNC-loss fault (EMCY 0x8700); 2.5 means the third missing SYNC
     max_missed_rpdo : int >= 1, consecutive SYNCs without a fresh target before the drive
         faults with an RPDO timeout (EMCY 0x8250)
+    stall_periods : float > 1 or None, real time only: a gap of more than this many
+        periods between two of the drive's own ticks means the drive itself was not
+        running (the host or the interpreter stalled the whole process, master and drives
+        alike); that time, less one period, does not count against the SYNC producer in
+        SYNC-loss supervision. None (virtual time, where ticks come every period): all
+        time counts
 
     Notes
     -----
@@ -138,6 +144,7 @@ class Cia402Drive:
         sync_late_factor: float = 0.5,
         sync_loss_periods: float = 2.5,
         max_missed_rpdo: int = 3,
+        stall_periods: float | None = None,
     ) -> None:
         check_node_id(node_id)
         self.node_id = node_id
@@ -153,6 +160,7 @@ class Cia402Drive:
         self.sync_late_factor = float(sync_late_factor)
         self.sync_loss_periods = float(sync_loss_periods)
         self.max_missed_rpdo = int(max_missed_rpdo)
+        self.stall_periods = None if stall_periods is None else float(stall_periods)
         self._initial_position = int(initial_position_counts)
         self.network = None
         self.clock = 0.0  # the run's time [s] as last seen (frames carry no time)
@@ -176,6 +184,8 @@ class Cia402Drive:
         self.following_error = 0.0
         self._fe_since: float | None = None
         self.last_sync: float | None = None
+        self._last_tick: float | None = None
+        self.stalled_s = 0.0  # time since the last SYNC the drive itself was not running
         self._sync_counter: int | None = None
         self._t_motion: float | None = None
         self._rpdo_pending: dict[int, bytes] = {}
@@ -191,6 +201,7 @@ class Cia402Drive:
         self.fault_cause_until: float | None = None
         self.servo_trace: list[float] = []  # demand at the servo ticks of the last period
         self._params: dict[tuple[int, int], int] = {}
+        self._decoders: dict[tuple[int, int], object] = {}
         self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
         self._tpdo_table: list[tuple[int, str, list[tuple[int, int, int]]]] = []
 
@@ -271,6 +282,25 @@ class Cia402Drive:
         if value is None:
             value = self._params[key] = self._od_int(index, subindex)
         return value
+
+    def _stored_int(self, index: int, subindex: int = 0) -> int:
+        """A stored (not live) value, as ``_od_int`` reads it, straight from the data store.
+
+        For objects the drive does not compute (the RPDO-mapped targets and offsets),
+        LocalNode.get_data finds nothing in the read callback and returns the stored
+        bytes; this reads them without the lookups in between.
+        """
+        try:
+            raw = self.node.data_store[index][subindex]
+        except KeyError:
+            return self._od_int(index, subindex)
+        decode = self._decoders.get((index, subindex))
+        if decode is None:
+            var = self.node.object_dictionary[index]
+            if not isinstance(var, canopen.objectdictionary.ODVariable):
+                var = var[subindex]
+            decode = self._decoders[(index, subindex)] = var.decode_raw
+        return decode(raw)
 
     def _od_int(self, index: int, subindex: int = 0) -> int:
         var = self.node.object_dictionary[index]
@@ -505,7 +535,7 @@ class Cia402Drive:
         if self.state == OE and self.mode == MODE_CSP:
             prev = self.pos_demand
             if fresh:
-                new = self._od_int(0x607A)
+                new = self._stored_int(0x607A)
                 self._consecutive_missed = 0
             else:
                 # no fresh target for this SYNC: continue the last segment's slope
@@ -522,9 +552,9 @@ class Cia402Drive:
             # the velocity offset 0x60B1 if the master sends it, else the commanded slope
             # (not the demand's last step: after dead reckoning the demand catches up in
             # one step, and that step is no velocity to go on with)
-            self.vel_demand = float(self._od_int(0x60B1)) if fresh_ff else slope
+            self.vel_demand = float(self._stored_int(0x60B1)) if fresh_ff else slope
             ff_acc = fresh_ff and self._acceleration_mapped
-            self.acc_demand = float(self._od_int(0x2001)) if ff_acc else 0.0
+            self.acc_demand = float(self._stored_int(0x2001)) if ff_acc else 0.0
             if not self._external_actual:
                 self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
             if self._consecutive_missed > self.max_missed_rpdo:
@@ -532,6 +562,7 @@ class Cia402Drive:
         elif not self._external_actual:
             self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
         self.last_sync = t
+        self.stalled_s = 0.0
         self._t_motion = t
         self._check_following_error(t)
         for cob, fmt, entries in self._tpdo_table:
@@ -600,6 +631,10 @@ class Cia402Drive:
     def tick(self, t: float) -> None:
         """Time passes to t [s]: heartbeat producer and consumer, SYNC supervision, ramps."""
         self.clock = t
+        if self.stall_periods is not None:
+            last, self._last_tick = self._last_tick, t
+            if last is not None and t - last > self.stall_periods * self.period_s:
+                self.stalled_s += t - last - self.period_s
         nmt = self.node.nmt.state
         hb_ms = self._param(0x1017)
         if hb_ms > 0 and nmt != "INITIALISING":
@@ -626,7 +661,7 @@ class Cia402Drive:
                 self.pos_demand = self.target[0] + self.vel_demand * late
                 if not self._external_actual:
                     self.actual_pos = self.pos_demand
-            if late > self.sync_loss_periods * period:
+            if late - self.stalled_s > self.sync_loss_periods * period:
                 self.raise_fault(EMCY_SYNC_LOSS, t, f"no SYNC for {late * 1e3:.1f} ms")
         self._advance(t)
         if self.state == OE:

@@ -188,8 +188,15 @@ class FaultInjector:
         self._seq = 0
         self.counts = {k: 0 for k in FRAME_KINDS + ("silent", "sync_loss")}
         self._lock = threading.Lock()  # master and drives send from two threads in real time
+        # drive_fault rules are no frame decisions: without others every frame passes
+        self._frame_rules = any(r.kind != "drive_fault" for r in self.rules)
         # off during bring-up: the fault windows are times of cyclic operation
         self.enabled = False
+
+    @property
+    def active(self) -> bool:
+        """True if a frame may meet a fault now (enabled, and some frame rule given)."""
+        return self.enabled and self._frame_rules
 
     def _hit(self, i: int, rule: FaultRule) -> bool:
         if rule.n is not None:
@@ -214,6 +221,8 @@ class FaultInjector:
         None means a drive, identified by the COB-ID. A silent node loses what it sends,
         not what is sent to it.
         """
+        if not self.active:
+            return "pass", 0.0  # nothing to decide: no lock, no generator draw
         with self._lock:
             return self._decide(t, cob_id, sender)
 

@@ -18,6 +18,7 @@ fault and reaction is an event.
 
 from __future__ import annotations
 
+import struct
 import threading
 
 import canopen
@@ -43,6 +44,38 @@ CW_ENABLE = 0x000F
 CW_FAULT_RESET = 0x0080
 SYNC_COUNTER_OVERFLOW = 240  # SYNC carries a counter 1..240 (CiA 301, 0x1019)
 _STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
+
+
+def _pdo_struct(pdo) -> struct.Struct | None:
+    """A struct packing a PDO map's variables in order, None if any is not byte-aligned.
+
+    canopen's per-variable ``raw`` access encodes, logs and scans the map for every value;
+    the cycle packs and unpacks whole PDOs with this instead (the same bytes).
+    """
+    fmt, offset = "<", 0
+    for var in pdo.map:
+        od = var.od
+        if var.offset != offset or var.length % 8 or od.data_type not in od.STRUCT_TYPES:
+            return None
+        code = od.STRUCT_TYPES[od.data_type]
+        if code.size * 8 != var.length:
+            return None
+        fmt += code.format[-1]
+        offset += var.length
+    return struct.Struct(fmt)
+
+
+def _load(pdo, packer, variables, values) -> None:
+    """Put ``values`` into the PDO map's data, in place, as setting each variable's raw
+    would (a frame held back by fault injection shares that bytearray, as before)."""
+    if packer is not None and isinstance(pdo.data, bytearray) and len(pdo.data) == packer.size:
+        try:
+            pdo.data[:] = packer.pack(*values)
+            return
+        except struct.error:
+            pass  # out of range: canopen's encoder says so
+    for var, value in zip(variables, values, strict=True):
+        var.raw = value
 
 
 def decode_state(statusword: int) -> str:
@@ -146,6 +179,7 @@ class Cia402Master:
         self.mode = "idle"
         self._n_got = 0
         self._tpdo_vars: dict[tuple[int, int], tuple] = {}
+        self._tpdo_struct: dict[tuple[int, int], struct.Struct | None] = {}
         self._rpdo_vars: dict[int, tuple] = {}
         self._ff_vars: dict[int, tuple] = {}
         self._sync_count = 0
@@ -200,18 +234,23 @@ class Cia402Master:
             if not self._got.get(key, 0):
                 self._n_got += 1
             self._got[key] = self._got.get(key, 0) + 1
-            a, b = self._tpdo_vars[key]
+            packer = self._tpdo_struct[key]
+            data = pdo_map.data
+            if packer is not None and len(data) == packer.size:
+                a, b = packer.unpack(data)
+            else:
+                a, b = (var.raw for var in self._tpdo_vars[key])
             if k == 0:
-                sw = a.raw
+                sw = a
                 self.statusword[nid] = sw
-                self.position[nid] = b.raw
+                self.position[nid] = b
                 new = decode_state(sw)
                 if new != self.state[nid]:
                     self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {new}")
                     self.state[nid] = new
             else:
-                self.velocity[nid] = a.raw
-                self.following_error[nid] = b.raw
+                self.velocity[nid] = a
+                self.following_error[nid] = b
             if self._n_got == len(self._streams):
                 self.feedback_event.set()
 
@@ -251,12 +290,15 @@ class Cia402Master:
             pdo = node.tpdo[number]
             # the two mapped variables of each TPDO, looked up once (lookups scan the map)
             self._tpdo_vars[(nid, k)] = tuple(pdo[index] for index, _, _ in entries)
+            self._tpdo_struct[(nid, k)] = _pdo_struct(pdo)
             pdo.add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
         rpdo = node.rpdo[RPDO_MAPPING[0][0]]
-        self._rpdo_vars[nid] = (rpdo, rpdo[0x6040], rpdo[0x607A])
+        self._rpdo_vars[nid] = (rpdo, _pdo_struct(rpdo), (rpdo[0x6040], rpdo[0x607A]))
         ff = node.rpdo[FEEDFORWARD_RPDO[0]]
-        acc = ff[ACCELERATION_OFFSET[0]] if self.acceleration_feedforward else None
-        self._ff_vars[nid] = (ff, ff[0x60B1], acc)
+        ff_vars = (ff[0x60B1],)
+        if self.acceleration_feedforward:
+            ff_vars += (ff[ACCELERATION_OFFSET[0]],)
+        self._ff_vars[nid] = (ff, _pdo_struct(ff), ff_vars)
         sdo[0x6060].raw = MODE_CSP
         if sdo[0x6061].raw != MODE_CSP:
             raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
@@ -331,15 +373,15 @@ class Cia402Master:
             feed = run and velocities_counts_s is not None
             feed_acc = run and accelerations_counts_s2 is not None
         for nid in self.ids:
-            pdo, controlword, target = self._rpdo_vars[nid]
-            controlword.raw = cws[nid]
-            target.raw = targets[nid]
+            pdo, packer, variables = self._rpdo_vars[nid]
+            _load(pdo, packer, variables, (cws[nid], targets[nid]))
             pdo.transmit()
             if self.velocity_feedforward:
-                ff, offset, acc = self._ff_vars[nid]
-                offset.raw = int(velocities_counts_s[nid]) if feed else 0
-                if acc is not None:
-                    acc.raw = int(accelerations_counts_s2[nid]) if feed_acc else 0
+                ff, packer, variables = self._ff_vars[nid]
+                values = (int(velocities_counts_s[nid]) if feed else 0,)
+                if len(variables) > 1:
+                    values += (int(accelerations_counts_s2[nid]) if feed_acc else 0,)
+                _load(ff, packer, variables, values)
                 ff.transmit()
         self._sync_count = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
         self.network.sync.transmit(self._sync_count)

@@ -31,7 +31,7 @@ from hil_mock.events import EventLog
 from hil_mock.faults import FaultInjector, FaultRule, parse_faults
 from hil_mock.master import Cia402Master, interpolation_period
 from hil_mock.od import COUNTS_PER_RAD
-from hil_mock.wire import FrameLog, FrameRecord, InjectingBus
+from hil_mock.wire import CopyingVirtualBus, FrameLog, FrameRecord, InjectingBus
 
 __all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
 
@@ -160,10 +160,10 @@ class CanServoSystem:
         # blocking SDO client finds its answer; inside, the cycle pumps at fixed points
         self._auto = True
         self._closed = False
-        kw = {"interface": "virtual", "channel": self.channel, "receive_own_messages": False}
+        kw = {"channel": self.channel, "receive_own_messages": False}
         # unbounded receive queues: a bounded virtual queue blocks its sender when full
-        self.master_bus = can.Bus(rx_queue_size=0, **kw)
-        self.rack_bus = can.Bus(rx_queue_size=0, **kw)
+        self.master_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
+        self.rack_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
         after = None if realtime else self._auto_pump
         self.master_net = canopen.Network()
         self.master_net.bus = InjectingBus(
@@ -182,6 +182,9 @@ class CanServoSystem:
                 # then: in real time, supervise over 10 periods instead of 2.5
                 sync_loss_periods=10.0 if realtime else 2.5,
                 max_missed_rpdo=10 if realtime else 3,
+                # ... and when the drive's own ticks stop too, the whole process stalled:
+                # that is no SYNC loss (virtual time: no such allowance)
+                stall_periods=3.0 if realtime else None,
             )
             for i in range(axes)
         ]

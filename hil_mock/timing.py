@@ -12,6 +12,7 @@ feedback (a drive's TPDOs not all in by the timeout) and lost frames.
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -21,7 +22,16 @@ import numpy as np
 from hil_mock.errors import CanConfigError
 from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
 
-__all__ = ["demo_trajectory", "demo_velocity", "run_virtual", "run_realtime"]
+__all__ = [
+    "demo_trajectory",
+    "demo_velocity",
+    "run_virtual",
+    "run_realtime",
+    "REALTIME_SWITCH_INTERVAL_S",
+]
+
+# The interpreter's thread switch interval during a real-time run [s] (restored after).
+REALTIME_SWITCH_INTERVAL_S = 5e-4
 
 
 def demo_trajectory(axes: int, duration_s: float) -> Callable[[float], list[float]]:
@@ -134,8 +144,17 @@ def run_realtime(
                     d.tick(t)
             stop.wait(1e-3)
 
+    # CPython hands the GIL to a waiting thread only every switch interval (5 ms by
+    # default): a notifier woken by a frame would wait that long behind the master's spin
+    # or a drive tick, i.e. several periods. Switch far more often while the run lasts.
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch_interval, REALTIME_SWITCH_INTERVAL_S))
     ticker = threading.Thread(target=drive_ticks, name="zts-can-drives", daemon=True)
-    ticker.start()
+    try:
+        ticker.start()
+    except BaseException:
+        sys.setswitchinterval(switch_interval)
+        raise
     starts = np.empty(cycles)
     feedback = np.full(cycles, np.nan)
     master = system.master
@@ -162,6 +181,7 @@ def run_realtime(
     finally:
         stop.set()
         ticker.join(timeout=1.0)
+        sys.setswitchinterval(switch_interval)
     periods = np.diff(starts)
     jitter = np.abs(periods - period) * 1e6
     out = system.summary()

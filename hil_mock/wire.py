@@ -14,10 +14,13 @@ model. Records are ``(t, id, flags, dlc, data)`` after can_msgs/Frame.
 
 from __future__ import annotations
 
+import queue
 import threading
+import time
 from typing import NamedTuple
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 from hil_mock.busmodel import frame_time
 
@@ -32,6 +35,7 @@ __all__ = [
     "CAN_FRAME_SCHEMA",
     "frame_message",
     "InjectingBus",
+    "CopyingVirtualBus",
 ]
 
 FLAG_EXTENDED = 1
@@ -145,6 +149,44 @@ class FrameLog:
         return self.count
 
 
+class CopyingVirtualBus(VirtualBus):
+    """python-can's virtual bus, each receiver's copy of a frame made field by field.
+
+    ``VirtualBus.send`` hands every other bus on the channel a ``copy.deepcopy`` of the
+    message, which goes through the generic deepcopy machinery for the data bytearray and
+    costs about as much as the rest of the frame's way through the mock. This copy is the
+    same message (fields, fresh data bytearray, receive time, channel, is_rx) made directly.
+    """
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is self.queue and not self.receive_own_messages:
+                continue
+            copy = can.Message(
+                timestamp=timestamp,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=msg.is_extended_id,
+                is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame,
+                channel=self.channel_id,
+                dlc=msg.dlc,
+                data=bytearray(msg.data),
+                is_fd=msg.is_fd,
+                is_rx=bus_queue is not self.queue,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+            )
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+
 class InjectingBus:
     """The bus object a canopen Network sends through.
 
@@ -187,7 +229,7 @@ class InjectingBus:
         """canopen's send: apply the fault decision, then wire the frame(s)."""
         t = self.clock()
         action, delay = ("pass", 0.0)
-        if self.injector is not None:
+        if self.injector is not None and self.injector.active:
             action, delay = self.injector.decide(t, msg.arbitration_id, self.sender)
         if action == "drop":
             pass

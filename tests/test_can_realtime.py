@@ -1,14 +1,20 @@
 """Real-time mode: wall-clock cycle on python-can Notifier threads; stops by itself and
 reports its statistics (the figures themselves are measured in benchmarks/bench_can.py)."""
 
+import sys
 import threading
+import uuid
 
+import can
 import numpy as np
 import pytest
+from can.interfaces.virtual import VirtualBus
 
+from hil_mock.drive import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.system import CanServoSystem
 from hil_mock.timing import run_realtime
+from hil_mock.wire import CopyingVirtualBus
 
 
 def test_realtime_run_stops_and_reports_statistics():
@@ -41,3 +47,60 @@ def test_realtime_needs_a_realtime_system():
     finally:
         s.close()
         rt.close()
+
+
+def test_realtime_run_restores_the_thread_switch_interval():
+    before = sys.getswitchinterval()
+    s = CanServoSystem(2, realtime=True)
+    try:
+        run_realtime(s, 0.05)
+    finally:
+        s.close()
+    assert sys.getswitchinterval() == before
+
+
+def test_a_stall_of_the_whole_process_is_no_sync_loss():
+    # the real-time allowance, exercised on the clock of a virtual-time system
+    s = CanServoSystem(2)
+    try:
+        s.bring_up()
+        for n in range(1, 6):
+            s.cycle(n, [0.0, 0.0])
+        stalled, starved = s.drives
+        for d in s.drives:
+            d.sync_loss_periods = 10.0
+        stalled.stall_periods = 3.0
+        t = 5e-3  # the last SYNC
+        # the stalled drive's own ticks stop for 15 ms (the process did not run) ...
+        stalled.tick(t + 1e-3)
+        stalled.tick(t + 16e-3)
+        # ... the starved one ticks on every millisecond and sees no SYNC for 16 ms
+        for k in range(1, 17):
+            starved.tick(t + k * 1e-3)
+        assert stalled.state == "OPERATION ENABLED"
+        assert stalled.stalled_s == pytest.approx(14e-3)
+        assert starved.state in ("FAULT REACTION ACTIVE", "FAULT")
+        assert starved.error_code == EMCY_SYNC_LOSS
+    finally:
+        s.close()
+
+
+def test_the_virtual_bus_copy_is_the_frame_python_can_delivers():
+    buses = []
+    got = []
+    for cls in (VirtualBus, CopyingVirtualBus):
+        ch = f"test-{uuid.uuid4().hex}"
+        a, b = cls(channel=ch), cls(channel=ch)
+        buses += [a, b]
+        msg = can.Message(arbitration_id=0x181, data=[1, 2, 3, 4, 5, 6], is_extended_id=False)
+        a.send(msg)
+        got.append((b.recv(1.0), ch, msg))
+        assert a.recv(0) is None  # no own messages
+    try:
+        (stock, _, _), (ours, ch, msg) = got
+        assert ours.equals(stock, timestamp_delta=None, check_channel=False)
+        assert (ours.is_rx, ours.channel) == (stock.is_rx, ch)
+        assert ours.data == msg.data and ours.data is not msg.data
+    finally:
+        for bus in buses:
+            bus.shutdown()
