@@ -92,6 +92,19 @@ def _int32(value: float) -> int:
     return max(-(2**31), min(2**31 - 1, round(value)))
 
 
+# The objects the drive computes rather than stores, each read from the drive's state.
+_LIVE = {
+    0x6041: lambda d: d.statusword,
+    0x6061: lambda d: d.mode,
+    0x6062: lambda d: _int32(d.pos_demand),
+    0x6064: lambda d: _int32(d.actual_pos),
+    0x606C: lambda d: _int32(d.actual_vel),
+    0x60F4: lambda d: _int32(d.following_error),
+    0x603F: lambda d: d.error_code,
+    0x1001: lambda d: d.error_register,
+}
+
+
 class _DriveNmt(NmtSlave):
     """NmtSlave whose heartbeat runs on the drive's own clock, not a python-can thread."""
 
@@ -204,6 +217,10 @@ class Cia402Drive:
         self._decoders: dict[tuple[int, int], object] = {}
         self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
         self._tpdo_table: list[tuple[int, str, list[tuple[int, int, int]]]] = []
+        # per TPDO COB-ID its packer and the getters of its live values (None: some of
+        # the mapped objects are stored ones)
+        self._tpdo_live: dict[int, tuple[struct.Struct, tuple | None]] = {}
+        self._period: float | None = None
 
     # ------------------------------------------------------------------ wiring
     def attach(self, network: canopen.Network, t: float) -> None:
@@ -237,23 +254,8 @@ class Cia402Drive:
     # ------------------------------------------------------------------ OD callbacks
     def _live_value(self, index: int):
         """Values the drive computes (statusword, actual values, ...), None for stored ones."""
-        if index == 0x6041:
-            return self.statusword
-        if index == 0x6061:
-            return self.mode
-        if index == 0x6062:
-            return _int32(self.pos_demand)
-        if index == 0x6064:
-            return _int32(self.actual_pos)
-        if index == 0x606C:
-            return _int32(self.actual_vel)
-        if index == 0x60F4:
-            return _int32(self.following_error)
-        if index == 0x603F:
-            return self.error_code
-        if index == 0x1001:
-            return self.error_register
-        return None
+        getter = _LIVE.get(index)
+        return None if getter is None else getter(self)
 
     def _on_read(self, index: int, subindex: int, od):
         return self._live_value(index)
@@ -261,6 +263,8 @@ class Cia402Drive:
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
         # the value is stored after the callbacks run: drop the cache, read it when needed
         self._params.pop((index, subindex), None)
+        if index == 0x60C2:
+            self._period = None
         if index == 0x6040:
             self._controlword(struct.unpack_from("<H", data)[0])
         elif index == 0x6060:
@@ -311,7 +315,10 @@ class Cia402Drive:
     @property
     def period_s(self) -> float:
         """The SYNC / interpolation period from 0x60C2 (value * 10^index s)."""
-        return self._param(0x60C2, 1) * 10.0 ** self._param(0x60C2, 2)
+        period = self._period
+        if period is None:
+            period = self._period = self._param(0x60C2, 1) * 10.0 ** self._param(0x60C2, 2)
+        return period
 
     @property
     def statusword(self) -> int:
@@ -445,6 +452,7 @@ class Cia402Drive:
             self.network.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table = {}
         self._tpdo_table = []
+        self._tpdo_live = {}
         self._target_cob = self._feedforward_cob = None
         self._acceleration_mapped = False
         for com, mp, receive in ((0x1400, 0x1600, True), (0x1800, 0x1A00, False)):
@@ -469,7 +477,10 @@ class Cia402Drive:
                         self._acceleration_mapped = 0x2001 in mapped
                 else:
                     fmt = "<" + "".join(self._struct_code(i, s) for i, s, _ in entries)
+                    getters = tuple(_LIVE.get(i) for i, _, _ in entries)
+                    live = getters if None not in getters else None
                     self._tpdo_table.append((cob & 0x7FF, fmt, entries))
+                    self._tpdo_live[cob & 0x7FF] = (struct.Struct(fmt), live)
 
     def _struct_code(self, index: int, subindex: int) -> str:
         var = self.node.object_dictionary[index]
@@ -565,14 +576,14 @@ class Cia402Drive:
         self.stalled_s = 0.0
         self._t_motion = t
         self._check_following_error(t)
-        for cob, fmt, entries in self._tpdo_table:
+        for cob, _, entries in self._tpdo_table:
+            packer, live = self._tpdo_live[cob]
             # packed here rather than by LocalNode.get_data per entry: this runs for every
             # drive at every SYNC and the generic path costs more than the rest of the cycle
-            values = [self._live_value(i) for i, _, _ in entries]
-            if None in values:
+            if live is None:
                 payload = b"".join(self.node.get_data(i, s) for i, s, _ in entries)
             else:
-                payload = struct.pack(fmt, *values)
+                payload = packer.pack(*[get(self) for get in live])
             self.network.send_message(cob, payload)
 
     def on_heartbeat(self, producer_id: int, t: float) -> None:
