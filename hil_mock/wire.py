@@ -234,9 +234,9 @@ class InjectingBus:
         if action == "drop":
             pass
         elif action == "delay":
-            self.injector.hold(t + delay, (self, msg))
+            self.injector.hold(t + delay, (self, _snapshot(msg)))
         elif action == "reorder" and self._held is None:
-            self._held = msg  # goes out right after the next frame from this sender
+            self._held = _snapshot(msg)  # goes out right after the next frame from this sender
         else:
             self.wire(msg, t)
             if action == "duplicate":
@@ -249,3 +249,24 @@ class InjectingBus:
 
     def shutdown(self) -> None:
         self.bus.shutdown()
+
+
+def _snapshot(msg: can.Message) -> can.Message:
+    """A frame held back by a fault keeps the bytes it was sent with.
+
+    canopen transmits a PDO from its own data buffer and python-can keeps a bytearray it is
+    given, so a held frame would otherwise go out with the values written after it was sent.
+    """
+    return can.Message(
+        timestamp=msg.timestamp,
+        arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id,
+        is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame,
+        channel=msg.channel,
+        dlc=msg.dlc,
+        data=bytes(msg.data),
+        is_fd=msg.is_fd,
+        bitrate_switch=msg.bitrate_switch,
+        error_state_indicator=msg.error_state_indicator,
+    )

@@ -260,3 +260,23 @@ def test_repeated_short_sync_gaps_stay_bounded():
     top_speed = 0.3 * 2 * math.pi * 0.5
     assert vmax <= top_speed * 1.01 + 1e3 / COUNTS_PER_RAD
     assert max_step(np.array(dem)) <= 2 * CLEAN_STEP
+
+
+def test_a_delayed_rpdo_carries_the_target_it_was_sent_with():
+    # canopen transmits from its own PDO buffer: a frame held back by a delay must keep its
+    # bytes, not go out with the next cycle's target (on a ramp every cycle's target differs)
+    import struct
+
+    s = CanServoSystem(6, faults="delay:node=3,n=3,t=0.05,ms=1.5", seed=1)
+    s.bring_up()
+    start = len(s.frame_log())
+    try:
+        for n in range(1, 120):
+            s.cycle(n, [0.5 * n * 1e-3] * 6)
+        log = s.frame_log()[start:]
+    finally:
+        s.close()
+    targets = [struct.unpack_from("<i", bytes(r[4]), 2)[0] for r in log if r[1] == 0x203]
+    assert len(targets) == 119
+    assert len(set(targets)) == len(targets)  # no cycle's target lost, none sent twice
+    assert int(np.sum(np.diff(targets) < 0)) >= 1  # a late frame arrives after a newer one
