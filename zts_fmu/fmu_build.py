@@ -582,7 +582,7 @@ def build_fmu(spec: ModelSpec, *, fmi_version: int, out_dir: Path | str) -> Buil
         src = stage / "sources"
         src.mkdir()
         names = [glue, "config.c", spec.model_source, *spec.extra_sources]
-        for name in (glue, "fmu_model.h", spec.model_source, spec.model_header,
+        for name in (glue, "fmu_model.h", "fmu_state.h", spec.model_source, spec.model_header,
                      *spec.extra_sources):  # fmt: skip
             shutil.copy2(_source_path(name), src / name)
         for name in _FMI_HEADERS[fmi_version]:

@@ -10,9 +10,9 @@
 
 #include "fmi2Functions.h"
 #include "fmu_model.h"
+#include "fmu_state.h"
 
 /* FMU-state snapshots one instance can hold at once (fmi2GetFMUstate without a free). */
-#define FMU_MAX_SNAPSHOTS 4
 
 /* Slack when checking a communication point or step against the grid [steps]. */
 #define FMU_GRID_TOL 1e-6
@@ -27,8 +27,7 @@ typedef enum {
 
 typedef struct {
     ModelState s;
-    ModelState snap[FMU_MAX_SNAPSHOTS];
-    int snap_used[FMU_MAX_SNAPSHOTS];
+    StatePool pool; /* FMU-state snapshots */
     fmi2CallbackFunctions cb;
     char name[64];
     int logging_on;
@@ -413,28 +412,6 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 
 /* ---- FMU state ------------------------------------------------------------------------ */
 
-static int snapshot_index(const Instance *c, fmi2FMUstate state)
-{
-    int i;
-    for (i = 0; i < FMU_MAX_SNAPSHOTS; i++) {
-        if (state == (fmi2FMUstate)&c->snap[i]) {
-            return c->snap_used[i] ? i : -1;
-        }
-    }
-    return -1;
-}
-
-static int free_snapshot(const Instance *c)
-{
-    int i;
-    for (i = 0; i < FMU_MAX_SNAPSHOTS; i++) {
-        if (!c->snap_used[i]) {
-            return i;
-        }
-    }
-    return -1;
-}
-
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate)
 {
     Instance *c = (Instance *)comp;
@@ -445,20 +422,20 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate)
     }
     refresh(c);
     if (*FMUstate != NULL) {
-        i = snapshot_index(c, *FMUstate);
+        i = pool_index(&c->pool, *FMUstate);
         if (i < 0) {
             return fail(c, "fmi2GetFMUstate", "the given FMUstate does not belong to this instance");
         }
     } else {
-        i = free_snapshot(c);
+        i = pool_free(&c->pool);
         if (i < 0) {
             return fail(c, "fmi2GetFMUstate",
                         "all FMU-state slots are in use: free one with fmi2FreeFMUstate");
         }
     }
-    c->snap[i] = c->s;
-    c->snap_used[i] = 1;
-    *FMUstate = (fmi2FMUstate)&c->snap[i];
+    c->pool.snap[i] = c->s;
+    c->pool.used[i] = 1;
+    *FMUstate = (fmi2FMUstate)&c->pool.snap[i];
     return fmi2OK;
 }
 
@@ -467,11 +444,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate)
     Instance *c = (Instance *)comp;
     int i;
     CHECK(c, "fmi2SetFMUstate", MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_TERMINATED);
-    i = snapshot_index(c, FMUstate);
+    i = pool_index(&c->pool, FMUstate);
     if (i < 0) {
         return fail(c, "fmi2SetFMUstate", "the given FMUstate does not belong to this instance");
     }
-    c->s = c->snap[i];
+    c->s = c->pool.snap[i];
     c->dirty = 1;
     return fmi2OK;
 }
@@ -486,11 +463,11 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate)
     if (*FMUstate == NULL) {
         return fmi2OK;
     }
-    i = snapshot_index(c, *FMUstate);
+    i = pool_index(&c->pool, *FMUstate);
     if (i < 0) {
         return fail(c, "fmi2FreeFMUstate", "the given FMUstate does not belong to this instance");
     }
-    c->snap_used[i] = 0;
+    c->pool.used[i] = 0;
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -501,10 +478,10 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
     if (c == NULL || size == NULL) {
         return fmi2Error;
     }
-    if (snapshot_index(c, FMUstate) < 0) {
+    if (pool_index(&c->pool, FMUstate) < 0) {
         return fail(c, "fmi2SerializedFMUstateSize", "unknown FMUstate");
     }
-    *size = 2 * sizeof(unsigned int) + sizeof(ModelState);
+    *size = pool_serial_size();
     return fmi2OK;
 }
 
@@ -512,22 +489,19 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
     Instance *c = (Instance *)comp;
-    unsigned int head[2];
+    const char *err;
     int i;
     if (c == NULL) {
         return fmi2Error;
     }
-    i = snapshot_index(c, FMUstate);
+    i = pool_index(&c->pool, FMUstate);
     if (i < 0) {
         return fail(c, "fmi2SerializeFMUstate", "unknown FMUstate");
     }
-    if (size < sizeof head + sizeof(ModelState)) {
-        return fail(c, "fmi2SerializeFMUstate", "buffer too small");
+    err = pool_serialize(&c->pool, i, FMU_SERIAL_MAGIC, serializedState, size);
+    if (err != NULL) {
+        return fail(c, "fmi2SerializeFMUstate", err);
     }
-    head[0] = FMU_SERIAL_MAGIC;
-    head[1] = (unsigned int)sizeof(ModelState);
-    memcpy(serializedState, head, sizeof head);
-    memcpy(serializedState + sizeof head, &c->snap[i], sizeof(ModelState));
     return fmi2OK;
 }
 
@@ -535,25 +509,21 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
                                    size_t size, fmi2FMUstate *FMUstate)
 {
     Instance *c = (Instance *)comp;
-    unsigned int head[2];
+    const char *err;
     int i;
     if (c == NULL || FMUstate == NULL) {
         return fmi2Error;
     }
-    if (size != sizeof head + sizeof(ModelState)) {
-        return fail(c, "fmi2DeSerializeFMUstate", "serialized state has the wrong size");
+    err = pool_check_serial(FMU_SERIAL_MAGIC, serializedState, size);
+    if (err != NULL) {
+        return fail(c, "fmi2DeSerializeFMUstate", err);
     }
-    memcpy(head, serializedState, sizeof head);
-    if (head[0] != FMU_SERIAL_MAGIC || head[1] != sizeof(ModelState)) {
-        return fail(c, "fmi2DeSerializeFMUstate", "serialized state is not from this FMU");
-    }
-    i = *FMUstate != NULL ? snapshot_index(c, *FMUstate) : free_snapshot(c);
+    i = *FMUstate != NULL ? pool_index(&c->pool, *FMUstate) : pool_free(&c->pool);
     if (i < 0) {
         return fail(c, "fmi2DeSerializeFMUstate", "no free FMU-state slot");
     }
-    memcpy(&c->snap[i], serializedState + sizeof head, sizeof(ModelState));
-    c->snap_used[i] = 1;
-    *FMUstate = (fmi2FMUstate)&c->snap[i];
+    pool_deserialize(&c->pool, i, serializedState);
+    *FMUstate = (fmi2FMUstate)&c->pool.snap[i];
     return fmi2OK;
 }
 

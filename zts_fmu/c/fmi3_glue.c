@@ -11,8 +11,8 @@
 
 #include "fmi3Functions.h"
 #include "fmu_model.h"
+#include "fmu_state.h"
 
-#define FMU_MAX_SNAPSHOTS 4
 #define FMU_GRID_TOL 1e-6
 #define FMU_SERIAL_MAGIC 0x5A545333u /* "ZTS3" */
 
@@ -29,8 +29,7 @@ typedef enum {
 
 typedef struct {
     ModelState s;
-    ModelState snap[FMU_MAX_SNAPSHOTS];
-    int snap_used[FMU_MAX_SNAPSHOTS];
+    StatePool pool; /* FMU-state snapshots */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logger;
     char name[64];
@@ -587,28 +586,6 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* ---- FMU state ------------------------------------------------------------------------ */
 
-static int snapshot_index(const Instance *c, fmi3FMUState state)
-{
-    int i;
-    for (i = 0; i < FMU_MAX_SNAPSHOTS; i++) {
-        if (state == (fmi3FMUState)&c->snap[i]) {
-            return c->snap_used[i] ? i : -1;
-        }
-    }
-    return -1;
-}
-
-static int free_snapshot(const Instance *c)
-{
-    int i;
-    for (i = 0; i < FMU_MAX_SNAPSHOTS; i++) {
-        if (!c->snap_used[i]) {
-            return i;
-        }
-    }
-    return -1;
-}
-
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     Instance *c = (Instance *)instance;
@@ -618,15 +595,15 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
         return fail(c, "fmi3GetFMUState", "FMUState pointer is NULL");
     }
     refresh(c);
-    i = *FMUState != NULL ? snapshot_index(c, *FMUState) : free_snapshot(c);
+    i = *FMUState != NULL ? pool_index(&c->pool, *FMUState) : pool_free(&c->pool);
     if (i < 0) {
         return fail(c, "fmi3GetFMUState",
                     *FMUState != NULL ? "the given FMUState does not belong to this instance"
                                       : "all FMU-state slots are in use: free one first");
     }
-    c->snap[i] = c->s;
-    c->snap_used[i] = 1;
-    *FMUState = (fmi3FMUState)&c->snap[i];
+    c->pool.snap[i] = c->s;
+    c->pool.used[i] = 1;
+    *FMUState = (fmi3FMUState)&c->pool.snap[i];
     return fmi3OK;
 }
 
@@ -635,11 +612,11 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
     Instance *c = (Instance *)instance;
     int i;
     CHECK(c, "fmi3SetFMUState", MODE_ANY & ~MODE_ERROR);
-    i = snapshot_index(c, FMUState);
+    i = pool_index(&c->pool, FMUState);
     if (i < 0) {
         return fail(c, "fmi3SetFMUState", "the given FMUState does not belong to this instance");
     }
-    c->s = c->snap[i];
+    c->s = c->pool.snap[i];
     c->dirty = 1;
     return fmi3OK;
 }
@@ -654,11 +631,11 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
     if (*FMUState == NULL) {
         return fmi3OK;
     }
-    i = snapshot_index(c, *FMUState);
+    i = pool_index(&c->pool, *FMUState);
     if (i < 0) {
         return fail(c, "fmi3FreeFMUState", "the given FMUState does not belong to this instance");
     }
-    c->snap_used[i] = 0;
+    c->pool.used[i] = 0;
     *FMUState = NULL;
     return fmi3OK;
 }
@@ -669,10 +646,10 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     if (c == NULL || size == NULL) {
         return fmi3Error;
     }
-    if (snapshot_index(c, FMUState) < 0) {
+    if (pool_index(&c->pool, FMUState) < 0) {
         return fail(c, "fmi3SerializedFMUStateSize", "unknown FMUState");
     }
-    *size = 2 * sizeof(unsigned int) + sizeof(ModelState);
+    *size = pool_serial_size();
     return fmi3OK;
 }
 
@@ -680,22 +657,19 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size)
 {
     Instance *c = (Instance *)instance;
-    unsigned int head[2];
+    const char *err;
     int i;
     if (c == NULL) {
         return fmi3Error;
     }
-    i = snapshot_index(c, FMUState);
+    i = pool_index(&c->pool, FMUState);
     if (i < 0) {
         return fail(c, "fmi3SerializeFMUState", "unknown FMUState");
     }
-    if (size < sizeof head + sizeof(ModelState)) {
-        return fail(c, "fmi3SerializeFMUState", "buffer too small");
+    err = pool_serialize(&c->pool, i, FMU_SERIAL_MAGIC, serializedState, size);
+    if (err != NULL) {
+        return fail(c, "fmi3SerializeFMUState", err);
     }
-    head[0] = FMU_SERIAL_MAGIC;
-    head[1] = (unsigned int)sizeof(ModelState);
-    memcpy(serializedState, head, sizeof head);
-    memcpy(serializedState + sizeof head, &c->snap[i], sizeof(ModelState));
     return fmi3OK;
 }
 
@@ -703,25 +677,21 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    size_t size, fmi3FMUState *FMUState)
 {
     Instance *c = (Instance *)instance;
-    unsigned int head[2];
+    const char *err;
     int i;
     if (c == NULL || FMUState == NULL) {
         return fmi3Error;
     }
-    if (size != sizeof head + sizeof(ModelState)) {
-        return fail(c, "fmi3DeserializeFMUState", "serialized state has the wrong size");
+    err = pool_check_serial(FMU_SERIAL_MAGIC, serializedState, size);
+    if (err != NULL) {
+        return fail(c, "fmi3DeserializeFMUState", err);
     }
-    memcpy(head, serializedState, sizeof head);
-    if (head[0] != FMU_SERIAL_MAGIC || head[1] != sizeof(ModelState)) {
-        return fail(c, "fmi3DeserializeFMUState", "serialized state is not from this FMU");
-    }
-    i = *FMUState != NULL ? snapshot_index(c, *FMUState) : free_snapshot(c);
+    i = *FMUState != NULL ? pool_index(&c->pool, *FMUState) : pool_free(&c->pool);
     if (i < 0) {
         return fail(c, "fmi3DeserializeFMUState", "no free FMU-state slot");
     }
-    memcpy(&c->snap[i], serializedState + sizeof head, sizeof(ModelState));
-    c->snap_used[i] = 1;
-    *FMUState = (fmi3FMUState)&c->snap[i];
+    pool_deserialize(&c->pool, i, serializedState);
+    *FMUState = (fmi3FMUState)&c->pool.snap[i];
     return fmi3OK;
 }
 
