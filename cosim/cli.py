@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Iterable, Iterator
 from typing import NoReturn
@@ -192,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         msg = " ".join(str(exc).split())  # one line, whatever the message held
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`zts log summary | head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)  # so the exit flush cannot fail again
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + signal.SIGPIPE  # what a tool killed by SIGPIPE reports to the shell
     except OSError as exc:  # a file that cannot be read or written: the user's to fix
         where = f": {exc.filename!r}" if exc.filename else ""
         print(f"{prog}: error: {exc.strerror or exc}{where}", file=sys.stderr)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import time as _time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -625,8 +625,3 @@ class Master:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-    def blocks_in_order(self) -> Iterable[Any]:
-        """The blocks in the order found by the last ``check`` (or ``run``)."""
-        order = self.order if self.order is not None else self.check()
-        return [self.blocks[n] for n in order]

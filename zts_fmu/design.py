@@ -201,8 +201,19 @@ def merge_close_impulses(shaper: Shaper, min_gap: float) -> Shaper:
 # ---------------------------------------------------------------- validation
 
 
-def _check_freq(freq: float) -> float:
-    return finite_positive(freq, "frequency", ShaperError, "Hz")
+MAX_FREQ_HZ = 1e9
+"""Highest mode a shaper is designed for [Hz]: half a period of 0.5 ns, far beyond any
+controller clock; above it impulse times and the residual's phases lose all precision."""
+
+
+def _check_freq(freq: float, what: str = "frequency") -> float:
+    f = finite_positive(freq, what, ShaperError, "Hz")
+    if f > MAX_FREQ_HZ:
+        raise ShaperError(
+            f"{what} {f:g} Hz: above {MAX_FREQ_HZ:g} Hz no controller clock resolves the "
+            "impulse times (a robot's modes are a few Hz to a few kHz)"
+        )
+    return f
 
 
 def _check_zeta(zeta: float) -> float:
@@ -267,6 +278,7 @@ def resolve_band(
             raise ShaperError(f"band [{lo!r}, {hi!r}] Hz: both ends must be finite and > 0")
         if hi <= lo:
             raise ShaperError(f"band [{lo!r}, {hi!r}] Hz is inverted or empty: f_lo must be < f_hi")
+        _check_freq(hi, "band upper end")
         centre = 0.5 * (lo + hi) if freq is None else _check_freq(freq)
         return lo, hi, centre
     if freq is None:
@@ -312,6 +324,9 @@ def zv_dk(freq: float, zeta: float = 0.0, k: int = 0) -> Shaper:
     total = math.fsum(raw)
     amps = [r / total for r in raw]
     amps[-1] = 1.0 - math.fsum(amps[:-1])
+    if amps[-1] <= 0.0:  # heavy damping: the last impulse is below the rounding of the sum
+        amps[-1] = raw[-1] / total
+        amps[0] = 1.0 - math.fsum(amps[1:])
     td = _damped_period(f, z)
     names = {0: "zv", 1: "zvd", 2: "zvdd"}
     return Shaper(amps, [0.5 * i * td for i in range(k + 2)], name=names.get(k, f"zv_d{k}"))
@@ -844,14 +859,25 @@ def si(
             f"(or a wider V0, a narrower band)"
         )
     x, worst_v = best
-    a = np.clip(x[:n], 0.0, None)
-    a = (a / math.fsum(a.tolist())).tolist()
+    a_opt = np.clip(x[:n], 0.0, None)
+    t_opt = np.concatenate(([0.0], x[n:] * td))
+    keep = a_opt > 0.0  # an impulse the optimum gave no weight is no impulse (re-verified below)
+    if not keep.any():
+        raise ShaperError(f"SI design on {lo:g}-{hi:g} Hz converged to all-zero amplitudes")
+    a = (a_opt[keep] / math.fsum(a_opt[keep].tolist())).tolist()
     a[-1] = 1.0 - math.fsum(a[:-1])
-    t = [0.0] + (x[n:] * td).tolist()
-    shaper = Shaper(a, t, name="si")
+    t = t_opt[keep].tolist()
+    t[0] = 0.0
+    try:
+        shaper = Shaper(a, t, name="si")
+    except ShaperError as exc:
+        raise ShaperError(
+            f"SI design on {lo:g}-{hi:g} Hz gave no usable shaper ({exc}): the band is beyond "
+            f"what impulse times in seconds resolve (damped period {td:g} s)"
+        ) from None
     merged = merge_close_impulses(shaper, SI_MERGE_GAP_PERIODS * td)
-    n_merged = shaper.n - merged.n
-    if n_merged:  # impulses that converged together: one, re-verified
+    n_merged = shaper.n - merged.n + int(np.count_nonzero(~keep))
+    if n_merged:  # impulses that converged together or to zero weight: re-verified
         fw = np.linspace(lo, hi, nverify)
         worst_v = float(np.max(residual_vibration(merged, fw[None, :], zdense[:, None])))
         shaper = merged

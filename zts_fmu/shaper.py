@@ -59,16 +59,18 @@ class Shaper:
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
                 i = int(bad[0])
-                raise ShaperError(f"impulse {i + 1} {label} is {arr[i]!r}: it must be finite")
+                raise ShaperError(
+                    f"impulse {i + 1} {label} is {float(arr[i])!r}: it must be finite"
+                )
         if t[0] != 0.0:
-            raise ShaperError(f"first impulse time t_1 = {t[0]!r} s: it must be 0")
+            raise ShaperError(f"first impulse time t_1 = {float(t[0])!r} s: it must be 0")
         dt = np.diff(t)
         bad = np.flatnonzero(dt <= 0.0)
         if bad.size:
             i = int(bad[0])
             raise ShaperError(
-                f"impulse times must increase strictly: t_{i + 2} = {t[i + 1]!r} s "
-                f"is not after t_{i + 1} = {t[i]!r} s"
+                f"impulse times must increase strictly: t_{i + 2} = {float(t[i + 1])!r} s "
+                f"is not after t_{i + 1} = {float(t[i])!r} s"
             )
         total = math.fsum(a.tolist())
         if abs(total - 1.0) > AMPLITUDE_SUM_TOL:
@@ -81,7 +83,7 @@ class Shaper:
             if bad.size:
                 i = int(bad[0])
                 raise ShaperError(
-                    f"impulse {i + 1} amplitude A_{i + 1} = {a[i]!r}: it must be > 0 "
+                    f"impulse {i + 1} amplitude A_{i + 1} = {float(a[i])!r}: it must be > 0 "
                     "(pass allow_negative=True for a negative-impulse shaper)"
                 )
         a.setflags(write=False)

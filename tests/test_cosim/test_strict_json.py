@@ -68,7 +68,7 @@ def test_non_finite_values_become_null_with_a_reason():
     "argv",
     [
         ["design", "si", "--json"],
-        ["design", "si", "--freq", "1e308", "--json"],
+        ["design", "si", "--freq", "1e8", "--zeta", "0.99", "--json"],
         ["design", "zv", "--freq", "1e-300", "--json"],
         ["design", "ei3", "--zeta", "0.2", "--json"],
     ],
@@ -78,6 +78,14 @@ def test_design_json_is_strict(capsys, argv):
     doc = _json_of(capsys, argv)
     assert doc["kind"] == argv[1]
     assert math.isclose(sum(doc["amplitudes"]), 1.0, rel_tol=1e-9)
+
+
+def test_design_refuses_a_frequency_no_clock_resolves(capsys):
+    # 1e308 Hz once gave impulse times of 4e-309 s and a NaN residual; now one line, exit 2
+    assert main(["design", "si", "--freq", "1e308", "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.count("\n") == 1 and "frequency 1e+308 Hz" in err and "1e+09 Hz" in err
 
 
 def test_shape_json_is_strict(capsys):
