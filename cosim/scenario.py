@@ -334,7 +334,8 @@ def _cross_check(vals) -> None:
             )
     if vals["plant"]["kind"] == "fmu" and not vals["plant"]["fmu"]:
         raise ScenarioError("plant.kind = 'fmu' needs plant.fmu, the path of the plant FMU")
-    need_map = [v for v in vals["scenario"]["variants"] if v in ("ztd_robust", "ztd_scheduled")]
+    need_map = [v for v in vals["scenario"]["variants"]
+                if v in ("ztd_robust", "ztd_scheduled", "ztd_local_zv", "ztd_zv")]  # fmt: skip
     if need_map and vals["shaper"]["kind"] != "map":
         raise ScenarioError(
             f"variant {need_map[0]!r} designs from a mode map: it needs shaper.kind = 'map' "

@@ -489,20 +489,26 @@ class AxisShapedVariant(Variant):
         return Command()
 
 
-class MapVariant(Variant):
-    """A design from the scenario's mode map along the path (``shaper.kind = "map"``).
+class MapVariant(ZtdVariant):
+    """A design from the mode map along the path (``shaper.kind = "map"``, ``zts poses``).
 
-    ``ztd_robust``: the robust fixed shaper for the band the path crosses, clock-driven as
-    ``ztd``; ``ztd_scheduled``: the pose-scheduled shaper (docs/ztd-scheduled.md), the
-    segment form over the planned profile. Both at t_acc = max(the scenario's, t_N max r +
-    20 ms): zero delay needs t_acc above the largest t_n met along the move.
+    ``design``: "robust" (the robust fixed shaper for the band the path crosses),
+    "local" (ZV at the map's mode at the path's end, fixed), "nominal" (the fixed shaper
+    the set-up's MapDesign compares with) or "scheduled" (the pose-scheduled shaper,
+    docs/ztd-scheduled.md, segment form over the planned profile). The fixed ones run as
+    ``ztd`` does (t_acc from the limits search); the scheduled one at the largest t_acc
+    whose *scheduled* command keeps every hard limit (zts_fmu.scheduling
+    .largest_scheduled_t_acc), or with a fixed scenario t_acc at max(it, t_N max r + 20 ms).
     """
 
     opt_in = True
 
-    def __init__(self, name, description, style, scheduled: bool) -> None:
-        self.name, self.description, self.style = name, description, style
-        self.scheduled = scheduled
+    def __init__(self, name, description, style, design: str) -> None:
+        super().__init__(name, description, style, source="map")
+        self.design = design
+        self.scheduled = design == "scheduled"
+        self.fig1 = False
+        self.program = False
 
     def _design(self, setup):
         if setup.mode_design is None:
@@ -513,45 +519,44 @@ class MapVariant(Variant):
         return setup.mode_design
 
     def shaper(self, setup, design=None):
-        d = self._design(setup)
-        return d.scheduled if self.scheduled else d.robust
+        return getattr(self._design(setup), self.design)
 
-    def t_acc(self, setup) -> float:
-        d = self._design(setup)
-        t_max = d.scheduled.duration * max(d.schedule.ratio) if self.scheduled else (
-            d.robust.duration)
-        # with t_acc "auto" the block still needs t_acc > t_N max r: its limits are
-        # reported like every variant's (a search on the scheduled command is not done)
-        base = 0.0 if setup.t_acc == "auto" else setup.t_acc
-        return max(base, t_max + T_ACC_MARGIN_S)
-
-    def run_metrics(self, setup, design=None) -> dict:
-        ta = self.t_acc(setup)
-        return {"t_acc_s": ta, "delay_s": 0.0, "t_acc_auto": False}
-
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def t_acc(self, setup, shaper=None, profile=None, path=None) -> TAcc:
         d = self._design(setup)
         if not self.scheduled:
-            from cosim.adapters import ProfilePlanner
-            from zts_fmu.block import ZeroDelayShaper
+            return super().t_acc(setup, self.shaper(setup) if shaper is None else shaper,
+                                 profile, path)  # fmt: skip
+        t_max = d.scheduled.duration * d.schedule.max_ratio
+        value = setup.scenario["ztd.t_acc"]
+        if value != "auto":
+            # zero delay needs t_acc above the largest t_n met along the move
+            ta = max(float(value), t_max + T_ACC_MARGIN_S)
+            return TAcc(ta, 0.0, False, "fixed")
+        key = ("t_acc_scheduled", id(d))
+        if key not in setup.cache:
+            from zts_fmu.scheduling import largest_scheduled_t_acc
 
-            blk = ZeroDelayShaper(
-                d.robust, setup.h, self.t_acc(setup), form="clock", name="source",
-                planner_latency=1 if scheme == "jacobi" else 0,
+            got = largest_scheduled_t_acc(
+                setup.profile, d.scheduled, d.schedule, setup.h, setup.limits,
+                joint_map=joint_map_of(setup, setup.path),
+                inverse_dynamics=setup.inverse_dynamics,
             )  # fmt: skip
-            blk.begin(setup.profile.duration)
-            m.add(blk)
-            m.add(ProfilePlanner(setup.profile, name="planner"))
-            m.connect("source.tau_request", "planner.tau")
-            m.connect("planner.s", "source.s_planner")
-            m.connect("planner.s_dot", "source.s_dot_planner")
-        else:
-            from zts_fmu.scheduling import ScheduledShaper
+            setup.cache[key] = (d, TAcc(got.t_acc, got.delay, True, got.message))
+        return setup.cache[key][1]
 
-            blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, self.t_acc(setup),
-                                  name="source")  # fmt: skip
-            blk.load(setup.profile)
-            m.add(blk)
+    def run_metrics(self, setup, design=None) -> dict:
+        return self.t_acc(setup).metrics()
+
+    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+        if not self.scheduled:
+            return super().add_source(setup, m, design, scheme)
+        from zts_fmu.scheduling import ScheduledShaper
+
+        d = self._design(setup)
+        blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, self.t_acc(setup).t_acc,
+                              name="source", allow_delay=True)  # fmt: skip
+        blk.load(setup.profile)
+        m.add(blk)
         return self._path_command(setup, m)
 
 
@@ -655,12 +660,22 @@ VARIANTS: dict[str, Variant] = {
             "ztd_robust",
             "zero time delay with the shortest shaper meeting 5 % at every pose the path "
             "crosses (mode map)",
-            dict(color="tab:olive", lw=1.4), scheduled=False,
+            dict(color="tab:olive", lw=1.4), design="robust",
         ),
         MapVariant(
             "ztd_scheduled",
             "zero time delay with impulse times following the mode along the path (mode map)",
-            dict(color="tab:cyan", lw=1.6), scheduled=True,
+            dict(color="tab:cyan", lw=1.6), design="scheduled",
+        ),
+        MapVariant(
+            "ztd_local_zv",
+            "zero time delay with ZV at the mode at the path's end (mode map), fixed",
+            dict(color="tab:gray", lw=1.2, ls="--"), design="local",
+        ),
+        MapVariant(
+            "ztd_zv",
+            "zero time delay with ZV at a reference pose's mode (mode map), fixed",
+            dict(color="tab:gray", lw=1.2, ls=":"), design="nominal",
         ),
     )
 }  # fmt: skip

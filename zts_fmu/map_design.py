@@ -1,11 +1,12 @@
 """Designs from a mode map along a path: the robust fixed shaper and the scheduled one.
 
 Both read the map at ``knots`` points along the path (``path_band``): the mode of the
-TCP's own vibration along the axis the path runs most along (the map's TCP modes), else
-the mode of the joint that carries most of the motion. Knots whose map neighbours lack a
-mode (an identification that found none) are answered from the neighbours that have one
-if those carry at least ``MIN_WEIGHT`` of the weight, else interpolated in S between the
-answered knots, provided at least half of the knots answered.
+TCP's own vibration along the axis that carries most of it, weighted by amplitude
+(``tcp_axis_weights``: the path's direction component times the map's TCP vibration
+amplitude along that axis), else the mode of the joint that carries most of the motion.
+Knots whose map neighbours lack a mode (an identification that found none) are answered
+from the neighbours that have one if those carry at least ``MIN_WEIGHT`` of the weight,
+else interpolated in S between the answered knots, provided at least half answered.
 
 - robust: the shortest of ZV, ZVD and EI (each at the frequency and damping of the crossed
   band that minimise its worst V, paper eq. 7) whose residual vibration is at most the
@@ -27,9 +28,12 @@ from zts_fmu.mode_map import ModeMap, ModeMapError
 from zts_fmu.scheduling import TimeSchedule, schedule_from_modes
 from zts_fmu.shaper import Shaper
 
-__all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "MIN_WEIGHT", "KNOTS"]
+__all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
+           "command_at_limits",
+           "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
+AXIS_SHARE = 0.1  # TCP axes weighted below this share of the largest are not followed
 MIN_WEIGHT = 0.5  # a knot's map neighbours with a mode must carry half the weight
 DEFAULT_TARGET = 0.05  # residual vibration target of the robust design (5 %)
 
@@ -42,6 +46,9 @@ class MapDesign:
     sigma, freq_hz, zeta : the mode at the knots along the path
     robust : Shaper, worst_residual : its largest V over the crossed modes
     scheduled : Shaper (the base, at the end's mode), schedule : TimeSchedule
+    local : Shaper, the scheduled base held fixed (ZV at the path end's mode)
+    nominal : Shaper, a fixed shaper for comparison (ZV at a reference position's mode,
+        default ``local``)
     """
 
     source: str
@@ -52,6 +59,14 @@ class MapDesign:
     worst_residual: float
     scheduled: Shaper
     schedule: TimeSchedule
+    local: Shaper | None = None
+    nominal: Shaper | None = None
+
+    def __post_init__(self) -> None:
+        if self.local is None:
+            object.__setattr__(self, "local", self.scheduled)
+        if self.nominal is None:
+            object.__setattr__(self, "nominal", self.local)
 
     @property
     def mode_change_pct(self) -> float:
@@ -80,6 +95,27 @@ def _dominant_joints(kinematics, path, q_start) -> list[int]:
     return [int(j) + 1 for j in np.argsort(-share) if share[j] >= 0.1 * share.max()]
 
 
+def tcp_axis_weights(mode_map: ModeMap, path) -> dict[str, float]:
+    """How much each axis's TCP mode carries the vibration a move along ``path`` leaves.
+
+    w_a = |d_a| a_a: d the unit direction from the path's start to its end, a_a the map's
+    TCP vibration amplitude along a after a move along a, at the path's end (where the
+    residual vibration is measured). A map without amplitudes (or without one there for
+    every axis) weights by |d_a| alone.
+    """
+    dp = path.pose(1.0)[0] - path.pose(0.0)[0]
+    d = np.abs(dp) / (np.linalg.norm(dp) or 1.0)
+    end = path.pose(1.0)[0]
+    amp = np.ones(3)
+    if mode_map.tcp_amplitude_m is not None:
+        try:
+            amp = np.array([mode_map.tcp_amplitude_at(end, a, min_weight=MIN_WEIGHT)
+                            for a in "xyz"])  # fmt: skip
+        except ModeMapError:
+            amp = np.ones(3)
+    return {a: float(d[i] * amp[i]) for i, a in enumerate("xyz")}
+
+
 def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int = KNOTS):
     """(source, sigma, f [Hz], zeta) of the mode the path leaves behind (module doc).
 
@@ -90,8 +126,6 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
         path leaves the map's box).
     """
     sig = np.linspace(0.0, 1.0, int(knots))
-    dp = path.pose(1.0)[0] - path.pose(0.0)[0]
-    axis = "xyz"[int(np.argmax(np.abs(dp)))]
 
     def along(query):
         f = np.full(sig.size, np.nan)
@@ -107,9 +141,14 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
         return np.interp(sig, sig[ok], f[ok]), np.interp(sig, sig[ok], z[ok]), int(ok.sum())
 
     if mode_map.tcp_freq_hz is not None:
-        got = along(lambda p: mode_map.tcp_mode_at(p, axis, min_weight=MIN_WEIGHT))
-        if got is not None:
-            return f"tcp_{axis} ({got[2]}/{sig.size} knots)", sig, got[0], got[1]
+        weights = tcp_axis_weights(mode_map, path)
+        top = max(weights.values())
+        for axis in sorted(weights, key=lambda a: -weights[a]):
+            if weights[axis] < AXIS_SHARE * top:
+                break
+            got = along(lambda p, a=axis: mode_map.tcp_mode_at(p, a, min_weight=MIN_WEIGHT))
+            if got is not None:
+                return f"tcp_{axis} ({got[2]}/{sig.size} knots)", sig, got[0], got[1]
     joints = (
         _dominant_joints(kinematics, path, q_start)
         if kinematics is not None and q_start is not None
@@ -158,10 +197,35 @@ def robust_shaper(f, z, target: float = DEFAULT_TARGET) -> tuple[Shaper, float]:
 
 def map_design(
     mode_map: ModeMap, path, kinematics=None, q_start=None, *, target: float = DEFAULT_TARGET,
-    knots: int = KNOTS,
+    knots: int = KNOTS, nominal: Shaper | None = None,
 ) -> MapDesign:  # fmt: skip
-    """The robust and the scheduled design for ``path`` from ``mode_map`` (module doc)."""
+    """The robust and the scheduled design for ``path`` from ``mode_map`` (module doc).
+
+    nominal : a fixed shaper the caller compares with (MapDesign.nominal)
+    """
     source, sig, f, z = path_band(mode_map, path, kinematics, q_start, knots)
     robust, worst = robust_shaper(f, z, target)
     schedule, f_ref, z_ref = schedule_from_modes(sig, f, z)
-    return MapDesign(source, sig, f, z, robust, worst, zv(f_ref, z_ref), schedule)
+    local = zv(float(f[-1]), float(z[-1]))  # the map's own mode at the end, fixed
+    return MapDesign(source, sig, f, z, robust, worst, zv(f_ref, z_ref), schedule, local,
+                     nominal)  # fmt: skip
+
+
+def command_at_limits(profile, shaper: Shaper, schedule: TimeSchedule | None, h: float, limits,
+                      *, joint_map=None, inverse_dynamics=None):  # fmt: skip
+    """(ZtdResult, t_acc, LimitReport): a design's command at the largest t_acc that keeps
+    every hard limit, delay allowed (a fixed shaper: zts_fmu.limits.largest_t_acc and the
+    exact rule; a schedule: zts_fmu.scheduling.largest_scheduled_t_acc)."""
+    if schedule is None:
+        from zts_fmu.limits import largest_t_acc
+        from zts_fmu.ztd import ztd_shape
+
+        ch = largest_t_acc(profile, shaper, h, limits, joint_map=joint_map,
+                           inverse_dynamics=inverse_dynamics)  # fmt: skip
+        r = ztd_shape(profile, shaper, ch.t_acc, h, "exact", allow_delay=True)
+        return r, ch.t_acc, ch.report
+    from zts_fmu.scheduling import largest_scheduled_t_acc
+
+    got = largest_scheduled_t_acc(profile, shaper, schedule, h, limits, joint_map=joint_map,
+                                  inverse_dynamics=inverse_dynamics)  # fmt: skip
+    return got.result, got.t_acc, got.report

@@ -4,7 +4,9 @@ The paper measures that the modes move with the pose (Fig. 8); a map keeps them.
 point holds a TCP position, its joint pose q and one identified mode per joint (frequency,
 damping and their one-sigma uncertainties, paper eq. 14-16), and optionally the mode of
 the TCP's own vibration after a move along x, y and z (what a move in that direction
-leaves behind, the mode a shaper for that move must cancel). Between points the map
+leaves behind, the mode a shaper for that move must cancel) with its amplitude (the peak
+of the fitted vibration at the start of the fit window, [m]: which direction's mode
+carries the TCP's vibration on a path). Between points the map
 interpolates linearly:
 
 - points on a regular grid over a box (``zts modes map --simulate``): trilinear over the
@@ -28,7 +30,8 @@ JSON schema (``MODE_MAP_SCHEMA``)::
      "points": [{"position": [x, y, z], "q": [6 floats],
                  "modes": [{"joint", "freq_hz", "zeta", "freq_std_hz", "zeta_std",
                             ...Mode.as_json()}],
-                 "tcp_modes": {"x" | "y" | "z": {"freq_hz", "zeta"}}}],   # optional
+                 "tcp_modes": {"x" | "y" | "z": {"freq_hz", "zeta",      # optional
+                                                 "amplitude_m"}}}],   # optional
      "check": {...}}                                  # optional: against linearised modes
 """
 
@@ -107,6 +110,7 @@ class ModeMap:
     check: dict | None = None
     tcp_freq_hz: np.ndarray | None = None
     tcp_zeta: np.ndarray | None = None
+    tcp_amplitude_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.positions = np.asarray(self.positions, dtype=float).reshape(-1, 3)
@@ -119,7 +123,7 @@ class ModeMap:
                 raise ModeMapError(f"{name} must be (poses, joints) = ({P}, nj), got {arr.shape}")
             setattr(self, name, arr)
         self.q = np.asarray(self.q, dtype=float).reshape(P, -1)
-        for name in ("tcp_freq_hz", "tcp_zeta"):
+        for name in ("tcp_freq_hz", "tcp_zeta", "tcp_amplitude_m"):
             arr = getattr(self, name)
             if arr is not None:
                 arr = np.asarray(arr, dtype=float)
@@ -264,6 +268,19 @@ class ModeMap:
         return self._interpolate(self.tcp_freq_hz[:, i], self.tcp_zeta[:, i], position,
                                  f"the TCP along {axis}", min_weight)  # fmt: skip
 
+    def tcp_amplitude_at(self, position, axis: str, *, min_weight: float = 1.0) -> float:
+        """Amplitude [m] of the TCP's vibration along ``axis`` after a move along it, with
+        its mode interpolated linearly (ModeMapError as ``tcp_mode_at``, and for a map
+        without amplitudes)."""
+        if self.tcp_amplitude_m is None:
+            raise ModeMapError("this map holds no TCP vibration amplitudes")
+        if axis not in ("x", "y", "z"):
+            raise ModeMapError(f"axis {axis!r} is not 'x', 'y' or 'z'")
+        i = "xyz".index(axis)
+        a, _ = self._interpolate(self.tcp_amplitude_m[:, i], self.tcp_zeta[:, i], position,
+                                 f"the TCP along {axis}", min_weight)  # fmt: skip
+        return a
+
     def _interpolate(self, f_all, z_all, position, what: str, min_weight: float = 1.0):
         if not (0.0 < min_weight <= 1.0):
             raise ModeMapError(f"min_weight = {min_weight!r}: it must be in (0, 1]")
@@ -317,6 +334,9 @@ class ModeMap:
                     a: {"freq_hz": num(self.tcp_freq_hz[p, i]), "zeta": num(self.tcp_zeta[p, i])}
                     for i, a in enumerate("xyz")
                 }
+                if self.tcp_amplitude_m is not None:
+                    for i, a in enumerate("xyz"):
+                        point["tcp_modes"][a]["amplitude_m"] = num(self.tcp_amplitude_m[p, i])
             points.append(point)
         return {
             "schema": MODE_MAP_SCHEMA,
@@ -360,7 +380,7 @@ class ModeMap:
                         out[i, int(m["joint"]) - 1] = np.nan if v is None else float(v)
                 return out
 
-            tcp_f = tcp_z = None
+            tcp_f = tcp_z = tcp_a = None
             if all("tcp_modes" in p for p in points):
 
                 def tcp_col(key):
@@ -370,6 +390,8 @@ class ModeMap:
                     )  # fmt: skip
 
                 tcp_f, tcp_z = tcp_col("freq_hz"), tcp_col("zeta")
+                if all("amplitude_m" in p["tcp_modes"][a] for p in points for a in "xyz"):
+                    tcp_a = tcp_col("amplitude_m")
             grid = data.get("grid")
             axes = None if grid is None else tuple(np.array(grid[k], float) for k in "xyz")
             rot = data.get("rotation")
@@ -388,6 +410,7 @@ class ModeMap:
                 check=data.get("check"),
                 tcp_freq_hz=tcp_f,
                 tcp_zeta=tcp_z,
+                tcp_amplitude_m=tcp_a,
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             if isinstance(exc, ModeMapError):

@@ -23,18 +23,33 @@ from dataclasses import dataclass
 import numpy as np
 
 from zts_fmu.block_common import TAccPolicy, check_positive_shaper
+from zts_fmu.clock_block import ClockShaper, ClockState
+from zts_fmu.contract import StepStatus
 from zts_fmu.profiles import Profile
 from zts_fmu.segment_block import SegmentShaper, SegmentState
 from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import DONE_TOL, ZtdError, ZtdResult, check_step, check_t_acc, time_scale
+from zts_fmu.ztd import (
+    DONE_TOL,
+    ZtdError,
+    ZtdResult,
+    _hermite_weights,
+    check_step,
+    check_t_acc,
+    time_scale,
+)
 
 __all__ = [
     "TimeSchedule",
     "ScheduledShaper",
     "ScheduledState",
+    "ScheduledClockShaper",
+    "ScheduledClockState",
+    "ratio_step",
     "scheduled_shape",
     "path_modes",
     "schedule_from_modes",
+    "ScheduledTAcc",
+    "largest_scheduled_t_acc",
     "MAX_SCHEDULE",
 ]
 
@@ -86,6 +101,17 @@ class TimeSchedule:
             j += 1
         g = (r[j + 1] - r[j]) / (s[j + 1] - s[j])
         return r[j] + g * (sig - s[j]), g
+
+
+def ratio_step(schedule: TimeSchedule, r_prev: float, rho: float, h: float, sigma: float,
+               ds: float, dds: float) -> tuple[float, float, float]:  # fmt: skip
+    """(r_n, r'_n, r''_n) for n > 0 (docs/ztd-scheduled.md): the schedule at the commanded
+    point sigma = S_{n-1} (with dS_{n-1}, ddS_{n-1}), rising at most rho per step."""
+    r_star, g = schedule.at(sigma)
+    cap = r_prev + rho
+    if r_star > cap:
+        return cap, rho / h, 0.0
+    return r_star, g * ds, g * dds
 
 
 @dataclass(frozen=True)
@@ -176,13 +202,8 @@ class ScheduledShaper(SegmentShaper):
             r, _ = sched.at(s0)
             rd = 0.0
             rdd = 0.0
-        else:
-            r_star, g = sched.at(self.s)  # sigma_n = S_{n-1}: the commanded path point
-            cap = self._r + self._rho
-            if r_star > cap:
-                r, rd, rdd = cap, self._rho / h, 0.0
-            else:
-                r, rd, rdd = r_star, g * self.sd, g * self.sdd
+        else:  # sigma_n = S_{n-1}: the commanded path point
+            r, rd, rdd = ratio_step(sched, self._r, self._rho, h, self.s, self.sd, self.sdd)
         x0 = n * h
         ev = self._eval
         S = 0.0
@@ -217,6 +238,165 @@ class ScheduledShaper(SegmentShaper):
         self._r = state.r
 
 
+@dataclass(frozen=True)
+class ScheduledClockState(ClockState):
+    """A snapshot of the scheduled clock form: the clock state plus the delay scale r_n
+    and the previous step's (r, S, dS, ddS) that step n reads."""
+
+    r: float = 1.0
+    prev: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+class ScheduledClockShaper(ClockShaper):
+    """Pose-scheduled zero-time-delay shaper that drives its planner's clock.
+
+    The clock form of docs/ztd-scheduled.md: the planner is asked for s and ds/dtau at
+    tau_n = n h / k as in ClockShaper (docs/ztd-discrete.md, streaming rule), the samples
+    kept in a ring long enough for the longest delay t_N max r; impulse i reads the cubic
+    Hermite interpolant of the samples at n h - t_i r_n, r_n by the same rule as the
+    segment form (``ratio_step``: read at S_{n-1}, rising at most h / (2 t_N) a step).
+
+    Parameters
+    ----------
+    shaper, schedule, h, t_acc, allow_delay : as ScheduledShaper
+    planner_latency, name : as ClockShaper
+
+    Raises
+    ------
+    ZtdError, ShaperError
+        As ClockShaper, and t_acc <= t_N max r (without ``allow_delay``).
+    """
+
+    form = "scheduled clock"
+
+    def __init__(
+        self,
+        shaper: Shaper,
+        schedule: TimeSchedule,
+        h: float,
+        t_acc: TAccPolicy,
+        *,
+        planner_latency: int = 0,
+        name: str = "ztd_shaper",
+        allow_delay: bool = False,
+    ) -> None:
+        if not isinstance(schedule, TimeSchedule):
+            raise ZtdError(f"schedule must be a TimeSchedule, got {type(schedule).__name__}")
+        shaper = check_positive_shaper(shaper)
+        t_max = shaper.duration * schedule.max_ratio
+        self.allow_delay = bool(allow_delay)
+        if not callable(t_acc):
+            t_acc = float(t_acc)
+            if not math.isfinite(t_acc) or (not allow_delay and t_acc <= t_max):
+                raise ZtdError(
+                    f"t_acc = {t_acc!r} s must be finite and exceed the largest t_n met "
+                    f"along the move, t_N max r = {t_max!r} s"
+                )
+        stand_in = t_acc if callable(t_acc) else shaper.duration + 1.0
+        super().__init__(shaper, h, stand_in, planner_latency=planner_latency, name=name)
+        self.t_acc_policy = t_acc
+        self.schedule = schedule
+        self.t_n_max = t_max
+        self._rho = self.h / (2.0 * shaper.duration) if shaper.duration > 0 else math.inf
+        # the ring holds the longest delay met: samples n - ceil(t_N max r / h) - 1 .. n
+        self._len = int(math.ceil(t_max / self.h - 1e-9)) + 3
+        self._y = [0.0] * self._len
+        self._hd = [0.0] * self._len
+        self._r = schedule.ratio[0]
+        self._prev = (self._r, 0.0, 0.0, 0.0)
+
+    _resolve_t_acc = ScheduledShaper._resolve_t_acc
+
+    def _begin(self, T: float, t_acc: float) -> None:
+        super()._begin(T, t_acc)
+        self.n_done = -1  # found while stepping: the end depends on the delay reached
+        self._r = self.schedule.ratio[0]
+        self._prev = (self._r, 0.0, 0.0, 0.0)
+
+    def _shape_sample(self, n: int, s_tau: float, sd_tau: float) -> None:
+        self._store_sample(n, s_tau, sd_tau)
+        L = self._len
+        y = self._y
+        hd = self._hd
+        h = self.h
+        if n == 0:
+            r, rd, rdd = self.schedule.at(y[0])[0], 0.0, 0.0  # sigma_0 = s_acc(0)
+        else:
+            r_prev, s_prev, sd_prev, sdd_prev = self._prev
+            r, rd, rdd = ratio_step(self.schedule, r_prev, self._rho, h, s_prev, sd_prev,
+                                    sdd_prev)  # fmt: skip
+        hh = h * h
+        S = 0.0
+        dS = 0.0
+        ddS = 0.0
+        for a_i, t_i in zip(self._a, self._ti):  # noqa: B905 - equal lengths by construction
+            q = (t_i * r) / h  # impulse i's delay in steps, split as impulse_grid does
+            if abs(q - round(q)) < 1e-9:
+                m, u = round(q), 1.0
+            else:
+                m = math.floor(q)
+                u = 1.0 - (q - m)
+            w0, w1, w2 = _hermite_weights(u)  # as streaming_weights: p, p' / h, p'' / h^2
+            j = n - m - 1
+            ja = j % L
+            jb = (j + 1) % L
+            yj, dj, yk, dk = y[ja], hd[ja], y[jb], hd[jb]
+            p = w0[0] * yj + w0[1] * dj + w0[2] * yk + w0[3] * dk
+            p1 = (w1[0] / h) * yj + (w1[1] / h) * dj + (w1[2] / h) * yk + (w1[3] / h) * dk
+            p2 = (w2[0] / hh) * yj + (w2[1] / hh) * dj + (w2[2] / hh) * yk + (w2[3] / hh) * dk
+            c = 1.0 - t_i * rd
+            S += a_i * p
+            dS += a_i * p1 * c
+            ddS += a_i * (p2 * c * c - p1 * t_i * rdd)
+        self._r = r
+        self.s = S
+        self.sd = dS
+        self.sdd = ddS
+        # one step later than the exact rule: the last interpolation interval ends past k T
+        end = self.k * self.duration / h + 1.0
+        done = n - self.shaper.duration * r / h >= end - DONE_TOL
+        if done and not self.done:
+            self.n_done = n
+        self.done = done
+
+    def _commit(self) -> None:
+        """Step n's outputs become what step n + 1 reads (r_{n-1}, S_{n-1}, ...)."""
+        self._prev = (self._r, self.s, self.sd, self.sdd)
+
+    def push(self, s_tau: float, sd_tau: float) -> bool:
+        """As ClockShaper.push, by the scheduled rule."""
+        self._shape_sample(self.n, s_tau, sd_tau)
+        self.status = self._clock_status()
+        self._commit()
+        self.n += 1
+        return self.done
+
+    def reset(self) -> None:
+        super().reset()
+        self._r = self.schedule.ratio[0]
+        self._prev = (self._r, 0.0, 0.0, 0.0)
+
+    def step(self, n: int, h: float) -> int:
+        if not self._check_h(h):
+            return StepStatus.ERROR
+        self._commit()
+        return super().step(n, h)
+
+    @property
+    def ratio(self) -> float:
+        """r_n of the latest sample."""
+        return self._r
+
+    def get_state(self) -> ScheduledClockState:
+        base = super().get_state()
+        return ScheduledClockState(**base.__dict__, r=self._r, prev=self._prev)
+
+    def set_state(self, state: ScheduledClockState) -> None:  # type: ignore[override]  # own snapshots only
+        super().set_state(state)
+        self._r = state.r
+        self._prev = state.prev
+
+
 def scheduled_shape(
     profile: Profile,
     shaper: Shaper,
@@ -225,20 +405,40 @@ def scheduled_shape(
     h: float,
     *,
     allow_delay: bool = False,
+    rule: str = "exact",
 ) -> ZtdResult:
     """Scheduled ZTD shaping of a whole move at step h (the rule of docs/ztd-scheduled.md).
 
+    rule : "exact" (the segment form: the profile at the exact read times) or "streaming"
+        (the clock form: one planner sample per step at tau_n = n h / k, cubic Hermite
+        between samples)
+
     Returns
     -------
-    ZtdResult with samples n = 0 .. n_done (rule "scheduled").
+    ZtdResult with samples n = 0 .. n_done (rule "scheduled" or "scheduled streaming").
     """
     h = check_step(h)
-    blk = ScheduledShaper(shaper, schedule, h, t_acc, allow_delay=allow_delay)
-    blk.load(profile)
+    if rule not in ("exact", "streaming"):
+        raise ZtdError(f"rule {rule!r} is not 'exact' or 'streaming'")
+    blk: ScheduledShaper | ScheduledClockShaper
+    if rule == "exact":
+        blk = ScheduledShaper(shaper, schedule, h, t_acc, allow_delay=allow_delay)
+        blk.load(profile)
+        step = blk.advance
+    else:
+        blk = ScheduledClockShaper(shaper, schedule, h, t_acc, allow_delay=allow_delay)
+        blk.begin(profile.duration)
+        ev = profile.eval
+        clock = blk
+
+        def step() -> bool:
+            s_tau, sd_tau, _ = ev(clock.tau_next())
+            return clock.push(s_tau, sd_tau)
+
     rows = []
     cap = int(math.ceil((blk.k * profile.duration + blk.t_n_max) / h)) * 4 + 10
     while True:
-        done = blk.advance()
+        done = step()
         rows.append((blk.s, blk.sd, blk.sdd))
         if done or len(rows) > cap:
             break
@@ -255,7 +455,7 @@ def scheduled_shape(
         t_acc=float(t_acc),
         n_done=n_done,
         end_time=n_done * h,
-        rule="scheduled",
+        rule="scheduled" if rule == "exact" else "scheduled streaming",
     )
 
 
@@ -273,16 +473,139 @@ def path_modes(mode_map, path, joint: int, knots: int = 21):
     return sig, f, z
 
 
+SMOOTH_DEGREE = 3
+"""Degree of the least-squares polynomial in sigma that smooths the damped frequency."""
+
+
 def schedule_from_modes(
-    sigma: Sequence[float], freq_hz: Sequence[float], zeta: Sequence[float], ref: int = -1
+    sigma: Sequence[float],
+    freq_hz: Sequence[float],
+    zeta: Sequence[float],
+    ref: int = -1,
+    *,
+    degree: int | None = SMOOTH_DEGREE,
+    rising: bool = True,
 ) -> tuple[TimeSchedule, float, float]:
     """The schedule r_j = f_d,ref / f_d(sigma_j) and the reference mode (f_ref, zeta_ref).
 
     ref : index of the reference point (default the end of the move, where the residual
         vibration is measured).
+    degree : the damped frequency f_d = f sqrt(1 - zeta^2) and zeta are first replaced by
+        their least-squares polynomials of this degree in sigma (numpy Polynomial.fit;
+        None: taken as given). A map read along a line is piecewise linear (its grid
+        cells) and noisy; each change of slope dr/dsigma at a knot puts a step of
+        sum A_i s_acc' t_i (g_+ - g_-) dS into the command's speed (docs/ztd-scheduled.md),
+        which a smooth fit keeps small.
+    rising : r is replaced by its largest non-decreasing minorant toward the end,
+        r~_j = min_{l >= j} r_l (so r~ = 1 at the reference end and never above r): the
+        delay never shrinks along the move. A shrinking delay reads the profile faster
+        than its clock (speed times 1 - t_i dr/dt > 1), which at limits without headroom
+        must be paid for by stretching the whole move (t_acc < 0); with r~ the move needs
+        no more than the fixed shaper at the end's mode, and follows the mode wherever it
+        falls toward the end.
     """
+    sig = np.asarray(sigma, dtype=float)
     f = np.asarray(freq_hz, dtype=float)
     z = np.asarray(zeta, dtype=float)
     fd = f * np.sqrt(1.0 - z * z)
+    if degree is not None and sig.size > degree + 1:
+        from numpy.polynomial import Polynomial
+
+        fd = Polynomial.fit(sig, fd, int(degree))(sig)
+        z = Polynomial.fit(sig, z, int(degree))(sig)
+        f = fd / np.sqrt(1.0 - z * z)
     r = fd[ref] / fd
-    return TimeSchedule(tuple(np.asarray(sigma, float)), tuple(r)), float(f[ref]), float(z[ref])
+    if rising:
+        r = np.minimum.accumulate(r[::-1])[::-1]
+    return TimeSchedule(tuple(sig), tuple(r)), float(f[ref]), float(z[ref])
+
+
+@dataclass(frozen=True)
+class ScheduledTAcc:
+    """The t_acc ``largest_scheduled_t_acc`` chose: the shaped move there and its limits.
+
+    t_acc [s]; result : ZtdResult of the scheduled move at t_acc; report : its LimitReport;
+    delay [s] : max(0, the move's end - T); limits_ok : the command holds every limit;
+    message : one line saying what was found
+    """
+
+    t_acc: float
+    result: ZtdResult
+    report: object
+    delay: float
+    limits_ok: bool
+    message: str
+
+
+def largest_scheduled_t_acc(
+    profile: Profile,
+    shaper: Shaper,
+    schedule: TimeSchedule,
+    h: float,
+    limits,
+    *,
+    joint_map=None,
+    inverse_dynamics=None,
+    tol: float = 1e-4,
+    scan: int = 8,
+    stretch: float = 0.2,
+) -> ScheduledTAcc:
+    """The largest t_acc whose *scheduled* command keeps every hard limit.
+
+    As zts_fmu.limits.largest_t_acc, on the command of ``scheduled_shape`` (with
+    ``allow_delay``): from t_acc = 0 up in ``scan`` equal steps to 0.9 T, then bisection
+    to ``tol`` inside the first infeasible cell. A schedule whose delay shrinks along the
+    move (r falling) reads the profile faster than its clock, up to t_N |dr/dt|; without
+    headroom t_acc = 0 then breaks a limit, and the search goes down instead, into a
+    stretched move (t_acc < 0, k > 1) as far as -``stretch`` T.
+    """
+    from zts_fmu.limits import path_command_report
+
+    T = float(profile.duration)
+
+    def report(t_acc: float):
+        r = scheduled_shape(profile, shaper, schedule, t_acc, h, allow_delay=True)
+        rep = path_command_report(
+            limits, r.s, r.sd, r.sdd, profile.length, joint_map=joint_map,
+            inverse_dynamics=inverse_dynamics,
+        )  # fmt: skip
+        return r, rep
+
+    def found(t_acc, r, rep, ok, message):
+        return ScheduledTAcc(t_acc, r, rep, max(0.0, r.end_time - T), ok, message)
+
+    def bisect(lo, good, hi):
+        # lo holds the limits, hi does not: the largest feasible to tol
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            got = report(mid)
+            if got[1].limits_ok:
+                lo, good = mid, got
+            else:
+                hi = mid
+        return lo, good
+
+    got0 = report(0.0)
+    if got0[1].limits_ok:
+        lo, good = 0.0, got0
+        top = 0.9 * T
+        for i in range(1, int(scan) + 1):
+            ta = top * i / scan
+            got = report(ta)
+            if not got[1].limits_ok:
+                lo, good = bisect(lo, good, ta)
+                break
+            lo, good = ta, got
+        return found(lo, good[0], good[1], True, f"t_acc = {lo:.4f} s keeps every hard limit")
+    hi = 0.0
+    for i in range(1, int(scan) + 1):
+        ta = -stretch * T * i / scan
+        got = report(ta)
+        if got[1].limits_ok:
+            lo, good = bisect(ta, got, hi)
+            return found(lo, good[0], good[1], True, f"t_acc = {lo:.4f} s (a stretched move, "
+                         "k > 1) keeps every hard limit")  # fmt: skip
+        hi = ta
+    r, rep = report(-stretch * T)
+    return found(-stretch * T, r, rep, False, f"even t_acc = {-stretch * T:.4f} s breaks a "
+                 f"limit: {rep.worst}")  # fmt: skip

@@ -30,6 +30,10 @@ DEFAULT_BOX = (1.4, 2.2, -0.5, 0.5, 0.4, 1.3)  # the pose set's span [m]
 DEFAULT_GRID = 3
 _BOX_TEXT = " ".join(map(str, DEFAULT_BOX))
 LINE_M = 0.4  # length of each identification move [m]
+# the TCP's vibration along a line is the sum of the arm's modes near 3 and 4 Hz (damping
+# 0.2-0.3 each): a one-mode fit reads their beat as damping 0.3-0.37, still the mode that
+# a move along the line leaves behind (the joint fits keep identification's 0.3)
+TCP_MAX_ZETA = 0.45
 
 
 def register(subparsers) -> None:
@@ -111,7 +115,8 @@ def tcp_mode(tr, direction):
     # leave a small TCP vibration that the derivative of tracker noise would swamp
     v = savgol_filter(x, 81, 3, deriv=1, delta=h)
     i0 = int(np.searchsorted(tr.t, tr.t_move_end)) + 40
-    return fit_free_vibration(tr.t[i0:] - tr.t[i0], v[i0:], joint=0, f_max_hz=10.0)
+    return fit_free_vibration(tr.t[i0:] - tr.t[i0], v[i0:], joint=0, f_max_hz=10.0,
+                              max_zeta=TCP_MAX_ZETA)  # fmt: skip
 
 
 def identify_at(position, robot, kin, *, noise_m: float, rng):
@@ -164,6 +169,11 @@ def _map_from(points, q, modes, tcp=None, **kw):
         tcp_zeta=None
         if tcp is None
         else np.array([[np.nan if m.zeta is None else m.zeta for m in ms] for ms in tcp]),
+        # the fitted peak speed over 2 pi f: the vibration's amplitude along the line [m]
+        tcp_amplitude_m=None
+        if tcp is None
+        else np.array([[np.nan if m.freq_hz is None else m.amplitude / (2 * math.pi * m.freq_hz)
+                        for m in ms] for ms in tcp]),  # fmt: skip
         **kw,
     )
 

@@ -1,6 +1,6 @@
 """zts poses: the shipped pose set, every variant at honoured hard limits, settle statistics.
 
-    zts poses [SCENARIO.toml] [--out DIR] [--map MAP.json] [--json]
+    zts poses [SCENARIO.toml] [--out DIR] [--map MAP.json] [--pose NAME ...] [--json]
 
 For each pose of the set (cosim/scenarios/poses.toml: seven lines over the workspace and a
 long move whose mode changes by more than 25 %) and each variant, the command S(t) along
@@ -9,14 +9,18 @@ scenario's programmed profile, joint speed and acceleration from the robot file,
 inverse-dynamics torque), the flexible robot (python plant, 1 kHz) follows it, and the true
 TCP's settle time into 1 mm and 0.1 mm of the end point is measured from the move's start.
 
-Variants: ``unshaped``; ``ztd`` (the scenario's shaper), ``ztd_zv`` (ZV at the map's
-mode at the scenario's line end: the best fixed shaper of the reference figures) and
-``ztd_local_zv`` (ZV at the map's mode at this line's end, fixed), each at the largest
-t_acc whose shaped command keeps every limit; ``ztd_robust`` (the shortest of
-ZV, ZVD, EI whose residual vibration is <= the target at every pose the path crosses,
-from the mode map along the path) and ``ztd_scheduled`` (ZV at the end pose's mode with
-impulse times following the local mode, docs/ztd-scheduled.md), the same way. The mode map
-is built once (``zts modes map --simulate`` over the set's box) unless --map gives one.
+Every pose runs through the machinery of ``zts run`` (cosim.setup, cosim.schedule, the
+variant registry cosim.variants): the scenario with its path set to the pose's line, every
+variant of ``scenario.variants`` (the unshaped run first where a design needs it, as in a
+run), then the mode-map variants: ``ztd_zv`` (ZV at the map's base-joint mode at the
+scenario's line end: the fixed shaper of the reference figures), ``ztd_local_zv`` (ZV at
+the map's mode at this line's end, fixed), ``ztd_robust`` (the shortest of ZV, ZVD, EI
+whose residual vibration is <= the target at every pose the path crosses) and
+``ztd_scheduled`` (impulse times following the local mode, docs/ztd-scheduled.md), each
+at the largest t_acc whose command keeps every limit. Settle times are those of the
+noise-free TCP (settle_true_s, settle_01mm_true_s of cosim.metrics). The mode map is built
+once (``zts modes map --simulate`` over the set's box) unless --map gives one; ``--pose``
+runs only the named poses.
 """
 
 from __future__ import annotations
@@ -29,12 +33,12 @@ import tomllib
 from cosim import strict_json
 from cosim.cli import CliError, check_out_dir, replace_atomically
 
-__all__ = ["register", "run", "load_pose_set", "run_pose", "settle_time"]
+__all__ = ["register", "run", "load_pose_set", "pose_scenario", "pose_setup", "run_pose",
+           "pose_variants", "POSE_VARIANTS"]
 
 POSE_SET = os.path.join(os.path.dirname(__file__), "..", "scenarios", "poses.toml")
 RECORD_S = 2.5  # simulated time after the command ends [s]
 SCHEDULE_KNOTS = 21
-BANDS_M = (1e-3, 1e-4)
 
 
 def register(subparsers) -> None:
@@ -48,6 +52,8 @@ def register(subparsers) -> None:
                    help="scenario: step, profile, shaper (default: the built-in one)")  # fmt: skip
     p.add_argument("--out", metavar="DIR", help="write poses.json (and the map) into DIR")
     p.add_argument("--map", metavar="MAP.json", help="use this mode map instead of building one")
+    p.add_argument("--pose", action="append", metavar="NAME",
+                   help="run only this pose of the set (repeatable; default: all)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -75,197 +81,102 @@ def load_pose_set(path: str = POSE_SET) -> dict:
     return {"map": data.get("map", {}), "poses": poses}
 
 
-class _Context:
-    """What every pose shares: robot model, kinematics, limits, profile figures, map."""
-
-    def __init__(self, sc, mode_map, residual_target: float):
-        import numpy as np
-
-        from modelica_like_models.robot import (
-            JOINT_MAX_ACC,
-            JOINT_MAX_SPEED,
-            JOINT_MAX_TORQUE,
-            Q0,
-            R_TOOL_DOWN,
-            build_model,
-            rigid_inverse_dynamics,
-        )
-        from zts_fmu.kinematics import Kinematics
-        from zts_fmu.limits import HardLimits
-
-        self.sc = sc
-        self.h = sc["scenario.step"]
-        self.model = build_model()
-        self.kin = Kinematics(self.model)
-        self.R = np.array(R_TOOL_DOWN)
-        self.q0 = np.array(Q0)
-        self.v, self.a, self.j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
-        self.kind = {"jerk_limited": "jerk"}.get(sc["profile.kind"], sc["profile.kind"])
-        # hard limits = the programmed path limits and the robot file's joint figures
-        self.limits = HardLimits(
-            path_speed=self.v, path_acc=self.a, joint_speed=JOINT_MAX_SPEED,
-            joint_acc=JOINT_MAX_ACC, joint_torque=JOINT_MAX_TORQUE,
-        )  # fmt: skip
-        self.inverse_dynamics = rigid_inverse_dynamics(self.model)
-        self.map = mode_map
-        self.target = residual_target
+POSE_VARIANTS = ("ztd_zv", "ztd_local_zv", "ztd_robust", "ztd_scheduled")
+"""The mode-map variants every pose runs besides the scenario's (cosim.variants)."""
+MAX_DELAY_S = 0.5  # record room for a shaped move's delay beyond the planned T [s]
 
 
-def path_band(ctx, path, q_start):
-    """(source, sigma, f, zeta) of the mode the path leaves behind (zts_fmu.map_design)."""
-    from zts_fmu.map_design import path_band as band
+def pose_variants(sc) -> list[str]:
+    """The scenario's variants, then the mode-map ones (each once, in that order)."""
+    names = [v for v in sc["scenario.variants"] if v not in POSE_VARIANTS]
+    return names + list(POSE_VARIANTS)
+
+
+def pose_scenario(sc, start, end):
+    """The scenario on one line of the set: its path, a record long enough for the move.
+
+    The record is the planned move T, room for a delay (MAX_DELAY_S) and RECORD_S after
+    it; the program is not run. A scenario whose shaper is ``map`` runs the pose set's
+    map instead (its robust design is the scenario's shaper, set in ``pose_setup``).
+    """
+    from cosim.setup import profile_kind
+    from zts_fmu.profiles import make_profile
+
+    length = float(math.dist(start, end))
+    prof = make_profile(profile_kind(sc), length, sc["profile.v_max"], sc["profile.a_max"],
+                        sc["profile.j_max"])  # fmt: skip
+    h = sc["scenario.step"]
+    duration = math.ceil((prof.duration + MAX_DELAY_S + RECORD_S) / h) * h
+    over = {"path.kind": "line", "path.start": [float(v) for v in start],
+            "path.end": [float(v) for v in end], "path.via": [],
+            "scenario.duration": duration, "program.run": False,
+            "scenario.variants": ["unshaped"]}  # fmt: skip
+    if sc["shaper.kind"] == "map":
+        over["shaper.kind"] = "paper"  # replaced by the map's robust design
+    return sc.replace(over)
+
+
+def pose_setup(sc, mode_map, start, end, *, nominal=None, target: float = 0.05):
+    """The run set-up (cosim.setup) of one pose with the mode map's designs along its line."""
+    from cosim.setup import build_setup
+    from zts_fmu.map_design import map_design
     from zts_fmu.mode_map import ModeMapError
 
+    setup = build_setup(pose_scenario(sc, start, end))
     try:
-        return band(ctx.map, path, ctx.kin, q_start, SCHEDULE_KNOTS)
+        setup.mode_design = map_design(mode_map, setup.path, setup.kinematics, setup.q_start,
+                                       target=target, knots=SCHEDULE_KNOTS,
+                                       nominal=nominal)  # fmt: skip
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
+    if sc["shaper.kind"] == "map":
+        setup.shaper = setup.mode_design.robust
+    return setup
 
 
-def _shaped(ctx, variant, profile, path, q_start, shaper, schedule=None):
-    """(S, dS, ddS samples, t_acc, limit report) at the largest t_acc keeping the limits."""
+def pose_results(setup, runs) -> dict:
+    """Per variant of one pose's runs: settle (true TCP) to 1 mm and 0.1 mm and limits."""
     import numpy as np
 
-    from zts_fmu.limits import largest_t_acc, path_command_report, path_joint_map
-    from zts_fmu.scheduling import scheduled_shape
-    from zts_fmu.ztd import ztd_shape
-
-    jm = path_joint_map(path, ctx.kin, q_start, samples=401)
-    h = ctx.h
-    T = profile.duration
-    if schedule is None:
-        ch = largest_t_acc(profile, shaper, h, ctx.limits, joint_map=jm,
-                           inverse_dynamics=ctx.inverse_dynamics)  # fmt: skip
-        r = ztd_shape(profile, shaper, ch.t_acc, h, "exact", allow_delay=True)
-        rep = path_command_report(ctx.limits, r.s, r.sd, r.sdd, profile.length, joint_map=jm,
-                                  inverse_dynamics=ctx.inverse_dynamics)  # fmt: skip
-        return r, ch.t_acc, rep
-
-    def report(t_acc):
-        r = scheduled_shape(profile, shaper, schedule, t_acc, h, allow_delay=True)
-        rep = path_command_report(ctx.limits, r.s, r.sd, r.sdd, profile.length, joint_map=jm,
-                                  inverse_dynamics=ctx.inverse_dynamics)  # fmt: skip
-        return r, rep
-
-    # bisection on t_acc in [-0.2 T, 0.9 T): the largest whose command keeps every limit
-    lo, hi = -0.2 * T, 0.9 * T
-    r_hi, rep_hi = report(hi)
-    if rep_hi.limits_ok:
-        return r_hi, hi, rep_hi
-    r_lo, rep_lo = report(lo)
-    best = (r_lo, lo, rep_lo)
-    for _ in range(14):
-        mid = 0.5 * (lo + hi)
-        r_m, rep_m = report(mid)
-        if rep_m.limits_ok:
-            lo, best = mid, (r_m, mid, rep_m)
-        else:
-            hi = mid
-    del np
-    return best
-
-
-def simulate_command(ctx, path, q_start, s, record_s: float = RECORD_S):
-    """True TCP of the flexible robot following the joint command of S samples."""
-    import numpy as np
-
-    from modelica_like_models.flexible_robot import FlexibleJointRobot
-
-    h = ctx.h
-    n_cmd = s.size
-    q = ctx.kin.ik_path(path.positions(s), path.rotations(s), q_start)
-    qd = np.gradient(q, h, axis=0)  # second-order central differences, as the runner
-    qdd = np.gradient(qd, h, axis=0)
-    robot = FlexibleJointRobot(h, model=ctx.model)
-    robot.q_init = q[0].copy()
-    robot.reset()
-    n = n_cmd + int(round(record_s / h))
-    p = np.empty((n, 3))
-    for k in range(n):
-        p[k] = robot.outputs["tcp_position"]
-        i = min(k, n_cmd - 1)
-        robot.set_input("q_ref", q[i])
-        robot.set_input("v_ff", qd[i] if k < n_cmd else 0.0)
-        robot.set_input("a_ff", qdd[i] if k < n_cmd else 0.0)
-        robot.step(k, h)
-    return np.arange(n) * h, p
-
-
-def settle_time(t, p, p_end, band: float):
-    """First time after which the TCP stays within ``band`` of p_end [s] (None: never)."""
-    import numpy as np
-
-    err = np.linalg.norm(p - p_end, axis=1)
-    out = np.flatnonzero(err > band)
-    if out.size == 0:
-        return 0.0
-    last = int(out[-1])
-    return None if last >= t.size - 1 else float(t[last + 1])
-
-
-def run_pose(ctx, name, start, end, variants, progress=None) -> dict:
-    """Every variant on one pose: {variant: {settle_s, settle01_s, t_acc, limits_ok, ...}}."""
-    import numpy as np
-
-    from zts_fmu.design import zv
-    from zts_fmu.paths import LinePath
-    from zts_fmu.profiles import make_profile
-    from zts_fmu.scheduling import schedule_from_modes
-
-    path = LinePath(start, end, ctx.R)
-    q_start = ctx.kin.ik(start, ctx.R, ctx.q0)
-    profile = make_profile(ctx.kind, path.length, ctx.v, ctx.a, ctx.j)
-    joint, sig, f, z = path_band(ctx, path, q_start)
     out = {}
-    info = {"mode": joint, "freq_hz_range": [float(f.min()), float(f.max())],
-            "mode_change_pct": float(100 * (f.max() - f.min()) / f.max())}  # fmt: skip
-    for variant in variants:
-        if variant == "unshaped":
-            tt = np.arange(int(math.ceil(profile.duration / ctx.h)) + 1) * ctx.h
-            s, sd, sdd = profile.evaluate(tt)
-            from zts_fmu.limits import path_command_report, path_joint_map
+    for name, r in runs.items():
+        mt = r.metrics
+        p_end = r.p_cmd[-1]
+        after = r.t >= mt["move_end_s"] - 1e-12
+        resid = float(np.max(np.linalg.norm(r.p_true[after] - p_end, axis=1)))
+        out[name] = {"settle_s": mt["settle_true_s"], "settle01_s": mt["settle_01mm_true_s"],
+                     "settle_measured_s": mt["settle_s"], "t_acc": mt.get("t_acc_s"),
+                     "residual_after_command_mm": 1e3 * resid,
+                     "limits_ok": bool(mt["limits_ok"]), "limit_ratio": mt["limit_ratio"],
+                     "limits": mt["limits"], "command_end_s": mt["move_end_s"],
+                     "shaper": r.shaper}  # fmt: skip
+    return out
 
-            jm = path_joint_map(path, ctx.kin, q_start, samples=401)
-            rep = path_command_report(ctx.limits, s, sd, sdd, profile.length, joint_map=jm,
-                                      inverse_dynamics=ctx.inverse_dynamics)  # fmt: skip
-            t_acc, extra = None, {}
-        else:
-            schedule = None
-            if variant == "ztd":
-                sh = ctx.scenario_shaper
-            elif variant == "ztd_zv":
-                sh = ctx.nominal_zv
-            elif variant == "ztd_local_zv":
-                sh = zv(float(f[-1]), float(z[-1]))  # fixed, tuned to this line's end
-            elif variant == "ztd_robust":
-                from zts_fmu.map_design import robust_shaper
 
-                sh, worst = robust_shaper(f, z, ctx.target)
-            elif variant == "ztd_scheduled":
-                schedule, f_ref, z_ref = schedule_from_modes(sig, f, z)
-                sh = zv(f_ref, z_ref)
-            else:
-                raise CliError(f"variant {variant!r} is not one the pose set runs")
-            r, t_acc, rep = _shaped(ctx, variant, profile, path, q_start, sh, schedule)
-            s = r.s
-            extra = {"shaper": sh.to_dict()}
-            if variant == "ztd_robust":
-                extra["worst_residual_crossed"] = worst
-            if schedule is not None:
-                extra["ratio_range"] = [min(schedule.ratio), max(schedule.ratio)]
-        t, p = simulate_command(ctx, path, q_start, s)
-        p_end = path.pose(1.0)[0]
-        st = [settle_time(t, p, p_end, b) for b in BANDS_M]
-        # the residual vibration: the largest TCP error once the command has ended
-        resid = float(np.max(np.linalg.norm(p[s.size:] - p_end, axis=1)))
-        out[variant] = {"settle_s": st[0], "settle01_s": st[1], "t_acc": t_acc,
-                        "residual_after_command_mm": 1e3 * resid,
-                        "limits_ok": bool(rep.limits_ok), "limit_ratio": rep.limit_ratio,
-                        "command_end_s": float((s.size - 1) * ctx.h)} | extra  # fmt: skip
-        if progress:
-            progress(f"{name}: {variant} settles to 1 mm at {st[0]} s, 0.1 mm at {st[1]} s "
-                     f"(limits {'ok' if rep.limits_ok else 'over'})")  # fmt: skip
-    return {"info": info, "variants": out}
+def run_pose(sc, mode_map, start, end, names, *, nominal=None, target=0.05, workers=None,
+             progress=None) -> dict:  # fmt: skip
+    """Every variant on one pose through the run machinery of ``zts run`` (cosim.schedule).
+
+    Returns {"info": the mode the path carries, "variants": {name: pose_results}}.
+    """
+    from cosim.schedule import execute, workers_for
+    from zts_fmu.errors import ZtsError
+
+    try:
+        setup = pose_setup(sc, mode_map, start, end, nominal=nominal, target=target)
+        runs, _ = execute(setup, names, [], workers_for(workers), quiet=True)
+    except ZtsError as exc:
+        raise CliError(str(exc)) from None
+    d = setup.mode_design
+    info = d.to_dict()
+    per = pose_results(setup, {n: runs[n] for n in names})
+    if progress:
+        for n in names:
+            v = per[n]
+            ok = "ok" if v["limits_ok"] else "over"
+            progress(f"  {n:<20} settles to 1 mm at {v['settle_s']} s, 0.1 mm at "
+                     f"{v['settle01_s']} s (limits {ok})")  # fmt: skip
+    return {"info": info, "variants": per}
 
 
 def _stats(values):
@@ -303,9 +214,7 @@ def run(args) -> int:
 
     from cosim.commands.modes import check_against_linearised, check_poses, simulate_map
     from cosim.scenario import ScenarioError, load_scenario
-    from cosim.setup import shaper_from_scenario
     from zts_fmu.design import zv
-    from zts_fmu.errors import ZtsError
     from zts_fmu.mode_map import ModeMap, ModeMapError
 
     if args.out:
@@ -316,6 +225,12 @@ def run(args) -> int:
         raise CliError(str(exc)) from None
     pose_set = load_pose_set()
     cfg = pose_set["map"]
+    if args.pose:
+        known = [p[0] for p in pose_set["poses"]]
+        bad = [n for n in args.pose if n not in known]
+        if bad:
+            raise CliError(f"--pose {bad[0]!r} is not a pose of the set ({', '.join(known)})")
+        pose_set["poses"] = [p for p in pose_set["poses"] if p[0] in args.pose]
     try:
         if args.map:
             mm = ModeMap.load(args.map)
@@ -326,24 +241,22 @@ def run(args) -> int:
             mm.check = check_against_linearised(mm, robot, kin, check_poses(mm))
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
-    ctx = _Context(sc, mm, float(cfg.get("residual_target", 0.05)))
-    ctx.scenario_shaper = shaper_from_scenario(sc)
-    # the best fixed shaper of the reference figures: ZV at the mode of the scenario's line end
-    f_nom, z_nom = mm.mode_at(np.asarray(sc["path.end"], dtype=float), 1)
-    ctx.nominal_zv = zv(f_nom, z_nom)
-    variants = [v for v in sc["scenario.variants"] if v in ("unshaped", "ztd")]
-    skipped = [v for v in sc["scenario.variants"] if v not in variants]
-    if skipped:
-        _log(f"the pose set runs arc-length commands only: {', '.join(skipped)} skipped")
-    variants += ["ztd_zv", "ztd_local_zv", "ztd_robust", "ztd_scheduled"]
+    target = float(cfg.get("residual_target", 0.05))
+    # the fixed shaper of the reference figures: ZV at the map's base-joint mode at the
+    # scenario's line end
+    try:
+        f_nom, z_nom = mm.mode_at(np.asarray(sc["path.end"], dtype=float), 1)
+    except ModeMapError as exc:
+        raise CliError(f"the scenario's path end: {exc}") from None
+    nominal = zv(f_nom, z_nom)
+    variants = pose_variants(sc)
     names = [p[0] for p in pose_set["poses"]]
     per_pose = {}
-    try:
-        for name, start, end in pose_set["poses"]:
-            per_pose[name] = run_pose(ctx, name, start, end, variants, progress=_log)
-    except ZtsError as exc:
-        raise CliError(str(exc)) from None
-    set_names = [n for n in names if n != "long"]
+    for name, start, end in pose_set["poses"]:
+        _log(f"pose {name}: {len(variants)} variants")
+        per_pose[name] = run_pose(sc, mm, start, end, variants, nominal=nominal, target=target,
+                                  progress=_log)  # fmt: skip
+    set_names = [n for n in names if n != "long"] or names
     result = {
         "poses": names,
         "variants": summarise(set_names, per_pose),
@@ -364,12 +277,12 @@ def run(args) -> int:
     if args.json:
         print(strict_json.dumps(result))
     else:
-        print(f"{'variant':15s} {'1 mm median':>11s} {'p95':>7s} {'0.1 mm p95':>10s} limits")
+        print(f"{'variant':20s} {'1 mm median':>11s} {'p95':>7s} {'0.1 mm p95':>10s} limits")
         for v, d in result["variants"].items():
             def fmt(x):
                 return "  never" if x is None else f"{x:7.3f}"
 
             ok = "ok" if d["limits_ok"] else "over"
-            print(f"{v:15s} {fmt(d['settle_median_s']):>11s} {fmt(d['settle_p95_s'])} "
+            print(f"{v:20s} {fmt(d['settle_median_s']):>11s} {fmt(d['settle_p95_s'])} "
                   f"{fmt(d['settle01_p95_s']):>10s} {ok}")  # fmt: skip
     return 0

@@ -166,15 +166,14 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg) -> dic
 
     import numpy as np
 
-    from cosim.commands.poses import _shaped
     from modelica_like_models.robot import (
         JOINT_MAX_ACC,
         JOINT_MAX_SPEED,
         JOINT_MAX_TORQUE,
         rigid_inverse_dynamics,
     )
-    from zts_fmu.limits import HardLimits
-    from zts_fmu.map_design import map_design
+    from zts_fmu.limits import HardLimits, path_joint_map
+    from zts_fmu.map_design import command_at_limits, map_design
     from zts_fmu.mode_map import ModeMap, ModeMapError
     from zts_fmu.paths import path_deviation
     from zts_fmu.scheduling import scheduled_shape
@@ -194,7 +193,10 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg) -> dic
                 limits=HardLimits(args.vmax, args.amax, JOINT_MAX_SPEED, JOINT_MAX_ACC,
                                   JOINT_MAX_TORQUE),
             )  # fmt: skip
-            r, used, rep = _shaped(ctx, name, profile, path, q_start, shaper, schedule)
+            r, used, rep = command_at_limits(
+                profile, shaper, schedule, h, ctx.limits, inverse_dynamics=ctx.inverse_dynamics,
+                joint_map=path_joint_map(path, kin, q_start, samples=401),
+            )  # fmt: skip
         else:
             used = max(float(t_acc), t_max + 0.02)
             if schedule is None:

@@ -1,7 +1,7 @@
-"""zts poses: settle measurement, the robust design's residual target, the JSON contract.
+"""zts poses: the pose scenarios, the robust design's residual target, the JSON contract.
 
-    pose set --> per pose and variant: command S(t) at honoured limits --> flexible robot
-             --> settle to 1 mm and 0.1 mm --> median / p95 per variant
+    pose set --> per pose: the scenario on the pose's line --> every variant through the
+             run machinery (cosim.schedule) --> settle to 1 mm and 0.1 mm --> median / p95
 """
 
 import json
@@ -9,19 +9,43 @@ import json
 import numpy as np
 import pytest
 
-from cosim.commands.poses import load_pose_set, settle_time
+from cosim.commands.poses import (
+    MAX_DELAY_S,
+    POSE_VARIANTS,
+    RECORD_S,
+    load_pose_set,
+    pose_scenario,
+    pose_variants,
+)
 from zts_fmu.analysis import residual_vibration
 from zts_fmu.map_design import robust_shaper
 
 
-def test_settle_time_is_the_last_exit_from_the_band():
-    t = np.arange(10) * 0.1
-    p = np.zeros((10, 3))
-    p[:, 0] = [5, 3, 0.5, 2, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0]
-    assert settle_time(t, p, np.zeros(3), 1.0) == pytest.approx(0.4)
-    assert settle_time(t, p, np.zeros(3), 10.0) == 0.0
-    p[-1, 0] = 3.0  # still outside at the end: never settled within the record
-    assert settle_time(t, p, np.zeros(3), 1.0) is None
+def test_pose_scenario_is_the_scenario_on_the_pose_line():
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario(None)
+    ps = load_pose_set()
+    _, a, b = [p for p in ps["poses"] if p[0] == "long"][0]
+    pose = pose_scenario(sc, a, b)
+    assert pose["path.kind"] == "line"
+    assert pose["path.start"] == pytest.approx(a.tolist()) and pose["path.end"] == pytest.approx(
+        b.tolist()
+    )
+    # the record holds the planned trapezoid (L / v + v / a), a delay and RECORD_S after it
+    L = float(np.linalg.norm(b - a))
+    T = L / sc["profile.v_max"] + sc["profile.v_max"] / sc["profile.a_max"]
+    assert pose["scenario.duration"] == pytest.approx(T + MAX_DELAY_S + RECORD_S, abs=1.5e-3)
+    assert pose["program.run"] is False
+    # everything else is the scenario's: profile, limits, shaper
+    for key in ("profile.v_max", "profile.a_max", "limits.path_speed", "shaper.kind"):
+        assert pose[key] == sc[key]
+    # every variant of the scenario, then the mode-map ones, each once
+    listed = sc.replace({"shaper.kind": "map", "scenario.variants": ["unshaped", "ztd", "ztd_zv"]})
+    names = pose_variants(listed)
+    assert names == ["unshaped", "ztd", *POSE_VARIANTS]
+    # a map scenario runs the pose set's map: its shaper is set from it in pose_setup
+    assert pose_scenario(listed, a, b)["shaper.kind"] != "map"
 
 
 def test_robust_design_meets_the_target_at_every_crossed_mode():
@@ -67,15 +91,26 @@ def test_cli_json_contract_on_a_synthetic_map(tmp_path, capsys):
                  grid=axes, tcp_freq_hz=np.c_[f, f, f], tcp_zeta=np.c_[z, z, z])  # fmt: skip
     path = tmp_path / "map.json"
     mm.save(str(path))
-    assert main(["poses", "--map", str(path), "--json", "--out", str(tmp_path / "out")]) == 0
+    scenario = tmp_path / "sc.toml"
+    scenario.write_text('[scenario]\nvariants = ["unshaped", "ztd", "zv_identified"]\n')
+    args = ["poses", str(scenario), "--map", str(path), "--json", "--out", str(tmp_path / "out"),
+            "--pose", "long"]  # fmt: skip
+    assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["poses"] == [p[0] for p in ps["poses"]]
-    for name in ("unshaped", "ztd", "ztd_robust", "ztd_scheduled"):
+    assert out["poses"] == ["long"]
+    # every variant of the scenario (one designed from the unshaped run) and the map ones
+    assert list(out["variants"]) == ["unshaped", "ztd", "zv_identified", *POSE_VARIANTS]
+    for name in out["variants"]:
         v = out["variants"][name]
         assert set(v) >= {"settle_median_s", "settle_p95_s", "settle01_p95_s", "limits_ok",
                           "per_pose"}  # fmt: skip
         assert v["limits_ok"] is True
         assert v["settle_median_s"] <= v["settle_p95_s"]
+        assert set(v["per_pose"]) == {"long"}  # the set's statistics; here of the long move
     # the long move's mode changes by > 25 % along it, as the set promises
     assert out["pose_info"]["long"]["mode_change_pct"] > 25.0
-    assert (tmp_path / "out" / "poses.json").is_file()
+    saved = json.loads((tmp_path / "out" / "poses.json").read_text())
+    # the per-pose record is the run's: the long move's settle is the variant's own metric
+    long = saved["per_pose"]["long"]["variants"]
+    assert out["long_move"]["ztd_scheduled"]["settle_s"] == long["ztd_scheduled"]["settle_s"]
+    assert long["unshaped"]["t_acc"] is None and long["ztd_scheduled"]["limits_ok"] is True

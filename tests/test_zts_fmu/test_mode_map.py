@@ -158,3 +158,43 @@ def test_cli_map_from_traces(tmp_path, capsys):
     assert len(data["check"]["poses"]) == 2  # two triangles in the x-z plane of the poses
     assert data["check"]["max_abs_freq_error_pct"] < 5.0
     assert main(["modes", "map", files[0], "--grid", "3", "--out", str(out)]) == 2
+
+
+def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
+    # the map's TCP modes along x, y, z with their vibration amplitudes; a path follows the
+    # axis whose mode carries most of its TCP vibration: |d_a| a_a (zts_fmu.map_design)
+    from modelica_like_models.robot import R_TOOL_DOWN
+    from zts_fmu.map_design import path_band, tcp_axis_weights
+    from zts_fmu.paths import LinePath
+
+    box = (1.4, 2.2, -0.5, 0.5, 0.4, 1.3)
+    mm = _grid_map(box, 2)
+    P = mm.positions.shape[0]
+    fx, fy, fz = 4.0 + 0 * mm.positions[:, 0], 2.0 + 0.5 * mm.positions[:, 1], np.full(P, 3.0)
+    z = np.full((P, 3), 0.15)
+    amp = np.c_[np.full(P, 1e-3), np.full(P, 8e-3), np.full(P, 2e-3)]  # y carries most
+    mm = ModeMap(positions=mm.positions, q=mm.q, freq_hz=mm.freq_hz, zeta=mm.zeta,
+                 freq_std_hz=mm.freq_std_hz, zeta_std=mm.zeta_std, box=list(box),
+                 grid=mm.grid, tcp_freq_hz=np.c_[fx, fy, fz], tcp_zeta=z,
+                 tcp_amplitude_m=amp)  # fmt: skip
+    mm.save(str(tmp_path / "m.json"))
+    back = ModeMap.load(str(tmp_path / "m.json"))
+    np.testing.assert_array_equal(back.tcp_amplitude_m, amp)
+    assert back.tcp_amplitude_at([1.8, 0.0, 0.8], "z") == pytest.approx(2e-3, abs=1e-15)
+    R = np.array(R_TOOL_DOWN)
+    # a line mostly along x, partly along y: y's amplitude outweighs x's direction share
+    diag = LinePath(np.array([1.5, -0.2, 0.8]), np.array([2.1, 0.2, 0.8]), R)
+    w = tcp_axis_weights(back, diag)
+    d = np.array([0.6, 0.4, 0.0]) / np.hypot(0.6, 0.4)
+    assert w["x"] == pytest.approx(d[0] * 1e-3, rel=1e-12)
+    assert w["y"] == pytest.approx(d[1] * 8e-3, rel=1e-12) and w["z"] == 0.0
+    source, sig, f, _ = path_band(back, diag)
+    assert source.startswith("tcp_y")
+    np.testing.assert_allclose(f, 2.0 + 0.5 * np.linspace(-0.2, 0.2, sig.size), atol=1e-12)
+    # without amplitudes the direction alone decides: x
+    plain = ModeMap(positions=mm.positions, q=mm.q, freq_hz=mm.freq_hz, zeta=mm.zeta,
+                    freq_std_hz=mm.freq_std_hz, zeta_std=mm.zeta_std, box=list(box),
+                    grid=mm.grid, tcp_freq_hz=np.c_[fx, fy, fz], tcp_zeta=z)  # fmt: skip
+    assert path_band(plain, diag)[0].startswith("tcp_x")
+    with pytest.raises(ModeMapError, match="no TCP vibration amplitudes"):
+        plain.tcp_amplitude_at([1.8, 0.0, 0.8], "x")

@@ -257,3 +257,159 @@ def test_zts_shape_with_a_map(tmp_path, capsys):
     assert lo == pytest.approx(2.25, abs=1e-9) and hi == pytest.approx(2.55, abs=1e-9)
     assert out["mode_map"]["scheduled"]["ratio_range"][0] == pytest.approx(1.0, abs=1e-12)
     assert main(["shape", "--map", str(tmp_path / "none.json")]) == 2
+
+
+# ---- the clock (streaming) form --------------------------------------------------------
+def _clock_run(blk, prof, latency=0):
+    """Drive a clock-form block with its planner: the answer to each announced tau."""
+    from zts_fmu.scheduling import ScheduledClockShaper
+
+    assert isinstance(blk, ScheduledClockShaper) or blk.form == "clock"
+    blk.begin(prof.duration)
+    asked = []
+    rows = []
+    while True:
+        asked.append(blk.tau_next())
+        tau = asked[-1 - latency] if len(asked) > latency else 0.0
+        s, sd, _ = prof.eval(tau)
+        done = blk.push(s, sd)
+        rows.append((blk.s, blk.sd, blk.sdd, getattr(blk, "ratio", 1.0)))
+        if done:
+            return np.array(rows)
+
+
+@pytest.mark.parametrize("prof", PROFILES, ids=["jerk", "quintic", "trapezoid"])
+@pytest.mark.parametrize("c", [1.0, 0.85, 1.2])
+@pytest.mark.parametrize("latency", [0, 1])
+def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
+    # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i (1e-12)
+    from zts_fmu.scheduling import ScheduledClockShaper
+
+    base = zvd(2.5, 0.14)
+    scaled = Shaper(base.amplitudes, base.times * c)
+    ref = ztd_shape(prof, scaled, 0.6, H, "streaming", planner_latency=latency)
+    blk = ScheduledClockShaper(base, TimeSchedule((0.0, 0.4, 1.0), (c, c, c)), H, 0.6,
+                               planner_latency=latency)  # fmt: skip
+    rows = _clock_run(blk, prof, latency)
+    assert blk.n_done == ref.n_done == rows.shape[0] - 1
+    np.testing.assert_allclose(rows[:, 0], ref.s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("ratios", [(0.8, 1.0, 1.3), (1.3, 1.05, 0.75), (1.0, 2.5, 1.0)])
+def test_clock_form_follows_the_segment_form(ratios):
+    # a varying schedule: the same r rule; the cubic Hermite between planner samples is
+    # exact on the trapezoid's quadratic pieces, so with its compressed acceleration steps
+    # on the step grid (T = 1.5 s, k T / 5 a whole number of steps) S and dS agree with
+    # the exact form to round-off (ddS jumps at the steps in the exact form only)
+    base = zvd(2.5, 0.14)
+    sched = TimeSchedule((0.0, 0.3, 1.0), ratios)
+    t_acc = 0.6 if base.duration * max(ratios) < 0.6 else 1.05  # k = 0.6 or 0.3
+    prof = TrapezoidProfile(1.5, 1.0 / 3.0)  # ramps of 0.5 s
+    seg = scheduled_shape(prof, base, sched, t_acc, H)
+    clk = scheduled_shape(prof, base, sched, t_acc, H, rule="streaming")
+    assert clk.rule == "scheduled streaming"
+    assert clk.n_done in (seg.n_done, seg.n_done + 1)  # the streaming end: one step later
+    n = seg.n_done + 1
+    s_clk = np.r_[clk.s, np.ones(max(0, n - clk.s.size))][:n]
+    np.testing.assert_allclose(s_clk, seg.s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(clk.sd[: n - 1], seg.sd[: n - 1], rtol=0, atol=1e-9)
+    # monotonic, inside [0, 1], ends at 1 (convex combination of the planner's samples)
+    assert np.all(np.diff(clk.s) >= 0.0) and clk.s.min() >= 0.0 and clk.s[-1] == 1.0
+    # a smooth profile: agreement to the Hermite interpolation error, O(h^4 s_acc^(4))
+    q = QuinticProfile(1.5)
+    a = scheduled_shape(q, base, sched, t_acc, H)
+    b = scheduled_shape(q, base, sched, t_acc, H, rule="streaming")
+    m = a.s.size
+    assert np.max(np.abs(b.s[:m] - a.s)) < 1e-10 and np.max(np.abs(b.sd[:m] - a.sd)) < 5e-7
+
+
+def test_clock_form_snapshot_restore_and_repeated_outputs():
+    from zts_fmu.scheduling import ScheduledClockShaper
+
+    base = zv(2.5, 0.14)
+    sched = TimeSchedule((0.0, 0.3, 1.0), (0.9, 1.1, 1.2))
+    prof = PROFILES[0]
+    full = _clock_run(ScheduledClockShaper(base, sched, H, 0.3), prof)
+    b = ScheduledClockShaper(base, sched, H, 0.3)
+    b.begin(prof.duration)
+    rows = []
+
+    def push(blk):
+        s, sd, _ = prof.eval(blk.tau_next())
+        blk.push(s, sd)
+        return (blk.s, blk.sd, blk.sdd, blk.ratio)
+
+    for _ in range(400):
+        rows.append(push(b))
+    snap = b.get_state()
+    for _ in range(77):
+        push(b)
+    b.set_state(snap)
+    while len(rows) < full.shape[0]:
+        rows.append(push(b))
+    np.testing.assert_array_equal(np.array(rows), full)
+    # the block contract: compute_outputs twice at one step gives the same outputs
+    c = ScheduledClockShaper(base, sched, H, 0.3)
+    c.begin(prof.duration)
+    c.reset()
+    for n in range(600):
+        s, sd, _ = prof.eval(c.outputs["tau_request"][0])
+        c.inputs["s_planner"][0], c.inputs["s_dot_planner"][0] = s, sd
+        c.compute_outputs(n)
+        first = (c.s, c.sd, c.sdd)
+        c.compute_outputs(n)
+        assert (c.s, c.sd, c.sdd) == first
+        assert first == tuple(full[n, :3])
+        c.step(n, H)
+    with pytest.raises(ZtdError, match=r"t_N max r = 0\.3"):
+        ScheduledClockShaper(base, TimeSchedule((0.0, 1.0), (1.0, 1.5)), H, 0.3)
+
+
+# ---- the schedule from a mode map and its t_acc at the limits ---------------------------
+def test_schedule_from_modes_smooths_and_never_shrinks_the_delay():
+    from zts_fmu.scheduling import schedule_from_modes
+
+    sig = np.linspace(0.0, 1.0, 21)
+    f = 2.0 + 0.5 * np.abs(sig - 0.5)  # a kink at the middle, as a map's grid cell edge
+    z = np.full(sig.size, 0.14)
+    raw, f_raw, _ = schedule_from_modes(sig, f, z, degree=None, rising=False)
+    fd = f * np.sqrt(1 - z * z)
+    np.testing.assert_allclose(raw.ratio, fd[-1] / fd, rtol=0, atol=1e-15)
+    assert f_raw == f[-1]
+    sch, f_ref, z_ref = schedule_from_modes(sig, f, z)
+    r = np.array(sch.ratio)
+    assert r[-1] == 1.0 and np.all(np.diff(r) >= 0.0)
+    # the cubic fit of the damped frequency, then the running minimum from the end
+    from numpy.polynomial import Polynomial
+
+    fit = Polynomial.fit(sig, fd, 3)(sig)
+    want = np.minimum.accumulate((fit[-1] / fit)[::-1])[::-1]
+    np.testing.assert_allclose(r, want, rtol=0, atol=1e-14)
+    assert f_ref == pytest.approx(fit[-1] / np.sqrt(1 - 0.14**2), abs=1e-12)
+    assert z_ref == pytest.approx(0.14, abs=1e-12)
+
+
+def test_largest_scheduled_t_acc_is_the_edge_of_the_limits():
+    from zts_fmu.limits import HardLimits, path_command_report
+    from zts_fmu.profiles import make_profile
+    from zts_fmu.scheduling import largest_scheduled_t_acc
+
+    prof = make_profile("trapezoid", 1.0, 1.0, 2.0, 10.0)  # 1 m at 1 m/s, 2 m/s^2
+    base = zv(2.5, 0.14)
+    lim = HardLimits(path_speed=1.25, path_acc=3.1)  # headroom: zero delay possible
+    for ratios in [(0.9, 1.0), (1.2, 1.0)]:  # a rising and a shrinking delay
+        sched = TimeSchedule((0.0, 1.0), ratios)
+        got = largest_scheduled_t_acc(prof, base, sched, H, lim)
+        assert got.limits_ok and got.report.limits_ok
+
+        def ok(t, sched=sched):
+            r = scheduled_shape(prof, base, sched, t, H, allow_delay=True)
+            return path_command_report(lim, r.s, r.sd, r.sdd, prof.length).limits_ok
+
+        assert ok(got.t_acc) and not ok(got.t_acc + 2e-4)
+    # no headroom and a shrinking delay: the move is stretched (t_acc < 0)
+    tight = HardLimits(path_speed=1.0, path_acc=2.0)
+    got = largest_scheduled_t_acc(prof, base, TimeSchedule((0.0, 1.0), (1.2, 1.0)), H, tight)
+    assert got.limits_ok and got.t_acc < 0.0 and got.delay > 0.0
