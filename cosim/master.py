@@ -17,6 +17,7 @@ Jacobi. The order used is recorded in the result.
 from __future__ import annotations
 
 import logging
+import os
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -610,7 +611,9 @@ class Master:
             raise ZtsError("closing blocks failed: " + "; ".join(errors))
 
     @classmethod
-    def from_ssp(cls, path, *, h: float | None = None, scheme: str = GAUSS_SEIDEL) -> Master:
+    def from_ssp(
+        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL
+    ) -> Master:
         """A master over an SSP 1.0 archive's FMUs, connections, parameters and units.
 
         See ``cosim.ssp.master_from_ssp``: every connected output is recorded; ``close()``

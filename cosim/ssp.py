@@ -35,11 +35,19 @@ import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from zts_fmu.contract import Block, Port, StepStatus
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from cosim.master import Master
+    from cosim.scenario import Scenario
+    from cosim.setup import Setup
+    from cosim.variants import ZtdVariant
+    from zts_fmu.fmu.table import ModelSpec
 
 __all__ = [
     "SspError",
@@ -140,6 +148,15 @@ def validate_ssd(xml: bytes, what: str = "SystemStructure.ssd") -> None:
 
 
 # ---------------------------------------------------------------- reading
+def _required(el: ET.Element, name: str, where: str) -> str:
+    """An attribute the SSP schema requires (the SSD is validated before it is read; a
+    parameter file is not, so a missing one is still refused by name)."""
+    v = el.get(name)
+    if v is None:
+        raise SspError(f"{where}: {el.tag.split('}')[-1]} without the required {name!r}")
+    return v
+
+
 def _float_attr(el, name, default=None, where=""):
     v = el.get(name)
     if v is None:
@@ -192,7 +209,7 @@ def _parameter_sets(element, zf: zipfile.ZipFile, where: str) -> list:
             psets = b.findall("ssd:ParameterValues/ssv:ParameterSet", _NS)
         for ps in psets:
             for p in ps.findall("ssv:Parameters/ssv:Parameter", _NS):
-                name = p.get("name")
+                name = _required(p, "name", where)
                 if prefix:
                     if not name.startswith(prefix):
                         continue  # SSP 1.0 5.6: only names with the prefix, prefix removed
@@ -240,6 +257,7 @@ def read_ssp(path: str | os.PathLike, *, extract_to: str | None = None) -> SspSy
         root = ET.fromstring(xml)
         where = f"{path}: SystemStructure.ssd"
         system = root.find("ssd:System", _NS)
+        assert system is not None  # the schema requires it
         units = _units(root, where)
         comps: dict[str, SspComponent] = {}
         for c in system.findall("ssd:Elements/*", _NS):
@@ -252,9 +270,9 @@ def read_ssp(path: str | os.PathLike, *, extract_to: str | None = None) -> SspSy
             ctype = c.get("type", _FMU_TYPE)
             if ctype != _FMU_TYPE:
                 raise SspError(f"{where}: component {c.get('name')!r} is {ctype!r}, not an FMU")
-            comp = SspComponent(c.get("name"), c.get("source"))
+            comp = SspComponent(_required(c, "name", where), _required(c, "source", where))
             for con in c.findall("ssd:Connectors/ssd:Connector", _NS):
-                comp.connectors[con.get("name")] = _connector(con)
+                comp.connectors[_required(con, "name", where)] = _connector(con)
             for name, t, value, unit in _parameter_sets(c, zf, f"{where}: {comp.name}"):
                 comp.parameters[name] = (t, _typed(t, value, f"{where}: {comp.name}.{name}"),
                                          unit)  # fmt: skip
@@ -280,6 +298,7 @@ def read_ssp(path: str | os.PathLike, *, extract_to: str | None = None) -> SspSy
                     raise SspError(f"{ref}: no component {el!r}")
                 if cn not in comps[el].connectors:
                     raise SspError(f"{ref}: component {el!r} has no connector {cn!r}")
+            assert se is not None and sc_ is not None and ee is not None and ec is not None
             factor, offset = 1.0, 0.0
             lt = c.find("ssc:LinearTransformation", _NS)
             if lt is not None:
@@ -297,8 +316,8 @@ def read_ssp(path: str | os.PathLike, *, extract_to: str | None = None) -> SspSy
         step = None
         for a in root.iter(f"{{{_NS['ssc']}}}Annotation"):
             if a.get("type") == "org.zts.fixed-step":
-                el = a.find("{*}FixedStep")
-                step = _float_attr(el, "step", None, where) if el is not None else None
+                fixed = a.find("{*}FixedStep")
+                step = _float_attr(fixed, "step", None, where) if fixed is not None else None
         folder = ""
         if extract_to is not None:
             for comp in comps.values():
@@ -352,7 +371,9 @@ class _Affine(Block):
         return StepStatus.OK
 
 
-def master_from_ssp(path, *, h: float | None = None, scheme: str = "gauss-seidel"):
+def master_from_ssp(
+    path: str | os.PathLike[str], *, h: float | None = None, scheme: str = "gauss-seidel"
+) -> Master:
     """A Master over the SSP's FMUs, wired and parameterised as the SSD says.
 
     Parameters
@@ -389,7 +410,7 @@ def master_from_ssp(path, *, h: float | None = None, scheme: str = "gauss-seidel
                 if t == "Real" and unit:
                     f, o = _unit_map(sysd.units, unit, var.unit or unit,
                                      f"{path}: parameter {comp.name}.{name}")  # fmt: skip
-                    value = f * value + o
+                    value = f * cast(float, value) + o  # a Real parameter's value
                 params[name] = value
             blk.close()
             blocks.pop()
@@ -516,7 +537,7 @@ def write_ssd(system: dict) -> bytes:
     return buf.getvalue()
 
 
-def _map_tables(setup, n_samples: int):
+def _map_tables(setup: Setup, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """q(s_k) - q_start and dq/ds(s_k) at s_k = k / (n - 1), by the runner's path map + IK."""
     from cosim.adapters import PathIk
 
@@ -535,7 +556,9 @@ def _map_tables(setup, n_samples: int):
     return q, dq
 
 
-def joint_map_spec(q: np.ndarray, dq: np.ndarray, *, step: float, identifier="zts_joint_map"):
+def joint_map_spec(
+    q: np.ndarray, dq: np.ndarray, *, step: float, identifier: str = "zts_joint_map"
+) -> ModelSpec:
     """The joint-map FMU's table (model: cosim/c/joint_map_model.c)."""
     from zts_fmu.fmu.table import ModelSpec, Variable, format_number
 
@@ -579,7 +602,7 @@ def joint_map_spec(q: np.ndarray, dq: np.ndarray, *, step: float, identifier="zt
     )
 
 
-def check_exportable(sc) -> None:
+def check_exportable(sc: Scenario) -> None:
     """SspError unless every piece of the scenario has an FMU form."""
     if sc["can.enabled"]:
         raise SspError("can.enabled = true: the CAN drives are not FMUs, export without them")
@@ -595,13 +618,14 @@ def check_exportable(sc) -> None:
         )
 
 
-def _zero_delay_t_acc(sc, setup) -> float:
+def _zero_delay_t_acc(sc: Scenario, setup: Setup) -> float:
     """The t_acc the scenario's ztd variant runs with (a number, or "auto" resolved within the
     hard limits as ``zts run`` does); SspError unless it exceeds t_n, because the shaper FMU
     shapes with zero delay only (paper eq. 11 needs t_n < t_acc)."""
     from cosim.variants import variant
 
-    ta = variant("ztd").t_acc(setup, setup.shaper)
+    ztd = cast("ZtdVariant", variant("ztd"))
+    ta = ztd.t_acc(setup, setup.shaper)
     t_n = setup.shaper.duration
     if not ta.t_acc > t_n:
         raise SspError(
@@ -612,8 +636,8 @@ def _zero_delay_t_acc(sc, setup) -> float:
     return float(ta.t_acc)
 
 
-def export_ssp(scenario, out: str | os.PathLike, *, fmi_version: int = 2,
-               n_samples: int = 2001) -> dict:  # fmt: skip
+def export_ssp(scenario: Scenario, out: str | os.PathLike[str], *, fmi_version: int = 2,
+               n_samples: int = 2001) -> dict[str, Any]:  # fmt: skip
     """Write the FMU form of a scenario as an SSP 1.0 archive.
 
     Parameters
@@ -651,8 +675,8 @@ def export_ssp(scenario, out: str | os.PathLike, *, fmi_version: int = 2,
         )
     h = setup.h
     t_acc = _zero_delay_t_acc(sc, setup)
-    with tempfile.TemporaryDirectory(prefix="zts-ssp-export-") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="zts-ssp-export-") as tmp_name:
+        tmp = Path(tmp_name)
         res = tmp / "resources"
         res.mkdir()
         shaper = build_shaper_fmu(

@@ -12,6 +12,7 @@ joints from one position trace, so a "pose" of the six-joint plant is two measur
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,9 +45,14 @@ class TrackerTrace:
     t: np.ndarray
     p: np.ndarray
     q: np.ndarray
-    jacobian: object
+    jacobian: Callable[[np.ndarray], np.ndarray]
     joints: tuple[int, ...]
     t_move_end: float
+
+
+def _constant_jacobian(jac: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """The same matrix at every pose (a linear plant's lever map)."""
+    return lambda _q: jac
 
 
 def random_lever_map(rng: np.random.Generator) -> np.ndarray:
@@ -114,7 +120,7 @@ def linear_plant_traces(
                 t=t,
                 p=p,
                 q=amp.copy(),
-                jacobian=lambda _q, _j=jac: _j,
+                jacobian=_constant_jacobian(jac),
                 joints=tuple(j + 1 for j in group),
                 t_move_end=move_s,
             )

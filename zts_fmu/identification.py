@@ -14,13 +14,19 @@ world-aligned, or an object with a ``jacobian`` method), so this module needs no
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from zts_fmu.design import Design
+    from zts_fmu.shaper import Shaper
 
 __all__ = [
     "IdentificationError",
@@ -57,6 +63,23 @@ class IdentificationError(ZtsError, ValueError):
     """A trace cannot be identified: too short, non-uniform, non-finite or mis-shaped."""
 
 
+_T = TypeVar("_T")
+
+
+class _HasJacobian(Protocol):
+    def jacobian(self, q: np.ndarray) -> ArrayLike: ...
+
+
+Kinematics = Callable[[np.ndarray], ArrayLike] | _HasJacobian
+"""A Jacobian callable ``q -> (6, n)`` (linear rows first) or an object with ``jacobian(q)``."""
+
+
+def _known(value: _T | None) -> _T:
+    """A found mode's value (freq_hz, zeta, c1_c2 are None only where no mode was found)."""
+    assert value is not None
+    return value
+
+
 @dataclass(frozen=True)
 class Mode:
     """One joint's identified mode, or an explicit "no mode found".
@@ -90,7 +113,7 @@ class Mode:
     def found(self) -> bool:
         return self.freq_hz is not None
 
-    def as_json(self) -> dict:
+    def as_json(self) -> dict[str, Any]:
         """The command line's mode object: joint, freq_hz, zeta, freq_std_hz (+ details)."""
         d = asdict(self)
         d.pop("c1_c2")
@@ -118,10 +141,13 @@ class IdentificationResult:
         m = self.modes[joint - 1]
         if not m.found:
             return None
-        return free_vibration_velocity(self.t, m.freq_hz * 2 * math.pi, m.zeta, *m.c1_c2)
+        w0 = _known(m.freq_hz) * 2 * math.pi
+        return free_vibration_velocity(self.t, w0, _known(m.zeta), *_known(m.c1_c2))
 
 
-def free_vibration_velocity(t, w0: float, zeta: float, c1: float, c2: float) -> np.ndarray:
+def free_vibration_velocity(
+    t: ArrayLike, w0: float, zeta: float, c1: float, c2: float
+) -> np.ndarray:
     """Velocity of the free vibration of a second-order system (paper eq. 14-16).
 
     eta(t) = exp(-D w0 t) (C1 cos(wd t) + C2 sin(wd t)), wd = w0 sqrt(1 - D^2) (eq. 14);
@@ -154,7 +180,7 @@ def _free_vibration_basis(t: np.ndarray, w0: float, zeta: float) -> np.ndarray:
     return np.column_stack([a * c - b * s, a * s + b * c])
 
 
-def _check_time(t) -> tuple[np.ndarray, float]:
+def _check_time(t: ArrayLike) -> tuple[np.ndarray, float]:
     t = np.asarray(t, dtype=float).reshape(-1)
     if t.size < MIN_SAMPLES:
         raise IdentificationError(f"trace has {t.size} samples; at least {MIN_SAMPLES} are needed")
@@ -171,7 +197,7 @@ def _check_time(t) -> tuple[np.ndarray, float]:
     return t, h
 
 
-def _jacobian_of(kinematics):
+def _jacobian_of(kinematics: Kinematics) -> Callable[[np.ndarray], ArrayLike]:
     if callable(kinematics) and not hasattr(kinematics, "jacobian"):
         return kinematics
     jac = getattr(kinematics, "jacobian", None)
@@ -210,7 +236,9 @@ def _savgol_derivative(x: np.ndarray, window: int, delta: float) -> np.ndarray:
     return out
 
 
-def joint_velocities_from_tcp(t, p, q, kinematics, *, smooth_s: float = 0.031) -> np.ndarray:
+def joint_velocities_from_tcp(
+    t: ArrayLike, p: ArrayLike, q: ArrayLike, kinematics: Kinematics, *, smooth_s: float = 0.031
+) -> np.ndarray:
     """Joint velocities from a TCP position trace, angular velocity taken as zero (eq. 13).
 
     qd = J(q)^-1 [p_dot; 0], solved by least squares so that a 6 x n Jacobian with n != 6
@@ -273,7 +301,7 @@ def _lstsq_stacked(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.matmul(np.swapaxes(vt, 1, 2), coef[:, :, None])[:, :, 0]
 
 
-def free_vibration_start(t, p, *, start_fraction: float = 1e-3) -> float:
+def free_vibration_start(t: ArrayLike, p: ArrayLike, *, start_fraction: float = 1e-3) -> float:
     """Start of the residual vibration in a trace of a rest-to-rest move [s].
 
     The end position is the median of the last tenth of the trace. When the trace moves
@@ -307,8 +335,8 @@ def free_vibration_start(t, p, *, start_fraction: float = 1e-3) -> float:
 
 
 def fit_free_vibration(
-    t,
-    v,
+    t: ArrayLike,
+    v: ArrayLike,
     *,
     joint: int = 1,
     f_min_hz: float = 1.0,
@@ -527,23 +555,23 @@ def _first_negative(rho: np.ndarray) -> int:
     return int(neg[0]) if neg.size else rho.size
 
 
-def _velocity_amplitude(w0, zeta, c1, c2):
+def _velocity_amplitude(w0: float, zeta: float, c1: float, c2: float) -> tuple[float, float]:
     # eq. 16 at t = 0 written as a cos + b sin
     wd = w0 * math.sqrt(1 - zeta * zeta)
     return (-zeta * w0 * c1 + wd * c2, -zeta * w0 * c2 - wd * c1)
 
 
 def identify_modes(
-    t,
-    p,
-    q,
-    kinematics,
+    t: ArrayLike,
+    p: ArrayLike,
+    q: ArrayLike,
+    kinematics: Kinematics,
     *,
     t_start: float | None = None,
     window_s: float = 2.5,
     joints: Sequence[int] | None = None,
     smooth_s: float = 0.031,
-    **fit_options,
+    **fit_options: Any,
 ) -> IdentificationResult:
     """Modes of every joint from one TCP trace after a rest-to-rest move (paper IV-A).
 
@@ -587,7 +615,7 @@ def identify_modes(
     window = qd[i0:i1]
     peak = float(np.max(np.abs(window)))
     mirror = _mirrors(window, peak)
-    modes = []
+    modes: list[Mode] = []
     for j in sel:
         if j in mirror:
             i, c = mirror[j]
@@ -604,8 +632,7 @@ def identify_modes(
             modes.append(Mode(j, None, None, reason=reason))
             continue
         modes.append(fit_free_vibration(tw, window[:, j - 1], joint=j, **fit_options))
-    modes = tuple(modes)
-    return IdentificationResult(modes=modes, t=tw, qd=qd[i0:i1], t_start=float(t[i0]))
+    return IdentificationResult(modes=tuple(modes), t=tw, qd=qd[i0:i1], t_start=float(t[i0]))
 
 
 def _mirrors(window: np.ndarray, peak: float) -> dict[int, tuple[int, float]]:
@@ -630,7 +657,9 @@ def _mirrors(window: np.ndarray, peak: float) -> dict[int, tuple[int, float]]:
     return out
 
 
-def mode_spread(results: Sequence[Sequence[Mode]], *, band_percentiles=(5.0, 95.0)) -> dict:
+def mode_spread(
+    results: Sequence[Sequence[Mode]], *, band_percentiles: tuple[float, float] = (5.0, 95.0)
+) -> dict[str, Any]:
     """Spread of the identified frequencies over poses (paper Fig. 8) and the shaper band.
 
     Parameters
@@ -653,8 +682,8 @@ def mode_spread(results: Sequence[Sequence[Mode]], *, band_percentiles=(5.0, 95.
             by_joint.setdefault(m.joint, []).append(m)
         if found:
             pose_means.append(float(np.mean([m.freq_hz for m in found])))
-    out_modes = []
-    all_f = []
+    out_modes: list[dict[str, Any]] = []
+    all_f: list[float] = []
     for j in sorted(by_joint):
         found = [m for m in by_joint[j] if m.found]
         f = np.array([m.freq_hz for m in found])
@@ -667,7 +696,7 @@ def mode_spread(results: Sequence[Sequence[Mode]], *, band_percentiles=(5.0, 95.
                     "zeta": float(np.mean([m.zeta for m in found])),
                     "freq_std_hz": float(f.std(ddof=1))
                     if f.size > 1
-                    else float(found[0].freq_std_hz),
+                    else float(_known(found[0].freq_std_hz)),
                     "poses_found": int(f.size),
                     "poses": len(by_joint[j]),
                 }
@@ -710,13 +739,13 @@ class ModeDesign:
     band_m : float or None, the settle band designed for [m]
     """
 
-    shaper: object
-    groups: list
-    skipped: list
+    shaper: Shaper
+    groups: list[dict[str, Any]]
+    skipped: list[dict[str, Any]]
     vtol: float | None
     band_m: float | None = None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "shaper": self.shaper.to_dict(),
             "groups": self.groups,
@@ -726,7 +755,7 @@ class ModeDesign:
         }
 
 
-def shaper_product(shapers, merge_gap_s: float = 1e-3):
+def shaper_product(shapers: Sequence[Shaper], merge_gap_s: float = 1e-3) -> Shaper:
     """The product (convolution) of shapers, impulses within ``merge_gap_s`` merged."""
     from zts_fmu.design import merge_close_impulses
     from zts_fmu.shaper import Shaper
@@ -740,7 +769,7 @@ def shaper_product(shapers, merge_gap_s: float = 1e-3):
 
 def tcp_mode_design(
     modes: Sequence[Mode],
-    jacobian,
+    jacobian: ArrayLike,
     *,
     vtol: float = 0.05,
     band_m: float | None = None,
@@ -801,7 +830,7 @@ def tcp_mode_design(
     if band_m is not None and not (math.isfinite(float(band_m)) and float(band_m) > 0.0):
         raise IdentificationError(f"band_m = {band_m!r}: it must be a finite number > 0 m")
     skipped = [{"joint": m.joint, "reason": m.reason or "no mode"} for m in modes if not m.found]
-    found = sorted((m for m in modes if m.found), key=lambda m: m.freq_hz)
+    found = sorted((m for m in modes if m.found), key=lambda m: _known(m.freq_hz))
     if not found:
         raise IdentificationError("no mode found: nothing to design for")
     for m in found:
@@ -811,14 +840,14 @@ def tcp_mode_design(
             )
     groups: list[list[Mode]] = []
     for m in found:
-        if groups and m.freq_hz <= groups[-1][0].freq_hz * (1.0 + group_rtol):
+        if groups and _known(m.freq_hz) <= _known(groups[-1][0].freq_hz) * (1.0 + group_rtol):
             groups[-1].append(m)
         else:
             groups.append([m])
 
     def amp(m: Mode) -> float:
         gain = float(np.linalg.norm(jac[:3, m.joint - 1]))
-        return gain * m.amplitude / (2.0 * math.pi * m.freq_hz)
+        return gain * m.amplitude / (2.0 * math.pi * _known(m.freq_hz))
 
     def group_amplitude(g: list[Mode]) -> float:
         # the fitted joint vibrations mapped back to the TCP and summed as vectors (eq. 13
@@ -826,16 +855,18 @@ def tcp_mode_design(
         # without the fit's coefficients the sum of the joints' amplitudes, an upper bound
         if any(m.c1_c2 is None for m in g):
             return sum(amp(m) for m in g)
-        f_lo = min(m.freq_hz for m in g)
+        f_lo = min(_known(m.freq_hz) for m in g)
         tt = np.linspace(0.0, 1.0 / f_lo, 257)
         v = sum(
             np.outer(
-                free_vibration_velocity(tt, 2 * math.pi * m.freq_hz, m.zeta, *m.c1_c2),
+                free_vibration_velocity(
+                    tt, 2 * math.pi * _known(m.freq_hz), _known(m.zeta), *_known(m.c1_c2)
+                ),
                 jac[:3, m.joint - 1],
             )
             for m in g
         )
-        f_g = float(np.mean([m.freq_hz for m in g]))
+        f_g = float(np.mean([_known(m.freq_hz) for m in g]))
         return float(np.max(np.linalg.norm(v, axis=1))) / (2.0 * math.pi * f_g)
 
     weights = [group_amplitude(g) for g in groups]
@@ -846,8 +877,8 @@ def tcp_mode_design(
     for g, a_k in zip(groups, weights, strict=True):
         w = np.array([amp(m) for m in g])
         w = w / w.sum() if w.sum() > 0 else np.full(len(g), 1.0 / len(g))
-        f = float(np.dot(w, [m.freq_hz for m in g]))
-        z = float(np.dot(w, [m.zeta for m in g]))
+        f = float(np.dot(w, [_known(m.freq_hz) for m in g]))
+        z = float(np.dot(w, [_known(m.zeta) for m in g]))
         joints = sorted(m.joint for m in g)
         if a_k <= allowed:
             target = f"the target {vtol:g}" if band_m is None else f"the {band_m:g} m band"
@@ -862,7 +893,7 @@ def tcp_mode_design(
             )
             continue
         v_k = allowed / a_k
-        fs = [m.freq_hz for m in g]
+        fs = [_known(m.freq_hz) for m in g]
         # one physical mode seen on several joints: its frequency is known to the
         # inverse-variance combination of the joints' fits
         stds = [m.freq_std_hz for m in g if m.freq_std_hz]
@@ -873,14 +904,15 @@ def tcp_mode_design(
         zstds = [m.zeta_std for m in g if m.zeta_std]
         sz = 1.0 / math.sqrt(sum(1.0 / x**2 for x in zstds)) if zstds else 0.0
         zr = (max(0.0, z - 2 * sz), min(0.95, z + 2 * sz)) if sz > 0 else None
-        best = None
+        best: tuple[tuple[bool, float], Design] | None = None
         for kind in kinds:
-            opts = {"vtol": min(v_k, 0.2)} if kind.startswith("ei") else {}
-            d = design(kind, freq=f, zeta=z, band=band, zeta_range=zr, **opts)
+            ei_vtol = min(v_k, 0.2) if kind.startswith("ei") else None
+            d = design(kind, freq=f, zeta=z, band=band, zeta_range=zr, vtol=ei_vtol)
             ok = d.worst_residual <= v_k
             key = (not ok, d.shaper.duration if ok else d.worst_residual)
             if best is None or key < best[0]:
                 best = (key, d)
+        assert best is not None  # kinds is not empty
         d = best[1]
         shapers.append(d.shaper)
         kept.append(

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.errors import ShaperError
 
@@ -41,8 +41,8 @@ class Shaper:
 
     def __init__(
         self,
-        amplitudes: Sequence[float],
-        times: Sequence[float],
+        amplitudes: ArrayLike,
+        times: ArrayLike,
         *,
         allow_negative: bool = False,
         name: str = "custom",

@@ -26,7 +26,7 @@ from cosim.cli import CliError, check_out_file
 __all__ = ["register", "run_export", "run_ssp"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `zts ssp export` and `zts ssp run` to the dispatcher."""
     p = subparsers.add_parser(
         "export",
