@@ -1,4 +1,8 @@
-"""`zts sweep SCENARIO.toml --vary KEY=LO:HI:N ... [--workers N | --dask ADDRESS] [--out DIR]`.
+"""`zts sweep SCENARIO.toml --vary KEY=LO:HI:N ... [--out DIR [--force]]`: runs over a grid.
+
+``--workers N`` (local processes) or ``--dask ADDRESS`` choose where the points run. The
+``--out`` folder must be new or empty, as for ``zts run``: with ``--force`` the files an
+earlier sweep wrote there are replaced and every other file is left alone.
 
 Every check (options, scenario, grid, metric) is made before the output folder is created
 or anything runs. Each finished point is recorded in the folder as it finishes; after an
@@ -14,6 +18,9 @@ import time
 from cosim import strict_json
 
 __all__ = ["register", "run"]
+
+
+_TABLES = {"csv": "sweep.csv", "npz": "sweep.npz", "heatmap": "heatmap.png"}  # beside the store
 
 
 def register(subparsers) -> None:
@@ -45,6 +52,11 @@ def register(subparsers) -> None:
     p.add_argument("--dask-tls-cert", metavar="PEM", help="client certificate (tls://)")
     p.add_argument("--dask-tls-key", metavar="PEM", help="client private key (tls://)")
     p.add_argument("--out", metavar="DIR", help="output folder (default sweeps/<date-time>)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a non-empty --out folder, replacing the results zts wrote there",
+    )
     p.add_argument(
         "--resume", metavar="DIR", help="finish an interrupted sweep in DIR (its own options)"
     )
@@ -91,7 +103,7 @@ def _plan(args):
     """Everything the sweep needs, checked; nothing written yet."""
     import dataclasses
 
-    from cosim.cli import CliError, check_out_dir
+    from cosim.cli import CliError, check_run_dir
     from cosim.scenario import VARIANTS, load_scenario, parse_scenario
     from cosim.sweep import SweepStore, check_sweep, parse_vary, probe_dask_scheduler
 
@@ -106,6 +118,7 @@ def _plan(args):
                 ("--vary", args.vary),
                 ("--variants", args.variants),
                 ("--out", args.out),
+                ("--force", args.force or None),
             )
             if value is not None
         ]
@@ -126,8 +139,8 @@ def _plan(args):
     else:
         if args.scenario is None or not args.vary:
             raise CliError("give SCENARIO.toml and at least one --vary KEY=LO:HI:N (or --resume)")
-        if args.out is not None:
-            check_out_dir("--out", args.out)  # before the runs, not after
+        if args.out is not None:  # before the runs, not after; --resume needs its folder full
+            check_run_dir("--out", args.out, force=args.force)
         sc = load_scenario(args.scenario)
         vary, variant_text = list(args.vary), args.variants or "ztd"
         out = args.out or os.path.join("sweeps", time.strftime("%Y%m%d-%H%M%S"))
@@ -206,7 +219,7 @@ def run(args) -> int:
     """Run the sweep; exit 0 (also when some points failed: they are in the table)."""
     import functools
 
-    from cosim.cli import replace_atomically
+    from cosim.cli import clear_run_dir, replace_atomically
     from cosim.interrupts import Terminated
     from cosim.runner import sweep_job
     from cosim.sweep import SweepStore, print_progress, run_sweep
@@ -215,6 +228,9 @@ def run(args) -> int:
     if args.resume is not None:
         store, _ = SweepStore.open(out)
     else:
+        if args.force and os.path.isdir(out):
+            # no table of an earlier sweep beside the new one; every other file stays
+            clear_run_dir(out, (SweepStore.SPEC, SweepStore.POINTS, *_TABLES.values()))
         store = SweepStore.create(out, spec)
     designs = None
     if spec.get("fixed_shaper"):
@@ -241,11 +257,7 @@ def run(args) -> int:
             file=sys.stderr,
         )
         return 128 + (exc.signum if isinstance(exc, Terminated) else 2)
-    paths = {
-        "csv": os.path.join(out, "sweep.csv"),
-        "npz": os.path.join(out, "sweep.npz"),
-        "heatmap": os.path.join(out, "heatmap.png"),
-    }
+    paths = {key: os.path.join(out, name) for key, name in _TABLES.items()}
     with replace_atomically(paths["csv"]) as tmp:
         res.to_csv(tmp)
     with replace_atomically(paths["npz"]) as tmp:

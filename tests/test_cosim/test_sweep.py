@@ -238,6 +238,36 @@ def test_cli_sweep_errors_leave_no_output_folder(tmp_path, capsys, extra, word):
     assert not out.exists()
 
 
+def test_cli_sweep_refuses_a_non_empty_out_folder_unless_force(tmp_path, capsys):
+    from cosim.cli import main
+
+    sc = tmp_path / "s.toml"
+    sc.write_text("[scenario]\nduration = 2.0\n[program]\nrun = false\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "sweep.csv").write_text("an earlier sweep's table")
+    (out / "heatmap.png").write_text("an earlier sweep's heat map")
+    argv = ["sweep", str(sc), "--vary", "plant.frequency_scale=1:1:1", "--variants", "unshaped"]
+    argv += ["--workers", "1", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not empty (3 entries" in err and "--force" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["heatmap.png", "notes.txt", "sweep.csv"]
+    assert (out / "sweep.csv").read_text() == "an earlier sweep's table"
+    assert main(argv + ["--force", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out, parse_constant=_reject_constant)
+    assert doc["points"] == 1 and not doc["failed"]
+    assert (out / "notes.txt").read_text() == "mine"  # not zts's: left alone
+    assert _csv_rows(out / "sweep.csv")[0]["plant.frequency_scale"] == "1.0"
+    assert (out / "heatmap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len((out / "points.jsonl").read_text().splitlines()) == 1
+    # --resume finishes the sweep in its own (full) folder: --force has no meaning there
+    assert main(["sweep", "--resume", str(out), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "do not give --force" in err, err
+
+
 # ------------------------------------------------------------------ resume
 def _cli_sweep(tmp_path, capsys, argv):
     from cosim.cli import main
