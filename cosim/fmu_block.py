@@ -846,7 +846,7 @@ class FmuBlock:
     def __enter__(self) -> FmuBlock:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:

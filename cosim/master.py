@@ -626,5 +626,5 @@ class Master:
     def __enter__(self) -> Master:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 import canopen
 from canopen.nmt import NMT_STATES, NmtSlave
@@ -217,7 +218,7 @@ class _DriveNmt(NmtSlave):
 # Supervision on the wall clock (a drive hosted by a Python process on a shared machine):
 # dead-reckon after 1.5 periods without SYNC, fault after 10, ride out 10 missing targets,
 # and discount stalls of the whole process (gaps of more than 3 periods between ticks).
-REALTIME_SUPERVISION = {
+REALTIME_SUPERVISION: dict[str, Any] = {
     "sync_late_factor": 1.5,
     "sync_loss_periods": 10.0,
     "max_missed_rpdo": 10,

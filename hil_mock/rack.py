@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Sequence
+from typing import Any, cast
 
 import can
 import canopen
@@ -63,7 +65,11 @@ def open_bus(
         # python-can's virtual bus with the cheap per-receiver copy, unbounded queues
         from hil_mock.wire import CopyingVirtualBus
 
-        return CopyingVirtualBus(channel=channel, receive_own_messages=False, rx_queue_size=0)
+        return CopyingVirtualBus(
+            channel=channel,  # type: ignore[arg-type]  # None too: python-can keys channels by it
+            receive_own_messages=False,
+            rx_queue_size=0,
+        )
     try:
         return can.Bus(**kwargs)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
@@ -87,6 +93,7 @@ class _Dispatch(can.Listener):
             t = rack.clock()
             for d in rack.drives:
                 d.clock = t
+            assert rack.network is not None  # the notifier starts after the network
             rack.network.notify(msg.arbitration_id, msg.data, t)
 
 
@@ -125,7 +132,7 @@ class DriveRack:
         seed: int = 0,
         first_node_id: int = 1,
         servo_substeps: int = 4,
-        initial_positions_counts=None,
+        initial_positions_counts: Sequence[int] | None = None,
         bus: can.BusABC | None = None,
     ) -> None:
         if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
@@ -152,7 +159,11 @@ class DriveRack:
             raise CanConfigError(f"initial_positions_counts has {len(q0)} entries, expected {axes}")
         self.axes = axes
         self.interface, self.channel = interface, channel
-        self._bus_options = {"bitrate": bitrate, "fd": fd, "data_bitrate": data_bitrate}
+        self._bus_options: dict[str, Any] = {
+            "bitrate": bitrate,
+            "fd": fd,
+            "data_bitrate": data_bitrate,
+        }
         self._own_bus = bus is None
         self._given_bus = bus
         self.events = EventLog()
@@ -193,7 +204,10 @@ class DriveRack:
         self._started = True
         self._t0 = time.perf_counter()
         self.network = canopen.Network()
-        self.network.bus = InjectingBus(self.bus, self.clock, self.log, self.injector)
+        # canopen sends through any object with send(): the injecting wrapper, not a BusABC
+        self.network.bus = InjectingBus(  # type: ignore[assignment]
+            self.bus, self.clock, self.log, self.injector
+        )
         self.injector.enabled = True
         with self.lock:
             for d in self.drives:
@@ -212,7 +226,8 @@ class DriveRack:
                 for i, rule in enumerate(self._drive_faults):
                     if i not in self._fired and t >= rule.t:
                         self._fired.add(i)
-                        drive = self.drives[[d.node_id for d in self.drives].index(rule.node)]
+                        ids = [d.node_id for d in self.drives]
+                        drive = self.drives[ids.index(cast(int, rule.node))]  # drive rules name one
                         drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0)
                 for d in self.drives:
                     d.tick(t)
@@ -244,6 +259,7 @@ class DriveRack:
             self._closed = True
             return
         self._closed = True
+        assert self.network is not None  # started
         self.uptime_s = self.clock()
         self._stop.set()
         if self._ticker is not None:
@@ -289,5 +305,5 @@ class DriveRack:
     def __enter__(self) -> DriveRack:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

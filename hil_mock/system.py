@@ -433,5 +433,5 @@ class CanServoSystem:
     def __enter__(self) -> CanServoSystem:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()

@@ -38,8 +38,10 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.errors import ZtsError
 
@@ -67,10 +69,11 @@ def grid_axes(box: Sequence[float], n: int) -> tuple[np.ndarray, np.ndarray, np.
     axes = []
     for lo, hi in zip(box[0::2], box[1::2], strict=True):
         axes.append(np.array([lo]) if hi == lo else np.linspace(lo, hi, int(n)))
-    return tuple(axes)
+    x, y, z = axes
+    return x, y, z
 
 
-def _check_box(box) -> list[float]:
+def _check_box(box: Sequence[float]) -> list[float]:
     try:
         b = [float(v) for v in box]
     except (TypeError, ValueError):
@@ -126,7 +129,6 @@ class ModeMap:
                 if arr.shape != (P, 3):
                     raise ModeMapError(f"{name} must be (poses, 3) = ({P}, 3), got {arr.shape}")
                 setattr(self, name, arr)
-        self._interp = {}
         if self.grid is not None:
             self.grid = tuple(np.asarray(a, dtype=float) for a in self.grid)
             sizes = [a.size for a in self.grid]
@@ -138,7 +140,7 @@ class ModeMap:
             self.interpolation = "delaunay"
             spread = np.ptp(self.positions, axis=0)
             self._live = [i for i in range(3) if spread[i] > SPAN_TOL_M]
-            self._tri = None
+            self._tri: Any = None  # scipy's Delaunay, "1d" (one live axis) or None
             if len(self._live) >= 1 and P > len(self._live):
                 from scipy.spatial import Delaunay, QhullError
 
@@ -159,19 +161,21 @@ class ModeMap:
         return self.freq_hz.shape[1]
 
     # ---- queries ------------------------------------------------------------------------
-    def _weights(self, position) -> tuple[np.ndarray, np.ndarray]:
+    def _weights(self, position: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Indices of the points and their interpolation weights at ``position``."""
         x = np.asarray(position, dtype=float).reshape(3)
         if not np.all(np.isfinite(x)):
             raise ModeMapError(f"position {x.tolist()} is not finite")
         if self.grid is not None:
-            return self._grid_weights(x)
+            return self._grid_weights(x, self.grid)
         return self._scatter_weights(x)
 
-    def _grid_weights(self, x: np.ndarray):
-        sizes = [a.size for a in self.grid]
-        per_axis = []
-        for ax, a in enumerate(self.grid):
+    def _grid_weights(
+        self, x: np.ndarray, grid: tuple[np.ndarray, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        sizes = [a.size for a in grid]
+        per_axis: list[tuple[tuple[int, float], ...]] = []
+        for ax, a in enumerate(grid):
             lo, hi = a[0], a[-1]
             if not (lo - BOX_TOL_M <= x[ax] <= hi + BOX_TOL_M):
                 raise ModeMapError(
@@ -195,7 +199,7 @@ class ModeMap:
                         w.append(ww)
         return np.array(idx, dtype=int), np.array(w)
 
-    def _scatter_weights(self, x: np.ndarray):
+    def _scatter_weights(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         P = self.positions.shape[0]
         off = [i for i in range(3) if i not in self._live]
         ref = self.positions[0]
@@ -234,7 +238,9 @@ class ModeMap:
         b = t[:-1] @ (xs - t[-1])
         return self._tri.simplices[simplex], np.append(b, 1.0 - b.sum())
 
-    def mode_at(self, position, joint: int, *, min_weight: float = 1.0) -> tuple[float, float]:
+    def mode_at(
+        self, position: ArrayLike, joint: int, *, min_weight: float = 1.0
+    ) -> tuple[float, float]:
         """(freq_hz, zeta) of ``joint`` (1-based) at a TCP position, interpolated linearly.
 
         min_weight : float in (0, 1]: neighbouring points without an identified mode are
@@ -253,18 +259,28 @@ class ModeMap:
         return self._interpolate(self.freq_hz[:, joint - 1], self.zeta[:, joint - 1], position,
                                  f"joint {joint}", min_weight)  # fmt: skip
 
-    def tcp_mode_at(self, position, axis: str, *, min_weight: float = 1.0) -> tuple[float, float]:
+    def tcp_mode_at(
+        self, position: ArrayLike, axis: str, *, min_weight: float = 1.0
+    ) -> tuple[float, float]:
         """(freq_hz, zeta) of the TCP's own vibration along ``axis`` ("x", "y" or "z") after
         a move along it, interpolated linearly (ModeMapError as ``mode_at``)."""
         if self.tcp_freq_hz is None:
             raise ModeMapError("this map holds no TCP modes (it was built from traces)")
+        assert self.tcp_zeta is not None  # given with tcp_freq_hz
         if axis not in ("x", "y", "z"):
             raise ModeMapError(f"axis {axis!r} is not 'x', 'y' or 'z'")
         i = "xyz".index(axis)
         return self._interpolate(self.tcp_freq_hz[:, i], self.tcp_zeta[:, i], position,
                                  f"the TCP along {axis}", min_weight)  # fmt: skip
 
-    def _interpolate(self, f_all, z_all, position, what: str, min_weight: float = 1.0):
+    def _interpolate(
+        self,
+        f_all: np.ndarray,
+        z_all: np.ndarray,
+        position: ArrayLike,
+        what: str,
+        min_weight: float = 1.0,
+    ) -> tuple[float, float]:
         if not (0.0 < min_weight <= 1.0):
             raise ModeMapError(f"min_weight = {min_weight!r}: it must be in (0, 1]")
         idx, w = self._weights(position)
@@ -291,8 +307,8 @@ class ModeMap:
         )
 
     # ---- file ---------------------------------------------------------------------------
-    def as_json(self) -> dict:
-        def num(v):
+    def as_json(self) -> dict[str, Any]:
+        def num(v: float) -> float | None:
             return None if not math.isfinite(v) else float(v)
 
         points = []
@@ -313,6 +329,7 @@ class ModeMap:
             point = {"position": self.positions[p].tolist(), "q": self.q[p].tolist(),
                      "modes": modes}  # fmt: skip
             if self.tcp_freq_hz is not None:
+                assert self.tcp_zeta is not None  # given with tcp_freq_hz
                 point["tcp_modes"] = {
                     a: {"freq_hz": num(self.tcp_freq_hz[p, i]), "zeta": num(self.tcp_zeta[p, i])}
                     for i, a in enumerate("xyz")
@@ -337,7 +354,7 @@ class ModeMap:
             fh.write("\n")
 
     @classmethod
-    def from_json(cls, data: dict, where: str = "mode map") -> ModeMap:
+    def from_json(cls, data: dict[str, Any], where: str = "mode map") -> ModeMap:
         """Read the JSON object of ``as_json``; ModeMapError names what is wrong."""
         if not isinstance(data, dict) or data.get("schema") != MODE_MAP_SCHEMA:
             got = data.get("schema") if isinstance(data, dict) else type(data).__name__
