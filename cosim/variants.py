@@ -28,6 +28,7 @@ __all__ = [
     "IDENTIFIED",
     "variant",
     "fig1_variants",
+    "shape_variants",
     "program_variants",
     "T_ACC_MARGIN_S",
     "ztd_t_acc",
@@ -74,7 +75,9 @@ class Variant:
     style : dict, matplotlib line style of the run's figures
     needs_design : str or None, the run-time design it needs (IDENTIFIED: made from the
         unshaped run, which the scheduler then runs first)
-    fig1 : bool, one of the commands of paper Fig. 1 that ``zts shape`` computes offline
+    fig1 : bool, one of the commands of paper Fig. 1 (zts_fmu.paths.compare_variants)
+    offline : bool, ``zts shape`` computes it offline, without a run: the commands of
+        Fig. 1 and the paper's fixed-t_acc experiment (the others need a measured move)
     program : bool, it can run the scenario's program (an offline command per move)
     uses_baseline : bool, its command comes from the offline joint/Cartesian baselines
     """
@@ -84,6 +87,7 @@ class Variant:
     style: dict = {}
     needs_design: str | None = None
     fig1 = False
+    offline = False
     program = False
     uses_baseline = False
     opt_in = False  # True: run only where the scenario lists it (not in the default list)
@@ -130,7 +134,7 @@ class ProfileVariant(Variant):
 
     def __init__(self, name, attr, description, style, fig1=False) -> None:
         self.name, self.attr, self.description = name, attr, description
-        self.style, self.fig1 = style, fig1
+        self.style, self.fig1, self.offline = style, fig1, fig1
 
     def move_profile(self, setup, length: float):
         if self.attr == "profile":
@@ -162,6 +166,7 @@ class DelayedVariant(Variant):
     description = "conventional shaping of s, ends t_n after the unshaped move"
     style = dict(color="tab:brown", lw=1.2, ls="--")
     fig1 = True
+    offline = True
     program = True
 
     def shaper(self, setup, design=None):
@@ -312,6 +317,7 @@ class ZtdVariant(Variant):
         self.fixed_t_acc = t_acc
         self.needs_design = IDENTIFIED if source == "identified" else None
         self.fig1 = source == "scenario"
+        self.offline = source in ("scenario", "paper")
 
     def shaper(self, setup, design=None):
         if self.source == "identified":
@@ -392,7 +398,7 @@ class ModeShapedVariant(ZtdVariant):
         super().__init__(name, description, style, source=MODE)
         self.kind = kind
         self.needs_design = MODE
-        self.fig1 = False
+        self.fig1 = self.offline = False
 
     def shaper(self, setup, design=None):
         key = ("mode_shaper", self.name)
@@ -417,7 +423,7 @@ class SettleVariant(ZtdVariant):
     def __init__(self, name, description, style, need=SETTLE, opt_in=False) -> None:
         super().__init__(name, description, style, source=need)
         self.needs_design = need
-        self.fig1 = False
+        self.fig1 = self.offline = False
         self.opt_in = opt_in
 
     def shaper(self, setup, design=None):
@@ -463,6 +469,7 @@ class AxisShapedVariant(Variant):
     """
 
     fig1 = True
+    offline = True
     uses_baseline = True
 
     def __init__(self, name, description, style) -> None:
@@ -678,6 +685,11 @@ def variant(name: str) -> Variant:
 def fig1_variants() -> tuple[str, ...]:
     """Variants that are commands of paper Fig. 1 (what ``zts shape`` compares)."""
     return tuple(n for n, v in VARIANTS.items() if v.fig1)
+
+
+def shape_variants() -> tuple[str, ...]:
+    """Variants ``zts shape`` computes offline (Variant.offline), in the registry's order."""
+    return tuple(n for n, v in VARIANTS.items() if v.offline)
 
 
 def program_variants() -> tuple[str, ...]:

@@ -1,11 +1,15 @@
 """`zts shape`: zero-time-delay shaping of a Cartesian move on the reference robot.
 
-Compares the five commands of the paper's Fig. 1 along one move: unshaped, zero-time-delay
-(compressed by k, then shaped; paper eq. 11-12), conventional delayed shaping of s, shaping
-each joint, and shaping each Cartesian axis; reports each one's end time and its deviation
-from the geometric path, and draws the paper's Fig. 1 (paths) and Fig. 3 (arc velocity).
-Defaults: the reference move (1 m line at x = 1.8 m, z = 0.8 m, y from -0.5 to 0.5 m, tool
-down; jerk-limited 1 m/s, 2 m/s^2, 10 m/s^3), the paper's SI shaper, t_acc = 0.2 s, h = 1 ms.
+Compares the registry's offline variants (cosim.variants, Variant.offline) along one move:
+the five commands of the paper's Fig. 1 (unshaped, zero-time-delay: compressed by k, then
+shaped, paper eq. 11-12; conventional delayed shaping of s; shaping each joint; shaping
+each Cartesian axis) and the paper's experiment ``ztd_paper`` (its SI shaper at its fixed
+t_acc = 0.2 s, IV-C, whatever the limits); reports each one's end time, its deviation from
+the geometric path and its commanded peaks against the hard limits, and draws the paper's
+Fig. 1 (paths) and Fig. 3 (arc velocity). Defaults: the reference move (1 m line at
+x = 1.8 m, z = 0.8 m, y from -0.5 to 0.5 m, tool down; jerk-limited 1 m/s, 2 m/s^2,
+10 m/s^3), the paper's SI shaper, t_acc = auto (the largest whose shaped command keeps
+every hard limit), h = 1 ms.
 """
 
 from __future__ import annotations
@@ -20,13 +24,13 @@ from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
 from cosim.commands.design import add_design_options, shaper_from_args
 from cosim.variants import VARIANTS as _REGISTRY
-from cosim.variants import fig1_variants
+from cosim.variants import shape_variants
 from zts_fmu.checks import finite_positive
 
 __all__ = ["register", "run", "VARIANTS"]
 
-VARIANTS = fig1_variants()
-"""The variants `zts shape` compares: the registry's commands of paper Fig. 1."""
+VARIANTS = shape_variants()
+"""The variants `zts shape` compares: the registry's offline ones (paper Fig. 1, ztd_paper)."""
 REFERENCE_FROM = (1.8, -0.5, 0.8)
 REFERENCE_TO = (1.8, 0.5, 0.8)
 # Every variant is sampled over the move at the step: bound the samples (memory) and ask
@@ -90,12 +94,13 @@ def register(subparsers) -> None:
     p.add_argument(
         "--t-acc",
         dest="t_acc",
-        default="0.2",
+        default="auto",
         metavar="T|auto",
-        help="compression t_acc [s], t_n < t_acc < T, or auto: the largest t_acc in [0, T) "
-        "whose shaped command keeps the hard limits (path --hard-vmax/--hard-amax, the "
-        "robot's joint speed, acceleration (or --joint-amax) and torque); below t_n the "
-        "move keeps the delay t_n - t_acc (0.2)",
+        help="compression t_acc [s] of the ztd variant, t_n < t_acc < T, or auto: the largest "
+        "t_acc in [0, T) whose shaped command keeps the hard limits (path --hard-vmax/"
+        "--hard-amax, the robot's joint speed, acceleration (or --joint-amax) and torque); "
+        "below t_n the move keeps the delay t_n - t_acc (auto; the paper's fixed 0.2 s is "
+        "the variant ztd_paper)",
     )
     p.add_argument(
         "--hard-vmax",
@@ -231,12 +236,14 @@ def _parse_t_acc(text: str):
     return value
 
 
-def _plot(png: str, fig3: str, path, variants, profile, ztd_result, delayed_result) -> None:
+def _plot(png: str, fig3: str, path, variants, profile, arcs) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+
+    from cosim.variants import ZtdVariant
 
     # Fig. 1: the commanded TCP paths, in the plane that holds most of the move.
     P = variants["unshaped"].positions
@@ -274,28 +281,23 @@ def _plot(png: str, fig3: str, path, variants, profile, ztd_result, delayed_resu
     fig.savefig(png, format="png", dpi=110)
     plt.close(fig)
 
-    # Fig. 3: arc velocity against time.
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    # Fig. 3: arc velocity against time, every arc-length command of the registry; each
+    # compressed one (k < 1) with the compressed profile it shapes
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
     T = profile.duration
-    t = np.linspace(0.0, T, 2001)
-    ax.plot(t, profile.evaluate(t)[1], "k", label=f"unshaped (ends {T:.3f} s)")
-    k = ztd_result.k
-    tc = np.linspace(0.0, k * T, 2001)
-    ax.plot(
-        tc, profile.evaluate(tc / k)[1] / k, color="0.6", ls="--", label=f"compressed, k = {k:.3f}"
-    )
-    ax.plot(
-        delayed_result.t,
-        delayed_result.sd,
-        **_REGISTRY["delayed"].style,
-        label=f"delayed shaping (ends {delayed_result.end_time:.3f} s)",
-    )
-    ax.plot(
-        ztd_result.t,
-        ztd_result.sd,
-        **_REGISTRY["ztd"].style,
-        label=f"zero time delay (ends {ztd_result.end_time:.3f} s)",
-    )
+    for name, r in arcs.items():
+        if r is None:  # the planned profile itself
+            t = np.linspace(0.0, T, 2001)
+            ax.plot(t, profile.evaluate(t)[1], label=f"{name} (ends {T:.3f} s)",
+                    **_REGISTRY[name].style)  # fmt: skip
+            continue
+        if r.k < 1.0:
+            tc = np.linspace(0.0, r.k * T, 2001)
+            ax.plot(tc, profile.evaluate(tc / r.k)[1] / r.k, color=_REGISTRY[name].style.get(
+                "color", "0.6"), lw=0.8, ls=(0, (1, 2)), label=f"{name}: compressed, k = {r.k:.3f}")
+        what = f", t_acc = {r.t_acc:.3g} s" if isinstance(_REGISTRY[name], ZtdVariant) else ""
+        ax.plot(r.t, r.sd, label=f"{name}{what} (ends {r.end_time:.3f} s)",
+                **_REGISTRY[name].style)  # fmt: skip
     ax.set_xlabel("time [s]")
     ax.set_ylabel("arc velocity ds/dt [1/s]")
     ax.set_title("Fig. 3: shape of arc velocity")
@@ -306,30 +308,71 @@ def _plot(png: str, fig3: str, path, variants, profile, ztd_result, delayed_resu
     plt.close(fig)
 
 
-def _limit_reports(variants, profile, shaper, t_acc, h, path, limits, joint_map, inv_dyn):
+def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
+    """The registry's offline variants along the move, and their arc-length commands.
+
+    Returns (variants: name -> zts_fmu.paths.Variant, arcs: name -> ZtdResult of the
+    shaped S(t) (None: the planned profile itself), used: zero-time-delay name -> its
+    shaper, skipped: name -> why not computed).
+    A zero-time-delay variant runs with its registry shaper and t_acc where it fixes them
+    (``ztd_paper``: the paper's SI shaper at 0.2 s), else with the command line's.
+    """
+    import dataclasses
+
+    from cosim.variants import DelayedVariant, ZtdVariant
+    from zts_fmu.paths import compare_variants
+    from zts_fmu.ztd import ZtdError, check_t_acc, delayed_shape, ztd_shape
+
+    T = profile.duration
+    fig1 = [n for n in VARIANTS if _REGISTRY[n].fig1]
+    variants = compare_variants(
+        path, profile, shaper, t_acc, h, kin, q_start, variants=fig1, allow_delay=True
+    )
+    arcs: dict = {}
+    used: dict = {}
+    skipped: dict = {}
+    for name in VARIANTS:
+        v = _REGISTRY[name]
+        if isinstance(v, ZtdVariant):
+            sh = v.shaper(None) if v.source == "paper" else shaper
+            ta = t_acc if v.fixed_t_acc is None else float(v.fixed_t_acc)
+            try:
+                check_t_acc(ta, sh.duration, T, allow_delay=True)
+            except ZtdError as exc:
+                skipped[name] = str(exc)
+                continue
+            if name not in variants:
+                one = compare_variants(path, profile, sh, ta, h, kin, q_start,
+                                       variants=("ztd",), allow_delay=True)["ztd"]  # fmt: skip
+                variants[name] = dataclasses.replace(one, name=name)
+            arcs[name] = ztd_shape(profile, sh, ta, h, "exact", allow_delay=True)
+            used[name] = sh
+        elif isinstance(v, DelayedVariant):
+            arcs[name] = delayed_shape(profile, shaper, h)
+        elif name == "unshaped":
+            arcs[name] = None
+    order = [n for n in VARIANTS if n in variants]
+    return {n: variants[n] for n in order}, arcs, used, skipped
+
+
+def _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inv_dyn):
     """Every variant's commanded peaks against the hard limits (zts_fmu.limits).
 
-    The arc-length commands (unshaped, ztd, delayed) are checked on S(t) itself; the joint-
-    and Cartesian-shaped ones on their joint command, path speed and acceleration from the
-    commanded TCP by central differences.
+    The arc-length commands (unshaped, ztd, ztd_paper, delayed) are checked on S(t)
+    itself; the joint- and Cartesian-shaped ones on their joint command, path speed and
+    acceleration from the commanded TCP by central differences.
     """
     import numpy as np
 
     from zts_fmu.limits import joint_command_report, path_command_report
-    from zts_fmu.ztd import delayed_shape, ztd_shape
 
     T = profile.duration
     t = np.arange(int(math.ceil(T / h - 1e-9)) + 1) * h
-    arcs = {
-        "unshaped": profile.evaluate(t),
-        "ztd": ztd_shape(profile, shaper, t_acc, h, "exact", allow_delay=True),
-        "delayed": delayed_shape(profile, shaper, h),
-    }
     out = {}
     for name, v in variants.items():
-        a = arcs.get(name)
-        if a is not None:
-            s, sd, sdd = a if isinstance(a, tuple) else (a.s, a.sd, a.sdd)
+        if name in arcs:
+            a = arcs[name]
+            s, sd, sdd = profile.evaluate(t) if a is None else (a.s, a.sd, a.sdd)
             out[name] = path_command_report(
                 limits, s, sd, sdd, path.length, joint_map=joint_map, inverse_dynamics=inv_dyn
             )
@@ -366,9 +409,8 @@ def run(args: argparse.Namespace) -> int:
     )
     from zts_fmu.kinematics import Kinematics
     from zts_fmu.limits import HardLimits, largest_t_acc, path_joint_map
-    from zts_fmu.paths import compare_variants
     from zts_fmu.profiles import make_profile
-    from zts_fmu.ztd import check_step, check_t_acc, delayed_shape, ztd_shape
+    from zts_fmu.ztd import check_step, check_t_acc
 
     h = check_step(args.step)
     path = _build_path(args)
@@ -386,7 +428,8 @@ def run(args: argparse.Namespace) -> int:
         )
     shaper, info = shaper_from_args(args)
     if t_acc_arg != "auto":
-        check_t_acc(t_acc_arg, shaper.duration, T)  # before any work, naming the values
+        # eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc) below t_n
+        check_t_acc(t_acc_arg, shaper.duration, T, allow_delay=True)  # before any work
     kin = Kinematics(build_model(), "tcp")
     q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
     auto = None
@@ -421,12 +464,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"auto t_acc = {t_acc:.6f} s: {auto.message}", file=sys.stderr)
     else:
         t_acc = t_acc_arg
-    variants = compare_variants(path, profile, shaper, t_acc, h, kin, q_start, allow_delay=True)
-    reports = _limit_reports(
-        variants, profile, shaper, t_acc, h, path, limits, joint_map, inverse_dynamics
-    )
+    variants, arcs, used, skipped = _offline_commands(path, profile, shaper, t_acc, h, kin, q_start)
+    for name, why in skipped.items():
+        print(f"{name}: not computed: {why}", file=sys.stderr)
+    reports = _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inverse_dynamics)
     result: dict[str, Any] = {}
-    for name in VARIANTS:
+    for name in variants:
         rep = reports[name]
         result[name] = {
             **variants[name].to_dict(),
@@ -436,7 +479,15 @@ def run(args: argparse.Namespace) -> int:
             "limits_ok": rep.limits_ok,
             "limits": rep.worst,
         }
-    shown = list(VARIANTS)
+        if name in used:
+            fixed = getattr(_REGISTRY[name], "fixed_t_acc", None)
+            ta = arcs[name].t_acc
+            result[name].update(
+                t_acc=ta,
+                delay=max(0.0, used[name].duration - ta),
+                t_acc_auto=fixed is None and t_acc_arg == "auto",
+            )
+    shown = list(variants)
     if args.map is not None:
         result.update(_map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg))
         shown += ["ztd_robust", "ztd_scheduled"]
@@ -450,15 +501,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         fig3 = _fig3_path(args.plot)
         with replace_atomically(args.plot) as tmp1, replace_atomically(fig3) as tmp3:
-            _plot(
-                tmp1,
-                tmp3,
-                path,
-                variants,
-                profile,
-                ztd_shape(profile, shaper, t_acc, h, allow_delay=True),
-                delayed_shape(profile, shaper, h),
-            )
+            _plot(tmp1, tmp3, path, variants, profile, arcs)
         print(f"wrote {args.plot}, {fig3}", file=sys.stderr)
     if args.json:
         print(strict_json.dumps(result))
@@ -478,4 +521,15 @@ def run(args: argparse.Namespace) -> int:
                 f"{name:<13} {r['end_time']:9.4f} {r['path_deviation']:13.4g} "
                 f"{r['orientation_deviation']:18.4g} {r.get('limits', '-'):>12}"
             )
+        for name in shown:
+            r = result[name]
+            if "t_acc" not in r:
+                continue
+            how = "auto, within the hard limits" if r.get("t_acc_auto") else "fixed"
+            cost = "zero delay" if r.get("delay", 0.0) == 0.0 else f"delay {r['delay']:.3f} s left"
+            held = "within every hard limit" if r.get("limits_ok") else (
+                f"over the hard limits ({r.get('limits')})")  # fmt: skip
+            print(f"{name}: t_acc = {r['t_acc']:.3f} s ({how}): {cost}, {held}")
+        later = [n for n, v in _REGISTRY.items() if not v.offline and n not in shown]
+        print("not computed offline (zts run runs them): " + ", ".join(later))
     return 0

@@ -65,7 +65,7 @@ CASES = [
     # shape
     (["shape", "--step", "10"], "--step 10.0"),
     (["shape", "--vmax", "1e-9"], "T = 1e+09 s"),
-    (["shape", "--t-acc", "0.1"], "t_acc = 0.1"),
+    (["shape", "--t-acc", "-0.1"], "t_acc = -0.1"),
     (["shape", "--t-acc", "5"], "t_acc = 5.0"),
     (["shape", "--profile", "quintic", "--jmax", "nan"], "jmax = nan"),
     (["shape", "--joint-amax", "-1"], "--joint-amax"),
@@ -121,7 +121,7 @@ def test_bad_input_is_one_line_and_exit_2(capsys, files, argv, word):
     "argv",
     [
         ["design", "si", "--freq", "-1", "--plot", "OUT.png"],
-        ["shape", "--t-acc", "0.1", "--plot", "OUT.png"],
+        ["shape", "--t-acc", "-0.1", "--plot", "OUT.png"],
         ["identify", "--simulate", "--seed", "-1", "--plot", "OUT.png"],
     ],
     ids=["design", "shape", "identify"],

@@ -9,14 +9,16 @@ from cosim.commands.shape import VARIANTS as SHAPE_VARIANTS
 from cosim.variants import VARIANTS as REGISTRY
 from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES
 
-VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian")
+VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian", "ztd_paper")
 LIMIT_KEYS = {"peak_path_speed", "peak_path_acc", "limit_ratio", "limits_ok"}
 
 
-def test_shape_compares_the_registry_s_fig1_commands():
-    # zts shape iterates the variant registry: its commands of paper Fig. 1
-    assert set(SHAPE_VARIANTS) == set(VARIANTS)
-    assert all(REGISTRY[n].fig1 for n in SHAPE_VARIANTS)
+def test_shape_compares_the_registry_s_offline_variants():
+    # zts shape iterates the variant registry: its commands of paper Fig. 1 and the
+    # paper's fixed-t_acc experiment, in the registry's order
+    assert SHAPE_VARIANTS == tuple(n for n in REGISTRY if n in VARIANTS)
+    assert all(REGISTRY[n].offline for n in SHAPE_VARIANTS)
+    assert all(REGISTRY[n].fig1 for n in SHAPE_VARIANTS if n != "ztd_paper")
 
 
 def _run(capsys, *argv):
@@ -30,27 +32,42 @@ def test_reference_move_json_and_plots(capsys, tmp_path):
     rc, out, err = _run(capsys, "--json", "--plot", str(png))
     assert rc == 0
     data = json.loads(out)  # exactly one JSON object on stdout
-    assert set(data) == {*VARIANTS, "t_acc", "shaper", "T", "delay", "hard_limits"}
+    assert set(data) == {
+        *VARIANTS, "t_acc", "shaper", "T", "delay", "hard_limits", "t_acc_auto"
+    }
     for name in VARIANTS:
         assert set(data[name]) >= {"end_time", "path_deviation", "orientation_deviation"}
         assert set(data[name]) >= LIMIT_KEYS
     # programmed = hard path limits (1 m/s, 2 m/s^2): compression by k = (T - t_acc) / T
-    # breaks them (eq. 11: speed 1/k, acceleration 1/k^2), conventional shaping does not
+    # breaks them (eq. 11: speed 1/k, acceleration 1/k^2), conventional shaping does not.
+    # The default t_acc is auto: with no headroom it is 0, ztd is conventional shaping
+    # with the delay t_n; the paper's fixed 0.2 s is ztd_paper, over the limits.
     assert data["hard_limits"]["path_speed"] == 1.0 and data["hard_limits"]["path_acc"] == 2.0
     assert data["unshaped"]["limits_ok"] and data["delayed"]["limits_ok"]
-    assert not data["ztd"]["limits_ok"] and data["ztd"]["limit_ratio"] > 1.0
-    assert data["delay"] == 0.0
     T, t_acc, t_n = data["T"], data["t_acc"], data["shaper"]["duration"]
-    assert T == pytest.approx(1.7, abs=1e-12) and t_acc == 0.2
+    assert T == pytest.approx(1.7, abs=1e-12)
+    assert t_acc == 0.0 and data["delay"] == t_n and data["ztd"]["limits_ok"]
+    assert data["ztd"]["t_acc_auto"] and data["ztd"]["delay"] == t_n
+    assert data["ztd"]["end_time"] == pytest.approx(data["delayed"]["end_time"], abs=1e-12)
+    paper = data["ztd_paper"]
+    assert paper["t_acc"] == 0.2 and paper["delay"] == 0.0 and not paper["t_acc_auto"]
+    assert not paper["limits_ok"] and paper["limit_ratio"] > 1.0
+    # eq. 11: acceleration 1/k^2 of the unshaped one's (2 m/s^2 at 1 m), k = (T - 0.2)/T;
+    # the paper's SI shaper (positive impulses) does not raise it
+    k = (T - 0.2) / T
+    assert paper["peak_path_acc"] <= 2.0 / k**2 * (1 + 1e-6)
+    assert paper["peak_path_acc"] > 2.0 * (1 + 1e-3)
     # The paper's SI shaper (re-solved), to its printed digits.
-    for got, paper in zip(data["shaper"]["amplitudes"], PAPER_SI_AMPLITUDES, strict=True):
-        assert got == pytest.approx(paper, abs=1e-4)
-    for got, paper in zip(data["shaper"]["times"], PAPER_SI_TIMES, strict=True):
-        assert got == pytest.approx(paper, abs=1e-4)
+    for got, printed in zip(data["shaper"]["amplitudes"], PAPER_SI_AMPLITUDES, strict=True):
+        assert got == pytest.approx(printed, abs=1e-4)
+    for got, printed in zip(data["shaper"]["times"], PAPER_SI_TIMES, strict=True):
+        assert got == pytest.approx(printed, abs=1e-4)
     assert abs(data["ztd"]["end_time"] - (T - t_acc + t_n)) <= 1e-3
-    assert data["ztd"]["end_time"] < data["unshaped"]["end_time"]
+    t_n_paper = PAPER_SI_TIMES[-1]
+    assert abs(paper["end_time"] - (T - 0.2 + t_n_paper)) <= 1e-3
+    assert paper["end_time"] < data["unshaped"]["end_time"]
     assert data["delayed"]["end_time"] == pytest.approx(T + t_n, abs=1e-3)
-    assert data["ztd"]["path_deviation"] <= 1e-6
+    assert data["ztd"]["path_deviation"] <= 1e-6 and paper["path_deviation"] <= 1e-6
     assert data["joint"]["path_deviation"] > 0.5e-3
     for f in (png, tmp_path / "fig1-fig3.png"):
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -89,7 +106,7 @@ def test_polyline_quintic_zv(capsys):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["--t-acc", "0.1"], "t_acc = 0.1 s must satisfy t_n < t_acc < T"),
+        (["--t-acc", "-0.1"], "t_acc = -0.1 s must satisfy 0 <= t_acc < T"),
         (["--t-acc", "5"], "T = 1.7"),
         (["--t-acc", "soon"], "--t-acc 'soon'"),
         (["--t-acc", "nan"], "must be finite"),
@@ -117,19 +134,46 @@ def test_bad_arguments_exit_2_with_one_line(capsys, argv, match):
 
 def test_auto_t_acc_keeps_every_hard_limit_and_reports_the_delay(capsys):
     # no headroom: the largest t_acc within the limits is 0 (conventional shaping, delay
-    # t_n); with 25 % speed and 55 % acceleration headroom zero delay comes back
+    # t_n); with 25 % speed and 55 % acceleration headroom zero delay comes back. auto is
+    # the default: --t-acc auto gives the same
     rc, out, err = _run(capsys, "--json", "--t-acc", "auto")
     assert rc == 0
     data = json.loads(out)
     t_n = data["shaper"]["duration"]
     assert data["t_acc"] == 0.0 and data["delay"] == pytest.approx(t_n, abs=1e-15)
     assert data["ztd"]["limits_ok"] and "delay" in err
-    rc, out, _ = _run(
-        capsys, "--json", "--t-acc", "auto", "--hard-vmax", "1.25", "--hard-amax", "3.1"
-    )
+    rc, out, _ = _run(capsys, "--json", "--hard-vmax", "1.25", "--hard-amax", "3.1")
     data = json.loads(out)
     assert data["t_acc"] > t_n and data["delay"] == 0.0
     assert data["ztd"]["limits_ok"] and data["ztd"]["end_time"] < data["unshaped"]["end_time"]
     assert data["ztd"]["peak_path_speed"] <= 1.25 * (1 + 1e-6)
     assert data["ztd"]["peak_path_acc"] <= 3.1 * (1 + 1e-6)
     assert data["ztd"]["limit_ratio"] > 0.99  # the search went up to a limit
+    # with this headroom the paper's t_acc = 0.2 s holds the limits too, and auto
+    # compresses at least as far
+    assert data["ztd_paper"]["limits_ok"] and data["t_acc"] >= 0.2
+
+
+def test_fixed_t_acc_below_t_n_keeps_the_delay_it_leaves(capsys):
+    # eq. 11 generalised: 0 <= t_acc < T; the shaped move ends at T - t_acc + t_n
+    rc, out, _ = _run(capsys, "--json", "--t-acc", "0.1")
+    assert rc == 0
+    data = json.loads(out)
+    T, t_n = data["T"], data["shaper"]["duration"]
+    assert data["t_acc"] == 0.1 and "t_acc_auto" not in data
+    assert data["delay"] == pytest.approx(t_n - 0.1, abs=1e-15)
+    assert abs(data["ztd"]["end_time"] - (T - 0.1 + t_n)) <= 1e-3
+    assert not data["ztd"]["t_acc_auto"]
+
+
+def test_table_names_each_t_acc_and_what_it_costs(capsys):
+    rc, out, _ = _run(capsys)
+    assert rc == 0
+    lines = out.splitlines()
+    assert any(ln.startswith("ztd_paper: t_acc = 0.200 s (fixed): zero delay, over the hard "
+                             "limits (a +") for ln in lines), out  # fmt: skip
+    assert any(ln.startswith("ztd: t_acc = 0.000 s (auto, within the hard limits): delay")
+               for ln in lines), out  # fmt: skip
+    # the registry's variants that need a measured move are named, not silently left out
+    later = [ln for ln in lines if ln.startswith("not computed offline")]
+    assert len(later) == 1 and "ztd_identified" in later[0] and "settle_optimal" in later[0]

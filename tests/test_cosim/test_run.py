@@ -139,11 +139,12 @@ def test_every_variant_is_one_registry_entry():
     from cosim.commands.shape import VARIANTS as SHAPE
     from cosim.plots import _STYLE
     from cosim.variants import VARIANTS as REGISTRY
-    from cosim.variants import fig1_variants, program_variants
+    from cosim.variants import fig1_variants, program_variants, shape_variants
     from zts_fmu.paths import FIG1_VARIANTS
 
     assert tuple(REGISTRY) == VARIANTS
-    assert set(fig1_variants()) == set(FIG1_VARIANTS) == set(SHAPE)
+    assert set(fig1_variants()) == set(FIG1_VARIANTS)
+    assert SHAPE == shape_variants() and set(SHAPE) == {*FIG1_VARIANTS, "ztd_paper"}
     assert set(_STYLE) == set(REGISTRY)
     assert {"unshaped", "delayed", "ztd", "ztd_identified"} <= set(program_variants())
     for name, v in REGISTRY.items():

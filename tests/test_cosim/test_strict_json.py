@@ -82,7 +82,8 @@ def test_design_json_is_strict(capsys, argv):
 
 def test_shape_json_is_strict(capsys):
     doc = _json_of(capsys, ["shape", "--json"])
-    assert doc["ztd"]["end_time"] < doc["unshaped"]["end_time"]
+    # the paper's fixed t_acc ends early; ztd at t_acc auto (no headroom) ends t_n late
+    assert doc["ztd_paper"]["end_time"] < doc["unshaped"]["end_time"] < doc["ztd"]["end_time"]
 
 
 def test_one_cycle_realtime_can_demo_json_is_strict(capsys):

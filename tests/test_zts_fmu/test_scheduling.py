@@ -246,7 +246,8 @@ def test_zts_shape_with_a_map(tmp_path, capsys):
                  zeta=z[:, None], freq_std_hz=0 * one, zeta_std=0 * one, grid=axes, box=box,
                  tcp_freq_hz=np.c_[f, f, f], tcp_zeta=np.c_[z, z, z])  # fmt: skip
     mm.save(str(tmp_path / "m.json"))
-    assert main(["shape", "--map", str(tmp_path / "m.json"), "--json"]) == 0
+    # a fixed t_acc: each map variant at max(t_acc, its largest t_n + 20 ms), zero delay
+    assert main(["shape", "--map", str(tmp_path / "m.json"), "--t-acc", "0.2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     sched = out["ztd_scheduled"]
     assert sched["path_deviation"] < 1e-9  # the path stays exact
