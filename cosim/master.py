@@ -17,8 +17,9 @@ Jacobi. The order used is recorded in the result.
 from __future__ import annotations
 
 import logging
+import os
 import time as _time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -610,7 +611,9 @@ class Master:
             raise ZtsError("closing blocks failed: " + "; ".join(errors))
 
     @classmethod
-    def from_ssp(cls, path, *, h: float | None = None, scheme: str = GAUSS_SEIDEL) -> Master:
+    def from_ssp(
+        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL
+    ) -> Master:
         """A master over an SSP 1.0 archive's FMUs, connections, parameters and units.
 
         See ``cosim.ssp.master_from_ssp``: every connected output is recorded; ``close()``
@@ -625,8 +628,3 @@ class Master:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-    def blocks_in_order(self) -> Iterable[Any]:
-        """The blocks in the order found by the last ``check`` (or ``run``)."""
-        order = self.order if self.order is not None else self.check()
-        return [self.blocks[n] for n in order]
