@@ -71,7 +71,7 @@ def port_type_of(fmi_version: str, fmi_type: str) -> str | None:
 class _Var:
     __slots__ = ("name", "vr", "size", "start", "unit", "deps", "causality", "type")
 
-    def __init__(self, name, vr, size, start, unit, causality, type_):
+    def __init__(self, name, vr, size, start, unit, causality, type_) -> None:
         self.name, self.vr, self.size = name, vr, size
         self.start, self.unit, self.causality, self.type = start, unit, causality, type_
         self.deps: list[str] | None = None

@@ -26,7 +26,7 @@ STOP_WITHIN_S = 1.0  # SIGTERM, then this long, then SIGKILL
 class Terminated(KeyboardInterrupt):
     """SIGTERM (or SIGHUP) arrived: unwinds like Ctrl-C; ``signum`` says which."""
 
-    def __init__(self, signum: int):
+    def __init__(self, signum: int) -> None:
         super().__init__(f"signal {signum}")
         self.signum = signum
 

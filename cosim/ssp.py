@@ -157,7 +157,7 @@ def _required(el: ET.Element, name: str, where: str) -> str:
     return v
 
 
-def _float_attr(el, name, default=None, where=""):
+def _float_attr(el, name, default=None, where: str = ""):
     v = el.get(name)
     if v is None:
         return default

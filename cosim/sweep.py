@@ -313,7 +313,7 @@ class SweepStore:
     SPEC = "spec.json"
     POINTS = "points.jsonl"
 
-    def __init__(self, folder: str | os.PathLike):
+    def __init__(self, folder: str | os.PathLike) -> None:
         self.folder = os.fspath(folder)
 
     @classmethod
@@ -425,7 +425,7 @@ def run_sweep(
             done += 1
     todo = [i for i, r in enumerate(results) if r is None]
 
-    def finish(i, res):
+    def finish(i, res) -> None:
         nonlocal done
         results[i] = res
         done += 1

@@ -13,10 +13,12 @@ the master's heartbeat. Positions are scaled from encoder counts to rad (factor
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
 
 from cantools.database.can import Database, Message, Node, Signal
 from cantools.database.conversion import BaseConversion
+from cantools.database.namedsignalvalue import NamedSignalValue
 
 from hil_mock.errors import CanConfigError
 from hil_mock.od import (
@@ -42,7 +44,8 @@ SIGNALS = {
     0x606C: ("VelocityActual", True, 1.0 / COUNTS_PER_RAD, "rad/s"),
     0x60F4: ("FollowingError", True, 1.0 / COUNTS_PER_RAD, "rad"),
 }
-_NMT_COMMANDS = OrderedDict(
+_Choices = OrderedDict[int, str | NamedSignalValue]  # what cantools takes as choices
+_NMT_COMMANDS: _Choices = OrderedDict(
     [
         (1, "StartRemoteNode"),
         (2, "StopRemoteNode"),
@@ -51,12 +54,20 @@ _NMT_COMMANDS = OrderedDict(
         (130, "ResetCommunication"),
     ]
 )
-_NMT_CHOICES = OrderedDict(
+_NMT_CHOICES: _Choices = OrderedDict(
     [(0, "BootUp"), (4, "Stopped"), (5, "Operational"), (127, "PreOperational")]
 )
 
 
-def _signal(name: str, start: int, length: int, signed=False, scale=1.0, unit="", choices=None):
+def _signal(
+    name: str,
+    start: int,
+    length: int,
+    signed: bool = False,
+    scale: float = 1.0,
+    unit: str = "",
+    choices: _Choices | None = None,
+) -> Signal:
     return Signal(
         name,
         start,
@@ -68,7 +79,14 @@ def _signal(name: str, start: int, length: int, signed=False, scale=1.0, unit=""
     )
 
 
-def _pdo_message(prefix: str, number: int, cob: int, entries, sender: str, receiver: str):
+def _pdo_message(
+    prefix: str,
+    number: int,
+    cob: int,
+    entries: Sequence[tuple[int, int, int]],
+    sender: str,
+    receiver: str,
+) -> Message:
     signals, bit = [], 0
     for index, _subindex, bits in entries:
         name, signed, scale, unit = SIGNALS[index]

@@ -67,7 +67,7 @@ class FaultKind:
         return self.name if self.scope == "frame" else "drop"
 
 
-def _kind(name, keys, required=(), scope="frame") -> FaultKind:
+def _kind(name, keys, required=(), scope: str = "frame") -> FaultKind:
     return FaultKind(name, frozenset(keys), frozenset(required), scope)
 
 
@@ -217,7 +217,7 @@ class FaultInjector:
         ``max_events_per_rule`` of each rule, then a count at the end)
     """
 
-    def __init__(self, rules, seed: int = 0, events=None, max_events_per_rule: int = 50):
+    def __init__(self, rules, seed: int = 0, events=None, max_events_per_rule: int = 50) -> None:
         self.rules = list(rules)
         self._rng = random.Random(seed)
         self._used = [0] * len(self.rules)

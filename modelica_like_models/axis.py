@@ -17,9 +17,12 @@ contract (``zts_fmu.contract``), discretised exactly with a zero-order hold.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from modelica_like_models.components import (
     CascadeController,
@@ -34,6 +37,9 @@ from modelica_like_models.components import (
 )
 from zts_fmu.checks import finite_positive
 from zts_fmu.contract import Block, Port, StepStatus
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "TABLE_I_FREQ_HZ",
@@ -105,7 +111,7 @@ class FlexibleJointAxis:
         self.network = RotationalNetwork([self.drive, self.motor, self.gear, self.joint, self.link])
         self.controller = CascadeController(f"{name}_servo", p.kp, p.kv, p.Ti)
 
-    def parts(self):
+    def parts(self) -> list[ct.StateSpace]:
         """Mechanics and controller as python-control systems with this axis's signals."""
         n = self.name + "_"
         r = self.params.ratio
@@ -129,7 +135,7 @@ class FlexibleJointAxis:
             *self.controller.parts(prefix=n, torque_feedforward=False),
         ]
 
-    def state_space(self):
+    def state_space(self) -> ct.StateSpace:
         """Closed loop: inputs q_ref [rad], v_ff [rad/s]; outputs q_link, qd_link, q_motor."""
         import control as ct
 
@@ -153,7 +159,7 @@ class DecoupledPlant:
     axes : sequence of FlexibleJointAxis, unique names
     """
 
-    def __init__(self, axes) -> None:
+    def __init__(self, axes: Iterable[FlexibleJointAxis]) -> None:
         self.axes = list(axes)
         if not self.axes:
             raise ModelError("a decoupled plant needs at least one axis, got none")
@@ -162,7 +168,7 @@ class DecoupledPlant:
             raise ModelError(f"axis names must be unique, got {names}")
         self.n_axes = len(self.axes)
 
-    def state_space(self):
+    def state_space(self) -> ct.StateSpace:
         """The whole plant as one python-control state-space system (named signals)."""
         import control as ct
 
@@ -251,7 +257,7 @@ def design_axis(
     )
     target = complex(-zeta * w, w * math.sqrt(1 - zeta**2))
 
-    def residual(logs):
+    def residual(logs: np.ndarray) -> list[float]:
         p = replace(base, c=base.c * math.exp(logs[0]), d=base.d * math.exp(logs[1]))
         f, z = closed_loop_mode(p, freq_hz)
         wn = 2 * math.pi * f
@@ -268,7 +274,10 @@ def design_axis(
 
 
 def table_one_plant(
-    freq_hz=TABLE_I_FREQ_HZ, zeta=TABLE_I_ZETA, J_link=M_II_Q0, **servo
+    freq_hz: Sequence[float] = TABLE_I_FREQ_HZ,
+    zeta: Sequence[float] = TABLE_I_ZETA,
+    J_link: Sequence[float] = M_II_Q0,
+    **servo: Any,
 ) -> DecoupledPlant:
     """The N-axis decoupled plant whose joints ring at the given modes (default Table I).
 
@@ -304,7 +313,9 @@ class LinearPlantBlock(Block):
     name : str
     """
 
-    def __init__(self, plant, h: float, name: str = "plant") -> None:
+    def __init__(
+        self, plant: DecoupledPlant | ct.StateSpace, h: float, name: str = "plant"
+    ) -> None:
         import control as ct
 
         finite_positive(h, "step h", ModelError, "s")
@@ -346,7 +357,7 @@ class LinearPlantBlock(Block):
         self.outputs["qd_link"][:] = self._y[n : 2 * n]
         self.outputs["q_motor"][:] = self._y[2 * n :]
 
-    def reset(self, x0=None) -> None:
+    def reset(self, x0: ArrayLike | None = None) -> None:
         """Back to rest at zero (or at state ``x0``)."""
         self._x[:] = 0.0 if x0 is None else x0
         self._write_outputs()

@@ -19,12 +19,16 @@ cascade: position P, velocity PI, velocity and torque feedforward.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = [
     "ModelError",
@@ -234,7 +238,7 @@ class RotationalNetwork:
     coordinate must carry inertia: a massless coordinate would make M singular.
     """
 
-    def __init__(self, components) -> None:
+    def __init__(self, components: Iterable[_Component]) -> None:
         self.components = list(components)
         names = [c.name for c in self.components]
         dup = sorted({n for n in names if names.count(n) > 1})
@@ -252,13 +256,13 @@ class RotationalNetwork:
         # Union-find over flanges: a connection set shares one angle.
         parent = {id(f): id(f) for f in flanges}
 
-        def find(i):
+        def find(i: int) -> int:
             while parent[i] != i:
                 parent[i] = parent[parent[i]]
                 i = parent[i]
             return i
 
-        def union(a, b):
+        def union(a: Flange, b: Flange) -> None:
             parent[find(id(a))] = find(id(b))
 
         for f in flanges:
@@ -346,7 +350,9 @@ class RotationalNetwork:
             inputs=tuple(t.name for t in torques),
         )
 
-    def _eliminate(self, constraints, has_mass: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    def _eliminate(
+        self, constraints: list[tuple[str, np.ndarray]], has_mass: np.ndarray
+    ) -> tuple[np.ndarray, list[int]]:
         # Hand-written: scipy's null_space returns an orthonormal basis that mixes angles;
         # elimination keeps unit columns, so each coordinate is one connection set's angle.
         n = self._n_sets
@@ -375,7 +381,9 @@ class RotationalNetwork:
                 transform[p, k] = -prow[j]
         return transform, free
 
-    def state_space(self, outputs: dict[str, tuple[Flange, str]], name: str = "mech"):
+    def state_space(
+        self, outputs: dict[str, tuple[Flange, str]], name: str = "mech"
+    ) -> ct.StateSpace:
         """The network as a python-control state-space system.
 
         Parameters
@@ -420,7 +428,7 @@ class RotationalNetwork:
 # --- Modelica.Blocks-like parts, as python-control systems with named signals -------------
 
 
-def Gain(name: str, k: float, u: str, y: str):  # noqa: N802 - Modelica block name
+def Gain(name: str, k: float, u: str, y: str) -> ct.StateSpace:  # noqa: N802 - Modelica block name
     """y = k u (Modelica.Blocks.Math.Gain)."""
     import control as ct
 
@@ -430,7 +438,7 @@ def Gain(name: str, k: float, u: str, y: str):  # noqa: N802 - Modelica block na
     return ct.ss([], [], [], [[kk]], inputs=[u], outputs=[y], name=name)
 
 
-def PI(name: str, k: float, T: float, u: str, y: str):  # noqa: N802 - Modelica block name
+def PI(name: str, k: float, T: float, u: str, y: str) -> ct.StateSpace:  # noqa: N802 - Modelica block name
     """y = k (u + x / T), der(x) = u (Modelica.Blocks.Continuous.PI).
 
     Parameters
@@ -447,14 +455,14 @@ def PI(name: str, k: float, T: float, u: str, y: str):  # noqa: N802 - Modelica 
     )
 
 
-def Feedback(name: str, u1: str, u2: str, y: str):  # noqa: N802 - Modelica block name
+def Feedback(name: str, u1: str, u2: str, y: str) -> ct.StateSpace:  # noqa: N802 - Modelica block name
     """y = u1 - u2 (Modelica.Blocks.Math.Feedback)."""
     import control as ct
 
     return ct.summing_junction(inputs=[u1, "-" + u2], output=y, name=name)
 
 
-def Add(name: str, u1: str, u2: str, y: str):  # noqa: N802 - Modelica block name
+def Add(name: str, u1: str, u2: str, y: str) -> ct.StateSpace:  # noqa: N802 - Modelica block name
     """y = u1 + u2 (Modelica.Blocks.Math.Add)."""
     import control as ct
 
@@ -481,7 +489,7 @@ class CascadeController:
         self.kv = _positive(f"{name}.kv", kv)
         self.Ti = _positive(f"{name}.Ti", Ti)
 
-    def parts(self, prefix: str = "", torque_feedforward: bool = True):
+    def parts(self, prefix: str = "", torque_feedforward: bool = True) -> list[ct.StateSpace]:
         """The Blocks-like parts with signal names prefixed by ``prefix``.
 
         Without ``torque_feedforward`` the PI output is ``tau`` and there is no tau_ff input.
@@ -505,7 +513,7 @@ class CascadeController:
             Add(f"{n}_tff", p + "tau_pi", p + "tau_ff", p + "tau"),
         ]
 
-    def state_space(self):
+    def state_space(self) -> ct.StateSpace:
         """The controller alone: inputs q_ref, v_ff, tau_ff, q_meas, w_meas; output tau."""
         import control as ct
 

@@ -27,14 +27,20 @@ damping 0.15 (motors locked: 2.84 Hz).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
 from modelica_like_models.components import ModelError
 from zts_fmu.checks import finite_positive
 from zts_fmu.contract import Block, Port, StepStatus
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = [
     "RobotParameters",
@@ -74,10 +80,10 @@ class RobotParameters:
 
 
 def default_parameters(
-    model=None,
+    model: pin.Model | None = None,
     *,
-    freq_hz=TABLE_I_FREQ_HZ,
-    zeta=TABLE_I_ZETA,
+    freq_hz: Sequence[float] = TABLE_I_FREQ_HZ,
+    zeta: Sequence[float] = TABLE_I_ZETA,
     motor_fraction: float = 0.5,
     vel_bandwidth_hz: float = 40.0,
     kp: float = 15.0,
@@ -138,9 +144,9 @@ class FlexibleJointRobot(Block):
         h: float = 1e-3,
         params: RobotParameters | None = None,
         *,
-        q_init=None,
+        q_init: ArrayLike | None = None,
         substeps: int = 1,
-        model=None,
+        model: pin.Model | None = None,
         name: str = "robot",
         torque_feedforward: str = "inverse_dynamics",
         velocity_feedforward: bool = True,
@@ -351,12 +357,12 @@ class ReferenceMove:
 def reference_move(
     h: float = 1e-3,
     *,
-    start=(1.8, -0.5, 0.8),
-    end=(1.8, 0.5, 0.8),
+    start: ArrayLike = (1.8, -0.5, 0.8),
+    end: ArrayLike = (1.8, 0.5, 0.8),
     vmax: float = 1.0,
     amax: float = 2.0,
     jmax: float = 10.0,
-    model=None,
+    model: pin.Model | None = None,
 ) -> ReferenceMove:
     """The robot figures' reference move: a straight TCP line, tool down, jerk-limited.
 
@@ -389,7 +395,9 @@ def reference_move(
     return ReferenceMove(t=t, q=q, qd=qd, qdd=qdd, tcp=tcp, duration=prof.duration)
 
 
-def linearized_modes(robot: FlexibleJointRobot, q=None, *, eps: float = 1e-7) -> dict:
+def linearized_modes(
+    robot: FlexibleJointRobot, q: ArrayLike | None = None, *, eps: float = 1e-7
+) -> dict[str, Any]:
     """Closed-loop modes of the robot linearised at rest at pose q (default q_init).
 
     The state matrix is a central finite difference of the block's right-hand side about

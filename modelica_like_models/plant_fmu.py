@@ -10,6 +10,18 @@ motor positions ``j<i>_q_motor`` [rad, link units].
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import control as ct
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from modelica_like_models.axis import DecoupledPlant
+
 __all__ = [
     "MODEL_IDENTIFIER",
     "PORT_KINDS",
@@ -50,7 +62,12 @@ def port_description(name: str) -> str:
     return text.format(i=axis)
 
 
-def build_plant_fmu(fmi_version: int = 2, out_dir=".", h: float = 1e-3, plant=None):
+def build_plant_fmu(
+    fmi_version: int = 2,
+    out_dir: Path | str = ".",
+    h: float = 1e-3,
+    plant: DecoupledPlant | None = None,
+) -> tuple[Path, ct.StateSpace, ct.StateSpace]:
     """Build the plant FMU; returns (path, continuous python-control system, ZOH system).
 
     Parameters
@@ -90,7 +107,7 @@ def build_plant_fmu(fmi_version: int = 2, out_dir=".", h: float = 1e-3, plant=No
     return path, sys_c, sys_d
 
 
-def move_inputs(n_steps: int, h: float, n_axes: int = 6):
+def move_inputs(n_steps: int, h: float, n_axes: int = 6) -> np.ndarray:
     """A test move: quintic setpoints (0.1 i rad on joint i over 0.5 s) with feedforward.
 
     Returns (n_steps, 2 n_axes): q_ref columns, then v_ff columns.
@@ -105,7 +122,13 @@ def move_inputs(n_steps: int, h: float, n_axes: int = 6):
     return np.hstack([np.outer(s, amp), np.outer(sd, amp)])
 
 
-def run_plant_fmu(path, inputs, h: float, *, timer=None):
+def run_plant_fmu(
+    path: str | os.PathLike[str],
+    inputs: ArrayLike,
+    h: float,
+    *,
+    timer: Callable[[], float] | None = None,
+) -> np.ndarray | tuple[np.ndarray, float]:
     """Run an FMU through fmpy's FMU2Slave/FMU3Slave, the block contract's order.
 
     At t_n: set the inputs u_n, read the outputs y_n, doStep. Returns (n_steps, n_outputs).

@@ -18,8 +18,14 @@ axis ("tool down" means x_tcp = -z_world); ``tool0`` = flange rotated rpy (0, pi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = [
     "JOINT_NAMES",
@@ -170,7 +176,7 @@ def _inertia_matrix(six: tuple[float, ...]) -> np.ndarray:
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
 
 
-def build_model(*, with_weld_gun: bool = True):
+def build_model(*, with_weld_gun: bool = True) -> pin.Model:
     """The reference robot as a ``pinocchio.Model``.
 
     Parameters
@@ -233,7 +239,9 @@ def build_model(*, with_weld_gun: bool = True):
     return model
 
 
-def derive_joint_torque_limits(model=None, *, poses: int = 4096, seed: int = 0) -> np.ndarray:
+def derive_joint_torque_limits(
+    model: pin.Model | None = None, *, poses: int = 4096, seed: int = 0
+) -> np.ndarray:
     """The derivation of JOINT_MAX_TORQUE [N m], recomputed on the model.
 
     max over ``poses`` scrambled Sobol poses within the joint limits of |g_i(q)|, plus
@@ -261,7 +269,9 @@ def derive_joint_torque_limits(model=None, *, poses: int = 4096, seed: int = 0) 
     return g_max + m_ii * JOINT_MAX_ACC
 
 
-def rigid_inverse_dynamics(model=None):
+def rigid_inverse_dynamics(
+    model: pin.Model | None = None,
+) -> Callable[[ArrayLike, ArrayLike, ArrayLike], np.ndarray]:
     """Joint torques of a commanded trajectory on the rigid robot (no joint elasticity).
 
     Returns a callable ``tau = f(q, qd, qdd)`` over samples, all (N, 6): per sample
@@ -279,7 +289,7 @@ def rigid_inverse_dynamics(model=None):
     model = model or build_model()
     data = model.createData()
 
-    def inverse_dynamics(q, qd, qdd) -> np.ndarray:
+    def inverse_dynamics(q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         qd = np.atleast_2d(np.asarray(qd, dtype=float))
         qdd = np.atleast_2d(np.asarray(qdd, dtype=float))
@@ -295,11 +305,11 @@ def rigid_inverse_dynamics(model=None):
     return inverse_dynamics
 
 
-def _fmt(values) -> str:
+def _fmt(values: Iterable[float]) -> str:
     return " ".join(repr(float(v)) for v in values)
 
 
-def _inertial_xml(mass: float, com, six) -> str:
+def _inertial_xml(mass: float, com: Sequence[float], six: Sequence[float]) -> str:
     ixx, ixy, ixz, iyy, iyz, izz = six
     return (
         f'<inertial><origin xyz="{_fmt(com)}" rpy="0 0 0"/><mass value="{mass!r}"/>'
@@ -338,7 +348,13 @@ def urdf_text(*, with_weld_gun: bool = True) -> str:
         )
         parent = child
 
-    def fixed(name: str, parent_link: str, xyz, rpy=(0.0, 0.0, 0.0), inertial: str = "") -> None:
+    def fixed(
+        name: str,
+        parent_link: str,
+        xyz: Sequence[float],
+        rpy: Sequence[float] = (0.0, 0.0, 0.0),
+        inertial: str = "",
+    ) -> None:
         parts.append(f'<link name="{name}">{inertial}</link>')
         parts.append(
             f'<joint name="{parent_link}-{name}" type="fixed"><parent link="{parent_link}"/>'

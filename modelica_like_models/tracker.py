@@ -14,11 +14,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from modelica_like_models.axis import DecoupledPlant, LinearPlantBlock, table_one_plant
 from modelica_like_models.components import ModelError
+
+if TYPE_CHECKING:
+    from modelica_like_models.flexible_robot import FlexibleJointRobot
+    from zts_fmu.kinematics import Kinematics
 
 __all__ = [
     "TrackerTrace",
@@ -128,7 +134,9 @@ def linear_plant_traces(
     return traces
 
 
-def random_robot_move(rng: np.random.Generator, *, length_m: float = 0.4, tries: int = 50):
+def random_robot_move(
+    rng: np.random.Generator, *, length_m: float = 0.4, tries: int = 50
+) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points of a random tool-down line inside the workspace [m]."""
     lo = np.array([w[0] for w in WORKSPACE])
     hi = np.array([w[1] for w in WORKSPACE])
@@ -142,15 +150,15 @@ def random_robot_move(rng: np.random.Generator, *, length_m: float = 0.4, tries:
 
 
 def robot_trace(
-    start,
-    end,
+    start: ArrayLike,
+    end: ArrayLike,
     *,
     noise_m: float = 5e-5,
     rng: np.random.Generator | None = None,
     h: float = 1e-3,
     record_s: float = 2.5,
-    robot=None,
-    kinematics=None,
+    robot: FlexibleJointRobot | None = None,
+    kinematics: Kinematics | None = None,
 ) -> TrackerTrace:
     """A tracker trace of the flexible robot moving from ``start`` to ``end`` (tool down).
 

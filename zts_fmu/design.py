@@ -573,7 +573,7 @@ class _SIProblem:
     tmin = 1e-6  # strictly increasing times, paper eq. 4
     amin = 1e-9
 
-    def __init__(self, n: int, v0: float, use_gradients: bool = True):
+    def __init__(self, n: int, v0: float, use_gradients: bool = True) -> None:
         self.n, self.v0, self.v02 = n, v0, v0 * v0
         self.use_gradients = use_gradients
         nt = n - 1
@@ -895,7 +895,7 @@ def si(
     )
 
 
-def _continue(prob, x, spec, nz, first=0.0, min_step=1.0 / 16):
+def _continue(prob, x, spec, nz, first: float = 0.0, min_step=1.0 / 16):
     """Follow a minimum-duration design along spec(s), s from ``first`` to 1, warm-started.
 
     ``spec(s)`` gives (design samples and dense grid, tolerance); the step doubles after a

@@ -90,7 +90,7 @@ class _Line:
 class _Arc:
     """Circular piece: centre c, radius r, start direction e1, in-plane e2, angle phi."""
 
-    def __init__(self, c: np.ndarray, r: float, e1: np.ndarray, e2: np.ndarray, phi: float):
+    def __init__(self, c: np.ndarray, r: float, e1: np.ndarray, e2: np.ndarray, phi: float) -> None:
         self.c, self.r, self.e1, self.e2, self.phi = c, r, e1, e2, phi
         self.length = r * phi
 
@@ -453,7 +453,7 @@ def compare_variants(
     kin = kinematics
     out: dict[str, Variant] = {}
 
-    def from_s(name, t, s, end_time):
+    def from_s(name, t, s, end_time) -> None:
         P = path.positions(s)
         R = path.rotations(s)
         q = kin.ik_path(P, R, q_start)

@@ -207,7 +207,7 @@ def _renumber(mode, joint):
     return replace(mode, joint=joint)
 
 
-def _plot(path, figure7, per_pose, title):
+def _plot(path, figure7, per_pose, title) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -239,7 +239,7 @@ def _plot(path, figure7, per_pose, title):
         if any(m.found for m in modes)
     ]
     if freqs:
-        bins = np.linspace(min(freqs) * 0.95, max(freqs) * 1.05, 25)
+        bins = np.linspace(min(freqs) * 0.95, max(freqs) * 1.05, 25).tolist()
         ax.hist(freqs, bins=bins, alpha=0.5, label="per joint and pose")
         ax.hist(means, bins=bins, alpha=0.8, label="mean over joints, per pose (Fig. 8)")
         ax.legend(fontsize=8)
@@ -278,7 +278,7 @@ def run(args) -> int:
     if args.plot:
         check_out_file("--plot", args.plot, ".png")
 
-    def log(msg):
+    def log(msg) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     if args.simulate:
