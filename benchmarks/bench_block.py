@@ -143,6 +143,27 @@ def main() -> None:
             return n + 1
 
         rows.append((label, _per_step(run_blk, args.repeats)))
+    from zts_fmu.scheduling import ScheduledClockShaper
+
+    for label, blk in (
+        ("python block, clock form (streaming), fixed SI, quintic, incl. planner",
+         ZeroDelayShaper(shaper, H, 0.3, form="clock")),
+        ("python block, clock form scheduled (21 knots), SI, quintic, incl. planner",
+         ScheduledClockShaper(shaper, sched, H, 0.3)),
+    ):  # fmt: skip
+
+        def run_clk(blk=blk):
+            blk.begin(quintic.duration)
+            ev, tau_next, push = quintic.eval, blk.tau_next, blk.push
+            n = 0
+            done = False
+            while not done:
+                s, sd, _ = ev(tau_next())
+                done = push(s, sd)
+                n += 1
+            return n
+
+        rows.append((label, _per_step(run_clk, args.repeats)))
     rows.extend(_c_scheduled(args.repeats))
 
     try:

@@ -13,7 +13,10 @@ else interpolated in S between the answered knots, provided at least half answer
   target at every crossed (f, zeta);
 - scheduled: ZV at the mode of the path's end (where the residual vibration is measured)
   with the impulse times following the local mode, r_j = f_d,end / f_d(S_j)
-  (docs/ztd-scheduled.md).
+  (docs/ztd-scheduled.md); where the other axes' TCP modes carry SECOND_SHARE or more of
+  the followed one's weight at the end together (``secondary_mode``: a diagonal), times a ZV
+  at their weighted mean mode (the amplitude weighting of
+  zts_fmu.identification.tcp_mode_design: a mode that moves the TCP is shaped).
 """
 
 from __future__ import annotations
@@ -29,11 +32,15 @@ from zts_fmu.scheduling import TimeSchedule, schedule_from_modes
 from zts_fmu.shaper import Shaper
 
 __all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
-           "command_at_limits",
+           "command_at_limits", "secondary_mode", "SECOND_SHARE",
            "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
 AXIS_SHARE = 0.1  # TCP axes weighted below this share of the largest are not followed
+# the other axes' modes are shaped too where together they carry this share of the followed
+# one's weight; chosen on the shipped pose set: 20 % on its diagonal (1 mm 1.765 -> 1.722 s),
+# 8 % on its long move (shaping that z mode: 1 mm 2.789 -> 2.806 s, 0.1 mm 3.35 -> 3.11 s)
+SECOND_SHARE = 0.1
 MIN_WEIGHT = 0.5  # a knot's map neighbours with a mode must carry half the weight
 DEFAULT_TARGET = 0.05  # residual vibration target of the robust design (5 %)
 
@@ -49,6 +56,7 @@ class MapDesign:
     local : Shaper, the scheduled base held fixed (ZV at the path end's mode)
     nominal : Shaper, a fixed shaper for comparison (ZV at a reference position's mode,
         default ``local``)
+    secondary : the other TCP modes the scheduled base shapes too (``secondary_mode``)
     """
 
     source: str
@@ -61,6 +69,7 @@ class MapDesign:
     schedule: TimeSchedule
     local: Shaper | None = None
     nominal: Shaper | None = None
+    secondary: dict | None = None
 
     def __post_init__(self) -> None:
         if self.local is None:
@@ -80,7 +89,8 @@ class MapDesign:
             "mode_change_pct": self.mode_change_pct,
             "robust": self.robust.to_dict() | {"worst_residual": self.worst_residual},
             "scheduled": self.scheduled.to_dict()
-            | {"ratio_range": [min(self.schedule.ratio), max(self.schedule.ratio)]},
+            | {"ratio_range": [min(self.schedule.ratio), max(self.schedule.ratio)],
+               "secondary": self.secondary},
         }
 
 
@@ -106,14 +116,43 @@ def tcp_axis_weights(mode_map: ModeMap, path) -> dict[str, float]:
     dp = path.pose(1.0)[0] - path.pose(0.0)[0]
     d = np.abs(dp) / (np.linalg.norm(dp) or 1.0)
     end = path.pose(1.0)[0]
-    amp = np.ones(3)
+    amp = np.full(3, np.nan)
     if mode_map.tcp_amplitude_m is not None:
-        try:
-            amp = np.array([mode_map.tcp_amplitude_at(end, a, min_weight=MIN_WEIGHT)
-                            for a in "xyz"])  # fmt: skip
-        except ModeMapError:
-            amp = np.ones(3)
+        for i, a in enumerate("xyz"):
+            try:
+                amp[i] = mode_map.tcp_amplitude_at(end, a, min_weight=MIN_WEIGHT)
+            except ModeMapError:
+                pass
+    # an axis without an amplitude there counts with the median of the others (none: 1)
+    known = amp[np.isfinite(amp)]
+    amp[~np.isfinite(amp)] = float(np.median(known)) if known.size else 1.0
     return {a: float(d[i] * amp[i]) for i, a in enumerate("xyz")}
+
+
+def secondary_mode(mode_map: ModeMap, path, followed: str) -> dict | None:
+    """The TCP modes of the other axes at the path's end as one group, where together they
+    carry at least SECOND_SHARE of the followed axis's weight (``tcp_axis_weights``): the
+    weighted mean damped frequency and damping, and their share (None: none, or less)."""
+    if mode_map.tcp_freq_hz is None:
+        return None
+    w = tcp_axis_weights(mode_map, path)
+    end = path.pose(1.0)[0]
+    rows = []
+    for a in "xyz":
+        if a == followed or w[a] <= 0.0:
+            continue
+        try:
+            f, z = mode_map.tcp_mode_at(end, a, min_weight=MIN_WEIGHT)
+        except ModeMapError:
+            continue
+        rows.append((f * np.sqrt(1.0 - z * z), z, w[a], a))
+    ws = np.array([r[2] for r in rows])
+    if not rows or ws.sum() < SECOND_SHARE * w[followed]:
+        return None
+    fd = float(np.dot(ws, [r[0] for r in rows]) / ws.sum())
+    z = float(np.dot(ws, [r[1] for r in rows]) / ws.sum())
+    return {"axes": [r[3] for r in rows], "freq_hz": float(fd / np.sqrt(1.0 - z * z)), "zeta": z,
+            "weight_share": float(ws.sum() / w[followed])}  # fmt: skip
 
 
 def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int = KNOTS):
@@ -207,8 +246,14 @@ def map_design(
     robust, worst = robust_shaper(f, z, target)
     schedule, f_ref, z_ref = schedule_from_modes(sig, f, z)
     local = zv(float(f[-1]), float(z[-1]))  # the map's own mode at the end, fixed
-    return MapDesign(source, sig, f, z, robust, worst, zv(f_ref, z_ref), schedule, local,
-                     nominal)  # fmt: skip
+    base = zv(f_ref, z_ref)
+    second = secondary_mode(mode_map, path, source[4]) if source.startswith("tcp_") else None
+    if second is not None:
+        from zts_fmu.identification import shaper_product
+
+        base = shaper_product([base, zv(second["freq_hz"], second["zeta"])])
+    return MapDesign(source, sig, f, z, robust, worst, base, schedule, local, nominal,
+                     second)  # fmt: skip
 
 
 def command_at_limits(profile, shaper: Shaper, schedule: TimeSchedule | None, h: float, limits,

@@ -18,9 +18,11 @@ the map's mode at this line's end, fixed), ``ztd_robust`` (the shortest of ZV, Z
 whose residual vibration is <= the target at every pose the path crosses) and
 ``ztd_scheduled`` (impulse times following the local mode, docs/ztd-scheduled.md), each
 at the largest t_acc whose command keeps every limit. Settle times are those of the
-noise-free TCP (settle_true_s, settle_01mm_true_s of cosim.metrics). The mode map is built
-once (``zts modes map --simulate`` over the set's box) unless --map gives one; ``--pose``
-runs only the named poses.
+noise-free TCP (settle_true_s, settle_01mm_true_s of cosim.metrics). A variant that fails
+on a pose (its design raises) is recorded there with its reason ("error"; settle None,
+limits_ok false, the pose named in "failed_poses") and the other variants still run. The
+mode map is built once (``zts modes map --simulate`` over the set's box) unless --map gives
+one; ``--pose`` runs only the named poses.
 """
 
 from __future__ import annotations
@@ -153,6 +155,26 @@ def pose_results(setup, runs) -> dict:
     return out
 
 
+def _each_on_its_own(setup, names, failed: dict) -> dict:
+    """Run variants one by one (the unshaped run first, the designs from it); a variant
+    that raises ZtsError is left out and its one-line reason kept in ``failed``."""
+    from cosim.schedule import design_for
+    from cosim.variants import VARIANTS
+    from cosim.wiring import run_variant
+    from zts_fmu.errors import ZtsError
+
+    runs: dict = {}
+    order = [n for n in names if n == "unshaped"] + [n for n in names if n != "unshaped"]
+    if "unshaped" not in order and any(VARIANTS[n].needs_design for n in names):
+        order.insert(0, "unshaped")
+    for n in order:
+        try:
+            runs[n] = run_variant(setup, n, design_for(setup, n, runs))
+        except ZtsError as exc:
+            failed[n] = str(exc)
+    return runs
+
+
 def run_pose(sc, mode_map, start, end, names, *, nominal=None, target=0.05, workers=None,
              progress=None) -> dict:  # fmt: skip
     """Every variant on one pose through the run machinery of ``zts run`` (cosim.schedule).
@@ -164,15 +186,27 @@ def run_pose(sc, mode_map, start, end, names, *, nominal=None, target=0.05, work
 
     try:
         setup = pose_setup(sc, mode_map, start, end, nominal=nominal, target=target)
-        runs, _ = execute(setup, names, [], workers_for(workers), quiet=True)
     except ZtsError as exc:
         raise CliError(str(exc)) from None
+    failed: dict[str, str] = {}
+    try:
+        runs, _ = execute(setup, names, [], workers_for(workers), quiet=True)
+    except ZtsError:
+        # a variant (or the design it needs) failed on this pose: run each on its own, so
+        # that one failure is recorded for it and the others are still measured
+        runs = _each_on_its_own(setup, names, failed)
     d = setup.mode_design
     info = d.to_dict()
-    per = pose_results(setup, {n: runs[n] for n in names})
+    per = pose_results(setup, {n: runs[n] for n in names if n in runs})
+    for n, why in failed.items():
+        per[n] = {"settle_s": None, "settle01_s": None, "limits_ok": False, "error": why}
+    per = {n: per[n] for n in names}
     if progress:
         for n in names:
             v = per[n]
+            if "error" in v:
+                progress(f"  {n:<20} failed: {v['error']}")
+                continue
             ok = "ok" if v["limits_ok"] else "over"
             progress(f"  {n:<20} settles to 1 mm at {v['settle_s']} s, 0.1 mm at "
                      f"{v['settle01_s']} s (limits {ok})")  # fmt: skip
@@ -206,6 +240,9 @@ def summarise(names, per_pose) -> dict:
             "per_pose": dict(zip(names, st, strict=True)),
             "per_pose01": dict(zip(names, st01, strict=True)),
         }
+        failed = [n for n in names if "error" in per_pose[n]["variants"][v]]
+        if failed:
+            variants[v]["failed_poses"] = failed  # never settled there: it failed to run
     return variants
 
 

@@ -191,6 +191,20 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     source, sig, f, _ = path_band(back, diag)
     assert source.startswith("tcp_y")
     np.testing.assert_allclose(f, 2.0 + 0.5 * np.linspace(-0.2, 0.2, sig.size), atol=1e-12)
+    # the x mode carries 19 % of y's weight (>= SECOND_SHARE): the scheduled base shapes it
+    # too, a ZV at 4 Hz times the ZV at the followed mode
+    from zts_fmu.design import zv
+    from zts_fmu.map_design import SECOND_SHARE, map_design, secondary_mode
+
+    second = secondary_mode(back, diag, "y")
+    assert w["x"] / w["y"] >= SECOND_SHARE and second["axes"] == ["x"]
+    assert second["freq_hz"] == pytest.approx(4.0, abs=1e-12)
+    assert second["zeta"] == pytest.approx(0.15, abs=1e-15)
+    d = map_design(back, diag)
+    want = zv(f[-1], 0.15) * zv(4.0, 0.15)
+    np.testing.assert_allclose(d.scheduled.times, want.times, atol=1e-12)
+    np.testing.assert_allclose(d.scheduled.amplitudes, want.amplitudes, atol=1e-12)
+    assert d.local.times.size == 2  # the fixed comparison stays ZV at the end's mode
     # without amplitudes the direction alone decides: x
     plain = ModeMap(positions=mm.positions, q=mm.q, freq_hz=mm.freq_hz, zeta=mm.zeta,
                     freq_std_hz=mm.freq_std_hz, zeta_std=mm.zeta_std, box=list(box),
