@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import overload
 
 import numpy as np
 
@@ -54,7 +55,17 @@ def _check_zeta(z: np.ndarray) -> None:
         )
 
 
-def residual_vibration(shaper: Shaper, f: float | np.ndarray, zeta: float | np.ndarray = 0.0):
+@overload
+def residual_vibration(shaper: Shaper, f: float, zeta: float = 0.0) -> float: ...
+@overload
+def residual_vibration(
+    shaper: Shaper, f: np.ndarray, zeta: float | np.ndarray = 0.0
+) -> np.ndarray: ...
+@overload
+def residual_vibration(shaper: Shaper, f: float, zeta: np.ndarray) -> np.ndarray: ...
+def residual_vibration(
+    shaper: Shaper, f: float | np.ndarray, zeta: float | np.ndarray = 0.0
+) -> float | np.ndarray:
     """Percentage residual vibration V(omega_0, D) of a shaper (paper eq. 7).
 
     V = exp(-w D t_n) sqrt(C^2 + S^2), C = sum A_i exp(w D t_i) cos(w_d t_i), S the same

@@ -23,11 +23,19 @@ Wiring (block contract, zts_fmu.contract)::
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from zts_fmu.block_common import SAMPLE_TOL, TAccPolicy
 from zts_fmu.clock_block import ClockShaper, ClockState, SampleChecks
 from zts_fmu.segment_block import SegmentShaper, SegmentState
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError, check_planner_latency
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
 
 __all__ = [
     "ZeroDelayShaper",
@@ -50,9 +58,9 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
     t_acc: TAccPolicy,
     *,
     form: str = "segment",
-    path=None,
-    kinematics=None,
-    q_warm=None,
+    path: Path | None = None,
+    kinematics: Kinematics | None = None,
+    q_warm: ArrayLike | None = None,
     planner_latency: int = 0,
     name: str = "ztd_shaper",
 ) -> SegmentShaper | ClockShaper:

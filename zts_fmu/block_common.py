@@ -34,7 +34,7 @@ def format_number(x: float) -> str:
     return f"{x:.17g}"
 
 
-def check_positive_shaper(shaper) -> Shaper:
+def check_positive_shaper(shaper: object) -> Shaper:
     """A Shaper with every amplitude > 0 (monotonic s in [0, 1]), else ShaperError."""
     if not isinstance(shaper, Shaper):
         raise ShaperError(f"shaper must be a Shaper, got {type(shaper).__name__}")
@@ -109,7 +109,7 @@ class ZtdBlockBase(Block):
         self.status = StepStatus.OK
         self._loaded = False
 
-    def _resolve_t_acc(self, arg, T: float) -> float:
+    def _resolve_t_acc(self, arg: object, T: float) -> float:
         policy = self.t_acc_policy
         t_acc = policy(arg) if callable(policy) else policy
         return check_t_acc(t_acc, self.shaper.duration, T)

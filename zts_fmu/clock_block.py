@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 from zts_fmu.block_common import (
     SAMPLE_TOL,
@@ -29,6 +30,12 @@ from zts_fmu.checks import finite_positive
 from zts_fmu.contract import Port, StepStatus
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError, check_planner_latency, impulse_grid, streaming_weights
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from zts_fmu.paths import Path
+    from zts_fmu.profiles import Profile
 
 __all__ = ["ClockShaper", "ClockState", "SampleChecks"]
 
@@ -131,7 +138,9 @@ class ClockShaper(ZtdBlockBase):
         self._sample_message = ""
         self._edge_message = ""  # a begin() ignored while a move runs (a warning)
 
-    def load(self, profile, *, path=None, q_warm=None) -> None:
+    def load(
+        self, profile: Profile, *, path: Path | None = None, q_warm: ArrayLike | None = None
+    ) -> None:
         """Not this form: the segment form loads a planned move."""
         raise ZtdError("load() is the segment form; the clock form starts with begin(T)")
 

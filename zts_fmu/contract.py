@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["Port", "Block", "StepStatus", "PORT_TYPES", "port_dtype", "PORT_NAMES"]
 
@@ -118,7 +119,7 @@ class Block:
         }
         self.message = ""  # set with a WARNING or ERROR status: what went wrong
 
-    def set_input(self, port: str, value) -> None:
+    def set_input(self, port: str, value: ArrayLike) -> None:
         """Copy a value into an input port (shape checked by the master at wiring time)."""
         self.inputs[port][...] = value
 

@@ -9,11 +9,16 @@ the iteration did not converge, or the solution would cross a joint limit.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import KinematicsError
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["Kinematics", "KinematicsError", "rotation_error", "reach_bound"]
 
@@ -29,7 +34,7 @@ def rotation_error(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return math.atan2(s, max(-1.0, min(1.0, c)))
 
 
-def reach_bound(model, frame_id: int) -> tuple[int, float]:
+def reach_bound(model: pin.Model, frame_id: int) -> tuple[int, float]:
     """An upper bound on the frame's distance from the first joint's origin [m].
 
     The sum of the lengths of the joint offsets after the first joint and of the frame's
@@ -75,7 +80,7 @@ class Kinematics:
 
     def __init__(
         self,
-        model,
+        model: pin.Model,
         frame: str = "tcp",
         *,
         tol_position: float = 1e-10,
@@ -141,7 +146,7 @@ class Kinematics:
         """Number of joint coordinates."""
         return int(self.model.nq)
 
-    def _check_q(self, q, label: str) -> np.ndarray:
+    def _check_q(self, q: ArrayLike, label: str) -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.size != self.model.nq:
             raise KinematicsError(f"{label} has {q.size} entries, the model has {self.model.nq}")
@@ -150,7 +155,7 @@ class Kinematics:
             raise KinematicsError(f"{label} = {q.tolist()} is not finite")
         return q
 
-    def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
+    def fk(self, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Frame pose at joint position q.
 
         Parameters
@@ -167,7 +172,7 @@ class Kinematics:
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
         return self._p_f.copy(), self._R_f.copy()
 
-    def position(self, q, out: np.ndarray | None = None) -> np.ndarray:
+    def position(self, q: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
         """Frame position (3,) [m] at joint position q, written into ``out`` if given."""
         q = self._check_q(q, "q")
         pin = self._pin
@@ -178,7 +183,7 @@ class Kinematics:
         out[:] = self._p_f
         return out
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         """Frame Jacobian (6, nv) at q, LOCAL_WORLD_ALIGNED: rows (v_x, v_y, v_z, w_x, w_y, w_z).
 
         Linear rows give the frame origin's velocity [m/s per rad/s], angular rows its
@@ -196,7 +201,9 @@ class Kinematics:
         """
         return self._pin.getFrameJacobian(self.model, self.data, self.frame_id, self._lwa)
 
-    def _pose_error(self, q, p, R, err) -> float:
+    def _pose_error(
+        self, q: np.ndarray, p: np.ndarray, R: np.ndarray, err: np.ndarray
+    ) -> float:
         pin = self._pin
         # One pass gives the placements and the joint Jacobians the next iteration needs.
         pin.computeJointJacobians(self.model, self.data, q)
@@ -210,7 +217,9 @@ class Kinematics:
         er2 = e3 * e3 + e4 * e4 + e5 * e5
         return max(math.sqrt(ep2) / self.tol_position, math.sqrt(er2) / self.tol_rotation)
 
-    def ik(self, p, R, q_warm, *, check_limits: bool = True) -> np.ndarray:
+    def ik(
+        self, p: ArrayLike, R: ArrayLike, q_warm: ArrayLike, *, check_limits: bool = True
+    ) -> np.ndarray:
         """Joint positions that put the frame at pose (p, R), starting from q_warm.
 
         Parameters
@@ -322,7 +331,7 @@ class Kinematics:
             self.check_limits(q)
         return q
 
-    def check_limits(self, q) -> None:
+    def check_limits(self, q: ArrayLike) -> None:
         """Raise KinematicsError naming the first joint outside its limits."""
         q = np.asarray(q, dtype=float)
         # six comparisons on Python floats cost less than two array comparisons
@@ -335,7 +344,9 @@ class Kinematics:
                     f"its limits [{self.lower[i]:.6g}, {self.upper[i]:.6g}] rad"
                 )
 
-    def ik_path(self, positions, rotations, q_warm) -> np.ndarray:
+    def ik_path(
+        self, positions: ArrayLike, rotations: ArrayLike, q_warm: ArrayLike
+    ) -> np.ndarray:
         """IK for a sequence of poses, each warm-started from the previous solution.
 
         Parameters

@@ -14,16 +14,27 @@ limits, and programs of several moves with dwells.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.errors import PathError
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError, check_step, delayed_shape, ztd_shape
+
+if TYPE_CHECKING:
+    from scipy.interpolate import CubicSpline, PPoly
+    from scipy.spatial.transform import Rotation
+
+    from zts_fmu.kinematics import Kinematics
+
+Orientation = Any
+"""A tool orientation: a scipy ``Rotation``, a 3 x 3 rotation matrix, or None (identity, or
+the start's orientation at the end)."""
 
 __all__ = [
     "PathError",
@@ -47,7 +58,7 @@ __all__ = [
 ]
 
 
-def _point(label: str, value) -> np.ndarray:
+def _point(label: str, value: ArrayLike) -> np.ndarray:
     p = np.asarray(value, dtype=float).reshape(-1)
     if p.size != 3:
         raise PathError(f"{label} = {np.asarray(value).tolist()} must have 3 coordinates [m]")
@@ -56,7 +67,7 @@ def _point(label: str, value) -> np.ndarray:
     return p
 
 
-def _rotation(label: str, value):
+def _rotation(label: str, value: Orientation) -> Rotation:
     from scipy.spatial.transform import Rotation
 
     if value is None:
@@ -110,7 +121,7 @@ class _Arc:
         return np.linalg.norm(pts - self.point(ell), axis=1), ell
 
 
-def _arc_from_three_points(p0, p1, p2) -> _Arc:
+def _arc_from_three_points(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> _Arc:
     a, b = p1 - p0, p2 - p0
     n = np.cross(a, b)
     nn = float(np.dot(n, n))
@@ -140,7 +151,9 @@ class Path:
     length : float, total arc length [m]
     """
 
-    def __init__(self, pieces, R_start, R_end) -> None:
+    def __init__(
+        self, pieces: Sequence[_Line | _Arc], R_start: Orientation, R_end: Orientation
+    ) -> None:
         from scipy.spatial.transform import Rotation, Slerp
 
         self._pieces = pieces
@@ -158,14 +171,14 @@ class Path:
         self.angular_rate = r0.apply(self._rotvec)
 
     # -- evaluation ---------------------------------------------------------------------
-    def _check_s(self, s) -> np.ndarray:
+    def _check_s(self, s: ArrayLike) -> np.ndarray:
         s = np.asarray(s, dtype=float)
         if not np.isfinite(s).all():
             raise PathError("normalised arc length s is not finite")
         # np.clip on finite values, without its wrapper's cost (2 us a call in a 1 kHz loop)
         return np.minimum(np.maximum(s, 0.0), 1.0)
 
-    def positions(self, s) -> np.ndarray:
+    def positions(self, s: ArrayLike) -> np.ndarray:
         """Positions (N, 3) [m] at normalised arc lengths s (clamped to [0, 1])."""
         s = np.atleast_1d(self._check_s(s))
         ell = s * self.length
@@ -180,7 +193,7 @@ class Path:
                 out[sel] = piece.point(np.clip(ell[sel] - self._starts[i], 0.0, piece.length))
         return out
 
-    def rotations(self, s) -> np.ndarray:
+    def rotations(self, s: ArrayLike) -> np.ndarray:
         """Rotation matrices (N, 3, 3) at s: spherical interpolation from start to end."""
         s = np.atleast_1d(self._check_s(s))
         return self._slerp(s).as_matrix()
@@ -189,7 +202,7 @@ class Path:
         """Position (3,) [m] and rotation (3, 3) at one normalised arc length s."""
         return self.positions([s])[0], self.rotations([s])[0]
 
-    def tangent(self, s) -> np.ndarray:
+    def tangent(self, s: ArrayLike) -> np.ndarray:
         """dp/ds (N, 3) [m]: unit tangent times the length (central difference of 1e-7)."""
         s = np.atleast_1d(np.asarray(s, dtype=float))
         e = 1e-7
@@ -197,7 +210,7 @@ class Path:
         return (self.positions(hi) - self.positions(lo)) / (hi - lo)[:, None]
 
     # -- geometry -----------------------------------------------------------------------
-    def project(self, points) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Distance [m] of each point from the geometric path and s of its closest point."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         best = np.full(pts.shape[0], np.inf)
@@ -219,7 +232,13 @@ class LinePath(Path):
         A non-finite point, or a zero-length line (with no orientation change).
     """
 
-    def __init__(self, p_start, p_end, R_start=None, R_end=None) -> None:
+    def __init__(
+        self,
+        p_start: ArrayLike,
+        p_end: ArrayLike,
+        R_start: Orientation = None,
+        R_end: Orientation = None,
+    ) -> None:
         a, b = _point("line start", p_start), _point("line end", p_end)
         if np.linalg.norm(b - a) <= 1e-9:
             raise PathError(
@@ -232,7 +251,14 @@ class LinePath(Path):
 class ArcPath(Path):
     """Circular arc from p_start through p_via to p_end [m] (the circle through the three)."""
 
-    def __init__(self, p_start, p_via, p_end, R_start=None, R_end=None) -> None:
+    def __init__(
+        self,
+        p_start: ArrayLike,
+        p_via: ArrayLike,
+        p_end: ArrayLike,
+        R_start: Orientation = None,
+        R_end: Orientation = None,
+    ) -> None:
         a = _point("arc start", p_start)
         v = _point("arc via point", p_via)
         b = _point("arc end", p_end)
@@ -264,7 +290,13 @@ class PolylinePath(Path):
         or non-finite radius, or blends that do not fit the segments (naming the corner).
     """
 
-    def __init__(self, points, radius: float = 0.0, R_start=None, R_end=None) -> None:
+    def __init__(
+        self,
+        points: Sequence[ArrayLike],
+        radius: float = 0.0,
+        R_start: Orientation = None,
+        R_end: Orientation = None,
+    ) -> None:
         pts = [_point(f"waypoint {i + 1}", p) for i, p in enumerate(points)]
         if len(pts) < 2:
             raise PathError(f"a polyline needs at least 2 points, got {len(pts)}")
@@ -332,7 +364,9 @@ class PathDeviation:
     mean_position: float
 
 
-def path_deviation(path: Path, positions, rotations=None) -> PathDeviation:
+def path_deviation(
+    path: Path, positions: ArrayLike, rotations: ArrayLike | None = None
+) -> PathDeviation:
     """Deviation of commanded TCP poses from the geometric path.
 
     Parameters
@@ -376,7 +410,7 @@ class Variant:
     end_time: float
     deviation: PathDeviation = field(default=None)  # type: ignore[assignment]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "end_time": self.end_time,
             "path_deviation": self.deviation.position,
@@ -384,7 +418,7 @@ class Variant:
         }
 
 
-def _fk_all(kin, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fk_all(kin: Kinematics, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     P = np.empty((q.shape[0], 3))
     R = np.empty((q.shape[0], 3, 3))
     for i in range(q.shape[0]):
@@ -392,7 +426,9 @@ def _fk_all(kin, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return P, R
 
 
-def _shape_samples(values_at, shaper: Shaper, t: np.ndarray) -> np.ndarray:
+def _shape_samples(
+    values_at: Callable[[np.ndarray], np.ndarray], shaper: Shaper, t: np.ndarray
+) -> np.ndarray:
     """Conventional shaping sum_i A_i x(t - t_i), x given as a function of time."""
     out: Any = None
     for a_i, t_i in zip(shaper.amplitudes.tolist(), shaper.times.tolist(), strict=True):
@@ -407,8 +443,8 @@ def compare_variants(
     shaper: Shaper,
     t_acc: float,
     h: float,
-    kinematics,
-    q_start,
+    kinematics: Kinematics,
+    q_start: ArrayLike,
     variants: Sequence[str] | None = None,
     *,
     allow_delay: bool = False,
@@ -453,7 +489,7 @@ def compare_variants(
     kin = kinematics
     out: dict[str, Variant] = {}
 
-    def from_s(name, t, s, end_time) -> None:
+    def from_s(name: str, t: np.ndarray, s: np.ndarray, end_time: float) -> None:
         P = path.positions(s)
         R = path.rotations(s)
         q = kin.ik_path(P, R, q_start)
@@ -474,7 +510,7 @@ def compare_variants(
     t_d = delayed.t
 
     # Joint shaping: IK of the unshaped move at each impulse's delayed times.
-    def q_at(tt):
+    def q_at(tt: np.ndarray) -> np.ndarray:
         s = profile.evaluate(tt)[0]
         return kin.ik_path(path.positions(s), path.rotations(s), q_start)
 
@@ -488,7 +524,7 @@ def compare_variants(
     # Cartesian shaping: each position axis and each rotation-vector axis (about R_start).
     r0 = path._r0
 
-    def x_at(tt):
+    def x_at(tt: np.ndarray) -> np.ndarray:
         s = profile.evaluate(tt)[0]
         rv = (r0.inv() * Rotation.from_matrix(path.rotations(s))).as_rotvec()
         return np.hstack([path.positions(s), rv])
@@ -507,7 +543,9 @@ def compare_variants(
 
 
 # ---- automatic t_acc -----------------------------------------------------------------
-def _joint_path_derivatives(path: Path, kinematics, q_start, samples: int = 2001):
+def _joint_path_derivatives(
+    path: Path, kinematics: Kinematics, q_start: ArrayLike, samples: int = 2001
+) -> tuple[CubicSpline, PPoly, PPoly]:
     """Splines of q(s) and its first two derivatives along the path, from IK on a grid."""
     from scipy.interpolate import CubicSpline
 
@@ -522,10 +560,10 @@ def auto_t_acc(
     profile: Profile,
     shaper: Shaper,
     h: float,
-    kinematics,
-    q_start,
-    joint_speed_limits,
-    joint_accel_limits=None,
+    kinematics: Kinematics,
+    q_start: ArrayLike,
+    joint_speed_limits: ArrayLike,
+    joint_accel_limits: ArrayLike | None = None,
     *,
     tol: float = 1e-4,
 ) -> float:
@@ -610,11 +648,11 @@ def auto_t_acc_policy(
     path: Path,
     shaper: Shaper,
     h: float,
-    kinematics,
-    q_start,
-    joint_speed_limits,
-    joint_accel_limits=None,
-):
+    kinematics: Kinematics,
+    q_start: ArrayLike,
+    joint_speed_limits: ArrayLike,
+    joint_accel_limits: ArrayLike | None = None,
+) -> Callable[[Profile], float]:
     """A t_acc policy for ``ZeroDelayShaper``: ``policy(profile) -> auto_t_acc(...)``.
 
     The block calls it at each segment load with the planned profile along ``path``.
@@ -688,7 +726,9 @@ class ProgramTimeline:
     ends: list[int]
 
 
-def program_timeline(commands, dwells, h: float, tail_s: float = 0.0) -> ProgramTimeline:
+def program_timeline(
+    commands: Sequence[Sequence[ArrayLike]], dwells: Sequence[float], h: float, tail_s: float = 0.0
+) -> ProgramTimeline:
     """The one program builder: per-move commands and dwells on one sample grid.
 
     Move i + 1 starts ``dwell_steps(dwells[i], h)`` steps after move i's last sample (its
@@ -732,7 +772,12 @@ def program_timeline(commands, dwells, h: float, tail_s: float = 0.0) -> Program
     return ProgramTimeline(s, sd, sdd, seg, starts, ends)
 
 
-def run_program(moves: list[Move], shaper: Shaper, t_acc, h: float) -> ProgramResult:
+def run_program(
+    moves: list[Move],
+    shaper: Shaper,
+    t_acc: float | Sequence[float] | Callable[[Move], float],
+    h: float,
+) -> ProgramResult:
     """Run moves back to back, each shaped and compressed, with its dwell after it.
 
     Parameters
@@ -766,9 +811,9 @@ def run_program(moves: list[Move], shaper: Shaper, t_acc, h: float) -> ProgramRe
         if callable(t_acc):
             ta = t_acc(mv)
         elif np.ndim(t_acc) == 0:
-            ta = float(t_acc)
+            ta = float(cast(float, t_acc))
         else:
-            ta = float(t_acc[i])
+            ta = float(cast(Sequence[float], t_acc)[i])
         try:
             r = ztd_shape(mv.profile, shaper, ta, h, "exact")
         except ZtdError as exc:

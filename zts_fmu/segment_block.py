@@ -13,6 +13,7 @@ Wiring::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -22,6 +23,12 @@ from zts_fmu.errors import KinematicsError
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
 
 __all__ = ["SegmentShaper", "SegmentState"]
 
@@ -68,9 +75,9 @@ class SegmentShaper(ZtdBlockBase):
         h: float,
         t_acc: TAccPolicy,
         *,
-        path=None,
-        kinematics=None,
-        q_warm=None,
+        path: Path | None = None,
+        kinematics: Kinematics | None = None,
+        q_warm: ArrayLike | None = None,
         name: str = "ztd_shaper",
     ) -> None:
         if kinematics is not None and path is None:
@@ -92,7 +99,9 @@ class SegmentShaper(ZtdBlockBase):
         self.profile: Profile | None = None
 
     # ---- segment load -----------------------------------------------------------------
-    def load(self, profile: Profile, *, path=None, q_warm=None) -> None:
+    def load(
+        self, profile: Profile, *, path: Path | None = None, q_warm: ArrayLike | None = None
+    ) -> None:
         """Load a planned move and reset to its first step (validates t_acc).
 
         Parameters
@@ -187,7 +196,8 @@ class SegmentShaper(ZtdBlockBase):
         out["rotation"][:] = R.reshape(9)
         if self.kinematics is not None:
             try:
-                self._q = self.kinematics.ik(p, R, self._q)
+                q_warm = cast(np.ndarray, self._q)  # set: kinematics need q_warm
+                self._q = self.kinematics.ik(p, R, q_warm)
             except KinematicsError as exc:
                 self.message = f"step {self.n}: {exc}"
                 return StepStatus.ERROR

@@ -80,7 +80,7 @@ def check_t_acc(t_acc: float, t_n: float, T: float, *, allow_delay: bool = False
     return t_acc
 
 
-def check_planner_latency(latency) -> int:
+def check_planner_latency(latency: object) -> int:
     """Validate the planner latency L [steps]: a whole number, 0 <= L <= MAX_PLANNER_LATENCY."""
     if isinstance(latency, bool) or not isinstance(latency, (int, np.integer)):
         raise ZtdError(f"planner_latency = {latency!r}: it must be a whole number of steps")
