@@ -34,12 +34,17 @@ import re
 import shutil
 import tempfile
 from collections.abc import Mapping
-from typing import Any
+from collections.abc import Set as AbstractSet
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.contract import Port, StepStatus, port_dtype
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from fmpy.model_description import ModelDescription
 
 __all__ = ["FmuBlock", "FmuError", "fmu_ports", "port_type_of"]
 
@@ -125,7 +130,13 @@ def _parse_start(text, ptype: str, size: int):
     return tuple(vals)
 
 
-def fmu_ports(md, *, group_vectors: bool = True, pattern: str | None = None, sizes=None):
+def fmu_ports(
+    md: ModelDescription,
+    *,
+    group_vectors: bool = True,
+    pattern: str | None = None,
+    sizes: Mapping[str, int | np.integer] | None = None,
+) -> tuple[dict[str, list[_Var]], dict[str, list[_Var]], dict[str, tuple[str, ...]]]:
     """Input and output ports of a model description, with their feedthrough.
 
     Parameters
@@ -739,7 +750,12 @@ class FmuBlock:
         return st
 
     # ------------------------------------------------------------ contract
-    def prepare(self, connected=frozenset(), used=None, scheme: str = "gauss-seidel") -> None:
+    def prepare(
+        self,
+        connected: AbstractSet[str] = frozenset(),
+        used: AbstractSet[str] | None = None,
+        scheme: str = "gauss-seidel",
+    ) -> None:
         """Called by the master before reset: the inputs it drives, the outputs it reads.
 
         Inputs nobody drives keep the values pushed at initialisation, so they are not
@@ -761,7 +777,7 @@ class FmuBlock:
         skip = scheme == "gauss-seidel" and self._ft_n and not state_only_used
         self._read_after_step = self._pull_needed and not skip
 
-    def set_input(self, port: str, value) -> None:
+    def set_input(self, port: str, value: ArrayLike) -> None:
         """Copy a value into an input port (it reaches the FMU on the next evaluation)."""
         self.inputs[port][...] = value
 

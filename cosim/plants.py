@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cosim.plant_ports import (
     DEFAULT_FMU_PORTS,
@@ -31,6 +32,13 @@ from cosim.plant_ports import (
     parse_port_map,
 )
 from zts_fmu.contract import Block, Port, StepStatus
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+    from fmpy.model_description import ModelDescription
+
+    from cosim.master import Master
+    from cosim.scenario import Scenario
 
 __all__ = [
     "PlantError",
@@ -67,7 +75,7 @@ class Plant:
     kind = ""
     about_zero = False
 
-    def __init__(self, sc, h: float, q_start: np.ndarray, model) -> None:
+    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
         self.h = h
         self.q_start = np.asarray(q_start, dtype=float)
         self.model = model
@@ -76,7 +84,7 @@ class Plant:
     def make_block(self) -> Block:  # pragma: no cover - every kind overrides it
         raise NotImplementedError
 
-    def wire(self, m, q_ref: str, v_ff: str | None, a_ff: str | None) -> Wired:
+    def wire(self, m: Master, q_ref: str, v_ff: str | None, a_ff: str | None) -> Wired:
         """Add the plant (and its adapters) to master ``m``; connect the command signals.
 
         ``q_ref``, ``v_ff`` and ``a_ff`` are the 'block.port' outputs of the joint
@@ -114,7 +122,7 @@ class PythonRobotPlant(Plant):
 
     kind = "python"
 
-    def __init__(self, sc, h, q_start, model) -> None:
+    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
         super().__init__(sc, h, q_start, model)
         from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
         from modelica_like_models.flexible_robot import default_parameters
@@ -140,7 +148,7 @@ class LinearAxesPlant(Plant):
     kind = "linear"
     about_zero = True
 
-    def __init__(self, sc, h, q_start, model) -> None:
+    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
         super().__init__(sc, h, q_start, model)
         from modelica_like_models.axis import (
             TABLE_I_FREQ_HZ,
@@ -184,7 +192,9 @@ def check_fmu_ports(path: str, ports: dict[str, dict[str, str]]) -> dict[str, li
     return ports_against(md, ports, path)
 
 
-def ports_against(md, ports: dict[str, dict[str, str]], path: str) -> dict[str, list[str]]:
+def ports_against(
+    md: ModelDescription, ports: dict[str, dict[str, str]], path: str
+) -> dict[str, list[str]]:
     """:func:`check_fmu_ports` on a model description already read (fmpy's)."""
     by_name = {v.name: v for v in md.modelVariables}
     problems = []
@@ -211,7 +221,7 @@ def ports_against(md, ports: dict[str, dict[str, str]], path: str) -> dict[str, 
         names[sig] = got
     if problems:
 
-        def offered(causality):
+        def offered(causality: str) -> str:
             vs = [
                 f"{v.name}" + (f" [{v.unit}]" if v.unit else "")
                 for v in md.modelVariables
@@ -230,7 +240,9 @@ def ports_against(md, ports: dict[str, dict[str, str]], path: str) -> dict[str, 
 class _Scatter(Block):
     """A joint vector (n) to n scalar ports named after the FMU's variables, scaled."""
 
-    def __init__(self, name: str, names: list[str], scale: float, offset) -> None:
+    def __init__(
+        self, name: str, names: list[str], scale: float, offset: ArrayLike | None
+    ) -> None:
         n = len(names)
         super().__init__(
             name,
@@ -257,7 +269,9 @@ class _Scatter(Block):
 class _Gather(Block):
     """n scalar ports (the FMU's variables) to one joint vector, scaled to SI."""
 
-    def __init__(self, name: str, names: list[str], scale: float, offset) -> None:
+    def __init__(
+        self, name: str, names: list[str], scale: float, offset: ArrayLike | None
+    ) -> None:
         n = len(names)
         super().__init__(
             name,
@@ -294,7 +308,7 @@ class FmuPlant(Plant):
     kind = "fmu"
     about_zero = True
 
-    def __init__(self, sc, h, q_start, model) -> None:
+    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
         super().__init__(sc, h, q_start, model)
         if sc["plant.frequency_scale"] != 1.0 or sc["plant.damping_scale"] != 1.0:
             raise PlantError(
@@ -320,7 +334,7 @@ class FmuPlant(Plant):
             return FmuBlock(self.path, name="plant", pattern=r"^j(?P<i>\d+)_(?P<base>.+)$")
         return FmuBlock(self.path, name="plant", group_vectors=False)
 
-    def wire(self, m, q_ref, v_ff, a_ff) -> Wired:
+    def wire(self, m: Master, q_ref: str, v_ff: str | None, a_ff: str | None) -> Wired:
         if self.default_naming:
             self.ports = {
                 "q_ref": "q_ref",
@@ -337,10 +351,11 @@ class FmuPlant(Plant):
             scale = PLANT_SIGNALS[sig][2][self.port_map[sig]["unit"]]
             off = offset if sig in ("q_ref", "q_link") else None
             if PLANT_SIGNALS[sig][0] == "input":
-                if src[sig] is None:
+                source = src[sig]
+                if source is None:
                     continue
                 m.add(_Scatter(f"to_plant_{sig}", names, scale, off))
-                m.connect(src[sig], f"to_plant_{sig}.u")
+                m.connect(source, f"to_plant_{sig}.u")
                 for v in names:
                     m.connect(f"to_plant_{sig}.{v}", f"plant.{v}")
             else:
@@ -358,7 +373,7 @@ PLANTS: dict[str, type[Plant]] = {
 """Plant kind (scenario ``plant.kind``) -> the class that builds it."""
 
 
-def make_plant(sc, h: float, q_start, model) -> Plant:
+def make_plant(sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> Plant:
     """The scenario's plant object (``plant.kind`` looked up in PLANTS)."""
     kind = sc["plant.kind"]
     if kind not in PLANTS:  # the scenario checks first; this guards the Python API

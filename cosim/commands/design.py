@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING, Any
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
 from zts_fmu.checks import finite_positive
+
+if TYPE_CHECKING:
+    from zts_fmu.shaper import Shaper
 
 __all__ = ["register", "run", "add_design_options", "shaper_from_args", "KINDS"]
 
@@ -71,7 +75,9 @@ def add_design_options(parser: argparse.ArgumentParser, *, shaper_flag: bool = F
     )
 
 
-def shaper_from_args(args: argparse.Namespace, kind: str | None = None):
+def shaper_from_args(
+    args: argparse.Namespace, kind: str | None = None
+) -> tuple[Shaper, dict[str, Any]]:
     """Design the shaper the parsed flags ask for.
 
     Parameters
@@ -131,7 +137,7 @@ def shaper_from_args(args: argparse.Namespace, kind: str | None = None):
     return d.shaper, d.to_dict()
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `zts design` to the dispatcher."""
     p = subparsers.add_parser(
         "design",

@@ -25,7 +25,7 @@ from zts_fmu.checks import finite_positive
 __all__ = ["register", "run"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `zts fmu build` to the dispatcher."""
     p = subparsers.add_parser(
         "build",

@@ -12,6 +12,7 @@ problems and that largest deviation.
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
@@ -27,7 +28,7 @@ from modelica_like_models.plant_fmu import (  # re-exported: callers import them
 __all__ = ["register", "run", "build_plant_fmu", "run_plant_fmu", "move_inputs"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "build-plant",
         help="build the linear Table I plant as an FMU",
@@ -61,7 +62,7 @@ def _python_outputs(sys_c, inputs, h):
     return out
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
     from fmpy.validation import validate_fmu
 

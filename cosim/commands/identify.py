@@ -27,12 +27,21 @@ a fit that contradicts its FFT peak or has a damping above 0.3 is rejected), for
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from modelica_like_models.tracker import TrackerTrace
+    from zts_fmu.identification import IdentificationResult, Mode
 
 __all__ = ["register", "run", "read_trace", "simulate"]
 
@@ -42,7 +51,7 @@ MAX_POSES = 1000  # each pose simulates a move: keep a run within minutes
 SIMULATE_DEFAULTS = {"plant": "linear", "poses": 10, "noise": 5e-5, "seed": 0}
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "identify",
         help="identify vibration modes per joint from a TCP trace (or simulate one)",
@@ -68,7 +77,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def read_trace(path: str):
+def read_trace(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Read a trace CSV: (t [s], p (m, 3) [m], q_start (6,) [rad]).
 
     Raises
@@ -146,7 +155,13 @@ def _truth_linear():
     ]
 
 
-def simulate(plant: str, poses: int, noise_m: float, seed: int, progress=None):
+def simulate(
+    plant: str,
+    poses: int,
+    noise_m: float,
+    seed: int,
+    progress: Callable[[str], object] | None = None,
+) -> tuple[list[list[Mode]], tuple[list[TrackerTrace], list[IdentificationResult]] | None]:
     """Identify modes over ``poses`` simulated measurements.
 
     Returns
@@ -250,7 +265,7 @@ def _plot(path, figure7, per_pose, title) -> None:
     plt.close(fig)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from zts_fmu.errors import ZtsError
@@ -278,13 +293,13 @@ def run(args) -> int:
     if args.plot:
         check_out_file("--plot", args.plot, ".png")
 
-    def log(msg) -> None:
+    def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     if args.simulate:
-        per_pose, (traces, results) = simulate(
-            args.plant, args.poses, args.noise, args.seed, progress=log
-        )
+        per_pose, first = simulate(args.plant, args.poses, args.noise, args.seed, progress=log)
+        assert first is not None  # --poses >= 1
+        traces, results = first
         spread = mode_spread(per_pose)
         out = {
             "plant": args.plant,

@@ -11,6 +11,7 @@ interrupt, ``zts sweep --resume DIR`` runs only the missing points.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -23,7 +24,7 @@ __all__ = ["register", "run"]
 _TABLES = {"csv": "sweep.csv", "npz": "sweep.npz", "heatmap": "heatmap.png"}  # beside the store
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sweep``."""
     p = subparsers.add_parser(
         "sweep",
@@ -215,7 +216,7 @@ def _p95(values):
     return p if np.isfinite(p) else None
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run the sweep; exit 0 (also when some points failed: they are in the table)."""
     import functools
 
