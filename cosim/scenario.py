@@ -231,13 +231,15 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "can": {
         "enabled": (_bool, False),
         "bitrate": (_float(0.0), 1_000_000.0),
-        "fd": (_bool, False),
+        "fd": (_bool, True),
         "data_bitrate": (_float(0.0, allow_zero=True), 0.0),
         "faults": (_str(), ""),
         "seed": (_int(0), 0),
         "strict_load": (_bool, False),
         "velocity_feedforward": (_bool, True),
         "acceleration_feedforward": (_bool, True),
+        "rate_hz": (_float(0.0, allow_zero=True), 500.0),
+        "wire_timing": (_bool, True),
     },
     "tracker": {
         "noise_mm": (_float(0.0, allow_zero=True), 0.02),

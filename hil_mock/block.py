@@ -18,8 +18,26 @@ drives' demands at t_n. On a clean bus
 
 The output q_ref depends on the inputs q_ref, q_actual and qd_actual at the same step
 (feedthrough); the plant's outputs depend
-on its state only, so the loop plant -> block -> plant has no algebraic loop. One SYNC per
-step: the step h must equal the block's cycle period.
+on its state only, so the loop plant -> block -> plant has no algebraic loop.
+
+The CAN cycle T is the step h (one SYNC a step) or a whole number m of steps (T = m h,
+``cycle_period_s``): the cycle runs at the steps n = k m with the inputs of that step;
+at the steps between SYNCs each drive's position demand goes on from what it latched
+along its own velocity and acceleration demand, a second-order hold (CSP leaves the
+drive's interpolation between SYNCs to the drive; with feedforward these are the offsets
+0x60B1 and 0x2001 that came with the target, without, the slope between targets):
+
+    q_out(t_k + j h) = q_k + v_k j h + a_k (j h)^2 / 2,   v_out = v_k + a_k j h,
+    a_out = a_k,   j = 1 .. m - 1
+
+exact for setpoints that are quadratic over the cycle; otherwise within
+max|d^3 q / dt^3| ((m - 1) h)^3 / 6 of them. A drive stopping on its ramp (quick stop,
+fault reaction) stops there, at rest, instead of running on.
+
+With ``wire_timing`` the bus takes the time its bits take (hil_mock.system): a cycle's
+RPDOs and SYNC queue and arbitrate during its bus period [t_n, t_n + T), a target whose
+SYNC is not in by t_n + T is not the demand of step n, and the drives react to late and
+missing frames as they do on a real bus.
 """
 
 from __future__ import annotations
@@ -53,6 +71,9 @@ class CanServoBlock(Block):
     faults : str (fault SPEC) or None
     seed : int, seed of the fault decisions
     bitrate, fd, data_bitrate : bus model of the frame log (see CanServoSystem)
+    cycle_period_s : float or None, CAN cycle (SYNC period) [s], a whole number of steps
+        h (default h: one SYNC a step)
+    wire_timing : bool, the bus takes the frames' bit times (see CanServoSystem)
     servo_substeps : int >= 1, drive servo ticks per cycle
     velocity_feedforward : bool, send the input ``v_ff`` over the bus as the drives' velocity
         offset 0x60B1 (a second RPDO per drive); the output ``v_ff`` is then the input
@@ -96,10 +117,20 @@ class CanServoBlock(Block):
         servo_substeps: int = 4,
         velocity_feedforward: bool = False,
         acceleration_feedforward: bool = False,
+        cycle_period_s: float | None = None,
+        wire_timing: bool = False,
     ) -> None:
         if not isinstance(axes, int) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
         finite_positive(h, "cycle period h", CanConfigError, "s")
+        period = float(h) if cycle_period_s is None else cycle_period_s
+        finite_positive(period, "CAN cycle period", CanConfigError, "s")
+        m = round(period / h)
+        if m < 1 or abs(m * h - period) > 1e-9 * period:
+            raise CanConfigError(
+                f"CAN cycle period {period!r} s must be a whole number of steps h = {h!r} s"
+            )
+        self.steps_per_cycle = m
         q0 = np.zeros(axes) if q0 is None else np.asarray(q0, dtype=float).reshape(-1)
         if q0.size != axes or not np.all(np.isfinite(q0)):
             raise CanConfigError(f"q0 must be {axes} finite joint positions [rad], got {q0!r}")
@@ -129,8 +160,10 @@ class CanServoBlock(Block):
         self.axes = axes
         self.h = float(h)
         self.q0 = q0
+        self.period_s = m * self.h
         self._options: dict[str, Any] = dict(
-            period_s=self.h,
+            period_s=self.period_s,
+            wire_timing=wire_timing,
             faults=faults,
             seed=seed,
             bitrate=bitrate,
@@ -152,13 +185,26 @@ class CanServoBlock(Block):
         self._done = -1
         self._events_seen = 0
 
-    def _write_outputs(self) -> None:
+    def _write_outputs(self, dt: float = 0.0) -> None:
+        """The drives' demands, ``dt`` [s] after the last cycle (second-order hold)."""
         s = self.system
         assert s is not None  # reset() made it
-        self.outputs["q_ref"][...] = s.demands_rad()
-        self.outputs["v_ff"][...] = s.demand_velocities_rad_s()
-        self.outputs["a_ff"][...] = s.demand_accelerations_rad_s2()
-        self.outputs["enabled"][...] = [d.state == "OPERATION ENABLED" for d in s.drives]
+        q = np.asarray(s.demands_rad())
+        v = np.asarray(s.demand_velocities_rad_s())
+        a = np.asarray(s.demand_accelerations_rad_s2())
+        enabled = np.array([d.state == "OPERATION ENABLED" for d in s.drives])
+        if dt > 0.0:
+            tau = np.full(q.shape, dt)
+            # a ramp to rest (not enabled: quick stop, fault reaction) ends at v = 0
+            stopping = ~enabled & (a * v < 0.0)
+            tau[stopping] = np.minimum(dt, -v[stopping] / a[stopping])
+            q = q + v * tau + 0.5 * a * tau * tau
+            v = v + a * tau
+            a = np.where(stopping & (tau < dt), 0.0, a)
+        self.outputs["q_ref"][...] = q
+        self.outputs["v_ff"][...] = v
+        self.outputs["a_ff"][...] = a
+        self.outputs["enabled"][...] = enabled
 
     def reset(self) -> None:
         """Fresh bus, drives and master; bring-up to OPERATION ENABLED at t = 0."""
@@ -177,9 +223,14 @@ class CanServoBlock(Block):
         if n == self._done:
             return
         self.system.set_actual(self.inputs["q_actual"], self.inputs["qd_actual"])
+        m = self.steps_per_cycle
+        if n % m:
+            self._done = n
+            self._write_outputs((n % m) * self.h)
+            return
         dq_d = self.inputs["v_ff"] if self.velocity_feedforward else None
         ddq_d = self.inputs["a_ff"] if self.acceleration_feedforward else None
-        self.system.cycle(n, self.inputs["q_ref"], dq_d, ddq_d)
+        self.system.cycle(n // m, self.inputs["q_ref"], dq_d, ddq_d)
         self._done = n
         self._write_outputs()
 
@@ -209,6 +260,12 @@ class CanServoBlock(Block):
         """Frames since the last drain, then forgotten by the block: a long run that streams
         them to a log calls this every so often and keeps memory bounded."""
         return [] if self.system is None else self.system.drain_frames()
+
+    def wire_summary(self) -> dict | None:
+        """The wire model's figures since reset (``CanServoSystem.wire_summary``), None
+        without ``wire_timing`` or before reset."""
+        s = self.system
+        return None if s is None or s.wire is None else s.wire_summary()
 
     def events(self) -> list[dict]:
         """The run's events ({"t", "node", "kind", "detail"})."""

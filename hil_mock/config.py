@@ -2,11 +2,19 @@
 scenario's ``[can]`` section), it gives the block's options and the bus-load verdict.
 
 Keys (all optional): ``bitrate`` [bit/s] (default 1e6), ``fd`` (CAN FD with bit-rate
-switch), ``data_bitrate`` [bit/s] (FD data phase; 0 or absent: 5e6), ``faults`` (a fault
-SPEC, "" for none), ``seed``, ``strict_load`` (a bus load above 100 % is an error),
-``velocity_feedforward`` and ``acceleration_feedforward`` (the PDO layout: a second RPDO
-per axis with 0x60B1, and 0x2001 in it). The cycle is the co-simulation step: one SYNC a
-step.
+switch, default true), ``data_bitrate`` [bit/s] (FD data phase; 0 or absent: 5e6),
+``rate_hz`` (the CAN cycle, SYNC rate [Hz], a whole number of co-simulation steps; default
+500; 0: one SYNC a step), ``wire_timing`` (the bus takes the frames' bit times, frames
+queue and arbitrate; default true), ``faults`` (a fault SPEC, "" for none), ``seed``,
+``strict_load`` (a bus load above 100 % is an error), ``velocity_feedforward`` and
+``acceleration_feedforward`` (the PDO layout: a second RPDO per axis with 0x60B1, and
+0x2001 in it).
+
+The defaults fit: 6 axes with both offsets (25 frames a cycle) at 500 Hz on CAN FD at
+1 / 5 Mbit/s load the bus to 67.5 %, below the 70 % warning level; the plant steps at
+1 kHz and the drives hold their demand between SYNCs to second order
+(hil_mock.block). One SYNC a millisecond fits no single bus with this layout (classic
+1 Mbit/s: 313 %, CAN FD 1 / 8 Mbit/s: 115 %).
 """
 
 from __future__ import annotations
@@ -30,7 +38,11 @@ _KEYS = (
     "strict_load",
     "velocity_feedforward",
     "acceleration_feedforward",
+    "rate_hz",
+    "wire_timing",
 )
+
+DEFAULT_RATE_HZ = 500.0  # with CAN FD 1 / 5 Mbit/s: 67.5 % for 6 axes with both offsets
 
 
 @dataclass(frozen=True)
@@ -38,15 +50,25 @@ class CanConfig:
     """A checked CAN bus configuration (see the module docstring for the keys)."""
 
     bitrate: float = 1_000_000.0
-    fd: bool = False
+    fd: bool = True
     data_bitrate: float | None = None
     faults: str = ""
     seed: int = 0
     strict_load: bool = False
     velocity_feedforward: bool = True
     acceleration_feedforward: bool = True
+    rate_hz: float | None = DEFAULT_RATE_HZ
+    wire_timing: bool = True
 
     def __post_init__(self) -> None:
+        if self.rate_hz is not None and not (
+            isinstance(self.rate_hz, int | float)
+            and math.isfinite(self.rate_hz)
+            and self.rate_hz > 0
+        ):
+            raise CanConfigError(
+                f"can.rate_hz = {self.rate_hz!r}: expected a rate > 0 Hz (0: one SYNC a step)"
+            )
         if not (isinstance(self.bitrate, int | float) and math.isfinite(self.bitrate)):
             raise CanConfigError(f"can.bitrate = {self.bitrate!r}: expected a number [bit/s]")
         if self.bitrate <= 0:
@@ -80,11 +102,19 @@ class CanConfig:
         data = values.get("data_bitrate") or None  # 0: the FD default
         kw = {k: values[k] for k in _KEYS if k in values and k not in ("enabled",)}
         kw["data_bitrate"] = data
+        if "rate_hz" in values:
+            kw["rate_hz"] = values["rate_hz"] if values["rate_hz"] != 0 else None  # 0: a step
         return cls(**kw)
+
+    def cycle_rate(self, step_rate_hz: float) -> float:
+        """The SYNC rate [Hz] on a co-simulation stepping at ``step_rate_hz``."""
+        return step_rate_hz if self.rate_hz is None else float(self.rate_hz)
 
     def block_options(self) -> dict:
         """Keyword arguments of ``hil_mock.block.CanServoBlock``."""
         return {
+            "cycle_period_s": None if self.rate_hz is None else 1.0 / self.rate_hz,
+            "wire_timing": self.wire_timing,
             "bitrate": self.bitrate,
             "fd": self.fd,
             "data_bitrate": self.data_bitrate,
@@ -94,8 +124,9 @@ class CanConfig:
             "acceleration_feedforward": self.acceleration_feedforward,
         }
 
-    def load(self, axes: int, rate_hz: float) -> BusLoad:
-        """The modelled bus load of ``axes`` drives at ``rate_hz``.
+    def load(self, axes: int, step_rate_hz: float) -> BusLoad:
+        """The modelled bus load of ``axes`` drives on a co-simulation stepping at
+        ``step_rate_hz`` (the SYNC rate is ``rate_hz``, or the step rate where it is unset).
 
         Raises
         ------
@@ -104,7 +135,7 @@ class CanConfig:
         """
         return bus_load(
             axes,
-            rate_hz,
+            self.cycle_rate(step_rate_hz),
             self.bitrate,
             fd=self.fd,
             data_bitrate=self.data_bitrate,

@@ -11,6 +11,23 @@ frame logs. One cycle at t_n:
        targets, answer with their TPDOs -> master collects them
     3. drives tick (heartbeats, supervision, ramps); master supervises and decides
 
+With ``wire_timing`` the bus takes the time its bits take (``hil_mock.wire.BusWire``):
+frames wait in their sender's transmit queue, win the bus by identifier, occupy it for
+their worst-case bit time and reach the receivers at their end of frame, which is the
+time every receiver and the frame log see. Cycle n then covers the bus period
+[t_n, t_n + T):
+
+    1. delayed frames due by t_n are queued; scheduled drive faults fire
+    2. the master queues its RPDOs and the SYNC at t_n; the bus runs to the deadline
+       t_n + T: each drive latches its target when the SYNC ends and queues its TPDOs
+    3. at t_n + T the drives tick and the master supervises: feedback not in by then is
+       late (it is counted, and the master reacts as to any late frame), frames still
+       queued wait on into the next cycle
+
+Bring-up (NMT, SDO) precedes the run and is delivered at once at t = 0. On a bus that
+carries the cycle, the demands are those of the ideal bus; over 100 % load the queues
+grow by the excess every cycle. As the rest of virtual time, this is deterministic.
+
 Real time (``hil_mock.timing.run_realtime``): python-can Notifier threads deliver frames,
 a drive thread ticks every millisecond, the master cycles on the wall clock.
 """
@@ -20,9 +37,12 @@ from __future__ import annotations
 import threading
 import time
 import uuid
+from array import array
+from functools import partial
 
 import can
 import canopen
+import numpy as np
 
 from hil_mock.busmodel import bus_load
 from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
@@ -30,8 +50,8 @@ from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
 from hil_mock.master import Cia402Master, interpolation_period
-from hil_mock.od import COUNTS_PER_RAD
-from hil_mock.wire import CopyingVirtualBus, FrameLog, FrameRecord, InjectingBus
+from hil_mock.od import COUNTS_PER_RAD, SYNC_COB_ID, TPDO_MAPPING
+from hil_mock.wire import BusWire, CopyingVirtualBus, FrameLog, FrameRecord, InjectingBus
 from zts_fmu.checks import finite_positive
 
 __all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
@@ -97,6 +117,8 @@ class CanServoSystem:
         elsewhere (``zts can drives``, a user's rack) with node ids 1..axes; real time
         only, and no drive_fault rules (those drives are not here)
     bus_channel : str or None, that interface's channel
+    wire_timing : bool, virtual time only: the bus takes each frame's bit time, frames
+        queue and arbitrate (see the module docstring); False: every frame at once
 
     Raises
     ------
@@ -124,6 +146,7 @@ class CanServoSystem:
         channel: str | None = None,
         interface: str | None = None,
         bus_channel: str | None = None,
+        wire_timing: bool = False,
     ) -> None:
         if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
@@ -150,9 +173,26 @@ class CanServoSystem:
                 f"interface {interface!r}: drives on another bus run on the wall clock, "
                 "give realtime=True"
             )
+        if wire_timing and realtime:
+            raise CanConfigError(
+                "wire_timing models the bus in virtual time; a real-time run has its own bus"
+            )
         self.axes = axes
         self.period_s = float(period_s)
         self.realtime = realtime
+        self.wire = (
+            BusWire(bitrate, fd=fd, data_bitrate=self.load.data_bitrate if fd else None)
+            if wire_timing
+            else None
+        )
+        self._cycle_n = 0
+        self._cycles_run = 0
+        self._answering: int | None = None  # the cycle whose SYNC the drives answer now
+        self._feedback_in: dict[int, list] = {}  # cycle -> [TPDOs in, last end of frame]
+        self._feedback_latency = array("d")  # per cycle with all TPDOs in: last end - t_n [s]
+        self._sync_latency = array("d")  # per SYNC: its end of frame - t_n [s]
+        self._complete: set[int] = set()  # cycles whose TPDOs were all in by t_n + T
+        self.late_cycles = 0  # cycles whose TPDOs were not all in by t_n + T
         self.interface = interface
         self.rules = (
             parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
@@ -195,12 +235,21 @@ class CanServoSystem:
             self.master_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
             self.rack_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
         after = None if realtime else self._auto_pump
+        transmit = self._transmit if wire_timing else None
         self.master_net = canopen.Network()
         self.master_net.bus = InjectingBus(
-            self.master_bus, self.clock, self.log, self.injector, after, sender=MASTER_ID
+            self.master_bus,
+            self.clock,
+            self.log,
+            self.injector,
+            after,
+            sender=MASTER_ID,
+            transmit=transmit,
         )
         self.rack_net = canopen.Network()
-        self.rack_net.bus = InjectingBus(self.rack_bus, self.clock, self.log, self.injector, None)
+        self.rack_net.bus = InjectingBus(
+            self.rack_bus, self.clock, self.log, self.injector, None, transmit=transmit
+        )
         drive_count = 0 if interface is not None else axes
         self.drives = [
             Cia402Drive(
@@ -208,7 +257,9 @@ class CanServoSystem:
                 servo_substeps=servo_substeps,
                 initial_position_counts=round(q0[i] * COUNTS_PER_RAD),
                 events=self.events,
-                sync_late_factor=1.5 if realtime else 0.5,
+                # virtual time ticks the drives right after SYNC; with the wire at the
+                # cycle's deadline, up to one period after it
+                sync_late_factor=1.5 if realtime else (1.0 if wire_timing else 0.5),
                 # a Python process on a shared machine stalls for milliseconds now and
                 # then: in real time, supervise over 10 periods instead of 2.5
                 sync_loss_periods=10.0 if realtime else 2.5,
@@ -279,6 +330,43 @@ class CanServoSystem:
         finally:
             self._pumping = False
 
+    def _transmit(self, ibus: InjectingBus, msg: can.Message, t: float) -> None:
+        """Wire model: a frame sent at t [s] joins its sender's transmit queue (bring-up,
+        outside the cycles, is delivered at once)."""
+        if self._auto or self.wire is None:
+            ibus.deliver(msg, t)
+            return
+        cob = msg.arbitration_id
+        node = ibus.sender if ibus.sender is not None else cob & 0x7F
+        tag = None
+        if ibus.sender == MASTER_ID and cob == SYNC_COB_ID:
+            tag = ("sync", self._cycle_n)
+        elif ibus.sender is None and self._answering is not None and 0x180 <= cob < 0x500:
+            tag = ("tpdo", self._answering)
+        self.wire.queue(node, t, msg, partial(self._end_of_frame, ibus), tag)
+
+    def _end_of_frame(self, ibus: InjectingBus, start: float, end: float, msg, tag) -> None:
+        """Wire model: ``msg`` has left the bus at ``end`` [s]: its receivers get it now."""
+        self.t = end
+        kind, n = tag if tag is not None else (None, 0)
+        if kind == "sync":
+            self._sync_latency.append(end - n * self.period_s)
+            self._answering = n
+        try:
+            ibus.deliver(msg, end)
+            self._pump()
+        finally:
+            self._answering = None
+        if kind == "tpdo":
+            got = self._feedback_in.setdefault(n, [0, end])
+            got[0] += 1
+            got[1] = end
+            if got[0] == self.axes * len(TPDO_MAPPING):
+                del self._feedback_in[n]
+                self._feedback_latency.append(end - n * self.period_s)
+                if end <= (n + 1) * self.period_s + 1e-12:
+                    self._complete.add(n)  # in by its deadline
+
     def release_and_fire(self, t: float) -> None:
         """Put delayed frames due by t [s] on the wire and fire scheduled drive faults."""
         for bus, msg in self.injector.due(t):
@@ -334,6 +422,8 @@ class CanServoSystem:
                 "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
             )
         self.t = n * self.period_s
+        self._cycle_n = n
+        self._cycles_run += 1
         self._auto = False
         try:
             self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
@@ -360,6 +450,19 @@ class CanServoSystem:
                 for d, a in zip(self.drives, accelerations_rad_s2, strict=True)
             }
         self.master.send_cycle(targets, velocities, accelerations)
+        if self.wire is not None:
+            n = self._cycle_n
+            deadline = (n + 1) * self.period_s
+            self.wire.run_until(deadline)
+            self.t = deadline
+            if n in self._complete:
+                self._complete.discard(n)
+            else:
+                self.late_cycles += 1
+            for d in self.drives:
+                d.tick(deadline)
+            self.master.end_cycle(deadline)
+            return
         self._pump()
         for d in self.drives:
             d.tick(self.t)
@@ -413,11 +516,39 @@ class CanServoSystem:
             "discarded_rpdo": sum(sum(d.discarded_rpdo.values()) for d in self.drives),
             "emcy": self.master.emcy_count,
             "bus_load": self.load.to_dict(),
+            "wire": None if self.wire is None else self.wire_summary(),
             "frames": len(self.log),
             "faults_injected": self.injector.summary(),
             "events": self.events.as_list(),
             "final_states": self.final_states(),
         }
+
+    def wire_summary(self) -> dict:
+        """Wire model figures: the bus's own (frames, busy time, queueing delay, backlog,
+        frames still pending), the measured load over the cycles run, SYNC latency (its end
+        of frame after the cycle start) and feedback latency (the last TPDO answering a
+        SYNC, after that cycle's start) [s], and the cycles whose feedback missed t_n + T.
+
+        Raises
+        ------
+        CanConfigError
+            Without ``wire_timing``.
+        """
+        if self.wire is None:
+            raise CanConfigError("wire_summary needs a CanServoSystem with wire_timing=True")
+        out = self.wire.stats().to_dict()
+        cycles = self._cycles_run
+        out["measured_load"] = out["busy_s"] / (max(cycles, 1) * self.period_s)
+        for name, values in (
+            ("sync_latency", self._sync_latency),
+            ("feedback_latency", self._feedback_latency),
+        ):
+            v = np.frombuffer(values, dtype=float) if len(values) else np.zeros(0)
+            out[f"{name}_max_s"] = float(v.max()) if v.size else float("nan")
+            out[f"{name}_p99_s"] = float(np.percentile(v, 99)) if v.size else float("nan")
+        out["late_cycles"] = self.late_cycles
+        out["cycles_without_all_feedback"] = cycles - len(self._feedback_latency)
+        return out
 
     def close(self) -> None:
         """Stop threads and release the buses (idempotent)."""

@@ -1,4 +1,5 @@
-"""The wire between canopen and python-can: fault injection on send and the frame log.
+"""The wire between canopen and python-can: fault injection on send, the frame log, and
+the bus's timing in virtual time.
 
 canopen's Network sends through ``network.bus.send``; an ``InjectingBus`` stands in for
 that bus, decides each frame's fate with the run's FaultInjector, writes what really goes
@@ -10,13 +11,30 @@ time: the cycle time t_n; real time: seconds since the start) and keeps them in 
 order. It also sums each frame's worst-case bus time from the busmodel (the virtual bus
 has no bit rate), so the load a run really put on the wire can be compared with the
 model. Records are ``(t, id, flags, dlc, data)`` after can_msgs/Frame.
+
+``BusWire`` is the wire in virtual time: python-can's virtual bus hands a frame to its
+receivers at once, so there each frame instead waits in its sender's transmit queue, wins
+the bus by arbitration, occupies it for its worst-case bit time (``busmodel.frame_time``:
+the bit count of the bus model, stuffing included, at the nominal and, for CAN FD, the
+data bit rate) and reaches the receivers at its end of frame:
+
+    start_k = max(bus free, earliest ready head),  winner = lowest identifier among the
+    queue heads ready at start_k (non-preemptive),  end_k = start_k + bits_k / bit rate
+
+Each node's queue is first in, first out (as python-can's and SocketCAN's send queues
+are): arbitration is between nodes, so the master's RPDOs keep their place before the
+SYNC that latches them. With the frame log's records stamped at end of frame, a frame's
+queueing delay is start_k - ready_k.
 """
 
 from __future__ import annotations
 
+import itertools
 import queue
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from typing import NamedTuple
 
 import can
@@ -36,6 +54,9 @@ __all__ = [
     "frame_message",
     "InjectingBus",
     "CopyingVirtualBus",
+    "BusWire",
+    "WireStats",
+    "arbitration_key",
 ]
 
 FLAG_EXTENDED = 1
@@ -209,6 +230,9 @@ class InjectingBus:
         deliver frames synchronously, so an SDO request is answered before canopen waits)
     sender : int or None, node id of the one node sending here (the master); None when
         the sender is the drive named by each frame's COB-ID
+    transmit : callable (bus, msg, t) or None, where a frame goes instead of straight onto
+        python-can (virtual time with the wire model: into a ``BusWire`` queue, which calls
+        ``deliver`` at its end of frame)
     """
 
     def __init__(
@@ -219,7 +243,9 @@ class InjectingBus:
         injector=None,
         after_send=None,
         sender: int | None = None,
+        transmit: Callable[[InjectingBus, can.Message, float], None] | None = None,
     ):
+        self.transmit = transmit
         self.bus = bus
         self.sender = sender
         self.clock = clock
@@ -230,7 +256,15 @@ class InjectingBus:
         self.channel_info = getattr(bus, "channel_info", "virtual")
 
     def wire(self, msg: can.Message, t: float) -> None:
-        """Put ``msg`` on the wire now: log it and hand it to python-can."""
+        """Put ``msg`` on the wire at t [s]: log it and hand it to python-can (with a
+        ``transmit`` hook: hand it to that, a copy of its bytes, to be delivered later)."""
+        if self.transmit is not None:
+            self.transmit(self, _snapshot(msg), t)
+            return
+        self.deliver(msg, t)
+
+    def deliver(self, msg: can.Message, t: float) -> None:
+        """Log ``msg`` at t [s] and hand it to python-can's bus (its receivers get it now)."""
         self.log.append(t, msg)
         self.bus.send(msg)
 
@@ -279,3 +313,168 @@ def _snapshot(msg: can.Message) -> can.Message:
         bitrate_switch=msg.bitrate_switch,
         error_state_indicator=msg.error_state_indicator,
     )
+
+
+def arbitration_key(can_id: int, extended: bool = False, remote: bool = False) -> tuple:
+    """The order in which frames win arbitration (lower wins), bit by bit as on the wire.
+
+    The 11 base identifier bits first; then a standard frame (RTR / IDE dominant) before
+    an extended one with the same base (SRR / IDE recessive); then the 18 extension bits;
+    a data frame before a remote frame of the same identifier (RTR recessive).
+
+    >>> sorted([0x181, 0x080, 0x701, 0x201], key=arbitration_key)
+    [128, 385, 513, 1793]
+    """
+    if extended:
+        return (can_id >> 18, 1, can_id & 0x3FFFF, int(remote))
+    return (can_id, 0, 0, int(remote))
+
+
+class WireStats(NamedTuple):
+    """What the wire did: frames sent, bus time busy [s], queueing delay (start of frame
+    minus ready time) largest and summed [s], most frames waiting at once, frames still
+    waiting or on the wire."""
+
+    frames: int
+    busy_s: float
+    max_queue_delay_s: float
+    total_queue_delay_s: float
+    max_backlog: int
+    pending: int
+
+    def to_dict(self) -> dict:
+        d = self._asdict()
+        d["mean_queue_delay_s"] = self.total_queue_delay_s / self.frames if self.frames else 0.0
+        return d
+
+
+class BusWire:
+    """A CAN bus in virtual time: transmit queues, arbitration, bit time, end-of-frame
+    delivery (see the module docstring for the rule).
+
+    Parameters
+    ----------
+    bitrate : float > 0, nominal bit rate [bit/s]
+    fd : bool, CAN FD frames with bit-rate switch
+    data_bitrate : float >= bitrate or None, FD data-phase bit rate [bit/s]
+
+    Examples
+    --------
+    Three frames ready at once go out in identifier order, each after the one before:
+
+    >>> import can
+    >>> w, got = BusWire(1e6), []
+    >>> for node, cob in ((1, 0x181), (127, 0x080), (2, 0x182)):
+    ...     w.queue(node, 0.0, can.Message(arbitration_id=cob, data=b"\\0" * 8,
+    ...                                    is_extended_id=False),
+    ...             lambda s, e, m, tag: got.append((hex(m.arbitration_id), round(e * 1e6))))
+    >>> w.run_until(1.0); got
+    [('0x80', 135), ('0x181', 270), ('0x182', 405)]
+    """
+
+    def __init__(self, bitrate: float, fd: bool = False, data_bitrate: float | None = None):
+        frame_time(0, bitrate, fd=fd, data_bitrate=data_bitrate)  # checks the rates
+        self.bitrate = float(bitrate)
+        self.fd = fd
+        self.data_bitrate = data_bitrate
+        self._queues: dict[int, deque] = {}
+        self._durations: dict[tuple[int, bool], float] = {}
+        self._seq = itertools.count()
+        self._free_at = 0.0  # the bus is idle from here on
+        self._on_wire: tuple | None = None  # (start, end, item): started, not yet ended
+        self._waiting = 0
+        self._frames = 0
+        self._busy = 0.0
+        self._max_delay = 0.0
+        self._total_delay = 0.0
+        self._max_backlog = 0
+
+    def duration(self, msg: can.Message) -> float:
+        """The time ``msg`` occupies the bus [s] (the bus model's worst-case bits)."""
+        key = (len(msg.data), msg.is_extended_id)
+        d = self._durations.get(key)
+        if d is None:
+            d = self._durations[key] = frame_time(
+                len(msg.data),
+                self.bitrate,
+                fd=self.fd,
+                data_bitrate=self.data_bitrate,
+                extended=msg.is_extended_id,
+            )
+        return d
+
+    def queue(
+        self,
+        node: int,
+        ready: float,
+        msg: can.Message,
+        deliver: Callable[[float, float, can.Message, object], None],
+        tag: object = None,
+    ) -> None:
+        """Put ``msg`` into ``node``'s transmit queue, ready at ``ready`` [s]; at its end of
+        frame ``deliver(start, end, msg, tag)`` is called."""
+        q = self._queues.get(node)
+        if q is None:
+            q = self._queues[node] = deque()
+        q.append((ready, next(self._seq), msg, deliver, tag))
+        self._waiting += 1
+        self._max_backlog = max(self._max_backlog, self._waiting)
+
+    def pending(self) -> int:
+        """Frames waiting in a queue or on the wire."""
+        return self._waiting + (self._on_wire is not None)
+
+    def _arbitrate(self) -> tuple[float, deque] | None:
+        """The next start of frame and the queue whose head wins it, None if all are empty."""
+        heads = [q for q in self._queues.values() if q]
+        if not heads:
+            return None
+        start = max(self._free_at, min(q[0][0] for q in heads))
+        ready = [q for q in heads if q[0][0] <= start + 1e-12]
+        winner = min(
+            ready,
+            key=lambda q: (
+                arbitration_key(
+                    q[0][2].arbitration_id, q[0][2].is_extended_id, q[0][2].is_remote_frame
+                ),
+                q[0][1],
+            ),
+        )
+        return start, winner
+
+    def run_until(self, limit: float) -> None:
+        """Let the bus run to time ``limit`` [s]: every frame whose end of frame is at or
+        before it is delivered, in wire order; a frame started before ``limit`` and still
+        on the wire finishes in a later call (no frame is preempted)."""
+        while True:
+            if self._on_wire is None:
+                nxt = self._arbitrate()
+                if nxt is None or nxt[0] >= limit - 1e-12:
+                    return  # a frame starting at the limit competes with frames queued then
+                start, q = nxt
+                item = q.popleft()
+                self._waiting -= 1
+                end = start + self.duration(item[2])
+                self._on_wire = (start, end, item)
+                delay = start - item[0]
+                self._total_delay += delay
+                self._max_delay = max(self._max_delay, delay)
+            start, end, item = self._on_wire
+            if end > limit + 1e-12:
+                return
+            self._on_wire = None
+            self._free_at = end
+            self._frames += 1
+            self._busy += end - start
+            item[3](start, end, item[2], item[4])
+
+    def stats(self) -> WireStats:
+        """The figures so far."""
+        return WireStats(
+            self._frames,
+            self._busy,
+            self._max_delay,
+            self._total_delay,
+            self._max_backlog,
+            self.pending(),
+        )

@@ -282,6 +282,7 @@ def run_demo(args) -> int:
         velocity_feedforward=args.velocity_feedforward,
         interface=args.interface,
         bus_channel=args.channel,
+        wire_timing=not args.realtime,  # virtual time: frames take their bit time
     )
     # warn once the system and its faults are checked: a bad value is then the only line
     for rule in rules:
@@ -324,6 +325,8 @@ def run_demo(args) -> int:
         "faults_injected": out["faults_injected"],
     }
     result["discarded_rpdo"] = out["discarded_rpdo"]
+    if out.get("wire") is not None:
+        result["wire"] = out["wire"]  # virtual time: what the modelled wire did
     for extra in ("cost_per_cycle_us", "feedback_p99_us", "jitter_max_us"):
         if extra in out:
             result[extra] = None if out[extra] is None else float(out[extra])
@@ -360,6 +363,14 @@ def run_demo(args) -> int:
         f"bus load {bl['load_percent']:.1f} % (fits up to {bl['max_rate_hz']:.0f} Hz at 100 %, "
         f"{bl['max_rate_warn_hz']:.0f} Hz at 70 %)"
     )
+    w = result.get("wire")
+    if w is not None:
+        print(
+            f"wire: {100 * w['measured_load']:.1f} % busy, late cycles {w['late_cycles']}, "
+            f"queueing max {1e3 * w['max_queue_delay_s']:.3f} ms, SYNC latency max "
+            f"{1e3 * w['sync_latency_max_s']:.3f} ms, feedback max "
+            f"{1e3 * w['feedback_latency_max_s']:.3f} ms, {w['pending']} frames still queued"
+        )
     notable = [e for e in result["events"] if e["kind"] not in ("configured", "fault_injected")]
     for e in notable[:40]:
         print(f"  t={e['t']:.4f} node {e['node']}: {e['kind']} {e['detail']}")

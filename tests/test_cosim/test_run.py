@@ -323,7 +323,10 @@ def test_can_bus_between_controller_and_plant():
     base = load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0})
     setup = build_setup(base)
     direct = run_variant(setup, "ztd_paper")  # the clock-driven block, ends inside 2 s
-    can = run_variant(build_setup(base.replace({"can.enabled": True})), "ztd_paper")
+    # one SYNC a step on the ideal bus (frames take no time): the bound below is for that;
+    # the default bus (500 Hz, wire timing) is checked in tests/test_hil_mock
+    ideal = {"can.enabled": True, "can.rate_hz": 0.0, "can.wire_timing": False}
+    can = run_variant(build_setup(base.replace(ideal)), "ztd_paper")
     assert can.order.index("command") < can.order.index("can") < can.order.index("plant")
     assert can.metrics["move_end_s"] == direct.metrics["move_end_s"]
     assert can.metrics["path_deviation_m"] == direct.metrics["path_deviation_m"]

@@ -282,3 +282,76 @@ def test_draining_frames_streams_the_same_log():
     assert len(whole) > 200 * 7 and run(7) == whole  # 2 RPDO, SYNC, 4 TPDO a cycle
     blk = CanServoBlock(axes=1, h=H)
     assert blk.step(0, H) == StepStatus.ERROR and "reset" in blk.message
+
+
+# ---------------------------------------------------------------- a CAN cycle of m steps
+def feedforward_run(cycle_period_s=None, wire_timing=False, steps=400, fd=True):
+    """The demo move through the block with both offsets; (inputs q, v, a, outputs q, v, a,
+    the block's wire figures)."""
+    traj, vel = demo_trajectory(AXES, 0.4), demo_velocity(AXES, 0.4)
+    move = 0.8 * 0.4
+
+    def acc(t):
+        u = min(max(t / move, 0.0), 1.0)
+        return [0.2 * (i + 1) * (60 * u - 180 * u**2 + 120 * u**3) / move**2 for i in range(AXES)]
+
+    blk = CanServoBlock(
+        axes=AXES,
+        h=H,
+        velocity_feedforward=True,
+        acceleration_feedforward=True,
+        fd=fd,
+        cycle_period_s=cycle_period_s,
+        wire_timing=wire_timing,
+    )
+    ins = np.empty((3, steps, AXES))
+    outs = np.empty((3, steps, AXES))
+    blk.reset()
+    try:
+        for n in range(steps):
+            t = n * H
+            ins[:, n] = traj(t), vel(t), acc(t)
+            for port, x in zip(("q_ref", "v_ff", "a_ff"), ins[:, n], strict=True):
+                blk.set_input(port, x)
+            blk.set_input("q_actual", ins[0, n])
+            assert blk.step(n, H) == StepStatus.OK
+            outs[:, n] = blk.outputs["q_ref"], blk.outputs["v_ff"], blk.outputs["a_ff"]
+        return ins, outs, blk.wire_summary()
+    finally:
+        blk.close()
+
+
+def test_steps_between_syncs_hold_the_demand_to_second_order():
+    # SYNC every 2 steps: at the SYNC steps the demands are the inputs rounded to counts;
+    # one step later q + v h + a h^2 / 2, v + a h, a of those rounded values, exactly
+    ins, outs, _ = feedforward_run(cycle_period_s=2 * H)
+    quant = np.round(ins * COUNTS_PER_RAD) / COUNTS_PER_RAD
+    sync, between = slice(0, None, 2), slice(1, None, 2)
+    np.testing.assert_array_equal(outs[:, sync], quant[:, sync])
+    q, v, a = quant[:, sync]
+    np.testing.assert_allclose(outs[0, between], q + v * H + 0.5 * a * H * H, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(outs[1, between], v + a * H, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(outs[2, between], a, rtol=0, atol=0)
+    # and so within max|q'''| h^3 / 6 of the setpoints plus the roundings (quintic move:
+    # |q'''| <= 60 * 1.2 / 0.32^3 rad/s^3 on axis 6)
+    jerk = 60 * 1.2 / 0.32**3
+    bound = jerk * H**3 / 6 + QUANTISATION_RAD * (1 + H + H * H / 2)
+    assert np.max(np.abs(outs[0, between] - ins[0, between])) <= bound
+
+
+def test_wire_timing_on_a_bus_that_fits_delivers_every_target_in_its_cycle():
+    # 6 axes with both offsets at 500 Hz on CAN FD 1 / 5 Mbit/s: 67.5 %, the runner default
+    ideal = feedforward_run(cycle_period_s=2 * H)[1]
+    _, wired, wire = feedforward_run(cycle_period_s=2 * H, wire_timing=True)
+    np.testing.assert_array_equal(wired, ideal)
+    # nothing waits but what the last deadline queued (a heartbeat round at 0.4 s)
+    assert wire["late_cycles"] == 0 and wire["pending"] <= 7
+    assert wire["feedback_latency_max_s"] < 2 * H
+    assert wire["measured_load"] == pytest.approx(0.675, abs=0.01)
+
+
+def test_cycle_period_must_be_whole_steps():
+    with pytest.raises(CanConfigError, match="whole number of steps"):
+        CanServoBlock(axes=2, h=1e-3, cycle_period_s=2.5e-3)
+    with pytest.raises(CanConfigError, match="CAN cycle period"):
+        CanServoBlock(axes=2, h=1e-3, cycle_period_s=-1.0)

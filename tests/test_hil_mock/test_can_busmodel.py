@@ -4,6 +4,7 @@ against an independent bit-level construction of real CAN frames (CRC-15 and stu
 import math
 import random
 
+import numpy as np
 import pytest
 
 from hil_mock.busmodel import (
@@ -151,3 +152,143 @@ def test_bad_inputs_name_the_value(kwargs, match):
         bus_load(**kwargs)
     with pytest.raises(CanConfigError, match="0..8"):
         classic_frame_bits(9)
+
+
+# ---------------------------------------------------------------- the wire in virtual time
+def _msg(cob, nbytes, extended=False, data=None):
+    import can
+
+    return can.Message(
+        arbitration_id=cob,
+        data=data if data is not None else bytes(nbytes),
+        is_extended_id=extended,
+    )
+
+
+def _run_wire(wire, frames, limit=1.0):
+    """Queue (node, ready [s], message) and run; [(id, start, end)] in delivery order."""
+    got = []
+    for node, ready, msg in frames:
+        wire.queue(node, ready, msg, lambda s, e, m, tag: got.append((m.arbitration_id, s, e)))
+    wire.run_until(limit)
+    return got
+
+
+@pytest.mark.parametrize(
+    "bitrate, fd, data_bitrate",
+    [(1e6, False, None), (5e5, False, None), (1e6, True, 5e6), (5e5, True, 2e6), (1e6, True, 8e6)],
+)
+def test_wire_occupancy_is_the_bus_model_bit_time(bitrate, fd, data_bitrate):
+    from hil_mock.wire import BusWire
+
+    sizes = FD_DLC_SIZES_ALL if fd else range(9)
+    for nbytes in sizes:
+        for extended in (False, True):
+            wire = BusWire(bitrate, fd=fd, data_bitrate=data_bitrate)
+            ((_, start, end),) = _run_wire(wire, [(1, 0.0, _msg(0x123, nbytes, extended))])
+            if fd:
+                nominal, data = fd_frame_bits(nbytes, extended)
+                want = nominal / bitrate + data / data_bitrate
+            else:
+                want = classic_frame_bits(nbytes, extended) / bitrate
+            assert start == 0.0 and end == want  # bits / bit rate, exactly the model's
+            assert wire.stats().busy_s == want
+
+
+FD_DLC_SIZES_ALL = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+
+
+def test_wire_time_bounds_the_bit_level_frame():
+    # the bit-level construction (CRC-15, stuffing bit by bit) of each frame the wire sends
+    # takes at most its occupancy, and the stuffing-friendly worst frame comes within 8 bits
+    from hil_mock.wire import BusWire
+
+    rng = random.Random(13)
+    ring = [0x78, 0x3C, 0x1E, 0x0F, 0x87, 0xC3, 0xE1, 0xF0]
+    for _ in range(300):
+        n = rng.randint(0, 8)
+        data = bytes(rng.choice((0x00, 0xFF, rng.randrange(256))) for _ in range(n))
+        cob = rng.randrange(0x800)
+        ((_, start, end),) = _run_wire(BusWire(1e6), [(1, 0.0, _msg(cob, n, data=data))])
+        assert real_frame_bits(cob, data) <= round((end - start) * 1e6)
+    patterns = [bytes(ring[k:] + ring[:k]) for k in (0, 4, 7)]
+    worst = max(real_frame_bits(i, p) for i in range(0x800) for p in patterns)
+    ((_, start, end),) = _run_wire(BusWire(1e6), [(1, 0.0, _msg(0x7FF, 8))])
+    assert 0 <= round((end - start) * 1e6) - worst <= 8
+
+
+def test_frames_released_at_once_end_at_cumulative_bit_times_in_id_order():
+    # N frames of N nodes ready at t = 0: arbitration sends them by identifier, back to
+    # back, so frame k ends at the sum of the bit times of the frames with lower ids
+    from hil_mock.wire import BusWire
+
+    rng = random.Random(7)
+    for bitrate in (1e6, 125e3):
+        ids = rng.sample(range(0x800), 40)
+        sizes = [rng.randint(0, 8) for _ in ids]
+        got = _run_wire(
+            BusWire(bitrate),
+            [(k, 0.0, _msg(c, s)) for k, (c, s) in enumerate(zip(ids, sizes, strict=True))],
+        )
+        order = sorted(range(len(ids)), key=lambda k: ids[k])
+        assert [g[0] for g in got] == [ids[k] for k in order]
+        bits = np.cumsum([classic_frame_bits(sizes[k]) for k in order])
+        np.testing.assert_allclose([g[2] * bitrate for g in got], bits, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(
+            [g[1] * bitrate for g in got], np.concatenate([[0], bits[:-1]]), rtol=0, atol=1e-6
+        )
+
+
+def test_arbitration_is_non_preemptive_and_per_node_fifo():
+    from hil_mock.wire import BusWire
+
+    w = BusWire(1e6)
+    got = _run_wire(
+        w,
+        [
+            (1, 0.0, _msg(0x300, 8)),  # on the wire 0 .. 135 us
+            (2, 10e-6, _msg(0x280, 8)),  # ready during it, waits
+            (3, 100e-6, _msg(0x100, 8)),  # ready later, lower id: wins at 135 us
+            (4, 0.0, _msg(0x700, 0)),  # lost arbitration at 0, goes last
+        ],
+    )
+    assert [g[0] for g in got] == [0x300, 0x100, 0x280, 0x700]
+    ends = [round(g[2] * 1e6, 6) for g in got]
+    assert ends == [135, 270, 405, 460]
+    st = w.stats()
+    # queueing delays: 0, 35, 260, 405 us
+    assert st.max_queue_delay_s == pytest.approx(405e-6, abs=1e-12)
+    assert st.total_queue_delay_s == pytest.approx((35 + 260 + 405) * 1e-6, abs=1e-12)
+    # one node's frames keep their order whatever their ids (a FIFO send queue)
+    got = _run_wire(
+        BusWire(1e6), [(1, 0.0, _msg(0x300, 8)), (1, 0.0, _msg(0x100, 8)), (2, 0.0, _msg(0x200, 8))]
+    )
+    assert [g[0] for g in got] == [0x200, 0x300, 0x100]
+
+
+def test_arbitration_key_standard_before_extended_on_the_same_base():
+    from hil_mock.wire import BusWire, arbitration_key
+
+    assert arbitration_key(0x100) < arbitration_key(0x100 << 18, extended=True)
+    assert arbitration_key((0x0FF << 18) | 0x3FFFF, extended=True) < arbitration_key(0x100)
+    assert arbitration_key(0x100) < arbitration_key(0x100, remote=True)
+    got = _run_wire(
+        BusWire(1e6), [(1, 0.0, _msg(0x100 << 18, 0, extended=True)), (2, 0.0, _msg(0x100, 0))]
+    )
+    assert [g[0] for g in got] == [0x100, 0x100 << 18]
+
+
+def test_run_until_leaves_a_frame_on_the_wire_until_it_ends():
+    from hil_mock.wire import BusWire
+
+    w, got = BusWire(1e6), []
+
+    def note(s, e, m, tag):
+        got.append((m.arbitration_id, round(s * 1e6, 6), round(e * 1e6, 6)))
+
+    w.queue(1, 0.0, _msg(0x300, 8), note)
+    w.run_until(100e-6)  # on the wire until 135 us
+    assert got == [] and w.pending() == 1
+    w.queue(2, 100e-6, _msg(0x080, 1), note)  # a SYNC queued meanwhile does not preempt
+    w.run_until(1.0)
+    assert got == [(0x300, 0, 135), (0x080, 135, 200)] and w.pending() == 0

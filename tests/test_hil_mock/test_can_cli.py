@@ -21,12 +21,14 @@ def run_json(capsys, *argv):
 def test_demo_json_contract(capsys):
     d, err = run_json(
         capsys,
-        *("--axes", "3", "--rate", "1000", "--duration", "0.6"),
+        *("--axes", "3", "--rate", "1000", "--duration", "0.6", "--fd"),
         *("--faults", "drive_fault:node=2,t=0.05"),
     )
     assert KEYS <= set(d)
     assert d["cycles"] == 600 and d["rate_hz"] == 1000.0 and d["jitter_p99_us"] is None
+    # CAN FD carries 3 axes at 1 kHz (classic CAN would need 113 %, the wire would queue)
     assert d["lost_frames"] == 0 and d["late_feedback"] == 0
+    assert d["wire"]["late_cycles"] == 0
     assert d["final_states"] == {
         "1": "OPERATION ENABLED",
         "2": "OPERATION ENABLED",
@@ -35,7 +37,9 @@ def test_demo_json_contract(capsys):
     assert all(set(e) == {"t", "node", "kind", "detail"} for e in d["events"])
     assert any(e["kind"] == "emcy" and e["node"] == 2 for e in d["events"])
     assert d["bus_load"]["axes"] == 3 and "load" in d["bus_load"]
-    assert "warning" in err  # 3 axes at 1 kHz: 113 % of 1 Mbit/s
+    assert "warning" not in err  # CAN FD 1 / 5 Mbit/s: 52.8 %
+    _, err = run_json(capsys, *("--axes", "3", "--rate", "1000", "--duration", "0.01"))
+    assert "warning" in err  # 3 axes at 1 kHz on classic CAN: 113 % of 1 Mbit/s
 
 
 def test_demo_is_deterministic_and_seeded(capsys):
@@ -136,8 +140,9 @@ def test_demo_writes_its_frame_log_for_python_can_and_cantools(tmp_path, capsys,
     assert len(rpdo) == d["cycles"]  # one RPDO1 a cycle
     last = db.decode_message(0x201, bytes(rpdo[-1].data))
     assert last["Controlword"] == 0x0F
-    # the log's clock is the run's: the last RPDO1 went out at the last cycle, t = 0.02 s
-    assert rpdo[-1].timestamp == pytest.approx(0.02, abs=1e-6)
+    # the log's clock is the run's: the last RPDO1 went out at the last cycle, t = 0.02 s,
+    # and is stamped at its end of frame, 125 bits at 1 Mbit/s later
+    assert rpdo[-1].timestamp == pytest.approx(0.02 + 125e-6, abs=1e-6)
 
 
 def test_demo_log_needs_a_known_format(capsys):
