@@ -19,11 +19,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.contract import Block, Port, StepStatus
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
+    from zts_fmu.profiles import Profile
 
 __all__ = [
     "AdapterError",
@@ -52,7 +59,7 @@ class ProfilePlanner(Block):
     profile : zts_fmu.profiles.Profile, the planned rest-to-rest s(tau)
     """
 
-    def __init__(self, profile, name: str = "planner") -> None:
+    def __init__(self, profile: Profile, name: str = "planner") -> None:
         super().__init__(
             name,
             input_ports={"tau": Port(1, default=(0.0,), unit="s")},
@@ -84,7 +91,7 @@ class ProfileSource(Block):
 
     def __init__(
         self,
-        profile=None,
+        profile: Profile | None = None,
         *,
         h: float | None = None,
         samples: np.ndarray | None = None,
@@ -119,7 +126,7 @@ class ProfileSource(Block):
                 row = (row[0], 0.0, 0.0)  # held at rest after the last sample
             s, sd, sdd = row
         else:
-            s, sd, sdd = self.profile.eval(n * self.h)  # type: ignore[operator]  # h given with a profile
+            s, sd, sdd = self.profile.eval(n * self.h)  # type: ignore[operator, union-attr]  # h given with a profile
         self.outputs["s"][0] = s
         self.outputs["s_dot"][0] = sd
         self.outputs["s_ddot"][0] = sdd
@@ -200,9 +207,14 @@ class PathIk(Block):
     """
 
     def __init__(
-        self, paths, kinematics, q_warm, name: str = "path_ik", rates: bool = True
+        self,
+        paths: Path | Sequence[Path],
+        kinematics: Kinematics,
+        q_warm: ArrayLike,
+        name: str = "path_ik",
+        rates: bool = True,
     ) -> None:
-        paths = list(paths) if isinstance(paths, list | tuple) else [paths]
+        paths = list(paths) if isinstance(paths, list | tuple) else [cast("Path", paths)]
         for i, p in enumerate(paths):
             if not callable(getattr(p, "pose", None)):
                 raise AdapterError(f"path {i} has no pose(s) method")
@@ -410,7 +422,9 @@ class JointOffset(Block):
     Feedthrough of ``u``; the linear plants of modelica_like_models move about zero.
     """
 
-    def __init__(self, offset, *, subtract: bool, unit: str = "rad", name: str = "offset") -> None:
+    def __init__(
+        self, offset: ArrayLike, *, subtract: bool, unit: str = "rad", name: str = "offset"
+    ) -> None:
         off = np.array(offset, dtype=float).reshape(-1)
         super().__init__(
             name,
@@ -440,7 +454,7 @@ class TcpTracker(Block):
     """
 
     def __init__(
-        self, kinematics, noise_mm: float = 0.0, seed: int = 0, name: str = "tracker"
+        self, kinematics: Kinematics, noise_mm: float = 0.0, seed: int = 0, name: str = "tracker"
     ) -> None:
         noise = float(noise_mm)
         if not (np.isfinite(noise) and noise >= 0):

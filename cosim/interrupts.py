@@ -17,6 +17,9 @@ import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.context import BaseContext
+from types import FrameType
+from typing import NoReturn
 
 __all__ = ["Terminated", "sigterm_as_interrupt", "worker_pool", "stop_workers", "STOP_WITHIN_S"]
 
@@ -31,7 +34,7 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
-def _raise_terminated(signum, _frame):
+def _raise_terminated(signum: int, _frame: FrameType | None) -> NoReturn:
     raise Terminated(signum)
 
 
@@ -86,7 +89,9 @@ def stop_workers(pool: ProcessPoolExecutor, within_s: float = STOP_WITHIN_S) -> 
 
 
 @contextlib.contextmanager
-def worker_pool(max_workers: int, mp_context=None) -> Iterator[ProcessPoolExecutor]:
+def worker_pool(
+    max_workers: int, mp_context: BaseContext | None = None
+) -> Iterator[ProcessPoolExecutor]:
     """A ProcessPoolExecutor that is stopped at once (not drained) if the block raises."""
     pool = ProcessPoolExecutor(
         max_workers=max_workers, mp_context=mp_context, initializer=_worker_init

@@ -56,7 +56,7 @@ def names_of(spec: str | list, n: int) -> list[str]:
     return [spec.replace("{i}", str(i + 1)) for i in range(n)]
 
 
-def parse_port_map(key: str, value) -> dict[str, dict[str, str]]:
+def parse_port_map(key: str, value: object) -> dict[str, dict[str, str]]:
     """Check a ``[plant.ports]`` table: our signal -> {"name": pattern or list, "unit"}.
 
     A value may be a string (the variable-name pattern, ``{i}`` the joint number 1..6, ""

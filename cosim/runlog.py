@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from cosim.scenario import Scenario
+
 __all__ = ["write_mcap"]
 
 
 def write_mcap(
     path: str,
-    sc,
-    runs: dict,
-    summary: dict,
-    programs: dict | None = None,
+    sc: Scenario,
+    runs: dict[str, Any],
+    summary: dict[str, Any],
+    programs: dict[str, Any] | None = None,
     start_ns: int | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """The run log (cosim.mcap_log.write_run_log): rate from ``log.rate_hz``."""
     from cosim.mcap_log import write_run_log
 

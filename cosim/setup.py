@@ -16,7 +16,13 @@ import numpy as np
 from cosim.scenario import Scenario
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from zts_fmu.kinematics import Kinematics
+    from zts_fmu.limits import HardLimits
+    from zts_fmu.map_design import MapDesign
+    from zts_fmu.paths import Path
+    from zts_fmu.shaper import Shaper
 
 __all__ = [
     "Setup",
@@ -59,7 +65,7 @@ class Setup:
         return self.designs.get("identified")
 
 
-def shaper_from_scenario(sc: Scenario):
+def shaper_from_scenario(sc: Scenario) -> Shaper:
     """The scenario's shaper: the paper's SI, a design of ``shaper.kind``, or custom."""
     from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
@@ -76,7 +82,7 @@ def shaper_from_scenario(sc: Scenario):
     return design(kind, **kw).shaper
 
 
-def make_path(sc: Scenario, R):
+def make_path(sc: Scenario, R: ArrayLike) -> Path:
     """The scenario's TCP path, tool orientation R all along (zts_fmu.paths)."""
     from zts_fmu.paths import ArcPath, LinePath, PolylinePath
 
@@ -93,7 +99,7 @@ def profile_kind(sc: Scenario) -> str:
     return {"jerk_limited": "jerk"}.get(sc["profile.kind"], sc["profile.kind"])
 
 
-def hard_limits(sc: Scenario):
+def hard_limits(sc: Scenario) -> HardLimits:
     """The scenario's hard limits ([limits]; defaults: the programmed path limits and the
     robot file's joint figures), as zts_fmu.limits.HardLimits."""
     import numpy as np
@@ -161,7 +167,9 @@ def build_setup(sc: Scenario) -> Setup:
 MAP_GRID = 2  # points per axis of the map identified in the run (the path's bounding box)
 
 
-def map_design_for(sc: Scenario, path, kin, q_start):
+def map_design_for(
+    sc: Scenario, path: Path, kin: Kinematics, q_start: ArrayLike
+) -> MapDesign:
     """``shaper.kind = "map"``: the designs from the scenario's mode map along the path.
 
     With ``shaper.map = ""`` the map is identified in the run: simulated tracker traces

@@ -29,7 +29,7 @@ __all__ = ["REASONS_KEY", "dumps", "dump_file", "to_strict"]
 REASONS_KEY = "null_reasons"
 
 
-def _path(prefix: str, key) -> str:
+def _path(prefix: str, key: object) -> str:
     if isinstance(key, int):
         return f"{prefix}[{key}]"
     return f"{prefix}.{key}" if prefix else str(key)
@@ -67,7 +67,7 @@ def to_strict(obj: Any, nulls: dict[str, str] | None = None, prefix: str = "") -
     raise TypeError(f"{prefix or 'value'}: {type(obj).__name__} is not JSON-serialisable")
 
 
-def dumps(obj: Any, *, reasons: Mapping[str, str] | None = None, **kwargs) -> str:
+def dumps(obj: Any, *, reasons: Mapping[str, str] | None = None, **kwargs: Any) -> str:
     """``json.dumps`` that never writes NaN or Infinity (RFC 8259).
 
     Parameters
@@ -91,7 +91,7 @@ def dumps(obj: Any, *, reasons: Mapping[str, str] | None = None, **kwargs) -> st
     return json.dumps(clean, allow_nan=False, **kwargs)
 
 
-def dump_file(obj: Any, path: str | os.PathLike, **kwargs) -> None:
+def dump_file(obj: Any, path: str | os.PathLike[str], **kwargs: Any) -> None:
     """Write :func:`dumps` of ``obj`` to ``path`` (UTF-8, newline at the end)."""
     with open(path, "w", encoding="utf-8") as f:
         f.write(dumps(obj, **kwargs) + "\n")

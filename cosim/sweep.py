@@ -34,7 +34,7 @@ import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from cosim import strict_json
 from cosim.interrupts import worker_pool
 from cosim.scenario import Scenario, ScenarioError, _split_key
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from distributed import Client, Security
 
 __all__ = [
     "MAX_POINTS",
@@ -152,7 +155,7 @@ def check_sweep(
     *,
     workers: int | None = None,
     dask_address: str | None = None,
-    dask_client=None,
+    dask_client: Client | None = None,
 ) -> list[dict[str, float]]:
     """Every check a sweep makes before it runs anything; returns the grid points.
 
@@ -386,8 +389,8 @@ def run_sweep(
     *,
     workers: int | None = None,
     dask_address: str | None = None,
-    dask_client=None,
-    dask_security=None,
+    dask_client: Client | None = None,
+    dask_security: Security | None = None,
     progress: Callable[[int, int], None] | None = None,
     store: SweepStore | None = None,
 ) -> SweepResult:
@@ -425,7 +428,7 @@ def run_sweep(
             done += 1
     todo = [i for i, r in enumerate(results) if r is None]
 
-    def finish(i, res) -> None:
+    def finish(i: int, res: dict[str, Any]) -> None:
         nonlocal done
         results[i] = res
         done += 1
@@ -506,7 +509,7 @@ def probe_dask_scheduler(address: str, timeout_s: float = DASK_PROBE_TIMEOUT_S) 
     host = host.strip("[]")
     deadline = time.monotonic() + timeout_s
 
-    def read(sock, n):
+    def read(sock: socket.socket, n: int) -> bytes:
         buf = bytearray()
         while len(buf) < n:
             sock.settimeout(max(0.01, deadline - time.monotonic()))

@@ -19,10 +19,17 @@ import heapq
 import math
 import random
 import threading
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from hil_mock.errors import FaultSpecError
 from hil_mock.od import SYNC_COB_ID
+
+if TYPE_CHECKING:
+    import can
+
+    from hil_mock.events import EventLog
 
 __all__ = [
     "FAULT_KINDS",
@@ -52,7 +59,9 @@ class FaultKind:
     required: frozenset = frozenset()
     scope: str = "frame"
 
-    def matches(self, rule, cob_id: int, node, origin) -> bool:
+    def matches(
+        self, rule: FaultRule, cob_id: int, node: int | None, origin: int | None
+    ) -> bool:
         """Whether this rule's fault can apply to a frame (before its p / n draw)."""
         if self.scope == "sender":
             return origin == rule.node
@@ -67,7 +76,9 @@ class FaultKind:
         return self.name if self.scope == "frame" else "drop"
 
 
-def _kind(name, keys, required=(), scope: str = "frame") -> FaultKind:
+def _kind(
+    name: str, keys: Iterable[str], required: Iterable[str] = (), scope: str = "frame"
+) -> FaultKind:
     return FaultKind(name, frozenset(keys), frozenset(required), scope)
 
 
@@ -179,7 +190,7 @@ def parse_faults(spec: str | None) -> list[FaultRule]:
     return rules
 
 
-def _check_range(part: str, key: str, value) -> None:
+def _check_range(part: str, key: str, value: float) -> None:
     bad = (
         (key == "node" and not 1 <= value <= 127)
         or (key == "p" and not 0.0 <= value <= 1.0)
@@ -217,7 +228,13 @@ class FaultInjector:
         ``max_events_per_rule`` of each rule, then a count at the end)
     """
 
-    def __init__(self, rules, seed: int = 0, events=None, max_events_per_rule: int = 50) -> None:
+    def __init__(
+        self,
+        rules: Iterable[FaultRule],
+        seed: int = 0,
+        events: EventLog | None = None,
+        max_events_per_rule: int = 50,
+    ) -> None:
         self.rules = list(rules)
         self._rng = random.Random(seed)
         self._used = [0] * len(self.rules)
@@ -247,7 +264,7 @@ class FaultInjector:
         self._used[i] += 1
         return True
 
-    def _log(self, i: int, t: float, node, kind: str, detail: str) -> None:
+    def _log(self, i: int, t: float, node: int | None, kind: str, detail: str) -> None:
         self.counts[kind] += 1
         if self.events is not None and self._logged[i] < self.max_events_per_rule:
             self._logged[i] += 1
@@ -286,7 +303,7 @@ class FaultInjector:
             return kind.action(), (rule.ms or 0.0) * 1e-3
         return "pass", 0.0
 
-    def hold(self, release_t: float, msg) -> None:
+    def hold(self, release_t: float, msg: can.Message) -> None:
         """Keep a delayed frame until release_t [s]."""
         with self._lock:
             heapq.heappush(self._delayed, (release_t, self._seq, msg))

@@ -81,7 +81,7 @@ def _var(
     subindex: int,
     data_type: int,
     access: str,
-    default,
+    default: int | None,
     *,
     pdo: bool = False,
     unit: str = "",
@@ -109,7 +109,9 @@ def _var(
     return var
 
 
-def _record(name: str, index: int, members: list[cod.ODVariable], array: bool = False):
+def _record(
+    name: str, index: int, members: list[cod.ODVariable], array: bool = False
+) -> cod.ODArray | cod.ODRecord:
     obj = cod.ODArray(name, index) if array else cod.ODRecord(name, index)
     for member in members:
         obj.add_member(member)
