@@ -4,8 +4,9 @@ Peers, measured in the same run: the C core through ctypes (one ztd_step call pe
 from Python), and a Ruckig 1-DOF online update per step (what a user would run instead
 of shaping: a jerk-limited generator). The pose-scheduled block (docs/ztd-scheduled.md,
 21 knots) beside the fixed segment form, in Python and in C (benchmarks/c/
-bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). Prints
-medians over repeats, in microseconds.
+bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t_acc
+"auto": the search's cost at segment start, in C (inside ztd_init) and in Python
+(zts_fmu.limits.largest_t_acc). Prints medians over repeats, in microseconds.
 
     python benchmarks/bench_block.py [--repeats N]
 """
@@ -63,6 +64,49 @@ def _c_scheduled(repeats: int) -> list[tuple[str, float]]:
         ("C core exact form, scheduled 21 knots (C driver)", ns["exact_scheduled"] / 1e3),
         ("  C scheduled / fixed (a ratio, not us)", ns["exact_scheduled"] / ns["exact_fixed"]),
     ]
+
+
+def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
+    """t_acc "auto" at segment start: the C core's search inside ztd_init against
+    zts_fmu.limits.largest_t_acc (Python), per search in microseconds, and the C core's
+    per-step cost with the t_acc it found (the hot path does not change)."""
+    from zts_fmu.core import CCore
+    from zts_fmu.limits import HardLimits, largest_t_acc
+
+    rows = []
+    for label, T, vmax, amax in (("headroom", 1.0, 2.4, 9.0), ("delay left", 1.5, 1.3, 3.0)):
+        prof = QuinticProfile(T)
+        kw = dict(step=H, t_acc="auto", move_duration=T, profile="quintic",
+                  v_path_max=vmax, a_path_max=amax)  # fmt: skip
+        core = CCore(shaper, **kw)
+        evals = core.auto_evals
+
+        def init_c(kw=kw):
+            for _ in range(20):
+                CCore(shaper, **kw)
+            return 20
+
+        def search_py(prof=prof, vmax=vmax, amax=amax):
+            largest_t_acc(prof, shaper, H, HardLimits(path_speed=vmax, path_acc=amax))
+            return 1
+
+        what = f"t_acc auto ({label}: t_acc {core.t_acc:.4f} s, delay {core.delay:.4f} s)"
+        rows.append((f"{what}, C ztd_init incl. search ({evals} shaped moves), per search",
+                     _per_step(init_c, repeats)))  # fmt: skip
+        rows.append(("  same search in Python (largest_t_acc), per search",
+                     _per_step(search_py, max(3, repeats // 3))))  # fmt: skip
+        lib, ref = core._lib, core._ref
+        n_steps = round(T / H)
+
+        def run_auto(core=core, lib=lib, ref=ref, n_steps=n_steps):
+            core.start()
+            step = lib.ztd_step
+            for _ in range(n_steps):
+                step(ref, 0.0, 0.0)
+            return n_steps
+
+        rows.append(("  C core via ctypes per step at that t_acc", _per_step(run_auto, repeats)))
+    return rows
 
 
 def main() -> None:
@@ -160,6 +204,7 @@ def main() -> None:
             return n
 
         rows.append(("peer: C core via ctypes, exact, quintic", _per_step(run_c, args.repeats)))
+        rows.extend(_auto_search(shaper, args.repeats))
     except Exception as exc:  # no compiler: report and go on
         rows.append((f"peer: C core unavailable ({exc})", float("nan")))
 

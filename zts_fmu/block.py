@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from zts_fmu.block_common import SAMPLE_TOL, TAccPolicy
+from zts_fmu.block_common import SAMPLE_TOL, TAccArg
 from zts_fmu.clock_block import ClockShaper, ClockState, SampleChecks
 from zts_fmu.segment_block import SegmentShaper, SegmentState
 from zts_fmu.shaper import Shaper
@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
     from zts_fmu.kinematics import Kinematics
+    from zts_fmu.limits import HardLimits, InverseDynamics
     from zts_fmu.paths import Path
 
 __all__ = [
@@ -55,13 +56,15 @@ FORMS = {"segment": SegmentShaper, "clock": ClockShaper}
 def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its users
     shaper: Shaper,
     h: float,
-    t_acc: TAccPolicy,
+    t_acc: TAccArg,
     *,
     form: str = "segment",
     path: Path | None = None,
     kinematics: Kinematics | None = None,
     q_warm: ArrayLike | None = None,
     planner_latency: int = 0,
+    limits: HardLimits | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
     name: str = "ztd_shaper",
 ) -> SegmentShaper | ClockShaper:
     """Zero-time-delay shaper of the normalised arc length at a fixed step h.
@@ -70,8 +73,12 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
     ----------
     shaper : Shaper, impulses A_i > 0 at t_i [s]
     h : float > 0, step [s]
-    t_acc : float [s] with t_n < t_acc < T, or a callable ``policy(profile) -> t_acc``
-        (segment form) / ``policy(T) -> t_acc`` (clock form) called at each segment load
+    t_acc : float [s] with 0 <= t_acc < T (paper eq. 11 generalised: the move ends at
+        T - t_acc + t_n, the block's ``delay`` = max(0, t_n - t_acc) after the unshaped
+        one; t_acc = 0 is conventional delayed shaping), or a callable
+        ``policy(profile) -> t_acc`` (segment form) / ``policy(T) -> t_acc`` (clock form)
+        called at each segment load, or "auto" (segment form, with ``limits``): the largest
+        t_acc whose shaped command keeps the hard limits (zts_fmu.limits.largest_t_acc)
     form : "segment" (exact rule, needs the planned profile) or "clock" (streaming rule,
         drives the planner's clock)
     path : object with ``pose(s) -> (p, R)``, optional (segment form): adds the pose outputs
@@ -80,6 +87,9 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
     planner_latency : int >= 0, clock form: steps between announcing a planner time and
         receiving its answer (0: the same step, a Gauss-Seidel master; 1: a Jacobi
         importer such as libcosim). The block announces tau_{n+L} at step n.
+    limits : zts_fmu.limits.HardLimits, segment form with t_acc = "auto" (joint limits
+        need path and kinematics)
+    inverse_dynamics : callable ``(q, qd, qdd) -> tau``, for a joint torque limit with "auto"
     name : str, block name
 
     Returns
@@ -89,7 +99,8 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
     Raises
     ------
     ZtdError, ShaperError
-        Bad step, shaper, form, or a t_acc that cannot fit any move (t_acc <= t_n).
+        Bad step, shaper or form, a negative or non-finite t_acc, "auto" without limits
+        or in the clock form.
 
     Examples
     --------
@@ -106,9 +117,12 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
     if form == "clock":
         if path is not None:
             raise ZtdError("the clock-driven form shapes s only; map it to a pose downstream")
+        if limits is not None and t_acc != "auto":
+            raise ZtdError("limits are for t_acc = 'auto' (segment form)")
         return ClockShaper(shaper, h, t_acc, planner_latency=planner_latency, name=name)
     if check_planner_latency(planner_latency):
         raise ZtdError("planner_latency is a property of the clock form's planner")
     return SegmentShaper(
-        shaper, h, t_acc, path=path, kinematics=kinematics, q_warm=q_warm, name=name
-    )
+        shaper, h, t_acc, path=path, kinematics=kinematics, q_warm=q_warm, limits=limits,
+        inverse_dynamics=inverse_dynamics, name=name,
+    )  # fmt: skip

@@ -17,12 +17,21 @@ from zts_fmu.errors import ShaperError
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError, check_step, check_t_acc, done_step, time_scale
 
-__all__ = ["ZtdBlockBase", "SAMPLE_TOL", "TAccPolicy", "check_positive_shaper", "format_number"]
+__all__ = [
+    "ZtdBlockBase",
+    "SAMPLE_TOL",
+    "TAccPolicy",
+    "TAccArg",
+    "check_positive_shaper",
+    "format_number",
+]
 
 SAMPLE_TOL = 1e-9
 """Slack on planner samples before they count as out of range or backwards (ZTD_SAMPLE_TOL)."""
 
 TAccPolicy = float | Callable[..., float]
+TAccArg = TAccPolicy | str
+"""A t_acc as the blocks take it: seconds, a policy, or "auto" (the segment form's search)."""
 
 
 def format_number(x: float) -> str:
@@ -71,7 +80,7 @@ class ZtdBlockBase(Block):
         self,
         shaper: Shaper,
         h: float,
-        t_acc: TAccPolicy,
+        t_acc: TAccArg,
         *,
         name: str,
         inputs: dict[str, Port],
@@ -80,19 +89,26 @@ class ZtdBlockBase(Block):
     ) -> None:
         shaper = check_positive_shaper(shaper)
         h = check_step(h)
-        if not callable(t_acc):
-            t_acc = float(t_acc)
-            if not (math.isfinite(t_acc) and t_acc > shaper.duration):
+        auto = isinstance(t_acc, str) and t_acc == "auto"
+        if not callable(t_acc) and not auto:
+            try:
+                t_acc = float(t_acc)
+            except (TypeError, ValueError):
                 raise ZtdError(
-                    f"t_acc = {t_acc!r} s must be finite and exceed the shaper duration "
-                    f"t_n = {shaper.duration!r} s"
+                    f"t_acc = {t_acc!r}: it must be a number [s], 'auto' or a policy"
+                ) from None
+            if not (math.isfinite(t_acc) and t_acc >= 0.0):
+                raise ZtdError(
+                    f"t_acc = {t_acc!r} s must be finite and >= 0 (0 <= t_acc < T; "
+                    f"zero delay needs t_acc >= the shaper duration t_n = {shaper.duration!r} s)"
                 )
         super().__init__(
             name=name, input_ports=inputs, output_ports=outputs, feedthrough=feedthrough
         )
         self.shaper = shaper
         self.h = h
-        self.t_acc_policy = t_acc
+        self.t_acc_auto = auto  # the subclass runs the search (segment form only)
+        self.t_acc_policy: TAccPolicy = math.nan if isinstance(t_acc, str) else t_acc
         self._a = shaper.amplitudes.tolist()
         self._ti = shaper.times.tolist()
         self._ni = len(self._a)
@@ -109,10 +125,24 @@ class ZtdBlockBase(Block):
         self.status = StepStatus.OK
         self._loaded = False
 
+    @property
+    def delay(self) -> float:
+        """max(0, t_n - t_acc) [s]: how much later than the unshaped move the shaped one
+        ends (0 once t_acc >= t_n: zero delay); NaN before a move is loaded."""
+        if math.isnan(self.t_acc):
+            return math.nan
+        return max(0.0, self.shaper.duration - self.t_acc)
+
+    @property
+    def end_time(self) -> float:
+        """T - t_acc + t_n [s], when the shaped move ends (paper eq. 11 generalised)."""
+        return self.duration - self.t_acc + self.shaper.duration
+
     def _resolve_t_acc(self, arg: object, T: float) -> float:
         policy = self.t_acc_policy
         t_acc = policy(arg) if callable(policy) else policy
-        return check_t_acc(t_acc, self.shaper.duration, T)
+        # paper eq. 11 generalised to minimal delay: 0 <= t_acc < T, delay max(0, t_n - t_acc)
+        return check_t_acc(t_acc, self.shaper.duration, T, allow_delay=True)
 
     def _begin(self, T: float, t_acc: float) -> None:
         """Start the move's clock: T, t_acc, k (paper eq. 11) and the done step."""

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 from zts_fmu.block_common import (
     SAMPLE_TOL,
-    TAccPolicy,
+    TAccArg,
     ZtdBlockBase,
     format_number,
     scalar_ports,
@@ -83,8 +83,10 @@ class ClockShaper(ZtdBlockBase):
     ----------
     shaper : Shaper, impulses A_i > 0 at t_i [s]
     h : float > 0, step [s]
-    t_acc : float [s] with t_n < t_acc < T, or a callable ``policy(T) -> t_acc`` called at
-        each begin(T)
+    t_acc : float [s] with 0 <= t_acc < T (the move ends at T - t_acc + t_n, a delay
+        ``delay`` = max(0, t_n - t_acc)), or a callable ``policy(T) -> t_acc`` called at
+        each begin(T). Not "auto": the limits search needs the planned profile, which this
+        form does not see; a policy can run ``largest_t_acc`` on the planner's profile
     planner_latency : int >= 0, steps between announcing a planner time and receiving its
         answer (0: the same step, a Gauss-Seidel master; 1: a Jacobi importer such as
         libcosim). The block announces tau_{n+L} at step n.
@@ -93,7 +95,7 @@ class ClockShaper(ZtdBlockBase):
     Raises
     ------
     ZtdError, ShaperError
-        Bad step, shaper or latency, or a t_acc that cannot fit any move (t_acc <= t_n).
+        Bad step, shaper or latency, a negative or non-finite t_acc, or "auto".
     """
 
     form = "clock"
@@ -103,12 +105,19 @@ class ClockShaper(ZtdBlockBase):
         self,
         shaper: Shaper,
         h: float,
-        t_acc: TAccPolicy,
+        t_acc: TAccArg,
         *,
         planner_latency: int = 0,
         name: str = "ztd_shaper",
     ) -> None:
         latency = check_planner_latency(planner_latency)
+        if isinstance(t_acc, str) and t_acc == "auto":
+            # the search needs the planned profile, which this form only sees sample by sample
+            raise ZtdError(
+                "t_acc = 'auto' needs the planned profile, which the clock form does not see: "
+                "use the segment form, or pass a policy(T) -> t_acc that runs "
+                "zts_fmu.limits.largest_t_acc on the planner's profile"
+            )
         outputs = scalar_ports()
         outputs["tau_request"] = Port(1, unit="s", description="planner time to evaluate now")
         inputs = {
@@ -150,7 +159,7 @@ class ClockShaper(ZtdBlockBase):
         Raises
         ------
         ZtdError
-            A non-finite or non-positive T, or t_acc outside (t_n, T).
+            A non-finite or non-positive T, or t_acc outside [0, T).
         """
         T = finite_positive(duration, "move duration T", ZtdError, "s")
         t_acc = self._resolve_t_acc(T, T)

@@ -40,6 +40,9 @@ __all__ = [
     "MAX_IMPULSES",
     "MAX_BUFFER",
     "PROFILES",
+    "T_ACC_FIXED",
+    "T_ACC_AUTO",
+    "AUTO_SEARCH",
     "CCompilerError",
     "CoreParameterError",
     "CacheTrustError",
@@ -61,6 +64,14 @@ MAX_BUFFER = 4096  # ZTD_MAX_BUFFER in ztd_core.h
 MAX_SCHEDULE = 64  # ZTD_MAX_SCHEDULE in ztd_core.h
 
 PROFILES = {"external": 0, "quintic": 1, "trapezoid": 2}
+
+T_ACC_FIXED = 0  # ZTD_T_ACC_FIXED: t_acc as given
+T_ACC_AUTO = 1  # ZTD_T_ACC_AUTO: the t_acc search at ztd_init
+
+# The auto search's settings in ztd_core.h (ZTD_AUTO_*, ZTD_LIMIT_RTOL); they must be
+# zts_fmu.limits.largest_t_acc's defaults for both to find the same t_acc (a test checks).
+AUTO_SEARCH = {"scan": 32, "tol": 1e-4, "min_compressed_steps": 10, "min_samples": 400}
+LIMIT_RTOL = 1e-6
 
 
 class CCompilerError(ZtsError, RuntimeError):
@@ -210,6 +221,10 @@ class _Params(ctypes.Structure):
         ("n_schedule", ctypes.c_int),
         ("schedule_s", ctypes.c_double * MAX_SCHEDULE),
         ("schedule_r", ctypes.c_double * MAX_SCHEDULE),
+        ("t_acc_mode", ctypes.c_int),
+        ("path_length", ctypes.c_double),
+        ("v_path_max", ctypes.c_double),
+        ("a_path_max", ctypes.c_double),
     ]
 
 
@@ -253,6 +268,11 @@ class _Core(ctypes.Structure):
         ("sched_j", ctypes.c_int),
         ("kT_h", ctypes.c_double),
         ("sched_g", ctypes.c_double * MAX_SCHEDULE),
+        ("t_acc", ctypes.c_double),
+        ("delay", ctypes.c_double),
+        ("auto_evals", ctypes.c_int),
+        ("peak_path_speed", ctypes.c_double),
+        ("peak_path_acc", ctypes.c_double),
     ]
 
 
@@ -295,6 +315,12 @@ def core_library() -> ctypes.CDLL:
     lib.ztd_core_sizeof.restype = ctypes.c_size_t
     lib.ztd_default_params.argtypes = [ctypes.POINTER(_Params)]
     lib.ztd_default_params.restype = None
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.ztd_auto_t_acc.argtypes = [
+        ctypes.POINTER(_Params), dp, ctypes.POINTER(ctypes.c_int), dp, dp, ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]  # fmt: skip
+    lib.ztd_auto_t_acc.restype = ctypes.c_int
     if lib.ztd_core_sizeof() != ctypes.sizeof(_Core):
         raise CCompilerError(
             f"ztd_core is {lib.ztd_core_sizeof()} bytes in C but {ctypes.sizeof(_Core)} in "
@@ -311,13 +337,19 @@ class CCore:
     ----------
     shaper : Shaper, at most MAX_IMPULSES impulses
     step : float > 0, step h [s]
-    t_acc : float, t_n < t_acc < move_duration [s] (paper eq. 11)
+    t_acc : float, 0 <= t_acc < move_duration [s] (paper eq. 11 generalised: the move
+        ends at T - t_acc + t_n, a delay of max(0, t_n - t_acc)); or "auto" (built-in
+        profiles, fixed shaper): the largest t_acc whose shaped command keeps the path
+        limits below, found by the core at construction (``ztd_auto_t_acc``)
     move_duration : float > 0, T of the unshaped move [s]
     profile : {"quintic", "trapezoid", "external"} or 0/1/2
     ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
     planner_latency : int >= 0, external profile: steps from a tau_request to its answer
     schedule : zts_fmu.scheduling.TimeSchedule or None, a pose schedule of the impulse
         times (exact form only, docs/ztd-scheduled.md)
+    path_length : float > 0, path length L [m] (auto: path speed is L dS/dt)
+    v_path_max, a_path_max : float > 0 or None, path speed [m/s] and acceleration [m/s^2]
+        limits of the auto search (None: not limited; at least one with "auto")
 
     Raises
     ------
@@ -336,6 +368,9 @@ class CCore:
         ramp_fraction: float = 0.25,
         planner_latency: int = 0,
         schedule=None,
+        path_length: float = 1.0,
+        v_path_max: float | None = None,
+        a_path_max: float | None = None,
     ) -> None:
         self._lib = core_library()
         if isinstance(profile, str):
@@ -352,7 +387,17 @@ class CCore:
             )
         p = _Params()
         p.step_size = float(step)
-        p.t_acc = float(t_acc)
+        if isinstance(t_acc, str):
+            if t_acc != "auto":
+                raise CoreParameterError(f"t_acc = {t_acc!r}: it must be a number [s] or 'auto'")
+            p.t_acc_mode = T_ACC_AUTO
+            p.t_acc = 0.0
+        else:
+            p.t_acc_mode = T_ACC_FIXED
+            p.t_acc = float(t_acc)
+        p.path_length = float(path_length)
+        p.v_path_max = 0.0 if v_path_max is None else float(v_path_max)
+        p.a_path_max = 0.0 if a_path_max is None else float(a_path_max)
         p.move_duration = float(move_duration)
         p.ramp_fraction = float(ramp_fraction)
         p.profile = int(profile)
@@ -398,6 +443,26 @@ class CCore:
     def k(self) -> float:
         """Time scale (T - t_acc) / T (paper eq. 11)."""
         return float(self._core.k)
+
+    @property
+    def t_acc(self) -> float:
+        """The t_acc in effect [s]: as given, or the one the auto search found."""
+        return float(self._core.t_acc)
+
+    @property
+    def delay(self) -> float:
+        """max(0, t_n - t_acc) [s]: how much later than the unshaped move the shaped one ends."""
+        return float(self._core.delay)
+
+    @property
+    def auto_evals(self) -> int:
+        """Shaped commands the auto search evaluated (0 with a fixed t_acc): its cost."""
+        return int(self._core.auto_evals)
+
+    @property
+    def auto_peaks(self) -> tuple[float, float]:
+        """Auto: (path speed [m/s], acceleration [m/s^2]) peaks of the shaped command at t_acc."""
+        return float(self._core.peak_path_speed), float(self._core.peak_path_acc)
 
     def reset(self, s_rest: float = 0.0) -> None:
         """At rest before any move, output s_rest."""

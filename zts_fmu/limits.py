@@ -12,14 +12,18 @@ given as a callable (this package imports no plant model; the reference robot's 
 one) keeps every hard limit, with t_acc allowed anywhere in [0, T): when the headroom is
 not enough for t_acc > t_n, the move keeps the delay max(0, t_n - t_acc).
 
-Embedded use (the C core, the FMU, the fixed-step block): t_acc is a parameter there, and
-the search needs the path map and the robot model, which a controller's real-time loop
-does not run. Run ``largest_t_acc`` where the segment is planned (or read
-``t_acc_auto.t_acc`` from ``zts shape --t-acc auto --json``) and pass the result as the
-segment's t_acc; the block also takes a policy ``policy(profile) -> t_acc`` that can call
-it per segment. The C core and the FMU accept t_n < t_acc < T only: a result at or below
-t_n means that segment has no headroom for zero delay, and is shaped conventionally
-(``zts_fmu.ztd.delayed_shape``, or t_acc = 0 with ``allow_delay`` in Python).
+Embedded use. The fixed-step segment block takes t_acc = "auto" with a ``HardLimits``
+and runs this search at each load (joint limits with its path and kinematics). The C core
+and the shaper FMU take any t_acc in [0, T) and report the delay; their t_acc_mode = 1
+(auto) runs this same search, operation for operation (same t_acc bit for bit), at
+initialisation, on the path limits only (path_length, v_path_max, a_path_max). Joint
+speed, acceleration and torque limits need the path map, the kinematics and the robot
+model, which a controller's real-time loop and the FMU do not have: run
+``largest_t_acc`` with ``path_joint_map`` where the segment is planned (or read
+``t_acc_auto.t_acc`` from ``zts shape --t-acc auto --json``) and give the result as the
+segment's t_acc (t_acc_mode = 0); the block also takes a policy
+``policy(profile) -> t_acc``. A result below t_n means that segment has no headroom for
+zero delay: it is shaped with the delay max(0, t_n - t_acc) (docs/ztd-discrete.md).
 """
 
 from __future__ import annotations

@@ -17,9 +17,16 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from zts_fmu.block_common import TAccPolicy, ZtdBlockBase, scalar_ports
+from zts_fmu.block_common import TAccArg, ZtdBlockBase, scalar_ports
 from zts_fmu.contract import Port, StepStatus
 from zts_fmu.errors import KinematicsError
+from zts_fmu.limits import (
+    HardLimits,
+    InverseDynamics,
+    TAccChoice,
+    largest_t_acc,
+    path_joint_map,
+)
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ZtdError
@@ -31,6 +38,26 @@ if TYPE_CHECKING:
     from zts_fmu.paths import Path
 
 __all__ = ["SegmentShaper", "SegmentState"]
+
+
+def _check_auto_limits(
+    limits: object, kinematics: object, inverse_dynamics: object
+) -> None:
+    """t_acc = "auto" needs hard limits, and joint limits need the joint map (IK)."""
+    if not isinstance(limits, HardLimits):
+        raise ZtdError(
+            "t_acc = 'auto' needs limits=HardLimits(...): the search keeps the shaped "
+            f"command within them (got {type(limits).__name__})"
+        )
+    if not any(v is not None for v in limits.to_dict().values()):
+        raise ZtdError("t_acc = 'auto' needs at least one limit set in HardLimits")
+    if limits.needs_joints and kinematics is None:
+        raise ZtdError(
+            "t_acc = 'auto' with joint limits needs path= and kinematics= (the joint "
+            "command is q(S) by IK); give path limits only otherwise"
+        )
+    if limits.joint_torque is not None and inverse_dynamics is None:
+        raise ZtdError("t_acc = 'auto' with a joint torque limit needs inverse_dynamics=")
 
 
 @dataclass(frozen=True)
@@ -52,18 +79,25 @@ class SegmentShaper(ZtdBlockBase):
     ----------
     shaper : Shaper, impulses A_i > 0 at t_i [s]
     h : float > 0, step [s]
-    t_acc : float [s] with t_n < t_acc < T, or a callable ``policy(profile) -> t_acc``
-        called at each load
+    t_acc : float [s] with 0 <= t_acc < T (paper eq. 11 generalised: the move ends at
+        T - t_acc + t_n, a delay ``delay`` = max(0, t_n - t_acc)); a callable
+        ``policy(profile) -> t_acc`` called at each load; or "auto": at each load the
+        largest t_acc whose shaped command keeps ``limits`` (``largest_t_acc``, checked on
+        the shaped command itself; ``t_acc_choice`` keeps what it found)
     path : object with ``pose(s) -> (p, R)``, optional: adds the pose outputs
     kinematics : zts_fmu.kinematics.Kinematics, optional (with path): adds joint setpoints
     q_warm : array (nq,), IK start for the first sample (needed with kinematics)
+    limits : HardLimits, needed with t_acc = "auto": path speed and acceleration along
+        ``profile.length``; joint speed, acceleration and torque need the path and the
+        kinematics (a joint map q(S) by IK, ``path_joint_map``, built at each load)
+    inverse_dynamics : callable ``(q, qd, qdd) -> tau`` or None, for a joint torque limit
     name : str, block name
 
     Raises
     ------
     ZtdError, ShaperError
-        Bad step or shaper, a t_acc that cannot fit any move (t_acc <= t_n), joint
-        setpoints without a path or a start.
+        Bad step or shaper, a negative or non-finite t_acc, "auto" without limits (or joint
+        limits without path and kinematics), joint setpoints without a path or a start.
     """
 
     form = "segment"
@@ -73,15 +107,22 @@ class SegmentShaper(ZtdBlockBase):
         self,
         shaper: Shaper,
         h: float,
-        t_acc: TAccPolicy,
+        t_acc: TAccArg,
         *,
         path: Path | None = None,
         kinematics: Kinematics | None = None,
         q_warm: ArrayLike | None = None,
+        limits: HardLimits | None = None,
+        inverse_dynamics: InverseDynamics | None = None,
         name: str = "ztd_shaper",
     ) -> None:
         if kinematics is not None and path is None:
             raise ZtdError("joint setpoints need a path as well as the kinematics")
+        if isinstance(t_acc, str) and t_acc == "auto":
+            _check_auto_limits(limits, kinematics, inverse_dynamics)
+        elif limits is not None:
+            raise ZtdError("limits are for t_acc = 'auto'; with a given t_acc check the "
+                           "command with zts_fmu.limits.shaped_command_report")
         outputs = scalar_ports()
         if path is not None:
             outputs["position"] = Port(3, unit="m", description="TCP position p(S)")
@@ -97,6 +138,9 @@ class SegmentShaper(ZtdBlockBase):
         self._q_start = None if q_warm is None else np.array(q_warm, dtype=float)
         self._q = None if self._q_start is None else self._q_start.copy()
         self.profile: Profile | None = None
+        self.limits = limits
+        self.inverse_dynamics = inverse_dynamics
+        self.t_acc_choice: TAccChoice | None = None
 
     # ---- segment load -----------------------------------------------------------------
     def load(
@@ -115,7 +159,8 @@ class SegmentShaper(ZtdBlockBase):
         Raises
         ------
         ZtdError
-            t_acc outside (t_n, T) for this move, naming t_acc, t_n and T.
+            t_acc outside [0, T) for this move, naming t_acc and T; with "auto", a move
+            that breaks a hard limit even at t_acc = 0 (conventional shaping), naming it.
         """
         if not isinstance(profile, Profile):
             raise ZtdError(f"profile must be a Profile, got {type(profile).__name__}")
@@ -124,13 +169,34 @@ class SegmentShaper(ZtdBlockBase):
                 raise ZtdError("this block was built without a path: it has no pose outputs")
             self.path = path
         T = float(profile.duration)
-        t_acc = self._resolve_t_acc(profile, T)
+        if q_warm is not None:
+            q_warm = np.array(q_warm, dtype=float)
+        if self.t_acc_auto:
+            t_acc = self._auto_t_acc(profile, q_warm)
+        else:
+            t_acc = self._resolve_t_acc(profile, T)
         self.profile = profile
         self._eval = profile.eval
         self._begin(T, t_acc)
         if q_warm is not None:
-            self._q = np.array(q_warm, dtype=float)
+            self._q = q_warm
         self._compute(0)
+
+    def _auto_t_acc(self, profile: Profile, q_warm: np.ndarray | None) -> float:
+        """t_acc "auto": the limits search on this move's shaped command (at load only)."""
+        assert self.limits is not None  # checked at construction
+        joint_map = None
+        if self.limits.needs_joints:
+            q0 = q_warm if q_warm is not None else self._q
+            joint_map = path_joint_map(self.path, self.kinematics, q0)
+        choice = largest_t_acc(
+            profile, self.shaper, self.h, self.limits, joint_map=joint_map,
+            inverse_dynamics=self.inverse_dynamics,
+        )  # fmt: skip
+        if not choice.limits_ok:
+            raise ZtdError(f"block {self.name!r}, t_acc = 'auto': {choice.message}")
+        self.t_acc_choice = choice
+        return choice.t_acc
 
     def begin(self, duration: float) -> None:
         """Not this form: the clock form starts a move with begin(T)."""

@@ -33,7 +33,10 @@ def test_ports_and_feedthrough_come_from_the_model_structure(fmus):
         assert sh.input_ports["start"].default == (True,)
         assert sh.inputs["start"].dtype == np.bool_
         assert sh.input_ports["s_planner"].type == "Float64"
-        assert set(sh.output_ports) == {"s", "s_dot", "s_ddot", "tau_request", "done"}
+        assert set(sh.output_ports) == {
+            "s", "s_dot", "s_ddot", "tau_request", "done", "t_acc_used", "delay"
+        }  # fmt: skip
+        assert "delay" not in sh.feedthrough  # constant after initialisation
         assert sh.feedthrough["s"] == ("s_dot_planner", "s_planner", "start")
         assert "tau_request" not in sh.feedthrough
         assert pl.name == "axis" and pl.feedthrough == {}  # D = 0: state-only outputs

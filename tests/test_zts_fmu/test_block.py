@@ -14,9 +14,10 @@ from support import PAPER_SI as SI
 from zts_fmu.block import ZeroDelayShaper
 from zts_fmu.contract import StepStatus
 from zts_fmu.errors import ShaperError
+from zts_fmu.limits import HardLimits, largest_t_acc, path_joint_map
 from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
 from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ZtdError, ztd_shape
+from zts_fmu.ztd import ZtdError, delayed_shape, ztd_shape
 
 H = 1e-3
 PROFILES = [
@@ -151,8 +152,10 @@ def test_reload_and_policy():
 
 
 def test_bad_input_is_caught_at_construction_or_load():
-    with pytest.raises(ZtdError, match="t_acc = 0.1 s must be finite and exceed"):
-        ZeroDelayShaper(SI, H, 0.1)
+    with pytest.raises(ZtdError, match=r"t_acc = -0.1 s must be finite and >= 0"):
+        ZeroDelayShaper(SI, H, -0.1)
+    with pytest.raises(ZtdError, match="t_acc = 'fast': it must be a number"):
+        ZeroDelayShaper(SI, H, "fast")
     with pytest.raises(ZtdError, match="t_acc = nan"):
         ZeroDelayShaper(SI, H, float("nan"))
     with pytest.raises(ZtdError, match="step h = 0.0"):
@@ -163,7 +166,7 @@ def test_bad_input_is_caught_at_construction_or_load():
     with pytest.raises(ShaperError, match="every amplitude > 0"):
         ZeroDelayShaper(neg, H, 0.2)
     blk = ZeroDelayShaper(SI, H, 2.0)
-    with pytest.raises(ZtdError, match=r"t_acc = 2.0 s must satisfy.*T = 1.7"):
+    with pytest.raises(ZtdError, match=r"t_acc = 2.0 s must satisfy 0 <= t_acc < T.*T = 1.7"):
         blk.load(PROFILES[0])
     clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
     with pytest.raises(ZtdError, match="T = inf"):
@@ -308,3 +311,107 @@ def test_one_block_runs_a_program_of_paths():
     np.testing.assert_allclose(ends[1], [1.6, 0.3, 0.9], atol=1e-12)
     with pytest.raises(ZtdError, match="built without a path"):
         ZeroDelayShaper(SI, H, 0.25).load(QuinticProfile(1.0), path=a)
+
+
+# ---- t_acc generalised (0 <= t_acc < T) and t_acc "auto" --------------------------------
+def _run_segment(blk, prof):
+    blk.load(prof)
+    rows = []
+    done = False
+    while not done:
+        done = blk.advance()
+        rows.append((blk.s, blk.sd, blk.sdd))
+    return np.array(rows)
+
+
+def _assert_rows(rows, ref, tol=1e-12):
+    assert rows.shape[0] == ref.n_done + 1
+    for col, want in enumerate((ref.s, ref.sd, ref.sdd)):
+        np.testing.assert_allclose(rows[:, col], want, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("t_acc", [0.0, 0.1, SI.duration, 0.3], ids=["0", "below", "t_n", "zero"])
+@pytest.mark.parametrize("prof", PROFILES, ids=["jerk", "quintic", "trapezoid"])
+def test_both_forms_take_any_t_acc_in_0_T_with_the_delay_left(prof, t_acc):
+    # paper eq. 11 generalised: the move ends at T - t_acc + t_n, delay max(0, t_n - t_acc)
+    T, t_n = prof.duration, SI.duration
+    seg = ZeroDelayShaper(SI, H, t_acc)
+    rows = _run_segment(seg, prof)
+    _assert_rows(rows, ztd_shape(prof, SI, t_acc, H, "exact", allow_delay=True))
+    assert seg.delay == max(0.0, t_n - t_acc)
+    assert 0.0 <= seg.n_done * H - (T - t_acc + t_n) < H + 1e-12
+    assert seg.end_time == T - t_acc + t_n
+    clk = ZeroDelayShaper(SI, H, t_acc, form="clock")
+    clk.begin(T)
+    crow = _run_clock(clk, prof)
+    _assert_rows(crow, ztd_shape(prof, SI, t_acc, H, "streaming", allow_delay=True))
+    assert clk.delay == seg.delay
+    if t_acc == 0.0:  # conventional delayed shaping, bit for bit
+        d = delayed_shape(prof, SI, H)
+        np.testing.assert_array_equal(rows, np.column_stack([d.s, d.sd, d.sdd]))
+
+
+def test_auto_segment_form_is_the_limits_search_on_the_shaped_command():
+    t_n = SI.duration
+    cases = [  # (profile, limits, what the headroom allows)
+        (QuinticProfile(1.0, length=1.2), HardLimits(path_speed=3.0, path_acc=12.0), "zero"),
+        (QuinticProfile(1.0, length=1.0), HardLimits(path_speed=1.9), "delay"),
+        (TrapezoidProfile(1.1, 0.3, length=1.0), HardLimits(path_speed=1 / (1.1 * 0.7)), "none"),
+    ]
+    for prof, lim, kind in cases:
+        blk = ZeroDelayShaper(SI, H, "auto", limits=lim)
+        rows = _run_segment(blk, prof)
+        want = largest_t_acc(prof, SI, H, lim)
+        assert blk.t_acc == want.t_acc and blk.t_acc_choice == want
+        assert blk.delay == want.delay == max(0.0, t_n - want.t_acc)
+        _assert_rows(rows, ztd_shape(prof, SI, want.t_acc, H, allow_delay=True))
+        # the block's own command holds the limits (path speed L S', acceleration L S'')
+        if lim.path_speed is not None:
+            assert prof.length * np.max(np.abs(rows[:, 1])) <= lim.path_speed * (1 + 1e-6)
+        if lim.path_acc is not None:
+            assert prof.length * np.max(np.abs(rows[:, 2])) <= lim.path_acc * (1 + 1e-6)
+        if kind == "zero":
+            assert want.t_acc > t_n and blk.delay == 0.0
+        elif kind == "delay":
+            assert 0.0 < want.t_acc < t_n and blk.delay > 0.0
+        else:  # the trapezoid cruises at its speed limit: no compression holds it
+            assert want.t_acc == 0.0 and blk.delay == t_n
+
+
+def test_auto_refusals_name_what_is_missing():
+    with pytest.raises(ZtdError, match=r"needs limits=HardLimits"):
+        ZeroDelayShaper(SI, H, "auto")
+    with pytest.raises(ZtdError, match="at least one limit"):
+        ZeroDelayShaper(SI, H, "auto", limits=HardLimits())
+    with pytest.raises(ZtdError, match="joint limits needs path= and kinematics="):
+        ZeroDelayShaper(SI, H, "auto", limits=HardLimits(joint_speed=[1.0] * 6))
+    with pytest.raises(ZtdError, match="clock form does not see"):
+        ZeroDelayShaper(SI, H, "auto", form="clock")
+    with pytest.raises(ZtdError, match="limits are for t_acc = 'auto'"):
+        ZeroDelayShaper(SI, H, 0.2, limits=HardLimits(path_speed=1.0))
+    blk = ZeroDelayShaper(SI, H, "auto", limits=HardLimits(path_speed=1.0))
+    with pytest.raises(ZtdError, match=r"even conventional shaping .* v \+\d+ %"):
+        blk.load(QuinticProfile(1.0))  # peak 1.875 m/s over a 1 m/s limit
+
+
+def test_auto_with_joint_limits_uses_the_joint_map():
+    from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import LinePath
+
+    kin = Kinematics(build_model())
+    line = LinePath([1.8, -0.5, 0.8], [1.8, 0.5, 0.8], R_TOOL_DOWN)
+    q_start = kin.ik(line.positions([0.0])[0], R_TOOL_DOWN, Q0)
+    prof = QuinticProfile(1.0, length=1.0)
+    jmap = path_joint_map(line, kin, q_start)
+    _, q1, _ = jmap(np.linspace(0.0, 1.0, 201))
+    # a joint speed limit that binds before the (loose) path limits
+    qd_peak = np.max(np.abs(q1), axis=0) * 1.875
+    lim = HardLimits(path_speed=10.0, path_acc=100.0, joint_speed=qd_peak * 1.1)
+    blk = ZeroDelayShaper(SI, H, "auto", path=line, kinematics=kin, q_warm=q_start, limits=lim)
+    blk.load(prof)
+    want = largest_t_acc(prof, SI, H, lim, joint_map=jmap)
+    assert blk.t_acc == want.t_acc
+    assert want.report.worst_limit is not None and want.report.worst_limit.startswith("joint")
+    path_only = largest_t_acc(prof, SI, H, HardLimits(path_speed=10.0, path_acc=100.0))
+    assert want.t_acc < path_only.t_acc  # the joint limit is the one that binds

@@ -243,8 +243,18 @@ def _params(**kw):
         ({"A": [0.3369, 0.4069, 0.2542]}, "sum to 0.99"),
         ({"t": [0.0, 0.0891, 0.05]}, "t_3 = 0.05"),
         ({"t": [0.01, 0.0891, 0.1766]}, "t_1 = 0.01"),
-        ({"t_acc": 0.1}, "t_acc = 0.1"),
+        ({"t_acc": -0.1}, "t_acc = -0.1 s: it must satisfy 0 <= t_acc < move_duration = 1"),
+        ({"t_acc": 1.0}, "t_acc = 1 s: it must satisfy 0 <= t_acc"),
         ({"t_acc": 1.5}, "t_acc = 1.5"),
+        ({"t_acc_mode": 2}, "t_acc_mode = 2"),
+        ({"t_acc_mode": 1, "profile": 0}, "needs a built-in profile"),
+        ({"t_acc_mode": 1, "v_path_max": 1.0, "path_length": 0.0}, "path_length = 0 m"),
+        ({"t_acc_mode": 1, "v_path_max": -1.0}, "v_path_max = -1 m/s"),
+        ({"t_acc_mode": 1, "a_path_max": float("nan")}, "a_path_max = nan"),
+        ({"t_acc_mode": 1}, "needs a path limit"),
+        ({"t_acc_mode": 1, "v_path_max": 1.0}, "even conventional shaping (t_acc = 0, delay "
+                                               "0.1766 s) breaks a path limit: peak path speed"),
+        ({"t_acc_mode": 1, "v_path_max": 9.0, "move_duration": 0.009}, "no room for 10 steps"),
         ({"step_size": 0.0}, "step_size = 0"),
         ({"step_size": -1e-3}, "step_size = -0.001"),
         ({"n_impulses": 0}, "n_impulses = 0"),
@@ -338,3 +348,85 @@ def test_controller_example_matches_ztd_shape(tmp_path):
 def test_step_too_small_for_the_move_is_refused():
     with pytest.raises(CoreParameterError, match="too small"):
         CCore.from_params(_params(step_size=1e-16))
+
+
+# ---- t_acc generalised (0 <= t_acc < T) and t_acc "auto" ----------------------------
+@pytest.mark.parametrize("t_acc", [0.0, 0.05, 0.1766, 0.3])
+@pytest.mark.parametrize("rule", ["exact", "streaming"])
+def test_any_t_acc_in_0_T_matches_python_with_the_delay(rule, t_acc):
+    # paper eq. 11 generalised to minimal delay: the move ends at T - t_acc + t_n
+    from zts_fmu.profiles import QuinticProfile
+    from zts_fmu.ztd import delayed_shape, ztd_shape
+
+    h, T = 1e-3, 1.0
+    prof = QuinticProfile(T)
+    res = ztd_shape(prof, PAPER_SI, t_acc, h, rule=rule, allow_delay=True)
+    n = res.s.size + 20
+    if rule == "exact":
+        core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile="quintic")
+        s, sd, sdd, done = core.run_exact(n)
+    else:
+        core = CCore(PAPER_SI, step=h, t_acc=t_acc, move_duration=T, profile="external")
+        s, sd, sdd, done, _ = core.run_streaming(lambda tau: prof.eval(tau)[:2], n)
+    m = res.s.size
+    for got, want, what in ((s, res.s, "s"), (sd, res.sd, "s_dot"), (sdd, res.sdd, "s_ddot")):
+        assert_max_error(got[:m], want, f"{what} at t_acc = {t_acc} ({rule})")
+    assert int(np.argmax(done)) == res.n_done
+    assert core.t_acc == t_acc and core.auto_evals == 0
+    assert core.delay == max(0.0, PAPER_SI.duration - t_acc)
+    if rule == "exact" and t_acc == 0.0:  # conventional shaping, bit for bit
+        d = delayed_shape(prof, PAPER_SI, h)
+        np.testing.assert_array_equal(s[:m], d.s)
+        np.testing.assert_array_equal(sdd[:m], d.sdd)
+
+
+AUTO_CASES = [  # (profile kind, T, ramp, length [m], v limit, a limit): headroom kinds
+    ("quintic", 1.0, 0.25, 1.2, 3.0, 12.0),  # zero delay
+    ("quintic", 1.0, 0.25, 1.0, 1.9, None),  # some headroom: a delay is left
+    ("trapezoid", 1.1, 0.3, 1.0, 1 / (1.1 * 0.7), None),  # none: t_acc = 0
+    ("trapezoid", 1.5, 0.2, 0.8, 0.9, 2.5),  # both limits set
+]
+
+
+@pytest.mark.parametrize("case", AUTO_CASES, ids=["zero-delay", "delay", "none", "both"])
+def test_auto_equals_the_python_limits_search(case):
+    from zts_fmu.limits import HardLimits, largest_t_acc
+    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
+    from zts_fmu.ztd import ztd_shape
+
+    kind, T, r, length, vmax, amax = case
+    h = 1e-3
+    prof = (QuinticProfile(T, length=length) if kind == "quintic"
+            else TrapezoidProfile(T, r, length=length))  # fmt: skip
+    want = largest_t_acc(prof, PAPER_SI, h, HardLimits(path_speed=vmax, path_acc=amax))
+    core = CCore(PAPER_SI, step=h, t_acc="auto", move_duration=T, profile=kind,
+                 ramp_fraction=r, path_length=length, v_path_max=vmax, a_path_max=amax)
+    assert core.t_acc == want.t_acc  # the same search, bit for bit
+    assert core.delay == want.delay
+    assert core.auto_peaks == (want.report.peak_path_speed, want.report.peak_path_acc)
+    assert 1 < core.auto_evals <= 32 + 20
+    res = ztd_shape(prof, PAPER_SI, want.t_acc, h, allow_delay=True)
+    s, sd, sdd, _ = core.run_exact(res.s.size)
+    for got, ref, what in ((s, res.s, "s"), (sd, res.sd, "s_dot"), (sdd, res.sdd, "s_ddot")):
+        assert_max_error(got, ref, f"{what}, auto {case}")
+    assert length * np.max(np.abs(sd)) <= vmax * (1 + 1e-6)
+
+
+def test_auto_search_settings_are_the_python_defaults():
+    import inspect
+
+    from zts_fmu import core as core_mod
+    from zts_fmu import limits
+
+    sig = inspect.signature(limits.largest_t_acc).parameters
+    rep = inspect.signature(limits.shaped_command_report).parameters
+    got = {key: sig[key].default for key in ("scan", "tol", "min_compressed_steps")}
+    got["min_samples"] = rep["min_samples"].default
+    assert got == core_mod.AUTO_SEARCH
+    assert limits.LIMIT_RTOL == core_mod.LIMIT_RTOL
+    header = (core_mod.C_SOURCE_DIR / "ztd_core.h").read_text()
+    for name, key in (("SCAN", "scan"), ("TOL", "tol"), ("MIN_STEPS", "min_compressed_steps"),
+                      ("MIN_SAMPLES", "min_samples")):  # fmt: skip
+        text = header.split(f"#define ZTD_AUTO_{name} ")[1].split()[0]
+        assert float(text) == core_mod.AUTO_SEARCH[key], name
+    assert float(header.split("#define ZTD_LIMIT_RTOL ")[1].split()[0]) == core_mod.LIMIT_RTOL

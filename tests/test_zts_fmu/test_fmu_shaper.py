@@ -26,7 +26,9 @@ from support import PAPER_SI as SI
 from support import assert_max_error
 
 from zts_fmu.block import ZeroDelayShaper
+from zts_fmu.core import CCore
 from zts_fmu.fmu import MAX_IMPULSES, build_lti_fmu, build_shaper_fmu
+from zts_fmu.limits import HardLimits, largest_t_acc
 from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import ztd_shape
@@ -249,7 +251,12 @@ BAD = [
     ({"A": _padded([0.3369, 0.4069, 0.2542])}, "sum to 0.998"),
     ({"t": _padded([0.0, 0.0891, 0.05])}, "t_3 = 0.05"),
     ({"t": _padded([0.01, 0.0891, 0.1766])}, "t_1 = 0.01"),
-    ({"t_acc": 0.1}, "t_acc = 0.1 s"),
+    ({"t_acc": -0.1}, "t_acc = -0.1 s: it must satisfy 0 <= t_acc < move_duration = 1 s"),
+    ({"t_acc_mode": 3}, "t_acc_mode = 3"),
+    ({"t_acc_mode": 1, "profile": 0, "v_path_max": 2.0}, "needs a built-in profile"),
+    ({"t_acc_mode": 1}, "needs a path limit"),
+    ({"t_acc_mode": 1, "a_path_max": -1.0}, "a_path_max = -1 m/s^2"),
+    ({"t_acc_mode": 1, "v_path_max": 1.0}, "even conventional shaping"),
     ({"t_acc": 1.5}, "t_acc = 1.5 s"),
     ({"step_size": 0.0}, "step_size = 0 s"),
     ({"step_size": -0.001}, "step_size = -0.001 s"),
@@ -463,3 +470,77 @@ def test_fmi3_event_mode_when_the_importer_asks_for_it(shaper_fmus, tmp_path):
     drv.close()
     want = ztd_shape(QuinticProfile(1.0), SI, 0.2, H)
     assert_max_error(ref[:, 0], want.s[:300], "s after event mode")
+
+
+# ---- t_acc generalised (0 <= t_acc < T, output delay) and t_acc_mode = 1 (auto) ---------
+@pytest.mark.parametrize("version", [2, 3])
+def test_delay_and_auto_variables_are_documented(version, shaper_fmus):
+    md = fmpy.read_model_description(str(shaper_fmus[version].path))
+    var = {v.name: v for v in md.modelVariables}
+    for name, unit, causality in (
+        ("delay", "s", "output"), ("t_acc_used", "s", "output"), ("t_acc_mode", None, "parameter"),
+        ("path_length", "m", "parameter"), ("v_path_max", "m/s", "parameter"),
+        ("a_path_max", "m/s2", "parameter"),
+    ):  # fmt: skip
+        assert var[name].causality == causality and var[name].unit == unit, name
+        assert var[name].description
+    # the older variables keep their value references (added variables come after them)
+    assert var["t_acc_mode"].valueReference > var["n_schedule"].valueReference
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("t_acc", [0.0, 0.1, 0.3])
+def test_any_t_acc_in_0_T_with_the_delay_output(version, t_acc, shaper_fmus, tmp_path):
+    ref = ztd_shape(QuinticProfile(1.0), SI, t_acc, H, allow_delay=True)
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize({"t_acc": t_acc})
+    assert drv.get_real(["t_acc_used", "delay"]) == [t_acc, max(0.0, SI.duration - t_acc)]
+    got = _run_loop(drv, ref.s.size)
+    drv.close()
+    assert_max_error(got[:, 0], ref.s, f"s at t_acc = {t_acc}")
+    assert_max_error(got[:, 1], ref.sd, "s_dot")
+    assert_max_error(got[:, 2], ref.sdd, "s_ddot", TOL * np.abs(ref.sdd).max())
+    assert int(np.argmax(got[:, 3])) == ref.n_done  # the move ends at T - t_acc + t_n
+
+
+AUTO_CASES = [  # (profile, T, ramp, length [m], v limit, a limit [m/s^2] or None)
+    ("quintic", 1.0, 0.25, 1.2, 3.0, 12.0),  # headroom: zero delay
+    ("quintic", 1.0, 0.25, 1.0, 1.9, None),  # some headroom: a delay is left
+    ("trapezoid", 1.1, 0.3, 1.0, 1 / (1.1 * 0.7), None),  # cruising at the limit: t_acc = 0
+    ("trapezoid", 1.5, 0.2, 0.8, 0.9, 2.5),  # both limits
+]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("case", AUTO_CASES, ids=["zero-delay", "delay", "none", "both"])
+def test_auto_block_c_core_and_fmu_agree(version, case, shaper_fmus, tmp_path):
+    kind, T, r, length, vmax, amax = case
+    prof = (QuinticProfile(T, length=length) if kind == "quintic"
+            else TrapezoidProfile(T, r, length=length))  # fmt: skip
+    limits = HardLimits(path_speed=vmax, path_acc=amax)
+    blk = ZeroDelayShaper(SI, H, "auto", limits=limits)
+    blk.load(prof)
+    n = blk.n_done + 20
+    want = blk.run(n)
+    core = CCore(SI, step=H, t_acc="auto", move_duration=T, profile=kind, ramp_fraction=r,
+                 path_length=length, v_path_max=vmax, a_path_max=amax)  # fmt: skip
+    drv = Driver(shaper_fmus[version].path, tmp_path)
+    drv.initialize(
+        {"t_acc_mode": 1, "profile": 1 if kind == "quintic" else 2, "ramp_fraction": r,
+         "move_duration": T, "path_length": length, "v_path_max": vmax,
+         "a_path_max": 0.0 if amax is None else amax}
+    )  # fmt: skip
+    t_acc_fmu, delay_fmu = drv.get_real(["t_acc_used", "delay"])
+    got = _run_loop(drv, n)
+    drv.close()
+    # one search, three implementations: the same t_acc bit for bit
+    assert blk.t_acc == core.t_acc == t_acc_fmu == largest_t_acc(prof, SI, H, limits).t_acc
+    assert blk.delay == core.delay == delay_fmu == max(0.0, SI.duration - blk.t_acc)
+    s, sd, sdd, _ = core.run_exact(n)
+    for col, c_col, what in ((0, s, "s"), (1, sd, "s_dot"), (2, sdd, "s_ddot")):
+        assert_max_error(got[:, col], want[:, col], f"{what}, FMU vs block ({case})")
+        assert_max_error(c_col, want[:, col], f"{what}, C core vs block ({case})")
+    assert length * np.max(np.abs(got[:, 1])) <= vmax * (1 + 1e-6)
+    if amax is not None:
+        assert length * np.max(np.abs(got[:, 2])) <= amax * (1 + 1e-6)
+    assert drv.log == []

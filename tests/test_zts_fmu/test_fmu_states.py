@@ -305,6 +305,120 @@ def test_crafted_states_are_refused_with_a_message(version, fmus, tmp_path):
         assert "Deserialize" in got[label] or "DeSerialize" in got[label]
 
 
+def _core_offset(payload: bytes, params) -> int:
+    """Where the C core (ztd_core, its params first) sits in a serialised payload."""
+    from zts_fmu.core import _Params
+
+    prefix = bytes(params)[: _Params.t_acc_mode.offset]
+    at = payload.find(prefix, HEADER)
+    assert at > 0 and payload.find(prefix, at + 1) < 0, "the core's parameters, once"
+    return at
+
+
+def _crafted_core_states(fmu, tmp_path):
+    """(label, bytes, expected words): a running state with one field of the core off."""
+    import ctypes
+
+    from fmu_helpers import Driver
+    from support import PAPER_SI
+
+    from zts_fmu.core import CCore, _Core, _Params
+    from zts_fmu.scheduling import TimeSchedule
+
+    sched = TimeSchedule([0.0, 0.5, 1.0], [1.0, 1.2, 0.9])
+    d = Driver(fmu, tmp_path / "sched")
+    d.initialize({"n_schedule": 3, "schedule_s": [0.0, 0.5, 1.0] + [0.0] * 61,
+                  "schedule_r": [1.0, 1.2, 0.9] + [0.0] * 61, "t_acc": 0.3})  # fmt: skip
+    for k in range(400):
+        d.do_step(k * H, H)
+    st = d.get_state()
+    running = bytearray(d.serialize(st))
+    d.close()
+    core = CCore(PAPER_SI, step=H, t_acc=0.3, move_duration=1.0, schedule=sched)
+    at = _core_offset(bytes(running), core.params)
+
+    def field(name):
+        return at + getattr(_Core, name).offset
+
+    def put(blob, offset, ctype, value):
+        blob[offset : offset + ctypes.sizeof(ctype)] = bytes(ctype(value))
+
+    p_at = at + _Core.p.offset
+    cases = []
+    b = bytearray(running)
+    put(b, p_at + _Params.n_schedule.offset, ctypes.c_int, 2)
+    cases.append(("n_schedule", _resign(b), "(field p.n_schedule)"))
+    b = bytearray(running)
+    put(b, p_at + _Params.schedule_r.offset + 8, ctypes.c_double, 1.3)
+    cases.append(("schedule_r", _resign(b), "(field p.schedule_r[i])"))
+    b = bytearray(running)
+    put(b, field("sched_g"), ctypes.c_double, 5.0)
+    cases.append(("sched_g", _resign(b), "(field sched_g[i])"))
+    b = bytearray(running)
+    put(b, field("kT_h"), ctypes.c_double, 1.0)
+    cases.append(("kT_h", _resign(b), "(field kT_h)"))
+    b = bytearray(running)
+    put(b, field("r"), ctypes.c_double, 7.0)
+    cases.append(("r", _resign(b), "schedule time scale r = 7"))
+    b = bytearray(running)
+    put(b, field("sched_j"), ctypes.c_int, 9)
+    cases.append(("sched_j", _resign(b), "schedule piece sched_j = 9"))
+    b = bytearray(running)
+    put(b, field("n_done"), ctypes.c_int64, 10_000)
+    cases.append(("n_done", _resign(b), "scheduled done step n_done = 10000"))
+    b = bytearray(running)
+    put(b, field("delay"), ctypes.c_double, 0.5)
+    cases.append(("delay", _resign(b), "(field delay)"))
+    b = bytearray(running)
+    put(b, p_at + _Params.t_acc_mode.offset, ctypes.c_int, 1)
+    cases.append(("t_acc_mode", _resign(b), "(field p.t_acc_mode)"))
+    return cases
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_crafted_schedule_and_delay_fields_are_refused_naming_the_field(version, fmus, tmp_path):
+    cases = _crafted_core_states(fmus[f"shaper{version}"], tmp_path)
+    blobs = tmp_path / "blobs.json"
+    blobs.write_text(json.dumps([(label, blob.hex()) for label, blob, _ in cases]))
+    out = _isolated(f"""
+        import json
+        from fmpy.fmi1 import FMICallException
+        from fmu_helpers import Driver
+        d = Driver({str(fmus[f"shaper{version}"])!r}, {str(tmp_path / "d")!r})
+        d.initialize()
+        got = {{}}
+        for label, hexblob in json.load(open({str(blobs)!r})):
+            n = len(d.log)
+            try:
+                d.deserialize(bytes.fromhex(hexblob))
+                got[label] = "accepted"
+            except FMICallException as exc:
+                got[label] = " | ".join(m for _, m in d.log[n:]) or f"status {{exc.status}}"
+        print(json.dumps(got))
+    """)
+    got = json.loads(out)
+    for label, _, words in cases:
+        assert words in got[label], (label, got[label])
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_scheduled_state_after_its_move_resumes(version, fmus, tmp_path):
+    # a pose schedule finds its done step while stepping: a state taken after the move
+    # ended (n_done set) is valid, not a mismatch with a freshly initialised core
+    from fmu_helpers import Driver
+
+    d = Driver(fmus[f"shaper{version}"], tmp_path / "a")
+    d.initialize({"n_schedule": 3, "schedule_s": [0.0, 0.5, 1.0] + [0.0] * 61,
+                  "schedule_r": [1.0, 1.2, 0.9] + [0.0] * 61, "t_acc": 0.3})  # fmt: skip
+    for k in range(1100):
+        d.do_step(k * H, H)
+    assert d.get_bool("done")
+    st = d.get_state()
+    blob = d.serialize(st)
+    d.deserialize(blob)
+    d.close()
+
+
 def test_a_state_of_another_fmu_is_refused(fmus, tmp_path):
     from fmu_helpers import Driver
 

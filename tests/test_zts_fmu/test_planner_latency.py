@@ -343,8 +343,10 @@ def test_cli_builds_the_latency_into_both_descriptions(version, tmp_path, capsys
     (var,) = [v for v in md.modelVariables if v.name == "planner_latency"]
     assert (var.causality, var.variability, int(var.start)) == ("parameter", "fixed", 1)
     # appended to the table: the older variables keep their value references (only the
-    # pose schedule's variables come after it)
-    older = [v for v in md.modelVariables if not v.name.startswith(("n_schedule", "schedule_"))]
+    # pose schedule's and t_acc auto's variables come after it)
+    later = ("n_schedule", "schedule_", "t_acc_mode", "path_length", "v_path_max", "a_path_max",
+             "t_acc_used", "delay")  # fmt: skip
+    older = [v for v in md.modelVariables if not v.name.startswith(later)]
     assert var.valueReference == max(v.valueReference for v in older)
     assert main(["fmu", "build", "--out", str(tmp_path), "--planner-latency", "-1"]) == 2
     assert "--planner-latency -1" in capsys.readouterr().err

@@ -22,6 +22,8 @@ void ztd_default_params(ztd_params *p)
     p->move_duration = 1.0;
     p->ramp_fraction = 0.25;
     p->profile = ZTD_PROFILE_QUINTIC;
+    p->t_acc_mode = ZTD_T_ACC_FIXED;
+    p->path_length = 1.0;
     /* The seed paper's SI shaper (section IV-B), A_3 re-solved to 0.2562 so the sum is 1. */
     p->n_impulses = 3;
     p->A[0] = 0.3369;
@@ -107,6 +109,51 @@ static ztd_status validate_schedule(const ztd_params *p, char *msg, size_t size)
     return ZTD_OK;
 }
 
+/* The parameters of t_acc_mode = ZTD_T_ACC_AUTO (after the impulses and the profile). */
+static ztd_status validate_auto(const ztd_params *p, char *msg, size_t size)
+{
+    char buf[ZTD_MESSAGE_SIZE], n1[32], n2[32];
+    if (p->profile == ZTD_PROFILE_EXTERNAL) {
+        set_msg(msg, size, "t_acc_mode = 1 (auto) needs a built-in profile (1 or 2): an "
+                           "external planner's profile is not known when the move starts; "
+                           "find t_acc where the segment is planned and give it (mode 0)");
+        return ZTD_ERR_LIMITS;
+    }
+    if (p->n_schedule != 0) {
+        set_msg(msg, size, "t_acc_mode = 1 (auto) is for the fixed shaper: a pose schedule "
+                           "needs t_acc > t_N max r, given with t_acc_mode = 0");
+        return ZTD_ERR_LIMITS;
+    }
+    if (!(isfinite(p->path_length) && p->path_length > 0.0)) {
+        snprintf(buf, sizeof buf, "path_length = %s m: it must be finite and > 0",
+                 num(n1, p->path_length));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_LIMITS;
+    }
+    if (!(isfinite(p->v_path_max) && p->v_path_max >= 0.0) ||
+        !(isfinite(p->a_path_max) && p->a_path_max >= 0.0)) {
+        snprintf(buf, sizeof buf,
+                 "v_path_max = %s m/s, a_path_max = %s m/s^2: each must be finite and >= 0 "
+                 "(0: not limited)", num(n1, p->v_path_max), num(n2, p->a_path_max));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_LIMITS;
+    }
+    if (p->v_path_max == 0.0 && p->a_path_max == 0.0) {
+        set_msg(msg, size, "t_acc_mode = 1 (auto) needs a path limit: v_path_max and "
+                           "a_path_max are both 0 (not limited)");
+        return ZTD_ERR_LIMITS;
+    }
+    if (!(p->move_duration - ZTD_AUTO_MIN_STEPS * p->step_size > 0.0)) {
+        snprintf(buf, sizeof buf,
+                 "move_duration = %s s leaves no room for %d steps of step_size = %s s after "
+                 "compression (t_acc_mode = 1)", num(n1, p->move_duration), ZTD_AUTO_MIN_STEPS,
+                 num(n2, p->step_size));
+        set_msg(msg, size, buf);
+        return ZTD_ERR_LIMITS;
+    }
+    return ZTD_OK;
+}
+
 /* Validation collects one sentence naming the first bad value. */
 static ztd_status validate(const ztd_params *p, char *msg, size_t size)
 {
@@ -186,12 +233,24 @@ static ztd_status validate(const ztd_params *p, char *msg, size_t size)
             return sst;
         }
     }
-    /* paper eq. 11: t_n < t_acc < T keeps 0 < k < 1 and the shaped move inside [0, T) */
-    if (!(p->t_acc > p->t[n - 1] && p->t_acc < p->move_duration) && p->n_schedule == 0) {
+    if (p->t_acc_mode != ZTD_T_ACC_FIXED && p->t_acc_mode != ZTD_T_ACC_AUTO) {
+        snprintf(buf, sizeof buf, "t_acc_mode = %d: it must be 0 (t_acc as given) or 1 (auto)",
+                 p->t_acc_mode);
+        set_msg(msg, size, buf);
+        return ZTD_ERR_LIMITS;
+    }
+    if (p->t_acc_mode == ZTD_T_ACC_AUTO) {
+        ztd_status lst = validate_auto(p, msg, size);
+        if (lst != ZTD_OK) {
+            return lst;
+        }
+    } else if (p->n_schedule == 0 && !(p->t_acc >= 0.0 && p->t_acc < p->move_duration)) {
+        /* paper eq. 11 generalised to minimal delay: 0 <= t_acc < T keeps 0 < k <= 1; the
+         * move ends at T - t_acc + t_N, a delay of max(0, t_N - t_acc) */
         snprintf(buf, sizeof buf,
-                 "t_acc = %s s: it must lie strictly between t_%d = %s s and "
-                 "move_duration = %s s",
-                 num(n1, p->t_acc), n, num(n2, p->t[n - 1]), num(n3, p->move_duration));
+                 "t_acc = %s s: it must satisfy 0 <= t_acc < move_duration = %s s (zero "
+                 "delay needs t_acc >= t_%d = %s s)",
+                 num(n1, p->t_acc), num(n2, p->move_duration), n, num(n3, p->t[n - 1]));
         set_msg(msg, size, buf);
         return ZTD_ERR_T_ACC;
     }
@@ -354,6 +413,118 @@ static void profile_clamped(const ztd_params *p, double tau, double T, double *s
     }
 }
 
+/* Peaks of the shaped command at t_acc (paper eq. 11-12, exact rule) on the grid
+ * h_e = min(h, k T / ZTD_AUTO_MIN_SAMPLES), samples 0 .. n_done: path speed L max |S'| and
+ * acceleration L max |S''|. The same samples, in the same operation order, as
+ * zts_fmu.limits.shaped_command_report, so both take the same decisions. */
+static void shaped_peaks(const ztd_params *p, double t_acc, double *v, double *a)
+{
+    const double T = p->move_duration, h = p->step_size, tn = p->t[p->n_impulses - 1];
+    const double k = (T - t_acc) / T; /* paper eq. 11 */
+    const double kk = k * k;
+    const double fine = k * T / (double)ZTD_AUTO_MIN_SAMPLES;
+    const double he = k > 0.0 && fine < h ? fine : h;
+    const double last = ceil((k * T + tn) / he - ZTD_GRID_TOL);
+    const int64_t n_done = last > 0.0 ? (int64_t)last : 0;
+    double pv = 0.0, pa = 0.0;
+    int64_t n;
+    int i;
+    for (n = 0; n <= n_done; n++) {
+        double sd = 0.0, sdd = 0.0;
+        for (i = 0; i < p->n_impulses; i++) {
+            const double tau = ((double)n * he - p->t[i]) / k;
+            double si, sdi, sddi;
+            profile_clamped(p, tau, T, &si, &sdi, &sddi);
+            sd += p->A[i] * sdi / k;
+            sdd += p->A[i] * sddi / kk;
+        }
+        if (fabs(sd) > pv) {
+            pv = fabs(sd);
+        }
+        if (fabs(sdd) > pa) {
+            pa = fabs(sdd);
+        }
+    }
+    *v = p->path_length * pv;
+    *a = p->path_length * pa;
+}
+
+/* Whether peaks keep the set path limits (a limit 0 is not set). */
+static int peaks_ok(const ztd_params *p, double v, double a)
+{
+    const double bound = 1.0 + ZTD_LIMIT_RTOL;
+    return (p->v_path_max == 0.0 || v / p->v_path_max <= bound) &&
+           (p->a_path_max == 0.0 || a / p->a_path_max <= bound);
+}
+
+/* The search of zts_fmu.limits.largest_t_acc: scan ZTD_AUTO_SCAN equal steps of t_acc
+ * from 0 to T - ZTD_AUTO_MIN_STEPS h, stop at the first that breaks a limit, bisect inside
+ * that cell to ZTD_AUTO_TOL: the end of the feasible interval that starts at t_acc = 0.
+ * p is valid and t_acc = 0 holds the limits (the caller checked: *v_out, *a_out hold its
+ * peaks, one evaluation). */
+static double search_t_acc(const ztd_params *p, int *evals, double *v_out, double *a_out)
+{
+    const double hi_bound = p->move_duration - ZTD_AUTO_MIN_STEPS * p->step_size;
+    double lo = 0.0, hi = 0.0, v, a;
+    int i, have_hi = 0;
+    *evals = 1;
+    for (i = 1; i <= ZTD_AUTO_SCAN; i++) {
+        const double t = hi_bound * (double)i / (double)ZTD_AUTO_SCAN;
+        shaped_peaks(p, t, &v, &a);
+        *evals += 1;
+        if (!peaks_ok(p, v, a)) {
+            hi = t;
+            have_hi = 1;
+            break;
+        }
+        lo = t;
+        *v_out = v;
+        *a_out = a;
+    }
+    while (have_hi && hi - lo > ZTD_AUTO_TOL) {
+        const double mid = 0.5 * (lo + hi);
+        shaped_peaks(p, mid, &v, &a);
+        *evals += 1;
+        if (peaks_ok(p, v, a)) {
+            lo = mid;
+            *v_out = v;
+            *a_out = a;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+ztd_status ztd_auto_t_acc(const ztd_params *p, double *t_acc, int *evals, double *peak_speed,
+                          double *peak_acc, char *msg, size_t msg_size)
+{
+    ztd_params q = *p;
+    ztd_status st;
+    double v, a;
+    q.t_acc_mode = ZTD_T_ACC_AUTO;
+    st = validate(&q, msg, msg_size);
+    if (st != ZTD_OK) {
+        return st;
+    }
+    shaped_peaks(&q, 0.0, &v, &a);
+    if (!peaks_ok(&q, v, a)) {
+        char buf[ZTD_MESSAGE_SIZE], n1[32], n2[32], n3[32], n4[32], n5[32];
+        snprintf(buf, sizeof buf,
+                 "t_acc_mode = 1 (auto): even conventional shaping (t_acc = 0, delay %s s) "
+                 "breaks a path limit: peak path speed %s m/s (v_path_max = %s), acceleration "
+                 "%s m/s^2 (a_path_max = %s); plan a slower move",
+                 num(n1, q.t[q.n_impulses - 1]), num(n2, v), num(n3, q.v_path_max), num(n4, a),
+                 num(n5, q.a_path_max));
+        set_msg(msg, msg_size, buf);
+        return ZTD_ERR_LIMITS;
+    }
+    *peak_speed = v;
+    *peak_acc = a;
+    *t_acc = search_t_acc(&q, evals, peak_speed, peak_acc);
+    return ZTD_OK;
+}
+
 static void scheduled_outputs(ztd_core *c)
 {
     const ztd_params *p = &c->p;
@@ -434,15 +605,26 @@ static void exact_outputs(ztd_core *c)
 ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size)
 {
     ztd_status st = validate(p, msg, msg_size);
-    int i, mmax = 0;
-    double tn;
+    int i, mmax = 0, evals = 0;
+    double tn, t_acc = p->t_acc, peak_v = 0.0, peak_a = 0.0;
     if (st != ZTD_OK) {
         return st;
     }
+    if (p->t_acc_mode == ZTD_T_ACC_AUTO) { /* once per parameter set, never per step */
+        st = ztd_auto_t_acc(p, &t_acc, &evals, &peak_v, &peak_a, msg, msg_size);
+        if (st != ZTD_OK) {
+            return st;
+        }
+    }
     c->p = *p;
-    c->k = (p->move_duration - p->t_acc) / p->move_duration; /* paper eq. 11 */
-    c->inv_k = 1.0 / c->k;
     tn = p->t[p->n_impulses - 1];
+    c->t_acc = t_acc;
+    c->delay = tn > t_acc ? tn - t_acc : 0.0; /* max(0, t_N - t_acc) */
+    c->auto_evals = evals;
+    c->peak_path_speed = peak_v;
+    c->peak_path_acc = peak_a;
+    c->k = (p->move_duration - t_acc) / p->move_duration; /* paper eq. 11 */
+    c->inv_k = 1.0 / c->k;
     for (i = 0; i < p->n_impulses; i++) {
         /* validate() bounded t_i / h (by the buffer for the streaming form, by 1e15 steps
          * otherwise), but only the streaming form needs it to fit an int */

@@ -67,6 +67,20 @@ extern "C" {
 /* Tolerance on sum A_i = 1 (as zts_fmu.shaper.AMPLITUDE_SUM_TOL). */
 #define ZTD_AMPLITUDE_SUM_TOL 1e-12
 
+/* The t_acc search of t_acc_mode = ZTD_T_ACC_AUTO, the same as zts_fmu.limits.largest_t_acc
+ * with its defaults (scan, tol, min_compressed_steps; min_samples of shaped_command_report;
+ * LIMIT_RTOL), so that both find the same t_acc bit for bit (docs/ztd-discrete.md). */
+#define ZTD_AUTO_SCAN 32          /* equal steps of t_acc over [0, T - 10 h] */
+#define ZTD_AUTO_TOL 1e-4         /* bisection tolerance [s] */
+#define ZTD_AUTO_MIN_STEPS 10     /* the compressed move keeps at least 10 steps */
+#define ZTD_AUTO_MIN_SAMPLES 400  /* a candidate is checked on min(h, k T / 400) */
+#define ZTD_LIMIT_RTOL 1e-6       /* a peak up to (1 + 1e-6) x its limit holds it */
+
+typedef enum {
+    ZTD_T_ACC_FIXED = 0, /* t_acc as given, 0 <= t_acc < move_duration */
+    ZTD_T_ACC_AUTO = 1   /* the largest t_acc whose shaped command keeps the path limits */
+} ztd_t_acc_mode;
+
 typedef enum {
     ZTD_PROFILE_EXTERNAL = 0, /* streaming: samples of an external planner */
     ZTD_PROFILE_QUINTIC = 1,  /* s = 10u^3 - 15u^4 + 6u^5, u = tau / T */
@@ -87,7 +101,9 @@ typedef enum {
     ZTD_ERR_RAMP,          /* ramp_fraction not in (0, 0.5] (trapezoid) */
     ZTD_ERR_BUFFER,        /* streaming buffer m_N + 2 exceeds ZTD_MAX_BUFFER */
     ZTD_ERR_LATENCY,       /* planner_latency not in 0..ZTD_MAX_LATENCY */
-    ZTD_ERR_SCHEDULE       /* a pose schedule that is malformed, or with the external profile */
+    ZTD_ERR_SCHEDULE,      /* a pose schedule that is malformed, or with the external profile */
+    ZTD_ERR_LIMITS         /* t_acc_mode or a path limit invalid, auto where it cannot apply,
+                              or a move that breaks a path limit even at t_acc = 0 */
 } ztd_status;
 
 /* What the streaming form found in the newest planner sample (out.sample). */
@@ -102,7 +118,9 @@ typedef enum {
 
 typedef struct {
     double step_size;     /* h > 0 [s] */
-    double t_acc;         /* t_N < t_acc < move_duration [s] (paper eq. 11) */
+    double t_acc;         /* 0 <= t_acc < move_duration [s] (paper eq. 11 generalised: the
+                             move ends at T - t_acc + t_N, delay max(0, t_N - t_acc));
+                             ignored with t_acc_mode = ZTD_T_ACC_AUTO */
     double move_duration; /* T > 0 [s], duration of the unshaped move */
     double ramp_fraction; /* trapezoid ramp time / T, in (0, 0.5] */
     int profile;          /* a ztd_profile */
@@ -117,6 +135,13 @@ typedef struct {
     int n_schedule;
     double schedule_s[ZTD_MAX_SCHEDULE]; /* knots sigma_j [1] */
     double schedule_r[ZTD_MAX_SCHEDULE]; /* time scale r_j > 0 at the knots [1] */
+    /* t_acc "auto" (built-in profiles, fixed shaper): at ztd_init, the largest t_acc in
+     * [0, T) whose shaped command keeps the path limits, path speed L |dS/dt| <= v_path_max
+     * and acceleration L |d2S/dt2| <= a_path_max (0: not limited; at least one > 0). */
+    int t_acc_mode;     /* a ztd_t_acc_mode */
+    double path_length; /* L > 0 [m], the path's length (auto) */
+    double v_path_max;  /* path speed limit [m/s], >= 0 (auto) */
+    double a_path_max;  /* path acceleration limit [m/s^2], >= 0 (auto) */
 } ztd_params;
 
 typedef struct {
@@ -158,15 +183,22 @@ typedef struct {
     int sched_j;  /* the schedule's piece found last (a search hint) */
     double kT_h;  /* k T / h, the done test's bound */
     double sched_g[ZTD_MAX_SCHEDULE]; /* slope of r on each piece */
+    /* the t_acc in effect (p.t_acc, or the one the auto search found) and what it costs */
+    double t_acc;           /* [s] */
+    double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one */
+    int auto_evals;         /* auto: shaped commands the search evaluated (0 when fixed) */
+    double peak_path_speed; /* auto: L max |dS/dt| of the shaped command at t_acc [m/s] */
+    double peak_path_acc;   /* auto: L max |d2S/dt2| [m/s^2] */
 } ztd_core;
 
 /* Fill p with a valid default: the seed paper's SI shaper, h = 1 ms, quintic move of 1 s,
- * t_acc = 0.2 s, ramp_fraction 0.25. */
+ * t_acc = 0.2 s (fixed), ramp_fraction 0.25, path_length 1 m, no path limits. */
 void ztd_default_params(ztd_params *p);
 
 /* Validate p and make c ready (at rest, S = 0). On an error c is not touched and msg (if
- * not NULL) receives one sentence naming the bad value, e.g. "t_acc = 0.1 s: it must lie
- * strictly between t_3 = 0.1766 s and move_duration = 1 s". */
+ * not NULL) receives one sentence naming the bad value, e.g. "t_acc = 1.5 s: it must
+ * satisfy 0 <= t_acc < move_duration = 1 s ...". With t_acc_mode = ZTD_T_ACC_AUTO the
+ * t_acc search runs here (ztd_auto_t_acc), once per parameter set. */
 ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size);
 
 /* Back to rest before any move (S = s_rest, derivatives 0, done = 0). */
@@ -185,6 +217,14 @@ size_t ztd_core_sizeof(void);
  * out.tau_request without advancing (repeatable: a new answer replaces the old one). An
  * FMU uses it to evaluate its outputs when inputs are set; ztd_step then commits. */
 void ztd_sample(ztd_core *c, double s_planner, double s_dot_planner);
+
+/* The t_acc search of t_acc_mode = ZTD_T_ACC_AUTO on its own (p is validated as ztd_init
+ * does, whatever its t_acc_mode): ZTD_OK with *t_acc, the number of shaped commands
+ * evaluated and the peaks at *t_acc; else a message naming the bad value or the limit
+ * that even t_acc = 0 breaks. Costs about ZTD_AUTO_SCAN + 10 shaped moves of
+ * n_impulses profile evaluations per sample; never call it per step. */
+ztd_status ztd_auto_t_acc(const ztd_params *p, double *t_acc, int *evals, double *peak_speed,
+                          double *peak_acc, char *msg, size_t msg_size);
 
 /* The built-in profile and its two derivatives at planner time tau [s] (clamped). */
 void ztd_profile_eval(const ztd_params *p, double tau, double *s, double *s_dot, double *s_ddot);

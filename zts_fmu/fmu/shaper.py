@@ -36,6 +36,9 @@ def shaper_spec(
     planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
     schedule=None,
+    path_length: float = 1.0,
+    v_path_max: float | None = None,
+    a_path_max: float | None = None,
 ) -> ModelSpec:
     """The shaper FMU's table with the given values as start values.
 
@@ -43,7 +46,10 @@ def shaper_spec(
     ----------
     shaper : Shaper, default the seed paper's SI shaper (section IV-B)
     step : float > 0, fixed step h [s]
-    t_acc : float [s], t_n < t_acc < move_duration (paper eq. 11)
+    t_acc : float [s], 0 <= t_acc < move_duration (paper eq. 11 generalised: the move
+        ends at T - t_acc + t_n, output ``delay`` = max(0, t_n - t_acc)); or "auto"
+        (start value t_acc_mode = 1; built-in profiles): the FMU finds at initialisation
+        the largest t_acc whose shaped command keeps the path limits below
     move_duration : float > 0, T of the unshaped move [s]
     profile : "quintic", "trapezoid" or "external" (or 1, 2, 0)
     ramp_fraction : float in (0, 0.5], trapezoid ramp time over T
@@ -53,6 +59,9 @@ def shaper_spec(
     schedule : zts_fmu.scheduling.TimeSchedule or None, a pose schedule of the impulse
         times (docs/ztd-scheduled.md; built-in profiles only): start values of n_schedule,
         schedule_s and schedule_r (n_schedule = 0: the fixed shaper)
+    path_length : float > 0, path length L [m] (the FMU shapes S; path speed is L dS/dt)
+    v_path_max, a_path_max : float > 0 or None, path speed [m/s] and acceleration
+        [m/s^2] limits of t_acc "auto" (start values; None: 0, not limited)
 
     Raises
     ------
@@ -63,6 +72,12 @@ def shaper_spec(
     """
     if shaper is None:
         shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+    if isinstance(t_acc, str):
+        if t_acc != "auto":
+            raise FmuBuildError(f"t_acc = {t_acc!r}: it must be a number [s] or 'auto'")
+        mode, t_acc = 1, 0.0
+    else:
+        mode = 0
     if profile not in PROFILE_CODES:
         raise FmuBuildError(f"profile = {profile!r}: it must be external, quintic or trapezoid")
     n = shaper.n
@@ -86,8 +101,9 @@ def shaper_spec(
           "communication step of any length is taken (see the FMU's documentation)",
           "step_size", start=(float(step),), unit="s"),
         V("t_acc", "Float64", "parameter", "fixed",
-          "time saved by the compression k = (T - t_acc) / T, t_n < t_acc < move_duration"
-          " (paper eq. 11)", "t_acc", start=(float(t_acc),), unit="s"),
+          "time saved by the compression k = (T - t_acc) / T, 0 <= t_acc < move_duration"
+          " (paper eq. 11; zero delay for t_acc >= t_n, else a delay t_n - t_acc); ignored "
+          "with t_acc_mode = 1", "t_acc", start=(float(t_acc),), unit="s"),
         V("move_duration", "Float64", "parameter", "fixed",
           "duration T of the unshaped move, built-in profile or external planner",
           "move_duration", start=(float(move_duration),), unit="s"),
@@ -141,6 +157,28 @@ def shaper_spec(
         V("schedule_r", "Float64", "parameter", "fixed",
           "time scale r > 0 of the impulse times at the knots (t_acc > t_N max r)",
           "schedule_r", 0, count=MAX_SCHEDULE, start=ratios + spad, unit="1"),
+        # t_acc generalised and t_acc "auto" (docs/ztd-discrete.md), after the older ones
+        V("t_acc_mode", "Int32", "parameter", "fixed",
+          "0: t_acc as given; 1 (auto, built-in profiles, fixed shaper): at initialisation "
+          "the largest t_acc in [0, move_duration) whose shaped command on the step grid "
+          "keeps path_length |s_dot| <= v_path_max and path_length |s_ddot| <= a_path_max",
+          "t_acc_mode", start=(mode,)),
+        V("path_length", "Float64", "parameter", "fixed",
+          "length L > 0 of the path whose normalised arc length the FMU shapes (path speed "
+          "= L s_dot), for t_acc_mode = 1", "path_length", start=(float(path_length),),
+          unit="m"),
+        V("v_path_max", "Float64", "parameter", "fixed",
+          "path speed limit of t_acc_mode = 1, >= 0 (0: not limited)", "v_path_max",
+          start=(0.0 if v_path_max is None else float(v_path_max),), unit="m/s"),
+        V("a_path_max", "Float64", "parameter", "fixed",
+          "path acceleration limit of t_acc_mode = 1, >= 0 (0: not limited)", "a_path_max",
+          start=(0.0 if a_path_max is None else float(a_path_max),), unit="m/s2"),
+        V("t_acc_used", "Float64", "output", "discrete",
+          "the t_acc in effect: t_acc, or the one t_acc_mode = 1 found", "t_acc_used",
+          unit="s"),
+        V("delay", "Float64", "output", "discrete",
+          "max(0, t_n - t_acc_used): how much later than the unshaped move (at "
+          "move_duration) the shaped one ends; 0 is zero delay", "delay", unit="s"),
     )  # fmt: skip
     return ModelSpec(
         model_identifier=model_identifier,
@@ -171,6 +209,9 @@ def build_shaper_fmu(
     planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
     schedule=None,
+    path_length: float = 1.0,
+    v_path_max: float | None = None,
+    a_path_max: float | None = None,
 ) -> BuiltFmu:
     """Build the zero-time-delay shaper FMU (arguments as ``shaper_spec``, plus the version
     2 or 3 and the output folder)."""
@@ -184,5 +225,8 @@ def build_shaper_fmu(
         planner_latency=planner_latency,
         model_identifier=model_identifier,
         schedule=schedule,
+        path_length=path_length,
+        v_path_max=v_path_max,
+        a_path_max=a_path_max,
     )
     return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir)

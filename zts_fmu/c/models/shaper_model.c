@@ -30,6 +30,8 @@ static void copy_outputs(ModelState *s)
     s->v.s_ddot = o->s_ddot;
     s->v.tau_request = o->tau_request;
     s->v.done = o->done;
+    s->v.t_acc_used = s->priv.core.t_acc;
+    s->v.delay = s->priv.core.delay;
 }
 
 /* Amplitudes whose sum is off by at most this are divided by their sum, with a warning
@@ -96,6 +98,10 @@ int model_initialize(ModelState *s, char *msg, size_t size)
         p.schedule_s[i] = v->schedule_s[i];
         p.schedule_r[i] = v->schedule_r[i];
     }
+    p.t_acc_mode = v->t_acc_mode; /* t_acc "auto": the search runs in ztd_init */
+    p.path_length = v->path_length;
+    p.v_path_max = v->v_path_max;
+    p.a_path_max = v->a_path_max;
     if (ztd_init(&s->priv.core, &p, msg, size) != ZTD_OK) {
         return -1;
     }
@@ -209,12 +215,51 @@ static int sample_index(int64_t k, int64_t n)
     return k == -2 || (k >= 0 && k <= n);
 }
 
+/* The first field of c that ztd_init derives from the parameters (or copies from them)
+ * and that differs from r, the core initialised anew from the same parameters; NULL if
+ * none. The running fields are checked apart. */
+static const char *derived_mismatch(const ztd_core *c, const ztd_core *r)
+{
+    int i, j;
+#define ZTD_SAME(f)            \
+    if (!(c->f == r->f)) {     \
+        return #f;             \
+    }
+    ZTD_SAME(p.step_size) ZTD_SAME(p.t_acc) ZTD_SAME(p.move_duration)
+    ZTD_SAME(p.ramp_fraction) ZTD_SAME(p.profile) ZTD_SAME(p.n_impulses)
+    ZTD_SAME(p.planner_latency) ZTD_SAME(p.t_acc_mode) ZTD_SAME(p.path_length)
+    ZTD_SAME(p.v_path_max) ZTD_SAME(p.a_path_max) ZTD_SAME(p.n_schedule)
+    ZTD_SAME(k) ZTD_SAME(inv_k) ZTD_SAME(L) ZTD_SAME(t_acc) ZTD_SAME(delay)
+    ZTD_SAME(auto_evals) ZTD_SAME(peak_path_speed) ZTD_SAME(peak_path_acc)
+    ZTD_SAME(r_max) ZTD_SAME(rho)
+    for (i = 0; i < ZTD_MAX_IMPULSES; i++) {
+        ZTD_SAME(p.A[i]) ZTD_SAME(p.t[i]) ZTD_SAME(m[i])
+        for (j = 0; j < 12; j++) {
+            ZTD_SAME(w[i][j])
+        }
+    }
+    for (i = 0; i < ZTD_MAX_SCHEDULE; i++) {
+        ZTD_SAME(p.schedule_s[i]) ZTD_SAME(p.schedule_r[i])
+    }
+    if (c->p.n_schedule != 0) { /* set by ztd_init only for a schedule */
+        ZTD_SAME(kT_h)
+        for (i = 0; i + 1 < c->p.n_schedule; i++) {
+            ZTD_SAME(sched_g[i])
+        }
+    } else {
+        ZTD_SAME(n_done) /* a schedule finds its done step while stepping */
+    }
+#undef ZTD_SAME
+    return NULL;
+}
+
 int model_check_state(const ModelState *s, int initialised, ModelState *scratch, char *msg,
                       size_t size)
 {
     const ztd_core *c = &s->priv.core, *r = &scratch->priv.core;
     char why[FMU_MESSAGE_SIZE];
-    int i, same;
+    const char *bad;
+    int i;
     if (!initialised) {
         return 0; /* the parameters are checked when initialisation ends */
     }
@@ -224,22 +269,44 @@ int model_check_state(const ModelState *s, int initialised, ModelState *scratch,
         snprintf(msg, size, "its parameters are invalid: %s", why);
         return -1;
     }
-    /* what ztd_init derives from the parameters must be what they give now */
-    same = c->p.step_size == r->p.step_size && c->p.t_acc == r->p.t_acc &&
-           c->p.move_duration == r->p.move_duration &&
-           c->p.ramp_fraction == r->p.ramp_fraction && c->p.profile == r->p.profile &&
-           c->p.n_impulses == r->p.n_impulses &&
-           c->p.planner_latency == r->p.planner_latency && c->k == r->k &&
-           c->inv_k == r->inv_k && c->L == r->L && c->n_done == r->n_done;
-    for (i = 0; same && i < ZTD_MAX_IMPULSES; i++) {
-        int j;
-        same = c->p.A[i] == r->p.A[i] && c->p.t[i] == r->p.t[i] && c->m[i] == r->m[i];
-        for (j = 0; same && j < 12; j++) {
-            same = c->w[i][j] == r->w[i][j];
-        }
+    /* what ztd_init derives from the parameters must be what they give now; the first
+     * field that differs is named */
+    bad = derived_mismatch(c, r);
+    if (bad != NULL) {
+        snprintf(msg, size, "the shaper's derived state does not match its parameters "
+                 "(field %s)", bad);
+        return -1;
     }
-    if (!same) {
-        snprintf(msg, size, "the shaper's derived state does not match its parameters");
+    /* the pose schedule's running fields (docs/ztd-scheduled.md) */
+    if (c->p.n_schedule != 0) {
+        double lo = c->p.schedule_r[0], hi = c->p.schedule_r[0];
+        for (i = 1; i < c->p.n_schedule; i++) {
+            lo = c->p.schedule_r[i] < lo ? c->p.schedule_r[i] : lo;
+            hi = c->p.schedule_r[i] > hi ? c->p.schedule_r[i] : hi;
+        }
+        if (!(isfinite(c->r) && c->r >= lo * (1.0 - 1e-12) && c->r <= hi * (1.0 + 1e-12))) {
+            snprintf(msg, size, "schedule time scale r = %.17g is outside the schedule's "
+                     "ratios [%.17g, %.17g]", c->r, lo, hi);
+            return -1;
+        }
+        if (c->sched_j < 0 || c->sched_j > c->p.n_schedule - 2) {
+            snprintf(msg, size, "schedule piece sched_j = %d is not in 0..%d", c->sched_j,
+                     c->p.n_schedule - 2);
+            return -1;
+        }
+        if (!(c->n_done == -1 || (c->n_done >= 0 && c->n_done <= c->n))) {
+            snprintf(msg, size, "scheduled done step n_done = %lld is neither -1 (not yet) nor "
+                     "a step reached (0..%lld)", (long long)c->n_done, (long long)c->n);
+            return -1;
+        }
+    } else if (c->r != 1.0) {
+        snprintf(msg, size, "time scale r = %.17g of the fixed shaper is not 1", c->r);
+        return -1;
+    }
+    if (s->v.t_acc_used != c->t_acc || s->v.delay != c->delay) {
+        snprintf(msg, size, "output t_acc_used = %.17g s or delay = %.17g s is not the "
+                 "shaper's (%.17g s, %.17g s)", s->v.t_acc_used, s->v.delay, c->t_acc,
+                 c->delay);
         return -1;
     }
     /* the running fields: flags, indices into the ring buffer, finite samples */
