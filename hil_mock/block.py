@@ -45,6 +45,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
@@ -108,7 +109,7 @@ class CanServoBlock(Block):
         axes: int = 6,
         *,
         h: float = 1e-3,
-        q0=None,
+        q0: ArrayLike | None = None,
         faults: str | None = None,
         seed: int = 0,
         bitrate: float = 1_000_000,

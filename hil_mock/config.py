@@ -20,7 +20,9 @@ The defaults fit: 6 axes with both offsets (25 frames a cycle) at 500 Hz on CAN 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from hil_mock.busmodel import BusLoad, bus_load
 from hil_mock.errors import CanConfigError, FaultSpecError
@@ -94,7 +96,7 @@ class CanConfig:
             raise CanConfigError(f"can.faults = {self.faults!r}: {exc}") from None
 
     @classmethod
-    def from_mapping(cls, values) -> CanConfig:
+    def from_mapping(cls, values: Mapping[str, Any]) -> CanConfig:
         """A configuration from a mapping of the keys above (unknown keys are an error)."""
         unknown = sorted(set(values) - set(_KEYS))
         if unknown:

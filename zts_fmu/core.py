@@ -28,11 +28,15 @@ import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from zts_fmu.errors import ZtsError
 from zts_fmu.shaper import Shaper
+
+if TYPE_CHECKING:
+    from zts_fmu.scheduling import TimeSchedule
 
 __all__ = [
     "C_SOURCE_DIR",
@@ -367,7 +371,7 @@ class CCore:
         profile: str | int = "quintic",
         ramp_fraction: float = 0.25,
         planner_latency: int = 0,
-        schedule=None,
+        schedule: TimeSchedule | None = None,
         path_length: float = 1.0,
         v_path_max: float | None = None,
         a_path_max: float | None = None,

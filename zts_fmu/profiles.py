@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ProfileError
@@ -49,7 +50,7 @@ class Profile:
             return 1.0, 0.0, 0.0
         return self._eval_inside(t)
 
-    def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised ``eval``: three arrays of the shape of t."""
         t = np.asarray(t, dtype=float)
         s = np.zeros(t.shape)

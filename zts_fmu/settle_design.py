@@ -23,9 +23,11 @@ between the prediction here and a co-simulation of the designed command.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ShaperError
@@ -108,11 +110,11 @@ class SettleDesign:
         return d
 
 
-def _check_positive(label: str, value) -> float:
+def _check_positive(label: str, value: object) -> float:
     return finite_positive(value, label, ShaperError)
 
 
-def _trace(t, p, p_end):
+def _trace(t: ArrayLike, p: ArrayLike, p_end: ArrayLike) -> tuple[np.ndarray, np.ndarray, float]:
     t = np.asarray(t, dtype=float).reshape(-1)
     p = np.asarray(p, dtype=float)
     if p.ndim == 1:
@@ -138,7 +140,7 @@ def _shifted(e: np.ndarray, shifts: np.ndarray) -> np.ndarray:
     return e[np.maximum(idx, 0)]
 
 
-def predicted_error(t, p, p_end, shaper: Shaper) -> np.ndarray:
+def predicted_error(t: ArrayLike, p: ArrayLike, p_end: ArrayLike, shaper: Shaper) -> np.ndarray:
     """First-order error y(t) = sum_i A_i e(t - t_i) of the shaped move on the trace's time.
 
     Impulse times are rounded to the trace's samples (the candidate grid is on them).
@@ -248,15 +250,15 @@ class _MinMaxLp:
 
 
 def settle_optimal(
-    t,
-    p,
-    p_end,
+    t: ArrayLike,
+    p: ArrayLike,
+    p_end: ArrayLike,
     band_m: float,
     *,
     grid_s: float = DEFAULT_GRID_S,
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
     min_hold_s: float = 0.25,
-    offset=None,
+    offset: ArrayLike | None = None,
 ) -> SettleDesign:
     """The positive shaper with the earliest predicted settle into ``band_m`` (module doc).
 
@@ -360,15 +362,15 @@ class PolishStep:
 
 
 def polish_settle(
-    t,
-    p,
-    p_end,
+    t: ArrayLike,
+    p: ArrayLike,
+    p_end: ArrayLike,
     band_m: float,
-    simulate,
+    simulate: Callable[[Shaper], ArrayLike],
     *,
     rounds: int = 3,
     min_hold_s: float = 0.25,
-    **options,
+    **options: float,
 ) -> tuple[PolishStep, list[PolishStep]]:
     """Settle-optimal design checked and corrected on a simulation, round by round.
 
@@ -431,7 +433,14 @@ class ModalTrace:
     fit_rms_m: float
 
 
-def modal_trace(t, p_cmd, p_meas, p_end, t_end: float, modes) -> ModalTrace:
+def modal_trace(
+    t: ArrayLike,
+    p_cmd: ArrayLike,
+    p_meas: ArrayLike,
+    p_end: ArrayLike,
+    t_end: float,
+    modes: Sequence[tuple[float, float]],
+) -> ModalTrace:
     """The unshaped TCP as the command plus identified modes excited by its acceleration.
 
     Each mode k (natural frequency f_k, damping zeta_k, from identification) is a

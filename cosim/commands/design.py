@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
@@ -328,7 +328,7 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
     ident = identify_modes(
         un.t[keep], un.p_meas[keep], un.q_cmd[-1], setup.kinematics, t_start=t_end
     )
-    modes = sorted({(m.freq_hz, m.zeta) for m in ident.modes if m.found})
+    modes = sorted({(cast(float, m.freq_hz), cast(float, m.zeta)) for m in ident.modes if m.found})
     if not modes:
         raise CliError("no mode identified on the unshaped run: nothing to model")
     model = modal_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end, modes)
@@ -384,6 +384,7 @@ def _settle(args) -> dict:
         source = {"scenario": args.scenario or "built-in", **extra}
     band = band_mm * 1e-3
     if polish:
+        assert simulate is not None  # a --scenario's (a --trace with --polish is refused)
         best, steps = polish_settle(t, p, p_end, band, simulate, rounds=polish, **opts)
         d = best.design
         info = d.to_dict()

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.fmu.package import build_fmu
@@ -29,9 +30,10 @@ def _per_port(values, n: int, what: str, default) -> list:
 
 
 def lti_spec(
-    Ad, Bd, Cd, Dd, *, step: float, input_names: Sequence[str], output_names: Sequence[str],
+    Ad: ArrayLike, Bd: ArrayLike, Cd: ArrayLike, Dd: ArrayLike, *, step: float,
+    input_names: Sequence[str], output_names: Sequence[str],
     model_identifier: str = "lti_plant", description: str = "discrete linear plant",
-    x0=None, stop_time: float = 1.0, model_name: str | None = None,
+    x0: ArrayLike | None = None, stop_time: float = 1.0, model_name: str | None = None,
     input_units: Sequence[str | None] | None = None,
     output_units: Sequence[str | None] | None = None,
     input_descriptions: Sequence[str] | None = None,
@@ -133,10 +135,15 @@ def lti_spec(
 
 
 def build_lti_fmu(
-    Ad, Bd, Cd, Dd, *, step: float, input_names: Sequence[str], output_names: Sequence[str],
+    Ad: ArrayLike, Bd: ArrayLike, Cd: ArrayLike, Dd: ArrayLike, *, step: float,
+    input_names: Sequence[str], output_names: Sequence[str],
     fmi_version: int = 2, out_dir: Path | str = ".", model_identifier: str = "lti_plant",
-    description: str = "discrete linear plant", x0=None, stop_time: float = 1.0,
-    input_units=None, output_units=None, input_descriptions=None, output_descriptions=None,
+    description: str = "discrete linear plant", x0: ArrayLike | None = None,
+    stop_time: float = 1.0,
+    input_units: Sequence[str | None] | None = None,
+    output_units: Sequence[str | None] | None = None,
+    input_descriptions: Sequence[str] | None = None,
+    output_descriptions: Sequence[str] | None = None,
 ) -> Path:  # fmt: skip
     """Build a discrete linear plant FMU, x[n+1] = Ad x + Bd u, y = Cd x + Dd u.
 

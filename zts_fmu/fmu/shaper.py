@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from zts_fmu.core import MAX_IMPULSES, MAX_SCHEDULE
 from zts_fmu.fmu.package import BuiltFmu, build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable
 from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+
+if TYPE_CHECKING:
+    from zts_fmu.scheduling import TimeSchedule
 
 __all__ = ["PROFILE_CODES", "AMPLITUDE_NORMALISE_TOL", "shaper_spec", "build_shaper_fmu"]
 
@@ -35,7 +39,7 @@ def shaper_spec(
     ramp_fraction: float = 0.25,
     planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
-    schedule=None,
+    schedule: TimeSchedule | None = None,
     path_length: float = 1.0,
     v_path_max: float | None = None,
     a_path_max: float | None = None,
@@ -208,7 +212,7 @@ def build_shaper_fmu(
     ramp_fraction: float = 0.25,
     planner_latency: int = 0,
     model_identifier: str = "ztd_shaper",
-    schedule=None,
+    schedule: TimeSchedule | None = None,
     path_length: float = 1.0,
     v_path_max: float | None = None,
     a_path_max: float | None = None,

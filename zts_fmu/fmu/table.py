@@ -79,7 +79,7 @@ class Variable:
     depends_on: tuple[str, ...] = ()
     unit: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         check_identifier(self.name, "variable name")
         if self.type not in TYPES:
             raise FmuBuildError(f"variable {self.name}: type {self.type!r} is not one of "
