@@ -620,19 +620,13 @@ def check_exportable(sc: Scenario) -> None:
 
 def _zero_delay_t_acc(sc: Scenario, setup: Setup) -> float:
     """The t_acc the scenario's ztd variant runs with (a number, or "auto" resolved within the
-    hard limits as ``zts run`` does); SspError unless it exceeds t_n, because the shaper FMU
-    shapes with zero delay only (paper eq. 11 needs t_n < t_acc)."""
+    hard limits as ``zts run`` does). Any t_acc in [0, T) is exported: the shaper FMU shapes
+    with the delay max(0, t_n - t_acc) where the headroom is not enough for zero delay
+    (paper eq. 11 generalised, docs/ztd-discrete.md)."""
     from cosim.variants import variant
 
     ztd = cast("ZtdVariant", variant("ztd"))
     ta = ztd.t_acc(setup, setup.shaper)
-    t_n = setup.shaper.duration
-    if not ta.t_acc > t_n:
-        raise SspError(
-            f"ztd.t_acc = {sc['ztd.t_acc']!r} gives t_acc = {ta.t_acc:.4f} s, not above the "
-            f"shaper's t_n = {t_n:.4f} s: the shaper FMU shapes with zero delay only; give "
-            "ztd.t_acc a number above t_n, or hard limits with headroom in [limits]"
-        )
     return float(ta.t_acc)
 
 

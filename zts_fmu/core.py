@@ -362,7 +362,7 @@ class CCore:
         shaper: Shaper,
         *,
         step: float,
-        t_acc: float,
+        t_acc: float | str,
         move_duration: float,
         profile: str | int = "quintic",
         ramp_fraction: float = 0.25,

@@ -1,11 +1,13 @@
 """`zts fmu build`: the zero-time-delay shaper as an FMI 2.0 or 3.0 co-simulation FMU.
 
-    zts fmu build [--fmi 2|3] [--out DIR] [--step H] [--t-acc T] [design options] [--json]
+    zts fmu build [--fmi 2|3] [--out DIR] [--step H] [--t-acc T|auto] [--path-length L]
+                  [--v-path-max V] [--a-path-max A] [design options] [--json]
 
 The shaper is designed with the options of ``zts design`` (``--shaper KIND``, default the
 paper's SI case) and written into the FMU as the start values of ``A``/``t`` (``A_1`` ..
 in FMI 2) and ``n_impulses``; ``--profile``, ``--move-duration`` and ``--ramp-fraction``
-set the built-in move. The FMU is compiled with the machine's C compiler. Prints the
+set the built-in move; ``--t-acc auto`` with path limits sets t_acc_mode = 1 (the FMU finds
+t_acc at initialisation, docs/fmu.md). The FMU is compiled with the machine's C compiler. Prints the
 FMU's path, or with --json one object: "fmu" (path), "fmi_version" ("2.0" or "3.0"),
 "model_identifier", "variables" (name, causality, value_reference), "instantiation_token"
 and "sha256" (of the archive this build wrote: builds into one folder rename atomically,
@@ -40,11 +42,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--step", type=float, default=1e-3, metavar="H", help="fixed step [s] (1e-3)")
     p.add_argument(
         "--t-acc",
-        type=float,
-        default=0.2,
+        default="0.2",
         metavar="T",
-        help="compression time t_acc [s], t_n < t_acc < move duration (0.2; paper eq. 11)",
+        help="compression time t_acc [s], 0 <= t_acc < move duration (0.2; paper eq. 11: "
+        "zero delay for t_acc >= t_n, else the move ends t_n - t_acc late), or auto: the "
+        "FMU finds at initialisation the largest t_acc whose shaped command keeps "
+        "--v-path-max and --a-path-max (t_acc_mode = 1, built-in profiles)",
     )
+    p.add_argument("--path-length", type=float, default=1.0, metavar="L",
+                   help="path length [m] of the shaped move, for --t-acc auto (1.0)")  # fmt: skip
+    p.add_argument("--v-path-max", type=float, default=None, metavar="V",
+                   help="path speed limit [m/s] of --t-acc auto (not limited)")  # fmt: skip
+    p.add_argument("--a-path-max", type=float, default=None, metavar="A",
+                   help="path acceleration limit [m/s^2], --t-acc auto (not limited)")  # fmt: skip
     p.add_argument(
         "--profile",
         choices=("quintic", "trapezoid", "external"),
@@ -97,31 +107,52 @@ def run(args: argparse.Namespace) -> int:
     shaper, info = shaper_from_args(args)
     if shaper.n > MAX_IMPULSES:
         raise CliError(f"the shaper has {shaper.n} impulses; the FMU holds at most {MAX_IMPULSES}")
-    check_t_acc(args.t_acc, shaper.duration, T)  # names t_acc, t_n and T when it fails
-    # The C core's own checks (buffer length of the external form, step count) run at the
-    # FMU's initialisation; run them now, so that a set the FMU would refuse is not built.
+    t_acc: float | str = "auto"
+    if args.t_acc != "auto":
+        # 0 <= t_acc < T (paper eq. 11 generalised); names t_acc and T when it fails
+        t_acc = check_t_acc(args.t_acc, shaper.duration, T, allow_delay=True)
+    for flag in ("v_path_max", "a_path_max"):
+        value = getattr(args, flag)
+        if value is not None:
+            finite_positive(value, "--" + flag.replace("_", "-"), CliError, "")
+    finite_positive(args.path_length, "--path-length", CliError, "m")
+    # The C core's own checks (buffer length of the external form, step count, the auto
+    # search) run at the FMU's initialisation; run them now, so that a set the FMU would
+    # refuse is not built.
     from zts_fmu.core import CCore
 
-    CCore(
+    core = CCore(
         shaper,
         step=step,
-        t_acc=float(args.t_acc),
+        t_acc=t_acc,
         move_duration=T,
         profile=args.profile,
         ramp_fraction=r,
         planner_latency=args.planner_latency,
+        path_length=args.path_length,
+        v_path_max=args.v_path_max,
+        a_path_max=args.a_path_max,
     )
+    if core.delay > 0.0:
+        print(
+            f"t_acc = {core.t_acc:.4f} s < t_n = {shaper.duration:.4f} s: the shaped move "
+            f"ends {core.delay:.4f} s after the unshaped one (no headroom for zero delay)",
+            file=sys.stderr,
+        )
     print(f"building the shaper FMU (FMI {args.fmi}) in {args.out}", file=sys.stderr)
     built = build_shaper_fmu(
         shaper,
         fmi_version=args.fmi,
         out_dir=args.out,
         step=step,
-        t_acc=float(args.t_acc),
+        t_acc=t_acc,
         move_duration=T,
         profile=args.profile,
         ramp_fraction=r,
         planner_latency=args.planner_latency,
+        path_length=args.path_length,
+        v_path_max=args.v_path_max,
+        a_path_max=args.a_path_max,
     )
     if args.json:
         out = built.to_dict()

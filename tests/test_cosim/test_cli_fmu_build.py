@@ -40,7 +40,11 @@ def test_plain_output_is_the_path(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--shaper", "zvdd"], "t_acc = 0.2 s must satisfy"),
+        (["--t-acc", "-0.1"], "t_acc = -0.1 s must satisfy 0 <= t_acc < T"),
+        (["--t-acc", "fast"], "t_acc = 'fast': it must be a number"),
+        (["--t-acc", "auto"], "needs a path limit"),
+        (["--t-acc", "auto", "--v-path-max", "1.0"], "even conventional shaping"),
+        (["--v-path-max", "-2"], "--v-path-max"),
         (["--step", "0"], "step h = 0.0 s"),
         (["--move-duration", "-1"], "--move-duration"),
         (["--ramp-fraction", "0.8"], "--ramp-fraction"),
@@ -60,3 +64,38 @@ def test_missing_compiler_says_what_to_install(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len([e for e in err if "error" in e]) == 1
     assert "no C compiler found" in err[-1] and "install" in err[-1]
+
+
+def test_a_t_acc_below_t_n_builds_with_its_delay_said(tmp_path, capsys):
+    # paper eq. 11 generalised: zvdd (t_n about 0.33 s) at t_acc 0.2 s ends t_n - t_acc late
+    rc = main(["fmu", "build", "--out", str(tmp_path), "--shaper", "zvdd", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0
+    assert "ends" in captured.err and "after the unshaped one" in captured.err
+    t_n = json.loads(captured.out)["shaper"]["duration"]
+    assert t_n > 0.2
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_t_acc_auto_sets_the_mode_and_the_limits(version, tmp_path, capsys):
+    from fmu_helpers import Driver
+
+    from zts_fmu.core import CCore
+    from zts_fmu.shaper import Shaper
+
+    argv = ["fmu", "build", "--fmi", str(version), "--out", str(tmp_path), "--json",
+            "--t-acc", "auto", "--path-length", "1.2", "--v-path-max", "3.0",
+            "--a-path-max", "12"]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    md = fmpy.read_model_description(out["fmu"])
+    starts = {v.name: v.start for v in md.modelVariables}
+    assert int(starts["t_acc_mode"]) == 1 and float(starts["v_path_max"]) == 3.0
+    drv = Driver(out["fmu"], tmp_path / "run")
+    drv.initialize()
+    t_acc, delay = drv.get_real(["t_acc_used", "delay"])
+    drv.close()
+    designed = Shaper(out["shaper"]["amplitudes"], out["shaper"]["times"])
+    core = CCore(designed, step=1e-3, t_acc="auto", move_duration=1.0, path_length=1.2,
+                 v_path_max=3.0, a_path_max=12.0)  # fmt: skip
+    assert (t_acc, delay) == (core.t_acc, core.delay) and delay == 0.0

@@ -350,17 +350,24 @@ def test_an_fmi3_export_runs_the_same_trajectories(exported, tmp_path):
     np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-12)
 
 
-def test_export_refuses_a_t_acc_without_zero_delay(tmp_path):
-    # the linear plant at the built-in limits: t_acc "auto" finds no headroom (t_acc 0,
-    # the shaper's t_n of delay), which the zero-delay shaper FMU cannot express
+def test_export_keeps_a_t_acc_without_zero_delay_and_its_delay(tmp_path):
+    # the linear plant at the built-in limits: t_acc "auto" finds no headroom for zero delay;
+    # the shaper FMU takes 0 <= t_acc < T and shapes with the delay t_n - t_acc
+    from cosim.runner import build_setup
+    from cosim.scenario import load_scenario
+    from cosim.variants import variant
+
     sc = tmp_path / "auto.toml"
     sc.write_text('[scenario]\nduration = 2.0\n[plant]\nkind = "linear"\n')
     cli = subprocess.run(
         [sys.executable, "-m", "cosim", "ssp", "export", str(sc), "--out",
-         str(tmp_path / "auto.ssp")],
+         str(tmp_path / "auto.ssp"), "--json"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
-    assert cli.returncode == 2, cli.stderr
-    last = cli.stderr.strip().splitlines()[-1]
-    assert "t_acc" in last and "zero delay only" in last and "Traceback" not in cli.stderr
-    assert not (tmp_path / "auto.ssp").exists()
+    assert cli.returncode == 0, cli.stderr
+    info = json.loads(cli.stdout)
+    setup = build_setup(load_scenario(sc))
+    want = variant("ztd").t_acc(setup, setup.shaper)
+    assert info["t_acc"] == want.t_acc < setup.shaper.duration  # delay left
+    sysd = read_ssp(tmp_path / "auto.ssp")
+    assert sysd.components["shaper"].parameters["t_acc"] == ("Real", info["t_acc"], "s")
