@@ -30,14 +30,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
 from zts_fmu.ztd import check_step, time_scale, ztd_shape
+
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
 
 __all__ = [
     "LimitsError",
@@ -71,7 +77,11 @@ class LimitsError(ZtsError, ValueError):
     """A limit, a commanded trajectory or a search request is invalid."""
 
 
-def _positive_scalar(label: str, value) -> float | None:
+@overload
+def _positive_scalar(label: str, value: None) -> None: ...
+@overload
+def _positive_scalar(label: str, value: float) -> float: ...
+def _positive_scalar(label: str, value: float | None) -> float | None:
     if value is None:
         return None
     return finite_positive(value, label, LimitsError)
@@ -241,11 +251,11 @@ def _peaks(x, nq_label: str) -> np.ndarray | None:
 def command_report(
     limits: HardLimits,
     *,
-    path_speed=None,
-    path_acc=None,
-    qd=None,
-    qdd=None,
-    tau=None,
+    path_speed: ArrayLike | None = None,
+    path_acc: ArrayLike | None = None,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    tau: ArrayLike | None = None,
     rtol: float = LIMIT_RTOL,
 ) -> LimitReport:
     """Peaks of sampled command quantities against ``limits``.
@@ -271,7 +281,7 @@ def command_report(
         A trajectory of the wrong shape, not finite, or joint counts that differ from the
         limits'.
     """
-    peaks = {
+    peaks: dict[str, Any] = {  # a float per path quantity, an array per joint one
         "path_speed": _peak(path_speed),
         "path_acc": _peak(path_acc),
         "joint_speed": _peaks(qd, "qd"),
@@ -300,7 +310,7 @@ def command_report(
             if r > best:
                 best, best_name, best_joint = float(r), name, None
     ok = best <= 1.0 + rtol
-    worst = "ok" if ok else _overrun_text(best_name, best_joint, best)
+    worst = "ok" if ok else _overrun_text(cast(str, best_name), best_joint, best)  # over: named
     worst_limit = None
     if best_name is not None:
         worst_limit = best_name if best_joint is None else f"{best_name}[{best_joint}]"
@@ -332,9 +342,9 @@ def _torque(inverse_dynamics, q, qd, qdd):
 
 def path_command_report(
     limits: HardLimits,
-    s,
-    sd,
-    sdd,
+    s: ArrayLike,
+    sd: ArrayLike,
+    sdd: ArrayLike,
     length: float,
     *,
     joint_map: JointMap | None = None,
@@ -381,12 +391,12 @@ def path_command_report(
 
 def joint_command_report(
     limits: HardLimits,
-    q,
+    q: ArrayLike,
     h: float,
     *,
-    qd=None,
-    qdd=None,
-    tcp=None,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    tcp: ArrayLike | None = None,
     inverse_dynamics: InverseDynamics | None = None,
     rtol: float | None = None,
 ) -> LimitReport:
@@ -434,7 +444,9 @@ def joint_command_report(
     )
 
 
-def path_joint_map(path, kinematics, q_start, samples: int = 2001) -> JointMap:
+def path_joint_map(
+    path: Path, kinematics: Kinematics, q_start: ArrayLike, samples: int = 2001
+) -> JointMap:
     """q(S) along a path by IK on a grid of S, as a cubic spline with its two derivatives.
 
     Parameters

@@ -188,6 +188,8 @@ class SegmentShaper(ZtdBlockBase):
         joint_map = None
         if self.limits.needs_joints:
             q0 = q_warm if q_warm is not None else self._q
+            # joint limits need kinematics, and kinematics a path and q_warm (constructor)
+            assert self.path is not None and self.kinematics is not None and q0 is not None
             joint_map = path_joint_map(self.path, self.kinematics, q0)
         choice = largest_t_acc(
             profile, self.shaper, self.h, self.limits, joint_map=joint_map,
