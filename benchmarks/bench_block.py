@@ -8,7 +8,7 @@ bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t
 "auto": the search's cost at segment start, in C (inside ztd_init) and in Python
 (zts_fmu.limits.largest_t_acc). Prints medians over repeats, in microseconds.
 
-    python benchmarks/bench_block.py [--repeats N]
+    python benchmarks/bench_block.py [--repeats N] [--c-against REV]
 """
 
 from __future__ import annotations
@@ -73,7 +73,12 @@ def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
     from zts_fmu.core import CCore
     from zts_fmu.limits import HardLimits, largest_t_acc
 
-    rows = []
+    def init_fixed():
+        for _ in range(20):
+            CCore(shaper, step=H, t_acc=T_ACC, move_duration=1.0, profile="quintic")
+        return 20
+
+    rows = [("C ztd_init with a fixed t_acc (no search), per init", _per_step(init_fixed, repeats))]
     for label, T, vmax, amax in (("headroom", 1.0, 2.4, 9.0), ("delay left", 1.5, 1.3, 3.0)):
         prof = QuinticProfile(T)
         kw = dict(step=H, t_acc="auto", move_duration=T, profile="quintic",
@@ -109,9 +114,51 @@ def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
     return rows
 
 
+def _c_against(rev: str, repeats: int) -> list[tuple[str, float]]:
+    """ns per ztd_step (exact form, fixed SI) of this tree's C core and of git revision
+    ``rev``'s, the same driver compiled against each, runs alternating."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
+
+    root = Path(__file__).resolve().parents[1]
+    flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC")]
+    driver = str(Path(__file__).with_name("c") / "bench_scheduled.c")
+    with tempfile.TemporaryDirectory(prefix="zts-bench-") as tmp:
+        exes = {}
+        for tag in ("this tree", rev):
+            src = C_SOURCE_DIR
+            if tag == rev:
+                src = Path(tmp) / "rev"
+                src.mkdir()
+                for name in ("ztd_core.c", "ztd_core.h"):
+                    text = subprocess.run(
+                        ["git", "show", f"{rev}:zts_fmu/c/{name}"], cwd=root, check=True,
+                        capture_output=True, text=True,
+                    ).stdout  # fmt: skip
+                    (src / name).write_text(text)
+            exe = Path(tmp) / f"bench_{len(exes)}"
+            subprocess.run([find_c_compiler(), *flags, f"-I{src}", "-o", str(exe), driver,
+                            str(src / "ztd_core.c"), "-lm"], check=True)  # fmt: skip
+            exes[tag] = exe
+        ns: dict[str, list[float]] = {tag: [] for tag in exes}
+        for _ in range(repeats):
+            for tag, exe in exes.items():
+                out = subprocess.run([str(exe), "500000", "3"], capture_output=True,
+                                     text=True, check=True).stdout  # fmt: skip
+                ns[tag].append(float(out.split()[1]))  # exact_fixed median
+    return [(f"C core exact form, fixed SI, quintic ({tag})", statistics.median(v) / 1e3)
+            for tag, v in ns.items()]  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--c-against", metavar="REV", default=None,
+                    help="also time the C core's step of git revision REV beside this "
+                         "tree's (alternating runs of one driver)")  # fmt: skip
     args = ap.parse_args()
     shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
     rows = []
@@ -188,6 +235,8 @@ def main() -> None:
 
         rows.append((label, _per_step(run_blk, args.repeats)))
     rows.extend(_c_scheduled(args.repeats))
+    if args.c_against:
+        rows.extend(_c_against(args.c_against, args.repeats))
 
     try:
         from zts_fmu.core import CCore
