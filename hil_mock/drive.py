@@ -166,6 +166,28 @@ def _int32(value: float) -> int:
     return max(-(2**31), min(2**31 - 1, round(value)))
 
 
+# How an RPDO entry is written (``Cia402Drive._apply_rpdo``): stored only, the controlword
+# (stored and handed to the state machine), or canopen's set_data with every callback.
+_STORE, _CONTROLWORD, _GENERIC = 0, 1, 2
+# Objects whose write does more than store the value (``Cia402Drive._on_write``).
+_ACTIVE_OBJECTS = {0x60C2, 0x6060, 0x1005, 0x1016, 0x1017}
+
+
+def _rpdo_plan(entries) -> list[tuple[int, int, int, int, int]]:
+    """(index, subindex, start byte, end byte, kind) of each mapped entry of an RPDO."""
+    plan, pos = [], 0
+    for index, subindex, nbytes in entries:
+        if index == 0x6040:
+            kind = _CONTROLWORD
+        elif index in _ACTIVE_OBJECTS or 0x1400 <= index <= 0x1BFF:
+            kind = _GENERIC
+        else:
+            kind = _STORE
+        plan.append((index, subindex, pos, pos + nbytes, kind))
+        pos += nbytes
+    return plan
+
+
 # The objects the drive computes rather than stores, each read from the drive's state.
 _LIVE = {
     0x6041: lambda d: d.statusword,
@@ -335,6 +357,8 @@ class Cia402Drive:
         self._params: dict[tuple[int, int], int] = {}
         self._decoders: dict[tuple[int, int], object] = {}
         self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
+        # per RPDO COB-ID: (index, subindex, start, end, kind) of its entries
+        self._rpdo_plan: dict[int, list[tuple[int, int, int, int, int]]] = {}
         self._tpdo_table: list[tuple[int, str, list[tuple[int, int, int]]]] = []
         # per TPDO COB-ID its packer and the getters of its live values (None: some of
         # the mapped objects are stored ones)
@@ -654,6 +678,7 @@ class Cia402Drive:
         for cob in list(self._rpdo_table):
             self.network.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table, self._tpdo_table, self._tpdo_live = {}, [], {}
+        self._rpdo_plan = {}
         self._tpdo_mode, self._rpdo_async = {}, set()
         self._target_cob = self._feedforward_cob = None
         self._tag_offset = None
@@ -676,6 +701,7 @@ class Cia402Drive:
         for cob, _ in list(self._rpdo_table.items()):
             self.network.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table = {}
+        self._rpdo_plan = {}
         self._tpdo_table = []
         self._tpdo_live = {}
         self._target_cob = self._feedforward_cob = None
@@ -699,6 +725,7 @@ class Cia402Drive:
                     if trans >= 254:
                         self._rpdo_async.add(cob & 0x7FF)  # applied on receipt
                     self._rpdo_table[cob & 0x7FF] = entries
+                    self._rpdo_plan[cob & 0x7FF] = _rpdo_plan(entries)
                     self.network.subscribe(cob & 0x7FF, self._on_rpdo)
                     mapped = {i for i, _, _ in entries}
                     if 0x607A in mapped:
@@ -743,6 +770,39 @@ class Cia402Drive:
         overflow = self._param(0x1019) or 256
         return 0 < (a - b) % overflow <= overflow // 2
 
+    def _apply_rpdo(self, cob: int, raw: bytes) -> None:
+        """Write an RPDO's mapped values into the object dictionary, as
+        ``LocalNode.set_data`` per entry would (write callback, then store).
+
+        The mapping was checked when it was written (existing, mappable, of its length):
+        entries whose write means nothing but storing are stored directly, the
+        controlword goes to the state machine; any other entry, or a node with write
+        callbacks besides the drive's own, takes canopen's path. This runs for every
+        drive at every SYNC, where the generic path costs a third of the drive's work.
+        """
+        plan = self._rpdo_plan.get(cob)
+        node = self.node
+        if plan is None or len(node._write_callbacks) != 1:
+            pos = 0
+            for index, subindex, nbytes in self._rpdo_table.get(cob, ()):
+                node.set_data(index, subindex, raw[pos : pos + nbytes])
+                pos += nbytes
+            return
+        store = node.data_store
+        params = self._params
+        for index, subindex, start, end, kind in plan:
+            value = bytes(raw[start:end])
+            if kind == _GENERIC:
+                node.set_data(index, subindex, value)
+                continue
+            params.pop((index, subindex), None)
+            if kind == _CONTROLWORD:
+                self._controlword(int.from_bytes(value, "little"))
+            entry = store.get(index)
+            if entry is None:
+                entry = store[index] = {}
+            entry[subindex] = value
+
     def _on_rpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         if self.node.nmt.state != "OPERATIONAL":
             return
@@ -774,10 +834,7 @@ class Cia402Drive:
         if can_id in self._rpdo_async:
             # asynchronous RPDO (type 254/255): its data acts on receipt; a target in it
             # is still latched at the next SYNC in CSP
-            pos = 0
-            for index, subindex, nbytes in self._rpdo_table.get(can_id, ()):
-                self.node.set_data(index, subindex, data[pos : pos + nbytes])
-                pos += nbytes
+            self._apply_rpdo(can_id, data)
         pending = self._rpdo_pending.get(can_id)
         if pending is not None:
             if self._missed_outstanding > 0:
@@ -836,10 +893,7 @@ class Cia402Drive:
             del pending[self._target_cob]
             target_raw = None
         for cob, raw in pending.items():
-            pos = 0
-            for index, subindex, nbytes in self._rpdo_table.get(cob, ()):
-                self.node.set_data(index, subindex, raw[pos : pos + nbytes])
-                pos += nbytes
+            self._apply_rpdo(cob, raw)
         fresh = target_raw is not None
         # the velocity offset belongs to the target it came with: without it, the slope
         fresh_ff = fresh and self._feedforward_cob is not None and self._feedforward_cob in pending

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import struct
 import threading
+import time
 from functools import partial
 
 import canopen
@@ -48,6 +49,7 @@ CW_SWITCH_ON = State402.CW_SWITCH_ON
 CW_ENABLE = State402.CW_OPERATION_ENABLED
 CW_DISABLE_VOLTAGE = State402.CW_DISABLE_VOLTAGE
 CW_FAULT_RESET = State402.CW_SWITCH_ON_DISABLED
+SDO_TIMEOUT_S = 2.0  # [s] the SDO client's wait for an answer
 SYNC_COUNTER_OVERFLOW = 240  # SYNC carries a counter 1..240 (CiA 301, 0x1019)
 _STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
 
@@ -196,10 +198,17 @@ class Cia402Master:
         self.emcy_count = 0
         self.cycles = 0
         self.feedback_event = threading.Event()
+        # perf_counter [s] of the last SYNC sent and of the last TPDO of its cycle (None
+        # until all are in): SYNC-to-all-feedback latency in real time
+        self.sync_sent_t = 0.0
+        self.feedback_t: float | None = None
         self._streams = [(nid, k) for nid in self.ids for k in range(len(TPDO_MAPPING))]
         # subscribe last: in real time a notifier thread may call back at once
         for nid in self.ids:
             node = network.add_node(nid, build_od(nid))
+            # a drive in another process on a loaded host may answer later than canopen's
+            # 0.3 s (on the virtual bus here the answer comes before the wait begins)
+            node.sdo.RESPONSE_TIMEOUT = max(node.sdo.RESPONSE_TIMEOUT, SDO_TIMEOUT_S)
             self.nodes[nid] = node
             node.emcy.add_callback(partial(self._on_emcy, nid))
             network.subscribe(0x700 + nid, self._on_heartbeat)
@@ -228,6 +237,11 @@ class Cia402Master:
             if self._hb_lost[nid]:
                 self._hb_lost[nid] = False
                 self.events.record(t, nid, "heartbeat_resumed", f"NMT state byte {data[0]}")
+
+    def _on_tpdo_frame(self, nid: int, k: int, pdo_map, can_id: int, data, timestamp) -> None:
+        pdo_map.data = data
+        pdo_map.timestamp = timestamp
+        self._on_tpdo(nid, k, pdo_map)
 
     def _on_tpdo(self, nid: int, k: int, pdo_map) -> None:
         with self.lock:
@@ -260,6 +274,7 @@ class Cia402Master:
                 self.velocity[nid] = a
                 self.following_error[nid] = b
             if self._n_got == len(self._streams):
+                self.feedback_t = time.perf_counter()
                 self.feedback_event.set()
 
     # ------------------------------------------------------------------ bring-up
@@ -299,7 +314,12 @@ class Cia402Master:
             # the two mapped variables of each TPDO, looked up once (lookups scan the map)
             self._tpdo_vars[(nid, k)] = tuple(pdo[index] for index, _, _ in entries)
             self._tpdo_struct[(nid, k)] = _pdo_struct(pdo)
-            pdo.add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
+            # the frame straight to the master: canopen's PdoMap.on_message (a condition
+            # variable notified for every frame, then the callbacks) costs more than the
+            # master's own handling; the map's data is still set, as it would set it
+            if pdo.on_message in self.network.subscribers.get(pdo.cob_id, ()):
+                self.network.unsubscribe(pdo.cob_id, pdo.on_message)
+            self.network.subscribe(pdo.cob_id, partial(self._on_tpdo_frame, nid, k, pdo))
         rpdo = node.rpdo[RPDO_MAPPING[0][0]]
         self._rpdo_vars[nid] = (
             rpdo,
@@ -399,6 +419,8 @@ class Cia402Master:
                 _load(ff, packer, variables, values)
                 ff.transmit()
         self._sync_count = tag
+        self.feedback_t = None
+        self.sync_sent_t = time.perf_counter()
         self.network.sync.transmit(self._sync_count)
 
     def end_cycle(self, t: float) -> None:

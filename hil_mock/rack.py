@@ -2,12 +2,15 @@
 CANopen master (ours, canopen's ``BaseNode402``, a user's controller) can bring up and
 drive in CSP, in this process or from another one.
 
-The drives are the same ``Cia402Drive`` objects the in-process system uses. Here a
-python-can Notifier thread hands every received frame to the drives' canopen Network
-(stamped with the rack's clock), and a tick thread moves the drives' time every
-millisecond (heartbeat producer, heartbeat consumer, SYNC supervision, stopping ramps),
-with the real-time supervision of ``REALTIME_SUPERVISION``. Frame faults of a SPEC apply
-to what the drives send; ``drive_fault`` rules fire at their time after the start.
+The drives are the same ``Cia402Drive`` objects the in-process system uses. One thread
+serves them: it takes every received frame off the bus and hands it to the drives'
+canopen Network (stamped with the rack's clock), so the drives answer a SYNC in the thread
+that received it, and between frames it moves the drives' time every millisecond
+(heartbeat producer, heartbeat consumer, SYNC supervision, stopping ramps), with the
+real-time supervision of ``REALTIME_SUPERVISION``. (One thread, not a Notifier thread and
+a tick thread: a frame then never waits for the GIL behind the other.) Frame faults of a
+SPEC apply to what the drives send; ``drive_fault`` rules fire at their time after the
+start.
 
 Stopping (``close``, or SIGINT/SIGTERM around ``run``): every drive leaves OPERATIONAL for
 STOPPED and says so in one last heartbeat, then the threads stop and the bus is shut down.
@@ -72,22 +75,7 @@ def open_bus(
         ) from None
 
 
-class _Dispatch(can.Listener):
-    """Stamps the drives' clock and feeds each received frame to their Network."""
-
-    def __init__(self, rack: DriveRack) -> None:
-        self.rack = rack
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return
-        rack = self.rack
-        with rack.lock:
-            rack.frames_received += 1
-            t = rack.clock()
-            for d in rack.drives:
-                d.clock = t
-            rack.network.notify(msg.arbitration_id, msg.data, t)
+TICK_S = 1e-3  # the drives' own time base: a tick every millisecond
 
 
 class DriveRack:
@@ -174,8 +162,7 @@ class DriveRack:
         self.frames_received = 0
         self.bus: can.BusABC | None = None
         self.network: canopen.Network | None = None
-        self._notifier: can.Notifier | None = None
-        self._ticker: threading.Thread | None = None
+        self._server: threading.Thread | None = None
         self._stop = threading.Event()
         self._t0 = time.perf_counter()
         self._started = self._closed = False
@@ -198,25 +185,55 @@ class DriveRack:
         with self.lock:
             for d in self.drives:
                 d.attach(self.network, self.clock())
-        self._notifier = can.Notifier(self.bus, [_Dispatch(self)], timeout=0.05)
-        self._ticker = threading.Thread(target=self._tick_loop, name="zts-can-rack", daemon=True)
-        self._ticker.start()
+        self._server = threading.Thread(target=self._serve, name="zts-can-rack", daemon=True)
+        self._server.start()
         return self
 
-    def _tick_loop(self) -> None:
+    def _serve(self) -> None:
+        """The rack's one thread: frames as they come, a tick every millisecond."""
+        bus = self.bus
+        assert bus is not None
+        next_tick = self.clock()
         while not self._stop.is_set():
-            with self.lock:
-                t = self.clock()
-                for bus, msg in self.injector.due(t):
-                    bus.wire(msg, t)
-                for i, rule in enumerate(self._drive_faults):
-                    if i not in self._fired and t >= rule.t:
-                        self._fired.add(i)
-                        drive = self.drives[[d.node_id for d in self.drives].index(rule.node)]
-                        drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0)
-                for d in self.drives:
-                    d.tick(t)
-            self._stop.wait(1e-3)
+            wait = next_tick - self.clock()
+            try:
+                msg = bus.recv(max(0.0, wait))
+                while msg is not None:
+                    self._dispatch(msg)
+                    msg = bus.recv(0)
+            except can.CanError as exc:
+                if self._stop.is_set():
+                    break  # the bus went down under a closing rack
+                self.events.record(self.clock(), 0, "bus_error", str(exc))
+                self._stop.wait(TICK_S)
+            t = self.clock()
+            if t >= next_tick:
+                self._tick(t)
+                # the next tick a millisecond on; after a stall, from now (no burst)
+                next_tick = max(next_tick + TICK_S, t)
+
+    def _dispatch(self, msg: can.Message) -> None:
+        """Stamp the drives' clock and feed a received frame to their Network."""
+        if msg.is_error_frame or msg.is_remote_frame:
+            return  # as canopen's own listener: neither carries CANopen data
+        with self.lock:
+            self.frames_received += 1
+            t = self.clock()
+            for d in self.drives:
+                d.clock = t
+            self.network.notify(msg.arbitration_id, msg.data, t)
+
+    def _tick(self, t: float) -> None:
+        with self.lock:
+            for bus, msg in self.injector.due(t):
+                bus.wire(msg, t)
+            for i, rule in enumerate(self._drive_faults):
+                if i not in self._fired and t >= rule.t:
+                    self._fired.add(i)
+                    drive = self.drives[[d.node_id for d in self.drives].index(rule.node)]
+                    drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0)
+            for d in self.drives:
+                d.tick(t)
 
     def run(self, duration_s: float | None = None, stop: threading.Event | None = None) -> dict:
         """Start (if not yet), serve until ``duration_s`` passed or ``stop`` is set, close.
@@ -246,8 +263,10 @@ class DriveRack:
         self._closed = True
         self.uptime_s = self.clock()
         self._stop.set()
-        if self._ticker is not None:
-            self._ticker.join(timeout=1.0)
+        if self._server is not None:
+            self._server.join(timeout=1.0)
+        # a last tick: whatever was due by now has happened, however the thread was served
+        self._tick(self.uptime_s)
         with self.lock:
             for d in self.drives:
                 if d.node.nmt.state != "STOPPED":
@@ -257,8 +276,6 @@ class DriveRack:
                     self.network.send_message(0x700 + d.node_id, bytes([NMT_STOPPED_STATE]))
                 except can.CanError:
                     pass  # the bus is gone already: nothing to tell
-        if self._notifier is not None:
-            self._notifier.stop(timeout=1.0)
         if self._own_bus and self.bus is not None:
             self.bus.shutdown()
 

@@ -11,8 +11,10 @@ frame logs. One cycle at t_n:
        targets, answer with their TPDOs -> master collects them
     3. drives tick (heartbeats, supervision, ramps); master supervises and decides
 
-Real time (``hil_mock.timing.run_realtime``): python-can Notifier threads deliver frames,
-a drive thread ticks every millisecond, the master cycles on the wall clock.
+Real time (``hil_mock.realtime.run_realtime``): the same cycle on the wall clock, in one
+thread: the drives answer in the master's thread as frames come off the virtual channel
+(as a drive's firmware answers SYNC in its own interrupt), stamped with the wall clock.
+With ``interface`` (drives elsewhere) a python-can Notifier thread delivers the frames.
 """
 
 from __future__ import annotations
@@ -37,23 +39,6 @@ from zts_fmu.checks import finite_positive
 __all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
 
 MASTER_ID = 127  # the master's node id (its heartbeat is 0x77F)
-
-
-class _RackDispatch(can.Listener):
-    """Real time: stamps the drives' clock and feeds frames to the drives' network."""
-
-    def __init__(self, system: CanServoSystem) -> None:
-        self.system = system
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return  # as canopen's own listener: neither carries CANopen data
-        s = self.system
-        with s.rack_lock:
-            t = s.clock()
-            for d in s.drives:
-                d.clock = t
-            s.rack_net.notify(msg.arbitration_id, msg.data, t)
 
 
 class _MasterDispatch(can.Listener):
@@ -194,7 +179,8 @@ class CanServoSystem:
             # unbounded receive queues: a bounded virtual queue blocks its sender when full
             self.master_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
             self.rack_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
-        after = None if realtime else self._auto_pump
+        # drives here: every send is delivered at once (virtual and real time alike)
+        after = None if interface is not None else self._auto_pump
         self.master_net = canopen.Network()
         self.master_net.bus = InjectingBus(
             self.master_bus, self.clock, self.log, self.injector, after, sender=MASTER_ID
@@ -222,12 +208,8 @@ class CanServoSystem:
         self._drive_faults = [r for r in self.rules if FAULT_KINDS[r.kind].scope == "drive"]
         self._fired: set[int] = set()
         self._notifiers: list[can.Notifier] = []
-        if realtime:
+        if interface is not None:
             self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
-            if self.rack_bus is not None:
-                self._notifiers.append(
-                    can.Notifier(self.rack_bus, [_RackDispatch(self)], timeout=0.05)
-                )
         with self.rack_lock:
             for d in self.drives:
                 d.attach(self.rack_net, self.clock())
@@ -258,8 +240,9 @@ class CanServoSystem:
             self._pump()
 
     def _pump(self) -> None:
-        """Virtual time: deliver every pending frame, drives first, until none is left."""
-        if self.realtime or self._pumping:
+        """Deliver every pending frame, drives first, until none is left (drives here);
+        each is stamped with the run's clock as it is handed over."""
+        if self.rack_bus is None or self._pumping:
             return
         self._pumping = True
         try:
@@ -269,13 +252,14 @@ class CanServoSystem:
                 while (msg := self.rack_bus.recv(0)) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
+                        t = self.clock()
                         for d in self.drives:
-                            d.clock = self.t
-                        self.rack_net.notify(msg.arbitration_id, msg.data, self.t)
+                            d.clock = t
+                        self.rack_net.notify(msg.arbitration_id, msg.data, t)
                 while (msg := self.master_bus.recv(0)) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
-                        self.master_net.notify(msg.arbitration_id, msg.data, self.t)
+                        self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
         finally:
             self._pumping = False
 
@@ -340,6 +324,22 @@ class CanServoSystem:
         finally:
             self._auto = True
 
+    def realtime_cycle(
+        self, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+    ) -> None:
+        """Real time with the drives here: one cycle now, as ``cycle`` does it, on the wall
+        clock (frames and ticks stamped with the time they happen)."""
+        if not self.realtime or self.rack_bus is None:
+            raise CanConfigError(
+                "realtime_cycle() needs realtime=True and the drives in this process"
+            )
+        self.t = self.clock()
+        self._auto = False
+        try:
+            self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
+        finally:
+            self._auto = True
+
     def _cycle(self, targets_rad, velocities_rad_s, accelerations_rad_s2) -> None:
         self.release_and_fire(self.t)
         targets = None
@@ -361,10 +361,11 @@ class CanServoSystem:
             }
         self.master.send_cycle(targets, velocities, accelerations)
         self._pump()
+        t = self.clock()
         for d in self.drives:
-            d.tick(self.t)
+            d.tick(t)
         self._pump()
-        self.master.end_cycle(self.t)
+        self.master.end_cycle(self.clock())
         self._pump()
 
     def demands_rad(self) -> list[float]:

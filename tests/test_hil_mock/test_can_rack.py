@@ -12,15 +12,18 @@ import time
 import uuid
 from pathlib import Path
 
+import can
 import canopen
 import pytest
 
 from cosim.cli import main
 from hil_mock.errors import CanConfigError
+from hil_mock.master import decode_state
 from hil_mock.od import build_od
 from hil_mock.rack import DriveRack
 
 ROOT = Path(__file__).resolve().parents[2]
+PERIOD = 0.005  # [s] SYNC period of the tests with canopen's own producer
 
 
 @pytest.mark.slow
@@ -35,12 +38,14 @@ def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
             node = canopen.BaseNode402(nid, build_od(nid))
             network.add_node(node)
             node.nmt.state = "PRE-OPERATIONAL"
-            node.sdo[0x1006].raw = 2000  # SYNC every 2 ms (canopen's producer, no counter)
-            node.sdo[0x60C2][1].raw = 2
+            # SYNC every 5 ms (canopen's producer, no counter): the drives ride out 10
+            # missing periods, 50 ms of a loaded host starving canopen's sender threads
+            node.sdo[0x1006].raw = round(PERIOD * 1e6)
+            node.sdo[0x60C2][1].raw = round(PERIOD * 1e3)
             node.sdo[0x60C2][2].raw = -3
             node.setup_402_state_machine()
             nodes.append(node)
-        network.sync.start(0.002)
+        network.sync.start(PERIOD)
         for node in nodes:
             node.nmt.state = "OPERATIONAL"
             # canopen's op_mode setter knows no CSP (its SUPPORTED table stops at 7): by SDO
@@ -48,7 +53,7 @@ def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
             node.rpdo[1]["Target position"].raw = node.sdo[0x6064].raw
             # RPDO1 is synchronous (type 1): canopen sends it periodically, its data
             # follows every write of a mapped variable
-            node.rpdo[1].start(0.002)
+            node.rpdo[1].start(PERIOD)
         for node in nodes:
             node.state = "OPERATION ENABLED"
         for node, drive in zip(nodes, rack.drives, strict=True):
@@ -57,13 +62,18 @@ def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
         for k in range(1, 101):
             for node in nodes:
                 node.rpdo[1]["Target position"].raw = 10 * k * node.id
-            time.sleep(0.002)
-        time.sleep(0.02)
+            time.sleep(PERIOD)
+        # canopen's periodic RPDO sends the last target at its next period: wait for it
+        until = time.perf_counter() + 5.0
+        while time.perf_counter() < until and any(
+            d.pos_demand != 1000 * d.node_id for d in rack.drives
+        ):
+            time.sleep(PERIOD)
         for node, drive in zip(nodes, rack.drives, strict=True):
             # the last target reached the demand, and the drive still follows
             assert drive.pos_demand == 1000 * node.id
             assert node.sdo[0x6062].raw == 1000 * node.id  # position demand value by SDO
-            assert drive.state == "OPERATION ENABLED" and drive.sync_count > 50
+            assert drive.state == "OPERATION ENABLED" and drive.sync_count > 0
     finally:
         for node in nodes:
             node.rpdo[1].stop()
@@ -143,3 +153,72 @@ def test_a_rack_applies_its_fault_spec():
     assert out["faults_injected"]["silent"] == 2 and out["frames_sent"] == 3
     with pytest.raises(CanConfigError, match="drive_fault:node=3"):
         DriveRack(2, faults="drive_fault:node=3")
+
+
+@pytest.mark.slow
+def test_every_sync_of_canopens_own_producer_is_a_sync():
+    """canopen's ``network.sync.start(period)`` (SYNC without a counter, python-can's
+    periodic sender) drives a rack: every SYNC the producer put on the bus is acted on by
+    every drive, answered by both TPDOs, and either latches a fresh target or counts it
+    missing. Counted on the bus by a listener of its own; exact, whatever the timing."""
+    channel = f"zts-test-{uuid.uuid4().hex}"
+    period = PERIOD
+    sniffer = can.Bus(interface="virtual", channel=channel, rx_queue_size=0)
+    rack = DriveRack(2, interface="virtual", channel=channel).start()
+    latched = {d.node_id: 0 for d in rack.drives}
+    for d in rack.drives:
+        d.on_latch = lambda t, raw, nid=d.node_id: latched.__setitem__(nid, latched[nid] + 1)
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    nodes = []
+    try:
+        for nid in (1, 2):
+            node = network.add_node(nid, build_od(nid))
+            node.sdo[0x1006].raw = round(period * 1e6)
+            node.sdo[0x60C2][1].raw = round(period * 1e3)  # value * 10^-3 s
+            node.sdo[0x60C2][2].raw = -3
+            node.sdo[0x6060].raw = 8  # CSP
+            node.rpdo.read()
+            node.tpdo.read()  # TPDO1 and TPDO2 are synchronous, type 1: every SYNC
+            nodes.append(node)
+        network.nmt.send_command(0x01)  # OPERATIONAL
+        for node in nodes:
+            # RPDO1 keeps the drive enabled and holds it where it is
+            node.rpdo[1][0x6040].raw = 0x0F
+            node.rpdo[1][0x607A].raw = node.sdo[0x6064].raw
+            for value in (0x06, 0x07, 0x0F):  # shutdown, switch on, enable operation
+                node.sdo[0x6040].raw = value
+            assert decode_state(node.sdo[0x6041].raw) == "OPERATION ENABLED"
+        for node in nodes:
+            node.rpdo[1].start(period)  # canopen's periodic RPDO, not in step with SYNC
+        network.sync.start(period)
+        time.sleep(0.6)
+        running = [d.state for d in rack.drives]  # (no SYNC any more: a SYNC loss later)
+        network.sync.stop()
+        for node in nodes:
+            node.rpdo[1].stop()
+        # wait until the rack has taken every frame off the bus (at most 5 s)
+        seen, until = -1, time.perf_counter() + 5.0
+        while time.perf_counter() < until and rack.frames_received != seen:
+            seen = rack.frames_received
+            time.sleep(0.1)
+        frames = []
+        while (msg := sniffer.recv(0)) is not None:
+            frames.append(msg.arbitration_id)
+        syncs = frames.count(0x80)
+        assert syncs > 10  # 0.6 s at 5 ms, however loaded the machine
+        for drive in rack.drives:
+            nid = drive.node_id
+            # every SYNC is a SYNC: acted on (none dropped as early), both TPDOs sent
+            assert drive.sync_count == syncs and drive.early_sync == 0
+            assert frames.count(0x180 + nid) == syncs and frames.count(0x280 + nid) == syncs
+            # and at each, the target latched or (RPDO and SYNC not in step) counted missed
+            assert latched[nid] + drive.missed_rpdo == syncs and latched[nid] > 0
+        assert running == ["OPERATION ENABLED"] * 2
+    finally:
+        for node in nodes:
+            node.rpdo[1].stop()
+        network.sync.stop()
+        network.disconnect()
+        rack.close()
+        sniffer.shutdown()

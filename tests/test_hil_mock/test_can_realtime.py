@@ -16,7 +16,7 @@ from hil_mock.drive import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import run_realtime
+from hil_mock.timing import demo_trajectory, demo_velocity, run_realtime
 from hil_mock.wire import CopyingVirtualBus
 
 
@@ -141,14 +141,23 @@ def test_an_overloaded_run_warns_skips_and_stops_at_its_duration():
 
 def test_realtime_velocity_feedforward_sends_the_real_offsets():
     duration = 0.3
+    traj, vel = demo_trajectory(2, duration), demo_velocity(2, duration)
+    asked = []
+
+    def velocity(t):
+        v = vel(t)
+        asked.append(round(v[1] * COUNTS_PER_RAD))  # what axis 2 must be sent this cycle
+        return v
+
     s = CanServoSystem(2, realtime=True, velocity_feedforward=True)
     try:
-        run_realtime(s, duration)
+        out = run_realtime(s, duration, trajectory=traj, velocity=velocity)
         frames = s.frame_log()
     finally:
         s.close()
     offsets = [struct.unpack_from("<i", f.data)[0] for f in frames if f.id == 0x302]
+    # one RPDO2 per cycle with the velocity of that cycle, in counts/s: exactly
+    assert len(asked) == out["cycles"] and offsets == asked
     # demo_velocity of axis 2: 0.4 rad over 0.24 s, peak 1.875 * 0.4 / 0.24 = 3.125 rad/s
     peak = 1.875 * 0.4 / (0.8 * duration) * COUNTS_PER_RAD
-    assert offsets and max(offsets) <= round(peak) + 1 and min(offsets) >= 0
-    assert max(offsets) > 0.9 * peak  # the move's velocities, not zeros
+    assert 0 < max(offsets) <= round(peak) + 1 and min(offsets) >= 0  # the move, not zeros

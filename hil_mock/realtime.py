@@ -1,0 +1,209 @@
+"""The real-time cycle: the CAN servo system on the wall clock, paced to absolute deadlines.
+
+Cycle n is due at t_start + n T (``time.perf_counter_ns``, integer nanoseconds, so the
+deadlines do not drift). The master sleeps until 0.25 ms before the deadline and spins the
+rest (``time.sleep`` overshoots by more than that). A cycle that starts more than one period
+late is an overrun: the deadlines it missed are skipped, so a run always ends at its
+requested duration, ``cycles + skipped_cycles = round(duration / T)``.
+
+With the drives in this process, one cycle runs in one thread, as the virtual-time cycle
+does, on the wall clock: RPDOs and SYNC go onto python-can's virtual channel, the drives
+take them off it and answer with their TPDOs, the master takes those off; then the drives
+tick (heartbeats, supervision, ramps) and the master supervises. No thread hands a frame
+to another, so a frame's way costs its work only, not a thread wake-up under the GIL. With
+the drives elsewhere (``interface``), a python-can Notifier thread delivers the TPDOs and
+the master waits for them until the feedback timeout.
+
+Statistics: achieved rate (cycles - 1 over the span of their starts), period jitter
+|period - T| p99 and maximum, SYNC-to-all-feedback latency p99, late cycles (the TPDOs
+of all drives not in by the feedback timeout after SYNC), the wall time a cycle's work
+takes (p50, p99), overruns and skipped cycles, lost frames.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import sys
+import time
+
+import numpy as np
+
+from hil_mock.errors import CanConfigError
+from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
+from zts_fmu.checks import finite_positive
+
+__all__ = ["run_realtime", "REALTIME_SWITCH_INTERVAL_S", "SPIN_S"]
+
+# The interpreter's thread switch interval while a run has threads (drives elsewhere) [s].
+REALTIME_SWITCH_INTERVAL_S = 5e-4
+# The last part of the wait before a deadline is spent spinning [s]: a sleep wakes up late
+# by about 0.1 ms on an idle machine, more on a loaded one.
+SPIN_S = 2.5e-4
+# After a run with the drives elsewhere: TPDOs still missing are lost once none came for [s]
+QUIET_S = 0.5
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if values.size else float("nan")
+
+
+def run_realtime(
+    system: CanServoSystem,
+    duration_s: float,
+    trajectory=None,
+    feedback_timeout_s=None,
+    velocity=None,
+    acceleration=None,
+) -> dict:
+    """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
+
+    Parameters
+    ----------
+    system : CanServoSystem built with ``realtime=True``
+    duration_s : float > 0 [s]
+    trajectory : callable t [s] -> joint setpoints [rad], default ``demo_trajectory``
+    feedback_timeout_s : float or None, how long after SYNC the master waits for all
+        TPDOs (default 0.8 T, leaving the rest of the period to supervision); a cycle whose
+        feedback is not all in by then is a late cycle
+    velocity, acceleration : callables t [s] -> joint velocities [rad/s] and
+        accelerations [rad/s^2] or None; sent as offsets when the system runs with
+        feedforward (default with the demo trajectory: its exact derivative)
+
+    Returns
+    -------
+    dict: ``system.summary()`` with "rate_hz" the achieved rate (NaN under two cycles) and
+    "requested_rate_hz", "jitter_p99_us", "jitter_max_us", "feedback_p99_us" (SYNC to the
+    last TPDO of the cycle), "late_cycles", "cycle_cost_p50_us" and "cycle_cost_p99_us"
+    (wall time of a cycle's work), "overruns" (cycles that started more than one period
+    late), "skipped_cycles", and "warning" (a sentence, or None) when the achieved rate is
+    more than 0.5 % below the requested one or cycles overran
+    """
+    from hil_mock.timing import demo_trajectory, demo_velocity
+
+    if not system.realtime:
+        raise CanConfigError("run_realtime needs a CanServoSystem built with realtime=True")
+    period = system.period_s
+    finite_positive(duration_s, "duration", CanConfigError, "s")
+    cycles = max(1, round(duration_s / period))
+    traj = trajectory or demo_trajectory(system.axes, duration_s)
+    master = system.master
+    vel = velocity
+    if vel is None and trajectory is None and master.velocity_feedforward:
+        vel = demo_velocity(system.axes, duration_s)
+    if not master.velocity_feedforward:
+        vel = None
+    acc = acceleration if master.acceleration_feedforward else None
+    timeout = 0.8 * period if feedback_timeout_s is None else float(feedback_timeout_s)
+    here = system.rack_bus is not None  # the drives answer in this thread
+    system.bring_up()
+    ids = list(master.ids)
+
+    def counts(values):
+        return None if values is None else {
+            nid: round(x * COUNTS_PER_RAD) for nid, x in zip(ids, values, strict=True)
+        }
+
+    switch_interval = sys.getswitchinterval()
+    if not here:
+        # CPython hands the GIL to a waiting thread only every switch interval (5 ms by
+        # default): the notifier woken by a TPDO would wait that long behind the master's
+        # spin. Switch far more often while the run lasts.
+        sys.setswitchinterval(min(switch_interval, REALTIME_SWITCH_INTERVAL_S))
+    starts = np.empty(cycles)
+    feedback = np.full(cycles, np.nan)
+    cost = np.empty(cycles)
+    done = overruns = late_cycles = 0
+    period_ns = round(period * 1e9)
+    spin_ns = round(SPIN_S * 1e9)
+    k = 0  # index of the next deadline
+    t_end = float("inf")
+    # The objects alive now are no garbage: out of the collector's sight for the run, so
+    # a full collection does not walk them in the middle of a cycle.
+    gc.collect()
+    gc.freeze()
+    clock_ns = time.perf_counter_ns
+    try:
+        t_start = clock_ns() + 2 * period_ns
+        while k < cycles:
+            deadline = t_start + k * period_ns
+            remaining = deadline - clock_ns()
+            if remaining > spin_ns:
+                time.sleep((remaining - spin_ns) * 1e-9)
+            while clock_ns() < deadline:
+                pass
+            now = clock_ns()
+            late = now - deadline
+            if late > period_ns:
+                overruns += 1
+                k += late // period_ns  # skip the deadlines already missed
+                if k >= cycles:
+                    break
+            starts[done] = now * 1e-9
+            t = (now - t_start) * 1e-9
+            q = traj(t)
+            v = None if vel is None else vel(t)
+            a = None if acc is None else acc(t)
+            if here:
+                system.realtime_cycle(q, v, a)
+                complete = master.feedback_t is not None
+            else:
+                system.release_and_fire(system.clock())
+                master.send_cycle(counts(q), counts(v), counts(a))
+                complete = master.feedback_event.wait(timeout)
+                master.end_cycle(system.clock())
+            if complete and master.feedback_t is not None:
+                latency = master.feedback_t - master.sync_sent_t
+                feedback[done] = latency
+                complete = latency <= timeout
+            late_cycles += not complete
+            cost[done] = (clock_ns() - now) * 1e-9
+            done += 1
+            k += 1
+        t_end = system.clock()
+        if not here:
+            master.release()  # drives elsewhere: leave them at rest, not in SYNC loss
+            # feedback may still be on its way (the drives' process may lag on a loaded
+            # host): wait until every TPDO is in, or none came for QUIET_S
+            seen, quiet_since = -1, time.perf_counter()
+            while master.feedback_shortfall() and time.perf_counter() - quiet_since < QUIET_S:
+                now_seen = sum(master.arrivals.values())
+                if now_seen != seen:
+                    seen, quiet_since = now_seen, time.perf_counter()
+                time.sleep(0.01)
+        master.absorb_late_feedback()
+    finally:
+        gc.unfreeze()
+        sys.setswitchinterval(switch_interval)
+    starts = starts[:done]
+    jitter = np.abs(np.diff(starts) - period) * 1e6
+    out = system.summary()
+    # what the drives did once no SYNC came any more is no part of the run
+    out["events"] = [e for e in out["events"] if e["t"] <= t_end + 1e-9]
+    if not any(r.kind == "duplicate" for r in system.rules):
+        # late frames in real time can lag by several cycles: count what never came
+        drives_lost = out["lost_frames"] - master.lost_feedback_frames()
+        out["lost_frames"] = drives_lost + master.feedback_shortfall()
+    span = starts[-1] - starts[0] if done > 1 else 0.0
+    out["requested_rate_hz"] = 1.0 / period
+    out["rate_hz"] = (done - 1) / span if span > 0 else float("nan")
+    out["jitter_p99_us"] = _percentile(jitter, 99)
+    out["jitter_max_us"] = float(jitter.max()) if jitter.size else float("nan")
+    fb = feedback[:done][np.isfinite(feedback[:done])] * 1e6
+    out["feedback_p99_us"] = _percentile(fb, 99)
+    out["late_cycles"] = late_cycles
+    out["cycle_cost_p50_us"] = _percentile(cost[:done] * 1e6, 50)
+    out["cycle_cost_p99_us"] = _percentile(cost[:done] * 1e6, 99)
+    out["overruns"] = overruns
+    out["skipped_cycles"] = cycles - done
+    out["warning"] = None
+    achieved = out["rate_hz"]
+    if not math.isfinite(achieved) or achieved < 0.995 / period or overruns:
+        shown = f"{achieved:.1f} Hz" if math.isfinite(achieved) else "no rate"
+        out["warning"] = (
+            f"achieved {shown} of the requested {1.0 / period:g} Hz: {overruns} cycles "
+            f"started more than one period late, {cycles - done} of {cycles} cycles skipped; "
+            "lower the rate or the number of axes"
+        )
+    return out
+
