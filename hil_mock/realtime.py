@@ -11,8 +11,9 @@ does, on the wall clock: RPDOs and SYNC go onto python-can's virtual channel, th
 take them off it and answer with their TPDOs, the master takes those off; then the drives
 tick (heartbeats, supervision, ramps) and the master supervises. No thread hands a frame
 to another, so a frame's way costs its work only, not a thread wake-up under the GIL. With
-the drives elsewhere (``interface``), a python-can Notifier thread delivers the TPDOs and
-the master waits for them until the feedback timeout.
+the drives elsewhere (``interface``), the master takes the TPDOs off the bus itself in the
+same thread, waiting for them until the feedback timeout (outside the run, for bring-up's
+and release's SDO answers, a python-can Notifier thread delivers the frames).
 
 Statistics: achieved rate (cycles - 1 over the span of their starts), period jitter
 |period - T| p99 and maximum, SYNC-to-all-feedback latency p99, late cycles (the TPDOs
@@ -35,7 +36,7 @@ from zts_fmu.checks import finite_positive
 
 __all__ = ["run_realtime", "REALTIME_SWITCH_INTERVAL_S", "SPIN_S"]
 
-# The interpreter's thread switch interval while a run has threads (drives elsewhere) [s].
+# The interpreter's thread switch interval during a run with the drives elsewhere [s].
 REALTIME_SWITCH_INTERVAL_S = 5e-4
 # The last part of the wait before a deadline is spent spinning [s]: a sleep wakes up late
 # by about 0.1 ms on an idle machine, more on a loaded one.
@@ -106,9 +107,9 @@ def run_realtime(
 
     switch_interval = sys.getswitchinterval()
     if not here:
-        # CPython hands the GIL to a waiting thread only every switch interval (5 ms by
-        # default): the notifier woken by a TPDO would wait that long behind the master's
-        # spin. Switch far more often while the run lasts.
+        # the master takes its frames off the bus itself, in this thread (no Notifier
+        # thread to wake per frame); other threads of the process get the GIL soon
+        system.receive_in_background(False)
         sys.setswitchinterval(min(switch_interval, REALTIME_SWITCH_INTERVAL_S))
     starts = np.empty(cycles)
     feedback = np.full(cycles, np.nan)
@@ -149,8 +150,14 @@ def run_realtime(
                 complete = master.feedback_t is not None
             else:
                 system.release_and_fire(system.clock())
+                system.receive(0.0)  # what came since the last cycle (heartbeats, late TPDOs)
                 master.send_cycle(counts(q), counts(v), counts(a))
-                complete = master.feedback_event.wait(timeout)
+                until = master.sync_sent_t + timeout
+                while master.feedback_t is None:
+                    left = until - time.perf_counter()
+                    if left <= 0 or not system.receive(left):
+                        break
+                complete = master.feedback_t is not None
                 master.end_cycle(system.clock())
             if complete and master.feedback_t is not None:
                 latency = master.feedback_t - master.sync_sent_t
@@ -162,6 +169,7 @@ def run_realtime(
             k += 1
         t_end = system.clock()
         if not here:
+            system.receive_in_background(True)  # the release's SDO answers
             master.release()  # drives elsewhere: leave them at rest, not in SYNC loss
             # feedback may still be on its way (the drives' process may lag on a loaded
             # host): wait until every TPDO is in, or none came for QUIET_S
@@ -173,6 +181,7 @@ def run_realtime(
                 time.sleep(0.01)
         master.absorb_late_feedback()
     finally:
+        system.receive_in_background(True)
         gc.unfreeze()
         sys.setswitchinterval(switch_interval)
     starts = starts[:done]

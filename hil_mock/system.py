@@ -235,6 +235,30 @@ class CanServoSystem:
             return time.perf_counter() - self._t0_wall
         return self.t
 
+    def receive_in_background(self, on: bool) -> None:
+        """Drives elsewhere: a Notifier thread delivers the master's frames (on), or the
+        caller does, with ``receive`` (off: the real-time cycle, one thread)."""
+        if self.interface is None or bool(self._notifiers) == on:
+            return
+        if on:
+            self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
+        else:
+            for n in self._notifiers:
+                n.stop(timeout=1.0)
+            self._notifiers = []
+
+    def receive(self, timeout: float) -> bool:
+        """Drives elsewhere, no Notifier: deliver the frames that came, waiting up to
+        ``timeout`` [s] for the first; False if none came."""
+        msg = self.master_bus.recv(max(0.0, timeout))
+        if msg is None:
+            return False
+        while msg is not None:
+            if not (msg.is_error_frame or msg.is_remote_frame):
+                self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
+            msg = self.master_bus.recv(0)
+        return True
+
     def _auto_pump(self) -> None:
         if self._auto:
             self._pump()

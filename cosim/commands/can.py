@@ -324,10 +324,16 @@ def run_demo(args) -> int:
         "faults_injected": out["faults_injected"],
     }
     result["discarded_rpdo"] = out["discarded_rpdo"]
-    for extra in ("cost_per_cycle_us", "feedback_p99_us", "jitter_max_us"):
+    for extra in (
+        "cost_per_cycle_us",
+        "feedback_p99_us",
+        "jitter_max_us",
+        "cycle_cost_p50_us",
+        "cycle_cost_p99_us",
+    ):
         if extra in out:
             result[extra] = None if out[extra] is None else float(out[extra])
-    for extra in ("overruns", "skipped_cycles", "requested_rate_hz", "warning"):
+    for extra in ("overruns", "skipped_cycles", "late_cycles", "requested_rate_hz", "warning"):
         if extra in out:
             result[extra] = out[extra]
     status = 0
