@@ -88,10 +88,19 @@ def _load(pdo, packer, variables, values) -> None:
 
 def decode_state(statusword: int) -> str:
     """CiA 402 state of a statusword, by canopen's State402 table."""
-    for state, (mask, value) in State402.SW_MASK.items():
-        if statusword & mask == value:
-            return state
-    return "UNKNOWN"
+    state = _DECODED.get(statusword)
+    if state is None:
+        state = "UNKNOWN"
+        for name, (mask, value) in State402.SW_MASK.items():
+            if statusword & mask == value:
+                state = name
+                break
+        if len(_DECODED) < 1 << 16:  # a statusword has 16 bits: the table stays small
+            _DECODED[statusword] = state
+    return state
+
+
+_DECODED: dict[int, str] = {}  # statusword -> state, filled as statuswords arrive
 
 
 def interpolation_period(period_s: float) -> tuple[int, int]:

@@ -56,6 +56,8 @@ def test_realtime_needs_a_realtime_system():
             run_realtime(s, 0.1)
         with pytest.raises(CanConfigError, match="virtual-time"):
             rt.cycle(1)
+        with pytest.raises(CanConfigError, match="realtime=True"):
+            s.realtime_cycle()
     finally:
         s.close()
         rt.close()
@@ -161,3 +163,20 @@ def test_realtime_velocity_feedforward_sends_the_real_offsets():
     # demo_velocity of axis 2: 0.4 rad over 0.24 s, peak 1.875 * 0.4 / 0.24 = 3.125 rad/s
     peak = 1.875 * 0.4 / (0.8 * duration) * COUNTS_PER_RAD
     assert 0 < max(offsets) <= round(peak) + 1 and min(offsets) >= 0  # the move, not zeros
+
+
+def test_in_one_process_every_sync_is_answered_in_its_own_cycle():
+    # the drives answer in the master's thread: whatever the host's load, each cycle's
+    # feedback is in before the master supervises (late_cycles, a timing figure, may not)
+    s = CanServoSystem(3, realtime=True)
+    try:
+        out = run_realtime(s, 0.2)
+        cycles = out["cycles"]
+        assert out["late_feedback"] == 0 and out["lost_frames"] == 0
+        for d in s.drives:
+            assert d.sync_count == cycles and d.missed_sync == 0 and d.missed_rpdo == 0
+        assert set(s.master.arrivals.values()) == {cycles}  # both TPDOs of every drive
+        assert 0 <= out["late_cycles"] <= cycles
+        assert out["cycle_cost_p50_us"] <= out["cycle_cost_p99_us"]
+    finally:
+        s.close()
