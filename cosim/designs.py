@@ -130,22 +130,76 @@ def mode_design(setup, unshaped) -> dict:
     return {**info, "obj": (best.freq_hz, zeta)}
 
 
-SETTLE_DESIGN_BAND_M = 1e-3  # the band the settle-optimal variant is designed for [m]
+SETTLE_BAND_M = 1e-3  # the band the settle-optimal variant settles into [m] (paper IV-C)
+SETTLE_NOISE_SIGMAS = 2.5  # it is designed this many tracker-noise sigmas inside that band
+SETTLE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
+
+
+def settle_design_band(setup) -> float:
+    """The band [m] the settle-optimal variant is designed for: SETTLE_BAND_M less
+    SETTLE_NOISE_SIGMAS standard deviations of the scenario's tracker noise.
+
+    The optimum for a band rides its edge (the first overshoot touches it), so measured
+    through a noisy tracker it leaves the band again long after; designed this much inside,
+    the measured settle is the true one (0.95 mm at the default 0.02 mm noise).
+    """
+    noise_mm = float(setup.scenario["tracker.noise_mm"])
+    band = SETTLE_BAND_M - SETTLE_NOISE_SIGMAS * noise_mm * 1e-3
+    if band <= 0.5 * SETTLE_BAND_M:
+        raise ZtsError(
+            f"tracker.noise_mm = {noise_mm!r}: {SETTLE_NOISE_SIGMAS:g} sigma of it fill half "
+            f"the {SETTLE_BAND_M * 1e3:g} mm band, too noisy to design settle_optimal for it"
+        )
+    return band
+
+
+def _polished(setup, unshaped, band_m: float, rounds: int) -> dict:
+    """settle-optimal design for band_m from the unshaped noise-free TCP, polished on the
+    co-simulation ``rounds`` times (zts_fmu.settle_design.polish_settle): its summary."""
+    import dataclasses
+
+    from cosim.wiring import run_variant
+    from zts_fmu.settle_design import polish_settle
+
+    p_end = setup.path.positions([1.0])[0]
+
+    def simulate(shaper):
+        # conventional shaping of the programmed move: it holds the limits, and at
+        # t_acc = 0 it is the variant's own command
+        return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
+
+    best, steps = polish_settle(
+        unshaped.t, unshaped.p_true, p_end, band_m, simulate, rounds=rounds
+    )
+    info = best.design.to_dict()
+    info.update(
+        band_m=band_m,
+        simulated_settle_s=best.simulated_settle_s,
+        rounds=[
+            {
+                "predicted_settle_s": s.design.settle_s,
+                "simulated_settle_s": s.simulated_settle_s,
+                "max_model_error_m": s.max_model_error_m,
+            }
+            for s in steps
+        ],
+    )
+    return {**info, "obj": best.design.shaper}
 
 
 def settle_design(setup, unshaped) -> dict:
-    """The settle-optimal positive shaper (zts_fmu.settle_design) from the unshaped run.
+    """The settle-optimal positive shaper (zts_fmu.settle_design) for the 1 mm band.
 
-    Designed on the noise-free TCP trace of the unshaped co-simulation for the 1 mm band
-    (SETTLE_DESIGN_BAND_M): to first order the shaped response is the sum of the unshaped
-    one shifted by t_i and weighted by A_i, so the earliest settle is a sequence of LPs.
-    The summary keeps the predicted settle, to compare with the co-simulated one.
+    Designed on the noise-free TCP trace of the unshaped co-simulation: to first order the
+    shaped response is the sum of the unshaped one shifted by t_i and weighted by A_i, so
+    the earliest settle is a sequence of LPs. The band is settle_design_band (a margin for
+    the tracker's noise inside 1 mm), and the design is polished on the co-simulation
+    SETTLE_POLISH_ROUNDS times; the summary keeps the band, every round's prediction and
+    co-simulated settle into that band (``rounds``), and the margin aimed at.
     """
-    from zts_fmu.settle_design import settle_optimal
-
-    p_end = setup.path.positions([1.0])[0]
-    d = settle_optimal(unshaped.t, unshaped.p_true, p_end, SETTLE_DESIGN_BAND_M)
-    return {**d.to_dict(), "obj": d.shaper}
+    info = _polished(setup, unshaped, settle_design_band(setup), SETTLE_POLISH_ROUNDS)
+    info.update(settle_band_m=SETTLE_BAND_M, noise_sigmas=SETTLE_NOISE_SIGMAS)
+    return info
 
 
 FINE_DESIGN_BAND_M = 1e-4  # the band of the fine settle-optimal variant [m]
@@ -163,34 +217,7 @@ def settle_design_fine(setup, unshaped) -> dict:
     is kept, every round's prediction and co-simulated settle in the summary (two LP
     bisections and two co-simulations).
     """
-    import dataclasses
-
-    from cosim.wiring import run_variant
-    from zts_fmu.settle_design import polish_settle
-
-    p_end = setup.path.positions([1.0])[0]
-
-    def simulate(shaper):
-        return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
-
-    best, steps = polish_settle(
-        unshaped.t, unshaped.p_true, p_end, FINE_DESIGN_BAND_M, simulate,
-        rounds=FINE_POLISH_ROUNDS,
-    )  # fmt: skip
-    info = best.design.to_dict()
-    info.update(
-        band_m=FINE_DESIGN_BAND_M,
-        simulated_settle_s=best.simulated_settle_s,
-        rounds=[
-            {
-                "predicted_settle_s": s.design.settle_s,
-                "simulated_settle_s": s.simulated_settle_s,
-                "max_model_error_m": s.max_model_error_m,
-            }
-            for s in steps
-        ],
-    )
-    return {**info, "obj": best.design.shaper}
+    return _polished(setup, unshaped, FINE_DESIGN_BAND_M, FINE_POLISH_ROUNDS)
 
 
 DESIGNS = {

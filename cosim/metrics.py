@@ -20,7 +20,7 @@ target along the final direction of motion (what a weld gun overshoots), rebound
 largest distance short of it after the TCP first reached it (the swing back);
 band_margin_mm: 1 mm minus the largest true error from the true settle (or the move end,
 if later) on (how far a settled design stays from the band's edge: one that rides it is
-fragile under noise and plant error).
+fragile under noise and plant error); band_margin_01mm_mm the same for 0.1 mm.
 
 rigid_band(L, v, a, tol) is the rigid robot's time into a band of tol around the end: the
 time-optimal move ends decelerating at a, so it is within tol from T - sqrt(2 tol / a) on.
@@ -238,20 +238,26 @@ def move_metrics(
     if p_true is not None:
         _, p_true = _trace(t, p_true)
         settle_true = settle_time(t, p_true, p_end, tol_m)
+        settle_fine = settle_time(t, p_true, p_end, FINE_TOL_M)
         past, rebound = _past_and_rebound(t, p_true, p_cmd, t_end)
-        margin = None
-        if settle_true is not None:
-            # after the later of the settle and the move end: a command still moving
-            # enters the band from outside, its edge is no margin to judge
-            since = max(settle_true, t_end) - 1e-12
-            err = np.linalg.norm(p_true[t >= since] - p_end, axis=1)
-            margin = 1e3 * (tol_m - float(err.max()))
         out.update(
             settle_true_s=settle_true,
             settle_01mm_s=settle_time(t, p_meas, p_end, FINE_TOL_M),
-            settle_01mm_true_s=settle_time(t, p_true, p_end, FINE_TOL_M),
+            settle_01mm_true_s=settle_fine,
             overshoot_past_mm=1e3 * past,
             rebound_mm=1e3 * rebound,
-            band_margin_mm=margin,
+            band_margin_mm=_band_margin(t, p_true, p_end, t_end, settle_true, tol_m),
+            band_margin_01mm_mm=_band_margin(t, p_true, p_end, t_end, settle_fine, FINE_TOL_M),
         )
     return out
+
+
+def _band_margin(t, p_true, p_end, t_end, settle, tol_m) -> float | None:
+    """tol_m less the largest true error from the later of the settle and the move end
+    on [mm] (None: not settled). A command still moving enters the band from outside:
+    its edge then is no margin to judge."""
+    if settle is None:
+        return None
+    since = max(settle, t_end) - 1e-12
+    err = np.linalg.norm(p_true[t >= since] - p_end, axis=1)
+    return 1e3 * (tol_m - float(err.max()))

@@ -1,18 +1,21 @@
 """PNG figures of a run, after the seed paper's Fig. 1, 3, 10, 11 and 12 (matplotlib, Agg).
 
-- fig01_paths.png: commanded TCP paths of the shaping variants, drawn as the distance
-  from the geometric path against the arc length (paper Fig. 1);
-- fig03_arc_velocity.png: path speed [mm/s] (and dS/dt) of the unshaped, delayed and
-  zero-time-delay commands, each with its t_acc (paper Fig. 3: the shaped command ends
+- fig01_paths.png: commanded TCP paths of the variants, drawn as the distance from the
+  geometric path against the arc length (paper Fig. 1);
+- fig03_arc_velocity.png: path speed [mm/s] (and dS/dt) of every arc-length command, each
+  zero-time-delay one with its t_acc (paper Fig. 3: with headroom the shaped command ends
   earlier than the unshaped one);
-- fig10_motion.png: motion command and measured TCP of the unshaped and shaped moves, y
-  [mm] and z off its end value [mm] against time (paper Fig. 10);
+- fig10_motion.png: motion command and measured TCP of every variant, y [mm] and z off its
+  end value [mm] against time (paper Fig. 10);
 - fig11_z.png: z error around the end of the move, each variant labelled with when z
   alone stays within 1 mm (paper Fig. 11);
-- fig12_y.png: the same for y, delayed SI included (paper Fig. 12);
+- fig12_y.png: the same for y (paper Fig. 12);
 - program.png: the spot-weld program, distance of the TCP to each move's target.
 
-Lengths are in mm and times in s; a variant's label names what the figure shows of it.
+Every figure iterates the variant registry (cosim.variants.VARIANTS, in its order): a
+variant that ran is drawn in each figure whose data it has, in its registry style; a new
+variant is one registry entry. Lengths are in mm and times in s; a variant's label names
+what the figure shows of it.
 """
 
 from __future__ import annotations
@@ -37,8 +40,18 @@ FIGURES = (
 ALL_FIGURES = (*FIGURES, "program.png")
 """Every file name write_figures can write (program.png when the scenario runs a program)."""
 
-# each variant's line style is the registry's (cosim.variants)
-_STYLE = {n: v.style for n, v in VARIANTS.items()}
+
+def _style(name: str) -> dict:
+    """The registry's line style of a variant (read at drawing time: a variant registered
+    after import is drawn in its own style)."""
+    v = VARIANTS.get(name)
+    return dict(v.style) if v is not None else {}
+
+
+def _in_registry_order(names: Any) -> list[str]:
+    """``names`` (the variants that ran) in the registry's order."""
+    have = list(names)
+    return [n for n in VARIANTS if n in have] + [n for n in have if n not in VARIANTS]
 
 
 def _plt() -> Any:
@@ -87,21 +100,30 @@ def _mm(x_m: float) -> str:
 
 
 def _variant_t_acc(setup: Any, name: str, run: Any) -> float | None:
-    """The t_acc [s] a zero-time-delay variant ran with (the identified one follows its shaper)."""
+    """The t_acc [s] a zero-time-delay variant ran with (None: not one, or not known).
+
+    A run's metrics carry it (t_acc_s); else the registry's fixed t_acc, or the scenario's
+    (a shaper designed at run time follows its duration, cosim.variants.ztd_t_acc).
+    """
     given = run.metrics.get("t_acc_s")
     if given is not None:
         return float(given)
+    from cosim.variants import ZtdVariant, ztd_t_acc
+
+    v = VARIANTS.get(name)
+    if not isinstance(v, ZtdVariant):
+        return None
+    if v.fixed_t_acc is not None:
+        return float(v.fixed_t_acc)
     if setup.t_acc == "auto":
         return None  # found per run: a real run's metrics carry it (t_acc_s)
-    if name == "ztd":
-        return float(setup.t_acc)
-    if name == "ztd_identified" and run.shaper:
+    if v.needs_design is not None:
+        if not run.shaper:
+            return None
         from types import SimpleNamespace
 
-        from cosim.runner import ztd_t_acc
-
         return float(ztd_t_acc(setup, SimpleNamespace(duration=run.shaper["duration"])))
-    return None
+    return float(setup.t_acc)
 
 
 def _axis_settle(run: Any, k: int, end: float) -> tuple[float | None, float]:
@@ -141,32 +163,33 @@ def write_figures(
         plt.close(fig)
         written.append(name)
 
+    names = _in_registry_order(runs)
+
     # Fig. 1: the commanded paths
-    fig, ax = plt.subplots(figsize=(7.0, 4.0))
-    for name in ("unshaped", "joint", "cartesian", "ztd"):
-        if name in runs:
-            # distance from the geometric path against the arc length of the closest point
-            off, s_near = setup.path.project(runs[name].p_cmd)
-            # the largest offset in the label: curves on the path lie on top of each other
-            label = f"{name}: off the path by {_mm(off.max())} at most"
-            ax.plot(s_near * setup.path.length, off * 1e3, label=label, **_STYLE[name])
+    fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.2 * len(names)))
+    for name in names:
+        # distance from the geometric path against the arc length of the closest point
+        off, s_near = setup.path.project(runs[name].p_cmd)
+        # the largest offset in the label: curves on the path lie on top of each other
+        label = f"{name}: off the path by {_mm(off.max())} at most"
+        ax.plot(s_near * setup.path.length, off * 1e3, label=label, **_style(name))
     ax.set_xlabel("arc length along the path [m]")
     ax.set_ylabel("commanded TCP off the path [mm]")
     ax.set_title("Commanded TCP: distance from the geometric path (paper Fig. 1)")
     ax.grid(True, alpha=0.3)
-    ax.legend()
+    _legend_below(ax)
     save(fig, "fig01_paths.png")
 
     # Fig. 3: path speed of the commands (dS/dt times the path length)
-    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    arc = [n for n in names if runs[n].sd is not None]
+    fig, ax = plt.subplots(figsize=(7.0, 5.0 + 0.2 * len(arc)))
     length = float(setup.path.length)
-    for name in ("unshaped", "delayed", "ztd", "ztd_identified"):
-        r = runs.get(name)
-        if r is not None and r.sd is not None:
-            t_acc = _variant_t_acc(setup, name, r)
-            label = name if t_acc is None else f"{name} (t_acc = {t_acc:.3g} s)"
-            end = r.metrics["move_end_s"]
-            ax.plot(r.t, r.sd * length * 1e3, label=f"{label}, ends {end:.3f} s", **_STYLE[name])
+    for name in arc:
+        r = runs[name]
+        t_acc = _variant_t_acc(setup, name, r)
+        label = name if t_acc is None else f"{name} (t_acc = {t_acc:.3g} s)"
+        end = r.metrics["move_end_s"]
+        ax.plot(r.t, r.sd * length * 1e3, label=f"{label}, ends {end:.3f} s", **_style(name))
     T = setup.profile.duration
     ax.axvline(T, color="0.6", lw=0.8, ls=":", label=f"unshaped end T = {T:.3f} s")
     ax.set_xlim(0, T + 0.5)
@@ -184,7 +207,7 @@ def write_figures(
 
     # Fig. 10: command and measured motion, y in mm and z off its end value in mm (the
     # z motion is a fraction of a millimetre on a 0.8 m height)
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5 + 0.2 * len(names)), sharex=True)
     cmd = runs.get("unshaped")
     rows = (
         (axes[0], 1, "y [mm]", 0.0),
@@ -200,28 +223,24 @@ def write_figures(
                 ls="--",
                 label="unshaped: command",
             )
-        for name in ("unshaped", "ztd", "ztd_identified"):
-            if name in runs:
-                ax.plot(
-                    runs[name].t,
-                    (runs[name].p_meas[:, k] - ref) * 1e3,
-                    label=f"{name}: measured TCP",
-                    **_STYLE[name],
-                )
+        for name in names:
+            ax.plot(
+                runs[name].t,
+                (runs[name].p_meas[:, k] - ref) * 1e3,
+                label=f"{name}: measured TCP",
+                **_style(name),
+            )
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
+    _legend_below(axes[1])
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
     save(fig, "fig10_motion.png")
 
     # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
     # approach from far away, hundreds of mm in y, would flatten the residual vibration)
-    for fig_name, k, lab, names in (
-        ("fig11_z.png", 2, "z", ("unshaped", "ztd", "ztd_identified")),
-        ("fig12_y.png", 1, "y", ("unshaped", "delayed", "ztd", "ztd_identified", "jerk_limited")),
-    ):
-        shown = [n for n in names if n in runs]
+    for fig_name, k, lab in (("fig11_z.png", 2, "z"), ("fig12_y.png", 1, "y")):
+        shown = names
         fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.22 * (len(shown) + 2)))
         if not shown:
             plt.close(fig)
@@ -242,7 +261,7 @@ def write_figures(
                 when = "within 1 mm throughout"
             else:
                 when = f"within 1 mm from {settle:.3f} s"
-            ax.plot(r.t[sel], err, label=f"{name}: {when}, peak {peak:.2f} mm", **_STYLE[name])
+            ax.plot(r.t[sel], err, label=f"{name}: {when}, peak {peak:.2f} mm", **_style(name))
         ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.set_xlim(t0, t1)
@@ -269,7 +288,8 @@ def write_figures(
     # the spot-weld program: distance to the move's target, weld points marked
     if programs:
         fig, ax = plt.subplots(figsize=(7.0, 4.0))
-        for name, pr in programs.items():
+        for name in _in_registry_order(programs):
+            pr = programs[name]
             t, p, cmd = pr["t"], pr["p_meas"], pr["p_cmd"]
             err = np.zeros(t.size)
             for k, mv in enumerate(pr["moves"]):
@@ -280,11 +300,11 @@ def write_figures(
                     else t.size
                 )
                 err[lo:hi] = np.linalg.norm(p[lo:hi] - cmd[hi - 1], axis=1)
-            ax.semilogy(t, np.maximum(err, 1e-5) * 1e3, label=name, **_STYLE.get(name, {}))
+            ax.semilogy(t, np.maximum(err, 1e-5) * 1e3, label=name, **_style(name))
             for mv in pr["moves"]:
                 ax.axvline(
                     mv["move_end_s"],
-                    color=_STYLE.get(name, {}).get("color", "k"),
+                    color=_style(name).get("color", "k"),
                     lw=0.5,
                     alpha=0.5,
                 )

@@ -146,14 +146,22 @@ def format_table(summary: dict) -> list[str]:
             + ", ".join(settles)
             + f"; limits {pr.get('limits', '-')}"
         )
-    settle = (summary.get("designs") or {}).get("settle")
-    if settle and "settle_optimal" in summary["variants"]:
-        got = summary["variants"]["settle_optimal"].get("settle_true_s")
+    designs = summary.get("designs") or {}
+    for key, name, band_key in (
+        ("settle", "settle_optimal", "settle_true_s"),
+        ("settle_fine", "settle_optimal_fine", "settle_01mm_true_s"),
+    ):
+        d = designs.get(key)
+        if not d or name not in summary["variants"]:
+            continue
+        got = summary["variants"][name].get(band_key)
+        sim = d.get("simulated_settle_s")
         lines.append(
-            f"settle_optimal: designed for {settle['band_m'] * 1e3:g} mm from the unshaped run, "
-            f"{settle['impulses']} impulses over {settle['duration']:.3f} s; first-order "
-            f"prediction {settle['predicted_settle_s']:.3f} s after the unshaped start, "
-            + ("co-simulated: never" if got is None else f"co-simulated {got:.3f} s (true TCP)")
+            f"{name}: designed for {d['band_m'] * 1e3:g} mm from the unshaped run, "
+            f"{d['impulses']} impulses over {d['duration']:.3f} s; first-order prediction "
+            f"{d['predicted_settle_s']:.3f} s, "
+            + ("" if sim is None else f"co-simulated {sim:.3f} s into that band, ")
+            + ("never settled" if got is None else f"settled at {got:.3f} s (true TCP)")
         )
     fast = summary.get("fastest") or {}
     if "rigid_band_s" in summary:
@@ -162,20 +170,17 @@ def format_table(summary: dict) -> list[str]:
             f"0.1 mm from {summary['rigid_band_01mm_s']:.3f} s (the floor)"
         )
     v = summary["variants"]
-    for key, what in (
-        ("settle_s", "1 mm (measured)"),
-        ("settle_true_s", "1 mm (true TCP)"),
-        ("settle_01mm_true_s", "0.1 mm (true TCP)"),
+    for key, what, margin_key in (
+        ("settle_s", "1 mm (measured)", "band_margin_mm"),
+        ("settle_true_s", "1 mm (true TCP)", "band_margin_mm"),
+        ("settle_01mm_true_s", "0.1 mm (true TCP)", "band_margin_01mm_mm"),
     ):
         n = fast.get(key)
         if n is not None:
             m = v[n]
-            margin = m.get("band_margin_mm")
-            extra = (
-                f", {margin:.2f} mm inside the band's edge"
-                if key == "settle_true_s" and margin is not None
-                else ""
-            )
+            margin = m.get(margin_key)
+            # the margin: how far the true TCP stays inside the band's edge once settled
+            extra = "" if margin is None else f", true TCP {margin:.3f} mm inside the band's edge"
             lines.append(
                 f"fastest within every limit to {what}: {n} at {m[key]:.3f} s{extra}"
             )

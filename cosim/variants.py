@@ -416,9 +416,10 @@ class ModeShapedVariant(ZtdVariant):
 
 
 class SettleVariant(ZtdVariant):
-    """ZTD within the limits with a settle-optimal shaper: for the 1 mm band (one LP
-    bisection over every positive shaper on a 2 ms grid, from the unshaped trace), or for
-    0.1 mm (``need`` "settle_fine": polished on the co-simulation)."""
+    """ZTD within the limits with a settle-optimal shaper (LP bisections over every
+    positive shaper on a 2 ms grid, from the unshaped trace, polished on the
+    co-simulation): for the 1 mm band, designed a tracker-noise margin inside it
+    (cosim.designs.settle_design_band), or for 0.1 mm (``need`` "settle_fine")."""
 
     def __init__(self, name, description, style, need=SETTLE, opt_in=False) -> None:
         super().__init__(name, description, style, source=need)
@@ -499,10 +500,14 @@ class AxisShapedVariant(Variant):
 class MapVariant(Variant):
     """A design from the scenario's mode map along the path (``shaper.kind = "map"``).
 
-    ``ztd_robust``: the robust fixed shaper for the band the path crosses, clock-driven as
-    ``ztd``; ``ztd_scheduled``: the pose-scheduled shaper (docs/ztd-scheduled.md), the
-    segment form over the planned profile. Both at t_acc = max(the scenario's, t_N max r +
-    20 ms): zero delay needs t_acc above the largest t_n met along the move.
+    ``ztd_robust``: the robust fixed shaper for the band the path crosses, run as ``ztd``
+    (clock-driven, or the offline delayed command where the limits leave t_acc <= t_n);
+    ``ztd_scheduled``: the pose-scheduled shaper (docs/ztd-scheduled.md), the segment form
+    over the planned profile. With ``ztd.t_acc`` "auto" (the default) each runs at the
+    largest t_acc whose *own* shaped command keeps every hard limit (the search of
+    zts_fmu.limits.largest_t_acc; the scheduled one on its scheduled command, where t_n is
+    the largest met along the move, t_N max r), the delay reported where there is no
+    headroom; with a fixed number at max(that number, the largest t_n + 20 ms): zero delay.
     """
 
     opt_in = True
@@ -523,27 +528,45 @@ class MapVariant(Variant):
         d = self._design(setup)
         return d.scheduled if self.scheduled else d.robust
 
-    def t_acc(self, setup) -> float:
+    def _t_max(self, d) -> float:
+        """The longest shaper met along the move [s]: t_N max r, or the robust t_n."""
+        return d.scheduled.duration * max(d.schedule.ratio) if self.scheduled else (
+            d.robust.duration)  # fmt: skip
+
+    def t_acc(self, setup) -> TAcc:
         d = self._design(setup)
-        t_max = d.scheduled.duration * max(d.schedule.ratio) if self.scheduled else (
-            d.robust.duration)
-        # with t_acc "auto" the block still needs t_acc > t_N max r: its limits are
-        # reported like every variant's (a search on the scheduled command is not done)
-        base = 0.0 if setup.t_acc == "auto" else setup.t_acc
-        return max(base, t_max + T_ACC_MARGIN_S)
+        t_max = self._t_max(d)
+        if setup.t_acc != "auto":
+            return TAcc(max(float(setup.t_acc), t_max + T_ACC_MARGIN_S), 0.0, False, "fixed")
+        if not self.scheduled:
+            return t_acc_for(setup, d.robust)
+        key = ("t_acc_scheduled", id(d))
+        if key not in setup.cache:
+            setup.cache[key] = (d, scheduled_t_acc(setup, d, setup.profile, setup.path))
+        return setup.cache[key][1]
 
     def run_metrics(self, setup, design=None) -> dict:
-        ta = self.t_acc(setup)
-        return {"t_acc_s": ta, "delay_s": 0.0, "t_acc_auto": False}
+        return self.t_acc(setup).metrics()
 
     def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
         d = self._design(setup)
+        ta = self.t_acc(setup)
         if not self.scheduled:
+            if ta.t_acc <= d.robust.duration:
+                import numpy as np
+
+                from cosim.adapters import ProfileSource
+                from zts_fmu.ztd import ztd_shape
+
+                r = ztd_shape(setup.profile, d.robust, ta.t_acc, setup.h, "exact",
+                              allow_delay=True)  # fmt: skip
+                m.add(ProfileSource(samples=np.c_[r.s, r.sd, r.sdd], name="source"))
+                return self._path_command(setup, m)
             from cosim.adapters import ProfilePlanner
             from zts_fmu.block import ZeroDelayShaper
 
             blk = ZeroDelayShaper(
-                d.robust, setup.h, self.t_acc(setup), form="clock", name="source",
+                d.robust, setup.h, ta.t_acc, form="clock", name="source",
                 planner_latency=1 if scheme == "jacobi" else 0,
             )  # fmt: skip
             blk.begin(setup.profile.duration)
@@ -555,11 +578,45 @@ class MapVariant(Variant):
         else:
             from zts_fmu.scheduling import ScheduledShaper
 
-            blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, self.t_acc(setup),
-                                  name="source")  # fmt: skip
+            blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, ta.t_acc, name="source",
+                                  allow_delay=True)  # fmt: skip
             blk.load(setup.profile)
             m.add(blk)
         return self._path_command(setup, m)
+
+
+SCHEDULED_STRETCH = 0.2  # a scheduled command may be stretched down to t_acc = -0.2 T
+
+
+def scheduled_t_acc(setup, d, profile, path) -> TAcc:
+    """The largest t_acc whose pose-scheduled command keeps every hard limit.
+
+    zts_fmu.limits.largest_t_acc on the scheduled command itself
+    (zts_fmu.scheduling.scheduled_shape, allow_delay), t_n = t_N max r; where even t_acc = 0
+    breaks a limit (the time-varying impulse times can raise a peak) the move is stretched,
+    down to t_acc = -SCHEDULED_STRETCH T. The delay is max(0, t_N max r - t_acc).
+    """
+    from zts_fmu.limits import largest_t_acc
+    from zts_fmu.scheduling import scheduled_shape
+
+    def command(t_acc, h):
+        return scheduled_shape(profile, d.scheduled, d.schedule, t_acc, h, allow_delay=True)
+
+    t_max = d.scheduled.duration * max(d.schedule.ratio)
+    choice = largest_t_acc(
+        profile,
+        d.scheduled,
+        setup.h,
+        setup.limits,
+        joint_map=joint_map_of(setup, path),
+        inverse_dynamics=setup.inverse_dynamics,
+        command=command,
+        t_n=t_max,
+        t_acc_min=-SCHEDULED_STRETCH * float(profile.duration),
+    )
+    if not choice.limits_ok:
+        raise VariantError(f"ztd_scheduled: {choice.message}")
+    return TAcc(choice.t_acc, max(0.0, t_max - choice.t_acc), True, choice.message)
 
 
 def baselines(setup) -> dict:
@@ -649,7 +706,8 @@ VARIANTS: dict[str, Variant] = {
             dict(color="tab:red", lw=1.2, ls="-."),
         ),
         SettleVariant(
-            "settle_optimal", "the settle-optimal positive shaper for 1 mm, t_acc auto",
+            "settle_optimal", "the settle-optimal positive shaper for 1 mm (designed 2.5 "
+            "tracker-noise sigmas inside it, polished on the co-simulation), t_acc auto",
             dict(color="k", lw=1.6, ls="--"),
         ),
         SettleVariant(

@@ -33,7 +33,7 @@ from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import check_step, time_scale, ztd_shape
+from zts_fmu.ztd import ZtdResult, check_step, time_scale, ztd_shape
 
 __all__ = [
     "LimitsError",
@@ -61,6 +61,9 @@ second difference as up to 4e-10 / h^2, 4e-4 m/s^2 at h = 1 ms, 2e-4 of a 2 m/s^
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 JointMap = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+ShapedCommand = Callable[[float, float], ZtdResult]
+"""``command(t_acc, h) -> ZtdResult``: a shaped arc-length command at a t_acc, sampled at h
+(e.g. the pose-scheduled shaper's, zts_fmu.scheduling.scheduled_shape)."""
 
 
 class LimitsError(ZtsError, ValueError):
@@ -470,18 +473,23 @@ def shaped_command_report(
     joint_map: JointMap | None = None,
     inverse_dynamics: InverseDynamics | None = None,
     min_samples: int = 400,
+    command: ShapedCommand | None = None,
 ) -> LimitReport:
     """Peaks of the shaped command of paper eq. 11-12 at a t_acc in [0, T).
 
-    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` with
-    h_eval = min(h, k T / min_samples), so a short compressed move is sampled finely enough
-    that no peak falls between samples. Path length is ``profile.length``.
+    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` (or
+    ``command(t_acc, h_eval)`` where given) with h_eval = min(h, k T / min_samples), so a
+    short compressed move is sampled finely enough that no peak falls between samples.
+    Path length is ``profile.length``.
     """
     T = float(profile.duration)
     h = check_step(h)
     k = time_scale(T, float(t_acc))
     h_eval = min(h, k * T / float(min_samples)) if k > 0 else h
-    r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    if command is None:
+        r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    else:
+        r = command(float(t_acc), h_eval)
     return path_command_report(
         limits,
         r.s,
@@ -543,6 +551,9 @@ def largest_t_acc(
     tol: float = 1e-4,
     scan: int = 32,
     min_compressed_steps: int = 10,
+    command: ShapedCommand | None = None,
+    t_n: float | None = None,
+    t_acc_min: float = 0.0,
 ) -> TAccChoice:
     """The largest t_acc in [0, T) whose shaped command keeps every hard limit.
 
@@ -569,6 +580,14 @@ def largest_t_acc(
     joint_map, inverse_dynamics : as in ``path_command_report``
     tol : float > 0, bisection tolerance [s]
     scan : int >= 1, scan steps over [0, T - min_compressed_steps h]
+    command : callable ``command(t_acc, h) -> ZtdResult`` or None, the shaped command to
+        check (default: ``ztd_shape`` of profile and shaper, the rule of eq. 11-12); a
+        pose-scheduled shaper passes its own (zts_fmu.scheduling.scheduled_shape)
+    t_n : float or None, the longest shaper met along the move [s] (default
+        shaper.duration; a scheduled shaper's t_N max r): zero delay needs t_acc >= t_n
+    t_acc_min : float in (-T, 0], where even t_acc = 0 breaks a limit, the search goes
+        down to this (a stretched move, k > 1, for commands whose shaping itself raises a
+        peak, as a time-varying shaper can); 0: no stretching
 
     Returns
     -------
@@ -585,7 +604,11 @@ def largest_t_acc(
     tol = _positive_scalar("tol", tol)
     if int(scan) != scan or scan < 1:
         raise LimitsError(f"scan = {scan!r}: it must be a whole number >= 1")
-    T, t_n = float(profile.duration), shaper.duration
+    T = float(profile.duration)
+    t_n = shaper.duration if t_n is None else float(t_n)
+    t_acc_min = float(t_acc_min)
+    if not (-T < t_acc_min <= 0.0):
+        raise LimitsError(f"t_acc_min = {t_acc_min!r} s: it must lie in (-T, 0], T = {T!r} s")
     hi_bound = T - min_compressed_steps * h
     if hi_bound <= 0.0:
         raise LimitsError(
@@ -602,6 +625,7 @@ def largest_t_acc(
             h,
             joint_map=joint_map,
             inverse_dynamics=inverse_dynamics,
+            command=command,
         )
 
     def choice(t_acc: float, rep: LimitReport, ok: bool, message: str) -> TAccChoice:
@@ -618,12 +642,29 @@ def largest_t_acc(
 
     rep0 = report(0.0)
     if not rep0.limits_ok:
+        rep_min = report(t_acc_min) if t_acc_min < 0.0 else rep0
+        if not rep_min.limits_ok:
+            return choice(
+                t_acc_min,
+                rep_min,
+                False,
+                f"even conventional shaping (t_acc = {t_acc_min:g}, delay "
+                f"{t_n - t_acc_min:.4g} s) breaks a limit: {rep_min.worst}; plan a slower move",
+            )
+        lo, hi0, lo_rep = t_acc_min, 0.0, rep_min
+        while hi0 - lo > tol:
+            mid = 0.5 * (lo + hi0)
+            rep = report(mid)
+            if rep.limits_ok:
+                lo, lo_rep = mid, rep
+            else:
+                hi0 = mid
         return choice(
-            0.0,
-            rep0,
-            False,
-            f"even conventional shaping (t_acc = 0, delay {t_n:.4g} s) breaks a limit: "
-            f"{rep0.worst}; plan a slower move",
+            lo,
+            lo_rep,
+            True,
+            f"t_acc = {lo:.4f} s < 0: the shaped command breaks a limit even uncompressed, "
+            f"so it is stretched; delay {t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)",
         )
     lo, lo_rep = 0.0, rep0
     hi = None

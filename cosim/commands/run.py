@@ -57,6 +57,7 @@ def run(args) -> int:
             "variants": summary["variants"],
             "rigid_bound_s": summary["rigid_bound_s"],
             "rigid_band_s": summary["rigid_band_s"],
+            "rigid_band_01mm_s": summary["rigid_band_01mm_s"],
             "fastest": summary["fastest"],
             "run_dir": summary["run_dir"],
             "mcap": summary["mcap"],

@@ -161,24 +161,20 @@ def _build_path(args):
     return PolylinePath([args.p_from, *args.via, args.p_to], args.radius, R_TOOL_DOWN)
 
 
-def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg) -> dict:
+def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits, inv_dyn) -> dict:
     """ztd_robust and ztd_scheduled from the mode map along the path (zts_fmu.map_design).
 
-    A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay; auto: the
-    largest t_acc whose command keeps the limits (as zts poses, delay allowed).
+    A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay; auto:
+    the largest t_acc whose own shaped command keeps the hard limits, as ``zts run`` finds
+    it (zts_fmu.limits.largest_t_acc; the scheduled one on its scheduled command,
+    cosim.variants.scheduled_t_acc), the delay reported where there is no headroom.
     """
     import types
 
     import numpy as np
 
-    from cosim.commands.poses import _shaped
-    from modelica_like_models.robot import (
-        JOINT_MAX_ACC,
-        JOINT_MAX_SPEED,
-        JOINT_MAX_TORQUE,
-        rigid_inverse_dynamics,
-    )
-    from zts_fmu.limits import HardLimits
+    from cosim.variants import T_ACC_MARGIN_S, scheduled_t_acc
+    from zts_fmu.limits import largest_t_acc, path_command_report
     from zts_fmu.map_design import map_design
     from zts_fmu.mode_map import ModeMap, ModeMapError
     from zts_fmu.paths import path_deviation
@@ -189,24 +185,33 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg) -> dic
         d = map_design(ModeMap.load(args.map), path, kin, q_start)
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
+    # what cosim.variants needs of a run's set-up, for the same search
+    ctx = types.SimpleNamespace(h=h, limits=limits, inverse_dynamics=inv_dyn, cache={},
+                                kinematics=kin, q_start=q_start)  # fmt: skip
+    from cosim.variants import joint_map_of
+
+    jm = joint_map_of(ctx, path)
     out = {}
     for name, shaper, schedule in (("ztd_robust", d.robust, None),
                                    ("ztd_scheduled", d.scheduled, d.schedule)):  # fmt: skip
         t_max = shaper.duration * (1.0 if schedule is None else max(schedule.ratio))
-        if t_acc_arg == "auto":
-            ctx = types.SimpleNamespace(
-                kin=kin, h=h, inverse_dynamics=rigid_inverse_dynamics(kin.model),
-                limits=HardLimits(args.vmax, args.amax, JOINT_MAX_SPEED, JOINT_MAX_ACC,
-                                  JOINT_MAX_TORQUE),
-            )  # fmt: skip
-            r, used, rep = _shaped(ctx, name, profile, path, q_start, shaper, schedule)
+        auto = t_acc_arg == "auto"
+        if not auto:
+            used = max(float(t_acc), t_max + T_ACC_MARGIN_S)
+        elif schedule is None:
+            choice = largest_t_acc(profile, shaper, h, limits, joint_map=jm,
+                                   inverse_dynamics=inv_dyn)  # fmt: skip
+            if not choice.limits_ok:
+                raise CliError(f"{name}: {choice.message}")
+            used = choice.t_acc
         else:
-            used = max(float(t_acc), t_max + 0.02)
-            if schedule is None:
-                r = ztd_shape(profile, shaper, used, h, "exact")
-            else:
-                r = scheduled_shape(profile, shaper, schedule, used, h)
-            rep = None
+            used = scheduled_t_acc(ctx, d, profile, path).t_acc
+        if schedule is None:
+            r = ztd_shape(profile, shaper, used, h, "exact", allow_delay=True)
+        else:
+            r = scheduled_shape(profile, shaper, schedule, used, h, allow_delay=True)
+        rep = path_command_report(limits, r.s, r.sd, r.sdd, path.length, joint_map=jm,
+                                  inverse_dynamics=inv_dyn)  # fmt: skip
         q = kin.ik_path(path.positions(r.s), path.rotations(r.s), q_start)
         P = np.array([kin.fk(qi)[0] for qi in q])
         R = np.array([kin.fk(qi)[1] for qi in q])
@@ -216,10 +221,15 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg) -> dic
             "path_deviation": dev.position,
             "orientation_deviation": dev.orientation,
             "t_acc": used,
+            "delay": max(0.0, t_max - used),
+            "t_acc_auto": auto,
             "shaper": shaper.to_dict(),
+            "peak_path_speed": rep.peak_path_speed,
+            "peak_path_acc": rep.peak_path_acc,
+            "limit_ratio": rep.limit_ratio,
+            "limits_ok": bool(rep.limits_ok),
+            "limits": rep.worst,
         }
-        if rep is not None:
-            out[name]["limits_ok"] = bool(rep.limits_ok)
     out["mode_map"] = d.to_dict()
     return out
 
@@ -489,7 +499,8 @@ def run(args: argparse.Namespace) -> int:
             )
     shown = list(variants)
     if args.map is not None:
-        result.update(_map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg))
+        result.update(_map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg,
+                                    limits, inverse_dynamics))  # fmt: skip
         shown += ["ztd_robust", "ztd_scheduled"]
     result["t_acc"] = t_acc
     result["delay"] = max(0.0, shaper.duration - t_acc)

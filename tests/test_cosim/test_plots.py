@@ -84,3 +84,41 @@ def test_figures_state_units_per_axis_settling_and_each_t_acc(setup, figures, tm
     assert "unshaped: within 1 mm from 2.200 s, peak 3.00 mm" in y_leg
     assert "ztd: within 1 mm from 1.900 s, peak 3.00 mm" in y_leg
     assert not any("2.700" in s for s in z_leg + y_leg)  # never the 3D settle time
+
+
+def test_a_registered_variant_appears_in_every_figure(setup, figures, tmp_path, monkeypatch):
+    # the figures iterate the registry: a new variant is one entry, drawn in its own style
+    # in each figure whose data it has, in the registry's order
+    from cosim.variants import VARIANTS, ZtdVariant
+
+    style = dict(color="#123456", lw=2.5, ls="-.")
+    dummy = ZtdVariant("dummy_new", "a variant registered by this test", style, t_acc=0.25)
+    monkeypatch.setitem(VARIANTS, "dummy_new", dummy)
+    runs = {
+        "dummy_new": synthetic_run(setup, "dummy_new", y_until_s=1.7, z_mm=0.3),
+        "unshaped": synthetic_run(setup, "unshaped", y_until_s=2.2, z_mm=0.2),
+    }
+    programs = {
+        "dummy_new": {"t": runs["dummy_new"].t, "p_meas": runs["dummy_new"].p_meas,
+                      "p_cmd": runs["dummy_new"].p_cmd,
+                      "moves": [{"move_start_s": 0.0, "move_end_s": 1.5}]},
+    }  # fmt: skip
+    written = plots.write_figures(str(tmp_path), setup, runs, programs)
+    assert written == list(plots.ALL_FIGURES)
+    by_name = dict(zip(written, figures, strict=True))
+    for name, fig in by_name.items():
+        texts = legend_texts(fig)
+        mine = [t for t in texts if t.startswith("dummy_new")]
+        assert len(mine) == 1, (name, texts)
+        lines = [ln for ax in fig.axes for ln in ax.lines if ln.get_label().startswith("dummy_new")]
+        assert len(lines) == (2 if name == "fig10_motion.png" else 1), name  # y and z there
+        for ln in lines:
+            assert ln.get_color() == "#123456" and ln.get_linewidth() == 2.5, name
+            assert ln.get_linestyle() == "-.", name
+        if name != "program.png":  # registry order: the registered one comes last
+            first_unshaped = min(i for i, t in enumerate(texts) if t.startswith("unshaped"))
+            assert first_unshaped < texts.index(mine[0]), (name, texts)
+    # its fixed t_acc is the registry's, in Fig. 3
+    assert "dummy_new (t_acc = 0.25 s), ends 1.500 s" in legend_texts(
+        by_name["fig03_arc_velocity.png"]
+    )

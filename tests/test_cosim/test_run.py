@@ -134,10 +134,26 @@ def test_fastest_within_limits_skips_overruns_and_unsettled():
     assert fastest_within_limits({"a": v["a"]}) is None
 
 
+def test_settle_design_band_is_a_noise_margin_inside_1_mm():
+    from types import SimpleNamespace
+
+    from cosim.designs import SETTLE_NOISE_SIGMAS, settle_design_band
+    from zts_fmu.errors import ZtsError
+
+    def band(noise_mm):
+        return settle_design_band(SimpleNamespace(scenario={"tracker.noise_mm": noise_mm}))
+
+    assert band(0.0) == 1e-3  # a noise-free tracker: the band itself
+    assert band(0.02) == pytest.approx(1e-3 - SETTLE_NOISE_SIGMAS * 0.02e-3, abs=1e-18)
+    assert SETTLE_NOISE_SIGMAS == 2.5 and band(0.02) == pytest.approx(0.95e-3, abs=1e-18)
+    with pytest.raises(ZtsError, match="tracker.noise_mm = 0.2"):
+        band(0.2)
+
+
 def test_every_variant_is_one_registry_entry():
     # the scenario, the scheduler, zts shape and the plots look variants up in one table
     from cosim.commands.shape import VARIANTS as SHAPE
-    from cosim.plots import _STYLE
+    from cosim.plots import _style
     from cosim.variants import VARIANTS as REGISTRY
     from cosim.variants import fig1_variants, program_variants, shape_variants
     from zts_fmu.paths import FIG1_VARIANTS
@@ -145,7 +161,7 @@ def test_every_variant_is_one_registry_entry():
     assert tuple(REGISTRY) == VARIANTS
     assert set(fig1_variants()) == set(FIG1_VARIANTS)
     assert SHAPE == shape_variants() and set(SHAPE) == {*FIG1_VARIANTS, "ztd_paper"}
-    assert set(_STYLE) == set(REGISTRY)
+    assert all(_style(n) == v.style for n, v in REGISTRY.items())
     assert {"unshaped", "delayed", "ztd", "ztd_identified"} <= set(program_variants())
     for name, v in REGISTRY.items():
         assert v.name == name and v.description and v.style, name
@@ -590,9 +606,16 @@ def test_zts_run_names_the_fastest_variant_within_the_limits(default_run):
     f = s["designs"]["mode"]["freq_hz"]
     assert v["jerk_tuned"]["j_max"] == pytest.approx(2.0 * f, rel=1e-12)
     assert 2.0 < f < 3.2  # the arm's lowest modes (Table I scaled by the weld gun)
-    # the settle-optimal design states its band and its first-order prediction
+    # the settle-optimal design states its band (1 mm less 2.5 sigma of the 0.02 mm tracker
+    # noise), its first-order prediction and what each polish round co-simulated
     d = s["designs"]["settle"]
-    assert d["band_m"] == 1e-3 and d["predicted_settle_s"] > 0
+    assert d["band_m"] == pytest.approx(1e-3 - 2.5 * 0.02e-3, abs=1e-15)
+    assert d["settle_band_m"] == 1e-3 and d["predicted_settle_s"] > 0
+    assert len(d["rounds"]) == 2 and d["simulated_settle_s"] == min(
+        r["simulated_settle_s"] for r in d["rounds"]
+    )
+    # designed inside the band, its true TCP keeps a margin to the 1 mm edge once settled
+    assert v["settle_optimal"]["band_margin_mm"] > 0.0
 
 
 @pytest.mark.slow
@@ -613,3 +636,76 @@ def test_settle_optimal_fine_is_what_its_polish_co_simulated():
     assert run.metrics["t_acc_s"] == 0.0
     assert run.metrics["settle_01mm_true_s"] == pytest.approx(d["simulated_settle_s"], abs=1e-3)
     assert run.metrics["settle_01mm_true_s"] < runs["unshaped"].metrics["settle_01mm_true_s"]
+
+
+def _synthetic_map_scenario(tmp_path, extra=""):
+    """A scenario with shaper.kind = "map": 2.3 Hz at the line's start, 2.5 Hz at its end."""
+    from cosim.scenario import load_scenario
+    from zts_fmu.mode_map import ModeMap, grid_axes
+
+    box = [1.6, 2.0, -0.6, 0.6, 0.6, 1.0]
+    axes = grid_axes(box, 2)
+    pts = np.array([[x, y, z] for x in axes[0] for y in axes[1] for z in axes[2]])
+    f = 2.4 + 0.2 * pts[:, 1]
+    z = np.full(len(pts), 0.14)
+    one = np.ones((len(pts), 1))
+    mm = ModeMap(positions=pts, q=np.zeros((len(pts), 6)), freq_hz=f[:, None],
+                 zeta=z[:, None], freq_std_hz=0 * one, zeta_std=0 * one, grid=axes, box=box,
+                 tcp_freq_hz=np.c_[f, f, f], tcp_zeta=np.c_[z, z, z])  # fmt: skip
+    mm.save(str(tmp_path / "m.json"))
+    sc = tmp_path / "s.toml"
+    sc.write_text(
+        '[scenario]\nduration = 3.0\nvariants = ["unshaped", "ztd_robust", "ztd_scheduled"]\n'
+        f'[shaper]\nkind = "map"\nmap = "{tmp_path / "m.json"}"\n[program]\nrun = false\n'
+        + extra
+    )
+    return load_scenario(str(sc))
+
+
+def _map_command_report(setup, scheduled: bool, t_acc: float):
+    """Limit report of a map variant's own shaped command at t_acc (allow_delay)."""
+    from cosim.variants import joint_map_of
+    from zts_fmu.limits import path_command_report
+    from zts_fmu.scheduling import scheduled_shape
+    from zts_fmu.ztd import ztd_shape
+
+    d = setup.mode_design
+    if scheduled:
+        r = scheduled_shape(setup.profile, d.scheduled, d.schedule, t_acc, setup.h,
+                            allow_delay=True)  # fmt: skip
+    else:
+        r = ztd_shape(setup.profile, d.robust, t_acc, setup.h, "exact", allow_delay=True)
+    return path_command_report(
+        setup.limits, r.s, r.sd, r.sdd, setup.path.length,
+        joint_map=joint_map_of(setup, setup.path), inverse_dynamics=setup.inverse_dynamics,
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
+    # ztd_robust and ztd_scheduled at t_acc auto: the largest t_acc whose own command keeps
+    # every hard limit (the edge of the feasible interval: 2 ms more breaks one), the delay
+    # max(0, t_n - t_acc) reported; a fixed t_acc: max(it, the largest t_n + 20 ms)
+    from cosim.setup import build_setup
+    from cosim.variants import T_ACC_MARGIN_S
+    from cosim.variants import VARIANTS as REGISTRY
+
+    for extra in ("", "[limits]\npath_speed = 1.25\npath_acc = 3.1\n"):
+        setup = build_setup(_synthetic_map_scenario(tmp_path, extra))
+        d = setup.mode_design
+        for name in ("ztd_robust", "ztd_scheduled"):
+            m = REGISTRY[name].run_metrics(setup)
+            sched = name == "ztd_scheduled"
+            t_max = d.scheduled.duration * max(d.schedule.ratio) if sched else d.robust.duration
+            assert m["t_acc_auto"], name
+            assert m["delay_s"] == pytest.approx(max(0.0, t_max - m["t_acc_s"]), abs=1e-12)
+            assert _map_command_report(setup, sched, m["t_acc_s"]).limits_ok, name
+            assert not _map_command_report(setup, sched, m["t_acc_s"] + 2e-3).limits_ok, name
+        if extra:  # the headroom pays for the scheduled shaper: zero delay
+            assert REGISTRY["ztd_scheduled"].run_metrics(setup)["delay_s"] == 0.0
+    setup = build_setup(_synthetic_map_scenario(tmp_path).replace({"ztd.t_acc": 0.2}))
+    d = setup.mode_design
+    m = REGISTRY["ztd_scheduled"].run_metrics(setup)
+    t_max = d.scheduled.duration * max(d.schedule.ratio)
+    assert m["t_acc_s"] == max(0.2, t_max + T_ACC_MARGIN_S) and m["delay_s"] == 0.0
+    assert not m["t_acc_auto"]

@@ -154,6 +154,51 @@ def test_largest_t_acc_when_not_even_conventional_shaping_holds():
     assert "v +11 %" in c.message
 
 
+def test_largest_t_acc_on_a_given_command_is_the_default_search_on_the_same_command():
+    # the command hook: handing in eq. 11-12's own command changes nothing
+    p = _trapezoid()
+    lim = HardLimits(path_speed=1.25, path_acc=3.1)
+
+    def command(t_acc, h):
+        return ztd_shape(p, PAPER_SI, t_acc, h, "exact", allow_delay=True)
+
+    a = largest_t_acc(p, PAPER_SI, 1e-3, lim, tol=1e-5)
+    b = largest_t_acc(p, PAPER_SI, 1e-3, lim, tol=1e-5, command=command)
+    assert a.t_acc == b.t_acc and a.report.to_dict() == b.report.to_dict()
+
+
+def _stretched(p, t_acc, h):
+    """One impulse at k = (T - t_acc)/T, t_acc < 0 allowed: s(t) = S(t / k) (eq. 11)."""
+    from zts_fmu.ztd import ZtdResult
+
+    T = p.duration
+    k = (T - t_acc) / T
+    n = int(math.ceil(k * T / h - 1e-9))
+    t = np.arange(n + 1) * h
+    s, sd, sdd = p.evaluate(np.minimum(t / k, T))
+    return ZtdResult(t, s, sd / k, sdd / k**2, k, t_acc, n, n * h, "stretched")
+
+
+def test_largest_t_acc_stretches_where_even_t_acc_0_breaks_a_limit():
+    # a hard speed of 0.9 m/s below the programmed 1 m/s: 1/k <= 0.9 needs k >= 1/0.9,
+    # t_acc = T (1 - k) = -T / 9, the closed form; t_n states the longest shaper met
+    p = _trapezoid()
+    T = p.duration
+    lim = HardLimits(path_speed=0.9)
+    c = largest_t_acc(p, ONE, 1e-3, lim, tol=1e-6, t_acc_min=-0.2 * T, t_n=0.05,
+                      command=lambda ta, h: _stretched(p, ta, h))  # fmt: skip
+    assert c.limits_ok and "stretched" in c.message
+    assert c.t_acc == pytest.approx(-T / 9, abs=2e-6)
+    assert c.delay == pytest.approx(0.05 + T / 9, abs=2e-6)
+    assert c.report.peak_path_speed <= 0.9 * (1 + LIMIT_RTOL)
+    # not even the most stretched move holds 0.7 m/s: k would need 1/0.7 > 1.2
+    c = largest_t_acc(p, ONE, 1e-3, HardLimits(path_speed=0.7), t_acc_min=-0.2 * T,
+                      command=lambda ta, h: _stretched(p, ta, h))  # fmt: skip
+    assert not c.limits_ok and c.t_acc == -0.2 * T
+    with pytest.raises(LimitsError, match="t_acc_min = 0.5 s"):
+        largest_t_acc(p, ONE, 1e-3, lim, t_acc_min=0.5)
+
+
 @pytest.mark.slow
 def test_joint_map_and_sampled_joint_command_agree_on_the_reference_line():
     from modelica_like_models.robot import (
