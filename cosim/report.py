@@ -126,7 +126,8 @@ def format_table(summary: dict) -> list[str]:
             cost = (
                 "zero delay" if m["delay_s"] == 0.0 else f"delay {m['delay_s']:.3f} s left"
             )
-            lines.append(f"{n}: t_acc = {m['t_acc_s']:.3f} s ({how}): {cost}")
+            held = "" if m.get("limits_ok", True) else f", over the hard limits ({m['limits']})"
+            lines.append(f"{n}: t_acc = {m['t_acc_s']:.3f} s ({how}): {cost}{held}")
     ident = summary.get("identification")
     if ident and ident.get("band_hz"):
         lo, hi = ident["band_hz"]

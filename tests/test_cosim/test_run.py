@@ -186,8 +186,10 @@ def test_zts_run_json_contract_and_run_folder(default_run):
     assert set(doc) >= {"variants", "rigid_bound_s", "run_dir", "mcap"}
     assert set(doc) - {"variants", "rigid_bound_s", "run_dir", "mcap"} <= {
         "rigid_band_s",
+        "rigid_band_01mm_s",
         "fastest",
     }
+    assert doc["rigid_band_01mm_s"] == pytest.approx(1.5 - math.sqrt(1e-4), abs=1e-12)
     default = set(load_default()["scenario.variants"])  # every variant but the opt-in ones
     assert set(doc["variants"]) == default
     for v in doc["variants"].values():
