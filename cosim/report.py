@@ -103,10 +103,12 @@ def format_table(summary: dict) -> list[str]:
             "joint speed, acceleration and rigid-body torque of the robot file"
             + ("" if sc["limits"]["joint_speed"] == "robot" else " (overridden)")
         )
-    cols = ("move end", "settle", "true", "0.1 true", "overshoot", "z", "y", "residual",
-            "path dev", "limits")  # fmt: skip
-    units = ("[s]", "[s]", "[s]", "[s]", "[mm]", "[mm]", "[mm]", "[mm]", "[m]", "")
-    widths = (9, 8, 8, 8, 10, 7, 7, 9, 10, 12)
+    # overshoot (measured TCP) split on the true TCP into past the target and rebound
+    cols = ("move end", "settle", "true", "0.1 true", "overshoot", "z", "y", "past",
+            "rebound", "residual", "path dev", "limits")  # fmt: skip
+    units = ("[s]", "[s]", "[s]", "[s]", "[mm]", "[mm]", "[mm]", "[mm]", "[mm]", "[mm]", "[m]",
+             "")  # fmt: skip
+    widths = (9, 8, 8, 8, 10, 7, 7, 7, 8, 9, 10, 12)
     nw = max([15, *(len(n) for n in summary["variants"])])
     lines.append(
         f"{'variant':<{nw}} " + " ".join(f"{c:>{w}}" for c, w in zip(cols, widths, strict=True))
@@ -117,7 +119,8 @@ def format_table(summary: dict) -> list[str]:
             f"{n:<{nw}} {_fmt(m['move_end_s'], '9.3f')} {_fmt(m['settle_s'], '8.3f')} "
             f"{_fmt(m.get('settle_true_s'), '8.3f')} {_fmt(m.get('settle_01mm_true_s'), '8.3f')} "
             f"{_fmt(m['overshoot_mm'], '10.2f')} {_fmt(m['overshoot_z_mm'], '7.2f')} "
-            f"{_fmt(m['overshoot_y_mm'], '7.2f')} {_fmt(m['residual_mm'], '9.2f')} "
+            f"{_fmt(m['overshoot_y_mm'], '7.2f')} {_fmt(m.get('overshoot_past_mm'), '7.2f')} "
+            f"{_fmt(m.get('rebound_mm'), '8.2f')} {_fmt(m['residual_mm'], '9.2f')} "
             f"{_fmt(m['path_deviation_m'], '10.2e')} {m.get('limits', '-'):>12}"
         )
     for n, m in summary["variants"].items():
