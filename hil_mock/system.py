@@ -28,8 +28,10 @@ Bring-up (NMT, SDO) precedes the run and is delivered at once at t = 0. On a bus
 carries the cycle, the demands are those of the ideal bus; over 100 % load the queues
 grow by the excess every cycle. As the rest of virtual time, this is deterministic.
 
-Real time (``hil_mock.timing.run_realtime``): python-can Notifier threads deliver frames,
-a drive thread ticks every millisecond, the master cycles on the wall clock.
+Real time (``hil_mock.realtime.run_realtime``): the same cycle on the wall clock, in one
+thread: the drives answer in the master's thread as frames come off the virtual channel
+(as a drive's firmware answers SYNC in its own interrupt), stamped with the wall clock.
+With ``interface`` (drives elsewhere) a python-can Notifier thread delivers the frames.
 """
 
 from __future__ import annotations
@@ -57,23 +59,6 @@ from zts_fmu.checks import finite_positive
 __all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
 
 MASTER_ID = 127  # the master's node id (its heartbeat is 0x77F)
-
-
-class _RackDispatch(can.Listener):
-    """Real time: stamps the drives' clock and feeds frames to the drives' network."""
-
-    def __init__(self, system: CanServoSystem) -> None:
-        self.system = system
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return  # as canopen's own listener: neither carries CANopen data
-        s = self.system
-        with s.rack_lock:
-            t = s.clock()
-            for d in s.drives:
-                d.clock = t
-            s.rack_net.notify(msg.arbitration_id, msg.data, t)
 
 
 class _MasterDispatch(can.Listener):
@@ -234,7 +219,8 @@ class CanServoSystem:
             # unbounded receive queues: a bounded virtual queue blocks its sender when full
             self.master_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
             self.rack_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
-        after = None if realtime else self._auto_pump
+        # drives here: every send is delivered at once (virtual and real time alike)
+        after = None if interface is not None else self._auto_pump
         transmit = self._transmit if wire_timing else None
         self.master_net = canopen.Network()
         self.master_net.bus = InjectingBus(
@@ -273,12 +259,8 @@ class CanServoSystem:
         self._drive_faults = [r for r in self.rules if FAULT_KINDS[r.kind].scope == "drive"]
         self._fired: set[int] = set()
         self._notifiers: list[can.Notifier] = []
-        if realtime:
+        if interface is not None:
             self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
-            if self.rack_bus is not None:
-                self._notifiers.append(
-                    can.Notifier(self.rack_bus, [_RackDispatch(self)], timeout=0.05)
-                )
         with self.rack_lock:
             for d in self.drives:
                 d.attach(self.rack_net, self.clock())
@@ -304,13 +286,38 @@ class CanServoSystem:
             return time.perf_counter() - self._t0_wall
         return self.t
 
+    def receive_in_background(self, on: bool) -> None:
+        """Drives elsewhere: a Notifier thread delivers the master's frames (on), or the
+        caller does, with ``receive`` (off: the real-time cycle, one thread)."""
+        if self.interface is None or bool(self._notifiers) == on:
+            return
+        if on:
+            self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
+        else:
+            for n in self._notifiers:
+                n.stop(timeout=1.0)
+            self._notifiers = []
+
+    def receive(self, timeout: float) -> bool:
+        """Drives elsewhere, no Notifier: deliver the frames that came, waiting up to
+        ``timeout`` [s] for the first; False if none came."""
+        msg = self.master_bus.recv(max(0.0, timeout))
+        if msg is None:
+            return False
+        while msg is not None:
+            if not (msg.is_error_frame or msg.is_remote_frame):
+                self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
+            msg = self.master_bus.recv(0)
+        return True
+
     def _auto_pump(self) -> None:
         if self._auto:
             self._pump()
 
     def _pump(self) -> None:
-        """Virtual time: deliver every pending frame, drives first, until none is left."""
-        if self.realtime or self._pumping:
+        """Deliver every pending frame, drives first, until none is left (drives here);
+        each is stamped with the run's clock as it is handed over."""
+        if self.rack_bus is None or self._pumping:
             return
         self._pumping = True
         try:
@@ -320,13 +327,14 @@ class CanServoSystem:
                 while (msg := self.rack_bus.recv(0)) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
+                        t = self.clock()
                         for d in self.drives:
-                            d.clock = self.t
-                        self.rack_net.notify(msg.arbitration_id, msg.data, self.t)
+                            d.clock = t
+                        self.rack_net.notify(msg.arbitration_id, msg.data, t)
                 while (msg := self.master_bus.recv(0)) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
-                        self.master_net.notify(msg.arbitration_id, msg.data, self.t)
+                        self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
         finally:
             self._pumping = False
 
@@ -430,6 +438,22 @@ class CanServoSystem:
         finally:
             self._auto = True
 
+    def realtime_cycle(
+        self, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+    ) -> None:
+        """Real time with the drives here: one cycle now, as ``cycle`` does it, on the wall
+        clock (frames and ticks stamped with the time they happen)."""
+        if not self.realtime or self.rack_bus is None:
+            raise CanConfigError(
+                "realtime_cycle() needs realtime=True and the drives in this process"
+            )
+        self.t = self.clock()
+        self._auto = False
+        try:
+            self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
+        finally:
+            self._auto = True
+
     def _cycle(self, targets_rad, velocities_rad_s, accelerations_rad_s2) -> None:
         self.release_and_fire(self.t)
         targets = None
@@ -464,10 +488,11 @@ class CanServoSystem:
             self.master.end_cycle(deadline)
             return
         self._pump()
+        t = self.clock()
         for d in self.drives:
-            d.tick(self.t)
+            d.tick(t)
         self._pump()
-        self.master.end_cycle(self.t)
+        self.master.end_cycle(self.clock())
         self._pump()
 
     def demands_rad(self) -> list[float]:

@@ -16,7 +16,7 @@ from hil_mock.drive import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import run_realtime
+from hil_mock.timing import demo_trajectory, demo_velocity, run_realtime
 from hil_mock.wire import CopyingVirtualBus
 
 
@@ -56,6 +56,8 @@ def test_realtime_needs_a_realtime_system():
             run_realtime(s, 0.1)
         with pytest.raises(CanConfigError, match="virtual-time"):
             rt.cycle(1)
+        with pytest.raises(CanConfigError, match="realtime=True"):
+            s.realtime_cycle()
     finally:
         s.close()
         rt.close()
@@ -141,14 +143,40 @@ def test_an_overloaded_run_warns_skips_and_stops_at_its_duration():
 
 def test_realtime_velocity_feedforward_sends_the_real_offsets():
     duration = 0.3
+    traj, vel = demo_trajectory(2, duration), demo_velocity(2, duration)
+    asked = []
+
+    def velocity(t):
+        v = vel(t)
+        asked.append(round(v[1] * COUNTS_PER_RAD))  # what axis 2 must be sent this cycle
+        return v
+
     s = CanServoSystem(2, realtime=True, velocity_feedforward=True)
     try:
-        run_realtime(s, duration)
+        out = run_realtime(s, duration, trajectory=traj, velocity=velocity)
         frames = s.frame_log()
     finally:
         s.close()
     offsets = [struct.unpack_from("<i", f.data)[0] for f in frames if f.id == 0x302]
+    # one RPDO2 per cycle with the velocity of that cycle, in counts/s: exactly
+    assert len(asked) == out["cycles"] and offsets == asked
     # demo_velocity of axis 2: 0.4 rad over 0.24 s, peak 1.875 * 0.4 / 0.24 = 3.125 rad/s
     peak = 1.875 * 0.4 / (0.8 * duration) * COUNTS_PER_RAD
-    assert offsets and max(offsets) <= round(peak) + 1 and min(offsets) >= 0
-    assert max(offsets) > 0.9 * peak  # the move's velocities, not zeros
+    assert 0 < max(offsets) <= round(peak) + 1 and min(offsets) >= 0  # the move, not zeros
+
+
+def test_in_one_process_every_sync_is_answered_in_its_own_cycle():
+    # the drives answer in the master's thread: whatever the host's load, each cycle's
+    # feedback is in before the master supervises (late_cycles, a timing figure, may not)
+    s = CanServoSystem(3, realtime=True)
+    try:
+        out = run_realtime(s, 0.2)
+        cycles = out["cycles"]
+        assert out["late_feedback"] == 0 and out["lost_frames"] == 0
+        for d in s.drives:
+            assert d.sync_count == cycles and d.missed_sync == 0 and d.missed_rpdo == 0
+        assert set(s.master.arrivals.values()) == {cycles}  # both TPDOs of every drive
+        assert 0 <= out["late_cycles"] <= cycles
+        assert out["cycle_cost_p50_us"] <= out["cycle_cost_p99_us"]
+    finally:
+        s.close()
