@@ -430,3 +430,45 @@ def test_auto_search_settings_are_the_python_defaults():
         text = header.split(f"#define ZTD_AUTO_{name} ")[1].split()[0]
         assert float(text) == core_mod.AUTO_SEARCH[key], name
     assert float(header.split("#define ZTD_LIMIT_RTOL ")[1].split()[0]) == core_mod.LIMIT_RTOL
+
+
+def test_auto_seeded_random_cases_equal_the_python_search():
+    # Random positive shapers, built-in moves and path limits around the programmed peaks
+    # (from no headroom to twice it); ZTS_RANDOM_CASES raises the count.
+    from zts_fmu.limits import HardLimits, largest_t_acc
+    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
+
+    rng = np.random.default_rng(20261217)
+    h = 1e-3
+    refused = 0
+    for case in range(N_RANDOM):
+        n_imp = int(rng.integers(1, 5))
+        amps = rng.uniform(0.2, 1.0, n_imp)
+        amps /= amps.sum()
+        times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.12, n_imp - 1))])
+        sh = Shaper(amps, times)
+        kind = "quintic" if rng.random() < 0.5 else "trapezoid"
+        T = float(rng.uniform(0.5, 2.0))
+        r = float(rng.uniform(0.1, 0.5))
+        length = float(rng.uniform(0.2, 2.0))
+        prof = (QuinticProfile(T, length=length) if kind == "quintic"
+                else TrapezoidProfile(T, r, length=length))  # fmt: skip
+        v_prog = length * (1.875 / T if kind == "quintic" else prof.v_peak)
+        a_prog = length * (5.7735 / T**2 if kind == "quintic" else prof.a_max)
+        vmax = float(v_prog * rng.uniform(0.9, 2.0)) if rng.random() < 0.8 else None
+        amax = float(a_prog * rng.uniform(0.9, 3.0)) if vmax is None or rng.random() < 0.5 else None
+        want = largest_t_acc(prof, sh, h, HardLimits(path_speed=vmax, path_acc=amax))
+        info = f"case {case}: {sh!r}, {kind} T={T} r={r} L={length} v={vmax} a={amax}"
+        try:
+            core = CCore(sh, step=h, t_acc="auto", move_duration=T, profile=kind,
+                         ramp_fraction=r, path_length=length, v_path_max=vmax,
+                         a_path_max=amax)  # fmt: skip
+        except CoreParameterError as exc:
+            assert not want.limits_ok, f"{info}: C refused ({exc}), Python found {want}"
+            assert "even conventional shaping" in str(exc), info
+            refused += 1
+            continue
+        assert want.limits_ok, f"{info}: C found {core.t_acc}, Python refused"
+        assert core.t_acc == want.t_acc, f"{info}: C {core.t_acc!r}, Python {want.t_acc!r}"
+        assert core.delay == want.delay, info
+    assert refused < N_RANDOM  # the cases are not all refusals
