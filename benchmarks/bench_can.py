@@ -34,7 +34,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from hil_mock.realtime import SPIN_S
+from hil_mock.realtime import SPIN_S, realtime_priority
 from hil_mock.system import CanServoSystem
 from hil_mock.timing import demo_trajectory, run_realtime
 
@@ -148,7 +148,7 @@ def _paced(cycles: int, period: float, exchange) -> dict:
     }
 
 
-def bare_realtime_one_thread(duration: float) -> dict:
+def bare_realtime_one_thread(duration: float, priority: int | None = None) -> dict:
     """Peer of the mock's one-process cycle: 6 RPDO + SYNC onto python-can's virtual bus,
     taken off by the 'drives' in the same thread, answered with 12 TPDOs, taken off."""
     ch = f"bench-{uuid.uuid4().hex}"
@@ -171,7 +171,8 @@ def bare_realtime_one_thread(duration: float) -> dict:
         return time.perf_counter() - t_sync if got == len(tpdo) else None
 
     try:
-        return _paced(round(duration * 1000), 1e-3, exchange)
+        with realtime_priority(priority):
+            return _paced(round(duration * 1000), 1e-3, exchange)
     finally:
         master.shutdown()
         drives.shutdown()
@@ -227,10 +228,10 @@ def bare_realtime_threads(duration: float) -> dict:
         drives.shutdown()
 
 
-def zts_realtime(duration: float) -> dict:
+def zts_realtime(duration: float, priority: int | None = None) -> dict:
     s = CanServoSystem(AXES, realtime=True)
     try:
-        return run_realtime(s, duration)
+        return run_realtime(s, duration, priority=priority)
     finally:
         s.close()
 
@@ -257,11 +258,15 @@ def _group() -> str:
     return f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
 
 
-def cross_process(rate_hz: float, duration: float, axes: int = AXES) -> dict:
+def cross_process(
+    rate_hz: float, duration: float, axes: int = AXES, priority: int | None = None
+) -> dict:
     """Drives in a process of their own (``zts can drives``) over udp_multicast on this
     host, our master here: the real-time figures at ``rate_hz``."""
     group = _group()
     bus = ["--interface", "udp_multicast", "--channel", group]
+    if priority is not None:
+        bus += ["--rt-priority", str(priority)]
     drives = subprocess.Popen(
         [sys.executable, "-m", "cosim", "can", "drives", "--axes", str(axes), *bus],
         stdout=subprocess.DEVNULL,
@@ -281,7 +286,7 @@ def cross_process(rate_hz: float, duration: float, axes: int = AXES) -> dict:
             bus_channel=group,
         )
         try:
-            return run_realtime(s, duration)
+            return run_realtime(s, duration, priority=priority)
         finally:
             s.close()
     finally:
@@ -390,6 +395,12 @@ def main() -> None:
     )
     parser.add_argument("--profile", action="store_true", help="cProfile of one real-time run")
     parser.add_argument("--skip-virtual", action="store_true", help="real time only")
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        help="also run the zts and one-thread figures under SCHED_FIFO at this priority",
+    )
     args = parser.parse_args()
 
     if not args.skip_virtual:
@@ -419,6 +430,21 @@ def main() -> None:
             ("bare python-can, Notifier threads", thr_r),
         )
     )
+    if args.rt_priority is not None:
+        zts_p, one_p = [], []
+        for _ in range(args.repeats):
+            zts_p.append(zts_realtime(args.duration, args.rt_priority))
+            one_p.append(bare_realtime_one_thread(args.duration, args.rt_priority))
+        print(f"  the same under SCHED_FIFO priority {args.rt_priority}:")
+        _table(
+            (
+                ("zts master + CiA 402 drives", zts_p),
+                ("bare python-can, one thread", one_p),
+            )
+        )
+        late_p = [100.0 * r["late_cycles"] / max(1, r["cycles"]) for r in zts_p]
+        print(f"  zts late cycles (SCHED_FIFO): {[round(x, 2) for x in late_p]} %")
+        print(f"  zts rate per run (SCHED_FIFO): {[round(float(r['rate_hz']), 1) for r in zts_p]}")
     late = [100.0 * r["late_cycles"] / max(1, r["cycles"]) for r in zts_r]
     runs = [round(x, 2) for x in late]
     print(f"  zts late cycles: {statistics.median(late):.2f} % (runs: {runs})")
@@ -431,11 +457,17 @@ def main() -> None:
         print(f"across two processes (udp_multicast, loopback), {AXES} axes, {args.duration:g} s:")
         for rate in (250.0, 500.0, 1000.0):
             zts_x, bare_x = [], []
+            zts_xp: list[dict] = []
             for _ in range(args.repeats):
                 zts_x.append(cross_process(rate, args.duration))
                 bare_x.append(bare_cross_process(rate, args.duration))
+                if args.rt_priority is not None:
+                    zts_xp.append(cross_process(rate, args.duration, priority=args.rt_priority))
             print(f" {rate:g} Hz:")
-            _table((("zts master + zts can drives", zts_x), ("bare python-can", bare_x)))
+            rows = [("zts master + zts can drives", zts_x), ("bare python-can", bare_x)]
+            if zts_xp:
+                rows.append((f"zts, both SCHED_FIFO {args.rt_priority}", zts_xp))
+            _table(rows)
         print(load())
 
 

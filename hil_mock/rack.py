@@ -35,6 +35,7 @@ from hil_mock.drive import EMCY_DRIVE_FAULT, REALTIME_SUPERVISION, Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
+from hil_mock.realtime import check_priority, realtime_priority
 from hil_mock.wire import FrameLog, InjectingBus
 
 __all__ = ["DriveRack", "open_bus"]
@@ -104,6 +105,8 @@ class DriveRack:
     initial_positions_counts : sequence of int or None, axis positions at power-on
     bus : can.BusABC or None, an open bus to use instead of opening one (not shut down
         by ``close``)
+    priority : int or None, the serving thread under SCHED_FIFO at this priority
+        (1..99, ``hil_mock.realtime.realtime_priority``); None: normal scheduling
     """
 
     def __init__(
@@ -121,6 +124,7 @@ class DriveRack:
         servo_substeps: int = 4,
         initial_positions_counts: Sequence[int] | None = None,
         bus: can.BusABC | None = None,
+        priority: int | None = None,
     ) -> None:
         if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
@@ -131,6 +135,7 @@ class DriveRack:
             )
         if bitrate is not None and not bitrate > 0:
             raise CanConfigError(f"bitrate must be > 0 bit/s, got {bitrate!r}")
+        self.priority = check_priority(priority)
         self.rules = (
             parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
         )
@@ -198,12 +203,31 @@ class DriveRack:
         with self.lock:
             for d in self.drives:
                 d.attach(self.network, self.clock())
-        self._server = threading.Thread(target=self._serve, name="zts-can-rack", daemon=True)
+        ready = threading.Event()
+        refused: list[CanConfigError] = []
+        self._server = threading.Thread(
+            target=self._serve, args=(ready, refused), name="zts-can-rack", daemon=True
+        )
         self._server.start()
+        ready.wait()
+        if refused:
+            self._server.join()
+            self._server = None
+            self.close()
+            raise refused[0]
         return self
 
-    def _serve(self) -> None:
+    def _serve(self, ready: threading.Event, refused: list) -> None:
         """The rack's one thread: frames as they come, a tick every millisecond."""
+        try:
+            with realtime_priority(self.priority):
+                ready.set()
+                self._serve_frames()
+        except CanConfigError as exc:  # the priority was not granted
+            refused.append(exc)
+            ready.set()
+
+    def _serve_frames(self) -> None:
         bus = self.bus
         assert bus is not None
         next_tick = self.clock()

@@ -23,10 +23,13 @@ takes (p50, p99), overruns and skipped cycles, lost frames.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
+import os
 import sys
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -34,7 +37,13 @@ from hil_mock.errors import CanConfigError
 from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
 from zts_fmu.checks import finite_positive
 
-__all__ = ["run_realtime", "REALTIME_SWITCH_INTERVAL_S", "SPIN_S"]
+__all__ = [
+    "run_realtime",
+    "realtime_priority",
+    "check_priority",
+    "REALTIME_SWITCH_INTERVAL_S",
+    "SPIN_S",
+]
 
 # The interpreter's thread switch interval during a run with the drives elsewhere [s].
 REALTIME_SWITCH_INTERVAL_S = 5e-4
@@ -43,6 +52,59 @@ REALTIME_SWITCH_INTERVAL_S = 5e-4
 SPIN_S = 2.5e-4
 # After a run with the drives elsewhere: TPDOs still missing are lost once none came for [s]
 QUIET_S = 0.5
+
+
+def check_priority(priority: int | None) -> int | None:
+    """A real-time priority for SCHED_FIFO (1..99 on Linux), or None.
+
+    Raises
+    ------
+    CanConfigError
+        Naming the value when it is no such priority or the platform has no SCHED_FIFO.
+    """
+    if priority is None:
+        return None
+    if not hasattr(os, "SCHED_FIFO"):
+        raise CanConfigError(f"real-time priority {priority!r}: this platform has no SCHED_FIFO")
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if not isinstance(priority, int) or isinstance(priority, bool) or not low <= priority <= high:
+        raise CanConfigError(
+            f"real-time priority must be an integer in {low}..{high}, got {priority!r}"
+        )
+    return priority
+
+
+@contextlib.contextmanager
+def realtime_priority(priority: int | None) -> Iterator[None]:
+    """The calling thread under SCHED_FIFO at ``priority`` while the block runs (None: as
+    it is), its scheduling restored after.
+
+    On a host whose cores other jobs keep busy, the kernel's fair scheduler shares a core
+    among all of them; the wall-clock cycle then loses whole time slices (milliseconds)
+    to them, however little work it has. A real-time priority lets the cycle take the
+    core when its deadline comes (the kernel still keeps 5 % for the others by default).
+
+    Raises
+    ------
+    CanConfigError
+        When the priority is invalid or not granted (it needs CAP_SYS_NICE or an
+        RLIMIT_RTPRIO allowance), naming the priority and the reason.
+    """
+    if priority is None or check_priority(priority) is None:
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        raise CanConfigError(
+            f"real-time priority {priority} (SCHED_FIFO) not granted: {exc.strerror}; it "
+            "needs CAP_SYS_NICE or an RLIMIT_RTPRIO allowance"
+        ) from None
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, policy, param)
 
 
 def _percentile(values: np.ndarray, q: float) -> float:
@@ -56,6 +118,7 @@ def run_realtime(
     feedback_timeout_s=None,
     velocity=None,
     acceleration=None,
+    priority: int | None = None,
 ) -> dict:
     """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
 
@@ -70,6 +133,8 @@ def run_realtime(
     velocity, acceleration : callables t [s] -> joint velocities [rad/s] and
         accelerations [rad/s^2] or None; sent as offsets when the system runs with
         feedforward (default with the demo trajectory: its exact derivative)
+    priority : int or None, run the cycles under SCHED_FIFO at this priority (1..99;
+        ``realtime_priority``); None: the thread's own scheduling
 
     Returns
     -------
@@ -97,7 +162,14 @@ def run_realtime(
     acc = acceleration if master.acceleration_feedforward else None
     timeout = 0.8 * period if feedback_timeout_s is None else float(feedback_timeout_s)
     here = system.rack_bus is not None  # the drives answer in this thread
-    system.bring_up()
+    # the priority first: a priority not granted fails before anything is sent
+    prio = contextlib.ExitStack()
+    prio.enter_context(realtime_priority(priority))
+    try:
+        system.bring_up()
+    except BaseException:
+        prio.close()
+        raise
     ids = list(master.ids)
 
     def counts(values):
@@ -168,6 +240,7 @@ def run_realtime(
             done += 1
             k += 1
         t_end = system.clock()
+        prio.close()  # the wind-down at the thread's own priority
         if not here:
             system.receive_in_background(True)  # the release's SDO answers
             master.release()  # drives elsewhere: leave them at rest, not in SYNC loss
@@ -181,6 +254,7 @@ def run_realtime(
                 time.sleep(0.01)
         master.absorb_late_feedback()
     finally:
+        prio.close()
         system.receive_in_background(True)
         gc.unfreeze()
         sys.setswitchinterval(switch_interval)

@@ -88,6 +88,7 @@ def register(subparsers) -> None:
         action="store_true",
         help="real time: exit 1 when a cycle overran (started more than one period late)",
     )
+    _priority_argument(demo, "real time: run the cycle")
     demo.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     demo.set_defaults(func=run_demo)
 
@@ -109,6 +110,7 @@ def register(subparsers) -> None:
     drives.add_argument(
         "--duration", type=_positive("duration"), default=None, help="stop after this [s]"
     )
+    _priority_argument(drives, "serve the drives")
     drives.add_argument("--json", action="store_true", help="print the summary as JSON")
     drives.set_defaults(func=run_drives)
 
@@ -174,6 +176,18 @@ def _bus_arguments(parser, master: bool) -> None:
         parser.add_argument("--fd", action="store_true", help="CAN FD")
 
 
+def _priority_argument(parser, what: str) -> None:
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"{what} under SCHED_FIFO at priority N (1..99; needs CAP_SYS_NICE): on a "
+        "host other jobs keep busy, the fair scheduler otherwise takes whole time slices "
+        "from it",
+    )
+
+
 def run_drives(args) -> int:
     """Serve drives until SIGINT/SIGTERM or --duration; print a summary."""
     import signal
@@ -191,6 +205,7 @@ def run_drives(args) -> int:
         fd=args.fd,
         faults=args.faults,
         seed=args.seed,
+        priority=args.rt_priority,
     )
     stop = threading.Event()
     previous = {}
@@ -250,6 +265,12 @@ def run_demo(args) -> int:
         )
     if args.channel is not None and args.interface is None:
         raise CliError(f"--channel {args.channel} needs --interface")
+    if args.rt_priority is not None:
+        from hil_mock.realtime import check_priority
+
+        if not args.realtime:
+            raise CliError(f"--rt-priority {args.rt_priority} applies to --realtime")
+        check_priority(args.rt_priority)
     if args.realtime and args.duration > MAX_REALTIME_S:
         raise CliError(f"--duration {args.duration:g} s: a real-time run lasts at most 1 h")
     if args.log is not None:
@@ -300,7 +321,7 @@ def run_demo(args) -> int:
     try:
         if args.realtime:
             print(f"zts can demo: real time, {args.duration:g} s ...", file=sys.stderr)
-            out = run_realtime(system, args.duration)
+            out = run_realtime(system, args.duration, priority=args.rt_priority)
         else:
             out = run_virtual(system, args.duration)
             out["jitter_p99_us"] = None  # virtual time has no jitter

@@ -148,3 +148,17 @@ def test_demo_writes_its_frame_log_for_python_can_and_cantools(tmp_path, capsys,
 def test_demo_log_needs_a_known_format(capsys):
     assert main(["can", "demo", "--duration", "0.01", "--log", "frames.txt"]) == 2
     assert "'.txt'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, named",
+    [
+        (["can", "demo", "--realtime", "--rt-priority", "0"], "got 0"),
+        (["can", "demo", "--rt-priority", "5"], "--rt-priority 5 applies to --realtime"),
+        (["can", "drives", "--rt-priority", "100", "--duration", "0.1"], "got 100"),
+    ],
+)
+def test_a_bad_realtime_priority_is_one_line(capsys, argv, named):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0]

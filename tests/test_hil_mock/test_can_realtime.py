@@ -15,6 +15,7 @@ from can.interfaces.virtual import VirtualBus
 from hil_mock.drive import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.rack import DriveRack
 from hil_mock.system import CanServoSystem
 from hil_mock.timing import demo_trajectory, demo_velocity, run_realtime
 from hil_mock.wire import CopyingVirtualBus
@@ -180,3 +181,29 @@ def test_in_one_process_every_sync_is_answered_in_its_own_cycle():
         assert out["cycle_cost_p50_us"] <= out["cycle_cost_p99_us"]
     finally:
         s.close()
+
+
+def test_a_realtime_priority_is_taken_for_the_run_and_given_back():
+    import os
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    s = CanServoSystem(1, realtime=True)
+    try:
+        out = run_realtime(s, 0.05, priority=1)
+    except CanConfigError as exc:  # a host that does not grant SCHED_FIFO says so
+        assert "priority 1 (SCHED_FIFO) not granted" in str(exc)
+        assert s.master.cycles == 0  # refused before anything was sent
+    else:
+        assert out["cycles"] + out["skipped_cycles"] == 50
+    finally:
+        s.close()
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    for bad in (0, 100, 1.5, True):
+        rt = CanServoSystem(1, realtime=True)
+        try:
+            with pytest.raises(CanConfigError, match="real-time priority must be an integer"):
+                run_realtime(rt, 0.05, priority=bad)
+        finally:
+            rt.close()
+        with pytest.raises(CanConfigError, match="real-time priority must be an integer"):
+            DriveRack(1, priority=bad)
