@@ -416,9 +416,10 @@ class ModeShapedVariant(ZtdVariant):
 
 
 class SettleVariant(ZtdVariant):
-    """ZTD within the limits with a settle-optimal shaper: for the 1 mm band (one LP
-    bisection over every positive shaper on a 2 ms grid, from the unshaped trace), or for
-    0.1 mm (``need`` "settle_fine": polished on the co-simulation)."""
+    """ZTD within the limits with a settle-optimal shaper (LP bisections over every
+    positive shaper on a 2 ms grid, from the unshaped trace, polished on the
+    co-simulation): for the 1 mm band, designed a tracker-noise margin inside it
+    (cosim.designs.settle_design_band), or for 0.1 mm (``need`` "settle_fine")."""
 
     def __init__(self, name, description, style, need=SETTLE, opt_in=False) -> None:
         super().__init__(name, description, style, source=need)
@@ -503,9 +504,11 @@ class MapVariant(ZtdVariant):
     "local" (ZV at the map's mode at the path's end, fixed), "nominal" (the fixed shaper
     the set-up's MapDesign compares with) or "scheduled" (the pose-scheduled shaper,
     docs/ztd-scheduled.md, segment form over the planned profile). The fixed ones run as
-    ``ztd`` does (t_acc from the limits search); the scheduled one at the largest t_acc
-    whose *scheduled* command keeps every hard limit (zts_fmu.scheduling
-    .largest_scheduled_t_acc), or with a fixed scenario t_acc at max(it, t_N max r + 20 ms).
+    ``ztd`` does (clock-driven, or the offline delayed command where the limits leave
+    t_acc <= t_n). With ``ztd.t_acc`` "auto" (the default) each runs at the largest t_acc
+    whose *own* shaped command keeps every hard limit (the scheduled one on its scheduled
+    command, ``scheduled_t_acc``, t_n the largest met along the move, t_N max r); with a
+    fixed number at max(that number, the largest t_n + 20 ms): zero delay.
     """
 
     opt_in = True
@@ -528,27 +531,23 @@ class MapVariant(ZtdVariant):
     def shaper(self, setup, design=None):
         return getattr(self._design(setup), self.design)
 
+    def _t_max(self, d) -> float:
+        """The longest shaper met along the move [s]: t_N max r, or the fixed t_n."""
+        if self.scheduled:
+            return d.scheduled.duration * max(d.schedule.ratio)
+        return getattr(d, self.design).duration
+
     def t_acc(self, setup, shaper=None, profile=None, path=None) -> TAcc:
         d = self._design(setup)
+        if setup.t_acc != "auto":
+            return TAcc(max(float(setup.t_acc), self._t_max(d) + T_ACC_MARGIN_S), 0.0, False,
+                        "fixed")  # fmt: skip
         if not self.scheduled:
-            return super().t_acc(setup, self.shaper(setup) if shaper is None else shaper,
-                                 profile, path)  # fmt: skip
-        t_max = d.scheduled.duration * d.schedule.max_ratio
-        value = setup.scenario["ztd.t_acc"]
-        if value != "auto":
-            # zero delay needs t_acc above the largest t_n met along the move
-            ta = max(float(value), t_max + T_ACC_MARGIN_S)
-            return TAcc(ta, 0.0, False, "fixed")
+            return t_acc_for(setup, self.shaper(setup) if shaper is None else shaper,
+                             profile, path)  # fmt: skip
         key = ("t_acc_scheduled", id(d))
         if key not in setup.cache:
-            from zts_fmu.scheduling import largest_scheduled_t_acc
-
-            got = largest_scheduled_t_acc(
-                setup.profile, d.scheduled, d.schedule, setup.h, setup.limits,
-                joint_map=joint_map_of(setup, setup.path),
-                inverse_dynamics=setup.inverse_dynamics,
-            )  # fmt: skip
-            setup.cache[key] = (d, TAcc(got.t_acc, got.delay, True, got.message))
+            setup.cache[key] = (d, scheduled_t_acc(setup, d, setup.profile, setup.path))
         return setup.cache[key][1]
 
     def run_metrics(self, setup, design=None) -> dict:
@@ -565,6 +564,40 @@ class MapVariant(ZtdVariant):
         blk.load(setup.profile)
         m.add(blk)
         return self._path_command(setup, m)
+
+
+SCHEDULED_STRETCH = 0.2  # a scheduled command may be stretched down to t_acc = -0.2 T
+
+
+def scheduled_t_acc(setup, d, profile, path) -> TAcc:
+    """The largest t_acc whose pose-scheduled command keeps every hard limit.
+
+    zts_fmu.limits.largest_t_acc on the scheduled command itself
+    (zts_fmu.scheduling.scheduled_shape, allow_delay), t_n = t_N max r; where even t_acc = 0
+    breaks a limit (the time-varying impulse times can raise a peak) the move is stretched,
+    down to t_acc = -SCHEDULED_STRETCH T. The delay is max(0, t_N max r - t_acc).
+    """
+    from zts_fmu.limits import largest_t_acc
+    from zts_fmu.scheduling import scheduled_shape
+
+    def command(t_acc, h):
+        return scheduled_shape(profile, d.scheduled, d.schedule, t_acc, h, allow_delay=True)
+
+    t_max = d.scheduled.duration * max(d.schedule.ratio)
+    choice = largest_t_acc(
+        profile,
+        d.scheduled,
+        setup.h,
+        setup.limits,
+        joint_map=joint_map_of(setup, path),
+        inverse_dynamics=setup.inverse_dynamics,
+        command=command,
+        t_n=t_max,
+        t_acc_min=-SCHEDULED_STRETCH * float(profile.duration),
+    )
+    if not choice.limits_ok:
+        raise VariantError(f"ztd_scheduled: {choice.message}")
+    return TAcc(choice.t_acc, max(0.0, t_max - choice.t_acc), True, choice.message)
 
 
 def baselines(setup) -> dict:
@@ -654,7 +687,8 @@ VARIANTS: dict[str, Variant] = {
             dict(color="tab:red", lw=1.2, ls="-."),
         ),
         SettleVariant(
-            "settle_optimal", "the settle-optimal positive shaper for 1 mm, t_acc auto",
+            "settle_optimal", "the settle-optimal positive shaper for 1 mm (designed 2.5 "
+            "tracker-noise sigmas inside it, polished on the co-simulation), t_acc auto",
             dict(color="k", lw=1.6, ls="--"),
         ),
         SettleVariant(

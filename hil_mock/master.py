@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import struct
 import threading
+import time
 from functools import partial
 
 import canopen
@@ -48,6 +49,7 @@ CW_SWITCH_ON = State402.CW_SWITCH_ON
 CW_ENABLE = State402.CW_OPERATION_ENABLED
 CW_DISABLE_VOLTAGE = State402.CW_DISABLE_VOLTAGE
 CW_FAULT_RESET = State402.CW_SWITCH_ON_DISABLED
+SDO_TIMEOUT_S = 2.0  # [s] the SDO client's wait for an answer
 SYNC_COUNTER_OVERFLOW = 240  # SYNC carries a counter 1..240 (CiA 301, 0x1019)
 _STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
 
@@ -86,10 +88,19 @@ def _load(pdo, packer, variables, values) -> None:
 
 def decode_state(statusword: int) -> str:
     """CiA 402 state of a statusword, by canopen's State402 table."""
-    for state, (mask, value) in State402.SW_MASK.items():
-        if statusword & mask == value:
-            return state
-    return "UNKNOWN"
+    state = _DECODED.get(statusword)
+    if state is None:
+        state = "UNKNOWN"
+        for name, (mask, value) in State402.SW_MASK.items():
+            if statusword & mask == value:
+                state = name
+                break
+        if len(_DECODED) < 1 << 16:  # a statusword has 16 bits: the table stays small
+            _DECODED[statusword] = state
+    return state
+
+
+_DECODED: dict[int, str] = {}  # statusword -> state, filled as statuswords arrive
 
 
 def interpolation_period(period_s: float) -> tuple[int, int]:
@@ -196,10 +207,17 @@ class Cia402Master:
         self.emcy_count = 0
         self.cycles = 0
         self.feedback_event = threading.Event()
+        # perf_counter [s] of the last SYNC sent and of the last TPDO of its cycle (None
+        # until all are in): SYNC-to-all-feedback latency in real time
+        self.sync_sent_t = 0.0
+        self.feedback_t: float | None = None
         self._streams = [(nid, k) for nid in self.ids for k in range(len(TPDO_MAPPING))]
         # subscribe last: in real time a notifier thread may call back at once
         for nid in self.ids:
             node = network.add_node(nid, build_od(nid))
+            # a drive in another process on a loaded host may answer later than canopen's
+            # 0.3 s (on the virtual bus here the answer comes before the wait begins)
+            node.sdo.RESPONSE_TIMEOUT = max(node.sdo.RESPONSE_TIMEOUT, SDO_TIMEOUT_S)
             self.nodes[nid] = node
             node.emcy.add_callback(partial(self._on_emcy, nid))
             network.subscribe(0x700 + nid, self._on_heartbeat)
@@ -228,6 +246,11 @@ class Cia402Master:
             if self._hb_lost[nid]:
                 self._hb_lost[nid] = False
                 self.events.record(t, nid, "heartbeat_resumed", f"NMT state byte {data[0]}")
+
+    def _on_tpdo_frame(self, nid: int, k: int, pdo_map, can_id: int, data, timestamp) -> None:
+        pdo_map.data = data
+        pdo_map.timestamp = timestamp
+        self._on_tpdo(nid, k, pdo_map)
 
     def _on_tpdo(self, nid: int, k: int, pdo_map) -> None:
         with self.lock:
@@ -260,6 +283,7 @@ class Cia402Master:
                 self.velocity[nid] = a
                 self.following_error[nid] = b
             if self._n_got == len(self._streams):
+                self.feedback_t = time.perf_counter()
                 self.feedback_event.set()
 
     # ------------------------------------------------------------------ bring-up
@@ -299,7 +323,12 @@ class Cia402Master:
             # the two mapped variables of each TPDO, looked up once (lookups scan the map)
             self._tpdo_vars[(nid, k)] = tuple(pdo[index] for index, _, _ in entries)
             self._tpdo_struct[(nid, k)] = _pdo_struct(pdo)
-            pdo.add_callback(lambda m, nid=nid, k=k: self._on_tpdo(nid, k, m))
+            # the frame straight to the master: canopen's PdoMap.on_message (a condition
+            # variable notified for every frame, then the callbacks) costs more than the
+            # master's own handling; the map's data is still set, as it would set it
+            if pdo.on_message in self.network.subscribers.get(pdo.cob_id, ()):
+                self.network.unsubscribe(pdo.cob_id, pdo.on_message)
+            self.network.subscribe(pdo.cob_id, partial(self._on_tpdo_frame, nid, k, pdo))
         rpdo = node.rpdo[RPDO_MAPPING[0][0]]
         self._rpdo_vars[nid] = (
             rpdo,
@@ -399,6 +428,8 @@ class Cia402Master:
                 _load(ff, packer, variables, values)
                 ff.transmit()
         self._sync_count = tag
+        self.feedback_t = None
+        self.sync_sent_t = time.perf_counter()
         self.network.sync.transmit(self._sync_count)
 
     def end_cycle(self, t: float) -> None:

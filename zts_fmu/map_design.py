@@ -32,7 +32,7 @@ from zts_fmu.scheduling import TimeSchedule, schedule_from_modes
 from zts_fmu.shaper import Shaper
 
 __all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
-           "command_at_limits", "secondary_mode", "SECOND_SHARE",
+           "secondary_mode", "SECOND_SHARE",
            "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
@@ -255,22 +255,3 @@ def map_design(
     return MapDesign(source, sig, f, z, robust, worst, base, schedule, local, nominal,
                      second)  # fmt: skip
 
-
-def command_at_limits(profile, shaper: Shaper, schedule: TimeSchedule | None, h: float, limits,
-                      *, joint_map=None, inverse_dynamics=None):  # fmt: skip
-    """(ZtdResult, t_acc, LimitReport): a design's command at the largest t_acc that keeps
-    every hard limit, delay allowed (a fixed shaper: zts_fmu.limits.largest_t_acc and the
-    exact rule; a schedule: zts_fmu.scheduling.largest_scheduled_t_acc)."""
-    if schedule is None:
-        from zts_fmu.limits import largest_t_acc
-        from zts_fmu.ztd import ztd_shape
-
-        ch = largest_t_acc(profile, shaper, h, limits, joint_map=joint_map,
-                           inverse_dynamics=inverse_dynamics)  # fmt: skip
-        r = ztd_shape(profile, shaper, ch.t_acc, h, "exact", allow_delay=True)
-        return r, ch.t_acc, ch.report
-    from zts_fmu.scheduling import largest_scheduled_t_acc
-
-    got = largest_scheduled_t_acc(profile, shaper, schedule, h, limits, joint_map=joint_map,
-                                  inverse_dynamics=inverse_dynamics)  # fmt: skip
-    return got.result, got.t_acc, got.report

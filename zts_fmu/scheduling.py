@@ -48,8 +48,6 @@ __all__ = [
     "scheduled_shape",
     "path_modes",
     "schedule_from_modes",
-    "ScheduledTAcc",
-    "largest_scheduled_t_acc",
     "MAX_SCHEDULE",
 ]
 
@@ -518,94 +516,3 @@ def schedule_from_modes(
     if rising:
         r = np.minimum.accumulate(r[::-1])[::-1]
     return TimeSchedule(tuple(sig), tuple(r)), float(f[ref]), float(z[ref])
-
-
-@dataclass(frozen=True)
-class ScheduledTAcc:
-    """The t_acc ``largest_scheduled_t_acc`` chose: the shaped move there and its limits.
-
-    t_acc [s]; result : ZtdResult of the scheduled move at t_acc; report : its LimitReport;
-    delay [s] : max(0, the move's end - T); limits_ok : the command holds every limit;
-    message : one line saying what was found
-    """
-
-    t_acc: float
-    result: ZtdResult
-    report: object
-    delay: float
-    limits_ok: bool
-    message: str
-
-
-def largest_scheduled_t_acc(
-    profile: Profile,
-    shaper: Shaper,
-    schedule: TimeSchedule,
-    h: float,
-    limits,
-    *,
-    joint_map=None,
-    inverse_dynamics=None,
-    tol: float = 1e-4,
-    scan: int = 8,
-    stretch: float = 0.2,
-) -> ScheduledTAcc:
-    """The largest t_acc whose *scheduled* command keeps every hard limit.
-
-    As zts_fmu.limits.largest_t_acc, on the command of ``scheduled_shape`` (with
-    ``allow_delay``): from t_acc = 0 up in ``scan`` equal steps to 0.9 T, then bisection
-    to ``tol`` inside the first infeasible cell. A schedule whose delay shrinks along the
-    move (r falling) reads the profile faster than its clock, up to t_N |dr/dt|; without
-    headroom t_acc = 0 then breaks a limit, and the search goes down instead, into a
-    stretched move (t_acc < 0, k > 1) as far as -``stretch`` T.
-    """
-    from zts_fmu.limits import path_command_report
-
-    T = float(profile.duration)
-
-    def report(t_acc: float):
-        r = scheduled_shape(profile, shaper, schedule, t_acc, h, allow_delay=True)
-        rep = path_command_report(
-            limits, r.s, r.sd, r.sdd, profile.length, joint_map=joint_map,
-            inverse_dynamics=inverse_dynamics,
-        )  # fmt: skip
-        return r, rep
-
-    def found(t_acc, r, rep, ok, message):
-        return ScheduledTAcc(t_acc, r, rep, max(0.0, r.end_time - T), ok, message)
-
-    def bisect(lo, good, hi):
-        # lo holds the limits, hi does not: the largest feasible to tol
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            got = report(mid)
-            if got[1].limits_ok:
-                lo, good = mid, got
-            else:
-                hi = mid
-        return lo, good
-
-    got0 = report(0.0)
-    if got0[1].limits_ok:
-        lo, good = 0.0, got0
-        top = 0.9 * T
-        for i in range(1, int(scan) + 1):
-            ta = top * i / scan
-            got = report(ta)
-            if not got[1].limits_ok:
-                lo, good = bisect(lo, good, ta)
-                break
-            lo, good = ta, got
-        return found(lo, good[0], good[1], True, f"t_acc = {lo:.4f} s keeps every hard limit")
-    hi = 0.0
-    for i in range(1, int(scan) + 1):
-        ta = -stretch * T * i / scan
-        got = report(ta)
-        if got[1].limits_ok:
-            lo, good = bisect(ta, got, hi)
-            return found(lo, good[0], good[1], True, f"t_acc = {lo:.4f} s (a stretched move, "
-                         "k > 1) keeps every hard limit")  # fmt: skip
-        hi = ta
-    r, rep = report(-stretch * T)
-    return found(-stretch * T, r, rep, False, f"even t_acc = {-stretch * T:.4f} s breaks a "
-                 f"limit: {rep.worst}")  # fmt: skip

@@ -390,27 +390,3 @@ def test_schedule_from_modes_smooths_and_never_shrinks_the_delay():
     np.testing.assert_allclose(r, want, rtol=0, atol=1e-14)
     assert f_ref == pytest.approx(fit[-1] / np.sqrt(1 - 0.14**2), abs=1e-12)
     assert z_ref == pytest.approx(0.14, abs=1e-12)
-
-
-def test_largest_scheduled_t_acc_is_the_edge_of_the_limits():
-    from zts_fmu.limits import HardLimits, path_command_report
-    from zts_fmu.profiles import make_profile
-    from zts_fmu.scheduling import largest_scheduled_t_acc
-
-    prof = make_profile("trapezoid", 1.0, 1.0, 2.0, 10.0)  # 1 m at 1 m/s, 2 m/s^2
-    base = zv(2.5, 0.14)
-    lim = HardLimits(path_speed=1.25, path_acc=3.1)  # headroom: zero delay possible
-    for ratios in [(0.9, 1.0), (1.2, 1.0)]:  # a rising and a shrinking delay
-        sched = TimeSchedule((0.0, 1.0), ratios)
-        got = largest_scheduled_t_acc(prof, base, sched, H, lim)
-        assert got.limits_ok and got.report.limits_ok
-
-        def ok(t, sched=sched):
-            r = scheduled_shape(prof, base, sched, t, H, allow_delay=True)
-            return path_command_report(lim, r.s, r.sd, r.sdd, prof.length).limits_ok
-
-        assert ok(got.t_acc) and not ok(got.t_acc + 2e-4)
-    # no headroom and a shrinking delay: the move is stretched (t_acc < 0)
-    tight = HardLimits(path_speed=1.0, path_acc=2.0)
-    got = largest_scheduled_t_acc(prof, base, TimeSchedule((0.0, 1.0), (1.2, 1.0)), H, tight)
-    assert got.limits_ok and got.t_acc < 0.0 and got.delay > 0.0
