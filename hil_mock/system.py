@@ -320,18 +320,20 @@ class CanServoSystem:
         if self.rack_bus is None or self._pumping:
             return
         self._pumping = True
+        # both buses are CopyingVirtualBus here (the pump runs only with the drives here)
+        rack_take, master_take = self.rack_bus.take, self.master_bus.take
         try:
             # Each wired frame reaches exactly one of the channel's two buses: poll only
             # while some are still in flight (an empty poll costs as much as a frame).
             while self.log.count > self._delivered:
-                while (msg := self.rack_bus.recv(0)) is not None:
+                while (msg := rack_take()) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
                         t = self.clock()
                         for d in self.drives:
                             d.clock = t
                         self.rack_net.notify(msg.arbitration_id, msg.data, t)
-                while (msg := self.master_bus.recv(0)) is not None:
+                while (msg := master_take()) is not None:
                     self._delivered += 1
                     if not (msg.is_error_frame or msg.is_remote_frame):
                         self.master_net.notify(msg.arbitration_id, msg.data, self.clock())

@@ -216,6 +216,17 @@ class CopyingVirtualBus(VirtualBus):
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
 
+    def take(self) -> can.Message | None:
+        """The next received frame, or None at once if there is none: the in-process
+        pump's poll, without ``recv``'s timeout loop, filters (none are set here) and
+        debug log, which cost more than taking the frame."""
+        if not self.queue.queue:  # the queue's deque: nothing there, no lock to take
+            return None
+        try:
+            return self.queue.get_nowait()
+        except queue.Empty:
+            return None
+
 
 class InjectingBus:
     """The bus object a canopen Network sends through.
