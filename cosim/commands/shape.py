@@ -224,11 +224,7 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits
             "delay": max(0.0, t_max - used),
             "t_acc_auto": auto,
             "shaper": shaper.to_dict(),
-            "peak_path_speed": rep.peak_path_speed,
-            "peak_path_acc": rep.peak_path_acc,
-            "limit_ratio": rep.limit_ratio,
-            "limits_ok": bool(rep.limits_ok),
-            "limits": rep.worst,
+            **rep.to_dict(),
         }
     out["mode_map"] = d.to_dict()
     return out
@@ -329,7 +325,7 @@ def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
     """
     import dataclasses
 
-    from cosim.variants import DelayedVariant, ZtdVariant
+    from cosim.variants import DelayedVariant, ProfileVariant, ZtdVariant
     from zts_fmu.paths import compare_variants
     from zts_fmu.ztd import ZtdError, check_t_acc, delayed_shape, ztd_shape
 
@@ -359,8 +355,8 @@ def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
             used[name] = sh
         elif isinstance(v, DelayedVariant):
             arcs[name] = delayed_shape(profile, shaper, h)
-        elif name == "unshaped":
-            arcs[name] = None
+        elif isinstance(v, ProfileVariant) and v.attr == "profile":
+            arcs[name] = None  # the planned profile itself
     order = [n for n in VARIANTS if n in variants]
     return {n: variants[n] for n in order}, arcs, used, skipped
 
@@ -481,14 +477,9 @@ def run(args: argparse.Namespace) -> int:
     result: dict[str, Any] = {}
     for name in variants:
         rep = reports[name]
-        result[name] = {
-            **variants[name].to_dict(),
-            "peak_path_speed": rep.peak_path_speed,
-            "peak_path_acc": rep.peak_path_acc,
-            "limit_ratio": rep.limit_ratio,
-            "limits_ok": rep.limits_ok,
-            "limits": rep.worst,
-        }
+        # every peak against its hard limit: path speed and acceleration, per-joint
+        # speed, acceleration and rigid-body torque (zts_fmu.limits.LimitReport)
+        result[name] = {**variants[name].to_dict(), **rep.to_dict()}
         if name in used:
             fixed = getattr(_REGISTRY[name], "fixed_t_acc", None)
             ta = arcs[name].t_acc

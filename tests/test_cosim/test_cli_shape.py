@@ -10,7 +10,8 @@ from cosim.variants import VARIANTS as REGISTRY
 from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES
 
 VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian", "ztd_paper")
-LIMIT_KEYS = {"peak_path_speed", "peak_path_acc", "limit_ratio", "limits_ok"}
+LIMIT_KEYS = {"peak_path_speed", "peak_path_acc", "limit_ratio", "limits_ok", "limits",
+              "peak_joint_speed", "peak_joint_acc", "peak_joint_torque", "worst_limit"}  # fmt: skip
 
 
 def test_shape_compares_the_registry_s_offline_variants():
@@ -44,6 +45,14 @@ def test_reference_move_json_and_plots(capsys, tmp_path):
     # with the delay t_n; the paper's fixed 0.2 s is ztd_paper, over the limits.
     assert data["hard_limits"]["path_speed"] == 1.0 and data["hard_limits"]["path_acc"] == 2.0
     assert data["unshaped"]["limits_ok"] and data["delayed"]["limits_ok"]
+    # per joint: six peaks each, within the robot file's figures where the limits hold
+    for name in VARIANTS:
+        for key in ("peak_joint_speed", "peak_joint_acc", "peak_joint_torque"):
+            assert len(data[name][key]) == 6, (name, key)
+    for key, lim in (("peak_joint_speed", "joint_speed"), ("peak_joint_acc", "joint_acc"),
+                     ("peak_joint_torque", "joint_torque")):  # fmt: skip
+        for peak, limit in zip(data["delayed"][key], data["hard_limits"][lim], strict=True):
+            assert abs(peak) <= limit * (1 + 1e-6), key
     T, t_acc, t_n = data["T"], data["t_acc"], data["shaper"]["duration"]
     assert T == pytest.approx(1.7, abs=1e-12)
     assert t_acc == 0.0 and data["delay"] == t_n and data["ztd"]["limits_ok"]
