@@ -163,6 +163,24 @@ def _close_all(m) -> None:
             close()
 
 
+def can_bus_metrics(block) -> dict:
+    """What the modelled CAN wire did in a run (none without wire timing): the measured
+    load, cycles with late feedback, the longest queueing delay and feedback latency [s]."""
+    w = block.wire_summary()
+    if w is None:
+        return {}
+
+    def finite(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None  # NaN: no cycle's feedback all came
+
+    return {
+        "can_bus_load": float(w["measured_load"]),
+        "can_late_cycles": int(w["late_cycles"]),
+        "can_queue_delay_max_s": float(w["max_queue_delay_s"]),
+        "can_feedback_latency_max_s": finite(w["feedback_latency_max_s"]),
+    }
+
+
 def run_variant(setup, name: str, design=None, *, scheme: str = "gauss-seidel") -> VariantRun:
     """Run one variant's co-simulation and measure it.
 
@@ -178,10 +196,12 @@ def run_variant(setup, name: str, design=None, *, scheme: str = "gauss-seidel") 
 
     m, used, q_link, qd_link = wire(setup, name, design, scheme)
     frames = None
+    can_bus: dict = {}
     try:
         res = m.run(setup.n_steps)
         if "can" in m.blocks:
             frames = m.blocks["can"].frame_log()  # every variant's setpoints on the wire
+            can_bus = can_bus_metrics(m.blocks["can"])
     finally:
         _close_all(m)
     if not res.ok:
@@ -204,6 +224,7 @@ def run_variant(setup, name: str, design=None, *, scheme: str = "gauss-seidel") 
     )
     metrics.update(limit_metrics(rep))
     metrics.update(variant(name).run_metrics(setup, design))
+    metrics.update(can_bus)
     return VariantRun(
         name=name,
         t=res.t,

@@ -24,7 +24,10 @@ data bit rate) and reaches the receivers at its end of frame:
 Each node's queue is first in, first out (as python-can's and SocketCAN's send queues
 are): arbitration is between nodes, so the master's RPDOs keep their place before the
 SYNC that latches them. With the frame log's records stamped at end of frame, a frame's
-queueing delay is start_k - ready_k.
+queueing delay is start_k - ready_k. A queue holds at most ``tx_queue_frames`` frames (a
+CAN controller's send queue is bounded; python-can then refuses the frame): a frame sent
+to a full queue never reaches the wire and is counted as an overflow, so an overloaded
+run's memory stays bounded too.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import can
 from can.interfaces.virtual import VirtualBus
 
 from hil_mock.busmodel import frame_time
+from hil_mock.errors import CanConfigError
 
 __all__ = [
     "FLAG_EXTENDED",
@@ -56,8 +60,13 @@ __all__ = [
     "CopyingVirtualBus",
     "BusWire",
     "WireStats",
+    "TX_QUEUE_FRAMES",
     "arbitration_key",
 ]
+
+# frames one node's send queue holds in the wire model: 1024 classic 8-byte frames are
+# 0.14 s of a 1 Mbit/s bus (SocketCAN's default queue is shorter; a bound is what matters)
+TX_QUEUE_FRAMES = 1024
 
 FLAG_EXTENDED = 1
 FLAG_RTR = 2
@@ -333,7 +342,7 @@ def arbitration_key(can_id: int, extended: bool = False, remote: bool = False) -
 class WireStats(NamedTuple):
     """What the wire did: frames sent, bus time busy [s], queueing delay (start of frame
     minus ready time) largest and summed [s], most frames waiting at once, frames still
-    waiting or on the wire."""
+    waiting or on the wire, frames refused by a full send queue."""
 
     frames: int
     busy_s: float
@@ -341,6 +350,7 @@ class WireStats(NamedTuple):
     total_queue_delay_s: float
     max_backlog: int
     pending: int
+    tx_overflow: int
 
     def to_dict(self) -> dict:
         d = self._asdict()
@@ -357,6 +367,7 @@ class BusWire:
     bitrate : float > 0, nominal bit rate [bit/s]
     fd : bool, CAN FD frames with bit-rate switch
     data_bitrate : float >= bitrate or None, FD data-phase bit rate [bit/s]
+    tx_queue_frames : int >= 1, the most frames one node's send queue holds
 
     Examples
     --------
@@ -372,8 +383,20 @@ class BusWire:
     [('0x80', 135), ('0x181', 270), ('0x182', 405)]
     """
 
-    def __init__(self, bitrate: float, fd: bool = False, data_bitrate: float | None = None):
+    def __init__(
+        self,
+        bitrate: float,
+        fd: bool = False,
+        data_bitrate: float | None = None,
+        tx_queue_frames: int = TX_QUEUE_FRAMES,
+    ):
         frame_time(0, bitrate, fd=fd, data_bitrate=data_bitrate)  # checks the rates
+        if not isinstance(tx_queue_frames, int) or tx_queue_frames < 1:
+            raise CanConfigError(
+                f"tx_queue_frames must be an integer >= 1, got {tx_queue_frames!r}"
+            )
+        self.tx_queue_frames = tx_queue_frames
+        self.tx_overflow = 0
         self.bitrate = float(bitrate)
         self.fd = fd
         self.data_bitrate = data_bitrate
@@ -410,15 +433,20 @@ class BusWire:
         msg: can.Message,
         deliver: Callable[[float, float, can.Message, object], None],
         tag: object = None,
-    ) -> None:
+    ) -> bool:
         """Put ``msg`` into ``node``'s transmit queue, ready at ``ready`` [s]; at its end of
-        frame ``deliver(start, end, msg, tag)`` is called."""
+        frame ``deliver(start, end, msg, tag)`` is called. Returns False (and counts an
+        overflow) where the queue is full: the frame never goes out."""
         q = self._queues.get(node)
         if q is None:
             q = self._queues[node] = deque()
+        if len(q) >= self.tx_queue_frames:
+            self.tx_overflow += 1
+            return False
         q.append((ready, next(self._seq), msg, deliver, tag))
         self._waiting += 1
         self._max_backlog = max(self._max_backlog, self._waiting)
+        return True
 
     def pending(self) -> int:
         """Frames waiting in a queue or on the wire."""
@@ -477,4 +505,5 @@ class BusWire:
             self._total_delay,
             self._max_backlog,
             self.pending(),
+            self.tx_overflow,
         )

@@ -369,7 +369,8 @@ def run_demo(args) -> int:
             f"wire: {100 * w['measured_load']:.1f} % busy, late cycles {w['late_cycles']}, "
             f"queueing max {1e3 * w['max_queue_delay_s']:.3f} ms, SYNC latency max "
             f"{1e3 * w['sync_latency_max_s']:.3f} ms, feedback max "
-            f"{1e3 * w['feedback_latency_max_s']:.3f} ms, {w['pending']} frames still queued"
+            f"{1e3 * w['feedback_latency_max_s']:.3f} ms, {w['pending']} frames still queued, "
+            f"{w['tx_overflow']} refused by a full send queue"
         )
     notable = [e for e in result["events"] if e["kind"] not in ("configured", "fault_injected")]
     for e in notable[:40]:

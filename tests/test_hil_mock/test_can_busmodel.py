@@ -292,3 +292,18 @@ def test_run_until_leaves_a_frame_on_the_wire_until_it_ends():
     w.queue(2, 100e-6, _msg(0x080, 1), note)  # a SYNC queued meanwhile does not preempt
     w.run_until(1.0)
     assert got == [(0x300, 0, 135), (0x080, 135, 200)] and w.pending() == 0
+
+
+def test_a_full_send_queue_refuses_the_frame():
+    from hil_mock.wire import BusWire
+
+    w, got = BusWire(1e6, tx_queue_frames=3), []
+    accepted = [
+        w.queue(1, 0.0, _msg(0x200 + k, 8), lambda s, e, m, tag: got.append(m.arbitration_id))
+        for k in range(5)
+    ]
+    assert accepted == [True, True, True, False, False]
+    w.run_until(1.0)
+    assert got == [0x200, 0x201, 0x202] and w.stats().tx_overflow == 2
+    with pytest.raises(CanConfigError, match="tx_queue_frames"):
+        BusWire(1e6, tx_queue_frames=0)

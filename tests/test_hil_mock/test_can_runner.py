@@ -74,6 +74,10 @@ def test_zts_run_with_can_logs_every_variant_with_wire_times(tmp_path, capsys):
     )
     out = run_scenario(sc, tmp_path / "run", plots=False, quiet=True, workers=1)
     assert "bus load" not in capsys.readouterr().err  # the default bus fits: no warning
+    for name in ("unshaped", "ztd"):
+        m = out["variants"][name]  # what the wire did, measured: 67.5 % modelled
+        assert m["can_bus_load"] == pytest.approx(0.675, abs=0.01)
+        assert m["can_late_cycles"] == 0 and m["can_feedback_latency_max_s"] < 2e-3
     with open(out["mcap"], "rb") as fh:
         reader = make_reader(fh)
         topics = {c.topic for c in reader.get_summary().channels.values()}
@@ -101,7 +105,11 @@ def test_overloaded_example_warns_and_shows_late_feedback(tmp_path, capsys):
     assert set(out["variants"]) == {"unshaped", "ztd"}
     with pytest.raises(BusLoadError, match="313.0 %"):
         run_scenario(sc.replace({"can.strict_load": True}), None, plots=False, quiet=True)
-    # what the wire did: every cycle late, queues growing, the master stopping the axes
+    # the summary says what the wire did: every cycle late, the bus full, long queues
+    for v in out["variants"].values():
+        assert v["can_late_cycles"] == 301 and v["can_bus_load"] >= 0.999
+        assert v["can_queue_delay_max_s"] > 0.1
+    # ... and the master stops the axes
     m, *_ = wire(build_setup(sc), "ztd")
     try:
         m.run(300)
@@ -111,6 +119,5 @@ def test_overloaded_example_warns_and_shows_late_feedback(tmp_path, capsys):
         for b in m.blocks.values():
             getattr(b, "close", lambda: None)()
     assert w["late_cycles"] == 301 and w["cycles_without_all_feedback"] > 200
-    assert w["measured_load"] >= 0.999 and w["max_queue_delay_s"] > 0.1
     # the master stops every axis; SYNCs stuck in its queue fault the drives (0x8700)
     assert {"feedback_lost", "quick_stop", "drive_fault", "emcy"} <= events
