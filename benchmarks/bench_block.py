@@ -4,10 +4,11 @@ Peers, measured in the same run: the C core through ctypes (one ztd_step call pe
 from Python), and a Ruckig 1-DOF online update per step (what a user would run instead
 of shaping: a jerk-limited generator). The pose-scheduled block (docs/ztd-scheduled.md,
 21 knots) beside the fixed segment form, in Python and in C (benchmarks/c/
-bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). Prints
-medians over repeats, in microseconds.
+bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t_acc
+"auto": the search's cost at segment start, in C (inside ztd_init) and in Python
+(zts_fmu.limits.largest_t_acc). Prints medians over repeats, in microseconds.
 
-    python benchmarks/bench_block.py [--repeats N]
+    python benchmarks/bench_block.py [--repeats N] [--c-against REV]
 """
 
 from __future__ import annotations
@@ -65,9 +66,99 @@ def _c_scheduled(repeats: int) -> list[tuple[str, float]]:
     ]
 
 
+def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
+    """t_acc "auto" at segment start: the C core's search inside ztd_init against
+    zts_fmu.limits.largest_t_acc (Python), per search in microseconds, and the C core's
+    per-step cost with the t_acc it found (the hot path does not change)."""
+    from zts_fmu.core import CCore
+    from zts_fmu.limits import HardLimits, largest_t_acc
+
+    def init_fixed():
+        for _ in range(20):
+            CCore(shaper, step=H, t_acc=T_ACC, move_duration=1.0, profile="quintic")
+        return 20
+
+    rows = [("C ztd_init with a fixed t_acc (no search), per init", _per_step(init_fixed, repeats))]
+    for label, T, vmax, amax in (("headroom", 1.0, 2.4, 9.0), ("delay left", 1.5, 1.3, 3.0)):
+        prof = QuinticProfile(T)
+        kw = dict(step=H, t_acc="auto", move_duration=T, profile="quintic",
+                  v_path_max=vmax, a_path_max=amax)  # fmt: skip
+        core = CCore(shaper, **kw)
+        evals = core.auto_evals
+
+        def init_c(kw=kw):
+            for _ in range(20):
+                CCore(shaper, **kw)
+            return 20
+
+        def search_py(prof=prof, vmax=vmax, amax=amax):
+            largest_t_acc(prof, shaper, H, HardLimits(path_speed=vmax, path_acc=amax))
+            return 1
+
+        what = f"t_acc auto ({label}: t_acc {core.t_acc:.4f} s, delay {core.delay:.4f} s)"
+        rows.append((f"{what}, C ztd_init incl. search ({evals} shaped moves), per search",
+                     _per_step(init_c, repeats)))  # fmt: skip
+        rows.append(("  same search in Python (largest_t_acc), per search",
+                     _per_step(search_py, max(3, repeats // 3))))  # fmt: skip
+        lib, ref = core._lib, core._ref
+        n_steps = round(T / H)
+
+        def run_auto(core=core, lib=lib, ref=ref, n_steps=n_steps):
+            core.start()
+            step = lib.ztd_step
+            for _ in range(n_steps):
+                step(ref, 0.0, 0.0)
+            return n_steps
+
+        rows.append(("  C core via ctypes per step at that t_acc", _per_step(run_auto, repeats)))
+    return rows
+
+
+def _c_against(rev: str, repeats: int) -> list[tuple[str, float]]:
+    """ns per ztd_step (exact form, fixed SI) of this tree's C core and of git revision
+    ``rev``'s, the same driver compiled against each, runs alternating."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
+
+    root = Path(__file__).resolve().parents[1]
+    flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC")]
+    driver = str(Path(__file__).with_name("c") / "bench_scheduled.c")
+    with tempfile.TemporaryDirectory(prefix="zts-bench-") as tmp:
+        exes = {}
+        for tag in ("this tree", rev):
+            src = C_SOURCE_DIR
+            if tag == rev:
+                src = Path(tmp) / "rev"
+                src.mkdir()
+                for name in ("ztd_core.c", "ztd_core.h"):
+                    text = subprocess.run(
+                        ["git", "show", f"{rev}:zts_fmu/c/{name}"], cwd=root, check=True,
+                        capture_output=True, text=True,
+                    ).stdout  # fmt: skip
+                    (src / name).write_text(text)
+            exe = Path(tmp) / f"bench_{len(exes)}"
+            subprocess.run([find_c_compiler(), *flags, f"-I{src}", "-o", str(exe), driver,
+                            str(src / "ztd_core.c"), "-lm"], check=True)  # fmt: skip
+            exes[tag] = exe
+        ns: dict[str, list[float]] = {tag: [] for tag in exes}
+        for _ in range(repeats):
+            for tag, exe in exes.items():
+                out = subprocess.run([str(exe), "500000", "3"], capture_output=True,
+                                     text=True, check=True).stdout  # fmt: skip
+                ns[tag].append(float(out.split()[1]))  # exact_fixed median
+    return [(f"C core exact form, fixed SI, quintic ({tag})", statistics.median(v) / 1e3)
+            for tag, v in ns.items()]  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--c-against", metavar="REV", default=None,
+                    help="also time the C core's step of git revision REV beside this "
+                         "tree's (alternating runs of one driver)")  # fmt: skip
     args = ap.parse_args()
     shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
     rows = []
@@ -144,6 +235,8 @@ def main() -> None:
 
         rows.append((label, _per_step(run_blk, args.repeats)))
     rows.extend(_c_scheduled(args.repeats))
+    if args.c_against:
+        rows.extend(_c_against(args.c_against, args.repeats))
 
     try:
         from zts_fmu.core import CCore
@@ -160,6 +253,7 @@ def main() -> None:
             return n
 
         rows.append(("peer: C core via ctypes, exact, quintic", _per_step(run_c, args.repeats)))
+        rows.extend(_auto_search(shaper, args.repeats))
     except Exception as exc:  # no compiler: report and go on
         rows.append((f"peer: C core unavailable ({exc})", float("nan")))
 

@@ -327,10 +327,16 @@ def run_demo(args) -> int:
     result["discarded_rpdo"] = out["discarded_rpdo"]
     if out.get("wire") is not None:
         result["wire"] = out["wire"]  # virtual time: what the modelled wire did
-    for extra in ("cost_per_cycle_us", "feedback_p99_us", "jitter_max_us"):
+    for extra in (
+        "cost_per_cycle_us",
+        "feedback_p99_us",
+        "jitter_max_us",
+        "cycle_cost_p50_us",
+        "cycle_cost_p99_us",
+    ):
         if extra in out:
             result[extra] = None if out[extra] is None else float(out[extra])
-    for extra in ("overruns", "skipped_cycles", "requested_rate_hz", "warning"):
+    for extra in ("overruns", "skipped_cycles", "late_cycles", "requested_rate_hz", "warning"):
         if extra in out:
             result[extra] = out[extra]
     status = 0
