@@ -714,3 +714,35 @@ def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
     t_max = d.scheduled.duration * max(d.schedule.ratio)
     assert m["t_acc_s"] == max(0.2, t_max + T_ACC_MARGIN_S) and m["delay_s"] == 0.0
     assert not m["t_acc_auto"]
+
+
+def test_table_names_the_fastest_per_band_with_its_margin():
+    from cosim.report import fastest_within_limits, format_table
+
+    def metrics(settle, true, fine, margin, fine_margin, ok=True):
+        return {"move_end_s": 1.7, "settle_s": settle, "settle_true_s": true,
+                "settle_01mm_true_s": fine, "overshoot_mm": 0.9, "overshoot_z_mm": 0.1,
+                "overshoot_y_mm": 0.9, "overshoot_past_mm": 0.6, "rebound_mm": 0.9,
+                "residual_mm": 0.1, "path_deviation_m": 1e-10, "limits_ok": ok,
+                "limits": "ok" if ok else "a +33 %", "band_margin_mm": margin,
+                "band_margin_01mm_mm": fine_margin}  # fmt: skip
+
+    variants = {
+        "fast_over": metrics(1.40, 1.40, 1.50, 0.5, 0.05, ok=False),  # over a limit: skipped
+        "coarse": metrics(1.569, 1.569, 2.7, 0.052, 0.0007),
+        "fine": metrics(1.665, 1.664, 1.733, 0.901, 0.0006),
+    }
+    summary = {
+        "scenario": {"scenario": {"name": "s"}, "limits": {"joint_speed": "robot"}},
+        "rigid_bound_s": 1.5, "rigid_band_s": 1.468, "rigid_band_01mm_s": 1.49,
+        "variants": variants, "run_dir": None,
+        "fastest": {k: fastest_within_limits(variants, k)
+                    for k in ("settle_s", "settle_true_s", "settle_01mm_true_s")},
+    }  # fmt: skip
+    lines = format_table(summary)
+    assert ("fastest within every limit to 1 mm (measured): coarse at 1.569 s, true TCP "
+            "0.052 mm inside the band's edge") in lines  # fmt: skip
+    assert ("fastest within every limit to 0.1 mm (true TCP): fine at 1.733 s, true TCP "
+            "0.001 mm inside the band's edge") in lines  # fmt: skip
+    header = next(ln for ln in lines if ln.startswith("variant"))
+    assert "past" in header.split() and "rebound" in header.split()
