@@ -40,7 +40,8 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 import canopen
 from canopen.nmt import NMT_STATES, NmtSlave
@@ -299,10 +300,10 @@ class Cia402Drive:
         self.node.add_write_callback(self._on_write)
         self._remap_after_write = False
         self._node_set_data = self.node.set_data
-        self.node.set_data = self._set_data
+        self.node.set_data = self._set_data  # type: ignore[method-assign]  # wraps canopen's
         # the SDO server is subscribed when the node joins a network: wrap it first
         self._sdo_on_request = self.node.sdo.on_request
-        self.node.sdo.on_request = self._serve_sdo
+        self.node.sdo.on_request = self._serve_sdo  # type: ignore[method-assign]  # as above
         self._sync_cob: int | None = None
         self.node.add_read_callback(self._on_read)
         self.events = events if events is not None else EventLog()
@@ -312,7 +313,7 @@ class Cia402Drive:
         self.max_missed_rpdo = int(max_missed_rpdo)
         self.stall_periods = None if stall_periods is None else float(stall_periods)
         self._initial_position = int(initial_position_counts)
-        self.network = None
+        self.network: canopen.Network | None = None
         self.clock = 0.0  # the run's time [s] as last seen (frames carry no time)
         self._reset_state()
 
@@ -356,7 +357,7 @@ class Cia402Drive:
         self.fault_cause_until: float | None = None
         self.servo_trace: list[float] = []  # demand at the servo ticks of the last period
         self._params: dict[tuple[int, int], int] = {}
-        self._decoders: dict[tuple[int, int], object] = {}
+        self._decoders: dict[tuple[int, int], Callable[[bytes], Any]] = {}
         self._rpdo_table: dict[int, list[tuple[int, int, int]]] = {}
         # per RPDO COB-ID: (index, subindex, start, end, kind) of its entries
         self._rpdo_plan: dict[int, list[tuple[int, int, int, int, int]]] = {}
@@ -369,6 +370,12 @@ class Cia402Drive:
         self._period: float | None = None
 
     # ------------------------------------------------------------------ wiring
+    @property
+    def _net(self) -> canopen.Network:
+        """The network ``attach`` joined (every frame this drive sends comes after it)."""
+        assert self.network is not None
+        return self.network
+
     def attach(self, network: canopen.Network, t: float) -> None:
         """Join ``network`` (canopen Network over a python-can bus) and boot at time t [s]."""
         self.network = network
@@ -383,9 +390,9 @@ class Cia402Drive:
         if self._sync_cob == cob_id:
             return
         if self._sync_cob is not None:
-            self.network.unsubscribe(self._sync_cob, self._on_sync_frame)
+            self._net.unsubscribe(self._sync_cob, self._on_sync_frame)
         self._sync_cob = cob_id
-        self.network.subscribe(cob_id, self._on_sync_frame)
+        self._net.subscribe(cob_id, self._on_sync_frame)
 
     def _serve_sdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         # CiA 301: in STOPPED only NMT and error control (heartbeat) are served
@@ -403,7 +410,7 @@ class Cia402Drive:
         self.actual_pos, self._external_actual = actual, ext
         self.clock = t
         self.node.nmt.send_command(0x80)  # INITIALISING -> PRE-OPERATIONAL, sends nothing
-        self.network.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
+        self._net.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
         self.state = SOD  # transition 1 is automatic once the drive has initialised
 
     def set_actual(self, pos_counts: float, vel_counts_s: float) -> None:
@@ -505,7 +512,7 @@ class Cia402Drive:
             if producer:
                 self.network.subscribe(0x700 + producer, self._on_hb_frame)
 
-    def _on_hb_frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_hb_frame(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
         self.on_heartbeat(can_id - 0x700, self.clock)
 
     def _param(self, index: int, subindex: int = 0) -> int:
@@ -533,13 +540,13 @@ class Cia402Drive:
             if not isinstance(var, canopen.objectdictionary.ODVariable):
                 var = var[subindex]
             decode = self._decoders[(index, subindex)] = var.decode_raw
-        return decode(raw)
+        return cast(int, decode(raw))  # the parameters read here are integer objects
 
     def _od_int(self, index: int, subindex: int = 0) -> int:
         var = self.node.object_dictionary[index]
         if not isinstance(var, canopen.objectdictionary.ODVariable):
             var = var[subindex]
-        return var.decode_raw(self.node.get_data(index, subindex))
+        return cast(int, var.decode_raw(self.node.get_data(index, subindex)))  # integer objects
 
     @property
     def period_s(self) -> float:
@@ -584,7 +591,7 @@ class Cia402Drive:
                         self.node.emcy.reset(0)  # CiA 301: EMCY "error reset / no error"
             return
         command = controlword_command(cw)
-        step = TRANSITIONS.get((s, command))
+        step = None if command is None else TRANSITIONS.get((s, command))
         if step is None:
             return  # no transition for this command in this state (CiA 402: no change)
         new, number = step
@@ -644,11 +651,11 @@ class Cia402Drive:
             self._set_state(FAULT)
 
     # ------------------------------------------------------------------ frames
-    def _on_nmt_after(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_nmt_after(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
         cmd, target = data[0], data[1]
         if target not in (0, self.node_id):
             return
-        before = self.node.nmt.state_before
+        before = cast(_DriveNmt, self.node.nmt).state_before
         if cmd == 0x81:  # reset node (application): everything boots again
             self._boot(self.clock)
         elif cmd == 0x82:  # reset communication: the communication area only
@@ -677,11 +684,12 @@ class Cia402Drive:
         self._period = None
         self._subscribe_sync(SYNC_COB_ID)
         for cob in list(self._rpdo_table):
-            self.network.unsubscribe(cob, self._on_rpdo)
+            self._net.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table, self._tpdo_table, self._tpdo_live = {}, [], {}
         self._rpdo_plan = {}
         self._tpdo_mode, self._rpdo_async = {}, set()
-        self._target_cob = self._feedforward_cob = None
+        self._target_cob: int | None = None  # the RPDO that maps the target position
+        self._feedforward_cob: int | None = None  # the one that maps the velocity offset
         self._tag_offset = None
         self._rpdo_pending.clear()
         self._targets_ahead.clear()
@@ -691,7 +699,7 @@ class Cia402Drive:
         self._hb_consumer_lost = False
         self.clock = t
         self.node.nmt.send_command(0x80)
-        self.network.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
+        self._net.send_message(0x700 + self.node_id, bytes([0]))  # boot-up
         if before == "OPERATIONAL":
             self._left_operational(t, "reset communication")
         else:
@@ -700,7 +708,7 @@ class Cia402Drive:
     def _read_pdo_config(self) -> None:
         """Read the PDO tables from the own OD (what the master wrote by SDO)."""
         for cob, _ in list(self._rpdo_table.items()):
-            self.network.unsubscribe(cob, self._on_rpdo)
+            self._net.unsubscribe(cob, self._on_rpdo)
         self._rpdo_table = {}
         self._rpdo_plan = {}
         self._tpdo_table = []
@@ -727,7 +735,7 @@ class Cia402Drive:
                         self._rpdo_async.add(cob & 0x7FF)  # applied on receipt
                     self._rpdo_table[cob & 0x7FF] = entries
                     self._rpdo_plan[cob & 0x7FF] = _rpdo_plan(entries)
-                    self.network.subscribe(cob & 0x7FF, self._on_rpdo)
+                    self._net.subscribe(cob & 0x7FF, self._on_rpdo)
                     mapped = {i for i, _, _ in entries}
                     if 0x607A in mapped:
                         self._target_cob = cob & 0x7FF
@@ -756,7 +764,7 @@ class Cia402Drive:
         var = self.node.object_dictionary[index]
         if not isinstance(var, canopen.objectdictionary.ODVariable):
             var = var[subindex]
-        return var.STRUCT_TYPES[var.data_type].format[-1]
+        return var.STRUCT_TYPES[cast(int, var.data_type)].format[-1]
 
     def _discard(self, reason: str, detail: str) -> None:
         self.discarded_rpdo[reason] += 1
@@ -771,7 +779,7 @@ class Cia402Drive:
         overflow = self._param(0x1019) or 256
         return 0 < (a - b) % overflow <= overflow // 2
 
-    def _apply_rpdo(self, cob: int, raw: bytes) -> None:
+    def _apply_rpdo(self, cob: int, raw: bytes | bytearray) -> None:
         """Write an RPDO's mapped values into the object dictionary, as
         ``LocalNode.set_data`` per entry would (write callback, then store).
 
@@ -786,7 +794,8 @@ class Cia402Drive:
         if plan is None or len(node._write_callbacks) != 1:
             pos = 0
             for index, subindex, nbytes in self._rpdo_table.get(cob, ()):
-                node.set_data(index, subindex, raw[pos : pos + nbytes])
+                chunk = cast(bytes, raw[pos : pos + nbytes])  # canopen stores bytearrays too
+                node.set_data(index, subindex, chunk)
                 pos += nbytes
             return
         store = node.data_store
@@ -804,7 +813,7 @@ class Cia402Drive:
                 entry = store[index] = {}
             entry[subindex] = value
 
-    def _on_rpdo(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_rpdo(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
         if self.node.nmt.state != "OPERATIONAL":
             return
         window_us = self._param(0x1007)
@@ -819,7 +828,7 @@ class Cia402Drive:
         tag_at = self._tag_offset
         # the counter means something only where SYNC carries one (0x1019 > 0, CiA 301)
         tagged = tag_at is not None and self._param(0x1019) > 0
-        if can_id == self._target_cob and tagged and len(data) > tag_at:
+        if tag_at is not None and can_id == self._target_cob and tagged and len(data) > tag_at:
             tag = data[tag_at]
             last = self._sync_counter
             if last is not None and not self._ahead(tag, last):
@@ -844,7 +853,7 @@ class Cia402Drive:
                 self.duplicate_rpdo += 1
         self._rpdo_pending[can_id] = bytes(data)
 
-    def _on_sync_frame(self, can_id: int, data: bytes, timestamp: float) -> None:
+    def _on_sync_frame(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
         self.on_sync(self.clock, data[0] if len(data) else None)
 
     def on_sync(self, t: float, counter: int | None = None) -> None:
@@ -875,24 +884,30 @@ class Cia402Drive:
         self.clock = t
         self._advance(t)
         pending = self._rpdo_pending
+        target_cob = self._target_cob  # None: no RPDO maps the target (none is tagged then)
         if self._targets_ahead:
             if counter is None:
                 # no counter to match: the newest tagged target is the current one
                 newest = list(self._targets_ahead.values())[-1]
                 self._targets_ahead.clear()
-                pending[self._target_cob] = newest
+                if target_cob is not None:
+                    pending[target_cob] = newest
             else:
                 for tag in list(self._targets_ahead):
                     if tag == counter:
-                        pending[self._target_cob] = self._targets_ahead.pop(tag)
+                        tagged_target = self._targets_ahead.pop(tag)
+                        if target_cob is not None:
+                            pending[target_cob] = tagged_target
                     elif not self._ahead(tag, counter):
                         del self._targets_ahead[tag]
                         self._discard("stale", f"target for SYNC {tag} at SYNC {counter}")
-        target_raw = pending.get(self._target_cob)
         csp = self.state == OE and self.mode == MODE_CSP
-        if target_raw is not None and csp and self._implausible(target_raw, t):
-            del pending[self._target_cob]
-            target_raw = None
+        target_raw = None
+        if target_cob is not None:
+            target_raw = pending.get(target_cob)
+            if target_raw is not None and csp and self._implausible(target_raw, target_cob, t):
+                del pending[target_cob]
+                target_raw = None
         for cob, raw in pending.items():
             self._apply_rpdo(cob, raw)
         fresh = target_raw is not None
@@ -963,7 +978,7 @@ class Cia402Drive:
     def _send_tpdo(self, cob: int, payload: bytes, mode: TpdoMode, t: float) -> None:
         mode.last_payload = payload
         mode.last_sent = t
-        self.network.send_message(cob, payload)
+        self._net.send_message(cob, payload)
 
     def _async_tpdos(self, t: float) -> None:
         """TPDOs of type 254/255: on a change of the mapped values and on the event timer,
@@ -980,13 +995,13 @@ class Cia402Drive:
             if timer_due or payload != mode.last_payload:
                 self._send_tpdo(cob, payload, mode, t)
 
-    def _implausible(self, raw: bytes, t: float) -> bool:
+    def _implausible(self, raw: bytes, target_cob: int, t: float) -> bool:
         """The plausibility check of a target against the max acceleration 0x60C5."""
         a_max = self._param(0x60C5)
         if a_max >= NO_ACCELERATION_LIMIT or self.last_sync is None:
             return False
         pos = 0
-        for index, subindex, nbytes in self._rpdo_table.get(self._target_cob, ()):
+        for index, subindex, nbytes in self._rpdo_table.get(target_cob, ()):
             if (index, subindex) == (0x607A, 0):
                 new = struct.unpack_from("<i", raw, pos)[0]
                 break
@@ -1068,7 +1083,7 @@ class Cia402Drive:
         if hb_ms > 0 and nmt != "INITIALISING":
             if self._next_hb is None or t >= self._next_hb - 1e-9:
                 code = {v: k for k, v in NMT_STATES.items()}[nmt]
-                self.network.send_message(0x700 + self.node_id, bytes([code]))
+                self._net.send_message(0x700 + self.node_id, bytes([code]))
                 self._next_hb = (t if self._next_hb is None else self._next_hb) + hb_ms * 1e-3
         entry = self._param(0x1016, 1)
         timeout = (entry & 0xFFFF) * 1e-3

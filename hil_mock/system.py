@@ -41,6 +41,7 @@ import time
 import uuid
 from array import array
 from functools import partial
+from typing import Any, cast
 
 import can
 import canopen
@@ -203,7 +204,7 @@ class CanServoSystem:
                 f"drive_fault: the drives on {interface!r} are not in this process "
                 "(give the fault to the drives' process)"
             )
-        kw = {"channel": self.channel, "receive_own_messages": False}
+        kw: dict[str, Any] = {"channel": self.channel, "receive_own_messages": False}
         if interface is not None:
             from hil_mock.rack import open_bus
 
@@ -223,7 +224,8 @@ class CanServoSystem:
         after = None if interface is not None else self._auto_pump
         transmit = self._transmit if wire_timing else None
         self.master_net = canopen.Network()
-        self.master_net.bus = InjectingBus(
+        # canopen sends through any object with send(): the injecting wrapper, not a BusABC
+        self.master_net.bus = InjectingBus(  # type: ignore[assignment]
             self.master_bus,
             self.clock,
             self.log,
@@ -233,8 +235,14 @@ class CanServoSystem:
             transmit=transmit,
         )
         self.rack_net = canopen.Network()
-        self.rack_net.bus = InjectingBus(
-            self.rack_bus, self.clock, self.log, self.injector, None, transmit=transmit
+        # no rack bus where the drives are elsewhere: no drive here sends then
+        self.rack_net.bus = InjectingBus(  # type: ignore[assignment]  # as above
+            cast(can.BusABC, self.rack_bus),
+            self.clock,
+            self.log,
+            self.injector,
+            None,
+            transmit=transmit,
         )
         drive_count = 0 if interface is not None else axes
         self.drives = [
@@ -382,7 +390,8 @@ class CanServoSystem:
         for i, rule in enumerate(self._drive_faults):
             if i not in self._fired and t >= rule.t - 1e-12:
                 self._fired.add(i)
-                drive = self.drives[rule.node - 1] if rule.node <= self.axes else None
+                node = cast(int, rule.node)  # a drive_fault names its node (a required key)
+                drive = self.drives[node - 1] if node <= self.axes else None
                 if drive is None:
                     raise CanConfigError(
                         f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
@@ -406,7 +415,7 @@ class CanServoSystem:
                         f"(drives 1..{self.axes}, master {self.master.master_id})"
                     )
         for rule in self._drive_faults:
-            if rule.node > self.axes:
+            if cast(int, rule.node) > self.axes:  # required for drive faults
                 raise CanConfigError(
                     f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
                 )

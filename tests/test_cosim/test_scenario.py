@@ -139,9 +139,11 @@ def test_shipped_example_default_equals_the_builtin_scenario():
 
     here = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenarios"
     assert load_scenario(here / "default.toml").values == load_scenario().values
-    for name in ("plant_fmu.toml", "can.toml", "program.toml", "headroom.toml"):
-        if (here / name).exists():
-            load_scenario(here / name)  # every shipped scenario parses
+    shipped = sorted(p.name for p in here.glob("*.toml"))
+    for name in ("default.toml", "plant_fmu.toml", "can.toml", "program.toml", "headroom.toml"):
+        assert name in shipped, shipped  # the examples the README and the run tests name
+    for name in shipped:
+        load_scenario(here / name)  # every shipped scenario parses
 
 
 def test_limits_default_to_the_programmed_profile_and_the_robot_file():
