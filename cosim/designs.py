@@ -6,9 +6,17 @@ identification (paper IV-A) finds on the unshaped run, and an SI shaper over the
 
 from __future__ import annotations
 
-from typing import cast
+from typing import TYPE_CHECKING, Any, cast
 
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from cosim.setup import Setup
+    from cosim.wiring import VariantRun
+    from zts_fmu.identification import IdentificationResult
+    from zts_fmu.shaper import Shaper
 
 __all__ = [
     "identified_design",
@@ -32,7 +40,7 @@ DESIGN_VTOL = 0.15  # residual vibration allowed over the band (paper eq. 9, IV-
 WIDE_BAND_RATIO = 1.6  # f_hi / f_lo from which the SI design gets a fourth impulse
 
 
-def identified_design(setup, unshaped) -> dict:
+def identified_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     """Identify the plant's modes from the unshaped run (paper IV-A) and design a shaper.
 
     The unshaped run's tracker trace after the move end is fitted joint by joint (joint
@@ -81,7 +89,7 @@ def identified_design(setup, unshaped) -> dict:
     return {**info, "shaper_obj": d.shaper}
 
 
-def identify(setup, unshaped):
+def identify(setup: Setup, unshaped: VariantRun) -> IdentificationResult:
     """identify_modes on the unshaped run's measured TCP after the move end (cached)."""
     if "ident" not in setup.cache:
         from zts_fmu.identification import identify_modes
@@ -102,7 +110,7 @@ def identify(setup, unshaped):
     return setup.cache["ident"]
 
 
-def mode_design(setup, unshaped) -> dict:
+def mode_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     """The dominant identified mode: the found mode with the largest TCP amplitude.
 
     A joint's TCP amplitude is |J_v[:, j]| A_j / (2 pi f_j) (A_j its fitted peak joint
@@ -122,10 +130,10 @@ def mode_design(setup, unshaped) -> dict:
         f, z = setup.scenario["shaper.freq"], setup.scenario["shaper.zeta"]
         return {**info, "freq_hz": f, "zeta": z, "obj": (f, z)}
     jac = setup.kinematics.jacobian(unshaped.q_cmd[-1])
-    amp = [float(np.linalg.norm(jac[:3, m.joint - 1])) * m.amplitude / (2 * np.pi * m.freq_hz)
-           for m in modes]  # fmt: skip
+    amp = [float(np.linalg.norm(jac[:3, m.joint - 1])) * m.amplitude
+           / (2 * np.pi * cast(float, m.freq_hz)) for m in modes]  # fmt: skip  # found modes
     best = modes[int(np.argmax(amp))]
-    zeta = max(0.0, min(best.zeta, MAX_DESIGN_ZETA))
+    zeta = max(0.0, min(cast(float, best.zeta), MAX_DESIGN_ZETA))
     info.update(freq_hz=best.freq_hz, zeta=zeta, joint=best.joint, tcp_amplitude_m=max(amp))
     return {**info, "obj": (best.freq_hz, zeta)}
 
@@ -135,7 +143,7 @@ SETTLE_NOISE_SIGMAS = 2.5  # it is designed this many tracker-noise sigmas insid
 SETTLE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
 
 
-def settle_design_band(setup) -> float:
+def settle_design_band(setup: Setup) -> float:
     """The band [m] the settle-optimal variant is designed for: SETTLE_BAND_M less
     SETTLE_NOISE_SIGMAS standard deviations of the scenario's tracker noise.
 
@@ -153,7 +161,7 @@ def settle_design_band(setup) -> float:
     return band
 
 
-def _polished(setup, unshaped, band_m: float, rounds: int) -> dict:
+def _polished(setup: Setup, unshaped: VariantRun, band_m: float, rounds: int) -> dict[str, Any]:
     """settle-optimal design for band_m from the unshaped noise-free TCP, polished on the
     co-simulation ``rounds`` times (zts_fmu.settle_design.polish_settle): its summary."""
     import dataclasses
@@ -163,7 +171,7 @@ def _polished(setup, unshaped, band_m: float, rounds: int) -> dict:
 
     p_end = setup.path.positions([1.0])[0]
 
-    def simulate(shaper):
+    def simulate(shaper: Shaper) -> np.ndarray:
         # conventional shaping of the programmed move: it holds the limits, and at
         # t_acc = 0 it is the variant's own command
         return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
@@ -187,7 +195,7 @@ def _polished(setup, unshaped, band_m: float, rounds: int) -> dict:
     return {**info, "obj": best.design.shaper}
 
 
-def settle_design(setup, unshaped) -> dict:
+def settle_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     """The settle-optimal positive shaper (zts_fmu.settle_design) for the 1 mm band.
 
     Designed on the noise-free TCP trace of the unshaped co-simulation: to first order the
@@ -206,7 +214,7 @@ FINE_DESIGN_BAND_M = 1e-4  # the band of the fine settle-optimal variant [m]
 FINE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
 
 
-def settle_design_fine(setup, unshaped) -> dict:
+def settle_design_fine(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     """The settle-optimal shaper for 0.1 mm, polished on the co-simulation.
 
     Into a band this narrow the first-order model (superposition of shifted unshaped

@@ -36,6 +36,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
@@ -68,7 +69,7 @@ class MetricsError(ZtsError, ValueError):
     """Metric inputs are inconsistent (shapes, empty traces, bad limits)."""
 
 
-def _trace(t, p) -> tuple[np.ndarray, np.ndarray]:
+def _trace(t: ArrayLike, p: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     t = np.asarray(t, dtype=float).reshape(-1)
     p = np.asarray(p, dtype=float)
     if p.ndim == 1:
@@ -78,7 +79,7 @@ def _trace(t, p) -> tuple[np.ndarray, np.ndarray]:
     return t, p
 
 
-def move_end(t, p_cmd, *, tol: float = 1e-12) -> float:
+def move_end(t: ArrayLike, p_cmd: ArrayLike, *, tol: float = 1e-12) -> float:
     """Time [s] from which the commanded positions p_cmd (m, d) no longer change."""
     t, p = _trace(t, p_cmd)
     moving = np.flatnonzero(np.max(np.abs(p - p[-1]), axis=1) > tol)
@@ -89,7 +90,11 @@ def move_end(t, p_cmd, *, tol: float = 1e-12) -> float:
 
 
 def settle_time(
-    t, p, p_end, tol_m: float = SETTLE_TOL_M, min_hold_s: float = MIN_HOLD_S
+    t: ArrayLike,
+    p: ArrayLike,
+    p_end: ArrayLike,
+    tol_m: float = SETTLE_TOL_M,
+    min_hold_s: float = MIN_HOLD_S,
 ) -> float | None:
     """First time [s] after which |p - p_end| < tol_m for the rest of the record.
 
@@ -107,7 +112,9 @@ def settle_time(
     return float(t[i])
 
 
-def overshoot(t, p, p_end, t_end: float, axis: int | None = None) -> float:
+def overshoot(
+    t: ArrayLike, p: ArrayLike, p_end: ArrayLike, t_end: float, axis: int | None = None
+) -> float:
     """Largest |p - p_end| [m] (or of one coordinate) for t >= t_end."""
     t, p = _trace(t, p)
     d = p - np.asarray(p_end, dtype=float)
@@ -119,7 +126,9 @@ def overshoot(t, p, p_end, t_end: float, axis: int | None = None) -> float:
     return float(np.max(np.abs(d[:, axis])))
 
 
-def residual(t, p, p_end, t_end: float, after_s: float = RESIDUAL_AFTER_S) -> float | None:
+def residual(
+    t: ArrayLike, p: ArrayLike, p_end: ArrayLike, t_end: float, after_s: float = RESIDUAL_AFTER_S
+) -> float | None:
     """Largest |p - p_end| [m] from t_end + after_s on (None if the record ends before)."""
     t, p = _trace(t, p)
     sel = t >= t_end + after_s - 1e-12
@@ -128,7 +137,7 @@ def residual(t, p, p_end, t_end: float, after_s: float = RESIDUAL_AFTER_S) -> fl
     return float(np.max(np.linalg.norm(p[sel] - np.asarray(p_end, dtype=float), axis=1)))
 
 
-def segment_distance(points, a, b) -> np.ndarray:
+def segment_distance(points: ArrayLike, a: ArrayLike, b: ArrayLike) -> np.ndarray:
     """Distance [m] of each point (m, 3) from the segment a-b (closed form)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     a = np.asarray(a, dtype=float)
@@ -140,7 +149,7 @@ def segment_distance(points, a, b) -> np.ndarray:
     return np.linalg.norm(pts - (a + u[:, None] * ab), axis=1)
 
 
-def polyline_deviation(points, vertices: Sequence[Sequence[float]]) -> float:
+def polyline_deviation(points: ArrayLike, vertices: Sequence[Sequence[float]]) -> float:
     """Largest distance [m] of the points from a polyline through ``vertices``."""
     v = np.asarray(vertices, dtype=float)
     if v.ndim != 2 or v.shape[0] < 2 or v.shape[1] != 3:
@@ -181,7 +190,9 @@ def rigid_band(length_m: float, v_max: float, a_max: float, tol_m: float) -> flo
     return T - math.sqrt(2.0 * tol_m / a_max)
 
 
-def _past_and_rebound(t, p, p_cmd, t_end) -> tuple[float, float]:
+def _past_and_rebound(
+    t: np.ndarray, p: np.ndarray, p_cmd: np.ndarray, t_end: float
+) -> tuple[float, float]:
     """Overshoot past the target along the final motion, and the rebound short of it [m]."""
     p_end = p_cmd[-1]
     moving = np.flatnonzero(np.max(np.abs(p_cmd - p_end), axis=1) > 1e-9)
@@ -199,13 +210,13 @@ def _past_and_rebound(t, p, p_cmd, t_end) -> tuple[float, float]:
 
 
 def move_metrics(
-    t,
-    p_meas,
-    p_cmd,
+    t: ArrayLike,
+    p_meas: ArrayLike,
+    p_cmd: ArrayLike,
     path_deviation_m: float,
     *,
     tol_m: float = SETTLE_TOL_M,
-    p_true=None,
+    p_true: ArrayLike | None = None,
 ) -> dict[str, float | None]:
     """The run summary of one variant, in the units of the ``zts run`` contract.
 
@@ -252,7 +263,14 @@ def move_metrics(
     return out
 
 
-def _band_margin(t, p_true, p_end, t_end, settle, tol_m) -> float | None:
+def _band_margin(
+    t: np.ndarray,
+    p_true: np.ndarray,
+    p_end: np.ndarray,
+    t_end: float,
+    settle: float | None,
+    tol_m: float,
+) -> float | None:
     """tol_m less the largest true error from the later of the settle and the move end
     on [mm] (None: not settled). A command still moving enters the band from outside:
     its edge then is no margin to judge."""

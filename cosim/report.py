@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from cosim.scenario import Scenario
+    from cosim.setup import Setup
+
 __all__ = ["summary_of", "JSON_METRICS", "format_table", "fastest_within_limits"]
 
 PROGRAM_KEYS = (
@@ -41,7 +48,14 @@ def fastest_within_limits(variants: dict, key: str = "settle_s") -> str | None:
     return min(ok)[1] if ok else None
 
 
-def summary_of(sc, setup, names, runs: dict, programs: dict, run_dir) -> dict:
+def summary_of(
+    sc: Scenario,
+    setup: Setup,
+    names: Sequence[str],
+    runs: dict[str, Any],
+    programs: dict[str, Any],
+    run_dir: str | None,
+) -> dict[str, Any]:
     """The run summary: "variants" (name -> metrics), "rigid_bound_s", details."""
     from cosim.metrics import FINE_TOL_M, SETTLE_TOL_M, rigid_band
 

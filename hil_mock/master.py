@@ -22,7 +22,9 @@ from __future__ import annotations
 import struct
 import threading
 import time
+from collections.abc import Callable, Iterable, Mapping
 from functools import partial
+from typing import cast
 
 import canopen
 from canopen.profiles.p402 import State402
@@ -146,10 +148,10 @@ class Cia402Master:
     def __init__(
         self,
         network: canopen.Network,
-        node_ids,
+        node_ids: Iterable[int],
         *,
         period_s: float,
-        clock,
+        clock: Callable[[], float],
         events: EventLog,
         master_id: int = 127,
         heartbeat_ms: int = 100,
@@ -387,7 +389,10 @@ class Cia402Master:
 
     # ------------------------------------------------------------------ the cycle
     def send_cycle(
-        self, targets_counts=None, velocities_counts_s=None, accelerations_counts_s2=None
+        self,
+        targets_counts: Mapping[int, int] | None = None,
+        velocities_counts_s: Mapping[int, int] | None = None,
+        accelerations_counts_s2: Mapping[int, int] | None = None,
     ) -> None:
         """Send every drive its RPDO (controlword, target [counts]) and then SYNC.
 
@@ -416,15 +421,17 @@ class Cia402Master:
         # the counter of the SYNC that follows: the drive latches the target at that SYNC
         # only, so a late frame cannot pass for a current one
         tag = self._sync_count % SYNC_COUNTER_OVERFLOW + 1
+        vel_ff = cast(Mapping[int, int], velocities_counts_s)  # read only where feed
+        acc_ff = cast(Mapping[int, int], accelerations_counts_s2)  # only where feed_acc
         for nid in self.ids:
             pdo, packer, variables = self._rpdo_vars[nid]
             _load(pdo, packer, variables, (cws[nid], targets[nid], tag))
             pdo.transmit()
             if self.velocity_feedforward:
                 ff, packer, variables = self._ff_vars[nid]
-                values: tuple[int, ...] = (int(velocities_counts_s[nid]) if feed else 0,)
+                values: tuple[int, ...] = (int(vel_ff[nid]) if feed else 0,)
                 if len(variables) > 1:
-                    values += (int(accelerations_counts_s2[nid]) if feed_acc else 0,)
+                    values += (int(acc_ff[nid]) if feed_acc else 0,)
                 _load(ff, packer, variables, values)
                 ff.transmit()
         self._sync_count = tag

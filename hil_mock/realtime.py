@@ -29,9 +29,11 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
 from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
@@ -114,12 +116,12 @@ def _percentile(values: np.ndarray, q: float) -> float:
 def run_realtime(
     system: CanServoSystem,
     duration_s: float,
-    trajectory=None,
-    feedback_timeout_s=None,
-    velocity=None,
-    acceleration=None,
+    trajectory: Callable[[float], ArrayLike] | None = None,
+    feedback_timeout_s: float | None = None,
+    velocity: Callable[[float], ArrayLike] | None = None,
+    acceleration: Callable[[float], ArrayLike] | None = None,
     priority: int | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
 
     Parameters

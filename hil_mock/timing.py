@@ -10,11 +10,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
+
+from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
 from hil_mock.realtime import REALTIME_SWITCH_INTERVAL_S, run_realtime
 from hil_mock.system import CanServoSystem
 from zts_fmu.checks import finite_positive
+
+Trajectory = Callable[[float], ArrayLike]
+"""``t [s] -> one value per joint`` (setpoints [rad], velocities [rad/s], ...)."""
 
 __all__ = [
     "demo_trajectory",
@@ -61,8 +67,12 @@ def _check_duration(duration_s: float, period_s: float) -> int:
 
 
 def run_virtual(
-    system: CanServoSystem, duration_s: float, trajectory=None, on_cycle=None, velocity=None
-) -> dict:
+    system: CanServoSystem,
+    duration_s: float,
+    trajectory: Trajectory | None = None,
+    on_cycle: Callable[[int, CanServoSystem], object] | None = None,
+    velocity: Trajectory | None = None,
+) -> dict[str, Any]:
     """Bring the system up and step it in virtual time for ``duration_s``.
 
     Parameters

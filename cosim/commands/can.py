@@ -7,9 +7,14 @@ import argparse
 import math
 import os
 import sys
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_dir, check_out_file
+
+if TYPE_CHECKING:
+    from hil_mock.wire import FrameRecord
 
 __all__ = ["register", "run_demo", "run_drives", "run_eds", "run_dbc"]
 
@@ -31,7 +36,7 @@ def _positive(kind: str):
     return parse
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demo``, ``drives``, ``eds`` and ``dbc`` to the ``zts can`` group."""
     demo = subparsers.add_parser(
         "demo",
@@ -132,7 +137,7 @@ def register(subparsers) -> None:
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv")
 
 
-def write_frame_log(path: str, frames) -> None:
+def write_frame_log(path: str, frames: Iterable[FrameRecord]) -> None:
     """Write frame records (t [s], id, flags, dlc, data) with python-can's logger for the
     file's suffix (candump .log, Vector .asc and .blf, .csv)."""
     import can
@@ -188,7 +193,7 @@ def _priority_argument(parser, what: str) -> None:
     )
 
 
-def run_drives(args) -> int:
+def run_drives(args: argparse.Namespace) -> int:
     """Serve drives until SIGINT/SIGTERM or --duration; print a summary."""
     import signal
     import threading
@@ -242,7 +247,7 @@ def run_drives(args) -> int:
     return 0
 
 
-def run_demo(args) -> int:
+def run_demo(args: argparse.Namespace) -> int:
     """Run the demo; print a summary (or one JSON object with --json)."""
     from hil_mock.busmodel import bus_load
     from hil_mock.faults import FAULT_KINDS, parse_faults
@@ -408,7 +413,7 @@ def run_demo(args) -> int:
     return status
 
 
-def run_eds(args) -> int:
+def run_eds(args: argparse.Namespace) -> int:
     """Export the EDS; print its path."""
     from hil_mock.od import export_eds
 
@@ -420,7 +425,7 @@ def run_eds(args) -> int:
     return 0
 
 
-def run_dbc(args) -> int:
+def run_dbc(args: argparse.Namespace) -> int:
     """Export the DBC; print its path."""
     from hil_mock.dbc import export_dbc
 

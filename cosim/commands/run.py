@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 
 from cosim import strict_json
@@ -10,7 +11,7 @@ from cosim.report import JSON_METRICS  # the contract's keys, re-exported
 __all__ = ["register", "run", "JSON_METRICS"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``run``."""
     p = subparsers.add_parser(
         "run",
@@ -36,7 +37,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run the scenario; print the table (or JSON); exit 0."""
     from cosim.cli import check_run_dir, clear_run_dir
     from cosim.plots import ALL_FIGURES

@@ -39,7 +39,7 @@ MAX_SAMPLES = 2_000_000
 MIN_STEPS_PER_MOVE = 10
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     """Add `zts shape` to the dispatcher."""
     p = subparsers.add_parser(
         "shape",
