@@ -360,9 +360,19 @@ class CanServoSystem:
         if kind == "sync":
             self._sync_latency.append(end - n * self.period_s)
             self._answering = n
+        # the wire hands the frame to the receiving side itself: python-can's virtual bus
+        # would deliver at once, which is what the wire replaces (and a queue round trip
+        # per frame costs a third of the run)
+        self.log.append(end, msg)
+        self._delivered += 1  # as _pump counts the frames python-can delivers
         try:
-            ibus.deliver(msg, end)
-            self._pump()
+            if not (msg.is_error_frame or msg.is_remote_frame):
+                if ibus.sender == MASTER_ID:
+                    for d in self.drives:
+                        d.clock = end
+                    self.rack_net.notify(msg.arbitration_id, msg.data, end)
+                else:
+                    self.master_net.notify(msg.arbitration_id, msg.data, end)
         finally:
             self._answering = None
         if kind == "tpdo":
