@@ -255,6 +255,7 @@ def _params(**kw):
         ({"t_acc_mode": 1, "v_path_max": 1.0}, "even conventional shaping (t_acc = 0, delay "
                                                "0.1766 s) breaks a path limit: peak path speed"),
         ({"t_acc_mode": 1, "v_path_max": 9.0, "move_duration": 0.009}, "no room for 10 steps"),
+        ({"t_acc_mode": 1, "v_path_max": 9.0, "step_size": 1e-7}, "more than the search's 1e7"),
         ({"step_size": 0.0}, "step_size = 0"),
         ({"step_size": -1e-3}, "step_size = -0.001"),
         ({"n_impulses": 0}, "n_impulses = 0"),

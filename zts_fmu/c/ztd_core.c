@@ -151,6 +151,21 @@ static ztd_status validate_auto(const ztd_params *p, char *msg, size_t size)
         set_msg(msg, size, buf);
         return ZTD_ERR_LIMITS;
     }
+    {
+        /* a candidate checks n_done + 1 samples at h_e = min(h, k T / 400), k T >= 10 h:
+         * at most (T + t_N) / h + 400 + 40 t_N / h; bound it so ztd_init stays short */
+        const double tn = p->t[p->n_impulses - 1], h = p->step_size;
+        const double most = (p->move_duration + tn) / h + (double)ZTD_AUTO_MIN_SAMPLES +
+                            (double)ZTD_AUTO_MIN_SAMPLES / ZTD_AUTO_MIN_STEPS * tn / h;
+        if (!(most <= ZTD_AUTO_MAX_SAMPLES)) {
+            snprintf(buf, sizeof buf,
+                     "t_acc_mode = 1 (auto): a candidate may need %s samples of step_size = "
+                     "%s s, more than the search's 1e7; give t_acc (mode 0) or a larger step",
+                     num(n1, floor(most)), num(n2, h));
+            set_msg(msg, size, buf);
+            return ZTD_ERR_LIMITS;
+        }
+    }
     return ZTD_OK;
 }
 

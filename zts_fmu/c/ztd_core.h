@@ -75,6 +75,7 @@ extern "C" {
 #define ZTD_AUTO_MIN_STEPS 10     /* the compressed move keeps at least 10 steps */
 #define ZTD_AUTO_MIN_SAMPLES 400  /* a candidate is checked on min(h, k T / 400) */
 #define ZTD_LIMIT_RTOL 1e-6       /* a peak up to (1 + 1e-6) x its limit holds it */
+#define ZTD_AUTO_MAX_SAMPLES 1e7  /* most samples one candidate may need (ztd_init's time) */
 
 typedef enum {
     ZTD_T_ACC_FIXED = 0, /* t_acc as given, 0 <= t_acc < move_duration */
