@@ -329,7 +329,8 @@ class CanServoSystem:
             return
         self._pumping = True
         # both buses are CopyingVirtualBus here (the pump runs only with the drives here)
-        rack_take, master_take = self.rack_bus.take, self.master_bus.take
+        rack_take = self.rack_bus.take
+        master_take = cast(CopyingVirtualBus, self.master_bus).take
         try:
             # Each wired frame reaches exactly one of the channel's two buses: poll only
             # while some are still in flight (an empty poll costs as much as a frame).
