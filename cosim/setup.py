@@ -57,7 +57,7 @@ class Setup:
     baselines: dict = field(default_factory=dict)
     designs: dict = field(default_factory=dict)  # run-time design name -> its summary dict
     cache: dict = field(default_factory=dict)  # joint maps and t_acc searches, made once
-    mode_design: object = None  # shaper.kind = "map": zts_fmu.map_design.MapDesign
+    mode_design: MapDesign | None = None  # shaper.kind = "map" (and the pose set)
 
     @property
     def identified(self) -> dict | None:

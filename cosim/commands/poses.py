@@ -27,13 +27,23 @@ one; ``--pose`` runs only the named poses.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
 import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_dir, replace_atomically
+
+if TYPE_CHECKING:
+    from cosim.scenario import Scenario
+    from cosim.setup import Setup
+    from cosim.wiring import VariantRun
+    from zts_fmu.mode_map import ModeMap
+    from zts_fmu.shaper import Shaper
 
 __all__ = ["register", "run", "load_pose_set", "pose_scenario", "pose_setup", "run_pose",
            "pose_variants", "POSE_VARIANTS"]
@@ -43,7 +53,7 @@ RECORD_S = 2.5  # simulated time after the command ends [s]
 SCHEDULE_KNOTS = 21
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "poses",
         help="run the shipped pose set: settle median/p95 per variant at honoured limits",
@@ -64,7 +74,7 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def load_pose_set(path: str = POSE_SET) -> dict:
+def load_pose_set(path: str = POSE_SET) -> dict[str, Any]:
     """The pose set: {"map": {...}, "poses": [(name, start, end), ...]}."""
     import numpy as np
 
@@ -88,13 +98,13 @@ POSE_VARIANTS = ("ztd_zv", "ztd_local_zv", "ztd_robust", "ztd_scheduled")
 MAX_DELAY_S = 0.5  # record room for a shaped move's delay beyond the planned T [s]
 
 
-def pose_variants(sc) -> list[str]:
+def pose_variants(sc: Scenario) -> list[str]:
     """The scenario's variants, then the mode-map ones (each once, in that order)."""
     names = [v for v in sc["scenario.variants"] if v not in POSE_VARIANTS]
     return names + list(POSE_VARIANTS)
 
 
-def pose_scenario(sc, start, end):
+def pose_scenario(sc: Scenario, start: Sequence[float], end: Sequence[float]) -> Scenario:
     """The scenario on one line of the set: its path, a record long enough for the move.
 
     The record is the planned move T, room for a delay (MAX_DELAY_S) and RECORD_S after
@@ -118,7 +128,15 @@ def pose_scenario(sc, start, end):
     return sc.replace(over)
 
 
-def pose_setup(sc, mode_map, start, end, *, nominal=None, target: float = 0.05):
+def pose_setup(
+    sc: Scenario,
+    mode_map: ModeMap,
+    start: Sequence[float],
+    end: Sequence[float],
+    *,
+    nominal: Shaper | None = None,
+    target: float = 0.05,
+) -> Setup:
     """The run set-up (cosim.setup) of one pose with the mode map's designs along its line."""
     from cosim.setup import build_setup
     from zts_fmu.map_design import map_design
@@ -136,7 +154,7 @@ def pose_setup(sc, mode_map, start, end, *, nominal=None, target: float = 0.05):
     return setup
 
 
-def pose_results(setup, runs) -> dict:
+def pose_results(setup: Setup, runs: Mapping[str, VariantRun]) -> dict[str, dict[str, Any]]:
     """Per variant of one pose's runs: settle (true TCP) to 1 mm and 0.1 mm and limits."""
     import numpy as np
 
@@ -175,8 +193,18 @@ def _each_on_its_own(setup, names, failed: dict) -> dict:
     return runs
 
 
-def run_pose(sc, mode_map, start, end, names, *, nominal=None, target=0.05, workers=None,
-             progress=None) -> dict:  # fmt: skip
+def run_pose(
+    sc: Scenario,
+    mode_map: ModeMap,
+    start: Sequence[float],
+    end: Sequence[float],
+    names: Sequence[str],
+    *,
+    nominal: Shaper | None = None,
+    target: float = 0.05,
+    workers: int | None = None,
+    progress: Callable[[str], object] | None = None,
+) -> dict[str, Any]:
     """Every variant on one pose through the run machinery of ``zts run`` (cosim.schedule).
 
     Returns {"info": the mode the path carries, "variants": {name: pose_results}}.
@@ -196,6 +224,7 @@ def run_pose(sc, mode_map, start, end, names, *, nominal=None, target=0.05, work
         # that one failure is recorded for it and the others are still measured
         runs = _each_on_its_own(setup, names, failed)
     d = setup.mode_design
+    assert d is not None  # set by pose_setup
     info = d.to_dict()
     per = pose_results(setup, {n: runs[n] for n in names if n in runs})
     for n, why in failed.items():
@@ -224,7 +253,9 @@ def _stats(values):
     return (med if math.isfinite(med) else None), (p95 if math.isfinite(p95) else None)
 
 
-def summarise(names, per_pose) -> dict:
+def summarise(
+    names: Sequence[str], per_pose: Mapping[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
     variants = {}
     for v in per_pose[names[0]]["variants"]:
         st = [per_pose[n]["variants"][v]["settle_s"] for n in names]
@@ -246,7 +277,7 @@ def summarise(names, per_pose) -> dict:
     return variants
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from cosim.commands.modes import check_against_linearised, check_poses, simulate_map
@@ -294,7 +325,7 @@ def run(args) -> int:
         per_pose[name] = run_pose(sc, mm, start, end, variants, nominal=nominal, target=target,
                                   progress=_log)  # fmt: skip
     set_names = [n for n in names if n != "long"] or names
-    result = {
+    result: dict[str, Any] = {
         "poses": names,
         "variants": summarise(set_names, per_pose),
         "long_move": {v: per_pose["long"]["variants"][v] for v in variants}
