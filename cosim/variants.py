@@ -18,8 +18,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any, cast
 
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from cosim.master import Master
+    from cosim.setup import Setup
+    from zts_fmu.limits import JointMap
+    from zts_fmu.map_design import MapDesign
+    from zts_fmu.paths import Path
+    from zts_fmu.profiles import JerkLimitedProfile, Profile
+    from zts_fmu.shaper import Shaper
+
+RunDesign = Any
+"""What a variant's run-time design is (``Variant.needs_design``): a Shaper (identified,
+settle designs), a (freq_hz, zeta) mode, a MapDesign, or None."""
 
 __all__ = [
     "VariantError",
@@ -43,13 +60,13 @@ T_ACC_MARGIN_S = 0.02
 """t_acc of a shaper designed at run time: its duration t_n plus this margin [s]."""
 
 
-def ztd_t_acc(setup, shaper) -> float:
+def ztd_t_acc(setup: Setup | SimpleNamespace, shaper: Shaper | SimpleNamespace) -> float:
     """t_acc for a shaper designed at run time: the scenario's, or t_n + 20 ms if larger.
 
     A shaper designed for a low mode can outlast the scenario's t_acc; paper eq. 11 needs
     t_n < t_acc, and t_acc = t_n + margin keeps the move ending before the unshaped one.
     """
-    return max(setup.t_acc, shaper.duration + T_ACC_MARGIN_S)
+    return max(cast(float, setup.t_acc), shaper.duration + T_ACC_MARGIN_S)  # a number here
 
 
 @dataclass(frozen=True)
@@ -92,19 +109,21 @@ class Variant:
     uses_baseline = False
     opt_in = False  # True: run only where the scenario lists it (not in the default list)
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper | None:
         """The shaper this variant applies (None: none)."""
         return None
 
-    def run_metrics(self, setup, design=None) -> dict:
+    def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         """Keys this variant adds to its metrics (t_acc and delay of the ztd variants)."""
         return {}
 
-    def add_source(self, setup, m, design=None, scheme: str = "gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         """Add the command source (blocks 'source' and 'command') to master ``m``."""
         raise NotImplementedError
 
-    def move_profile(self, setup, length: float):
+    def move_profile(self, setup: Setup, length: float) -> Profile:
         """The planned profile of a program move of ``length`` [m] (the scenario's limits)."""
         from cosim.setup import profile_kind
         from zts_fmu.profiles import make_profile
@@ -113,11 +132,13 @@ class Variant:
         v, a, j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
         return make_profile(profile_kind(sc), length, v, a, j)
 
-    def move_command(self, setup, profile, design=None, path=None):
+    def move_command(
+        self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(s, s_dot, s_ddot) sampled at the step for one program move along ``path``."""
         raise VariantError(f"variant {self.name!r} does not run programs")
 
-    def _path_command(self, setup, m) -> Command:
+    def _path_command(self, setup: Setup, m: Master) -> Command:
         from cosim.adapters import PathIk
 
         m.add(PathIk(setup.path, setup.kinematics, setup.q_start, name="command"))
@@ -132,11 +153,13 @@ class ProfileVariant(Variant):
 
     program = True
 
-    def __init__(self, name, attr, description, style, fig1=False) -> None:
+    def __init__(
+        self, name: str, attr: str, description: str, style: dict[str, Any], fig1: bool = False
+    ) -> None:
         self.name, self.attr, self.description = name, attr, description
         self.style, self.fig1, self.offline = style, fig1, fig1
 
-    def move_profile(self, setup, length: float):
+    def move_profile(self, setup: Setup, length: float) -> Profile:
         if self.attr == "profile":
             return super().move_profile(setup, length)
         from zts_fmu.profiles import JerkLimitedProfile
@@ -145,13 +168,17 @@ class ProfileVariant(Variant):
         return JerkLimitedProfile(length, sc["profile.v_max"], sc["profile.a_max"],
                                   sc["profile.j_max"])  # fmt: skip
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         from cosim.adapters import ProfileSource
 
         m.add(ProfileSource(getattr(setup, self.attr), h=setup.h, name="source"))
         return self._path_command(setup, m)
 
-    def move_command(self, setup, profile, design=None, path=None):
+    def move_command(
+        self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         import numpy as np
 
         h = setup.h
@@ -169,10 +196,12 @@ class DelayedVariant(Variant):
     offline = True
     program = True
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         return setup.shaper
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         import numpy as np
 
         from cosim.adapters import ProfileSource
@@ -182,7 +211,9 @@ class DelayedVariant(Variant):
         m.add(ProfileSource(samples=np.c_[r.s, r.sd, r.sdd], name="source"))
         return self._path_command(setup, m)
 
-    def move_command(self, setup, profile, design=None, path=None):
+    def move_command(
+        self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         from zts_fmu.ztd import delayed_shape
 
         r = delayed_shape(profile, self.shaper(setup, design), setup.h)
@@ -211,7 +242,7 @@ class TAcc:
         return {"t_acc_s": self.t_acc, "delay_s": self.delay, "t_acc_auto": self.auto}
 
 
-def joint_map_of(setup, path):
+def joint_map_of(setup: Setup | SimpleNamespace, path: Path) -> JointMap:
     """q(S) of a path by IK on a grid (zts_fmu.limits.path_joint_map), once a path."""
     key = ("joint_map", id(path))
     if key not in setup.cache:
@@ -221,7 +252,13 @@ def joint_map_of(setup, path):
     return setup.cache[key][1]
 
 
-def t_acc_for(setup, shaper, profile=None, path=None, fixed=None) -> TAcc:
+def t_acc_for(
+    setup: Setup,
+    shaper: Shaper,
+    profile: Profile | None = None,
+    path: Path | None = None,
+    fixed: float | None = None,
+) -> TAcc:
     """t_acc of ``shaper`` on a move (default: the scenario's line).
 
     ``fixed`` (a number) or the scenario's ``ztd.t_acc`` when it is a number; with "auto"
@@ -259,7 +296,7 @@ def t_acc_for(setup, shaper, profile=None, path=None, fixed=None) -> TAcc:
 STREAMING_TOL_S = 1e-4  # bisection tolerance of the streaming check [s]
 
 
-def _streaming_t_acc(setup, shaper, profile, path, t_acc, message):
+def _streaming_t_acc(setup: Setup, shaper: Shaper, profile: Profile, path: Path, t_acc, message):
     """The largest t_acc <= the search's whose *streaming* command keeps the limits.
 
     Above t_n the run uses the clock-driven block, whose command is the streaming rule
@@ -311,7 +348,14 @@ class ZtdVariant(Variant):
 
     program = True
 
-    def __init__(self, name, description, style, source="scenario", t_acc=None) -> None:
+    def __init__(
+        self,
+        name: str,
+        description: str,
+        style: dict[str, Any],
+        source: str = "scenario",
+        t_acc: float | None = None,
+    ) -> None:
         self.name, self.description, self.style = name, description, style
         self.source = source
         self.fixed_t_acc = t_acc
@@ -319,7 +363,7 @@ class ZtdVariant(Variant):
         self.fig1 = source == "scenario"
         self.offline = source in ("scenario", "paper")
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         if self.source == "identified":
             return design
         if self.source == "paper":
@@ -328,7 +372,9 @@ class ZtdVariant(Variant):
             return Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si (paper)")  # IV-B
         return setup.shaper
 
-    def t_acc(self, setup, shaper, profile=None, path=None) -> TAcc:
+    def t_acc(
+        self, setup: Setup, shaper: Shaper, profile: Profile | None = None, path: Path | None = None
+    ) -> TAcc:
         fixed = self.fixed_t_acc
         if fixed is None and self.source not in ("scenario", "paper"):
             value = setup.scenario["ztd.t_acc"]
@@ -338,11 +384,13 @@ class ZtdVariant(Variant):
                 fixed = ztd_t_acc(setup, shaper)
         return t_acc_for(setup, shaper, profile, path, fixed)
 
-    def run_metrics(self, setup, design=None) -> dict:
+    def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         used = self.shaper(setup, design)
         return self.t_acc(setup, used).metrics()
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         from cosim.adapters import ProfilePlanner, ProfileSource
         from zts_fmu.block import ZeroDelayShaper
 
@@ -369,7 +417,9 @@ class ZtdVariant(Variant):
         m.connect("planner.s_dot", "source.s_dot_planner")
         return self._path_command(setup, m)
 
-    def move_command(self, setup, profile, design=None, path=None):
+    def move_command(
+        self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         from zts_fmu.ztd import ztd_shape
 
         used = self.shaper(setup, design)
@@ -394,13 +444,13 @@ class ModeShapedVariant(ZtdVariant):
     frequency +- SI_MODE_WIDTH with residual SI_MODE_VTOL, the shortest that meets it.
     """
 
-    def __init__(self, name, kind, description, style) -> None:
+    def __init__(self, name: str, kind: str, description: str, style: dict[str, Any]) -> None:
         super().__init__(name, description, style, source=MODE)
         self.kind = kind
         self.needs_design = MODE
         self.fig1 = self.offline = False
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         key = ("mode_shaper", self.name)
         if key not in setup.cache:
             from zts_fmu.design import design as make
@@ -421,13 +471,20 @@ class SettleVariant(ZtdVariant):
     co-simulation): for the 1 mm band, designed a tracker-noise margin inside it
     (cosim.designs.settle_design_band), or for 0.1 mm (``need`` "settle_fine")."""
 
-    def __init__(self, name, description, style, need=SETTLE, opt_in=False) -> None:
+    def __init__(
+        self,
+        name: str,
+        description: str,
+        style: dict[str, Any],
+        need: str = SETTLE,
+        opt_in: bool = False,
+    ) -> None:
         super().__init__(name, description, style, source=need)
         self.needs_design = need
         self.fig1 = self.offline = False
         self.opt_in = opt_in
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         return design
 
 
@@ -440,11 +497,11 @@ class JerkTunedVariant(ProfileVariant):
 
     program = False
 
-    def __init__(self, name, description, style) -> None:
+    def __init__(self, name: str, description: str, style: dict[str, Any]) -> None:
         super().__init__(name, "jerk_profile", description, style)
         self.needs_design = MODE
 
-    def tuned(self, setup, design):
+    def tuned(self, setup: Setup, design: RunDesign) -> JerkLimitedProfile:
         from zts_fmu.profiles import JerkLimitedProfile
 
         f, _z = design
@@ -452,10 +509,12 @@ class JerkTunedVariant(ProfileVariant):
         a = sc["profile.a_max"]
         return JerkLimitedProfile(setup.path.length, sc["profile.v_max"], a, a * f)
 
-    def run_metrics(self, setup, design=None) -> dict:
+    def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return {"j_max": self.tuned(setup, design).jmax}
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         from cosim.adapters import ProfileSource
 
         m.add(ProfileSource(self.tuned(setup, design), h=setup.h, name="source"))
@@ -473,13 +532,15 @@ class AxisShapedVariant(Variant):
     offline = True
     uses_baseline = True
 
-    def __init__(self, name, description, style) -> None:
+    def __init__(self, name: str, description: str, style: dict[str, Any]) -> None:
         self.name, self.description, self.style = name, description, style
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         return setup.shaper
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         import numpy as np
 
         from cosim.adapters import Playback
@@ -513,31 +574,33 @@ class MapVariant(ZtdVariant):
 
     opt_in = True
 
-    def __init__(self, name, description, style, design: str) -> None:
+    def __init__(self, name: str, description: str, style: dict[str, Any], design: str) -> None:
         super().__init__(name, description, style, source="map")
         self.design = design
         self.scheduled = design == "scheduled"
         self.fig1 = False
         self.program = False
 
-    def _design(self, setup):
+    def _design(self, setup: Setup):
         if setup.mode_design is None:
             raise VariantError(
-                f"variant {self.name!r} needs a mode map: set shaper.kind = \"map\" "
+                f'variant {self.name!r} needs a mode map: set shaper.kind = "map" '
                 "(with shaper.map, or identified in the run)"
             )
         return setup.mode_design
 
-    def shaper(self, setup, design=None):
+    def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
         return getattr(self._design(setup), self.design)
 
-    def _t_max(self, d) -> float:
+    def _t_max(self, d: MapDesign) -> float:
         """The longest shaper met along the move [s]: t_N max r, or the fixed t_n."""
         if self.scheduled:
             return d.scheduled.duration * max(d.schedule.ratio)
         return getattr(d, self.design).duration
 
-    def t_acc(self, setup, shaper=None, profile=None, path=None) -> TAcc:
+    def t_acc(
+        self, setup: Setup, shaper=None, profile: Profile | None = None, path: Path | None = None
+    ) -> TAcc:
         d = self._design(setup)
         if setup.t_acc != "auto":
             return TAcc(max(float(setup.t_acc), self._t_max(d) + T_ACC_MARGIN_S), 0.0, False,
@@ -550,10 +613,12 @@ class MapVariant(ZtdVariant):
             setup.cache[key] = (d, scheduled_t_acc(setup, d, setup.profile, setup.path))
         return setup.cache[key][1]
 
-    def run_metrics(self, setup, design=None) -> dict:
+    def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return self.t_acc(setup).metrics()
 
-    def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
+    def add_source(
+        self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
+    ) -> Command:
         if not self.scheduled:
             return super().add_source(setup, m, design, scheme)
         from zts_fmu.scheduling import ScheduledShaper
@@ -569,7 +634,9 @@ class MapVariant(ZtdVariant):
 SCHEDULED_STRETCH = 0.2  # a scheduled command may be stretched down to t_acc = -0.2 T
 
 
-def scheduled_t_acc(setup, d, profile, path) -> TAcc:
+def scheduled_t_acc(
+    setup: Setup | SimpleNamespace, d: MapDesign, profile: Profile, path: Path
+) -> TAcc:
     """The largest t_acc whose pose-scheduled command keeps every hard limit.
 
     zts_fmu.limits.largest_t_acc on the scheduled command itself
@@ -600,7 +667,7 @@ def scheduled_t_acc(setup, d, profile, path) -> TAcc:
     return TAcc(choice.t_acc, max(0.0, t_max - choice.t_acc), True, choice.message)
 
 
-def baselines(setup) -> dict:
+def baselines(setup: Setup) -> dict:
     """Joint and Cartesian shaping of paper Fig. 1 (zts_fmu.paths), computed once a set-up.
 
     The other commands of Fig. 1 run in the loop, so their offline IK is skipped.
@@ -613,7 +680,9 @@ def baselines(setup) -> dict:
             setup.profile,
             setup.shaper,
             # the baselines are not compressed: t_acc only has to be valid here
-            setup.t_acc if setup.t_acc != "auto" else setup.shaper.duration + T_ACC_MARGIN_S,
+            cast(float, setup.t_acc)
+            if setup.t_acc != "auto"
+            else setup.shaper.duration + T_ACC_MARGIN_S,
             setup.h,
             setup.kinematics,
             setup.q_start,
