@@ -329,7 +329,9 @@ class CanServoSystem:
             return
         self._pumping = True
         # both buses are CopyingVirtualBus here (the pump runs only with the drives here)
-        rack_take, master_take = self.rack_bus.take, self.master_bus.take
+        master_bus = self.master_bus
+        assert isinstance(master_bus, CopyingVirtualBus)
+        rack_take, master_take = self.rack_bus.take, master_bus.take
         try:
             # Each wired frame reaches exactly one of the channel's two buses: poll only
             # while some are still in flight (an empty poll costs as much as a frame).
