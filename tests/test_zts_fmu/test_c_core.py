@@ -473,3 +473,16 @@ def test_auto_seeded_random_cases_equal_the_python_search():
         assert core.t_acc == want.t_acc, f"{info}: C {core.t_acc!r}, Python {want.t_acc!r}"
         assert core.delay == want.delay, info
     assert refused < N_RANDOM  # the cases are not all refusals
+
+
+def test_a_pose_schedule_reports_zero_delay():
+    # t_acc must exceed t_N max r (docs/ztd-scheduled.md); with max r < 1 a t_acc below the
+    # unscaled t_N still ends before the unshaped move: the delay is 0, not t_N - t_acc
+    from zts_fmu.scheduling import TimeSchedule
+
+    sched = TimeSchedule([0.0, 1.0], [0.8, 0.6])
+    t_acc = 0.15  # t_N max r = 0.1413 < t_acc < t_N = 0.1766
+    core = CCore(PAPER_SI, step=1e-3, t_acc=t_acc, move_duration=1.0, schedule=sched)
+    assert core.t_acc == t_acc and core.delay == 0.0
+    s, _, _, done = core.run_exact(1100)
+    assert int(np.argmax(done)) * 1e-3 <= 1.0  # the move ends before the unshaped one

@@ -634,7 +634,12 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
     c->p = *p;
     tn = p->t[p->n_impulses - 1];
     c->t_acc = t_acc;
-    c->delay = tn > t_acc ? tn - t_acc : 0.0; /* max(0, t_N - t_acc) */
+    {
+        /* max(0, t_N - t_acc); a pose schedule's longest impulse time is t_N max r, which
+         * validate_schedule keeps below t_acc: zero delay */
+        const double longest = p->n_schedule != 0 ? tn * schedule_max(p) : tn;
+        c->delay = longest > t_acc ? longest - t_acc : 0.0;
+    }
     c->auto_evals = evals;
     c->peak_path_speed = peak_v;
     c->peak_path_acc = peak_a;

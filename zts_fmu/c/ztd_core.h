@@ -186,7 +186,8 @@ typedef struct {
     double sched_g[ZTD_MAX_SCHEDULE]; /* slope of r on each piece */
     /* the t_acc in effect (p.t_acc, or the one the auto search found) and what it costs */
     double t_acc;           /* [s] */
-    double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one */
+    double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one
+                               (a pose schedule: t_N max r for t_N, so 0) */
     int auto_evals;         /* auto: shaped commands the search evaluated (0 when fixed) */
     double peak_path_speed; /* auto: L max |dS/dt| of the shaped command at t_acc [m/s] */
     double peak_path_acc;   /* auto: L max |d2S/dt2| [m/s^2] */
