@@ -46,7 +46,8 @@ def register(subparsers) -> None:
         help="zero-time-delay shaping of a Cartesian move on the reference robot",
         description=(
             "Shape the normalised arc length of a TCP path with zero time delay and compare "
-            "with unshaped, delayed, joint-space and Cartesian-axis shaping (paper Fig. 1, 3)."
+            "with unshaped, delayed, joint-space and Cartesian-axis shaping (paper Fig. 1, 3) "
+            "and the paper's fixed t_acc = 0.2 s (ztd_paper), each against the hard limits."
         ),
     )
     p.add_argument("--path", choices=("line", "polyline", "arc"), default="line")
@@ -96,8 +97,9 @@ def register(subparsers) -> None:
         dest="t_acc",
         default="auto",
         metavar="T|auto",
-        help="compression t_acc [s] of the ztd variant, t_n < t_acc < T, or auto: the largest "
-        "t_acc in [0, T) whose shaped command keeps the hard limits (path --hard-vmax/"
+        help="compression t_acc [s] of the ztd variant, 0 <= t_acc < T (zero delay for "
+        "t_acc > t_n), or auto: the largest t_acc in [0, T) whose shaped command keeps the hard "
+        "limits (path --hard-vmax/"
         "--hard-amax, the robot's joint speed, acceleration (or --joint-amax) and torque); "
         "below t_n the move keeps the delay t_n - t_acc (auto; the paper's fixed 0.2 s is "
         "the variant ztd_paper)",
