@@ -497,24 +497,28 @@ class AxisShapedVariant(Variant):
         return Command()
 
 
-class MapVariant(Variant):
-    """A design from the scenario's mode map along the path (``shaper.kind = "map"``).
+class MapVariant(ZtdVariant):
+    """A design from the mode map along the path (``shaper.kind = "map"``, ``zts poses``).
 
-    ``ztd_robust``: the robust fixed shaper for the band the path crosses, run as ``ztd``
-    (clock-driven, or the offline delayed command where the limits leave t_acc <= t_n);
-    ``ztd_scheduled``: the pose-scheduled shaper (docs/ztd-scheduled.md), the segment form
-    over the planned profile. With ``ztd.t_acc`` "auto" (the default) each runs at the
-    largest t_acc whose *own* shaped command keeps every hard limit (the search of
-    zts_fmu.limits.largest_t_acc; the scheduled one on its scheduled command, where t_n is
-    the largest met along the move, t_N max r), the delay reported where there is no
-    headroom; with a fixed number at max(that number, the largest t_n + 20 ms): zero delay.
+    ``design``: "robust" (the robust fixed shaper for the band the path crosses),
+    "local" (ZV at the map's mode at the path's end, fixed), "nominal" (the fixed shaper
+    the set-up's MapDesign compares with) or "scheduled" (the pose-scheduled shaper,
+    docs/ztd-scheduled.md, segment form over the planned profile). The fixed ones run as
+    ``ztd`` does (clock-driven, or the offline delayed command where the limits leave
+    t_acc <= t_n). With ``ztd.t_acc`` "auto" (the default) each runs at the largest t_acc
+    whose *own* shaped command keeps every hard limit (the scheduled one on its scheduled
+    command, ``scheduled_t_acc``, t_n the largest met along the move, t_N max r); with a
+    fixed number at max(that number, the largest t_n + 20 ms): zero delay.
     """
 
     opt_in = True
 
-    def __init__(self, name, description, style, scheduled: bool) -> None:
-        self.name, self.description, self.style = name, description, style
-        self.scheduled = scheduled
+    def __init__(self, name, description, style, design: str) -> None:
+        super().__init__(name, description, style, source="map")
+        self.design = design
+        self.scheduled = design == "scheduled"
+        self.fig1 = False
+        self.program = False
 
     def _design(self, setup):
         if setup.mode_design is None:
@@ -525,21 +529,22 @@ class MapVariant(Variant):
         return setup.mode_design
 
     def shaper(self, setup, design=None):
-        d = self._design(setup)
-        return d.scheduled if self.scheduled else d.robust
+        return getattr(self._design(setup), self.design)
 
     def _t_max(self, d) -> float:
-        """The longest shaper met along the move [s]: t_N max r, or the robust t_n."""
-        return d.scheduled.duration * max(d.schedule.ratio) if self.scheduled else (
-            d.robust.duration)  # fmt: skip
+        """The longest shaper met along the move [s]: t_N max r, or the fixed t_n."""
+        if self.scheduled:
+            return d.scheduled.duration * max(d.schedule.ratio)
+        return getattr(d, self.design).duration
 
-    def t_acc(self, setup) -> TAcc:
+    def t_acc(self, setup, shaper=None, profile=None, path=None) -> TAcc:
         d = self._design(setup)
-        t_max = self._t_max(d)
         if setup.t_acc != "auto":
-            return TAcc(max(float(setup.t_acc), t_max + T_ACC_MARGIN_S), 0.0, False, "fixed")
+            return TAcc(max(float(setup.t_acc), self._t_max(d) + T_ACC_MARGIN_S), 0.0, False,
+                        "fixed")  # fmt: skip
         if not self.scheduled:
-            return t_acc_for(setup, d.robust)
+            return t_acc_for(setup, self.shaper(setup) if shaper is None else shaper,
+                             profile, path)  # fmt: skip
         key = ("t_acc_scheduled", id(d))
         if key not in setup.cache:
             setup.cache[key] = (d, scheduled_t_acc(setup, d, setup.profile, setup.path))
@@ -549,39 +554,15 @@ class MapVariant(Variant):
         return self.t_acc(setup).metrics()
 
     def add_source(self, setup, m, design=None, scheme="gauss-seidel") -> Command:
-        d = self._design(setup)
-        ta = self.t_acc(setup)
         if not self.scheduled:
-            if ta.t_acc <= d.robust.duration:
-                import numpy as np
+            return super().add_source(setup, m, design, scheme)
+        from zts_fmu.scheduling import ScheduledShaper
 
-                from cosim.adapters import ProfileSource
-                from zts_fmu.ztd import ztd_shape
-
-                r = ztd_shape(setup.profile, d.robust, ta.t_acc, setup.h, "exact",
-                              allow_delay=True)  # fmt: skip
-                m.add(ProfileSource(samples=np.c_[r.s, r.sd, r.sdd], name="source"))
-                return self._path_command(setup, m)
-            from cosim.adapters import ProfilePlanner
-            from zts_fmu.block import ZeroDelayShaper
-
-            blk = ZeroDelayShaper(
-                d.robust, setup.h, ta.t_acc, form="clock", name="source",
-                planner_latency=1 if scheme == "jacobi" else 0,
-            )  # fmt: skip
-            blk.begin(setup.profile.duration)
-            m.add(blk)
-            m.add(ProfilePlanner(setup.profile, name="planner"))
-            m.connect("source.tau_request", "planner.tau")
-            m.connect("planner.s", "source.s_planner")
-            m.connect("planner.s_dot", "source.s_dot_planner")
-        else:
-            from zts_fmu.scheduling import ScheduledShaper
-
-            blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, ta.t_acc, name="source",
-                                  allow_delay=True)  # fmt: skip
-            blk.load(setup.profile)
-            m.add(blk)
+        d = self._design(setup)
+        blk = ScheduledShaper(d.scheduled, d.schedule, setup.h, self.t_acc(setup).t_acc,
+                              name="source", allow_delay=True)  # fmt: skip
+        blk.load(setup.profile)
+        m.add(blk)
         return self._path_command(setup, m)
 
 
@@ -720,12 +701,22 @@ VARIANTS: dict[str, Variant] = {
             "ztd_robust",
             "zero time delay with the shortest shaper meeting 5 % at every pose the path "
             "crosses (mode map)",
-            dict(color="tab:olive", lw=1.4), scheduled=False,
+            dict(color="tab:olive", lw=1.4), design="robust",
         ),
         MapVariant(
             "ztd_scheduled",
             "zero time delay with impulse times following the mode along the path (mode map)",
-            dict(color="tab:cyan", lw=1.6), scheduled=True,
+            dict(color="tab:cyan", lw=1.6), design="scheduled",
+        ),
+        MapVariant(
+            "ztd_local_zv",
+            "zero time delay with ZV at the mode at the path's end (mode map), fixed",
+            dict(color="tab:gray", lw=1.2, ls="--"), design="local",
+        ),
+        MapVariant(
+            "ztd_zv",
+            "zero time delay with ZV at a reference pose's mode (mode map), fixed",
+            dict(color="tab:gray", lw=1.2, ls=":"), design="nominal",
         ),
     )
 }  # fmt: skip

@@ -75,6 +75,7 @@ extern "C" {
 #define ZTD_AUTO_MIN_STEPS 10     /* the compressed move keeps at least 10 steps */
 #define ZTD_AUTO_MIN_SAMPLES 400  /* a candidate is checked on min(h, k T / 400) */
 #define ZTD_LIMIT_RTOL 1e-6       /* a peak up to (1 + 1e-6) x its limit holds it */
+#define ZTD_AUTO_MAX_SAMPLES 1e7  /* most samples one candidate may need (ztd_init's time) */
 
 typedef enum {
     ZTD_T_ACC_FIXED = 0, /* t_acc as given, 0 <= t_acc < move_duration */
@@ -185,7 +186,8 @@ typedef struct {
     double sched_g[ZTD_MAX_SCHEDULE]; /* slope of r on each piece */
     /* the t_acc in effect (p.t_acc, or the one the auto search found) and what it costs */
     double t_acc;           /* [s] */
-    double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one */
+    double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one
+                               (a pose schedule: t_N max r for t_N, so 0) */
     int auto_evals;         /* auto: shaped commands the search evaluated (0 when fixed) */
     double peak_path_speed; /* auto: L max |dS/dt| of the shaped command at t_acc [m/s] */
     double peak_path_acc;   /* auto: L max |d2S/dt2| [m/s^2] */
