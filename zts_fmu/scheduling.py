@@ -492,7 +492,7 @@ def schedule_from_modes(
         their least-squares polynomials of this degree in sigma (numpy Polynomial.fit;
         None: taken as given). A map read along a line is piecewise linear (its grid
         cells) and noisy; each change of slope dr/dsigma at a knot puts a step of
-        sum A_i s_acc' t_i (g_+ - g_-) dS into the command's speed (docs/ztd-scheduled.md),
+        `sum A_i s_acc' t_i (g_+ - g_-) dS` into the command's speed (docs/ztd-scheduled.md),
         which a smooth fit keeps small.
     rising : r is replaced by its largest non-decreasing minorant toward the end,
         r~_j = min_{l >= j} r_l (so r~ = 1 at the reference end and never above r): the
