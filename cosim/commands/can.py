@@ -387,6 +387,13 @@ def run_demo(args: argparse.Namespace) -> int:
     )
     if result["jitter_p99_us"] is not None:
         print(f"period jitter p99 {result['jitter_p99_us']:.0f} us")
+    if result.get("late_cycles") is not None and result.get("cycle_cost_p50_us") is not None:
+        fb = result.get("feedback_p99_us")
+        print(
+            f"late cycles {result['late_cycles']} (feedback not all in by 0.8 T), SYNC to all "
+            f"feedback p99 {'-' if fb is None else f'{fb:.0f} us'}, cycle cost p50 "
+            f"{result['cycle_cost_p50_us']:.0f} us, p99 {result['cycle_cost_p99_us']:.0f} us"
+        )
     if result["discarded_rpdo"]:
         print(
             f"discarded RPDOs (stale, outside the window, implausible): {result['discarded_rpdo']}"
