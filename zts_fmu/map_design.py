@@ -22,14 +22,20 @@ else interpolated in S between the answered knots, provided at least half answer
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.design import ei, zv, zvd
 from zts_fmu.errors import ZtsError
 from zts_fmu.mode_map import ModeMap, ModeMapError
 from zts_fmu.scheduling import TimeSchedule, schedule_from_modes
 from zts_fmu.shaper import Shaper
+
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
 
 __all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
            "secondary_mode", "SECOND_SHARE",
@@ -105,7 +111,7 @@ def _dominant_joints(kinematics, path, q_start) -> list[int]:
     return [int(j) + 1 for j in np.argsort(-share) if share[j] >= 0.1 * share.max()]
 
 
-def tcp_axis_weights(mode_map: ModeMap, path) -> dict[str, float]:
+def tcp_axis_weights(mode_map: ModeMap, path: Path) -> dict[str, float]:
     """How much each axis's TCP mode carries the vibration a move along ``path`` leaves.
 
     w_a = |d_a| a_a: d the unit direction from the path's start to its end, a_a the map's
@@ -129,7 +135,7 @@ def tcp_axis_weights(mode_map: ModeMap, path) -> dict[str, float]:
     return {a: float(d[i] * amp[i]) for i, a in enumerate("xyz")}
 
 
-def secondary_mode(mode_map: ModeMap, path, followed: str) -> dict | None:
+def secondary_mode(mode_map: ModeMap, path: Path, followed: str) -> dict[str, Any] | None:
     """The TCP modes of the other axes at the path's end as one group, where together they
     carry at least SECOND_SHARE of the followed axis's weight (``tcp_axis_weights``): the
     weighted mean damped frequency and damping, and their share (None: none, or less)."""
@@ -155,7 +161,13 @@ def secondary_mode(mode_map: ModeMap, path, followed: str) -> dict | None:
             "weight_share": float(ws.sum() / w[followed])}  # fmt: skip
 
 
-def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int = KNOTS):
+def path_band(
+    mode_map: ModeMap,
+    path: Path,
+    kinematics: Kinematics | None = None,
+    q_start: ArrayLike | None = None,
+    knots: int = KNOTS,
+) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(source, sigma, f [Hz], zeta) of the mode the path leaves behind (module doc).
 
     Raises
@@ -204,7 +216,9 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
     )
 
 
-def robust_shaper(f, z, target: float = DEFAULT_TARGET) -> tuple[Shaper, float]:
+def robust_shaper(
+    f: ArrayLike, z: ArrayLike, target: float = DEFAULT_TARGET
+) -> tuple[Shaper, float]:
     """The shortest of ZV, ZVD, EI whose V <= target at every crossed (f, zeta) (module doc).
 
     Returns (shaper, worst V over the crossed modes); when no family meets the target, the
@@ -235,7 +249,8 @@ def robust_shaper(f, z, target: float = DEFAULT_TARGET) -> tuple[Shaper, float]:
 
 
 def map_design(
-    mode_map: ModeMap, path, kinematics=None, q_start=None, *, target: float = DEFAULT_TARGET,
+    mode_map: ModeMap, path: Path, kinematics: Kinematics | None = None,
+    q_start: ArrayLike | None = None, *, target: float = DEFAULT_TARGET,
     knots: int = KNOTS, nominal: Shaper | None = None,
 ) -> MapDesign:  # fmt: skip
     """The robust and the scheduled design for ``path`` from ``mode_map`` (module doc).

@@ -17,10 +17,11 @@ the move can meet).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.block_common import TAccPolicy, check_positive_shaper
 from zts_fmu.clock_block import ClockShaper, ClockState
@@ -28,6 +29,11 @@ from zts_fmu.contract import StepStatus
 from zts_fmu.profiles import Profile
 from zts_fmu.segment_block import SegmentShaper, SegmentState
 from zts_fmu.shaper import Shaper
+
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.mode_map import ModeMap
+    from zts_fmu.paths import Path
 from zts_fmu.ztd import (
     DONE_TOL,
     ZtdError,
@@ -144,9 +150,9 @@ class ScheduledShaper(SegmentShaper):
         h: float,
         t_acc: TAccPolicy,
         *,
-        path=None,
-        kinematics=None,
-        q_warm=None,
+        path: Path | None = None,
+        kinematics: Kinematics | None = None,
+        q_warm: ArrayLike | None = None,
         name: str = "ztd_shaper",
         allow_delay: bool = False,
     ) -> None:
@@ -457,7 +463,9 @@ def scheduled_shape(
     )
 
 
-def path_modes(mode_map, path, joint: int, knots: int = 21):
+def path_modes(
+    mode_map: ModeMap, path: Path, joint: int, knots: int = 21
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(sigma, f [Hz], zeta) of ``joint`` at ``knots`` points along ``path`` from a mode map.
 
     Raises ModeMapError where the path leaves the map's box (no extrapolation).
@@ -476,9 +484,9 @@ SMOOTH_DEGREE = 3
 
 
 def schedule_from_modes(
-    sigma: Sequence[float],
-    freq_hz: Sequence[float],
-    zeta: Sequence[float],
+    sigma: ArrayLike,
+    freq_hz: ArrayLike,
+    zeta: ArrayLike,
     ref: int = -1,
     *,
     degree: int | None = SMOOTH_DEGREE,

@@ -17,12 +17,25 @@ the reported error is the interpolated map frequency against the nearest lineari
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from modelica_like_models.flexible_robot import FlexibleJointRobot
+    from modelica_like_models.tracker import TrackerTrace
+    from zts_fmu.identification import Mode
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.mode_map import ModeMap
 
 __all__ = ["register", "run_map", "run_show", "simulate_map", "check_against_linearised"]
 
@@ -36,7 +49,7 @@ LINE_M = 0.4  # length of each identification move [m]
 TCP_MAX_ZETA = 0.45
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "map",
         help="identify the modes over a grid of poses (or one trace per pose): a mode map",
@@ -102,7 +115,7 @@ def _starts(position):
     return out
 
 
-def tcp_mode(tr, direction):
+def tcp_mode(tr: TrackerTrace, direction: ArrayLike) -> Mode:
     """The TCP's free vibration along ``direction`` after the move (paper eq. 16 fit)."""
     import numpy as np
     from scipy.signal import savgol_filter
@@ -119,7 +132,14 @@ def tcp_mode(tr, direction):
                               max_zeta=TCP_MAX_ZETA)  # fmt: skip
 
 
-def identify_at(position, robot, kin, *, noise_m: float, rng):
+def identify_at(
+    position: ArrayLike,
+    robot: FlexibleJointRobot,
+    kin: Kinematics,
+    *,
+    noise_m: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray | None, list[Mode] | None, list[Mode]]:
     """(q, joint modes, TCP modes along x, y, z) at one TCP position.
 
     Three 0.4 m lines end at the position, along x, y and z; each joint keeps the mode of
@@ -178,7 +198,14 @@ def _map_from(points, q, modes, tcp=None, **kw):
     )
 
 
-def simulate_map(box, n: int, *, noise_m: float = 5e-5, seed: int = 0, progress=None):
+def simulate_map(
+    box: Sequence[float],
+    n: int,
+    *,
+    noise_m: float = 5e-5,
+    seed: int = 0,
+    progress: Callable[[str], object] | None = None,
+) -> tuple[ModeMap, FlexibleJointRobot, Kinematics]:
     """A grid mode map of the simulated robot over ``box`` with ``n`` points per axis."""
     import numpy as np
 
@@ -208,7 +235,7 @@ def simulate_map(box, n: int, *, noise_m: float = 5e-5, seed: int = 0, progress=
     return mm, robot, kin
 
 
-def check_poses(mm):
+def check_poses(mm: ModeMap) -> list[np.ndarray]:
     """Poses off the map's points: grid cell centres, or the centroids of the poses'
     triangles (midpoints of neighbours along a line of poses); at most 8."""
     import itertools
@@ -234,7 +261,9 @@ def check_poses(mm):
     return pts
 
 
-def check_against_linearised(mm, robot, kin, positions) -> dict:
+def check_against_linearised(
+    mm: ModeMap, robot: FlexibleJointRobot, kin: Kinematics, positions: Sequence[ArrayLike]
+) -> dict[str, Any]:
     """Interpolated map modes against the plant's linearised modes at ``positions``.
 
     Per joint with a mode: the map's f and zeta against the linearised mode nearest in
@@ -296,7 +325,7 @@ def _print_map(mm) -> None:
         )
 
 
-def run_map(args) -> int:
+def run_map(args: argparse.Namespace) -> int:
     from zts_fmu.mode_map import ModeMapError, grid_axes
 
     if args.simulate and args.traces:
@@ -345,7 +374,7 @@ def run_map(args) -> int:
     return 0
 
 
-def plot_map(mm, path: str) -> None:
+def plot_map(mm: ModeMap, path: str) -> None:
     """f per joint over the box: one panel per joint with modes and z level (x-y plane)."""
     import matplotlib
 
@@ -408,7 +437,7 @@ def plot_map(mm, path: str) -> None:
     plt.close(fig)
 
 
-def run_show(args) -> int:
+def run_show(args: argparse.Namespace) -> int:
     from zts_fmu.mode_map import ModeMap, ModeMapError
 
     if not os.path.isfile(args.map):
