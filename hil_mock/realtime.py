@@ -143,7 +143,8 @@ def run_realtime(
     dict: ``system.summary()`` with "rate_hz" the achieved rate (NaN under two cycles) and
     "requested_rate_hz", "jitter_p99_us", "jitter_max_us", "feedback_p99_us" (SYNC to the
     last TPDO of the cycle), "late_cycles", "cycle_cost_p50_us" and "cycle_cost_p99_us"
-    (wall time of a cycle's work), "overruns" (cycles that started more than one period
+    (wall time of a cycle's work; with the drives elsewhere the wait for their feedback
+    included), "overruns" (cycles that started more than one period
     late), "skipped_cycles", and "warning" (a sentence, or None) when the achieved rate is
     more than 0.5 % below the requested one or cycles overran
     """
@@ -271,7 +272,7 @@ def run_realtime(
         out["lost_frames"] = drives_lost + master.feedback_shortfall()
     span = starts[-1] - starts[0] if done > 1 else 0.0
     out["requested_rate_hz"] = 1.0 / period
-    out["rate_hz"] = (done - 1) / span if span > 0 else float("nan")
+    out["rate_hz"] = float((done - 1) / span) if span > 0 else float("nan")
     out["jitter_p99_us"] = _percentile(jitter, 99)
     out["jitter_max_us"] = float(jitter.max()) if jitter.size else float("nan")
     fb = feedback[:done][np.isfinite(feedback[:done])] * 1e6
