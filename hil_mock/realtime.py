@@ -29,9 +29,11 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
 from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
@@ -114,12 +116,12 @@ def _percentile(values: np.ndarray, q: float) -> float:
 def run_realtime(
     system: CanServoSystem,
     duration_s: float,
-    trajectory=None,
-    feedback_timeout_s=None,
-    velocity=None,
-    acceleration=None,
+    trajectory: Callable[[float], ArrayLike] | None = None,
+    feedback_timeout_s: float | None = None,
+    velocity: Callable[[float], ArrayLike] | None = None,
+    acceleration: Callable[[float], ArrayLike] | None = None,
     priority: int | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
 
     Parameters
@@ -141,7 +143,8 @@ def run_realtime(
     dict: ``system.summary()`` with "rate_hz" the achieved rate (NaN under two cycles) and
     "requested_rate_hz", "jitter_p99_us", "jitter_max_us", "feedback_p99_us" (SYNC to the
     last TPDO of the cycle), "late_cycles", "cycle_cost_p50_us" and "cycle_cost_p99_us"
-    (wall time of a cycle's work), "overruns" (cycles that started more than one period
+    (wall time of a cycle's work; with the drives elsewhere the wait for their feedback
+    included), "overruns" (cycles that started more than one period
     late), "skipped_cycles", and "warning" (a sentence, or None) when the achieved rate is
     more than 0.5 % below the requested one or cycles overran
     """
@@ -269,7 +272,7 @@ def run_realtime(
         out["lost_frames"] = drives_lost + master.feedback_shortfall()
     span = starts[-1] - starts[0] if done > 1 else 0.0
     out["requested_rate_hz"] = 1.0 / period
-    out["rate_hz"] = (done - 1) / span if span > 0 else float("nan")
+    out["rate_hz"] = float((done - 1) / span) if span > 0 else float("nan")
     out["jitter_p99_us"] = _percentile(jitter, 99)
     out["jitter_max_us"] = float(jitter.max()) if jitter.size else float("nan")
     fb = feedback[:done][np.isfinite(feedback[:done])] * 1e6
