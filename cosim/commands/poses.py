@@ -248,8 +248,9 @@ def _stats(values):
     vals = np.array([math.inf if v is None else v for v in values], dtype=float)
     if vals.size == 0:
         return None, None
-    med = float(np.median(vals))
-    p95 = float(np.percentile(vals, 95))
+    with np.errstate(invalid="ignore"):  # a pose that never settled counts as infinite
+        med = float(np.median(vals))
+        p95 = float(np.percentile(vals, 95))
     return (med if math.isfinite(med) else None), (p95 if math.isfinite(p95) else None)
 
 

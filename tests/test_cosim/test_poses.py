@@ -114,3 +114,49 @@ def test_cli_json_contract_on_a_synthetic_map(tmp_path, capsys):
     long = saved["per_pose"]["long"]["variants"]
     assert out["long_move"]["ztd_scheduled"]["settle_s"] == long["ztd_scheduled"]["settle_s"]
     assert long["unshaped"]["t_acc"] is None and long["ztd_scheduled"]["limits_ok"] is True
+
+
+def test_a_variant_failing_on_a_pose_is_recorded_and_the_others_still_run(monkeypatch):
+    # the run of all variants raises (a design failed); each then runs on its own: the
+    # failing one is recorded with its reason, the others measured, the statistics say so
+    import types
+
+    import cosim.commands.poses as poses
+    import cosim.schedule
+    import cosim.wiring
+    from cosim.variants import VariantError
+
+    setup = types.SimpleNamespace(mode_design=types.SimpleNamespace(to_dict=lambda: {"m": 1}))
+    monkeypatch.setattr(poses, "pose_setup", lambda *a, **k: setup)
+
+    def execute(*a, **k):
+        raise VariantError("variant 'ztd_robust': the design failed")
+
+    def run_variant(setup_, name, design=None):
+        if name == "ztd_robust":
+            raise VariantError("variant 'ztd_robust': the design failed")
+        t = np.arange(100) * 0.01
+        p_true = np.zeros((100, 3))
+        p_true[:60, 0] = 2e-3  # outside 1 mm until 0.6 s
+        mt = {"settle_true_s": 0.6, "settle_01mm_true_s": 0.8, "settle_s": 0.6,
+              "t_acc_s": 0.0, "limits_ok": True, "limit_ratio": 0.9, "limits": "ok",
+              "move_end_s": 0.5}  # fmt: skip
+        return types.SimpleNamespace(metrics=mt, p_cmd=np.zeros((100, 3)), t=t,
+                                     p_true=p_true, shaper=None)  # fmt: skip
+
+    monkeypatch.setattr(cosim.schedule, "execute", execute)
+    monkeypatch.setattr(cosim.wiring, "run_variant", run_variant)
+    names = ["unshaped", "ztd", "ztd_robust"]
+    got = poses.run_pose(None, None, [0, 0, 0], [1, 0, 0], names)
+    v = got["variants"]
+    assert list(v) == names
+    assert v["ztd_robust"] == {"settle_s": None, "settle01_s": None, "limits_ok": False,
+                               "error": "variant 'ztd_robust': the design failed"}  # fmt: skip
+    assert v["ztd"]["settle_s"] == 0.6 and v["ztd"]["limits_ok"] is True
+    # the largest true TCP error from the command's end on: 2 mm until 0.6 s
+    assert v["ztd"]["residual_after_command_mm"] == pytest.approx(2.0, abs=1e-12)
+    per_pose = {"a": got, "b": got}
+    stats = poses.summarise(["a", "b"], per_pose)
+    assert stats["ztd_robust"]["failed_poses"] == ["a", "b"]
+    assert stats["ztd_robust"]["settle_p95_s"] is None and not stats["ztd_robust"]["limits_ok"]
+    assert stats["ztd"]["settle_p95_s"] == pytest.approx(0.6) and "failed_poses" not in stats["ztd"]
