@@ -343,7 +343,9 @@ class ZtdVariant(Variant):
     SI shaper, IV-B). ``t_acc``: a fixed number, or None for the scenario's ``ztd.t_acc``
     (by default "auto", the largest within the hard limits). Where the limits leave less
     than t_n of compression the command is the offline shaped one with its delay
-    (zts_fmu.ztd.ztd_shape with allow_delay: the block needs t_acc > t_n).
+    (zts_fmu.ztd.ztd_shape with allow_delay, the exact rule the limits search checked;
+    the clock block takes t_acc <= t_n too, but its streaming rule was checked above t_n
+    only, so the run keeps the command it checked).
     """
 
     program = True

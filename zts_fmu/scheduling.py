@@ -229,6 +229,21 @@ class ScheduledShaper(SegmentShaper):
         self.done = done
 
     @property
+    def delay(self) -> float:
+        """max(0, end_time - T) [s]: the scheduled move's delay past the unshaped end (the
+        bound t_N max r - t_acc until the move has ended); NaN before a move is loaded."""
+        if math.isnan(self.t_acc):
+            return math.nan
+        return max(0.0, self.end_time - self.duration)
+
+    @property
+    def end_time(self) -> float:
+        """T - t_acc + t_N r [s]: the scheduled move ends when n h - t_N r_n >= k T, with r
+        the delay scale at that step; until then the bound with t_N max r."""
+        t_n = self.shaper.duration * self._r if self.done else self.t_n_max
+        return self.duration - self.t_acc + t_n
+
+    @property
     def ratio(self) -> float:
         """r_n of the latest sample."""
         return self._r
@@ -385,6 +400,21 @@ class ScheduledClockShaper(ClockShaper):
             return StepStatus.ERROR
         self._commit()
         return super().step(n, h)
+
+    @property
+    def delay(self) -> float:
+        """max(0, end_time - T) [s]: the scheduled move's delay past the unshaped end (the
+        bound t_N max r - t_acc until the move has ended); NaN before a move is loaded."""
+        if math.isnan(self.t_acc):
+            return math.nan
+        return max(0.0, self.end_time - self.duration)
+
+    @property
+    def end_time(self) -> float:
+        """T - t_acc + t_N r [s]: the scheduled move ends when n h - t_N r_n >= k T, with r
+        the delay scale at that step; until then the bound with t_N max r."""
+        t_n = self.shaper.duration * self._r if self.done else self.t_n_max
+        return self.duration - self.t_acc + t_n
 
     @property
     def ratio(self) -> float:

@@ -390,3 +390,38 @@ def test_schedule_from_modes_smooths_and_never_shrinks_the_delay():
     np.testing.assert_allclose(r, want, rtol=0, atol=1e-14)
     assert f_ref == pytest.approx(fit[-1] / np.sqrt(1 - 0.14**2), abs=1e-12)
     assert z_ref == pytest.approx(0.14, abs=1e-12)
+
+
+@pytest.mark.parametrize("ratios", [(0.8, 1.0, 1.3), (1.3, 1.0, 0.75)])
+@pytest.mark.parametrize("t_acc", [0.05, 0.45])
+def test_scheduled_delay_and_end_time_are_the_scheduled_ones(ratios, t_acc):
+    # the move ends when n h - t_N r_n >= k T: end_time = T - t_acc + t_N r at that step,
+    # not the unscaled T - t_acc + t_N of the fixed form (within one step of the done step)
+    prof = PROFILES[2]
+    base = zv(2.5, 0.14)
+    sched = TimeSchedule((0.0, 0.5, 1.0), ratios)
+    blk = ScheduledShaper(base, sched, H, t_acc, allow_delay=True)
+    blk.load(prof)
+    assert blk.end_time == pytest.approx(prof.duration - t_acc + base.duration * max(ratios))
+    _run(blk, prof)
+    r_end = blk.ratio
+    assert r_end == pytest.approx(ratios[-1], abs=1e-3)  # read at S_{n-1}, just short of 1
+    assert blk.end_time == pytest.approx(prof.duration - t_acc + base.duration * r_end, abs=1e-12)
+    assert abs(blk.n_done * H - blk.end_time) <= H
+    assert blk.delay == pytest.approx(max(0.0, base.duration * r_end - t_acc), abs=1e-12)
+
+
+@pytest.mark.parametrize("t_acc", [0.05, 0.45])
+def test_scheduled_clock_form_delay_and_end_time(t_acc):
+    # the clock form ends one step after the exact rule's end (docs/ztd-scheduled.md)
+    from zts_fmu.scheduling import ScheduledClockShaper
+
+    prof = PROFILES[2]
+    base = zv(2.5, 0.14)
+    blk = ScheduledClockShaper(base, TimeSchedule((0.0, 0.5, 1.0), (0.8, 1.0, 1.3)), H, t_acc,
+                               allow_delay=True)  # fmt: skip
+    _clock_run(blk, prof)
+    want = prof.duration - t_acc + base.duration * blk.ratio
+    assert blk.end_time == pytest.approx(want, abs=1e-12)
+    assert 0.0 <= blk.n_done * H - blk.end_time <= 2 * H
+    assert blk.delay == pytest.approx(max(0.0, want - prof.duration), abs=1e-12)
