@@ -599,7 +599,11 @@ class MapVariant(ZtdVariant):
         return getattr(d, self.design).duration
 
     def t_acc(
-        self, setup: Setup, shaper=None, profile: Profile | None = None, path: Path | None = None
+        self,
+        setup: Setup,
+        shaper: Shaper | None = None,
+        profile: Profile | None = None,
+        path: Path | None = None,
     ) -> TAcc:
         d = self._design(setup)
         if setup.t_acc != "auto":

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     import can
 
     from hil_mock.events import EventLog
+    from hil_mock.wire import InjectingBus
 
 __all__ = [
     "FAULT_KINDS",
@@ -241,7 +242,7 @@ class FaultInjector:
         self._logged = [0] * len(self.rules)
         self.events = events
         self.max_events_per_rule = max_events_per_rule
-        self._delayed: list[tuple[float, int, object]] = []
+        self._delayed: list[tuple[float, int, tuple[InjectingBus, can.Message]]] = []
         self._seq = 0
         self.counts = {k: 0 for k, v in FAULT_KINDS.items() if v.scope != "drive"}
         self._lock = threading.Lock()  # master and drives send from two threads in real time
@@ -303,15 +304,15 @@ class FaultInjector:
             return kind.action(), (rule.ms or 0.0) * 1e-3
         return "pass", 0.0
 
-    def hold(self, release_t: float, msg: can.Message) -> None:
-        """Keep a delayed frame until release_t [s]."""
+    def hold(self, release_t: float, msg: tuple[InjectingBus, can.Message]) -> None:
+        """Keep a delayed frame (with the bus it goes out on) until release_t [s]."""
         with self._lock:
             heapq.heappush(self._delayed, (release_t, self._seq, msg))
             self._seq += 1
 
-    def due(self, t: float) -> list:
+    def due(self, t: float) -> list[tuple[InjectingBus, can.Message]]:
         """The delayed frames whose release time is at or before t [s], oldest first."""
-        out = []
+        out: list[tuple[InjectingBus, can.Message]] = []
         with self._lock:
             while self._delayed and self._delayed[0][0] <= t + 1e-12:
                 out.append(heapq.heappop(self._delayed)[2])

@@ -40,12 +40,14 @@ import threading
 import time
 import uuid
 from array import array
+from collections.abc import Sequence
 from functools import partial
 from typing import Any, cast
 
 import can
 import canopen
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.busmodel import bus_load
 from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
@@ -123,7 +125,7 @@ class CanServoSystem:
         faults: str | list[FaultRule] | None = None,
         seed: int = 0,
         realtime: bool = False,
-        initial_positions=None,
+        initial_positions: Sequence[float] | None = None,
         servo_substeps: int = 4,
         heartbeat_ms: int = 100,
         auto_recover: bool = True,
@@ -436,14 +438,22 @@ class CanServoSystem:
         self._pump()
         self.injector.enabled = True
 
-    def set_actual(self, positions_rad, velocities_rad_s) -> None:
+    def set_actual(
+        self,
+        positions_rad: Sequence[float] | np.ndarray,
+        velocities_rad_s: Sequence[float] | np.ndarray,
+    ) -> None:
         """Feed the plant's joint positions [rad] and velocities [rad/s] to the encoders."""
         with self.rack_lock:
             for d, q, dq in zip(self.drives, positions_rad, velocities_rad_s, strict=True):
                 d.set_actual(q * COUNTS_PER_RAD, dq * COUNTS_PER_RAD)
 
     def cycle(
-        self, n: int, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+        self,
+        n: int,
+        targets_rad: ArrayLike | None = None,
+        velocities_rad_s: ArrayLike | None = None,
+        accelerations_rad_s2: ArrayLike | None = None,
     ) -> None:
         """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)
         and, with feedforward, joint velocities [rad/s] and accelerations [rad/s^2]."""
@@ -461,7 +471,10 @@ class CanServoSystem:
             self._auto = True
 
     def realtime_cycle(
-        self, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+        self,
+        targets_rad: ArrayLike | None = None,
+        velocities_rad_s: ArrayLike | None = None,
+        accelerations_rad_s2: ArrayLike | None = None,
     ) -> None:
         """Real time with the drives here: one cycle now, as ``cycle`` does it, on the wall
         clock (frames and ticks stamped with the time they happen)."""

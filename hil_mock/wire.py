@@ -38,13 +38,16 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import can
 from can.interfaces.virtual import VirtualBus
 
 from hil_mock.busmodel import frame_time
 from hil_mock.errors import CanConfigError
+
+if TYPE_CHECKING:
+    from hil_mock.faults import FaultInjector
 
 __all__ = [
     "FLAG_EXTENDED",
@@ -258,13 +261,13 @@ class InjectingBus:
     def __init__(
         self,
         bus: can.BusABC,
-        clock,
+        clock: Callable[[], float],
         log: FrameLog,
-        injector=None,
-        after_send=None,
+        injector: FaultInjector | None = None,
+        after_send: Callable[[], object] | None = None,
         sender: int | None = None,
         transmit: Callable[[InjectingBus, can.Message, float], None] | None = None,
-    ):
+    ) -> None:
         self.transmit = transmit
         self.bus = bus
         self.sender = sender
@@ -296,8 +299,8 @@ class InjectingBus:
             action, delay = self.injector.decide(t, msg.arbitration_id, self.sender)
         if action == "drop":
             pass
-        elif action == "delay":
-            self.injector.hold(t + delay, (self, _snapshot(msg)))
+        elif action == "delay":  # decided by the injector
+            cast("FaultInjector", self.injector).hold(t + delay, (self, _snapshot(msg)))
         elif action == "reorder" and self._held is None:
             self._held = _snapshot(msg)  # goes out right after the next frame from this sender
         else:
