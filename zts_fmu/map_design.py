@@ -16,7 +16,12 @@ else interpolated in S between the answered knots, provided at least half answer
   (docs/ztd-scheduled.md); where the other axes' TCP modes carry SECOND_SHARE or more of
   the followed one's weight at the end together (``secondary_mode``: a diagonal), times a ZV
   at their weighted mean mode (the amplitude weighting of
-  zts_fmu.identification.tcp_mode_design: a mode that moves the TCP is shaped).
+  zts_fmu.identification.tcp_mode_design: a mode that moves the TCP is shaped). Where the
+  robust shaper is shorter than that base's longest delay t_N max r, meets the target and
+  leaves V <= target at those other modes too, the scheduled design runs the robust shaper
+  under the constant schedule r = 1 instead (``scheduled_choice``); where the schedule is
+  constant anyway (the mode rises toward the end, or stays) the ZV is at the map's own
+  mode at the end, not its smoothed fit.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ if TYPE_CHECKING:
     from zts_fmu.paths import Path
 
 __all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
-           "secondary_mode", "SECOND_SHARE",
+           "secondary_mode", "scheduled_choice", "SECOND_SHARE",
            "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
@@ -58,11 +63,14 @@ class MapDesign:
     source : which mode was followed ("tcp_y (21/21 knots)", "joint_1 (...)")
     sigma, freq_hz, zeta : the mode at the knots along the path
     robust : Shaper, worst_residual : its largest V over the crossed modes
-    scheduled : Shaper (the base, at the end's mode), schedule : TimeSchedule
+    scheduled : Shaper (the base), schedule : TimeSchedule
     local : Shaper, the scheduled base held fixed (ZV at the path end's mode)
     nominal : Shaper, a fixed shaper for comparison (ZV at a reference position's mode,
         default ``local``)
     secondary : the other TCP modes the scheduled base shapes too (``secondary_mode``)
+    base : "followed" (``scheduled`` is the ZV at the end's mode, times following the mode)
+        or "robust" (``scheduled`` is ``robust``, ``schedule`` constant r = 1;
+        ``scheduled_choice``)
     """
 
     source: str
@@ -76,6 +84,7 @@ class MapDesign:
     local: Shaper | None = None
     nominal: Shaper | None = None
     secondary: dict | None = None
+    base: str = "followed"
 
     def __post_init__(self) -> None:
         if self.local is None:
@@ -96,7 +105,7 @@ class MapDesign:
             "robust": self.robust.to_dict() | {"worst_residual": self.worst_residual},
             "scheduled": self.scheduled.to_dict()
             | {"ratio_range": [min(self.schedule.ratio), max(self.schedule.ratio)],
-               "secondary": self.secondary},
+               "secondary": self.secondary, "base": self.base},
         }
 
 
@@ -261,12 +270,46 @@ def map_design(
     robust, worst = robust_shaper(f, z, target)
     schedule, f_ref, z_ref = schedule_from_modes(sig, f, z)
     local = zv(float(f[-1]), float(z[-1]))  # the map's own mode at the end, fixed
+    if min(schedule.ratio) == max(schedule.ratio) == 1.0:
+        # a constant schedule (the mode rises toward the end, or stays): the smoothing only
+        # serves the schedule's slope, so the base is ZV at the map's own end mode
+        f_ref, z_ref = float(f[-1]), float(z[-1])
     base = zv(f_ref, z_ref)
     second = secondary_mode(mode_map, path, source[4]) if source.startswith("tcp_") else None
     if second is not None:
         from zts_fmu.identification import shaper_product
 
         base = shaper_product([base, zv(second["freq_hz"], second["zeta"])])
+    choice = scheduled_choice(base, schedule, robust, worst, second, target)
+    if choice == "robust":
+        base, schedule = robust, TimeSchedule((0.0, 1.0), (1.0, 1.0))
     return MapDesign(source, sig, f, z, robust, worst, base, schedule, local, nominal,
-                     second)  # fmt: skip
+                     second, choice)  # fmt: skip
+
+
+def scheduled_choice(
+    base: Shaper, schedule: TimeSchedule, robust: Shaper, worst: float,
+    second: dict[str, Any] | None, target: float = DEFAULT_TARGET,
+) -> str:  # fmt: skip
+    """Which base the scheduled design runs (docs/ztd-scheduled.md, "The base"): "followed"
+    (the ZV at the end's mode, times following the mode) or "robust" (the robust shaper under
+    the constant schedule r = 1).
+
+    The followed base leaves no residual at the end's mode (where the residual vibration is
+    measured: r = 1 there) and follows the mode where it falls toward the end; the robust
+    one meets the target (V, paper eq. 7) at every crossed mode. At honoured limits without
+    headroom (t_acc about 0) a command ends its delay t_N max r after the planned move, so
+    of two that meet the target the shorter settles first. The robust base is taken only if
+    it is shorter than t_N max r, meets the target over the band and, where the followed
+    base shapes the other axes' modes too (``secondary_mode``), leaves V <= target at their
+    mode as well; a tie keeps "followed".
+    """
+    from zts_fmu.analysis import residual_vibration
+
+    if worst > target or robust.duration >= base.duration * schedule.max_ratio:
+        return "followed"
+    if second is not None and float(residual_vibration(robust, second["freq_hz"],
+                                                       second["zeta"])) > target:  # fmt: skip
+        return "followed"
+    return "robust"
 

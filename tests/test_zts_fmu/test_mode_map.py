@@ -205,6 +205,21 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     np.testing.assert_allclose(d.scheduled.times, want.times, atol=1e-12)
     np.testing.assert_allclose(d.scheduled.amplitudes, want.amplitudes, atol=1e-12)
     assert d.local.times.size == 2  # the fixed comparison stays ZV at the end's mode
+    assert d.base == "followed" and d.to_dict()["scheduled"]["base"] == "followed"
+    # a narrow band falling toward the end (2.025 -> 1.975 Hz along -y): the robust ZV
+    # meets 5 % over it and is shorter than the ZV at the end's (lowest) mode, so the
+    # scheduled design runs it under the constant schedule r = 1
+    narrow = LinePath(np.array([1.8, 0.05, 0.8]), np.array([1.8, -0.05, 0.8]), R)
+    d = map_design(back, narrow)
+    assert d.base == "robust" and d.worst_residual <= 0.05
+    assert d.robust.duration < d.local.duration
+    np.testing.assert_array_equal(d.scheduled.times, d.robust.times)
+    assert d.schedule.ratio == (1.0, 1.0)
+    # rising toward the end (1.975 -> 2.025 Hz): the schedule is constant and the base is
+    # the ZV at the map's own end mode, the shortest in the band
+    d = map_design(back, LinePath(narrow.pose(1.0)[0], narrow.pose(0.0)[0], R))
+    assert d.base == "followed" and set(d.schedule.ratio) == {1.0}
+    np.testing.assert_allclose(d.scheduled.times, zv(2.025, 0.15).times, atol=1e-12)
     # without amplitudes the direction alone decides: x
     plain = ModeMap(positions=mm.positions, q=mm.q, freq_hz=mm.freq_hz, zeta=mm.zeta,
                     freq_std_hz=mm.freq_std_hz, zeta_std=mm.zeta_std, box=list(box),
@@ -212,3 +227,33 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     assert path_band(plain, diag)[0].startswith("tcp_x")
     with pytest.raises(ModeMapError, match="no TCP vibration amplitudes"):
         plain.tcp_amplitude_at([1.8, 0.0, 0.8], "x")
+
+
+def test_scheduled_choice_takes_the_shorter_base_that_meets_the_target():
+    # zts_fmu.map_design.scheduled_choice: the robust base replaces the followed one only
+    # if it is shorter than t_N max r, meets the target and leaves V <= target at the
+    # secondary modes the followed base shapes
+    from zts_fmu.analysis import residual_vibration
+    from zts_fmu.design import zv, zvd
+    from zts_fmu.map_design import scheduled_choice
+    from zts_fmu.scheduling import TimeSchedule
+
+    flat = TimeSchedule((0.0, 1.0), (1.0, 1.0))
+    base, robust = zv(2.0, 0.15), zv(2.1, 0.15)  # robust 1/(2 fd): 4.8 % shorter
+    assert scheduled_choice(base, flat, robust, 0.03, None) == "robust"
+    assert scheduled_choice(base, flat, robust, 0.06, None) == "followed"  # misses 5 %
+    assert scheduled_choice(base, flat, zvd(2.1, 0.15), 0.01, None) == "followed"  # longer
+    assert scheduled_choice(base, flat, base, 0.0, None) == "followed"  # a tie keeps it
+    # the delay is t_N max r: a shorter base stretched by its schedule can lose
+    short = zv(2.2, 0.15)
+    assert scheduled_choice(short, flat, robust, 0.03, None) == "followed"
+    up = TimeSchedule((0.0, 1.0), (1.2, 1.0))
+    assert short.duration * 1.2 > robust.duration
+    assert scheduled_choice(short, up, robust, 0.03, None) == "robust"
+    # a secondary mode at 4 Hz: ZV at 2.1 Hz leaves most of it (V ~ 0.9), at 2.1 Hz none
+    far = {"freq_hz": 4.0, "zeta": 0.15}
+    assert float(residual_vibration(robust, 4.0, 0.15)) > 0.5
+    assert scheduled_choice(base, flat, robust, 0.03, far) == "followed"
+    near = {"freq_hz": 2.1, "zeta": 0.15}
+    assert float(residual_vibration(robust, 2.1, 0.15)) < 1e-12
+    assert scheduled_choice(base, flat, robust, 0.03, near) == "robust"
