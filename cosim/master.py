@@ -164,6 +164,21 @@ def _terminate_reason(terminating, n: int, h: float, *, early: bool) -> str:
     return "; ".join(parts) + "; " + where
 
 
+Sink = Callable[[int, dict[str, np.ndarray]], None]
+"""Where ``Master.loop`` hands the recorded rows: sink(row0, {signal: rows})."""
+
+
+class _SinkFailed(Exception):
+    """The sink raised (its error is the cause): not a block's failure."""
+
+
+def _hand_over(sink: Sink, row0: int, signals: dict[str, np.ndarray], m: int) -> None:
+    try:
+        sink(row0, {k: v[:m] for k, v in signals.items()})
+    except Exception as exc:
+        raise _SinkFailed() from exc
+
+
 @dataclass
 class _Plan:
     """What ``Master.compile`` builds once and ``Master.loop`` runs."""
@@ -458,10 +473,18 @@ class Master:
         *,
         progress: Callable[[int, int], None] | None = None,
         progress_every: int = 0,
+        sink: Sink | None = None,
+        sink_rows: int = 4096,
     ) -> RunResult:
         """Compile, reset every block and run n_steps steps (``compile`` then ``loop``)."""
         self.compile()
-        return self.loop(n_steps, progress=progress, progress_every=progress_every)
+        return self.loop(
+            n_steps,
+            progress=progress,
+            progress_every=progress_every,
+            sink=sink,
+            sink_rows=sink_rows,
+        )
 
     def loop(
         self,
@@ -469,6 +492,8 @@ class Master:
         *,
         progress: Callable[[int, int], None] | None = None,
         progress_every: int = 0,
+        sink: Sink | None = None,
+        sink_rows: int = 4096,
     ) -> RunResult:
         """Reset every block and run n_steps steps of the compiled plan; rows at t_0 .. t_N.
 
@@ -476,6 +501,11 @@ class Master:
         ----------
         n_steps : int >= 0, number of steps; N + 1 rows are recorded
         progress : callable(n, n_steps) or None, called every ``progress_every`` steps
+        sink : callable(row0, {signal: rows}) or None: the recorded rows are handed to it
+            ``sink_rows`` at a time (views, valid during the call; the rest when the run
+            ends, also after a block failure) and not kept, so memory does not grow with
+            the run; ``RunResult.signals`` is then empty. An error of the sink ends the
+            run and is raised as it is.
 
         Returns
         -------
@@ -494,6 +524,11 @@ class Master:
         n_steps = int(n_steps)
         h = self.h
         rows = n_steps + 1
+        if sink is not None:
+            if isinstance(sink_rows, bool) or not isinstance(sink_rows, int) or sink_rows < 1:
+                raise WiringError(f"sink_rows = {sink_rows!r}: it must be an integer >= 1")
+            rows = min(rows, sink_rows)  # one block of rows, handed over when full
+        base = 0  # the step of the buffer's first row
         signals: dict[str, np.ndarray] = {}
         rec: list[tuple[np.ndarray, np.ndarray]] = []  # (record array, source port)
         for sig, src in p.sources:
@@ -528,9 +563,13 @@ class Master:
                     for compute, current in evals:  # noqa: B007 - read on error
                         if not _stopped(current, terminating):
                             compute(n)
+                row = n - base
                 for arr, src in rec:
-                    arr[n] = src
+                    arr[row] = src
                 last_row = n
+                if sink is not None and row == rows - 1:
+                    _hand_over(sink, base, signals, rows)
+                    base += rows
                 if terminating:
                     break
                 if n == n_steps:
@@ -563,6 +602,8 @@ class Master:
                     stop_reason = _terminate_reason(terminating, n, h, early=False)
                 if progress is not None and progress_every and n % progress_every == 0:
                     progress(n, n_steps)
+        except _SinkFailed as exc:
+            raise exc.__cause__ from None  # type: ignore[misc]
         except BlockFailure as exc:
             error = exc
         except ZtsError as exc:
@@ -577,6 +618,13 @@ class Master:
         elif terminating:
             log.info("%s", stop_reason)
         kept = last_row + 1  # rows recorded before a failure stay valid
+        if sink is not None:
+            if kept > base:
+                try:
+                    _hand_over(sink, base, signals, kept - base)
+                except _SinkFailed as exc:
+                    raise exc.__cause__ from None  # type: ignore[misc]
+            signals = {}
         t = np.arange(kept) * h
         return RunResult(
             t=t,

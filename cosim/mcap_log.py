@@ -666,15 +666,17 @@ def write_run_log(
     ) as rl:
         rl.robot_description(urdf)
         for name, r in runs.items():
-            t_all = r.t[sel]
-            # Rows in blocks: each block's messages are built, written and freed before
-            # the next, so memory does not grow with the run's length (same messages).
-            for b in range(0, t_all.size, LOG_BLOCK_ROWS):
-                blk = slice(b, b + LOG_BLOCK_ROWS)
-                t = t_all[blk]
-                q_link = np.asarray(r.q_link)[sel][blk]
-                q_cmd = np.asarray(r.q_cmd)[sel][blk]
-                qd_link = np.asarray(r.qd_link)[sel][blk]
+            trace = r.trace
+            t_all = trace.times()[sel]
+            cols = ["q_link", "q_cmd", "qd_link", "p_meas", *(c for c in ("s", "sd") if c in trace)]
+            # Rows in blocks read from the trace: each block's messages are built, written
+            # and freed before the next, so memory does not grow with the run's length.
+            starts = range(0, t_all.size, LOG_BLOCK_ROWS)
+            blocks = trace.blocks(cols, rows=LOG_BLOCK_ROWS * every)
+            for b, (_lo, _hi, raw) in zip(starts, blocks, strict=True):
+                t = t_all[b : b + LOG_BLOCK_ROWS]
+                rows = {k: v[::every] for k, v in raw.items()}
+                q_link, q_cmd, qd_link = rows["q_link"], rows["q_cmd"], rows["qd_link"]
                 rl.joint_states(f"/{name}/joint_setpoints", t, JOINT_NAMES, q_cmd)
                 rl.joint_states(f"/{name}/joint_states", t, JOINT_NAMES, q_link, velocity=qd_link)
                 links, world = urdf_frames(urdf, JOINT_NAMES, q_link, prefix=f"{name}/")
@@ -685,23 +687,22 @@ def write_run_log(
                     np.tile([0.0, 0.0, 0.0, 1.0], (t.size, 1)),
                 )
                 # the measured TCP: the tracker's position, the orientation of the link angles
-                p_tcp = np.asarray(r.p_meas)[sel][blk]
-                tcp = ("base_link", f"tcp/{name}", p_tcp, world["tcp"][1].as_quat())
+                tcp = ("base_link", f"tcp/{name}", rows["p_meas"], world["tcp"][1].as_quat())
                 rl.frame_transforms(f"/{name}/tcp", t, [tcp])
                 rl.frame_transforms(f"/{name}/links", t, [root, *links])
                 _links, world_set = urdf_frames(urdf, JOINT_NAMES, q_cmd)
                 p_set, r_set = world_set["tcp"]
                 rl.poses(f"/{name}/tcp_setpoint", t, "base_link", p_set, r_set.as_quat())
-                if r.s is not None:
-                    setpoint = {"s": r.s[sel][blk], "sd": r.sd[sel][blk]}
+                if "s" in rows:
+                    setpoint = {"s": rows["s"][:, 0], "sd": rows["sd"][:, 0]}
                     rl.scalars(f"/{name}/setpoint", t, setpoint)
             for ev in r.events:
                 rl.log(ev["t"], ev["level"], ev["message"], name=f"{name}/{ev['block']}")
             rl.log(r.metrics["move_end_s"], "info", f"{name}: move end", name=name)
             if r.metrics["settle_s"] is not None:
                 rl.log(r.metrics["settle_s"], "info", f"{name}: settled within 1 mm", name=name)
-            if r.can_frames:
-                rl.can_frames(f"/{name}/can", r.can_frames)
+            for frames in trace.frame_blocks():  # a long CAN run: never all at once
+                rl.can_frames(f"/{name}/can", frames)
             rl.metrics(name, r.metrics)
         for name, pr in (programs or {}).items():
             t = pr["t"][sel]

@@ -17,6 +17,7 @@ Lengths are in mm and times in s; a variant's label names what the figure shows 
 
 from __future__ import annotations
 
+import gc
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -139,6 +140,7 @@ def write_figures(
         fig.tight_layout()
         fig.savefig(os.path.join(out_dir, name), dpi=110)
         plt.close(fig)
+        gc.collect()  # a closed figure's arrays go now, not at some later collection
         written.append(name)
 
     # Fig. 1: the commanded paths

@@ -17,6 +17,7 @@ Every variant is measured the same way (cosim.metrics) on the tracker's TCP trac
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 import time
 
@@ -26,6 +27,7 @@ from cosim.runlog import write_mcap
 from cosim.scenario import Scenario
 from cosim.schedule import design_for, execute, progress, workers_for
 from cosim.setup import Setup, build_setup
+from cosim.traces import release_memory, trace_folder
 from cosim.variants import T_ACC_MARGIN_S, VARIANTS, VariantError, ztd_t_acc
 from cosim.wiring import VariantRun, run_program_variant, run_variant
 
@@ -89,7 +91,22 @@ def run_scenario(
         quiet,
     )
     prog_names = list(sc["program.variants"]) if program and sc["program.run"] else []
-    runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet)
+    # the recorded traces go to files while the variants run (cosim.traces): memory stays
+    # flat however long the run; the folder goes when the run folder is written (or not)
+    traces = trace_folder()
+    try:
+        runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
+        return _write_run(
+            sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
+        )
+    finally:
+        shutil.rmtree(traces, ignore_errors=True)
+
+
+def _write_run(
+    sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
+) -> dict:
+    """The run folder: MCAP log and figures first, summary.json last (run_scenario)."""
     out = None
     if out_dir is not None or plots or mcap:
         out = (
@@ -110,6 +127,7 @@ def run_scenario(
             mpath = os.path.join(out, "run.mcap")
             summary["log"] = write_mcap(mpath, sc, runs, summary, programs, started_ns)
             summary["mcap"] = os.path.abspath(mpath)
+            release_memory()  # the log's freed objects, before the figures need room
         if out is not None and plots:
             from cosim.plots import write_figures
 
@@ -151,13 +169,17 @@ def nominal_designs(sc: Scenario, variants) -> dict:
     needs = {VARIANTS[n].needs_design for n in variants} - {None}
     if not needs:
         return {}
-    runs = {"unshaped": run_variant(setup, "unshaped")}
-    out = {}
-    for name in variants:
-        need = VARIANTS[name].needs_design
-        if need is not None and need not in out:
-            out[need] = design_for(setup, name, runs)
-    return out
+    traces = trace_folder()
+    try:
+        runs = {"unshaped": run_variant(setup, "unshaped", trace_dir=traces)}
+        out = {}
+        for name in variants:
+            need = VARIANTS[name].needs_design
+            if need is not None and need not in out:
+                out[need] = design_for(setup, name, runs)
+        return out
+    finally:
+        shutil.rmtree(traces, ignore_errors=True)
 
 
 def sweep_job(
@@ -174,13 +196,17 @@ def sweep_job(
     need = list(variants)
     if designs is None and any(VARIANTS[n].needs_design for n in need) and "unshaped" not in need:
         need.insert(0, "unshaped")
-    for name in need:
-        want = VARIANTS[name].needs_design
-        if designs is not None and want is not None:
-            design = designs[want]
-        else:
-            design = design_for(setup, name, runs)
-        runs[name] = run_variant(setup, name, design)
+    traces = trace_folder()  # a long point's traces on disk, as zts run does
+    try:
+        for name in need:
+            want = VARIANTS[name].needs_design
+            if designs is not None and want is not None:
+                design = designs[want]
+            else:
+                design = design_for(setup, name, runs)
+            runs[name] = run_variant(setup, name, design, trace_dir=traces)
+    finally:
+        shutil.rmtree(traces, ignore_errors=True)
     for name in variants:
         for k, v in runs[name].metrics.items():
             out[f"{name}.{k}"] = v

@@ -18,6 +18,7 @@ from cosim.variants import VARIANTS, VariantError
 __all__ = ["execute", "workers_for", "design_for", "progress"]
 
 _FORKED_SETUP = None  # the set-up a forked worker inherits
+_TRACE_DIR: str | None = None  # where a forked worker streams its variants' traces
 
 
 def progress(msg: str, quiet: bool) -> None:
@@ -62,7 +63,7 @@ def _task(kind: str, names: list[str], design=None) -> list[tuple]:
         t0 = time.perf_counter()
         r: Any  # a VariantRun, or a program's result dict
         if kind == "variant":
-            r = run_variant(setup, name, design)
+            r = run_variant(setup, name, design, trace_dir=_TRACE_DIR)
         else:
             r = run_program_variant(setup, name, design)
         out.append((kind, name, r, time.perf_counter() - t0))
@@ -88,9 +89,13 @@ def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool)
         )
 
 
-def execute(setup, names, prog_names, workers: int, quiet: bool):
-    """Run the variants and program variants; returns (runs, programs) keyed by name."""
-    global _FORKED_SETUP
+def execute(setup, names, prog_names, workers: int, quiet: bool, trace_dir: str | None = None):
+    """Run the variants and program variants; returns (runs, programs) keyed by name.
+
+    With ``trace_dir`` every variant streams its traces to a folder in it (cosim.traces),
+    in this process or a worker; the caller removes ``trace_dir``.
+    """
+    global _FORKED_SETUP, _TRACE_DIR
     from cosim.wiring import run_program_variant, run_variant
 
     designed = {n for n in (*names, *prog_names) if VARIANTS[n].needs_design}
@@ -114,7 +119,9 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
     if workers <= 1 or total <= 1:  # one task: no fork, no copy of its records back
         for name in order:
             t0 = time.perf_counter()
-            r: Any = run_variant(setup, name, design_for(setup, name, runs))
+            r: Any = run_variant(
+                setup, name, design_for(setup, name, runs), trace_dir=trace_dir
+            )
             keep("variant", name, r, time.perf_counter() - t0)
         for name in prog_names:
             t0 = time.perf_counter()
@@ -127,7 +134,7 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
 
     from cosim.interrupts import worker_pool
 
-    _FORKED_SETUP = setup
+    _FORKED_SETUP, _TRACE_DIR = setup, trace_dir
     first = [["unshaped"]] if "unshaped" in order else []
     # variants on the offline baselines share one task: one baseline computation
     pairs = [n for n in order if VARIANTS[n].uses_baseline]
@@ -157,5 +164,6 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
                             }
                             later = []
     finally:
-        _FORKED_SETUP = None
-    return runs, programs
+        _FORKED_SETUP = _TRACE_DIR = None
+    # in the serial order, not the order the workers finished in: the log is the same
+    return {n: runs[n] for n in order}, {n: programs[n] for n in prog_names}

@@ -8,6 +8,7 @@ Every variant is measured the same way (cosim.metrics) on the tracker's TCP trac
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,27 +28,87 @@ __all__ = [
 PROGRAM_TAIL_S = 1.0  # record kept after the last move of a program [s]
 
 
+# a variant's trace columns by the names the run reads them by
+_COLUMNS = {
+    "command.q_ref": "q_cmd",
+    "command.v_ff": "v_ff",
+    "command.a_ff": "a_ff",
+    "tracker.p": "p_meas",
+    "tracker.p_true": "p_true",
+    "source.s": "s",
+    "source.s_dot": "sd",
+    "source.s_ddot": "sdd",
+}
+
+
 @dataclass
 class VariantRun:
-    """One variant's recorded run and its metrics."""
+    """One variant's recorded run and its metrics.
+
+    The recorded traces are in ``trace`` (cosim.traces: in memory, or on disk for a run
+    that streams them); the attributes t, q_cmd, p_cmd, p_meas, p_true, q_link, qd_link,
+    s, sd and can_frames read them whole (a disk trace reads its files at each access:
+    long runs read by blocks, ``trace.blocks``).
+    """
 
     name: str
-    t: np.ndarray
-    q_cmd: np.ndarray
-    p_cmd: np.ndarray
-    p_meas: np.ndarray
-    p_true: np.ndarray
-    q_link: np.ndarray
-    qd_link: np.ndarray
-    s: np.ndarray | None
-    sd: np.ndarray | None
+    trace: Any  # cosim.traces.Trace or MemoryTrace
     metrics: dict
     order: list[str]
     events: list
     wall_s: float
     shaper: dict | None = None
-    can_frames: list | None = None  # (t, id, flags, dlc, data) of the run with CAN on
     limits: dict | None = None  # zts_fmu.limits.LimitReport.to_dict() of the command
+
+    @property
+    def t(self) -> np.ndarray:
+        """Times t_n [s] of the rows."""
+        return self.trace.times()
+
+    @property
+    def q_cmd(self) -> np.ndarray:
+        """Joint command (m, nq) [rad]."""
+        return self.trace.column("q_cmd")
+
+    @property
+    def p_cmd(self) -> np.ndarray:
+        """Commanded TCP (m, 3) [m]: forward kinematics of the joint command."""
+        return self.trace.column("p_cmd")
+
+    @property
+    def p_meas(self) -> np.ndarray:
+        """Measured TCP (m, 3) [m], the tracker's with its noise."""
+        return self.trace.column("p_meas")
+
+    @property
+    def p_true(self) -> np.ndarray:
+        """True TCP (m, 3) [m] of the link angles."""
+        return self.trace.column("p_true")
+
+    @property
+    def q_link(self) -> np.ndarray:
+        """Link angles (m, nq) [rad]."""
+        return self.trace.column("q_link")
+
+    @property
+    def qd_link(self) -> np.ndarray:
+        """Link velocities (m, nq) [rad/s]."""
+        return self.trace.column("qd_link")
+
+    @property
+    def s(self) -> np.ndarray | None:
+        """Arc-length setpoint (m,) (None for a variant without one)."""
+        return self.trace.column("s")[:, 0] if "s" in self.trace else None
+
+    @property
+    def sd(self) -> np.ndarray | None:
+        """Its rate dS/dt (m,) [1/s] (None for a variant without one)."""
+        return self.trace.column("sd")[:, 0] if "sd" in self.trace else None
+
+    @property
+    def can_frames(self) -> list | None:
+        """(t, id, flags, dlc, data) of every frame of a run with CAN on, else None."""
+        return self.trace.frame_list() if self.trace.has_frames else None
 
 
 def command_limits(setup, q, qd, qdd, *, s_dot=None, s_ddot=None, length=None, tcp=None):
@@ -88,8 +149,12 @@ def limit_metrics(rep) -> dict:
     }
 
 
-def fk_rows(kin, q: np.ndarray) -> np.ndarray:
-    """TCP positions of joint rows; a row equal to the one before reuses its position."""
+def fk_rows(kin, q: np.ndarray, before: tuple | None = None) -> np.ndarray:
+    """TCP positions of joint rows; a row equal to the one before reuses its position.
+
+    ``before`` = (joint row, TCP position) of the row just before q's first, for a trace
+    read in blocks (the rows come out as if read whole).
+    """
     out = np.empty((q.shape[0], 3))
     same = np.zeros(q.shape[0], dtype=bool)
     same[1:] = np.all(q[1:] == q[:-1], axis=1)  # a command at rest repeats its row
@@ -97,9 +162,89 @@ def fk_rows(kin, q: np.ndarray) -> np.ndarray:
     for i in range(q.shape[0]):
         if same[i]:
             out[i] = out[i - 1]
+        elif i == 0 and before is not None and np.all(q[0] == before[0]):
+            out[0] = before[1]
         else:
             position(q[i], out[i])
     return out
+
+
+def _fk_blocks(kin, trace):
+    """fk_rows of the joint command, block by block (a trace on disk is never read whole)."""
+    before = None
+    for _lo, _hi, b in trace.blocks(["q_cmd"]):
+        q = b["q_cmd"]
+        p = fk_rows(kin, q, before)
+        before = (q[-1].copy(), p[-1].copy())
+        yield p
+
+
+def _streamed_limits(setup, trace):
+    """command_limits over a trace read in blocks: the same report, bit for bit.
+
+    Every figure of the report is a peak |x| (zts_fmu.limits.command_report), and the peak
+    of the blocks' peaks is the peak; each block's values are those of the whole (torques
+    row by row, the arc-length rates row by row, the TCP's central differences with two
+    rows of the neighbours, the threshold of "moving" from a first pass over the speeds).
+    """
+    from zts_fmu.limits import LIMIT_RTOL, SAMPLED_RTOL, command_report
+
+    def peak(x):
+        return np.abs(x).max(axis=0)
+
+    acc: dict[str, list] = {k: [] for k in ("v", "a", "qd", "qdd", "tau")}
+    base = ["q_cmd", "v_ff", "a_ff"]
+    if "sd" in trace:
+        length = setup.path.length
+        for _lo, _hi, b in trace.blocks([*base, "sd", "sdd"]):
+            q, qd, qdd = b["q_cmd"], b["v_ff"], b["a_ff"]
+            tau = np.asarray(setup.inverse_dynamics(q, qd, qdd), dtype=float)
+            acc["v"].append(peak(length * np.abs(b["sd"][:, 0])))
+            acc["a"].append(peak(length * np.abs(b["sdd"][:, 0])))
+            acc["qd"].append(peak(qd))
+            acc["qdd"].append(peak(qdd))
+            acc["tau"].append(peak(tau))
+        rtol = LIMIT_RTOL
+    else:  # zts_fmu.limits.joint_command_report with tcp = the commanded TCP
+        h = setup.h
+        if trace.rows < 2:
+            raise VariantError(f"a command of {trace.rows} rows has no rates to check")
+
+        def tcp_rates(lo, hi, p):
+            a = max(0, lo - 2)
+            vel = np.gradient(p, h, axis=0)
+            accel = np.gradient(vel, h, axis=0)
+            own = slice(lo - a, hi - a)
+            return vel[own], accel[own]
+
+        v_max = 0.0
+        for lo, hi, b in trace.blocks(["p_cmd"], halo=2):
+            vel, _ = tcp_rates(lo, hi, b["p_cmd"])
+            v_max = max(v_max, float(np.linalg.norm(vel, axis=1).max()))
+        for lo, hi, b in trace.blocks([*base, "p_cmd"], halo=2):
+            own = slice(lo - max(0, lo - 2), hi - max(0, lo - 2))
+            q, qd, qdd = b["q_cmd"][own], b["v_ff"][own], b["a_ff"][own]
+            vel, accel = tcp_rates(lo, hi, b["p_cmd"])
+            v = np.linalg.norm(vel, axis=1)
+            moving = v > 1e-9 * max(v_max, 1e-300)
+            a_t = np.linalg.norm(accel, axis=1)
+            a_t[moving] = np.einsum("ij,ij->i", accel[moving], vel[moving]) / v[moving]
+            tau = np.asarray(setup.inverse_dynamics(q, qd, qdd), dtype=float)
+            acc["v"].append(peak(v))
+            acc["a"].append(peak(a_t))
+            acc["qd"].append(peak(qd))
+            acc["qdd"].append(peak(qdd))
+            acc["tau"].append(peak(tau))
+        rtol = SAMPLED_RTOL
+    return command_report(
+        setup.limits,
+        path_speed=np.array(acc["v"]),
+        path_acc=np.array(acc["a"]),
+        qd=np.array(acc["qd"]),
+        qdd=np.array(acc["qdd"]),
+        tau=np.array(acc["tau"]),
+        rtol=rtol,
+    )
 
 
 def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
@@ -150,7 +295,9 @@ def wire(setup, name: str, design=None, scheme: str = "gauss-seidel"):
     m = Master(setup.h, scheme=scheme)
     cmd = v.add_source(setup, m, design, scheme)
     q_link, qd_link = _plant_and_sensors(setup, m, cmd)
-    m.record(cmd.q_ref, cmd.position, "tracker.p", "tracker.p_true", q_link)
+    # cmd.position (the IK's TCP) is not recorded: nothing reads it, the FK of q_ref is
+    # the commanded TCP the metrics use
+    m.record(cmd.q_ref, "tracker.p", "tracker.p_true", q_link)
     m.record(qd_link)  # link velocities, for the log
     m.record(*(s for s in (cmd.v_ff, cmd.a_ff) if s is not None))  # rates, for the limits
     return m, v.shaper(setup, design), q_link, qd_link
@@ -163,66 +310,94 @@ def _close_all(m) -> None:
             close()
 
 
-def run_variant(setup, name: str, design=None, *, scheme: str = "gauss-seidel") -> VariantRun:
+def run_variant(
+    setup, name: str, design=None, *, scheme: str = "gauss-seidel", trace_dir: str | None = None
+) -> VariantRun:
     """Run one variant's co-simulation and measure it.
 
     ``design`` is the run-time shaper a variant with ``needs_design`` applies (cosim.designs).
+    With ``trace_dir`` the recorded rows (and CAN frames) are streamed to a new folder in it
+    while the run goes (cosim.traces) and the metrics read them back in blocks: memory does
+    not grow with the run's length; the caller removes the folder (``run.trace.remove()``).
+    Without it the traces stay in memory. The metrics are the same either way.
 
     Raises
     ------
     VariantError
         The co-simulation stopped (naming the block and time) or the variant is unknown.
     """
-    from cosim.metrics import move_metrics
-    from zts_fmu.paths import path_deviation
+    from cosim import traces
+    from cosim.traces import MemoryTrace, Trace, TraceWriter
 
     m, used, q_link, qd_link = wire(setup, name, design, scheme)
+    rename = {**_COLUMNS, q_link: "q_link", qd_link: "qd_link"}
+    can = m.blocks.get("can")
+    writer = None if trace_dir is None else TraceWriter(trace_dir, name, setup.h, rename)
+    sink = None
+    if writer is not None:
+
+        def sink(row0, arrays):
+            writer.write(row0, arrays)
+            if can is not None:  # the frames so far, then forgotten by the block
+                writer.write_frames(can.drain_frames())
+
     frames = None
     try:
-        res = m.run(setup.n_steps)
-        if "can" in m.blocks:
-            frames = m.blocks["can"].frame_log()  # every variant's setpoints on the wire
-    finally:
-        _close_all(m)
-    if not res.ok:
-        raise VariantError(f"variant {name!r}: {res.error}")
-    q_cmd = res["command.q_ref"]
-    # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
-    p_fk = fk_rows(setup.kinematics, q_cmd)
-    dev = path_deviation(setup.path, p_fk).position
-    metrics = move_metrics(res.t, res["tracker.p"], p_fk, dev, p_true=res["tracker.p_true"])
-    s_dot = res.signals.get("source.s_dot")
-    rep = command_limits(
-        setup,
-        q_cmd,
-        res["command.v_ff"],
-        res["command.a_ff"],
-        s_dot=None if s_dot is None else s_dot[:, 0],
-        s_ddot=None if s_dot is None else res["source.s_ddot"][:, 0],
-        length=setup.path.length,
-        tcp=p_fk,
-    )
-    metrics.update(limit_metrics(rep))
-    metrics.update(variant(name).run_metrics(setup, design))
+        try:
+            res = m.run(setup.n_steps, sink=sink, sink_rows=traces.BLOCK_ROWS)
+            if can is not None:  # every variant's setpoints on the wire
+                if writer is not None:
+                    writer.write_frames(can.drain_frames())
+                else:
+                    frames = can.frame_log()
+        finally:
+            _close_all(m)
+        if not res.ok:
+            raise VariantError(f"variant {name!r}: {res.error}")
+        trace: Trace | MemoryTrace
+        if writer is not None:
+            trace = writer.finish(res.t.size)
+        else:
+            sig = {rename.get(k, k): v for k, v in res.signals.items()}
+            trace = MemoryTrace(sig, res.t.size, setup.h, frames)
+    except BaseException:
+        if writer is not None:
+            writer.abandon()
+        raise
+    try:
+        metrics, rep = _measure(setup, name, design, trace)
+    except BaseException:
+        trace.remove()
+        raise
     return VariantRun(
         name=name,
-        t=res.t,
-        q_cmd=q_cmd,
-        p_cmd=p_fk,
-        p_meas=res["tracker.p"],
-        p_true=res["tracker.p_true"],
-        q_link=res[q_link],
-        qd_link=res[qd_link],
-        s=res.signals["source.s"][:, 0] if "source.s" in res.signals else None,
-        sd=res.signals["source.s_dot"][:, 0] if "source.s_dot" in res.signals else None,
+        trace=trace,
         metrics=metrics,
         order=res.order,
         events=[e.__dict__ for e in res.events],
         wall_s=res.wall_s,
         shaper=None if used is None else used.to_dict(),
-        can_frames=frames,
         limits=rep.to_dict(),
     )
+
+
+def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:
+    """A variant's metrics from its trace (cosim.metrics, limits): (metrics, LimitReport)."""
+    from cosim.metrics import move_metrics
+    from zts_fmu.paths import path_deviation
+
+    # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
+    trace.add_column("p_cmd", _fk_blocks(setup.kinematics, trace))
+    p_fk = trace.column("p_cmd")
+    dev = path_deviation(setup.path, p_fk).position
+    metrics = move_metrics(
+        trace.times(), trace.column("p_meas"), p_fk, dev, p_true=trace.column("p_true")
+    )
+    del p_fk
+    rep = _streamed_limits(setup, trace)
+    metrics.update(limit_metrics(rep))
+    metrics.update(variant(name).run_metrics(setup, design))
+    return metrics, rep
 
 
 def run_program_variant(setup, name: str, design=None) -> dict:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
 
 import jsonschema
 import numpy as np
@@ -285,16 +284,25 @@ def test_log_rate_decimation_and_scenario_key():
 
 
 def fake_run(name, n, h, q0):
+    from cosim.traces import MemoryTrace
+    from cosim.wiring import VariantRun
+
     t = np.arange(n) * h
     q = q0 + np.outer(np.sin(t), [0.1, 0.05, 0.05, 0.0, 0.1, 0.0])
     p = np.c_[np.full(n, 1.8), t, np.full(n, 0.8)]
     metrics = {"move_end_s": 0.05, "settle_s": 0.08}
-    return SimpleNamespace(
-        name=name, t=t, q_cmd=q, q_link=q + 1e-3, qd_link=np.gradient(q, h, axis=0),
-        p_cmd=p, p_meas=p, s=t / t[-1], sd=np.full(n, 1 / t[-1]), metrics=metrics,
+    cols = {
+        "q_cmd": q, "q_link": q + 1e-3, "qd_link": np.gradient(q, h, axis=0), "p_cmd": p,
+        "p_meas": p, "s": (t / t[-1])[:, None], "sd": np.full((n, 1), 1 / t[-1]),
+    }  # fmt: skip
+    return VariantRun(
+        name=name,
+        trace=MemoryTrace(cols, n, h),
+        metrics=metrics,
+        order=[],
         events=[{"t": 0.01, "level": "warning", "message": "x", "block": "plant"}],
-        can_frames=None,
-    )  # fmt: skip
+        wall_s=0.0,
+    )
 
 
 @pytest.mark.parametrize(("rate", "every"), [(100.0, 10), ("full", 1)])
