@@ -14,16 +14,17 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["MAX_RUN_STEPS", "MAX_CAN_RUN_STEPS", "run_size_problem"]
+__all__ = ["MAX_RUN_STEPS", "run_size_problem"]
 
 MAX_RUN_STEPS = 1_000_000
-"""Most steps of one variant (1000 s at 1 ms). Measured: a variant holds about 0.35 kB a
-step (600 s of the ztd variant alone, no CAN, peaked at 326 MB resident)."""
-
-MAX_CAN_RUN_STEPS = 60_000
-"""Most steps of a run with CAN drives (60 s at 1 ms): every frame of a variant is kept
-until it ends (measured about 6 kB a step with 6 axes at one SYNC a step: the ztd variant
-alone peaked at 177 MB for 5 s and 264 MB for 20 s; about 0.5 GB at this bound)."""
+"""Most steps of one variant (1000 s at 1 ms), with or without CAN. A run streams its
+recorded traces and CAN frames to files while it goes (cosim.traces) and reads them back
+in blocks, so its memory hardly grows with its length (measured, the ztd variant alone
+with the figures: under 300 MB at 600 s without CAN; benchmarks/bench_memory.py); what
+grows is on disk: about 0.3 kB a step of trace files per variant while it runs (and 0.5
+kB a step of frames with CAN at one SYNC a step, 6 axes), and the MCAP log (about 0.6 MB
+per simulated second per variant with CAN). The bound keeps those and the run's time
+within reason; it also keeps the shaped profiles' tables, which are held in memory."""
 
 
 def _steps(seconds: float, h: float) -> float:
@@ -70,12 +71,6 @@ def run_size_problem(vals: Mapping[str, Mapping[str, Any]]) -> str | None:
     n = _steps(vals["scenario"]["duration"], h)
     if n > MAX_RUN_STEPS:
         return f"scenario.duration = {vals['scenario']['duration']!r} s is {n:.3g} steps, {limit}"
-    if vals["can"]["enabled"] and n > MAX_CAN_RUN_STEPS:
-        return (
-            f"scenario.duration = {vals['scenario']['duration']!r} s with can.enabled is "
-            f"{n:.3g} steps, more than {MAX_CAN_RUN_STEPS} (a CAN run keeps every frame, "
-            "about 6 kB a step: split the run or turn CAN off)"
-        )
     t_n = _shaper_time_lower_bound(vals["shaper"])
     if _steps(t_n, h) > MAX_RUN_STEPS:
         key = "shaper.band" if vals["shaper"]["kind"] == "si" else "shaper.freq"

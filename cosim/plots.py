@@ -17,13 +17,13 @@ Lengths are in mm and times in s; a variant's label names what the figure shows 
 
 from __future__ import annotations
 
-import gc
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from cosim.traces import release_memory
 from cosim.variants import VARIANTS
 
 __all__ = ["write_figures", "FIGURES", "ALL_FIGURES"]
@@ -140,7 +140,7 @@ def write_figures(
         fig.tight_layout()
         fig.savefig(os.path.join(out_dir, name), dpi=110)
         plt.close(fig)
-        gc.collect()  # a closed figure's arrays go now, not at some later collection
+        release_memory()  # a long run's figure frees tens of MB: give them back now
         written.append(name)
 
     # Fig. 1: the commanded paths
@@ -216,6 +216,7 @@ def write_figures(
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
     save(fig, "fig10_motion.png")
+    del axes, rows  # they hold fig10's axes and its lines (tens of MB for a long run)
 
     # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
     # approach from far away, hundreds of mm in y, would flatten the residual vibration)

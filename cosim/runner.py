@@ -96,6 +96,7 @@ def run_scenario(
     traces = trace_folder()
     try:
         runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
+        release_memory()  # what the metrics freed
         return _write_run(
             sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
         )

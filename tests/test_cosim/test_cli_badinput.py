@@ -331,16 +331,16 @@ def test_the_largest_run_that_fits_is_accepted():
     assert sc.n_steps == MAX_RUN_STEPS
 
 
-def test_a_long_run_with_can_is_refused_before_it_starts(tmp_path, capsys):
-    from cosim.bounds import MAX_CAN_RUN_STEPS
-
-    scen = tmp_path / "can.toml"
-    scen.write_text(
-        f"[scenario]\nduration = {MAX_CAN_RUN_STEPS * 0.001 + 1}\n[can]\nenabled = true\n"
-    )
-    rc, out, err = _fail(capsys, ["run", str(scen), "--out", str(tmp_path / "o")])
-    _assert_one_line(rc, out, err, f"more than {MAX_CAN_RUN_STEPS} (a CAN run keeps every frame")
-    scen.write_text(f"[scenario]\nduration = {MAX_CAN_RUN_STEPS * 0.001 + 1}\n")
+def test_a_run_with_can_has_the_bound_of_any_run(tmp_path, capsys):
+    # CAN frames stream to disk as the traces do (cosim.traces): no bound of their own
+    from cosim.bounds import MAX_RUN_STEPS
     from cosim.scenario import load_scenario
 
-    assert load_scenario(scen).n_steps == MAX_CAN_RUN_STEPS + 1000  # without CAN it fits
+    scen = tmp_path / "can.toml"
+    scen.write_text(f"[scenario]\nduration = {MAX_RUN_STEPS * 0.001}\n[can]\nenabled = true\n")
+    assert load_scenario(scen).n_steps == MAX_RUN_STEPS
+    scen.write_text(
+        f"[scenario]\nduration = {MAX_RUN_STEPS * 0.001 + 1}\n[can]\nenabled = true\n"
+    )
+    rc, out, err = _fail(capsys, ["run", str(scen), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, out, err, f"more than {MAX_RUN_STEPS} steps")
