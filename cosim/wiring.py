@@ -310,6 +310,24 @@ def _close_all(m) -> None:
             close()
 
 
+def can_bus_metrics(block) -> dict:
+    """What the modelled CAN wire did in a run (none without wire timing): the measured
+    load, cycles with late feedback, the longest queueing delay and feedback latency [s]."""
+    w = block.wire_summary()
+    if w is None:
+        return {}
+
+    def finite(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None  # NaN: no cycle's feedback all came
+
+    return {
+        "can_bus_load": float(w["measured_load"]),
+        "can_late_cycles": int(w["late_cycles"]),
+        "can_queue_delay_max_s": float(w["max_queue_delay_s"]),
+        "can_feedback_latency_max_s": finite(w["feedback_latency_max_s"]),
+    }
+
+
 def run_variant(
     setup, name: str, design=None, *, scheme: str = "gauss-seidel", trace_dir: str | None = None
 ) -> VariantRun:
@@ -342,6 +360,7 @@ def run_variant(
                 writer.write_frames(can.drain_frames())
 
     frames = None
+    can_bus: dict = {}
     try:
         try:
             res = m.run(setup.n_steps, sink=sink, sink_rows=traces.BLOCK_ROWS)
@@ -350,6 +369,7 @@ def run_variant(
                     writer.write_frames(can.drain_frames())
                 else:
                     frames = can.frame_log()
+                can_bus = can_bus_metrics(can)
         finally:
             _close_all(m)
         if not res.ok:
@@ -366,6 +386,7 @@ def run_variant(
         raise
     try:
         metrics, rep = _measure(setup, name, design, trace)
+        metrics.update(can_bus)
     except BaseException:
         trace.remove()
         raise

@@ -12,12 +12,19 @@ joints from one position trace, so a "pose" of the six-joint plant is two measur
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from modelica_like_models.axis import DecoupledPlant, LinearPlantBlock, table_one_plant
 from modelica_like_models.components import ModelError
+
+if TYPE_CHECKING:
+    from modelica_like_models.flexible_robot import FlexibleJointRobot
+    from zts_fmu.kinematics import Kinematics
 
 __all__ = [
     "TrackerTrace",
@@ -44,9 +51,14 @@ class TrackerTrace:
     t: np.ndarray
     p: np.ndarray
     q: np.ndarray
-    jacobian: object
+    jacobian: Callable[[np.ndarray], np.ndarray]
     joints: tuple[int, ...]
     t_move_end: float
+
+
+def _constant_jacobian(jac: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """The same matrix at every pose (a linear plant's lever map)."""
+    return lambda _q: jac
 
 
 def random_lever_map(rng: np.random.Generator) -> np.ndarray:
@@ -114,7 +126,7 @@ def linear_plant_traces(
                 t=t,
                 p=p,
                 q=amp.copy(),
-                jacobian=lambda _q, _j=jac: _j,
+                jacobian=_constant_jacobian(jac),
                 joints=tuple(j + 1 for j in group),
                 t_move_end=move_s,
             )
@@ -122,7 +134,9 @@ def linear_plant_traces(
     return traces
 
 
-def random_robot_move(rng: np.random.Generator, *, length_m: float = 0.4, tries: int = 50):
+def random_robot_move(
+    rng: np.random.Generator, *, length_m: float = 0.4, tries: int = 50
+) -> tuple[np.ndarray, np.ndarray]:
     """Start and end points of a random tool-down line inside the workspace [m]."""
     lo = np.array([w[0] for w in WORKSPACE])
     hi = np.array([w[1] for w in WORKSPACE])
@@ -136,15 +150,15 @@ def random_robot_move(rng: np.random.Generator, *, length_m: float = 0.4, tries:
 
 
 def robot_trace(
-    start,
-    end,
+    start: ArrayLike,
+    end: ArrayLike,
     *,
     noise_m: float = 5e-5,
     rng: np.random.Generator | None = None,
     h: float = 1e-3,
     record_s: float = 2.5,
-    robot=None,
-    kinematics=None,
+    robot: FlexibleJointRobot | None = None,
+    kinematics: Kinematics | None = None,
 ) -> TrackerTrace:
     """A tracker trace of the flexible robot moving from ``start`` to ``end`` (tool down).
 

@@ -12,28 +12,38 @@ given as a callable (this package imports no plant model; the reference robot's 
 one) keeps every hard limit, with t_acc allowed anywhere in [0, T): when the headroom is
 not enough for t_acc > t_n, the move keeps the delay max(0, t_n - t_acc).
 
-Embedded use (the C core, the FMU, the fixed-step block): t_acc is a parameter there, and
-the search needs the path map and the robot model, which a controller's real-time loop
-does not run. Run ``largest_t_acc`` where the segment is planned (or read
-``t_acc_auto.t_acc`` from ``zts shape --t-acc auto --json``) and pass the result as the
-segment's t_acc; the block also takes a policy ``policy(profile) -> t_acc`` that can call
-it per segment. The C core and the FMU accept t_n < t_acc < T only: a result at or below
-t_n means that segment has no headroom for zero delay, and is shaped conventionally
-(``zts_fmu.ztd.delayed_shape``, or t_acc = 0 with ``allow_delay`` in Python).
+Embedded use. The fixed-step segment block takes t_acc = "auto" with a ``HardLimits``
+and runs this search at each load (joint limits with its path and kinematics). The C core
+and the shaper FMU take any t_acc in [0, T) and report the delay; their t_acc_mode = 1
+(auto) runs this same search, operation for operation (same t_acc bit for bit), at
+initialisation, on the path limits only (path_length, v_path_max, a_path_max). Joint
+speed, acceleration and torque limits need the path map, the kinematics and the robot
+model, which a controller's real-time loop and the FMU do not have: run
+``largest_t_acc`` with ``path_joint_map`` where the segment is planned (or read
+``t_acc_auto.t_acc`` from ``zts shape --t-acc auto --json``) and give the result as the
+segment's t_acc (t_acc_mode = 0); the block also takes a policy
+``policy(profile) -> t_acc``. A result below t_n means that segment has no headroom for
+zero delay: it is shaped with the delay max(0, t_n - t_acc) (docs/ztd-discrete.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, cast, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
 from zts_fmu.profiles import Profile
 from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import check_step, time_scale, ztd_shape
+from zts_fmu.ztd import ZtdResult, check_step, time_scale, ztd_shape
+
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
 
 __all__ = [
     "LimitsError",
@@ -61,13 +71,20 @@ second difference as up to 4e-10 / h^2, 4e-4 m/s^2 at h = 1 ms, 2e-4 of a 2 m/s^
 
 InverseDynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 JointMap = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+ShapedCommand = Callable[[float, float], ZtdResult]
+"""``command(t_acc, h) -> ZtdResult``: a shaped arc-length command at a t_acc, sampled at h
+(e.g. the pose-scheduled shaper's, zts_fmu.scheduling.scheduled_shape)."""
 
 
 class LimitsError(ZtsError, ValueError):
     """A limit, a commanded trajectory or a search request is invalid."""
 
 
-def _positive_scalar(label: str, value) -> float | None:
+@overload
+def _positive_scalar(label: str, value: None) -> None: ...
+@overload
+def _positive_scalar(label: str, value: float) -> float: ...
+def _positive_scalar(label: str, value: float | None) -> float | None:
     if value is None:
         return None
     return finite_positive(value, label, LimitsError)
@@ -237,11 +254,11 @@ def _peaks(x, nq_label: str) -> np.ndarray | None:
 def command_report(
     limits: HardLimits,
     *,
-    path_speed=None,
-    path_acc=None,
-    qd=None,
-    qdd=None,
-    tau=None,
+    path_speed: ArrayLike | None = None,
+    path_acc: ArrayLike | None = None,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    tau: ArrayLike | None = None,
     rtol: float = LIMIT_RTOL,
 ) -> LimitReport:
     """Peaks of sampled command quantities against ``limits``.
@@ -267,7 +284,7 @@ def command_report(
         A trajectory of the wrong shape, not finite, or joint counts that differ from the
         limits'.
     """
-    peaks = {
+    peaks: dict[str, Any] = {  # a float per path quantity, an array per joint one
         "path_speed": _peak(path_speed),
         "path_acc": _peak(path_acc),
         "joint_speed": _peaks(qd, "qd"),
@@ -296,7 +313,7 @@ def command_report(
             if r > best:
                 best, best_name, best_joint = float(r), name, None
     ok = best <= 1.0 + rtol
-    worst = "ok" if ok else _overrun_text(best_name, best_joint, best)
+    worst = "ok" if ok else _overrun_text(cast(str, best_name), best_joint, best)  # over: named
     worst_limit = None
     if best_name is not None:
         worst_limit = best_name if best_joint is None else f"{best_name}[{best_joint}]"
@@ -328,9 +345,9 @@ def _torque(inverse_dynamics, q, qd, qdd):
 
 def path_command_report(
     limits: HardLimits,
-    s,
-    sd,
-    sdd,
+    s: ArrayLike,
+    sd: ArrayLike,
+    sdd: ArrayLike,
     length: float,
     *,
     joint_map: JointMap | None = None,
@@ -377,12 +394,12 @@ def path_command_report(
 
 def joint_command_report(
     limits: HardLimits,
-    q,
+    q: ArrayLike,
     h: float,
     *,
-    qd=None,
-    qdd=None,
-    tcp=None,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    tcp: ArrayLike | None = None,
     inverse_dynamics: InverseDynamics | None = None,
     rtol: float | None = None,
 ) -> LimitReport:
@@ -430,7 +447,9 @@ def joint_command_report(
     )
 
 
-def path_joint_map(path, kinematics, q_start, samples: int = 2001) -> JointMap:
+def path_joint_map(
+    path: Path, kinematics: Kinematics, q_start: ArrayLike, samples: int = 2001
+) -> JointMap:
     """q(S) along a path by IK on a grid of S, as a cubic spline with its two derivatives.
 
     Parameters
@@ -470,18 +489,23 @@ def shaped_command_report(
     joint_map: JointMap | None = None,
     inverse_dynamics: InverseDynamics | None = None,
     min_samples: int = 400,
+    command: ShapedCommand | None = None,
 ) -> LimitReport:
     """Peaks of the shaped command of paper eq. 11-12 at a t_acc in [0, T).
 
-    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` with
-    h_eval = min(h, k T / min_samples), so a short compressed move is sampled finely enough
-    that no peak falls between samples. Path length is ``profile.length``.
+    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` (or
+    ``command(t_acc, h_eval)`` where given) with h_eval = min(h, k T / min_samples), so a
+    short compressed move is sampled finely enough that no peak falls between samples.
+    Path length is ``profile.length``.
     """
     T = float(profile.duration)
     h = check_step(h)
     k = time_scale(T, float(t_acc))
     h_eval = min(h, k * T / float(min_samples)) if k > 0 else h
-    r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    if command is None:
+        r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    else:
+        r = command(float(t_acc), h_eval)
     return path_command_report(
         limits,
         r.s,
@@ -543,6 +567,9 @@ def largest_t_acc(
     tol: float = 1e-4,
     scan: int = 32,
     min_compressed_steps: int = 10,
+    command: ShapedCommand | None = None,
+    t_n: float | None = None,
+    t_acc_min: float = 0.0,
 ) -> TAccChoice:
     """The largest t_acc in [0, T) whose shaped command keeps every hard limit.
 
@@ -569,6 +596,14 @@ def largest_t_acc(
     joint_map, inverse_dynamics : as in ``path_command_report``
     tol : float > 0, bisection tolerance [s]
     scan : int >= 1, scan steps over [0, T - min_compressed_steps h]
+    command : callable ``command(t_acc, h) -> ZtdResult`` or None, the shaped command to
+        check (default: ``ztd_shape`` of profile and shaper, the rule of eq. 11-12); a
+        pose-scheduled shaper passes its own (zts_fmu.scheduling.scheduled_shape)
+    t_n : float or None, the longest shaper met along the move [s] (default
+        shaper.duration; a scheduled shaper's t_N max r): zero delay needs t_acc >= t_n
+    t_acc_min : float in (-T, 0], where even t_acc = 0 breaks a limit, the search goes
+        down to this (a stretched move, k > 1, for commands whose shaping itself raises a
+        peak, as a time-varying shaper can); 0: no stretching
 
     Returns
     -------
@@ -585,7 +620,11 @@ def largest_t_acc(
     tol = _positive_scalar("tol", tol)
     if int(scan) != scan or scan < 1:
         raise LimitsError(f"scan = {scan!r}: it must be a whole number >= 1")
-    T, t_n = float(profile.duration), shaper.duration
+    T = float(profile.duration)
+    t_n = shaper.duration if t_n is None else float(t_n)
+    t_acc_min = float(t_acc_min)
+    if not (-T < t_acc_min <= 0.0):
+        raise LimitsError(f"t_acc_min = {t_acc_min!r} s: it must lie in (-T, 0], T = {T!r} s")
     hi_bound = T - min_compressed_steps * h
     if hi_bound <= 0.0:
         raise LimitsError(
@@ -602,6 +641,7 @@ def largest_t_acc(
             h,
             joint_map=joint_map,
             inverse_dynamics=inverse_dynamics,
+            command=command,
         )
 
     def choice(t_acc: float, rep: LimitReport, ok: bool, message: str) -> TAccChoice:
@@ -618,12 +658,29 @@ def largest_t_acc(
 
     rep0 = report(0.0)
     if not rep0.limits_ok:
+        rep_min = report(t_acc_min) if t_acc_min < 0.0 else rep0
+        if not rep_min.limits_ok:
+            return choice(
+                t_acc_min,
+                rep_min,
+                False,
+                f"even conventional shaping (t_acc = {t_acc_min:g}, delay "
+                f"{t_n - t_acc_min:.4g} s) breaks a limit: {rep_min.worst}; plan a slower move",
+            )
+        lo, hi0, lo_rep = t_acc_min, 0.0, rep_min
+        while hi0 - lo > tol:
+            mid = 0.5 * (lo + hi0)
+            rep = report(mid)
+            if rep.limits_ok:
+                lo, lo_rep = mid, rep
+            else:
+                hi0 = mid
         return choice(
-            0.0,
-            rep0,
-            False,
-            f"even conventional shaping (t_acc = 0, delay {t_n:.4g} s) breaks a limit: "
-            f"{rep0.worst}; plan a slower move",
+            lo,
+            lo_rep,
+            True,
+            f"t_acc = {lo:.4f} s < 0: the shaped command breaks a limit even uncompressed, "
+            f"so it is stretched; delay {t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)",
         )
     lo, lo_rep = 0.0, rep0
     hi = None
