@@ -238,7 +238,8 @@ def write_figures(
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
     save(fig, "fig10_motion.png")
-    del axes, rows  # they hold fig10's axes and its lines (tens of MB for a long run)
+    del axes, rows, ax  # they hold fig10's axes and lines (tens of MB for a long run)
+    release_memory()
 
     # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
     # approach from far away, hundreds of mm in y, would flatten the residual vibration)
