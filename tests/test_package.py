@@ -44,3 +44,16 @@ def test_licence_typing_marker_and_ignores():
         assert "py.typed" in data[pkg], pkg
     ignored = (ROOT / ".gitignore").read_text().split()
     assert {"runs/", "sweeps/"} <= set(ignored)
+
+
+def test_mypy_excuses_no_module_and_names_real_ones():
+    # every module of the four packages is type-checked and must pass: no override may
+    # turn errors off, and the modules kept fully hinted (disallow_untyped_defs) exist
+    mypy = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert sorted(mypy["packages"]) == sorted(PACKAGES)
+    for override in mypy.get("overrides", []):
+        assert not override.get("ignore_errors", False), override["module"]
+        if override.get("disallow_untyped_defs"):
+            for name in override["module"]:
+                base = name.removesuffix(".*").replace(".", "/")
+                assert (ROOT / f"{base}.py").is_file() or (ROOT / base).is_dir(), name
