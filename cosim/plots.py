@@ -200,7 +200,10 @@ def write_figures(
             "right", functions=(lambda v: v / (length * 1e3), lambda s: s * length * 1e3)
         )
         right.set_ylabel("dS/dt [1/s]")
-    ax.set_title("Commanded path speed (paper Fig. 3): zero delay ends before T")
+    # the paper's point where the run shows it; said plainly where the limits leave no room
+    early = [n for n in arc if n != "unshaped" and runs[n].metrics["move_end_s"] < T - 1e-9]
+    what = "zero delay ends before T" if early else "no variant ends before T (no headroom)"
+    ax.set_title(f"Commanded path speed (paper Fig. 3): {what}")
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
     save(fig, "fig03_arc_velocity.png")
