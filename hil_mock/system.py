@@ -40,12 +40,14 @@ import threading
 import time
 import uuid
 from array import array
+from collections.abc import Sequence
 from functools import partial
 from typing import Any, cast
 
 import can
 import canopen
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.busmodel import bus_load
 from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
@@ -123,7 +125,7 @@ class CanServoSystem:
         faults: str | list[FaultRule] | None = None,
         seed: int = 0,
         realtime: bool = False,
-        initial_positions=None,
+        initial_positions: Sequence[float] | None = None,
         servo_substeps: int = 4,
         heartbeat_ms: int = 100,
         auto_recover: bool = True,
@@ -329,7 +331,8 @@ class CanServoSystem:
             return
         self._pumping = True
         # both buses are CopyingVirtualBus here (the pump runs only with the drives here)
-        rack_take, master_take = self.rack_bus.take, self.master_bus.take
+        rack_take = self.rack_bus.take
+        master_take = cast(CopyingVirtualBus, self.master_bus).take
         try:
             # Each wired frame reaches exactly one of the channel's two buses: poll only
             # while some are still in flight (an empty poll costs as much as a frame).
@@ -370,9 +373,19 @@ class CanServoSystem:
         if kind == "sync":
             self._sync_latency.append(end - n * self.period_s)
             self._answering = n
+        # the wire hands the frame to the receiving side itself: python-can's virtual bus
+        # would deliver at once, which is what the wire replaces (and a queue round trip
+        # per frame costs a third of the run)
+        self.log.append(end, msg)
+        self._delivered += 1  # as _pump counts the frames python-can delivers
         try:
-            ibus.deliver(msg, end)
-            self._pump()
+            if not (msg.is_error_frame or msg.is_remote_frame):
+                if ibus.sender == MASTER_ID:
+                    for d in self.drives:
+                        d.clock = end
+                    self.rack_net.notify(msg.arbitration_id, msg.data, end)
+                else:
+                    self.master_net.notify(msg.arbitration_id, msg.data, end)
         finally:
             self._answering = None
         if kind == "tpdo":
@@ -425,14 +438,22 @@ class CanServoSystem:
         self._pump()
         self.injector.enabled = True
 
-    def set_actual(self, positions_rad, velocities_rad_s) -> None:
+    def set_actual(
+        self,
+        positions_rad: Sequence[float] | np.ndarray,
+        velocities_rad_s: Sequence[float] | np.ndarray,
+    ) -> None:
         """Feed the plant's joint positions [rad] and velocities [rad/s] to the encoders."""
         with self.rack_lock:
             for d, q, dq in zip(self.drives, positions_rad, velocities_rad_s, strict=True):
                 d.set_actual(q * COUNTS_PER_RAD, dq * COUNTS_PER_RAD)
 
     def cycle(
-        self, n: int, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+        self,
+        n: int,
+        targets_rad: ArrayLike | None = None,
+        velocities_rad_s: ArrayLike | None = None,
+        accelerations_rad_s2: ArrayLike | None = None,
     ) -> None:
         """Virtual time: run cycle n at t_n = n T with joint setpoints [rad] (None: hold)
         and, with feedforward, joint velocities [rad/s] and accelerations [rad/s^2]."""
@@ -450,7 +471,10 @@ class CanServoSystem:
             self._auto = True
 
     def realtime_cycle(
-        self, targets_rad=None, velocities_rad_s=None, accelerations_rad_s2=None
+        self,
+        targets_rad: ArrayLike | None = None,
+        velocities_rad_s: ArrayLike | None = None,
+        accelerations_rad_s2: ArrayLike | None = None,
     ) -> None:
         """Real time with the drives here: one cycle now, as ``cycle`` does it, on the wall
         clock (frames and ticks stamped with the time they happen)."""

@@ -1,25 +1,31 @@
 """Designs from a mode map along a path: the robust fixed shaper and the scheduled one.
 
 Both read the map at ``knots`` points along the path (``path_band``): the mode of the
-TCP's own vibration along the axis the path runs most along (the map's TCP modes), else
-the mode of the joint that carries most of the motion. Knots whose map neighbours lack a
-mode (an identification that found none) are answered from the neighbours that have one
-if those carry at least ``MIN_WEIGHT`` of the weight, else interpolated in S between the
-answered knots, provided at least half of the knots answered.
+TCP's own vibration along the axis that carries most of it, weighted by amplitude
+(``tcp_axis_weights``: the path's direction component times the map's TCP vibration
+amplitude along that axis), else the mode of the joint that carries most of the motion.
+Knots whose map neighbours lack a mode (an identification that found none) are answered
+from the neighbours that have one if those carry at least ``MIN_WEIGHT`` of the weight,
+else interpolated in S between the answered knots, provided at least half answered.
 
 - robust: the shortest of ZV, ZVD and EI (each at the frequency and damping of the crossed
   band that minimise its worst V, paper eq. 7) whose residual vibration is at most the
   target at every crossed (f, zeta);
 - scheduled: ZV at the mode of the path's end (where the residual vibration is measured)
   with the impulse times following the local mode, r_j = f_d,end / f_d(S_j)
-  (docs/ztd-scheduled.md).
+  (docs/ztd-scheduled.md); where the other axes' TCP modes carry SECOND_SHARE or more of
+  the followed one's weight at the end together (``secondary_mode``: a diagonal), times a ZV
+  at their weighted mean mode (the amplitude weighting of
+  zts_fmu.identification.tcp_mode_design: a mode that moves the TCP is shaped).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from zts_fmu.design import ei, zv, zvd
 from zts_fmu.errors import ZtsError
@@ -27,9 +33,20 @@ from zts_fmu.mode_map import ModeMap, ModeMapError
 from zts_fmu.scheduling import TimeSchedule, schedule_from_modes
 from zts_fmu.shaper import Shaper
 
-__all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "MIN_WEIGHT", "KNOTS"]
+if TYPE_CHECKING:
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.paths import Path
+
+__all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
+           "secondary_mode", "SECOND_SHARE",
+           "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
+AXIS_SHARE = 0.1  # TCP axes weighted below this share of the largest are not followed
+# the other axes' modes are shaped too where together they carry this share of the followed
+# one's weight; chosen on the shipped pose set: 20 % on its diagonal (1 mm 1.765 -> 1.722 s),
+# 8 % on its long move (shaping that z mode: 1 mm 2.789 -> 2.806 s, 0.1 mm 3.35 -> 3.11 s)
+SECOND_SHARE = 0.1
 MIN_WEIGHT = 0.5  # a knot's map neighbours with a mode must carry half the weight
 DEFAULT_TARGET = 0.05  # residual vibration target of the robust design (5 %)
 
@@ -42,6 +59,10 @@ class MapDesign:
     sigma, freq_hz, zeta : the mode at the knots along the path
     robust : Shaper, worst_residual : its largest V over the crossed modes
     scheduled : Shaper (the base, at the end's mode), schedule : TimeSchedule
+    local : Shaper, the scheduled base held fixed (ZV at the path end's mode)
+    nominal : Shaper, a fixed shaper for comparison (ZV at a reference position's mode,
+        default ``local``)
+    secondary : the other TCP modes the scheduled base shapes too (``secondary_mode``)
     """
 
     source: str
@@ -52,6 +73,15 @@ class MapDesign:
     worst_residual: float
     scheduled: Shaper
     schedule: TimeSchedule
+    local: Shaper | None = None
+    nominal: Shaper | None = None
+    secondary: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.local is None:
+            object.__setattr__(self, "local", self.scheduled)
+        if self.nominal is None:
+            object.__setattr__(self, "nominal", self.local)
 
     @property
     def mode_change_pct(self) -> float:
@@ -65,7 +95,8 @@ class MapDesign:
             "mode_change_pct": self.mode_change_pct,
             "robust": self.robust.to_dict() | {"worst_residual": self.worst_residual},
             "scheduled": self.scheduled.to_dict()
-            | {"ratio_range": [min(self.schedule.ratio), max(self.schedule.ratio)]},
+            | {"ratio_range": [min(self.schedule.ratio), max(self.schedule.ratio)],
+               "secondary": self.secondary},
         }
 
 
@@ -80,7 +111,63 @@ def _dominant_joints(kinematics, path, q_start) -> list[int]:
     return [int(j) + 1 for j in np.argsort(-share) if share[j] >= 0.1 * share.max()]
 
 
-def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int = KNOTS):
+def tcp_axis_weights(mode_map: ModeMap, path: Path) -> dict[str, float]:
+    """How much each axis's TCP mode carries the vibration a move along ``path`` leaves.
+
+    w_a = |d_a| a_a: d the unit direction from the path's start to its end, a_a the map's
+    TCP vibration amplitude along a after a move along a, at the path's end (where the
+    residual vibration is measured). A map without amplitudes (or without one there for
+    every axis) weights by |d_a| alone.
+    """
+    dp = path.pose(1.0)[0] - path.pose(0.0)[0]
+    d = np.abs(dp) / (np.linalg.norm(dp) or 1.0)
+    end = path.pose(1.0)[0]
+    amp = np.full(3, np.nan)
+    if mode_map.tcp_amplitude_m is not None:
+        for i, a in enumerate("xyz"):
+            try:
+                amp[i] = mode_map.tcp_amplitude_at(end, a, min_weight=MIN_WEIGHT)
+            except ModeMapError:
+                pass
+    # an axis without an amplitude there counts with the median of the others (none: 1)
+    known = amp[np.isfinite(amp)]
+    amp[~np.isfinite(amp)] = float(np.median(known)) if known.size else 1.0
+    return {a: float(d[i] * amp[i]) for i, a in enumerate("xyz")}
+
+
+def secondary_mode(mode_map: ModeMap, path: Path, followed: str) -> dict[str, Any] | None:
+    """The TCP modes of the other axes at the path's end as one group, where together they
+    carry at least SECOND_SHARE of the followed axis's weight (``tcp_axis_weights``): the
+    weighted mean damped frequency and damping, and their share (None: none, or less)."""
+    if mode_map.tcp_freq_hz is None:
+        return None
+    w = tcp_axis_weights(mode_map, path)
+    end = path.pose(1.0)[0]
+    rows = []
+    for a in "xyz":
+        if a == followed or w[a] <= 0.0:
+            continue
+        try:
+            f, z = mode_map.tcp_mode_at(end, a, min_weight=MIN_WEIGHT)
+        except ModeMapError:
+            continue
+        rows.append((f * np.sqrt(1.0 - z * z), z, w[a], a))
+    ws = np.array([r[2] for r in rows])
+    if not rows or ws.sum() < SECOND_SHARE * w[followed]:
+        return None
+    fd = float(np.dot(ws, [r[0] for r in rows]) / ws.sum())
+    z = float(np.dot(ws, [r[1] for r in rows]) / ws.sum())
+    return {"axes": [r[3] for r in rows], "freq_hz": float(fd / np.sqrt(1.0 - z * z)), "zeta": z,
+            "weight_share": float(ws.sum() / w[followed])}  # fmt: skip
+
+
+def path_band(
+    mode_map: ModeMap,
+    path: Path,
+    kinematics: Kinematics | None = None,
+    q_start: ArrayLike | None = None,
+    knots: int = KNOTS,
+) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(source, sigma, f [Hz], zeta) of the mode the path leaves behind (module doc).
 
     Raises
@@ -90,8 +177,6 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
         path leaves the map's box).
     """
     sig = np.linspace(0.0, 1.0, int(knots))
-    dp = path.pose(1.0)[0] - path.pose(0.0)[0]
-    axis = "xyz"[int(np.argmax(np.abs(dp)))]
 
     def along(query):
         f = np.full(sig.size, np.nan)
@@ -107,9 +192,14 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
         return np.interp(sig, sig[ok], f[ok]), np.interp(sig, sig[ok], z[ok]), int(ok.sum())
 
     if mode_map.tcp_freq_hz is not None:
-        got = along(lambda p: mode_map.tcp_mode_at(p, axis, min_weight=MIN_WEIGHT))
-        if got is not None:
-            return f"tcp_{axis} ({got[2]}/{sig.size} knots)", sig, got[0], got[1]
+        weights = tcp_axis_weights(mode_map, path)
+        top = max(weights.values())
+        for axis in sorted(weights, key=lambda a: -weights[a]):
+            if weights[axis] < AXIS_SHARE * top:
+                break
+            got = along(lambda p, a=axis: mode_map.tcp_mode_at(p, a, min_weight=MIN_WEIGHT))
+            if got is not None:
+                return f"tcp_{axis} ({got[2]}/{sig.size} knots)", sig, got[0], got[1]
     joints = (
         _dominant_joints(kinematics, path, q_start)
         if kinematics is not None and q_start is not None
@@ -126,7 +216,9 @@ def path_band(mode_map: ModeMap, path, kinematics=None, q_start=None, knots: int
     )
 
 
-def robust_shaper(f, z, target: float = DEFAULT_TARGET) -> tuple[Shaper, float]:
+def robust_shaper(
+    f: ArrayLike, z: ArrayLike, target: float = DEFAULT_TARGET
+) -> tuple[Shaper, float]:
     """The shortest of ZV, ZVD, EI whose V <= target at every crossed (f, zeta) (module doc).
 
     Returns (shaper, worst V over the crossed modes); when no family meets the target, the
@@ -157,11 +249,24 @@ def robust_shaper(f, z, target: float = DEFAULT_TARGET) -> tuple[Shaper, float]:
 
 
 def map_design(
-    mode_map: ModeMap, path, kinematics=None, q_start=None, *, target: float = DEFAULT_TARGET,
-    knots: int = KNOTS,
+    mode_map: ModeMap, path: Path, kinematics: Kinematics | None = None,
+    q_start: ArrayLike | None = None, *, target: float = DEFAULT_TARGET,
+    knots: int = KNOTS, nominal: Shaper | None = None,
 ) -> MapDesign:  # fmt: skip
-    """The robust and the scheduled design for ``path`` from ``mode_map`` (module doc)."""
+    """The robust and the scheduled design for ``path`` from ``mode_map`` (module doc).
+
+    nominal : a fixed shaper the caller compares with (MapDesign.nominal)
+    """
     source, sig, f, z = path_band(mode_map, path, kinematics, q_start, knots)
     robust, worst = robust_shaper(f, z, target)
     schedule, f_ref, z_ref = schedule_from_modes(sig, f, z)
-    return MapDesign(source, sig, f, z, robust, worst, zv(f_ref, z_ref), schedule)
+    local = zv(float(f[-1]), float(z[-1]))  # the map's own mode at the end, fixed
+    base = zv(f_ref, z_ref)
+    second = secondary_mode(mode_map, path, source[4]) if source.startswith("tcp_") else None
+    if second is not None:
+        from zts_fmu.identification import shaper_product
+
+        base = shaper_product([base, zv(second["freq_hz"], second["zeta"])])
+    return MapDesign(source, sig, f, z, robust, worst, base, schedule, local, nominal,
+                     second)  # fmt: skip
+

@@ -17,12 +17,25 @@ the reported error is the interpolated map frequency against the nearest lineari
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from cosim import strict_json
 from cosim.cli import CliError, check_out_file, replace_atomically
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from modelica_like_models.flexible_robot import FlexibleJointRobot
+    from modelica_like_models.tracker import TrackerTrace
+    from zts_fmu.identification import Mode
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.mode_map import ModeMap
 
 __all__ = ["register", "run_map", "run_show", "simulate_map", "check_against_linearised"]
 
@@ -30,9 +43,13 @@ DEFAULT_BOX = (1.4, 2.2, -0.5, 0.5, 0.4, 1.3)  # the pose set's span [m]
 DEFAULT_GRID = 3
 _BOX_TEXT = " ".join(map(str, DEFAULT_BOX))
 LINE_M = 0.4  # length of each identification move [m]
+# the TCP's vibration along a line is the sum of the arm's modes near 3 and 4 Hz (damping
+# 0.2-0.3 each): a one-mode fit reads their beat as damping 0.3-0.37, still the mode that
+# a move along the line leaves behind (the joint fits keep identification's 0.3)
+TCP_MAX_ZETA = 0.45
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "map",
         help="identify the modes over a grid of poses (or one trace per pose): a mode map",
@@ -98,7 +115,7 @@ def _starts(position):
     return out
 
 
-def tcp_mode(tr, direction):
+def tcp_mode(tr: TrackerTrace, direction: ArrayLike) -> Mode:
     """The TCP's free vibration along ``direction`` after the move (paper eq. 16 fit)."""
     import numpy as np
     from scipy.signal import savgol_filter
@@ -111,10 +128,18 @@ def tcp_mode(tr, direction):
     # leave a small TCP vibration that the derivative of tracker noise would swamp
     v = savgol_filter(x, 81, 3, deriv=1, delta=h)
     i0 = int(np.searchsorted(tr.t, tr.t_move_end)) + 40
-    return fit_free_vibration(tr.t[i0:] - tr.t[i0], v[i0:], joint=0, f_max_hz=10.0)
+    return fit_free_vibration(tr.t[i0:] - tr.t[i0], v[i0:], joint=0, f_max_hz=10.0,
+                              max_zeta=TCP_MAX_ZETA)  # fmt: skip
 
 
-def identify_at(position, robot, kin, *, noise_m: float, rng):
+def identify_at(
+    position: ArrayLike,
+    robot: FlexibleJointRobot,
+    kin: Kinematics,
+    *,
+    noise_m: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray | None, list[Mode] | None, list[Mode]]:
     """(q, joint modes, TCP modes along x, y, z) at one TCP position.
 
     Three 0.4 m lines end at the position, along x, y and z; each joint keeps the mode of
@@ -164,11 +189,23 @@ def _map_from(points, q, modes, tcp=None, **kw):
         tcp_zeta=None
         if tcp is None
         else np.array([[np.nan if m.zeta is None else m.zeta for m in ms] for ms in tcp]),
+        # the fitted peak speed over 2 pi f: the vibration's amplitude along the line [m]
+        tcp_amplitude_m=None
+        if tcp is None
+        else np.array([[np.nan if m.freq_hz is None else m.amplitude / (2 * math.pi * m.freq_hz)
+                        for m in ms] for ms in tcp]),  # fmt: skip
         **kw,
     )
 
 
-def simulate_map(box, n: int, *, noise_m: float = 5e-5, seed: int = 0, progress=None):
+def simulate_map(
+    box: Sequence[float],
+    n: int,
+    *,
+    noise_m: float = 5e-5,
+    seed: int = 0,
+    progress: Callable[[str], object] | None = None,
+) -> tuple[ModeMap, FlexibleJointRobot, Kinematics]:
     """A grid mode map of the simulated robot over ``box`` with ``n`` points per axis."""
     import numpy as np
 
@@ -198,7 +235,7 @@ def simulate_map(box, n: int, *, noise_m: float = 5e-5, seed: int = 0, progress=
     return mm, robot, kin
 
 
-def check_poses(mm):
+def check_poses(mm: ModeMap) -> list[np.ndarray]:
     """Poses off the map's points: grid cell centres, or the centroids of the poses'
     triangles (midpoints of neighbours along a line of poses); at most 8."""
     import itertools
@@ -224,7 +261,9 @@ def check_poses(mm):
     return pts
 
 
-def check_against_linearised(mm, robot, kin, positions) -> dict:
+def check_against_linearised(
+    mm: ModeMap, robot: FlexibleJointRobot, kin: Kinematics, positions: Sequence[ArrayLike]
+) -> dict[str, Any]:
     """Interpolated map modes against the plant's linearised modes at ``positions``.
 
     Per joint with a mode: the map's f and zeta against the linearised mode nearest in
@@ -286,7 +325,7 @@ def _print_map(mm) -> None:
         )
 
 
-def run_map(args) -> int:
+def run_map(args: argparse.Namespace) -> int:
     from zts_fmu.mode_map import ModeMapError, grid_axes
 
     if args.simulate and args.traces:
@@ -335,7 +374,7 @@ def run_map(args) -> int:
     return 0
 
 
-def plot_map(mm, path: str) -> None:
+def plot_map(mm: ModeMap, path: str) -> None:
     """f per joint over the box: one panel per joint with modes and z level (x-y plane)."""
     import matplotlib
 
@@ -398,7 +437,7 @@ def plot_map(mm, path: str) -> None:
     plt.close(fig)
 
 
-def run_show(args) -> int:
+def run_show(args: argparse.Namespace) -> int:
     from zts_fmu.mode_map import ModeMap, ModeMapError
 
     if not os.path.isfile(args.map):
