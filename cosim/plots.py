@@ -181,6 +181,8 @@ def write_figures(
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
     save(fig, "fig01_paths.png")
+    del fig, ax  # a long run's lines (tens of MB): free them before the next figure
+    release_memory()
 
     # Fig. 3: path speed of the commands (dS/dt times the path length)
     arc = [n for n in names if runs[n].sd is not None]
@@ -209,6 +211,8 @@ def write_figures(
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
     save(fig, "fig03_arc_velocity.png")
+    del fig, ax
+    release_memory()
 
     # Fig. 10: command and measured motion, y in mm and z off its end value in mm (the
     # z motion is a fraction of a millimetre on a 0.8 m height)
@@ -241,7 +245,7 @@ def write_figures(
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
     save(fig, "fig10_motion.png")
-    del axes, rows, ax  # they hold fig10's axes and lines (tens of MB for a long run)
+    del fig, axes, rows, ax
     release_memory()
 
     # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
