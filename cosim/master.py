@@ -21,13 +21,15 @@ import os
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.contract import StepStatus, port_dtype
 from zts_fmu.errors import ZtsError
+
+_B = TypeVar("_B")  # a block: anything with the contract's attributes
 
 __all__ = [
     "Master",
@@ -236,7 +238,7 @@ class Master:
         self._cleanup: list[Callable[[], None]] = []  # run by close() after the blocks
 
     # ---------------------------------------------------------------- wiring
-    def add(self, block):
+    def add(self, block: _B) -> _B:
         """Add a block (anything with the contract's attributes); returns it."""
         name = getattr(block, "name", None)
         if not isinstance(name, str) or not name or "." in name:

@@ -20,6 +20,8 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Sequence
+from typing import Any
 
 from cosim.designs import identified_design
 from cosim.report import JSON_METRICS, summary_of
@@ -160,7 +162,7 @@ SWEEP_METRIC_KEYS = JSON_METRICS + (
 """Per-variant metrics a sweep point may give (those a variant defines)."""
 
 
-def nominal_designs(sc: Scenario, variants) -> dict:
+def nominal_designs(sc: Scenario, variants: Sequence[str]) -> dict[str, Any]:
     """The run-time designs the variants need, made once on this (the nominal) scenario.
 
     ``zts sweep --fixed-shaper`` holds them over the grid: robustness of one design, not

@@ -11,9 +11,13 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-from cosim.variants import VARIANTS, VariantError
+from cosim.variants import VARIANTS, RunDesign, VariantError
+
+if TYPE_CHECKING:
+    from cosim.setup import Setup
 
 __all__ = ["execute", "workers_for", "design_for", "progress"]
 
@@ -40,7 +44,7 @@ def workers_for(workers: int | None) -> int:
     return min(2, os.cpu_count() or 1)
 
 
-def design_for(setup, name: str, runs: dict):
+def design_for(setup: Setup, name: str, runs: dict[str, Any]) -> RunDesign:
     """The run-time design variant ``name`` needs (made once a set-up), or None."""
     from cosim.designs import DESIGNS
 
@@ -58,6 +62,7 @@ def _task(kind: str, names: list[str], design=None) -> list[tuple]:
     from cosim.wiring import run_program_variant, run_variant
 
     setup = _FORKED_SETUP
+    assert setup is not None  # set before the workers fork
     out = []
     for name in names:
         t0 = time.perf_counter()
@@ -89,7 +94,14 @@ def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool)
         )
 
 
-def execute(setup, names, prog_names, workers: int, quiet: bool, trace_dir: str | None = None):
+def execute(
+    setup: Setup,
+    names: Sequence[str],
+    prog_names: Sequence[str],
+    workers: int,
+    quiet: bool,
+    trace_dir: str | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the variants and program variants; returns (runs, programs) keyed by name.
 
     With ``trace_dir`` every variant streams its traces to a folder in it (cosim.traces),

@@ -8,11 +8,19 @@ Every variant is measured the same way (cosim.metrics) on the tracker's TCP trac
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.variants import VariantError, variant
+from cosim.variants import RunDesign, VariantError, variant
+
+if TYPE_CHECKING:
+    from cosim.master import Master
+    from cosim.setup import Setup
+    from hil_mock.block import CanServoBlock
+    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.limits import LimitReport
+    from zts_fmu.shaper import Shaper
 
 __all__ = [
     "VariantRun",
@@ -111,7 +119,17 @@ class VariantRun:
         return self.trace.frame_list() if self.trace.has_frames else None
 
 
-def command_limits(setup, q, qd, qdd, *, s_dot=None, s_ddot=None, length=None, tcp=None):
+def command_limits(
+    setup: Setup,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    *,
+    s_dot: np.ndarray | None = None,
+    s_ddot: np.ndarray | None = None,
+    length: float | None = None,
+    tcp: np.ndarray | None = None,
+) -> LimitReport:
     """Peaks of a variant's joint command against the scenario's hard limits.
 
     The torque is the rigid robot's inverse dynamics of (q, qd, qdd) (RNEA: the joint
@@ -123,6 +141,7 @@ def command_limits(setup, q, qd, qdd, *, s_dot=None, s_ddot=None, length=None, t
     from zts_fmu.limits import command_report, joint_command_report
 
     if s_dot is not None:
+        assert s_ddot is not None and length is not None  # given with s_dot
         tau = setup.inverse_dynamics(q, qd, qdd)
         return command_report(
             setup.limits,
@@ -138,7 +157,7 @@ def command_limits(setup, q, qd, qdd, *, s_dot=None, s_ddot=None, length=None, t
     )  # fmt: skip
 
 
-def limit_metrics(rep) -> dict:
+def limit_metrics(rep: LimitReport) -> dict[str, Any]:
     """The scalar limit keys of a variant's metrics (summary.json, --json, the table)."""
     return {
         "peak_path_speed": rep.peak_path_speed,
@@ -149,7 +168,7 @@ def limit_metrics(rep) -> dict:
     }
 
 
-def fk_rows(kin, q: np.ndarray, before: tuple | None = None) -> np.ndarray:
+def fk_rows(kin: Kinematics, q: np.ndarray, before: tuple | None = None) -> np.ndarray:
     """TCP positions of joint rows; a row equal to the one before reuses its position.
 
     ``before`` = (joint row, TCP position) of the row just before q's first, for a trace
@@ -284,7 +303,9 @@ def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
     return wired.q_link, wired.qd_link
 
 
-def wire(setup, name: str, design=None, scheme: str = "gauss-seidel"):
+def wire(
+    setup: Setup, name: str, design: RunDesign = None, scheme: str = "gauss-seidel"
+) -> tuple[Master, Shaper | None, str, str]:
     """The master and blocks of one variant.
 
     Returns (master, shaper used or None, link-position signal, link-velocity signal).
@@ -310,7 +331,7 @@ def _close_all(m) -> None:
             close()
 
 
-def can_bus_metrics(block) -> dict:
+def can_bus_metrics(block: CanServoBlock) -> dict[str, Any]:
     """What the modelled CAN wire did in a run (none without wire timing): the measured
     load, cycles with late feedback, the longest queueing delay and feedback latency [s]."""
     w = block.wire_summary()
@@ -329,7 +350,12 @@ def can_bus_metrics(block) -> dict:
 
 
 def run_variant(
-    setup, name: str, design=None, *, scheme: str = "gauss-seidel", trace_dir: str | None = None
+    setup: Setup,
+    name: str,
+    design: RunDesign = None,
+    *,
+    scheme: str = "gauss-seidel",
+    trace_dir: str | None = None,
 ) -> VariantRun:
     """Run one variant's co-simulation and measure it.
 
@@ -421,7 +447,7 @@ def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:
     return metrics, rep
 
 
-def run_program_variant(setup, name: str, design=None) -> dict:
+def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> dict[str, Any]:
     """Run the scenario's program (moves with dwells) for one variant; metrics per move.
 
     Each move is a line between consecutive program points, timed like the scenario's
