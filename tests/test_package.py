@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import tomllib
 from pathlib import Path
 
@@ -57,3 +58,40 @@ def test_mypy_excuses_no_module_and_names_real_ones():
             for name in override["module"]:
                 base = name.removesuffix(".*").replace(".", "/")
                 assert (ROOT / f"{base}.py").is_file() or (ROOT / base).is_dir(), name
+
+
+def _unhinted(tree: ast.AST, prefix: str) -> list[str]:
+    """Public functions and methods (no leading underscore on them or their class) missing
+    a parameter or return annotation; self/cls and __init__'s return need none."""
+    out = []
+    for node in ast.iter_child_nodes(tree):
+        if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+            out += _unhinted(node, f"{prefix}{node.name}.")
+        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            dunder = node.name.startswith("__") and node.name.endswith("__")
+            if node.name.startswith("_") and not dunder:
+                continue
+            a = node.args
+            params = a.posonlyargs + a.args + a.kwonlyargs
+            if prefix and params and params[0].arg in ("self", "cls"):
+                params = params[1:]
+            missing = [p.arg for p in params if p.annotation is None]
+            missing += [f"*{v.arg}" for v in (a.vararg, a.kwarg) if v and v.annotation is None]
+            if node.returns is None and node.name != "__init__":
+                missing.append("return")
+            if missing:
+                out.append(f"{prefix}{node.name}: {', '.join(missing)}")
+    return out
+
+
+def test_public_api_is_fully_hinted():
+    # py.typed promises hints on the public API (what the API reference documents)
+    bare = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            if any(p.startswith("_") and p not in ("__init__", "__main__") for p in parts):
+                continue
+            module = ".".join(parts)
+            bare += [f"{module}.{f}" for f in _unhinted(ast.parse(path.read_text()), "")]
+    assert not bare, "\n".join(bare)
