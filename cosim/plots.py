@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.traces import release_memory
 from cosim.variants import VARIANTS
 
 __all__ = ["write_figures", "FIGURES", "ALL_FIGURES"]
@@ -161,6 +162,7 @@ def write_figures(
         fig.tight_layout()
         fig.savefig(os.path.join(out_dir, name), dpi=110)
         plt.close(fig)
+        release_memory()  # a long run's figure frees tens of MB: give them back now
         written.append(name)
 
     names = _in_registry_order(runs)
@@ -179,6 +181,8 @@ def write_figures(
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
     save(fig, "fig01_paths.png")
+    del fig, ax  # a long run's lines (tens of MB): free them before the next figure
+    release_memory()
 
     # Fig. 3: path speed of the commands (dS/dt times the path length)
     arc = [n for n in names if runs[n].sd is not None]
@@ -200,10 +204,15 @@ def write_figures(
             "right", functions=(lambda v: v / (length * 1e3), lambda s: s * length * 1e3)
         )
         right.set_ylabel("dS/dt [1/s]")
-    ax.set_title("Commanded path speed (paper Fig. 3): zero delay ends before T")
+    # the paper's point where the run shows it; said plainly where the limits leave no room
+    early = [n for n in arc if n != "unshaped" and runs[n].metrics["move_end_s"] < T - 1e-9]
+    what = "zero delay ends before T" if early else "no variant ends before T (no headroom)"
+    ax.set_title(f"Commanded path speed (paper Fig. 3): {what}")
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
     save(fig, "fig03_arc_velocity.png")
+    del fig, ax
+    release_memory()
 
     # Fig. 10: command and measured motion, y in mm and z off its end value in mm (the
     # z motion is a fraction of a millimetre on a 0.8 m height)
@@ -236,6 +245,8 @@ def write_figures(
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
     save(fig, "fig10_motion.png")
+    del fig, axes, rows, ax
+    release_memory()
 
     # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
     # approach from far away, hundreds of mm in y, would flatten the residual vibration)

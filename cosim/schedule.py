@@ -11,13 +11,18 @@ from __future__ import annotations
 import os
 import sys
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
-from cosim.variants import VARIANTS, VariantError
+from cosim.variants import VARIANTS, RunDesign, VariantError
+
+if TYPE_CHECKING:
+    from cosim.setup import Setup
 
 __all__ = ["execute", "workers_for", "design_for", "progress"]
 
 _FORKED_SETUP = None  # the set-up a forked worker inherits
+_TRACE_DIR: str | None = None  # where a forked worker streams its variants' traces
 
 
 def progress(msg: str, quiet: bool) -> None:
@@ -39,7 +44,7 @@ def workers_for(workers: int | None) -> int:
     return min(2, os.cpu_count() or 1)
 
 
-def design_for(setup, name: str, runs: dict):
+def design_for(setup: Setup, name: str, runs: dict[str, Any]) -> RunDesign:
     """The run-time design variant ``name`` needs (made once a set-up), or None."""
     from cosim.designs import DESIGNS
 
@@ -57,12 +62,13 @@ def _task(kind: str, names: list[str], design=None) -> list[tuple]:
     from cosim.wiring import run_program_variant, run_variant
 
     setup = _FORKED_SETUP
+    assert setup is not None  # set before the workers fork
     out = []
     for name in names:
         t0 = time.perf_counter()
         r: Any  # a VariantRun, or a program's result dict
         if kind == "variant":
-            r = run_variant(setup, name, design)
+            r = run_variant(setup, name, design, trace_dir=_TRACE_DIR)
         else:
             r = run_program_variant(setup, name, design)
         out.append((kind, name, r, time.perf_counter() - t0))
@@ -88,9 +94,20 @@ def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool)
         )
 
 
-def execute(setup, names, prog_names, workers: int, quiet: bool):
-    """Run the variants and program variants; returns (runs, programs) keyed by name."""
-    global _FORKED_SETUP
+def execute(
+    setup: Setup,
+    names: Sequence[str],
+    prog_names: Sequence[str],
+    workers: int,
+    quiet: bool,
+    trace_dir: str | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run the variants and program variants; returns (runs, programs) keyed by name.
+
+    With ``trace_dir`` every variant streams its traces to a folder in it (cosim.traces),
+    in this process or a worker; the caller removes ``trace_dir``.
+    """
+    global _FORKED_SETUP, _TRACE_DIR
     from cosim.wiring import run_program_variant, run_variant
 
     designed = {n for n in (*names, *prog_names) if VARIANTS[n].needs_design}
@@ -114,7 +131,9 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
     if workers <= 1 or total <= 1:  # one task: no fork, no copy of its records back
         for name in order:
             t0 = time.perf_counter()
-            r: Any = run_variant(setup, name, design_for(setup, name, runs))
+            r: Any = run_variant(
+                setup, name, design_for(setup, name, runs), trace_dir=trace_dir
+            )
             keep("variant", name, r, time.perf_counter() - t0)
         for name in prog_names:
             t0 = time.perf_counter()
@@ -127,7 +146,7 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
 
     from cosim.interrupts import worker_pool
 
-    _FORKED_SETUP = setup
+    _FORKED_SETUP, _TRACE_DIR = setup, trace_dir
     first = [["unshaped"]] if "unshaped" in order else []
     # variants on the offline baselines share one task: one baseline computation
     pairs = [n for n in order if VARIANTS[n].uses_baseline]
@@ -157,5 +176,6 @@ def execute(setup, names, prog_names, workers: int, quiet: bool):
                             }
                             later = []
     finally:
-        _FORKED_SETUP = None
-    return runs, programs
+        _FORKED_SETUP = _TRACE_DIR = None
+    # in the serial order, not the order the workers finished in: the log is the same
+    return {n: runs[n] for n in order}, {n: programs[n] for n in prog_names}
