@@ -17,9 +17,10 @@ else interpolated in S between the answered knots, provided at least half answer
   the followed one's weight at the end together (``secondary_mode``: a diagonal), times a ZV
   at their weighted mean mode (the amplitude weighting of
   zts_fmu.identification.tcp_mode_design: a mode that moves the TCP is shaped). Where the
-  robust shaper is shorter than that base's longest delay t_N max r, meets the target and
-  leaves V <= target at those other modes too, the scheduled design runs the robust shaper
-  under the constant schedule r = 1 instead (``scheduled_choice``); where the schedule is
+  robust shaper or the shortest ZV that meets the target over the band (``shortest_zv``) is
+  shorter than that base's longest delay t_N max r and leaves V <= target at those other
+  modes too, the scheduled design runs the shorter of them under the constant schedule
+  r = 1 instead (``scheduled_choice``); where the schedule is
   constant anyway (the mode rises toward the end, or stays) the ZV is at the map's own
   mode at the end, not its smoothed fit.
 """
@@ -43,7 +44,7 @@ if TYPE_CHECKING:
     from zts_fmu.paths import Path
 
 __all__ = ["MapDesign", "map_design", "path_band", "robust_shaper", "tcp_axis_weights",
-           "secondary_mode", "scheduled_choice", "SECOND_SHARE",
+           "secondary_mode", "scheduled_choice", "shortest_zv", "SECOND_SHARE",
            "MIN_WEIGHT", "KNOTS", "AXIS_SHARE"]
 
 KNOTS = 21
@@ -68,9 +69,9 @@ class MapDesign:
     nominal : Shaper, a fixed shaper for comparison (ZV at a reference position's mode,
         default ``local``)
     secondary : the other TCP modes the scheduled base shapes too (``secondary_mode``)
-    base : "followed" (``scheduled`` is the ZV at the end's mode, times following the mode)
-        or "robust" (``scheduled`` is ``robust``, ``schedule`` constant r = 1;
-        ``scheduled_choice``)
+    base : "followed" (``scheduled`` is the ZV at the end's mode, times following the mode),
+        "robust" (``scheduled`` is ``robust``) or "shortest_zv" (the ``shortest_zv``), both
+        under the constant schedule r = 1 (``scheduled_choice``)
     """
 
     source: str
@@ -257,6 +258,47 @@ def robust_shaper(
     return best[1], best[2]
 
 
+def shortest_zv(
+    f: ArrayLike, z: ArrayLike, target: float = DEFAULT_TARGET, top: float = 1.5
+) -> tuple[Shaper, float] | None:
+    """(shaper, its worst V) of the shortest ZV whose V <= target at every crossed
+    (f, zeta): design frequency free in [min f, top max f] (not only inside the band as in
+    ``robust_shaper``), damping the band's smallest, median or largest; None if no ZV
+    meets the target.
+
+    A grid of 200 design frequencies, then the edge between the last that meets the target
+    and the next (which misses it) by root finding (scipy brentq, 1e-9 Hz), taken 1e-8 Hz
+    on the side that meets it: the worst V over the band is continuous in the design
+    frequency.
+    """
+    from scipy.optimize import brentq
+
+    from zts_fmu.analysis import residual_vibration
+
+    f = np.asarray(f, dtype=float)
+    z = np.asarray(z, dtype=float)
+
+    def excess(fd: float, zd: float) -> float:
+        return float(np.max(residual_vibration(zv(fd, zd), f, z))) - target
+
+    best: tuple[Shaper, float] | None = None
+    grid = np.linspace(f.min(), top * f.max(), 200)
+    for zd in np.unique(np.round([z.min(), float(np.median(z)), z.max()], 6)):
+        ok = [excess(float(fd), float(zd)) <= 0.0 for fd in grid]
+        if not any(ok):
+            continue
+        i = max(j for j, v in enumerate(ok) if v)
+        fd = float(grid[i])
+        if i + 1 < grid.size:
+            root = brentq(excess, fd, float(grid[i + 1]), args=(float(zd),), xtol=1e-9)
+            if excess(root - 1e-8, float(zd)) <= 0.0:
+                fd = root - 1e-8
+        sh = zv(fd, float(zd))
+        if best is None or sh.duration < best[0].duration:
+            best = (sh, excess(fd, float(zd)) + target)
+    return best
+
+
 def map_design(
     mode_map: ModeMap, path: Path, kinematics: Kinematics | None = None,
     q_start: ArrayLike | None = None, *, target: float = DEFAULT_TARGET,
@@ -280,9 +322,12 @@ def map_design(
         from zts_fmu.identification import shaper_product
 
         base = shaper_product([base, zv(second["freq_hz"], second["zeta"])])
-    choice = scheduled_choice(base, schedule, robust, worst, second, target)
+    short = shortest_zv(f, z, target)
+    choice = scheduled_choice(base, schedule, robust, worst, second, target, short)
     if choice == "robust":
         base, schedule = robust, TimeSchedule((0.0, 1.0), (1.0, 1.0))
+    elif choice == "shortest_zv" and short is not None:
+        base, schedule = short[0], TimeSchedule((0.0, 1.0), (1.0, 1.0))
     return MapDesign(source, sig, f, z, robust, worst, base, schedule, local, nominal,
                      second, choice)  # fmt: skip
 
@@ -290,26 +335,35 @@ def map_design(
 def scheduled_choice(
     base: Shaper, schedule: TimeSchedule, robust: Shaper, worst: float,
     second: dict[str, Any] | None, target: float = DEFAULT_TARGET,
+    short: tuple[Shaper, float] | None = None,
 ) -> str:  # fmt: skip
     """Which base the scheduled design runs (docs/ztd-scheduled.md, "The base"): "followed"
-    (the ZV at the end's mode, times following the mode) or "robust" (the robust shaper under
-    the constant schedule r = 1).
+    (the ZV at the end's mode, times following the mode), or under the constant schedule
+    r = 1 "robust" (the robust shaper, worst V ``worst``) or "shortest_zv" (``short``: the
+    ``shortest_zv`` and its worst V).
 
     The followed base leaves no residual at the end's mode (where the residual vibration is
-    measured: r = 1 there) and follows the mode where it falls toward the end; the robust
-    one meets the target (V, paper eq. 7) at every crossed mode. At honoured limits without
+    measured: r = 1 there) and follows the mode where it falls toward the end; the other two
+    meet the target (V, paper eq. 7) at every crossed mode. At honoured limits without
     headroom (t_acc about 0) a command ends its delay t_N max r after the planned move, so
-    of two that meet the target the shorter settles first. The robust base is taken only if
-    it is shorter than t_N max r, meets the target over the band and, where the followed
-    base shapes the other axes' modes too (``secondary_mode``), leaves V <= target at their
-    mode as well; a tie keeps "followed".
+    of the bases that meet the target the shortest settles first. A fixed base is taken
+    only if it is shorter than t_N max r, meets the target over the band and, where the
+    followed base shapes the other axes' modes too (``secondary_mode``), leaves
+    V <= target at their mode as well; of two such the shorter (a tie keeps "robust"), and
+    a tie with the followed base keeps "followed".
     """
     from zts_fmu.analysis import residual_vibration
 
-    if worst > target or robust.duration >= base.duration * schedule.max_ratio:
-        return "followed"
-    if second is not None and float(residual_vibration(robust, second["freq_hz"],
-                                                       second["zeta"])) > target:  # fmt: skip
-        return "followed"
-    return "robust"
+    def qualifies(sh: Shaper | None, v: float) -> bool:
+        if sh is None or v > target or sh.duration >= base.duration * schedule.max_ratio:
+            return False
+        return second is None or float(
+            residual_vibration(sh, second["freq_hz"], second["zeta"])) <= target
+
+    fixed = []
+    if qualifies(robust, worst):
+        fixed.append((robust.duration, 0, "robust"))
+    if short is not None and qualifies(short[0], short[1]):
+        fixed.append((short[0].duration, 1, "shortest_zv"))
+    return min(fixed)[2] if fixed else "followed"
 

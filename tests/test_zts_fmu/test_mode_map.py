@@ -207,17 +207,28 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     assert d.local.times.size == 2  # the fixed comparison stays ZV at the end's mode
     assert d.base == "followed" and d.to_dict()["scheduled"]["base"] == "followed"
     # a narrow band falling toward the end (2.025 -> 1.975 Hz along -y): the robust ZV
-    # meets 5 % over it and is shorter than the ZV at the end's (lowest) mode, so the
-    # scheduled design runs it under the constant schedule r = 1
+    # meets 5 % over it and is shorter than the ZV at the end's (lowest) mode, the shortest
+    # ZV that meets 5 % (designed above the band) shorter still: the scheduled design runs
+    # that one under the constant schedule r = 1
+    from zts_fmu.analysis import residual_vibration
+    from zts_fmu.map_design import shortest_zv
+
     narrow = LinePath(np.array([1.8, 0.05, 0.8]), np.array([1.8, -0.05, 0.8]), R)
     d = map_design(back, narrow)
-    assert d.base == "robust" and d.worst_residual <= 0.05
-    assert d.robust.duration < d.local.duration
-    np.testing.assert_array_equal(d.scheduled.times, d.robust.times)
+    assert d.base == "shortest_zv" and d.worst_residual <= 0.05
+    short, worst = shortest_zv(d.freq_hz, d.zeta, 0.05)
+    assert short.duration < d.robust.duration < d.local.duration
+    np.testing.assert_array_equal(d.scheduled.times, short.times)
     assert d.schedule.ratio == (1.0, 1.0)
-    # rising toward the end (1.975 -> 2.025 Hz): the schedule is constant and the base is
-    # the ZV at the map's own end mode, the shortest in the band
-    d = map_design(back, LinePath(narrow.pose(1.0)[0], narrow.pose(0.0)[0], R))
+    v = residual_vibration(short, d.freq_hz, d.zeta)
+    assert worst == pytest.approx(float(v.max()), abs=1e-15) and worst <= 0.05
+    assert worst == pytest.approx(0.05, abs=1e-6)  # the edge: a shorter ZV misses 5 %
+    # rising toward the end (1.975 -> 2.025 Hz): the schedule is constant and the followed
+    # base is the ZV at the map's own end mode; with a target of 0.1 % no fixed ZV meets
+    # it over the band, so the followed base runs
+    rising = LinePath(narrow.pose(1.0)[0], narrow.pose(0.0)[0], R)
+    assert map_design(back, rising).base == "shortest_zv"
+    d = map_design(back, rising, target=1e-3)
     assert d.base == "followed" and set(d.schedule.ratio) == {1.0}
     np.testing.assert_allclose(d.scheduled.times, zv(2.025, 0.15).times, atol=1e-12)
     # without amplitudes the direction alone decides: x
@@ -229,10 +240,10 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
         plain.tcp_amplitude_at([1.8, 0.0, 0.8], "x")
 
 
-def test_scheduled_choice_takes_the_shorter_base_that_meets_the_target():
-    # zts_fmu.map_design.scheduled_choice: the robust base replaces the followed one only
-    # if it is shorter than t_N max r, meets the target and leaves V <= target at the
-    # secondary modes the followed base shapes
+def test_scheduled_choice_takes_the_shortest_base_that_meets_the_target():
+    # zts_fmu.map_design.scheduled_choice: a fixed base (robust, shortest ZV) replaces the
+    # followed one only if it is shorter than t_N max r, meets the target and leaves
+    # V <= target at the secondary modes the followed base shapes
     from zts_fmu.analysis import residual_vibration
     from zts_fmu.design import zv, zvd
     from zts_fmu.map_design import scheduled_choice
@@ -257,3 +268,13 @@ def test_scheduled_choice_takes_the_shorter_base_that_meets_the_target():
     near = {"freq_hz": 2.1, "zeta": 0.15}
     assert float(residual_vibration(robust, 2.1, 0.15)) < 1e-12
     assert scheduled_choice(base, flat, robust, 0.03, near) == "robust"
+    # a shorter ZV that meets the target wins over the robust one; one that misses it,
+    # or no shorter, does not
+    shorter = zv(2.15, 0.15)
+    assert scheduled_choice(base, flat, robust, 0.03, None, 0.05, (shorter, 0.05)) == (
+        "shortest_zv")
+    assert scheduled_choice(base, flat, robust, 0.03, None, 0.05, (shorter, 0.051)) == (
+        "robust")
+    assert scheduled_choice(base, flat, robust, 0.03, None, 0.05, (robust, 0.03)) == "robust"
+    assert scheduled_choice(base, flat, robust, 0.06, None, 0.05, (shorter, 0.04)) == (
+        "shortest_zv")
