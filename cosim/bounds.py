@@ -19,12 +19,12 @@ __all__ = ["MAX_RUN_STEPS", "run_size_problem"]
 MAX_RUN_STEPS = 1_000_000
 """Most steps of one variant (1000 s at 1 ms), with or without CAN. A run streams its
 recorded traces and CAN frames to files while it goes (cosim.traces) and reads them back
-in blocks, so its memory hardly grows with its length (measured, the ztd variant alone
-with the figures: under 300 MB at 600 s without CAN; benchmarks/bench_memory.py); what
-grows is on disk: about 0.3 kB a step of trace files per variant while it runs (and 0.5
-kB a step of frames with CAN at one SYNC a step, 6 axes), and the MCAP log (about 0.6 MB
-per simulated second per variant with CAN). The bound keeps those and the run's time
-within reason; it also keeps the shaped profiles' tables, which are held in memory."""
+in blocks, so what it holds hardly grows with its length (measured, the ztd variant alone
+with the figures, peak resident memory: 204 MB at 60 s, 238 MB at 300 s, 280 MB at 600 s
+without CAN; 197 MB at 5 s, 212 MB at 60 s with CAN; benchmarks/bench_memory.py). What
+grows is on disk: about 0.4 kB a step of trace files per variant while it runs (plus the
+frames with CAN), and the MCAP log (0.024 MB per simulated second of a variant without CAN,
+0.38 MB with CAN). The bound keeps those and the run's time within reason."""
 
 
 def _steps(seconds: float, h: float) -> float:
