@@ -199,17 +199,15 @@ def sweep_job(
     need = list(variants)
     if designs is None and any(VARIANTS[n].needs_design for n in need) and "unshaped" not in need:
         need.insert(0, "unshaped")
-    traces = trace_folder()  # a long point's traces on disk, as zts run does
-    try:
-        for name in need:
-            want = VARIANTS[name].needs_design
-            if designs is not None and want is not None:
-                design = designs[want]
-            else:
-                design = design_for(setup, name, runs)
-            runs[name] = run_variant(setup, name, design, trace_dir=traces)
-    finally:
-        shutil.rmtree(traces, ignore_errors=True)
+    # traces in memory: a sweep's worker is stopped by a signal, which would leave a
+    # folder of trace files behind (the point's memory is what it was before streaming)
+    for name in need:
+        want = VARIANTS[name].needs_design
+        if designs is not None and want is not None:
+            design = designs[want]
+        else:
+            design = design_for(setup, name, runs)
+        runs[name] = run_variant(setup, name, design)
     for name in variants:
         for k, v in runs[name].metrics.items():
             out[f"{name}.{k}"] = v
