@@ -237,9 +237,14 @@ def run_pose(
                 progress(f"  {n:<20} failed: {v['error']}")
                 continue
             ok = "ok" if v["limits_ok"] else "over"
-            progress(f"  {n:<20} settles to 1 mm at {v['settle_s']} s, 0.1 mm at "
-                     f"{v['settle01_s']} s (limits {ok})")  # fmt: skip
+            progress(f"  {n:<20} settles to 1 mm {_secs(v['settle_s'])}, 0.1 mm "
+                     f"{_secs(v['settle01_s'])} (limits {ok})")  # fmt: skip
     return {"info": info, "variants": per}
+
+
+def _secs(t: float | None) -> str:
+    """A settle time as a person reads it: "at 1.784 s", or that the record does not show one."""
+    return "not within the record" if t is None else f"at {t:.3f} s"
 
 
 def _stats(values):
