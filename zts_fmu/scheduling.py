@@ -125,6 +125,29 @@ class ScheduledState(SegmentState):
     r: float = 1.0
 
 
+def _scheduled_args(
+    shaper: Shaper, schedule: TimeSchedule, t_acc: TAccPolicy, allow_delay: bool
+) -> tuple[Shaper, TAccPolicy, float, TAccPolicy]:
+    """Checked (shaper, t_acc, t_N max r, stand-in t_acc) for both scheduled forms.
+
+    The base classes check t_acc against the unscaled t_N: they get a valid stand-in, and
+    the real policy is kept and checked against t_N max r at each load.
+    """
+    if not isinstance(schedule, TimeSchedule):
+        raise ZtdError(f"schedule must be a TimeSchedule, got {type(schedule).__name__}")
+    shaper = check_positive_shaper(shaper)
+    t_max = shaper.duration * schedule.max_ratio
+    if not callable(t_acc):
+        t_acc = float(t_acc)
+        if not math.isfinite(t_acc) or (not allow_delay and t_acc <= t_max):
+            raise ZtdError(
+                f"t_acc = {t_acc!r} s must be finite and exceed the largest t_n met "
+                f"along the move, t_N max r = {t_max!r} s"
+            )
+    stand_in = t_acc if callable(t_acc) else shaper.duration + 1.0
+    return shaper, t_acc, t_max, stand_in
+
+
 class ScheduledShaper(SegmentShaper):
     """Pose-scheduled zero-time-delay shaper of a planned segment (docs/ztd-scheduled.md).
 
@@ -156,21 +179,8 @@ class ScheduledShaper(SegmentShaper):
         name: str = "ztd_shaper",
         allow_delay: bool = False,
     ) -> None:
-        if not isinstance(schedule, TimeSchedule):
-            raise ZtdError(f"schedule must be a TimeSchedule, got {type(schedule).__name__}")
-        shaper = check_positive_shaper(shaper)
-        t_max = shaper.duration * schedule.max_ratio
+        shaper, t_acc, t_max, stand_in = _scheduled_args(shaper, schedule, t_acc, allow_delay)
         self.allow_delay = bool(allow_delay)
-        if not callable(t_acc):
-            t_acc = float(t_acc)
-            if not math.isfinite(t_acc) or (not allow_delay and t_acc <= t_max):
-                raise ZtdError(
-                    f"t_acc = {t_acc!r} s must be finite and exceed the largest t_n met "
-                    f"along the move, t_N max r = {t_max!r} s"
-                )
-        # the base checks t_acc against the unscaled t_N: give it a valid stand-in, then
-        # keep the real policy (checked against t_N max r at each load)
-        stand_in = t_acc if callable(t_acc) else shaper.duration + 1.0
         super().__init__(
             shaper, h, stand_in, path=path, kinematics=kinematics, q_warm=q_warm, name=name
         )
@@ -299,19 +309,8 @@ class ScheduledClockShaper(ClockShaper):
         name: str = "ztd_shaper",
         allow_delay: bool = False,
     ) -> None:
-        if not isinstance(schedule, TimeSchedule):
-            raise ZtdError(f"schedule must be a TimeSchedule, got {type(schedule).__name__}")
-        shaper = check_positive_shaper(shaper)
-        t_max = shaper.duration * schedule.max_ratio
+        shaper, t_acc, t_max, stand_in = _scheduled_args(shaper, schedule, t_acc, allow_delay)
         self.allow_delay = bool(allow_delay)
-        if not callable(t_acc):
-            t_acc = float(t_acc)
-            if not math.isfinite(t_acc) or (not allow_delay and t_acc <= t_max):
-                raise ZtdError(
-                    f"t_acc = {t_acc!r} s must be finite and exceed the largest t_n met "
-                    f"along the move, t_N max r = {t_max!r} s"
-                )
-        stand_in = t_acc if callable(t_acc) else shaper.duration + 1.0
         super().__init__(shaper, h, stand_in, planner_latency=planner_latency, name=name)
         self.t_acc_policy = t_acc
         self.schedule = schedule
