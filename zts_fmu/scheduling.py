@@ -148,7 +148,33 @@ def _scheduled_args(
     return shaper, t_acc, t_max, stand_in
 
 
-class ScheduledShaper(SegmentShaper):
+class _ScheduledEnd:
+    """The end and delay of a scheduled move, for both scheduled forms."""
+
+    shaper: Shaper
+    t_acc: float
+    duration: float
+    done: bool
+    t_n_max: float
+    _r: float
+
+    @property
+    def delay(self) -> float:
+        """max(0, end_time - T) [s]: the scheduled move's delay past the unshaped end (the
+        bound t_N max r - t_acc until the move has ended); NaN before a move is loaded."""
+        if math.isnan(self.t_acc):
+            return math.nan
+        return max(0.0, self.end_time - self.duration)
+
+    @property
+    def end_time(self) -> float:
+        """T - t_acc + t_N r [s]: the scheduled move ends when n h - t_N r_n >= k T, with r
+        the delay scale at that step; until then the bound with t_N max r."""
+        t_n = self.shaper.duration * self._r if self.done else self.t_n_max
+        return self.duration - self.t_acc + t_n
+
+
+class ScheduledShaper(_ScheduledEnd, SegmentShaper):
     """Pose-scheduled zero-time-delay shaper of a planned segment (docs/ztd-scheduled.md).
 
     Parameters
@@ -239,21 +265,6 @@ class ScheduledShaper(SegmentShaper):
         self.done = done
 
     @property
-    def delay(self) -> float:
-        """max(0, end_time - T) [s]: the scheduled move's delay past the unshaped end (the
-        bound t_N max r - t_acc until the move has ended); NaN before a move is loaded."""
-        if math.isnan(self.t_acc):
-            return math.nan
-        return max(0.0, self.end_time - self.duration)
-
-    @property
-    def end_time(self) -> float:
-        """T - t_acc + t_N r [s]: the scheduled move ends when n h - t_N r_n >= k T, with r
-        the delay scale at that step; until then the bound with t_N max r."""
-        t_n = self.shaper.duration * self._r if self.done else self.t_n_max
-        return self.duration - self.t_acc + t_n
-
-    @property
     def ratio(self) -> float:
         """r_n of the latest sample."""
         return self._r
@@ -276,7 +287,7 @@ class ScheduledClockState(ClockState):
     prev: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
 
-class ScheduledClockShaper(ClockShaper):
+class ScheduledClockShaper(_ScheduledEnd, ClockShaper):
     """Pose-scheduled zero-time-delay shaper that drives its planner's clock.
 
     The clock form of docs/ztd-scheduled.md: the planner is asked for s and ds/dtau at
@@ -399,21 +410,6 @@ class ScheduledClockShaper(ClockShaper):
             return StepStatus.ERROR
         self._commit()
         return super().step(n, h)
-
-    @property
-    def delay(self) -> float:
-        """max(0, end_time - T) [s]: the scheduled move's delay past the unshaped end (the
-        bound t_N max r - t_acc until the move has ended); NaN before a move is loaded."""
-        if math.isnan(self.t_acc):
-            return math.nan
-        return max(0.0, self.end_time - self.duration)
-
-    @property
-    def end_time(self) -> float:
-        """T - t_acc + t_N r [s]: the scheduled move ends when n h - t_N r_n >= k T, with r
-        the delay scale at that step; until then the bound with t_N max r."""
-        t_n = self.shaper.duration * self._r if self.done else self.t_n_max
-        return self.duration - self.t_acc + t_n
 
     @property
     def ratio(self) -> float:
