@@ -681,7 +681,7 @@ def mode_spread(
         for m in modes:
             by_joint.setdefault(m.joint, []).append(m)
         if found:
-            pose_means.append(float(np.mean([m.freq_hz for m in found])))
+            pose_means.append(float(np.asarray([m.freq_hz for m in found], dtype=float).mean()))
     out_modes: list[dict[str, Any]] = []
     all_f: list[float] = []
     for j in sorted(by_joint):
@@ -693,7 +693,7 @@ def mode_spread(
                 {
                     "joint": j,
                     "freq_hz": float(f.mean()),
-                    "zeta": float(np.mean([m.zeta for m in found])),
+                    "zeta": float(np.asarray([m.zeta for m in found], dtype=float).mean()),
                     "freq_std_hz": float(f.std(ddof=1))
                     if f.size > 1
                     else float(_known(found[0].freq_std_hz)),
