@@ -6,7 +6,7 @@ of shaping: a jerk-limited generator). The pose-scheduled block (docs/ztd-schedu
 21 knots) beside the fixed segment form, in Python and in C (benchmarks/c/
 bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t_acc
 "auto": the search's cost at segment start, in C (inside ztd_init) and in Python
-(zts_fmu.limits.largest_t_acc). Prints medians over repeats, in microseconds.
+(zts_fmu.motion.limits.largest_t_acc). Prints medians over repeats, in microseconds.
 
     python benchmarks/bench_block.py [--repeats N] [--c-against REV]
 """
@@ -17,9 +17,9 @@ import argparse
 import statistics
 import time
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 H = 1e-3
 T_ACC = 0.2
@@ -40,7 +40,7 @@ def _c_scheduled(repeats: int) -> list[tuple[str, float]]:
     import tempfile
     from pathlib import Path
 
-    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
+    from zts_fmu.toolchain import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 
     try:
         with tempfile.TemporaryDirectory(prefix="zts-bench-") as tmp:
@@ -68,10 +68,11 @@ def _c_scheduled(repeats: int) -> list[tuple[str, float]]:
 
 def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
     """t_acc "auto" at segment start: the C core's search inside ztd_init against
-    zts_fmu.limits.largest_t_acc (Python), per search in microseconds, and the C core's
+    zts_fmu.motion.limits.largest_t_acc (Python), per search in microseconds, and the C core's
     per-step cost with the t_acc it found (the hot path does not change)."""
-    from zts_fmu.core import CCore
-    from zts_fmu.limits import HardLimits, largest_t_acc
+    from zts_fmu.blocks.core import CCore
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.motion.limits import HardLimits
 
     def init_fixed():
         for _ in range(20):
@@ -121,7 +122,7 @@ def _c_against(rev: str, repeats: int) -> list[tuple[str, float]]:
     import tempfile
     from pathlib import Path
 
-    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
+    from zts_fmu.toolchain import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 
     root = Path(__file__).resolve().parents[1]
     flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC")]
@@ -213,7 +214,7 @@ def main() -> None:
             )
         )
 
-    from zts_fmu.scheduling import ScheduledShaper, TimeSchedule
+    from zts_fmu.blocks.scheduling import ScheduledShaper, TimeSchedule
 
     sched = TimeSchedule(
         tuple(j / 20 for j in range(21)), tuple(1.25 - 0.45 * j / 20 for j in range(21))
@@ -234,7 +235,7 @@ def main() -> None:
             return n + 1
 
         rows.append((label, _per_step(run_blk, args.repeats)))
-    from zts_fmu.scheduling import ScheduledClockShaper
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     for label, blk in (
         ("python block, clock form (streaming), fixed SI, quintic, incl. planner",
@@ -260,7 +261,7 @@ def main() -> None:
         rows.extend(_c_against(args.c_against, args.repeats))
 
     try:
-        from zts_fmu.core import CCore
+        from zts_fmu.blocks.core import CCore
 
         core = CCore(shaper, step=H, t_acc=T_ACC, move_duration=1.7, profile="quintic")
         lib, ref = core._lib, core._ref

@@ -24,8 +24,8 @@ import fmpy
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 from zts_fmu.fmu import build_passthrough_fmu, build_shaper_fmu
+from zts_fmu.toolchain import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 
 H = 1e-3
 

@@ -18,8 +18,12 @@ from scipy.signal import welch
 from modelica_like_models.axis import table_one_plant
 from modelica_like_models.robot import Q0, build_model
 from modelica_like_models.tracker import linear_plant_traces
-from zts_fmu.identification import _savgol_derivative, identify_modes, joint_velocities_from_tcp
-from zts_fmu.kinematics import Kinematics
+from zts_fmu.modes.identification import (
+    _savgol_derivative,
+    identify_modes,
+    joint_velocities_from_tcp,
+)
+from zts_fmu.motion.kinematics import Kinematics
 
 REPEATS = 7
 

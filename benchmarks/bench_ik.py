@@ -18,11 +18,11 @@ import numpy as np
 import pinocchio as pin
 
 from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
-from zts_fmu.kinematics import Kinematics
-from zts_fmu.paths import LinePath
-from zts_fmu.profiles import JerkLimitedProfile
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
-from zts_fmu.ztd import ztd_shape
+from zts_fmu.blocks.ztd import ztd_shape
+from zts_fmu.motion.kinematics import Kinematics
+from zts_fmu.motion.paths import LinePath
+from zts_fmu.motion.profiles import JerkLimitedProfile
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 
 def main() -> None:

@@ -3,7 +3,7 @@
 The same FMUs (the paper's shaper FMU -> the one-axis plant FMU, FMI 2.0, 1 ms steps)
 under three importers, side by side in one run:
 
-- ours: cosim.master.Master over two cosim.fmu_block.FmuBlock (Gauss-Seidel), with and
+- ours: cosim.engine.master.Master over two cosim.engine.fmu_block.FmuBlock (Gauss-Seidel), with and
   without recording two signals;
 - fmpy loop: the FMU2Slave hand loop people write (setReal, doStep, getReal per FMU);
 - libcosim: libcosimpy's execution, one simulate_until, in a child pinned to one CPU.
@@ -29,9 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from cosim_fmus import H, build_test_fmus  # noqa: E402
 
-from cosim.fmu_block import FmuBlock  # noqa: E402
-from cosim.libcosim_ref import run_libcosim  # noqa: E402
-from cosim.master import Master  # noqa: E402
+from cosim.engine.fmu_block import FmuBlock  # noqa: E402
+from cosim.engine.libcosim_ref import run_libcosim  # noqa: E402
+from cosim.engine.master import Master  # noqa: E402
 
 
 def ours(fmus, n, record: bool) -> float:
@@ -102,9 +102,9 @@ def ssp_rows(tmp: Path, n: int) -> dict:
     """An exported scenario (shaper, joint map, 6-axis plant) under the three SSP runners."""
     from fmpy.ssp.simulation import simulate_ssp
 
-    from cosim.libcosim_ref import run_libcosim_ssp
-    from cosim.scenario import load_scenario
-    from cosim.ssp import export_ssp
+    from cosim.engine.libcosim_ref import run_libcosim_ssp
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.ssp_export import export_ssp
 
     sc_path = tmp / "linear.toml"
     sc_path.write_text(f'[scenario]\nduration = {n * H!r}\n[plant]\nkind = "linear"\n')

@@ -6,7 +6,7 @@ every 0.2 s, and prints per duration the median over ``--repeats`` runs of the p
 largest process and of the whole tree, the wall time and the load average before the
 runs (the machine may be shared: say so with the figures), then the growth per simulated
 second between the shortest and the longest duration. Every run streams its traces to
-disk (cosim.traces); the MCAP file's size is printed too.
+disk (cosim.engine.traces); the MCAP file's size is printed too.
 
     python benchmarks/bench_memory.py [--durations 60 300 600] [--can-durations 5 60 300]
         [--repeats 3] [--no-plots]

@@ -119,7 +119,7 @@ def main() -> None:
                 api = [fmpy_api_step_us(path, u[:5000]) for _ in range(REPEATS)]
                 print(f"  peer: fmpy setReal/getReal median {statistics.median(api):7.2f} us")
             if fmi == 2:
-                from cosim.libcosim_ref import run_libcosim
+                from cosim.engine.libcosim_ref import run_libcosim
 
                 lc = [
                     run_libcosim({"p": str(path)}, [], H, n, [], timing_only=True)["per_step_us"]

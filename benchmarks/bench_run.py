@@ -17,8 +17,8 @@ import sys
 import tempfile
 import time
 
+from cosim.experiment.scenario import load_scenario
 from cosim.runner import run_scenario
-from cosim.scenario import load_scenario
 
 
 def main() -> int:

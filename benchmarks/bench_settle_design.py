@@ -26,13 +26,14 @@ import dataclasses
 import statistics
 import time
 
-from cosim.metrics import settle_time
-from cosim.runner import build_setup, run_variant
-from cosim.scenario import load_scenario
-from zts_fmu.design import zv, zvd
-from zts_fmu.identification import identify_modes, tcp_mode_design
-from zts_fmu.settle_design import modal_trace, polish_settle, settle_optimal
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from cosim.experiment.metrics import settle_time
+from cosim.experiment.scenario import load_scenario
+from cosim.experiment.setup import build_setup
+from cosim.runner import run_variant
+from zts_fmu.modes.identification import identify_modes, tcp_mode_design
+from zts_fmu.shaping.design import zv, zvd
+from zts_fmu.shaping.settle_design import modal_trace, polish_settle, settle_optimal
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 BANDS = (1e-3, 1e-4)
 

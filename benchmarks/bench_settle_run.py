@@ -22,8 +22,8 @@ import argparse
 import statistics
 import time
 
+from cosim.experiment.scenario import load_scenario
 from cosim.runner import run_scenario
-from cosim.scenario import load_scenario
 
 TARGETS = {"settle_s": 1.58, "settle_true_s": 1.58, "settle_01mm_true_s": 1.85}
 GOALS = {"settle_s": 1.57, "settle_true_s": 1.57, "settle_01mm_true_s": 1.75}
@@ -76,9 +76,9 @@ def main() -> int:
 
 
 def _over_seeds(sc, name: str, v: dict, seeds: int) -> None:
-    from cosim.schedule import design_for
-    from cosim.setup import build_setup
-    from cosim.wiring import run_variant
+    from cosim.experiment.schedule import design_for
+    from cosim.experiment.setup import build_setup
+    from cosim.experiment.wiring import run_variant
 
     setup = build_setup(sc)
     design = design_for(setup, name, {"unshaped": run_variant(setup, "unshaped")})

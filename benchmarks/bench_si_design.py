@@ -26,9 +26,9 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from zts_fmu.analysis import worst_residual
-from zts_fmu.design import si
 from zts_fmu.errors import ShaperError
+from zts_fmu.shaping.analysis import worst_residual
+from zts_fmu.shaping.design import si
 
 F0, ZETA, BAND, V0, N, M = 4.5, 0.05, (3.6, 5.4), 0.15, 3, 31
 # Wide-band specs: (label, band [Hz], impulses, zeta, V0).

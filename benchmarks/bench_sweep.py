@@ -13,8 +13,8 @@ import functools
 import statistics
 import sys
 
+from cosim.experiment.scenario import load_scenario
 from cosim.runner import sweep_job
-from cosim.scenario import load_scenario
 from cosim.sweep import parse_vary, run_sweep
 
 

@@ -10,27 +10,16 @@ becomes one line on stderr and exit 2.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import os
 import signal
 import sys
-from collections.abc import Iterable, Iterator
-from typing import NoReturn
 
+from cosim.commands.common import ArgumentParser
 from zts_fmu._version import __version__
 from zts_fmu.errors import ZtsError
 
-__all__ = [
-    "main",
-    "ArgumentParser",
-    "CliError",
-    "check_out_dir",
-    "check_out_file",
-    "check_run_dir",
-    "clear_run_dir",
-    "replace_atomically",
-]
+__all__ = ["main", "build_parser"]
 
 # (group or None, module): groups become `zts GROUP SUB ...`.
 COMMAND_MODULES: list[tuple[str | None, str]] = [
@@ -55,94 +44,6 @@ GROUP_HELP = {
     "can": "the virtual-CAN CiA 402 servo mock",
     "ssp": "systems of FMUs as SSP 1.0 archives: export a scenario, run an SSP",
 }
-
-
-class CliError(ZtsError):
-    """A bad command-line value found after parsing (exit 2, one line)."""
-
-
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse with a one-line error and exit status 2, no usage dump."""
-
-    def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse API
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def check_out_dir(flag: str, path: str) -> str:
-    """An output folder: it exists, or its parent does (then it is created when written).
-
-    A typo deep in a path is an error here rather than a tree of new folders.
-    """
-    full = os.path.abspath(path)
-    if os.path.exists(full) and not os.path.isdir(full):
-        raise CliError(f"{flag} {path!r}: it is a file, not a folder")
-    parent = full if os.path.isdir(full) else os.path.dirname(full)
-    if not os.path.isdir(parent):
-        raise CliError(f"{flag} {path!r}: {parent!r} is not an existing folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise CliError(f"{flag} {path!r}: folder {parent!r} is not writable")
-    return path
-
-
-def check_run_dir(flag: str, path: str, *, force: bool = False) -> str:
-    """A run folder: as ``check_out_dir``, and empty unless ``force``.
-
-    Results of an earlier run left beside new ones would be read as the new run's, so a
-    folder with anything in it is refused; with ``force`` the run replaces what zts wrote
-    there (see ``clear_run_dir``) and leaves every other file alone.
-    """
-    check_out_dir(flag, path)
-    if os.path.isdir(path) and not force:
-        entries = sorted(os.listdir(path))
-        if entries:
-            shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-            raise CliError(
-                f"{flag} {path!r}: the folder is not empty ({len(entries)} entries: {shown}); "
-                "give a new or empty folder, or --force to replace the results zts wrote there"
-            )
-    return path
-
-
-def clear_run_dir(path: str, names: Iterable[str]) -> list[str]:
-    """Remove the files of ``names`` that zts wrote in folder ``path``; return those removed."""
-    removed = []
-    for name in names:
-        full = os.path.join(path, name)
-        if os.path.isfile(full) or os.path.islink(full):
-            os.remove(full)
-            removed.append(name)
-    return removed
-
-
-def check_out_file(flag: str, path: str, suffix: str | None = None) -> str:
-    """An output file: its folder exists and is writable, it is no folder itself."""
-    full = os.path.abspath(path)
-    if os.path.isdir(full):
-        raise CliError(f"{flag} {path!r}: it is a folder; give a file name")
-    if suffix is not None and not full.lower().endswith(suffix):
-        raise CliError(f"{flag} {path!r}: the file name must end in {suffix}")
-    parent = os.path.dirname(full)
-    if not os.path.isdir(parent):
-        raise CliError(f"{flag} {path!r}: {parent!r} is not an existing folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise CliError(f"{flag} {path!r}: folder {parent!r} is not writable")
-    return path
-
-
-@contextlib.contextmanager
-def replace_atomically(path: str) -> Iterator[str]:
-    """Yield a temporary name beside ``path``; on success it replaces ``path`` in one step.
-
-    A failure half-way leaves an existing ``path`` as it was.
-    """
-    stem, ext = os.path.splitext(path)
-    tmp = f"{stem}.part-{os.getpid()}{ext}"
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
 
 
 def build_parser() -> ArgumentParser:
@@ -184,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = "zts " + " ".join(
         x for x in (args.command, getattr(args, f"{args.command}_command", None)) if x
     )
-    from cosim.interrupts import sigterm_as_interrupt
+    from cosim.engine.interrupts import sigterm_as_interrupt
 
     try:
         with sigterm_as_interrupt():  # SIGTERM unwinds like Ctrl-C: workers stopped, files kept

@@ -2,16 +2,16 @@
 
 A run is put together from small pieces, each in its own module:
 
-- set-up (cosim.setup): robot, path, profiles, the scenario's shaper, the plant object
-  (cosim.plants: python robot, linear axes or FMU, one registry);
-- variants (cosim.variants): one registry of named command sources (unshaped, joint,
-  cartesian, delayed, ztd, ztd_identified, jerk_limited), wired and run by cosim.wiring;
-  run-time designs from a measured move in cosim.designs;
-- scheduling (cosim.schedule): the unshaped run first where a design needs it, serial or
+- set-up (cosim.experiment.setup): robot, path, profiles, the scenario's shaper, the plant object
+  (cosim.experiment.plants: python robot, linear axes or FMU, one registry);
+- variants (cosim.experiment.variants): one registry of named command sources (unshaped, joint,
+  cartesian, delayed, ztd, ztd_identified, jerk_limited), wired and run by cosim.experiment.wiring;
+  run-time designs from a measured move in cosim.experiment.designs;
+- scheduling (cosim.experiment.schedule): the unshaped run first where a design needs it, serial or
   on forked workers;
-- reporting (cosim.report) and logging (cosim.runlog): summary.json, the table, MCAP.
+- reporting (cosim.output.report) and logging (cosim.output.runlog): summary.json, the table, MCAP.
 
-Every variant is measured the same way (cosim.metrics) on the tracker's TCP trace.
+Every variant is measured the same way (cosim.experiment.metrics) on the tracker's TCP trace.
 """
 
 from __future__ import annotations
@@ -23,15 +23,15 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from cosim.designs import identified_design
-from cosim.report import JSON_METRICS, summary_of
-from cosim.runlog import write_mcap
-from cosim.scenario import Scenario
-from cosim.schedule import design_for, execute, progress, workers_for
-from cosim.setup import Setup, build_setup
-from cosim.traces import release_memory, trace_folder
-from cosim.variants import T_ACC_MARGIN_S, VARIANTS, VariantError, ztd_t_acc
-from cosim.wiring import VariantRun, run_program_variant, run_variant
+from cosim.engine.traces import release_memory, trace_folder
+from cosim.experiment.designs import identified_design
+from cosim.experiment.scenario import Scenario
+from cosim.experiment.schedule import design_for, execute, progress, workers_for
+from cosim.experiment.setup import Setup, build_setup
+from cosim.experiment.variants import T_ACC_MARGIN_S, VARIANTS, VariantError, ztd_t_acc
+from cosim.experiment.wiring import VariantRun, run_program_variant, run_variant
+from cosim.output.report import JSON_METRICS, summary_of
+from cosim.output.runlog import write_mcap
 
 __all__ = [
     "RunnerError",
@@ -93,7 +93,7 @@ def run_scenario(
         quiet,
     )
     prog_names = list(sc["program.variants"]) if program and sc["program.run"] else []
-    # the recorded traces go to files while the variants run (cosim.traces): memory stays
+    # the recorded traces go to files while the variants run (cosim.engine.traces): memory stays
     # flat however long the run; the folder goes when the run folder is written (or not)
     traces = trace_folder()
     try:
@@ -121,8 +121,8 @@ def _write_run(
     summary = summary_of(
         sc, setup, names, runs, programs, None if out is None else os.path.abspath(out)
     )
-    from cosim.plots import ALL_FIGURES
-    from cosim.run_folder import remove_files, write_summary_last
+    from cosim.output.figures.run import ALL_FIGURES
+    from cosim.output.run_folder import remove_files, write_summary_last
 
     written = ("run.mcap", *ALL_FIGURES)
     try:  # summary.json last, by a rename: a folder without it is an incomplete run
@@ -132,7 +132,7 @@ def _write_run(
             summary["mcap"] = os.path.abspath(mpath)
             release_memory()  # the log's freed objects, before the figures need room
         if out is not None and plots:
-            from cosim.plots import write_figures
+            from cosim.output.figures.run import write_figures
 
             summary["figures"] = write_figures(out, setup, runs, programs)
         summary["wall_s"] = time.perf_counter() - t_start

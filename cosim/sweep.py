@@ -38,9 +38,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim import strict_json
-from cosim.interrupts import worker_pool
-from cosim.scenario import Scenario, ScenarioError, _split_key
+from cosim.engine.interrupts import worker_pool
+from cosim.experiment.scenario import Scenario, ScenarioError, _split_key
+from cosim.output import strict_json
+from cosim.output.figures.sweep import heatmap as draw_heatmap
 from zts_fmu.errors import ZtsError
 
 if TYPE_CHECKING:
@@ -267,42 +268,8 @@ class SweepResult:
 
     def heatmap(self, path: str | os.PathLike, metric: str, *, title: str | None = None) -> None:
         """A PNG of one metric over the first two axes (a line over one axis); failed = grey."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        vals = self.column(metric)
-        fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
-        if len(self.axes) >= 2:
-            a0, a1 = self.axes[0], self.axes[1]
-            grid = vals.reshape([len(a.values) for a in self.axes])
-            grid = grid.reshape(len(a0.values), len(a1.values), -1)[:, :, 0]
-            ax.set_facecolor("0.75")  # failed points show the background
-            mesh = ax.pcolormesh(
-                _edges(a1.values), _edges(a0.values), np.ma.masked_invalid(grid), shading="flat"
-            )
-            fig.colorbar(mesh, ax=ax, label=metric)
-            ax.set_xlabel(a1.key)
-            ax.set_ylabel(a0.key)
-        else:
-            a0 = self.axes[0]
-            ax.plot(a0.values, vals, "o-")
-            ax.set_xlabel(a0.key)
-            ax.set_ylabel(metric)
-            ax.grid(True, alpha=0.3)
-        ax.set_title(title or f"{metric} over the sweep ({len(self.rows)} runs)")
-        fig.tight_layout()
-        fig.savefig(path)
-        plt.close(fig)
-
-
-def _edges(values: Sequence[float]) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    if v.size == 1:
-        return np.array([v[0] - 0.5, v[0] + 0.5])
-    mid = (v[1:] + v[:-1]) / 2
-    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+        draw_heatmap(path, self.axes, self.column(metric), metric,
+                title or f"{metric} over the sweep ({len(self.rows)} runs)")  # fmt: skip
 
 
 class SweepStore:

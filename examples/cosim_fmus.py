@@ -10,10 +10,10 @@ Run: python examples/cosim_fmus.py
 import tempfile
 from pathlib import Path
 
-from cosim.fmu_block import FmuBlock
-from cosim.master import Master
+from cosim.engine.fmu_block import FmuBlock
+from cosim.engine.master import Master
 from modelica_like_models.plant_fmu import build_plant_fmu
-from zts_fmu.contract import Block, Port, StepStatus
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 from zts_fmu.fmu import build_shaper_fmu
 
 with tempfile.TemporaryDirectory() as tmp:
@@ -53,7 +53,8 @@ with tempfile.TemporaryDirectory() as tmp:
     m.connect("spread.q_ref", "plant.q_ref")
     m.record("shaper.s", "plant.q_link")
     res = m.run(1500)
-    res.raise_for_error()
+    if not res.ok:
+        raise SystemExit(f"the run stopped: {res.error}")
     print("evaluation order:", res.order, f"({res.scheme})")
     q1 = res["plant.q_link"][:, 0]
     print(f"shaped move done: s = {res['shaper.s'][-1, 0]:.6f} at t = {res.t[-1]:.3f} s")

@@ -9,8 +9,8 @@ project's split rule; then a shaper for two modes (a product). Run:
 
 from __future__ import annotations
 
-from zts_fmu.analysis import discretised_worst_residual, insensitivity, worst_residual
-from zts_fmu.design import KINDS, design, zvd
+from zts_fmu.shaping.analysis import discretised_worst_residual, insensitivity, worst_residual
+from zts_fmu.shaping.design import KINDS, design, zvd
 
 FREQ, ZETA, BAND = 4.5, 0.05, (3.6, 5.4)  # paper IV-B
 

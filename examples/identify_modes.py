@@ -11,7 +11,7 @@ import numpy as np
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
 from modelica_like_models.flexible_robot import FlexibleJointRobot, linearized_modes
 from modelica_like_models.tracker import linear_plant_traces, random_robot_move, robot_trace
-from zts_fmu.identification import identify_modes
+from zts_fmu.modes.identification import identify_modes
 
 rng = np.random.default_rng(0)
 print("decoupled plant: joint, identified (Hz, zeta), Table I (Hz, zeta)")

@@ -10,8 +10,8 @@ Run: python examples/robustness_map.py [OUT_DIR]
 import functools
 import sys
 
+from cosim.experiment.scenario import load_scenario
 from cosim.runner import sweep_job
-from cosim.scenario import load_scenario
 from cosim.sweep import parse_vary, print_progress, run_sweep
 
 out = sys.argv[1] if len(sys.argv) > 1 else "."

@@ -8,9 +8,9 @@ Run: python examples/run_scenario.py
 
 import tempfile
 
-from cosim.mcap_log import read_summary
+from cosim.experiment.scenario import load_scenario
+from cosim.output.mcap_log import read_summary
 from cosim.runner import run_scenario
-from cosim.scenario import load_scenario
 
 sc = load_scenario().replace(
     {"plant.frequency_scale": 0.9, "scenario.variants": ["unshaped", "ztd", "ztd_identified"]}

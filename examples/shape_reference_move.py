@@ -11,11 +11,11 @@ joint setpoints, and prints how early the move ends and how far it strays from t
 import numpy as np
 
 from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, R_TOOL_DOWN, build_model
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.kinematics import Kinematics
-from zts_fmu.paths import LinePath, auto_t_acc_policy, path_deviation
-from zts_fmu.profiles import JerkLimitedProfile
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.motion.kinematics import Kinematics
+from zts_fmu.motion.paths import LinePath, auto_t_acc_policy, path_deviation
+from zts_fmu.motion.profiles import JerkLimitedProfile
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 H = 1e-3  # controller step [s]
 

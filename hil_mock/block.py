@@ -1,12 +1,12 @@
 """The CAN servo interface as a co-simulation block: setpoints in, delivered setpoints out.
 
-Wiring (zts_fmu.contract: sampled data, zero-order hold, integer steps):
+Wiring (zts_fmu.blocks.contract: sampled data, zero-order hold, integer steps):
 
     IK --q_ref--> [CanServoBlock: master -RPDO/SYNC-> virtual CAN -> CiA 402 drives]
         --q_ref--> plant
     plant --q_actual, qd_actual--> [CanServoBlock] (encoders: position, velocity actual values)
 
-Port names follow zts_fmu.contract.PORT_NAMES: the setpoints come in and go out as q_ref,
+Port names follow zts_fmu.blocks.contract.PORT_NAMES: the setpoints come in and go out as q_ref,
 v_ff, a_ff (what the controller asks, then what the drives deliver).
 
 At t_n the block runs one CAN cycle in virtual time: the master sends q_ref(t_n) in encoder
@@ -51,8 +51,8 @@ from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.system import CanServoSystem
 from hil_mock.wire import FrameRecord
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 from zts_fmu.checks import finite_positive
-from zts_fmu.contract import Block, Port, StepStatus
 
 __all__ = ["CanServoBlock", "QUANTISATION_RAD"]
 

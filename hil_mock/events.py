@@ -36,9 +36,5 @@ class EventLog:
         with self._lock:
             return [dict(e) for e in self._events[index:]]
 
-    def of_kind(self, kind: str) -> list[dict]:
-        """The events of one kind."""
-        return [e for e in self.as_list() if e["kind"] == kind]
-
     def __len__(self) -> int:
         return len(self._events)

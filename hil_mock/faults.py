@@ -116,10 +116,6 @@ class FaultRule:
         """True inside [t, t + dur) of this rule."""
         return t >= self.t - 1e-12 and (self.dur is None or t < self.t + self.dur - 1e-12)
 
-    def describe(self) -> str:
-        keys = [f"{k}={getattr(self, k)}" for k in _KEYS if getattr(self, k) not in (None,)]
-        return f"{self.kind}:" + ",".join(k for k in keys if not k.startswith("t=0.0"))
-
 
 def parse_faults(spec: str | None) -> list[FaultRule]:
     """Parse a fault SPEC into rules.

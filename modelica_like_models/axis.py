@@ -11,7 +11,7 @@ One axis, built from the Modelica-like components (link-side units for the contr
 The decoupled plant stacks N axes; :func:`table_one_plant` chooses each joint's spring and
 damper so that the closed loop (servo included) has a pole pair exactly at the paper's
 Table I frequency and damping. :class:`LinearPlantBlock` runs any such plant under the block
-contract (``zts_fmu.contract``), discretised exactly with a zero-order hold.
+contract (``zts_fmu.blocks.contract``), discretised exactly with a zero-order hold.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ from modelica_like_models.components import (
     Torque,
     connect,
 )
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 from zts_fmu.checks import finite_positive
-from zts_fmu.contract import Block, Port, StepStatus
 
 if TYPE_CHECKING:
     import control as ct

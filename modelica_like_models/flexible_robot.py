@@ -9,7 +9,7 @@ The link side is pinocchio's ABA (gravity and Coriolis included); each motor is 
 of inertia B_i with a cascade servo on its own position (position P, velocity PI), a
 motor setpoint shifted by the spring's static deflection K^-1 g(q_ref), and a torque
 feedforward of the rigid-body inverse dynamics (RNEA) at the reference plus B q_ref''.
-Inputs are held over a step (zero-order hold, ``zts_fmu.contract``); inside it the
+Inputs are held over a step (zero-order hold, ``zts_fmu.blocks.contract``); inside it the
 continuous model is integrated by classical RK4 with ``substeps`` substeps.
 
 Joint stiffness and damping follow the robot figures: K_i = M_ii(q0) w_i^2,
@@ -36,8 +36,8 @@ from numpy.typing import ArrayLike
 
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
 from modelica_like_models.components import ModelError
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 from zts_fmu.checks import finite_positive
-from zts_fmu.contract import Block, Port, StepStatus
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -371,8 +371,8 @@ def reference_move(
     does not rotate), accelerations by central differences of q'.
     """
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.profiles import JerkLimitedProfile
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.profiles import JerkLimitedProfile
 
     p0, p1 = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
     length = float(np.linalg.norm(p1 - p0))

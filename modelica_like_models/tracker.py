@@ -24,7 +24,7 @@ from modelica_like_models.components import ModelError
 
 if TYPE_CHECKING:
     from modelica_like_models.flexible_robot import FlexibleJointRobot
-    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.motion.kinematics import Kinematics
 
 __all__ = [
     "TrackerTrace",
@@ -167,7 +167,7 @@ def robot_trace(
     """
     from modelica_like_models.flexible_robot import FlexibleJointRobot, reference_move
     from modelica_like_models.robot import build_model
-    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.motion.kinematics import Kinematics
 
     if not (np.isfinite(noise_m) and noise_m >= 0):
         raise ModelError(f"tracker noise must be finite and >= 0 m, got {noise_m!r}")

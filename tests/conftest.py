@@ -19,7 +19,7 @@ def fmu_dir(tmp_path_factory):
 def shaper_fmus(fmu_dir):
     """{2: BuiltFmu, 3: BuiltFmu}: the shaper with the paper's SI shaper, quintic T = 1 s,
     t_acc = 0.2 s, h = 1 ms (the builder's defaults)."""
-    from zts_fmu.fmu_build import build_shaper_fmu
+    from zts_fmu.fmu import build_shaper_fmu
 
     return {v: build_shaper_fmu(fmi_version=v, out_dir=fmu_dir) for v in (2, 3)}
 
@@ -36,7 +36,7 @@ def fmus(fmu_dir):
 def kin():
     """Kinematics of the reference robot's TCP frame."""
     from modelica_like_models.robot import build_model
-    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.motion.kinematics import Kinematics
 
     return Kinematics(build_model(), "tcp")
 
@@ -44,7 +44,7 @@ def kin():
 @pytest.fixture(scope="session")
 def passthrough_fmus(fmu_dir):
     """{2: BuiltFmu, 3: BuiltFmu}: the trivial pass-through with the shaper's ports."""
-    from zts_fmu.fmu_build import build_passthrough_fmu
+    from zts_fmu.fmu import build_passthrough_fmu
 
     return {v: build_passthrough_fmu(fmi_version=v, out_dir=fmu_dir) for v in (2, 3)}
 
@@ -53,8 +53,8 @@ NO_COMPILER = ("no C compiler found", "(looked for $CC, cc, gcc, clang)")  # a l
 
 
 def _compiler_missing() -> str | None:
-    """The reason if this machine has no C compiler (zts_fmu.core's own search), else None."""
-    from zts_fmu.core import CCompilerError, find_c_compiler
+    """The reason if this machine has no C compiler (zts_fmu.toolchain's own search), else None."""
+    from zts_fmu.toolchain import CCompilerError, find_c_compiler
 
     try:
         find_c_compiler()
@@ -69,15 +69,18 @@ _searched = {"no_compiler": False}  # did the running test look for the missing 
 def pytest_configure(config):
     if _compiler_missing() is None:
         return
-    import zts_fmu.core
+    import zts_fmu.blocks.core
+    import zts_fmu.toolchain
 
-    search = zts_fmu.core.find_c_compiler
+    search = zts_fmu.toolchain.find_c_compiler
 
     def find_c_compiler() -> str:
         _searched["no_compiler"] = True
         return search()
 
-    zts_fmu.core.find_c_compiler = find_c_compiler  # before any test module imports it
+    # before any test module imports it; the core binding holds its own reference
+    zts_fmu.toolchain.find_c_compiler = find_c_compiler
+    zts_fmu.blocks.core.find_c_compiler = find_c_compiler
 
 
 def pytest_runtest_setup(item):
@@ -88,7 +91,7 @@ def pytest_runtest_setup(item):
 def pytest_runtest_makereport(item, call):
     """A test that needs the C compiler on a machine without one is skipped, with the reason.
 
-    The FMU and C-core tests compile the project's C sources; zts_fmu.core raises
+    The FMU and C-core tests compile the project's C sources; zts_fmu.toolchain raises
     CCompilerError("no C compiler found ...") where there is none, and a command line
     prints it as its one error line. On such a machine (and only there) a failure of a
     test that looked for the compiler, or that says none was found, is the machine's

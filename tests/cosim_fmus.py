@@ -1,6 +1,6 @@
 """FMUs the co-simulation tests share: the paper's shaper, a one-axis plant, a gain, a ramp.
 
-Built from the project's C sources with the machine's compiler (zts_fmu.fmu_build).
+Built from the project's C sources with the machine's compiler (zts_fmu.fmu).
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 from support import PAPER_SI as SI
 
 from modelica_like_models.axis import LinearPlantBlock, table_one_plant
-from zts_fmu.fmu_build import build_lti_fmu, build_shaper_fmu
+from zts_fmu.fmu import build_lti_fmu, build_shaper_fmu
 
 H = 1e-3  # step [s]
 T = 1.0  # unshaped quintic move [s]

@@ -17,8 +17,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from zts_fmu.core import C_SOURCE_DIR, compile_shared
 from zts_fmu.fmu import platform_folder
+from zts_fmu.toolchain import C_SOURCE_DIR, compile_shared
 
 HERE = Path(__file__).resolve().parent / "fmus"
 RESOURCE_VALUE = 0.125  # resources/offset.txt, read by the FMU at instantiation

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 __all__ = ["PAPER_SI", "assert_max_error"]
 
@@ -27,3 +27,9 @@ def assert_max_error(got, want, what: str, tol: float = 1e-12, *, relative: bool
     at = np.unravel_index(int(np.argmax(diff)), diff.shape) if diff.ndim else ()
     assert err <= bound, f"{what}: max error {err:.3e} > {bound:.3e} (at index {tuple(at)})"
     return err
+
+
+def completed(res):
+    """A master's RunResult that ran to its end: fails the test naming the block failure."""
+    assert res.error is None, f"the run stopped: {res.error}"
+    return res

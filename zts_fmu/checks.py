@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["finite_positive"]
+from zts_fmu.errors import ZtdError
+
+__all__ = ["finite_positive", "check_step"]
 
 
 def finite_positive(
@@ -45,3 +47,8 @@ def finite_positive(
         sep = " " if what.startswith("--") else " = "  # a command-line flag reads "--x 0"
         raise error(f"{what}{sep}{shown}: it must be a finite number > 0")
     return v
+
+
+def check_step(h: float) -> float:
+    """Validate the step h [s]: finite and > 0."""
+    return finite_positive(h, "step h", ZtdError, "s")

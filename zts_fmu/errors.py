@@ -1,6 +1,13 @@
 """Exceptions of zts: every bad-input error derives from ZtsError and a matching built-in."""
 
-__all__ = ["ZtsError", "ShaperError", "ProfileError", "PathError", "KinematicsError"]
+__all__ = [
+    "ZtsError",
+    "ShaperError",
+    "ProfileError",
+    "PathError",
+    "KinematicsError",
+    "ZtdError",
+]
 
 
 class ZtsError(Exception):
@@ -24,3 +31,7 @@ class PathError(ZtsError, ValueError):
 
 class KinematicsError(ZtsError, RuntimeError):
     """Inverse kinematics failed: unreachable pose, no convergence, or a joint limit."""
+
+
+class ZtdError(ZtsError, ValueError):
+    """A zero-time-delay parameter is invalid (t_acc, step, rule)."""

@@ -10,8 +10,8 @@ import sys
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_dir, check_out_file
+from cosim.commands.common import CliError, check_out_dir, check_out_file
+from cosim.output import strict_json
 
 if TYPE_CHECKING:
     from hil_mock.wire import FrameRecord

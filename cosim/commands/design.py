@@ -10,131 +10,24 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_file, replace_atomically
+from cosim.commands.common import (
+    KINDS,
+    CliError,
+    add_design_options,
+    check_out_file,
+    replace_atomically,
+    shaper_from_args,
+)
+from cosim.output import strict_json
+from cosim.output.figures.design import shaper_figure
 from zts_fmu.checks import finite_positive
 
 if TYPE_CHECKING:
-    from zts_fmu.shaper import Shaper
+    pass
 
-__all__ = ["register", "run", "add_design_options", "shaper_from_args", "KINDS"]
-
-# Kept here as well as in zts_fmu.design so that building the parser imports no numpy.
-KINDS = ("zv", "zvd", "zvdd", "ei", "ei2", "ei3", "si")
-ZV_FAMILY = ("zv", "zvd", "zvdd")
-# Bounds that keep a design within seconds and memory: the dense grid has 10 x the samples
-# points per damping sample, and the C core and FMUs hold at most 32 impulses; SI also keeps
-# samples x damping samples x impulses within zts_fmu.design.SI_WORK_BUDGET.
-MAX_IMPULSES = 32
-MAX_SAMPLES = 10_000
-
-
-def add_design_options(parser: argparse.ArgumentParser, *, shaper_flag: bool = False) -> None:
-    """Add the shaper-design flags to a parser.
-
-    Flags: --freq F [Hz], --band LO HI [Hz], --zeta Z, --zeta-range LO HI, --vtol V,
-    --impulses N, --samples M; with ``shaper_flag`` also --shaper KIND (default "si").
-    Defaults are None so that ``shaper_from_args`` applies the paper's case.
-    """
-    g = parser.add_argument_group("shaper design")
-    if shaper_flag:
-        g.add_argument(
-            "--shaper",
-            choices=KINDS,
-            default="si",
-            metavar="KIND",
-            help=f"shaper kind, one of {', '.join(KINDS)} (default si)",
-        )
-    g.add_argument("--freq", type=float, metavar="F", help="design frequency [Hz] (4.5)")
-    g.add_argument(
-        "--band",
-        type=float,
-        nargs=2,
-        metavar=("LO", "HI"),
-        help="frequency band [Hz] for SI and the worst V (default freq +-20 %%)",
-    )
-    g.add_argument("--zeta", type=float, metavar="Z", help="damping ratio (0.05)")
-    g.add_argument(
-        "--zeta-range",
-        type=float,
-        nargs=2,
-        metavar=("LO", "HI"),
-        help="damping range: SI is designed for its worst case",
-    )
-    g.add_argument(
-        "--vtol",
-        type=float,
-        metavar="V",
-        help="tolerable residual vibration V0 (si 0.15, ei family 0.05)",
-    )
-    g.add_argument("--impulses", type=int, metavar="N", help="number of SI impulses (3)")
-    g.add_argument(
-        "--samples", type=int, metavar="M", help="SI frequency samples (paper eq. 9; 31)"
-    )
-
-
-def shaper_from_args(
-    args: argparse.Namespace, kind: str | None = None
-) -> tuple[Shaper, dict[str, Any]]:
-    """Design the shaper the parsed flags ask for.
-
-    Parameters
-    ----------
-    args : namespace from a parser that had ``add_design_options``
-    kind : str or None, shaper kind; default ``args.shaper`` or ``args.kind``, else "si"
-
-    Returns
-    -------
-    (Shaper, dict): the dict has kind, amplitudes, times [s], duration [s], centroid [s],
-    worst_residual, band [Hz], zeta (a number, or [lo, hi] for a range), zeta_range, freq
-    [Hz], vtol, impulses, samples, verify_points.
-    """
-    from zts_fmu.design import design
-
-    if kind is None:
-        kind = getattr(args, "shaper", None) or getattr(args, "kind", None) or "si"
-    vtol = getattr(args, "vtol", None)
-    if kind in ZV_FAMILY and vtol is not None:
-        raise CliError(f"--vtol {vtol!r} applies to si and the ei family, not {kind}")
-    zeta, zeta_range = getattr(args, "zeta", None), getattr(args, "zeta_range", None)
-    if zeta is not None and zeta_range is not None:
-        raise CliError(
-            f"--zeta {zeta!r} and --zeta-range {zeta_range[0]!r} {zeta_range[1]!r} contradict "
-            "each other: give one"
-        )
-    impulses = getattr(args, "impulses", None)
-    if impulses is not None and impulses > MAX_IMPULSES:
-        raise CliError(f"--impulses {impulses}: at most {MAX_IMPULSES} impulses")
-    samples = getattr(args, "samples", None)
-    if samples is not None and samples > MAX_SAMPLES:
-        raise CliError(f"--samples {samples}: at most {MAX_SAMPLES} frequency samples")
-    if kind == "si":
-        from zts_fmu.design import DEFAULT_SAMPLES, SI_WORK_BUDGET, si_memory_mb, si_work
-
-        m = DEFAULT_SAMPLES if samples is None else samples
-        n = 3 if impulses is None else impulses
-        ranged = getattr(args, "zeta_range", None) is not None
-        work = si_work(m, n, zeta_range=ranged)
-        if work > SI_WORK_BUDGET:
-            raise CliError(
-                f"si with {m} samples x {n} impulses{' x 5 damping values' if ranged else ''}"
-                f" is work {work} (about {si_memory_mb(m, n, zeta_range=ranged):.0f} MB and "
-                f"minutes): the budget is {SI_WORK_BUDGET}; 31 samples suffice (the design "
-                "adds samples where its dense check needs them)"
-            )
-    d = design(
-        kind,
-        freq=getattr(args, "freq", None),
-        zeta=getattr(args, "zeta", None),
-        band=getattr(args, "band", None),
-        zeta_range=getattr(args, "zeta_range", None),
-        vtol=getattr(args, "vtol", None),
-        impulses=getattr(args, "impulses", None),
-        samples=getattr(args, "samples", None),
-    )
-    return d.shaper, d.to_dict()
+__all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -216,47 +109,6 @@ def _table(info: dict) -> str:
     return "\n".join(lines)
 
 
-def _plot(shaper, info: dict, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from zts_fmu.analysis import sensitivity_curve, sensitivity_surface
-
-    lo, hi = info["band"]
-    zlo, zhi = info["zeta_range"]
-    f0 = info["freq"]
-    f_lo, f_hi = max(0.0, 2 * lo - hi, 0.3 * f0), max(2 * hi - lo, 1.7 * f0)
-    surface = zhi > zlo
-    fig = plt.figure(figsize=(11 if surface else 6.5, 4.5))
-    ax = fig.add_subplot(1, 2 if surface else 1, 1)
-    for z in sorted({zlo, 0.5 * (zlo + zhi), zhi}):
-        f, v = sensitivity_curve(shaper, f_lo, f_hi, z, num=800)
-        ax.plot(f, 100 * v, label=f"zeta = {z:g}")
-    ax.axvspan(lo, hi, color="0.9", zorder=0, label="band")
-    if info["vtol"] is not None:
-        ax.axhline(100 * info["vtol"], color="k", ls="--", lw=0.8, label="V0")
-    ax.set_xlabel("natural frequency [Hz]")
-    ax.set_ylabel("residual vibration V [%]")
-    ax.set_title(f"{info['kind']}: duration {info['duration'] * 1e3:.1f} ms")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    if surface:
-        f, z, v = sensitivity_surface(shaper, (f_lo, f_hi), (zlo, zhi), num_f=120, num_zeta=30)
-        ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-        ff, zz = np.meshgrid(f, z)
-        ax3.plot_surface(ff, zz, 100 * v, cmap="viridis", linewidth=0)
-        ax3.set_xlabel("frequency [Hz]")
-        ax3.set_ylabel("damping ratio")
-        ax3.set_zlabel("V [%]")
-        ax3.set_title("sensitivity surface (paper Fig. 9)")
-    fig.tight_layout()
-    fig.savefig(path, format="png", dpi=110)
-    plt.close(fig)
-
-
 SETTLE_ONLY = (
     "band_mm",
     "trace",
@@ -307,8 +159,9 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
     """
     import dataclasses
 
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     sc = load_scenario(scenario_path)
     setup = build_setup(sc)
@@ -320,8 +173,8 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
 
     if not from_modes:
         return un.t, un.p_true, p_end, simulate, {"tcp": "noise-free"}
-    from zts_fmu.identification import identify_modes
-    from zts_fmu.settle_design import modal_trace
+    from zts_fmu.modes.identification import identify_modes
+    from zts_fmu.shaping.settle_design import modal_trace
 
     t_end = un.metrics["move_end_s"]
     keep = un.t >= t_end - 0.1
@@ -344,7 +197,7 @@ def _settle(args) -> dict:
 
     import numpy as np
 
-    from zts_fmu.settle_design import (
+    from zts_fmu.shaping.settle_design import (
         DEFAULT_GRID_S,
         DEFAULT_MAX_DURATION_S,
         polish_settle,
@@ -452,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
     shaper, info = shaper_from_args(args, args.kind)
     if args.plot is not None:
         with replace_atomically(args.plot) as tmp:
-            _plot(shaper, info, tmp)
+            shaper_figure(shaper, info, tmp)
         print(f"wrote {args.plot}", file=sys.stderr)
     if args.json:
         print(strict_json.dumps(info))

@@ -19,9 +19,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_dir
-from cosim.commands.design import add_design_options, shaper_from_args
+from cosim.commands.common import CliError, add_design_options, check_out_dir, shaper_from_args
+from cosim.output import strict_json
 from zts_fmu.checks import finite_positive
 
 __all__ = ["register", "run"]
@@ -87,8 +86,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Design, check, build; print the path or the JSON object. Returns the exit status."""
 
+    from zts_fmu.blocks.ztd import MAX_PLANNER_LATENCY, check_step, check_t_acc
     from zts_fmu.fmu import MAX_IMPULSES, build_shaper_fmu
-    from zts_fmu.ztd import MAX_PLANNER_LATENCY, check_step, check_t_acc
 
     step = check_step(args.step)
     T = finite_positive(args.move_duration, "--move-duration", CliError, "s")
@@ -119,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     # The C core's own checks (buffer length of the external form, step count, the auto
     # search) run at the FMU's initialisation; run them now, so that a set the FMU would
     # refuse is not built.
-    from zts_fmu.core import CCore
+    from zts_fmu.blocks.core import CCore
 
     core = CCore(
         shaper,

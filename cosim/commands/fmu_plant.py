@@ -16,8 +16,8 @@ import argparse
 import math
 import sys
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_dir
+from cosim.commands.common import CliError, check_out_dir
+from cosim.output import strict_json
 from modelica_like_models.plant_fmu import (  # re-exported: callers import them from here
     MODEL_IDENTIFIER,
     build_plant_fmu,

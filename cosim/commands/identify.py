@@ -34,16 +34,17 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_file, replace_atomically
+from cosim.commands.common import CliError, check_out_file, replace_atomically
+from cosim.experiment.mode_survey import pose_for_vibration, read_trace
+from cosim.output import strict_json
+from cosim.output.figures.identify import identification_figure
 
 if TYPE_CHECKING:
-    import numpy as np
 
     from modelica_like_models.tracker import TrackerTrace
-    from zts_fmu.identification import IdentificationResult, Mode
+    from zts_fmu.modes.identification import IdentificationResult, Mode
 
-__all__ = ["register", "run", "read_trace", "simulate"]
+__all__ = ["register", "run", "simulate"]
 
 PLANTS = ("linear", "robot")
 MAX_POSES = 1000  # each pose simulates a move: keep a run within minutes
@@ -77,75 +78,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def read_trace(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read a trace CSV: (t [s], p (m, 3) [m], q_start (6,) [rad]).
-
-    Raises
-    ------
-    CliError
-        Missing file or column, unreadable number, or no finite q1..q6 in the first row.
-    """
-    import csv
-
-    import numpy as np
-
-    if not os.path.isfile(path):
-        raise CliError(f"trace file {path!r} does not exist")
-    try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            try:
-                header = [h.strip().lower() for h in next(reader)]
-            except StopIteration:
-                raise CliError(f"trace file {path!r} is empty") from None
-            rows = [r for r in reader if any(c.strip() for c in r)]
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise CliError(f"trace file {path!r} is not a readable CSV text file ({exc})") from None
-    need = ["t", "x", "y", "z"] + [f"q{i}" for i in range(1, 7)]
-    missing = [c for c in need if c not in header]
-    if missing:
-        raise CliError(f"trace {path!r} lacks the columns {missing} (header: {header})")
-    idx = [header.index(c) for c in need]
-
-    def num(row_no, row, i):
-        cell = row[i].strip() if i < len(row) else ""
-        if cell == "":
-            return math.nan
-        try:
-            return float(cell)
-        except ValueError:
-            raise CliError(
-                f"trace {path!r} row {row_no + 2} column {header[i]!r}: {cell!r} is no number"
-            ) from None
-
-    data = np.array([[num(k, r, i) for i in idx] for k, r in enumerate(rows)], dtype=float)
-    if data.size == 0:
-        raise CliError(f"trace {path!r} has no data rows")
-    q0 = data[0, 4:10]
-    if not np.all(np.isfinite(q0)):
-        raise CliError(f"trace {path!r}: q1..q6 of the first row must be numbers, got {q0}")
-    return data[:, 0], data[:, 1:4], q0
-
-
-def _pose_for_vibration(t, p, q_start):
-    import numpy as np
-
-    from modelica_like_models.robot import build_model
-    from zts_fmu.kinematics import Kinematics
-
-    kin = Kinematics(build_model(), "tcp")
-    finite = np.all(np.isfinite(p), axis=1)
-    if not finite.any():
-        return kin, q_start
-    p_end = np.median(p[finite][-max(finite.sum() // 10, 1) :], axis=0)
-    p_start = p[np.flatnonzero(finite)[0]]
-    if np.linalg.norm(p_end - p_start) <= 0.01:
-        return kin, q_start
-    # the tool keeps its orientation over a rest-to-rest line (the paper's moves)
-    _, rot = kin.fk(q_start)
-    return kin, kin.ik(p_end, rot, q_start)
-
-
 def _truth_linear():
     from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
 
@@ -176,7 +108,7 @@ def simulate(
         random_robot_move,
         robot_trace,
     )
-    from zts_fmu.identification import identify_modes
+    from zts_fmu.modes.identification import identify_modes
 
     rng = np.random.default_rng(seed)
     per_pose, first = [], None
@@ -187,7 +119,7 @@ def simulate(
     else:
         from modelica_like_models.flexible_robot import FlexibleJointRobot
         from modelica_like_models.robot import build_model
-        from zts_fmu.kinematics import Kinematics
+        from zts_fmu.motion.kinematics import Kinematics
 
         robot_model = build_model()
         robot = FlexibleJointRobot(1e-3, model=robot_model)
@@ -222,54 +154,11 @@ def _renumber(mode, joint):
     return replace(mode, joint=joint)
 
 
-def _plot(path, figure7, per_pose, title) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    fig = plt.figure(figsize=(12, 8), constrained_layout=True)
-    grid = fig.add_gridspec(3, 3)
-    panels = [(res, k, tr_joint) for tr, res in figure7 for k, tr_joint in enumerate(tr)]
-    for idx, (res, k, joint) in enumerate(panels[:6]):
-        ax = fig.add_subplot(grid[idx // 3, idx % 3])
-        ax.plot(res.t, res.qd[:, k], lw=0.8, label="estimated (eq. 13)")
-        fit = res.fitted(k + 1)
-        m = res.modes[k]
-        if fit is not None:
-            ax.plot(res.t, fit, lw=1.2, label=f"fit: {m.freq_hz:.2f} Hz, zeta {m.zeta:.3f}")
-        else:
-            ax.set_title(f"joint {joint}: no mode found", fontsize=9)
-        if fit is not None:
-            ax.set_title(f"joint {joint}", fontsize=9)
-        ax.set_xlabel("time after move [s]")
-        ax.set_ylabel("joint speed [rad/s]")
-        ax.legend(fontsize=7)
-    ax = fig.add_subplot(grid[2, :])
-    freqs = [m.freq_hz for modes in per_pose for m in modes if m.found]
-    means = [
-        np.mean([m.freq_hz for m in modes if m.found])
-        for modes in per_pose
-        if any(m.found for m in modes)
-    ]
-    if freqs:
-        bins = np.linspace(min(freqs) * 0.95, max(freqs) * 1.05, 25).tolist()
-        ax.hist(freqs, bins=bins, alpha=0.5, label="per joint and pose")
-        ax.hist(means, bins=bins, alpha=0.8, label="mean over joints, per pose (Fig. 8)")
-        ax.legend(fontsize=8)
-    ax.set_xlabel("natural frequency [Hz]")
-    ax.set_ylabel("count")
-    fig.suptitle(title)
-    fig.savefig(path, format="png", dpi=110)
-    plt.close(fig)
-
-
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from zts_fmu.errors import ZtsError
-    from zts_fmu.identification import identify_modes, mode_spread, tcp_mode_design
+    from zts_fmu.modes.identification import identify_modes, mode_spread, tcp_mode_design
 
     if args.simulate and args.trace:
         raise CliError("give either TRACE.csv or --simulate, not both")
@@ -332,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
         title = f"{args.plant} plant, {args.poses} poses, noise {args.noise * 1e3:.3g} mm"
     else:
         t, p, q_start = read_trace(args.trace)
-        kin, q = _pose_for_vibration(t, p, q_start)
+        kin, q = pose_for_vibration(t, p, q_start)
         res = identify_modes(t, p, q, kin, t_start=args.t_start)
         per_pose = [list(res.modes)]
         out = {
@@ -351,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
         title = f"trace {os.path.basename(args.trace)}"
     if args.plot:
         with replace_atomically(args.plot) as tmp:
-            _plot(tmp, figure7, per_pose, title)
+            identification_figure(tmp, figure7, per_pose, title)
         out["plot"] = args.plot
         log(f"wrote {args.plot}")
     if args.json:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cosim import strict_json
+from cosim.output import strict_json
 
 __all__ = ["register", "run"]
 
@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary of ``args.path``; exit 0."""
-    from cosim.mcap_log import read_summary
+    from cosim.output.mcap_log import read_summary
 
     s = read_summary(args.path)
     s["run_folder"] = _run_folder(args.path)
@@ -56,7 +56,7 @@ def _run_folder(path: str) -> dict:
     import os
     import sys
 
-    from cosim.run_folder import folder_status
+    from cosim.output.run_folder import folder_status
 
     folder = os.path.dirname(os.path.abspath(path))
     complete, reason = folder_status(folder, must_hold=os.path.basename(path))

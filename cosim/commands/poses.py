@@ -9,16 +9,16 @@ scenario's programmed profile, joint speed and acceleration from the robot file,
 inverse-dynamics torque), the flexible robot (python plant, 1 kHz) follows it, and the true
 TCP's settle time into 1 mm and 0.1 mm of the end point is measured from the move's start.
 
-Every pose runs through the machinery of ``zts run`` (cosim.setup, cosim.schedule, the
-variant registry cosim.variants): the scenario with its path set to the pose's line, every
-variant of ``scenario.variants`` (the unshaped run first where a design needs it, as in a
-run), then the mode-map variants: ``ztd_zv`` (ZV at the map's base-joint mode at the
-scenario's line end: the fixed shaper of the reference figures), ``ztd_local_zv`` (ZV at
-the map's mode at this line's end, fixed), ``ztd_robust`` (the shortest of ZV, ZVD, EI
-whose residual vibration is <= the target at every pose the path crosses) and
+Every pose runs through the machinery of ``zts run`` (cosim.experiment.setup,
+cosim.experiment.schedule, the variant registry cosim.experiment.variants): the scenario with its
+path set to the pose's line, every variant of ``scenario.variants`` (the unshaped run first where
+a design needs it, as in a run), then the mode-map variants: ``ztd_zv`` (ZV at the map's
+base-joint mode at the scenario's line end: the fixed shaper of the reference figures),
+``ztd_local_zv`` (ZV at the map's mode at this line's end, fixed), ``ztd_robust`` (the shortest of
+ZV, ZVD, EI whose residual vibration is <= the target at every pose the path crosses) and
 ``ztd_scheduled`` (impulse times following the local mode, docs/ztd-scheduled.md), each
 at the largest t_acc whose command keeps every limit. Settle times are those of the
-noise-free TCP (settle_true_s, settle_01mm_true_s of cosim.metrics). A variant that fails
+noise-free TCP (settle_true_s, settle_01mm_true_s of cosim.experiment.metrics). A variant that fails
 on a pose (its design raises) is recorded there with its reason ("error"; settle None,
 limits_ok false, the pose named in "failed_poses") and the other variants still run. The
 mode map is built once (``zts modes map --simulate`` over the set's box) unless --map gives
@@ -35,15 +35,15 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_dir, replace_atomically
+from cosim.commands.common import CliError, check_out_dir, replace_atomically
+from cosim.output import strict_json
 
 if TYPE_CHECKING:
-    from cosim.scenario import Scenario
-    from cosim.setup import Setup
-    from cosim.wiring import VariantRun
-    from zts_fmu.mode_map import ModeMap
-    from zts_fmu.shaper import Shaper
+    from cosim.experiment.scenario import Scenario
+    from cosim.experiment.setup import Setup
+    from cosim.experiment.wiring import VariantRun
+    from zts_fmu.modes.mode_map import ModeMap
+    from zts_fmu.shaping.shaper import Shaper
 
 __all__ = ["register", "run", "load_pose_set", "pose_scenario", "pose_setup", "run_pose",
            "pose_variants", "POSE_VARIANTS"]
@@ -94,7 +94,7 @@ def load_pose_set(path: str = POSE_SET) -> dict[str, Any]:
 
 
 POSE_VARIANTS = ("ztd_zv", "ztd_local_zv", "ztd_robust", "ztd_scheduled")
-"""The mode-map variants every pose runs besides the scenario's (cosim.variants)."""
+"""The mode-map variants every pose runs besides the scenario's (cosim.experiment.variants)."""
 MAX_DELAY_S = 0.5  # record room for a shaped move's delay beyond the planned T [s]
 
 
@@ -111,8 +111,8 @@ def pose_scenario(sc: Scenario, start: Sequence[float], end: Sequence[float]) ->
     it; the program is not run. A scenario whose shaper is ``map`` runs the pose set's
     map instead (its robust design is the scenario's shaper, set in ``pose_setup``).
     """
-    from cosim.setup import profile_kind
-    from zts_fmu.profiles import make_profile
+    from cosim.experiment.setup import profile_kind
+    from zts_fmu.motion.profiles import make_profile
 
     length = float(math.dist(start, end))
     prof = make_profile(profile_kind(sc), length, sc["profile.v_max"], sc["profile.a_max"],
@@ -137,10 +137,11 @@ def pose_setup(
     nominal: Shaper | None = None,
     target: float = 0.05,
 ) -> Setup:
-    """The run set-up (cosim.setup) of one pose with the mode map's designs along its line."""
-    from cosim.setup import build_setup
-    from zts_fmu.map_design import map_design
-    from zts_fmu.mode_map import ModeMapError
+    """The run set-up (cosim.experiment.setup) of one pose with the mode map's designs along its
+    line."""
+    from cosim.experiment.setup import build_setup
+    from zts_fmu.modes.map_design import map_design
+    from zts_fmu.modes.mode_map import ModeMapError
 
     setup = build_setup(pose_scenario(sc, start, end))
     try:
@@ -176,9 +177,9 @@ def pose_results(setup: Setup, runs: Mapping[str, VariantRun]) -> dict[str, dict
 def _each_on_its_own(setup, names, failed: dict) -> dict:
     """Run variants one by one (the unshaped run first, the designs from it); a variant
     that raises ZtsError is left out and its one-line reason kept in ``failed``."""
-    from cosim.schedule import design_for
-    from cosim.variants import VARIANTS
-    from cosim.wiring import run_variant
+    from cosim.experiment.schedule import design_for
+    from cosim.experiment.variants import VARIANTS
+    from cosim.experiment.wiring import run_variant
     from zts_fmu.errors import ZtsError
 
     runs: dict = {}
@@ -205,11 +206,12 @@ def run_pose(
     workers: int | None = None,
     progress: Callable[[str], object] | None = None,
 ) -> dict[str, Any]:
-    """Every variant on one pose through the run machinery of ``zts run`` (cosim.schedule).
+    """Every variant on one pose through the run machinery of ``zts run``
+    (cosim.experiment.schedule).
 
     Returns {"info": the mode the path carries, "variants": {name: pose_results}}.
     """
-    from cosim.schedule import execute, workers_for
+    from cosim.experiment.schedule import execute, workers_for
     from zts_fmu.errors import ZtsError
 
     try:
@@ -286,10 +288,10 @@ def summarise(
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from cosim.commands.modes import check_against_linearised, check_poses, simulate_map
-    from cosim.scenario import ScenarioError, load_scenario
-    from zts_fmu.design import zv
-    from zts_fmu.mode_map import ModeMap, ModeMapError
+    from cosim.experiment.mode_survey import check_against_linearised, check_poses, simulate_map
+    from cosim.experiment.scenario import ScenarioError, load_scenario
+    from zts_fmu.modes.mode_map import ModeMap, ModeMapError
+    from zts_fmu.shaping.design import zv
 
     if args.out:
         check_out_dir("--out", args.out)

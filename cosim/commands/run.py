@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from cosim import strict_json
-from cosim.report import JSON_METRICS  # the contract's keys, re-exported
+from cosim.output import strict_json
+from cosim.output.report import JSON_METRICS  # the contract's keys, re-exported
 
 __all__ = ["register", "run", "JSON_METRICS"]
 
@@ -39,10 +39,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; print the table (or JSON); exit 0."""
-    from cosim.cli import check_run_dir, clear_run_dir
-    from cosim.plots import ALL_FIGURES
+    from cosim.commands.common import check_run_dir, clear_run_dir
+    from cosim.experiment.scenario import load_scenario
+    from cosim.output.figures.run import ALL_FIGURES
     from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
 
     if args.out is not None:
         check_run_dir("--out", args.out, force=args.force)  # before the co-simulation
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         }
         print(strict_json.dumps(out))
         return 0
-    from cosim.report import format_table
+    from cosim.output.report import format_table
 
     for line in format_table(summary):
         print(line)

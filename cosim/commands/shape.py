@@ -1,7 +1,7 @@
 """`zts shape`: zero-time-delay shaping of a Cartesian move on the reference robot.
 
-Compares the registry's offline variants (cosim.variants, Variant.offline) along one move:
-the five commands of the paper's Fig. 1 (unshaped, zero-time-delay: compressed by k, then
+Compares the registry's offline variants (cosim.experiment.variants, Variant.offline) along one
+move: the five commands of the paper's Fig. 1 (unshaped, zero-time-delay: compressed by k, then
 shaped, paper eq. 11-12; conventional delayed shaping of s; shaping each joint; shaping
 each Cartesian axis) and the paper's experiment ``ztd_paper`` (its SI shaper at its fixed
 t_acc = 0.2 s, IV-C, whatever the limits); reports each one's end time, its deviation from
@@ -20,11 +20,17 @@ import os
 import sys
 from typing import Any
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_file, replace_atomically
-from cosim.commands.design import add_design_options, shaper_from_args
-from cosim.variants import VARIANTS as _REGISTRY
-from cosim.variants import shape_variants
+from cosim.commands.common import (
+    CliError,
+    add_design_options,
+    check_out_file,
+    replace_atomically,
+    shaper_from_args,
+)
+from cosim.experiment.variants import VARIANTS as _REGISTRY
+from cosim.experiment.variants import shape_variants
+from cosim.output import strict_json
+from cosim.output.figures.shape import shape_figures
 from zts_fmu.checks import finite_positive
 
 __all__ = ["register", "run", "VARIANTS"]
@@ -150,7 +156,7 @@ def _fig3_path(png: str) -> str:
 
 def _build_path(args):
     from modelica_like_models.robot import R_TOOL_DOWN
-    from zts_fmu.paths import ArcPath, LinePath, PolylinePath
+    from zts_fmu.motion.paths import ArcPath, LinePath, PolylinePath
 
     if args.path == "line":
         if args.via:
@@ -164,33 +170,34 @@ def _build_path(args):
 
 
 def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits, inv_dyn) -> dict:
-    """ztd_robust and ztd_scheduled from the mode map along the path (zts_fmu.map_design).
+    """ztd_robust and ztd_scheduled from the mode map along the path (zts_fmu.modes.map_design).
 
     A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay; auto:
     the largest t_acc whose own shaped command keeps the hard limits, as ``zts run`` finds
-    it (zts_fmu.limits.largest_t_acc; the scheduled one on its scheduled command,
-    cosim.variants.scheduled_t_acc), the delay reported where there is no headroom.
+    it (zts_fmu.motion.limits.largest_t_acc; the scheduled one on its scheduled command,
+    cosim.experiment.variants.scheduled_t_acc), the delay reported where there is no headroom.
     """
     import types
 
     import numpy as np
 
-    from cosim.variants import T_ACC_MARGIN_S, scheduled_t_acc
-    from zts_fmu.limits import largest_t_acc, path_command_report
-    from zts_fmu.map_design import map_design
-    from zts_fmu.mode_map import ModeMap, ModeMapError
-    from zts_fmu.paths import path_deviation
-    from zts_fmu.scheduling import scheduled_shape
-    from zts_fmu.ztd import ztd_shape
+    from cosim.experiment.variants import T_ACC_MARGIN_S, scheduled_t_acc
+    from zts_fmu.blocks.scheduling import scheduled_shape
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.blocks.ztd import ztd_shape
+    from zts_fmu.modes.map_design import map_design
+    from zts_fmu.modes.mode_map import ModeMap, ModeMapError
+    from zts_fmu.motion.limits import path_command_report
+    from zts_fmu.motion.paths import path_deviation
 
     try:
         d = map_design(ModeMap.load(args.map), path, kin, q_start)
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
-    # what cosim.variants needs of a run's set-up, for the same search
+    # what cosim.experiment.variants needs of a run's set-up, for the same search
     ctx = types.SimpleNamespace(h=h, limits=limits, inverse_dynamics=inv_dyn, cache={},
                                 kinematics=kin, q_start=q_start)  # fmt: skip
-    from cosim.variants import joint_map_of
+    from cosim.experiment.variants import joint_map_of
 
     jm = joint_map_of(ctx, path)
     out = {}
@@ -244,82 +251,10 @@ def _parse_t_acc(text: str):
     return value
 
 
-def _plot(png: str, fig3: str, path, variants, profile, arcs) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from cosim.variants import ZtdVariant
-
-    # Fig. 1: the commanded TCP paths, in the plane that holds most of the move.
-    P = variants["unshaped"].positions
-    centre = P.mean(axis=0)
-    _, _, vt = np.linalg.svd(P - centre, full_matrices=False)
-    e1, e2 = vt[0], vt[1]
-    if abs(np.dot(P[-1] - P[0], e1)) < 1e-12:
-        e1, e2 = e2, e1
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
-    s_dense = np.linspace(0.0, 1.0, 2001)
-    G = path.positions(s_dense) - centre
-    # Deviations are sub-millimetre on a metre-long move: draw them magnified across the path.
-    gain = 100.0
-    for name, v in variants.items():
-        d, s_near = path.project(v.positions)
-        base = path.positions(s_near)
-        off = (v.positions - base) * gain + base - centre
-        style = _REGISTRY[name].style
-        ax.plot(off @ e1, off @ e2, label=f"{name}: {v.deviation.position * 1e3:.3g} mm", **style)
-        ax2.semilogy(v.t, np.maximum(d, 1e-13), label=name, **style)
-    ax.plot(G @ e1, G @ e2, color="0.6", lw=4, alpha=0.4, zorder=0, label="geometric path")
-    ax.set_xlabel("along the move [m]")
-    # the axis holds the path in metres plus its deviation drawn 100 times larger: say so
-    ax.set_ylabel(f"across [m], deviation from the path x{gain:g}")
-    ax.set_title(f"Fig. 1: commanded TCP paths (deviation x{gain:g})")
-    ax.axis("equal")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    ax2.set_xlabel("time [s]")
-    ax2.set_ylabel("distance from the path [m]")
-    ax2.set_title("path deviation of each command")
-    ax2.legend(fontsize=8)
-    ax2.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(png, format="png", dpi=110)
-    plt.close(fig)
-
-    # Fig. 3: arc velocity against time, every arc-length command of the registry; each
-    # compressed one (k < 1) with the compressed profile it shapes
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    T = profile.duration
-    for name, r in arcs.items():
-        if r is None:  # the planned profile itself
-            t = np.linspace(0.0, T, 2001)
-            ax.plot(t, profile.evaluate(t)[1], label=f"{name} (ends {T:.3f} s)",
-                    **_REGISTRY[name].style)  # fmt: skip
-            continue
-        if r.k < 1.0:
-            tc = np.linspace(0.0, r.k * T, 2001)
-            ax.plot(tc, profile.evaluate(tc / r.k)[1] / r.k, color=_REGISTRY[name].style.get(
-                "color", "0.6"), lw=0.8, ls=(0, (1, 2)), label=f"{name}: compressed, k = {r.k:.3f}")
-        what = f", t_acc = {r.t_acc:.3g} s" if isinstance(_REGISTRY[name], ZtdVariant) else ""
-        ax.plot(r.t, r.sd, label=f"{name}{what} (ends {r.end_time:.3f} s)",
-                **_REGISTRY[name].style)  # fmt: skip
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("arc velocity ds/dt [1/s]")
-    ax.set_title("Fig. 3: shape of arc velocity")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(fig3, format="png", dpi=110)
-    plt.close(fig)
-
-
 def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
     """The registry's offline variants along the move, and their arc-length commands.
 
-    Returns (variants: name -> zts_fmu.paths.Variant, arcs: name -> ZtdResult of the
+    Returns (variants: name -> zts_fmu.motion.paths.Variant, arcs: name -> ZtdResult of the
     shaped S(t) (None: the planned profile itself), used: zero-time-delay name -> its
     shaper, skipped: name -> why not computed).
     A zero-time-delay variant runs with its registry shaper and t_acc where it fixes them
@@ -327,9 +262,9 @@ def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
     """
     import dataclasses
 
-    from cosim.variants import DelayedVariant, ProfileVariant, ZtdVariant
-    from zts_fmu.paths import compare_variants
-    from zts_fmu.ztd import ZtdError, check_t_acc, delayed_shape, ztd_shape
+    from cosim.experiment.variants import DelayedVariant, ProfileVariant, ZtdVariant
+    from zts_fmu.blocks.path_shaping import compare_variants
+    from zts_fmu.blocks.ztd import ZtdError, check_t_acc, delayed_shape, ztd_shape
 
     T = profile.duration
     fig1 = [n for n in VARIANTS if _REGISTRY[n].fig1]
@@ -364,7 +299,7 @@ def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
 
 
 def _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inv_dyn):
-    """Every variant's commanded peaks against the hard limits (zts_fmu.limits).
+    """Every variant's commanded peaks against the hard limits (zts_fmu.motion.limits).
 
     The arc-length commands (unshaped, ztd, ztd_paper, delayed) are checked on S(t)
     itself; the joint- and Cartesian-shaped ones on their joint command, path speed and
@@ -372,7 +307,7 @@ def _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inv_dyn)
     """
     import numpy as np
 
-    from zts_fmu.limits import joint_command_report, path_command_report
+    from zts_fmu.motion.limits import joint_command_report, path_command_report
 
     T = profile.duration
     t = np.arange(int(math.ceil(T / h - 1e-9)) + 1) * h
@@ -415,10 +350,11 @@ def run(args: argparse.Namespace) -> int:
         build_model,
         rigid_inverse_dynamics,
     )
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.limits import HardLimits, largest_t_acc, path_joint_map
-    from zts_fmu.profiles import make_profile
-    from zts_fmu.ztd import check_step, check_t_acc
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.blocks.ztd import check_step, check_t_acc
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.limits import HardLimits, path_joint_map
+    from zts_fmu.motion.profiles import make_profile
 
     h = check_step(args.step)
     path = _build_path(args)
@@ -480,7 +416,7 @@ def run(args: argparse.Namespace) -> int:
     for name in variants:
         rep = reports[name]
         # every peak against its hard limit: path speed and acceleration, per-joint
-        # speed, acceleration and rigid-body torque (zts_fmu.limits.LimitReport)
+        # speed, acceleration and rigid-body torque (zts_fmu.motion.limits.LimitReport)
         result[name] = {**variants[name].to_dict(), **rep.to_dict()}
         if name in used:
             fixed = getattr(_REGISTRY[name], "fixed_t_acc", None)
@@ -505,7 +441,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         fig3 = _fig3_path(args.plot)
         with replace_atomically(args.plot) as tmp1, replace_atomically(fig3) as tmp3:
-            _plot(tmp1, tmp3, path, variants, profile, arcs)
+            shape_figures(tmp1, tmp3, path, variants, profile, arcs)
         print(f"wrote {args.plot}, {fig3}", file=sys.stderr)
     if args.json:
         print(strict_json.dumps(result))

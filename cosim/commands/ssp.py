@@ -20,8 +20,8 @@ import math
 import sys
 from typing import Any
 
-from cosim import strict_json
-from cosim.cli import CliError, check_out_file
+from cosim.commands.common import CliError, check_out_file
+from cosim.output import strict_json
 
 __all__ = ["register", "run_export", "run_ssp"]
 
@@ -62,8 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from cosim.scenario import load_scenario
-    from cosim.ssp import check_exportable, export_ssp
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.ssp_export import check_exportable, export_ssp
 
     check_out_file("--out", args.out, ".ssp")
     if args.samples < 3 or args.samples > 100_000:
@@ -84,7 +84,7 @@ def run_ssp(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     for flag, v in (("--step", args.step), ("--stop", args.stop)):
         if v is not None and not (math.isfinite(v) and v > 0):

@@ -16,7 +16,7 @@ import os
 import sys
 import time
 
-from cosim import strict_json
+from cosim.output import strict_json
 
 __all__ = ["register", "run"]
 
@@ -74,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _dask_security(args):
     """distributed.Security from the --dask-tls-* options (None: dask's own configuration)."""
-    from cosim.cli import CliError
+    from cosim.commands.common import CliError
 
     tls = {"ca": args.dask_tls_ca, "cert": args.dask_tls_cert, "key": args.dask_tls_key}
     given = {k: v for k, v in tls.items() if v}
@@ -104,8 +104,8 @@ def _plan(args):
     """Everything the sweep needs, checked; nothing written yet."""
     import dataclasses
 
-    from cosim.cli import CliError, check_run_dir
-    from cosim.scenario import VARIANTS, load_scenario, parse_scenario
+    from cosim.commands.common import CliError, check_run_dir
+    from cosim.experiment.scenario import VARIANTS, load_scenario, parse_scenario
     from cosim.sweep import SweepStore, check_sweep, parse_vary, probe_dask_scheduler
 
     if args.workers is not None and args.dask is not None:
@@ -174,7 +174,7 @@ def _plan(args):
 
 
 def _check_metric(metric: str, variants) -> None:
-    from cosim.cli import CliError
+    from cosim.commands.common import CliError
 
     if metric == "rigid_bound_s":
         return
@@ -191,10 +191,10 @@ def _check_metric(metric: str, variants) -> None:
 
 def _metric_keys() -> tuple[str, ...]:
     """The per-variant metric names a sweep point gives: every variant is measured by
-    cosim.metrics.move_metrics, so its keys on a three-sample trace are the names."""
+    cosim.experiment.metrics.move_metrics, so its keys on a three-sample trace are the names."""
     import numpy as np
 
-    from cosim.metrics import move_metrics
+    from cosim.experiment.metrics import move_metrics
     from cosim.runner import SWEEP_METRIC_KEYS
 
     t = np.array([0.0, 0.001, 0.002])
@@ -220,8 +220,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the sweep; exit 0 (also when some points failed: they are in the table)."""
     import functools
 
-    from cosim.cli import clear_run_dir, replace_atomically
-    from cosim.interrupts import Terminated
+    from cosim.commands.common import clear_run_dir, replace_atomically
+    from cosim.engine.interrupts import Terminated
     from cosim.runner import sweep_job
     from cosim.sweep import SweepStore, print_progress, run_sweep
 

@@ -11,19 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.adapters import (
-    AdapterError,
-    JointOffset,
-    PathIk,
-    Playback,
-    ProfileSource,
-    ProgramSource,
-    TcpTracker,
-)
-from cosim.master import Master
+from cosim.engine.blocks import AdapterError, JointOffset, Playback
+from cosim.engine.master import Master
+from cosim.experiment.adapters import PathIk, ProfileSource, TcpTracker
 from modelica_like_models.robot import Q0, R_TOOL_DOWN
-from zts_fmu.paths import LinePath
-from zts_fmu.profiles import QuinticProfile
+from zts_fmu.motion.paths import LinePath
+from zts_fmu.motion.profiles import QuinticProfile
 
 H = 1e-3
 
@@ -82,7 +75,7 @@ def test_tracker_noise_is_seeded_and_has_its_standard_deviation(kin):
         TcpTracker(kin, noise_mm=-1)
 
 
-def test_playback_offsets_and_program():
+def test_playback_offset_and_profile_source():
     pb = Playback({"q": np.arange(6.0).reshape(3, 2), "x": [1.0, 2.0, 3.0]})
     assert pb.output_ports["q"].size == 2
     pb.reset()
@@ -100,11 +93,5 @@ def test_playback_offsets_and_program():
     for n in range(3):
         src.step(n, H)
     assert (src.outputs["s"][0], src.outputs["s_dot"][0]) == (1.0, 0.0)  # at rest afterwards
-    prog = ProgramSource([np.array([0.0, 0.5, 1.0]), np.array([0.0, 1.0])], [2])
-    np.testing.assert_array_equal(prog.segment, [0, 0, 0, 0, 0, 1, 1])
-    np.testing.assert_array_equal(prog.s, [0, 0.5, 1, 1, 1, 0, 1])
-    assert prog.starts == [0, 5]
-    with pytest.raises(AdapterError, match="needs 1 dwells, got 0"):
-        ProgramSource([np.zeros(2), np.zeros(2)], [])
     with pytest.raises(AdapterError, match="needs the step h"):
         ProfileSource(QuinticProfile(1.0))

@@ -13,7 +13,8 @@ import sys
 
 import pytest
 
-from cosim.cli import main, replace_atomically
+from cosim.cli import main
+from cosim.commands.common import replace_atomically
 
 
 def _fail(capsys, argv):
@@ -166,7 +167,7 @@ def test_an_os_error_in_a_command_is_one_line(capsys, monkeypatch, tmp_path):
     def unwritable(shaper, info, path):
         raise PermissionError(13, "Permission denied", path)
 
-    monkeypatch.setattr(design_cmd, "_plot", unwritable)
+    monkeypatch.setattr(design_cmd, "shaper_figure", unwritable)
     rc, out, err = _fail(capsys, ["design", "zv", "--plot", str(tmp_path / "v.png")])
     _assert_one_line(rc, out, err, "Permission denied")
 
@@ -302,7 +303,7 @@ RUNAWAY = [
 @pytest.mark.parametrize("command", ["run", "sweep"])
 @pytest.mark.parametrize(("text", "word"), RUNAWAY, ids=[r[1].split(":")[0] for r in RUNAWAY])
 def test_runaway_sizes_are_refused_before_any_run(tmp_path, capsys, command, text, word):
-    from cosim.bounds import MAX_RUN_STEPS
+    from cosim.experiment.bounds import MAX_RUN_STEPS
 
     scen = tmp_path / "big.toml"
     scen.write_text(text)
@@ -324,17 +325,17 @@ def test_a_sweep_axis_into_a_runaway_size_is_refused_before_any_run(tmp_path, ca
 
 
 def test_the_largest_run_that_fits_is_accepted():
-    from cosim.bounds import MAX_RUN_STEPS
-    from cosim.scenario import parse_scenario
+    from cosim.experiment.bounds import MAX_RUN_STEPS
+    from cosim.experiment.scenario import parse_scenario
 
     sc = parse_scenario(f"[scenario]\nduration = {MAX_RUN_STEPS * 0.001}\n")
     assert sc.n_steps == MAX_RUN_STEPS
 
 
 def test_a_run_with_can_has_the_bound_of_any_run(tmp_path, capsys):
-    # CAN frames stream to disk as the traces do (cosim.traces): no bound of their own
-    from cosim.bounds import MAX_RUN_STEPS
-    from cosim.scenario import load_scenario
+    # CAN frames stream to disk as the traces do (cosim.engine.traces): no bound of their own
+    from cosim.experiment.bounds import MAX_RUN_STEPS
+    from cosim.experiment.scenario import load_scenario
 
     scen = tmp_path / "can.toml"
     scen.write_text(f"[scenario]\nduration = {MAX_RUN_STEPS * 0.001}\n[can]\nenabled = true\n")

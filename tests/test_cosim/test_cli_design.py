@@ -10,11 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.cli import ArgumentParser, main
+from cosim.cli import main
+from cosim.commands.common import ArgumentParser
 from cosim.commands.design import add_design_options, shaper_from_args
-from zts_fmu.analysis import worst_residual
-from zts_fmu.design import design, zvd
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.shaping.analysis import worst_residual
+from zts_fmu.shaping.design import design, zvd
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 REQUIRED_KEYS = {"kind", "amplitudes", "times", "duration", "worst_residual", "band", "zeta"}
 
@@ -152,7 +153,7 @@ def test_shared_options_for_other_commands():
 
 
 def test_si_over_the_work_budget_exits_2_saying_the_cost(capsys):
-    from zts_fmu.design import SI_WORK_BUDGET, si_work
+    from zts_fmu.shaping.design import SI_WORK_BUDGET, si_work
 
     assert si_work(10_000, 32) == 320_000 > SI_WORK_BUDGET
     assert main(["design", "si", "--samples", "10000", "--impulses", "32"]) == 2
@@ -166,7 +167,7 @@ def test_si_over_the_work_budget_exits_2_saying_the_cost(capsys):
 
 
 def test_si_memory_estimate_matches_the_measured_peaks():
-    from zts_fmu.design import si_memory_mb
+    from zts_fmu.shaping.design import si_memory_mb
 
     # peak resident memory of a whole `zts design si` process, measured
     measured = ((10_000, 32, 370), (10_000, 8, 152), (3000, 16, 122), (1000, 32, 109), (31, 3, 80))

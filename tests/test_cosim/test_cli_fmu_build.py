@@ -80,8 +80,8 @@ def test_a_t_acc_below_t_n_builds_with_its_delay_said(tmp_path, capsys):
 def test_t_acc_auto_sets_the_mode_and_the_limits(version, tmp_path, capsys):
     from fmu_helpers import Driver
 
-    from zts_fmu.core import CCore
-    from zts_fmu.shaper import Shaper
+    from zts_fmu.blocks.core import CCore
+    from zts_fmu.shaping.shaper import Shaper
 
     argv = ["fmu", "build", "--fmi", str(version), "--out", str(tmp_path), "--json",
             "--t-acc", "auto", "--path-length", "1.2", "--v-path-max", "3.0",

@@ -60,7 +60,7 @@ def test_simulate_robot_with_plot(capsys, tmp_path):
 
 def test_csv_trace_round_trip(capsys, tmp_path):
     from modelica_like_models.tracker import robot_trace
-    from zts_fmu.identification import identify_modes
+    from zts_fmu.modes.identification import identify_modes
 
     rng = np.random.default_rng(5)
     tr = robot_trace((1.8, -0.2, 0.8), (1.8, 0.2, 0.8), rng=rng)

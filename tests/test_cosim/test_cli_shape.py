@@ -6,8 +6,8 @@ import pytest
 
 from cosim.cli import main
 from cosim.commands.shape import VARIANTS as SHAPE_VARIANTS
-from cosim.variants import VARIANTS as REGISTRY
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES
+from cosim.experiment.variants import VARIANTS as REGISTRY
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES
 
 VARIANTS = ("unshaped", "ztd", "delayed", "joint", "cartesian", "ztd_paper")
 LIMIT_KEYS = {"peak_path_speed", "peak_path_acc", "limit_ratio", "limits_ok", "limits",

@@ -1,6 +1,6 @@
 """Cross-check against an independent importer: libcosim (libcosimpy, FMI 2.0, one CPU).
 
-The coupling delay, precisely. Under the sampled-data contract (zts_fmu.contract) an
+The coupling delay, precisely. Under the sampled-data contract (zts_fmu.blocks.contract) an
 output that depends on the state only is valid at t_n before any input of t_n is set, so
 a connection from it carries the same value under Gauss-Seidel and Jacobi: a chain of
 such connections (shaper -> plant here) needs no accounting at all. libcosim's fixed-step
@@ -28,9 +28,9 @@ import numpy as np
 import pytest
 from cosim_fmus import H
 
-from cosim.fmu_block import FmuBlock
-from cosim.libcosim_ref import LibcosimError, run_libcosim
-from cosim.master import GAUSS_SEIDEL, JACOBI, Master
+from cosim.engine.fmu_block import FmuBlock
+from cosim.engine.libcosim_ref import LibcosimError, run_libcosim
+from cosim.engine.master import GAUSS_SEIDEL, JACOBI, Master
 
 pytest.importorskip("libcosimpy")
 

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from cosim_fmus import SI, T_ACC, H, T, axis_block
 
-from cosim.fmu_block import FmuBlock, FmuError
-from cosim.master import Master
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.contract import Block, Port, StepStatus
-from zts_fmu.fmu_build import build_lti_fmu
-from zts_fmu.profiles import QuinticProfile
+from cosim.engine.fmu_block import FmuBlock, FmuError
+from cosim.engine.master import Master
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.blocks.contract import Block, Port, StepStatus
+from zts_fmu.fmu import build_lti_fmu
+from zts_fmu.motion.profiles import QuinticProfile
 
 
 def test_ports_and_feedthrough_come_from_the_model_structure(fmus):
@@ -202,7 +202,7 @@ def test_fmu_warning_is_logged_with_block_and_time(fmus, caplog):
     m = Master(H)
     m.add(WarningAtThreeMs(fmus["ramp2"], "ramp"))
     m.record("ramp.y")
-    with caplog.at_level("WARNING", logger="cosim.master"):
+    with caplog.at_level("WARNING", logger="cosim.engine.master"):
         res = m.run(6)
     assert res.ok and res["ramp.y"].shape == (7, 1)  # a warning does not stop the run
     assert [(e.block, e.n, e.level, e.message) for e in res.events] == [

@@ -21,9 +21,9 @@ import pytest
 from everything_fmus import RESOURCE_VALUE, build_everything_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.fmu_block import FmuBlock, FmuError, fmu_ports
-from cosim.master import Master, WiringError
-from zts_fmu.contract import Block, Port, StepStatus
+from cosim.engine.fmu_block import FmuBlock, FmuError, fmu_ports
+from cosim.engine.master import Master, WiringError
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 
 H = 1e-3
 TYPES3 = {"f64": "Float64", "f32": "Float32", "i8": "Int8", "u8": "UInt8", "i16": "Int16",
@@ -223,7 +223,7 @@ def test_a_type_the_master_cannot_carry_is_logged_at_warning_level(caplog):
     )  # fmt: skip
     md = SimpleNamespace(fmiVersion="3.0", modelName="clocked", modelVariables=[clock],
                          outputs=[])  # fmt: skip
-    with caplog.at_level(logging.WARNING, logger="cosim.fmu_block"):
+    with caplog.at_level(logging.WARNING, logger="cosim.engine.fmu_block"):
         ins, outs, _ = fmu_ports(md)
     assert outs == {} and ins == {}
     assert "variable 'tick' is of FMI type Clock, which the master does not carry" in caplog.text

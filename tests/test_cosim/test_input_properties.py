@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim.cli import main
-from cosim.scenario import SPEC, ScenarioError, load_scenario, parse_scenario
+from cosim.experiment.scenario import SPEC, ScenarioError, load_scenario, parse_scenario
 from hil_mock.faults import KINDS, FaultSpecError, parse_faults
 
 SCALE = max(1, int(os.environ.get("ZTS_PROPERTY_EXAMPLES", "1")))

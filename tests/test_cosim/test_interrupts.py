@@ -116,14 +116,14 @@ SHORT = (
 
 
 def test_a_run_interrupted_while_writing_removes_what_it_wrote(tmp_path, monkeypatch):
-    import cosim.plots
+    import cosim.output.figures.run
+    from cosim.experiment.scenario import parse_scenario
     from cosim.runner import run_scenario
-    from cosim.scenario import parse_scenario
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim.plots, "write_figures", interrupted)
+    monkeypatch.setattr(cosim.output.figures.run, "write_figures", interrupted)
     out = tmp_path / "o"
     with pytest.raises(KeyboardInterrupt):
         run_scenario(parse_scenario(SHORT), out, plots=True, quiet=True, workers=1)
@@ -132,7 +132,7 @@ def test_a_run_interrupted_while_writing_removes_what_it_wrote(tmp_path, monkeyp
 
 def test_log_summary_tells_a_complete_run_folder_from_an_incomplete_one(tmp_path, capsys):
     from cosim.cli import main
-    from cosim.mcap_log import RunLog
+    from cosim.output.mcap_log import RunLog
 
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)

@@ -12,8 +12,8 @@ import logging
 import numpy as np
 import pytest
 
-from cosim.master import GAUSS_SEIDEL, JACOBI, BlockFailure, Master, WiringError
-from zts_fmu.contract import Block, Port, StepStatus
+from cosim.engine.master import GAUSS_SEIDEL, JACOBI, BlockFailure, Master, WiringError
+from zts_fmu.blocks.contract import Block, Port, StepStatus
 from zts_fmu.errors import ZtsError
 
 
@@ -212,7 +212,7 @@ def test_bad_master_arguments():
 
 
 def test_warning_is_logged_with_block_and_time(caplog):
-    with caplog.at_level(logging.WARNING, logger="cosim.master"):
+    with caplog.at_level(logging.WARNING, logger="cosim.engine.master"):
         res = chain(warn_at=7).run(20)
     assert res.ok
     assert [(e.block, e.n, e.level, e.message) for e in res.events] == [
@@ -230,8 +230,7 @@ def test_error_stops_the_run_and_keeps_the_rows():
     # rows t_0 .. t_30 were recorded before the failing step, and match the good run
     assert res["integ.y"].shape == (31, 1)
     np.testing.assert_array_equal(res["integ.y"], good["integ.y"][:31])
-    with pytest.raises(BlockFailure):
-        res.raise_for_error()
+    assert isinstance(res.error, BlockFailure)
 
 
 def test_exception_in_a_block_becomes_a_failure_naming_it():

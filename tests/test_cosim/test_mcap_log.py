@@ -10,7 +10,8 @@ import pytest
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
 from cosim.cli import main
-from cosim.mcap_log import (
+from cosim.experiment.scenario import ScenarioError, load_scenario
+from cosim.output.mcap_log import (
     SCHEMAS,
     TIME_ORIGIN,
     McapLogError,
@@ -24,7 +25,6 @@ from cosim.mcap_log import (
     urdf_frames,
     write_run_log,
 )
-from cosim.scenario import ScenarioError, load_scenario
 
 START_NS = 1_797_000_000_123_456_789  # a wall-clock start in 2026 [ns since the epoch]
 
@@ -230,7 +230,7 @@ def test_urdf_frames_match_pinocchio_forward_kinematics():
         build_model,
         urdf_text,
     )
-    from zts_fmu.kinematics import Kinematics
+    from zts_fmu.motion.kinematics import Kinematics
 
     kin = Kinematics(build_model())
     rng = np.random.default_rng(7)
@@ -284,8 +284,8 @@ def test_log_rate_decimation_and_scenario_key():
 
 
 def fake_run(name, n, h, q0):
-    from cosim.traces import MemoryTrace
-    from cosim.wiring import VariantRun
+    from cosim.engine.traces import MemoryTrace
+    from cosim.experiment.wiring import VariantRun
 
     t = np.arange(n) * h
     q = q0 + np.outer(np.sin(t), [0.1, 0.05, 0.05, 0.0, 0.1, 0.0])

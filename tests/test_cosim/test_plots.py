@@ -7,9 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cosim import plots
-from cosim.runner import T_ACC_MARGIN_S, build_setup
-from cosim.scenario import load_scenario
+from cosim.experiment.scenario import load_scenario
+from cosim.experiment.setup import build_setup
+from cosim.output.figures import run as plots
+from cosim.runner import T_ACC_MARGIN_S
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +90,7 @@ def test_figures_state_units_per_axis_settling_and_each_t_acc(setup, figures, tm
 def test_a_registered_variant_appears_in_every_figure(setup, figures, tmp_path, monkeypatch):
     # the figures iterate the registry: a new variant is one entry, drawn in its own style
     # in each figure whose data it has, in the registry's order
-    from cosim.variants import VARIANTS, ZtdVariant
+    from cosim.experiment.variants import VARIANTS, ZtdVariant
 
     style = dict(color="#123456", lw=2.5, ls="-.")
     dummy = ZtdVariant("dummy_new", "a variant registered by this test", style, t_acc=0.25)

@@ -1,7 +1,8 @@
 """zts poses: the pose scenarios, the robust design's residual target, the JSON contract.
 
     pose set --> per pose: the scenario on the pose's line --> every variant through the
-             run machinery (cosim.schedule) --> settle to 1 mm and 0.1 mm --> median / p95
+             run machinery (cosim.experiment.schedule) --> settle to 1 mm and 0.1 mm
+             --> median / p95
 """
 
 import json
@@ -17,12 +18,12 @@ from cosim.commands.poses import (
     pose_scenario,
     pose_variants,
 )
-from zts_fmu.analysis import residual_vibration
-from zts_fmu.map_design import robust_shaper
+from zts_fmu.modes.map_design import robust_shaper
+from zts_fmu.shaping.analysis import residual_vibration
 
 
 def test_pose_scenario_is_the_scenario_on_the_pose_line():
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
 
     sc = load_scenario(None)
     ps = load_pose_set()
@@ -77,7 +78,7 @@ def test_shipped_pose_set():
 @pytest.mark.slow
 def test_cli_json_contract_on_a_synthetic_map(tmp_path, capsys):
     from cosim.cli import main
-    from zts_fmu.mode_map import ModeMap, grid_axes
+    from zts_fmu.modes.mode_map import ModeMap, grid_axes
 
     ps = load_pose_set()
     axes = grid_axes(ps["map"]["box"], 2)
@@ -122,9 +123,9 @@ def test_a_variant_failing_on_a_pose_is_recorded_and_the_others_still_run(monkey
     import types
 
     import cosim.commands.poses as poses
-    import cosim.schedule
-    import cosim.wiring
-    from cosim.variants import VariantError
+    import cosim.experiment.schedule
+    import cosim.experiment.wiring
+    from cosim.experiment.variants import VariantError
 
     setup = types.SimpleNamespace(mode_design=types.SimpleNamespace(to_dict=lambda: {"m": 1}))
     monkeypatch.setattr(poses, "pose_setup", lambda *a, **k: setup)
@@ -144,8 +145,8 @@ def test_a_variant_failing_on_a_pose_is_recorded_and_the_others_still_run(monkey
         return types.SimpleNamespace(metrics=mt, p_cmd=np.zeros((100, 3)), t=t,
                                      p_true=p_true, shaper=None)  # fmt: skip
 
-    monkeypatch.setattr(cosim.schedule, "execute", execute)
-    monkeypatch.setattr(cosim.wiring, "run_variant", run_variant)
+    monkeypatch.setattr(cosim.experiment.schedule, "execute", execute)
+    monkeypatch.setattr(cosim.experiment.wiring, "run_variant", run_variant)
     names = ["unshaped", "ztd", "ztd_robust"]
     got = poses.run_pose(None, None, [0, 0, 0], [1, 0, 0], names)
     v = got["variants"]

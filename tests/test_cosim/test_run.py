@@ -18,8 +18,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.mcap_log import read_summary
-from cosim.metrics import (
+from cosim.experiment.metrics import (
     MetricsError,
     move_end,
     move_metrics,
@@ -28,9 +27,10 @@ from cosim.metrics import (
     rigid_bound,
     settle_time,
 )
-from cosim.plots import FIGURES
-from cosim.scenario import VARIANTS
-from zts_fmu.shaper import PAPER_SI_TIMES
+from cosim.experiment.scenario import VARIANTS
+from cosim.output.figures.run import FIGURES
+from cosim.output.mcap_log import read_summary
+from zts_fmu.shaping.shaper import PAPER_SI_TIMES
 
 KEYS = {
     "peak_path_speed",
@@ -122,7 +122,7 @@ def test_rigid_band_overshoot_split_and_band_margin_on_known_traces():
 
 
 def test_fastest_within_limits_skips_overruns_and_unsettled():
-    from cosim.report import fastest_within_limits
+    from cosim.output.report import fastest_within_limits
 
     v = {
         "a": {"settle_s": 1.2, "limits_ok": False},
@@ -137,7 +137,7 @@ def test_fastest_within_limits_skips_overruns_and_unsettled():
 def test_settle_design_band_is_a_noise_margin_inside_1_mm():
     from types import SimpleNamespace
 
-    from cosim.designs import SETTLE_NOISE_SIGMAS, settle_design_band
+    from cosim.experiment.designs import SETTLE_NOISE_SIGMAS, settle_design_band
     from zts_fmu.errors import ZtsError
 
     def band(noise_mm):
@@ -153,10 +153,10 @@ def test_settle_design_band_is_a_noise_margin_inside_1_mm():
 def test_every_variant_is_one_registry_entry():
     # the scenario, the scheduler, zts shape and the plots look variants up in one table
     from cosim.commands.shape import VARIANTS as SHAPE
-    from cosim.plots import _style
-    from cosim.variants import VARIANTS as REGISTRY
-    from cosim.variants import fig1_variants, program_variants, shape_variants
-    from zts_fmu.paths import FIG1_VARIANTS
+    from cosim.experiment.variants import VARIANTS as REGISTRY
+    from cosim.experiment.variants import fig1_variants, program_variants, shape_variants
+    from cosim.output.figures.run import _style
+    from zts_fmu.blocks.path_shaping import FIG1_VARIANTS
 
     assert tuple(REGISTRY) == VARIANTS
     assert set(fig1_variants()) == set(FIG1_VARIANTS)
@@ -313,8 +313,9 @@ def test_short_scenario_on_the_linear_plant(tmp_path, capsys):
 def test_plant_fmu_in_the_loop_equals_the_python_plant(tmp_path):
     # the same linear Table I plant as a Python block and as an FMU, one closed loop each
     from cosim.commands.fmu_plant import build_plant_fmu
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     path, _, _ = build_plant_fmu(2, tmp_path, 1e-3)
     base = load_scenario().replace(
@@ -335,8 +336,9 @@ def test_can_bus_between_controller_and_plant():
     # CiA 402 drives on the virtual bus (CSP with velocity and acceleration feedforward,
     # 20-bit encoders): on a clean bus the plant gets the controller's setpoints apart from
     # the encoder quantisation q_s = 0.5 count = 2.996e-6 rad, so the run agrees within it
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
     from hil_mock.block import QUANTISATION_RAD
 
     base = load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0})
@@ -366,8 +368,9 @@ def test_jacobi_on_the_closed_loop_delays_the_robot_by_one_step():
     # delayed variant: source (state-only samples) -> command (IK, feedthrough) -> robot.
     # Under Jacobi the command is the same (its input is state-only), and the robot reads
     # it one step late: the feedthrough connection command -> robot is the only delay.
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     st = build_setup(load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0}))
     gs = run_variant(st, "delayed")
@@ -382,8 +385,9 @@ def test_jacobi_ztd_asks_its_planner_one_step_ahead_and_keeps_the_command():
     # planner answers one step late, so the runner builds the shaper with planner_latency 1:
     # the shaped s then equals the Gauss-Seidel one, and what remains is exactly one step per
     # feedthrough connection downstream (shaper s -> IK, IK -> robot), no distortion.
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     st = build_setup(load_scenario().replace({"scenario.duration": 2.0, "tracker.noise_mm": 0.0}))
     gs = run_variant(st, "ztd_paper")  # the clock-driven block (t_acc 0.2 s > t_n)
@@ -395,8 +399,8 @@ def test_jacobi_ztd_asks_its_planner_one_step_ahead_and_keeps_the_command():
 
 @pytest.mark.slow
 def test_forked_workers_give_the_serial_results():
+    from cosim.experiment.scenario import load_scenario
     from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
 
     sc = load_scenario().replace(
         {
@@ -459,8 +463,9 @@ def test_plant_ports_map_by_names_equals_the_grouped_ports(tmp_path):
     # the same FMU wired through a map of explicit names (scatter and gather blocks) and
     # through its j<i>_ pattern (vector ports): the same loop, to the last bit
     from cosim.commands.fmu_plant import build_plant_fmu
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     path, _, _ = build_plant_fmu(2, tmp_path, 1e-3)
     base = load_scenario().replace(
@@ -501,8 +506,8 @@ def test_plant_ports_that_do_not_fit_list_what_the_fmu_offers(tmp_path, capsys):
 def test_plant_ports_check_units_causality_and_type():
     from types import SimpleNamespace as NS
 
-    from cosim.plant_ports import parse_port_map
-    from cosim.plants import PlantError, ports_against
+    from cosim.experiment.plant_ports import parse_port_map
+    from cosim.experiment.plants import PlantError, ports_against
 
     def var(name, causality, unit="", type_="Real"):
         return NS(name=name, causality=causality, unit=unit, type=type_)
@@ -551,13 +556,13 @@ def test_shipped_scenarios_run(name, tmp_path, capsys):
 
 
 def load_default():
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
 
     return load_scenario()
 
 
 def load_example(name):
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
 
     return load_scenario(os.path.join(EXAMPLES, name))
 
@@ -628,9 +633,10 @@ def test_settle_optimal_fine_is_what_its_polish_co_simulated():
     # the 0.1 mm design is polished on co-simulations of conventional shaping (delayed);
     # run as a variant at t_acc auto (no headroom: t_acc = 0, the same command by ztd_shape
     # with k = 1), it must settle when the polish said, within the limits
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
-    from cosim.schedule import design_for
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.schedule import design_for
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
 
     setup = build_setup(load_scenario().replace({"tracker.noise_mm": 0.0}))
     runs = {"unshaped": run_variant(setup, "unshaped")}
@@ -645,8 +651,8 @@ def test_settle_optimal_fine_is_what_its_polish_co_simulated():
 
 def _synthetic_map_scenario(tmp_path, extra=""):
     """A scenario with shaper.kind = "map": 2.3 Hz at the line's start, 2.5 Hz at its end."""
-    from cosim.scenario import load_scenario
-    from zts_fmu.mode_map import ModeMap, grid_axes
+    from cosim.experiment.scenario import load_scenario
+    from zts_fmu.modes.mode_map import ModeMap, grid_axes
 
     box = [1.6, 2.0, -0.6, 0.6, 0.6, 1.0]
     axes = grid_axes(box, 2)
@@ -669,10 +675,10 @@ def _synthetic_map_scenario(tmp_path, extra=""):
 
 def _map_command_report(setup, scheduled: bool, t_acc: float):
     """Limit report of a map variant's own shaped command at t_acc (allow_delay)."""
-    from cosim.variants import joint_map_of
-    from zts_fmu.limits import path_command_report
-    from zts_fmu.scheduling import scheduled_shape
-    from zts_fmu.ztd import ztd_shape
+    from cosim.experiment.variants import joint_map_of
+    from zts_fmu.blocks.scheduling import scheduled_shape
+    from zts_fmu.blocks.ztd import ztd_shape
+    from zts_fmu.motion.limits import path_command_report
 
     d = setup.mode_design
     if scheduled:
@@ -691,9 +697,9 @@ def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
     # ztd_robust and ztd_scheduled at t_acc auto: the largest t_acc whose own command keeps
     # every hard limit (the edge of the feasible interval: 2 ms more breaks one), the delay
     # max(0, t_n - t_acc) reported; a fixed t_acc: max(it, the largest t_n + 20 ms)
-    from cosim.setup import build_setup
-    from cosim.variants import T_ACC_MARGIN_S
-    from cosim.variants import VARIANTS as REGISTRY
+    from cosim.experiment.setup import build_setup
+    from cosim.experiment.variants import T_ACC_MARGIN_S
+    from cosim.experiment.variants import VARIANTS as REGISTRY
 
     for extra in ("", "[limits]\npath_speed = 1.25\npath_acc = 3.1\n"):
         setup = build_setup(_synthetic_map_scenario(tmp_path, extra))
@@ -717,7 +723,7 @@ def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
 
 
 def test_table_names_the_fastest_per_band_with_its_margin():
-    from cosim.report import fastest_within_limits, format_table
+    from cosim.output.report import fastest_within_limits, format_table
 
     def metrics(settle, true, fine, margin, fine_margin, ok=True):
         return {"move_end_s": 1.7, "settle_s": settle, "settle_true_s": true,

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.scenario import SPEC, VARIANTS, Scenario, ScenarioError, load_scenario, parse_scenario
+from cosim.experiment.scenario import (
+    SPEC,
+    VARIANTS,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    parse_scenario,
+)
 from zts_fmu.errors import ZtsError
 
 
@@ -12,7 +19,7 @@ def test_builtin_scenario_loads_and_has_every_variant():
     sc = load_scenario()
     assert isinstance(sc, Scenario)
     # every variant but the opt-in ones (the mode-map designs need shaper.kind = "map")
-    from cosim.variants import VARIANTS as REGISTRY
+    from cosim.experiment.variants import VARIANTS as REGISTRY
 
     assert sc["scenario.variants"] == [n for n in VARIANTS if not REGISTRY[n].opt_in]
     assert sc["ztd.t_acc"] == "auto"  # the largest within the hard limits
@@ -101,7 +108,7 @@ def test_plant_servo_was_removed_with_a_reason():
 
 
 def test_plant_ports_map_defaults_patterns_lists_and_units():
-    from cosim.plant_ports import DEFAULT_FMU_PORTS
+    from cosim.experiment.plant_ports import DEFAULT_FMU_PORTS
 
     assert load_scenario()["plant.ports"] == DEFAULT_FMU_PORTS
     sc = parse_scenario(
@@ -149,7 +156,7 @@ def test_shipped_example_default_equals_the_builtin_scenario():
 def test_limits_default_to_the_programmed_profile_and_the_robot_file():
     import numpy as np
 
-    from cosim.setup import hard_limits
+    from cosim.experiment.setup import hard_limits
     from modelica_like_models.robot import JOINT_MAX_ACC, JOINT_MAX_SPEED, JOINT_MAX_TORQUE
 
     sc = load_scenario()

@@ -30,8 +30,8 @@ import numpy as np
 import pytest
 from everything_fmus import build_everything_fmu
 
-from cosim.master import Master
-from cosim.ssp import SspError, read_ssp
+from cosim.engine.master import Master
+from cosim.engine.ssp import SspError, read_ssp
 
 H = 1e-3
 SSD_HEAD = """<?xml version="1.0" encoding="UTF-8"?>
@@ -247,8 +247,9 @@ def test_export_of_a_python_plant_scenario_is_refused_in_one_line(tmp_path):
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """A scenario whose plant is the Table I plant FMU, run by zts and exported as SSP."""
-    from cosim.runner import build_setup, run_variant
-    from cosim.scenario import load_scenario
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
     from modelica_like_models.plant_fmu import build_plant_fmu
 
     out = tmp_path_factory.mktemp("export")
@@ -299,7 +300,7 @@ def test_exported_ssp_in_our_master_equals_zts_run(exported):
 def test_exported_ssp_under_fmpy_and_libcosim_equals_our_master(exported):
     from fmpy.ssp.simulation import simulate_ssp
 
-    from cosim.libcosim_ref import run_libcosim_ssp
+    from cosim.engine.libcosim_ref import run_libcosim_ssp
 
     ssp, _, _ = exported
     with Master.from_ssp(ssp) as m:
@@ -329,8 +330,8 @@ def test_exported_ssp_under_fmpy_and_libcosim_equals_our_master(exported):
 
 @pytest.mark.slow
 def test_an_fmi3_export_runs_the_same_trajectories(exported, tmp_path):
-    from cosim.scenario import load_scenario
-    from cosim.ssp import export_ssp
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.ssp_export import export_ssp
 
     ssp2, info, _ = exported
     # the "linear" plant kind: the exporter builds the same Table I plant FMU, in FMI 3
@@ -353,9 +354,9 @@ def test_an_fmi3_export_runs_the_same_trajectories(exported, tmp_path):
 def test_export_keeps_a_t_acc_without_zero_delay_and_its_delay(tmp_path):
     # the linear plant at the built-in limits: t_acc "auto" finds no headroom for zero delay;
     # the shaper FMU takes 0 <= t_acc < T and shapes with the delay t_n - t_acc
-    from cosim.runner import build_setup
-    from cosim.scenario import load_scenario
-    from cosim.variants import variant
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.experiment.variants import variant
 
     sc = tmp_path / "auto.toml"
     sc.write_text('[scenario]\nduration = 2.0\n[plant]\nkind = "linear"\n')

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim import strict_json
 from cosim.cli import main
+from cosim.output import strict_json
 
 
 def _reject(name):
@@ -117,7 +117,7 @@ def test_one_cycle_realtime_can_demo_json_is_strict(capsys):
 
 
 def test_log_summary_json_is_strict(capsys, tmp_path):
-    from cosim.mcap_log import RunLog
+    from cosim.output.mcap_log import RunLog
 
     path = tmp_path / "run.mcap"
     with RunLog(path) as rl:

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from support import PAPER_SI as SI
 
-from cosim.scenario import load_scenario
+from cosim.experiment.scenario import load_scenario
 from cosim.sweep import SweepAxis, SweepError, grid_points, parse_vary, run_sweep
-from zts_fmu.analysis import residual_vibration
+from zts_fmu.shaping.analysis import residual_vibration
 
 
 def _reject_constant(name):

@@ -1,4 +1,4 @@
-"""Traces streamed to disk while a run goes (cosim.traces, ``Master.loop(sink=...)``).
+"""Traces streamed to disk while a run goes (cosim.engine.traces, ``Master.loop(sink=...)``).
 
 What is read back is what was recorded, bit for bit: rows handed over in blocks equal the
 rows a master keeps in memory (also after a block failure), frames come back with their
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from test_cosim.test_master import chain
 
-from cosim import traces
-from cosim.master import Master
-from cosim.traces import MemoryTrace, TraceWriter
+from cosim.engine import traces
+from cosim.engine.master import Master
+from cosim.engine.traces import MemoryTrace, TraceWriter
 
 
 def _streamed(m: Master, n: int, rows: int):
@@ -97,8 +97,8 @@ def test_a_writer_refuses_rows_out_of_order(tmp_path):
 
 
 def _setup(**over):
-    from cosim.scenario import load_scenario
-    from cosim.setup import build_setup
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
 
     sc = load_scenario().replace({"scenario.duration": 2.5, "program.run": False, **over})
     return build_setup(sc)
@@ -118,7 +118,7 @@ def _same_run(mem, disk):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ztd", "joint"])  # arc-length rates; the TCP's differences
 def test_a_variant_streamed_in_odd_blocks_is_the_variant_in_memory(tmp_path, monkeypatch, name):
-    from cosim.wiring import command_limits, run_variant
+    from cosim.experiment.wiring import command_limits, run_variant
 
     setup = _setup()
     mem = run_variant(setup, name)
@@ -127,7 +127,7 @@ def test_a_variant_streamed_in_odd_blocks_is_the_variant_in_memory(tmp_path, mon
     disk = run_variant(setup, name, trace_dir=str(tmp_path))
     assert isinstance(disk.trace, traces.Trace) and disk.trace.rows == 2501
     _same_run(mem, disk)
-    # the block-wise limits are the whole-array report of zts_fmu.limits
+    # the block-wise limits are the whole-array report of zts_fmu.motion.limits
     q = mem.q_cmd
     tr = mem.trace
     whole = command_limits(
@@ -147,7 +147,7 @@ def test_a_variant_streamed_in_odd_blocks_is_the_variant_in_memory(tmp_path, mon
 
 @pytest.mark.slow
 def test_a_can_variant_streams_its_frames(tmp_path, monkeypatch):
-    from cosim.wiring import run_variant
+    from cosim.experiment.wiring import run_variant
 
     setup = _setup(**{"can.enabled": True, "scenario.duration": 0.4})
     mem = run_variant(setup, "ztd")
@@ -163,8 +163,8 @@ def test_a_can_variant_streams_its_frames(tmp_path, monkeypatch):
 def test_run_scenario_leaves_no_trace_folder(tmp_path, monkeypatch):
     import tempfile
 
+    from cosim.experiment.scenario import load_scenario
     from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     os.makedirs(tmp_path / "tmp")

@@ -19,7 +19,7 @@ from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.timing import demo_trajectory, demo_velocity
 from hil_mock.wire import CAN_FRAME_SCHEMA, frame_message
-from zts_fmu.contract import StepStatus
+from zts_fmu.blocks.contract import StepStatus
 
 H = 1e-3
 AXES = 6

@@ -167,12 +167,15 @@ def test_heartbeat_consumer_timeout_faults_the_drives():
         s.bring_up()
         for n in range(1, 500):
             s.cycle(n, [0.0, 0.0])
-        lost = s.events.of_kind("heartbeat_lost")
+        lost = [e for e in s.events.as_list() if e["kind"] == "heartbeat_lost"]
         assert [e["node"] for e in lost] == [1, 2]
         # the master's heartbeats go out at the end of cycle 1 (0.001 s) and then every
         # 100 ms; from 0.1 s they are dropped: timeout when t - 0.001 > 0.25, at 0.252 s
         assert lost[0]["t"] == pytest.approx(0.252, abs=1e-9)
-        emcy = [e for e in s.events.of_kind("emcy") if e["detail"].startswith("0x8130")]
+        emcy = [
+            e for e in s.events.as_list()
+            if e["kind"] == "emcy" and e["detail"].startswith("0x8130")
+        ]
         assert [e["node"] for e in emcy] == [1, 2]  # 0x6007 = 1: abort connection -> fault
     finally:
         s.close()

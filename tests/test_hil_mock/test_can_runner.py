@@ -61,8 +61,8 @@ def test_zts_run_with_can_logs_every_variant_with_wire_times(tmp_path, capsys):
 
     from mcap.reader import make_reader
 
+    from cosim.experiment.scenario import load_scenario
     from cosim.runner import run_scenario
-    from cosim.scenario import load_scenario
 
     sc = load_scenario().replace(
         {
@@ -93,9 +93,10 @@ def test_zts_run_with_can_logs_every_variant_with_wire_times(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_overloaded_example_warns_and_shows_late_feedback(tmp_path, capsys):
-    from cosim.runner import build_setup, run_scenario
-    from cosim.scenario import load_scenario
-    from cosim.wiring import wire
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.experiment.wiring import wire
+    from cosim.runner import run_scenario
 
     path = Path(__file__).parents[2] / "examples" / "scenarios" / "can_overloaded.toml"
     sc = load_scenario(path).replace({"scenario.duration": 0.3})

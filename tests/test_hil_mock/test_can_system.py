@@ -61,7 +61,7 @@ def test_bring_up_six_drives_to_operation_enabled():
         assert s.master.state == {n: OE for n in range(1, 7)}
         assert all(d.state == OE and d.mode == 8 for d in s.drives)
         assert all(d.node.nmt.state == "OPERATIONAL" for d in s.drives)
-        configured = [e["node"] for e in s.events.of_kind("configured")]
+        configured = [e["node"] for e in s.events.as_list() if e["kind"] == "configured"]
         assert configured == [1, 2, 3, 4, 5, 6]
         # PDO mapping as the master wrote it by SDO, read back from each drive's own OD
         for d in s.drives:
@@ -216,9 +216,9 @@ def test_following_error_fault_when_axis_does_not_follow():
         s.bring_up()
         for n in range(1, 200):
             s.cycle(n, [5.0 * n * 1e-3, 0.0])  # 5 rad/s ramp on axis 1
-            if s.events.of_kind("drive_fault"):
+            if [e for e in s.events.as_list() if e["kind"] == "drive_fault"]:
                 break  # look at the drive before the master resets the fault
-        faults = s.events.of_kind("drive_fault")
+        faults = [e for e in s.events.as_list() if e["kind"] == "drive_fault"]
         assert faults and faults[0]["node"] == 1
         assert faults[0]["detail"].startswith(f"0x{EMCY_FOLLOWING_ERROR:04X}")
         # window 0.5 rad is passed at 0.1 s, then the 10 ms timeout

@@ -16,7 +16,7 @@ from modelica_like_models.axis import (
     table_one_plant,
 )
 from modelica_like_models.components import ModelError
-from zts_fmu.contract import StepStatus
+from zts_fmu.blocks.contract import StepStatus
 
 
 @pytest.fixture(scope="module")

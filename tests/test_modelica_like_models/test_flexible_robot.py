@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cosim.metrics import overshoot, settle_time
+from cosim.experiment.metrics import overshoot, settle_time
 from modelica_like_models.components import ModelError
 from modelica_like_models.flexible_robot import (
     FlexibleJointRobot,
@@ -16,7 +16,7 @@ from modelica_like_models.flexible_robot import (
     reference_move,
 )
 from modelica_like_models.robot import Q0, TCP_Q0, build_model
-from zts_fmu.contract import StepStatus
+from zts_fmu.blocks.contract import StepStatus
 
 
 @pytest.fixture(scope="module")

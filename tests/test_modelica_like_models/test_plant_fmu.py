@@ -72,7 +72,7 @@ def test_build_plant_bad_step(capsys, tmp_path):
 def test_fmi2_plant_under_libcosim_equals_continuous_step(tmp_path):
     # an independent importer: libcosim (pinned child process) runs the FMI 2.0 plant
     pytest.importorskip("libcosimpy")
-    from cosim.libcosim_ref import run_libcosim
+    from cosim.engine.libcosim_ref import run_libcosim
 
     path, sys_c, _ = build_plant_fmu(2, tmp_path, H)
     n = 1000

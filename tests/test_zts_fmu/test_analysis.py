@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import PAPER_SI as PAPER
 
-from zts_fmu.analysis import (
+from zts_fmu.shaping.analysis import (
     discretise,
     discretised_worst_residual,
     insensitivity,
@@ -20,8 +20,8 @@ from zts_fmu.analysis import (
     sensitivity_surface,
     worst_residual,
 )
-from zts_fmu.design import ei_hump, si, zv, zvd
-from zts_fmu.shaper import Shaper, ShaperError
+from zts_fmu.shaping.design import ei_hump, si, zv, zvd
+from zts_fmu.shaping.shaper import Shaper, ShaperError
 
 EXAMPLES = int(os.environ.get("ZTS_HYPOTHESIS_EXAMPLES", "25"))
 BAND = (3.6, 5.4)  # paper IV-B

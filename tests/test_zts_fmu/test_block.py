@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from support import PAPER_SI as SI
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.contract import StepStatus
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.blocks.contract import StepStatus
+from zts_fmu.blocks.t_acc import largest_t_acc
+from zts_fmu.blocks.ztd import ZtdError, delayed_shape, ztd_shape
 from zts_fmu.errors import ShaperError
-from zts_fmu.limits import HardLimits, largest_t_acc, path_joint_map
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
-from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ZtdError, delayed_shape, ztd_shape
+from zts_fmu.motion.limits import HardLimits, path_joint_map
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
+from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
 PROFILES = [
@@ -179,7 +180,7 @@ def test_bad_input_is_caught_at_construction_or_load():
 
 def test_block_against_c_core():
     # The C core implements the same rule with its built-in quintic and trapezoid.
-    core_mod = pytest.importorskip("zts_fmu.core")
+    core_mod = pytest.importorskip("zts_fmu.blocks.core")
     try:
         core_mod.core_library()
     except core_mod.CCompilerError as exc:  # pragma: no cover - machine without a compiler
@@ -209,8 +210,8 @@ def test_block_against_c_core():
 
 def test_segment_form_with_path_and_robot_gives_joint_setpoints():
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.paths import LinePath
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.paths import LinePath
 
     kin = Kinematics(build_model())
     line = LinePath([1.8, -0.5, 0.8], [1.8, 0.5, 0.8], R_TOOL_DOWN)
@@ -236,8 +237,8 @@ def test_segment_form_with_path_and_robot_gives_joint_setpoints():
 
 def test_unreachable_pose_in_step_returns_error_status():
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.paths import LinePath
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.paths import LinePath
 
     kin = Kinematics(build_model())
     far = LinePath([1.8, 0.0, 0.8], [4.5, 0.0, 0.8], R_TOOL_DOWN)
@@ -296,7 +297,7 @@ def test_seeded_random_cases():
 
 
 def test_one_block_runs_a_program_of_paths():
-    from zts_fmu.paths import LinePath
+    from zts_fmu.motion.paths import LinePath
 
     a = LinePath([1.8, -0.5, 0.8], [1.8, 0.0, 0.8])
     b = LinePath([1.8, 0.0, 0.8], [1.6, 0.3, 0.9])
@@ -396,8 +397,8 @@ def test_auto_refusals_name_what_is_missing():
 
 def test_auto_with_joint_limits_uses_the_joint_map():
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.paths import LinePath
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.paths import LinePath
 
     kin = Kinematics(build_model())
     line = LinePath([1.8, -0.5, 0.8], [1.8, 0.5, 0.8], R_TOOL_DOWN)

@@ -1,7 +1,7 @@
 """The C core (through ctypes) against the fixed-step rule of docs/ztd-discrete.md.
 
 Two references: a direct numpy transcription of the rule written here from the text, and
-the project's Python implementation (zts_fmu.ztd.ztd_shape) when it is present. Both
+the project's Python implementation (zts_fmu.blocks.ztd.ztd_shape) when it is present. Both
 forms (exact and streaming) must agree to 1e-12.
 """
 
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from support import PAPER_SI, assert_max_error
 
-from zts_fmu.core import MAX_IMPULSES, CCore, CoreParameterError, _Params
-from zts_fmu.shaper import Shaper
+from zts_fmu.blocks.core import MAX_IMPULSES, CCore, CoreParameterError, _Params
+from zts_fmu.shaping.shaper import Shaper
 
 TOL = 1e-12
 
@@ -284,12 +284,12 @@ def test_max_impulses_accepted():
     assert_max_error(got[0], want[0], "s, 32 impulses")
 
 
-# ---- the project's Python implementation (zts_fmu.ztd, zts_fmu.profiles) ------------
+# ---- the project's Python implementation (zts_fmu.blocks.ztd, zts_fmu.motion.profiles) ----
 @pytest.mark.parametrize("rule", ["exact", "streaming"])
 @pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
 def test_matches_python_ztd_shape(rule, kind):
-    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
-    from zts_fmu.ztd import ztd_shape
+    from zts_fmu.blocks.ztd import ztd_shape
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
 
     h, t_acc, T = 1e-3, 0.2, 1.0
     prof = QuinticProfile(T) if kind == "quintic" else TrapezoidProfile(T, 0.25)
@@ -319,13 +319,13 @@ def test_matches_python_ztd_shape(rule, kind):
 
 
 def test_controller_example_matches_ztd_shape(tmp_path):
-    """examples/ztd_controller.c, built with the house flags, against zts_fmu.ztd."""
+    """examples/ztd_controller.c, built with the house flags, against zts_fmu.blocks.ztd."""
     import subprocess
     from pathlib import Path
 
-    from zts_fmu.core import C_FLAGS, C_SOURCE_DIR, find_c_compiler
-    from zts_fmu.profiles import QuinticProfile
-    from zts_fmu.ztd import ztd_shape
+    from zts_fmu.blocks.ztd import ztd_shape
+    from zts_fmu.motion.profiles import QuinticProfile
+    from zts_fmu.toolchain import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 
     root = Path(__file__).resolve().parents[2]
     exe = tmp_path / "ztd_ctl"
@@ -339,7 +339,7 @@ def test_controller_example_matches_ztd_shape(tmp_path):
     out = subprocess.run([str(exe), str(ref.s.size)], capture_output=True, text=True, check=True)
     rows = np.array([[float(x) for x in line.split()] for line in out.stdout.splitlines()])
     assert_max_error(rows[:, 2], ref.s, "s, controller example vs ztd_shape")
-    # the example's planner rounds differently from zts_fmu.profiles; the Hermite slope
+    # the example's planner rounds differently from zts_fmu.motion.profiles; the Hermite slope
     # weights scale sample rounding by 1/h
     err = float(np.max(np.abs(rows[:, 3] - ref.sd)))
     assert err <= 16 * np.finfo(float).eps / 1e-3, f"s_dot: {err:.3e}"
@@ -356,8 +356,8 @@ def test_step_too_small_for_the_move_is_refused():
 @pytest.mark.parametrize("rule", ["exact", "streaming"])
 def test_any_t_acc_in_0_T_matches_python_with_the_delay(rule, t_acc):
     # paper eq. 11 generalised to minimal delay: the move ends at T - t_acc + t_n
-    from zts_fmu.profiles import QuinticProfile
-    from zts_fmu.ztd import delayed_shape, ztd_shape
+    from zts_fmu.blocks.ztd import delayed_shape, ztd_shape
+    from zts_fmu.motion.profiles import QuinticProfile
 
     h, T = 1e-3, 1.0
     prof = QuinticProfile(T)
@@ -391,9 +391,10 @@ AUTO_CASES = [  # (profile kind, T, ramp, length [m], v limit, a limit): headroo
 
 @pytest.mark.parametrize("case", AUTO_CASES, ids=["zero-delay", "delay", "none", "both"])
 def test_auto_equals_the_python_limits_search(case):
-    from zts_fmu.limits import HardLimits, largest_t_acc
-    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
-    from zts_fmu.ztd import ztd_shape
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.blocks.ztd import ztd_shape
+    from zts_fmu.motion.limits import HardLimits
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
 
     kind, T, r, length, vmax, amax = case
     h = 1e-3
@@ -416,16 +417,18 @@ def test_auto_equals_the_python_limits_search(case):
 def test_auto_search_settings_are_the_python_defaults():
     import inspect
 
-    from zts_fmu import core as core_mod
-    from zts_fmu import limits
+    from zts_fmu.blocks import core as core_mod
+    from zts_fmu.blocks import t_acc
+    from zts_fmu.motion import limits
+    from zts_fmu.toolchain import C_SOURCE_DIR
 
-    sig = inspect.signature(limits.largest_t_acc).parameters
-    rep = inspect.signature(limits.shaped_command_report).parameters
+    sig = inspect.signature(t_acc.largest_t_acc).parameters
+    rep = inspect.signature(t_acc.shaped_command_report).parameters
     got = {key: sig[key].default for key in ("scan", "tol", "min_compressed_steps")}
     got["min_samples"] = rep["min_samples"].default
     assert got == core_mod.AUTO_SEARCH
     assert limits.LIMIT_RTOL == core_mod.LIMIT_RTOL
-    header = (core_mod.C_SOURCE_DIR / "ztd_core.h").read_text()
+    header = (C_SOURCE_DIR / "ztd_core.h").read_text()
     for name, key in (("SCAN", "scan"), ("TOL", "tol"), ("MIN_STEPS", "min_compressed_steps"),
                       ("MIN_SAMPLES", "min_samples")):  # fmt: skip
         text = header.split(f"#define ZTD_AUTO_{name} ")[1].split()[0]
@@ -436,8 +439,9 @@ def test_auto_search_settings_are_the_python_defaults():
 def test_auto_seeded_random_cases_equal_the_python_search():
     # Random positive shapers, built-in moves and path limits around the programmed peaks
     # (from no headroom to twice it); ZTS_RANDOM_CASES raises the count.
-    from zts_fmu.limits import HardLimits, largest_t_acc
-    from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.motion.limits import HardLimits
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
 
     rng = np.random.default_rng(20261217)
     h = 1e-3
@@ -478,7 +482,7 @@ def test_auto_seeded_random_cases_equal_the_python_search():
 def test_a_pose_schedule_reports_zero_delay():
     # t_acc must exceed t_N max r (docs/ztd-scheduled.md); with max r < 1 a t_acc below the
     # unscaled t_N still ends before the unshaped move: the delay is 0, not t_N - t_acc
-    from zts_fmu.scheduling import TimeSchedule
+    from zts_fmu.blocks.scheduling import TimeSchedule
 
     sched = TimeSchedule([0.0, 1.0], [0.8, 0.6])
     t_acc = 0.15  # t_N max r = 0.1413 < t_acc < t_N = 0.1766

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
-from zts_fmu.analysis import insensitivity, residual_vibration, worst_residual
-from zts_fmu.design import (
+from zts_fmu.shaping.analysis import insensitivity, residual_vibration, worst_residual
+from zts_fmu.shaping.design import (
     Design,
     _v2_grad,
     design,
@@ -25,7 +25,7 @@ from zts_fmu.design import (
     zvd,
     zvdd,
 )
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
 
 EXAMPLES = int(os.environ.get("ZTS_HYPOTHESIS_EXAMPLES", "25"))
 F0, Z0, BAND = 4.5, 0.05, (3.6, 5.4)  # paper IV-B
@@ -410,8 +410,8 @@ def test_closed_form_and_ei_properties(kind, f, zeta, vtol):
 
 # ---- near-duplicate impulses merged
 def test_merge_close_impulses_of_a_product_for_nearby_modes():
-    from zts_fmu.analysis import residual_vibration
-    from zts_fmu.design import merge_close_impulses, zv
+    from zts_fmu.shaping.analysis import residual_vibration
+    from zts_fmu.shaping.design import merge_close_impulses, zv
 
     prod = zv(2.56, 0.1) * zv(2.6, 0.1)  # 4 impulses, two of them 3 ms apart
     assert prod.n == 4
@@ -434,7 +434,7 @@ def test_merge_close_impulses_of_a_product_for_nearby_modes():
 
 
 def test_merge_groups_are_anchored_at_their_first_impulse():
-    from zts_fmu.design import merge_close_impulses
+    from zts_fmu.shaping.design import merge_close_impulses
 
     s = Shaper([0.25] * 4, [0.0, 0.001, 0.002, 0.003])
     m = merge_close_impulses(s, 0.0015)
@@ -445,7 +445,7 @@ def test_merge_groups_are_anchored_at_their_first_impulse():
 
 
 def test_si_design_has_no_near_duplicate_impulses():
-    from zts_fmu.design import SI_MERGE_GAP_PERIODS
+    from zts_fmu.shaping.design import SI_MERGE_GAP_PERIODS
 
     d = design("si", freq=4.5, zeta=0.05, impulses=5)
     td = 1.0 / (4.5 * math.sqrt(1 - 0.05**2))

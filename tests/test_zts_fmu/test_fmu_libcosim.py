@@ -20,8 +20,8 @@ import pytest
 from fmu_helpers import Driver
 from support import PAPER_SI as SI
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.profiles import QuinticProfile
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.motion.profiles import QuinticProfile
 
 pytest.importorskip("libcosimpy")
 

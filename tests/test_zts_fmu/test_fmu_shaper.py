@@ -25,13 +25,14 @@ from fmu_helpers import Driver
 from support import PAPER_SI as SI
 from support import assert_max_error
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.core import CCore
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.blocks.core import CCore
+from zts_fmu.blocks.t_acc import largest_t_acc
+from zts_fmu.blocks.ztd import ztd_shape
 from zts_fmu.fmu import MAX_IMPULSES, build_lti_fmu, build_shaper_fmu
-from zts_fmu.limits import HardLimits, largest_t_acc
-from zts_fmu.profiles import QuinticProfile, TrapezoidProfile
-from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ztd_shape
+from zts_fmu.motion.limits import HardLimits
+from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
+from zts_fmu.shaping.shaper import Shaper
 
 TOL = 1e-12
 H = 1e-3
@@ -362,7 +363,7 @@ def test_valgrind_finds_no_leak_and_one_allocation_per_instance(shaper_fmus, tmp
     import zipfile
     from pathlib import Path
 
-    from zts_fmu.core import C_SOURCE_DIR, find_c_compiler
+    from zts_fmu.toolchain import C_SOURCE_DIR, find_c_compiler
 
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind is not installed")
@@ -402,7 +403,7 @@ def test_sources_in_the_fmu_rebuild_the_binary(version, shaper_fmus, tmp_path):
     import subprocess
     import zipfile
 
-    from zts_fmu.core import C_FLAGS, find_c_compiler
+    from zts_fmu.toolchain import C_FLAGS, find_c_compiler
 
     built = shaper_fmus[version]
     unzip = tmp_path / "fmu"

@@ -34,8 +34,8 @@ import pytest
 from fmu_fuzz import HEADER, fnv1a
 
 from modelica_like_models.plant_fmu import build_plant_fmu
-from zts_fmu.core import find_c_compiler
 from zts_fmu.fmu import build_lti_fmu, build_shaper_fmu
+from zts_fmu.toolchain import find_c_compiler
 
 HERE = Path(__file__).resolve().parents[1]  # tests/: the helpers
 ROOT = HERE.parent
@@ -149,7 +149,7 @@ _RESUME = """
     import json
     import numpy as np
     from fmu_helpers import Driver
-    from zts_fmu.profiles import QuinticProfile
+    from zts_fmu.motion.profiles import QuinticProfile
     path, work, kind, n0, n1 = {path!r}, {work!r}, {kind!r}, 300, 200
     prof = QuinticProfile(1.0)
 
@@ -307,7 +307,7 @@ def test_crafted_states_are_refused_with_a_message(version, fmus, tmp_path):
 
 def _core_offset(payload: bytes, params) -> int:
     """Where the C core (ztd_core, its params first) sits in a serialised payload."""
-    from zts_fmu.core import _Params
+    from zts_fmu.blocks.core import _Params
 
     prefix = bytes(params)[: _Params.t_acc_mode.offset]
     at = payload.find(prefix, HEADER)
@@ -322,8 +322,8 @@ def _crafted_core_states(fmu, tmp_path):
     from fmu_helpers import Driver
     from support import PAPER_SI
 
-    from zts_fmu.core import CCore, _Core, _Params
-    from zts_fmu.scheduling import TimeSchedule
+    from zts_fmu.blocks.core import CCore, _Core, _Params
+    from zts_fmu.blocks.scheduling import TimeSchedule
 
     sched = TimeSchedule([0.0, 0.5, 1.0], [1.0, 1.2, 0.9])
     d = Driver(fmu, tmp_path / "sched")
@@ -516,7 +516,7 @@ def test_fmpy_simulates_with_an_output_interval_off_the_grid(version, fmus):
 def test_libcosim_runs_the_shaper_at_an_uneven_step(fmus):
     # an independent importer at 1.5 ms against our fixed 1 ms grid (FMI 2.0)
     pytest.importorskip("libcosimpy")
-    from cosim.libcosim_ref import run_libcosim
+    from cosim.engine.libcosim_ref import run_libcosim
 
     out = run_libcosim({"sh": str(fmus["shaper2"])}, [], 1.5e-3, 700, ["sh.s"])
     fine = fmpy.simulate_fmu(str(fmus["shaper2"]), stop_time=1.2, output_interval=H,

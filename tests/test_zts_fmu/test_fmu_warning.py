@@ -18,11 +18,12 @@ import numpy as np
 import pytest
 from fmu_helpers import Driver
 from support import PAPER_SI as SI
+from support import completed
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.contract import Block, Port, StepStatus
-from zts_fmu.profiles import QuinticProfile
-from zts_fmu.ztd import ztd_shape
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.blocks.contract import Block, Port, StepStatus
+from zts_fmu.blocks.ztd import ztd_shape
+from zts_fmu.motion.profiles import QuinticProfile
 
 H = 1e-3
 T_ACC = 0.2
@@ -228,8 +229,8 @@ class FaultyPlanner(Block):
 def _system(shaper_kind, external_fmus, at, value):
     """Jacobi (libcosim's scheme) with planner_latency 1: the shaper sees the planner's
     answer of master step n at step n + 1."""
-    from cosim.fmu_block import FmuBlock
-    from cosim.master import Master
+    from cosim.engine.fmu_block import FmuBlock
+    from cosim.engine.master import Master
 
     m = Master(H, scheme="jacobi")
     if shaper_kind == "fmu":
@@ -238,7 +239,7 @@ def _system(shaper_kind, external_fmus, at, value):
         blk = ZeroDelayShaper(SI, H, T_ACC, form="clock", planner_latency=1, name="shaper")
         blk.begin(PROF.duration)
         m.add(blk)
-    # the Python block and the FMU name their ports alike (zts_fmu.contract.PORT_NAMES)
+    # the Python block and the FMU name their ports alike (zts_fmu.blocks.contract.PORT_NAMES)
     m.add(FaultyPlanner(at, value))
     m.connect("shaper.tau_request", "planner.tau")
     m.connect("planner.s", "shaper.s_planner")
@@ -250,7 +251,7 @@ def _system(shaper_kind, external_fmus, at, value):
 @pytest.mark.parametrize("kind", ["fmu", "block"])
 def test_master_logs_a_warning_and_goes_on(kind, external_fmus, caplog):
     m, sig = _system(kind, external_fmus, 499, 1.5)
-    with caplog.at_level(logging.WARNING, logger="cosim.master"):
+    with caplog.at_level(logging.WARNING, logger="cosim.engine.master"):
         res = m.run(N)
     assert res.ok and res[sig].shape[0] == N + 1
     # one warning: the samples after the spike stay clamped to 1 until the planner passes
@@ -267,9 +268,9 @@ def test_master_logs_a_warning_and_goes_on(kind, external_fmus, caplog):
 @pytest.mark.parametrize("kind", ["fmu", "block"])
 def test_master_stops_on_an_error_and_keeps_the_rows(kind, external_fmus, caplog):
     clean, sig = _system(kind, external_fmus, -5, 0.0)
-    ref = clean.run(N).raise_for_error()[sig][:, 0]
+    ref = completed(clean.run(N))[sig][:, 0]
     m, sig = _system(kind, external_fmus, 299, math.nan)
-    with caplog.at_level(logging.ERROR, logger="cosim.master"):
+    with caplog.at_level(logging.ERROR, logger="cosim.engine.master"):
         res = m.run(N)
     assert not res.ok
     err = res.error
@@ -285,7 +286,7 @@ def test_master_stops_on_an_error_and_keeps_the_rows(kind, external_fmus, caplog
 def test_c_core_and_block_take_faulty_samples_alike():
     """Seeded random faults (dips, spikes, runs backwards, non-finite) through the C core
     and the Python block: same statuses, same samples, to 1e-12."""
-    from zts_fmu.core import CCore
+    from zts_fmu.blocks.core import CCore
 
     rng = np.random.default_rng(7)
     for case in range(20):

@@ -7,7 +7,7 @@ import pytest
 
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
 from modelica_like_models.tracker import linear_plant_traces
-from zts_fmu.identification import (
+from zts_fmu.modes.identification import (
     IdentificationError,
     Mode,
     _free_vibration_basis,
@@ -210,7 +210,7 @@ def test_robot_dominant_mode_matches_the_linearised_robot_at_the_pose():
 
 
 def test_free_vibration_start_estimates_the_move_end():
-    from zts_fmu.identification import free_vibration_start
+    from zts_fmu.modes.identification import free_vibration_start
 
     tr = linear_plant_traces(table_one_plant(), rng=np.random.default_rng(8))[0]
     # symmetric-profile estimate from the measured progress: within 60 ms of the end
@@ -274,8 +274,8 @@ def test_damping_above_the_bound_is_rejected_with_the_reason():
 
 
 def test_tcp_mode_design_weights_modes_by_their_tcp_amplitude():
-    from zts_fmu.analysis import residual_vibration
-    from zts_fmu.identification import tcp_mode_design
+    from zts_fmu.modes.identification import tcp_mode_design
+    from zts_fmu.shaping.analysis import residual_vibration
 
     jac = np.zeros((6, 4))
     jac[1, 0] = 2.0  # |J_v col| per joint [m/rad]
@@ -309,8 +309,8 @@ def test_tcp_mode_design_weights_modes_by_their_tcp_amplitude():
 
 
 def test_tcp_mode_design_for_a_band_takes_the_shortest_design_that_keeps_it():
-    from zts_fmu.design import zv
-    from zts_fmu.identification import tcp_mode_design
+    from zts_fmu.modes.identification import tcp_mode_design
+    from zts_fmu.shaping.design import zv
 
     jac = np.zeros((6, 2))
     jac[1, 0] = 2.0
@@ -331,7 +331,7 @@ def test_tcp_mode_design_for_a_band_takes_the_shortest_design_that_keeps_it():
 
 
 def test_tcp_mode_amplitude_adds_the_joints_as_vectors_at_the_tcp():
-    from zts_fmu.identification import tcp_mode_design
+    from zts_fmu.modes.identification import tcp_mode_design
 
     jac = np.zeros((6, 3))
     jac[0, 0] = jac[0, 1] = 1.0  # joints 1 and 2 move the TCP alike

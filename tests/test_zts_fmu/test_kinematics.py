@@ -7,7 +7,7 @@ import pytest
 
 from modelica_like_models.robot import JOINT_LOWER, JOINT_UPPER, Q0, R_TOOL_DOWN, build_model
 from zts_fmu.errors import KinematicsError, ZtsError
-from zts_fmu.kinematics import Kinematics, rotation_error
+from zts_fmu.motion.kinematics import Kinematics, rotation_error
 
 
 def _rot(axis, angle):

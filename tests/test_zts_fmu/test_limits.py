@@ -8,20 +8,19 @@ import numpy as np
 import pytest
 from support import PAPER_SI
 
-from zts_fmu.limits import (
+from zts_fmu.blocks.t_acc import largest_t_acc, shaped_command_report
+from zts_fmu.blocks.ztd import ZtdError, delayed_shape, ztd_shape
+from zts_fmu.motion.limits import (
     LIMIT_RTOL,
     HardLimits,
     LimitsError,
     command_report,
     joint_command_report,
-    largest_t_acc,
     path_command_report,
     path_joint_map,
-    shaped_command_report,
 )
-from zts_fmu.profiles import TrapezoidProfile
-from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ZtdError, delayed_shape, ztd_shape
+from zts_fmu.motion.profiles import TrapezoidProfile
+from zts_fmu.shaping.shaper import Shaper
 
 ONE = Shaper([1.0], [0.0])
 
@@ -169,7 +168,7 @@ def test_largest_t_acc_on_a_given_command_is_the_default_search_on_the_same_comm
 
 def _stretched(p, t_acc, h):
     """One impulse at k = (T - t_acc)/T, t_acc < 0 allowed: s(t) = S(t / k) (eq. 11)."""
-    from zts_fmu.ztd import ZtdResult
+    from zts_fmu.blocks.ztd import ZtdResult
 
     T = p.duration
     k = (T - t_acc) / T
@@ -210,8 +209,8 @@ def test_joint_map_and_sampled_joint_command_agree_on_the_reference_line():
         build_model,
         rigid_inverse_dynamics,
     )
-    from zts_fmu.kinematics import Kinematics
-    from zts_fmu.paths import LinePath
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.paths import LinePath
 
     path = LinePath((1.8, -0.5, 0.8), (1.8, 0.5, 0.8), R_TOOL_DOWN)
     kin = Kinematics(build_model(), "tcp")
@@ -257,7 +256,7 @@ def test_zts_shape_t_acc_auto_checks_the_shaped_command(capsys):
 
 
 def test_sampled_peaks_get_the_differencing_margin():
-    from zts_fmu.limits import SAMPLED_RTOL
+    from zts_fmu.motion.limits import SAMPLED_RTOL
 
     h = 1e-3
     t = np.arange(0, 1001) * h

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from zts_fmu.mode_map import ModeMap, ModeMapError, grid_axes
+from zts_fmu.modes.mode_map import ModeMap, ModeMapError, grid_axes
 
 
 def _linear_field(p):
@@ -133,10 +133,10 @@ def test_cli_map_from_traces(tmp_path, capsys):
     # one measured trace per pose (TCP x y z, q1..q6 at the start): a triangulated map,
     # checked at the triangles' centroids against the plant's linearised modes
     from cosim.cli import main
-    from cosim.commands.modes import _robot
+    from cosim.experiment.mode_survey import robot_and_kinematics
     from modelica_like_models.tracker import robot_trace
 
-    robot, kin = _robot()
+    robot, kin = robot_and_kinematics()
     files = []
     for i, end in enumerate([[1.6, 0.3, 0.6], [2.0, 0.3, 0.6], [1.6, 0.3, 1.0], [2.0, 0.3, 1.0]]):
         end = np.array(end)
@@ -162,10 +162,10 @@ def test_cli_map_from_traces(tmp_path, capsys):
 
 def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     # the map's TCP modes along x, y, z with their vibration amplitudes; a path follows the
-    # axis whose mode carries most of its TCP vibration: |d_a| a_a (zts_fmu.map_design)
+    # axis whose mode carries most of its TCP vibration: |d_a| a_a (zts_fmu.modes.map_design)
     from modelica_like_models.robot import R_TOOL_DOWN
-    from zts_fmu.map_design import path_band, tcp_axis_weights
-    from zts_fmu.paths import LinePath
+    from zts_fmu.modes.map_design import path_band, tcp_axis_weights
+    from zts_fmu.motion.paths import LinePath
 
     box = (1.4, 2.2, -0.5, 0.5, 0.4, 1.3)
     mm = _grid_map(box, 2)
@@ -193,8 +193,8 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     np.testing.assert_allclose(f, 2.0 + 0.5 * np.linspace(-0.2, 0.2, sig.size), atol=1e-12)
     # the x mode carries 19 % of y's weight (>= SECOND_SHARE): the scheduled base shapes it
     # too, a ZV at 4 Hz times the ZV at the followed mode
-    from zts_fmu.design import zv
-    from zts_fmu.map_design import SECOND_SHARE, map_design, secondary_mode
+    from zts_fmu.modes.map_design import SECOND_SHARE, map_design, secondary_mode
+    from zts_fmu.shaping.design import zv
 
     second = secondary_mode(back, diag, "y")
     assert w["x"] / w["y"] >= SECOND_SHARE and second["axes"] == ["x"]
@@ -210,8 +210,8 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
     # meets 5 % over it and is shorter than the ZV at the end's (lowest) mode, the shortest
     # ZV that meets 5 % (designed above the band) shorter still: the scheduled design runs
     # that one under the constant schedule r = 1
-    from zts_fmu.analysis import residual_vibration
-    from zts_fmu.map_design import shortest_zv
+    from zts_fmu.modes.map_design import shortest_zv
+    from zts_fmu.shaping.analysis import residual_vibration
 
     narrow = LinePath(np.array([1.8, 0.05, 0.8]), np.array([1.8, -0.05, 0.8]), R)
     d = map_design(back, narrow)
@@ -241,13 +241,13 @@ def test_tcp_amplitudes_weight_the_axis_a_path_follows(tmp_path):
 
 
 def test_scheduled_choice_takes_the_shortest_base_that_meets_the_target():
-    # zts_fmu.map_design.scheduled_choice: a fixed base (robust, shortest ZV) replaces the
+    # zts_fmu.modes.map_design.scheduled_choice: a fixed base (robust, shortest ZV) replaces the
     # followed one only if it is shorter than t_N max r, meets the target and leaves
     # V <= target at the secondary modes the followed base shapes
-    from zts_fmu.analysis import residual_vibration
-    from zts_fmu.design import zv, zvd
-    from zts_fmu.map_design import scheduled_choice
-    from zts_fmu.scheduling import TimeSchedule
+    from zts_fmu.blocks.scheduling import TimeSchedule
+    from zts_fmu.modes.map_design import scheduled_choice
+    from zts_fmu.shaping.analysis import residual_vibration
+    from zts_fmu.shaping.design import zv, zvd
 
     flat = TimeSchedule((0.0, 1.0), (1.0, 1.0))
     base, robust = zv(2.0, 0.15), zv(2.1, 0.15)  # robust 1/(2 fd): 4.8 % shorter

@@ -6,20 +6,19 @@ import numpy as np
 import pytest
 from support import PAPER_SI as SI
 
-from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, R_TOOL_DOWN
+from modelica_like_models.robot import Q0, R_TOOL_DOWN
+from zts_fmu.blocks.path_shaping import compare_variants
+from zts_fmu.blocks.ztd import ztd_shape
 from zts_fmu.errors import KinematicsError, PathError
-from zts_fmu.paths import (
+from zts_fmu.motion.paths import (
     ArcPath,
     LinePath,
-    Move,
     PolylinePath,
-    auto_t_acc,
-    compare_variants,
+    dwell_steps,
     path_deviation,
-    run_program,
+    program_timeline,
 )
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile
-from zts_fmu.ztd import ZtdError, ztd_shape
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile
 
 H = 1e-3
 START, END = [1.8, -0.5, 0.8], [1.8, 0.5, 0.8]
@@ -180,49 +179,23 @@ def test_unreachable_path_is_reported(kin):
         _variants(kin, far)
 
 
-def test_auto_t_acc_is_largest_within_limits(kin):
-    line = LinePath(START, END, R_TOOL_DOWN)
-    prof = JerkLimitedProfile(1.0, 1.0, 2.0, 10.0)
-    q_start = kin.ik(line.positions([0.0])[0], R_TOOL_DOWN, Q0)
-    amax = np.full(6, 5.0)
-    t_acc = auto_t_acc(line, prof, SI, H, kin, q_start, JOINT_MAX_SPEED, amax, tol=1e-4)
-    assert SI.duration < t_acc < prof.duration
-
-    def peak_ratio(ta):
-        r = ztd_shape(prof, SI, ta, H)
-        q = kin.ik_path(line.positions(r.s), line.rotations(r.s), q_start)
-        qd = np.diff(q, axis=0) / H
-        qdd = np.diff(q, 2, axis=0) / H**2
-        return max(np.max(np.abs(qd) / JOINT_MAX_SPEED), np.max(np.abs(qdd) / amax))
-
-    # Independent check by IK and finite differences: within limits, and over them 2 ms on.
-    assert peak_ratio(t_acc) <= 1.0 + 1e-3
-    assert peak_ratio(t_acc + 2e-3) > 1.0
-    with pytest.raises(ZtdError, match="no t_acc in"):
-        auto_t_acc(line, prof, SI, H, kin, q_start, JOINT_MAX_SPEED * 0.01)
-
-
-def test_program_of_spot_welds():
-    pts = [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, -0.5, 0.8]]
-    moves = [
-        Move(LinePath(pts[i], pts[i + 1], R_TOOL_DOWN), QuinticProfile(0.8 + 0.2 * i), 0.3)
-        for i in range(3)
-    ]
-    res = run_program(moves, SI, 0.25, H)
-    assert res.unshaped_end_time == pytest.approx(0.8 + 1.0 + 1.2 + 3 * 0.3)
-    # Each move saves t_acc - t_n.
-    saved = 3 * (0.25 - SI.duration)
-    assert res.end_time == pytest.approx(res.unshaped_end_time - saved, abs=3 * H + 1e-12)
-    assert np.all(np.diff(res.t) > 0)
-    # Continuous positions across moves and dwells: no jump bigger than a step's travel.
-    steps = np.linalg.norm(np.diff(res.positions, axis=0), axis=1)
-    assert steps.max() < 0.01
-    np.testing.assert_allclose(res.positions[-1], pts[-1], atol=1e-12)
-    assert len(res.move_end_times) == 3
-    with pytest.raises(ZtdError, match="move 2: t_acc = 1.5"):
-        run_program(moves, SI, [0.25, 1.5, 0.25], H)
-    gap = [moves[0], Move(LinePath(pts[2], pts[3]), QuinticProfile(1.0))]
-    with pytest.raises(PathError, match="move 2 starts"):
-        run_program(gap, SI, 0.25, H)
-    with pytest.raises(PathError, match="dwell = -1"):
-        run_program([Move(moves[0].path, moves[0].profile, -1.0)], SI, 0.25, H)
+def test_program_timeline_plays_moves_back_to_back_with_dwells():
+    # Two shaped moves of the reference robot's spot-weld line, dwells of 0.3 s at 1 ms.
+    prof = [QuinticProfile(0.8), QuinticProfile(1.0)]
+    cmds = []
+    for p in prof:
+        r = ztd_shape(p, SI, 0.25, H, "exact")
+        k = r.n_done + 1
+        cmds.append((r.s[:k], r.sd[:k], r.sdd[:k]))
+    tl = program_timeline(cmds, [0.3], H, tail_s=0.2)
+    n0, n1 = cmds[0][0].size - 1, cmds[1][0].size - 1
+    assert tl.starts == [0, n0 + 300] and tl.ends == [n0, n0 + 300 + n1]
+    assert tl.s.size == tl.ends[-1] + 200 + 1
+    # the dwell holds move 1's end at rest; move 2's first sample is that rest
+    assert np.all(tl.s[n0 : n0 + 300] == cmds[0][0][-1])
+    assert np.all(tl.s_dot[n0 + 1 : n0 + 300] == 0.0)
+    assert np.all(tl.segment[: n0 + 300] == 0) and np.all(tl.segment[n0 + 300 :] == 1)
+    np.testing.assert_array_equal(tl.s[tl.starts[1] : tl.ends[1] + 1], cmds[1][0])
+    assert dwell_steps(0.4, 1e-3) == 400 and dwell_steps(0.4001, 1e-3) == 401
+    with pytest.raises(PathError, match="a program of 2 moves needs 1 dwells, got 0"):
+        program_timeline(cmds, [], H)

@@ -20,14 +20,14 @@ import numpy as np
 import pytest
 from fmu_helpers import Driver
 from support import PAPER_SI as SI
-from support import assert_max_error
+from support import assert_max_error, completed
 
-from zts_fmu.block import ZeroDelayShaper
-from zts_fmu.contract import Block, Port, StepStatus
-from zts_fmu.core import CCore
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
-from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ZtdError, ztd_shape
+from zts_fmu.blocks.block import ZeroDelayShaper
+from zts_fmu.blocks.contract import Block, Port, StepStatus
+from zts_fmu.blocks.core import CCore
+from zts_fmu.blocks.ztd import ZtdError, ztd_shape
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
+from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
 T_ACC = 0.25  # [s], above every test shaper's duration
@@ -181,7 +181,7 @@ class PlannerBlock(Block):
 
 
 def _python_system(scheme, latency, prof):
-    from cosim.master import Master
+    from cosim.engine.master import Master
 
     m = Master(H, scheme=scheme)
     shaper = ZeroDelayShaper(SI, H, T_ACC, form="clock", planner_latency=latency, name="shaper")
@@ -199,14 +199,14 @@ def _python_system(scheme, latency, prof):
 def test_python_blocks_jacobi_latency_one_equals_gauss_seidel_latency_zero(prof):
     ref = ztd_shape(prof, SI, T_ACC, H, "streaming")
     n = ref.s.size - 1
-    gs = _python_system("gauss-seidel", 0, prof).run(n).raise_for_error()
-    jac = _python_system("jacobi", 1, prof).run(n).raise_for_error()
+    gs = completed(_python_system("gauss-seidel", 0, prof).run(n))
+    jac = completed(_python_system("jacobi", 1, prof).run(n))
     for res, what in ((gs, "Gauss-Seidel, L = 0"), (jac, "Jacobi, L = 1")):
         got = np.column_stack([res["shaper.s"][:, 0], res["shaper.s_dot"][:, 0],
                                res["shaper.s_ddot"][:, 0]])  # fmt: skip
         _close(got, ref, what)
     # without the latency, Jacobi misplaces the samples (the defect this parameter fixes)
-    bad = _python_system("jacobi", 0, prof).run(n).raise_for_error()
+    bad = completed(_python_system("jacobi", 0, prof).run(n))
     assert float(np.abs(bad["shaper.s"][:, 0] - ref.s).max()) > 1e-6
 
 
@@ -214,7 +214,7 @@ def test_python_blocks_jacobi_latency_one_equals_gauss_seidel_latency_zero(prof)
 @pytest.fixture(scope="module")
 def latency_fmus(fmu_dir):
     """{(kind, version, L): path}: the shaper (external planner, latency L) and planners."""
-    from zts_fmu.fmu_build import build_planner_fmu, build_shaper_fmu
+    from zts_fmu.fmu import build_planner_fmu, build_shaper_fmu
 
     out = {}
     for v in (2, 3):
@@ -252,8 +252,8 @@ def test_planner_fmu_equals_the_profile(latency_fmus, kind, version, tmp_path):
 
 
 def _fmu_system(scheme, shaper_path, planner_path):
-    from cosim.fmu_block import FmuBlock
-    from cosim.master import Master
+    from cosim.engine.fmu_block import FmuBlock
+    from cosim.engine.master import Master
 
     m = Master(H, scheme=scheme)
     m.add(FmuBlock(shaper_path, "shaper"))
@@ -278,8 +278,8 @@ def test_fmus_under_our_master_equal_offline(latency_fmus, kind, version):
     planner = latency_fmus[(kind, version)]
     gs = _fmu_system("gauss-seidel", latency_fmus[("shaper", version, 0)], planner).run(n)
     jac = _fmu_system("jacobi", latency_fmus[("shaper", version, 1)], planner).run(n)
-    _close(_rows(gs.raise_for_error()), ref, f"FMI {version}, Gauss-Seidel, L = 0")
-    _close(_rows(jac.raise_for_error()), ref, f"FMI {version}, Jacobi, L = 1")
+    _close(_rows(completed(gs)), ref, f"FMI {version}, Gauss-Seidel, L = 0")
+    _close(_rows(completed(jac)), ref, f"FMI {version}, Jacobi, L = 1")
     assert np.array_equal(_rows(gs), _rows(jac))
 
 
@@ -289,7 +289,7 @@ LIBCOSIM_STEPS = 1000
 @pytest.fixture(scope="module")
 def libcosim_latency_run(latency_fmus):
     pytest.importorskip("libcosimpy")
-    from cosim.libcosim_ref import run_libcosim
+    from cosim.engine.libcosim_ref import run_libcosim
 
     return run_libcosim(
         {"shaper": str(latency_fmus[("shaper", 2, 1)]),
@@ -322,7 +322,7 @@ def test_libcosim_with_latency_one_equals_offline(libcosim_latency_run, latency_
     # our Jacobi master records S_{k-1} at t_{k-1} (inputs set before it evaluates) and
     # hands it to a block downstream at t_k: libcosim's row at t_k is exactly that value
     jac = _fmu_system("jacobi", latency_fmus[("shaper", 2, 1)], latency_fmus[("quintic", 2)])
-    res = jac.run(LIBCOSIM_STEPS).raise_for_error()
+    res = completed(jac.run(LIBCOSIM_STEPS))
     np.testing.assert_array_equal(rows[:, 0], res["shaper.s"][:m, 0])
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from zts_fmu.errors import ProfileError, ZtsError
-from zts_fmu.profiles import (
+from zts_fmu.motion.profiles import (
     JerkLimitedProfile,
     QuinticProfile,
     TrapezoidProfile,

@@ -7,11 +7,11 @@ combination of the compressed profile, keeps zero delay only with t_acc > t_N ma
 import numpy as np
 import pytest
 
-from zts_fmu.design import zv, zvd
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
-from zts_fmu.scheduling import ScheduledShaper, TimeSchedule, scheduled_shape
-from zts_fmu.shaper import Shaper
-from zts_fmu.ztd import ZtdError, ztd_shape
+from zts_fmu.blocks.scheduling import ScheduledShaper, TimeSchedule, scheduled_shape
+from zts_fmu.blocks.ztd import ZtdError, ztd_shape
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
+from zts_fmu.shaping.design import zv, zvd
+from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
 PROFILES = [JerkLimitedProfile(1.0, 1.0, 2.0, 10.0), QuinticProfile(1.7), TrapezoidProfile(1.3)]
@@ -121,7 +121,7 @@ def test_bad_input():
 @pytest.mark.parametrize("ratios", [(0.8, 1.0, 1.3), (1.3, 1.05, 0.75), (1.0, 2.5, 1.0)])
 def test_block_against_c_core(profile, ratios):
     # the C core's exact form with a schedule follows the same rule (1e-12)
-    core_mod = pytest.importorskip("zts_fmu.core")
+    core_mod = pytest.importorskip("zts_fmu.blocks.core")
     try:
         core_mod.core_library()
     except core_mod.CCompilerError as exc:  # pragma: no cover - machine without a compiler
@@ -185,7 +185,7 @@ def test_fmu_follows_the_rule(version, tmp_path):
 
 
 def test_scenario_needs_a_map_for_the_map_variants():
-    from cosim.scenario import ScenarioError, parse_scenario
+    from cosim.experiment.scenario import ScenarioError, parse_scenario
 
     text = '[scenario]\nvariants = ["unshaped", "ztd_scheduled"]\n'
     with pytest.raises(ScenarioError, match="'ztd_scheduled' designs from a mode map"):
@@ -202,7 +202,7 @@ def test_zts_run_with_a_map_scenario(tmp_path, capsys):
     import json
 
     from cosim.cli import main
-    from zts_fmu.mode_map import ModeMap, grid_axes
+    from zts_fmu.modes.mode_map import ModeMap, grid_axes
 
     axes = grid_axes((1.6, 2.0, -0.6, 0.6, 0.6, 1.0), 2)
     pts = np.array([[x, y, z] for x in axes[0] for y in axes[1] for z in axes[2]])
@@ -234,7 +234,7 @@ def test_zts_shape_with_a_map(tmp_path, capsys):
     import json
 
     from cosim.cli import main
-    from zts_fmu.mode_map import ModeMap, grid_axes
+    from zts_fmu.modes.mode_map import ModeMap, grid_axes
 
     box = [1.6, 2.0, -0.6, 0.6, 0.6, 1.0]
     axes = grid_axes(box, 2)
@@ -263,7 +263,7 @@ def test_zts_shape_with_a_map(tmp_path, capsys):
 # ---- the clock (streaming) form --------------------------------------------------------
 def _clock_run(blk, prof, latency=0):
     """Drive a clock-form block with its planner: the answer to each announced tau."""
-    from zts_fmu.scheduling import ScheduledClockShaper
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     assert isinstance(blk, ScheduledClockShaper) or blk.form == "clock"
     blk.begin(prof.duration)
@@ -284,7 +284,7 @@ def _clock_run(blk, prof, latency=0):
 @pytest.mark.parametrize("latency", [0, 1])
 def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
     # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i (1e-12)
-    from zts_fmu.scheduling import ScheduledClockShaper
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     base = zvd(2.5, 0.14)
     scaled = Shaper(base.amplitudes, base.times * c)
@@ -327,7 +327,7 @@ def test_clock_form_follows_the_segment_form(ratios):
 
 
 def test_clock_form_snapshot_restore_and_repeated_outputs():
-    from zts_fmu.scheduling import ScheduledClockShaper
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     base = zv(2.5, 0.14)
     sched = TimeSchedule((0.0, 0.3, 1.0), (0.9, 1.1, 1.2))
@@ -370,7 +370,7 @@ def test_clock_form_snapshot_restore_and_repeated_outputs():
 
 # ---- the schedule from a mode map and its t_acc at the limits ---------------------------
 def test_schedule_from_modes_smooths_and_never_shrinks_the_delay():
-    from zts_fmu.scheduling import schedule_from_modes
+    from zts_fmu.blocks.scheduling import schedule_from_modes
 
     sig = np.linspace(0.0, 1.0, 21)
     f = 2.0 + 0.5 * np.abs(sig - 0.5)  # a kink at the middle, as a map's grid cell edge
@@ -414,7 +414,7 @@ def test_scheduled_delay_and_end_time_are_the_scheduled_ones(ratios, t_acc):
 @pytest.mark.parametrize("t_acc", [0.05, 0.45])
 def test_scheduled_clock_form_delay_and_end_time(t_acc):
     # the clock form ends one step after the exact rule's end (docs/ztd-scheduled.md)
-    from zts_fmu.scheduling import ScheduledClockShaper
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     prof = PROFILES[2]
     base = zv(2.5, 0.14)

@@ -8,11 +8,16 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from zts_fmu.design import zv
 from zts_fmu.errors import ShaperError
-from zts_fmu.profiles import TrapezoidProfile
-from zts_fmu.settle_design import polish_settle, predicted_error, settle_index, settle_optimal
-from zts_fmu.shaper import Shaper
+from zts_fmu.motion.profiles import TrapezoidProfile
+from zts_fmu.shaping.design import zv
+from zts_fmu.shaping.settle_design import (
+    polish_settle,
+    predicted_error,
+    settle_index,
+    settle_optimal,
+)
+from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
 F_D, ZETA = 2.5, 0.05  # damped frequency on the 2 ms grid: ZV's second impulse at 0.2 s
@@ -132,7 +137,7 @@ def test_zts_design_settle_bad_options_exit_2_with_one_line(capsys, argv, word):
 
 
 def test_modal_trace_recovers_a_base_excited_mode():
-    from zts_fmu.settle_design import modal_trace
+    from zts_fmu.shaping.settle_design import modal_trace
 
     g, f, z = 0.3, 2.5, 0.1
     w = 2 * math.pi * f

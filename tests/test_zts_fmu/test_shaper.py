@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from zts_fmu.analysis import residual_vibration
-from zts_fmu.design import zv, zvd
 from zts_fmu.errors import ZtsError
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
+from zts_fmu.shaping.analysis import residual_vibration
+from zts_fmu.shaping.design import zv, zvd
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
 
 
 def test_paper_si_constants_form_a_valid_shaper():
@@ -110,10 +110,10 @@ def test_to_dict_round_trips():
 def test_docstring_examples_of_the_design_modules():
     import doctest
 
-    import zts_fmu.analysis
-    import zts_fmu.design
-    import zts_fmu.shaper
+    import zts_fmu.shaping.analysis
+    import zts_fmu.shaping.design
+    import zts_fmu.shaping.shaper
 
-    for module in (zts_fmu.shaper, zts_fmu.analysis, zts_fmu.design):
+    for module in (zts_fmu.shaping.shaper, zts_fmu.shaping.analysis, zts_fmu.shaping.design):
         result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.attempted > 0 and result.failed == 0, module.__name__

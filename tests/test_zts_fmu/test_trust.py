@@ -9,10 +9,11 @@ import sys
 
 import pytest
 
-from zts_fmu import core
+from zts_fmu import toolchain
 
 LOAD = (
-    "from zts_fmu.core import core_library, cache_dir; core_library(); "
+    "from zts_fmu.blocks.core import core_library; from zts_fmu.toolchain import cache_dir; "
+    "core_library(); "
     "print(sorted(p.name for p in cache_dir().iterdir()))"
 )
 
@@ -50,19 +51,19 @@ def test_a_shared_cache_folder_is_refused(tmp_path, monkeypatch):
     cache.mkdir()
     os.chmod(cache, 0o777)
     monkeypatch.setenv("ZTS_CACHE_DIR", str(cache))
-    with pytest.raises(core.CacheTrustError, match="mode 777"):
-        core.cache_dir()
+    with pytest.raises(toolchain.CacheTrustError, match="mode 777"):
+        toolchain.cache_dir()
 
 
 def test_a_file_of_another_user_is_refused(tmp_path, monkeypatch):
     f = tmp_path / "lib.so"
     f.write_bytes(b"\x7fELF")
     os.chmod(f, 0o700)
-    core.check_private(f)  # ours: accepted
+    toolchain.check_private(f)  # ours: accepted
     real = os.getuid()
     monkeypatch.setattr(os, "getuid", lambda: real + 1)
-    with pytest.raises(core.CacheTrustError, match=f"belongs to user id {real}"):
-        core.check_private(f)
+    with pytest.raises(toolchain.CacheTrustError, match=f"belongs to user id {real}"):
+        toolchain.check_private(f)
 
 
 def test_a_symlink_in_the_cache_is_refused(tmp_path):
@@ -70,16 +71,17 @@ def test_a_symlink_in_the_cache_is_refused(tmp_path):
     target.write_bytes(b"x")
     link = tmp_path / "ztd_core-0123.so"
     link.symlink_to(target)
-    with pytest.raises(core.CacheTrustError, match="symbolic link"):
-        core.check_private(link)
+    with pytest.raises(toolchain.CacheTrustError, match="symbolic link"):
+        toolchain.check_private(link)
 
 
 def test_cache_key_changes_with_sources_flags_and_compiler(tmp_path):
     a = tmp_path / "a.c"
     a.write_text("int f(void) { return 1; }\n")
-    base = core._sources_digest([a], flags=("-lm",))
-    assert core._sources_digest([a], flags=("-lm",)) == base
-    assert core._sources_digest([a], flags=("-lm", "-DX=1")) != base
-    assert core._sources_digest([a], flags=("-lm",), compiler=core.find_c_compiler()) != base
+    base = toolchain.sources_digest([a], flags=("-lm",))
+    assert toolchain.sources_digest([a], flags=("-lm",)) == base
+    assert toolchain.sources_digest([a], flags=("-lm", "-DX=1")) != base
+    cc = toolchain.find_c_compiler()
+    assert toolchain.sources_digest([a], flags=("-lm",), compiler=cc) != base
     a.write_text("int f(void) { return 2; }\n")
-    assert core._sources_digest([a], flags=("-lm",)) != base
+    assert toolchain.sources_digest([a], flags=("-lm",)) != base

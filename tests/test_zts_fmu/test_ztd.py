@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from support import PAPER_SI as SI
 
+from zts_fmu.blocks.ztd import ZtdError, delayed_shape, impulse_grid, ztd_shape
 from zts_fmu.errors import ZtsError
-from zts_fmu.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
-from zts_fmu.ztd import ZtdError, delayed_shape, impulse_grid, ztd_shape
+from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 ZV = Shaper([0.6, 0.4], [0.0, 0.111], name="zv")
 H = 1e-3

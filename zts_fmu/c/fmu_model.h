@@ -7,7 +7,7 @@
  * FMI variable), the variable table VARIABLES[], the value-reference index and the start
  * values; the model's own header supplies ModelPrivate (its state beyond the variables).
  *
- * Discrete-time contract (zts_fmu/contract.py): at t_n the importer sets the inputs u_n and
+ * Discrete-time contract (zts_fmu/blocks/contract.py): at t_n the importer sets the inputs u_n and
  * reads the outputs y_n = g(x_n, u_n); doStep advances x_{n+1} = f(x_n, u_n).
  */
 #ifndef FMU_MODEL_H

@@ -409,7 +409,7 @@ static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, dou
 
 /* docs/ztd-scheduled.md: the schedule read at the previous output S_{n-1} (c->out), the
  * delay scale rising by at most rho a step; written in the Python block's operation order
- * (zts_fmu.scheduling) so that the two agree to rounding. */
+ * (zts_fmu.blocks.scheduling) so that the two agree to rounding. */
 
 /* The unshaped profile at tau: at rest before 0 and after T, ztd_profile_eval between. */
 static void profile_clamped(const ztd_params *p, double tau, double T, double *s, double *sd,
@@ -431,7 +431,7 @@ static void profile_clamped(const ztd_params *p, double tau, double T, double *s
 /* Peaks of the shaped command at t_acc (paper eq. 11-12, exact rule) on the grid
  * h_e = min(h, k T / ZTD_AUTO_MIN_SAMPLES), samples 0 .. n_done: path speed L max |S'| and
  * acceleration L max |S''|. The same samples, in the same operation order, as
- * zts_fmu.limits.shaped_command_report, so both take the same decisions. */
+ * zts_fmu.motion.limits.shaped_command_report, so both take the same decisions. */
 static void shaped_peaks(const ztd_params *p, double t_acc, double *v, double *a)
 {
     const double T = p->move_duration, h = p->step_size, tn = p->t[p->n_impulses - 1];
@@ -472,7 +472,7 @@ static int peaks_ok(const ztd_params *p, double v, double a)
            (p->a_path_max == 0.0 || a / p->a_path_max <= bound);
 }
 
-/* The search of zts_fmu.limits.largest_t_acc: scan ZTD_AUTO_SCAN equal steps of t_acc
+/* The search of zts_fmu.motion.limits.largest_t_acc: scan ZTD_AUTO_SCAN equal steps of t_acc
  * from 0 to T - ZTD_AUTO_MIN_STEPS h, stop at the first that breaks a limit, bisect inside
  * that cell to ZTD_AUTO_TOL: the end of the feasible interval that starts at t_acc = 0.
  * p is valid and t_acc = 0 holds the limits (the caller checked: *v_out, *a_out hold its

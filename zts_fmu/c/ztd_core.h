@@ -55,19 +55,19 @@ extern "C" {
 /* Size of the message buffer ztd_init fills on an error, including the terminating NUL. */
 #define ZTD_MESSAGE_SIZE 256
 
-/* Largest planner latency [steps] (as zts_fmu.ztd.MAX_PLANNER_LATENCY). */
+/* Largest planner latency [steps] (as zts_fmu.blocks.ztd.MAX_PLANNER_LATENCY). */
 #define ZTD_MAX_LATENCY 1000000
 
 /* Slack on the planner's samples before they count as out of range or backwards [1]. */
 #define ZTD_SAMPLE_TOL 1e-9
 
-/* Most knots of a pose schedule (as zts_fmu.scheduling.MAX_SCHEDULE). */
+/* Most knots of a pose schedule (as zts_fmu.blocks.scheduling.MAX_SCHEDULE). */
 #define ZTD_MAX_SCHEDULE 64
 
-/* Tolerance on sum A_i = 1 (as zts_fmu.shaper.AMPLITUDE_SUM_TOL). */
+/* Tolerance on sum A_i = 1 (as zts_fmu.shaping.shaper.AMPLITUDE_SUM_TOL). */
 #define ZTD_AMPLITUDE_SUM_TOL 1e-12
 
-/* The t_acc search of t_acc_mode = ZTD_T_ACC_AUTO, the same as zts_fmu.limits.largest_t_acc
+/* The t_acc search of t_acc_mode = ZTD_T_ACC_AUTO, the same as zts_fmu.motion.limits.largest_t_acc
  * with its defaults (scan, tol, min_compressed_steps; min_samples of shaped_command_report;
  * LIMIT_RTOL), so that both find the same t_acc bit for bit (docs/ztd-discrete.md). */
 #define ZTD_AUTO_SCAN 32          /* equal steps of t_acc over [0, T - 10 h] */

@@ -13,7 +13,7 @@ and one table per model: ``shaper``, ``planner``, ``passthrough``, ``lti``. A ne
 a C file over ``fmu_model.h`` and a module with its table.
 """
 
-from zts_fmu.core import MAX_IMPULSES
+from zts_fmu.blocks.core import MAX_IMPULSES
 from zts_fmu.fmu.compiler import CCompilerError, platform_folder
 from zts_fmu.fmu.lti import build_lti_fmu, lti_spec
 from zts_fmu.fmu.package import BuiltFmu, build_fmu, instantiation_token

@@ -8,8 +8,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from zts_fmu.core import C_SOURCE_DIR, CCompilerError, compile_shared
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec
+from zts_fmu.toolchain import C_SOURCE_DIR, CCompilerError, compile_shared
 
 __all__ = [
     "CCompilerError",

@@ -5,13 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from zts_fmu.core import MAX_IMPULSES, MAX_SCHEDULE
+from zts_fmu.blocks.core import MAX_IMPULSES, MAX_SCHEDULE
 from zts_fmu.fmu.package import BuiltFmu, build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable
-from zts_fmu.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 if TYPE_CHECKING:
-    from zts_fmu.scheduling import TimeSchedule
+    from zts_fmu.blocks.scheduling import TimeSchedule
 
 __all__ = ["PROFILE_CODES", "AMPLITUDE_NORMALISE_TOL", "shaper_spec", "build_shaper_fmu"]
 
@@ -60,7 +60,7 @@ def shaper_spec(
     planner_latency : int >= 0, external planner: steps from a tau_request to its answer
         (0 under a Gauss-Seidel master, 1 under a Jacobi importer such as libcosim)
     model_identifier : C identifier
-    schedule : zts_fmu.scheduling.TimeSchedule or None, a pose schedule of the impulse
+    schedule : zts_fmu.blocks.scheduling.TimeSchedule or None, a pose schedule of the impulse
         times (docs/ztd-scheduled.md; built-in profiles only): start values of n_schedule,
         schedule_s and schedule_r (n_schedule = 0: the fixed shaper)
     path_length : float > 0, path length L [m] (the FMU shapes S; path speed is L dS/dt)

@@ -1,0 +1,252 @@
+"""The FMU form of a scenario as an SSP 1.0 archive (``zts ssp export``).
+
+``export_ssp(scenario, out)``: the zero-time-delay shaper FMU, a joint-map FMU (the
+scenario's path map and inverse kinematics as a Hermite table over the arc length,
+cosim/experiment/c/joint_map_model.c) and the scenario's plant FMU, wired
+shaper.s, s_dot -> map -> plant.j<i>_q_ref, j<i>_v_ff, with the scenario's values bound as
+parameters. The archive is written by the engine's SSD writer and checked against the
+SSP 1.0 schema (cosim.engine.ssp); any SSP master runs it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+
+from cosim.engine.ssp import SspError, validate_ssd, write_ssd
+
+if TYPE_CHECKING:
+    from cosim.experiment.scenario import Scenario
+    from cosim.experiment.setup import Setup
+    from cosim.experiment.variants import ZtdVariant
+    from zts_fmu.fmu.table import ModelSpec
+
+__all__ = ["export_ssp", "check_exportable", "joint_map_spec"]
+
+def _map_tables(setup: Setup, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """q(s_k) - q_start and dq/ds(s_k) at s_k = k / (n - 1), by the runner's path map + IK."""
+    from cosim.experiment.adapters import PathIk
+
+    ik = PathIk(setup.path, setup.kinematics, setup.q_start, name="map")
+    ik.reset()
+    s = np.linspace(0.0, 1.0, n_samples)
+    nq = setup.kinematics.nq
+    q = np.empty((n_samples, nq))
+    dq = np.empty((n_samples, nq))
+    ik.inputs["s_dot"][0] = 1.0  # q' = dq/ds at unit path speed
+    for k, sk in enumerate(s):
+        ik.inputs["s"][0] = sk
+        ik.compute_outputs(k)
+        q[k] = ik.outputs["q_ref"] - setup.q_start
+        dq[k] = ik.outputs["v_ff"]
+    return q, dq
+
+
+def joint_map_spec(
+    q: np.ndarray, dq: np.ndarray, *, step: float, identifier: str = "zts_joint_map"
+) -> ModelSpec:
+    """The joint-map FMU's table (model: cosim/experiment/c/joint_map_model.c)."""
+    from zts_fmu.fmu.table import ModelSpec, Variable, format_number
+
+    n, nq = q.shape
+    V = Variable
+    variables = [
+        V("step_size", "Float64", "parameter", "fixed", "communication step h", "step_size",
+          start=(float(step),), unit="s"),
+        V("s", "Float64", "input", "discrete", "normalised arc length S of the shaped move",
+          "s_in", start=(0.0,), unit="1"),
+        V("s_dot", "Float64", "input", "discrete", "arc-length rate dS/dt", "s_dot_in",
+          start=(0.0,), unit="1/s"),
+    ]  # fmt: skip
+    for j in range(nq):
+        variables.append(V(f"j{j + 1}_q_ref", "Float64", "output", "discrete",
+                           f"joint {j + 1} setpoint q(S) - q_start", "q_ref", j,
+                           depends_on=("s",), unit="rad"))  # fmt: skip
+    for j in range(nq):
+        variables.append(V(f"j{j + 1}_v_ff", "Float64", "output", "discrete",
+                           f"joint {j + 1} velocity feedforward dq/ds(S) dS/dt", "v_ff", j,
+                           depends_on=("s", "s_dot"), unit="rad/s"))  # fmt: skip
+
+    def arr(name, a):
+        return (f"const double {name}[{a.size}] = {{"
+                + ", ".join(format_number(x, name) for x in a.ravel()) + "};")  # fmt: skip
+
+    return ModelSpec(
+        model_identifier=identifier,
+        model_name="JointMap",
+        description="path map and inverse kinematics of a scenario as a Hermite table over "
+        f"the arc length ({n} samples)",
+        variables=tuple(variables),
+        model_source="joint_map_model.c",
+        model_header="joint_map_model.h",
+        step=float(step),
+        stop_time=1.0,
+        extra_config=f"#define JM_N {n}\n#define JM_NQ {nq}\n"
+        "extern const double JM_Q[];\nextern const double JM_DQ[];",
+        extra_definitions=arr("JM_Q", q) + "\n" + arr("JM_DQ", dq),
+        source_dirs=(str(Path(__file__).resolve().parent / "c"),),
+    )
+
+
+def check_exportable(sc: Scenario) -> None:
+    """SspError unless every piece of the scenario has an FMU form."""
+    if sc["can.enabled"]:
+        raise SspError("can.enabled = true: the CAN drives are not FMUs, export without them")
+    if sc["plant.kind"] == "python":
+        raise SspError(
+            "plant.kind = 'python': the Pinocchio robot has no FMU form; export a scenario "
+            "whose plant is 'fmu' or 'linear'"
+        )
+    if sc["profile.kind"] not in ("quintic", "trapezoid"):
+        raise SspError(
+            f"profile.kind = {sc['profile.kind']!r}: the shaper FMU plans quintic and "
+            "trapezoid moves only"
+        )
+
+
+def _zero_delay_t_acc(sc: Scenario, setup: Setup) -> float:
+    """The t_acc the scenario's ztd variant runs with (a number, or "auto" resolved within the
+    hard limits as ``zts run`` does). Any t_acc in [0, T) is exported: the shaper FMU shapes
+    with the delay max(0, t_n - t_acc) where the headroom is not enough for zero delay
+    (paper eq. 11 generalised, docs/ztd-discrete.md)."""
+    from cosim.experiment.variants import variant
+
+    ztd = cast("ZtdVariant", variant("ztd"))
+    ta = ztd.t_acc(setup, setup.shaper)
+    return float(ta.t_acc)
+
+
+def export_ssp(scenario: Scenario, out: str | os.PathLike[str], *, fmi_version: int = 2,
+               n_samples: int = 2001) -> dict[str, Any]:  # fmt: skip
+    """Write the FMU form of a scenario as an SSP 1.0 archive.
+
+    Parameters
+    ----------
+    scenario : cosim.experiment.scenario.Scenario (its plant is an FMU or the linear axes)
+    out : the .ssp file to write
+    fmi_version : 2 (fmpy's SSP runner and libcosim read FMI 2 only) or 3
+    n_samples : int >= 3, samples of the joint map over s in [0, 1]
+
+    Returns
+    -------
+    dict: "ssp", "components" (name -> FMU file in the archive), "connections" (count),
+    "step", "stop_time", "t_acc", "q_start"
+    """
+    from cosim.experiment.setup import build_setup
+    from modelica_like_models.plant_fmu import build_plant_fmu
+    from zts_fmu.fmu import build_fmu, build_shaper_fmu
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
+
+    sc = scenario
+    if n_samples < 3:
+        raise SspError(f"n_samples = {n_samples}: the joint map needs at least 3")
+    check_exportable(sc)
+    kind = sc["plant.kind"]
+    setup = build_setup(sc)
+    prof = setup.profile
+    if isinstance(prof, QuinticProfile):
+        profile, ramp = "quintic", 0.25
+    elif isinstance(prof, TrapezoidProfile):
+        profile, ramp = "trapezoid", prof.ramp_fraction
+    else:
+        raise SspError(
+            f"profile.kind = {sc['profile.kind']!r}: the shaper FMU plans quintic and "
+            "trapezoid moves only"
+        )
+    h = setup.h
+    t_acc = _zero_delay_t_acc(sc, setup)
+    with tempfile.TemporaryDirectory(prefix="zts-ssp-export-") as tmp_name:
+        tmp = Path(tmp_name)
+        res = tmp / "resources"
+        res.mkdir()
+        shaper = build_shaper_fmu(
+            setup.shaper, fmi_version=fmi_version, out_dir=tmp / "b", step=h, t_acc=t_acc,
+            move_duration=prof.duration, profile=profile, ramp_fraction=ramp,
+        )  # fmt: skip
+        q, dq = _map_tables(setup, n_samples)
+        jmap = build_fmu(joint_map_spec(q, dq, step=h), fmi_version=fmi_version,
+                         out_dir=tmp / "b")  # fmt: skip
+        if kind == "fmu":
+            plant_src = Path(sc["plant.fmu"])
+        else:
+            from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
+
+            plant = table_one_plant(
+                freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * sc["plant.frequency_scale"]),
+                zeta=tuple(np.asarray(TABLE_I_ZETA) * sc["plant.damping_scale"]),
+            )
+            plant_src = Path(build_plant_fmu(fmi_version, tmp / "b", h, plant=plant)[0])
+        files = {"shaper": shaper.path, "map": jmap.path, "plant": plant_src}
+        comps = []
+        units = {"s", "1", "1/s", "rad", "rad/s"}
+        from fmpy import read_model_description
+
+        for name, src in files.items():
+            md = read_model_description(str(src))
+            if md.fmiVersion != f"{fmi_version}.0":
+                raise SspError(f"{name} FMU {src} is FMI {md.fmiVersion}, the export FMI "
+                               f"{fmi_version}.0")  # fmt: skip
+            cons = []
+            for v in md.modelVariables:
+                if v.causality not in ("input", "output", "parameter"):
+                    continue
+                typ = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
+                if typ not in ("Real", "Integer", "Boolean", "String"):
+                    continue
+                unit = v.unit or None
+                if unit:
+                    units.add(unit)
+                cons.append((v.name, v.causality, typ, unit))
+            comps.append({"name": name, "source": f"resources/{name}.fmu", "connectors": cons})
+            shutil.copy(src, res / f"{name}.fmu")
+        nq = setup.kinematics.nq
+        comps[0]["parameters"] = [
+            ("t_acc", "Real", t_acc, "s"), ("move_duration", "Real", prof.duration, "s"),
+            ("step_size", "Real", h, "s"),
+        ]  # fmt: skip
+        comps[1]["parameters"] = [("step_size", "Real", h, "s")]
+        conns = [("shaper", "s", "map", "s"), ("shaper", "s_dot", "map", "s_dot")]
+        plant_inputs = {c[0] for c in comps[2]["connectors"] if c[1] == "input"}
+        for j in range(1, nq + 1):
+            for port in ("q_ref", "v_ff"):
+                if f"j{j}_{port}" in plant_inputs:
+                    conns.append(("map", f"j{j}_{port}", "plant", f"j{j}_{port}"))
+        if not any(c[3].endswith("q_ref") for c in conns):
+            raise SspError(f"plant FMU {plant_src} has no j<i>_q_ref inputs")
+        # connectors: every output, the inputs connected and the parameters bound (an
+        # input connector without a connection leaves importers such as fmpy guessing)
+        ends = {(c[2], c[3]) for c in conns}
+        for comp in comps:
+            bound = {p[0] for p in comp.get("parameters", [])}
+            comp["connectors"] = [
+                c for c in comp["connectors"]
+                if c[1] == "output" or (comp["name"], c[0]) in ends or c[0] in bound
+            ]  # fmt: skip
+        xml = write_ssd({
+            "name": "zts_scenario", "stop_time": sc["scenario.duration"], "step": h,
+            "units": sorted(units), "components": comps, "connections": conns,
+        })  # fmt: skip
+        validate_ssd(xml)
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        part = out.with_name(out.name + ".part")
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", xml)
+            for name in files:
+                zf.write(res / f"{name}.fmu", f"resources/{name}.fmu")
+        part.replace(out)
+    return {
+        "ssp": str(out),
+        "components": {c["name"]: c["source"] for c in comps},
+        "connections": len(conns),
+        "step": h,
+        "stop_time": sc["scenario.duration"],
+        "t_acc": t_acc,
+        "q_start": [float(x) for x in setup.q_start],
+    }

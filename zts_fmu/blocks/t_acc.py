@@ -1,0 +1,265 @@
+"""The one home for choosing t_acc: the largest compression whose shaped command keeps the limits.
+
+``largest_t_acc`` finds the largest compression whose *shaped* command (not the compressed
+one) keeps every hard limit, with t_acc allowed anywhere in [0, T): when the headroom is
+not enough for t_acc > t_n, the move keeps the delay max(0, t_n - t_acc). The block, the
+runner, the mode map, the pose set, the SSP export and ``zts shape`` all call it; the C
+core repeats it operation for operation (zts_fmu.blocks.core.AUTO_SEARCH).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from zts_fmu.blocks.ztd import ZtdResult, time_scale, ztd_shape
+from zts_fmu.checks import check_step, finite_positive
+from zts_fmu.motion.limits import (
+    HardLimits,
+    InverseDynamics,
+    JointMap,
+    LimitReport,
+    LimitsError,
+    path_command_report,
+)
+from zts_fmu.motion.profiles import Profile
+from zts_fmu.shaping.shaper import Shaper
+
+__all__ = ["ShapedCommand", "TAccChoice", "shaped_command_report", "largest_t_acc"]
+
+ShapedCommand = Callable[[float, float], ZtdResult]
+"""``command(t_acc, h) -> ZtdResult``: a shaped arc-length command at a t_acc, sampled at h
+(e.g. the pose-scheduled shaper's, zts_fmu.blocks.scheduling.scheduled_shape)."""
+
+
+def shaped_command_report(
+    limits: HardLimits,
+    profile: Profile,
+    shaper: Shaper,
+    t_acc: float,
+    h: float,
+    *,
+    joint_map: JointMap | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
+    min_samples: int = 400,
+    command: ShapedCommand | None = None,
+) -> LimitReport:
+    """Peaks of the shaped command of paper eq. 11-12 at a t_acc in [0, T).
+
+    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` (or
+    ``command(t_acc, h_eval)`` where given) with h_eval = min(h, k T / min_samples), so a
+    short compressed move is sampled finely enough that no peak falls between samples.
+    Path length is ``profile.length``.
+    """
+    T = float(profile.duration)
+    h = check_step(h)
+    k = time_scale(T, float(t_acc))
+    h_eval = min(h, k * T / float(min_samples)) if k > 0 else h
+    if command is None:
+        r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    else:
+        r = command(float(t_acc), h_eval)
+    return path_command_report(
+        limits,
+        r.s,
+        r.sd,
+        r.sdd,
+        profile.length,
+        joint_map=joint_map,
+        inverse_dynamics=inverse_dynamics,
+    )
+
+
+@dataclass(frozen=True)
+class TAccChoice:
+    """The t_acc ``largest_t_acc`` chose and what it costs.
+
+    Attributes
+    ----------
+    t_acc : float [s], 0 <= t_acc < T
+    k : float, time compression (T - t_acc) / T (paper eq. 11)
+    delay : float [s], max(0, t_n - t_acc): what the shaped move ends after the unshaped
+    end_time : float [s], T - t_acc + t_n, when the shaped move ends
+    zero_delay : bool, t_acc >= t_n (the headroom pays for the shaper)
+    report : LimitReport of the shaped command at t_acc
+    limits_ok : bool, whether that command holds every limit (False only when not even
+        t_acc = 0, conventional shaping of the programmed move, holds them)
+    message : str, one line saying what was found
+    """
+
+    t_acc: float
+    k: float
+    delay: float
+    end_time: float
+    zero_delay: bool
+    report: LimitReport
+    limits_ok: bool
+    message: str
+
+    def to_dict(self) -> dict:
+        return {
+            "t_acc": self.t_acc,
+            "k": self.k,
+            "delay": self.delay,
+            "end_time": self.end_time,
+            "zero_delay": self.zero_delay,
+            "limits_ok": self.limits_ok,
+            "message": self.message,
+            **{f"shaped_{k}": v for k, v in self.report.to_dict().items()},
+        }
+
+
+def largest_t_acc(
+    profile: Profile,
+    shaper: Shaper,
+    h: float,
+    limits: HardLimits,
+    *,
+    joint_map: JointMap | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
+    tol: float = 1e-4,
+    scan: int = 32,
+    min_compressed_steps: int = 10,
+    command: ShapedCommand | None = None,
+    t_n: float | None = None,
+    t_acc_min: float = 0.0,
+) -> TAccChoice:
+    """The largest t_acc in [0, T) whose shaped command keeps every hard limit.
+
+    Generalises paper eq. 11 to 0 <= t_acc < T: the shaped move ends at T - t_acc + t_n,
+    so it is delayed by max(0, t_n - t_acc) and has zero delay once t_acc >= t_n. Each
+    candidate is checked on the shaped command itself (``shaped_command_report``).
+
+    Search. A single impulse scales path speed and acceleration by exactly 1/k and 1/k^2,
+    which grow with t_acc; a positive shaper averages the compressed profile (its peaks
+    are at most the compressed ones), but the average of a narrower profile is not in
+    general monotone in k, so feasibility is not proven monotone. The search therefore
+    scans ``scan`` equal steps of t_acc from 0 up, stops at the first infeasible one, and
+    bisects inside that cell to ``tol``: the result is the end of the feasible interval
+    that starts at t_acc = 0, to ``tol`` (and to the scan's resolution for an isolated
+    infeasible island narrower than T / scan).
+
+    Parameters
+    ----------
+    profile : Profile, the programmed move, duration T [s], ``profile.length`` [m]
+    shaper : Shaper (t_n = shaper.duration)
+    h : float > 0, controller step [s]; the compressed move k T keeps at least
+        ``min_compressed_steps`` steps, so t_acc <= T - min_compressed_steps h
+    limits : HardLimits
+    joint_map, inverse_dynamics : as in ``path_command_report``
+    tol : float > 0, bisection tolerance [s]
+    scan : int >= 1, scan steps over [0, T - min_compressed_steps h]
+    command : callable ``command(t_acc, h) -> ZtdResult`` or None, the shaped command to
+        check (default: ``ztd_shape`` of profile and shaper, the rule of eq. 11-12); a
+        pose-scheduled shaper passes its own (zts_fmu.blocks.scheduling.scheduled_shape)
+    t_n : float or None, the longest shaper met along the move [s] (default
+        shaper.duration; a scheduled shaper's t_N max r): zero delay needs t_acc >= t_n
+    t_acc_min : float in (-T, 0], where even t_acc = 0 breaks a limit, the search goes
+        down to this (a stretched move, k > 1, for commands whose shaping itself raises a
+        peak, as a time-varying shaper can); 0: no stretching
+
+    Returns
+    -------
+    TAccChoice
+        With ``limits_ok`` False (and t_acc = 0) when even conventional shaping of the
+        programmed move breaks a limit; its message names the overrun.
+
+    Raises
+    ------
+    LimitsError
+        A non-positive tol or scan, or a move with no room for ``min_compressed_steps``.
+    """
+    h = check_step(h)
+    tol = finite_positive(tol, "tol", LimitsError)
+    if int(scan) != scan or scan < 1:
+        raise LimitsError(f"scan = {scan!r}: it must be a whole number >= 1")
+    T = float(profile.duration)
+    t_n = shaper.duration if t_n is None else float(t_n)
+    t_acc_min = float(t_acc_min)
+    if not (-T < t_acc_min <= 0.0):
+        raise LimitsError(f"t_acc_min = {t_acc_min!r} s: it must lie in (-T, 0], T = {T!r} s")
+    hi_bound = T - min_compressed_steps * h
+    if hi_bound <= 0.0:
+        raise LimitsError(
+            f"the move T = {T!r} s leaves no room for {min_compressed_steps} steps of "
+            f"h = {h!r} s after compression"
+        )
+
+    def report(t_acc: float) -> LimitReport:
+        return shaped_command_report(
+            limits,
+            profile,
+            shaper,
+            t_acc,
+            h,
+            joint_map=joint_map,
+            inverse_dynamics=inverse_dynamics,
+            command=command,
+        )
+
+    def choice(t_acc: float, rep: LimitReport, ok: bool, message: str) -> TAccChoice:
+        return TAccChoice(
+            t_acc=t_acc,
+            k=time_scale(T, t_acc),
+            delay=max(0.0, t_n - t_acc),
+            end_time=T - t_acc + t_n,
+            zero_delay=t_acc >= t_n,
+            report=rep,
+            limits_ok=ok,
+            message=message,
+        )
+
+    rep0 = report(0.0)
+    if not rep0.limits_ok:
+        rep_min = report(t_acc_min) if t_acc_min < 0.0 else rep0
+        if not rep_min.limits_ok:
+            return choice(
+                t_acc_min,
+                rep_min,
+                False,
+                f"even conventional shaping (t_acc = {t_acc_min:g}, delay "
+                f"{t_n - t_acc_min:.4g} s) breaks a limit: {rep_min.worst}; plan a slower move",
+            )
+        lo, hi0, lo_rep = t_acc_min, 0.0, rep_min
+        while hi0 - lo > tol:
+            mid = 0.5 * (lo + hi0)
+            rep = report(mid)
+            if rep.limits_ok:
+                lo, lo_rep = mid, rep
+            else:
+                hi0 = mid
+        return choice(
+            lo,
+            lo_rep,
+            True,
+            f"t_acc = {lo:.4f} s < 0: the shaped command breaks a limit even uncompressed, "
+            f"so it is stretched; delay {t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)",
+        )
+    lo, lo_rep = 0.0, rep0
+    hi = None
+    for i in range(1, int(scan) + 1):
+        t = hi_bound * i / scan
+        rep = report(t)
+        if not rep.limits_ok:
+            hi = t
+            break
+        lo, lo_rep = t, rep
+    if hi is not None:
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            rep = report(mid)
+            if rep.limits_ok:
+                lo, lo_rep = mid, rep
+            else:
+                hi = mid
+    if lo >= t_n:
+        msg = (
+            f"t_acc = {lo:.4f} s >= t_n = {t_n:.4f} s: zero delay, the move ends at "
+            f"{T - lo + t_n:.4f} s ({lo - t_n:.4f} s before the unshaped {T:.4f} s)"
+        )
+    else:
+        msg = (
+            f"t_acc = {lo:.4f} s < t_n = {t_n:.4f} s: the headroom leaves a delay of "
+            f"{t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)"
+        )
+    return choice(lo, lo_rep, True, msg)
