@@ -371,7 +371,7 @@ def test_valgrind_finds_no_leak_and_one_allocation_per_instance(shaper_fmus, tmp
     subprocess.run(
         [find_c_compiler(), "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
          f"-I{C_SOURCE_DIR / 'fmi'}", "-o", str(driver),
-         str(Path(__file__).resolve().parents[1] / "c" / "fmi2_cycles.c"), "-ldl"],
+         str(Path(__file__).resolve().parents[2] / "c" / "fmi2_cycles.c"), "-ldl"],
         check=True,
     )  # fmt: skip
     built = shaper_fmus[2]

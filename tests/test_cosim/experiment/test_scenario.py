@@ -144,7 +144,7 @@ def test_bad_plant_ports_name_the_signal(text, match):
 def test_shipped_example_default_equals_the_builtin_scenario():
     import pathlib
 
-    here = pathlib.Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+    here = pathlib.Path(__file__).resolve().parents[3] / "examples" / "scenarios"
     assert load_scenario(here / "default.toml").values == load_scenario().values
     shipped = sorted(p.name for p in here.glob("*.toml"))
     for name in ("default.toml", "plant_fmu.toml", "can.toml", "program.toml", "headroom.toml"):

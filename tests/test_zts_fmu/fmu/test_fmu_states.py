@@ -37,7 +37,7 @@ from modelica_like_models.plant_fmu import build_plant_fmu
 from zts_fmu.fmu import build_lti_fmu, build_shaper_fmu
 from zts_fmu.toolchain import find_c_compiler
 
-HERE = Path(__file__).resolve().parents[1]  # tests/: the helpers
+HERE = Path(__file__).resolve().parents[2]  # tests/: the helpers
 ROOT = HERE.parent
 H = 1e-3
 OUT = ["s", "s_dot", "s_ddot"]

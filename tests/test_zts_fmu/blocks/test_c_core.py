@@ -327,7 +327,7 @@ def test_controller_example_matches_ztd_shape(tmp_path):
     from zts_fmu.motion.profiles import QuinticProfile
     from zts_fmu.toolchain import C_FLAGS, C_SOURCE_DIR, find_c_compiler
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     exe = tmp_path / "ztd_ctl"
     flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC")]
     subprocess.run(

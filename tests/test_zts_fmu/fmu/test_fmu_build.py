@@ -30,7 +30,7 @@ from zts_fmu.fmu import (
 )
 from zts_fmu.fmu.table import unit_exponents
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _md_xml(path) -> ET.Element:

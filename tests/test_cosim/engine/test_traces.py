@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 import pytest
-from test_cosim.test_master import chain
+from test_cosim.engine.test_master import chain
 
 from cosim.engine import traces
 from cosim.engine.master import Master
