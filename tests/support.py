@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
@@ -33,3 +35,27 @@ def completed(res):
     """A master's RunResult that ran to its end: fails the test naming the block failure."""
     assert res.error is None, f"the run stopped: {res.error}"
     return res
+
+
+CASES_SCALE_VARIABLE = "ZTS_CASES_SCALE"
+"""The one place the seeded case counts come from: every seeded random test (and every
+hypothesis property) runs ``cases(n)`` cases, n its full count as written in the test.
+``ZTS_CASES_SCALE=10 pytest`` runs ten times as many; the default, 1, is the full count,
+which CI runs."""
+
+
+def cases_scale() -> float:
+    """The scale of every seeded case count (``$ZTS_CASES_SCALE``, default 1)."""
+    text = os.environ.get(CASES_SCALE_VARIABLE, "1")
+    try:
+        scale = float(text)
+    except ValueError:
+        raise ValueError(f"{CASES_SCALE_VARIABLE} = {text!r}: it must be a number > 0") from None
+    if not scale > 0:
+        raise ValueError(f"{CASES_SCALE_VARIABLE} = {text!r}: it must be a number > 0")
+    return scale
+
+
+def cases(full: int) -> int:
+    """The number of seeded cases to run of a test whose full count is ``full`` (at least 1)."""
+    return max(1, round(full * cases_scale()))

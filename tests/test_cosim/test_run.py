@@ -296,6 +296,7 @@ def test_zts_run_bad_scenario_exits_2_with_one_line(tmp_path, capsys):
     assert "cannot read scenario file" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_short_scenario_on_the_linear_plant(tmp_path, capsys):
     sc = tmp_path / "short.toml"
     sc.write_text(
@@ -310,6 +311,7 @@ def test_short_scenario_on_the_linear_plant(tmp_path, capsys):
     assert os.path.isfile(doc["mcap"])
 
 
+@pytest.mark.slow
 def test_plant_fmu_in_the_loop_equals_the_python_plant(tmp_path):
     # the same linear Table I plant as a Python block and as an FMU, one closed loop each
     from cosim.commands.fmu_plant import build_plant_fmu

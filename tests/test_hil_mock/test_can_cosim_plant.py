@@ -6,6 +6,7 @@ runs with and without CAN agree within the encoder quantisation times the plant'
 """
 
 import numpy as np
+import pytest
 
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.timing import demo_trajectory, demo_velocity
@@ -65,6 +66,7 @@ def run(use_can, feedforward=False):
     return q_link, states, plant
 
 
+@pytest.mark.slow
 def test_with_and_without_can_agree_within_quantisation():
     q_can, states, plant = run(True)
     q_ref, _, _ = run(False)
@@ -81,6 +83,7 @@ def test_with_and_without_can_agree_within_quantisation():
     assert np.all(np.abs(q_can[-1] - q_ref[-1]) <= bound)
 
 
+@pytest.mark.slow
 def test_with_velocity_feedforward_over_the_bus_too():
     """v_ff crosses the bus as 0x60B1: both setpoints are rounded, position to 1 count,
     velocity to 1 count/s, and the bound adds the two paths' gains."""

@@ -8,22 +8,22 @@ drive latches is looked up there. The latched bytes must be bytes the master sen
 in strictly increasing cycles, never after the cycle they are latched in; and the demand
 is the latched target.
 
-The number of cases is ZTS_CAN_CASES (default 1000, each a short run); a failure prints
-the SPEC and seed.
+The number of cases is 1000 (each a short run), scaled by ZTS_CASES_SCALE (tests/support.py); a
+failure prints the SPEC and seed.
 """
 
 import math
-import os
 import random
 import struct
 
 import numpy as np
 import pytest
+from support import cases
 
 from hil_mock.faults import KINDS
 from hil_mock.system import CanServoSystem
 
-CASES = int(os.environ.get("ZTS_CAN_CASES", "1000"))
+CASES = cases(1000)
 CYCLES = 40
 AXES = 3
 PERIOD = 1e-3

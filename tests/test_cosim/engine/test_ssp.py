@@ -351,6 +351,7 @@ def test_an_fmi3_export_runs_the_same_trajectories(exported, tmp_path):
     np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_export_keeps_a_t_acc_without_zero_delay_and_its_delay(tmp_path):
     # the linear plant at the built-in limits: t_acc "auto" finds no headroom for zero delay;
     # the shaper FMU takes 0 <= t_acc < T and shapes with the delay t_n - t_acc

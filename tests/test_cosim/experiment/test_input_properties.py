@@ -1,29 +1,29 @@
 """Seeded property tests over every input parser: each input is accepted or refused with
 one clear error (exit 2 and one line on the command line), never a traceback.
 
-The example counts scale with ZTS_PROPERTY_EXAMPLES (default 1: the counts below).
+The example counts scale with ZTS_CASES_SCALE (tests/support.py; default 1: the counts below).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support import cases_scale
 
 from cosim.cli import main
 from cosim.experiment.scenario import SPEC, ScenarioError, load_scenario, parse_scenario
 from hil_mock.faults import KINDS, FaultSpecError, parse_faults
 
-SCALE = max(1, int(os.environ.get("ZTS_PROPERTY_EXAMPLES", "1")))
+SCALE = cases_scale()
 
 
 def _settings(n):
     return settings(
-        max_examples=n * SCALE,
+        max_examples=max(1, round(n * SCALE)),
         derandomize=True,  # seeded: the same inputs on every run
         database=None,
         deadline=None,

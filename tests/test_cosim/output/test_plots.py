@@ -87,6 +87,7 @@ def test_figures_state_units_per_axis_settling_and_each_t_acc(setup, figures, tm
     assert not any("2.700" in s for s in z_leg + y_leg)  # never the 3D settle time
 
 
+@pytest.mark.slow
 def test_a_registered_variant_appears_in_every_figure(setup, figures, tmp_path, monkeypatch):
     # the figures iterate the registry: a new variant is one entry, drawn in its own style
     # in each figure whose data it has, in the registry's order

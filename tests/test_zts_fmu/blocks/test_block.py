@@ -10,6 +10,7 @@ Wiring under test::
 import numpy as np
 import pytest
 from support import PAPER_SI as SI
+from support import cases
 
 from zts_fmu.blocks.block import ZeroDelayShaper
 from zts_fmu.blocks.contract import StepStatus
@@ -255,12 +256,11 @@ def test_unreachable_pose_in_step_returns_error_status():
 
 
 def test_seeded_random_cases():
-    # Random positive shapers, moves and t_acc; ZTS_RANDOM_CASES raises the count.
-    import os
+    # Random positive shapers, moves and t_acc; ZTS_CASES_SCALE scales the count.
 
-    cases = int(os.environ.get("ZTS_RANDOM_CASES", "40"))
+    n_cases = cases(40)
     rng = np.random.default_rng(20240607)
-    for case in range(cases):
+    for case in range(n_cases):
         n_imp = int(rng.integers(1, 6))
         amps = rng.uniform(0.05, 1.0, n_imp)
         amps /= amps.sum()

@@ -8,11 +8,10 @@ forms (exact and streaming) must agree to 1e-12.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
-from support import PAPER_SI, assert_max_error
+from support import PAPER_SI, assert_max_error, cases
 
 from zts_fmu.blocks.core import MAX_IMPULSES, CCore, CoreParameterError, _Params
 from zts_fmu.shaping.shaper import Shaper
@@ -38,7 +37,7 @@ def CURV_TOL(h):  # noqa: N802 - a tolerance, read like a constant
     return 64 * np.finfo(float).eps / h**2
 
 
-N_RANDOM = int(os.environ.get("ZTS_RANDOM_CASES", "40"))
+N_RANDOM = cases(40)
 
 
 # ---- a transcription of the rule, vectorised over n ---------------------------------
@@ -438,7 +437,7 @@ def test_auto_search_settings_are_the_python_defaults():
 
 def test_auto_seeded_random_cases_equal_the_python_search():
     # Random positive shapers, built-in moves and path limits around the programmed peaks
-    # (from no headroom to twice it); ZTS_RANDOM_CASES raises the count.
+    # (from no headroom to twice it); ZTS_CASES_SCALE scales the count.
     from zts_fmu.blocks.t_acc import largest_t_acc
     from zts_fmu.motion.limits import HardLimits
     from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile

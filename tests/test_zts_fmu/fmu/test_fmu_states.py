@@ -32,6 +32,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmu_fuzz import HEADER, fnv1a
+from support import cases
 
 from modelica_like_models.plant_fmu import build_plant_fmu
 from zts_fmu.fmu import build_lti_fmu, build_shaper_fmu
@@ -41,7 +42,7 @@ HERE = Path(__file__).resolve().parents[2]  # tests/: the helpers
 ROOT = HERE.parent
 H = 1e-3
 OUT = ["s", "s_dot", "s_ddot"]
-FUZZ_SEQUENCES = int(os.environ.get("ZTS_FUZZ_SEQUENCES", "150"))
+FUZZ_SEQUENCES = cases(150)
 
 
 def _isolated(code: str, timeout: float = 300.0) -> str:

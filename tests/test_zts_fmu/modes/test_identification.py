@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from support import cases
 
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
 from modelica_like_models.tracker import linear_plant_traces
@@ -221,12 +222,12 @@ def test_free_vibration_start_estimates_the_move_end():
 
 
 def test_seeded_random_free_vibrations_are_recovered():
-    # seeded random cases (raise the count with ZTS_RANDOM_CASES); prints the failing input
-    import os
+    # seeded random cases (ZTS_CASES_SCALE scales the count, tests/support.py); prints the failing
+    # input
 
     rng = np.random.default_rng(20261212)
     t = np.arange(0.0, 2.5, H)
-    for case in range(int(os.environ.get("ZTS_RANDOM_CASES", "25"))):
+    for case in range(cases(25)):
         f = rng.uniform(2.0, 10.0)
         z = rng.uniform(0.03, 0.27)  # 10 % inside MAX_ZETA = 0.3, the tolerance below
         c1, c2 = rng.normal(0.0, 1e-3, 2)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from support import PAPER_SI as PAPER
+from support import cases
 
 from zts_fmu.shaping.analysis import (
     discretise,
@@ -23,7 +23,7 @@ from zts_fmu.shaping.analysis import (
 from zts_fmu.shaping.design import ei_hump, si, zv, zvd
 from zts_fmu.shaping.shaper import Shaper, ShaperError
 
-EXAMPLES = int(os.environ.get("ZTS_HYPOTHESIS_EXAMPLES", "25"))
+EXAMPLES = cases(25)
 BAND = (3.6, 5.4)  # paper IV-B
 
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
+from support import cases
 
 from zts_fmu.shaping.analysis import insensitivity, residual_vibration, worst_residual
 from zts_fmu.shaping.design import (
@@ -27,7 +27,7 @@ from zts_fmu.shaping.design import (
 )
 from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
 
-EXAMPLES = int(os.environ.get("ZTS_HYPOTHESIS_EXAMPLES", "25"))
+EXAMPLES = cases(25)
 F0, Z0, BAND = 4.5, 0.05, (3.6, 5.4)  # paper IV-B
 
 
