@@ -160,6 +160,7 @@ class CanServoBlock(Block):
         )
         self.axes = axes
         self.h = float(h)
+        self.step_size = self.h  # the CAN cycle; the master checks it once, at compile
         self.q0 = q0
         self.period_s = m * self.h
         self._options: dict[str, Any] = dict(
@@ -239,9 +240,6 @@ class CanServoBlock(Block):
         """Finish step n (runs the cycle if the master did not ask for outputs)."""
         if self.system is None:
             self.message = f"block {self.name!r}: step {n} before reset()"
-            return StepStatus.ERROR
-        if abs(h - self.h) > 1e-9 * self.h:
-            self.message = f"step {h!r} s differs from the CAN cycle period {self.h!r} s"
             return StepStatus.ERROR
         self.compute_outputs(n)
         events = self.system.events.since(self._events_seen)

@@ -328,6 +328,7 @@ class LinearPlantBlock(Block):
         n = n_in // 2
         self.n_axes = n
         self.h = float(h)
+        self.step_size = self.h  # discretised at this step; the master checks it at compile
         dsys = ct.sample_system(sys, self.h, method="zoh")
         self.Ad = np.ascontiguousarray(dsys.A)
         self.Bd = np.ascontiguousarray(dsys.B)
@@ -368,9 +369,6 @@ class LinearPlantBlock(Block):
         return self._x.copy()
 
     def step(self, n: int, h: float) -> int:
-        if abs(h - self.h) > 1e-12 * self.h:
-            self.message = f"step {h} s differs from the discretisation step {self.h} s"
-            return StepStatus.ERROR
         na = self.n_axes
         self._u[:na] = self.inputs["q_ref"]
         self._u[na:] = self.inputs["v_ff"]

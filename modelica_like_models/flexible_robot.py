@@ -170,6 +170,7 @@ class FlexibleJointRobot(Block):
         self.data = self.model.createData()
         self.params = params or default_parameters(self.model)
         self.h = float(h)
+        self.step_size = self.h  # RK4 at this step; the master checks it once, at compile
         self.substeps = int(substeps)
         self.q_init = np.array(Q0 if q_init is None else q_init, dtype=float).reshape(-1)
         if self.q_init.size != 6 or not np.all(np.isfinite(self.q_init)):
@@ -297,9 +298,6 @@ class FlexibleJointRobot(Block):
         return self._x.copy()
 
     def step(self, n: int, h: float) -> int:
-        if abs(h - self.h) > 1e-12 * self.h:
-            self.message = f"step {h} s differs from the configured step {self.h} s"
-            return StepStatus.ERROR
         self._hold_inputs()
         dt = self.h / self.substeps
         half, sixth = 0.5 * dt, dt / 6.0

@@ -59,3 +59,16 @@ def cases_scale() -> float:
 def cases(full: int) -> int:
     """The number of seeded cases to run of a test whose full count is ``full`` (at least 1)."""
     return max(1, round(full * cases_scale()))
+
+
+def refused_by_master(block, h):
+    """The master's refusal, at compile, of ``block`` run at step ``h`` (its message)."""
+    from cosim.engine.master import Master, WiringError
+
+    m = Master(h)
+    m.add(block)
+    try:
+        m.compile()
+    except WiringError as exc:
+        return str(exc)
+    raise AssertionError(f"a master at h = {h} accepted block {block.name!r}")

@@ -25,7 +25,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from zts_fmu.blocks.contract import StepStatus, port_dtype
+from zts_fmu.blocks.contract import StepStatus, port_dtype, step_size_problem
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
 
@@ -407,6 +407,10 @@ class Master:
         scheme (an FMU block skips the transfers nobody needs). ``loop`` runs the plan; a
         change of the wiring (``add``, ``connect``, ``record``) asks for a new compile.
         """
+        for name, block in self.blocks.items():  # a block built for one step: once, here
+            problem = step_size_problem(name, getattr(block, "step_size", None), self.h)
+            if problem:
+                raise WiringError(problem)
         order = self.check()
         blocks = [self.blocks[n] for n in order]
         incoming: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {n: [] for n in order}

@@ -12,6 +12,7 @@ import cantools
 import numpy as np
 import pytest
 from scipy import signal
+from support import refused_by_master
 
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.dbc import build_dbc, export_dbc
@@ -253,7 +254,8 @@ def test_step_size_must_match_and_bad_parameters():
     blk = CanServoBlock(axes=2, h=H)
     blk.reset()
     try:
-        assert blk.step(0, 2 * H) == StepStatus.ERROR and "period" in blk.message
+        assert blk.step_size == H
+        assert "the run's step is h = 0.002 s" in refused_by_master(blk, 2 * H)
     finally:
         blk.close()
     with pytest.raises(CanConfigError, match="q0"):

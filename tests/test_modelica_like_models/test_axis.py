@@ -5,6 +5,7 @@ import math
 import control as ct
 import numpy as np
 import pytest
+from support import refused_by_master
 
 from modelica_like_models.axis import (
     M_II_Q0,
@@ -90,8 +91,9 @@ def test_step_response_equals_lsim_and_zoh_block(plant_ss, plant):
 def test_block_refuses_other_step_and_bad_h(plant):
     block = LinearPlantBlock(plant, 1e-3)
     block.reset()
-    assert block.step(0, 2e-3) == StepStatus.ERROR
-    assert "differs" in block.message
+    assert "built for the step 0.001 s, but the run's step is h = 0.002 s" in (
+        refused_by_master(block, 2e-3)
+    )
     with pytest.raises(ModelError, match="-0.001"):
         LinearPlantBlock(plant, -1e-3)
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from support import refused_by_master
 
 from cosim.experiment.metrics import overshoot, settle_time
 from modelica_like_models.components import ModelError
@@ -139,7 +140,7 @@ def test_bad_values():
         FlexibleJointRobot(1e-3, torque_feedforward="pid")
     robot = FlexibleJointRobot(1e-3)
     robot.reset()
-    assert robot.step(0, 1e-4) == StepStatus.ERROR
+    assert "the run's step is h = 0.0001 s" in refused_by_master(robot, 1e-4)
 
 
 def test_servo_rows_match_the_blocks_cascade_controller():

@@ -348,8 +348,6 @@ class ClockShaper(ZtdBlockBase):
 
     def step(self, n: int, h: float) -> int:
         """Advance to step n + 1 (contract step); returns a StepStatus, never raises."""
-        if not self._check_h(h):
-            return StepStatus.ERROR
         self.n += 1
         self.outputs["tau_request"][0] = self.tau_next()
         return self._clock_status()

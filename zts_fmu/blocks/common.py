@@ -107,6 +107,7 @@ class ZtdBlockBase(Block):
         )
         self.shaper = shaper
         self.h = h
+        self.step_size = h  # the master checks it once, at compile
         self.t_acc_auto = auto  # the subclass runs the search (segment form only)
         self.t_acc_policy: TAccPolicy = math.nan if isinstance(t_acc, str) else t_acc
         self._a = shaper.amplitudes.tolist()
@@ -166,8 +167,3 @@ class ZtdBlockBase(Block):
         if not self._loaded:
             raise ZtdError(f"block {self.name!r}: load(profile) or begin(T) before reset()")
 
-    def _check_h(self, h: float) -> bool:
-        if h != self.h:
-            self.message = f"step h = {h!r} s, but the block was built for h = {self.h!r} s"
-            return False
-        return True

@@ -21,7 +21,35 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["Port", "Block", "StepStatus", "PORT_TYPES", "port_dtype", "PORT_NAMES"]
+__all__ = [
+    "Port",
+    "Block",
+    "StepStatus",
+    "PORT_TYPES",
+    "port_dtype",
+    "PORT_NAMES",
+    "STEP_RTOL",
+    "step_size_problem",
+]
+
+STEP_RTOL = 1e-9
+"""A block built for one step (its ``step_size``) runs at any h within this relative margin
+of it; the master checks every block once, at compile, never in a step."""
+
+
+def step_size_problem(block: str, step_size: float | None, h: float) -> str | None:
+    """Why a block built for ``step_size`` [s] cannot run at the step h [s], or None.
+
+    A block whose discretisation or cycle is fixed at construction (the zero-time-delay
+    shaper, a plant discretised at h, the CAN drives' cycle) says so with the attribute
+    ``step_size``; None (or no such attribute) takes any step.
+    """
+    if step_size is None or abs(h - step_size) <= STEP_RTOL * step_size:
+        return None
+    return (
+        f"block {block!r} was built for the step {step_size!r} s, but the run's step is "
+        f"h = {h!r} s: build it for h or run at its step"
+    )
 
 # One naming convention for the ports that carry the move, in Python blocks and FMUs alike.
 # The FMUs' names are the public contract (the shaper, planner and plant FMUs; a plant FMU
@@ -118,6 +146,8 @@ class Block:
             for pname, port in self.output_ports.items()
         }
         self.message = ""  # set with a WARNING or ERROR status: what went wrong
+        # the one step the block was built for, or None for any (checked at compile)
+        self.step_size: float | None = getattr(self, "step_size", None)
 
     def set_input(self, port: str, value: ArrayLike) -> None:
         """Copy a value into an input port (shape checked by the master at wiring time)."""

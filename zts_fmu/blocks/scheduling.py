@@ -25,7 +25,6 @@ from numpy.typing import ArrayLike
 
 from zts_fmu.blocks.clock import ClockShaper, ClockState
 from zts_fmu.blocks.common import TAccPolicy, check_positive_shaper
-from zts_fmu.blocks.contract import StepStatus
 from zts_fmu.blocks.segment import SegmentShaper, SegmentState
 from zts_fmu.motion.profiles import Profile
 from zts_fmu.shaping.shaper import Shaper
@@ -404,8 +403,6 @@ class ScheduledClockShaper(_ScheduledEnd, ClockShaper):
         self._prev = (self._r, 0.0, 0.0, 0.0)
 
     def step(self, n: int, h: float) -> int:
-        if not self._check_h(h):
-            return StepStatus.ERROR
         self._commit()
         return super().step(n, h)
 

@@ -281,8 +281,6 @@ class SegmentShaper(ZtdBlockBase):
 
     def step(self, n: int, h: float) -> int:
         """Advance to step n + 1 (contract step); returns a StepStatus, never raises."""
-        if not self._check_h(h):
-            return StepStatus.ERROR
         self.n += 1
         self._compute(self.n)
         return self._write_outputs()

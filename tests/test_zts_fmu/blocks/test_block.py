@@ -10,7 +10,7 @@ Wiring under test::
 import numpy as np
 import pytest
 from support import PAPER_SI as SI
-from support import cases
+from support import cases, refused_by_master
 
 from zts_fmu.blocks.block import ZeroDelayShaper
 from zts_fmu.blocks.contract import StepStatus
@@ -118,7 +118,11 @@ def test_contract_segment_and_clock():
         got.append(blk.outputs["s"][0])
     np.testing.assert_allclose(got, ref.s, atol=1e-12)
     assert blk.outputs["done"][0] == 1.0
-    assert blk.step(0, 2 * H) == StepStatus.ERROR and "h = 0.002" in blk.message
+    # a block built for one step: the master refuses another, once, at compile
+    assert blk.step_size == H
+    assert "built for the step 0.001 s, but the run's step is h = 0.002 s" in refused_by_master(
+        blk, 2 * H
+    )
 
     sref = ztd_shape(prof, SI, 0.2, H, "streaming")
     clk = ZeroDelayShaper(SI, H, 0.2, form="clock")
