@@ -95,3 +95,32 @@ def test_public_api_is_fully_hinted():
             module = ".".join(parts)
             bare += [f"{module}.{f}" for f in _unhinted(ast.parse(path.read_text()), "")]
     assert not bare, "\n".join(bare)
+
+
+def test_package_level_names_are_the_type_checking_imports_and_load_lazily():
+    # Each package lists its public names once, as the imports under TYPE_CHECKING; __all__
+    # names the same set, every name resolves to that module's object, and importing a
+    # package imports none of them (zts --help stays fast).
+    import importlib
+    import subprocess
+    import sys
+
+    from zts_fmu._exports import exported_names
+
+    for pkg in PACKAGES:
+        mod = importlib.import_module(pkg)
+        table = exported_names(mod.__file__)
+        if not table:  # a package without package-level names keeps just its version
+            assert mod.__all__ == ["__version__"], pkg
+            continue
+        assert sorted(mod.__all__) == sorted(["__version__", *table]), pkg
+        for name, module in table.items():
+            assert getattr(mod, name) is getattr(importlib.import_module(module), name), name
+        probe = (
+            f"import sys, {pkg}; print(sorted(m for m in sys.modules "
+            "if m.split('.')[0] in {PACKAGES!r} and '.' in m))"
+        ).replace("{PACKAGES!r}", repr(PACKAGES))
+        out = subprocess.run(
+            [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+        ).stdout
+        assert out.strip() == "['zts_fmu._exports', 'zts_fmu._version']", (pkg, out)
