@@ -14,7 +14,6 @@ from support import cases
 from zts_fmu.shaping.analysis import insensitivity, residual_vibration, worst_residual
 from zts_fmu.shaping.design import (
     Design,
-    _v2_grad,
     design,
     ei,
     ei_hump,
@@ -26,6 +25,7 @@ from zts_fmu.shaping.design import (
     zvdd,
 )
 from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper, ShaperError
+from zts_fmu.shaping.si import _v2_grad
 
 EXAMPLES = cases(25)
 F0, Z0, BAND = 4.5, 0.05, (3.6, 5.4)  # paper IV-B

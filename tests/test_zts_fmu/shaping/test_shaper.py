@@ -112,8 +112,15 @@ def test_docstring_examples_of_the_design_modules():
 
     import zts_fmu.shaping.analysis
     import zts_fmu.shaping.design
+    import zts_fmu.shaping.merge
     import zts_fmu.shaping.shaper
 
-    for module in (zts_fmu.shaping.shaper, zts_fmu.shaping.analysis, zts_fmu.shaping.design):
+    modules = (
+        zts_fmu.shaping.shaper,
+        zts_fmu.shaping.analysis,
+        zts_fmu.shaping.design,
+        zts_fmu.shaping.merge,
+    )
+    for module in modules:
         result = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.attempted > 0 and result.failed == 0, module.__name__
