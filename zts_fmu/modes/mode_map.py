@@ -391,7 +391,7 @@ class ModeMap:
             q = np.array([p["q"] for p in points], dtype=float)
             nj = len(points[0]["modes"])
 
-            def col(key):
+            def col(key: str) -> np.ndarray:
                 out = np.full((len(points), nj), np.nan)
                 for i, p in enumerate(points):
                     if len(p["modes"]) != nj:
@@ -404,7 +404,7 @@ class ModeMap:
             tcp_f = tcp_z = tcp_a = None
             if all("tcp_modes" in p for p in points):
 
-                def tcp_col(key):
+                def tcp_col(key: str) -> np.ndarray:
                     return np.array(
                         [[np.nan if p["tcp_modes"][a].get(key) is None
                           else float(p["tcp_modes"][a][key]) for a in "xyz"] for p in points]

@@ -8,10 +8,10 @@ from support import cases
 
 from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
 from modelica_like_models.tracker import linear_plant_traces
+from zts_fmu.modes.free_vibration import _free_vibration_basis
 from zts_fmu.modes.identification import (
     IdentificationError,
     Mode,
-    _free_vibration_basis,
     _savgol_derivative,
     fit_free_vibration,
     free_vibration_velocity,
