@@ -154,14 +154,9 @@ def _c_against(rev: str, repeats: int) -> list[tuple[str, float]]:
             for tag, v in ns.items()]  # fmt: skip
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--c-against", metavar="REV", default=None,
-                    help="also time the C core's step of git revision REV beside this "
-                         "tree's (alternating runs of one driver)")  # fmt: skip
-    args = ap.parse_args()
-    shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+def _block_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
+    """The Python block's segment form and clock form (with the planner's share), on a
+    quintic and a jerk-limited profile."""
     rows = []
     for name, prof in (
         ("quintic", QuinticProfile(1.7)),
@@ -199,27 +194,32 @@ def main() -> None:
             return n
 
         rows.append(
-            (f"python block, segment form (exact), {name}", _per_step(run_segment, args.repeats))
+            (f"python block, segment form (exact), {name}", _per_step(run_segment, repeats))
         )
         rows.append(
             (
                 f"python block, clock form (streaming) incl. planner, {name}",
-                _per_step(run_clock, args.repeats),
+                _per_step(run_clock, repeats),
             )
         )
         rows.append(
             (
                 f"  of which the planner's s(tau) evaluation, {name}",
-                _per_step(planner_only, args.repeats),
+                _per_step(planner_only, repeats),
             )
         )
+    return rows
 
-    from zts_fmu.blocks.scheduling import ScheduledShaper, TimeSchedule
+
+def _scheduled_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
+    """The pose-scheduled blocks (21 knots) beside the fixed ones, segment and clock form."""
+    from zts_fmu.blocks.scheduling import ScheduledClockShaper, ScheduledShaper, TimeSchedule
 
     sched = TimeSchedule(
         tuple(j / 20 for j in range(21)), tuple(1.25 - 0.45 * j / 20 for j in range(21))
     )
     quintic = QuinticProfile(1.7)
+    rows = []
     for label, blk in (
         ("python block, segment form (exact), fixed SI, quintic", ZeroDelayShaper(shaper, H, 0.3)),
         ("python block, scheduled (exact, 21 knots), SI, quintic",
@@ -234,9 +234,7 @@ def main() -> None:
                 n += 1
             return n + 1
 
-        rows.append((label, _per_step(run_blk, args.repeats)))
-    from zts_fmu.blocks.scheduling import ScheduledClockShaper
-
+        rows.append((label, _per_step(run_blk, repeats)))
     for label, blk in (
         ("python block, clock form (streaming), fixed SI, quintic, incl. planner",
          ZeroDelayShaper(shaper, H, 0.3, form="clock")),
@@ -255,11 +253,13 @@ def main() -> None:
                 n += 1
             return n
 
-        rows.append((label, _per_step(run_clk, args.repeats)))
-    rows.extend(_c_scheduled(args.repeats))
-    if args.c_against:
-        rows.extend(_c_against(args.c_against, args.repeats))
+        rows.append((label, _per_step(run_clk, repeats)))
+    return rows
 
+
+def _c_core_peer(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
+    """Peer: the C core through ctypes, one ztd_step call per step, then t_acc "auto"."""
+    rows: list[tuple[str, float]] = []
     try:
         from zts_fmu.blocks.core import CCore
 
@@ -274,11 +274,15 @@ def main() -> None:
                 step(ref, 0.0, 0.0)
             return n
 
-        rows.append(("peer: C core via ctypes, exact, quintic", _per_step(run_c, args.repeats)))
-        rows.extend(_auto_search(shaper, args.repeats))
+        rows.append(("peer: C core via ctypes, exact, quintic", _per_step(run_c, repeats)))
+        rows.extend(_auto_search(shaper, repeats))
     except Exception as exc:  # no compiler: report and go on
         rows.append((f"peer: C core unavailable ({exc})", float("nan")))
+    return rows
 
+
+def _ruckig_peer(repeats: int) -> list[tuple[str, float]]:
+    """Peer: a Ruckig 1-DOF online update per step, what a user would run instead."""
     from ruckig import InputParameter, OutputParameter, Result, Ruckig
 
     def run_ruckig():
@@ -296,9 +300,23 @@ def main() -> None:
             n += 1
         return max(n, 1)
 
-    rows.append(
-        ("peer: Ruckig 1-DOF online update (Python binding)", _per_step(run_ruckig, args.repeats))
-    )
+    return [("peer: Ruckig 1-DOF online update (Python binding)", _per_step(run_ruckig, repeats))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--c-against", metavar="REV", default=None,
+                    help="also time the C core's step of git revision REV beside this "
+                         "tree's (alternating runs of one driver)")  # fmt: skip
+    args = ap.parse_args()
+    shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
+    rows = _block_forms(shaper, args.repeats) + _scheduled_forms(shaper, args.repeats)
+    rows.extend(_c_scheduled(args.repeats))
+    if args.c_against:
+        rows.extend(_c_against(args.c_against, args.repeats))
+    rows.extend(_c_core_peer(shaper, args.repeats))
+    rows.extend(_ruckig_peer(args.repeats))
     width = max(len(r[0]) for r in rows)
     print(f"{'per step, median of ' + str(args.repeats) + ' runs':<{width}}  [us]")
     for label, us in rows:
