@@ -6,7 +6,7 @@ of shaping: a jerk-limited generator). The pose-scheduled block (docs/ztd-schedu
 21 knots) beside the fixed segment form, in Python and in C (benchmarks/c/
 bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t_acc
 "auto": the search's cost at segment start, in C (inside ztd_init) and in Python
-(zts_fmu.motion.limits.largest_t_acc). Prints medians over repeats, in microseconds.
+(zts_fmu.blocks.t_acc.largest_t_acc). Prints medians over repeats, in microseconds.
 
     python benchmarks/bench_block.py [--repeats N] [--c-against REV]
 """
@@ -68,7 +68,7 @@ def _c_scheduled(repeats: int) -> list[tuple[str, float]]:
 
 def _auto_search(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
     """t_acc "auto" at segment start: the C core's search inside ztd_init against
-    zts_fmu.motion.limits.largest_t_acc (Python), per search in microseconds, and the C core's
+    zts_fmu.blocks.t_acc.largest_t_acc (Python), per search in microseconds, and the C core's
     per-step cost with the t_acc it found (the hot path does not change)."""
     from zts_fmu.blocks.core import CCore
     from zts_fmu.blocks.t_acc import largest_t_acc

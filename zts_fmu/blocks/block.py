@@ -78,7 +78,7 @@ def ZeroDelayShaper(  # noqa: N802 - the public constructor's name, kept for its
         one; t_acc = 0 is conventional delayed shaping), or a callable
         ``policy(profile) -> t_acc`` (segment form) / ``policy(T) -> t_acc`` (clock form)
         called at each segment load, or "auto" (segment form, with ``limits``): the largest
-        t_acc whose shaped command keeps the hard limits (zts_fmu.motion.limits.largest_t_acc)
+        t_acc whose shaped command keeps the hard limits (zts_fmu.blocks.t_acc.largest_t_acc)
     form : "segment" (exact rule, needs the planned profile) or "clock" (streaming rule,
         drives the planner's clock)
     path : object with ``pose(s) -> (p, R)``, optional (segment form): adds the pose outputs

@@ -116,7 +116,7 @@ class ClockShaper(ZtdBlockBase):
             raise ZtdError(
                 "t_acc = 'auto' needs the planned profile, which the clock form does not see: "
                 "use the segment form, or pass a policy(T) -> t_acc that runs "
-                "zts_fmu.motion.limits.largest_t_acc on the planner's profile"
+                "zts_fmu.blocks.t_acc.largest_t_acc on the planner's profile"
             )
         outputs = scalar_ports()
         outputs["tau_request"] = Port(1, unit="s", description="planner time to evaluate now")

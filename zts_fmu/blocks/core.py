@@ -67,7 +67,7 @@ T_ACC_FIXED = 0  # ZTD_T_ACC_FIXED: t_acc as given
 T_ACC_AUTO = 1  # ZTD_T_ACC_AUTO: the t_acc search at ztd_init
 
 # The auto search's settings in ztd_core.h (ZTD_AUTO_*, ZTD_LIMIT_RTOL); they must be
-# zts_fmu.motion.limits.largest_t_acc's defaults for both to find the same t_acc (a test checks).
+# zts_fmu.blocks.t_acc.largest_t_acc's defaults for both to find the same t_acc (a test checks).
 AUTO_SEARCH = {"scan": 32, "tol": 1e-4, "min_compressed_steps": 10, "min_samples": 400}
 LIMIT_RTOL = 1e-6
 

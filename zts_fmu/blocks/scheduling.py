@@ -26,11 +26,13 @@ from numpy.typing import ArrayLike
 from zts_fmu.blocks.clock import ClockShaper, ClockState
 from zts_fmu.blocks.common import TAccPolicy, check_positive_shaper
 from zts_fmu.blocks.segment import SegmentShaper, SegmentState
+from zts_fmu.blocks.t_acc import TAccChoice, largest_t_acc
 from zts_fmu.motion.profiles import Profile
 from zts_fmu.shaping.shaper import Shaper
 
 if TYPE_CHECKING:
     from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.limits import HardLimits, InverseDynamics, JointMap
     from zts_fmu.motion.paths import Path
 from zts_fmu.blocks.ztd import (
     DONE_TOL,
@@ -50,8 +52,10 @@ __all__ = [
     "ScheduledClockState",
     "ratio_step",
     "scheduled_shape",
+    "largest_scheduled_t_acc",
     "schedule_from_modes",
     "MAX_SCHEDULE",
+    "SCHEDULED_STRETCH",
 ]
 
 MAX_SCHEDULE = 64
@@ -481,6 +485,40 @@ def scheduled_shape(
         end_time=n_done * h,
         rule="scheduled" if rule == "exact" else "scheduled streaming",
     )
+
+
+SCHEDULED_STRETCH = 0.2
+"""A scheduled command may be stretched down to t_acc = -0.2 T (largest_scheduled_t_acc)."""
+
+
+def largest_scheduled_t_acc(
+    profile: Profile,
+    shaper: Shaper,
+    schedule: TimeSchedule,
+    h: float,
+    limits: HardLimits,
+    *,
+    joint_map: JointMap | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
+    stretch: float = SCHEDULED_STRETCH,
+) -> TAccChoice:
+    """The largest t_acc whose pose-scheduled command keeps every hard limit.
+
+    The one search (zts_fmu.blocks.t_acc.largest_t_acc) on the scheduled command itself
+    (``scheduled_shape`` with allow_delay), t_n = t_N max r; where even t_acc = 0 breaks a
+    limit (the time-varying impulse times can raise a peak) the move is stretched, down to
+    t_acc = -stretch T. The choice's delay is max(0, t_N max r - t_acc); ``limits_ok`` is
+    False where not even the most stretched command keeps the limits.
+    """
+
+    def command(t_acc: float, h: float) -> ZtdResult:
+        return scheduled_shape(profile, shaper, schedule, t_acc, h, allow_delay=True)
+
+    return largest_t_acc(
+        profile, shaper, h, limits, joint_map=joint_map, inverse_dynamics=inverse_dynamics,
+        command=command, t_n=shaper.duration * max(schedule.ratio),
+        t_acc_min=-stretch * float(profile.duration),
+    )  # fmt: skip
 
 
 SMOOTH_DEGREE = 3

@@ -117,7 +117,7 @@ class SegmentShaper(ZtdBlockBase):
             _check_auto_limits(limits, kinematics, inverse_dynamics)
         elif limits is not None:
             raise ZtdError("limits are for t_acc = 'auto'; with a given t_acc check the "
-                           "command with zts_fmu.motion.limits.shaped_command_report")
+                           "command with zts_fmu.blocks.t_acc.shaped_command_report")
         outputs = scalar_ports()
         if path is not None:
             outputs["position"] = Port(3, unit="m", description="TCP position p(S)")

@@ -2,15 +2,19 @@
 
 ``largest_t_acc`` finds the largest compression whose *shaped* command (not the compressed
 one) keeps every hard limit, with t_acc allowed anywhere in [0, T): when the headroom is
-not enough for t_acc > t_n, the move keeps the delay max(0, t_n - t_acc). The block, the
-runner, the mode map, the pose set, the SSP export and ``zts shape`` all call it; the C
-core repeats it operation for operation (zts_fmu.blocks.core.AUTO_SEARCH).
+not enough for t_acc > t_n, the move keeps the delay max(0, t_n - t_acc). It is the one
+search: the segment block, the runner's variants, the mode-map and scheduled variants
+(zts_fmu.blocks.scheduling.largest_scheduled_t_acc passes its own command), the pose set,
+the SSP export and ``zts shape`` all call it, and the C core repeats it operation for
+operation (zts_fmu.blocks.core.AUTO_SEARCH). A fixed t_acc for a shaper designed at run
+time is ``t_acc_for_shaper``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from zts_fmu.blocks.ztd import ZtdResult, time_scale, ztd_shape
 from zts_fmu.checks import check_step, finite_positive
@@ -25,7 +29,16 @@ from zts_fmu.motion.limits import (
 from zts_fmu.motion.profiles import Profile
 from zts_fmu.shaping.shaper import Shaper
 
-__all__ = ["ShapedCommand", "TAccChoice", "shaped_command_report", "largest_t_acc"]
+__all__ = [
+    "ShapedCommand",
+    "TAccChoice",
+    "shaped_command_report",
+    "largest_t_acc",
+    "t_acc_for_shaper",
+    "T_ACC_MARGIN_S",
+]
+
+_R = TypeVar("_R")
 
 ShapedCommand = Callable[[float, float], ZtdResult]
 """``command(t_acc, h) -> ZtdResult``: a shaped arc-length command at a t_acc, sampled at h
@@ -123,6 +136,7 @@ def largest_t_acc(
     command: ShapedCommand | None = None,
     t_n: float | None = None,
     t_acc_min: float = 0.0,
+    streaming: bool = False,
 ) -> TAccChoice:
     """The largest t_acc in [0, T) whose shaped command keeps every hard limit.
 
@@ -157,12 +171,18 @@ def largest_t_acc(
     t_acc_min : float in (-T, 0], where even t_acc = 0 breaks a limit, the search goes
         down to this (a stretched move, k > 1, for commands whose shaping itself raises a
         peak, as a time-varying shaper can); 0: no stretching
+    streaming : bool, the command runs by the streaming rule above t_n (the clock-driven
+        block, zts_fmu.blocks.clock: cubic Hermite between planner samples, which near the
+        profile's acceleration steps can overshoot the exact rule by a fraction of a
+        percent): a t_acc > t_n found on the exact rule is then checked on the streaming
+        command at step h and, where that breaks a limit, bisected down to ``tol``, no
+        lower than t_n (where the exact rule is run instead)
 
     Returns
     -------
     TAccChoice
-        With ``limits_ok`` False (and t_acc = 0) when even conventional shaping of the
-        programmed move breaks a limit; its message names the overrun.
+        With ``limits_ok`` False (and t_acc = t_acc_min) when even conventional shaping of
+        the programmed move breaks a limit; its message names the overrun.
 
     Raises
     ------
@@ -185,81 +205,122 @@ def largest_t_acc(
             f"h = {h!r} s after compression"
         )
 
-    def report(t_acc: float) -> LimitReport:
+    def raw(t_acc: float) -> LimitReport:
         return shaped_command_report(
-            limits,
-            profile,
-            shaper,
-            t_acc,
-            h,
-            joint_map=joint_map,
-            inverse_dynamics=inverse_dynamics,
-            command=command,
-        )
+            limits, profile, shaper, t_acc, h, joint_map=joint_map,
+            inverse_dynamics=inverse_dynamics, command=command,
+        )  # fmt: skip
+
+    def report(t_acc: float) -> LimitReport | None:
+        """The shaped command's report at t_acc where it keeps every limit, else None."""
+        rep = raw(t_acc)
+        return rep if rep.limits_ok else None
 
     def choice(t_acc: float, rep: LimitReport, ok: bool, message: str) -> TAccChoice:
-        return TAccChoice(
-            t_acc=t_acc,
-            k=time_scale(T, t_acc),
-            delay=max(0.0, t_n - t_acc),
-            end_time=T - t_acc + t_n,
-            zero_delay=t_acc >= t_n,
-            report=rep,
-            limits_ok=ok,
-            message=message,
-        )
+        return TAccChoice(t_acc=t_acc, k=time_scale(T, t_acc), delay=max(0.0, t_n - t_acc),
+                          end_time=T - t_acc + t_n, zero_delay=t_acc >= t_n, report=rep,
+                          limits_ok=ok, message=message)  # fmt: skip
 
-    rep0 = report(0.0)
+    rep0 = raw(0.0)
     if not rep0.limits_ok:
-        rep_min = report(t_acc_min) if t_acc_min < 0.0 else rep0
-        if not rep_min.limits_ok:
-            return choice(
-                t_acc_min,
-                rep_min,
-                False,
-                f"even conventional shaping (t_acc = {t_acc_min:g}, delay "
-                f"{t_n - t_acc_min:.4g} s) breaks a limit: {rep_min.worst}; plan a slower move",
-            )
-        lo, hi0, lo_rep = t_acc_min, 0.0, rep_min
-        while hi0 - lo > tol:
-            mid = 0.5 * (lo + hi0)
-            rep = report(mid)
-            if rep.limits_ok:
-                lo, lo_rep = mid, rep
-            else:
-                hi0 = mid
-        return choice(
-            lo,
-            lo_rep,
-            True,
-            f"t_acc = {lo:.4f} s < 0: the shaped command breaks a limit even uncompressed, "
-            f"so it is stretched; delay {t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)",
-        )
+        return _stretched(raw, report, choice, rep0, T, t_n, t_acc_min, tol)
     lo, lo_rep = 0.0, rep0
     hi = None
     for i in range(1, int(scan) + 1):
         t = hi_bound * i / scan
         rep = report(t)
-        if not rep.limits_ok:
+        if rep is None:
             hi = t
             break
         lo, lo_rep = t, rep
     if hi is not None:
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            rep = report(mid)
-            if rep.limits_ok:
-                lo, lo_rep = mid, rep
-            else:
-                hi = mid
-    if lo >= t_n:
-        msg = (
-            f"t_acc = {lo:.4f} s >= t_n = {t_n:.4f} s: zero delay, the move ends at "
-            f"{T - lo + t_n:.4f} s ({lo - t_n:.4f} s before the unshaped {T:.4f} s)"
-        )
-    else:
-        msg = (
-            f"t_acc = {lo:.4f} s < t_n = {t_n:.4f} s: the headroom leaves a delay of "
-            f"{t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)"
-        )
+        lo, lo_rep = _bisect(report, lo, hi, tol, lo_rep)
+    msg = _found(lo, t_n, T)
+    if streaming and lo > t_n:
+
+        def streamed(t_acc: float) -> bool:
+            r = ztd_shape(profile, shaper, t_acc, h, "streaming")
+            return path_command_report(
+                limits, r.s, r.sd, r.sdd, profile.length, joint_map=joint_map,
+                inverse_dynamics=inverse_dynamics,
+            ).limits_ok  # fmt: skip
+
+        if not streamed(lo):
+            lo, _ = _bisect(lambda t: True if t > t_n and streamed(t) else None, t_n, lo, tol,
+                            True)  # fmt: skip
+            msg = (f"{msg}; lowered to t_acc = {lo:.4f} s where the clock-driven block's "
+                   "streaming command holds them too")  # fmt: skip
+            lo_rep = raw(lo)
     return choice(lo, lo_rep, True, msg)
+
+
+def _bisect(
+    feasible: Callable[[float], _R | None], lo: float, hi: float, tol: float, lo_value: _R
+) -> tuple[float, _R]:
+    """Bisect [lo, hi] to ``tol``: lo stays feasible (its value kept), hi not."""
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        value = feasible(mid)
+        if value is not None:
+            lo, lo_value = mid, value
+        else:
+            hi = mid
+    return lo, lo_value
+
+
+def _found(t_acc: float, t_n: float, T: float) -> str:
+    """The search's one line on a t_acc found within the limits."""
+    if t_acc >= t_n:
+        return (
+            f"t_acc = {t_acc:.4f} s >= t_n = {t_n:.4f} s: zero delay, the move ends at "
+            f"{T - t_acc + t_n:.4f} s ({t_acc - t_n:.4f} s before the unshaped {T:.4f} s)"
+        )
+    return (
+        f"t_acc = {t_acc:.4f} s < t_n = {t_n:.4f} s: the headroom leaves a delay of "
+        f"{t_n - t_acc:.4f} s (the move ends at {T - t_acc + t_n:.4f} s)"
+    )
+
+
+def _stretched(
+    raw: Callable[[float], LimitReport],
+    report: Callable[[float], LimitReport | None],
+    choice: Callable[[float, LimitReport, bool, str], TAccChoice],
+    rep0: LimitReport,
+    T: float,
+    t_n: float,
+    t_acc_min: float,
+    tol: float,
+) -> TAccChoice:
+    """Where even t_acc = 0 breaks a limit: the largest t_acc in [t_acc_min, 0) that keeps
+    them (a stretched move), or t_acc_min with limits_ok False."""
+    rep_min = raw(t_acc_min) if t_acc_min < 0.0 else rep0
+    if not rep_min.limits_ok:
+        return choice(
+            t_acc_min,
+            rep_min,
+            False,
+            f"even conventional shaping (t_acc = {t_acc_min:g}, delay "
+            f"{t_n - t_acc_min:.4g} s) breaks a limit: {rep_min.worst}; plan a slower move",
+        )
+    lo, lo_rep = _bisect(report, t_acc_min, 0.0, tol, rep_min)
+    return choice(
+        lo,
+        lo_rep,
+        True,
+        f"t_acc = {lo:.4f} s < 0: the shaped command breaks a limit even uncompressed, "
+        f"so it is stretched; delay {t_n - lo:.4f} s (the move ends at {T - lo + t_n:.4f} s)",
+    )
+
+
+T_ACC_MARGIN_S = 0.02
+"""t_acc of a shaper designed at run time, at least its duration t_n plus this margin [s]."""
+
+
+def t_acc_for_shaper(t_acc: float, t_n: float) -> float:
+    """A fixed t_acc [s] for a shaper of duration ``t_n`` [s] designed at run time.
+
+    max(t_acc, t_n + T_ACC_MARGIN_S): paper eq. 11 needs t_n < t_acc, and a shaper
+    designed for a low mode can outlast the t_acc given for another; with the margin the
+    move still ends before the unshaped one (zero delay).
+    """
+    return max(t_acc, t_n + T_ACC_MARGIN_S)
