@@ -28,10 +28,11 @@ from cosim.experiment.designs import identified_design
 from cosim.experiment.scenario import Scenario
 from cosim.experiment.schedule import design_for, execute, progress, workers_for
 from cosim.experiment.setup import Setup, build_setup
-from cosim.experiment.variants import T_ACC_MARGIN_S, VARIANTS, VariantError, ztd_t_acc
+from cosim.experiment.variants import VARIANTS, VariantError, ztd_t_acc
 from cosim.experiment.wiring import VariantRun, run_program_variant, run_variant
 from cosim.output.report import JSON_METRICS, summary_of
 from cosim.output.runlog import write_mcap
+from zts_fmu.blocks.t_acc import T_ACC_MARGIN_S
 
 __all__ = [
     "RunnerError",
@@ -78,21 +79,20 @@ def run_scenario(
     """
     t_start = time.perf_counter()
     started_ns = time.time_ns()  # the log's time origin: the run's wall-clock start
-    names = list(variants or sc["scenario.variants"])
     setup = build_setup(sc)  # a plant that does not fit fails here, before any output
-    if sc["can.enabled"]:
+    run, can, prog = setup.settings.run, setup.settings.can, setup.settings.program
+    names = list(variants or run.variants)
+    if can is not None:
         # the bus must carry one cycle a step: say so as zts can demo does (strict: error)
-        from hil_mock.config import CanConfig
-
-        can_load = CanConfig.from_mapping(sc.section("can")).load(setup.kinematics.nq, 1 / setup.h)
+        can_load = can.load(setup.kinematics.nq, 1 / setup.h)
         if can_load.warning:
             print(f"zts run: warning: {can_load.warning}", file=sys.stderr)
     progress(
-        f"zts run: {sc['scenario.name']}: {len(names)} variants, "
-        f"{sc.n_steps} steps of {sc['scenario.step'] * 1e3:g} ms each",
+        f"zts run: {run.name}: {len(names)} variants, "
+        f"{run.n_steps} steps of {run.step * 1e3:g} ms each",
         quiet,
     )
-    prog_names = list(sc["program.variants"]) if program and sc["program.run"] else []
+    prog_names = list(prog.variants) if program and prog.run else []
     # the recorded traces go to files while the variants run (cosim.engine.traces): memory stays
     # flat however long the run; the folder goes when the run folder is written (or not)
     traces = trace_folder()

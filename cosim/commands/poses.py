@@ -100,7 +100,9 @@ MAX_DELAY_S = 0.5  # record room for a shaped move's delay beyond the planned T 
 
 def pose_variants(sc: Scenario) -> list[str]:
     """The scenario's variants, then the mode-map ones (each once, in that order)."""
-    names = [v for v in sc["scenario.variants"] if v not in POSE_VARIANTS]
+    from cosim.experiment.setup import settings_of
+
+    names = [v for v in settings_of(sc).run.variants if v not in POSE_VARIANTS]
     return names + list(POSE_VARIANTS)
 
 
@@ -111,19 +113,20 @@ def pose_scenario(sc: Scenario, start: Sequence[float], end: Sequence[float]) ->
     it; the program is not run. A scenario whose shaper is ``map`` runs the pose set's
     map instead (its robust design is the scenario's shaper, set in ``pose_setup``).
     """
-    from cosim.experiment.setup import profile_kind
+    from cosim.experiment.setup import settings_of
     from zts_fmu.motion.profiles import make_profile
 
+    settings = settings_of(sc)
+    p = settings.profile
     length = float(math.dist(start, end))
-    prof = make_profile(profile_kind(sc), length, sc["profile.v_max"], sc["profile.a_max"],
-                        sc["profile.j_max"])  # fmt: skip
-    h = sc["scenario.step"]
+    prof = make_profile(p.profiles_kind, length, p.v_max, p.a_max, p.j_max)
+    h = settings.run.step
     duration = math.ceil((prof.duration + MAX_DELAY_S + RECORD_S) / h) * h
     over = {"path.kind": "line", "path.start": [float(v) for v in start],
             "path.end": [float(v) for v in end], "path.via": [],
             "scenario.duration": duration, "program.run": False,
             "scenario.variants": ["unshaped"]}  # fmt: skip
-    if sc["shaper.kind"] == "map":
+    if settings.shaper.kind == "map":
         over["shaper.kind"] = "paper"  # replaced by the map's robust design
     return sc.replace(over)
 
@@ -138,21 +141,22 @@ def pose_setup(
     target: float = 0.05,
 ) -> Setup:
     """The run set-up (cosim.experiment.setup) of one pose with the mode map's designs along its
-    line."""
-    from cosim.experiment.setup import build_setup
+    line (and, for a scenario whose shaper is ``map``, the robust one as its shaper)."""
+    import dataclasses
+
+    from cosim.experiment.setup import build_setup, settings_of
     from zts_fmu.modes.map_design import map_design
     from zts_fmu.modes.mode_map import ModeMapError
 
     setup = build_setup(pose_scenario(sc, start, end))
     try:
-        setup.mode_design = map_design(mode_map, setup.path, setup.kinematics, setup.q_start,
-                                       target=target, knots=SCHEDULE_KNOTS,
-                                       nominal=nominal)  # fmt: skip
+        d = map_design(mode_map, setup.path, setup.kinematics, setup.q_start, target=target,
+                       knots=SCHEDULE_KNOTS, nominal=nominal)  # fmt: skip
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
-    if sc["shaper.kind"] == "map":
-        setup.shaper = setup.mode_design.robust
-    return setup
+    # nothing has run on the set-up yet: its cache is empty, whatever the shaper
+    shaper = d.robust if settings_of(sc).shaper.kind == "map" else setup.shaper
+    return dataclasses.replace(setup, mode_design=d, shaper=shaper)
 
 
 def pose_results(setup: Setup, runs: Mapping[str, VariantRun]) -> dict[str, dict[str, Any]]:
@@ -290,6 +294,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cosim.experiment.mode_survey import check_against_linearised, check_poses, simulate_map
     from cosim.experiment.scenario import ScenarioError, load_scenario
+    from cosim.experiment.setup import settings_of
     from zts_fmu.modes.mode_map import ModeMap, ModeMapError
     from zts_fmu.shaping.design import zv
 
@@ -321,7 +326,7 @@ def run(args: argparse.Namespace) -> int:
     # the fixed shaper of the reference figures: ZV at the map's base-joint mode at the
     # scenario's line end
     try:
-        f_nom, z_nom = mm.mode_at(np.asarray(sc["path.end"], dtype=float), 1)
+        f_nom, z_nom = mm.mode_at(np.asarray(settings_of(sc).path.end, dtype=float), 1)
     except ModeMapError as exc:
         raise CliError(f"the scenario's path end: {exc}") from None
     nominal = zv(f_nom, z_nom)

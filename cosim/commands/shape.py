@@ -169,21 +169,20 @@ def _build_path(args):
     return PolylinePath([args.p_from, *args.via, args.p_to], args.radius, R_TOOL_DOWN)
 
 
-def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits, inv_dyn) -> dict:
+def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits, inv_dyn,
+                  joint_map) -> dict:  # fmt: skip
     """ztd_robust and ztd_scheduled from the mode map along the path (zts_fmu.modes.map_design).
 
-    A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay; auto:
-    the largest t_acc whose own shaped command keeps the hard limits, as ``zts run`` finds
-    it (zts_fmu.motion.limits.largest_t_acc; the scheduled one on its scheduled command,
-    cosim.experiment.variants.scheduled_t_acc), the delay reported where there is no headroom.
+    A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay
+    (zts_fmu.blocks.t_acc.t_acc_for_shaper); auto: the largest t_acc whose own shaped command
+    keeps the hard limits, as ``zts run`` finds it (zts_fmu.blocks.t_acc.largest_t_acc; the
+    scheduled one on its scheduled command, zts_fmu.blocks.scheduling.largest_scheduled_t_acc),
+    the delay reported where there is no headroom.
     """
-    import types
-
     import numpy as np
 
-    from cosim.experiment.variants import T_ACC_MARGIN_S, scheduled_t_acc
-    from zts_fmu.blocks.scheduling import scheduled_shape
-    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.blocks.scheduling import largest_scheduled_t_acc, scheduled_shape
+    from zts_fmu.blocks.t_acc import largest_t_acc, t_acc_for_shaper
     from zts_fmu.blocks.ztd import ztd_shape
     from zts_fmu.modes.map_design import map_design
     from zts_fmu.modes.mode_map import ModeMap, ModeMapError
@@ -194,27 +193,25 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits
         d = map_design(ModeMap.load(args.map), path, kin, q_start)
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
-    # what cosim.experiment.variants needs of a run's set-up, for the same search
-    ctx = types.SimpleNamespace(h=h, limits=limits, inverse_dynamics=inv_dyn, cache={},
-                                kinematics=kin, q_start=q_start)  # fmt: skip
-    from cosim.experiment.variants import joint_map_of
-
-    jm = joint_map_of(ctx, path)
+    jm = joint_map
     out = {}
     for name, shaper, schedule in (("ztd_robust", d.robust, None),
                                    ("ztd_scheduled", d.scheduled, d.schedule)):  # fmt: skip
         t_max = shaper.duration * (1.0 if schedule is None else max(schedule.ratio))
         auto = t_acc_arg == "auto"
         if not auto:
-            used = max(float(t_acc), t_max + T_ACC_MARGIN_S)
-        elif schedule is None:
-            choice = largest_t_acc(profile, shaper, h, limits, joint_map=jm,
-                                   inverse_dynamics=inv_dyn)  # fmt: skip
+            used = t_acc_for_shaper(float(t_acc), t_max)
+        else:
+            if schedule is None:
+                choice = largest_t_acc(profile, shaper, h, limits, joint_map=jm,
+                                       inverse_dynamics=inv_dyn)  # fmt: skip
+            else:
+                choice = largest_scheduled_t_acc(
+                    profile, shaper, schedule, h, limits, joint_map=jm, inverse_dynamics=inv_dyn
+                )
             if not choice.limits_ok:
                 raise CliError(f"{name}: {choice.message}")
             used = choice.t_acc
-        else:
-            used = scheduled_t_acc(ctx, d, profile, path).t_acc
         if schedule is None:
             r = ztd_shape(profile, shaper, used, h, "exact", allow_delay=True)
         else:
@@ -326,34 +323,9 @@ def _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inv_dyn)
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    """Shape the move, compare the variants, print (table or JSON), optionally plot."""
-    t_acc_arg = _parse_t_acc(args.t_acc)
-    for name, value in (
-        ("vmax", args.vmax),
-        ("amax", args.amax),
-        ("jmax", args.jmax),
-        ("hard-vmax", args.vmax if args.hard_vmax is None else args.hard_vmax),
-        ("hard-amax", args.amax if args.hard_amax is None else args.hard_amax),
-    ):
-        finite_positive(value, name, CliError)  # also where the profile ignores it
-    if args.plot is not None:
-        check_out_file("--plot", args.plot, ".png")
-        check_out_file("--plot", _fig3_path(args.plot), ".png")
-    import numpy as np
-
-    from modelica_like_models.robot import (
-        JOINT_MAX_ACC,
-        JOINT_MAX_SPEED,
-        JOINT_MAX_TORQUE,
-        Q0,
-        build_model,
-        rigid_inverse_dynamics,
-    )
-    from zts_fmu.blocks.t_acc import largest_t_acc
-    from zts_fmu.blocks.ztd import check_step, check_t_acc
-    from zts_fmu.motion.kinematics import Kinematics
-    from zts_fmu.motion.limits import HardLimits, path_joint_map
+def _move(args: argparse.Namespace) -> tuple[float, Any, Any]:
+    """The step, the path and the planned profile of the command line, checked for size."""
+    from zts_fmu.blocks.ztd import check_step
     from zts_fmu.motion.profiles import make_profile
 
     h = check_step(args.step)
@@ -370,34 +342,99 @@ def run(args: argparse.Namespace) -> int:
             f"--step {args.step!r} s: the {T:.6g} s move needs at least "
             f"{MIN_STEPS_PER_MOVE} steps (h <= {T / MIN_STEPS_PER_MOVE:.6g} s)"
         )
-    shaper, info = shaper_from_args(args)
-    if t_acc_arg != "auto":
-        # eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc) below t_n
-        check_t_acc(t_acc_arg, shaper.duration, T, allow_delay=True)  # before any work
-    kin = Kinematics(build_model(), "tcp")
-    q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
-    auto = None
+    return h, path, profile
+
+
+def _hard_limits(args: argparse.Namespace, nq: int) -> Any:
+    """The hard limits: the programmed path limits unless --hard-vmax/--hard-amax give
+    headroom, the robot's joint figures (joint acceleration from --joint-amax if given)."""
+    import numpy as np
+
+    from modelica_like_models.robot import JOINT_MAX_ACC, JOINT_MAX_SPEED, JOINT_MAX_TORQUE
+    from zts_fmu.motion.limits import HardLimits
+
     amax = JOINT_MAX_ACC
     if args.joint_amax is not None:
         vals = list(args.joint_amax)
         if len(vals) == 1:
-            vals = vals * kin.nq
-        if len(vals) != kin.nq:
-            raise CliError(f"--joint-amax takes 1 or {kin.nq} values, got {len(args.joint_amax)}")
+            vals = vals * nq
+        if len(vals) != nq:
+            raise CliError(f"--joint-amax takes 1 or {nq} values, got {len(args.joint_amax)}")
         for v in vals:
             if not (math.isfinite(v) and v > 0):
                 raise CliError(f"--joint-amax {v!r}: every limit must be a finite number > 0")
         amax = np.array(vals)
-    # hard limits: the programmed path limits unless --hard-vmax/--hard-amax give headroom
-    limits = HardLimits(
+    return HardLimits(
         args.vmax if args.hard_vmax is None else args.hard_vmax,
         args.amax if args.hard_amax is None else args.hard_amax,
         JOINT_MAX_SPEED,
         amax,
         JOINT_MAX_TORQUE,
     )
+
+
+def _print_table(args: argparse.Namespace, path, profile, shaper, info, t_acc: float,
+                 result: dict[str, Any], shown: list[str]) -> None:  # fmt: skip
+    """The human-readable report: one line a variant, then each one's t_acc and its cost."""
+    print(
+        f"path {args.path}, {path.length:.6g} m; profile {args.profile}, "
+        f"T = {profile.duration:.6g} s; t_acc = {t_acc:.6g} s; shaper {info['kind']} "
+        f"(t_n = {shaper.duration:.6g} s)"
+    )
+    print(
+        f"{'variant':<13} {'end [s]':>9} {'path dev [m]':>13} {'orient. dev [rad]':>18} "
+        f"{'limits':>12}"
+    )
+    for name in shown:
+        r = result[name]
+        print(
+            f"{name:<13} {r['end_time']:9.4f} {r['path_deviation']:13.4g} "
+            f"{r['orientation_deviation']:18.4g} {r.get('limits', '-'):>12}"
+        )
+    for name in shown:
+        r = result[name]
+        if "t_acc" not in r:
+            continue
+        how = "auto, within the hard limits" if r.get("t_acc_auto") else "fixed"
+        cost = "zero delay" if r.get("delay", 0.0) == 0.0 else f"delay {r['delay']:.3f} s left"
+        held = "within every hard limit" if r.get("limits_ok") else (
+            f"over the hard limits ({r.get('limits')})")  # fmt: skip
+        print(f"{name}: t_acc = {r['t_acc']:.3f} s ({how}): {cost}, {held}")
+    later = [n for n, v in _REGISTRY.items() if not v.offline and n not in shown]
+    print("not computed offline (zts run runs them): " + ", ".join(later))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Shape the move, compare the variants, print (table or JSON), optionally plot."""
+    t_acc_arg = _parse_t_acc(args.t_acc)
+    for name, value in (
+        ("vmax", args.vmax),
+        ("amax", args.amax),
+        ("jmax", args.jmax),
+        ("hard-vmax", args.vmax if args.hard_vmax is None else args.hard_vmax),
+        ("hard-amax", args.amax if args.hard_amax is None else args.hard_amax),
+    ):
+        finite_positive(value, name, CliError)  # also where the profile ignores it
+    if args.plot is not None:
+        check_out_file("--plot", args.plot, ".png")
+        check_out_file("--plot", _fig3_path(args.plot), ".png")
+    from modelica_like_models.robot import Q0, build_model, rigid_inverse_dynamics
+    from zts_fmu.blocks.t_acc import largest_t_acc
+    from zts_fmu.blocks.ztd import check_t_acc
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.limits import path_joint_map
+
+    h, path, profile = _move(args)
+    shaper, info = shaper_from_args(args)
+    if t_acc_arg != "auto":
+        # eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc) below t_n
+        check_t_acc(t_acc_arg, shaper.duration, profile.duration, allow_delay=True)
+    kin = Kinematics(build_model(), "tcp")
+    q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
+    limits = _hard_limits(args, kin.nq)
     inverse_dynamics = rigid_inverse_dynamics(kin.model)
     joint_map = path_joint_map(path, kin, q_start)
+    auto = None
     if t_acc_arg == "auto":
         auto = largest_t_acc(
             profile, shaper, h, limits, joint_map=joint_map, inverse_dynamics=inverse_dynamics
@@ -414,10 +451,9 @@ def run(args: argparse.Namespace) -> int:
     reports = _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inverse_dynamics)
     result: dict[str, Any] = {}
     for name in variants:
-        rep = reports[name]
         # every peak against its hard limit: path speed and acceleration, per-joint
         # speed, acceleration and rigid-body torque (zts_fmu.motion.limits.LimitReport)
-        result[name] = {**variants[name].to_dict(), **rep.to_dict()}
+        result[name] = {**variants[name].to_dict(), **reports[name].to_dict()}
         if name in used:
             fixed = getattr(_REGISTRY[name], "fixed_t_acc", None)
             ta = arcs[name].t_acc
@@ -429,7 +465,7 @@ def run(args: argparse.Namespace) -> int:
     shown = list(variants)
     if args.map is not None:
         result.update(_map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg,
-                                    limits, inverse_dynamics))  # fmt: skip
+                                    limits, inverse_dynamics, joint_map))  # fmt: skip
         shown += ["ztd_robust", "ztd_scheduled"]
     result["t_acc"] = t_acc
     result["delay"] = max(0.0, shaper.duration - t_acc)
@@ -446,30 +482,5 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(strict_json.dumps(result))
     else:
-        print(
-            f"path {args.path}, {path.length:.6g} m; profile {args.profile}, "
-            f"T = {profile.duration:.6g} s; t_acc = {t_acc:.6g} s; shaper {info['kind']} "
-            f"(t_n = {shaper.duration:.6g} s)"
-        )
-        print(
-            f"{'variant':<13} {'end [s]':>9} {'path dev [m]':>13} {'orient. dev [rad]':>18} "
-            f"{'limits':>12}"
-        )
-        for name in shown:
-            r = result[name]
-            print(
-                f"{name:<13} {r['end_time']:9.4f} {r['path_deviation']:13.4g} "
-                f"{r['orientation_deviation']:18.4g} {r.get('limits', '-'):>12}"
-            )
-        for name in shown:
-            r = result[name]
-            if "t_acc" not in r:
-                continue
-            how = "auto, within the hard limits" if r.get("t_acc_auto") else "fixed"
-            cost = "zero delay" if r.get("delay", 0.0) == 0.0 else f"delay {r['delay']:.3f} s left"
-            held = "within every hard limit" if r.get("limits_ok") else (
-                f"over the hard limits ({r.get('limits')})")  # fmt: skip
-            print(f"{name}: t_acc = {r['t_acc']:.3f} s ({how}): {cost}, {held}")
-        later = [n for n, v in _REGISTRY.items() if not v.offline and n not in shown]
-        print("not computed offline (zts run runs them): " + ", ".join(later))
+        _print_table(args, path, profile, shaper, info, t_acc, result, shown)
     return 0

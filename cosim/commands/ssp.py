@@ -63,13 +63,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_export(args: argparse.Namespace) -> int:
     from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import settings_of
     from cosim.experiment.ssp_export import check_exportable, export_ssp
 
     check_out_file("--out", args.out, ".ssp")
     if args.samples < 3 or args.samples > 100_000:
         raise CliError(f"--samples {args.samples}: it must be in 3..100000")
     sc = load_scenario(args.scenario)
-    check_exportable(sc)
+    check_exportable(settings_of(sc))  # before the message: nothing is built
     print(f"building the FMUs of {args.scenario} (FMI {args.fmi})", file=sys.stderr)
     info = export_ssp(sc, args.out, fmi_version=args.fmi, n_samples=args.samples)
     if args.json:

@@ -13,7 +13,8 @@ from zts_fmu.errors import ZtsError
 if TYPE_CHECKING:
     import numpy as np
 
-    from cosim.experiment.setup import Setup
+    from cosim.experiment.resolved import Setup
+    from cosim.experiment.settings import TrackerSettings
     from cosim.experiment.wiring import VariantRun
     from zts_fmu.modes.identification import IdentificationResult
     from zts_fmu.shaping.shaper import Shaper
@@ -91,7 +92,7 @@ def identified_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
 
 def identify(setup: Setup, unshaped: VariantRun) -> IdentificationResult:
     """identify_modes on the unshaped run's measured TCP after the move end (cached)."""
-    if "ident" not in setup.cache:
+    if setup.cache.identification is None:
         from zts_fmu.modes.identification import identify_modes
 
         t_end = unshaped.metrics["move_end_s"]
@@ -99,7 +100,7 @@ def identify(setup: Setup, unshaped: VariantRun) -> IdentificationResult:
         # only the free vibration is fitted: hand over the trace from just before the move
         # end (eq. 13 costs a Jacobian per sample)
         keep = unshaped.t >= t_end - FIT_LEAD_S
-        setup.cache["ident"] = identify_modes(
+        setup.cache.identification = identify_modes(
             unshaped.t[keep],
             unshaped.p_meas[keep],
             unshaped.q_cmd[-1],
@@ -107,7 +108,7 @@ def identify(setup: Setup, unshaped: VariantRun) -> IdentificationResult:
             t_start=t_end,
             window_s=min(FIT_WINDOW_S, window),
         )
-    return setup.cache["ident"]
+    return setup.cache.identification
 
 
 def mode_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
@@ -127,7 +128,7 @@ def mode_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
         modes, info["fallback"] = [], f"identification failed: {exc}"
     if not modes:
         info["fallback"] = info["fallback"] or "no mode found: the scenario's shaper.freq"
-        f, z = setup.scenario["shaper.freq"], setup.scenario["shaper.zeta"]
+        f, z = setup.settings.shaper.freq, setup.settings.shaper.zeta
         return {**info, "freq_hz": f, "zeta": z, "obj": (f, z)}
     jac = setup.kinematics.jacobian(unshaped.q_cmd[-1])
     amp = [float(np.linalg.norm(jac[:3, m.joint - 1])) * m.amplitude
@@ -143,15 +144,15 @@ SETTLE_NOISE_SIGMAS = 2.5  # it is designed this many tracker-noise sigmas insid
 SETTLE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
 
 
-def settle_design_band(setup: Setup) -> float:
+def settle_design_band(tracker: TrackerSettings) -> float:
     """The band [m] the settle-optimal variant is designed for: SETTLE_BAND_M less
-    SETTLE_NOISE_SIGMAS standard deviations of the scenario's tracker noise.
+    SETTLE_NOISE_SIGMAS standard deviations of the scenario's tracker noise (``tracker``).
 
     The optimum for a band rides its edge (the first overshoot touches it), so measured
     through a noisy tracker it leaves the band again long after; designed this much inside,
     the measured settle is the true one (0.95 mm at the default 0.02 mm noise).
     """
-    noise_mm = float(setup.scenario["tracker.noise_mm"])
+    noise_mm = float(tracker.noise_mm)
     band = SETTLE_BAND_M - SETTLE_NOISE_SIGMAS * noise_mm * 1e-3
     if band <= 0.5 * SETTLE_BAND_M:
         raise ZtsError(
@@ -205,7 +206,8 @@ def settle_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     SETTLE_POLISH_ROUNDS times; the summary keeps the band, every round's prediction and
     co-simulated settle into that band (``rounds``), and the margin aimed at.
     """
-    info = _polished(setup, unshaped, settle_design_band(setup), SETTLE_POLISH_ROUNDS)
+    band = settle_design_band(setup.settings.tracker)
+    info = _polished(setup, unshaped, band, SETTLE_POLISH_ROUNDS)
     info.update(settle_band_m=SETTLE_BAND_M, noise_sigmas=SETTLE_NOISE_SIGMAS)
     return info
 

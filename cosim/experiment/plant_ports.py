@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from cosim.experiment.errors import ScenarioError
 from zts_fmu.errors import ZtsError
 
 __all__ = [
@@ -63,8 +64,6 @@ def parse_port_map(key: str, value: object) -> dict[str, dict[str, str]]:
     for no such variable), a list of six names, or a table with ``name`` and ``unit``.
     Signals left out keep the project's plant FMU names (DEFAULT_FMU_PORTS).
     """
-    from cosim.experiment.scenario import ScenarioError
-
     if not isinstance(value, dict):
         raise ScenarioError(f"{key} = {value!r}: expected a table of signal = variable name")
     out = {k: dict(v) for k, v in DEFAULT_FMU_PORTS.items()}

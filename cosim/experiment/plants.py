@@ -16,7 +16,6 @@ fit.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -39,7 +38,7 @@ if TYPE_CHECKING:
     from fmpy.model_description import ModelDescription
 
     from cosim.engine.master import Master
-    from cosim.experiment.scenario import Scenario
+    from cosim.experiment.settings import PlantSettings
 
 __all__ = [
     "PlantError",
@@ -76,7 +75,9 @@ class Plant:
     kind = ""
     about_zero = False
 
-    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
+    def __init__(
+        self, spec: PlantSettings, h: float, q_start: ArrayLike, model: pin.Model
+    ) -> None:
         self.h = h
         self.q_start = np.asarray(q_start, dtype=float)
         self.model = model
@@ -123,15 +124,17 @@ class PythonRobotPlant(Plant):
 
     kind = "python"
 
-    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
-        super().__init__(sc, h, q_start, model)
+    def __init__(
+        self, spec: PlantSettings, h: float, q_start: ArrayLike, model: pin.Model
+    ) -> None:
+        super().__init__(spec, h, q_start, model)
         from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA
         from modelica_like_models.flexible_robot import default_parameters
 
         self.params = default_parameters(
             model,
-            freq_hz=np.asarray(TABLE_I_FREQ_HZ) * sc["plant.frequency_scale"],
-            zeta=np.asarray(TABLE_I_ZETA) * sc["plant.damping_scale"],
+            freq_hz=np.asarray(TABLE_I_FREQ_HZ) * spec.frequency_scale,
+            zeta=np.asarray(TABLE_I_ZETA) * spec.damping_scale,
         )
         self.ports = {k: k for k in PLANT_SIGNALS}
 
@@ -149,8 +152,10 @@ class LinearAxesPlant(Plant):
     kind = "linear"
     about_zero = True
 
-    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
-        super().__init__(sc, h, q_start, model)
+    def __init__(
+        self, spec: PlantSettings, h: float, q_start: ArrayLike, model: pin.Model
+    ) -> None:
+        super().__init__(spec, h, q_start, model)
         from modelica_like_models.axis import (
             TABLE_I_FREQ_HZ,
             TABLE_I_ZETA,
@@ -159,8 +164,8 @@ class LinearAxesPlant(Plant):
         )
 
         plant = table_one_plant(
-            freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * sc["plant.frequency_scale"]),
-            zeta=tuple(np.asarray(TABLE_I_ZETA) * sc["plant.damping_scale"]),
+            freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * spec.frequency_scale),
+            zeta=tuple(np.asarray(TABLE_I_ZETA) * spec.damping_scale),
         )
         # one block for every run of the scenario: the master resets it before each run
         self._block = LinearPlantBlock(plant, h, name="plant")
@@ -250,18 +255,18 @@ class FmuPlant(Plant):
     kind = "fmu"
     about_zero = True
 
-    def __init__(self, sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> None:
-        super().__init__(sc, h, q_start, model)
-        if sc["plant.frequency_scale"] != 1.0 or sc["plant.damping_scale"] != 1.0:
+    def __init__(
+        self, spec: PlantSettings, h: float, q_start: ArrayLike, model: pin.Model
+    ) -> None:
+        super().__init__(spec, h, q_start, model)
+        if spec.frequency_scale != 1.0 or spec.damping_scale != 1.0:
             raise PlantError(
                 "plant.frequency_scale and plant.damping_scale apply to the Python plants; "
                 "the plant FMU carries its own modes (rebuild it to change them)"
             )
-        self.path = sc["plant.fmu"]
-        if not os.path.isabs(self.path) and sc.base_dir is not None:
-            self.path = os.path.join(sc.base_dir, self.path)  # beside the scenario file
-        self.port_map = sc["plant.ports"]
-        self.absolute = sc["plant.absolute"]
+        self.path = spec.fmu_path  # a relative one beside the scenario file
+        self.port_map = {k: dict(v) for k, v in spec.ports.items()}
+        self.absolute = spec.absolute
         self.names = check_fmu_ports(self.path, self.port_map)
         self.default_naming = all(
             self.port_map[k]["name"] == v["name"] and self.port_map[k]["unit"] == v["unit"]
@@ -315,10 +320,10 @@ PLANTS: dict[str, type[Plant]] = {
 """Plant kind (scenario ``plant.kind``) -> the class that builds it."""
 
 
-def make_plant(sc: Scenario, h: float, q_start: ArrayLike, model: pin.Model) -> Plant:
+def make_plant(spec: PlantSettings, h: float, q_start: ArrayLike, model: pin.Model) -> Plant:
     """The scenario's plant object (``plant.kind`` looked up in PLANTS)."""
-    kind = sc["plant.kind"]
+    kind = spec.kind
     if kind not in PLANTS:  # the scenario checks first; this guards the Python API
         raise PlantError(f"plant.kind = {kind!r}: known kinds are {', '.join(PLANTS)}")
-    return PLANTS[kind](sc, h, q_start, model)
+    return PLANTS[kind](spec, h, q_start, model)
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
-from cosim.experiment.plant_ports import DEFAULT_FMU_PORTS
+from cosim.experiment.errors import ScenarioError
+from cosim.experiment.plant_ports import DEFAULT_FMU_PORTS, parse_port_map
 from cosim.experiment.variants import VARIANTS as _VARIANT_REGISTRY
-from zts_fmu.errors import ZtsError
 
 __all__ = [
     "Scenario",
@@ -42,10 +42,6 @@ REMOVED = {
     "plant.servo": "the plants always run their motor-side servo (it was read nowhere); "
     "delete the key",
 }
-
-
-class ScenarioError(ZtsError, ValueError):
-    """A scenario file or override is invalid; the message names the key."""
 
 
 # ---------------------------------------------------------------- value checks
@@ -169,8 +165,6 @@ def _t_acc(key, v):
 
 
 def _ports(key, v):
-    from cosim.experiment.plant_ports import parse_port_map
-
     return parse_port_map(key, {} if v is None else v)
 
 

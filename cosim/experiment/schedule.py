@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from cosim.experiment.variants import VARIANTS, RunDesign, VariantError
 
 if TYPE_CHECKING:
-    from cosim.experiment.setup import Setup
+    from cosim.experiment.resolved import Setup
 
 __all__ = ["execute", "workers_for", "design_for", "progress"]
 
@@ -51,9 +51,10 @@ def design_for(setup: Setup, name: str, runs: dict[str, Any]) -> RunDesign:
     need = VARIANTS[name].needs_design
     if need is None:
         return None
-    if need not in setup.designs:
-        setup.designs[need] = DESIGNS[need](setup, runs["unshaped"])
-    d = setup.designs[need]
+    made = setup.cache.designs
+    if need not in made:
+        made[need] = DESIGNS[need](setup, runs["unshaped"])
+    d = made[need]
     return d["obj"] if "obj" in d else d["shaper_obj"]
 
 

@@ -1,23 +1,40 @@
-"""Set-up of a run: what every variant of one scenario shares (robot, path, profiles, plant).
+"""Set-up of a run: the scenario resolved once, and what every variant of it shares.
 
-:func:`build_setup` reads a checked scenario once: the robot model and its kinematics, the
-TCP path, the start pose by IK, the planned profile and the jerk-limited one, the
-scenario's shaper, the rigid-robot bound and the plant object (cosim.experiment.plants). Variants
-(cosim.experiment.variants) take what they need from the :class:`Setup`.
+:func:`settings_of` resolves a checked scenario into typed frozen settings
+(cosim.experiment.settings); :func:`build_setup` builds from them the robot model and its
+kinematics, the TCP path, the start pose by IK, the planned profile and the jerk-limited
+one, the scenario's shaper, the rigid-robot bound and the plant object
+(cosim.experiment.plants), as a :class:`~cosim.experiment.resolved.Setup`. This is the one
+place that reads the scenario's keys; the variants (cosim.experiment.variants) and
+everything below take what they need from the Setup.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cosim.experiment.errors import ScenarioError
+from cosim.experiment.resolved import RunCache, Setup
 from cosim.experiment.scenario import Scenario
+from cosim.experiment.settings import (
+    LogSettings,
+    PathSettings,
+    PlantSettings,
+    ProfileSettings,
+    ProgramSettings,
+    RunSettings,
+    Settings,
+    ShaperSpec,
+    TrackerSettings,
+    ZtdSettings,
+)
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
+    from hil_mock.config import CanConfig
     from zts_fmu.modes.map_design import MapDesign
     from zts_fmu.motion.kinematics import Kinematics
     from zts_fmu.motion.limits import HardLimits
@@ -26,7 +43,11 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Setup",
+    "RunCache",
+    "settings_of",
     "build_setup",
+    "setup_from",
+    "shaper_from_spec",
     "shaper_from_scenario",
     "make_path",
     "profile_kind",
@@ -34,80 +55,18 @@ __all__ = [
 ]
 
 
-@dataclass
-class Setup:
-    """What every variant of one scenario shares: robot, path, profiles, shapers, plant."""
-
-    scenario: Scenario
-    h: float
-    n_steps: int
-    # the pieces below are duck-typed (a path, profile, shaper or plant of any kind)
-    model: Any
-    kinematics: Kinematics
-    path: Any
-    q_start: np.ndarray
-    profile: Any
-    jerk_profile: Any
-    shaper: Any
-    t_acc: float | str  # the scenario's ztd.t_acc: seconds or "auto"
-    rigid_bound_s: float
-    plant: Any
-    limits: Any = None  # zts_fmu.motion.limits.HardLimits of the scenario ([limits])
-    inverse_dynamics: Any = None  # rigid-body joint torques of a joint command
-    baselines: dict = field(default_factory=dict)
-    designs: dict = field(default_factory=dict)  # run-time design name -> its summary dict
-    cache: dict = field(default_factory=dict)  # joint maps and t_acc searches, made once
-    mode_design: MapDesign | None = None  # shaper.kind = "map" (and the pose set)
-
-    @property
-    def identified(self) -> dict | None:
-        """The identified design's summary (cosim.experiment.designs), once it was made."""
-        return self.designs.get("identified")
-
-
-def shaper_from_scenario(sc: Scenario) -> Shaper:
-    """The scenario's shaper: the paper's SI, a design of ``shaper.kind``, or custom."""
-    from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
-
-    kind = sc["shaper.kind"]
-    if kind == "paper":
-        return Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si (paper)")  # paper IV-B
-    if kind == "custom":
-        return Shaper(sc["shaper.amplitudes"], sc["shaper.times"], name="custom")
-    from zts_fmu.shaping.design import design
-
-    kw = {"freq": sc["shaper.freq"], "zeta": sc["shaper.zeta"]}
-    if kind == "si":
-        kw.update(band=sc["shaper.band"], vtol=sc["shaper.vtol"], impulses=sc["shaper.impulses"])
-    return design(kind, **kw).shaper
-
-
-def make_path(sc: Scenario, R: ArrayLike) -> Path:
-    """The scenario's TCP path, tool orientation R all along (zts_fmu.motion.paths)."""
-    from zts_fmu.motion.paths import ArcPath, LinePath, PolylinePath
-
-    kind, a, b, via = sc["path.kind"], sc["path.start"], sc["path.end"], sc["path.via"]
-    if kind == "line":
-        return LinePath(a, b, R, R)
-    if kind == "arc":
-        return ArcPath(a, via[0], b, R, R)
-    return PolylinePath([a, *via, b], sc["path.radius"], R, R)
-
-
-def profile_kind(sc: Scenario) -> str:
-    """The zts_fmu.motion.profiles kind of the scenario's ``profile.kind``."""
-    return {"jerk_limited": "jerk"}.get(sc["profile.kind"], sc["profile.kind"])
+def _point(v: list[float]) -> tuple[float, float, float]:
+    x, y, z = v
+    return (x, y, z)
 
 
 def hard_limits(sc: Scenario) -> HardLimits:
     """The scenario's hard limits ([limits]; defaults: the programmed path limits and the
     robot file's joint figures), as zts_fmu.motion.limits.HardLimits."""
-    import numpy as np
-
     from modelica_like_models.robot import JOINT_MAX_ACC, JOINT_MAX_SPEED, JOINT_MAX_TORQUE
     from zts_fmu.motion.limits import HardLimits
 
-    def joint(key, robot):
+    def joint(key: str, robot: np.ndarray) -> np.ndarray:
         v = sc[f"limits.{key}"]
         if v == "robot":
             return robot
@@ -123,44 +82,149 @@ def hard_limits(sc: Scenario) -> HardLimits:
     )
 
 
+def _can_config(sc: Scenario) -> CanConfig | None:
+    if not sc["can.enabled"]:
+        return None
+    from hil_mock.config import CanConfig
+
+    return CanConfig.from_mapping(sc.section("can"))
+
+
+def _profile(sc: Scenario) -> ProfileSettings:
+    return ProfileSettings(kind=sc["profile.kind"], v_max=sc["profile.v_max"],
+                           a_max=sc["profile.a_max"], j_max=sc["profile.j_max"])  # fmt: skip
+
+
+def _shaper(sc: Scenario) -> ShaperSpec:
+    values = sc.section("shaper")
+    for key in ("band", "amplitudes", "times"):
+        values[key] = tuple(values[key])
+    return ShaperSpec(**values)
+
+
+def settings_of(sc: Scenario) -> Settings:
+    """Every section of a checked scenario as typed frozen settings (the one resolution)."""
+    return Settings(
+        run=RunSettings(
+            name=sc["scenario.name"],
+            step=sc["scenario.step"],
+            duration=sc["scenario.duration"],
+            n_steps=sc.n_steps,
+            variants=tuple(sc["scenario.variants"]),
+        ),
+        plant=PlantSettings(
+            kind=sc["plant.kind"],
+            fmu=sc["plant.fmu"],
+            frequency_scale=sc["plant.frequency_scale"],
+            damping_scale=sc["plant.damping_scale"],
+            absolute=sc["plant.absolute"],
+            ports=sc["plant.ports"],
+            base_dir=sc.base_dir,
+        ),
+        path=PathSettings(
+            kind=sc["path.kind"],
+            start=_point(sc["path.start"]),
+            end=_point(sc["path.end"]),
+            via=tuple(_point(p) for p in sc["path.via"]),
+            radius=sc["path.radius"],
+        ),
+        profile=_profile(sc),
+        shaper=_shaper(sc),
+        ztd=ZtdSettings(t_acc=sc["ztd.t_acc"]),
+        limits=hard_limits(sc),
+        tracker=TrackerSettings(noise_mm=sc["tracker.noise_mm"], seed=sc["tracker.seed"]),
+        program=ProgramSettings(
+            run=sc["program.run"],
+            variants=tuple(sc["program.variants"]),
+            points=tuple(_point(p) for p in sc["program.points"]),
+            dwell=tuple(sc["program.dwell"]),
+        ),
+        can=_can_config(sc),
+        log=LogSettings(rate_hz=sc["log.rate_hz"]),
+    )
+
+
+def shaper_from_spec(spec: ShaperSpec) -> Shaper:
+    """The scenario's shaper: the paper's SI, a design of ``spec.kind``, or custom."""
+    from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+
+    kind = spec.kind
+    if kind == "paper":
+        return Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si (paper)")  # paper IV-B
+    if kind == "custom":
+        return Shaper(list(spec.amplitudes), list(spec.times), name="custom")
+    from zts_fmu.shaping.design import design
+
+    if kind == "si":
+        return design(kind, freq=spec.freq, zeta=spec.zeta, band=list(spec.band),
+                      vtol=spec.vtol, impulses=spec.impulses).shaper  # fmt: skip
+    return design(kind, freq=spec.freq, zeta=spec.zeta).shaper
+
+
+def shaper_from_scenario(sc: Scenario) -> Shaper:
+    """The scenario's shaper (``shaper_from_spec`` of its [shaper] section)."""
+    return shaper_from_spec(_shaper(sc))
+
+
+def make_path(spec: PathSettings, R: ArrayLike) -> Path:
+    """The scenario's TCP path, tool orientation R all along (zts_fmu.motion.paths)."""
+    from zts_fmu.motion.paths import ArcPath, LinePath, PolylinePath
+
+    a, b, via = list(spec.start), list(spec.end), [list(p) for p in spec.via]
+    if spec.kind == "line":
+        return LinePath(a, b, R, R)
+    if spec.kind == "arc":
+        return ArcPath(a, via[0], b, R, R)
+    return PolylinePath([a, *via, b], spec.radius, R, R)
+
+
+def profile_kind(sc: Scenario) -> str:
+    """The zts_fmu.motion.profiles kind of the scenario's ``profile.kind``."""
+    return _profile(sc).profiles_kind
+
+
 def build_setup(sc: Scenario) -> Setup:
     """Robot, path, profiles, shaper and plant of a scenario (shared by its variants)."""
+    return setup_from(settings_of(sc))
+
+
+def setup_from(settings: Settings) -> Setup:
+    """The Setup of a scenario's resolved settings (``build_setup`` without the resolution)."""
     from cosim.experiment.metrics import rigid_bound
     from cosim.experiment.plants import make_plant
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model, rigid_inverse_dynamics
     from zts_fmu.motion.kinematics import Kinematics
     from zts_fmu.motion.profiles import JerkLimitedProfile, make_profile
 
-    h = sc["scenario.step"]
+    h = settings.run.step
     model = build_model()
     kin = Kinematics(model)
-    path = make_path(sc, R_TOOL_DOWN)
+    path = make_path(settings.path, R_TOOL_DOWN)
     p0, _ = path.pose(0.0)
     q_start = kin.ik(p0, R_TOOL_DOWN, np.array(Q0))
     L = path.length
-    v, a, j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
-    profile = make_profile(profile_kind(sc), L, v, a, j)
+    prof = settings.profile
+    v, a, j = prof.v_max, prof.a_max, prof.j_max
+    profile = make_profile(prof.profiles_kind, L, v, a, j)
     jerk = JerkLimitedProfile(L, v, a, j)
     mode_design = None
-    if sc["shaper.kind"] == "map":
-        mode_design = map_design_for(sc, path, kin, q_start)
+    if settings.shaper.kind == "map":
+        mode_design = map_design_for(settings.shaper, path, kin, q_start)
     return Setup(
-        scenario=sc,
-        h=h,
-        n_steps=sc.n_steps,
+        settings=settings,
         model=model,
         kinematics=kin,
         path=path,
         q_start=q_start,
         profile=profile,
         jerk_profile=jerk,
-        shaper=mode_design.robust if mode_design is not None else shaper_from_scenario(sc),
-        t_acc=sc["ztd.t_acc"],
+        shaper=mode_design.robust if mode_design is not None
+        else shaper_from_spec(settings.shaper),
         rigid_bound_s=rigid_bound(L, v, a),
-        plant=make_plant(sc, h, q_start, model),
-        limits=hard_limits(sc),
+        plant=make_plant(settings.plant, h, q_start, model),
         inverse_dynamics=rigid_inverse_dynamics(model),
         mode_design=mode_design,
+        cache=RunCache(),
     )
 
 
@@ -168,7 +232,7 @@ MAP_GRID = 2  # points per axis of the map identified in the run (the path's bou
 
 
 def map_design_for(
-    sc: Scenario, path: Path, kin: Kinematics, q_start: ArrayLike
+    spec: ShaperSpec, path: Path, kin: Kinematics, q_start: ArrayLike
 ) -> MapDesign:
     """``shaper.kind = "map"``: the designs from the scenario's mode map along the path.
 
@@ -177,15 +241,12 @@ def map_design_for(
     reference robot. A ScenarioError names a map that cannot be read or does not cover
     the path.
     """
-    import numpy as np
-
-    from cosim.experiment.scenario import ScenarioError
     from zts_fmu.modes.map_design import map_design
     from zts_fmu.modes.mode_map import ModeMap, ModeMapError
 
     try:
-        if sc["shaper.map"]:
-            mm = ModeMap.load(sc["shaper.map"])
+        if spec.map:
+            mm = ModeMap.load(spec.map)
         else:
             from cosim.experiment.mode_survey import simulate_map
 

@@ -22,12 +22,16 @@ import numpy as np
 from cosim.engine.ssp import SspError, validate_ssd, write_ssd
 
 if TYPE_CHECKING:
+    from cosim.experiment.resolved import Setup
     from cosim.experiment.scenario import Scenario
-    from cosim.experiment.setup import Setup
+    from cosim.experiment.settings import Settings
     from cosim.experiment.variants import ZtdVariant
     from zts_fmu.fmu.table import ModelSpec
 
 __all__ = ["export_ssp", "check_exportable", "joint_map_spec"]
+
+Connector = tuple[str, str, str, str | None]
+"""(variable name, causality, SSP type, unit or None) of a component's connector."""
 
 def _map_tables(setup: Setup, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """q(s_k) - q_start and dq/ds(s_k) at s_k = k / (n - 1), by the runner's path map + IK."""
@@ -94,23 +98,23 @@ def joint_map_spec(
     )
 
 
-def check_exportable(sc: Scenario) -> None:
+def check_exportable(settings: Settings) -> None:
     """SspError unless every piece of the scenario has an FMU form."""
-    if sc["can.enabled"]:
+    if settings.can is not None:
         raise SspError("can.enabled = true: the CAN drives are not FMUs, export without them")
-    if sc["plant.kind"] == "python":
+    if settings.plant.kind == "python":
         raise SspError(
             "plant.kind = 'python': the Pinocchio robot has no FMU form; export a scenario "
             "whose plant is 'fmu' or 'linear'"
         )
-    if sc["profile.kind"] not in ("quintic", "trapezoid"):
+    if settings.profile.kind not in ("quintic", "trapezoid"):
         raise SspError(
-            f"profile.kind = {sc['profile.kind']!r}: the shaper FMU plans quintic and "
+            f"profile.kind = {settings.profile.kind!r}: the shaper FMU plans quintic and "
             "trapezoid moves only"
         )
 
 
-def _zero_delay_t_acc(sc: Scenario, setup: Setup) -> float:
+def _zero_delay_t_acc(setup: Setup) -> float:
     """The t_acc the scenario's ztd variant runs with (a number, or "auto" resolved within the
     hard limits as ``zts run`` does). Any t_acc in [0, T) is exported: the shaper FMU shapes
     with the delay max(0, t_n - t_acc) where the headroom is not enough for zero delay
@@ -120,6 +124,112 @@ def _zero_delay_t_acc(sc: Scenario, setup: Setup) -> float:
     ztd = cast("ZtdVariant", variant("ztd"))
     ta = ztd.t_acc(setup, setup.shaper)
     return float(ta.t_acc)
+
+
+def _shaper_profile(setup: Setup) -> tuple[str, float]:
+    """The shaper FMU's built-in profile of the scenario's move: (name, ramp fraction)."""
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
+
+    prof = setup.profile
+    if isinstance(prof, QuinticProfile):
+        return "quintic", 0.25
+    if isinstance(prof, TrapezoidProfile):
+        return "trapezoid", prof.ramp_fraction
+    raise SspError(
+        f"profile.kind = {setup.settings.profile.kind!r}: the shaper FMU plans quintic and "
+        "trapezoid moves only"
+    )
+
+
+def _build_fmus(
+    setup: Setup, folder: Path, fmi_version: int, n_samples: int, t_acc: float
+) -> dict[str, Path]:
+    """The shaper, joint-map and plant FMUs of a set-up, built in ``folder``: name -> file."""
+    from modelica_like_models.plant_fmu import build_plant_fmu
+    from zts_fmu.fmu import build_fmu, build_shaper_fmu
+
+    h = setup.h
+    profile, ramp = _shaper_profile(setup)
+    shaper = build_shaper_fmu(
+        setup.shaper, fmi_version=fmi_version, out_dir=folder, step=h, t_acc=t_acc,
+        move_duration=setup.profile.duration, profile=profile, ramp_fraction=ramp,
+    )  # fmt: skip
+    q, dq = _map_tables(setup, n_samples)
+    jmap = build_fmu(joint_map_spec(q, dq, step=h), fmi_version=fmi_version, out_dir=folder)
+    plant = setup.settings.plant
+    if plant.kind == "fmu":
+        plant_src = Path(plant.fmu)
+    else:
+        from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
+
+        axes = table_one_plant(
+            freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * plant.frequency_scale),
+            zeta=tuple(np.asarray(TABLE_I_ZETA) * plant.damping_scale),
+        )
+        plant_src = Path(build_plant_fmu(fmi_version, folder, h, plant=axes)[0])
+    return {"shaper": Path(shaper.path), "map": Path(jmap.path), "plant": plant_src}
+
+
+def _components(files: dict[str, Path], fmi_version: int) -> tuple[list[dict[str, Any]], set[str]]:
+    """Each FMU as an SSD component with its connectors, and every unit they use."""
+    from fmpy import read_model_description
+
+    comps = []
+    units = {"s", "1", "1/s", "rad", "rad/s"}
+    for name, src in files.items():
+        md = read_model_description(str(src))
+        if md.fmiVersion != f"{fmi_version}.0":
+            raise SspError(f"{name} FMU {src} is FMI {md.fmiVersion}, the export FMI "
+                           f"{fmi_version}.0")  # fmt: skip
+        cons: list[Connector] = []
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output", "parameter"):
+                continue
+            typ = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
+            if typ not in ("Real", "Integer", "Boolean", "String"):
+                continue
+            unit = v.unit or None
+            if unit:
+                units.add(unit)
+            cons.append((v.name, v.causality, typ, unit))
+        comps.append({"name": name, "source": f"resources/{name}.fmu", "connectors": cons})
+    return comps, units
+
+
+def _connect(
+    comps: list[dict[str, Any]], nq: int, plant_src: Path
+) -> list[tuple[str, str, str, str]]:
+    """shaper.s, s_dot -> map -> plant.j<i>_q_ref, j<i>_v_ff; each component keeps only the
+    connectors that are outputs, connected or bound (an input connector without a
+    connection leaves importers such as fmpy guessing)."""
+    conns = [("shaper", "s", "map", "s"), ("shaper", "s_dot", "map", "s_dot")]
+    plant_inputs = {c[0] for c in comps[2]["connectors"] if c[1] == "input"}
+    for j in range(1, nq + 1):
+        for port in ("q_ref", "v_ff"):
+            if f"j{j}_{port}" in plant_inputs:
+                conns.append(("map", f"j{j}_{port}", "plant", f"j{j}_{port}"))
+    if not any(c[3].endswith("q_ref") for c in conns):
+        raise SspError(f"plant FMU {plant_src} has no j<i>_q_ref inputs")
+    ends = {(c[2], c[3]) for c in conns}
+    for comp in comps:
+        bound = {p[0] for p in comp.get("parameters", [])}
+        comp["connectors"] = [
+            c for c in comp["connectors"]
+            if c[1] == "output" or (comp["name"], c[0]) in ends or c[0] in bound
+        ]  # fmt: skip
+    return conns
+
+
+def _write_archive(out: Path, xml: bytes, files: dict[str, Path]) -> None:
+    """The .ssp zip: SystemStructure.ssd and the FMUs as resources (written aside, then
+    moved into place)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    part = out.with_name(out.name + ".part")
+    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", xml)
+        for name, src in files.items():
+            zf.write(src, f"resources/{name}.fmu")
+    part.replace(out)
 
 
 def export_ssp(scenario: Scenario, out: str | os.PathLike[str], *, fmi_version: int = 2,
@@ -138,115 +248,46 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike[str], *, fmi_version: 
     dict: "ssp", "components" (name -> FMU file in the archive), "connections" (count),
     "step", "stop_time", "t_acc", "q_start"
     """
-    from cosim.experiment.setup import build_setup
-    from modelica_like_models.plant_fmu import build_plant_fmu
-    from zts_fmu.fmu import build_fmu, build_shaper_fmu
-    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
+    from cosim.experiment.setup import settings_of, setup_from
 
-    sc = scenario
     if n_samples < 3:
         raise SspError(f"n_samples = {n_samples}: the joint map needs at least 3")
-    check_exportable(sc)
-    kind = sc["plant.kind"]
-    setup = build_setup(sc)
-    prof = setup.profile
-    if isinstance(prof, QuinticProfile):
-        profile, ramp = "quintic", 0.25
-    elif isinstance(prof, TrapezoidProfile):
-        profile, ramp = "trapezoid", prof.ramp_fraction
-    else:
-        raise SspError(
-            f"profile.kind = {sc['profile.kind']!r}: the shaper FMU plans quintic and "
-            "trapezoid moves only"
-        )
+    settings = settings_of(scenario)
+    check_exportable(settings)
+    setup = setup_from(settings)
+    _shaper_profile(setup)  # a profile without an FMU form fails before any build
     h = setup.h
-    t_acc = _zero_delay_t_acc(sc, setup)
+    t_acc = _zero_delay_t_acc(setup)
     with tempfile.TemporaryDirectory(prefix="zts-ssp-export-") as tmp_name:
         tmp = Path(tmp_name)
         res = tmp / "resources"
         res.mkdir()
-        shaper = build_shaper_fmu(
-            setup.shaper, fmi_version=fmi_version, out_dir=tmp / "b", step=h, t_acc=t_acc,
-            move_duration=prof.duration, profile=profile, ramp_fraction=ramp,
-        )  # fmt: skip
-        q, dq = _map_tables(setup, n_samples)
-        jmap = build_fmu(joint_map_spec(q, dq, step=h), fmi_version=fmi_version,
-                         out_dir=tmp / "b")  # fmt: skip
-        if kind == "fmu":
-            plant_src = Path(sc["plant.fmu"])
-        else:
-            from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
-
-            plant = table_one_plant(
-                freq_hz=tuple(np.asarray(TABLE_I_FREQ_HZ) * sc["plant.frequency_scale"]),
-                zeta=tuple(np.asarray(TABLE_I_ZETA) * sc["plant.damping_scale"]),
-            )
-            plant_src = Path(build_plant_fmu(fmi_version, tmp / "b", h, plant=plant)[0])
-        files = {"shaper": shaper.path, "map": jmap.path, "plant": plant_src}
-        comps = []
-        units = {"s", "1", "1/s", "rad", "rad/s"}
-        from fmpy import read_model_description
-
-        for name, src in files.items():
-            md = read_model_description(str(src))
-            if md.fmiVersion != f"{fmi_version}.0":
-                raise SspError(f"{name} FMU {src} is FMI {md.fmiVersion}, the export FMI "
-                               f"{fmi_version}.0")  # fmt: skip
-            cons = []
-            for v in md.modelVariables:
-                if v.causality not in ("input", "output", "parameter"):
-                    continue
-                typ = {"Float64": "Real", "Int32": "Integer"}.get(v.type, v.type)
-                if typ not in ("Real", "Integer", "Boolean", "String"):
-                    continue
-                unit = v.unit or None
-                if unit:
-                    units.add(unit)
-                cons.append((v.name, v.causality, typ, unit))
-            comps.append({"name": name, "source": f"resources/{name}.fmu", "connectors": cons})
-            shutil.copy(src, res / f"{name}.fmu")
-        nq = setup.kinematics.nq
+        built = _build_fmus(setup, tmp / "b", fmi_version, n_samples, t_acc)
+        comps, units = _components(built, fmi_version)
+        files = {}
+        for name, src in built.items():
+            files[name] = res / f"{name}.fmu"
+            shutil.copy(src, files[name])
         comps[0]["parameters"] = [
-            ("t_acc", "Real", t_acc, "s"), ("move_duration", "Real", prof.duration, "s"),
+            ("t_acc", "Real", t_acc, "s"), ("move_duration", "Real", setup.profile.duration, "s"),
             ("step_size", "Real", h, "s"),
         ]  # fmt: skip
         comps[1]["parameters"] = [("step_size", "Real", h, "s")]
-        conns = [("shaper", "s", "map", "s"), ("shaper", "s_dot", "map", "s_dot")]
-        plant_inputs = {c[0] for c in comps[2]["connectors"] if c[1] == "input"}
-        for j in range(1, nq + 1):
-            for port in ("q_ref", "v_ff"):
-                if f"j{j}_{port}" in plant_inputs:
-                    conns.append(("map", f"j{j}_{port}", "plant", f"j{j}_{port}"))
-        if not any(c[3].endswith("q_ref") for c in conns):
-            raise SspError(f"plant FMU {plant_src} has no j<i>_q_ref inputs")
-        # connectors: every output, the inputs connected and the parameters bound (an
-        # input connector without a connection leaves importers such as fmpy guessing)
-        ends = {(c[2], c[3]) for c in conns}
-        for comp in comps:
-            bound = {p[0] for p in comp.get("parameters", [])}
-            comp["connectors"] = [
-                c for c in comp["connectors"]
-                if c[1] == "output" or (comp["name"], c[0]) in ends or c[0] in bound
-            ]  # fmt: skip
+        conns = _connect(comps, setup.kinematics.nq, built["plant"])
+        stop = setup.settings.run.duration
         xml = write_ssd({
-            "name": "zts_scenario", "stop_time": sc["scenario.duration"], "step": h,
+            "name": "zts_scenario", "stop_time": stop, "step": h,
             "units": sorted(units), "components": comps, "connections": conns,
         })  # fmt: skip
         validate_ssd(xml)
         out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        part = out.with_name(out.name + ".part")
-        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr("SystemStructure.ssd", xml)
-            for name in files:
-                zf.write(res / f"{name}.fmu", f"resources/{name}.fmu")
-        part.replace(out)
+        _write_archive(out, xml, files)
     return {
         "ssp": str(out),
         "components": {c["name"]: c["source"] for c in comps},
         "connections": len(conns),
         "step": h,
-        "stop_time": sc["scenario.duration"],
+        "stop_time": stop,
         "t_acc": t_acc,
         "q_start": [float(x) for x in setup.q_start],
     }

@@ -27,7 +27,8 @@ if TYPE_CHECKING:
     import numpy as np
 
     from cosim.engine.master import Master
-    from cosim.experiment.setup import Setup
+    from cosim.experiment.resolved import Setup
+    from zts_fmu.blocks.path_shaping import Variant as Fig1Command
     from zts_fmu.modes.map_design import MapDesign
     from zts_fmu.motion.limits import JointMap
     from zts_fmu.motion.paths import Path
@@ -47,7 +48,6 @@ __all__ = [
     "fig1_variants",
     "shape_variants",
     "program_variants",
-    "T_ACC_MARGIN_S",
     "ztd_t_acc",
 ]
 
@@ -56,17 +56,12 @@ class VariantError(ZtsError, RuntimeError):
     """A variant could not be built or its co-simulation failed (names variant and block)."""
 
 
-T_ACC_MARGIN_S = 0.02
-"""t_acc of a shaper designed at run time: its duration t_n plus this margin [s]."""
-
-
 def ztd_t_acc(setup: Setup | SimpleNamespace, shaper: Shaper | SimpleNamespace) -> float:
-    """t_acc for a shaper designed at run time: the scenario's, or t_n + 20 ms if larger.
+    """t_acc for a shaper designed at run time: the scenario's, or t_n + 20 ms if larger
+    (zts_fmu.blocks.t_acc.t_acc_for_shaper; the scenario's ztd.t_acc is a number here)."""
+    from zts_fmu.blocks.t_acc import t_acc_for_shaper
 
-    A shaper designed for a low mode can outlast the scenario's t_acc; paper eq. 11 needs
-    t_n < t_acc, and t_acc = t_n + margin keeps the move ending before the unshaped one.
-    """
-    return max(cast(float, setup.t_acc), shaper.duration + T_ACC_MARGIN_S)  # a number here
+    return t_acc_for_shaper(cast(float, setup.t_acc), shaper.duration)
 
 
 @dataclass(frozen=True)
@@ -125,12 +120,10 @@ class Variant:
 
     def move_profile(self, setup: Setup, length: float) -> Profile:
         """The planned profile of a program move of ``length`` [m] (the scenario's limits)."""
-        from cosim.experiment.setup import profile_kind
         from zts_fmu.motion.profiles import make_profile
 
-        sc = setup.scenario
-        v, a, j = sc["profile.v_max"], sc["profile.a_max"], sc["profile.j_max"]
-        return make_profile(profile_kind(sc), length, v, a, j)
+        p = setup.settings.profile
+        return make_profile(p.profiles_kind, length, p.v_max, p.a_max, p.j_max)
 
     def move_command(
         self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
@@ -164,9 +157,8 @@ class ProfileVariant(Variant):
             return super().move_profile(setup, length)
         from zts_fmu.motion.profiles import JerkLimitedProfile
 
-        sc = setup.scenario
-        return JerkLimitedProfile(length, sc["profile.v_max"], sc["profile.a_max"],
-                                  sc["profile.j_max"])  # fmt: skip
+        p = setup.settings.profile
+        return JerkLimitedProfile(length, p.v_max, p.a_max, p.j_max)
 
     def add_source(
         self, setup: Setup, m: Master, design: RunDesign = None, scheme: str = "gauss-seidel"
@@ -229,7 +221,7 @@ class TAcc:
     """The t_acc a zero-time-delay variant runs with, and what it costs.
 
     t_acc [s]; delay [s] = max(0, t_n - t_acc), the shaped move's end after the unshaped
-    one's; auto: found by zts_fmu.motion.limits.largest_t_acc on the shaped command (else fixed);
+    one's; auto: found by zts_fmu.blocks.t_acc.largest_t_acc on the shaped command (else fixed);
     message: the search's one line (or "fixed").
     """
 
@@ -242,14 +234,14 @@ class TAcc:
         return {"t_acc_s": self.t_acc, "delay_s": self.delay, "t_acc_auto": self.auto}
 
 
-def joint_map_of(setup: Setup | SimpleNamespace, path: Path) -> JointMap:
+def joint_map_of(setup: Setup, path: Path) -> JointMap:
     """q(S) of a path by IK on a grid (zts_fmu.motion.limits.path_joint_map), once a path."""
-    key = ("joint_map", id(path))
-    if key not in setup.cache:
+    maps = setup.cache.joint_maps
+    if id(path) not in maps:
         from zts_fmu.motion.limits import path_joint_map
 
-        setup.cache[key] = (path, path_joint_map(path, setup.kinematics, setup.q_start))
-    return setup.cache[key][1]
+        maps[id(path)] = (path, path_joint_map(path, setup.kinematics, setup.q_start))
+    return maps[id(path)][1]
 
 
 def t_acc_for(
@@ -262,18 +254,19 @@ def t_acc_for(
     """t_acc of ``shaper`` on a move (default: the scenario's line).
 
     ``fixed`` (a number) or the scenario's ``ztd.t_acc`` when it is a number; with "auto"
-    the largest t_acc in [0, T) whose *shaped* command keeps every hard limit
-    (zts_fmu.motion.limits.largest_t_acc: path speed and acceleration, joint speed and
-    acceleration, rigid-body torque).
+    the one search (zts_fmu.blocks.t_acc.largest_t_acc): the largest t_acc in [0, T) whose
+    *shaped* command keeps every hard limit (path speed and acceleration, joint speed and
+    acceleration, rigid-body torque), checked above t_n on the streaming command too,
+    which the clock-driven block runs there. Searched once per shaper, path and move.
     """
-    value = setup.scenario["ztd.t_acc"] if fixed is None else fixed
+    value = setup.t_acc if fixed is None else fixed
     t_n = shaper.duration
     if value != "auto":
         return TAcc(float(value), max(0.0, t_n - float(value)), False, "fixed")
     profile = setup.profile if profile is None else profile
     path = setup.path if path is None else path
-    key = ("t_acc", id(shaper), id(path), float(profile.duration))
-    if key not in setup.cache:
+    key = (id(shaper), id(path), float(profile.duration))
+    if key not in setup.cache.t_acc:
         from zts_fmu.blocks.t_acc import largest_t_acc
 
         choice = largest_t_acc(
@@ -283,56 +276,12 @@ def t_acc_for(
             setup.limits,
             joint_map=joint_map_of(setup, path),
             inverse_dynamics=setup.inverse_dynamics,
+            streaming=True,
         )
-        t_acc, message = choice.t_acc, choice.message
-        if t_acc > t_n:
-            t_acc, message = _streaming_t_acc(setup, shaper, profile, path, t_acc, message)
-        ta = TAcc(t_acc, max(0.0, t_n - t_acc), True, message)
         # the shaper and path are kept with the result: their ids stay theirs
-        setup.cache[key] = (shaper, path, ta)
-    return setup.cache[key][2]
-
-
-STREAMING_TOL_S = 1e-4  # bisection tolerance of the streaming check [s]
-
-
-def _streaming_t_acc(setup: Setup, shaper: Shaper, profile: Profile, path: Path, t_acc, message):
-    """The largest t_acc <= the search's whose *streaming* command keeps the limits.
-
-    Above t_n the run uses the clock-driven block, whose command is the streaming rule
-    (cubic Hermite between planner samples, zts_fmu.blocks.ztd "streaming"): near the profile's
-    acceleration steps it can overshoot the exact rule the search checked by a fraction of
-    a percent. Checked at the run's step on that command; if it breaks a limit, t_acc is
-    bisected down to STREAMING_TOL_S, no lower than t_n (where the exact rule, checked by
-    the search, is run instead).
-    """
-    from zts_fmu.blocks.ztd import ztd_shape
-    from zts_fmu.motion.limits import path_command_report
-
-    jm = joint_map_of(setup, path)
-    t_n = shaper.duration
-
-    def ok(ta):
-        r = ztd_shape(profile, shaper, ta, setup.h, "streaming")
-        rep = path_command_report(
-            setup.limits, r.s, r.sd, r.sdd, path.length, joint_map=jm,
-            inverse_dynamics=setup.inverse_dynamics,
-        )  # fmt: skip
-        return rep.limits_ok
-
-    if ok(t_acc):
-        return t_acc, message
-    lo, hi = t_n, t_acc
-    while hi - lo > STREAMING_TOL_S:
-        mid = 0.5 * (lo + hi)
-        if mid > t_n and ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo, (
-        f"{message}; lowered to t_acc = {lo:.4f} s where the clock-driven block's streaming "
-        "command holds them too"
-    )
+        setup.cache.t_acc[key] = (shaper, path, choice)
+    choice = setup.cache.t_acc[key][2]
+    return TAcc(choice.t_acc, choice.delay, True, choice.message)
 
 
 class ZtdVariant(Variant):
@@ -379,8 +328,7 @@ class ZtdVariant(Variant):
     ) -> TAcc:
         fixed = self.fixed_t_acc
         if fixed is None and self.source not in ("scenario", "paper"):
-            value = setup.scenario["ztd.t_acc"]
-            if value != "auto":
+            if setup.t_acc != "auto":
                 # a fixed scenario t_acc holds for the scenario's shaper; a shaper designed
                 # at run time gets one that follows it
                 fixed = ztd_t_acc(setup, shaper)
@@ -455,8 +403,8 @@ class ModeShapedVariant(ZtdVariant):
         self.fig1 = self.offline = False
 
     def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper:
-        key = ("mode_shaper", self.name)
-        if key not in setup.cache:
+        made = setup.cache.mode_shapers
+        if self.name not in made:
             from zts_fmu.shaping.design import design as make
 
             f, z = design
@@ -465,8 +413,8 @@ class ModeShapedVariant(ZtdVariant):
                 d = make("si", band=band, zeta=z, vtol=SI_MODE_VTOL, impulses=3)
             else:
                 d = make(self.kind, freq=f, zeta=z)
-            setup.cache[key] = d.shaper
-        return setup.cache[key]
+            made[self.name] = d.shaper
+        return made[self.name]
 
 
 class SettleVariant(ZtdVariant):
@@ -509,9 +457,8 @@ class JerkTunedVariant(ProfileVariant):
         from zts_fmu.motion.profiles import JerkLimitedProfile
 
         f, _z = design
-        sc = setup.scenario
-        a = sc["profile.a_max"]
-        return JerkLimitedProfile(setup.path.length, sc["profile.v_max"], a, a * f)
+        p = setup.settings.profile
+        return JerkLimitedProfile(setup.path.length, p.v_max, p.a_max, p.a_max * f)
 
     def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return {"j_max": self.tuned(setup, design).jmax}
@@ -611,15 +558,14 @@ class MapVariant(ZtdVariant):
     ) -> TAcc:
         d = self._design(setup)
         if setup.t_acc != "auto":
-            return TAcc(max(float(setup.t_acc), self._t_max(d) + T_ACC_MARGIN_S), 0.0, False,
+            from zts_fmu.blocks.t_acc import t_acc_for_shaper
+
+            return TAcc(t_acc_for_shaper(float(setup.t_acc), self._t_max(d)), 0.0, False,
                         "fixed")  # fmt: skip
         if not self.scheduled:
             return t_acc_for(setup, self.shaper(setup) if shaper is None else shaper,
                              profile, path)  # fmt: skip
-        key = ("t_acc_scheduled", id(d))
-        if key not in setup.cache:
-            setup.cache[key] = (d, scheduled_t_acc(setup, d, setup.profile, setup.path))
-        return setup.cache[key][1]
+        return scheduled_t_acc(setup, d)
 
     def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return self.t_acc(setup).metrics()
@@ -639,64 +585,58 @@ class MapVariant(ZtdVariant):
         return self._path_command(setup, m)
 
 
-SCHEDULED_STRETCH = 0.2  # a scheduled command may be stretched down to t_acc = -0.2 T
+def scheduled_t_acc(setup: Setup, d: MapDesign) -> TAcc:
+    """The largest t_acc whose pose-scheduled command along the scenario's line keeps every
+    hard limit (zts_fmu.blocks.scheduling.largest_scheduled_t_acc: the one search on the
+    scheduled command, stretched below t_acc = 0 where it must be); searched once a design.
 
-
-def scheduled_t_acc(
-    setup: Setup | SimpleNamespace, d: MapDesign, profile: Profile, path: Path
-) -> TAcc:
-    """The largest t_acc whose pose-scheduled command keeps every hard limit.
-
-    zts_fmu.motion.limits.largest_t_acc on the scheduled command itself
-    (zts_fmu.blocks.scheduling.scheduled_shape, allow_delay), t_n = t_N max r; where even t_acc = 0
-    breaks a limit (the time-varying impulse times can raise a peak) the move is stretched,
-    down to t_acc = -SCHEDULED_STRETCH T. The delay is max(0, t_N max r - t_acc).
+    Raises
+    ------
+    VariantError
+        Not even the most stretched command keeps the limits (the search's message).
     """
-    from zts_fmu.blocks.scheduling import scheduled_shape
-    from zts_fmu.blocks.t_acc import largest_t_acc
+    cached = setup.cache.scheduled_t_acc
+    if id(d) not in cached:
+        from zts_fmu.blocks.scheduling import largest_scheduled_t_acc
 
-    def command(t_acc, h):
-        return scheduled_shape(profile, d.scheduled, d.schedule, t_acc, h, allow_delay=True)
-
-    t_max = d.scheduled.duration * max(d.schedule.ratio)
-    choice = largest_t_acc(
-        profile,
-        d.scheduled,
-        setup.h,
-        setup.limits,
-        joint_map=joint_map_of(setup, path),
-        inverse_dynamics=setup.inverse_dynamics,
-        command=command,
-        t_n=t_max,
-        t_acc_min=-SCHEDULED_STRETCH * float(profile.duration),
-    )
+        choice = largest_scheduled_t_acc(
+            setup.profile, d.scheduled, d.schedule, setup.h, setup.limits,
+            joint_map=joint_map_of(setup, setup.path), inverse_dynamics=setup.inverse_dynamics,
+        )  # fmt: skip
+        cached[id(d)] = (d, choice)
+    choice = cached[id(d)][1]
     if not choice.limits_ok:
         raise VariantError(f"ztd_scheduled: {choice.message}")
-    return TAcc(choice.t_acc, max(0.0, t_max - choice.t_acc), True, choice.message)
+    return TAcc(choice.t_acc, choice.delay, True, choice.message)
 
 
-def baselines(setup: Setup) -> dict:
-    """Joint and Cartesian shaping of paper Fig. 1 (zts_fmu.motion.paths), computed once a set-up.
+def baselines(setup: Setup) -> dict[str, Fig1Command]:
+    """Joint and Cartesian shaping of paper Fig. 1 (zts_fmu.blocks.path_shaping), computed once
+    a set-up and shaper.
 
     The other commands of Fig. 1 run in the loop, so their offline IK is skipped.
     """
-    if not setup.baselines:
+    cached = setup.cache.baselines
+    if id(setup.shaper) not in cached:
         from zts_fmu.blocks.path_shaping import compare_variants
+        from zts_fmu.blocks.t_acc import t_acc_for_shaper
 
-        setup.baselines = compare_variants(
+        # the baselines are not compressed: t_acc only has to be valid here
+        t_acc = setup.t_acc
+        if t_acc == "auto":
+            t_acc = t_acc_for_shaper(0.0, setup.shaper.duration)
+        made = compare_variants(
             setup.path,
             setup.profile,
             setup.shaper,
-            # the baselines are not compressed: t_acc only has to be valid here
-            cast(float, setup.t_acc)
-            if setup.t_acc != "auto"
-            else setup.shaper.duration + T_ACC_MARGIN_S,
+            cast(float, t_acc),
             setup.h,
             setup.kinematics,
             setup.q_start,
             variants=tuple(v.name for v in VARIANTS.values() if v.uses_baseline),
         )
-    return setup.baselines
+        cached[id(setup.shaper)] = (setup.shaper, made)
+    return cached[id(setup.shaper)][1]
 
 
 VARIANTS: dict[str, Variant] = {

@@ -16,7 +16,7 @@ from cosim.experiment.variants import RunDesign, VariantError, variant
 
 if TYPE_CHECKING:
     from cosim.engine.master import Master
-    from cosim.experiment.setup import Setup
+    from cosim.experiment.resolved import Setup
     from hil_mock.block import CanServoBlock
     from zts_fmu.motion.kinematics import Kinematics
     from zts_fmu.motion.limits import LimitReport
@@ -270,24 +270,22 @@ def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
     """CAN drives (if on), the plant and the tracker after a joint command; (q_link, qd_link)."""
     from cosim.experiment.adapters import TcpTracker
 
-    sc = setup.scenario
+    can = setup.settings.can
     q_ref, v_ff, a_ff = cmd.q_ref, cmd.v_ff, cmd.a_ff
-    if sc["can.enabled"]:
+    if can is not None:
         # CiA 402 drives on a virtual CAN bus between the controller and the plant: the
         # position setpoint goes over the bus (CSP, 0x607A), with velocity (0x60B1) and
         # acceleration (0x2001) feedforward, so on a clean bus the plant gets the controller's
         # setpoints apart from the encoder quantisation
         from hil_mock.block import CanServoBlock
-        from hil_mock.config import CanConfig
 
-        config = CanConfig.from_mapping(sc.section("can"))
         m.add(
             CanServoBlock(
                 "can",
                 axes=setup.kinematics.nq,
                 h=setup.h,
                 q0=setup.q_start,
-                **config.block_options(),
+                **can.block_options(),
             )
         )
         m.connect(q_ref, "can.q_ref")
@@ -295,10 +293,11 @@ def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
         m.connect(a_ff, "can.a_ff")
         q_ref, v_ff, a_ff = "can.q_ref", "can.v_ff", "can.a_ff"
     wired = setup.plant.wire(m, q_ref, v_ff, a_ff)
-    if sc["can.enabled"]:
+    if can is not None:
         m.connect(wired.q_link, "can.q_actual")  # the drives' encoders
         m.connect(wired.qd_link, "can.qd_actual")
-    m.add(TcpTracker(setup.kinematics, sc["tracker.noise_mm"], sc["tracker.seed"], name="tracker"))
+    tracker = setup.settings.tracker
+    m.add(TcpTracker(setup.kinematics, tracker.noise_mm, tracker.seed, name="tracker"))
     m.connect(wired.q_link, "tracker.q_link")
     return wired.q_link, wired.qd_link
 
@@ -473,10 +472,9 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
             f"program variant {name!r}: programs run "
             + ", ".join(n for n, x in _variants().items() if x.program)
         )
-    sc = setup.scenario
     h = setup.h
-    pts = sc["program.points"]
-    dwell = sc["program.dwell"] or [0.0] * (len(pts) - 1)
+    pts = setup.settings.program.points
+    dwell = setup.settings.program.dwells
     paths, commands = [], []
     for i in range(len(pts) - 1):
         path = LinePath(pts[i], pts[i + 1], R_TOOL_DOWN, R_TOOL_DOWN)

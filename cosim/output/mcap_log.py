@@ -648,16 +648,18 @@ def write_run_log(
     -------
     dict with "rate_hz" (the rate logged), "every" (steps per sample), "start_ns"
     """
+    from cosim.experiment.setup import settings_of
     from modelica_like_models.robot import JOINT_NAMES, urdf_text
 
-    h = float(sc["scenario.step"])
-    every, rate_hz = log_decimation(sc["log.rate_hz"], h)
+    settings = settings_of(sc)  # the scenario itself is logged as data below
+    h = float(settings.run.step)
+    every, rate_hz = log_decimation(settings.log.rate_hz, h)
     start = time.time_ns() if start_ns is None else int(start_ns)
     info = {
         "log_rate_hz": repr(rate_hz),
         "log_every_n_steps": str(every),
         "step_s": repr(h),
-        "log_rate_requested": str(sc["log.rate_hz"]),
+        "log_rate_requested": str(settings.log.rate_hz),
     }
     urdf = display_urdf(urdf_text())
     sel = slice(None, None, every)

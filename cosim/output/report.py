@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from cosim.experiment.resolved import Setup
     from cosim.experiment.scenario import Scenario
-    from cosim.experiment.setup import Setup
 
 __all__ = ["summary_of", "JSON_METRICS", "format_table", "fastest_within_limits"]
 
@@ -60,13 +60,15 @@ def summary_of(
     from cosim.experiment.metrics import FINE_TOL_M, SETTLE_TOL_M, rigid_band
 
     lim, L = setup.limits, setup.path.length
+    v_max, a_max = lim.path_speed, lim.path_acc
+    assert v_max is not None and a_max is not None  # a scenario's hard limits set both
     variants = {n: runs[n].metrics for n in names}
     return {
         "variants": variants,
         "rigid_bound_s": setup.rigid_bound_s,
         # the floor of each settle: the rigid robot at the hard path limits into the band
-        "rigid_band_s": rigid_band(L, lim.path_speed, lim.path_acc, SETTLE_TOL_M),
-        "rigid_band_01mm_s": rigid_band(L, lim.path_speed, lim.path_acc, FINE_TOL_M),
+        "rigid_band_s": rigid_band(L, v_max, a_max, SETTLE_TOL_M),
+        "rigid_band_01mm_s": rigid_band(L, v_max, a_max, FINE_TOL_M),
         "fastest": {
             key: fastest_within_limits(variants, key)
             for key in ("settle_s", "settle_true_s", "settle_01mm_true_s")
@@ -80,7 +82,7 @@ def summary_of(
         else {k: v for k, v in setup.identified.items() if k != "shaper_obj"},
         "designs": {
             k: {kk: vv for kk, vv in d.items() if kk not in ("obj", "shaper_obj")}
-            for k, d in setup.designs.items()
+            for k, d in setup.cache.designs.items()
         },
         "orders": {n: runs[n].order for n in names},
         "unshaped_T_s": setup.profile.duration,
@@ -91,13 +93,13 @@ def summary_of(
         },
         "program": {
             n: {k: v for k, v in r.items() if k in PROGRAM_KEYS}
-            for n, r in sorted(programs.items(), key=lambda kv: _order(sc, kv[0]))
+            for n, r in sorted(programs.items(), key=lambda kv: _order(setup, kv[0]))
         },
     }
 
 
-def _order(sc, name: str) -> int:
-    names = sc["program.variants"]
+def _order(setup: Setup, name: str) -> int:
+    names = setup.settings.program.variants
     return names.index(name) if name in names else len(names)
 
 
@@ -108,14 +110,14 @@ def _fmt(x, spec: str) -> str:
 
 def format_table(summary: dict) -> list[str]:
     """The printed table of ``zts run``: one line per variant, then designs and programs."""
-    sc = summary["scenario"]
-    lines = [f"{sc['scenario']['name']}: rigid-robot bound {summary['rigid_bound_s']:.3f} s"]
+    given = summary["scenario"]  # the summary's copy of the scenario's values
+    lines = [f"{given['scenario']['name']}: rigid-robot bound {summary['rigid_bound_s']:.3f} s"]
     hard = (summary.get("limits") or {}).get("hard")
     if hard:
         lines.append(
             f"hard limits: path {hard['path_speed']:g} m/s, {hard['path_acc']:g} m/s^2; "
             "joint speed, acceleration and rigid-body torque of the robot file"
-            + ("" if sc["limits"]["joint_speed"] == "robot" else " (overridden)")
+            + ("" if given["limits"]["joint_speed"] == "robot" else " (overridden)")
         )
     # overshoot (measured TCP) split on the true TCP into past the target and rebound
     cols = ("move end", "settle", "true", "0.1 true", "overshoot", "z", "y", "past",

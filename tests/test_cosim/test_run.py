@@ -135,13 +135,12 @@ def test_fastest_within_limits_skips_overruns_and_unsettled():
 
 
 def test_settle_design_band_is_a_noise_margin_inside_1_mm():
-    from types import SimpleNamespace
-
     from cosim.experiment.designs import SETTLE_NOISE_SIGMAS, settle_design_band
+    from cosim.experiment.settings import TrackerSettings
     from zts_fmu.errors import ZtsError
 
     def band(noise_mm):
-        return settle_design_band(SimpleNamespace(scenario={"tracker.noise_mm": noise_mm}))
+        return settle_design_band(TrackerSettings(noise_mm=noise_mm, seed=1))
 
     assert band(0.0) == 1e-3  # a noise-free tracker: the band itself
     assert band(0.02) == pytest.approx(1e-3 - SETTLE_NOISE_SIGMAS * 0.02e-3, abs=1e-18)
@@ -644,7 +643,7 @@ def test_settle_optimal_fine_is_what_its_polish_co_simulated():
     runs = {"unshaped": run_variant(setup, "unshaped")}
     shaper = design_for(setup, "settle_optimal_fine", runs)
     run = run_variant(setup, "settle_optimal_fine", shaper)
-    d = setup.designs["settle_fine"]
+    d = setup.cache.designs["settle_fine"]
     assert d["band_m"] == 1e-4 and run.metrics["limits_ok"]
     assert run.metrics["t_acc_s"] == 0.0
     assert run.metrics["settle_01mm_true_s"] == pytest.approx(d["simulated_settle_s"], abs=1e-3)
@@ -700,7 +699,7 @@ def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
     # every hard limit (the edge of the feasible interval: 2 ms more breaks one), the delay
     # max(0, t_n - t_acc) reported; a fixed t_acc: max(it, the largest t_n + 20 ms)
     from cosim.experiment.setup import build_setup
-    from cosim.experiment.variants import T_ACC_MARGIN_S
+    from zts_fmu.blocks.t_acc import T_ACC_MARGIN_S
     from cosim.experiment.variants import VARIANTS as REGISTRY
 
     for extra in ("", "[limits]\npath_speed = 1.25\npath_acc = 3.1\n"):
