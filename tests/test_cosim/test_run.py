@@ -699,8 +699,8 @@ def test_map_variants_take_t_acc_from_the_limits_search(tmp_path):
     # every hard limit (the edge of the feasible interval: 2 ms more breaks one), the delay
     # max(0, t_n - t_acc) reported; a fixed t_acc: max(it, the largest t_n + 20 ms)
     from cosim.experiment.setup import build_setup
-    from zts_fmu.blocks.t_acc import T_ACC_MARGIN_S
     from cosim.experiment.variants import VARIANTS as REGISTRY
+    from zts_fmu.blocks.t_acc import T_ACC_MARGIN_S
 
     for extra in ("", "[limits]\npath_speed = 1.25\npath_acc = 3.1\n"):
         setup = build_setup(_synthetic_map_scenario(tmp_path, extra))

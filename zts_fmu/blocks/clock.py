@@ -27,8 +27,7 @@ from zts_fmu.blocks.common import (
     scalar_ports,
 )
 from zts_fmu.blocks.contract import Port, StepStatus
-from zts_fmu.blocks.ztd import ZtdError, check_planner_latency, impulse_grid, streaming_weights
-from zts_fmu.checks import finite_positive
+from zts_fmu.blocks.ztd import ZtdError, impulse_grid, streaming_weights
 from zts_fmu.shaping.shaper import Shaper
 
 if TYPE_CHECKING:
@@ -110,7 +109,6 @@ class ClockShaper(ZtdBlockBase):
         planner_latency: int = 0,
         name: str = "ztd_shaper",
     ) -> None:
-        latency = check_planner_latency(planner_latency)
         if isinstance(t_acc, str) and t_acc == "auto":
             # the search needs the planned profile, which this form only sees sample by sample
             raise ZtdError(
@@ -129,9 +127,8 @@ class ClockShaper(ZtdBlockBase):
         }
         super().__init__(
             shaper, h, t_acc, name=name, inputs=inputs, outputs=outputs,
-            feedthrough=feedthrough,
+            feedthrough=feedthrough, planner_latency=planner_latency,
         )  # fmt: skip
-        self.planner_latency = latency
         self.path = None
         self.kinematics = None
         self.profile = None
@@ -161,7 +158,7 @@ class ClockShaper(ZtdBlockBase):
         ZtdError
             A non-finite or non-positive T, or t_acc outside [0, T).
         """
-        T = finite_positive(duration, "move duration T", ZtdError, "s")
+        T = self._checked_duration(duration)
         t_acc = self._resolve_t_acc(T, T)
         if self._loaded and self.n > 0 and not self.done:
             # a drive does not jump back to the start of a path mid-move (as the FMU's start)

@@ -1,4 +1,4 @@
-"""Pieces the zero-time-delay shaper blocks share: validation, ports, t_acc, the move's clock.
+"""Pieces the zero-time-delay shaper blocks share: parameters, ports, t_acc, the move's clock.
 
 The segment form (``zts_fmu.blocks.segment``), the clock form (``zts_fmu.blocks.clock``) and
 the pose-scheduled form build on ``ZtdBlockBase``; ``zts_fmu.blocks.block.ZeroDelayShaper`` picks
@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-
-import numpy as np
+from typing import cast
 
 from zts_fmu.blocks.contract import Block, Port, StepStatus
-from zts_fmu.blocks.ztd import ZtdError, check_step, check_t_acc, done_step, time_scale
-from zts_fmu.errors import ShaperError
+from zts_fmu.blocks.params import DelayRule, ZtdParams, check_positive_shaper
+from zts_fmu.blocks.ztd import ZtdError, done_step, time_scale
 from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [
@@ -43,18 +42,6 @@ def format_number(x: float) -> str:
     return f"{x:.17g}"
 
 
-def check_positive_shaper(shaper: object) -> Shaper:
-    """A Shaper with every amplitude > 0 (monotonic s in [0, 1]), else ShaperError."""
-    if not isinstance(shaper, Shaper):
-        raise ShaperError(f"shaper must be a Shaper, got {type(shaper).__name__}")
-    if np.any(shaper.amplitudes <= 0.0):
-        raise ShaperError(
-            "zero-time-delay shaping needs every amplitude > 0 (monotonic s in [0, 1]); "
-            f"got {shaper.amplitudes.tolist()}"
-        )
-    return shaper
-
-
 def scalar_ports() -> dict[str, Port]:
     """The outputs every form has: S and its two derivatives, and the done flag."""
     return {
@@ -70,11 +57,15 @@ class ZtdBlockBase(Block):
 
     Subclasses fill the ports and implement the rule of their form; this class keeps the
     move's parameters (T, t_acc, k = (T - t_acc) / T, the done step) and the scalar
-    outputs ``s``, ``sd``, ``sdd``, ``done`` as Python floats.
+    outputs ``s``, ``sd``, ``sdd``, ``done`` as Python floats. The parameters are checked
+    by one ``ZtdParams.validate()`` (zts_fmu.blocks.params) at construction and at each
+    move's start (``_resolve_t_acc``), never in a step; a form whose t_acc range or longest
+    shaper differ sets ``delay_rule`` and ``_longest_t_n`` (the pose-scheduled forms).
     """
 
     form = ""
     rule = ""  # the docs/ztd-discrete.md rule whose done step the form uses
+    delay_rule: DelayRule = "allowed"  # 0 <= t_acc < T: a delay max(0, t_n - t_acc) below t_n
 
     def __init__(
         self,
@@ -86,27 +77,20 @@ class ZtdBlockBase(Block):
         inputs: dict[str, Port],
         outputs: dict[str, Port],
         feedthrough: dict[str, tuple[str, ...]],
+        planner_latency: int = 0,
     ) -> None:
-        shaper = check_positive_shaper(shaper)
-        h = check_step(h)
         auto = isinstance(t_acc, str) and t_acc == "auto"
-        if not callable(t_acc) and not auto:
-            try:
-                t_acc = float(t_acc)
-            except (TypeError, ValueError):
-                raise ZtdError(
-                    f"t_acc = {t_acc!r}: it must be a number [s], 'auto' or a policy"
-                ) from None
-            if not (math.isfinite(t_acc) and t_acc >= 0.0):
-                raise ZtdError(
-                    f"t_acc = {t_acc!r} s must be finite and >= 0 (0 <= t_acc < T; "
-                    f"zero delay needs t_acc >= the shaper duration t_n = {shaper.duration!r} s)"
-                )
+        given = None if auto or callable(t_acc) else t_acc
+        p = self._params(shaper, h, cast("float | None", given), None, planner_latency).validate()
+        shaper, h = p.shaper, p.h
+        if p.t_acc is not None:
+            t_acc = p.t_acc
         super().__init__(
             name=name, input_ports=inputs, output_ports=outputs, feedthrough=feedthrough
         )
         self.shaper = shaper
         self.h = h
+        self.planner_latency = p.planner_latency
         self.step_size = h  # the master checks it once, at compile
         self.t_acc_auto = auto  # the subclass runs the search (segment form only)
         self.t_acc_policy: TAccPolicy = math.nan if isinstance(t_acc, str) else t_acc
@@ -139,11 +123,33 @@ class ZtdBlockBase(Block):
         """T - t_acc + t_n [s], when the shaped move ends (paper eq. 11 generalised)."""
         return self.duration - self.t_acc + self.shaper.duration
 
+    def _longest_t_n(self, shaper: Shaper) -> float | None:
+        """The longest shaper a move meets [s], None: the shaper's own duration t_n."""
+        return None
+
+    def _params(
+        self, shaper: Shaper, h: float, t_acc: float | None, T: float | None, latency: int
+    ) -> ZtdParams:
+        """This form's parameter set (ZtdParams, the C core's ztd_params), not yet checked."""
+        return ZtdParams(shaper, h, t_acc, T, latency, self._longest_t_n(shaper), self.delay_rule)
+
+    def _checked_duration(self, T: float) -> float:
+        """A move's duration T [s], validated with the block's parameters."""
+        p = self._params(self.shaper, self.h, None, T, self.planner_latency).validate()
+        assert p.T is not None  # given
+        return p.T
+
+    def _checked_t_acc(self, t_acc: float, T: float) -> float:
+        """A move's t_acc [s] for duration T [s], validated with the block's parameters
+        (paper eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc))."""
+        p = self._params(self.shaper, self.h, t_acc, T, self.planner_latency).validate()
+        assert p.t_acc is not None  # given
+        return p.t_acc
+
     def _resolve_t_acc(self, arg: object, T: float) -> float:
+        """The move's t_acc: the policy's answer for ``arg`` or the given one, validated."""
         policy = self.t_acc_policy
-        t_acc = policy(arg) if callable(policy) else policy
-        # paper eq. 11 generalised to minimal delay: 0 <= t_acc < T, delay max(0, t_n - t_acc)
-        return check_t_acc(t_acc, self.shaper.duration, T, allow_delay=True)
+        return self._checked_t_acc(policy(arg) if callable(policy) else policy, T)
 
     def _begin(self, T: float, t_acc: float) -> None:
         """Start the move's clock: T, t_acc, k (paper eq. 11) and the done step."""

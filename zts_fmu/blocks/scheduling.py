@@ -24,7 +24,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from zts_fmu.blocks.clock import ClockShaper, ClockState
-from zts_fmu.blocks.common import TAccPolicy, check_positive_shaper
+from zts_fmu.blocks.common import TAccPolicy
+from zts_fmu.blocks.params import DelayRule, check_positive_shaper
 from zts_fmu.blocks.segment import SegmentShaper, SegmentState
 from zts_fmu.blocks.t_acc import TAccChoice, largest_t_acc
 from zts_fmu.motion.profiles import Profile
@@ -40,7 +41,6 @@ from zts_fmu.blocks.ztd import (
     ZtdResult,
     _hermite_weights,
     check_step,
-    check_t_acc,
     time_scale,
 )
 
@@ -126,27 +126,33 @@ class ScheduledState(SegmentState):
     r: float = 1.0
 
 
-def _scheduled_args(
-    shaper: Shaper, schedule: TimeSchedule, t_acc: TAccPolicy, allow_delay: bool
-) -> tuple[Shaper, TAccPolicy, float, TAccPolicy]:
-    """Checked (shaper, t_acc, t_N max r, stand-in t_acc) for both scheduled forms.
-
-    The base classes check t_acc against the unscaled t_N: they get a valid stand-in, and
-    the real policy is kept and checked against t_N max r at each load.
-    """
+def _scheduled_args(shaper: Shaper, schedule: TimeSchedule, t_acc: TAccPolicy) -> float:
+    """t_N max r of a checked schedule and shaper, for both scheduled forms (their t_acc is
+    checked against it with the rest of the parameters, zts_fmu.blocks.params)."""
     if not isinstance(schedule, TimeSchedule):
         raise ZtdError(f"schedule must be a TimeSchedule, got {type(schedule).__name__}")
-    shaper = check_positive_shaper(shaper)
-    t_max = shaper.duration * schedule.max_ratio
-    if not callable(t_acc):
-        t_acc = float(t_acc)
-        if not math.isfinite(t_acc) or (not allow_delay and t_acc <= t_max):
-            raise ZtdError(
-                f"t_acc = {t_acc!r} s must be finite and exceed the largest t_n met "
-                f"along the move, t_N max r = {t_max!r} s"
-            )
-    stand_in = t_acc if callable(t_acc) else shaper.duration + 1.0
-    return shaper, t_acc, t_max, stand_in
+    if isinstance(t_acc, str):
+        raise ZtdError(
+            f"t_acc = {t_acc!r}: the scheduled forms take a number [s] or a policy "
+            "(largest_scheduled_t_acc finds the largest within hard limits)"
+        )
+    return check_positive_shaper(shaper).duration * schedule.max_ratio
+
+
+class _ScheduledParams:
+    """What both scheduled forms change in the parameter checks (zts_fmu.blocks.params):
+    the longest shaper a move meets is t_N max r, and t_acc lies in t_N max r < t_acc < T
+    (zero delay over the whole move), or with ``allow_delay`` in -T < t_acc < T (delayed,
+    even stretched, for commands that must keep hard limits without headroom)."""
+
+    schedule: TimeSchedule
+
+    def _longest_t_n(self, shaper: Shaper) -> float | None:
+        return shaper.duration * self.schedule.max_ratio
+
+    @staticmethod
+    def _rule(allow_delay: bool) -> DelayRule:
+        return "stretch" if allow_delay else "zero"
 
 
 class _ScheduledEnd:
@@ -175,7 +181,7 @@ class _ScheduledEnd:
         return self.duration - self.t_acc + t_n
 
 
-class ScheduledShaper(_ScheduledEnd, SegmentShaper):
+class ScheduledShaper(_ScheduledEnd, _ScheduledParams, SegmentShaper):
     """Pose-scheduled zero-time-delay shaper of a planned segment (docs/ztd-scheduled.md).
 
     Parameters
@@ -206,28 +212,16 @@ class ScheduledShaper(_ScheduledEnd, SegmentShaper):
         name: str = "ztd_shaper",
         allow_delay: bool = False,
     ) -> None:
-        shaper, t_acc, t_max, stand_in = _scheduled_args(shaper, schedule, t_acc, allow_delay)
+        t_max = _scheduled_args(shaper, schedule, t_acc)
+        self.schedule = schedule  # read by the parameter checks in the base's constructor
         self.allow_delay = bool(allow_delay)
+        self.delay_rule = self._rule(self.allow_delay)
         super().__init__(
-            shaper, h, stand_in, path=path, kinematics=kinematics, q_warm=q_warm, name=name
+            shaper, h, t_acc, path=path, kinematics=kinematics, q_warm=q_warm, name=name
         )
-        self.t_acc_policy = t_acc
-        self.schedule = schedule
         self.t_n_max = t_max
         self._rho = self.h / (2.0 * shaper.duration) if shaper.duration > 0 else math.inf
         self._r = schedule.ratio[0]
-
-    def _resolve_t_acc(self, arg, T: float) -> float:
-        policy = self.t_acc_policy
-        t_acc = policy(arg) if callable(policy) else policy
-        if self.allow_delay:
-            # a delayed (t_acc < t_N max r) or even stretched (t_acc < 0, k > 1) move, for
-            # commands that must keep hard limits without headroom
-            t_acc = float(t_acc)
-            if not (math.isfinite(t_acc) and -T < t_acc < T):
-                raise ZtdError(f"t_acc = {t_acc!r} s must satisfy -T < t_acc < T, T = {T!r} s")
-            return t_acc
-        return check_t_acc(t_acc, self.t_n_max, T)
 
     def _begin(self, T: float, t_acc: float) -> None:
         super()._begin(T, t_acc)
@@ -288,7 +282,7 @@ class ScheduledClockState(ClockState):
     prev: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
 
-class ScheduledClockShaper(_ScheduledEnd, ClockShaper):
+class ScheduledClockShaper(_ScheduledEnd, _ScheduledParams, ClockShaper):
     """Pose-scheduled zero-time-delay shaper that drives its planner's clock.
 
     The clock form of docs/ztd-scheduled.md: the planner is asked for s and ds/dtau at
@@ -321,11 +315,11 @@ class ScheduledClockShaper(_ScheduledEnd, ClockShaper):
         name: str = "ztd_shaper",
         allow_delay: bool = False,
     ) -> None:
-        shaper, t_acc, t_max, stand_in = _scheduled_args(shaper, schedule, t_acc, allow_delay)
+        t_max = _scheduled_args(shaper, schedule, t_acc)
+        self.schedule = schedule  # read by the parameter checks in the base's constructor
         self.allow_delay = bool(allow_delay)
-        super().__init__(shaper, h, stand_in, planner_latency=planner_latency, name=name)
-        self.t_acc_policy = t_acc
-        self.schedule = schedule
+        self.delay_rule = self._rule(self.allow_delay)
+        super().__init__(shaper, h, t_acc, planner_latency=planner_latency, name=name)
         self.t_n_max = t_max
         self._rho = self.h / (2.0 * shaper.duration) if shaper.duration > 0 else math.inf
         # the ring holds the longest delay met: samples n - ceil(t_N max r / h) - 1 .. n
@@ -334,8 +328,6 @@ class ScheduledClockShaper(_ScheduledEnd, ClockShaper):
         self._hd = [0.0] * self._len
         self._r = schedule.ratio[0]
         self._prev = (self._r, 0.0, 0.0, 0.0)
-
-    _resolve_t_acc = ScheduledShaper._resolve_t_acc
 
     def _begin(self, T: float, t_acc: float) -> None:
         super()._begin(T, t_acc)

@@ -127,7 +127,6 @@ class SegmentShaper(ZtdBlockBase):
                 raise ZtdError("joint setpoints need q_warm, the IK start for the first sample")
             outputs["q_ref"] = Port(kinematics.nq, unit="rad", description="joint setpoints")
         super().__init__(shaper, h, t_acc, name=name, inputs={}, outputs=outputs, feedthrough={})
-        self.planner_latency = 0
         self.path = path
         self.kinematics = kinematics
         self._q_start = None if q_warm is None else np.array(q_warm, dtype=float)
@@ -193,7 +192,7 @@ class SegmentShaper(ZtdBlockBase):
         if not choice.limits_ok:
             raise ZtdError(f"block {self.name!r}, t_acc = 'auto': {choice.message}")
         self.t_acc_choice = choice
-        return choice.t_acc
+        return self._checked_t_acc(choice.t_acc, float(profile.duration))
 
     def begin(self, duration: float) -> None:
         """Not this form: the clock form starts a move with begin(T)."""

@@ -15,8 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zts_fmu.blocks.params import (
+    MAX_PLANNER_LATENCY,
+    ZtdParams,
+    check_planner_latency,
+    check_t_acc_range,
+)
 from zts_fmu.checks import check_step
-from zts_fmu.errors import ShaperError, ZtdError
+from zts_fmu.errors import ZtdError
 from zts_fmu.motion.profiles import Profile
 from zts_fmu.shaping.shaper import Shaper
 
@@ -39,47 +45,15 @@ __all__ = [
 DONE_TOL = 1e-9
 """Tolerance of the done test, in steps (docs/ztd-discrete.md)."""
 
-MAX_PLANNER_LATENCY = 1_000_000
-"""Largest planner latency [steps] (as ZTD_MAX_LATENCY in the C core)."""
-
 
 def check_t_acc(t_acc: float, t_n: float, T: float, *, allow_delay: bool = False) -> float:
     """Validate t_acc [s] against t_n < t_acc < T (paper eq. 11), naming the three values.
 
     With ``allow_delay`` the generalised range 0 <= t_acc < T holds instead: the shaped
     move then ends at T - t_acc + t_n, a delay of max(0, t_n - t_acc) (t_acc = 0 is
-    conventional shaping).
+    conventional shaping). The check of zts_fmu.blocks.params.ZtdParams.validate().
     """
-    try:
-        t_acc = float(t_acc)
-    except (TypeError, ValueError):
-        raise ZtdError(f"t_acc = {t_acc!r}: it must be a number") from None
-    if not math.isfinite(t_acc):
-        raise ZtdError(f"t_acc = {t_acc!r} s: it must be finite")
-    if allow_delay:
-        if not (0.0 <= t_acc < T):
-            raise ZtdError(
-                f"t_acc = {t_acc!r} s must satisfy 0 <= t_acc < T, with the move duration "
-                f"T = {T!r} s"
-            )
-        return t_acc
-    if not (t_n < t_acc < T):
-        raise ZtdError(
-            f"t_acc = {t_acc!r} s must satisfy t_n < t_acc < T, with the shaper duration "
-            f"t_n = {t_n!r} s and the move duration T = {T!r} s"
-        )
-    return t_acc
-
-
-def check_planner_latency(latency: object) -> int:
-    """Validate the planner latency L [steps]: a whole number, 0 <= L <= MAX_PLANNER_LATENCY."""
-    if isinstance(latency, bool) or not isinstance(latency, (int, np.integer)):
-        raise ZtdError(f"planner_latency = {latency!r}: it must be a whole number of steps")
-    if not 0 <= int(latency) <= MAX_PLANNER_LATENCY:
-        raise ZtdError(
-            f"planner_latency = {latency!r} steps: it must be in 0..{MAX_PLANNER_LATENCY}"
-        )
-    return int(latency)
+    return check_t_acc_range(t_acc, t_n, T, "allowed" if allow_delay else "zero")
 
 
 def time_scale(T: float, t_acc: float) -> float:
@@ -199,15 +173,13 @@ def ztd_shape(
         t_acc outside (t_n, T) (outside [0, T) with ``allow_delay``), a non-finite or
         non-positive step, an unknown rule, a planner latency that is not a whole number >= 0.
     """
-    if not isinstance(shaper, Shaper):
-        raise ShaperError(f"shaper must be a Shaper, got {type(shaper).__name__}")
-    h = check_step(h)
-    T = float(profile.duration)
-    t_n = shaper.duration
-    t_acc = check_t_acc(t_acc, t_n, T, allow_delay=allow_delay)
+    p = ZtdParams(shaper, h, t_acc, float(profile.duration), planner_latency,
+                  delay="allowed" if allow_delay else "zero").validate()  # fmt: skip
     if rule not in ("exact", "streaming"):
         raise ZtdError(f"rule {rule!r} is not 'exact' or 'streaming'")
-    latency = check_planner_latency(planner_latency)
+    assert p.t_acc is not None and p.T is not None  # given above
+    h, T, t_acc, latency = p.h, p.T, p.t_acc, p.planner_latency
+    t_n = shaper.duration
     k = time_scale(T, t_acc)  # paper eq. 11
     n_done = done_step(k, T, t_n, h, rule)
     n = np.arange(n_done + 1)

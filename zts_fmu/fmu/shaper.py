@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from zts_fmu.blocks.core import MAX_IMPULSES, MAX_SCHEDULE
+from zts_fmu.blocks.params import ZtdParams
+from zts_fmu.errors import ShaperError, ZtdError
 from zts_fmu.fmu.package import BuiltFmu, build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable
 from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
@@ -70,18 +72,16 @@ def shaper_spec(
     Raises
     ------
     FmuBuildError
-        A profile name that is not known, or more than MAX_IMPULSES impulses. The rest is
-        checked where it is used, at initialisation of the FMU, so an FMU with other start
-        values can still be built and then configured by the importer.
+        A profile name that is not known, more than MAX_IMPULSES impulses, or start values
+        that the blocks would refuse: the zero-time-delay parameters (positive shaper, step,
+        move duration, t_acc, planner latency) are checked by the blocks' one
+        ``ZtdParams.validate()`` (zts_fmu.blocks.params), with its wording. An importer may
+        still set other values before initialisation; the FMU checks them there, as the C
+        core does (ztd_core.c).
     """
     if shaper is None:
         shaper = Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si")
-    if isinstance(t_acc, str):
-        if t_acc != "auto":
-            raise FmuBuildError(f"t_acc = {t_acc!r}: it must be a number [s] or 'auto'")
-        mode, t_acc = 1, 0.0
-    else:
-        mode = 0
+    mode = 1 if isinstance(t_acc, str) and t_acc == "auto" else 0  # any other: validate()
     if profile not in PROFILE_CODES:
         raise FmuBuildError(f"profile = {profile!r}: it must be external, quintic or trapezoid")
     n = shaper.n
@@ -89,17 +89,69 @@ def shaper_spec(
         raise FmuBuildError(
             f"shaper has {n} impulses: the FMU holds at most {MAX_IMPULSES} (ZTD_MAX_IMPULSES)"
         )
+    knots = () if schedule is None else tuple(float(v) for v in schedule.sigma)
+    if len(knots) > MAX_SCHEDULE:
+        raise FmuBuildError(f"schedule has {len(knots)} knots: the FMU holds {MAX_SCHEDULE}")
+    try:
+        ZtdParams(
+            shaper, step, None if mode else cast(float, t_acc), move_duration, planner_latency,
+            t_n=None if schedule is None else shaper.duration * schedule.max_ratio,
+            delay="allowed" if schedule is None else "zero",
+        ).validate()  # fmt: skip
+    except (ZtdError, ShaperError) as exc:
+        raise FmuBuildError(f"shaper FMU start values: {exc}") from None
+    variables = _variables(
+        shaper, step=step, t_acc=0.0 if mode else float(t_acc), mode=mode,
+        move_duration=move_duration, profile=PROFILE_CODES[profile], ramp_fraction=ramp_fraction,
+        planner_latency=planner_latency, schedule=schedule, path_length=path_length,
+        v_path_max=v_path_max, a_path_max=a_path_max,
+    )  # fmt: skip
+    return ModelSpec(
+        model_identifier=model_identifier,
+        model_name="ZeroTimeDelayShaper",
+        description=(
+            "Zero-time-delay input shaper of the normalised arc length (Zhao, Chen, Tang, "
+            "Tomizuka): compression by k = (T - t_acc)/T, then an impulse shaper; fixed step"
+        ),
+        variables=variables,
+        model_source="shaper_model.c",
+        model_header="shaper_model.h",
+        extra_sources=("ztd_core.c", "ztd_core.h"),
+        step=float(step),
+        stop_time=float(move_duration) + 0.5,
+    )
+
+
+def _variables(
+    shaper: Shaper,
+    *,
+    step: float,
+    t_acc: float,
+    mode: int,
+    move_duration: float,
+    profile: int,
+    ramp_fraction: float,
+    planner_latency: int,
+    schedule: TimeSchedule | None,
+    path_length: float,
+    v_path_max: float | None,
+    a_path_max: float | None,
+) -> tuple[Variable, ...]:
+    """The shaper FMU's variables with their start values, in value-reference order.
+
+    A table, one row a variable: the model's config.h value-reference enum and both model
+    descriptions are generated from it, so a new variable goes at the end.
+    """
+    n = shaper.n
     pad = MAX_IMPULSES - n
     amps = tuple(float(a) for a in shaper.amplitudes) + (0.0,) * pad
     times = tuple(float(t) for t in shaper.times) + (0.0,) * pad
     knots = () if schedule is None else tuple(float(v) for v in schedule.sigma)
     ratios = () if schedule is None else tuple(float(v) for v in schedule.ratio)
-    if len(knots) > MAX_SCHEDULE:
-        raise FmuBuildError(f"schedule has {len(knots)} knots: the FMU holds {MAX_SCHEDULE}")
     spad = (0.0,) * (MAX_SCHEDULE - len(knots))
     ins = ("start", "s_planner", "s_dot_planner")
     V = Variable
-    variables = (
+    return (
         V("step_size", "Float64", "parameter", "fixed",
           "fixed internal step h (> 0): the model moves on the grid t0 + n h; a "
           "communication step of any length is taken (see the FMU's documentation)",
@@ -116,7 +168,7 @@ def shaper_spec(
           start=(float(ramp_fraction),), unit="1"),
         V("profile", "Int32", "parameter", "fixed",
           "0 = external planner (streaming rule), 1 = quintic, 2 = trapezoid (exact rule)",
-          "profile", start=(PROFILE_CODES[profile],)),
+          "profile", start=(profile,)),
         V("n_impulses", "Int32", "parameter", "fixed",
           f"number of impulses used, 1..{MAX_IMPULSES}", "n_impulses", start=(n,)),
         V("A", "Float64", "parameter", "fixed",
@@ -184,20 +236,6 @@ def shaper_spec(
           "max(0, t_n - t_acc_used): how much later than the unshaped move (at "
           "move_duration) the shaped one ends; 0 is zero delay", "delay", unit="s"),
     )  # fmt: skip
-    return ModelSpec(
-        model_identifier=model_identifier,
-        model_name="ZeroTimeDelayShaper",
-        description=(
-            "Zero-time-delay input shaper of the normalised arc length (Zhao, Chen, Tang, "
-            "Tomizuka): compression by k = (T - t_acc)/T, then an impulse shaper; fixed step"
-        ),
-        variables=variables,
-        model_source="shaper_model.c",
-        model_header="shaper_model.h",
-        extra_sources=("ztd_core.c", "ztd_core.h"),
-        step=float(step),
-        stop_time=float(move_duration) + 0.5,
-    )
 
 
 def build_shaper_fmu(

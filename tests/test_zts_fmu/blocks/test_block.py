@@ -158,7 +158,7 @@ def test_reload_and_policy():
 
 
 def test_bad_input_is_caught_at_construction_or_load():
-    with pytest.raises(ZtdError, match=r"t_acc = -0.1 s must be finite and >= 0"):
+    with pytest.raises(ZtdError, match=r"t_acc = -0.1 s must satisfy 0 <= t_acc < T \(zero delay"):
         ZeroDelayShaper(SI, H, -0.1)
     with pytest.raises(ZtdError, match="t_acc = 'fast': it must be a number"):
         ZeroDelayShaper(SI, H, "fast")
