@@ -131,35 +131,8 @@ def _axis_settle(run: Any, k: int, end: float) -> tuple[float | None, float]:
     return settle_time(run.t, err[:, None], [0.0]), peak
 
 
-def write_figures(
-    out_dir: str | os.PathLike,
-    setup: Any,
-    runs: Mapping[str, Any],
-    programs: Mapping[str, Mapping[str, Any]] | None = None,
-) -> list[str]:
-    """Write the figures into out_dir; returns their file names (those drawn).
-
-    Parameters
-    ----------
-    out_dir : the run folder (it exists)
-    setup : the run's Setup (path, unshaped profile, t_acc, step)
-    runs : variant name -> VariantRun (t, p_cmd, p_meas, sd, metrics, shaper)
-    programs : program variant -> its result (t, p_meas, p_cmd, moves), or None
-    """
-    plt = pyplot()
-    p_end = np.asarray(setup.path.positions([1.0])[0])
-    written: list[str] = []
-
-    def save(fig: Any, name: str) -> None:
-        fig.tight_layout()
-        fig.savefig(os.path.join(out_dir, name), dpi=110)
-        plt.close(fig)
-        release_memory()  # a long run's figure frees tens of MB: give them back now
-        written.append(name)
-
-    names = _in_registry_order(runs)
-
-    # Fig. 1: the commanded paths
+def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]) -> Any:
+    """Fig. 1: the commanded paths, as the distance from the geometric path."""
     fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.2 * len(names)))
     for name in names:
         # distance from the geometric path against the arc length of the closest point
@@ -172,11 +145,13 @@ def write_figures(
     ax.set_title("Commanded TCP: distance from the geometric path (paper Fig. 1)")
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
-    save(fig, "fig01_paths.png")
-    del fig, ax  # a long run's lines (tens of MB): free them before the next figure
-    release_memory()
+    return fig
 
-    # Fig. 3: path speed of the commands (dS/dt times the path length)
+
+def _arc_velocity_figure(
+    plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]
+) -> Any:
+    """Fig. 3: path speed of the arc-length commands (dS/dt times the path length)."""
     arc = [n for n in names if runs[n].sd is not None]
     fig, ax = plt.subplots(figsize=(7.0, 5.0 + 0.2 * len(arc)))
     length = float(setup.path.length)
@@ -202,12 +177,14 @@ def write_figures(
     ax.set_title(f"Commanded path speed (paper Fig. 3): {what}")
     ax.grid(True, alpha=0.3)
     _legend_below(ax)
-    save(fig, "fig03_arc_velocity.png")
-    del fig, ax
-    release_memory()
+    return fig
 
-    # Fig. 10: command and measured motion, y in mm and z off its end value in mm (the
-    # z motion is a fraction of a millimetre on a 0.8 m height)
+
+def _motion_figure(
+    plt: Any, runs: Mapping[str, Any], names: list[str], p_end: np.ndarray
+) -> Any:
+    """Fig. 10: command and measured motion, y in mm and z off its end value in mm (the
+    z motion is a fraction of a millimetre on a 0.8 m height)."""
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.5 + 0.2 * len(names)), sharex=True)
     cmd = runs.get("unshaped")
     rows = (
@@ -236,86 +213,138 @@ def write_figures(
     _legend_below(axes[1])
     axes[1].set_xlabel("time [s]")
     axes[0].set_title("TCP motion, command and measured (paper Fig. 10)")
-    save(fig, "fig10_motion.png")
-    del fig, axes, rows, ax
-    release_memory()
+    return fig
 
-    # Fig. 11 and 12: errors near the end, zoomed on the overshoot and the 1 mm band (the
-    # approach from far away, hundreds of mm in y, would flatten the residual vibration)
-    for fig_name, k, lab in (("fig11_z.png", 2, "z"), ("fig12_y.png", 1, "y")):
-        shown = names
-        fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.22 * (len(shown) + 2)))
-        if not shown:
-            plt.close(fig)
-            continue
-        t0, t1, lim = _end_window([runs[n] for n in shown], k, p_end[k])
-        clipped = 0.0
-        for name in shown:
-            r = runs[name]
-            sel = (r.t >= t0) & (r.t <= t1)
-            err = (r.p_meas[sel, k] - p_end[k]) * 1e3
-            far = err[np.abs(err) > 1.3 * lim]
-            if far.size:
-                clipped = max(clipped, float(np.max(np.abs(far))))
-            settle, peak = _axis_settle(r, k, p_end[k])
-            if settle is None:
-                when = "not within 1 mm in the record"
-            elif settle <= r.t[0] + 1e-12:
-                when = "within 1 mm throughout"
-            else:
-                when = f"within 1 mm from {settle:.3f} s"
-            ax.plot(r.t[sel], err, label=f"{name}: {when}, peak {peak:.2f} mm", **_style(name))
-        ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
-        ax.axhline(0.0, color="0.5", lw=0.6)
-        ax.set_xlim(t0, t1)
-        ax.set_ylim(-1.3 * lim, 1.3 * lim)
-        if clipped:
-            ax.text(
-                0.01,
-                0.02,
-                f"approach clipped (up to {clipped:.0f} mm away)",
-                transform=ax.transAxes,
-                fontsize=8,
-                color="0.3",
-            )
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(f"{lab} - {lab}_end [mm]")
-        ax.set_title(
-            f"TCP {lab} error near the move end (paper Fig. {11 if k == 2 else 12}): "
-            "residual vibration"
+
+def _settle_label(run: Any, k: int, end: float) -> str:
+    """When coordinate k alone settles within 1 mm, and its peak after the move end."""
+    settle, peak = _axis_settle(run, k, end)
+    if settle is None:
+        when = "not within 1 mm in the record"
+    elif settle <= run.t[0] + 1e-12:
+        when = "within 1 mm throughout"
+    else:
+        when = f"within 1 mm from {settle:.3f} s"
+    return f"{when}, peak {peak:.2f} mm"
+
+
+def _end_error_figure(
+    plt: Any, runs: Mapping[str, Any], names: list[str], k: int, lab: str, end: float
+) -> Any:
+    """Fig. 11 (z, k = 2) or 12 (y, k = 1): the error near the end, zoomed on the
+    overshoot and the 1 mm band (the approach from far away, hundreds of mm in y, would
+    flatten the residual vibration)."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.22 * (len(names) + 2)))
+    t0, t1, lim = _end_window([runs[n] for n in names], k, end)
+    clipped = 0.0
+    for name in names:
+        r = runs[name]
+        sel = (r.t >= t0) & (r.t <= t1)
+        err = (r.p_meas[sel, k] - end) * 1e3
+        far = err[np.abs(err) > 1.3 * lim]
+        if far.size:
+            clipped = max(clipped, float(np.max(np.abs(far))))
+        label = f"{name}: {_settle_label(r, k, end)}"
+        ax.plot(r.t[sel], err, label=label, **_style(name))
+    ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_xlim(t0, t1)
+    ax.set_ylim(-1.3 * lim, 1.3 * lim)
+    if clipped:
+        ax.text(
+            0.01,
+            0.02,
+            f"approach clipped (up to {clipped:.0f} mm away)",
+            transform=ax.transAxes,
+            fontsize=8,
+            color="0.3",
         )
-        ax.grid(True, alpha=0.3)
-        _legend_below(ax, title=f"{lab} alone (peak after the move end)", ncol=1)
-        save(fig, fig_name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{lab} - {lab}_end [mm]")
+    ax.set_title(
+        f"TCP {lab} error near the move end (paper Fig. {11 if k == 2 else 12}): "
+        "residual vibration"
+    )
+    ax.grid(True, alpha=0.3)
+    _legend_below(ax, title=f"{lab} alone (peak after the move end)", ncol=1)
+    return fig
 
-    # the spot-weld program: distance to the move's target, weld points marked
+
+def _target_distance(pr: Mapping[str, Any], h: float) -> np.ndarray:
+    """A program's distance to the target of the move under way [m], at every row."""
+    t, p, cmd = pr["t"], pr["p_meas"], pr["p_cmd"]
+    err = np.zeros(t.size)
+    for k, mv in enumerate(pr["moves"]):
+        lo = int(round(mv["move_start_s"] / h))
+        hi = (
+            int(round(pr["moves"][k + 1]["move_start_s"] / h))
+            if k + 1 < len(pr["moves"])
+            else t.size
+        )
+        err[lo:hi] = np.linalg.norm(p[lo:hi] - cmd[hi - 1], axis=1)
+    return err
+
+
+def _program_figure(plt: Any, setup: Any, programs: Mapping[str, Mapping[str, Any]]) -> Any:
+    """The spot-weld program: distance to the move's target, move ends marked."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for name in _in_registry_order(programs):
+        pr = programs[name]
+        err = _target_distance(pr, setup.h)
+        ax.semilogy(pr["t"], np.maximum(err, 1e-5) * 1e3, label=name, **_style(name))
+        for mv in pr["moves"]:
+            ax.axvline(
+                mv["move_end_s"],
+                color=_style(name).get("color", "k"),
+                lw=0.5,
+                alpha=0.5,
+            )
+    ax.axhline(1.0, color="tab:green", lw=0.8, ls="--", label="1 mm")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("distance to the move's target [mm]")
+    ax.set_title("Spot-weld program: moves with dwells (vertical lines: move ends)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def write_figures(
+    out_dir: str | os.PathLike,
+    setup: Any,
+    runs: Mapping[str, Any],
+    programs: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[str]:
+    """Write the figures into out_dir; returns their file names (those drawn).
+
+    Parameters
+    ----------
+    out_dir : the run folder (it exists)
+    setup : the run's Setup (path, unshaped profile, t_acc, step)
+    runs : variant name -> VariantRun (t, p_cmd, p_meas, sd, metrics, shaper)
+    programs : program variant -> its result (t, p_meas, p_cmd, moves), or None
+    """
+    plt = pyplot()
+    p_end = np.asarray(setup.path.positions([1.0])[0])
+    written: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(os.path.join(out_dir, name), dpi=110)
+        plt.close(fig)
+        release_memory()  # a long run's figure frees tens of MB: give them back now
+        written.append(name)
+
+    names = _in_registry_order(runs)
+    # one figure at a time, its lines (tens of MB on a long run) freed before the next
+    save(_paths_figure(plt, setup, runs, names), "fig01_paths.png")
+    release_memory()
+    save(_arc_velocity_figure(plt, setup, runs, names), "fig03_arc_velocity.png")
+    release_memory()
+    save(_motion_figure(plt, runs, names, p_end), "fig10_motion.png")
+    release_memory()
+    if names:
+        for fig_name, k, lab in (("fig11_z.png", 2, "z"), ("fig12_y.png", 1, "y")):
+            save(_end_error_figure(plt, runs, names, k, lab, p_end[k]), fig_name)
     if programs:
-        fig, ax = plt.subplots(figsize=(7.0, 4.0))
-        for name in _in_registry_order(programs):
-            pr = programs[name]
-            t, p, cmd = pr["t"], pr["p_meas"], pr["p_cmd"]
-            err = np.zeros(t.size)
-            for k, mv in enumerate(pr["moves"]):
-                lo = int(round(mv["move_start_s"] / setup.h))
-                hi = (
-                    int(round(pr["moves"][k + 1]["move_start_s"] / setup.h))
-                    if k + 1 < len(pr["moves"])
-                    else t.size
-                )
-                err[lo:hi] = np.linalg.norm(p[lo:hi] - cmd[hi - 1], axis=1)
-            ax.semilogy(t, np.maximum(err, 1e-5) * 1e3, label=name, **_style(name))
-            for mv in pr["moves"]:
-                ax.axvline(
-                    mv["move_end_s"],
-                    color=_style(name).get("color", "k"),
-                    lw=0.5,
-                    alpha=0.5,
-                )
-        ax.axhline(1.0, color="tab:green", lw=0.8, ls="--", label="1 mm")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("distance to the move's target [mm]")
-        ax.set_title("Spot-weld program: moves with dwells (vertical lines: move ends)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        save(fig, "program.png")
+        save(_program_figure(plt, setup, programs), "program.png")
     return written
