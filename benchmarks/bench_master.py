@@ -4,7 +4,7 @@ The same FMUs (the paper's shaper FMU -> the one-axis plant FMU, FMI 2.0, 1 ms s
 under three importers, side by side in one run:
 
 - ours: cosim.engine.master.Master over two cosim.engine.fmu_block.FmuBlock (Gauss-Seidel), with and
-  without recording two signals;
+  without recording two signals, and under Jacobi;
 - fmpy loop: the FMU2Slave hand loop people write (setReal, doStep, getReal per FMU);
 - libcosim: libcosimpy's execution, one simulate_until, in a child pinned to one CPU.
 
@@ -31,11 +31,11 @@ from cosim_fmus import H, build_test_fmus  # noqa: E402
 
 from cosim.engine.fmu_block import FmuBlock  # noqa: E402
 from cosim.engine.libcosim_ref import run_libcosim  # noqa: E402
-from cosim.engine.master import Master  # noqa: E402
+from cosim.engine.master import GAUSS_SEIDEL, JACOBI, Master  # noqa: E402
 
 
-def ours(fmus, n, record: bool) -> float:
-    m = Master(H)
+def ours(fmus, n, record: bool, scheme: str = GAUSS_SEIDEL) -> float:
+    m = Master(H, scheme=scheme)
     m.add(FmuBlock(fmus["shaper2"], "shaper"))
     m.add(FmuBlock(fmus["plant2"], "plant"))
     m.connect("shaper.s", "plant.q_ref")
@@ -150,6 +150,7 @@ def main() -> int:
         rows = {
             "ours (Gauss-Seidel, no recording)": lambda: ours(fmus, args.steps, False),
             "ours (Gauss-Seidel, 2 recorded)": lambda: ours(fmus, args.steps, True),
+            "ours (Jacobi, 2 recorded)": lambda: ours(fmus, args.steps, True, JACOBI),
             "fmpy FMU2Slave hand loop": lambda: fmpy_loop(fmus, args.steps),
             "libcosim (libcosimpy, one CPU)": lambda: libcosim(fmus, args.steps),
         }
