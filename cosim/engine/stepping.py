@@ -277,7 +277,7 @@ def _no_progress(n: int, n_steps: int) -> None:
 
 
 def _last_row_after_terminate(
-    run: _Run, rec: _Recording, progress: Callable[[int, int], None] | None, every: int
+    run: _Run, rec: _Recording, progress: Callable[[int, int], None] | None, progress_every: int
 ) -> None:
     """After a terminate request at step n: the row at t_{n+1}, from every block that did
     not ask to stop (FMI: no set after discard), unless a block stopped inside the step
@@ -288,7 +288,7 @@ def _last_row_after_terminate(
         return
     n += 1
     run.n = n
-    if progress is not None and every and n % every == 0:
+    if progress is not None and progress_every and n % progress_every == 0:
         progress(n, run.n_steps)
     stopped = {b for b, _, _ in terminating}
     for cps, compute, name in run.plan.evaluation:
@@ -317,7 +317,8 @@ def _terminate_reason(run: _Run) -> str:
         at = f" at t = {until:.6g} s" if until is not None else ""
         parts.append(f"block {b!r} requested to terminate{at}: {msg}")
     where = (
-        f"rows kept up to t = {n * h:.6g} s (step {n}; the block did not reach the end of the step)"
+        f"rows kept up to t = {n * h:.6g} s (step {n}; the block did not reach the end of "
+        "the step)"
         if run.early
         else f"rows kept up to t = {n * h:.6g} s (step {n})"
     )
