@@ -34,9 +34,11 @@ from pathlib import Path
 import can
 import numpy as np
 
-from hil_mock.realtime import SPIN_S, realtime_priority
+from hil_mock.priority import realtime_priority
+from hil_mock.realtime import SPIN_S
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import demo_trajectory, run_realtime
+from hil_mock.timing import run_realtime
+from hil_mock.trajectory import demo_trajectory
 
 AXES = 6
 ROOT = Path(__file__).resolve().parents[1]

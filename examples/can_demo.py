@@ -6,7 +6,8 @@ Run: python examples/can_demo.py
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.busmodel import bus_load
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import demo_trajectory, run_virtual
+from hil_mock.timing import run_virtual
+from hil_mock.trajectory import demo_trajectory
 
 # 1. What a 1 kHz CSP cycle of 6 axes costs on a classic 1 Mbit/s bus
 load = bus_load(6, 1000.0, 1_000_000)

@@ -21,7 +21,7 @@ import random
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from hil_mock.errors import FaultSpecError
 from hil_mock.od import SYNC_COB_ID
@@ -30,7 +30,6 @@ if TYPE_CHECKING:
     import can
 
     from hil_mock.events import EventLog
-    from hil_mock.wire import InjectingBus
 
 __all__ = [
     "FAULT_KINDS",
@@ -41,7 +40,15 @@ __all__ = [
     "parse_faults",
     "node_of_cob_id",
     "FaultInjector",
+    "FrameSink",
 ]
+
+class FrameSink(Protocol):
+    """Where a delayed frame goes out once it is due (``hil_mock.wire.InjectingBus``)."""
+
+    def wire(self, msg: can.Message, t: float) -> None:
+        """Put ``msg`` on the wire at t [s]."""
+
 
 _KEYS = {"node": int, "p": float, "n": int, "t": float, "dur": float, "ms": float}
 
@@ -238,7 +245,7 @@ class FaultInjector:
         self._logged = [0] * len(self.rules)
         self.events = events
         self.max_events_per_rule = max_events_per_rule
-        self._delayed: list[tuple[float, int, tuple[InjectingBus, can.Message]]] = []
+        self._delayed: list[tuple[float, int, tuple[FrameSink, can.Message]]] = []
         self._seq = 0
         self.counts = {k: 0 for k, v in FAULT_KINDS.items() if v.scope != "drive"}
         self._lock = threading.Lock()  # master and drives send from two threads in real time
@@ -300,15 +307,15 @@ class FaultInjector:
             return kind.action(), (rule.ms or 0.0) * 1e-3
         return "pass", 0.0
 
-    def hold(self, release_t: float, msg: tuple[InjectingBus, can.Message]) -> None:
+    def hold(self, release_t: float, msg: tuple[FrameSink, can.Message]) -> None:
         """Keep a delayed frame (with the bus it goes out on) until release_t [s]."""
         with self._lock:
             heapq.heappush(self._delayed, (release_t, self._seq, msg))
             self._seq += 1
 
-    def due(self, t: float) -> list[tuple[InjectingBus, can.Message]]:
+    def due(self, t: float) -> list[tuple[FrameSink, can.Message]]:
         """The delayed frames whose release time is at or before t [s], oldest first."""
-        out: list[tuple[InjectingBus, can.Message]] = []
+        out: list[tuple[FrameSink, can.Message]] = []
         with self._lock:
             while self._delayed and self._delayed[0][0] <= t + 1e-12:
                 out.append(heapq.heappop(self._delayed)[2])

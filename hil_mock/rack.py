@@ -31,57 +31,17 @@ from typing import Any, cast
 import can
 import canopen
 
+from hil_mock.bus import open_bus
 from hil_mock.drive import EMCY_DRIVE_FAULT, REALTIME_SUPERVISION, Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
-from hil_mock.realtime import check_priority, realtime_priority
+from hil_mock.priority import check_priority, realtime_priority
 from hil_mock.wire import FrameLog, InjectingBus
 
-__all__ = ["DriveRack", "open_bus"]
+__all__ = ["DriveRack"]
 
 NMT_STOPPED_STATE = 0x04  # heartbeat state byte of STOPPED (CiA 301)
-
-
-def open_bus(
-    interface: str,
-    channel: str | None,
-    *,
-    bitrate: float | None = None,
-    fd: bool = False,
-    data_bitrate: float | None = None,
-) -> can.BusABC:
-    """A python-can bus on ``interface``/``channel`` (virtual, udp_multicast, socketcan, ...).
-
-    Raises
-    ------
-    CanConfigError
-        Naming the interface and channel when python-can cannot open them.
-    """
-    kwargs: dict = {"interface": interface, "channel": channel}
-    if bitrate is not None:
-        kwargs["bitrate"] = int(bitrate)
-    if fd:
-        kwargs["fd"] = True
-        if data_bitrate is not None:
-            kwargs["data_bitrate"] = int(data_bitrate)
-    if interface == "virtual":
-        # python-can's virtual bus with the cheap per-receiver copy, unbounded queues
-        from hil_mock.wire import CopyingVirtualBus
-
-        return CopyingVirtualBus(
-            channel=channel,  # type: ignore[arg-type]  # None too: python-can keys channels by it
-            receive_own_messages=False,
-            rx_queue_size=0,
-        )
-    try:
-        return can.Bus(**kwargs)
-    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-        raise CanConfigError(
-            f"cannot open CAN interface {interface!r} channel {channel!r}: {exc}"
-        ) from None
-
-
 TICK_S = 1e-3  # the drives' own time base: a tick every millisecond
 
 
@@ -106,7 +66,7 @@ class DriveRack:
     bus : can.BusABC or None, an open bus to use instead of opening one (not shut down
         by ``close``)
     priority : int or None, the serving thread under SCHED_FIFO at this priority
-        (1..99, ``hil_mock.realtime.realtime_priority``); None: normal scheduling
+        (1..99, ``hil_mock.priority.realtime_priority``); None: normal scheduling
     """
 
     def __init__(

@@ -26,26 +26,20 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
-import os
 import sys
 import time
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
-from hil_mock.system import COUNTS_PER_RAD, CanServoSystem
+from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.priority import realtime_priority
+from hil_mock.system import CanServoSystem
+from hil_mock.trajectory import Trajectory, demo_trajectory, demo_velocity
 from zts_fmu.checks import finite_positive
 
-__all__ = [
-    "run_realtime",
-    "realtime_priority",
-    "check_priority",
-    "REALTIME_SWITCH_INTERVAL_S",
-    "SPIN_S",
-]
+__all__ = ["run_realtime", "REALTIME_SWITCH_INTERVAL_S", "SPIN_S"]
 
 # The interpreter's thread switch interval during a run with the drives elsewhere [s].
 REALTIME_SWITCH_INTERVAL_S = 5e-4
@@ -56,59 +50,6 @@ SPIN_S = 2.5e-4
 QUIET_S = 0.5
 
 
-def check_priority(priority: int | None) -> int | None:
-    """A real-time priority for SCHED_FIFO (1..99 on Linux), or None.
-
-    Raises
-    ------
-    CanConfigError
-        Naming the value when it is no such priority or the platform has no SCHED_FIFO.
-    """
-    if priority is None:
-        return None
-    if not hasattr(os, "SCHED_FIFO"):
-        raise CanConfigError(f"real-time priority {priority!r}: this platform has no SCHED_FIFO")
-    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
-    if not isinstance(priority, int) or isinstance(priority, bool) or not low <= priority <= high:
-        raise CanConfigError(
-            f"real-time priority must be an integer in {low}..{high}, got {priority!r}"
-        )
-    return priority
-
-
-@contextlib.contextmanager
-def realtime_priority(priority: int | None) -> Iterator[None]:
-    """The calling thread under SCHED_FIFO at ``priority`` while the block runs (None: as
-    it is), its scheduling restored after.
-
-    On a host whose cores other jobs keep busy, the kernel's fair scheduler shares a core
-    among all of them; the wall-clock cycle then loses whole time slices (milliseconds)
-    to them, however little work it has. A real-time priority lets the cycle take the
-    core when its deadline comes (the kernel still keeps 5 % for the others by default).
-
-    Raises
-    ------
-    CanConfigError
-        When the priority is invalid or not granted (it needs CAP_SYS_NICE or an
-        RLIMIT_RTPRIO allowance), naming the priority and the reason.
-    """
-    if priority is None or check_priority(priority) is None:
-        yield
-        return
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError as exc:
-        raise CanConfigError(
-            f"real-time priority {priority} (SCHED_FIFO) not granted: {exc.strerror}; it "
-            "needs CAP_SYS_NICE or an RLIMIT_RTPRIO allowance"
-        ) from None
-    try:
-        yield
-    finally:
-        os.sched_setscheduler(0, policy, param)
-
-
 def _percentile(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if values.size else float("nan")
 
@@ -116,10 +57,10 @@ def _percentile(values: np.ndarray, q: float) -> float:
 def run_realtime(
     system: CanServoSystem,
     duration_s: float,
-    trajectory: Callable[[float], ArrayLike] | None = None,
+    trajectory: Trajectory | None = None,
     feedback_timeout_s: float | None = None,
-    velocity: Callable[[float], ArrayLike] | None = None,
-    acceleration: Callable[[float], ArrayLike] | None = None,
+    velocity: Trajectory | None = None,
+    acceleration: Trajectory | None = None,
     priority: int | None = None,
 ) -> dict[str, Any]:
     """Bring the system up and run it on the wall clock for ``duration_s``; then stop.
@@ -136,7 +77,7 @@ def run_realtime(
         accelerations [rad/s^2] or None; sent as offsets when the system runs with
         feedforward (default with the demo trajectory: its exact derivative)
     priority : int or None, run the cycles under SCHED_FIFO at this priority (1..99;
-        ``realtime_priority``); None: the thread's own scheduling
+        ``hil_mock.priority.realtime_priority``); None: the thread's own scheduling
 
     Returns
     -------
@@ -148,8 +89,6 @@ def run_realtime(
     late), "skipped_cycles", and "warning" (a sentence, or None) when the achieved rate is
     more than 0.5 % below the requested one or cycles overran
     """
-    from hil_mock.timing import demo_trajectory, demo_velocity
-
     if not system.realtime:
         raise CanConfigError("run_realtime needs a CanServoSystem built with realtime=True")
     period = system.period_s

@@ -49,6 +49,7 @@ import canopen
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hil_mock.bus import open_bus
 from hil_mock.busmodel import bus_load
 from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
 from hil_mock.errors import CanConfigError
@@ -208,8 +209,6 @@ class CanServoSystem:
             )
         kw: dict[str, Any] = {"channel": self.channel, "receive_own_messages": False}
         if interface is not None:
-            from hil_mock.rack import open_bus
-
             self.master_bus = open_bus(
                 interface,
                 bus_channel,

@@ -3,7 +3,8 @@
 ``run_virtual`` steps cycles n = 1..N at t_n = n T with no threads and no wall clock, so
 the frame log depends only on the inputs and the seed. ``run_realtime`` (from
 ``hil_mock.realtime``, importable here) runs the same cycle on the wall clock to absolute
-deadlines and stops by itself after the requested duration, with its statistics.
+deadlines and stops by itself after the requested duration, with its statistics. Both
+move along ``hil_mock.trajectory.demo_trajectory`` unless given a trajectory.
 """
 
 from __future__ import annotations
@@ -12,53 +13,13 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from numpy.typing import ArrayLike
-
 from hil_mock.errors import CanConfigError
 from hil_mock.realtime import REALTIME_SWITCH_INTERVAL_S, run_realtime
 from hil_mock.system import CanServoSystem
+from hil_mock.trajectory import Trajectory, demo_trajectory, demo_velocity
 from zts_fmu.checks import finite_positive
 
-Trajectory = Callable[[float], ArrayLike]
-"""``t [s] -> one value per joint`` (setpoints [rad], velocities [rad/s], ...)."""
-
-__all__ = [
-    "demo_trajectory",
-    "demo_velocity",
-    "run_virtual",
-    "run_realtime",
-    "REALTIME_SWITCH_INTERVAL_S",
-]
-
-
-def demo_trajectory(axes: int, duration_s: float) -> Callable[[float], list[float]]:
-    """Joint setpoints q(t) [rad] for a demo: a rest-to-rest quintic move of every axis.
-
-    Axis i moves by 0.2 (i + 1) rad over the first 80 % of ``duration_s`` and then rests;
-    peak speed 1.875 * 0.2 (i + 1) / (0.8 duration) rad/s.
-    """
-    move = 0.8 * duration_s
-
-    def q(t: float) -> list[float]:
-        u = min(max(t / move, 0.0), 1.0) if move > 0 else 1.0
-        s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-        return [0.2 * (i + 1) * s for i in range(axes)]
-
-    return q
-
-
-def demo_velocity(axes: int, duration_s: float) -> Callable[[float], list[float]]:
-    """The joint velocities dq(t) [rad/s] of ``demo_trajectory`` (its exact derivative)."""
-    move = 0.8 * duration_s
-
-    def dq(t: float) -> list[float]:
-        if move <= 0 or not 0.0 < t < move:
-            return [0.0] * axes
-        u = t / move
-        ds = 30.0 * u * u * (1.0 - u) ** 2 / move
-        return [0.2 * (i + 1) * ds for i in range(axes)]
-
-    return dq
+__all__ = ["run_virtual", "run_realtime", "REALTIME_SWITCH_INTERVAL_S"]
 
 
 def _check_duration(duration_s: float, period_s: float) -> int:

@@ -271,7 +271,7 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.channel is not None and args.interface is None:
         raise CliError(f"--channel {args.channel} needs --interface")
     if args.rt_priority is not None:
-        from hil_mock.realtime import check_priority
+        from hil_mock.priority import check_priority
 
         if not args.realtime:
             raise CliError(f"--rt-priority {args.rt_priority} applies to --realtime")

@@ -100,7 +100,7 @@ def test_eds_and_dbc_export(tmp_path, capsys):
 def test_realtime_overrun_warns_and_strict_exits_1(capsys, monkeypatch):
     import time
 
-    import hil_mock.timing as timing
+    import hil_mock.realtime as realtime
 
     def stalling(axes, duration_s):
         stalled = []
@@ -113,7 +113,7 @@ def test_realtime_overrun_warns_and_strict_exits_1(capsys, monkeypatch):
 
         return q
 
-    monkeypatch.setattr(timing, "demo_trajectory", stalling)
+    monkeypatch.setattr(realtime, "demo_trajectory", stalling)
     argv = ["can", "demo", "--realtime", "--axes", "1", "--rate", "1000", "--duration", "0.05"]
     argv += ["--json"]
     assert main(argv) == 0  # without --strict an overrun is a warning

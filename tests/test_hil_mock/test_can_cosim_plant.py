@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
-from hil_mock.timing import demo_trajectory, demo_velocity
+from hil_mock.trajectory import demo_trajectory, demo_velocity
 from modelica_like_models.axis import LinearPlantBlock, table_one_plant
 
 H = 1e-3

@@ -17,7 +17,8 @@ from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.rack import DriveRack
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import demo_trajectory, demo_velocity, run_realtime
+from hil_mock.timing import run_realtime
+from hil_mock.trajectory import demo_trajectory, demo_velocity
 from hil_mock.wire import CopyingVirtualBus
 
 

@@ -18,7 +18,8 @@ from hil_mock.drive import (
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import demo_trajectory, run_virtual
+from hil_mock.timing import run_virtual
+from hil_mock.trajectory import demo_trajectory
 
 OE = "OPERATION ENABLED"
 
