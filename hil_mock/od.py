@@ -181,6 +181,16 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     od = cod.ObjectDictionary()
     od.node_id = node_id
     od.bitrate = 1_000_000
+    _device_information(od)
+    _communication_objects(od, node_id)
+    _pdo_objects(od, node_id, receive=True)
+    _pdo_objects(od, node_id, receive=False)
+    _cia402_objects(od)
+    return od
+
+
+def _device_information(od: cod.ObjectDictionary) -> None:
+    """The EDS's [DeviceInfo]: names, PDO counts and the keys CiA 306 makes mandatory."""
     od.device_information.vendor_name = "zts"
     od.device_information.product_name = "zts mock CiA 402 servo drive"
     od.device_information.nr_of_RXPDO = len(RPDO_MAPPING) + 1
@@ -198,6 +208,10 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     info.LSS_supported = False
     # a mock on a python-can bus takes every CiA 301 bit rate
     info.allowed_baudrates = {r * 1000 for r in (10, 20, 50, 125, 250, 500, 800, 1000)}
+
+
+def _communication_objects(od: cod.ObjectDictionary, node_id: int) -> None:
+    """The CiA 301 communication area 0x1000-0x1019 (the PDO objects come apart)."""
     add = od.add_object
     add(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", DEVICE_TYPE))
     add(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
@@ -246,9 +260,12 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
             ],
         )
     )
-    _pdo_objects(od, node_id, receive=True)
-    _pdo_objects(od, node_id, receive=False)
-    # CiA 402 objects
+
+
+def _cia402_objects(od: cod.ObjectDictionary) -> None:
+    """The CiA 402 objects of a CSP servo drive (and the manufacturer-specific 0x2001,
+    0x2002 that CSP here uses)."""
+    add = od.add_object
     add(_var("Abort connection option code", 0x6007, 0, dt.INTEGER16, "rw", 1))
     add(_var("Error code", 0x603F, 0, dt.UNSIGNED16, "ro", 0, pdo=True))
     add(_var("Controlword", 0x6040, 0, dt.UNSIGNED16, "rw", 0, pdo=True))
@@ -330,7 +347,6 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
         _var("Following error actual value", 0x60F4, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc")
     )
     add(_var("Supported drive modes", 0x6502, 0, dt.UNSIGNED32, "ro", 1 << 7))  # bit 7: CSP
-    return od
 
 
 def export_eds(out: str | Path) -> Path:
