@@ -43,6 +43,7 @@ __all__ = [
     "FrameSink",
 ]
 
+
 class FrameSink(Protocol):
     """Where a delayed frame goes out once it is due (``hil_mock.wire.InjectingBus``)."""
 

@@ -1,4 +1,5 @@
-"""The object dictionary of the mock CiA 402 servo drive, built with canopen, and its EDS export.
+"""The object dictionary of the mock CiA 402 servo drive, built with canopen, its EDS export,
+and reading a node's integer objects.
 
 The drive runs cyclic synchronous position mode (CSP, 0x6060 = 8) with this PDO mapping
 (the master writes the same mapping by SDO at bring-up, so the defaults and the
@@ -23,8 +24,11 @@ from __future__ import annotations
 
 import io
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
+import canopen
 from canopen import objectdictionary as cod
 from canopen.objectdictionary import datatypes as dt
 
@@ -46,6 +50,9 @@ __all__ = [
     "build_od",
     "export_eds",
     "check_node_id",
+    "od_variable",
+    "od_int",
+    "stored_int",
 ]
 
 # A 20-bit absolute encoder per joint revolution: one count is 5.99e-6 rad.
@@ -73,6 +80,45 @@ def check_node_id(node_id: int) -> int:
     if not isinstance(node_id, int) or isinstance(node_id, bool) or not 1 <= node_id <= 127:
         raise CanConfigError(f"CANopen node id must be an integer in 1..127, got {node_id!r}")
     return node_id
+
+
+def od_variable(od: cod.ObjectDictionary, index: int, subindex: int = 0) -> Any:
+    """The ODVariable of ``index``/``subindex`` (a variable, or a member of a record)."""
+    var = od[index]
+    if not isinstance(var, cod.ODVariable):
+        var = var[subindex]
+    return var
+
+
+def od_int(node: canopen.LocalNode, index: int, subindex: int = 0) -> int:
+    """An integer object's value as the node serves it (read callbacks included)."""
+    var = od_variable(node.object_dictionary, index, subindex)
+    return cast(int, var.decode_raw(node.get_data(index, subindex)))  # integer objects
+
+
+def stored_int(
+    node: canopen.LocalNode,
+    decoders: dict[tuple[int, int], Callable[[bytes], Any]],
+    index: int,
+    subindex: int = 0,
+) -> int:
+    """A stored (not live) value, as ``od_int`` reads it, straight from the data store.
+
+    For objects the drive does not compute (the RPDO-mapped targets and offsets),
+    LocalNode.get_data finds nothing in the read callback and returns the stored bytes;
+    this reads them without the lookups in between, each object's decoder kept in
+    ``decoders``.
+    """
+    try:
+        raw = node.data_store[index][subindex]
+    except KeyError:
+        return od_int(node, index, subindex)
+    decode = decoders.get((index, subindex))
+    if decode is None:
+        decode = decoders[(index, subindex)] = od_variable(
+            node.object_dictionary, index, subindex
+        ).decode_raw
+    return cast(int, decode(raw))  # the parameters read here are integer objects
 
 
 def _var(

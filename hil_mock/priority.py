@@ -62,4 +62,3 @@ def realtime_priority(priority: int | None) -> Iterator[None]:
         yield
     finally:
         os.sched_setscheduler(0, policy, param)
-

@@ -51,7 +51,8 @@ from numpy.typing import ArrayLike
 
 from hil_mock.bus import open_bus
 from hil_mock.busmodel import bus_load
-from hil_mock.drive import EMCY_DRIVE_FAULT, Cia402Drive
+from hil_mock.cia402 import EMCY_DRIVE_FAULT
+from hil_mock.drive import Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults

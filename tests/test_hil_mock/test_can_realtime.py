@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from can.interfaces.virtual import VirtualBus
 
-from hil_mock.drive import EMCY_SYNC_LOSS
+from hil_mock.cia402 import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.rack import DriveRack

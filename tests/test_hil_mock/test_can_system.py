@@ -9,12 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from hil_mock.drive import (
-    EMCY_DRIVE_FAULT,
-    EMCY_FOLLOWING_ERROR,
-    EMCY_RPDO_TIMEOUT,
-    EMCY_SYNC_LOSS,
-)
+from hil_mock.cia301 import EMCY_RPDO_TIMEOUT
+from hil_mock.cia402 import EMCY_DRIVE_FAULT, EMCY_FOLLOWING_ERROR, EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.system import CanServoSystem
@@ -66,11 +62,11 @@ def test_bring_up_six_drives_to_operation_enabled():
         assert configured == [1, 2, 3, 4, 5, 6]
         # PDO mapping as the master wrote it by SDO, read back from each drive's own OD
         for d in s.drives:
-            assert d._rpdo_table == {
+            assert d._pdo.rpdo == {
                 0x200 + d.node_id: [(0x6040, 0, 2), (0x607A, 0, 4), (0x2002, 0, 1)]
             }
-            assert [c for c, _, _ in d._tpdo_table] == [0x180 + d.node_id, 0x280 + d.node_id]
-            assert [f for _, f, _ in d._tpdo_table] == ["<Hl", "<ll"]
+            assert [c for c, _, _ in d._pdo.tpdo] == [0x180 + d.node_id, 0x280 + d.node_id]
+            assert [f for _, f, _ in d._pdo.tpdo] == ["<Hl", "<ll"]
             assert d.period_s == pytest.approx(1e-3, abs=1e-15)
     finally:
         s.close()
