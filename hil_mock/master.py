@@ -1,10 +1,9 @@
 """The controller-side CANopen master: bring-up, the CSP cycle, supervision, fault handling.
 
-Bring-up (all by SDO, canopen's client): heartbeat producer 0x1017 and consumer 0x1016,
-communication cycle period 0x1006 and interpolation period 0x60C2, the PDO mapping of
-``hil_mock.od`` (canopen's PdoMap.save), mode of operation 0x6060 = 8 (CSP), NMT start,
-then the CiA 402 shutdown / switch on / enable operation sequence with the target set to
-the actual position, so that enabling does not move the axis.
+Bring-up (``hil_mock.bringup``, all by SDO, canopen's client): the communication
+configuration and the PDO mapping of ``hil_mock.od``, CSP, NMT start, then the CiA 402
+shutdown / switch on / enable operation sequence with the target set to the actual
+position, so that enabling does not move the axis.
 
 Per cycle: one RPDO per drive (controlword, target in encoder counts and the counter of the
 SYNC it is for), SYNC, the TPDOs
@@ -24,58 +23,33 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from functools import partial
-from typing import cast
+from typing import Any, cast
 
 import canopen
-from canopen.profiles.p402 import State402
 
-from hil_mock.errors import BringUpError, CanConfigError
-from hil_mock.events import EventLog
-from hil_mock.od import (
-    ACCELERATION_OFFSET,
-    DEVICE_TYPE,
-    FEEDFORWARD_RPDO,
-    MODE_CSP,
-    RPDO_MAPPING,
-    TARGET_SYNC_COUNTER,
-    TPDO_MAPPING,
-    build_od,
+from hil_mock.bringup import (
+    SYNC_COUNTER_OVERFLOW,
+    PdoHandle,
+    configure_drive,
+    decode_state,
+    enable_operation,
+    hold_at_actual,
+    interpolation_period,
+    select_csp,
 )
+from hil_mock.errors import CanConfigError
+from hil_mock.events import EventLog
+from hil_mock.od import TPDO_MAPPING, build_od
+from hil_mock.recovery import Recovery
 
-__all__ = ["Cia402Master", "decode_state", "interpolation_period"]
+__all__ = ["Cia402Master"]
 
-# canopen's CiA 402 controlword codes (its CW_SWITCH_ON_DISABLED is the fault reset bit)
-CW_QUICK_STOP = State402.CW_QUICK_STOP
-CW_SHUTDOWN = State402.CW_SHUTDOWN
-CW_SWITCH_ON = State402.CW_SWITCH_ON
-CW_ENABLE = State402.CW_OPERATION_ENABLED
-CW_DISABLE_VOLTAGE = State402.CW_DISABLE_VOLTAGE
-CW_FAULT_RESET = State402.CW_SWITCH_ON_DISABLED
 SDO_TIMEOUT_S = 2.0  # [s] the SDO client's wait for an answer
-SYNC_COUNTER_OVERFLOW = 240  # SYNC carries a counter 1..240 (CiA 301, 0x1019)
-_STILL = ("SWITCH ON DISABLED", "READY TO SWITCH ON", "SWITCHED ON", "FAULT")
 
 
-def _pdo_struct(pdo) -> struct.Struct | None:
-    """A struct packing a PDO map's variables in order, None if any is not byte-aligned.
-
-    canopen's per-variable ``raw`` access encodes, logs and scans the map for every value;
-    the cycle packs and unpacks whole PDOs with this instead (the same bytes).
-    """
-    fmt, offset = "<", 0
-    for var in pdo.map:
-        od = var.od
-        if var.offset != offset or var.length % 8 or od.data_type not in od.STRUCT_TYPES:
-            return None
-        code = od.STRUCT_TYPES[od.data_type]
-        if code.size * 8 != var.length:
-            return None
-        fmt += code.format[-1]
-        offset += var.length
-    return struct.Struct(fmt)
-
-
-def _load(pdo, packer, variables, values) -> None:
+def _load(
+    pdo: Any, packer: struct.Struct | None, variables: tuple[Any, ...], values: tuple[int, ...]
+) -> None:
     """Put ``values`` into the PDO map's data, in place, as setting each variable's raw
     would (a frame held back by fault injection shares that bytearray, as before)."""
     if packer is not None and isinstance(pdo.data, bytearray) and len(pdo.data) == packer.size:
@@ -86,42 +60,6 @@ def _load(pdo, packer, variables, values) -> None:
             pass  # out of range: canopen's encoder says so
     for var, value in zip(variables, values, strict=True):
         var.raw = value
-
-
-def decode_state(statusword: int) -> str:
-    """CiA 402 state of a statusword, by canopen's State402 table."""
-    state = _DECODED.get(statusword)
-    if state is None:
-        state = "UNKNOWN"
-        for name, (mask, value) in State402.SW_MASK.items():
-            if statusword & mask == value:
-                state = name
-                break
-        if len(_DECODED) < 1 << 16:  # a statusword has 16 bits: the table stays small
-            _DECODED[statusword] = state
-    return state
-
-
-_DECODED: dict[int, str] = {}  # statusword -> state, filled as statuswords arrive
-
-
-def interpolation_period(period_s: float) -> tuple[int, int]:
-    """0x60C2 (value, index) with value * 10^index = period_s exactly, value <= 255.
-
-    Raises
-    ------
-    CanConfigError
-        If the period is not representable (e.g. 1/3 ms) or not in 1 us .. 255 s.
-    """
-    for index in range(2, -7, -1):  # the coarsest unit first: 1 ms is (1, -3)
-        value = period_s / 10.0**index
-        if round(value) <= 255 and abs(value - round(value)) < 1e-6 * max(1.0, value):
-            if round(value) >= 1:
-                return round(value), index
-    raise CanConfigError(
-        f"cycle period {period_s!r} s cannot be written to 0x60C2 as value * 10^index "
-        "with value 1..255"
-    )
 
 
 class Cia402Master:
@@ -178,7 +116,7 @@ class Cia402Master:
         self.heartbeat_ms = int(heartbeat_ms)
         self.hb_timeout_s = heartbeat_timeout_factor * heartbeat_ms * 1e-3
         self.max_missed_feedback = int(max_missed_feedback)
-        self.auto_recover = auto_recover
+        self.recovery = Recovery(self.ids, events, auto_recover)
         self.lock = threading.Lock()
         self.nodes: dict[int, canopen.RemoteNode] = {}
         self.state = {nid: "UNKNOWN" for nid in self.ids}
@@ -186,8 +124,6 @@ class Cia402Master:
         self.position = {nid: 0 for nid in self.ids}  # counts
         self.velocity = {nid: 0 for nid in self.ids}  # counts/s
         self.following_error = {nid: 0 for nid in self.ids}  # counts
-        self.hold = {nid: 0 for nid in self.ids}
-        self._cw = {nid: CW_ENABLE for nid in self.ids}
         self._got: dict[tuple[int, int], int] = {}
         self._outstanding: dict[tuple[int, int], int] = {}
         self._consecutive_missing = {nid: 0 for nid in self.ids}
@@ -195,14 +131,12 @@ class Cia402Master:
         self._last_hb: dict[int, float | None] = {nid: None for nid in self.ids}
         self._hb_lost = {nid: False for nid in self.ids}
         self._next_hb: float | None = None
-        self.mode = "idle"
         self._n_got = 0
         self._tpdo_vars: dict[tuple[int, int], tuple] = {}
         self._tpdo_struct: dict[tuple[int, int], struct.Struct | None] = {}
-        self._rpdo_vars: dict[int, tuple] = {}
-        self._ff_vars: dict[int, tuple] = {}
+        self._rpdo_vars: dict[int, PdoHandle] = {}
+        self._ff_vars: dict[int, PdoHandle] = {}
         self._sync_count = 0
-        self._reset_sent: set[int] = set()
         self.late_feedback = 0
         self.arrivals: dict[tuple[int, int], int] = {}  # every TPDO received, per stream
         self.duplicate_feedback = 0
@@ -291,60 +225,28 @@ class Cia402Master:
     # ------------------------------------------------------------------ bring-up
     def _configure(self, nid: int) -> None:
         node = self.nodes[nid]
-        sdo = node.sdo
-        device_type = sdo[0x1000].raw
-        if device_type != DEVICE_TYPE:
-            raise BringUpError(
-                f"node {nid}: device type 0x{device_type:08X} is not a CiA 402 servo drive"
-            )
-        if not sdo[0x6502].raw & (1 << 7):
-            raise BringUpError(f"node {nid}: supported drive modes 0x6502 lack CSP (bit 7)")
-        sdo[0x1017].raw = self.heartbeat_ms
-        sdo[0x1016][1].raw = (self.master_id << 16) | round(self.hb_timeout_s * 1e3)
-        sdo[0x1006].raw = round(self.period_s * 1e6)
-        sdo[0x1019].raw = SYNC_COUNTER_OVERFLOW
-        sdo[0x60C2][1].raw = self.ip_value
-        sdo[0x60C2][2].raw = self.ip_index
-        node.rpdo.read()
-        node.tpdo.read()
-        rpdos = RPDO_MAPPING + [FEEDFORWARD_RPDO]
-        for maps, table in ((node.rpdo, rpdos), (node.tpdo, TPDO_MAPPING)):
-            for number, base, entries in table:
-                pdo = maps[number]
-                pdo.clear()
-                optional = (number, base, entries) == FEEDFORWARD_RPDO
-                if optional and self.acceleration_feedforward:
-                    entries = entries + [ACCELERATION_OFFSET]
-                for index, subindex, _ in entries:
-                    pdo.add_variable(index, subindex)
-                pdo.trans_type = 1  # synchronous, every SYNC
-                pdo.enabled = self.velocity_feedforward if optional else True
-            maps.save()
-        for k, (number, _, entries) in enumerate(TPDO_MAPPING):
-            pdo = node.tpdo[number]
-            # the two mapped variables of each TPDO, looked up once (lookups scan the map)
-            self._tpdo_vars[(nid, k)] = tuple(pdo[index] for index, _, _ in entries)
-            self._tpdo_struct[(nid, k)] = _pdo_struct(pdo)
+        pdos = configure_drive(
+            node,
+            heartbeat_ms=self.heartbeat_ms,
+            consumer_heartbeat=(self.master_id << 16) | round(self.hb_timeout_s * 1e3),
+            cycle_period_us=round(self.period_s * 1e6),
+            interpolation=(self.ip_value, self.ip_index),
+            velocity_feedforward=self.velocity_feedforward,
+            acceleration_feedforward=self.acceleration_feedforward,
+        )
+        for k, tpdo in enumerate(pdos.tpdos):
+            pdo = tpdo.pdo
+            self._tpdo_vars[(nid, k)] = tpdo.variables
+            self._tpdo_struct[(nid, k)] = tpdo.packer
             # the frame straight to the master: canopen's PdoMap.on_message (a condition
             # variable notified for every frame, then the callbacks) costs more than the
             # master's own handling; the map's data is still set, as it would set it
             if pdo.on_message in self.network.subscribers.get(pdo.cob_id, ()):
                 self.network.unsubscribe(pdo.cob_id, pdo.on_message)
             self.network.subscribe(pdo.cob_id, partial(self._on_tpdo_frame, nid, k, pdo))
-        rpdo = node.rpdo[RPDO_MAPPING[0][0]]
-        self._rpdo_vars[nid] = (
-            rpdo,
-            _pdo_struct(rpdo),
-            (rpdo[0x6040], rpdo[0x607A], rpdo[TARGET_SYNC_COUNTER[0]]),
-        )
-        ff = node.rpdo[FEEDFORWARD_RPDO[0]]
-        ff_vars: tuple = (ff[0x60B1],)
-        if self.acceleration_feedforward:
-            ff_vars += (ff[ACCELERATION_OFFSET[0]],)
-        self._ff_vars[nid] = (ff, _pdo_struct(ff), ff_vars)
-        sdo[0x6060].raw = MODE_CSP
-        if sdo[0x6061].raw != MODE_CSP:
-            raise BringUpError(f"node {nid}: modes of operation display is not CSP (8)")
+        self._rpdo_vars[nid] = pdos.rpdo
+        self._ff_vars[nid] = pdos.feedforward
+        select_csp(node)
 
     def bring_up(self) -> None:
         """Configure every drive, start NMT and enable all axes in CSP.
@@ -360,27 +262,16 @@ class Cia402Master:
         self.network.nmt.send_command(0x01)  # NMT start, all nodes
         self.events.record(self.clock(), 0, "nmt", "start remote node (all)")
         for nid in self.ids:
-            sdo = self.nodes[nid].sdo
-            actual = sdo[0x6064].raw
-            sdo[0x607A].raw = actual
-            self.hold[nid] = actual
+            node = self.nodes[nid]
+            actual = hold_at_actual(node)
+            self.recovery.hold[nid] = actual
             self.position[nid] = actual
-            for cw, expected in (
-                (CW_SHUTDOWN, "READY TO SWITCH ON"),
-                (CW_SWITCH_ON, "SWITCHED ON"),
-                (CW_ENABLE, "OPERATION ENABLED"),
-            ):
-                sdo[0x6040].raw = cw
-                state = decode_state(sdo[0x6041].raw)
-                if state != expected:
-                    raise BringUpError(
-                        f"node {nid}: controlword 0x{cw:04X} gave {state}, expected {expected}"
-                    )
+            state = enable_operation(node)
             with self.lock:
                 self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
                 self.state[nid] = state
                 self._last_hb[nid] = self.clock()
-        self.mode = "run"
+        self.recovery.mode = "run"
         self._next_hb = self.clock()
         with self.lock:
             self._got = {}
@@ -406,16 +297,17 @@ class Cia402Master:
             [counts/s^2], sent with acceleration feedforward (0 when holding)
         """
         with self.lock:
-            cws = dict(self._cw)
-            run = self.mode == "run"
+            recovery = self.recovery
+            cws = dict(recovery.controlword)
+            run = recovery.mode == "run"
             targets = {
                 nid: int(targets_counts[nid])
                 if run and targets_counts is not None
-                else self.hold[nid]
+                else recovery.hold[nid]
                 for nid in self.ids
             }
             if run:
-                self.hold.update(targets)
+                recovery.hold.update(targets)
             feed = run and velocities_counts_s is not None
             feed_acc = run and accelerations_counts_s2 is not None
         # the counter of the SYNC that follows: the drive latches the target at that SYNC
@@ -474,13 +366,13 @@ class Cia402Master:
                         t, nid, "heartbeat_lost", f"no heartbeat for {1e3 * (t - last):.0f} ms"
                     )
                     self._stop_all(t, f"heartbeat lost from node {nid}")
-            if self.mode == "run":
+            if self.recovery.mode == "run":
                 bad = [nid for nid in self.ids if self.state[nid] != "OPERATION ENABLED"]
                 if bad:
                     self._stop_all(
                         t, f"node {bad[0]} left OPERATION ENABLED ({self.state[bad[0]]})"
                     )
-            self._advance_recovery(t)
+            self.recovery.advance(t, self.state, self._reachable, self._demand)
             # frames from now on count for the next cycle (late ones fill their gap there)
             self._got = {}
             self._n_got = 0
@@ -497,9 +389,7 @@ class Cia402Master:
         SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
         supervises a SYNC or a heartbeat that stops coming."""
         with self.lock:
-            self.mode = "released"
-            for nid in self.ids:
-                self._cw[nid] = CW_SHUTDOWN
+            self.recovery.release()
         self.send_cycle()
         self.network.nmt.send_command(0x80)
         for nid in self.ids:
@@ -513,12 +403,7 @@ class Cia402Master:
         )
 
     def _stop_all(self, t: float, reason: str) -> None:
-        if self.mode in ("run", "hold", "enabling"):
-            self.events.record(t, 0, "quick_stop", f"all axes: {reason}")
-            self.mode = "stopping"
-            for nid in self.ids:
-                self._cw[nid] = CW_QUICK_STOP
-                self.hold[nid] = self._demand(nid)
+        self.recovery.stop_all(t, reason, self._demand)
 
     def _demand(self, nid: int) -> int:
         """The drive's position demand [counts]: actual position + following error (TPDOs)."""
@@ -526,41 +411,6 @@ class Cia402Master:
 
     def _reachable(self, nid: int) -> bool:
         return not self._lost_node[nid] and not self._hb_lost[nid]
-
-    def _advance_recovery(self, t: float) -> None:
-        if self.mode == "stopping":
-            if all(self._reachable(n) and self.state[n] in _STILL for n in self.ids):
-                for nid in self.ids:
-                    self.hold[nid] = self._demand(nid)
-                if self.auto_recover:
-                    self.mode = "resetting"
-                    self.events.record(t, 0, "stopped", "all axes at rest")
-        elif self.mode == "resetting":
-            faulted = [n for n in self.ids if self.state[n] == "FAULT"]
-            for nid in self.ids:
-                if nid in faulted:
-                    # bit 7 acts on its rising edge: alternate 0x00 / 0x80 until it takes
-                    reset = self._cw[nid] & CW_FAULT_RESET
-                    self._cw[nid] = CW_DISABLE_VOLTAGE if reset else CW_FAULT_RESET
-                    if self._cw[nid] & CW_FAULT_RESET and nid not in self._reset_sent:
-                        self._reset_sent.add(nid)  # the first attempt; retries are silent
-                        self.events.record(t, nid, "fault_reset", "controlword bit 7")
-                else:
-                    self._cw[nid] = CW_QUICK_STOP
-            if not faulted and all(self.state[n] == "SWITCH ON DISABLED" for n in self.ids):
-                self._reset_sent.clear()
-                self.mode = "enabling"
-                for nid in self.ids:
-                    self.hold[nid] = self._demand(nid)
-                    self._cw[nid] = CW_SHUTDOWN
-        elif self.mode == "enabling":
-            for nid in self.ids:
-                if self.state[nid] == "READY TO SWITCH ON":
-                    self.hold[nid] = self._demand(nid)
-                    self._cw[nid] = CW_ENABLE
-            if all(self.state[n] == "OPERATION ENABLED" for n in self.ids):
-                self.mode = "hold"
-                self.events.record(t, 0, "recovered", "all axes enabled, holding position")
 
     # ------------------------------------------------------------------ figures
     def absorb_late_feedback(self) -> None:

@@ -49,6 +49,7 @@ import canopen
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hil_mock.bringup import interpolation_period
 from hil_mock.bus import open_bus
 from hil_mock.busmodel import bus_load
 from hil_mock.cia402 import EMCY_DRIVE_FAULT
@@ -56,7 +57,7 @@ from hil_mock.drive import Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
-from hil_mock.master import Cia402Master, interpolation_period
+from hil_mock.master import Cia402Master
 from hil_mock.od import COUNTS_PER_RAD, SYNC_COB_ID, TPDO_MAPPING
 from hil_mock.wire import BusWire, CopyingVirtualBus, FrameLog, FrameRecord, InjectingBus
 from zts_fmu.checks import finite_positive

@@ -6,10 +6,10 @@ import canopen
 import pytest
 from canopen.profiles.p402 import State402
 
+from hil_mock.bringup import decode_state, interpolation_period
 from hil_mock.cia402 import EMCY_DRIVE_FAULT, STATES, statusword_for
 from hil_mock.drive import Cia402Drive
 from hil_mock.errors import BringUpError, CanConfigError
-from hil_mock.master import decode_state, interpolation_period
 from hil_mock.od import COUNTS_PER_RAD, DEVICE_TYPE, build_od, export_eds
 from hil_mock.system import CanServoSystem
 

@@ -7,8 +7,8 @@ import pytest
 from canopen.profiles.p402 import State402
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
+from hil_mock.bringup import decode_state
 from hil_mock.cia402 import TRANSITIONS, controlword_command
-from hil_mock.master import decode_state
 from hil_mock.system import CanServoSystem
 
 QSA, OE, SOD = "QUICK STOP ACTIVE", "OPERATION ENABLED", "SWITCH ON DISABLED"

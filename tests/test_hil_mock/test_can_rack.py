@@ -17,8 +17,8 @@ import canopen
 import pytest
 
 from cosim.cli import main
+from hil_mock.bringup import decode_state
 from hil_mock.errors import CanConfigError
-from hil_mock.master import decode_state
 from hil_mock.od import build_od
 from hil_mock.rack import DriveRack
 
