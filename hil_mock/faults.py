@@ -19,7 +19,7 @@ import heapq
 import math
 import random
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -41,6 +41,7 @@ __all__ = [
     "node_of_cob_id",
     "FaultInjector",
     "FrameSink",
+    "DriveFaultSchedule",
 ]
 
 
@@ -325,3 +326,27 @@ class FaultInjector:
     def summary(self) -> dict:
         """Injected-fault counts by kind."""
         return dict(self.counts)
+
+
+class DriveFaultSchedule:
+    """The drive_fault rules of a run, each due once, at its time ``t`` after the start.
+
+    Parameters
+    ----------
+    rules : list of FaultRule (the drive_fault ones are taken)
+    slack_s : float >= 0, a rule is due this much before its time [s] (virtual time:
+        cycle times are sums of periods, a rule at a cycle's time fires in that cycle)
+    """
+
+    def __init__(self, rules: Iterable[FaultRule], slack_s: float = 0.0) -> None:
+        self.rules = [r for r in rules if FAULT_KINDS[r.kind].scope == "drive"]
+        self.slack_s = slack_s
+        self._fired: set[int] = set()
+
+    def due(self, t: float) -> Iterator[FaultRule]:
+        """The rules that came due by t [s] and have not fired, each marked fired as it is
+        yielded (in SPEC order)."""
+        for i, rule in enumerate(self.rules):
+            if i not in self._fired and t >= rule.t - self.slack_s:
+                self._fired.add(i)
+                yield rule

@@ -159,7 +159,7 @@ class Cia402Master:
             network.subscribe(0x700 + nid, self._on_heartbeat)
 
     # ------------------------------------------------------------------ callbacks
-    def _on_emcy(self, nid: int, entry) -> None:
+    def _on_emcy(self, nid: int, entry: Any) -> None:
         t = self.clock()
         with self.lock:
             if entry.code == 0:
@@ -183,12 +183,20 @@ class Cia402Master:
                 self._hb_lost[nid] = False
                 self.events.record(t, nid, "heartbeat_resumed", f"NMT state byte {data[0]}")
 
-    def _on_tpdo_frame(self, nid: int, k: int, pdo_map, can_id: int, data, timestamp) -> None:
+    def _on_tpdo_frame(
+        self,
+        nid: int,
+        k: int,
+        pdo_map: Any,
+        can_id: int,
+        data: bytes | bytearray,
+        timestamp: float,
+    ) -> None:
         pdo_map.data = data
         pdo_map.timestamp = timestamp
         self._on_tpdo(nid, k, pdo_map)
 
-    def _on_tpdo(self, nid: int, k: int, pdo_map) -> None:
+    def _on_tpdo(self, nid: int, k: int, pdo_map: Any) -> None:
         with self.lock:
             key = (nid, k)
             self.arrivals[key] = self.arrivals.get(key, 0) + 1

@@ -36,7 +36,13 @@ from hil_mock.cia402 import EMCY_DRIVE_FAULT
 from hil_mock.drive import REALTIME_SUPERVISION, Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
-from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
+from hil_mock.faults import (
+    FAULT_KINDS,
+    DriveFaultSchedule,
+    FaultInjector,
+    FaultRule,
+    parse_faults,
+)
 from hil_mock.priority import check_priority, realtime_priority
 from hil_mock.wire import FrameLog, InjectingBus
 
@@ -133,8 +139,7 @@ class DriveRack:
             )
             for i, nid in enumerate(ids)
         ]
-        self._drive_faults = [r for r in self.rules if FAULT_KINDS[r.kind].scope == "drive"]
-        self._fired: set[int] = set()
+        self._drive_faults = DriveFaultSchedule(self.rules)
         self.frames_received = 0
         self.bus: can.BusABC | None = None
         self.network: canopen.Network | None = None
@@ -226,12 +231,10 @@ class DriveRack:
         with self.lock:
             for bus, msg in self.injector.due(t):
                 bus.wire(msg, t)
-            for i, rule in enumerate(self._drive_faults):
-                if i not in self._fired and t >= rule.t:
-                    self._fired.add(i)
-                    ids = [d.node_id for d in self.drives]
-                    drive = self.drives[ids.index(cast(int, rule.node))]  # drive rules name one
-                    drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0)
+            for rule in self._drive_faults.due(t):
+                ids = [d.node_id for d in self.drives]
+                drive = self.drives[ids.index(cast(int, rule.node))]  # drive rules name one
+                drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0)
             for d in self.drives:
                 d.tick(t)
 

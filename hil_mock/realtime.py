@@ -123,7 +123,7 @@ def run_realtime(
     if not here:
         # the master takes its frames off the bus itself, in this thread (no Notifier
         # thread to wake per frame); other threads of the process get the GIL soon
-        system.receive_in_background(False)
+        system.link.receive_in_background(False)
         sys.setswitchinterval(min(switch_interval, REALTIME_SWITCH_INTERVAL_S))
     starts = np.empty(cycles)
     feedback = np.full(cycles, np.nan)
@@ -164,12 +164,12 @@ def run_realtime(
                 complete = master.feedback_t is not None
             else:
                 system.release_and_fire(system.clock())
-                system.receive(0.0)  # what came since the last cycle (heartbeats, late TPDOs)
+                system.link.receive(0.0)  # what came since the last cycle (heartbeats, late TPDOs)
                 master.send_cycle(counts(q), counts(v), counts(a))
                 until = master.sync_sent_t + timeout
                 while master.feedback_t is None:
                     left = until - time.perf_counter()
-                    if left <= 0 or not system.receive(left):
+                    if left <= 0 or not system.link.receive(left):
                         break
                 complete = master.feedback_t is not None
                 master.end_cycle(system.clock())
@@ -184,7 +184,7 @@ def run_realtime(
         t_end = system.clock()
         prio.close()  # the wind-down at the thread's own priority
         if not here:
-            system.receive_in_background(True)  # the release's SDO answers
+            system.link.receive_in_background(True)  # the release's SDO answers
             master.release()  # drives elsewhere: leave them at rest, not in SYNC loss
             # feedback may still be on its way (the drives' process may lag on a loaded
             # host): wait until every TPDO is in, or none came for QUIET_S
@@ -197,7 +197,7 @@ def run_realtime(
         master.absorb_late_feedback()
     finally:
         prio.close()
-        system.receive_in_background(True)
+        system.link.receive_in_background(True)
         gc.unfreeze()
         sys.setswitchinterval(switch_interval)
     starts = starts[:done]

@@ -37,47 +37,36 @@ With ``interface`` (drives elsewhere) a python-can Notifier thread delivers the 
 from __future__ import annotations
 
 import threading
-import time
 import uuid
-from array import array
-from collections.abc import Sequence
-from functools import partial
-from typing import Any, cast
+from collections.abc import Iterable, Sequence
+from typing import cast
 
-import can
-import canopen
 import numpy as np
 from numpy.typing import ArrayLike
 
 from hil_mock.bringup import interpolation_period
-from hil_mock.bus import open_bus
-from hil_mock.busmodel import bus_load
+from hil_mock.busmodel import BusLoad, bus_load
 from hil_mock.cia402 import EMCY_DRIVE_FAULT
+from hil_mock.cycle_timing import CycleTiming
 from hil_mock.drive import Cia402Drive
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
-from hil_mock.faults import FAULT_KINDS, FaultInjector, FaultRule, parse_faults
+from hil_mock.faults import (
+    FAULT_KINDS,
+    DriveFaultSchedule,
+    FaultInjector,
+    FaultRule,
+    parse_faults,
+)
+from hil_mock.link import CanLink
 from hil_mock.master import Cia402Master
-from hil_mock.od import COUNTS_PER_RAD, SYNC_COB_ID, TPDO_MAPPING
-from hil_mock.wire import BusWire, CopyingVirtualBus, FrameLog, FrameRecord, InjectingBus
+from hil_mock.od import COUNTS_PER_RAD, TPDO_MAPPING
+from hil_mock.wire import BusWire, FrameLog, FrameRecord
 from zts_fmu.checks import finite_positive
 
 __all__ = ["CanServoSystem", "COUNTS_PER_RAD", "MASTER_ID"]
 
 MASTER_ID = 127  # the master's node id (its heartbeat is 0x77F)
-
-
-class _MasterDispatch(can.Listener):
-    """Real time: feeds frames to the master's network, stamped with the run's clock."""
-
-    def __init__(self, system: CanServoSystem) -> None:
-        self.system = system
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_error_frame or msg.is_remote_frame:
-            return
-        s = self.system
-        s.master_net.notify(msg.arbitration_id, msg.data, s.clock())
 
 
 class CanServoSystem:
@@ -139,147 +128,62 @@ class CanServoSystem:
         bus_channel: str | None = None,
         wire_timing: bool = False,
     ) -> None:
-        if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
-            raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
-        finite_positive(period_s, "cycle period", CanConfigError, "s")
-        if not isinstance(servo_substeps, int) or servo_substeps < 1:
-            raise CanConfigError(f"servo_substeps must be an integer >= 1, got {servo_substeps!r}")
-        interpolation_period(period_s)  # fail before any bus exists if 0x60C2 cannot hold it
-        self.load = bus_load(
+        self.load, self.rules, q0 = _checked(
             axes,
-            1.0 / period_s,
+            period_s,
+            servo_substeps,
             bitrate,
-            fd=fd,
-            data_bitrate=data_bitrate,
-            feedforward=velocity_feedforward,
-            acceleration_feedforward=acceleration_feedforward,
+            fd,
+            data_bitrate,
+            faults,
+            realtime,
+            initial_positions,
+            velocity_feedforward,
+            acceleration_feedforward,
+            interface,
+            wire_timing,
         )
-        if acceleration_feedforward and not velocity_feedforward:
-            raise CanConfigError(
-                "acceleration_feedforward=True needs velocity_feedforward=True: both offsets "
-                "travel in RPDO2"
-            )
-        if interface is not None and not realtime:
-            raise CanConfigError(
-                f"interface {interface!r}: drives on another bus run on the wall clock, "
-                "give realtime=True"
-            )
-        if wire_timing and realtime:
-            raise CanConfigError(
-                "wire_timing models the bus in virtual time; a real-time run has its own bus"
-            )
         self.axes = axes
         self.period_s = float(period_s)
         self.realtime = realtime
-        self.wire = (
-            BusWire(bitrate, fd=fd, data_bitrate=self.load.data_bitrate if fd else None)
-            if wire_timing
-            else None
-        )
-        self._cycle_n = 0
-        self._cycles_run = 0
-        self._answering: int | None = None  # the cycle whose SYNC the drives answer now
-        self._feedback_in: dict[int, list] = {}  # cycle -> [TPDOs in, last end of frame]
-        self._feedback_latency = array("d")  # per cycle with all TPDOs in: last end - t_n [s]
-        self._sync_latency = array("d")  # per SYNC: its end of frame - t_n [s]
-        self._complete: set[int] = set()  # cycles whose TPDOs were all in by t_n + T
-        self.late_cycles = 0  # cycles whose TPDOs were not all in by t_n + T
+        data_rate = self.load.data_bitrate if fd else None
+        self.wire = BusWire(bitrate, fd=fd, data_bitrate=data_rate) if wire_timing else None
+        self.timing = CycleTiming(self.period_s, axes * len(TPDO_MAPPING), MASTER_ID)
         self.interface = interface
-        self.rules = (
-            parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
-        )
-        q0 = [0.0] * axes if initial_positions is None else [float(x) for x in initial_positions]
-        if len(q0) != axes:
-            raise CanConfigError(f"initial_positions has {len(q0)} entries, expected {axes}")
         self.events = EventLog()
         self.injector = FaultInjector(self.rules, seed=seed, events=self.events)
-        self.log = FrameLog(bitrate, fd=fd, data_bitrate=self.load.data_bitrate if fd else None)
+        self.log = FrameLog(bitrate, fd=fd, data_bitrate=data_rate)
         self.channel = channel or f"zts-can-{uuid.uuid4().hex}"
-        self.t = 0.0
-        self._t0_wall = time.perf_counter()
         self.rack_lock = threading.RLock()
-        self._pumping = False
-        self._delivered = 0
-        # outside cycle() frames are delivered after every master send, so canopen's
-        # blocking SDO client finds its answer; inside, the cycle pumps at fixed points
-        self._auto = True
         self._closed = False
-        if interface is not None and any(FAULT_KINDS[r.kind].scope == "drive" for r in self.rules):
-            raise CanConfigError(
-                f"drive_fault: the drives on {interface!r} are not in this process "
-                "(give the fault to the drives' process)"
-            )
-        kw: dict[str, Any] = {"channel": self.channel, "receive_own_messages": False}
-        if interface is not None:
-            self.master_bus = open_bus(
-                interface,
-                bus_channel,
-                bitrate=bitrate if interface != "virtual" else None,
-                fd=fd and interface != "virtual",
-                data_bitrate=data_bitrate if interface != "virtual" else None,
-            )
-            self.rack_bus = None
-        else:
-            # unbounded receive queues: a bounded virtual queue blocks its sender when full
-            self.master_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
-            self.rack_bus = CopyingVirtualBus(rx_queue_size=0, **kw)
-        # drives here: every send is delivered at once (virtual and real time alike)
-        after = None if interface is not None else self._auto_pump
-        transmit = self._transmit if wire_timing else None
-        self.master_net = canopen.Network()
-        # canopen sends through any object with send(): the injecting wrapper, not a BusABC
-        self.master_net.bus = InjectingBus(  # type: ignore[assignment]
-            self.master_bus,
-            self.clock,
+        self.link = CanLink(
             self.log,
             self.injector,
-            after,
-            sender=MASTER_ID,
-            transmit=transmit,
+            MASTER_ID,
+            realtime=realtime,
+            channel=self.channel,
+            interface=interface,
+            bus_channel=bus_channel,
+            bitrate=bitrate,
+            fd=fd,
+            data_bitrate=data_bitrate,
+            wire=self.wire,
+            timing=self.timing,
         )
-        self.rack_net = canopen.Network()
-        # no rack bus where the drives are elsewhere: no drive here sends then
-        self.rack_net.bus = InjectingBus(  # type: ignore[assignment]  # as above
-            cast(can.BusABC, self.rack_bus),
-            self.clock,
-            self.log,
-            self.injector,
-            None,
-            transmit=transmit,
-        )
-        drive_count = 0 if interface is not None else axes
-        self.drives = [
-            Cia402Drive(
-                i + 1,
-                servo_substeps=servo_substeps,
-                initial_position_counts=round(q0[i] * COUNTS_PER_RAD),
-                events=self.events,
-                # virtual time ticks the drives right after SYNC; with the wire at the
-                # cycle's deadline, up to one period after it
-                sync_late_factor=1.5 if realtime else (1.0 if wire_timing else 0.5),
-                # a Python process on a shared machine stalls for milliseconds now and
-                # then: in real time, supervise over 10 periods instead of 2.5
-                sync_loss_periods=10.0 if realtime else 2.5,
-                max_missed_rpdo=10 if realtime else 3,
-                # ... and when the drive's own ticks stop too, the whole process stalled:
-                # that is no SYNC loss (virtual time: no such allowance)
-                stall_periods=3.0 if realtime else None,
-            )
-            for i in range(drive_count)
-        ]
-        self._drive_faults = [r for r in self.rules if FAULT_KINDS[r.kind].scope == "drive"]
-        self._fired: set[int] = set()
-        self._notifiers: list[can.Notifier] = []
-        if interface is not None:
-            self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
+        self.master_bus, self.rack_bus = self.link.master_bus, self.link.rack_bus
+        self.master_net, self.rack_net = self.link.master_net, self.link.rack_net
+        here = 0 if interface is not None else axes
+        self.drives = _drives(q0[:here], servo_substeps, self.events, realtime, wire_timing)
+        self.link.drives = self.drives
+        self._drive_faults = DriveFaultSchedule(self.rules, slack_s=1e-12)
         with self.rack_lock:
             for d in self.drives:
-                d.attach(self.rack_net, self.clock())
+                d.attach(self.rack_net, self.link.clock())
         self.master = Cia402Master(
             self.master_net,
             list(range(1, axes + 1)),
             period_s=self.period_s,
-            clock=self.clock,
+            clock=self.link.clock,
             events=self.events,
             heartbeat_ms=heartbeat_ms,
             auto_recover=auto_recover,
@@ -288,133 +192,36 @@ class CanServoSystem:
             master_id=MASTER_ID,
             max_missed_feedback=10 if realtime else 3,
         )
-        self._pump()
+        self.link.pump()
 
     # ------------------------------------------------------------------ plumbing
+    @property
+    def t(self) -> float:
+        """The run's virtual time [s] (the link's)."""
+        return self.link.t
+
+    @t.setter
+    def t(self, value: float) -> None:
+        self.link.t = value
+
     def clock(self) -> float:
         """The run's time [s]: the cycle time in virtual mode, wall time since start else."""
-        if self.realtime:
-            return time.perf_counter() - self._t0_wall
-        return self.t
-
-    def receive_in_background(self, on: bool) -> None:
-        """Drives elsewhere: a Notifier thread delivers the master's frames (on), or the
-        caller does, with ``receive`` (off: the real-time cycle, one thread)."""
-        if self.interface is None or bool(self._notifiers) == on:
-            return
-        if on:
-            self._notifiers = [can.Notifier(self.master_bus, [_MasterDispatch(self)], timeout=0.05)]
-        else:
-            for n in self._notifiers:
-                n.stop(timeout=1.0)
-            self._notifiers = []
-
-    def receive(self, timeout: float) -> bool:
-        """Drives elsewhere, no Notifier: deliver the frames that came, waiting up to
-        ``timeout`` [s] for the first; False if none came."""
-        msg = self.master_bus.recv(max(0.0, timeout))
-        if msg is None:
-            return False
-        while msg is not None:
-            if not (msg.is_error_frame or msg.is_remote_frame):
-                self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
-            msg = self.master_bus.recv(0)
-        return True
-
-    def _auto_pump(self) -> None:
-        if self._auto:
-            self._pump()
-
-    def _pump(self) -> None:
-        """Deliver every pending frame, drives first, until none is left (drives here);
-        each is stamped with the run's clock as it is handed over."""
-        if self.rack_bus is None or self._pumping:
-            return
-        self._pumping = True
-        # both buses are CopyingVirtualBus here (the pump runs only with the drives here)
-        rack_take = self.rack_bus.take
-        master_take = cast(CopyingVirtualBus, self.master_bus).take
-        try:
-            # Each wired frame reaches exactly one of the channel's two buses: poll only
-            # while some are still in flight (an empty poll costs as much as a frame).
-            while self.log.count > self._delivered:
-                while (msg := rack_take()) is not None:
-                    self._delivered += 1
-                    if not (msg.is_error_frame or msg.is_remote_frame):
-                        t = self.clock()
-                        for d in self.drives:
-                            d.clock = t
-                        self.rack_net.notify(msg.arbitration_id, msg.data, t)
-                while (msg := master_take()) is not None:
-                    self._delivered += 1
-                    if not (msg.is_error_frame or msg.is_remote_frame):
-                        self.master_net.notify(msg.arbitration_id, msg.data, self.clock())
-        finally:
-            self._pumping = False
-
-    def _transmit(self, ibus: InjectingBus, msg: can.Message, t: float) -> None:
-        """Wire model: a frame sent at t [s] joins its sender's transmit queue (bring-up,
-        outside the cycles, is delivered at once)."""
-        if self._auto or self.wire is None:
-            ibus.deliver(msg, t)
-            return
-        cob = msg.arbitration_id
-        node = ibus.sender if ibus.sender is not None else cob & 0x7F
-        tag = None
-        if ibus.sender == MASTER_ID and cob == SYNC_COB_ID:
-            tag = ("sync", self._cycle_n)
-        elif ibus.sender is None and self._answering is not None and 0x180 <= cob < 0x500:
-            tag = ("tpdo", self._answering)
-        self.wire.queue(node, t, msg, partial(self._end_of_frame, ibus), tag)
-
-    def _end_of_frame(self, ibus: InjectingBus, start: float, end: float, msg, tag) -> None:
-        """Wire model: ``msg`` has left the bus at ``end`` [s]: its receivers get it now."""
-        self.t = end
-        kind, n = tag if tag is not None else (None, 0)
-        if kind == "sync":
-            self._sync_latency.append(end - n * self.period_s)
-            self._answering = n
-        # the wire hands the frame to the receiving side itself: python-can's virtual bus
-        # would deliver at once, which is what the wire replaces (and a queue round trip
-        # per frame costs a third of the run)
-        self.log.append(end, msg)
-        self._delivered += 1  # as _pump counts the frames python-can delivers
-        try:
-            if not (msg.is_error_frame or msg.is_remote_frame):
-                if ibus.sender == MASTER_ID:
-                    for d in self.drives:
-                        d.clock = end
-                    self.rack_net.notify(msg.arbitration_id, msg.data, end)
-                else:
-                    self.master_net.notify(msg.arbitration_id, msg.data, end)
-        finally:
-            self._answering = None
-        if kind == "tpdo":
-            got = self._feedback_in.setdefault(n, [0, end])
-            got[0] += 1
-            got[1] = end
-            if got[0] == self.axes * len(TPDO_MAPPING):
-                del self._feedback_in[n]
-                self._feedback_latency.append(end - n * self.period_s)
-                if end <= (n + 1) * self.period_s + 1e-12:
-                    self._complete.add(n)  # in by its deadline
+        return self.link.clock()
 
     def release_and_fire(self, t: float) -> None:
         """Put delayed frames due by t [s] on the wire and fire scheduled drive faults."""
         for bus, msg in self.injector.due(t):
             bus.wire(msg, t)
-        for i, rule in enumerate(self._drive_faults):
-            if i not in self._fired and t >= rule.t - 1e-12:
-                self._fired.add(i)
-                node = cast(int, rule.node)  # a drive_fault names its node (a required key)
-                drive = self.drives[node - 1] if node <= self.axes else None
-                if drive is None:
-                    raise CanConfigError(
-                        f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
-                    )
-                with self.rack_lock:
-                    drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0.0)
-        self._pump()
+        for rule in self._drive_faults.due(t):
+            node = cast(int, rule.node)  # a drive_fault names its node (a required key)
+            drive = self.drives[node - 1] if node <= self.axes else None
+            if drive is None:
+                raise CanConfigError(
+                    f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
+                )
+            with self.rack_lock:
+                drive.raise_fault(EMCY_DRIVE_FAULT, t, "injected", cause_s=rule.dur or 0.0)
+        self.link.pump()
 
     # ------------------------------------------------------------------ use
     def bring_up(self) -> None:
@@ -430,13 +237,13 @@ class CanServoSystem:
                         f"fault {rule.kind}:node={rule.node}: no such node "
                         f"(drives 1..{self.axes}, master {self.master.master_id})"
                     )
-        for rule in self._drive_faults:
+        for rule in self._drive_faults.rules:
             if cast(int, rule.node) > self.axes:  # required for drive faults
                 raise CanConfigError(
                     f"fault drive_fault:node={rule.node}: no such drive (axes 1..{self.axes})"
                 )
         self.master.bring_up()
-        self._pump()
+        self.link.pump()
         self.injector.enabled = True
 
     def set_actual(
@@ -463,13 +270,12 @@ class CanServoSystem:
                 "cycle() is the virtual-time step; use hil_mock.timing.run_realtime"
             )
         self.t = n * self.period_s
-        self._cycle_n = n
-        self._cycles_run += 1
-        self._auto = False
+        self.timing.start(n)
+        self.link.auto = False
         try:
             self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
         finally:
-            self._auto = True
+            self.link.auto = True
 
     def realtime_cycle(
         self,
@@ -484,52 +290,49 @@ class CanServoSystem:
                 "realtime_cycle() needs realtime=True and the drives in this process"
             )
         self.t = self.clock()
-        self._auto = False
+        self.link.auto = False
         try:
             self._cycle(targets_rad, velocities_rad_s, accelerations_rad_s2)
         finally:
-            self._auto = True
+            self.link.auto = True
 
-    def _cycle(self, targets_rad, velocities_rad_s, accelerations_rad_s2) -> None:
+    def _counts(self, values: ArrayLike | None) -> dict[int, int] | None:
+        """Joint values [rad, rad/s, rad/s^2] in encoder counts, by the drives' node ids."""
+        if values is None:
+            return None
+        joints = cast(Iterable[float], values)  # one value per drive
+        return {
+            d.node_id: round(x * COUNTS_PER_RAD) for d, x in zip(self.drives, joints, strict=True)
+        }
+
+    def _cycle(
+        self,
+        targets_rad: ArrayLike | None,
+        velocities_rad_s: ArrayLike | None,
+        accelerations_rad_s2: ArrayLike | None,
+    ) -> None:
         self.release_and_fire(self.t)
-        targets = None
-        if targets_rad is not None:
-            targets = {
-                d.node_id: round(q * COUNTS_PER_RAD)
-                for d, q in zip(self.drives, targets_rad, strict=True)
-            }
-        velocities = accelerations = None
-        if velocities_rad_s is not None:
-            velocities = {
-                d.node_id: round(v * COUNTS_PER_RAD)
-                for d, v in zip(self.drives, velocities_rad_s, strict=True)
-            }
-        if accelerations_rad_s2 is not None:
-            accelerations = {
-                d.node_id: round(a * COUNTS_PER_RAD)
-                for d, a in zip(self.drives, accelerations_rad_s2, strict=True)
-            }
+        targets = self._counts(targets_rad)
+        velocities = self._counts(velocities_rad_s)
+        accelerations = self._counts(accelerations_rad_s2)
         self.master.send_cycle(targets, velocities, accelerations)
         if self.wire is not None:
-            n = self._cycle_n
+            n = self.timing.cycle
             deadline = (n + 1) * self.period_s
             self.wire.run_until(deadline)
             self.t = deadline
-            if n in self._complete:
-                self._complete.discard(n)
-            else:
-                self.late_cycles += 1
+            self.timing.deadline(n)
             for d in self.drives:
                 d.tick(deadline)
             self.master.end_cycle(deadline)
             return
-        self._pump()
+        self.link.pump()
         t = self.clock()
         for d in self.drives:
             d.tick(t)
-        self._pump()
+        self.link.pump()
         self.master.end_cycle(self.clock())
-        self._pump()
+        self.link.pump()
 
     def demands_rad(self) -> list[float]:
         """Each drive's position demand as delivered to its axis [rad]."""
@@ -598,17 +401,7 @@ class CanServoSystem:
         if self.wire is None:
             raise CanConfigError("wire_summary needs a CanServoSystem with wire_timing=True")
         out = self.wire.stats().to_dict()
-        cycles = self._cycles_run
-        out["measured_load"] = out["busy_s"] / (max(cycles, 1) * self.period_s)
-        for name, values in (
-            ("sync_latency", self._sync_latency),
-            ("feedback_latency", self._feedback_latency),
-        ):
-            v = np.frombuffer(values, dtype=float) if len(values) else np.zeros(0)
-            out[f"{name}_max_s"] = float(v.max()) if v.size else float("nan")
-            out[f"{name}_p99_s"] = float(np.percentile(v, 99)) if v.size else float("nan")
-        out["late_cycles"] = self.late_cycles
-        out["cycles_without_all_feedback"] = cycles - len(self._feedback_latency)
+        out.update(self.timing.summary(out["busy_s"]))
         return out
 
     def close(self) -> None:
@@ -616,14 +409,98 @@ class CanServoSystem:
         if self._closed:
             return
         self._closed = True
-        for n in self._notifiers:
-            n.stop(timeout=1.0)
-        self.master_bus.shutdown()
-        if self.rack_bus is not None:
-            self.rack_bus.shutdown()
+        self.link.close()
 
     def __enter__(self) -> CanServoSystem:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _checked(
+    axes: int,
+    period_s: float,
+    servo_substeps: int,
+    bitrate: float,
+    fd: bool,
+    data_bitrate: float | None,
+    faults: str | list[FaultRule] | None,
+    realtime: bool,
+    initial_positions: Sequence[float] | None,
+    velocity_feedforward: bool,
+    acceleration_feedforward: bool,
+    interface: str | None,
+    wire_timing: bool,
+) -> tuple[BusLoad, list[FaultRule], list[float]]:
+    """``CanServoSystem``'s parameters checked, before any bus exists: the bus load, the
+    fault rules and the initial positions [rad]."""
+    if not isinstance(axes, int) or isinstance(axes, bool) or not 1 <= axes <= 126:
+        raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
+    finite_positive(period_s, "cycle period", CanConfigError, "s")
+    if not isinstance(servo_substeps, int) or servo_substeps < 1:
+        raise CanConfigError(f"servo_substeps must be an integer >= 1, got {servo_substeps!r}")
+    interpolation_period(period_s)  # fail before any bus exists if 0x60C2 cannot hold it
+    load = bus_load(
+        axes,
+        1.0 / period_s,
+        bitrate,
+        fd=fd,
+        data_bitrate=data_bitrate,
+        feedforward=velocity_feedforward,
+        acceleration_feedforward=acceleration_feedforward,
+    )
+    if acceleration_feedforward and not velocity_feedforward:
+        raise CanConfigError(
+            "acceleration_feedforward=True needs velocity_feedforward=True: both offsets "
+            "travel in RPDO2"
+        )
+    if interface is not None and not realtime:
+        raise CanConfigError(
+            f"interface {interface!r}: drives on another bus run on the wall clock, "
+            "give realtime=True"
+        )
+    if wire_timing and realtime:
+        raise CanConfigError(
+            "wire_timing models the bus in virtual time; a real-time run has its own bus"
+        )
+    rules = parse_faults(faults) if isinstance(faults, str) or faults is None else list(faults)
+    q0 = [0.0] * axes if initial_positions is None else [float(x) for x in initial_positions]
+    if len(q0) != axes:
+        raise CanConfigError(f"initial_positions has {len(q0)} entries, expected {axes}")
+    if interface is not None and any(FAULT_KINDS[r.kind].scope == "drive" for r in rules):
+        raise CanConfigError(
+            f"drive_fault: the drives on {interface!r} are not in this process "
+            "(give the fault to the drives' process)"
+        )
+    return load, rules, q0
+
+
+def _drives(
+    q0: Sequence[float],
+    servo_substeps: int,
+    events: EventLog,
+    realtime: bool,
+    wire_timing: bool,
+) -> list[Cia402Drive]:
+    """The drives (node ids 1.., at the initial positions ``q0`` [rad]), supervising SYNC
+    as the run's clock needs."""
+    return [
+        Cia402Drive(
+            i + 1,
+            servo_substeps=servo_substeps,
+            initial_position_counts=round(q * COUNTS_PER_RAD),
+            events=events,
+            # virtual time ticks the drives right after SYNC; with the wire at the
+            # cycle's deadline, up to one period after it
+            sync_late_factor=1.5 if realtime else (1.0 if wire_timing else 0.5),
+            # a Python process on a shared machine stalls for milliseconds now and
+            # then: in real time, supervise over 10 periods instead of 2.5
+            sync_loss_periods=10.0 if realtime else 2.5,
+            max_missed_rpdo=10 if realtime else 3,
+            # ... and when the drive's own ticks stop too, the whole process stalled:
+            # that is no SYNC loss (virtual time: no such allowance)
+            stall_periods=3.0 if realtime else None,
+        )
+        for i, q in enumerate(q0)
+    ]

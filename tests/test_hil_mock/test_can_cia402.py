@@ -90,7 +90,7 @@ def test_fault_needs_a_rising_edge_of_bit_7_and_a_gone_cause(one_drive):
     s, sdo, drive = one_drive
     s.bring_up()
     drive.raise_fault(EMCY_DRIVE_FAULT, 0.0, "test", cause_s=0.02)
-    s._pump()
+    s.link.pump()
     drive.tick(0.001)
     assert decode_state(sdo[0x6041].raw) == "FAULT"
     assert sdo[0x603F].raw == EMCY_DRIVE_FAULT and sdo[0x1001].raw & 0x01

@@ -287,14 +287,14 @@ def run_wire(rate_hz, seconds, faults=None, seed=1, **kw):
     period = 1.0 / rate_hz
     s = CanServoSystem(6, period_s=period, faults=faults, seed=seed, wire_timing=True, **kw)
     syncs = {}
-    end_of_frame = s._end_of_frame
+    end_of_frame = s.link._end_of_frame
 
     def spy(ibus, start, end, msg, tag):
         if tag is not None and tag[0] == "sync":
             syncs[tag[1]] = end
         end_of_frame(ibus, start, end, msg, tag)
 
-    s._end_of_frame = spy
+    s.link._end_of_frame = spy
     try:
         s.bring_up()
         cycles = round(seconds * rate_hz)
