@@ -28,9 +28,11 @@ import gc
 import math
 import sys
 import time
-from typing import Any
+from collections.abc import Iterable
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
@@ -52,6 +54,17 @@ QUIET_S = 0.5
 
 def _percentile(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if values.size else float("nan")
+
+
+class _Record:
+    """What the paced loop records of the cycles it runs."""
+
+    def __init__(self, cycles: int) -> None:
+        self.cycles = cycles  # deadlines in the run
+        self.starts = np.empty(cycles)  # each cycle's start [s], perf_counter
+        self.feedback = np.full(cycles, np.nan)  # SYNC to the cycle's last TPDO [s]
+        self.cost = np.empty(cycles)  # wall time of the cycle's work [s]
+        self.done = self.overruns = self.late_cycles = 0
 
 
 def run_realtime(
@@ -93,15 +106,8 @@ def run_realtime(
         raise CanConfigError("run_realtime needs a CanServoSystem built with realtime=True")
     period = system.period_s
     finite_positive(duration_s, "duration", CanConfigError, "s")
-    cycles = max(1, round(duration_s / period))
-    traj = trajectory or demo_trajectory(system.axes, duration_s)
-    master = system.master
-    vel = velocity
-    if vel is None and trajectory is None and master.velocity_feedforward:
-        vel = demo_velocity(system.axes, duration_s)
-    if not master.velocity_feedforward:
-        vel = None
-    acc = acceleration if master.acceleration_feedforward else None
+    record = _Record(max(1, round(duration_s / period)))
+    setpoints = _setpoints(system, duration_s, trajectory, velocity, acceleration)
     timeout = 0.8 * period if feedback_timeout_s is None else float(feedback_timeout_s)
     here = system.rack_bus is not None  # the drives answer in this thread
     # the priority first: a priority not granted fails before anything is sent
@@ -112,95 +118,158 @@ def run_realtime(
     except BaseException:
         prio.close()
         raise
-    ids = list(master.ids)
-
-    def counts(values):
-        return None if values is None else {
-            nid: round(x * COUNTS_PER_RAD) for nid, x in zip(ids, values, strict=True)
-        }
-
     switch_interval = sys.getswitchinterval()
     if not here:
         # the master takes its frames off the bus itself, in this thread (no Notifier
         # thread to wake per frame); other threads of the process get the GIL soon
         system.link.receive_in_background(False)
         sys.setswitchinterval(min(switch_interval, REALTIME_SWITCH_INTERVAL_S))
-    starts = np.empty(cycles)
-    feedback = np.full(cycles, np.nan)
-    cost = np.empty(cycles)
-    done = overruns = late_cycles = 0
-    period_ns = round(period * 1e9)
-    spin_ns = round(SPIN_S * 1e9)
-    k = 0  # index of the next deadline
     t_end = float("inf")
     # The objects alive now are no garbage: out of the collector's sight for the run, so
     # a full collection does not walk them in the middle of a cycle.
     gc.collect()
     gc.freeze()
-    clock_ns = time.perf_counter_ns
     try:
-        t_start = clock_ns() + 2 * period_ns
-        while k < cycles:
-            deadline = t_start + k * period_ns
-            remaining = deadline - clock_ns()
-            if remaining > spin_ns:
-                time.sleep((remaining - spin_ns) * 1e-9)
-            while clock_ns() < deadline:
-                pass
-            now = clock_ns()
-            late = now - deadline
-            if late > period_ns:
-                overruns += 1
-                k += late // period_ns  # skip the deadlines already missed
-                if k >= cycles:
-                    break
-            starts[done] = now * 1e-9
-            t = (now - t_start) * 1e-9
-            q = traj(t)
-            v = None if vel is None else vel(t)
-            a = None if acc is None else acc(t)
-            if here:
-                system.realtime_cycle(q, v, a)
-                complete = master.feedback_t is not None
-            else:
-                system.release_and_fire(system.clock())
-                system.link.receive(0.0)  # what came since the last cycle (heartbeats, late TPDOs)
-                master.send_cycle(counts(q), counts(v), counts(a))
-                until = master.sync_sent_t + timeout
-                while master.feedback_t is None:
-                    left = until - time.perf_counter()
-                    if left <= 0 or not system.link.receive(left):
-                        break
-                complete = master.feedback_t is not None
-                master.end_cycle(system.clock())
-            if complete and master.feedback_t is not None:
-                latency = master.feedback_t - master.sync_sent_t
-                feedback[done] = latency
-                complete = latency <= timeout
-            late_cycles += not complete
-            cost[done] = (clock_ns() - now) * 1e-9
-            done += 1
-            k += 1
+        _paced_cycles(system, record, setpoints, timeout, here)
         t_end = system.clock()
         prio.close()  # the wind-down at the thread's own priority
         if not here:
-            system.link.receive_in_background(True)  # the release's SDO answers
-            master.release()  # drives elsewhere: leave them at rest, not in SYNC loss
-            # feedback may still be on its way (the drives' process may lag on a loaded
-            # host): wait until every TPDO is in, or none came for QUIET_S
-            seen, quiet_since = -1, time.perf_counter()
-            while master.feedback_shortfall() and time.perf_counter() - quiet_since < QUIET_S:
-                now_seen = sum(master.arrivals.values())
-                if now_seen != seen:
-                    seen, quiet_since = now_seen, time.perf_counter()
-                time.sleep(0.01)
-        master.absorb_late_feedback()
+            _release_elsewhere(system)
+        system.master.absorb_late_feedback()
     finally:
         prio.close()
         system.link.receive_in_background(True)
         gc.unfreeze()
         sys.setswitchinterval(switch_interval)
-    starts = starts[:done]
+    return _statistics(system, record, t_end)
+
+
+_Setpoints = tuple[Trajectory, Trajectory | None, Trajectory | None]
+
+
+def _setpoints(
+    system: CanServoSystem,
+    duration_s: float,
+    trajectory: Trajectory | None,
+    velocity: Trajectory | None,
+    acceleration: Trajectory | None,
+) -> _Setpoints:
+    """The trajectory and the feedforward offsets the run sends (None: not sent)."""
+    traj = trajectory or demo_trajectory(system.axes, duration_s)
+    master = system.master
+    vel = velocity
+    if vel is None and trajectory is None and master.velocity_feedforward:
+        vel = demo_velocity(system.axes, duration_s)
+    if not master.velocity_feedforward:
+        vel = None
+    acc = acceleration if master.acceleration_feedforward else None
+    return traj, vel, acc
+
+
+def _counts(ids: list[int], values: ArrayLike | None) -> dict[int, int] | None:
+    """Joint values [rad, rad/s, rad/s^2] in encoder counts, by node id."""
+    if values is None:
+        return None
+    joints = cast(Iterable[float], values)  # one value per drive
+    return {nid: round(x * COUNTS_PER_RAD) for nid, x in zip(ids, joints, strict=True)}
+
+
+def _paced_cycles(
+    system: CanServoSystem, record: _Record, setpoints: _Setpoints, timeout: float, here: bool
+) -> None:
+    """Run the cycles to their absolute deadlines, recording each (see the module
+    docstring: sleep, then spin; a cycle more than a period late skips the missed ones)."""
+    traj, vel, acc = setpoints
+    master = system.master
+    ids = list(master.ids)
+    cycles = record.cycles
+    period_ns = round(system.period_s * 1e9)
+    spin_ns = round(SPIN_S * 1e9)
+    k = 0  # index of the next deadline
+    clock_ns = time.perf_counter_ns
+    t_start = clock_ns() + 2 * period_ns
+    while k < cycles:
+        deadline = t_start + k * period_ns
+        remaining = deadline - clock_ns()
+        if remaining > spin_ns:
+            time.sleep((remaining - spin_ns) * 1e-9)
+        while clock_ns() < deadline:
+            pass
+        now = clock_ns()
+        late = now - deadline
+        if late > period_ns:
+            record.overruns += 1
+            k += late // period_ns  # skip the deadlines already missed
+            if k >= cycles:
+                break
+        done = record.done
+        record.starts[done] = now * 1e-9
+        t = (now - t_start) * 1e-9
+        q = traj(t)
+        v = None if vel is None else vel(t)
+        a = None if acc is None else acc(t)
+        if here:
+            system.realtime_cycle(q, v, a)
+            complete = master.feedback_t is not None
+        else:
+            complete = _cycle_elsewhere(system, ids, q, v, a, timeout)
+        if complete and master.feedback_t is not None:
+            latency = master.feedback_t - master.sync_sent_t
+            record.feedback[done] = latency
+            complete = latency <= timeout
+        record.late_cycles += not complete
+        record.cost[done] = (clock_ns() - now) * 1e-9
+        record.done += 1
+        k += 1
+
+
+def _cycle_elsewhere(
+    system: CanServoSystem,
+    ids: list[int],
+    q: ArrayLike,
+    v: ArrayLike | None,
+    a: ArrayLike | None,
+    timeout: float,
+) -> bool:
+    """One cycle with the drives elsewhere (setpoints ``q``, feedforward ``v``, ``a``),
+    their TPDOs taken off the bus in this thread until ``timeout`` [s] after SYNC;
+    whether all came."""
+    master = system.master
+    system.release_and_fire(system.clock())
+    system.link.receive(0.0)  # what came since the last cycle (heartbeats, late TPDOs)
+    master.send_cycle(_counts(ids, q), _counts(ids, v), _counts(ids, a))
+    until = master.sync_sent_t + timeout
+    while master.feedback_t is None:
+        left = until - time.perf_counter()
+        if left <= 0 or not system.link.receive(left):
+            break
+    complete = master.feedback_t is not None
+    master.end_cycle(system.clock())
+    return complete
+
+
+def _release_elsewhere(system: CanServoSystem) -> None:
+    """After the run, drives elsewhere: leave them at rest, not in SYNC loss, and wait
+    for the feedback still on its way."""
+    master = system.master
+    system.link.receive_in_background(True)  # the release's SDO answers
+    master.release()
+    # feedback may still be on its way (the drives' process may lag on a loaded host):
+    # wait until every TPDO is in, or none came for QUIET_S
+    seen, quiet_since = -1, time.perf_counter()
+    while master.feedback_shortfall() and time.perf_counter() - quiet_since < QUIET_S:
+        now_seen = sum(master.arrivals.values())
+        if now_seen != seen:
+            seen, quiet_since = now_seen, time.perf_counter()
+        time.sleep(0.01)
+
+
+def _statistics(system: CanServoSystem, record: _Record, t_end: float) -> dict[str, Any]:
+    """``system.summary()`` with the run's figures (see ``run_realtime``)."""
+    master = system.master
+    period = system.period_s
+    cycles, done, overruns = record.cycles, record.done, record.overruns
+    starts = record.starts[:done]
     jitter = np.abs(np.diff(starts) - period) * 1e6
     out = system.summary()
     # what the drives did once no SYNC came any more is no part of the run
@@ -214,11 +283,11 @@ def run_realtime(
     out["rate_hz"] = float((done - 1) / span) if span > 0 else float("nan")
     out["jitter_p99_us"] = _percentile(jitter, 99)
     out["jitter_max_us"] = float(jitter.max()) if jitter.size else float("nan")
-    fb = feedback[:done][np.isfinite(feedback[:done])] * 1e6
-    out["feedback_p99_us"] = _percentile(fb, 99)
-    out["late_cycles"] = late_cycles
-    out["cycle_cost_p50_us"] = _percentile(cost[:done] * 1e6, 50)
-    out["cycle_cost_p99_us"] = _percentile(cost[:done] * 1e6, 99)
+    feedback = record.feedback[:done]
+    out["feedback_p99_us"] = _percentile(feedback[np.isfinite(feedback)] * 1e6, 99)
+    out["late_cycles"] = record.late_cycles
+    out["cycle_cost_p50_us"] = _percentile(record.cost[:done] * 1e6, 50)
+    out["cycle_cost_p99_us"] = _percentile(record.cost[:done] * 1e6, 99)
     out["overruns"] = overruns
     out["skipped_cycles"] = cycles - done
     out["warning"] = None
@@ -231,4 +300,3 @@ def run_realtime(
             "lower the rate or the number of axes"
         )
     return out
-
