@@ -8,12 +8,14 @@ import math
 import os
 import sys
 from collections.abc import Iterable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cosim.commands.common import CliError, check_out_dir, check_out_file
 from cosim.output import strict_json
 
 if TYPE_CHECKING:
+    from hil_mock.faults import FaultRule
+    from hil_mock.system import CanServoSystem
     from hil_mock.wire import FrameRecord
 
 __all__ = ["register", "run_demo", "run_drives", "run_eds", "run_dbc"]
@@ -250,10 +252,54 @@ def run_drives(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     """Run the demo; print a summary (or one JSON object with --json)."""
     from hil_mock.busmodel import bus_load
-    from hil_mock.faults import FAULT_KINDS, parse_faults
-    from hil_mock.system import CanServoSystem
+    from hil_mock.faults import parse_faults
     from hil_mock.timing import run_realtime, run_virtual
 
+    _check_demo_args(args)
+    rules = parse_faults(args.faults)  # a bad SPEC fails here, naming the bad part
+    load = bus_load(
+        args.axes,
+        args.rate,
+        args.bitrate,
+        fd=args.fd,
+        data_bitrate=args.data_bitrate,
+        error_above_100=args.strict_load,
+        feedforward=args.velocity_feedforward,
+    )
+    system = _demo_system(args, rules)
+    if load.warning:
+        print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
+    try:
+        if args.realtime:
+            print(f"zts can demo: real time, {args.duration:g} s ...", file=sys.stderr)
+            out = run_realtime(system, args.duration, priority=args.rt_priority)
+        else:
+            out = run_virtual(system, args.duration)
+            out["jitter_p99_us"] = None  # virtual time has no jitter
+        if args.log is not None:
+            write_frame_log(args.log, system.frame_log())
+    finally:
+        system.close()
+    result = _demo_result(out, args.realtime)
+    status = 0
+    if out.get("warning"):
+        print(f"zts can demo: warning: {out['warning']}", file=sys.stderr)
+        if args.strict and out.get("overruns"):
+            print(
+                f"zts can demo: error: --strict: {out['overruns']} cycles overran",
+                file=sys.stderr,
+            )
+            status = 1
+    if args.json:
+        reasons = {"rate_hz": "fewer than two cycles: no interval to measure a rate from"}
+        print(strict_json.dumps(result, reasons=reasons))
+        return status
+    _print_demo(result, args.axes)
+    return status
+
+
+def _check_demo_args(args: argparse.Namespace) -> None:
+    """The demo's options checked before anything runs (CliError names the bad one)."""
     if not 1 <= args.axes <= 126:
         raise CliError(f"--axes must be in 1..126, got {args.axes}")
     if args.rate * args.duration > MAX_CYCLES:
@@ -286,16 +332,13 @@ def run_demo(args: argparse.Namespace) -> int:
                 f"expected one of {', '.join(LOG_SUFFIXES)}"
             )
         check_out_file("--log", args.log, suffix)
-    rules = parse_faults(args.faults)  # a bad SPEC fails here, naming the bad part
-    load = bus_load(
-        args.axes,
-        args.rate,
-        args.bitrate,
-        fd=args.fd,
-        data_bitrate=args.data_bitrate,
-        error_above_100=args.strict_load,
-        feedforward=args.velocity_feedforward,
-    )
+
+
+def _demo_system(args: argparse.Namespace, rules: list[FaultRule]) -> CanServoSystem:
+    """The demo's system, its fault rules' nodes checked against it."""
+    from hil_mock.faults import FAULT_KINDS
+    from hil_mock.system import CanServoSystem
+
     system = CanServoSystem(
         args.axes,
         period_s=1.0 / args.rate,
@@ -321,20 +364,13 @@ def run_demo(args: argparse.Namespace) -> int:
                 f"--faults {rule.kind}:node={rule.node}: no such node "
                 f"(drives 1..{args.axes}, master {system.master.master_id})"
             )
-    if load.warning:
-        print(f"zts can demo: warning: {load.warning}", file=sys.stderr)
-    try:
-        if args.realtime:
-            print(f"zts can demo: real time, {args.duration:g} s ...", file=sys.stderr)
-            out = run_realtime(system, args.duration, priority=args.rt_priority)
-        else:
-            out = run_virtual(system, args.duration)
-            out["jitter_p99_us"] = None  # virtual time has no jitter
-        if args.log is not None:
-            write_frame_log(args.log, system.frame_log())
-    finally:
-        system.close()
-    out["mode"] = "realtime" if args.realtime else "virtual"
+    return system
+
+
+def _demo_result(out: dict[str, Any], realtime: bool) -> dict[str, Any]:
+    """The demo's JSON object from a run's summary: the common figures, the wire's in
+    virtual time, the statistics in real time."""
+    out["mode"] = "realtime" if realtime else "virtual"
     if out["rate_hz"] is not None:
         out["rate_hz"] = float(out["rate_hz"])
     result = {
@@ -365,22 +401,14 @@ def run_demo(args: argparse.Namespace) -> int:
     for extra in ("overruns", "skipped_cycles", "late_cycles", "requested_rate_hz", "warning"):
         if extra in out:
             result[extra] = out[extra]
-    status = 0
-    if out.get("warning"):
-        print(f"zts can demo: warning: {out['warning']}", file=sys.stderr)
-        if args.strict and out.get("overruns"):
-            print(
-                f"zts can demo: error: --strict: {out['overruns']} cycles overran",
-                file=sys.stderr,
-            )
-            status = 1
-    if args.json:
-        reasons = {"rate_hz": "fewer than two cycles: no interval to measure a rate from"}
-        print(strict_json.dumps(result, reasons=reasons))
-        return status
+    return result
+
+
+def _print_demo(result: dict[str, Any], axes: int) -> None:
+    """The demo's summary as text: cycles and frames, timing, bus load, events, states."""
     bl = result["bus_load"]
     print(
-        f"{result['mode']}: {args.axes} axes, {result['cycles']} cycles at "
+        f"{result['mode']}: {axes} axes, {result['cycles']} cycles at "
         f"{result['rate_hz'] or float('nan'):.1f} Hz, {result['frames']} frames, "
         f"lost {result['lost_frames']}, "
         f"late feedback {result['late_feedback']}"
@@ -417,7 +445,6 @@ def run_demo(args: argparse.Namespace) -> int:
     if len(notable) > 40:
         print(f"  ... {len(notable) - 40} more events")
     print("final states: " + ", ".join(f"{k}: {v}" for k, v in result["final_states"].items()))
-    return status
 
 
 def run_eds(args: argparse.Namespace) -> int:
