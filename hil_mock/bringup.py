@@ -1,5 +1,4 @@
-"""Bringing a drive up from the master's side, by SDO: the configuration written before the
-first SYNC, the PDO mapping, CSP, and the CiA 402 enable sequence.
+"""Bringing a drive up from the master's side by SDO: configuration, PDO mapping, CSP, enable.
 
 What the master writes to each drive (canopen's SDO client): heartbeat producer 0x1017 and
 consumer 0x1016, communication cycle period 0x1006, the SYNC counter's overflow 0x1019,

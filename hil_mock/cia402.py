@@ -1,5 +1,7 @@
-"""The CiA 402 device profile of the mock drive: its state machine, driven by the
-controlword, the statusword, faults with their EMCY, and the stopping ramps.
+"""The CiA 402 device profile of the mock drive: state machine, statusword, faults, ramps.
+
+The state machine is driven by the controlword; faults come with their EMCY; quick stop
+and fault reaction ramp the demand to rest.
 
 The state machine is a table (``TRANSITIONS``, (state, command) -> (next state, transition
 number)) over the commands a controlword codes (``CONTROLWORD_COMMANDS``); a fault

@@ -1,8 +1,8 @@
-"""CSP interpolation (CiA 402 cyclic synchronous position, 0x6060 = 8): the demand a drive
-makes of the targets it latches at SYNC.
+"""CSP interpolation (CiA 402 cyclic synchronous position): the demand made of the targets.
 
-With T the SYNC period and K the servo sub-steps per period (the internal servo rate is
-K / T):
+In cyclic synchronous position mode (0x6060 = 8) the drive makes its demand of the targets
+it latches at SYNC. With T the SYNC period and K the servo sub-steps per period (the
+internal servo rate is K / T):
 
     at SYNC n:  target_n = 0x607A if an RPDO for SYNC n arrived since SYNC n-1,
                 else 2 target_{n-1} - target_{n-2} (linear extrapolation, counted lost)

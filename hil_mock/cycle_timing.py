@@ -1,5 +1,4 @@
-"""What the wire model measures of the CSP cycles: SYNC latency, feedback latency, late
-cycles.
+"""What the wire model measures of the CSP cycles: SYNC and feedback latency, late cycles.
 
 In virtual time with the wire model (``hil_mock.wire.BusWire``) cycle n covers the bus
 period [t_n, t_n + T). Its SYNC is tagged with n when it is queued, and the TPDOs the

@@ -1,5 +1,4 @@
-"""A mock CiA 402 servo drive in CSP on canopen's LocalNode: the layers of the standard put
-together, SYNC by SYNC and tick by tick.
+"""A mock CiA 402 servo drive in CSP: CiA 301, CiA 402 and CSP put together, SYNC by SYNC.
 
 ``Cia402Drive`` is the CANopen node (``hil_mock.cia301``: NMT, SDO, heartbeat, SYNC and
 PDOs), the CiA 402 device on it (``hil_mock.cia402``: state machine, statusword, faults,

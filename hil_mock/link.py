@@ -1,5 +1,4 @@
-"""The CAN link between the master and the drives: their canopen Networks on python-can
-buses, and how each frame gets from one side to the other.
+"""The CAN link of master and drives: their canopen Networks on python-can, frame delivery.
 
 Every send goes through an ``InjectingBus`` (fault decision, frame log). With the drives in
 this process both sides sit on one python-can virtual channel and frames are delivered

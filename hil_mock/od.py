@@ -1,5 +1,4 @@
-"""The object dictionary of the mock CiA 402 servo drive, built with canopen, its EDS export,
-and reading a node's integer objects.
+"""The mock drive's object dictionary (built with canopen), its EDS export, reading values.
 
 The drive runs cyclic synchronous position mode (CSP, 0x6060 = 8) with this PDO mapping
 (the master writes the same mapping by SDO at bring-up, so the defaults and the

@@ -1,5 +1,4 @@
-"""The PDO mapping of the mock drive (CiA 301): the tables its object dictionary holds, the
-rules a mapping write keeps, and each TPDO's transmission.
+"""The mock drive's PDOs (CiA 301): the mapping tables, the rules a write keeps, transmission.
 
 A drive reads its PDO tables from its own object dictionary (what the master wrote by SDO)
 when NMT starts it, or when a PDO communication parameter is written in OPERATIONAL

@@ -1,5 +1,4 @@
-"""The master's fault reaction: quick stop every axis, wait for all to stand still, reset
-faults, re-enable, and hold the position they stopped at.
+"""The master's fault reaction: quick stop all axes, reset faults, re-enable, hold position.
 
 ``Recovery`` keeps the master's mode over a run and what it commands each drive besides
 the target: the controlword and the hold position. The modes:
