@@ -1,4 +1,4 @@
-"""The object dictionary of the mock CiA 402 servo drive, built with canopen, and its EDS export.
+"""The mock drive's object dictionary (built with canopen), its EDS export, reading values.
 
 The drive runs cyclic synchronous position mode (CSP, 0x6060 = 8) with this PDO mapping
 (the master writes the same mapping by SDO at bring-up, so the defaults and the
@@ -23,8 +23,11 @@ from __future__ import annotations
 
 import io
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
+import canopen
 from canopen import objectdictionary as cod
 from canopen.objectdictionary import datatypes as dt
 
@@ -46,6 +49,9 @@ __all__ = [
     "build_od",
     "export_eds",
     "check_node_id",
+    "od_variable",
+    "od_int",
+    "stored_int",
 ]
 
 # A 20-bit absolute encoder per joint revolution: one count is 5.99e-6 rad.
@@ -73,6 +79,45 @@ def check_node_id(node_id: int) -> int:
     if not isinstance(node_id, int) or isinstance(node_id, bool) or not 1 <= node_id <= 127:
         raise CanConfigError(f"CANopen node id must be an integer in 1..127, got {node_id!r}")
     return node_id
+
+
+def od_variable(od: cod.ObjectDictionary, index: int, subindex: int = 0) -> Any:
+    """The ODVariable of ``index``/``subindex`` (a variable, or a member of a record)."""
+    var = od[index]
+    if not isinstance(var, cod.ODVariable):
+        var = var[subindex]
+    return var
+
+
+def od_int(node: canopen.LocalNode, index: int, subindex: int = 0) -> int:
+    """An integer object's value as the node serves it (read callbacks included)."""
+    var = od_variable(node.object_dictionary, index, subindex)
+    return cast(int, var.decode_raw(node.get_data(index, subindex)))  # integer objects
+
+
+def stored_int(
+    node: canopen.LocalNode,
+    decoders: dict[tuple[int, int], Callable[[bytes], Any]],
+    index: int,
+    subindex: int = 0,
+) -> int:
+    """A stored (not live) value, as ``od_int`` reads it, straight from the data store.
+
+    For objects the drive does not compute (the RPDO-mapped targets and offsets),
+    LocalNode.get_data finds nothing in the read callback and returns the stored bytes;
+    this reads them without the lookups in between, each object's decoder kept in
+    ``decoders``.
+    """
+    try:
+        raw = node.data_store[index][subindex]
+    except KeyError:
+        return od_int(node, index, subindex)
+    decode = decoders.get((index, subindex))
+    if decode is None:
+        decode = decoders[(index, subindex)] = od_variable(
+            node.object_dictionary, index, subindex
+        ).decode_raw
+    return cast(int, decode(raw))  # the parameters read here are integer objects
 
 
 def _var(
@@ -181,6 +226,16 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     od = cod.ObjectDictionary()
     od.node_id = node_id
     od.bitrate = 1_000_000
+    _device_information(od)
+    _communication_objects(od, node_id)
+    _pdo_objects(od, node_id, receive=True)
+    _pdo_objects(od, node_id, receive=False)
+    _cia402_objects(od)
+    return od
+
+
+def _device_information(od: cod.ObjectDictionary) -> None:
+    """The EDS's [DeviceInfo]: names, PDO counts and the keys CiA 306 makes mandatory."""
     od.device_information.vendor_name = "zts"
     od.device_information.product_name = "zts mock CiA 402 servo drive"
     od.device_information.nr_of_RXPDO = len(RPDO_MAPPING) + 1
@@ -198,6 +253,10 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
     info.LSS_supported = False
     # a mock on a python-can bus takes every CiA 301 bit rate
     info.allowed_baudrates = {r * 1000 for r in (10, 20, 50, 125, 250, 500, 800, 1000)}
+
+
+def _communication_objects(od: cod.ObjectDictionary, node_id: int) -> None:
+    """The CiA 301 communication area 0x1000-0x1019 (the PDO objects come apart)."""
     add = od.add_object
     add(_var("Device type", 0x1000, 0, dt.UNSIGNED32, "ro", DEVICE_TYPE))
     add(_var("Error register", 0x1001, 0, dt.UNSIGNED8, "ro", 0))
@@ -246,9 +305,12 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
             ],
         )
     )
-    _pdo_objects(od, node_id, receive=True)
-    _pdo_objects(od, node_id, receive=False)
-    # CiA 402 objects
+
+
+def _cia402_objects(od: cod.ObjectDictionary) -> None:
+    """The CiA 402 objects of a CSP servo drive (and the manufacturer-specific 0x2001,
+    0x2002 that CSP here uses)."""
+    add = od.add_object
     add(_var("Abort connection option code", 0x6007, 0, dt.INTEGER16, "rw", 1))
     add(_var("Error code", 0x603F, 0, dt.UNSIGNED16, "ro", 0, pdo=True))
     add(_var("Controlword", 0x6040, 0, dt.UNSIGNED16, "rw", 0, pdo=True))
@@ -330,7 +392,6 @@ def build_od(node_id: int = 1) -> cod.ObjectDictionary:
         _var("Following error actual value", 0x60F4, 0, dt.INTEGER32, "ro", 0, pdo=True, unit="inc")
     )
     add(_var("Supported drive modes", 0x6502, 0, dt.UNSIGNED32, "ro", 1 << 7))  # bit 7: CSP
-    return od
 
 
 def export_eds(out: str | Path) -> Path:

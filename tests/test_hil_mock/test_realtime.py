@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 from can.interfaces.virtual import VirtualBus
 
-from hil_mock.drive import EMCY_SYNC_LOSS
+from hil_mock.cia402 import EMCY_SYNC_LOSS
 from hil_mock.errors import CanConfigError
 from hil_mock.od import COUNTS_PER_RAD
 from hil_mock.rack import DriveRack
 from hil_mock.system import CanServoSystem
-from hil_mock.timing import demo_trajectory, demo_velocity, run_realtime
+from hil_mock.timing import run_realtime
+from hil_mock.trajectory import demo_trajectory, demo_velocity
 from hil_mock.wire import CopyingVirtualBus
 
 
