@@ -10,12 +10,18 @@ joint setpoints, and prints how early the move ends and how far it strays from t
 
 import numpy as np
 
-from modelica_like_models.robot import JOINT_MAX_SPEED, Q0, R_TOOL_DOWN, build_model
-from zts_fmu.blocks.block import ZeroDelayShaper
-from zts_fmu.motion.kinematics import Kinematics
-from zts_fmu.motion.paths import LinePath, auto_t_acc_policy, path_deviation
-from zts_fmu.motion.profiles import JerkLimitedProfile
-from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
+from modelica_like_models import JOINT_MAX_SPEED, Q0, R_TOOL_DOWN, build_model
+from zts_fmu import (
+    PAPER_SI_AMPLITUDES,
+    PAPER_SI_TIMES,
+    HardLimits,
+    JerkLimitedProfile,
+    Kinematics,
+    LinePath,
+    Shaper,
+    ZeroDelayShaper,
+    path_deviation,
+)
 
 H = 1e-3  # controller step [s]
 
@@ -49,9 +55,17 @@ while not done:
     s_clock.append(clock.s)
 print(f"clock-driven form ends at {(len(s_clock) - 1) * H:.3f} s, one step after the segment form")
 
-# Automatic t_acc: the largest compression that keeps the joints within their speed limits
-# and within joint acceleration limits the user gives (here 5 rad/s^2 on every joint).
-policy = auto_t_acc_policy(line, shaper, H, kin, q_start, JOINT_MAX_SPEED, np.full(6, 5.0))
-auto = ZeroDelayShaper(shaper, H, policy)
-auto.load(profile)
-print(f"auto t_acc = {auto.t_acc:.3f} s: the move ends at {auto.n_done * H:.3f} s")
+# Automatic t_acc: the largest compression whose shaped command keeps the hard limits
+# (zts_fmu.largest_t_acc, the search zts run uses). With no headroom (hard limits = the
+# programmed 1 m/s and 2 m/s^2) it is 0: conventional shaping, late by the shaper's delay;
+# with headroom (1.25 m/s, 3.1 m/s^2) the shaped move ends before the unshaped one.
+for v_hard, a_hard in ((1.0, 2.0), (1.25, 3.1)):
+    limits = HardLimits(path_speed=v_hard, path_acc=a_hard, joint_speed=JOINT_MAX_SPEED)
+    auto = ZeroDelayShaper(
+        shaper, H, "auto", limits=limits, path=line, kinematics=kin, q_warm=q_start
+    )
+    auto.load(profile)
+    print(
+        f"hard limits {v_hard} m/s, {a_hard} m/s^2: auto t_acc = {auto.t_acc:.3f} s, "
+        f"the move ends at {auto.n_done * H:.3f} s (delay {auto.delay:.3f} s)"
+    )
