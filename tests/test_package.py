@@ -35,7 +35,8 @@ def test_one_version_everywhere(capsys):
 
 def test_licence_typing_marker_and_ignores():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert project["project"]["license"] == {"text": "Apache-2.0"}
+    assert project["project"]["license"] == "Apache-2.0"  # an SPDX expression (PEP 639)
+    assert project["project"]["license-files"] == ["LICENSE"]
     text = (ROOT / "LICENSE").read_text()
     assert "Apache License" in text and "Version 2.0, January 2004" in text
     assert "END OF TERMS AND CONDITIONS" in text
