@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["MAX_RUN_STEPS", "run_size_problem"]
+__all__ = ["MAX_RUN_STEPS", "run_size_problem", "move_problem"]
 
 MAX_RUN_STEPS = 1_000_000
 """Most steps of one variant (1000 s at 1 ms), with or without CAN. A run streams its
@@ -95,4 +95,76 @@ def run_size_problem(vals: Mapping[str, Mapping[str, Any]]) -> str | None:
         )
         if _steps(t_prog, h) > MAX_RUN_STEPS:
             return f"program: its moves and dwells take at least {t_prog:.3g} s, {limit}"
+    return None
+
+
+_PROFILE_KINDS = {"jerk_limited": "jerk"}
+
+
+def _profiles(length: float, prof: Mapping[str, Any]) -> list[Any]:
+    """The scenario's profile and the jerk-limited one over ``length`` (as setup builds them)."""
+    from zts_fmu.motion.profiles import JerkLimitedProfile, make_profile
+
+    kind = _PROFILE_KINDS.get(prof["kind"], prof["kind"])
+    planned = make_profile(kind, length, prof["v_max"], prof["a_max"], prof["j_max"])
+    return [planned, JerkLimitedProfile(length, prof["v_max"], prof["a_max"], prof["j_max"])]
+
+
+def _path_length(path: Mapping[str, Any]) -> float:
+    """The arc length [m] of the scenario's path (zts_fmu.motion.paths, as setup builds it)."""
+    import numpy as np
+
+    from zts_fmu.motion.paths import ArcPath, LinePath, PolylinePath
+
+    a, b, via, eye = path["start"], path["end"], path["via"], np.eye(3)
+    if path["kind"] == "line":
+        return LinePath(a, b, eye, eye).length
+    if path["kind"] == "arc":
+        return ArcPath(a, via[0], b, eye, eye).length
+    return PolylinePath([a, *via, b], path["radius"], eye, eye).length
+
+
+def move_problem(vals: Mapping[str, Mapping[str, Any]]) -> str | None:
+    """A message naming the key that makes the move impossible, or None.
+
+    Builds what the run would build first from these keys alone (the path, the planned
+    and the jerk-limited profiles of the line and of every program move: milliseconds) and
+    checks a fixed ``ztd.t_acc`` against each move's duration T (0 <= t_acc < T, paper
+    eq. 11), so a bad value is refused before the first variant runs, not minutes into it.
+    """
+    from zts_fmu.errors import ZtsError
+
+    try:
+        length = _path_length(vals["path"])
+    except ZtsError as exc:
+        return f"path ({vals['path']['kind']}): {exc}"
+    moves = [("the line", length)]
+    program = vals["program"]
+    if program["run"]:
+        pts = program["points"]
+        moves += [
+            (f"program move {k + 1}", math.dist(a, b))
+            for k, (a, b) in enumerate(zip(pts[:-1], pts[1:], strict=True))
+        ]
+    t_acc = vals["ztd"]["t_acc"]
+    for what, dist in moves:
+        if dist <= 1e-9:
+            return f"program.points: {what} has zero length (two equal points in a row)"
+        try:
+            profiles = _profiles(dist, vals["profile"])
+        except (ZtsError, ValueError, RuntimeError, ArithmeticError) as exc:
+            prof = vals["profile"]
+            return (
+                f"profile (kind {prof['kind']!r}, v_max = {prof['v_max']!r}, a_max = "
+                f"{prof['a_max']!r}, j_max = {prof['j_max']!r}): no profile for {what} "
+                f"({dist:.4g} m): {' '.join(str(exc).split())}"
+            )
+        T = profiles[0].duration
+        if not (math.isfinite(T) and T > 0):
+            return f"profile: {what} ({dist:.4g} m) has no finite duration (T = {T!r} s)"
+        if t_acc != "auto" and not t_acc < T:
+            return (
+                f"ztd.t_acc = {t_acc!r} s must satisfy 0 <= t_acc < T, with T = {T:.4g} s the "
+                f"unshaped duration of {what} ({dist:.4g} m at the [profile] limits)"
+            )
     return None

@@ -34,6 +34,8 @@ __all__ = [
     "SPEC",
 ]
 
+MAX_IMPULSES = 32  # the C core's ZTD_MAX_IMPULSES (zts_fmu.blocks.core.MAX_IMPULSES)
+
 VARIANTS = tuple(_VARIANT_REGISTRY)
 """The variant names a scenario may list (cosim.experiment.variants.VARIANTS, in table order)."""
 
@@ -45,13 +47,35 @@ REMOVED = {
 
 
 # ---------------------------------------------------------------- value checks
+# Every number a scenario gives is checked here, in one place: a number (an integer too
+# large for a float is refused, not an OverflowError), finite, and within the bounds its
+# key states in SPEC. The bounds are far past any robot (100 m/s, 10 km/s^2) and keep every
+# computation that follows finite and within seconds.
+MAX_LIST = 1000  # points of a path or program, entries of an array
+MAX_SEED = 2**32 - 1
+MAX_STRING = 4096  # a name, a path, a fault spec
+
+
+def _number(key, v):
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ScenarioError(f"{key} = {_short(v)}: expected a number")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise ScenarioError(f"{key} = {_short(v)}: the number is too large") from None
+    if not math.isfinite(x):
+        raise ScenarioError(f"{key} = {x!r}: it must be finite")
+    return x
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else f"{text[:40]}... ({len(text)} characters)"
+
+
 def _float(lo=None, hi=None, *, lo_open=True, allow_zero=False):
     def check(key, v):
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ScenarioError(f"{key} = {v!r}: expected a number")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ScenarioError(f"{key} = {v!r}: it must be finite")
+        v = _number(key, v)
         if lo is not None:
             bad = v < lo or (lo_open and v == lo and not (allow_zero and v == 0))
             if bad:
@@ -61,67 +85,87 @@ def _float(lo=None, hi=None, *, lo_open=True, allow_zero=False):
             raise ScenarioError(f"{key} = {v!r}: it must be <= {hi:g}")
         return v
 
+    check.bounds = (lo, hi, "open" if lo_open and not allow_zero else "closed")
     return check
 
 
-def _int(lo=None):
+def _int(lo=None, hi=None):
     def check(key, v):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(f"{key} = {v!r}: expected an integer")
+            raise ScenarioError(f"{key} = {_short(v)}: expected an integer")
         if lo is not None and v < lo:
-            raise ScenarioError(f"{key} = {v!r}: it must be >= {lo}")
+            raise ScenarioError(f"{key} = {_short(v)}: it must be >= {lo}")
+        if hi is not None and v > hi:
+            raise ScenarioError(f"{key} = {_short(v)}: it must be <= {hi}")
         return int(v)
 
+    check.bounds = (lo, hi, "closed")
     return check
 
 
 def _bool(key, v):
     if not isinstance(v, bool):
-        raise ScenarioError(f"{key} = {v!r}: expected true or false")
+        raise ScenarioError(f"{key} = {_short(v)}: expected true or false")
     return v
 
 
 def _str(choices=None):
     def check(key, v):
         if not isinstance(v, str):
-            raise ScenarioError(f"{key} = {v!r}: expected a string")
+            raise ScenarioError(f"{key} = {_short(v)}: expected a string")
         if choices is not None and v not in choices:
-            raise ScenarioError(f"{key} = {v!r}: expected one of {', '.join(choices)}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected one of {', '.join(choices)}")
+        if len(v) > MAX_STRING:
+            raise ScenarioError(f"{key}: a string of {len(v)} characters, at most {MAX_STRING}")
         return v
 
+    check.choices = choices
     return check
 
 
-def _floats(n=None, min_len=0):
+def _floats(n=None, min_len=0, lo=None, hi=None, *, max_len=MAX_LIST, allow_zero=True):
+    item = _float(lo, hi, allow_zero=allow_zero)
+
     def check(key, v):
         if not isinstance(v, list | tuple):
-            raise ScenarioError(f"{key} = {v!r}: expected an array of numbers")
+            raise ScenarioError(f"{key} = {_short(v)}: expected an array of numbers")
         if n is not None and len(v) != n:
-            raise ScenarioError(f"{key} = {v!r}: expected {n} numbers, got {len(v)}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected {n} numbers, got {len(v)}")
         if len(v) < min_len:
             raise ScenarioError(f"{key}: expected at least {min_len} numbers, got {len(v)}")
-        return [_float()(f"{key}[{i}]", x) for i, x in enumerate(v)]
+        if len(v) > max_len:
+            raise ScenarioError(f"{key}: {len(v)} numbers, at most {max_len}")
+        return [item(f"{key}[{i}]", x) for i, x in enumerate(v)]
 
+    check.bounds = item.bounds
     return check
+
+
+COORD_M = 100.0  # a point of a path or program: |x|, |y|, |z| <= 100 m
+_point3 = _floats(3, lo=-COORD_M, hi=COORD_M, allow_zero=True)
 
 
 def _points(key, v):
     if not isinstance(v, list) or len(v) < 2:
         raise ScenarioError(f"{key}: expected an array of at least 2 points [x, y, z]")
-    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+    if len(v) > MAX_LIST:
+        raise ScenarioError(f"{key}: {len(v)} points, at most {MAX_LIST}")
+    return [_point3(f"{key}[{i}]", p) for i, p in enumerate(v)]
 
 
 def _via(key, v):
     if not isinstance(v, list):
-        raise ScenarioError(f"{key} = {v!r}: expected an array of points [x, y, z]")
-    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+        raise ScenarioError(f"{key} = {_short(v)}: expected an array of points [x, y, z]")
+    if len(v) > MAX_LIST:
+        raise ScenarioError(f"{key}: {len(v)} points, at most {MAX_LIST}")
+    return [_point3(f"{key}[{i}]", p) for i, p in enumerate(v)]
 
 
 def _log_rate(key, v):
     # the MCAP log's sample rate: a number of Hz, or "full" for every step
     if v == "full":
         return v
-    return _float(0.0)(key, v)
+    return _float(0.0, 1e6)(key, v)
 
 
 def _variants(key, v):
@@ -144,24 +188,24 @@ def _limit(word: str, joints: bool):
         if v == word:
             return v
         if isinstance(v, str):
-            raise ScenarioError(f"{key} = {v!r}: expected a number > 0 or {word!r}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected a number > 0 or {word!r}")
         if joints and isinstance(v, list | tuple):
-            vals = _floats(6)(key, v)
-            for i, x in enumerate(vals):
-                if not x > 0:
-                    raise ScenarioError(f"{key}[{i}] = {x!r}: it must be > 0")
-            return vals
-        return _float(0.0)(key, v)
+            return _floats(6, lo=0.0, hi=LIMIT_MAX, allow_zero=False)(key, v)
+        return _float(0.0, LIMIT_MAX)(key, v)
 
     return check
 
 
+LIMIT_MAX = 1e6  # a hard limit [m/s, m/s^2, rad/s, rad/s^2, N m]
+
+
 def _t_acc(key, v):
+    # the range against the move's T is checked once the move is known (bounds.preflight)
     if v == "auto":
         return v
     if isinstance(v, str):
-        raise ScenarioError(f"{key} = {v!r}: expected a time in seconds > 0 or 'auto'")
-    return _float(0.0)(key, v)
+        raise ScenarioError(f"{key} = {_short(v)}: expected a time in seconds >= 0 or 'auto'")
+    return _float(0.0, 1e6, lo_open=False)(key, v)
 
 
 def _ports(key, v):
@@ -176,42 +220,42 @@ def _ports(key, v):
 SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "scenario": {
         "name": (_str(), "spot-weld line"),
-        "duration": (_float(0.0), 4.5),
-        "step": (_float(0.0, 0.1), 0.001),
+        "duration": (_float(0.0, 1e6), 4.5),
+        "step": (_float(1e-6, 0.1), 0.001),
         "variants": (_variants, [n for n in VARIANTS if not _VARIANT_REGISTRY[n].opt_in]),
     },
     "robot": {"model": (_str(("reference",)), "reference")},
     "plant": {
         "kind": (_str(("python", "linear", "fmu")), "python"),
         "fmu": (_str(), ""),
-        "frequency_scale": (_float(0.0), 1.0),
-        "damping_scale": (_float(0.0, allow_zero=True), 1.0),
+        "frequency_scale": (_float(0.0, 100.0), 1.0),
+        "damping_scale": (_float(0.0, 100.0, allow_zero=True), 1.0),
         "absolute": (_bool, False),
         "ports": (_ports, copy.deepcopy(DEFAULT_FMU_PORTS)),
     },
     "path": {
         "kind": (_str(("line", "polyline", "arc")), "line"),
-        "start": (_floats(3), [1.8, -0.5, 0.8]),
-        "end": (_floats(3), [1.8, 0.5, 0.8]),
+        "start": (_point3, [1.8, -0.5, 0.8]),
+        "end": (_point3, [1.8, 0.5, 0.8]),
         "via": (_via, []),
-        "radius": (_float(0.0, allow_zero=True), 0.0),
+        "radius": (_float(0.0, COORD_M, allow_zero=True), 0.0),
     },
     "profile": {
         "kind": (_str(("trapezoid", "quintic", "jerk_limited")), "trapezoid"),
-        "v_max": (_float(0.0), 1.0),
-        "a_max": (_float(0.0), 2.0),
-        "j_max": (_float(0.0), 10.0),
+        "v_max": (_float(0.0, 100.0), 1.0),
+        "a_max": (_float(0.0, 1e4), 2.0),
+        "j_max": (_float(0.0, 1e6), 10.0),
     },
     "shaper": {
         "kind": (_str(("paper", "si", "zv", "zvd", "zvdd", "ei", "custom", "map")), "paper"),
         "map": (_str(), ""),  # kind "map": a mode map file; "" identifies one in the run
-        "freq": (_float(0.0), 4.5),
+        "freq": (_float(0.0, 1e4), 4.5),
         "zeta": (_float(0.0, 0.99, allow_zero=True), 0.05),
-        "band": (_floats(2), [3.6, 5.4]),
+        "band": (_floats(2, lo=0.0, hi=1e4, allow_zero=False), [3.6, 5.4]),
         "vtol": (_float(0.0, 1.0), 0.15),
-        "impulses": (_int(2), 3),
-        "amplitudes": (_floats(min_len=1), []),
-        "times": (_floats(min_len=1), []),
+        "impulses": (_int(2, MAX_IMPULSES), 3),
+        "amplitudes": (_floats(min_len=1, max_len=MAX_IMPULSES, lo=-1e3, hi=1e3), []),
+        "times": (_floats(min_len=1, max_len=MAX_IMPULSES, lo=0.0, hi=1e3), []),
     },
     "limits": {
         "path_speed": (_limit("programmed", False), "programmed"),
@@ -224,20 +268,20 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     # the bus between controller and plant (hil_mock.config.CanConfig checks the rest)
     "can": {
         "enabled": (_bool, False),
-        "bitrate": (_float(0.0), 1_000_000.0),
+        "bitrate": (_float(10e3, 8e6, lo_open=False), 1_000_000.0),
         "fd": (_bool, True),
-        "data_bitrate": (_float(0.0, allow_zero=True), 0.0),
+        "data_bitrate": (_float(0.0, 20e6, allow_zero=True), 0.0),
         "faults": (_str(), ""),
-        "seed": (_int(0), 0),
+        "seed": (_int(0, MAX_SEED), 0),
         "strict_load": (_bool, False),
         "velocity_feedforward": (_bool, True),
         "acceleration_feedforward": (_bool, True),
-        "rate_hz": (_float(0.0, allow_zero=True), 500.0),
+        "rate_hz": (_float(0.0, 1e5, allow_zero=True), 500.0),
         "wire_timing": (_bool, True),
     },
     "tracker": {
-        "noise_mm": (_float(0.0, allow_zero=True), 0.02),
-        "seed": (_int(0), 1),
+        "noise_mm": (_float(0.0, 1000.0, allow_zero=True), 0.02),
+        "seed": (_int(0, MAX_SEED), 1),
     },
     "log": {"rate_hz": (_log_rate, 100.0)},
     "program": {
@@ -247,9 +291,12 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
             _points,
             [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, 0.5, 0.8]],
         ),
-        "dwell": (_floats(), [0.4, 0.4, 0.4]),
+        "dwell": (_floats(lo=0.0, hi=1e4), [0.4, 0.4, 0.4]),
     },
 }
+"""section -> key -> (check, default): the one table of known keys. Every numeric check
+carries its bounds (``check.bounds``: lo, hi, "open" or "closed" at lo); docs/scenario.md's
+reference is generated from this table (``scenario_reference``)."""
 
 
 @dataclass(frozen=True)
@@ -365,11 +412,11 @@ def _cross_check(vals) -> None:
             f"scenario.step = {vals['scenario']['step']!r} s is not below "
             f"scenario.duration = {vals['scenario']['duration']!r} s"
         )
-    from cosim.experiment.bounds import run_size_problem
+    from cosim.experiment.bounds import move_problem, run_size_problem
 
-    too_big = run_size_problem(vals)
-    if too_big:
-        raise ScenarioError(too_big)
+    problem = run_size_problem(vals) or move_problem(vals)
+    if problem:
+        raise ScenarioError(problem)
 
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:

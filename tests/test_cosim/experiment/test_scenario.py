@@ -50,7 +50,7 @@ def test_missing_keys_take_defaults():
         ("[plant]\nfrequency_scle = 1.1\n", r"unknown scenario key 'plant.frequency_scle'"),
         ("[plnt]\nkind = 'python'\n", r"unknown scenario section \[plnt\]"),
         ("[ztd]\nt_acc = 'fast'\n", r"ztd.t_acc = 'fast': expected a time in seconds"),
-        ("[ztd]\nt_acc = -0.1\n", r"ztd.t_acc = -0.1: it must be > 0"),
+        ("[ztd]\nt_acc = -0.1\n", r"ztd.t_acc = -0.1: it must be >= 0"),
         ("[can]\nenabled = 1\n", r"can.enabled = 1: expected true or false"),
         ("[shaper]\nimpulses = 2.5\n", r"shaper.impulses = 2.5: expected an integer"),
         ("[shaper]\nband = [5.4, 3.6]\n", r"shaper.band .* lower edge"),
@@ -186,7 +186,7 @@ def test_limits_default_to_the_programmed_profile_and_the_robot_file():
             "[limits]\njoint_torque = [1, 2, 3, 4, 5, 0]\n",
             r"joint_torque\[5\] = 0.0: it must be > 0",
         ),
-        ("[ztd]\nt_acc = 'max'\n", r"ztd.t_acc = 'max': expected a time in seconds > 0 or 'auto'"),
+        ("[ztd]\nt_acc = 'max'\n", r"ztd.t_acc = 'max': expected a time in seconds >= 0 or 'auto'"),
     ],
 )
 def test_bad_limits_name_the_key(text, match):
