@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import itertools
-import json
 import math
 import os
 import socket
@@ -42,6 +41,7 @@ from cosim.engine.interrupts import worker_pool
 from cosim.experiment.scenario import Scenario, ScenarioError, _split_key
 from cosim.output import strict_json
 from cosim.output.figures.sweep import heatmap as draw_heatmap
+from zts_fmu.checks import parse_json, read_json
 from zts_fmu.errors import ZtsError
 
 if TYPE_CHECKING:
@@ -298,24 +298,42 @@ class SweepStore:
             pass
         return store
 
+    SPEC_TYPES: dict[str, tuple[type, ...]] = {
+        "scenario_text": (str,),
+        "scenario_source": (str,),
+        "scenario_dir": (str, type(None)),
+        "vary": (list,),
+        "variants": (str,),
+        "metric": (str, type(None)),
+        "points": (int,),
+        "fixed_shaper": (bool,),
+    }
+    """spec.json's fields and their JSON types (checked on --resume)."""
+
     @classmethod
     def open(cls, folder: str | os.PathLike) -> tuple[SweepStore, dict]:
         """The store in ``folder`` and its specification (SweepError if there is none)."""
         store = cls(folder)
         path = os.path.join(store.folder, cls.SPEC)
-        try:
-            with open(path, encoding="utf-8") as f:
-                spec = json.load(f)
+        where = f"--resume {store.folder!r}: {cls.SPEC}"
+        try:  # guarded for depth, size and number length; then every field's type
+            spec = read_json(path, where, SweepError)
         except FileNotFoundError:
             raise SweepError(
                 f"--resume {store.folder!r}: no {cls.SPEC} there, not a sweep folder"
             ) from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise SweepError(
-                f"--resume {store.folder!r}: {cls.SPEC} is unreadable: {exc}"
-            ) from None
+        except OSError as exc:
+            raise SweepError(f"{where} is unreadable: {exc.strerror or exc}") from None
         if not isinstance(spec, dict):
-            raise SweepError(f"--resume {store.folder!r}: {cls.SPEC} is not a JSON object")
+            raise SweepError(f"{where} is not a JSON object")
+        for key, types in cls.SPEC_TYPES.items():
+            if key in spec and not isinstance(spec[key], types):
+                raise SweepError(
+                    f"{where}: {key!r} is a {type(spec[key]).__name__}, expected "
+                    + " or ".join(t.__name__ for t in types)
+                )
+        if not all(isinstance(v, str) for v in spec.get("vary", [])):
+            raise SweepError(f"{where}: 'vary' must be a list of KEY=LO:HI:N strings")
         return store, spec
 
     def finished(self, points: Sequence[Mapping[str, float]]) -> dict[int, dict]:
@@ -326,18 +344,23 @@ class SweepStore:
             return out
         with open(path, encoding="utf-8", errors="replace") as f:
             for n, line in enumerate(f, 1):
-                try:
-                    row = json.loads(line)
+                try:  # guarded like every JSON zts reads (depth, number length)
+                    row = parse_json(line, f"{path}: line {n}")
                     i = row["index"]
                     ok = isinstance(i, int) and 0 <= i < len(points)
-                except (json.JSONDecodeError, KeyError, TypeError):
+                except (ValueError, KeyError, TypeError):
                     continue  # the line an interrupt cut short
                 if not ok or row.get("params") != dict(points[i]):
                     raise SweepError(
                         f"{path}: line {n} is point {row.get('params')!r}, which is not "
                         f"point {i} of this sweep's grid"
                     )
-                out[i] = {k: row[k] for k in ("ok", "metrics", "error", "wall_s")}
+                kept = {k: row.get(k) for k in ("ok", "metrics", "error", "wall_s")}
+                if not isinstance(kept["ok"], bool) or not isinstance(
+                    kept["metrics"], dict | type(None)
+                ):
+                    raise SweepError(f"{path}: line {n} is not a point zts recorded")
+                out[i] = kept
         return out
 
     def append(self, index: int, params: Mapping[str, float], result: Mapping) -> None:

@@ -10,7 +10,7 @@ import sys
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
 
-from cosim.commands.common import CliError, check_out_dir, check_out_file
+from cosim.commands.common import CliError, check_out_dir, check_out_file, number
 from cosim.output import strict_json
 
 if TYPE_CHECKING:
@@ -58,12 +58,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     demo.add_argument("--duration", type=_positive("duration"), default=2.0, help="run time [s]")
     demo.add_argument("--realtime", action="store_true", help="wall-clock cycle with statistics")
     demo.add_argument(
-        "--bitrate", type=_positive("bitrate"), default=1e6, help="modelled bit rate [bit/s]"
+        "--bitrate",
+        type=number(10e3, 8e6, lo_open=False),
+        default=1e6,
+        help="modelled bit rate [bit/s], 10e3..8e6 (default 1e6)",
     )
     demo.add_argument("--fd", action="store_true", help="model CAN FD with bit-rate switch")
     demo.add_argument(
         "--data-bitrate",
-        type=_positive("data bitrate"),
+        type=number(10e3, 20e6, lo_open=False),
         default=None,
         help="CAN FD data-phase bit rate [bit/s] (default 5e6)",
     )
@@ -309,6 +312,8 @@ def _check_demo_args(args: argparse.Namespace) -> None:
         )
     if args.data_bitrate is not None and not args.fd:
         raise CliError(f"--data-bitrate {args.data_bitrate:g} applies to CAN FD: add --fd")
+    if args.strict and not args.realtime:
+        raise CliError("--strict judges wall-clock cycles: add --realtime")
     if args.interface is not None and not args.realtime:
         raise CliError(
             f"--interface {args.interface}: drives on another bus run on the wall clock, "

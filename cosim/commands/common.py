@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -40,11 +41,63 @@ class CliError(ZtsError):
     """A bad command-line value found after parsing (exit 2, one line)."""
 
 
+MAX_INT_FLAG = 2**63 - 1  # an integer flag beyond this is a typo, and overflows numpy
+
+
+def finite_float(text: str) -> float:
+    """argparse type of every float flag: a finite number (nan, inf and 1e999 refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text[:60]!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text[:60]!r}")
+    return value
+
+
+def bounded_int(text: str) -> int:
+    """argparse type of every integer flag: an integer within +-(2^63 - 1)."""
+    if len(text) > 24:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {len(text)} characters")
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if abs(value) > MAX_INT_FLAG:
+        raise argparse.ArgumentTypeError(f"{text}: beyond the range of a 64-bit integer")
+    return value
+
+
+def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = True):
+    """argparse type: a finite number in (lo, hi] (``lo_open``) or [lo, hi]."""
+
+    def parse(text: str) -> float:
+        value = finite_float(text)
+        if lo is not None and (value < lo or (lo_open and value == lo)):
+            rel = ">" if lo_open else ">="
+            raise argparse.ArgumentTypeError(f"{text}: it must be {rel} {lo:g}")
+        if hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(f"{text}: it must be <= {hi:g}")
+        return value
+
+    return parse
+
+
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse with a one-line error and exit status 2, no usage dump."""
+    """argparse with a one-line error and exit status 2, no usage dump.
+
+    Every ``type=float`` flag takes finite numbers only and every ``type=int`` flag 64-bit
+    integers (a number check in one place for every command; commands bound further).
+    """
 
     def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse API
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse looks every type up in this registry first (argument groups share it)
+        self.register("type", float, finite_float)
+        self.register("type", int, bounded_int)
 
 
 def check_out_dir(flag: str, path: str) -> str:

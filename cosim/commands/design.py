@@ -193,6 +193,35 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
     return un.t, model.p, p_end, simulate, info
 
 
+MAX_SETTLE_CANDIDATES = 1000  # impulse times of one LP: max_duration / grid
+MAX_SETTLE_DURATION_S = 5.0
+
+
+def _check_settle_sizes(band_mm, grid_ms, max_duration_s, target) -> None:
+    """The settle design's sizes, before any work: its LP has max_duration / grid columns."""
+    import math
+
+    if band_mm > 100.0:
+        raise CliError(f"--band-mm {band_mm!r}: at most 100 mm")
+    finite_positive(grid_ms, "--grid-ms", CliError)
+    finite_positive(max_duration_s, "--max-duration", CliError)
+    if grid_ms < 0.5:
+        raise CliError(f"--grid-ms {grid_ms!r}: at least 0.5 ms (the trace's step is 1 ms)")
+    if max_duration_s > MAX_SETTLE_DURATION_S:
+        raise CliError(
+            f"--max-duration {max_duration_s!r}: at most {MAX_SETTLE_DURATION_S:g} s (a shaper "
+            "longer than the move it shapes cannot settle it sooner)"
+        )
+    n = max_duration_s / (grid_ms * 1e-3)
+    if n > MAX_SETTLE_CANDIDATES:
+        raise CliError(
+            f"--max-duration {max_duration_s!r} s over --grid-ms {grid_ms!r} is {n:.0f} "
+            f"candidate impulse times: at most {MAX_SETTLE_CANDIDATES}"
+        )
+    if target is not None and not all(math.isfinite(x) and abs(x) <= 100 for x in target):
+        raise CliError(f"--target {' '.join(map(repr, target))}: finite coordinates, |x| <= 100 m")
+
+
 def _settle(args) -> dict:
 
     import numpy as np
@@ -227,6 +256,10 @@ def _settle(args) -> dict:
         if args.max_duration is None
         else args.max_duration,
     }
+    _check_settle_sizes(
+        band_mm, opts["grid_s"] * 1e3 if args.grid_ms is None else args.grid_ms,
+        opts["max_duration_s"], args.target,
+    )
     if args.trace is not None:
         t, p = _read_xyz_trace(args.trace)
         p_end = p[-1] if args.target is None else np.asarray(args.target, dtype=float)

@@ -24,6 +24,7 @@ from cosim.commands.common import (
     CliError,
     add_design_options,
     check_out_file,
+    number,
     replace_atomically,
     shaper_from_args,
 )
@@ -86,7 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--radius",
-        type=float,
+        type=number(0.0, 100.0, lo_open=False),
         default=0.05,
         metavar="R",
         help="polyline corner blend radius [m] (0.05)",

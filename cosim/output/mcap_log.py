@@ -8,7 +8,6 @@ schemas and the times), with the robot drawn from its URDF (cosim.output.urdf_sc
 """
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Mapping
@@ -25,7 +24,7 @@ from cosim.output.mcap_writer import (
     published_schema,
 )
 from cosim.output.urdf_scene import display_urdf, urdf_frames
-from zts_fmu.checks import finite_positive
+from zts_fmu.checks import finite_positive, parse_json
 
 if TYPE_CHECKING:
     from cosim.experiment.scenario import Scenario
@@ -253,7 +252,8 @@ def read_messages(path: str | os.PathLike, topic: str) -> list[tuple[int, dict]]
     with open(os.fspath(path), "rb") as f:
         for schema, channel, m in _reader(f).iter_messages(topics=[topic]):
             if channel.message_encoding == "json":
-                out.append((m.log_time, json.loads(m.data)))
+                text = m.data.decode("utf-8", errors="replace")  # guarded: depth, numbers
+                out.append((m.log_time, parse_json(text, f"{path}: a {topic} message")))
                 continue
             if schema.id not in decoders:
                 decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)

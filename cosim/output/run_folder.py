@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 from cosim.output import strict_json
+from zts_fmu.checks import read_json
 
 __all__ = ["SUMMARY", "file_table", "write_summary_last", "remove_files", "folder_status"]
 
@@ -67,11 +67,10 @@ def folder_status(folder: str, must_hold: str | None = None) -> tuple[bool, str]
     """
     path = os.path.join(folder, SUMMARY)
     try:
-        with open(path, encoding="utf-8") as f:
-            summary = json.load(f)
+        summary = read_json(path, SUMMARY)
     except FileNotFoundError:
         return False, f"no {SUMMARY} beside it: the run was interrupted or failed"
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         return False, f"{SUMMARY} is unreadable ({exc})"
     table = summary.get("files") if isinstance(summary, Mapping) else None
     if not isinstance(table, Mapping):
@@ -79,6 +78,8 @@ def folder_status(folder: str, must_hold: str | None = None) -> tuple[bool, str]
     if must_hold is not None and must_hold not in table:
         return False, f"{SUMMARY} does not list {must_hold}: it is not this run's file"
     for name, want in table.items():
+        if not isinstance(want, Mapping) or os.path.basename(name) != name or name in ("", ".."):
+            return False, f"{SUMMARY}'s files table is not one zts wrote (entry {name[:60]!r})"
         full = os.path.join(folder, name)
         if not os.path.isfile(full):
             return False, f"{name} is missing"

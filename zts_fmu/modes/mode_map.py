@@ -433,18 +433,19 @@ class ModeMap:
                 tcp_zeta=tcp_z,
                 tcp_amplitude_m=tcp_a,
             )
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             if isinstance(exc, ModeMapError):
                 raise
             raise ModeMapError(f"{where}: malformed point data ({exc!r})") from None
 
     @classmethod
     def load(cls, path: str) -> ModeMap:
-        try:
-            with open(path, encoding="utf-8") as fh:
-                data = json.load(fh)
+        from zts_fmu.checks import read_json
+
+        try:  # guarded: depth, size and number length (a hostile file is an error here)
+            data = read_json(path, f"mode map {path!r}", ModeMapError)
         except FileNotFoundError:
             raise ModeMapError(f"mode map {path!r} does not exist") from None
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ModeMapError(f"mode map {path!r} is not JSON ({exc})") from None
+        except IsADirectoryError:
+            raise ModeMapError(f"mode map {path!r} is a folder, not a file") from None
         return cls.from_json(data, where=f"mode map {path!r}")
