@@ -123,9 +123,11 @@ def check_run_dir(flag: str, path: str, *, force: bool = False) -> str:
     folder with anything in it is refused; with ``force`` the run replaces what zts wrote
     there (see ``clear_run_dir``) and leaves every other file alone.
     """
+    from cosim.output.run_folder import is_run_file
+
     check_out_dir(flag, path)
     if os.path.isdir(path) and not force:
-        entries = sorted(os.listdir(path))
+        entries = sorted(n for n in os.listdir(path) if not is_run_file(n))
         if entries:
             shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
             raise CliError(

@@ -1,59 +1,124 @@
-"""`zts run [SCENARIO.toml] [--out DIR [--force]] [--json] [--no-plots]`: the paper's experiment."""
+"""`zts run [SCENARIO.toml] [--variants A,B] [--out DIR [--force]] [--json] [--no-plots]`: the
+paper's experiment, every variant side by side."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import time
 
 from cosim.output import strict_json
 from cosim.output.report import JSON_METRICS  # the contract's keys, re-exported
 
-__all__ = ["register", "run", "JSON_METRICS"]
+__all__ = ["register", "run", "JSON_METRICS", "default_variant_names"]
+
+
+def default_variant_names() -> list[str]:
+    """The variants the built-in scenario runs, in its order (the help lists them)."""
+    import tomllib
+
+    from cosim.experiment.scenario import default_scenario_text
+
+    return list(tomllib.loads(default_scenario_text())["scenario"]["variants"])
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``run``."""
+    names = default_variant_names()
     p = subparsers.add_parser(
         "run",
         help="co-simulate the built-in (or a given) scenario, every variant side by side",
         description=(
-            "Run a scenario: the seed paper's spot-weld experiment by default, with the "
-            "unshaped, joint, Cartesian, delayed SI, zero-time-delay, zero-time-delay with "
-            "an identified shaper, and jerk-limited variants. Writes a run folder with PNG "
-            "figures, summary.json and an MCAP log."
+            f"Run a scenario: the seed paper's spot-weld experiment by default, with its "
+            f"{len(names)} variants ({', '.join(names)}), then a short spot-weld program. "
+            "Every value of the scenario is checked before the first variant runs. Writes a "
+            "run folder with PNG figures (summary.png answers: which variant, how fast, "
+            "within the limits), summary.json and an MCAP log. On a terminal each variant "
+            "shows its progress."
         ),
     )
     p.add_argument(
         "scenario", nargs="?", metavar="SCENARIO.toml", help="scenario file (default: built in)"
     )
-    p.add_argument("--out", metavar="DIR", help="run folder (default: runs/<date-time>)")
+    p.add_argument(
+        "--variants",
+        metavar="A,B",
+        help="run only these variants (comma-separated, e.g. unshaped,ztd: a quick first run); "
+        "the program runs those of them it lists",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="run folder, new or empty (default: runs/<date-time>); locked while the run "
+        "writes it (.zts-lock): a second run into it exits 2",
+    )
     p.add_argument(
         "--force",
         action="store_true",
-        help="write into a non-empty --out folder, replacing the results zts wrote there",
+        help="write into a non-empty --out folder: the results zts wrote there are replaced "
+        "once the new run is complete (a failed run leaves them); other files stay",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=run)
 
 
+def _variants(sc, text: str | None):
+    """The scenario restricted to ``--variants`` (each name checked), else as it is."""
+    from cosim.commands.common import CliError
+    from cosim.experiment.scenario import VARIANTS
+
+    if text is None:
+        return sc
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    if not names:
+        raise CliError("--variants: give at least one variant name, e.g. unshaped,ztd")
+    for v in names:
+        if v not in VARIANTS:
+            raise CliError(f"--variants: {v!r} is not one of {', '.join(VARIANTS)}")
+    if len(set(names)) != len(names):
+        raise CliError(f"--variants {text!r}: a variant is listed twice")
+    prog = [v for v in sc["program.variants"] if v in names]
+    over = {"scenario.variants": names}
+    over.update({"program.variants": prog} if prog else {"program.run": False})
+    return sc.replace(over)
+
+
+def _default_out() -> str:
+    stem = os.path.join("runs", time.strftime("%Y%m%d-%H%M%S"))
+    out, k = stem, 1
+    while os.path.exists(out):
+        k += 1
+        out = f"{stem}-{k}"
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; print the table (or JSON); exit 0."""
-    from cosim.commands.common import check_run_dir, clear_run_dir
+    from cosim.commands.common import check_run_dir
     from cosim.experiment.scenario import load_scenario
     from cosim.output.figures.run import ALL_FIGURES
+    from cosim.output.run_folder import locked_folder, moved_paths, staged_run
     from cosim.runner import run_scenario
 
     if args.out is not None:
         check_run_dir("--out", args.out, force=args.force)  # before the co-simulation
-    sc = load_scenario(args.scenario)
-    if args.out is not None and args.force and os.path.isdir(args.out):
-        clear_run_dir(
-            args.out, ("summary.json", "run.mcap", *ALL_FIGURES)
-        )  # no figure of an earlier run beside the new ones
-    summary = run_scenario(sc, args.out, plots=not args.no_plots, quiet=False)
+    sc = _variants(load_scenario(args.scenario), args.variants)  # every value checked here
+    out = args.out if args.out is not None else _default_out()
+    if args.out is None:
+        os.makedirs("runs", exist_ok=True)
+    run_files = ("summary.json", "run.mcap", *ALL_FIGURES)
+    with locked_folder(out):
+        check_run_dir("--out", out, force=args.force)  # again, now that no one else writes
+        old = [n for n in run_files if os.path.exists(os.path.join(out, n))]
+        if args.force and old:
+            with staged_run(out, run_files) as stage:  # the old run stays until this is done
+                summary = run_scenario(sc, stage, plots=not args.no_plots, quiet=False)
+            summary = moved_paths(summary, os.path.abspath(stage), os.path.abspath(out))
+        else:
+            summary = run_scenario(sc, out, plots=not args.no_plots, quiet=False)
     if args.json:
-        out = {
+        result = {
             # every metric of summary.json: JSON_METRICS and what the run adds (t_acc, ...)
             "variants": summary["variants"],
             "rigid_bound_s": summary["rigid_bound_s"],
@@ -63,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
             "run_dir": summary["run_dir"],
             "mcap": summary["mcap"],
         }
-        print(strict_json.dumps(out))
+        print(strict_json.dumps(result))
         return 0
     from cosim.output.report import format_table
 

@@ -218,6 +218,17 @@ def _p95(values):
 
 def run(args: argparse.Namespace) -> int:
     """Run the sweep; exit 0 (also when some points failed: they are in the table)."""
+    from cosim.output.run_folder import locked_folder
+
+    plan = _plan(args)
+    out = plan[4]
+    # one sweep at a time in a folder: a second one (or a --resume beside it) exits 2
+    with locked_folder(out, "--resume" if args.resume is not None else "--out"):
+        return _sweep(args, *plan)
+
+
+def _sweep(args, sc, axes, variants, metric, out, security, spec) -> int:
+    """The sweep of ``_plan``'s checked plan, in its locked folder."""
     import functools
 
     from cosim.commands.common import clear_run_dir, replace_atomically
@@ -225,7 +236,6 @@ def run(args: argparse.Namespace) -> int:
     from cosim.runner import sweep_job
     from cosim.sweep import SweepStore, print_progress, run_sweep
 
-    sc, axes, variants, metric, out, security, spec = _plan(args)
     if args.resume is not None:
         store, _ = SweepStore.open(out)
     else:

@@ -58,7 +58,7 @@ CASES = [
     (["design", "zv", "--vtol", "0.1"], "--vtol"),
     (["design", "si", "--samples", "100000000"], "--samples"),
     (["design", "si", "--impulses", "40"], "--impulses"),
-    (["design", "si", "--freq", "nan"], "frequency = nan"),
+    (["design", "si", "--freq", "nan"], "argument --freq: expected a finite number, got 'nan'"),
     (["design", "si", "--plot", "DIR"], "it is a folder"),
     (["design", "si", "--plot", "DIR/noext"], ".png"),
     (["design", "si", "--plot", "MISSING/v.png"], "not an existing folder"),
@@ -68,7 +68,7 @@ CASES = [
     (["shape", "--vmax", "1e-9"], "T = 1e+09 s"),
     (["shape", "--t-acc", "-0.1"], "t_acc = -0.1"),
     (["shape", "--t-acc", "5"], "t_acc = 5.0"),
-    (["shape", "--profile", "quintic", "--jmax", "nan"], "jmax = nan"),
+    (["shape", "--profile", "quintic", "--jmax", "nan"], "argument --jmax: expected a finite"),
     (["shape", "--joint-amax", "-1"], "--joint-amax"),
     (["shape", "--plot", "DIR"], "it is a folder"),
     (["shape", "--plot", "MISSING/f1.png"], "not an existing folder"),
@@ -190,7 +190,7 @@ def test_end_to_end_no_arguments_help_and_group_without_subcommand():
 def test_end_to_end_bad_value_has_no_traceback():
     r = _zts("design", "si", "--zeta", "inf")
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr.count("\n") == 1 and "damping ratio inf" in r.stderr
+    assert r.stderr.count("\n") == 1 and "argument --zeta: expected a finite number" in r.stderr
 
 
 def test_building_the_parser_imports_no_numerics():
@@ -290,13 +290,13 @@ def test_contradictory_options_are_refused(tmp_path, capsys, argv, word):
 
 # --- runaway sizes: refused from the scenario before any co-simulation -------------------
 RUNAWAY = [
-    ("[scenario]\nduration = 1e12\n", "scenario.duration = 1000000000000.0 s is 1e+15 steps"),
+    ("[scenario]\nstep = 1e-5\nduration = 1e5\n", "scenario.duration = 100000.0 s is 1e+10 steps"),
     ('[shaper]\nkind = "zv"\nfreq = 1e-9\n', "shaper.freq: the shaper lasts at least 5e+08 s"),
     ('[shaper]\nkind = "si"\nband = [1e-10, 1e-9]\n', "shaper.band: the shaper lasts"),
     ("[profile]\nv_max = 1e-9\n", "profile.v_max = 1e-09: the 1 m move takes at least 1e+09 s"),
     ("[profile]\na_max = 1e-12\n", "profile.a_max = 1e-12"),
     ("[profile]\nj_max = 1e-20\n", "profile.j_max = 1e-20"),
-    ("[program]\ndwell = [1e9, 0.4, 0.4]\n", "program: its moves and dwells take at least 1e+09"),
+    ("[program]\ndwell = [9e3, 9e3, 9e3]\n", "program: its moves and dwells take at least 2.7e+04"),
 ]
 
 
@@ -320,7 +320,7 @@ def test_a_sweep_axis_into_a_runaway_size_is_refused_before_any_run(tmp_path, ca
     scen = tmp_path / "s.toml"
     scen.write_text("")
     argv = ["sweep", str(scen), "--vary", "scenario.duration=2:1e9:3", "--out", str(tmp_path / "o")]
-    _assert_one_line(*_fail(capsys, argv), "scenario.duration = 500000001.0 s")
+    _assert_one_line(*_fail(capsys, argv), "scenario.duration = 500000001.0: it must be <= 1e+06")
     assert not (tmp_path / "o").exists()
 
 
