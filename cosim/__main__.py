@@ -1,8 +1,6 @@
 """`python -m cosim` runs the zts command line."""
 
-import sys
-
-from cosim.cli import main
+from cosim.cli import entry
 
 if __name__ == "__main__":  # importing the module (the API reference does) runs nothing
-    sys.exit(main())
+    entry()

@@ -10,6 +10,7 @@ becomes one line on stderr and exit 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -19,7 +20,7 @@ from cosim.commands.common import ArgumentParser
 from zts_fmu._version import __version__
 from zts_fmu.errors import ZtsError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "entry", "build_parser"]
 
 # (group or None, module): groups become `zts GROUP SUB ...`.
 COMMAND_MODULES: list[tuple[str | None, str]] = [
@@ -107,5 +108,21 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + getattr(exc, "signum", 2)
 
 
+def entry() -> None:
+    """The ``zts`` console script: :func:`main`, and after a signal an exit that cannot hang.
+
+    After Ctrl-C or SIGTERM every command has unwound (its workers stopped, its files
+    complete or removed); what is left are interpreter-exit joins of pool threads that may
+    wait on pipes to killed workers. So the streams are flushed and the process ends at once.
+    """
+    rc = main()
+    if rc >= 128:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(rc)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -23,6 +23,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from cosim.engine.progress import bar, counting
 from cosim.engine.traces import release_memory, trace_folder
 from cosim.experiment.designs import identified_design
 from cosim.experiment.scenario import Scenario
@@ -97,7 +98,9 @@ def run_scenario(
     # flat however long the run; the folder goes when the run folder is written (or not)
     traces = trace_folder()
     try:
-        runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
+        # on a terminal a bar counts every variant's steps (cosim.engine.progress)
+        with counting(), bar(f"zts run: {len(names)} variants", enabled=not quiet):
+            runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
         release_memory()  # what the metrics freed
         return _write_run(
             sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns

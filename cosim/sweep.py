@@ -579,9 +579,9 @@ def _run_dask(scenario, points, todo, job, address, client, security, finish) ->
 
 
 def print_progress(done: int, total: int) -> None:
-    """Progress on stderr: one line updated in place on a terminal, a line a run otherwise."""
-    if sys.stderr.isatty():
-        end = "\n" if done == total else ""
-        print(f"\rsweep: {done}/{total} runs", end=end, file=sys.stderr, flush=True)
-    else:
+    """Progress on stderr: the points done in the bar's title while a bar is drawn
+    (cosim.engine.progress: it counts the steps of the points in flight), else a line a run."""
+    from cosim.engine.progress import describe
+
+    if not describe(f"zts sweep: {done}/{total} runs"):
         print(f"sweep: {done}/{total} runs", file=sys.stderr, flush=True)

@@ -249,17 +249,21 @@ def _sweep(args, sc, axes, variants, metric, out, security, spec) -> int:
 
         designs = nominal_designs(sc, variants)  # once, on the nominal plant
     job = functools.partial(sweep_job, variants=variants, designs=designs)
+    from cosim.engine.progress import bar, counting
+
     try:
-        res = run_sweep(
-            sc,
-            axes,
-            job,
-            workers=args.workers,
-            dask_address=args.dask,
-            dask_security=security,
-            progress=print_progress,
-            store=store,
-        )
+        # on a terminal one bar: the steps of the points in flight, the points done
+        with counting(), bar(f"zts sweep: 0/{spec['points']} runs"):
+            res = run_sweep(
+                sc,
+                axes,
+                job,
+                workers=args.workers,
+                dask_address=args.dask,
+                dask_security=security,
+                progress=print_progress,
+                store=store,
+            )
     except KeyboardInterrupt as exc:
         kept = len(store.finished(_grid(axes)))
         print(

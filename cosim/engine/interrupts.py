@@ -77,6 +77,12 @@ def stop_workers(pool: ProcessPoolExecutor, within_s: float = STOP_WITHIN_S) -> 
         with contextlib.suppress(Exception):
             p.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+    # the call queue's feeder thread may be blocked writing to a pipe whose readers were
+    # just killed (this process holds its read end too): never wait for it at exit
+    queue = getattr(pool, "_call_queue", None)
+    with contextlib.suppress(Exception):
+        if queue is not None:
+            queue.cancel_join_thread()
     deadline = time.monotonic() + within_s
     for p in procs:
         with contextlib.suppress(Exception):

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from cosim.engine.progress import step_callback
 from cosim.engine.stepping import (
     BlockFailure,
     Evaluation,
@@ -317,7 +318,10 @@ class Master:
         if self._plan is None or self.order is None:
             self.compile()
         assert self._plan is not None  # compiled just above
-        return run_plan(
+        counted = progress is None  # a run's progress bar counts these steps (engine.progress)
+        if counted:
+            progress, progress_every = step_callback(int(n_steps))
+        result = run_plan(
             self._plan,
             self.h,
             int(n_steps),
@@ -326,6 +330,9 @@ class Master:
             sink=sink,
             sink_rows=sink_rows,
         )
+        if counted and progress is not None:
+            progress(int(n_steps), int(n_steps))  # the steps since the last report
+        return result
 
     # ---------------------------------------------------------------- life cycle
     def close(self) -> None:

@@ -9,7 +9,6 @@ runs go to forked processes that inherit the set-up; results are the same as a s
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -26,9 +25,11 @@ _TRACE_DIR: str | None = None  # where a forked worker streams its variants' tra
 
 
 def progress(msg: str, quiet: bool) -> None:
-    """One progress line on stderr (none when quiet)."""
+    """One progress line on stderr (none when quiet), above the run's bar if one is drawn."""
     if not quiet:
-        print(msg, file=sys.stderr, flush=True)
+        from cosim.engine.progress import write
+
+        write(msg)
 
 
 def workers_for(workers: int | None) -> int:
