@@ -136,8 +136,10 @@ def _write_run(
             release_memory()  # the log's freed objects, before the figures need room
         if out is not None and plots:
             from cosim.output.figures.run import write_figures
+            from cosim.output.figures.summary import write_summary_figure
 
             summary["figures"] = write_figures(out, setup, runs, programs)
+            summary["figures"].append(write_summary_figure(out, summary))
         summary["wall_s"] = time.perf_counter() - t_start
         if out is not None:
             write_summary_last(out, summary, written)

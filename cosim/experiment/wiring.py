@@ -413,6 +413,9 @@ def run_variant(
     try:
         metrics, rep = _measure(setup, name, design, trace)
         metrics.update(can_bus)
+        if can is not None:  # what the table's can: line says (cosim.output.report)
+            metrics["can_stop_reason"] = res.stop_reason
+            metrics["can_axes_moved"] = _axes_moved(trace)
     except BaseException:
         trace.remove()
         raise
@@ -426,6 +429,12 @@ def run_variant(
         shaper=None if used is None else used.to_dict(),
         limits=rep.to_dict(),
     )
+
+
+def _axes_moved(trace: Any, at_least_m: float = 1e-3) -> bool:
+    """Whether the true TCP left its start by ``at_least_m`` (drives that never enabled: no)."""
+    p = trace.column("p_true")
+    return bool(p.shape[0] and np.max(np.linalg.norm(p - p[0], axis=1)) >= at_least_m)
 
 
 def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:

@@ -108,6 +108,36 @@ def _fmt(x, spec: str) -> str:
     return f"{'-':>{width}}" if x is None else format(x, spec)
 
 
+MOTION_KEYS = ("move_end_s", "settle_s", "settle_true_s", "settle_01mm_true_s", "overshoot_mm",
+               "overshoot_z_mm", "overshoot_y_mm", "overshoot_past_mm", "rebound_mm",
+               "residual_mm")  # fmt: skip
+"""The table's columns that measure the motion: '-' for a run whose axes never moved."""
+
+
+def _motionless(m: dict) -> dict:
+    return {**m, **dict.fromkeys(MOTION_KEYS)}
+
+
+def _can_lines(variants: dict) -> list[str]:
+    """One ``can:`` line per variant that ran over the CAN bus: load, late cycles, stop."""
+    out = []
+    for n, m in variants.items():
+        if "can_bus_load" not in m and "can_stop_reason" not in m:
+            continue
+        load = m.get("can_bus_load")
+        late = m.get("can_late_cycles")
+        parts = ["bus load " + ("-" if load is None else f"{100 * load:.1f} %"),
+                 ("-" if late is None else f"{late}") + " late cycles"]  # fmt: skip
+        if m.get("can_queue_delay_max_s") is not None:
+            parts.append(f"longest queueing {m['can_queue_delay_max_s'] * 1e3:.2f} ms")
+        if m.get("can_stop_reason"):
+            parts.append(f"stop: {m['can_stop_reason']}")
+        if m.get("can_axes_moved") is False:
+            parts.append("the axes never moved (motion metrics '-')")
+        out.append(f"can: {n}: " + ", ".join(parts))
+    return out
+
+
 def format_table(summary: dict) -> list[str]:
     """The printed table of ``zts run``: one line per variant, then designs and programs."""
     given = summary["scenario"]  # the summary's copy of the scenario's values
@@ -130,7 +160,8 @@ def format_table(summary: dict) -> list[str]:
         f"{'variant':<{nw}} " + " ".join(f"{c:>{w}}" for c, w in zip(cols, widths, strict=True))
     )
     lines.append(f"{'':<{nw}} " + " ".join(f"{u:>{w}}" for u, w in zip(units, widths, strict=True)))
-    for n, m in summary["variants"].items():
+    for n, m0 in summary["variants"].items():
+        m = _motionless(m0) if m0.get("can_axes_moved") is False else m0
         lines.append(
             f"{n:<{nw}} {_fmt(m['move_end_s'], '9.3f')} {_fmt(m['settle_s'], '8.3f')} "
             f"{_fmt(m.get('settle_true_s'), '8.3f')} {_fmt(m.get('settle_01mm_true_s'), '8.3f')} "
@@ -139,6 +170,7 @@ def format_table(summary: dict) -> list[str]:
             f"{_fmt(m.get('rebound_mm'), '8.2f')} {_fmt(m['residual_mm'], '9.2f')} "
             f"{_fmt(m['path_deviation_m'], '10.2e')} {m.get('limits', '-'):>12}"
         )
+    lines += _can_lines(summary["variants"])
     for n, m in summary["variants"].items():
         if m.get("t_acc_s") is not None:
             how = "auto, within the hard limits" if m.get("t_acc_auto") else "fixed"

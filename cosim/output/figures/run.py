@@ -39,8 +39,9 @@ FIGURES = (
     "fig11_z.png",
     "fig12_y.png",
 )
-ALL_FIGURES = (*FIGURES, "program.png")
-"""Every file name write_figures can write (program.png when the scenario runs a program)."""
+ALL_FIGURES = (*FIGURES, "program.png", "summary.png")
+"""Every figure file of a run folder: write_figures' (program.png when the scenario runs a
+program) and summary.png (cosim.output.figures.summary)."""
 
 
 def _style(name: str) -> dict:
@@ -151,20 +152,38 @@ def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str
 def _arc_velocity_figure(
     plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]
 ) -> Any:
-    """Fig. 3: path speed of the arc-length commands (dS/dt times the path length)."""
+    """Fig. 3: path speed of the arc-length commands (dS/dt times the path length), and
+    below it their path acceleration, each against the hard limit ([limits])."""
     arc = [n for n in names if runs[n].sd is not None]
-    fig, ax = plt.subplots(figsize=(7.0, 5.0 + 0.2 * len(arc)))
+    fig, (ax, ax_acc) = plt.subplots(
+        2, 1, figsize=(7.0, 7.0 + 0.2 * len(arc)), sharex=True, height_ratios=(3, 2)
+    )
     length = float(setup.path.length)
     for name in arc:
         r = runs[name]
         t_acc = _variant_t_acc(setup, name, r)
         label = name if t_acc is None else f"{name} (t_acc = {t_acc:.3g} s)"
         end = r.metrics["move_end_s"]
-        ax.plot(r.t, r.sd * length * 1e3, label=f"{label}, ends {end:.3f} s", **_style(name))
+        speed = r.sd * length
+        ax.plot(r.t, speed * 1e3, label=f"{label}, ends {end:.3f} s", **_style(name))
+        if r.t.size > 1:
+            ax_acc.plot(r.t, np.gradient(speed, r.t), **_style(name))
+    v_hard, a_hard = setup.limits.path_speed, setup.limits.path_acc
+    if v_hard is not None:
+        ax.axhline(v_hard * 1e3, color="C3", lw=1.0, ls="--",
+                   label=f"hard limit {v_hard:g} m/s")  # fmt: skip
+    if a_hard is not None:
+        for sign in (1, -1):
+            ax_acc.axhline(sign * a_hard, color="C3", lw=1.0, ls="--")
+        ax_acc.text(0.01, a_hard, f" hard limit +-{a_hard:g} m/s^2", color="C3", fontsize=8,
+                    va="bottom", transform=ax_acc.get_yaxis_transform())  # fmt: skip
     T = setup.profile.duration
     ax.axvline(T, color="0.6", lw=0.8, ls=":", label=f"unshaped end T = {T:.3f} s")
+    ax_acc.axvline(T, color="0.6", lw=0.8, ls=":")
     ax.set_xlim(0, T + 0.5)
-    ax.set_xlabel("time [s]")
+    ax_acc.set_xlabel("time [s]")
+    ax_acc.set_ylabel("path acceleration [m/s^2]")
+    ax_acc.grid(True, alpha=0.3)
     ax.set_ylabel("commanded path speed [mm/s]")
     if length > 0:
         right = ax.secondary_yaxis(
