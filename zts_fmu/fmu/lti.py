@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.fmu.package import build_fmu
-from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable, check_identifier, format_number
+from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable, check_fmi_name, format_number
 
 __all__ = ["lti_spec", "build_lti_fmu"]
 
@@ -77,7 +77,7 @@ def lti_spec(
     step = finite_positive(step, "step", FmuBuildError, "s")
     names = list(input_names) + list(output_names)
     for name in names:
-        check_identifier(name, "port name")
+        check_fmi_name(name, "port name")
     if len(set(names) | {"step_size", "x0", "time"}) != len(names) + 3:
         raise FmuBuildError(f"port names must be unique and not step_size, x0 or time: {names}")
     in_units = _per_port(input_units, nu, "input_units", lambda i: None)

@@ -14,10 +14,13 @@ from zts_fmu.fmu.table import (
     FmuBuildError,
     ModelSpec,
     Variable,
+    c_string,
+    c_symbol,
     fmi2_scalars,
     format_number,
     members,
     unit_exponents,
+    unit_factor,
     units_used,
     value_references,
 )
@@ -80,8 +83,9 @@ def render_config_h(spec: ModelSpec, token: str) -> str:
         lines.append(f"    {m.ctype} {m.name}{f'[{m.length}]' if m.is_array else ''};")
     lines += ["} ModelVars;", "", "enum ValueReference {"]
     for var, vr in refs:
-        note = f" /* {var.name}_1 .. {var.name}_{var.count} in FMI 2 */" if var.count > 1 else ""
-        lines.append(f"    vr_{var.name} = {vr},{note}")
+        sym = c_symbol(var.name, vr)  # any FMI name: never raw in C code or comments
+        note = f" /* {sym}_1 .. {sym}_{var.count} in FMI 2 */" if var.count > 1 else ""
+        lines.append(f"    vr_{sym} = {vr},{note}")
     lines += [
         "};",
         "",
@@ -117,7 +121,7 @@ def render_config_c(spec: ModelSpec) -> str:
             if m.is_array:
                 offset += f" + {var.index} * sizeof({m.ctype})"
         rows.append(
-            f'    {{"{var.name}", {vr}, {TYPES[var.type][2]}, {_CAUSALITY[var.causality]}, '
+            f"    {{{c_string(var.name)}, {vr}, {TYPES[var.type][2]}, {_CAUSALITY[var.causality]}, "
             f"{_VARIABILITY[var.variability]}, {offset}, {var.count}}},"
         )
         if var.start is not None and var.field is not None:
@@ -170,8 +174,10 @@ def _unit_definitions(root: ET.Element, spec: ModelSpec) -> None:
     for name in units:
         unit = _el(defs, "Unit", name=name)
         exponents = unit_exponents(name)
-        if exponents:
-            _el(unit, "BaseUnit", **{b: k for b, k in exponents.items()})
+        factor = unit_factor(name)
+        if exponents or factor != 1.0:
+            extra = {} if factor == 1.0 else {"factor": format_number(factor, name)}
+            _el(unit, "BaseUnit", **{b: k for b, k in exponents.items()}, **extra)
 
 
 def _common_head(root: ET.Element, spec: ModelSpec) -> None:

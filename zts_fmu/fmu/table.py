@@ -27,6 +27,10 @@ __all__ = [
     "units_used",
     "format_number",
     "check_identifier",
+    "check_fmi_name",
+    "c_symbol",
+    "c_string",
+    "unit_factor",
 ]
 
 # FMI 3 type name -> (FMI 2 element, C type of the ModelVars member, zv_type enumerator)
@@ -42,6 +46,8 @@ VARIABILITIES = ("fixed", "tunable", "discrete", "continuous")
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 _DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "Hz": {"s": -1}, "W": {"kg": 1, "m": 2, "s": -3}}
 _FACTOR = re.compile(r"^([A-Za-z]+)(-?\d+)?$")
+# units that are a base unit times a factor: name -> (base unit, factor to it)
+_SCALED = {"deg": ("rad", math.pi / 180.0), "mm": ("m", 1e-3), "ms": ("s", 1e-3)}
 
 
 class FmuBuildError(ZtsError, ValueError):
@@ -80,7 +86,7 @@ class Variable:
     unit: str | None = None
 
     def __post_init__(self) -> None:
-        check_identifier(self.name, "variable name")
+        check_fmi_name(self.name, "variable name")
         if self.type not in TYPES:
             raise FmuBuildError(f"variable {self.name}: type {self.type!r} is not one of "
                                 f"{', '.join(TYPES)}")  # fmt: skip
@@ -156,6 +162,46 @@ def check_identifier(name: str, what: str) -> str:
     if not (isinstance(name, str) and name.isidentifier() and name.isascii()):
         raise FmuBuildError(f"{what} {name!r} is not a C identifier (letters, digits, _)")
     return name
+
+
+MAX_NAME = 256
+
+
+def check_fmi_name(name: str, what: str) -> str:
+    """An FMI variable name: any non-empty text without control characters (FMI 2.0 and
+    3.0, variableNamingConvention "flat": ``axis1.phi_ref`` and ``der(x)`` are names too).
+
+    The builder's C code never uses the name as an identifier (see :func:`c_symbol`)."""
+    if not isinstance(name, str) or not name or len(name) > MAX_NAME:
+        raise FmuBuildError(f"{what} {name!r}: expected a name of 1 to {MAX_NAME} characters")
+    if any(ord(ch) < 32 or ord(ch) == 127 for ch in name) or name != name.strip():
+        raise FmuBuildError(
+            f"{what} {name!r}: no control characters and no leading or trailing blanks"
+        )
+    return name
+
+
+def c_symbol(name: str, vr: int) -> str:
+    """The C enumerator suffix of variable ``name``: the name itself when it is a C
+    identifier (model code refers to ``vr_<name>``), else the name with every other
+    character as ``_`` and its value reference appended (unique: ``axis1_phi_ref_vr3``)."""
+    if name.isidentifier() and name.isascii():
+        return name
+    return re.sub(r"[^A-Za-z0-9_]", "_", name) + f"_vr{vr}"
+
+
+def c_string(text: str) -> str:
+    """``text`` as a C string literal (UTF-8; quotes, backslashes and non-ASCII escaped)."""
+    out = []
+    for byte in text.encode("utf-8"):
+        ch = chr(byte)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 32 <= byte < 127:
+            out.append(ch)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
 
 
 # ---- derived from the table -------------------------------------------------------------
@@ -242,15 +288,31 @@ def unit_exponents(unit: str) -> dict[str, int]:
             if factor == "1":
                 continue
             m = _FACTOR.match(factor)
-            if m is None or (m.group(1) not in _BASE and m.group(1) not in _DERIVED):
+            sym = None if m is None else m.group(1)
+            if sym is None or (sym not in _BASE and sym not in _DERIVED and sym not in _SCALED):
                 raise FmuBuildError(
                     f"unit {unit!r}: {factor!r} is not a base unit ({', '.join(_BASE)}) nor "
-                    f"one of {', '.join(_DERIVED)}"
+                    f"one of {', '.join([*_DERIVED, *_SCALED])}"
                 )
             power = sign * int(m.group(2) or 1)
-            for base, k in (_DERIVED.get(m.group(1)) or {m.group(1): 1}).items():
+            if sym in _SCALED:
+                sym = _SCALED[sym][0]
+            for base, k in (_DERIVED.get(sym) or {sym: 1}).items():
                 out[base] = out.get(base, 0) + k * power
     return {b: out[b] for b in _BASE if out.get(b)}
+
+
+def unit_factor(unit: str) -> float:
+    """The factor of ``unit`` to its SI base units (deg/s -> pi/180; FMI's BaseUnit
+    ``factor``: value in base units = factor * value in ``unit``)."""
+    unit_exponents(unit)  # checked
+    f = 1.0
+    for sign, part in zip((1, -1), unit.split("/"), strict=False):
+        for factor in part.split("."):
+            m = _FACTOR.match(factor)
+            if m is not None and m.group(1) in _SCALED:
+                f *= _SCALED[m.group(1)][1] ** (sign * int(m.group(2) or 1))
+    return f
 
 
 def units_used(spec: ModelSpec) -> list[str]:

@@ -96,7 +96,8 @@ def test_static_gain_without_states(tmp_path):
         ({"Dd": [[0.0, 1.0]]}, "Dd has shape (1, 2)"),
         ({"Ad": [[1.0, 0.0]]}, "Ad has shape"),
         ({"Ad": [[float("nan")]]}, "Ad has a non-finite entry"),
-        ({"input_names": ["1u"]}, "'1u' is not a C identifier"),
+        ({"input_names": ["u\tv"]}, "no control characters"),
+        ({"input_names": [""]}, "expected a name of 1 to 256 characters"),
         ({"input_names": ["y"]}, "must be unique"),
         ({"step": 0.0}, "step = 0.0 s"),
         ({"output_names": []}, "0 outputs"),
@@ -114,3 +115,27 @@ def test_bad_plant_definitions_are_named(kwargs, needle, tmp_path):
             **args,
         )  # fmt: skip
     assert needle in str(info.value), str(info.value)
+
+
+def test_dotted_names_and_degrees_build_and_read_back_with_their_factor(tmp_path):
+    # FMI-legal names that are no C identifiers, and deg with its factor pi/180 (FMI 2
+    # BaseUnit factor): fmpy validates the FMU and reads the units back
+    import math
+
+    path = build_lti_fmu(
+        [[1.0]], [[0.001]], [[1.0]], [[0.5]], step=0.001,
+        input_names=["axis1.phi_ref"], output_names=['axis1.phi "out"'],
+        input_units=["deg"], output_units=["deg/s"], out_dir=tmp_path,
+        model_identifier="deg_plant",
+    )  # fmt: skip
+    assert validate_fmu(str(path)) == []
+    md = fmpy.read_model_description(str(path))
+    units = {u.name: u.baseUnit for u in md.unitDefinitions}
+    assert units["deg"].rad == 1 and math.isclose(units["deg"].factor, math.pi / 180, rel_tol=1e-15)
+    assert units["deg/s"].s == -1 and math.isclose(units["deg/s"].factor, math.pi / 180)
+    assert {v.name: v.unit for v in md.modelVariables}["axis1.phi_ref"] == "deg"
+    res = fmpy.simulate_fmu(str(path), stop_time=0.01, output_interval=0.001,
+                            start_values={"axis1.phi_ref": 2.0})  # fmt: skip
+    # x[n+1] = x + 0.001 u, y = x + 0.5 u with u = 2: y(t_n) = 0.002 n + 1
+    n = np.arange(res.shape[0])
+    assert np.allclose(res['axis1.phi "out"'], 0.002 * n + 1.0, atol=1e-12)
