@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK
 """The zts command line: one dispatcher, one module per sub-command under cosim.commands.
 
 Each command module defines ``register(subparsers)``, which adds its parser and sets
@@ -28,6 +29,7 @@ COMMAND_MODULES: list[tuple[str | None, str]] = [
     (None, "cosim.commands.shape"),
     ("fmu", "cosim.commands.fmu_build"),
     ("fmu", "cosim.commands.fmu_plant"),
+    ("fmu", "cosim.commands.fmu_info"),
     (None, "cosim.commands.identify"),
     ("modes", "cosim.commands.modes"),
     (None, "cosim.commands.poses"),
@@ -39,7 +41,7 @@ COMMAND_MODULES: list[tuple[str | None, str]] = [
 ]
 
 GROUP_HELP = {
-    "fmu": "build the shaper and plant FMUs",
+    "fmu": "build the shaper and plant FMUs, describe any FMU",
     "log": "inspect MCAP run logs",
     "modes": "mode maps over the workspace: identify over poses, show",
     "can": "the virtual-CAN CiA 402 servo mock",
@@ -77,6 +79,10 @@ def build_parser() -> ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    if argv is None and "_ARGCOMPLETE" in os.environ:  # a shell asks for completions
+        import argcomplete  # (eval "$(register-python-argcomplete zts)" in bash or zsh)
+
+        argcomplete.autocomplete(parser)
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
     if func is None:

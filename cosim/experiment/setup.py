@@ -11,6 +11,7 @@ everything below take what they need from the Setup.
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -99,6 +100,8 @@ def _shaper(sc: Scenario) -> ShaperSpec:
     values = sc.section("shaper")
     for key in ("band", "amplitudes", "times"):
         values[key] = tuple(values[key])
+    if values["map"] and sc.base_dir is not None and not os.path.isabs(values["map"]):
+        values["map"] = os.path.join(sc.base_dir, values["map"])  # the scenario file's folder
     return ShaperSpec(**values)
 
 

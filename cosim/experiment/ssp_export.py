@@ -107,6 +107,11 @@ def check_exportable(settings: Settings) -> None:
             "plant.kind = 'python': the Pinocchio robot has no FMU form; export a scenario "
             "whose plant is 'fmu' or 'linear'"
         )
+    if settings.plant.kind == "fmu" and not os.path.isfile(settings.plant.fmu_path):
+        raise SspError(
+            f"plant.fmu = {settings.plant.fmu!r}: no such file {settings.plant.fmu_path!r} "
+            "(a relative path is read from the scenario file's folder)"
+        )
     if settings.profile.kind not in ("quintic", "trapezoid"):
         raise SspError(
             f"profile.kind = {settings.profile.kind!r}: the shaper FMU plans quintic and "
@@ -158,7 +163,7 @@ def _build_fmus(
     jmap = build_fmu(joint_map_spec(q, dq, step=h), fmi_version=fmi_version, out_dir=folder)
     plant = setup.settings.plant
     if plant.kind == "fmu":
-        plant_src = Path(plant.fmu)
+        plant_src = Path(plant.fmu_path)  # a relative path is the scenario file's
     else:
         from modelica_like_models.axis import TABLE_I_FREQ_HZ, TABLE_I_ZETA, table_one_plant
 
