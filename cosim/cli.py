@@ -112,6 +112,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         print("zts: interrupted", file=sys.stderr)
         return 128 + getattr(exc, "signum", 2)
+    except (Exception, RecursionError, MemoryError) as exc:  # a bug of zts, not of the input
+        if os.environ.get("ZTS_DEBUG"):
+            raise
+        msg = " ".join(str(exc).split())[:300]
+        print(
+            f"{prog}: internal error: {type(exc).__name__}: {msg} (a bug of zts: please "
+            "report it with the command; ZTS_DEBUG=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 def entry() -> None:

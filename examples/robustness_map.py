@@ -4,10 +4,12 @@ Sweeps the robot's joint frequencies (x0.8 .. x1.2) and damping (x0.5 .. x1.5) a
 figures, runs the zero-time-delay variant with the paper's SI shaper at every point on a
 local process pool, and writes the residual vibration as a heat map and a table.
 
-Run: python examples/robustness_map.py [OUT_DIR]
+Run: python examples/robustness_map.py [OUT_DIR [N_FREQ N_DAMP]]
+(default: the current folder, 5 x 3 points; OUT_DIR is made first, so a typo fails at once)
 """
 
 import functools
+import os
 import sys
 
 from cosim.experiment.scenario import load_scenario
@@ -15,8 +17,13 @@ from cosim.runner import sweep_job
 from cosim.sweep import parse_vary, print_progress, run_sweep
 
 out = sys.argv[1] if len(sys.argv) > 1 else "."
+n_freq, n_damp = (int(sys.argv[2]), int(sys.argv[3])) if len(sys.argv) > 3 else (5, 3)
+os.makedirs(out, exist_ok=True)  # before the sweep: its results are written here at the end
 sc = load_scenario().replace({"scenario.duration": 3.0, "program.run": False})
-axes = [parse_vary("plant.frequency_scale=0.8:1.2:5"), parse_vary("plant.damping_scale=0.5:1.5:3")]
+axes = [
+    parse_vary(f"plant.frequency_scale=0.8:1.2:{n_freq}"),
+    parse_vary(f"plant.damping_scale=0.5:1.5:{n_damp}"),
+]
 job = functools.partial(sweep_job, variants=("unshaped", "ztd"))
 res = run_sweep(sc, axes, job, progress=print_progress)
 res.to_csv(f"{out}/robustness.csv")

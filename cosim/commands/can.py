@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["register", "run_demo", "run_drives", "run_eds", "run_dbc"]
 
-DEFAULT_RATE_HZ = 250.0  # a rate the default bus carries (6 axes, 1 Mbit/s classic: 62 %)
+DEFAULT_RATE_HZ = 250.0  # a rate the default bus carries (6 axes, 1 Mbit/s classic: 58.3 %)
 MAX_CYCLES = 1_000_000  # a virtual run of this many cycles already takes minutes
 MAX_REALTIME_S = 3600.0
 
@@ -38,6 +38,13 @@ def _positive(kind: str):
     return parse
 
 
+def _load_percent(rate_hz: float) -> str:
+    """The bus load of 6 axes at ``rate_hz`` on classic 1 Mbit/s CAN, as the demo prints it."""
+    from hil_mock.busmodel import bus_load
+
+    return f"{100 * bus_load(6, rate_hz, 1_000_000).load:.1f} %%"
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demo``, ``drives``, ``eds`` and ``dbc`` to the ``zts can`` group."""
     demo = subparsers.add_parser(
@@ -52,8 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rate",
         type=_positive("rate"),
         default=DEFAULT_RATE_HZ,
-        help=f"SYNC rate [Hz] (default {DEFAULT_RATE_HZ:g}: 6 axes fit 1 Mbit/s classic CAN "
-        "at 62 %%; 1000 Hz needs 232 %%, which the demo runs with a warning)",
+        help=f"SYNC rate [Hz] (default {DEFAULT_RATE_HZ:g}: 6 axes load 1 Mbit/s classic CAN "
+        f"{_load_percent(DEFAULT_RATE_HZ)}; 1000 Hz needs {_load_percent(1000.0)}, which the "
+        "demo runs with a warning)",
     )
     demo.add_argument("--duration", type=_positive("duration"), default=2.0, help="run time [s]")
     demo.add_argument("--realtime", action="store_true", help="wall-clock cycle with statistics")

@@ -384,7 +384,7 @@ def _print_table(args: argparse.Namespace, path, profile, shaper, info, t_acc: f
     )
     print(
         f"{'variant':<13} {'end [s]':>9} {'path dev [m]':>13} {'orient. dev [rad]':>18} "
-        f"{'limits':>12}"
+        f"{'limits':>12}   (end: the command's last sample on the {args.step * 1e3:g} ms grid)"
     )
     for name in shown:
         r = result[name]
@@ -443,7 +443,11 @@ def run(args: argparse.Namespace) -> int:
         if not auto.limits_ok:
             raise CliError(auto.message)
         t_acc = auto.t_acc
-        print(f"auto t_acc = {t_acc:.6f} s: {auto.message}", file=sys.stderr)
+        print(
+            f"auto t_acc = {t_acc:.6f} s: {auto.message} (the continuous end T - t_acc + t_n; "
+            f"the table's end is the last sample of the command on the {h * 1e3:g} ms grid)",
+            file=sys.stderr,
+        )
     else:
         t_acc = t_acc_arg
     variants, arcs, used, skipped = _offline_commands(path, profile, shaper, t_acc, h, kin, q_start)

@@ -32,6 +32,7 @@ __all__ = [
     "default_scenario_text",
     "VARIANTS",
     "SPEC",
+    "scenario_reference",
 ]
 
 MAX_IMPULSES = 32  # the C core's ZTD_MAX_IMPULSES (zts_fmu.blocks.core.MAX_IMPULSES)
@@ -499,3 +500,80 @@ def load_scenario(path: str | os.PathLike | None = None) -> Scenario:
         raise ScenarioError(f"cannot read scenario file {path!r}: {exc.strerror}") from exc
     sc = parse_scenario(text, os.path.basename(path))
     return Scenario(sc.values, sc.source, sc.text, None, os.path.dirname(os.path.abspath(path)))
+
+
+# ---------------------------------------------------------------- the reference
+_ACCEPTS = {
+    "_bool": "true or false",
+    "_variants": "array of variant names (each once)",
+    "_points": f"array of 2 to {MAX_LIST} points [x, y, z] [m], |x|, |y|, |z| <= {COORD_M:g}",
+    "_via": f"array of at most {MAX_LIST} points [x, y, z] [m]",
+    "_log_rate": "a rate in (0, 1e6] Hz, at most the step rate, or \"full\"",
+    "_t_acc": "\"auto\" or a time in [0, T) s (T: the unshaped move; checked at load)",
+    "_ports": "table signal = variable pattern (see the plant FMU page)",
+}
+
+
+def _accepts(check: Callable[[str, Any], Any]) -> str:
+    """What a SPEC check accepts, in words (from its bounds or choices)."""
+    name = getattr(check, "__name__", "")
+    qual = getattr(check, "__qualname__", "")
+    if name in _ACCEPTS:
+        return _ACCEPTS[name]
+    if qual.startswith("_limit"):
+        return "a number in (0, 1e6], or its default word; joint limits: one number or six"
+    choices = getattr(check, "choices", None)
+    if choices:
+        return "one of " + ", ".join(f"`{c}`" for c in choices)
+    bounds = getattr(check, "bounds", None)
+    if bounds is not None:
+        lo, hi, kind = bounds
+        left = "-inf" if lo is None else f"{lo:g}"
+        right = "inf" if hi is None else f"{hi:g}"
+        what = "integer" if qual.startswith("_int") else "number"
+        if qual.startswith("_floats"):
+            what = "array of numbers, each"
+        return f"{what} in {'(' if kind == 'open' else '['}{left}, {right}]"
+    if qual.startswith("_str"):
+        return f"a string (at most {MAX_STRING} characters)"
+    return ""
+
+
+def _key_comments(text: str) -> dict[str, str]:
+    """``section.key`` -> the trailing comment of its line in the built-in scenario file."""
+    out: dict[str, str] = {}
+    section = ""
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("[") and not stripped.startswith("[["):
+            section = stripped.strip("[]").split(".")[0]
+            continue
+        if "=" in stripped and not stripped.startswith("#") and "#" in stripped:
+            key = stripped.split("=", 1)[0].strip()
+            out[f"{section}.{key}"] = stripped.split("#", 1)[1].strip()
+    return out
+
+
+def scenario_reference() -> str:
+    """The scenario reference (Markdown) generated from SPEC, the one table of known keys:
+    per section every key, its default, what it accepts; the description is the key's
+    comment in the built-in scenario file (cosim/scenarios/default.toml)."""
+    comments = _key_comments(default_scenario_text())
+    lines = [
+        "<!-- generated from cosim.experiment.scenario.SPEC by scenario_reference() -->",
+        "",
+    ]
+    for section, keys in SPEC.items():
+        lines += [f"## [{section}]", "", "| key | default | accepts | meaning |"]
+        lines.append("|---|---|---|---|")
+        for key, (check, default) in keys.items():
+            shown = json.dumps(default)
+            if len(shown) > 60:
+                shown = shown[:57] + "..."
+            cell = lambda t: t.replace("|", "\\|")  # noqa: E731 - a table cell
+            lines.append(
+                f"| `{key}` | `{cell(shown)}` | {cell(_accepts(check))} | "
+                f"{cell(comments.get(f'{section}.{key}', ''))} |"
+            )
+        lines.append("")
+    return "\n".join(lines)

@@ -1,4 +1,12 @@
-"""Sphinx configuration of the zts API reference (built from the numpydoc docstrings)."""
+"""Sphinx configuration of the zts documentation site.
+
+The site is the README, docs/*.md (MyST), a tutorial, the command-line reference generated
+from the parsers (sphinx-argparse on cosim.cli.build_parser), the scenario reference
+generated from the one table of known keys (cosim.experiment.scenario.scenario_reference,
+written to docs/_generated/ at each build) and the API reference from the numpydoc
+docstrings (docs/api). CI builds it with warnings as errors:
+``python -m sphinx -W -b html docs build/docs``.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +14,8 @@ import os
 import re
 import sys
 
-sys.path.insert(0, os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
 
 from zts_fmu import __version__  # noqa: E402
 
@@ -17,13 +26,19 @@ release = __version__
 version = __version__
 
 extensions = [
+    "myst_parser",  # README.md and docs/*.md
+    "sphinxarg.ext",  # the command-line reference from the argparse parsers
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.napoleon",  # numpydoc sections (Parameters, Returns, Raises, Examples)
     "sphinx.ext.viewcode",
 ]
-templates_path = ["_templates"]
-exclude_patterns = ["_build"]
+templates_path = ["api/_templates"]
+exclude_patterns = ["_build", "api/_templates"]
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+myst_heading_anchors = 3
+myst_enable_extensions = ["colon_fence"]
 autosummary_generate = True
 autosummary_imported_members = False
 autodoc_default_options = {"members": True, "show-inheritance": True}
@@ -36,11 +51,13 @@ napoleon_use_rtype = False
 napoleon_preprocess_types = False
 napoleon_custom_sections = ["Ports"]  # a block's ports, as the project's docstrings list them
 html_theme = "alabaster"
-html_title = f"zts {release} API reference"
+html_title = f"zts {release}"
 nitpicky = False
 
 default_role = "code"  # `name` in a docstring is code, as the project writes it
-suppress_warnings = ["ref.python"]  # a name re-exported in two modules links to one of them
+# a name re-exported in two modules links to one of them; the README's links to files of the
+# repository (examples/, LICENSE) are links on GitHub, not pages of the site
+suppress_warnings = ["ref.python", "myst.xref_missing"]
 autodoc_default_options["ignore-module-all"] = True  # each object once, where it is defined
 
 _SUBSTITUTION = re.compile(r"(?<!\\)\|(?=\S)([^|\n]*?\S)\|")
@@ -79,5 +96,23 @@ def _plain_text_to_rst(_app, _what, _name, _obj, _options, lines: list[str]) -> 
     lines[:] = out
 
 
+def _write_generated(_app) -> None:
+    """docs/_generated/scenario-keys.md from the table of known keys, at every build."""
+    from cosim.experiment.scenario import scenario_reference
+
+    folder = os.path.join(HERE, "_generated")
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, "scenario-keys.md")
+    text = scenario_reference()
+    old = None
+    if os.path.exists(path):
+        with open(path, encoding="utf-8") as f:
+            old = f.read()
+    if old != text:  # unchanged files keep their time: no rebuild of what includes them
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text)
+
+
 def setup(app) -> None:
+    app.connect("builder-inited", _write_generated)
     app.connect("autodoc-process-docstring", _plain_text_to_rst, priority=100)
