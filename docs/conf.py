@@ -57,7 +57,9 @@ nitpicky = False
 default_role = "code"  # `name` in a docstring is code, as the project writes it
 # a name re-exported in two modules links to one of them; the README's links to files of the
 # repository (examples/, LICENSE) are links on GitHub, not pages of the site
-suppress_warnings = ["ref.python", "myst.xref_missing"]
+# (sphinx-argparse's domain answers no "any" lookups and says so for each of those links);
+# the generated scenario tables start at H2, under the page's H1
+suppress_warnings = ["ref.python", "myst.xref_missing", "myst.domains", "myst.header"]
 autodoc_default_options["ignore-module-all"] = True  # each object once, where it is defined
 
 _SUBSTITUTION = re.compile(r"(?<!\\)\|(?=\S)([^|\n]*?\S)\|")
@@ -113,6 +115,20 @@ def _write_generated(_app) -> None:
             f.write(text)
 
 
+class _RepositoryLinks:
+    """Drops sphinx-argparse's warning for the README's links to repository files
+    (CHANGELOG.md, LICENSE, examples/...): its domain tries every unresolved link as a
+    command name; on GitHub those links work, in the site they are plain text."""
+
+    def filter(self, record) -> bool:
+        return not str(record.getMessage()).startswith("Error, no command xref target from readme:")
+
+
 def setup(app) -> None:
+    import logging
+
+    logging.getLogger("sphinx.sphinxarg.ext").addFilter(_RepositoryLinks())
+    for handler in logging.getLogger("sphinx").handlers:
+        handler.addFilter(_RepositoryLinks())
     app.connect("builder-inited", _write_generated)
     app.connect("autodoc-process-docstring", _plain_text_to_rst, priority=100)

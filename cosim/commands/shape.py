@@ -427,6 +427,13 @@ def run(args: argparse.Namespace) -> int:
 
     h, path, profile = _move(args)
     shaper, info = shaper_from_args(args)
+    if args.map is not None:  # a bad map file is refused before any work
+        from zts_fmu.modes.mode_map import ModeMap, ModeMapError
+
+        try:
+            ModeMap.load(args.map)
+        except ModeMapError as exc:
+            raise CliError(f"--map: {exc}") from None
     if t_acc_arg != "auto":
         # eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc) below t_n
         check_t_acc(t_acc_arg, shaper.duration, profile.duration, allow_delay=True)
