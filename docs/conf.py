@@ -34,7 +34,7 @@ extensions = [
     "sphinx.ext.viewcode",
 ]
 templates_path = ["api/_templates"]
-exclude_patterns = ["_build", "api/_templates"]
+exclude_patterns = ["_build", "api/_templates", "_generated"]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 myst_heading_anchors = 3
