@@ -6,9 +6,13 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from typing import TYPE_CHECKING
 
 from cosim.output import strict_json
 from cosim.output.report import JSON_METRICS  # the contract's keys, re-exported
+
+if TYPE_CHECKING:
+    from cosim.experiment.scenario import Scenario
 
 __all__ = ["register", "run", "JSON_METRICS", "default_variant_names"]
 
@@ -63,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _variants(sc, text: str | None):
+def _variants(sc: Scenario, text: str | None) -> Scenario:
     """The scenario restricted to ``--variants`` (each name checked), else as it is."""
     from cosim.commands.common import CliError
     from cosim.experiment.scenario import VARIANTS
@@ -79,7 +83,7 @@ def _variants(sc, text: str | None):
     if len(set(names)) != len(names):
         raise CliError(f"--variants {text!r}: a variant is listed twice")
     prog = [v for v in sc["program.variants"] if v in names]
-    over = {"scenario.variants": names}
+    over: dict[str, object] = {"scenario.variants": names}
     over.update({"program.variants": prog} if prog else {"program.run": False})
     return sc.replace(over)
 

@@ -294,6 +294,7 @@ def unit_exponents(unit: str) -> dict[str, int]:
                     f"unit {unit!r}: {factor!r} is not a base unit ({', '.join(_BASE)}) nor "
                     f"one of {', '.join([*_DERIVED, *_SCALED])}"
                 )
+            assert m is not None  # sym came from it
             power = sign * int(m.group(2) or 1)
             if sym in _SCALED:
                 sym = _SCALED[sym][0]
