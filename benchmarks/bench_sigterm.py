@@ -30,7 +30,8 @@ HANG_S = 10.0
 def _commands(tmp: str) -> dict[str, list[str]]:
     scen = os.path.join(tmp, "s.toml")
     with open(scen, "w", encoding="utf-8") as f:
-        f.write('[scenario]\nduration = 2.5\nvariants = ["unshaped", "ztd"]\n[program]\nrun = false\n')
+        f.write('[scenario]\nduration = 2.5\nvariants = ["unshaped", "ztd"]\n'
+                "[program]\nrun = false\n")
     return {
         "poses": ["poses", "--pose", "line_x1.4", "--pose", "radial"],
         "sweep": ["sweep", scen, "--vary", "plant.frequency_scale=0.9:1.1:6", "--workers", "2",

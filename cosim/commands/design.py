@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_design_options(p)
     g = p.add_argument_group("settle design (KIND settle)")
     g.add_argument(
-        "--band-mm", type=float, metavar="B", help="settle band: distance to the end point below B [mm] (1)"
+        "--band-mm", type=float, metavar="B", help="settle band: TCP within B [mm] of the end (1)"
     )
     g.add_argument(
         "--trace",

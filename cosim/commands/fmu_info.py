@@ -75,12 +75,14 @@ def _mapping(md: Any, path: str, scenario: str | None) -> dict[str, Any]:
     from cosim.experiment.plant_ports import PLANT_SIGNALS, PlantError
     from cosim.experiment.plants import ports_against
     from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import settings_of
 
     sc = load_scenario(scenario)
-    ports = sc["plant.ports"]
+    plant = settings_of(sc).plant
+    ports = plant.ports
     result: dict[str, Any] = {
         "scenario": sc.source,
-        "absolute": sc["plant.absolute"],
+        "absolute": plant.absolute,
         "ports": {s: {"direction": PLANT_SIGNALS[s][0], "unit": p["unit"], "pattern": p["name"]}
                   for s, p in ports.items()},  # fmt: skip
     }

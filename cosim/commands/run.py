@@ -82,7 +82,9 @@ def _variants(sc: Scenario, text: str | None) -> Scenario:
             raise CliError(f"--variants: {v!r} is not one of {', '.join(VARIANTS)}")
     if len(set(names)) != len(names):
         raise CliError(f"--variants {text!r}: a variant is listed twice")
-    prog = [v for v in sc["program.variants"] if v in names]
+    from cosim.experiment.setup import settings_of
+
+    prog = [v for v in settings_of(sc).program.variants if v in names]
     over: dict[str, object] = {"scenario.variants": names}
     over.update({"program.variants": prog} if prog else {"program.run": False})
     return sc.replace(over)

@@ -113,8 +113,12 @@ def test_the_harness_covers_every_subcommand_and_hundreds_of_flags():
         assert must in commands or must[0] in ("run", "poses"), must
 
 
-@pytest.mark.parametrize(("argv", "flag"), FLAG_CASES, ids=[" ".join(c[0])[:80] for c in FLAG_CASES])
-def test_a_bad_number_for_any_flag_is_one_line_naming_it(capsys, tmp_path, monkeypatch, argv, flag):
+@pytest.mark.parametrize(
+    ("argv", "flag"), FLAG_CASES, ids=[" ".join(c[0])[:80] for c in FLAG_CASES]
+)
+def test_a_bad_number_for_any_flag_is_one_line_naming_it(
+    capsys, tmp_path, monkeypatch, argv, flag
+):
     monkeypatch.chdir(tmp_path)  # nothing a case might write lands in the repository
     rc, out, err = _run(capsys, argv)
     _one_line(rc, err, flag)
@@ -160,7 +164,9 @@ def _key_cases():
 KEY_CASES = _key_cases()
 
 
-@pytest.mark.parametrize("command", ["run", "sweep"])
+# zts sweep reads its scenario through the same checks as zts run: the quick loop runs the
+# run half, CI both
+@pytest.mark.parametrize("command", ["run", pytest.param("sweep", marks=pytest.mark.slow)])
 @pytest.mark.parametrize(("section", "key", "value"), KEY_CASES,
                          ids=[f"{s}.{k}={v[:20]}" for s, k, v in KEY_CASES])  # fmt: skip
 def test_a_bad_number_for_any_scenario_key_is_refused_before_any_run(
