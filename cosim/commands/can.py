@@ -38,11 +38,14 @@ def _positive(kind: str):
     return parse
 
 
-def _load_percent(rate_hz: float) -> str:
-    """The bus load of 6 axes at ``rate_hz`` on classic 1 Mbit/s CAN, as the demo prints it."""
-    from hil_mock.busmodel import bus_load
+# The bus load of 6 axes on classic 1 Mbit/s CAN at a rate [Hz], as the demo prints it
+# (hil_mock.busmodel.bus_load; kept as figures so that `zts --help` imports no python-can;
+# tests/test_hil_mock/test_cli.py checks them against bus_load)
+HELP_LOADS_PERCENT = {250.0: 58.3, 1000.0: 232.0}
 
-    return f"{100 * bus_load(6, rate_hz, 1_000_000).load:.1f} %%"
+
+def _load_percent(rate_hz: float) -> str:
+    return f"{HELP_LOADS_PERCENT[rate_hz]:.1f} %%"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

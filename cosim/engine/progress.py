@@ -14,6 +14,7 @@ tqdm draws the bar (a well-kept library; a hand-drawn bar would redo its rate an
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import threading
 from collections.abc import Callable, Iterator
@@ -87,8 +88,15 @@ def bar(desc: str, enabled: bool = True) -> Iterator[None]:
 
     announced, taken = _counters
     stop = threading.Event()
+    try:  # a terminal that reports no size (a bare pty, `script`): 100 x 24 (tqdm hides
+        # a bar below the last of 0 rows)
+        size = os.get_terminal_size(sys.stderr.fileno())
+        sized = size.columns > 0 and size.lines > 0
+    except (OSError, ValueError, AttributeError):
+        sized = False
+    fixed = {} if sized else {"ncols": 100, "nrows": 24}
     pbar = tqdm(total=0, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
-                dynamic_ncols=True, leave=False, mininterval=0.0)  # fmt: skip
+                dynamic_ncols=sized, leave=False, mininterval=0.0, **fixed)  # fmt: skip
 
     def draw() -> None:
         while not stop.wait(REFRESH_S):

@@ -100,6 +100,19 @@ CASES = [
     (["can", "dbc", "--out", "DIR"], "it is a folder"),
     (["can", "dbc", "--out", "DIR/x.txt"], ".dbc"),
     (["can", "dbc", "--out", "MISSING/x.dbc"], "not an existing folder"),
+    (["can", "demo", "--bitrate", "1e-308"], "argument --bitrate: 1e-308: it must be >= 10000"),
+    (["can", "demo", "--strict"], "--strict judges wall-clock cycles: add --realtime"),
+    # the silently accepted and runaway values
+    (["shape", "--radius", "-1"], "argument --radius: -1: it must be >= 0"),
+    (["shape", "--radius", "nan"], "argument --radius: expected a finite number"),
+    (["design", "settle", "--max-duration", "1e9"], "--max-duration 1000000000.0: at most 5 s"),
+    (["design", "settle", "--grid-ms", "1e-9"], "--grid-ms 1e-09: at least 0.5 ms"),
+    (["design", "settle", "--max-duration", "4", "--grid-ms", "1"], "4000 candidate"),
+    (["run", "--variants", "nope"], "--variants: 'nope' is not one of"),
+    (["run", "--variants", ","], "--variants: give at least one variant name"),
+    (["run", "--variants", "ztd,ztd"], "a variant is listed twice"),
+    (["fmu", "info", "MISSING/x.fmu"], "no such file"),
+    (["fmu", "info", "BINARY"], "not an FMU"),
 ]
 
 

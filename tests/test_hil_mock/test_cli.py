@@ -162,3 +162,12 @@ def test_a_bad_realtime_priority_is_one_line(capsys, argv, named):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and named in err[0]
+
+
+def test_the_demo_help_states_the_loads_the_bus_model_gives():
+    from cosim.commands.can import DEFAULT_RATE_HZ, HELP_LOADS_PERCENT
+    from hil_mock.busmodel import bus_load
+
+    assert DEFAULT_RATE_HZ in HELP_LOADS_PERCENT
+    for rate, percent in HELP_LOADS_PERCENT.items():
+        assert round(100 * bus_load(6, rate, 1_000_000).load, 1) == percent
