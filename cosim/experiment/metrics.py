@@ -33,7 +33,7 @@ speed): the physical floor every settle time is compared with.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -55,6 +55,7 @@ __all__ = [
     "rigid_bound",
     "rigid_band",
     "move_metrics",
+    "move_metrics_streamed",
     "FINE_TOL_M",
 ]
 
@@ -202,11 +203,20 @@ def _past_and_rebound(
     n = float(np.linalg.norm(u))
     if n == 0.0:
         return 0.0, 0.0
-    along = (p[t >= t_end - 1e-12] - p_end) @ (u / n)
+    along = _along(p[t >= t_end - 1e-12] - p_end, u / n)
     past = float(max(0.0, along.max()))
     reached = np.flatnonzero(along >= 0.0)
     rebound = 0.0 if reached.size == 0 else float(max(0.0, -along[int(reached[0]) :].min()))
     return past, rebound
+
+
+def _along(d: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """d @ w row by row, in a fixed order (a matrix product may round a row differently
+    with the number of rows; the streamed metrics must equal the whole-trace ones)."""
+    out = d[:, 0] * w[0]
+    for k in range(1, d.shape[1]):
+        out = out + d[:, k] * w[k]
+    return out
 
 
 def move_metrics(
@@ -279,3 +289,143 @@ def _band_margin(
     since = max(settle, t_end) - 1e-12
     err = np.linalg.norm(p_true[t >= since] - p_end, axis=1)
     return 1e3 * (tol_m - float(err.max()))
+
+
+Blocks = Callable[[Sequence[str]], Iterator[tuple[int, int, dict[str, np.ndarray]]]]
+"""``blocks(names)``: (lo, hi, {name: rows lo .. hi}) over every row in order
+(cosim.engine.traces' ``Trace.blocks``)."""
+
+
+class _Settle:
+    """The last row at which an error reached its band: what ``settle_time`` finds."""
+
+    def __init__(self, tol_m: float) -> None:
+        self.tol_m, self.last = tol_m, -1
+
+    def add(self, lo: int, err: np.ndarray) -> None:
+        out = np.flatnonzero(err >= self.tol_m)
+        if out.size:
+            self.last = lo + int(out[-1])
+
+    def time(self, t: np.ndarray, min_hold_s: float = MIN_HOLD_S) -> float | None:
+        if self.last < 0:
+            return float(t[0])
+        i = self.last + 1
+        if i >= t.size or t[-1] - t[i] < min_hold_s:
+            return None
+        return float(t[i])
+
+
+def _command_end(t: np.ndarray, blocks: Blocks) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """(p_end, t_end, the final direction of motion u or None) from the commanded TCP."""
+    p_end = None
+    for _lo, _hi, b in blocks(["p_cmd"]):
+        p_end = np.asarray(b["p_cmd"][-1], dtype=float).copy()
+    if p_end is None:
+        raise MetricsError("trace has no rows")
+    last12 = last9 = -1
+    before9 = prev_last = None  # the row before the last one moving by 1e-9, the block's end
+    for lo, _hi, b in blocks(["p_cmd"]):
+        p = np.asarray(b["p_cmd"], dtype=float)
+        off = np.max(np.abs(p - p_end), axis=1)
+        m12, m9 = np.flatnonzero(off > 1e-12), np.flatnonzero(off > 1e-9)
+        if m12.size:
+            last12 = lo + int(m12[-1])
+        if m9.size:
+            j = int(m9[-1])
+            last9 = lo + j
+            before9 = p[j - 1].copy() if j >= 1 else (p[0].copy() if prev_last is None
+                                                         else prev_last)  # fmt: skip
+        prev_last = p[-1].copy()
+    t_end = float(t[0]) if last12 < 0 else float(t[min(last12 + 1, t.size - 1)])
+    u = None if last9 < 0 or before9 is None else p_end - before9
+    return p_end, t_end, u
+
+
+def move_metrics_streamed(
+    t: ArrayLike,
+    blocks: Blocks,
+    path_deviation_m: float,
+    *,
+    tol_m: float = SETTLE_TOL_M,
+    with_true: bool = True,
+) -> dict[str, float | None]:
+    """:func:`move_metrics` of a trace read in blocks: the same dict, value for value.
+
+    ``blocks`` reads ``p_cmd``, ``p_meas`` (and ``p_true`` with ``with_true``) a block at
+    a time, so a long run holds the times, one error column and a block, never the whole
+    position traces (tests/test_cosim/experiment/test_metrics_streamed.py checks the two
+    against each other on random traces and block sizes). Every figure is a peak, a first
+    or a last crossing, which the blocks give in row order.
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    p_end, t_end, u = _command_end(t, blocks)
+    meas, meas_fine = _Settle(tol_m), _Settle(FINE_TOL_M)
+    true, true_fine = _Settle(tol_m), _Settle(FINE_TOL_M)
+    over = over_y = over_z = -np.inf
+    res = -np.inf
+    e_true = np.empty(t.size) if with_true else None
+    n = 0.0 if u is None else float(np.linalg.norm(u))
+    past, rebound, reached = 0.0, 0.0, False
+    names = ["p_meas", "p_true"] if with_true else ["p_meas"]
+    for lo, hi, b in blocks(names):
+        tb = t[lo:hi]
+        d = np.asarray(b["p_meas"], dtype=float) - p_end
+        err = np.linalg.norm(d, axis=1)
+        meas.add(lo, err)
+        meas_fine.add(lo, err)
+        after = tb >= t_end - 1e-12
+        if after.any():
+            over = max(over, float(np.max(err[after])))
+            over_y = max(over_y, float(np.max(np.abs(d[after, 1]))))
+            over_z = max(over_z, float(np.max(np.abs(d[after, 2]))))
+        late = tb >= t_end + RESIDUAL_AFTER_S - 1e-12
+        if late.any():
+            res = max(res, float(np.max(err[late])))
+        if e_true is None:
+            continue
+        pt = np.asarray(b["p_true"], dtype=float)
+        et = np.linalg.norm(pt - p_end, axis=1)
+        e_true[lo:hi] = et
+        true.add(lo, et)
+        true_fine.add(lo, et)
+        if n > 0.0 and after.any():
+            assert u is not None  # n > 0
+            along = _along(pt[after] - p_end, u / n)
+            past = max(past, float(max(0.0, along.max())))
+            if not reached:
+                hit = np.flatnonzero(along >= 0.0)
+                if hit.size:
+                    reached = True
+                    rebound = max(rebound, float(max(0.0, -along[int(hit[0]) :].min())))
+            else:
+                rebound = max(rebound, float(max(0.0, -along.min())))
+    if over == -np.inf:
+        raise MetricsError(f"no samples at or after the move end {t_end} s")
+    out: dict[str, float | None] = {
+        "move_end_s": t_end,
+        "settle_s": meas.time(t),
+        "overshoot_mm": 1e3 * over,
+        "overshoot_z_mm": 1e3 * over_z,
+        "overshoot_y_mm": 1e3 * over_y,
+        "residual_mm": None if res == -np.inf else 1e3 * res,
+        "path_deviation_m": float(path_deviation_m),
+    }
+    if e_true is not None:
+        settle_true, settle_fine = true.time(t), true_fine.time(t)
+
+        def margin(settle: float | None, tol: float) -> float | None:
+            if settle is None:
+                return None
+            return 1e3 * (tol - float(e_true[t >= max(settle, t_end) - 1e-12].max()))
+
+        out.update(
+            settle_true_s=settle_true,
+            settle_01mm_s=meas_fine.time(t),
+            settle_01mm_true_s=settle_fine,
+            overshoot_past_mm=1e3 * past,
+            rebound_mm=1e3 * rebound,
+            band_margin_mm=margin(settle_true, tol_m),
+            band_margin_01mm_mm=margin(settle_fine, FINE_TOL_M),
+        )
+    return out

@@ -440,17 +440,17 @@ def _axes_moved(trace: Any, at_least_m: float = 1e-3) -> bool:
 def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:
     """A variant's metrics from its trace (cosim.experiment.metrics, limits): (metrics,
     LimitReport)."""
-    from cosim.experiment.metrics import move_metrics
+    from cosim.experiment.metrics import move_metrics_streamed
     from zts_fmu.motion.paths import path_deviation
 
     # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
     trace.add_column("p_cmd", _fk_blocks(setup.kinematics, trace))
-    p_fk = trace.column("p_cmd")
-    dev = path_deviation(setup.path, p_fk).position
-    metrics = move_metrics(
-        trace.times(), trace.column("p_meas"), p_fk, dev, p_true=trace.column("p_true")
+    # every metric read in blocks (cosim.experiment.metrics.move_metrics_streamed): a long
+    # run never holds its position traces whole
+    dev = max(
+        path_deviation(setup.path, b["p_cmd"]).position for _lo, _hi, b in trace.blocks(["p_cmd"])
     )
-    del p_fk
+    metrics = move_metrics_streamed(trace.times(), trace.blocks, dev)
     rep = _streamed_limits(setup, trace)
     metrics.update(limit_metrics(rep))
     metrics.update(variant(name).run_metrics(setup, design))

@@ -76,6 +76,29 @@ def _end_window(runs: Sequence[Any], k: int, end: float) -> tuple[float, float, 
     return max(0.0, t_first - 0.3), min(t_end, max(t_last, t_first + 0.5)), lim
 
 
+ENVELOPE_POINTS = 4000
+"""Buckets a drawn line keeps at most (each its minimum and maximum, in time order): a
+figure 7 inches wide at 110 dpi has 770 pixel columns, so a 600 s run's 600,000 samples
+draw the same curve, and matplotlib holds 8,000 points instead of 600,000 per line."""
+
+
+def _envelope(x: Any, y: Any, n: int = ENVELOPE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) thinned to each of ``n`` buckets' minimum and maximum of y, in order; the
+    first and last sample kept (short lines are returned as they are)."""
+    x, y = np.asarray(x), np.asarray(y)
+    m = y.shape[0]
+    if m <= 2 * n:
+        return x, y
+    size = -(-m // n)
+    pad = size * n - m
+    yy = np.concatenate([y, np.full(pad, y[-1])]).reshape(n, size)
+    base = np.arange(n) * size
+    a, b = base + yy.argmin(axis=1), base + yy.argmax(axis=1)
+    idx = np.minimum(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1).ravel(), m - 1)
+    idx = np.unique(np.concatenate([[0], idx, [m - 1]]))
+    return x[idx], y[idx]
+
+
 def _legend_below(ax: Any, title: str | None = None, ncol: int = 2) -> None:
     # below the axes, where it hides no curve
     ax.legend(
@@ -140,7 +163,9 @@ def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str
         off, s_near = setup.path.project(runs[name].p_cmd)
         # the largest offset in the label: curves on the path lie on top of each other
         label = f"{name}: off the path by {_mm(off.max())} at most"
-        ax.plot(s_near * setup.path.length, off * 1e3, label=label, **_style(name))
+        x, y = _envelope(s_near * setup.path.length, off * 1e3)
+        del off, s_near
+        ax.plot(x, y, label=label, **_style(name))
     ax.set_xlabel("arc length along the path [m]")
     ax.set_ylabel("commanded TCP off the path [mm]")
     ax.set_title("Commanded TCP: distance from the geometric path (paper Fig. 1)")
@@ -164,10 +189,13 @@ def _arc_velocity_figure(
         t_acc = _variant_t_acc(setup, name, r)
         label = name if t_acc is None else f"{name} (t_acc = {t_acc:.3g} s)"
         end = r.metrics["move_end_s"]
-        speed = r.sd * length
-        ax.plot(r.t, speed * 1e3, label=f"{label}, ends {end:.3f} s", **_style(name))
-        if r.t.size > 1:
-            ax_acc.plot(r.t, np.gradient(speed, r.t), **_style(name))
+        shown = r.t <= setup.profile.duration + 0.5 + 1e-9  # the window drawn
+        t_shown = r.t[shown]
+        speed = r.sd[shown] * length
+        ax.plot(*_envelope(t_shown, speed * 1e3), label=f"{label}, ends {end:.3f} s",
+                **_style(name))  # fmt: skip
+        if t_shown.size > 1:
+            ax_acc.plot(*_envelope(t_shown, np.gradient(speed, t_shown)), **_style(name))
     v_hard, a_hard = setup.limits.path_speed, setup.limits.path_acc
     if v_hard is not None:
         ax.axhline(v_hard * 1e3, color="C3", lw=1.0, ls="--",
@@ -213,8 +241,7 @@ def _motion_figure(
     for ax, k, ylabel, ref in rows:
         if cmd is not None:
             ax.plot(
-                cmd.t,
-                (cmd.p_cmd[:, k] - ref) * 1e3,
+                *_envelope(cmd.t, (cmd.p_cmd[:, k] - ref) * 1e3),
                 color="k",
                 lw=0.8,
                 ls="--",
@@ -222,8 +249,7 @@ def _motion_figure(
             )
         for name in names:
             ax.plot(
-                runs[name].t,
-                (runs[name].p_meas[:, k] - ref) * 1e3,
+                *_envelope(runs[name].t, (runs[name].p_meas[:, k] - ref) * 1e3),
                 label=f"{name}: measured TCP",
                 **_style(name),
             )
@@ -264,7 +290,7 @@ def _end_error_figure(
         if far.size:
             clipped = max(clipped, float(np.max(np.abs(far))))
         label = f"{name}: {_settle_label(r, k, end)}"
-        ax.plot(r.t[sel], err, label=label, **_style(name))
+        ax.plot(*_envelope(r.t[sel], err), label=label, **_style(name))
     ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_xlim(t0, t1)
