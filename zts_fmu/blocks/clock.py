@@ -27,6 +27,7 @@ from zts_fmu.blocks.common import (
     scalar_ports,
 )
 from zts_fmu.blocks.contract import Port, StepStatus
+from zts_fmu.blocks.sign_proof import has_negative, refuse_negative
 from zts_fmu.blocks.ztd import ZtdError, impulse_grid, streaming_weights
 from zts_fmu.shaping.shaper import Shaper
 
@@ -116,6 +117,10 @@ class ClockShaper(ZtdBlockBase):
                 "use the segment form, or pass a policy(T) -> t_acc that runs "
                 "zts_fmu.blocks.t_acc.largest_t_acc on the planner's profile"
             )
+        if has_negative(shaper) if isinstance(shaper, Shaper) else False:
+            raise refuse_negative(shaper, "needs a planned segment (the segment form) or a "
+                                  "built-in profile (the C core) for its proof: the clock "
+                                  "form sees its planner one sample at a time")  # fmt: skip
         outputs = scalar_ports()
         outputs["tau_request"] = Port(1, unit="s", description="planner time to evaluate now")
         inputs = {

@@ -131,7 +131,8 @@ class ZtdBlockBase(Block):
         self, shaper: Shaper, h: float, t_acc: float | None, T: float | None, latency: int
     ) -> ZtdParams:
         """This form's parameter set (ZtdParams, the C core's ztd_params), not yet checked."""
-        return ZtdParams(shaper, h, t_acc, T, latency, self._longest_t_n(shaper), self.delay_rule)
+        return ZtdParams(shaper, h, t_acc, T, latency, self._longest_t_n(shaper), self.delay_rule,
+                         "prove" if getattr(self, "_proves_negative", False) else "refuse")
 
     def _checked_duration(self, T: float) -> float:
         """A move's duration T [s], validated with the block's parameters."""

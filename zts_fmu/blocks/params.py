@@ -23,6 +23,7 @@ from zts_fmu.shaping.shaper import Shaper
 __all__ = [
     "ZtdParams",
     "DelayRule",
+    "NegativeRule",
     "check_positive_shaper",
     "check_planner_latency",
     "check_t_acc_range",
@@ -38,10 +39,19 @@ DelayRule = Literal["zero", "allowed", "stretch"]
 "stretch", -T < t_acc < T (a scheduled command may be stretched, k > 1)."""
 
 
-def check_positive_shaper(shaper: object) -> Shaper:
-    """A Shaper with every amplitude > 0 (monotonic s in [0, 1]), else ShaperError."""
+NegativeRule = Literal["refuse", "prove"]
+"""What a form does with a negative amplitude: "refuse" it (every amplitude > 0), or
+"prove" the shaped command where the move becomes known (zts_fmu.blocks.sign_proof: the
+segment form at load, with path limits)."""
+
+
+def check_positive_shaper(shaper: object, negative: NegativeRule = "refuse") -> Shaper:
+    """A Shaper with every amplitude > 0 (monotonic s in [0, 1]), else ShaperError; with
+    ``negative`` "prove" amplitudes of any sign (the form proves the command later)."""
     if not isinstance(shaper, Shaper):
         raise ShaperError(f"shaper must be a Shaper, got {type(shaper).__name__}")
+    if negative == "prove":
+        return shaper
     if np.any(shaper.amplitudes <= 0.0):
         raise ShaperError(
             "zero-time-delay shaping needs every amplitude > 0 (monotonic s in [0, 1]); "
@@ -116,6 +126,8 @@ class ZtdParams:
     t_n : float or None [s], the longest shaper met along the move (default
         shaper.duration; a pose-scheduled shaper's t_N max r)
     delay : DelayRule, where t_acc may lie
+    negative : NegativeRule, "refuse" a negative amplitude, or take it for a form that
+        proves its shaped command at load (zts_fmu.blocks.sign_proof)
     """
 
     shaper: Shaper
@@ -125,6 +137,7 @@ class ZtdParams:
     planner_latency: int = 0
     t_n: float | None = None
     delay: DelayRule = "allowed"
+    negative: NegativeRule = "refuse"
 
     def validate(self) -> ZtdParams:
         """The parameters checked field by field, as floats and ints.
@@ -132,11 +145,11 @@ class ZtdParams:
         Raises
         ------
         ShaperError
-            Not a Shaper, or an amplitude <= 0.
+            Not a Shaper, or an amplitude <= 0 (with ``negative`` "refuse").
         ZtdError
             A step h, move duration T, t_acc or planner latency out of range, naming it.
         """
-        shaper = check_positive_shaper(self.shaper)
+        shaper = check_positive_shaper(self.shaper, self.negative)
         h = check_step(self.h)
         T = None if self.T is None else finite_positive(self.T, "move duration T", ZtdError, "s")
         scheduled = self.t_n is not None

@@ -19,8 +19,9 @@ import numpy as np
 
 from zts_fmu.blocks.common import TAccArg, ZtdBlockBase, scalar_ports
 from zts_fmu.blocks.contract import Port, StepStatus
+from zts_fmu.blocks.sign_proof import has_negative, prove_signs, refuse_negative
 from zts_fmu.blocks.t_acc import TAccChoice, largest_t_acc
-from zts_fmu.blocks.ztd import ZtdError
+from zts_fmu.blocks.ztd import ZtdError, ztd_shape
 from zts_fmu.errors import KinematicsError
 from zts_fmu.motion.limits import HardLimits, InverseDynamics, path_joint_map
 from zts_fmu.motion.profiles import Profile
@@ -55,6 +56,19 @@ def _check_auto_limits(
         raise ZtdError("t_acc = 'auto' with a joint torque limit needs inverse_dynamics=")
 
 
+def _check_negative(shaper: Shaper, t_acc: object, limits: object) -> None:
+    """A negative-impulse shaper needs a given t_acc and the path limits its proof keeps."""
+    if isinstance(t_acc, str) and t_acc == "auto":
+        raise refuse_negative(shaper, "needs a given t_acc: 'auto' is for positive shapers")
+    if not (
+        isinstance(limits, HardLimits)
+        and limits.path_speed is not None
+        and limits.path_acc is not None
+    ):
+        raise refuse_negative(shaper, "needs limits=HardLimits(path_speed=..., path_acc=...) "
+                              "for its proof at load (zts_fmu.blocks.sign_proof)")  # fmt: skip
+
+
 @dataclass(frozen=True)
 class SegmentState:
     """A snapshot of the segment form: step count, outputs, the last joint setpoint."""
@@ -72,7 +86,10 @@ class SegmentShaper(ZtdBlockBase):
 
     Parameters
     ----------
-    shaper : Shaper, impulses A_i > 0 at t_i [s]
+    shaper : Shaper, impulses A_i > 0 at t_i [s]; or of any sign (a negative-impulse
+        shaper, the any-sign settle design) with a given t_acc and ``limits`` holding the
+        path speed and acceleration: at each load the shaped command is proven to stay
+        monotone, inside [0, 1] and within them (zts_fmu.blocks.sign_proof), else refused
     h : float > 0, step [s]
     t_acc : float [s] with 0 <= t_acc < T (paper eq. 11 generalised: the move ends at
         T - t_acc + t_n, a delay ``delay`` = max(0, t_n - t_acc)); a callable
@@ -113,11 +130,16 @@ class SegmentShaper(ZtdBlockBase):
     ) -> None:
         if kinematics is not None and path is None:
             raise ZtdError("joint setpoints need a path as well as the kinematics")
-        if isinstance(t_acc, str) and t_acc == "auto":
+        negative = isinstance(shaper, Shaper) and has_negative(shaper)
+        if negative:
+            _check_negative(shaper, t_acc, limits)
+            self._proves_negative = True
+        elif isinstance(t_acc, str) and t_acc == "auto":
             _check_auto_limits(limits, kinematics, inverse_dynamics)
         elif limits is not None:
-            raise ZtdError("limits are for t_acc = 'auto'; with a given t_acc check the "
-                           "command with zts_fmu.blocks.t_acc.shaped_command_report")
+            raise ZtdError("limits are for t_acc = 'auto' or a negative-impulse shaper; with a "
+                           "given t_acc check the command with "
+                           "zts_fmu.blocks.t_acc.shaped_command_report")
         outputs = scalar_ports()
         if path is not None:
             outputs["position"] = Port(3, unit="m", description="TCP position p(S)")
@@ -169,6 +191,8 @@ class SegmentShaper(ZtdBlockBase):
             t_acc = self._auto_t_acc(profile, q_warm)
         else:
             t_acc = self._resolve_t_acc(profile, T)
+        if getattr(self, "_proves_negative", False):
+            self._prove(profile, t_acc)  # before anything of the old move is replaced
         self.profile = profile
         self._eval = profile.eval
         self._begin(T, t_acc)
@@ -193,6 +217,17 @@ class SegmentShaper(ZtdBlockBase):
             raise ZtdError(f"block {self.name!r}, t_acc = 'auto': {choice.message}")
         self.t_acc_choice = choice
         return self._checked_t_acc(choice.t_acc, float(profile.duration))
+
+    def _prove(self, profile: Profile, t_acc: float) -> None:
+        """The proof of a negative-impulse shaper on this move (zts_fmu.blocks.sign_proof)."""
+        assert self.limits is not None  # _check_negative: path limits given
+        r = ztd_shape(profile, self.shaper, t_acc, self.h, "exact", allow_delay=True,
+                      allow_negative=True)
+        try:
+            prove_signs(self.shaper, r, profile.length, cast(float, self.limits.path_speed),
+                        cast(float, self.limits.path_acc))  # fmt: skip
+        except ZtdError as exc:
+            raise ZtdError(f"block {self.name!r}: {exc}") from None
 
     def begin(self, duration: float) -> None:
         """Not this form: the clock form starts a move with begin(T)."""

@@ -143,6 +143,7 @@ def ztd_shape(
     *,
     planner_latency: int = 0,
     allow_delay: bool = False,
+    allow_negative: bool = False,
 ) -> ZtdResult:
     """Zero-time-delay shaped profile at a fixed step, per docs/ztd-discrete.md.
 
@@ -174,7 +175,8 @@ def ztd_shape(
         non-positive step, an unknown rule, a planner latency that is not a whole number >= 0.
     """
     p = ZtdParams(shaper, h, t_acc, float(profile.duration), planner_latency,
-                  delay="allowed" if allow_delay else "zero").validate()  # fmt: skip
+                  delay="allowed" if allow_delay else "zero",
+                  negative="prove" if allow_negative else "refuse").validate()  # fmt: skip
     if rule not in ("exact", "streaming"):
         raise ZtdError(f"rule {rule!r} is not 'exact' or 'streaming'")
     assert p.t_acc is not None and p.T is not None  # given above

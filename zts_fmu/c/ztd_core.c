@@ -169,6 +169,64 @@ static ztd_status validate_auto(const ztd_params *p, char *msg, size_t size)
     return ZTD_OK;
 }
 
+/* The most negative amplitude (index), or -1 where every amplitude is >= 0. */
+static int most_negative(const ztd_params *p)
+{
+    int i, worst = -1;
+    for (i = 0; i < p->n_impulses; i++) {
+        if (p->A[i] < 0.0 && (worst < 0 || p->A[i] < p->A[worst])) {
+            worst = i;
+        }
+    }
+    return worst;
+}
+
+static int count_negative(const ztd_params *p)
+{
+    int i, count = 0;
+    for (i = 0; i < p->n_impulses; i++) {
+        count += p->A[i] < 0.0;
+    }
+    return count;
+}
+
+/* "impulse 3 (A_3 = -0.5 at t_3 = 0.07 s, the largest of 2 negative)": who is refused. */
+static void name_negative(const ztd_params *p, char *out, size_t size)
+{
+    char n1[32], n2[32];
+    const int i = most_negative(p), count = count_negative(p);
+    snprintf(out, size, "impulse %d (A_%d = %s at t_%d = %s s; %d negative)",
+             i + 1, i + 1, num(n1, p->A[i]), i + 1, num(n2, p->t[i]), count);
+}
+
+/* A negative amplitude is taken only where ztd_init can prove the shaped command. */
+static ztd_status validate_negative(const ztd_params *p, char *msg, size_t size)
+{
+    char buf[2 * ZTD_MESSAGE_SIZE], who[160];
+    const char *why = NULL;
+    if (most_negative(p) < 0) {
+        return ZTD_OK;
+    }
+    if (p->profile == ZTD_PROFILE_EXTERNAL) {
+        why = "needs a built-in profile (1 or 2): an external planner's profile is unknown "
+              "at init, so nothing proves it monotone and within the limits";
+    } else if (p->n_schedule != 0) {
+        why = "needs the fixed shaper (n_schedule = 0): no proof for a pose schedule";
+    } else if (p->t_acc_mode == ZTD_T_ACC_AUTO) {
+        why = "needs a given t_acc (t_acc_mode = 0): auto is for positive shapers";
+    } else if (!(isfinite(p->path_length) && p->path_length > 0.0 && isfinite(p->v_path_max) &&
+                 p->v_path_max > 0.0 && isfinite(p->a_path_max) && p->a_path_max > 0.0)) {
+        why = "needs path_length, v_path_max and a_path_max > 0 for its proof at init";
+    }
+    if (why == NULL) {
+        return ZTD_OK;
+    }
+    name_negative(p, who, sizeof who);
+    snprintf(buf, sizeof buf, "%s is refused: a negative impulse %s", who, why);
+    set_msg(msg, size, buf);
+    return ZTD_ERR_NEGATIVE;
+}
+
 /* Validation collects one sentence naming the first bad value. */
 static ztd_status validate(const ztd_params *p, char *msg, size_t size)
 {
@@ -241,6 +299,12 @@ static ztd_status validate(const ztd_params *p, char *msg, size_t size)
                  num(n1, p->move_duration));
         set_msg(msg, size, buf);
         return ZTD_ERR_DURATION;
+    }
+    {
+        ztd_status nst = validate_negative(p, msg, size);
+        if (nst != ZTD_OK) {
+            return nst;
+        }
     }
     if (p->n_schedule != 0) {
         ztd_status sst = validate_schedule(p, msg, size);
@@ -511,6 +575,63 @@ static double search_t_acc(const ztd_params *p, int *evals, double *v_out, doubl
     return lo;
 }
 
+/* The proof a negative-impulse shaper needs (ZTD_SIGN_TOL in ztd_core.h): every sample of
+ * the shaped command at step h, n = 0 .. n_done, exact rule, fixed shaper; the same samples
+ * and operation order as fixed_outputs. ZTD_OK, or ZTD_ERR_NEGATIVE with the impulse, the
+ * limit, the value and its time. */
+static ztd_status prove_signs(const ztd_params *p, double t_acc, char *msg, size_t size)
+{
+    const double T = p->move_duration, h = p->step_size, tn = p->t[p->n_impulses - 1];
+    const double k = (T - t_acc) / T, L = p->path_length; /* paper eq. 11 */
+    const double bound = 1.0 + ZTD_LIMIT_RTOL;
+    const int64_t n_done = (int64_t)ceil((k * T + tn) / h - ZTD_GRID_TOL);
+    double prev = 0.0;
+    int64_t n;
+    int i;
+    for (n = 0; n <= n_done; n++) {
+        char buf[2 * ZTD_MESSAGE_SIZE], who[160], n1[32], n2[32], n3[32];
+        const char *what = NULL;
+        double s = 0.0, sd = 0.0, sdd = 0.0, value = 0.0, limit = 0.0;
+        for (i = 0; i < p->n_impulses; i++) {
+            const double tau = ((double)n * h - p->t[i]) / k;
+            double si, sdi, sddi;
+            profile_clamped(p, tau, T, &si, &sdi, &sddi);
+            s += p->A[i] * si;
+            sd += p->A[i] * sdi / k;
+            sdd += p->A[i] * sddi / (k * k);
+        }
+        if (!(s >= -ZTD_SIGN_TOL && s <= 1.0 + ZTD_SIGN_TOL)) {
+            what = "leaves [0, 1]: S";
+            value = s;
+            limit = s < 0.0 ? 0.0 : 1.0;
+        } else if (n > 0 && s < prev - ZTD_SIGN_TOL) {
+            what = "runs backwards: S - S_prev";
+            value = s - prev;
+        } else if (sd < -ZTD_SIGN_TOL) {
+            what = "runs backwards: dS/dt";
+            value = sd;
+        } else if (L * fabs(sd) / p->v_path_max > bound) {
+            what = "breaks the path speed limit: L |dS/dt|";
+            value = L * fabs(sd);
+            limit = p->v_path_max;
+        } else if (L * fabs(sdd) / p->a_path_max > bound) {
+            what = "breaks the path acceleration limit: L |d2S/dt2|";
+            value = L * fabs(sdd);
+            limit = p->a_path_max;
+        }
+        prev = s;
+        if (what != NULL) {
+            name_negative(p, who, sizeof who);
+            snprintf(buf, sizeof buf, "%s is refused: the shaped command %s = %s at t = %s s "
+                     "(limit %s)", who, what, num(n1, value), num(n2, (double)n * h),
+                     num(n3, limit));
+            set_msg(msg, size, buf);
+            return ZTD_ERR_NEGATIVE;
+        }
+    }
+    return ZTD_OK;
+}
+
 ztd_status ztd_auto_t_acc(const ztd_params *p, double *t_acc, int *evals, double *peak_speed,
                           double *peak_acc, char *msg, size_t msg_size)
 {
@@ -627,6 +748,12 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
     }
     if (p->t_acc_mode == ZTD_T_ACC_AUTO) { /* once per parameter set, never per step */
         st = ztd_auto_t_acc(p, &t_acc, &evals, &peak_v, &peak_a, msg, msg_size);
+        if (st != ZTD_OK) {
+            return st;
+        }
+    }
+    if (most_negative(p) >= 0) { /* validate_negative made sure the proof applies */
+        st = prove_signs(p, t_acc, msg, msg_size);
         if (st != ZTD_OK) {
             return st;
         }

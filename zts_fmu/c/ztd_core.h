@@ -77,6 +77,14 @@ extern "C" {
 #define ZTD_LIMIT_RTOL 1e-6       /* a peak up to (1 + 1e-6) x its limit holds it */
 #define ZTD_AUTO_MAX_SAMPLES 1e7  /* most samples one candidate may need (ztd_init's time) */
 
+/* Negative amplitudes (negative-impulse shapers, the any-sign settle design) are taken only
+ * with a proof made in ztd_init: with a built-in profile, a fixed shaper and a given t_acc,
+ * every sample S_n, n = 0 .. n_done, of the shaped command at step h (what a drive receives)
+ * is checked: S_n in [-tol, 1 + tol], S_n >= S_{n-1} - tol and dS/dt >= -tol (never
+ * backwards), and L |dS/dt| <= v_path_max, L |d2S/dt2| <= a_path_max (both limits must be
+ * given, each with ZTD_LIMIT_RTOL). The same check as zts_fmu.blocks.sign_proof. */
+#define ZTD_SIGN_TOL 1e-9
+
 typedef enum {
     ZTD_T_ACC_FIXED = 0, /* t_acc as given, 0 <= t_acc < move_duration */
     ZTD_T_ACC_AUTO = 1   /* the largest t_acc whose shaped command keeps the path limits */
@@ -103,8 +111,11 @@ typedef enum {
     ZTD_ERR_BUFFER,        /* streaming buffer m_N + 2 exceeds ZTD_MAX_BUFFER */
     ZTD_ERR_LATENCY,       /* planner_latency not in 0..ZTD_MAX_LATENCY */
     ZTD_ERR_SCHEDULE,      /* a pose schedule that is malformed, or with the external profile */
-    ZTD_ERR_LIMITS         /* t_acc_mode or a path limit invalid, auto where it cannot apply,
+    ZTD_ERR_LIMITS,        /* t_acc_mode or a path limit invalid, auto where it cannot apply,
                               or a move that breaks a path limit even at t_acc = 0 */
+    ZTD_ERR_NEGATIVE       /* a negative amplitude without its proof: the external planner,
+                              t_acc auto, a pose schedule or no path limits; or a shaped
+                              command that runs backwards, leaves [0, 1] or breaks a limit */
 } ztd_status;
 
 /* What the streaming form found in the newest planner sample (out.sample). */
@@ -138,7 +149,9 @@ typedef struct {
     double schedule_r[ZTD_MAX_SCHEDULE]; /* time scale r_j > 0 at the knots [1] */
     /* t_acc "auto" (built-in profiles, fixed shaper): at ztd_init, the largest t_acc in
      * [0, T) whose shaped command keeps the path limits, path speed L |dS/dt| <= v_path_max
-     * and acceleration L |d2S/dt2| <= a_path_max (0: not limited; at least one > 0). */
+     * and acceleration L |d2S/dt2| <= a_path_max (0: not limited; at least one > 0).
+     * A shaper with a negative amplitude needs both limits: ztd_init proves its shaped
+     * command keeps them (ZTD_SIGN_TOL). */
     int t_acc_mode;     /* a ztd_t_acc_mode */
     double path_length; /* L > 0 [m], the path's length (auto) */
     double v_path_max;  /* path speed limit [m/s], >= 0 (auto) */
