@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, cast
 
 from zts_fmu.blocks.core import MAX_IMPULSES, MAX_SCHEDULE
 from zts_fmu.blocks.params import ZtdParams
+from zts_fmu.blocks.sign_proof import has_negative, prove_signs, refuse_negative
+from zts_fmu.blocks.ztd import ztd_shape
 from zts_fmu.errors import ShaperError, ZtdError
 from zts_fmu.fmu.package import BuiltFmu, build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable
@@ -67,7 +69,9 @@ def shaper_spec(
         schedule_s and schedule_r (n_schedule = 0: the fixed shaper)
     path_length : float > 0, path length L [m] (the FMU shapes S; path speed is L dS/dt)
     v_path_max, a_path_max : float > 0 or None, path speed [m/s] and acceleration
-        [m/s^2] limits of t_acc "auto" (start values; None: 0, not limited)
+        [m/s^2] limits of t_acc "auto" (start values; None: 0, not limited); a shaper with
+        a negative amplitude needs both: initialisation proves its shaped command monotone,
+        inside [0, 1] and within them (and so does this build, for the start values)
 
     Raises
     ------
@@ -92,12 +96,17 @@ def shaper_spec(
     knots = () if schedule is None else tuple(float(v) for v in schedule.sigma)
     if len(knots) > MAX_SCHEDULE:
         raise FmuBuildError(f"schedule has {len(knots)} knots: the FMU holds {MAX_SCHEDULE}")
+    negative = has_negative(shaper)
     try:
         ZtdParams(
             shaper, step, None if mode else cast(float, t_acc), move_duration, planner_latency,
             t_n=None if schedule is None else shaper.duration * schedule.max_ratio,
             delay="allowed" if schedule is None else "zero",
+            negative="prove" if negative else "refuse",
         ).validate()  # fmt: skip
+        if negative:
+            _prove_start_values(shaper, step, t_acc, move_duration, profile, ramp_fraction,
+                                schedule, path_length, v_path_max, a_path_max)  # fmt: skip
     except (ZtdError, ShaperError) as exc:
         raise FmuBuildError(f"shaper FMU start values: {exc}") from None
     variables = _variables(
@@ -120,6 +129,44 @@ def shaper_spec(
         step=float(step),
         stop_time=float(move_duration) + 0.5,
     )
+
+
+def _prove_start_values(
+    shaper: Shaper,
+    step: float,
+    t_acc: float | str,
+    move_duration: float,
+    profile: str | int,
+    ramp_fraction: float,
+    schedule: TimeSchedule | None,
+    path_length: float,
+    v_path_max: float | None,
+    a_path_max: float | None,
+) -> None:
+    """A negative-impulse shaper's start values proven as the FMU's initialisation will
+    (the C core's prove_signs; zts_fmu.blocks.sign_proof), so a bad design fails the build
+    with the same words; an importer's own values are proven at initialisation."""
+    from zts_fmu.motion.profiles import QuinticProfile, TrapezoidProfile
+
+    code = PROFILE_CODES[profile]
+    why = None
+    if code == 0:
+        why = "needs a built-in profile (1 or 2): an external planner's profile is unknown " \
+              "at init, so nothing proves it monotone and within the limits"  # fmt: skip
+    elif schedule is not None:
+        why = "needs the fixed shaper (n_schedule = 0): no proof for a pose schedule"
+    elif isinstance(t_acc, str):
+        why = "needs a given t_acc (t_acc_mode = 0): auto is for positive shapers"
+    elif not (v_path_max and a_path_max and path_length > 0):
+        why = "needs path_length, v_path_max and a_path_max > 0 for its proof at init"
+    if why is not None:
+        raise refuse_negative(shaper, why)
+    assert v_path_max is not None and a_path_max is not None and not isinstance(t_acc, str)
+    T = float(move_duration)
+    prof = QuinticProfile(T) if code == 1 else TrapezoidProfile(T, ramp_fraction)
+    r = ztd_shape(prof, shaper, float(t_acc), step, "exact", allow_delay=True,
+                  allow_negative=True)  # fmt: skip
+    prove_signs(shaper, r, path_length, v_path_max, a_path_max)
 
 
 def _variables(
