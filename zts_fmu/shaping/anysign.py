@@ -623,6 +623,13 @@ class _SettleLp:
             self.hs.run()
             self.solves += 1
             status = self.hs.getModelStatus()
+            if status == highspy.HighsModelStatus.kUnknown:  # numerical trouble: from scratch
+                self.hs.clearSolver()
+                self.hs.run()
+                self.solves += 1
+                status = self.hs.getModelStatus()
+            if status == highspy.HighsModelStatus.kUnknown:
+                return False, a, math.inf  # not proven feasible: the bisection goes later
             if status == highspy.HighsModelStatus.kInfeasible:
                 return False, a, math.inf  # no shaper of k_max impulses keeps the limits
             if status != highspy.HighsModelStatus.kOptimal:
