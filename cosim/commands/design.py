@@ -77,6 +77,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "measured (noisy) trace, instead of the trace itself (--scenario only)",
     )
     g.add_argument(
+        "--any-sign",
+        action="store_true",
+        help="impulses of any sign within the limits (one HiGHS LP a settle time), every "
+        "identified mode at rest, from the --scenario's measured unshaped move; reports the "
+        "bound over all commands, the positive shaper on the same LP and the rigid floor",
+    )
+    g.add_argument(
         "--polish",
         type=int,
         metavar="N",
@@ -118,6 +125,7 @@ SETTLE_ONLY = (
     "max_duration",
     "polish",
     "from_modes",
+    "any_sign",
 )
 MAX_POLISH = 10
 
@@ -258,6 +266,91 @@ def _settle(args) -> dict:
     return info
 
 
+BOUND_BLOCK_S = 0.01  # the bound's commands: acceleration constant over 10 ms blocks [s]
+
+
+def _any_sign(args) -> dict:
+    """`zts design settle --any-sign`: the any-sign design from the scenario's measured
+    unshaped move, beside the positive shaper on the same LP, the bound over every command
+    within the limits (acceleration on BOUND_BLOCK_S blocks) and the rigid floor."""
+    import time
+
+    from cosim.experiment.designs import mode_design
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
+    from zts_fmu.errors import ZtsError
+    from zts_fmu.motion.profiles import TrapezoidProfile
+    from zts_fmu.shaping.anysign import CommandLimits, rigid_floor, settle_any_sign
+    from zts_fmu.shaping.modal_model import ModalModel, measured_error
+
+    for name in ("trace", "target", "polish", "from_modes", "grid_ms"):
+        if getattr(args, name, None) not in (None, False):
+            raise CliError(f"--{name.replace('_', '-')} does not apply to --any-sign")
+    band_mm = 1.0 if args.band_mm is None else args.band_mm
+    band = finite_positive(band_mm, "--band-mm", CliError) * 1e-3
+    setup = build_setup(load_scenario(args.scenario))
+    un = run_variant(setup, "unshaped")  # the trial move, measured through the tracker
+    mode = mode_design(setup, un)
+    p_end = setup.path.positions([1.0])[0]
+    t_end = un.metrics["move_end_s"]
+    L = setup.path.length
+    try:
+        model = ModalModel.from_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end,
+                                      [mode["obj"]], L)  # fmt: skip
+        prof = setup.settings.profile
+        limits = CommandLimits(prof.v_max, prof.a_max)
+        trace = measured_error(un.p_meas, p_end, setup.h)
+        opts = {"max_duration_s": DEFAULT_ANY_SIGN_S if args.max_duration is None
+                else args.max_duration}  # fmt: skip
+        t0 = time.perf_counter()
+        d = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace, **opts)
+        cost = time.perf_counter() - t0
+        pos = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace,
+                              positive=True, **opts)  # fmt: skip
+        base = TrapezoidProfile(2 * BOUND_BLOCK_S, 0.5, length=L)
+        bound = settle_any_sign(base, model, band, limits, setup.h, grid_s=BOUND_BLOCK_S,
+                                max_duration_s=float(setup.profile.duration) + 0.25)  # fmt: skip
+    except ZtsError as exc:
+        raise CliError(f"any-sign design: {exc}") from None
+    info = d.to_dict()
+    info.update(
+        scenario=args.scenario or "built-in",
+        trial_moves=1,
+        model=model.to_dict(),
+        design_cost_s=cost,
+        bounds={
+            "all_commands_s": bound.settle_s,
+            "positive_shaper_s": pos.settle_s,
+            "rigid_floor_s": rigid_floor(setup.profile, L, band, setup.h),
+            "all_commands_block_s": BOUND_BLOCK_S,
+        },
+        positive=pos.to_dict(),
+    )
+    return info
+
+
+DEFAULT_ANY_SIGN_S = 0.2  # longest any-sign shaper [s]: its command ends <= settle + 0.15 s
+
+
+def _any_sign_table(info: dict) -> str:
+    b = info["bounds"]
+    lines = [
+        f"shaper      {info['kind']}, made for the band {info['band_m'] * 1e3:g} mm, "
+        f"{info['negative_impulses']} negative of {info['impulses']} impulses",
+        f"settle      predicted {info['predicted_settle_s']:.4f} s (command ends "
+        f"{info['command_end_s']:.4f} s; design {info['design_cost_s']:.2f} s, "
+        f"{info['lp_solves']} LPs)",
+        f"bounds      all commands {b['all_commands_s']:.4f} s, positive shaper "
+        f"{b['positive_shaper_s']:.4f} s, rigid floor {b['rigid_floor_s']:.4f} s",
+        "",
+        "   i     t_i [s]         A_i",
+    ]
+    for i, (t, a) in enumerate(zip(info["times"], info["amplitudes"], strict=True), 1):
+        lines.append(f"{i:4d}  {t:10.6f}  {a:10.6f}")
+    return "\n".join(lines)
+
+
 def _settle_table(info: dict) -> str:
     lines = [
         f"shaper      {info['kind']}, made for the band {info['band_m'] * 1e3:g} mm",
@@ -294,6 +387,10 @@ def run(args: argparse.Namespace) -> int:
     if args.kind == "settle":
         if args.plot is not None:
             raise CliError("--plot applies to the shaper kinds, not settle")
+        if args.any_sign:
+            info = _any_sign(args)
+            print(strict_json.dumps(info) if args.json else _any_sign_table(info))
+            return 0
         info = _settle(args)
         print(strict_json.dumps(info) if args.json else _settle_table(info))
         return 0
