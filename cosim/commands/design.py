@@ -301,13 +301,13 @@ def _any_sign(args) -> dict:
         prof = setup.settings.profile
         limits = CommandLimits(prof.v_max, prof.a_max)
         trace = measured_error(un.p_meas, p_end, setup.h)
-        opts = {"max_duration_s": DEFAULT_ANY_SIGN_S if args.max_duration is None
-                else args.max_duration}  # fmt: skip
+        t_max = DEFAULT_ANY_SIGN_S if args.max_duration is None else args.max_duration
         t0 = time.perf_counter()
-        d = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace, **opts)
+        d = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace,
+                            max_duration_s=t_max)  # fmt: skip
         cost = time.perf_counter() - t0
         pos = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace,
-                              positive=True, **opts)  # fmt: skip
+                              positive=True, max_duration_s=t_max)  # fmt: skip
         base = TrapezoidProfile(2 * BOUND_BLOCK_S, 0.5, length=L)
         bound = settle_any_sign(base, model, band, limits, setup.h, grid_s=BOUND_BLOCK_S,
                                 max_duration_s=float(setup.profile.duration) + 0.25)  # fmt: skip

@@ -16,7 +16,6 @@ from zts_fmu.blocks.block import ZeroDelayShaper
 from zts_fmu.blocks.contract import StepStatus
 from zts_fmu.blocks.t_acc import largest_t_acc
 from zts_fmu.blocks.ztd import ZtdError, delayed_shape, ztd_shape
-from zts_fmu.errors import ShaperError
 from zts_fmu.motion.limits import HardLimits, path_joint_map
 from zts_fmu.motion.profiles import JerkLimitedProfile, QuinticProfile, TrapezoidProfile
 from zts_fmu.shaping.shaper import Shaper
@@ -169,8 +168,11 @@ def test_bad_input_is_caught_at_construction_or_load():
     with pytest.raises(ZtdError, match="'turbo'"):
         ZeroDelayShaper(SI, H, 0.2, form="turbo")
     neg = Shaper([1.5, -0.5], [0.0, 0.1], allow_negative=True)
-    with pytest.raises(ShaperError, match="every amplitude > 0"):
+    # a negative impulse: the segment form proves it at load, with the path limits only
+    with pytest.raises(ZtdError, match=r"impulse 2 \(A_2 = -0.5 .* needs limits=HardLimits"):
         ZeroDelayShaper(neg, H, 0.2)
+    with pytest.raises(ZtdError, match="clock form sees its planner one sample at a time"):
+        ZeroDelayShaper(neg, H, 0.2, form="clock")
     blk = ZeroDelayShaper(SI, H, 2.0)
     with pytest.raises(ZtdError, match=r"t_acc = 2.0 s must satisfy 0 <= t_acc < T.*T = 1.7"):
         blk.load(PROFILES[0])

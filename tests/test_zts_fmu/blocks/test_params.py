@@ -80,9 +80,8 @@ def test_shaper_step_and_latency_read_the_same_in_every_form():
     cases = {
         "shaper": (
             lambda: ZtdParams(neg, H, 0.2).validate(),
-            [lambda: ZeroDelayShaper(neg, H, 0.2), lambda: ztd_shape(PROFILE, neg, 0.2, H),
-             lambda: ScheduledShaper(neg, SCHEDULE, H, 0.5),
-             lambda: shaper_spec(neg, step=H, t_acc=0.2)],
+            [lambda: ztd_shape(PROFILE, neg, 0.2, H),
+             lambda: ScheduledShaper(neg, SCHEDULE, H, 0.5)],
         ),
         "step": (
             lambda: ZtdParams(SI, 0.0, 0.2).validate(),
@@ -101,6 +100,12 @@ def test_shaper_step_and_latency_read_the_same_in_every_form():
         want = _message(reference)
         for form in forms:
             assert _message(form) == want, what
+    # the forms that can prove a negative impulse (issue 21) say what the proof needs, in
+    # the one wording of zts_fmu.blocks.sign_proof
+    head = "impulse 2 (A_2 = -0.5 at t_2 = 0.1 s; 1 negative) is refused: a negative impulse needs"
+    for form in (lambda: ZeroDelayShaper(neg, H, 0.2), lambda: shaper_spec(neg, step=H, t_acc=0.2),
+                 lambda: ZeroDelayShaper(neg, H, 0.2, form="clock")):  # fmt: skip
+        assert head in _message(form)
 
 
 def test_validate_returns_the_checked_set():

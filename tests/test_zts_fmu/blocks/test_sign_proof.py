@@ -57,7 +57,9 @@ def _block(shaper, t_acc=0.0):
     return blk
 
 
-@pytest.mark.parametrize("shaper", [um_zv(2.56, 0.147), um_zvd(2.56, 0.147)], ids=["um_zv", "um_zvd"])
+@pytest.mark.parametrize(
+    "shaper", [um_zv(2.56, 0.147), um_zvd(2.56, 0.147)], ids=["um_zv", "um_zvd"]
+)
 def test_block_and_c_core_agree_on_a_negative_impulse_shaper(shaper):
     blk = _block(shaper)
     n = blk.n_done + 20

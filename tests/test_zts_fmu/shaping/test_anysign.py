@@ -19,10 +19,11 @@ from zts_fmu.blocks.ztd import ztd_shape
 from zts_fmu.errors import ShaperError
 from zts_fmu.motion.profiles import TrapezoidProfile
 from zts_fmu.shaping.analysis import residual_vibration
-from zts_fmu.shaping.anysign import CommandLimits, rigid_floor, settle_any_sign
+from zts_fmu.shaping.anysign import rigid_floor, settle_any_sign
 from zts_fmu.shaping.closed_form import zv
 from zts_fmu.shaping.modal_model import ModalModel, _zoh
 from zts_fmu.shaping.negative import um_zv, um_zvd
+from zts_fmu.shaping.settle_lp import CommandLimits
 
 H = 1e-3
 PROFILE = TrapezoidProfile.from_limits(1.0, 1.0, 2.0)
