@@ -322,6 +322,12 @@ def _any_sign(args) -> dict:
             raise CliError(f"--{name.replace('_', '-')} does not apply to --any-sign")
     band_mm = 1.0 if args.band_mm is None else args.band_mm
     band = finite_positive(band_mm, "--band-mm", CliError) * 1e-3
+    from zts_fmu.shaping.anysign import DEFAULT_GRID_S as ANY_GRID_S
+
+    # its LP has max_duration / grid columns: bounded before any work, as settle's
+    _check_settle_sizes(band_mm, ANY_GRID_S * 1e3,
+                        DEFAULT_ANY_SIGN_S if args.max_duration is None else args.max_duration,
+                        None)  # fmt: skip
     setup = build_setup(load_scenario(args.scenario))
     un = run_variant(setup, "unshaped")  # the trial move, measured through the tracker
     mode = mode_design(setup, un)
