@@ -192,3 +192,56 @@ def test_limits_default_to_the_programmed_profile_and_the_robot_file():
 def test_bad_limits_name_the_key(text, match):
     with pytest.raises(ScenarioError, match=match):
         parse_scenario(text, "s.toml")
+
+
+# ---- checked at load, before the first variant: t_acc against T, the profile, paths
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[ztd]\nt_acc = 2.0\n", r"ztd.t_acc = 2.0 s must satisfy 0 <= t_acc < T, with T = 1.5 s "
+         r"the unshaped duration of the line"),
+        ("[ztd]\nt_acc = 1.2\n", r"T = 1 s the unshaped duration of program move 1 \(0.5 m"),
+        ("[ztd]\nt_acc = 1.2\n[program]\nrun = false\n", None),  # the line alone: T = 1.5 s
+        ("[ztd]\nt_acc = 0\n", None),  # conventional shaping
+        ("[profile]\na_max = 1e300\n", r"profile.a_max = 1e\+300: it must be <= 10000"),
+        ("[profile]\nj_max = 1e300\n", r"profile.j_max = 1e\+300: it must be <= 1e\+06"),
+        ("[tracker]\nnoise_mm = 1e300\n", r"tracker.noise_mm = 1e\+300: it must be <= 1000"),
+        ("[plant]\nfrequency_scale = " + "9" * 400 + "\n", r"the number is too large"),
+        ("[shaper]\nimpulses = 40\n", r"shaper.impulses = 40: it must be <= 32"),
+        ("[path]\nkind = 'polyline'\nvia = [" + ", ".join(["[1.8, 0.0, 0.8]"] * 1001) + "]\n",
+         r"path.via: 1001 points, at most 1000"),
+        ("[program]\npoints = [[1.8, 0.0, 0.8], [1.8, 0.0, 0.8]]\ndwell = [0.1]\n",
+         r"program move 1 has zero length"),
+    ],
+)  # fmt: skip
+def test_values_a_run_would_fail_on_later_are_refused_at_load(text, match):
+    if match is None:
+        assert parse_scenario(text, "s.toml")["ztd.t_acc"] in (1.2, 0.0)
+        return
+    with pytest.raises(ScenarioError, match=match):
+        parse_scenario(text, "s.toml")
+
+
+def test_relative_paths_are_the_scenario_files(tmp_path):
+    from cosim.experiment.setup import settings_of
+
+    (tmp_path / "sub").mkdir()
+    scen = tmp_path / "sub" / "s.toml"
+    scen.write_text(
+        '[plant]\nkind = "fmu"\nfmu = "p.fmu"\n[shaper]\nkind = "map"\nmap = "m.json"\n'
+    )
+    st = settings_of(load_scenario(scen))
+    assert st.plant.fmu_path == str(tmp_path / "sub" / "p.fmu")
+    assert st.shaper.map == str(tmp_path / "sub" / "m.json")
+
+
+def test_ssp_export_reads_plant_fmu_from_the_scenario_folder(tmp_path, capsys, monkeypatch):
+    from cosim.cli import main
+
+    (tmp_path / "sub").mkdir()
+    scen = tmp_path / "sub" / "s.toml"
+    scen.write_text('[plant]\nkind = "fmu"\nfmu = "p.fmu"\n[program]\nrun = false\n')
+    monkeypatch.chdir(tmp_path)
+    assert main(["ssp", "export", "sub/s.toml", "--out", str(tmp_path / "a.ssp")]) == 2
+    err = capsys.readouterr().err
+    assert f"no such file {str(tmp_path / 'sub' / 'p.fmu')!r}" in err and err.count("\n") == 1
