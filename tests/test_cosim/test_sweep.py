@@ -132,21 +132,30 @@ def test_cli_sweep_reports_a_failed_point_and_keeps_the_other(tmp_path, capsys):
     from cosim.cli import main
 
     sc = tmp_path / "s.toml"
-    sc.write_text("[scenario]\nduration = 2.0\n[tracker]\nnoise_mm = 0.0\n")
+    sc.write_text(
+        '[scenario]\nduration = 2.0\nvariants = ["unshaped", "ztd"]\n[tracker]\nnoise_mm = 0.0\n'
+        "[can]\nenabled = true\n[program]\nrun = false\n"
+    )
     out = tmp_path / "out"
-    # t_acc = 1.6 s is beyond the move T = 1.5 s (0 <= t_acc < T): that point must fail
-    args = ["sweep", str(sc), "--vary", "ztd.t_acc=0.25:1.6:2", "--workers", "1"]
-    assert main(args + ["--out", str(out), "--json"]) == 0
+    # a value the scenario's table cannot judge alone fails its point when it is set up: a
+    # SYNC every 3.33 ms is no whole number of 1 ms steps (hil_mock.config.CanConfig)
+    args = ["sweep", str(sc), "--vary", "can.rate_hz=300:500:2", "--workers", "1"]
+    assert main(args + ["--out", str(out), "--json", "--metric", "ztd.overshoot_mm"]) == 0
     captured = capsys.readouterr()
     doc = json.loads(captured.out, parse_constant=_reject_constant)
-    assert doc["points"] == 2 and doc["metric"] == "ztd.residual_mm"
-    assert [f["params"] for f in doc["failed"]] == [{"ztd.t_acc": 1.6}]
-    assert "t_acc" in doc["failed"][0]["error"]
+    assert doc["points"] == 2 and doc["metric"] == "ztd.overshoot_mm"
+    assert [f["params"] for f in doc["failed"]] == [{"can.rate_hz": 300.0}]
+    assert "whole number of steps" in doc["failed"][0]["error"]
     # RFC 8259 has no NaN: the failed point's value is null, with the reason beside it
-    assert doc["values"][1] is None and doc["values"][0] > 0
-    assert doc["null_reasons"]["values[1]"].startswith("point failed: ")
-    assert "t_acc" in doc["null_reasons"]["values[1]"]
-    assert "point {'ztd.t_acc': 1.6} failed" in captured.err
+    assert doc["values"][0] is None and doc["values"][1] > 0
+    assert doc["null_reasons"]["values[0]"].startswith("point failed: ")
+    assert "whole number of steps" in doc["null_reasons"]["values[0]"]
+    assert "point {'can.rate_hz': 300.0} failed" in captured.err
+    # a value the table judges is refused before any point runs: t_acc = 1.6 s >= T = 1.5 s
+    assert main(["sweep", str(sc), "--vary", "ztd.t_acc=0.25:1.6:2", "--out",
+                 str(tmp_path / "o2")]) == 2  # fmt: skip
+    assert "ztd.t_acc = 1.6 s must satisfy 0 <= t_acc < T" in capsys.readouterr().err
+    assert not (tmp_path / "o2").exists()
     for name in ("sweep.csv", "sweep.npz", "heatmap.png"):
         assert (out / name).stat().st_size > 0
     assert main(["sweep", str(sc), "--vary", "ztd.tacc=0:1:2"]) == 2
