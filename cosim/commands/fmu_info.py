@@ -79,7 +79,7 @@ def _mapping(md: Any, path: str, scenario: str | None) -> dict[str, Any]:
 
     sc = load_scenario(scenario)
     plant = settings_of(sc).plant
-    ports = plant.ports
+    ports = {k: dict(v) for k, v in plant.ports.items()}
     result: dict[str, Any] = {
         "scenario": sc.source,
         "absolute": plant.absolute,
