@@ -10,7 +10,7 @@ import argparse
 import contextlib
 import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from zts_fmu.errors import ZtsError
@@ -68,7 +68,9 @@ def bounded_int(text: str) -> int:
     return value
 
 
-def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = True):
+def number(
+    lo: float | None = None, hi: float | None = None, *, lo_open: bool = True
+) -> Callable[[str], float]:
     """argparse type: a finite number in (lo, hi] (``lo_open``) or [lo, hi]."""
 
     def parse(text: str) -> float:
