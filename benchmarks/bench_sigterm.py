@@ -50,7 +50,7 @@ def _trial(args: list[str], at_s: float, cwd: str) -> float | None:
         tree = [proc, *proc.children(recursive=True)]
     except psutil.NoSuchProcess:
         proc.wait()
-        return 0.0  # ended before the signal
+        return -1.0  # ended before the signal: no trial
     t0 = time.perf_counter()
     try:
         proc.send_signal(signal.SIGTERM)
@@ -81,18 +81,21 @@ def main() -> None:
     rng = random.Random(a.seed)
     with tempfile.TemporaryDirectory() as tmp:
         for name, argv in _commands(tmp).items():
-            times, hangs = [], 0
+            times, hangs, early = [], 0, 0
             for k in range(a.trials):
                 at = rng.uniform(0.2, a.latest)
                 gone = _trial([x.replace("{k}", str(k)) for x in argv], at, tmp)
                 if gone is None:
                     hangs += 1
+                elif gone < 0:
+                    early += 1
                 else:
                     times.append(gone)
             over = sum(t > 2.0 for t in times)
             print(f"zts {name}: {a.trials} SIGTERMs at random moments in [0.2, {a.latest:g}] s: "
                   f"{hangs} hangs, {over} over 2 s; tree gone in median "
-                  f"{statistics.median(times):.3f} s, at most {max(times):.3f} s")  # fmt: skip
+                  f"{statistics.median(times):.3f} s, at most {max(times):.3f} s; "
+                  f"{early} ended before their signal")  # fmt: skip
 
 
 if __name__ == "__main__":

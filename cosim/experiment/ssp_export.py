@@ -112,6 +112,15 @@ def check_exportable(settings: Settings) -> None:
             f"plant.fmu = {settings.plant.fmu!r}: no such file {settings.plant.fmu_path!r} "
             "(a relative path is read from the scenario file's folder)"
         )
+    if settings.plant.kind == "fmu":  # an FMU that is none fails here, not after the build
+        from fmpy import read_model_description
+
+        try:
+            read_model_description(settings.plant.fmu_path)
+        except Exception as exc:
+            raise SspError(
+                f"plant FMU {settings.plant.fmu_path!r}: cannot read its model description: {exc}"
+            ) from exc
     if settings.profile.kind not in ("quintic", "trapezoid"):
         raise SspError(
             f"profile.kind = {settings.profile.kind!r}: the shaper FMU plans quintic and "

@@ -130,6 +130,7 @@ def test_a_run_interrupted_while_writing_removes_what_it_wrote(tmp_path, monkeyp
     assert list(out.iterdir()) == []  # the finished MCAP went with the rest
 
 
+@pytest.mark.slow
 def test_log_summary_tells_a_complete_run_folder_from_an_incomplete_one(tmp_path, capsys):
     from cosim.cli import main
     from cosim.output.mcap_log import RunLog

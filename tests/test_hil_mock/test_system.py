@@ -72,6 +72,7 @@ def test_bring_up_six_drives_to_operation_enabled():
         s.close()
 
 
+@pytest.mark.slow
 def test_two_seconds_of_csp_at_1khz_without_lost_frames():
     s = CanServoSystem(6)
     traj = demo_trajectory(6, 2.0)

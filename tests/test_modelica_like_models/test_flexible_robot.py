@@ -99,6 +99,7 @@ def test_closed_loop_modes_are_stable_and_near_the_locked_modes():
     assert np.all(f < locked) and np.all(f > 0.8 * locked)
 
 
+@pytest.mark.slow
 def test_one_and_ten_kilohertz_agree_on_the_reference_move(move):
     t, tcp1 = _run(FlexibleJointRobot(1e-3, q_init=move.q[0]), move, 3.0)
     _, tcp10 = _run(FlexibleJointRobot(1e-3, q_init=move.q[0], substeps=10), move, 3.0)

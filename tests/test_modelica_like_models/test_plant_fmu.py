@@ -51,6 +51,7 @@ def test_fmu_step_response_equals_continuous_model(built):
     assert np.max(np.abs(y - np.squeeze(step.outputs).T)) < 1e-9
 
 
+@pytest.mark.slow
 def test_build_plant_command_json(capsys, tmp_path):
     rc = main(["fmu", "build-plant", "--fmi", "2", "--out", str(tmp_path), "--json"])
     out, err = capsys.readouterr()
@@ -69,6 +70,7 @@ def test_build_plant_bad_step(capsys, tmp_path):
     assert rc == 2 and "--step" in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_fmi2_plant_under_libcosim_equals_continuous_step(tmp_path):
     # an independent importer: libcosim (pinned child process) runs the FMI 2.0 plant
     pytest.importorskip("libcosimpy")

@@ -245,3 +245,9 @@ def test_ssp_export_reads_plant_fmu_from_the_scenario_folder(tmp_path, capsys, m
     assert main(["ssp", "export", "sub/s.toml", "--out", str(tmp_path / "a.ssp")]) == 2
     err = capsys.readouterr().err
     assert f"no such file {str(tmp_path / 'sub' / 'p.fmu')!r}" in err and err.count("\n") == 1
+    # a file that is no FMU is refused in the same one line, before anything is built
+    (tmp_path / "sub" / "p.fmu").write_text("not a zip")
+    assert main(["ssp", "export", "sub/s.toml", "--out", str(tmp_path / "a.ssp")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read its model description" in err and err.count("\n") == 1
+    assert "building" not in err and not (tmp_path / "a.ssp").exists()

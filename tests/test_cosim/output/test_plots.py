@@ -49,6 +49,7 @@ def legend_texts(fig):
     return [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().texts]
 
 
+@pytest.mark.slow
 def test_figures_state_units_per_axis_settling_and_each_t_acc(setup, figures, tmp_path):
     runs = {
         "unshaped": synthetic_run(setup, "unshaped", y_until_s=2.2, z_mm=0.2),

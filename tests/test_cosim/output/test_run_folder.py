@@ -26,6 +26,7 @@ def test_non_empty_out_is_refused_in_one_line(tmp_path, capsys):
     assert (out / "fig11_z.png").read_bytes() == b"old"  # nothing touched
 
 
+@pytest.mark.slow
 def test_force_replaces_what_zts_wrote_and_keeps_other_files(tmp_path, capsys):
     sc = tmp_path / "short.toml"
     sc.write_text(SHORT)

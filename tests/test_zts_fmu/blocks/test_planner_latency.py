@@ -234,6 +234,7 @@ def latency_fmus(fmu_dir):
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
+@pytest.mark.slow
 def test_planner_fmu_equals_the_profile(latency_fmus, kind, version, tmp_path):
     prof = FMU_PROFILES[kind]
     import fmpy.validation
@@ -271,6 +272,7 @@ def _rows(res, names=("shaper.s", "shaper.s_dot", "shaper.s_ddot")):
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("kind", ["quintic", "trapezoid"])
+@pytest.mark.slow
 def test_fmus_under_our_master_equal_offline(latency_fmus, kind, version):
     prof = FMU_PROFILES[kind]
     ref = ztd_shape(prof, SI, T_ACC, H, "streaming")
@@ -301,6 +303,7 @@ def libcosim_latency_run(latency_fmus):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_libcosim_with_latency_one_equals_offline(libcosim_latency_run, latency_fmus):
     ref = ztd_shape(PROFILES[0], SI, T_ACC, H, "streaming")
     sig = {k: np.array(v) for k, v in libcosim_latency_run["signals"].items()}
@@ -352,6 +355,7 @@ def test_cli_builds_the_latency_into_both_descriptions(version, tmp_path, capsys
     assert "--planner-latency -1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_fmu_refuses_a_bad_latency_at_initialisation(latency_fmus, tmp_path):
     drv = Driver(latency_fmus[("shaper", 2, 0)], tmp_path)
     drv.enter_init()

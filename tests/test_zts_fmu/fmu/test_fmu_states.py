@@ -465,6 +465,7 @@ def test_uneven_steps_sample_the_grid_outputs(version, fmus, tmp_path):
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.slow
 def test_plant_with_feedthrough_under_uneven_steps_matches_numpy(version, tmp_path):
     rng = np.random.default_rng(11)
     A = np.array([[0.9, 0.1], [-0.2, 0.8]])
@@ -588,6 +589,7 @@ def _fuzz(fmu: Path, seed: int, work: Path, env=None, sequences=FUZZ_SEQUENCES) 
 
 
 @pytest.mark.parametrize("name", ["shaper2", "shaper3", "plant2", "plant3"])
+@pytest.mark.slow
 def test_fuzzed_call_sequences_never_crash_and_always_say_why(name, fmus, tmp_path):
     res = _fuzz(fmus[name], seed=sum(map(ord, name)), work=tmp_path)
     counts = res["counts"]

@@ -105,6 +105,7 @@ def _faults():
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.slow
 def test_clamped_samples_warn_and_keep_s_monotonic(external_fmus, version, tmp_path):
     rows, status, log = _fmpy_run(external_fmus[(version, 0)], tmp_path, _faults())
     assert len(status) == N
@@ -132,6 +133,7 @@ def test_clamped_samples_warn_and_keep_s_monotonic(external_fmus, version, tmp_p
     assert np.all(err <= 1e-12 * np.maximum(peak, 1.0)), err
 
 
+@pytest.mark.slow
 def test_without_faults_the_checks_change_nothing(external_fmus, tmp_path):
     rows, status, log = _fmpy_run(external_fmus[(2, 0)], tmp_path, {})
     assert set(status) == {FMI_OK} and not [m for st, m in log if st]
@@ -142,6 +144,7 @@ def test_without_faults_the_checks_change_nothing(external_fmus, tmp_path):
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
+@pytest.mark.slow
 def test_non_finite_answer_is_an_error_naming_it(external_fmus, version, bad, tmp_path):
     faults = {412: lambda s, sd: (bad, sd)}
     rows, status, log = _fmpy_run(external_fmus[(version, 0)], tmp_path, faults)
@@ -249,6 +252,7 @@ def _system(shaper_kind, external_fmus, at, value):
 
 
 @pytest.mark.parametrize("kind", ["fmu", "block"])
+@pytest.mark.slow
 def test_master_logs_a_warning_and_goes_on(kind, external_fmus, caplog):
     m, sig = _system(kind, external_fmus, 499, 1.5)
     with caplog.at_level(logging.WARNING, logger="cosim.engine.master"):
@@ -266,6 +270,7 @@ def test_master_logs_a_warning_and_goes_on(kind, external_fmus, caplog):
 
 
 @pytest.mark.parametrize("kind", ["fmu", "block"])
+@pytest.mark.slow
 def test_master_stops_on_an_error_and_keeps_the_rows(kind, external_fmus, caplog):
     clean, sig = _system(kind, external_fmus, -5, 0.0)
     ref = completed(clean.run(N))[sig][:, 0]
@@ -315,6 +320,7 @@ def test_c_core_and_block_take_faulty_samples_alike():
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.slow
 def test_after_an_error_only_inspection_and_reset_are_allowed(external_fmus, version, tmp_path):
     drv = Driver(external_fmus[(version, 0)], tmp_path)
     drv.initialize()

@@ -62,6 +62,7 @@ def test_reported_uncertainty_matches_scatter_over_noise_draws():
 
 
 @pytest.mark.parametrize("given_start", [True, False])
+@pytest.mark.slow
 def test_table_one_plant_recovered_within_the_readme_0_5_percent_and_5_percent(given_start):
     plant = table_one_plant()
     rng = np.random.default_rng(2026)
