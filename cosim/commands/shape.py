@@ -36,6 +36,9 @@ from zts_fmu.checks import finite_positive
 
 __all__ = ["register", "run", "VARIANTS"]
 
+_COORD = number(-100.0, 100.0, lo_open=False)  # a point [m], as a scenario's path.start
+_SPEED, _ACC, _JERK = number(0.0, 100.0), number(0.0, 1e4), number(0.0, 1e6)  # as [profile]
+
 VARIANTS = shape_variants()
 """The variants `zts shape` compares: the registry's offline ones (paper Fig. 1, ztd_paper)."""
 REFERENCE_FROM = (1.8, -0.5, 0.8)
@@ -61,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--from",
         dest="p_from",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         default=list(REFERENCE_FROM),
@@ -70,7 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--to",
         dest="p_to",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         default=list(REFERENCE_TO),
@@ -78,7 +81,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--via",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         action="append",
@@ -93,11 +96,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="polyline corner blend radius [m] (0.05)",
     )
     p.add_argument("--profile", choices=("jerk", "trapezoid", "quintic"), default="jerk")
-    p.add_argument("--vmax", type=float, default=1.0, metavar="V", help="path speed [m/s] (1)")
+    p.add_argument("--vmax", type=_SPEED, default=1.0, metavar="V", help="path speed [m/s] (1)")
     p.add_argument(
-        "--amax", type=float, default=2.0, metavar="A", help="path acceleration [m/s^2] (2)"
+        "--amax", type=_ACC, default=2.0, metavar="A", help="path acceleration [m/s^2] (2)"
     )
-    p.add_argument("--jmax", type=float, default=10.0, metavar="J", help="path jerk [m/s^3] (10)")
+    p.add_argument("--jmax", type=_JERK, default=10.0, metavar="J", help="path jerk [m/s^3] (10)")
     add_design_options(p, shaper_flag=True)
     p.add_argument(
         "--t-acc",
@@ -114,14 +117,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--hard-vmax",
         dest="hard_vmax",
-        type=float,
+        type=_SPEED,
         metavar="V",
         help="hard path speed limit [m/s] (default: --vmax, no headroom)",
     )
     p.add_argument(
         "--hard-amax",
         dest="hard_amax",
-        type=float,
+        type=_ACC,
         metavar="A",
         help="hard path acceleration limit [m/s^2] (default: --amax)",
     )
@@ -427,6 +430,12 @@ def run(args: argparse.Namespace) -> int:
 
     h, path, profile = _move(args)
     shaper, info = shaper_from_args(args)
+    if (profile.duration + shaper.duration) / h > MAX_SAMPLES:  # before any array is made
+        raise CliError(
+            f"the shaper lasts t_n = {shaper.duration:.6g} s: with the {profile.duration:.6g} s "
+            f"move at --step {args.step!r} s that is more than {MAX_SAMPLES:g} steps "
+            "(raise --freq or --step)"
+        )
     if args.map is not None:  # a bad map file is refused before any work
         from zts_fmu.modes.mode_map import ModeMap, ModeMapError
 

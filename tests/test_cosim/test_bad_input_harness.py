@@ -244,3 +244,27 @@ def test_a_hostile_summary_json_is_reported_not_raised(capsys, tmp_path, what):
     (tmp_path / "summary.json").write_text(HOSTILE[what], encoding="utf-8")
     complete, reason = folder_status(str(tmp_path))
     assert not complete and reason
+
+
+# ---------------------------------------------------------------- finite but absurd values
+ABSURD = [
+    (["shape", "--from", "1e9", "1e9", "1e9"], "--from"),  # was a ruckig error, exit 1
+    (["shape", "--to", "0", "-101", "0"], "--to"),
+    (["shape", "--via", "1e9", "0", "0", "--path", "arc"], "--via"),
+    (["shape", "--freq", "1e-9"], "t_n = 7.94693e+08 s"),  # was a 5.78 TiB allocation
+    (["shape", "--vmax", "1e9"], "--vmax"),
+    (["shape", "--amax", "1e5"], "--amax"),
+    (["shape", "--jmax", "1e7"], "--jmax"),
+    (["shape", "--hard-vmax", "101"], "--hard-vmax"),
+    (["shape", "--hard-amax", "1e300"], "--hard-amax"),
+]
+
+
+@pytest.mark.parametrize(("argv", "word"), ABSURD, ids=[" ".join(a)[:60] for a, _ in ABSURD])
+def test_a_finite_but_absurd_value_is_one_line_before_any_work(
+    capsys, tmp_path, monkeypatch, argv, word
+):
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(capsys, argv)
+    _one_line(rc, err, word)
+    assert out == "" and list(tmp_path.iterdir()) == []

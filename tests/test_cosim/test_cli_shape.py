@@ -123,7 +123,7 @@ def test_polyline_quintic_zv(capsys):
         (["--from", "1", "1", "1", "--to", "1", "1", "1"], "zero length"),
         (["--to", "5", "0", "0.8"], "out of reach"),
         (["--step", "0"], "step h = 0.0"),
-        (["--vmax", "-1"], "vmax = -1.0"),
+        (["--vmax", "-1"], "--vmax: -1: it must be > 0"),
         (["--profile", "cubic"], "invalid choice"),
         (["--radius", "9", "--path", "polyline", "--via", "1.8", "0", "1.1"], "too large"),
     ],
