@@ -155,12 +155,26 @@ def _axis_settle(run: Any, k: int, end: float) -> tuple[float | None, float]:
     return settle_time(run.t, err[:, None], [0.0]), peak
 
 
+def _projected(path: Any, trace: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``path.project`` of the trace's commanded TCP, read and projected block by block."""
+    offs, near = [], []
+    for _lo, _hi, cols in trace.blocks(["p_cmd"], rows=65536):
+        o, s = path.project(cols["p_cmd"])
+        offs.append(o)
+        near.append(s)
+    if not offs:
+        return np.zeros(0), np.zeros(0)
+    return np.concatenate(offs), np.concatenate(near)
+
+
 def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]) -> Any:
     """Fig. 1: the commanded paths, as the distance from the geometric path."""
     fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.2 * len(names)))
     for name in names:
-        # distance from the geometric path against the arc length of the closest point
-        off, s_near = setup.path.project(runs[name].p_cmd)
+        # distance from the geometric path against the arc length of the closest point,
+        # projected a block of rows at a time (a 600 s run's whole (m, 3) temporaries were
+        # the figures' largest)
+        off, s_near = _projected(setup.path, runs[name].trace)
         # the largest offset in the label: curves on the path lie on top of each other
         label = f"{name}: off the path by {_mm(off.max())} at most"
         x, y = _envelope(s_near * setup.path.length, off * 1e3)
