@@ -5,7 +5,8 @@ move: the five commands of the paper's Fig. 1 (unshaped, zero-time-delay: compre
 shaped, paper eq. 11-12; conventional delayed shaping of s; shaping each joint; shaping
 each Cartesian axis) and the paper's experiment ``ztd_paper`` (its SI shaper at its fixed
 t_acc = 0.2 s, IV-C, whatever the limits); reports each one's end time, its deviation from
-the geometric path and its commanded peaks against the hard limits, and draws the paper's
+the geometric path and the peaks of what it sends against the hard limits (its joint
+setpoints at the step, the TCP by forward kinematics), and draws the paper's
 Fig. 1 (paths) and Fig. 3 (arc velocity). Defaults: the reference move (1 m line at
 x = 1.8 m, z = 0.8 m, y from -0.5 to 0.5 m, tool down; jerk-limited 1 m/s, 2 m/s^2,
 10 m/s^3), the paper's SI shaper, t_acc = auto (the largest whose shaped command keeps
@@ -169,8 +170,8 @@ def _build_path(args):
     return PolylinePath([args.p_from, *args.via, args.p_to], args.radius, R_TOOL_DOWN)
 
 
-def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits, inv_dyn,
-                  joint_map) -> dict:  # fmt: skip
+def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits,
+                  sent) -> dict:  # fmt: skip
     """ztd_robust and ztd_scheduled from the mode map along the path (zts_fmu.modes.map_design).
 
     A number for --t-acc: each at max(t_acc, its largest t_n + 20 ms), zero delay
@@ -186,14 +187,13 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits
     from zts_fmu.blocks.ztd import ztd_shape
     from zts_fmu.modes.map_design import map_design
     from zts_fmu.modes.mode_map import ModeMap, ModeMapError
-    from zts_fmu.motion.limits import path_command_report
+    from zts_fmu.motion.limits import sent_command_report
     from zts_fmu.motion.paths import path_deviation
 
     try:
         d = map_design(ModeMap.load(args.map), path, kin, q_start)
     except ModeMapError as exc:
         raise CliError(str(exc)) from None
-    jm = joint_map
     out = {}
     for name, shaper, schedule in (("ztd_robust", d.robust, None),
                                    ("ztd_scheduled", d.scheduled, d.schedule)):  # fmt: skip
@@ -203,12 +203,9 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits
             used = t_acc_for_shaper(float(t_acc), t_max)
         else:
             if schedule is None:
-                choice = largest_t_acc(profile, shaper, h, limits, joint_map=jm,
-                                       inverse_dynamics=inv_dyn)  # fmt: skip
+                choice = largest_t_acc(profile, shaper, h, limits, sent=sent)
             else:
-                choice = largest_scheduled_t_acc(
-                    profile, shaper, schedule, h, limits, joint_map=jm, inverse_dynamics=inv_dyn
-                )
+                choice = largest_scheduled_t_acc(profile, shaper, schedule, h, limits, sent=sent)
             if not choice.limits_ok:
                 raise CliError(f"{name}: {choice.message}")
             used = choice.t_acc
@@ -216,11 +213,10 @@ def _map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg, limits
             r = ztd_shape(profile, shaper, used, h, "exact", allow_delay=True)
         else:
             r = scheduled_shape(profile, shaper, schedule, used, h, allow_delay=True)
-        rep = path_command_report(limits, r.s, r.sd, r.sdd, path.length, joint_map=jm,
-                                  inverse_dynamics=inv_dyn)  # fmt: skip
         q = kin.ik_path(path.positions(r.s), path.rotations(r.s), q_start)
         P = np.array([kin.fk(qi)[0] for qi in q])
         R = np.array([kin.fk(qi)[1] for qi in q])
+        rep = sent_command_report(limits, q, h, tcp=P, inverse_dynamics=sent.inverse_dynamics)
         dev = path_deviation(path, P, R)
         out[name] = {
             "end_time": float(r.n_done * h),
@@ -295,32 +291,17 @@ def _offline_commands(path, profile, shaper, t_acc, h, kin, q_start):
     return {n: variants[n] for n in order}, arcs, used, skipped
 
 
-def _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inv_dyn):
-    """Every variant's commanded peaks against the hard limits (zts_fmu.motion.limits).
+def _limit_reports(variants, h, limits, inv_dyn):
+    """Every variant's peaks against the hard limits, on what it sends: its joint
+    setpoints at the step and their forward kinematics (zts_fmu.motion.limits.
+    sent_command_report: joint speed, acceleration, rigid-body torque; TCP speed and
+    acceleration vector, normal part included), the same check for every variant."""
+    from zts_fmu.motion.limits import sent_command_report
 
-    The arc-length commands (unshaped, ztd, ztd_paper, delayed) are checked on S(t)
-    itself; the joint- and Cartesian-shaped ones on their joint command, path speed and
-    acceleration from the commanded TCP by central differences.
-    """
-    import numpy as np
-
-    from zts_fmu.motion.limits import joint_command_report, path_command_report
-
-    T = profile.duration
-    t = np.arange(int(math.ceil(T / h - 1e-9)) + 1) * h
-    out = {}
-    for name, v in variants.items():
-        if name in arcs:
-            a = arcs[name]
-            s, sd, sdd = profile.evaluate(t) if a is None else (a.s, a.sd, a.sdd)
-            out[name] = path_command_report(
-                limits, s, sd, sdd, path.length, joint_map=joint_map, inverse_dynamics=inv_dyn
-            )
-        else:
-            out[name] = joint_command_report(
-                limits, v.q, h, tcp=v.positions, inverse_dynamics=inv_dyn
-            )
-    return out
+    return {
+        name: sent_command_report(limits, v.q, h, tcp=v.positions, inverse_dynamics=inv_dyn)
+        for name, v in variants.items()
+    }
 
 
 def _move(args: argparse.Namespace) -> tuple[float, Any, Any]:
@@ -422,7 +403,7 @@ def run(args: argparse.Namespace) -> int:
     from zts_fmu.blocks.t_acc import largest_t_acc
     from zts_fmu.blocks.ztd import check_t_acc
     from zts_fmu.motion.kinematics import Kinematics
-    from zts_fmu.motion.limits import path_joint_map
+    from zts_fmu.motion.limits import CommandMap, path_joint_map
 
     h, path, profile = _move(args)
     shaper, info = shaper_from_args(args)
@@ -433,12 +414,10 @@ def run(args: argparse.Namespace) -> int:
     q_start = kin.ik(path.positions([0.0])[0], path.rotations([0.0])[0], Q0)
     limits = _hard_limits(args, kin.nq)
     inverse_dynamics = rigid_inverse_dynamics(kin.model)
-    joint_map = path_joint_map(path, kin, q_start)
+    sent = CommandMap(path, path_joint_map(path, kin, q_start), inverse_dynamics)
     auto = None
     if t_acc_arg == "auto":
-        auto = largest_t_acc(
-            profile, shaper, h, limits, joint_map=joint_map, inverse_dynamics=inverse_dynamics
-        )
+        auto = largest_t_acc(profile, shaper, h, limits, sent=sent)
         if not auto.limits_ok:
             raise CliError(auto.message)
         t_acc = auto.t_acc
@@ -448,7 +427,7 @@ def run(args: argparse.Namespace) -> int:
     variants, arcs, used, skipped = _offline_commands(path, profile, shaper, t_acc, h, kin, q_start)
     for name, why in skipped.items():
         print(f"{name}: not computed: {why}", file=sys.stderr)
-    reports = _limit_reports(variants, arcs, profile, h, path, limits, joint_map, inverse_dynamics)
+    reports = _limit_reports(variants, h, limits, inverse_dynamics)
     result: dict[str, Any] = {}
     for name in variants:
         # every peak against its hard limit: path speed and acceleration, per-joint
@@ -465,7 +444,7 @@ def run(args: argparse.Namespace) -> int:
     shown = list(variants)
     if args.map is not None:
         result.update(_map_variants(args, path, profile, h, kin, q_start, t_acc, t_acc_arg,
-                                    limits, inverse_dynamics, joint_map))  # fmt: skip
+                                    limits, sent))  # fmt: skip
         shown += ["ztd_robust", "ztd_scheduled"]
     result["t_acc"] = t_acc
     result["delay"] = max(0.0, shaper.duration - t_acc)

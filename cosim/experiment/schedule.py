@@ -79,6 +79,9 @@ def _task(kind: str, names: list[str], design=None) -> list[tuple]:
 def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool) -> None:
     if kind == "variant":
         mt = r.metrics
+        if mt.get("failed"):
+            progress(f"  [{k}/{total}] {name:<15} FAILED: {mt['failed']} ({dt:.1f} s)", quiet)
+            return
         settle = "never" if mt["settle_s"] is None else f"{mt['settle_s']:.3f} s"
         progress(
             f"  [{k}/{total}] {name:<15} settled {settle}, overshoot "

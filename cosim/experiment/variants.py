@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from cosim.experiment.resolved import Setup
     from zts_fmu.blocks.path_shaping import Variant as Fig1Command
     from zts_fmu.modes.map_design import MapDesign
-    from zts_fmu.motion.limits import JointMap
+    from zts_fmu.motion.limits import CommandMap, JointMap
     from zts_fmu.motion.paths import Path
     from zts_fmu.motion.profiles import JerkLimitedProfile, Profile
     from zts_fmu.shaping.shaper import Shaper
@@ -244,6 +244,15 @@ def joint_map_of(setup: Setup, path: Path) -> JointMap:
     return maps[id(path)][1]
 
 
+def sent_map_of(setup: Setup, path: Path) -> CommandMap:
+    """How a command along ``path`` reaches the robot: its path map and IK (q(S) once a
+    path, ``joint_map_of``) and the rigid-body torque, for the limit check of what is sent
+    (zts_fmu.motion.limits.CommandMap)."""
+    from zts_fmu.motion.limits import CommandMap
+
+    return CommandMap(path, joint_map_of(setup, path), setup.inverse_dynamics)
+
+
 def t_acc_for(
     setup: Setup,
     shaper: Shaper,
@@ -269,15 +278,8 @@ def t_acc_for(
     if key not in setup.cache.t_acc:
         from zts_fmu.blocks.t_acc import largest_t_acc
 
-        choice = largest_t_acc(
-            profile,
-            shaper,
-            setup.h,
-            setup.limits,
-            joint_map=joint_map_of(setup, path),
-            inverse_dynamics=setup.inverse_dynamics,
-            streaming=True,
-        )
+        choice = largest_t_acc(profile, shaper, setup.h, setup.limits,
+                               sent=sent_map_of(setup, path), streaming=True)  # fmt: skip
         # the shaper and path are kept with the result: their ids stay theirs
         setup.cache.t_acc[key] = (shaper, path, choice)
     choice = setup.cache.t_acc[key][2]
@@ -457,8 +459,8 @@ class JerkTunedVariant(ProfileVariant):
         from zts_fmu.motion.profiles import JerkLimitedProfile
 
         f, _z = design
-        p = setup.settings.profile
-        return JerkLimitedProfile(setup.path.length, p.v_max, p.a_max, p.a_max * f)
+        p = setup.jerk_profile  # the planned limits (on a curve: derated, its vector held)
+        return JerkLimitedProfile(setup.path.length, p.vmax, p.amax, p.amax * f)
 
     def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return {"j_max": self.tuned(setup, design).jmax}
@@ -599,10 +601,9 @@ def scheduled_t_acc(setup: Setup, d: MapDesign) -> TAcc:
     if id(d) not in cached:
         from zts_fmu.blocks.scheduling import largest_scheduled_t_acc
 
-        choice = largest_scheduled_t_acc(
-            setup.profile, d.scheduled, d.schedule, setup.h, setup.limits,
-            joint_map=joint_map_of(setup, setup.path), inverse_dynamics=setup.inverse_dynamics,
-        )  # fmt: skip
+        sent = sent_map_of(setup, setup.path)
+        choice = largest_scheduled_t_acc(setup.profile, d.scheduled, d.schedule, setup.h,
+                                         setup.limits, sent=sent)  # fmt: skip
         cached[id(d)] = (d, choice)
     choice = cached[id(d)][1]
     if not choice.limits_ok:

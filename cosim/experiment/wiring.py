@@ -30,6 +30,7 @@ __all__ = [
     "fk_rows",
     "command_limits",
     "limit_metrics",
+    "run_failure",
     "PROGRAM_TAIL_S",
 ]
 
@@ -46,6 +47,8 @@ _COLUMNS = {
     "source.s": "s",
     "source.s_dot": "sd",
     "source.s_ddot": "sdd",
+    "can.q_ref": "q_drive",
+    "can.enabled": "drive_enabled",
 }
 
 
@@ -119,42 +122,22 @@ class VariantRun:
         return self.trace.frame_list() if self.trace.has_frames else None
 
 
-def command_limits(
-    setup: Setup,
-    q: np.ndarray,
-    qd: np.ndarray,
-    qdd: np.ndarray,
-    *,
-    s_dot: np.ndarray | None = None,
-    s_ddot: np.ndarray | None = None,
-    length: float | None = None,
-    tcp: np.ndarray | None = None,
-) -> LimitReport:
-    """Peaks of a variant's joint command against the scenario's hard limits.
+def command_limits(setup: Setup, q: np.ndarray, tcp: np.ndarray | None = None) -> LimitReport:
+    """Peaks of the joint setpoints a variant sent, against the scenario's hard limits.
 
-    The torque is the rigid robot's inverse dynamics of (q, qd, qdd) (RNEA: the joint
-    torques the drives must give if the joints were stiff; the flexible plant needs more
-    near its modes). Path speed and acceleration: from the arc-length command where there
-    is one (length |dS/dt|, length |d2S/dt2|, exact), else from the commanded TCP
-    positions by central differences (joint- and Cartesian-shaped baselines).
+    The one check on what reaches the robot (zts_fmu.motion.limits.sent_command_report):
+    differences of the joint setpoints q (m, nq) at the run's step, the rigid robot's
+    inverse dynamics of them (RNEA: the joint torques the drives must give if the joints
+    were stiff; the flexible plant needs more near its modes), and the TCP's speed and
+    acceleration vector (normal part included) from their forward kinematics ``tcp``
+    (m, 3), computed here when not given. Never the command source's own s, s_dot, s_ddot.
     """
-    from zts_fmu.motion.limits import command_report, joint_command_report
+    from zts_fmu.motion.limits import sent_command_report
 
-    if s_dot is not None:
-        assert s_ddot is not None and length is not None  # given with s_dot
-        tau = setup.inverse_dynamics(q, qd, qdd)
-        return command_report(
-            setup.limits,
-            path_speed=length * np.abs(s_dot),
-            path_acc=length * np.abs(s_ddot),
-            qd=qd,
-            qdd=qdd,
-            tau=tau,
-        )
-    return joint_command_report(
-        setup.limits, q, setup.h, qd=qd, qdd=qdd, tcp=tcp,
-        inverse_dynamics=setup.inverse_dynamics,
-    )  # fmt: skip
+    if tcp is None:
+        tcp = fk_rows(setup.kinematics, q)
+    return sent_command_report(setup.limits, q, setup.h, tcp=tcp,
+                               inverse_dynamics=setup.inverse_dynamics)  # fmt: skip
 
 
 def limit_metrics(rep: LimitReport) -> dict[str, Any]:
@@ -162,6 +145,7 @@ def limit_metrics(rep: LimitReport) -> dict[str, Any]:
     return {
         "peak_path_speed": rep.peak_path_speed,
         "peak_path_acc": rep.peak_path_acc,
+        "peak_path_acc_normal": rep.peak_path_acc_normal,
         "limit_ratio": rep.limit_ratio,
         "limits_ok": rep.limits_ok,
         "limits": rep.worst,
@@ -198,72 +182,89 @@ def _fk_blocks(kin, trace):
         yield p
 
 
-def _streamed_limits(setup, trace):
+def _drive_targets(q_sent: np.ndarray, q_drive: np.ndarray) -> np.ndarray:
+    """The drives' latched demand at the setpoints' resolution: a demand within one encoder
+    count of the setpoint sent at that step is that setpoint (rounded to counts: half a
+    count, plus the feedforward's rounding between SYNCs of a slower CAN cycle), anything
+    else (a stale, extrapolated or stopping demand) is taken as it is. Differences of raw
+    counts would read the rounding as motion: 1 count in 1 ms^2 is 6 rad/s^2."""
+    from hil_mock.block import QUANTISATION_RAD
+
+    same = np.abs(q_drive - q_sent) <= 2.0 * QUANTISATION_RAD
+    return np.where(same, q_sent, q_drive)
+
+
+def _streamed_limits(setup, trace) -> LimitReport:
     """command_limits over a trace read in blocks: the same report, bit for bit.
 
-    Every figure of the report is a peak |x| (zts_fmu.motion.limits.command_report), and the peak
-    of the blocks' peaks is the peak; each block's values are those of the whole (torques
-    row by row, the arc-length rates row by row, the TCP's central differences with two
-    rows of the neighbours, the threshold of "moving" from a first pass over the speeds).
+    The joint setpoints the IK sent (``q_cmd``) and, with CAN, what the drives latched
+    (``q_drive``, at the setpoints' resolution, ``_drive_targets``) are each checked by
+    zts_fmu.motion.limits.SentCommandCheck, the TCP from their forward kinematics; the
+    report is the worse of the two (the larger limit ratio).
     """
-    from zts_fmu.motion.limits import LIMIT_RTOL, SAMPLED_RTOL, command_report
+    from zts_fmu.motion.limits import SentCommandCheck
 
-    def peak(x):
-        return np.abs(x).max(axis=0)
+    def check():
+        return SentCommandCheck(setup.limits, setup.h, inverse_dynamics=setup.inverse_dynamics)
 
-    acc: dict[str, list] = {k: [] for k in ("v", "a", "qd", "qdd", "tau")}
-    base = ["q_cmd", "v_ff", "a_ff"]
-    if "sd" in trace:
-        length = setup.path.length
-        for _lo, _hi, b in trace.blocks([*base, "sd", "sdd"]):
-            q, qd, qdd = b["q_cmd"], b["v_ff"], b["a_ff"]
-            tau = np.asarray(setup.inverse_dynamics(q, qd, qdd), dtype=float)
-            acc["v"].append(peak(length * np.abs(b["sd"][:, 0])))
-            acc["a"].append(peak(length * np.abs(b["sdd"][:, 0])))
-            acc["qd"].append(peak(qd))
-            acc["qdd"].append(peak(qdd))
-            acc["tau"].append(peak(tau))
-        rtol = LIMIT_RTOL
-    else:  # zts_fmu.motion.limits.joint_command_report with tcp = the commanded TCP
-        h = setup.h
-        if trace.rows < 2:
-            raise VariantError(f"a command of {trace.rows} rows has no rates to check")
+    sent = check()
+    for _lo, _hi, b in trace.blocks(["q_cmd", "p_cmd"]):
+        sent.add(b["q_cmd"], b["p_cmd"])
+    rep = sent.report()
+    if "q_drive" not in trace:
+        return rep
+    latched = check()
+    before = None
+    for _lo, _hi, b in trace.blocks(["q_cmd", "q_drive"]):
+        q = _drive_targets(b["q_cmd"], b["q_drive"])
+        p = fk_rows(setup.kinematics, q, before)
+        before = (q[-1].copy(), p[-1].copy())
+        latched.add(q, p)
+    drive = latched.report()
+    return drive if drive.limit_ratio > rep.limit_ratio else rep
 
-        def tcp_rates(lo, hi, p):
-            a = max(0, lo - 2)
-            vel = np.gradient(p, h, axis=0)
-            accel = np.gradient(vel, h, axis=0)
-            own = slice(lo - a, hi - a)
-            return vel[own], accel[own]
 
-        v_max = 0.0
-        for lo, hi, b in trace.blocks(["p_cmd"], halo=2):
-            vel, _ = tcp_rates(lo, hi, b["p_cmd"])
-            v_max = max(v_max, float(np.linalg.norm(vel, axis=1).max()))
-        for lo, hi, b in trace.blocks([*base, "p_cmd"], halo=2):
-            own = slice(lo - max(0, lo - 2), hi - max(0, lo - 2))
-            q, qd, qdd = b["q_cmd"][own], b["v_ff"][own], b["a_ff"][own]
-            vel, accel = tcp_rates(lo, hi, b["p_cmd"])
-            v = np.linalg.norm(vel, axis=1)
-            moving = v > 1e-9 * max(v_max, 1e-300)
-            a_t = np.linalg.norm(accel, axis=1)
-            a_t[moving] = np.einsum("ij,ij->i", accel[moving], vel[moving]) / v[moving]
-            tau = np.asarray(setup.inverse_dynamics(q, qd, qdd), dtype=float)
-            acc["v"].append(peak(v))
-            acc["a"].append(peak(a_t))
-            acc["qd"].append(peak(qd))
-            acc["qdd"].append(peak(qdd))
-            acc["tau"].append(peak(tau))
-        rtol = SAMPLED_RTOL
-    return command_report(
-        setup.limits,
-        path_speed=np.array(acc["v"]),
-        path_acc=np.array(acc["a"]),
-        qd=np.array(acc["qd"]),
-        qdd=np.array(acc["qdd"]),
-        tau=np.array(acc["tau"]),
-        rtol=rtol,
-    )
+DRIVE_STOPS = ("drive_fault", "emcy", "quick_stop")
+"""CAN events after which the drives no longer follow the command (hil_mock.block)."""
+NEVER_MOVED = 0.01  # a TCP that moved less than this share of the path did not move
+STOPPED_SHORT = 0.1  # ... and one that ends farther than this share from the end stopped
+
+
+def run_failure(setup: Setup, trace: Any, can_events: list[dict]) -> str | None:
+    """Why a variant's run is no move to measure, or None: its drives faulted, quick-stopped
+    or were not all enabled at the end, or its TCP never moved or stopped short of the end.
+
+    Such a run is reported as failed with this reason, never with a settle time or as
+    within the limits (its trace shows what a stopped arm does, not the command).
+    """
+    stops = [e for e in can_events if e.get("kind") in DRIVE_STOPS]
+    if stops:
+        e = stops[0]
+        more = f" (and {len(stops) - 1} more)" if len(stops) > 1 else ""
+        return (f"the drives stopped: {e['kind']} at t = {e['t']:.3f} s, node {e['node']}: "
+                f"{e['detail']}{more}")  # fmt: skip
+    if "drive_enabled" in trace:
+        last = trace.column("drive_enabled")[-1]
+        off = [i + 1 for i, x in enumerate(last) if x < 0.5]
+        if off:
+            axes = ", ".join(str(i) for i in off)
+            return f"drive(s) {axes} not in OPERATION ENABLED at the end of the run"
+    p_true = trace.column("p_true")
+    p_end = trace.column("p_cmd")[-1]
+    L = setup.path.length
+    moved = float(np.max(np.linalg.norm(p_true - p_true[0], axis=1)))
+    if moved < NEVER_MOVED * L:
+        return f"the TCP never moved: {moved * 1e3:.3g} mm of the {L:.3g} m path"
+    short = float(np.linalg.norm(p_true[-1] - p_end))
+    if short > STOPPED_SHORT * L:
+        return f"the TCP stopped {short * 1e3:.4g} mm short of the end point"
+    return None
+
+
+FAILED_NONE = ("settle_s", "settle_true_s", "settle_01mm_s", "settle_01mm_true_s",
+               "overshoot_mm", "overshoot_z_mm", "overshoot_y_mm", "overshoot_past_mm",
+               "rebound_mm", "residual_mm", "band_margin_mm", "band_margin_01mm_mm")  # fmt: skip
+"""The metrics a failed run does not have: it made no move to settle."""
 
 
 def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
@@ -319,7 +320,9 @@ def wire(
     # the commanded TCP the metrics use
     m.record(cmd.q_ref, "tracker.p", "tracker.p_true", q_link)
     m.record(qd_link)  # link velocities, for the log
-    m.record(*(s for s in (cmd.v_ff, cmd.a_ff) if s is not None))  # rates, for the limits
+    m.record(*(s for s in (cmd.v_ff, cmd.a_ff) if s is not None))  # rates, for the log
+    if "can" in m.blocks:  # what the drives latched, and whether they still follow
+        m.record("can.q_ref", "can.enabled")
     return m, v.shaper(setup, design), q_link, qd_link
 
 
@@ -387,6 +390,7 @@ def run_variant(
 
     frames = None
     can_bus: dict = {}
+    can_events: list[dict] = []
     try:
         try:
             res = m.run(setup.n_steps, sink=sink, sink_rows=traces.BLOCK_ROWS)
@@ -396,6 +400,7 @@ def run_variant(
                 else:
                     frames = can.frame_log()
                 can_bus = can_bus_metrics(can)
+                can_events = can.events()
         finally:
             _close_all(m)
         if not res.ok:
@@ -411,7 +416,7 @@ def run_variant(
             writer.abandon()
         raise
     try:
-        metrics, rep = _measure(setup, name, design, trace)
+        metrics, rep = _measure(setup, name, design, trace, can_events)
         metrics.update(can_bus)
     except BaseException:
         trace.remove()
@@ -428,9 +433,10 @@ def run_variant(
     )
 
 
-def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:
+def _measure(setup, name: str, design, trace, can_events=()) -> tuple[dict, Any]:
     """A variant's metrics from its trace (cosim.experiment.metrics, limits): (metrics,
-    LimitReport)."""
+    LimitReport). A failed run (``run_failure``) has ``failed`` set to its reason, no settle
+    metrics and limits_ok false; every run has the key (None: it did not fail)."""
     from cosim.experiment.metrics import move_metrics
     from zts_fmu.motion.paths import path_deviation
 
@@ -445,6 +451,11 @@ def _measure(setup, name: str, design, trace) -> tuple[dict, Any]:
     rep = _streamed_limits(setup, trace)
     metrics.update(limit_metrics(rep))
     metrics.update(variant(name).run_metrics(setup, design))
+    failed = run_failure(setup, trace, list(can_events))
+    metrics["failed"] = failed
+    if failed is not None:
+        metrics.update(dict.fromkeys(FAILED_NONE))
+        metrics.update(limits_ok=False, limits="failed")
     return metrics, rep
 
 
@@ -504,16 +515,7 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
     if not res.ok:
         raise VariantError(f"program variant {name!r}: {res.error}")
     p_fk = fk_rows(setup.kinematics, res["command.q_ref"])
-    lengths = np.array([p.length for p in paths])[tl.segment[: res.t.size]]
-    rep = command_limits(
-        setup,
-        res["command.q_ref"],
-        res["command.v_ff"],
-        res["command.a_ff"],
-        s_dot=tl.s_dot[: res.t.size],
-        s_ddot=tl.s_ddot[: res.t.size],
-        length=lengths,
-    )
+    rep = command_limits(setup, res["command.q_ref"], p_fk)
     moves = []
     for i, path in enumerate(paths):
         lo = starts[i]

@@ -34,16 +34,21 @@ JSON_METRICS = (
     "peak_path_acc",
     "limit_ratio",
     "limits_ok",
+    "failed",
 )
-"""Per-variant keys of ``zts run --json`` (the contract; summary.json holds every metric)."""
+"""Per-variant keys of ``zts run --json`` (the contract; summary.json holds every metric).
+``failed`` is None, or why the run made no move to measure (its drives faulted,
+quick-stopped or never moved: cosim.experiment.wiring.run_failure); such a run has no
+settle time and limits_ok false."""
 
 
 def fastest_within_limits(variants: dict, key: str = "settle_s") -> str | None:
-    """The variant that settles first (``key``) among those that hold every limit."""
+    """The variant that settles first (``key``) among those that hold every limit (a
+    failed run holds none)."""
     ok = [
         (m[key], n)
         for n, m in variants.items()
-        if m.get("limits_ok") and m.get(key) is not None
+        if m.get("limits_ok") and not m.get("failed") and m.get(key) is not None
     ]
     return min(ok)[1] if ok else None
 
@@ -119,6 +124,11 @@ def format_table(summary: dict) -> list[str]:
             "joint speed, acceleration and rigid-body torque of the robot file"
             + ("" if given["limits"]["joint_speed"] == "robot" else " (overridden)")
         )
+        lines.append(
+            "limits: checked on the joint setpoints sent (with CAN also on what the drives "
+            "latched), differences at the step; TCP speed and acceleration vector (normal "
+            "part included) from their forward kinematics"
+        )
     # overshoot (measured TCP) split on the true TCP into past the target and rebound
     cols = ("move end", "settle", "true", "0.1 true", "overshoot", "z", "y", "past",
             "rebound", "residual", "path dev", "limits")  # fmt: skip
@@ -140,7 +150,10 @@ def format_table(summary: dict) -> list[str]:
             f"{_fmt(m['path_deviation_m'], '10.2e')} {m.get('limits', '-'):>12}"
         )
     for n, m in summary["variants"].items():
-        if m.get("t_acc_s") is not None:
+        if m.get("failed"):
+            lines.append(f"{n}: FAILED, no move to measure: {m['failed']}")
+    for n, m in summary["variants"].items():
+        if m.get("t_acc_s") is not None and not m.get("failed"):
             how = "auto, within the hard limits" if m.get("t_acc_auto") else "fixed"
             cost = (
                 "zero delay" if m["delay_s"] == 0.0 else f"delay {m['delay_s']:.3f} s left"

@@ -675,11 +675,10 @@ def _synthetic_map_scenario(tmp_path, extra=""):
 
 
 def _map_command_report(setup, scheduled: bool, t_acc: float):
-    """Limit report of a map variant's own shaped command at t_acc (allow_delay)."""
-    from cosim.experiment.variants import joint_map_of
+    """Limit report of a map variant's own shaped command at t_acc (allow_delay), as sent."""
+    from cosim.experiment.variants import sent_map_of
     from zts_fmu.blocks.scheduling import scheduled_shape
     from zts_fmu.blocks.ztd import ztd_shape
-    from zts_fmu.motion.limits import path_command_report
 
     d = setup.mode_design
     if scheduled:
@@ -687,10 +686,7 @@ def _map_command_report(setup, scheduled: bool, t_acc: float):
                             allow_delay=True)  # fmt: skip
     else:
         r = ztd_shape(setup.profile, d.robust, t_acc, setup.h, "exact", allow_delay=True)
-    return path_command_report(
-        setup.limits, r.s, r.sd, r.sdd, setup.path.length,
-        joint_map=joint_map_of(setup, setup.path), inverse_dynamics=setup.inverse_dynamics,
-    )  # fmt: skip
+    return sent_map_of(setup, setup.path).report(setup.limits, r.s, setup.h)
 
 
 @pytest.mark.slow

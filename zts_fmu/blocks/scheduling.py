@@ -33,7 +33,7 @@ from zts_fmu.shaping.shaper import Shaper
 
 if TYPE_CHECKING:
     from zts_fmu.motion.kinematics import Kinematics
-    from zts_fmu.motion.limits import HardLimits, InverseDynamics, JointMap
+    from zts_fmu.motion.limits import CommandMap, HardLimits
     from zts_fmu.motion.paths import Path
 from zts_fmu.blocks.ztd import (
     DONE_TOL,
@@ -490,26 +490,27 @@ def largest_scheduled_t_acc(
     h: float,
     limits: HardLimits,
     *,
-    joint_map: JointMap | None = None,
-    inverse_dynamics: InverseDynamics | None = None,
+    sent: CommandMap | None = None,
     stretch: float = SCHEDULED_STRETCH,
 ) -> TAccChoice:
     """The largest t_acc whose pose-scheduled command keeps every hard limit.
 
     The one search (zts_fmu.blocks.t_acc.largest_t_acc) on the scheduled command itself
-    (``scheduled_shape`` with allow_delay), t_n = t_N max r; where even t_acc = 0 breaks a
-    limit (the time-varying impulse times can raise a peak) the move is stretched, down to
-    t_acc = -stretch T. The choice's delay is max(0, t_N max r - t_acc); ``limits_ok`` is
-    False where not even the most stretched command keeps the limits.
+    (``scheduled_shape`` with allow_delay, sampled at the step h as the block sends it),
+    t_n = t_N max r; with ``sent`` (the move's path map and IK) it is checked as it reaches
+    the robot, by differences of its setpoints: what the time-varying impulse times add to
+    the braking (t_i dr/dt reads the profile faster or slower than its clock) is in them,
+    whatever the block's own s_ddot says. Where even t_acc = 0 breaks a limit the move is
+    stretched, down to t_acc = -stretch T. The choice's delay is max(0, t_N max r - t_acc);
+    ``limits_ok`` is False where not even the most stretched command keeps the limits.
     """
 
     def command(t_acc: float, h: float) -> ZtdResult:
         return scheduled_shape(profile, shaper, schedule, t_acc, h, allow_delay=True)
 
     return largest_t_acc(
-        profile, shaper, h, limits, joint_map=joint_map, inverse_dynamics=inverse_dynamics,
-        command=command, t_n=shaper.duration * max(schedule.ratio),
-        t_acc_min=-stretch * float(profile.duration),
+        profile, shaper, h, limits, sent=sent, command=command,
+        t_n=shaper.duration * max(schedule.ratio), t_acc_min=-stretch * float(profile.duration),
     )  # fmt: skip
 
 

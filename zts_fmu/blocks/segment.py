@@ -12,6 +12,7 @@ Wiring::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -22,7 +23,7 @@ from zts_fmu.blocks.contract import Port, StepStatus
 from zts_fmu.blocks.t_acc import TAccChoice, largest_t_acc
 from zts_fmu.blocks.ztd import ZtdError
 from zts_fmu.errors import KinematicsError
-from zts_fmu.motion.limits import HardLimits, InverseDynamics, path_joint_map
+from zts_fmu.motion.limits import CommandMap, HardLimits, InverseDynamics, path_joint_map
 from zts_fmu.motion.profiles import Profile
 from zts_fmu.shaping.shaper import Shaper
 
@@ -179,16 +180,21 @@ class SegmentShaper(ZtdBlockBase):
     def _auto_t_acc(self, profile: Profile, q_warm: np.ndarray | None) -> float:
         """t_acc "auto": the limits search on this move's shaped command (at load only)."""
         assert self.limits is not None  # checked at construction
-        joint_map = None
-        if self.limits.needs_joints:
+        sent = None
+        curved = math.isfinite(getattr(self.path, "min_radius", math.inf))
+        if self.limits.needs_joints or curved:
+            # checked as sent: the joint setpoints (with the kinematics) and the TCP on the
+            # path, its acceleration vector on a curve included (on a line with path
+            # limits only, the path-only search of the C core, bit for bit)
             q0 = q_warm if q_warm is not None else self._q
-            # joint limits need kinematics, and kinematics a path and q_warm (constructor)
-            assert self.path is not None and self.kinematics is not None and q0 is not None
-            joint_map = path_joint_map(self.path, self.kinematics, q0)
-        choice = largest_t_acc(
-            profile, self.shaper, self.h, self.limits, joint_map=joint_map,
-            inverse_dynamics=self.inverse_dynamics,
-        )  # fmt: skip
+            joint_map = None
+            if self.limits.needs_joints:
+                # joint limits need kinematics, and kinematics a path and q_warm (constructor)
+                assert self.path is not None and self.kinematics is not None and q0 is not None
+                joint_map = path_joint_map(self.path, self.kinematics, q0)
+            assert self.path is not None  # joint limits need it (constructor)
+            sent = CommandMap(self.path, joint_map, self.inverse_dynamics)
+        choice = largest_t_acc(profile, self.shaper, self.h, self.limits, sent=sent)
         if not choice.limits_ok:
             raise ZtdError(f"block {self.name!r}, t_acc = 'auto': {choice.message}")
         self.t_acc_choice = choice

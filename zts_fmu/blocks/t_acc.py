@@ -19,9 +19,8 @@ from typing import TypeVar
 from zts_fmu.blocks.ztd import ZtdResult, time_scale, ztd_shape
 from zts_fmu.checks import check_step, finite_positive
 from zts_fmu.motion.limits import (
+    CommandMap,
     HardLimits,
-    InverseDynamics,
-    JointMap,
     LimitReport,
     LimitsError,
     path_command_report,
@@ -52,35 +51,41 @@ def shaped_command_report(
     t_acc: float,
     h: float,
     *,
-    joint_map: JointMap | None = None,
-    inverse_dynamics: InverseDynamics | None = None,
+    sent: CommandMap | None = None,
     min_samples: int = 400,
     command: ShapedCommand | None = None,
+    rule: str = "exact",
 ) -> LimitReport:
     """Peaks of the shaped command of paper eq. 11-12 at a t_acc in [0, T).
 
-    The command is ``ztd_shape(profile, shaper, t_acc, h_eval, allow_delay=True)`` (or
-    ``command(t_acc, h_eval)`` where given) with h_eval = min(h, k T / min_samples), so a
-    short compressed move is sampled finely enough that no peak falls between samples.
-    Path length is ``profile.length``.
+    The command is ``ztd_shape(profile, shaper, t_acc, h, rule, allow_delay=True)`` (or
+    ``command(t_acc, h)`` where given).
+
+    With ``sent`` (the path map and IK of the move, zts_fmu.motion.limits.CommandMap) it is
+    checked as it reaches the robot: sampled at the controller's step h, mapped to the
+    joint setpoints and the TCP, their differences (``sent_command_report``): joint speed,
+    acceleration, torque, and the TCP's acceleration vector with its normal part.
+
+    Without it, only the path limits along the path are checked, on the command's own
+    derivatives (length |dS/dt|, length |d2S/dt2|) sampled at h_eval = min(h, k T /
+    min_samples), so a short compressed move is sampled finely enough that no peak falls
+    between samples: the check the C core repeats operation for operation (it has no
+    path geometry and no robot model).
     """
     T = float(profile.duration)
     h = check_step(h)
     k = time_scale(T, float(t_acc))
-    h_eval = min(h, k * T / float(min_samples)) if k > 0 else h
-    if command is None:
-        r = ztd_shape(profile, shaper, t_acc, h_eval, "exact", allow_delay=True)
+    if sent is None:
+        h_run = min(h, k * T / float(min_samples)) if k > 0 else h
     else:
-        r = command(float(t_acc), h_eval)
-    return path_command_report(
-        limits,
-        r.s,
-        r.sd,
-        r.sdd,
-        profile.length,
-        joint_map=joint_map,
-        inverse_dynamics=inverse_dynamics,
-    )
+        h_run = h
+    if command is None:
+        r = ztd_shape(profile, shaper, t_acc, h_run, rule, allow_delay=True)
+    else:
+        r = command(float(t_acc), h_run)
+    if sent is not None:
+        return sent.report(limits, r.s, h_run)
+    return path_command_report(limits, r.s, r.sd, r.sdd, profile.length)
 
 
 @dataclass(frozen=True)
@@ -128,8 +133,7 @@ def largest_t_acc(
     h: float,
     limits: HardLimits,
     *,
-    joint_map: JointMap | None = None,
-    inverse_dynamics: InverseDynamics | None = None,
+    sent: CommandMap | None = None,
     tol: float = 1e-4,
     scan: int = 32,
     min_compressed_steps: int = 10,
@@ -142,7 +146,10 @@ def largest_t_acc(
 
     Generalises paper eq. 11 to 0 <= t_acc < T: the shaped move ends at T - t_acc + t_n,
     so it is delayed by max(0, t_n - t_acc) and has zero delay once t_acc >= t_n. Each
-    candidate is checked on the shaped command itself (``shaped_command_report``).
+    candidate is checked on the shaped command itself (``shaped_command_report``): with
+    ``sent``, as it reaches the robot (its joint setpoints and TCP at the step h, every
+    limit, the TCP's acceleration vector on a curve included); without, on its path limits
+    along the path only (the search of the C core, bit for bit).
 
     Search. A single impulse scales path speed and acceleration by exactly 1/k and 1/k^2,
     which grow with t_acc; a positive shaper averages the compressed profile (its peaks
@@ -160,7 +167,8 @@ def largest_t_acc(
     h : float > 0, controller step [s]; the compressed move k T keeps at least
         ``min_compressed_steps`` steps, so t_acc <= T - min_compressed_steps h
     limits : HardLimits
-    joint_map, inverse_dynamics : as in ``path_command_report``
+    sent : zts_fmu.motion.limits.CommandMap or None, the path map and IK of the move (needed
+        for joint limits; give it wherever the move's path is known)
     tol : float > 0, bisection tolerance [s]
     scan : int >= 1, scan steps over [0, T - min_compressed_steps h]
     command : callable ``command(t_acc, h) -> ZtdResult`` or None, the shaped command to
@@ -205,11 +213,13 @@ def largest_t_acc(
             f"h = {h!r} s after compression"
         )
 
+    if sent is None and limits.needs_joints:
+        raise LimitsError("joint limits are set: give the move's path map and IK (sent) "
+                          "to check them")  # fmt: skip
+
     def raw(t_acc: float) -> LimitReport:
-        return shaped_command_report(
-            limits, profile, shaper, t_acc, h, joint_map=joint_map,
-            inverse_dynamics=inverse_dynamics, command=command,
-        )  # fmt: skip
+        return shaped_command_report(limits, profile, shaper, t_acc, h, sent=sent,
+                                     command=command)  # fmt: skip
 
     def report(t_acc: float) -> LimitReport | None:
         """The shaped command's report at t_acc where it keeps every limit, else None."""
@@ -239,11 +249,11 @@ def largest_t_acc(
     if streaming and lo > t_n:
 
         def streamed(t_acc: float) -> bool:
+            if sent is not None:
+                return shaped_command_report(limits, profile, shaper, t_acc, h, sent=sent,
+                                             rule="streaming").limits_ok  # fmt: skip
             r = ztd_shape(profile, shaper, t_acc, h, "streaming")
-            return path_command_report(
-                limits, r.s, r.sd, r.sdd, profile.length, joint_map=joint_map,
-                inverse_dynamics=inverse_dynamics,
-            ).limits_ok  # fmt: skip
+            return path_command_report(limits, r.s, r.sd, r.sdd, profile.length).limits_ok
 
         if not streamed(lo):
             lo, _ = _bisect(lambda t: True if t > t_n and streamed(t) else None, t_n, lo, tol,
@@ -251,6 +261,9 @@ def largest_t_acc(
             msg = (f"{msg}; lowered to t_acc = {lo:.4f} s where the clock-driven block's "
                    "streaming command holds them too")  # fmt: skip
             lo_rep = raw(lo)
+        if sent is not None and lo > t_n:  # the command the clock-driven block sends
+            lo_rep = shaped_command_report(limits, profile, shaper, lo, h, sent=sent,
+                                           rule="streaming")  # fmt: skip
     return choice(lo, lo_rep, True, msg)
 
 

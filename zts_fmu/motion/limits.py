@@ -28,8 +28,9 @@ zero delay: it is shaped with the delay max(0, t_n - t_acc) (docs/ztd-discrete.m
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, cast, overload
 
 import numpy as np
@@ -51,6 +52,9 @@ __all__ = [
     "command_report",
     "path_command_report",
     "joint_command_report",
+    "SentCommandCheck",
+    "sent_command_report",
+    "CommandMap",
     "path_joint_map",
 ]
 
@@ -104,8 +108,11 @@ class HardLimits:
 
     Parameters
     ----------
-    path_speed : float > 0 or None, TCP speed along the path [m/s]
-    path_acc : float > 0 or None, TCP acceleration along the path [m/s^2]
+    path_speed : float > 0 or None, TCP speed [m/s]
+    path_acc : float > 0 or None, TCP acceleration [m/s^2]: the length of the vector, its
+        part along the path and the normal part v^2 / r on a curve together (what the
+        sent-command check, ``sent_command_report``, measures; the path-only check of the
+        C core, ``path_command_report`` without geometry, has only the part along the path)
     joint_speed : (nq,) floats > 0 or None [rad/s]
     joint_acc : (nq,) floats > 0 or None [rad/s^2]
     joint_torque : (nq,) floats > 0 or None, joint (motor, link-side) torque [N m]
@@ -183,6 +190,8 @@ class LimitReport:
     limits_ok : bool, limit_ratio <= 1 + rtol (LIMIT_RTOL, or SAMPLED_RTOL for differences)
     worst : str, "ok" or the worst overrun as text, e.g. "v +15 %", "qdd2 +3.2 %"
     worst_limit : str or None, the name of the limit with the largest ratio ("joint_acc[1]")
+    peak_path_acc_normal : float or None [m/s^2], the largest part of the TCP acceleration
+        normal to its velocity (v^2 / r on a curve; measured by the sent-command check only)
     """
 
     peak_path_speed: float | None
@@ -195,6 +204,7 @@ class LimitReport:
     limits_ok: bool = True
     worst: str = "ok"
     worst_limit: str | None = None
+    peak_path_acc_normal: float | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready (strict JSON: lists and floats, None where not measured)."""
@@ -205,6 +215,7 @@ class LimitReport:
         return {
             "peak_path_speed": self.peak_path_speed,
             "peak_path_acc": self.peak_path_acc,
+            "peak_path_acc_normal": self.peak_path_acc_normal,
             "peak_joint_speed": lst(self.peak_joint_speed),
             "peak_joint_acc": lst(self.peak_joint_acc),
             "peak_joint_torque": lst(self.peak_joint_torque),
@@ -438,17 +449,234 @@ def joint_command_report(
     )
 
 
+REST_SPEED = 1e-6
+"""Below this TCP speed [m/s] the acceleration has no normal part to report (at rest its
+direction is undefined; the vector's length is checked all the same)."""
+
+
+class SentCommandCheck:
+    """Peaks of the joint setpoints sent, sampled at step h, against the hard limits.
+
+    What reaches the robot is a joint setpoint every h. Its rates are differences of those
+    samples, taken as a drive that interpolates between setpoints sees them, with the
+    command at rest (held) before its first sample and after its last one:
+
+    - joint speed |q_{n+1} - q_n| / h (each interval), TCP speed |p_{n+1} - p_n| / h;
+    - joint acceleration |q_{n+1} - 2 q_n + q_{n-1}| / h^2, TCP acceleration the length of
+      the vector (p_{n+1} - 2 p_n + p_{n-1}) / h^2: its part along the motion and its normal
+      part v^2 / r together (the normal part's peak is reported on its own too);
+    - rigid-body torque by ``inverse_dynamics`` at q_n with the central speed
+      (q_{n+1} - q_{n-1}) / (2 h) and the acceleration above.
+
+    Exactly sampled, a profile's differences are means of its rates over the samples'
+    interval (mean value theorem), so they never exceed its continuous peaks; a rule that
+    bends between samples (streaming interpolation, a scheduled delay) shows in them. The
+    TCP positions p_n are the forward kinematics of q_n (``tcp``).
+
+    Rows come in blocks (``add``), so a run's trace is never read whole; every row's
+    figures use the same neighbours as a whole read, so the report is the same bit for bit.
+
+    Parameters
+    ----------
+    limits : HardLimits
+    h : float > 0, the step of the setpoints [s]
+    inverse_dynamics : callable ``(q, qd, qdd) -> tau`` or None (torque not checked)
+    rtol : float >= 0, a peak up to (1 + rtol) x its limit holds it (SAMPLED_RTOL: the
+        IK's position tolerance in second differences)
+    """
+
+    def __init__(
+        self,
+        limits: HardLimits,
+        h: float,
+        *,
+        inverse_dynamics: InverseDynamics | None = None,
+        rtol: float = SAMPLED_RTOL,
+    ) -> None:
+        self.limits = limits
+        self.h = check_step(h)
+        self.inverse_dynamics = inverse_dynamics
+        self.rtol = float(rtol)
+        self._carry_q: np.ndarray | None = None  # the last two rows (or the rest row)
+        self._carry_p: np.ndarray | None = None
+        self._peak: dict[str, Any] = {}
+        self.rows = 0
+
+    def _fold(self, name: str, values: np.ndarray) -> None:
+        if values.shape[0] == 0:
+            return
+        m = np.abs(values).max(axis=0)
+        old = self._peak.get(name)
+        self._peak[name] = m if old is None else np.maximum(old, m)
+
+    def _centres(self, q: np.ndarray | None, p: np.ndarray | None) -> None:
+        """Figures of rows 1 .. len - 2 of q and p, with their neighbours there."""
+        h = self.h
+        if q is not None and q.shape[0] >= 3:
+            dq = np.diff(q, axis=0) / h
+            self._fold("qd", dq)
+            qdd = (dq[1:] - dq[:-1]) / h
+            self._fold("qdd", qdd)
+            if self.inverse_dynamics is not None:
+                qd_c = (q[2:] - q[:-2]) / (2.0 * h)
+                self._fold("tau", _torque(self.inverse_dynamics, q[1:-1], qd_c, qdd))
+        if p is None or p.shape[0] < 3:
+            return
+        dp = np.diff(p, axis=0) / h
+        self._fold("v", np.linalg.norm(dp, axis=1))
+        acc = (dp[1:] - dp[:-1]) / h
+        self._fold("a", np.linalg.norm(acc, axis=1))
+        vel = 0.5 * (dp[1:] + dp[:-1])  # the central speed at the row
+        speed = np.linalg.norm(vel, axis=1)
+        moving = speed > REST_SPEED
+        normal = np.zeros(speed.shape)
+        if np.any(moving):
+            u = vel[moving] / speed[moving, None]
+            a_m = acc[moving]
+            along = np.einsum("ij,ij->i", a_m, u)
+            normal[moving] = np.linalg.norm(a_m - along[:, None] * u, axis=1)
+        self._fold("a_n", normal)
+
+    @staticmethod
+    def _rows(x: ArrayLike | None, cols: int | None, label: str) -> np.ndarray | None:
+        if x is None:
+            return None
+        a = np.asarray(x, dtype=float)
+        if a.ndim != 2 or a.shape[0] == 0 or (cols is not None and a.shape[1] != cols):
+            raise LimitsError(f"{label} must be samples x {cols or 'joints'}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise LimitsError(f"{label} is not finite")
+        return a
+
+    def add(self, q: ArrayLike | None, tcp: ArrayLike | None = None) -> None:
+        """The next rows of the command: joint setpoints q (m, nq) [rad] and their TCP
+        positions (m, 3) [m] (forward kinematics), either None where not checked."""
+        q = self._rows(q, None, "q")
+        p = self._rows(tcp, 3, "tcp")
+        if q is None and p is None:
+            raise LimitsError("give the joint setpoints, their TCP positions or both")
+        if q is not None and p is not None and p.shape[0] != q.shape[0]:
+            raise LimitsError(f"tcp has {p.shape[0]} rows, q {q.shape[0]}")
+        if self.rows and ((q is None) != (self._carry_q is None)
+                          or (p is None) != (self._carry_p is None)):  # fmt: skip
+            raise LimitsError("give the same kinds of rows in every block")
+        if self.limits.needs_joints and q is None:
+            raise LimitsError("joint limits are set: give the joint setpoints to check them")
+        if not self.rows:  # at rest before the first sample: it is held there
+            self._carry_q = None if q is None else q[:1]
+            self._carry_p = None if p is None else p[:1]
+        q_ext = None if q is None else np.concatenate((cast(np.ndarray, self._carry_q), q))
+        p_ext = None if p is None else np.concatenate((cast(np.ndarray, self._carry_p), p))
+        self._centres(q_ext, p_ext)
+        self._carry_q = None if q_ext is None else q_ext[-2:]
+        self._carry_p = None if p_ext is None else p_ext[-2:]
+        self.rows += (q if q is not None else cast(np.ndarray, p)).shape[0]
+
+    def report(self) -> LimitReport:
+        """The peaks so far against the limits, the command held at rest after its last row."""
+        if self.rows < 2:
+            raise LimitsError(f"a command of {self.rows} samples has no rates to check")
+
+        def held(x):
+            return None if x is None else np.concatenate((x, x[-1:]))
+
+        saved = self._peak
+        self._peak = dict(saved)
+        try:
+            self._centres(held(self._carry_q), held(self._carry_p))  # the last row, held
+            peak = self._peak
+        finally:
+            self._peak = saved
+        joints = self._carry_q is not None
+        path = self._carry_p is not None
+
+        def row(name):
+            return peak[name][None, :] if name in peak else None
+
+        rep = command_report(
+            self.limits,
+            path_speed=peak["v"] if path else None,
+            path_acc=peak["a"] if path else None,
+            qd=row("qd") if joints else None,
+            qdd=row("qdd") if joints else None,
+            tau=row("tau") if joints else None,
+            rtol=self.rtol,
+        )
+        return replace(rep, peak_path_acc_normal=float(peak["a_n"])) if path else rep
+
+
+def sent_command_report(
+    limits: HardLimits,
+    q: ArrayLike | None,
+    h: float,
+    *,
+    tcp: ArrayLike | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
+    rtol: float = SAMPLED_RTOL,
+) -> LimitReport:
+    """Peaks of joint setpoints q (N, nq) sent every h [s] (``SentCommandCheck``, one block).
+
+    ``tcp`` (N, 3) [m] is their forward kinematics (TCP speed and acceleration vector);
+    without it the path limits are not checked. The check every variant, every t_acc
+    search with a path (``zts_fmu.blocks.t_acc``) and the run (cosim.experiment.wiring) use.
+    """
+    check = SentCommandCheck(limits, h, inverse_dynamics=inverse_dynamics, rtol=rtol)
+    check.add(q, tcp)
+    return check.report()
+
+
+@dataclass(frozen=True)
+class CommandMap:
+    """How an arc-length command becomes the setpoints sent: the path's pose, then the IK.
+
+    A command S_n sampled at the controller's step h reaches the robot as the joint
+    setpoints q_n = q(S_n) (the IK of the path's pose, ``joint_map``) and moves the TCP to
+    p(S_n) on the path (their forward kinematics, to the IK's tolerance). ``report`` checks
+    those, by ``sent_command_report``: what the t_acc search, the scheduled design and
+    ``zts shape`` check before anything runs, as the run checks its trace.
+
+    Attributes
+    ----------
+    path : zts_fmu.motion.paths.Path
+    joint_map : callable ``joint_map(S) -> (q, dq/dS, d2q/dS2)`` (``path_joint_map``) or
+        None: no joint setpoints (then joint limits cannot be checked)
+    inverse_dynamics : callable ``(q, qd, qdd) -> tau`` or None
+    """
+
+    path: Path
+    joint_map: JointMap | None = None
+    inverse_dynamics: InverseDynamics | None = None
+
+    def setpoints(self, s: ArrayLike) -> tuple[np.ndarray | None, np.ndarray]:
+        """(q (N, nq) or None, p (N, 3)) of the command S (N,)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        q = None if self.joint_map is None else self.joint_map(s)[0]
+        return q, self.path.positions(s)
+
+    def report(self, limits: HardLimits, s: ArrayLike, h: float) -> LimitReport:
+        """Peaks of the setpoints of the command S (N,) sent every h [s]."""
+        if limits.needs_joints and self.joint_map is None:
+            raise LimitsError("joint limits are set: give a joint_map to check them")
+        q, p = self.setpoints(s)
+        return sent_command_report(limits, q, h, tcp=p, inverse_dynamics=self.inverse_dynamics)
+
+
 def path_joint_map(
     path: Path, kinematics: Kinematics, q_start: ArrayLike, samples: int = 2001
 ) -> JointMap:
-    """q(S) along a path by IK on a grid of S, as a cubic spline with its two derivatives.
+    """q(S) along a path by IK on a grid of S, as cubic splines with their two derivatives.
+
+    One spline per piece of the path (``path.breaks``): the curvature jumps where a line
+    meets a blend, and so does d2q/dS2, which one spline across the joint would smear over
+    its neighbouring knots (and into the second differences of the sampled command).
 
     Parameters
     ----------
     path : zts_fmu.motion.paths.Path
     kinematics : zts_fmu.motion.kinematics.Kinematics
     q_start : (nq,) IK start near the path's first pose [rad]
-    samples : int >= 4, grid points over S in [0, 1]
+    samples : int >= 4, grid points over S in [0, 1] (shared by the pieces by length, at
+        least 4 a piece)
 
     Returns
     -------
@@ -458,15 +686,35 @@ def path_joint_map(
 
     if int(samples) != samples or samples < 4:
         raise LimitsError(f"samples = {samples!r}: it must be a whole number >= 4")
-    grid = np.linspace(0.0, 1.0, int(samples))
+    breaks = np.asarray(getattr(path, "breaks", np.array([0.0, 1.0])), dtype=float)
+    grids = [
+        np.linspace(a, b, max(4, int(math.ceil((b - a) * (int(samples) - 1))) + 1))
+        for a, b in zip(breaks[:-1], breaks[1:], strict=True)
+    ]
+    grid = np.concatenate([g if i == 0 else g[1:] for i, g in enumerate(grids)])
     q = kinematics.ik_path(path.positions(grid), path.rotations(grid), q_start)
-    spline = CubicSpline(grid, q, axis=0)
-    d1, d2 = spline.derivative(1), spline.derivative(2)
+    splines = []
+    at = 0
+    for i, g in enumerate(grids):
+        n = g.size if i == 0 else g.size - 1
+        lo = at - (0 if i == 0 else 1)
+        sp = CubicSpline(g, q[lo : at + n], axis=0)
+        splines.append((sp, sp.derivative(1), sp.derivative(2)))
+        at += n
+    inner = breaks[1:-1]
 
     def joint_map(s):
         s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-        return spline(s), d1(s), d2(s)
+        if len(splines) == 1:
+            sp, d1, d2 = splines[0]
+            return sp(s), d1(s), d2(s)
+        k = np.searchsorted(inner, s, side="right")
+        out = [np.empty(s.shape + (q.shape[1],)) for _ in range(3)]
+        for i, fns in enumerate(splines):
+            sel = k == i
+            if np.any(sel):
+                for o, f in zip(out, fns, strict=True):
+                    o[sel] = f(s[sel])
+        return out[0], out[1], out[2]
 
     return joint_map
-
-

@@ -156,6 +156,18 @@ class Path:
         # Angular velocity along s (world axes) is constant for a slerp: R0 w_body.
         self.angular_rate = r0.apply(self._rotvec)
 
+    @property
+    def breaks(self) -> np.ndarray:
+        """S at the ends of the path's pieces, 0 .. 1 (the curvature may jump there)."""
+        return np.append(self._starts / self.length, 1.0)
+
+    @property
+    def min_radius(self) -> float:
+        """The tightest radius of curvature along the path [m]: inf for straight pieces
+        only, 0 for a sharp corner (a polyline with blend radius 0 that turns)."""
+        radii = [p.r for p in self._pieces if isinstance(p, _Arc)]
+        return min(radii, default=math.inf)
+
     # -- evaluation ---------------------------------------------------------------------
     def _check_s(self, s: ArrayLike) -> np.ndarray:
         s = np.asarray(s, dtype=float)
@@ -337,6 +349,12 @@ class PolylinePath(Path):
         super().__init__(pieces, R_start, R_end)
         self.radius = r
         self.waypoints = np.array(pts)
+        self._sharp = r == 0.0 and any(t > 1e-12 for t in turn)
+
+    @property
+    def min_radius(self) -> float:
+        """As Path.min_radius; 0 where a corner is not blended (radius 0 and a turn)."""
+        return 0.0 if self._sharp else super().min_radius
 
 
 # ---- deviation -----------------------------------------------------------------------

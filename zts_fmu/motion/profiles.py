@@ -24,6 +24,7 @@ __all__ = [
     "JerkLimitedProfile",
     "ProfileError",
     "make_profile",
+    "curve_limits",
 ]
 
 
@@ -275,24 +276,116 @@ class JerkLimitedProfile(Profile):
         return d
 
 
+def _quintic_curve_factor(rho: float) -> float:
+    """max over u of sqrt(a_u^2 + rho^2 v_u^4) for the quintic s(u): its acceleration
+    vector is length / T^2 times this on a curve of radius length / rho."""
+    u = np.linspace(0.0, 1.0, 20001)
+    v_u = 30.0 * u * u * (1.0 - u) ** 2
+    a_u = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u)
+    return float(np.max(np.hypot(a_u, rho * v_u * v_u)))
+
+
+def curve_limits(
+    kind: str,
+    length: float,
+    vmax: float,
+    amax: float,
+    jmax: float | None,
+    radius: float,
+) -> tuple[float, float]:
+    """The speed and acceleration along the path a profile of ``kind`` is planned with so
+    that its TCP acceleration *vector* stays within amax on a path whose tightest radius of
+    curvature is ``radius`` [m] (inf: straight, the limits themselves).
+
+    Along a curve of radius r the TCP accelerates by a_t along the path and v^2 / r normal
+    to it, so |a|^2 = a_t^2 + (v^2 / r)^2 (the speed through the curve is at most
+    sqrt(amax r), as a robot controller plans it). The profile keeps one cruise speed v_c and
+    ramp acceleration a_c over the whole move, with a_c^2 + (v_c^2 / r)^2 = amax^2, v_c
+    chosen for the shortest move (``scipy.optimize.minimize_scalar``, bounded). One pair for
+    the whole path, not slower only in the curve: a positive shaper averages the speeds of
+    neighbouring times, and with one bound for all of them (|S'| L <= v_c, |S''| L <= a_c)
+    every shaped command keeps the vector too, while a profile that slows only in the curve
+    would be sped up into it by the shaping.
+
+    Returns
+    -------
+    (v_c, a_c) [m/s], [m/s^2]; (vmax, amax) for a straight path. The quintic is not
+    derated this way (``make_profile`` times it from its own vector peak).
+
+    Raises
+    ------
+    ProfileError
+        A radius of 0: a sharp corner needs the speed 0 there (blend it, or stop there).
+    """
+    L = _positive("length", length)
+    v = _positive("vmax", vmax)
+    a = _positive("amax", amax)
+    r = float(radius)
+    if not r > 0.0:
+        raise ProfileError(
+            f"the path turns a sharp corner (radius {r!r} m): its speed there would have to "
+            "be 0; blend the corner with a radius > 0 (path.radius) or end a move there"
+        )
+    if math.isinf(r):
+        return v, a
+    from scipy.optimize import minimize_scalar
+
+    v_top = min(v, math.sqrt(a * r))
+
+    def ramp(vc: float) -> float:
+        return math.sqrt(max(a * a - (vc * vc / r) ** 2, 0.0))
+
+    def duration(vc: float) -> float:
+        ac = ramp(vc)
+        if ac <= 0.0:
+            return math.inf
+        if kind == "jerk":
+            assert jmax is not None  # checked by make_profile
+            return JerkLimitedProfile(L, vc, ac, jmax).duration
+        return TrapezoidProfile.from_limits(L, vc, ac).duration
+
+    res = minimize_scalar(duration, bounds=(1e-3 * v_top, v_top), method="bounded",
+                          options={"xatol": 1e-9 * v_top})  # fmt: skip
+    vc = float(res.x)
+    if duration(v_top) <= duration(vc):
+        vc = v_top
+    return vc, ramp(vc)
+
+
 def make_profile(
-    kind: str, length: float, vmax: float, amax: float, jmax: float | None = None
+    kind: str,
+    length: float,
+    vmax: float,
+    amax: float,
+    jmax: float | None = None,
+    *,
+    radius: float = math.inf,
 ) -> Profile:
     """A profile by name over a path length [m]: "jerk", "trapezoid" or "quintic".
 
     The quintic takes the shortest duration that keeps its peak speed 15/8 L/T <= vmax and
-    its peak acceleration 10/sqrt(3) L/T^2 <= amax.
+    its peak acceleration 10/sqrt(3) L/T^2 <= amax. On a curved path (``radius``, the
+    tightest radius of curvature [m], ``Path.min_radius``) the acceleration limit is on the
+    TCP's acceleration vector, normal part v^2 / r included: the trapezoid and the
+    jerk-limited profile are planned with ``curve_limits``, the quintic is timed from the
+    peak of its vector.
     """
     if kind == "jerk":
         if jmax is None:
             raise ProfileError("a jerk-limited profile needs jmax")
-        return JerkLimitedProfile(length, vmax, amax, jmax)
+        v, a = curve_limits(kind, length, vmax, amax, jmax, radius)
+        return JerkLimitedProfile(length, v, a, jmax)
     if kind == "trapezoid":
-        return TrapezoidProfile.from_limits(length, vmax, amax)
+        v, a = curve_limits(kind, length, vmax, amax, jmax, radius)
+        return TrapezoidProfile.from_limits(length, v, a)
     if kind == "quintic":
         L = _positive("length", length)
         v = _positive("vmax", vmax)
         a = _positive("amax", amax)
-        T = max(15.0 * L / (8.0 * v), math.sqrt(10.0 * L / (math.sqrt(3.0) * a)))
+        r = float(radius)
+        if not r > 0.0:
+            curve_limits(kind, L, v, a, jmax, r)  # raises: a sharp corner
+        c = 10.0 / math.sqrt(3.0) if math.isinf(r) else _quintic_curve_factor(L / r)
+        T = max(15.0 * L / (8.0 * v), math.sqrt(c * L / a))
         return QuinticProfile(T, length=L)
     raise ProfileError(f"profile kind {kind!r} is not one of 'jerk', 'trapezoid', 'quintic'")

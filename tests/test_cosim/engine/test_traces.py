@@ -116,7 +116,7 @@ def _same_run(mem, disk):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ztd", "joint"])  # arc-length rates; the TCP's differences
+@pytest.mark.parametrize("name", ["ztd", "joint"])  # a shaped s; a shaped joint command
 def test_a_variant_streamed_in_odd_blocks_is_the_variant_in_memory(tmp_path, monkeypatch, name):
     from cosim.experiment.wiring import command_limits, run_variant
 
@@ -129,17 +129,7 @@ def test_a_variant_streamed_in_odd_blocks_is_the_variant_in_memory(tmp_path, mon
     _same_run(mem, disk)
     # the block-wise limits are the whole-array report of zts_fmu.motion.limits
     q = mem.q_cmd
-    tr = mem.trace
-    whole = command_limits(
-        setup,
-        q,
-        tr.column("v_ff"),
-        tr.column("a_ff"),
-        s_dot=None if mem.sd is None else mem.sd,
-        s_ddot=None if mem.sd is None else tr.column("sdd")[:, 0],
-        length=setup.path.length,
-        tcp=mem.p_cmd,
-    )
+    whole = command_limits(setup, q, mem.p_cmd)
     assert disk.limits == whole.to_dict()
     disk.trace.remove()
     assert os.listdir(tmp_path) == []

@@ -400,6 +400,7 @@ def test_auto_refusals_name_what_is_missing():
 
 
 def test_auto_with_joint_limits_uses_the_joint_map():
+    from zts_fmu.motion.limits import CommandMap
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
     from zts_fmu.motion.kinematics import Kinematics
     from zts_fmu.motion.paths import LinePath
@@ -415,7 +416,7 @@ def test_auto_with_joint_limits_uses_the_joint_map():
     lim = HardLimits(path_speed=10.0, path_acc=100.0, joint_speed=qd_peak * 1.1)
     blk = ZeroDelayShaper(SI, H, "auto", path=line, kinematics=kin, q_warm=q_start, limits=lim)
     blk.load(prof)
-    want = largest_t_acc(prof, SI, H, lim, joint_map=jmap)
+    want = largest_t_acc(prof, SI, H, lim, sent=CommandMap(line, jmap))
     assert blk.t_acc == want.t_acc
     assert want.report.worst_limit is not None and want.report.worst_limit.startswith("joint")
     path_only = largest_t_acc(prof, SI, H, HardLimits(path_speed=10.0, path_acc=100.0))
