@@ -28,18 +28,29 @@ time-optimal move ends decelerating at a, so it is within tol from T - sqrt(2 to
 rigid_bound_s is the time-optimal move of a rigid robot along the same path under the same
 path speed and acceleration limits (bang-bang acceleration, a trapezoid or triangle in
 speed): the physical floor every settle time is compared with.
+
+rigid_floor is that floor under every hard limit on any path: the rigid robot's
+time-optimal move along the path (zts_fmu.motion.time_optimal: the TCP's speed and
+acceleration vector, its normal part on arcs and blends included, and joint speed,
+acceleration and rigid-body torque), its end and its time into each band. On a line where
+the joint limits do not bind it is rigid_bound and rigid_band.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ZtsError
+
+if TYPE_CHECKING:
+    from zts_fmu.motion.limits import HardLimits, InverseDynamics, JointMap
+    from zts_fmu.motion.paths import Path
 
 __all__ = [
     "MetricsError",
@@ -54,6 +65,7 @@ __all__ = [
     "polyline_deviation",
     "rigid_bound",
     "rigid_band",
+    "rigid_floor",
     "move_metrics",
     "FINE_TOL_M",
 ]
@@ -188,6 +200,29 @@ def rigid_band(length_m: float, v_max: float, a_max: float, tol_m: float) -> flo
     if tol_m >= brake:
         raise MetricsError(f"tol_m = {tol_m!r} m is not below the braking distance {brake:g} m")
     return T - math.sqrt(2.0 * tol_m / a_max)
+
+
+def rigid_floor(
+    path: Path,
+    limits: HardLimits,
+    *,
+    joint_map: JointMap | None = None,
+    inverse_dynamics: InverseDynamics | None = None,
+    tols_m: Sequence[float] = (SETTLE_TOL_M, FINE_TOL_M),
+) -> dict[str, Any]:
+    """The rigid robot at the hard limits along ``path``: its move end and its time into
+    each band (zts_fmu.motion.time_optimal.time_optimal_move, a floor to about 1e-5 s).
+
+    Returns
+    -------
+    dict with "move_end_s" [s] and "band_s": {tol_m: time into the band [s]}
+    """
+    from zts_fmu.motion.time_optimal import time_optimal_move
+
+    move = time_optimal_move(path, limits, joint_map=joint_map,
+                             inverse_dynamics=inverse_dynamics)  # fmt: skip
+    return {"move_end_s": move.duration,
+            "band_s": {float(tol): move.time_into_band(tol) for tol in tols_m}}  # fmt: skip
 
 
 def _past_and_rebound(

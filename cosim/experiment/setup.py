@@ -190,7 +190,6 @@ def build_setup(sc: Scenario) -> Setup:
 
 def setup_from(settings: Settings) -> Setup:
     """The Setup of a scenario's resolved settings (``build_setup`` without the resolution)."""
-    from cosim.experiment.metrics import rigid_bound
     from cosim.experiment.plants import make_plant
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model, rigid_inverse_dynamics
     from zts_fmu.motion.kinematics import Kinematics
@@ -222,12 +221,28 @@ def setup_from(settings: Settings) -> Setup:
         jerk_profile=jerk,
         shaper=mode_design.robust if mode_design is not None
         else shaper_from_spec(settings.shaper),
-        rigid_bound_s=rigid_bound(L, v, a),
+        rigid_bound_s=_rigid_bound(path, v, a),
         plant=make_plant(settings.plant, h, q_start, model),
         inverse_dynamics=rigid_inverse_dynamics(model),
         mode_design=mode_design,
         cache=RunCache(),
     )
+
+
+def _rigid_bound(path: Path, v: float, a: float) -> float:
+    """The rigid robot's time-optimal move along the path at the path limits only [s]:
+    closed form on a line, the TCP's acceleration vector on a curve (the run's summary
+    adds the joint limits, cosim.experiment.metrics.rigid_floor)."""
+    import math
+
+    from cosim.experiment.metrics import rigid_bound
+
+    if math.isinf(path.min_radius):
+        return rigid_bound(path.length, v, a)
+    from zts_fmu.motion.limits import HardLimits
+    from zts_fmu.motion.time_optimal import time_optimal_move
+
+    return time_optimal_move(path, HardLimits(path_speed=v, path_acc=a)).duration
 
 
 MAP_GRID = 2  # points per axis of the map identified in the run (the path's bounding box)

@@ -62,18 +62,20 @@ def summary_of(
     run_dir: str | None,
 ) -> dict[str, Any]:
     """The run summary: "variants" (name -> metrics), "rigid_bound_s", details."""
-    from cosim.experiment.metrics import FINE_TOL_M, SETTLE_TOL_M, rigid_band
+    from cosim.experiment.metrics import FINE_TOL_M, SETTLE_TOL_M, rigid_floor
+    from cosim.experiment.variants import joint_map_of
 
-    lim, L = setup.limits, setup.path.length
-    v_max, a_max = lim.path_speed, lim.path_acc
-    assert v_max is not None and a_max is not None  # a scenario's hard limits set both
+    # the floor of each settle: the rigid robot's time-optimal move at every hard limit
+    # (path speed, the TCP's acceleration vector on arcs too, joint speed, acceleration and
+    # torque) along the path, into the band
+    floor = rigid_floor(setup.path, setup.limits, joint_map=joint_map_of(setup, setup.path),
+                        inverse_dynamics=setup.inverse_dynamics)  # fmt: skip
     variants = {n: runs[n].metrics for n in names}
     return {
         "variants": variants,
-        "rigid_bound_s": setup.rigid_bound_s,
-        # the floor of each settle: the rigid robot at the hard path limits into the band
-        "rigid_band_s": rigid_band(L, v_max, a_max, SETTLE_TOL_M),
-        "rigid_band_01mm_s": rigid_band(L, v_max, a_max, FINE_TOL_M),
+        "rigid_bound_s": floor["move_end_s"],
+        "rigid_band_s": floor["band_s"][SETTLE_TOL_M],
+        "rigid_band_01mm_s": floor["band_s"][FINE_TOL_M],
         "fastest": {
             key: fastest_within_limits(variants, key)
             for key in ("settle_s", "settle_true_s", "settle_01mm_true_s")

@@ -400,9 +400,9 @@ def test_auto_refusals_name_what_is_missing():
 
 
 def test_auto_with_joint_limits_uses_the_joint_map():
-    from zts_fmu.motion.limits import CommandMap
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model
     from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.limits import CommandMap
     from zts_fmu.motion.paths import LinePath
 
     kin = Kinematics(build_model())
