@@ -641,11 +641,16 @@ class CommandMap:
     joint_map : callable ``joint_map(S) -> (q, dq/dS, d2q/dS2)`` (``path_joint_map``) or
         None: no joint setpoints (then joint limits cannot be checked)
     inverse_dynamics : callable ``(q, qd, qdd) -> tau`` or None
+    rtol : float >= 0, the margin of the check (default LIMIT_RTOL): the planned setpoints
+        are exact (the path's points; the joint map to the IK's tolerance), so a search on
+        them holds each limit itself, not the margin SAMPLED_RTOL a run's measured trace
+        needs for the IK's position tolerance in its second differences
     """
 
     path: Path
     joint_map: JointMap | None = None
     inverse_dynamics: InverseDynamics | None = None
+    rtol: float = LIMIT_RTOL
 
     def setpoints(self, s: ArrayLike) -> tuple[np.ndarray | None, np.ndarray]:
         """(q (N, nq) or None, p (N, 3)) of the command S (N,)."""
@@ -658,7 +663,8 @@ class CommandMap:
         if limits.needs_joints and self.joint_map is None:
             raise LimitsError("joint limits are set: give a joint_map to check them")
         q, p = self.setpoints(s)
-        return sent_command_report(limits, q, h, tcp=p, inverse_dynamics=self.inverse_dynamics)
+        return sent_command_report(limits, q, h, tcp=p, inverse_dynamics=self.inverse_dynamics,
+                                   rtol=self.rtol)  # fmt: skip
 
 
 def path_joint_map(

@@ -266,3 +266,99 @@ def test_sampled_peaks_get_the_differencing_margin():
     assert 5e-4 < SAMPLED_RTOL
     tight = joint_command_report(lim, q, h, rtol=LIMIT_RTOL)
     assert not tight.limits_ok and tight.worst == "qdd1 +0.05 %"
+
+
+# ---------------------------------------------------------------- what is sent
+def _circle(h, n, r, v):
+    th = v * np.arange(n) * h / r
+    return np.column_stack([r * np.cos(th), r * np.sin(th), np.zeros(n)])
+
+
+def test_sent_check_of_a_circle_at_constant_speed_is_v2_over_r():
+    # chords of a circle at speed v: |p_{n+1} - 2 p_n + p_{n-1}| / h^2 = 2 r (1 - cos th) / h^2
+    # with th = v h / r, all of it normal to the motion; the speed |dp| / h = 2 r sin(th/2) / h
+    from zts_fmu.motion.limits import sent_command_report
+
+    h, r, v = 1e-3, 0.725, 1.0
+    p = _circle(h, 4001, r, v)
+    rep = sent_command_report(HardLimits(path_speed=2.0, path_acc=1e4), None, h, tcp=p)
+    th = v * h / r
+    assert rep.peak_path_speed == pytest.approx(2 * r * math.sin(th / 2) / h, rel=1e-12)
+    a_n = 2 * r * (1 - math.cos(th)) / h**2
+    assert rep.peak_path_acc_normal == pytest.approx(a_n, rel=1e-9)
+    # at the ends the command starts and stops from rest: a speed step of v in one step
+    assert rep.peak_path_acc == pytest.approx(math.hypot(v / h, 0.0), rel=2e-3)
+    # inside, the vector is the normal part only
+    inner = sent_command_report(HardLimits(path_acc=1e4), None, h, tcp=p)
+    assert inner.peak_path_acc >= a_n
+
+
+def test_sent_check_holds_an_exactly_sampled_trapezoid_and_names_the_overrun():
+    # differences of exact samples are means of the profile's rates: never above its peaks
+    from zts_fmu.motion.limits import sent_command_report
+
+    p = TrapezoidProfile.from_limits(1.0, 1.0, 2.0)
+    h = 1e-3
+    s, _, _ = p.evaluate(np.arange(1601) * h)
+    tcp = np.column_stack([np.full(s.size, 1.8), s - 0.5, np.full(s.size, 0.8)])
+    rep = sent_command_report(HardLimits(1.0, 2.0), None, h, tcp=tcp)
+    assert rep.limits_ok and rep.peak_path_acc <= 2.0 * (1 + 1e-9)
+    assert rep.peak_path_speed <= 1.0 * (1 + 1e-12) and rep.peak_path_acc_normal < 1e-6
+    fast = sent_command_report(HardLimits(1.0, 1.9), None, h, tcp=tcp)
+    assert not fast.limits_ok and fast.worst == "a +5.3 %"
+
+
+def test_sent_check_in_blocks_is_the_whole_check_bit_for_bit():
+    from zts_fmu.motion.limits import SentCommandCheck, sent_command_report
+
+    rng = np.random.default_rng(3)
+    h = 1e-3
+    q = np.cumsum(np.cumsum(rng.normal(0, 1e-6, (1000, 2)), axis=0), axis=0)
+    p = np.column_stack([q, q[:, :1] ** 2])
+    lim = HardLimits(path_speed=1.0, path_acc=1.0, joint_speed=[1, 1], joint_acc=[1, 1])
+
+    def idyn(q, qd, qdd):
+        return qdd + 0.1 * qd**2 + np.sin(q)
+
+    whole = sent_command_report(lim, q, h, tcp=p, inverse_dynamics=idyn)
+    for size in (1, 2, 7, 333, 999):
+        check = SentCommandCheck(lim, h, inverse_dynamics=idyn)
+        for i in range(0, q.shape[0], size):
+            check.add(q[i : i + size], p[i : i + size])
+        assert check.report().to_dict() == whole.to_dict(), size
+
+
+def test_sent_check_rejects_what_it_cannot_check_naming_it():
+    from zts_fmu.motion.limits import SentCommandCheck, sent_command_report
+
+    lim = HardLimits(path_speed=1.0, joint_speed=[1.0])
+    with pytest.raises(LimitsError, match="joint limits are set"):
+        sent_command_report(lim, None, 1e-3, tcp=np.zeros((5, 3)))
+    with pytest.raises(LimitsError, match="tcp must be samples x 3"):
+        sent_command_report(lim, np.zeros((5, 1)), 1e-3, tcp=np.zeros((5, 2)))
+    with pytest.raises(LimitsError, match="q is not finite"):
+        sent_command_report(lim, np.full((5, 1), np.nan), 1e-3)
+    check = SentCommandCheck(lim, 1e-3)
+    check.add(np.zeros((1, 1)))
+    with pytest.raises(LimitsError, match="a command of 1 samples has no rates"):
+        check.report()
+    with pytest.raises(LimitsError, match="same kinds of rows"):
+        check.add(np.zeros((1, 1)), np.zeros((1, 3)))
+
+
+def test_a_command_map_checks_the_path_points_and_the_joint_map_at_the_step():
+    from zts_fmu.motion.limits import CommandMap
+    from zts_fmu.motion.paths import ArcPath
+
+    arc = ArcPath([1.8, -0.5, 0.8], [2.0, 0.0, 0.8], [1.8, 0.5, 0.8])
+    p = TrapezoidProfile.from_limits(arc.length, 1.0, 2.0)  # 2 m/s^2 along the arc
+    h = 1e-3
+    s, sd, sdd = p.evaluate(np.arange(int(p.duration / h) + 2) * h)
+    lim = HardLimits(path_speed=1.0, path_acc=2.0)
+    along = path_command_report(lim, s, sd, sdd, arc.length)  # the C core's path-only view
+    sent = CommandMap(arc).report(lim, s, h)
+    assert along.limits_ok
+    # at the end of the ramp the TCP accelerates by 2 along and 1 / r normal: the vector
+    assert sent.peak_path_acc_normal == pytest.approx(1.0 / arc.radius, rel=2e-3)
+    assert sent.peak_path_acc == pytest.approx(math.hypot(2.0, 1.0 / arc.radius), rel=2e-3)
+    assert not sent.limits_ok and sent.worst_limit == "path_acc"

@@ -141,3 +141,39 @@ def test_bad_input(make, match):
     with pytest.raises(ProfileError, match=match) as info:
         make()
     assert isinstance(info.value, ZtsError) and isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("kind", ["trapezoid", "jerk", "quintic"])
+def test_on_a_curve_the_planned_acceleration_vector_stays_within_the_limit(kind):
+    # a_t^2 + (v^2 / r)^2 <= a^2 at every instant (the speed through the curve at most
+    # sqrt(a r)), and the peak is reached: no slower than it must be
+    import math
+
+    import numpy as np
+
+    from zts_fmu.motion.profiles import curve_limits, make_profile
+
+    L, r, vmax, amax = 1.103, 0.725, 1.0, 2.0
+    prof = make_profile(kind, L, vmax, amax, 10.0, radius=r)
+    t = np.linspace(0.0, prof.duration, 40001)
+    _, sd, sdd = prof.evaluate(t)
+    v, a_t = L * sd, L * sdd
+    vec = np.hypot(a_t, v * v / r)
+    assert vec.max() <= amax * (1 + 1e-6)
+    if kind == "trapezoid":  # the ramp ends at v_c with a_c: the vector at its limit (the
+        # jerk-limited ramp is past its peak by then, the quintic is timed by its speed here)
+        assert vec.max() >= amax * (1 - 2e-3)
+    assert v.max() <= min(vmax, math.sqrt(amax * r)) * (1 + 1e-9)
+    straight = make_profile(kind, L, vmax, amax, 10.0)
+    assert prof.duration > straight.duration
+    if kind != "quintic":
+        vc, ac = curve_limits(kind, L, vmax, amax, 10.0, r)
+        assert ac**2 + (vc * vc / r) ** 2 == pytest.approx(amax**2, rel=1e-12)
+    assert curve_limits(kind, L, vmax, amax, 10.0, math.inf) == (vmax, amax)
+
+
+def test_a_sharp_corner_is_refused_by_the_planner():
+    from zts_fmu.motion.profiles import ProfileError, make_profile
+
+    with pytest.raises(ProfileError, match=r"sharp corner \(radius 0.0 m\)"):
+        make_profile("trapezoid", 1.0, 1.0, 2.0, radius=0.0)
