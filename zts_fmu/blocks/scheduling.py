@@ -17,7 +17,7 @@ the move can meet).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -62,16 +62,38 @@ MAX_SCHEDULE = 64
 """Most schedule knots (as ZTD_MAX_SCHEDULE in the C core)."""
 
 
+def _knot_slopes(s: list[float], r: list[float]) -> tuple[float, ...]:
+    """dr/dsigma at the knots of the C1 schedule (docs/ztd-scheduled.md; ztd_core.c makes
+    the same at ztd_init, operation for operation): Fritsch and Carlson's monotone slopes,
+    the weighted harmonic mean of the neighbouring pieces' slopes where they agree in sign
+    (0 where they do not), the first and last piece's own slope at the ends."""
+    d = [(r[j + 1] - r[j]) / (s[j + 1] - s[j]) for j in range(len(s) - 1)]
+    m = [d[0]]
+    for j in range(1, len(s) - 1):
+        h0, h1 = s[j] - s[j - 1], s[j + 1] - s[j]
+        if d[j - 1] * d[j] <= 0.0:
+            m.append(0.0)
+        else:
+            w1, w2 = 2.0 * h1 + h0, h1 + 2.0 * h0
+            m.append((w1 + w2) / (w1 / d[j - 1] + w2 / d[j]))
+    m.append(d[-1])
+    return tuple(m)
+
+
 @dataclass(frozen=True)
 class TimeSchedule:
     """Time scale r(sigma) of the base shaper's impulse times over the path, sigma in [0, 1].
 
     sigma : knots, strictly increasing from 0 to 1
-    ratio : r at the knots (> 0); linear between knots
+    ratio : r at the knots (> 0); between knots the monotone cubic Hermite interpolant
+        (C1: its slope has no step, so the command's speed has none either; on each piece
+        it stays between the knots' values, so max r is the largest knot ratio); with two
+        knots the straight line between them
     """
 
     sigma: tuple[float, ...]
     ratio: tuple[float, ...]
+    slopes: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         s = [float(v) for v in self.sigma]
@@ -89,6 +111,7 @@ class TimeSchedule:
             raise ZtdError(f"schedule ratio {min(r)!r} must be > 0")
         object.__setattr__(self, "sigma", tuple(s))
         object.__setattr__(self, "ratio", tuple(r))
+        object.__setattr__(self, "slopes", _knot_slopes(s, r))
 
     @property
     def max_ratio(self) -> float:
@@ -96,27 +119,39 @@ class TimeSchedule:
 
     def at(self, sig: float) -> tuple[float, float]:
         """(r, dr/dsigma) at sigma, clamped to the ends (slope 0 outside (0, 1))."""
-        s, r = self.sigma, self.ratio
+        r, g, _ = self.at2(sig)
+        return r, g
+
+    def at2(self, sig: float) -> tuple[float, float, float]:
+        """(r, dr/dsigma, d2r/dsigma2) at sigma (0 slopes outside (0, 1)); the cubic of
+        docs/ztd-scheduled.md in ztd_core.c's operation order."""
+        s, r, m = self.sigma, self.ratio, self.slopes
         if sig <= s[0]:
-            return r[0], 0.0
+            return r[0], 0.0, 0.0
         if sig >= s[-1]:
-            return r[-1], 0.0
+            return r[-1], 0.0, 0.0
         j = 0
         while s[j + 1] <= sig:  # knots are few: a linear scan is cheap and exact
             j += 1
-        g = (r[j + 1] - r[j]) / (s[j + 1] - s[j])
-        return r[j] + g * (sig - s[j]), g
+        hj = s[j + 1] - s[j]
+        d = (r[j + 1] - r[j]) / hj
+        m0, m1 = m[j], m[j + 1]
+        c2 = (3.0 * d - 2.0 * m0 - m1) / hj
+        c3 = (m0 + m1 - 2.0 * d) / (hj * hj)
+        x = sig - s[j]
+        return (r[j] + x * (m0 + x * (c2 + x * c3)), m0 + x * (2.0 * c2 + 3.0 * c3 * x),
+                2.0 * c2 + 6.0 * c3 * x)  # fmt: skip
 
 
 def ratio_step(schedule: TimeSchedule, r_prev: float, rho: float, h: float, sigma: float,
                ds: float, dds: float) -> tuple[float, float, float]:  # fmt: skip
     """(r_n, r'_n, r''_n) for n > 0 (docs/ztd-scheduled.md): the schedule at the commanded
     point sigma = S_{n-1} (with dS_{n-1}, ddS_{n-1}), rising at most rho per step."""
-    r_star, g = schedule.at(sigma)
+    r_star, g, g2 = schedule.at2(sigma)
     cap = r_prev + rho
     if r_star > cap:
         return cap, rho / h, 0.0
-    return r_star, g * ds, g * dds
+    return r_star, g * ds, g * dds + g2 * ds * ds
 
 
 @dataclass(frozen=True)
@@ -534,9 +569,8 @@ def schedule_from_modes(
     degree : the damped frequency f_d = f sqrt(1 - zeta^2) and zeta are first replaced by
         their least-squares polynomials of this degree in sigma (numpy Polynomial.fit;
         None: taken as given). A map read along a line is piecewise linear (its grid
-        cells) and noisy; each change of slope dr/dsigma at a knot puts a step of
-        `sum A_i s_acc' t_i (g_+ - g_-) dS` into the command's speed (docs/ztd-scheduled.md),
-        which a smooth fit keeps small.
+        cells) and noisy; the schedule's cubic between knots (TimeSchedule) is C1 whatever
+        the knots, and a smooth fit keeps its curvature, and so the command's jerk, small.
     rising : r is replaced by its largest non-decreasing minorant toward the end,
         r~_j = min_{l >= j} r_l (so r~ = 1 at the reference end and never above r): the
         delay never shrinks along the move. A shrinking delay reads the profile faster

@@ -374,23 +374,51 @@ static void hermite_weights(double u, double h, double *w)
     w[11] = (6.0 * u - 2.0) / (h * h);
 }
 
-/* r(sigma) and its slope dr/dsigma: linear between knots, constant outside (0, 1). The
- * search starts at the piece found last (*hint): S moves little from step to step, and
- * the piece with s_j <= sigma < s_j+1 is unique, so the answer is that of a scan from 0. */
-static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, double *g)
+/* The knot slopes of the C1 schedule (zts_fmu.blocks.scheduling._knot_slopes, the same
+ * operations): Fritsch and Carlson's monotone slopes inside, the end pieces' own at the ends. */
+static void schedule_slopes(const ztd_params *p, double *m)
+{
+    const double *sk = p->schedule_s, *rk = p->schedule_r;
+    const int K = p->n_schedule;
+    int j;
+    m[0] = (rk[1] - rk[0]) / (sk[1] - sk[0]);
+    for (j = 1; j + 1 < K; j++) {
+        const double h0 = sk[j] - sk[j - 1], h1 = sk[j + 1] - sk[j];
+        const double d0 = (rk[j] - rk[j - 1]) / (sk[j] - sk[j - 1]);
+        const double d1 = (rk[j + 1] - rk[j]) / (sk[j + 1] - sk[j]);
+        if (d0 * d1 <= 0.0) {
+            m[j] = 0.0;
+        } else {
+            const double w1 = 2.0 * h1 + h0, w2 = h1 + 2.0 * h0;
+            m[j] = (w1 + w2) / (w1 / d0 + w2 / d1);
+        }
+    }
+    m[K - 1] = (rk[K - 1] - rk[K - 2]) / (sk[K - 1] - sk[K - 2]);
+}
+
+/* r(sigma), dr/dsigma and d2r/dsigma2: the monotone cubic Hermite interpolant of the knots
+ * (slopes c->sched_g[j] at the knots, made once at ztd_init), constant outside (0, 1); in
+ * the operation order of zts_fmu.blocks.scheduling.TimeSchedule.at2. The search starts at
+ * the piece found last (*hint): S moves little from step to step, and the piece with
+ * s_j <= sigma < s_j+1 is unique, so the answer is that of a scan from 0. */
+static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, double *g,
+                        double *g2)
 {
     const ztd_params *p = &c->p;
     const double *sk = p->schedule_s, *rk = p->schedule_r;
     const int K = p->n_schedule;
     int j = *hint;
+    double hj, d, m0, m1, c2, c3, x;
     if (sig <= sk[0]) {
         *r = rk[0];
         *g = 0.0;
+        *g2 = 0.0;
         return;
     }
     if (sig >= sk[K - 1]) {
         *r = rk[K - 1];
         *g = 0.0;
+        *g2 = 0.0;
         return;
     }
     if (j < 0 || j > K - 2) {
@@ -403,8 +431,16 @@ static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, dou
         j++;
     }
     *hint = j;
-    *g = c->sched_g[j]; /* (r_j+1 - r_j) / (s_j+1 - s_j), computed once at ztd_init */
-    *r = rk[j] + *g * (sig - sk[j]);
+    hj = sk[j + 1] - sk[j];
+    d = (rk[j + 1] - rk[j]) / hj;
+    m0 = c->sched_g[j];
+    m1 = c->sched_g[j + 1];
+    c2 = (3.0 * d - 2.0 * m0 - m1) / hj;
+    c3 = (m0 + m1 - 2.0 * d) / (hj * hj);
+    x = sig - sk[j];
+    *r = rk[j] + x * (m0 + x * (c2 + x * c3));
+    *g = m0 + x * (2.0 * c2 + 3.0 * c3 * x);
+    *g2 = 2.0 * c2 + 6.0 * c3 * x;
 }
 
 /* docs/ztd-scheduled.md: the schedule read at the previous output S_{n-1} (c->out), the
@@ -545,17 +581,17 @@ static void scheduled_outputs(ztd_core *c)
     const ztd_params *p = &c->p;
     const double T = p->move_duration, k = c->k, kk = k * k, h = p->step_size;
     const double tn = p->t[p->n_impulses - 1];
-    double r, g, rd, rdd, s = 0.0, sd = 0.0, sdd = 0.0;
+    double r, g, g2, rd, rdd, s = 0.0, sd = 0.0, sdd = 0.0;
     int i;
     if (c->n == 0) {
         c->sched_j = 0;
-        schedule_at(c, 0.0, &c->sched_j, &r, &g); /* sigma_0 = s_acc(0) = 0 (built-in) */
+        schedule_at(c, 0.0, &c->sched_j, &r, &g, &g2); /* sigma_0 = s_acc(0) = 0 (built-in) */
         rd = 0.0;
         rdd = 0.0;
     } else {
         double r_star;
         const double cap = c->r + c->rho;
-        schedule_at(c, c->out.s, &c->sched_j, &r_star, &g);
+        schedule_at(c, c->out.s, &c->sched_j, &r_star, &g, &g2);
         if (r_star > cap) {
             r = cap;
             rd = c->rho / h;
@@ -563,7 +599,7 @@ static void scheduled_outputs(ztd_core *c)
         } else {
             r = r_star;
             rd = g * c->out.s_dot;
-            rdd = g * c->out.s_ddot;
+            rdd = g * c->out.s_ddot + g2 * c->out.s_dot * c->out.s_dot;
         }
     }
     for (i = 0; i < p->n_impulses; i++) {
@@ -681,10 +717,7 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
         c->r = p->schedule_r[0];
         c->rho = p->step_size / (2.0 * tn);
         c->kT_h = c->k * p->move_duration / p->step_size;
-        for (i = 0; i + 1 < p->n_schedule; i++) {
-            c->sched_g[i] = (p->schedule_r[i + 1] - p->schedule_r[i]) /
-                            (p->schedule_s[i + 1] - p->schedule_s[i]);
-        }
+        schedule_slopes(p, c->sched_g);
         c->n_done = -1; /* found while stepping: the end depends on the delay reached */
     }
     ztd_reset(c, 0.0);

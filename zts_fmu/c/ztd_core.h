@@ -183,7 +183,7 @@ typedef struct {
     double rho;   /* largest rise of r per step, h / (2 t_N) */
     int sched_j;  /* the schedule's piece found last (a search hint) */
     double kT_h;  /* k T / h, the done test's bound */
-    double sched_g[ZTD_MAX_SCHEDULE]; /* slope of r on each piece */
+    double sched_g[ZTD_MAX_SCHEDULE]; /* dr/dsigma at each knot (the C1 schedule) */
     /* the t_acc in effect (p.t_acc, or the one the auto search found) and what it costs */
     double t_acc;           /* [s] */
     double delay;           /* max(0, t_N - t_acc) [s]: the end after the unshaped one

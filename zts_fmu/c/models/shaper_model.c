@@ -243,7 +243,7 @@ static const char *derived_mismatch(const ztd_core *c, const ztd_core *r)
     }
     if (c->p.n_schedule != 0) { /* set by ztd_init only for a schedule */
         ZTD_SAME(kT_h)
-        for (i = 0; i + 1 < c->p.n_schedule; i++) {
+        for (i = 0; i < c->p.n_schedule; i++) {
             ZTD_SAME(sched_g[i])
         }
     } else {
