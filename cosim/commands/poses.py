@@ -6,7 +6,8 @@ For each pose of the set (cosim/scenarios/poses.toml: seven lines over the works
 long move whose mode changes by more than 25 %) and each variant, the command S(t) along
 the tool-down line is made, its hard limits checked (path speed and acceleration from the
 scenario's programmed profile, joint speed and acceleration from the robot file, rigid
-inverse-dynamics torque), the flexible robot (python plant, 1 kHz) follows it, and the true
+inverse-dynamics torque; all on the joint setpoints sent, the TCP by forward kinematics,
+cosim.experiment.wiring), the flexible robot (python plant, 1 kHz) follows it, and the true
 TCP's settle time into 1 mm and 0.1 mm of the end point is measured from the move's start.
 
 Every pose runs through the machinery of ``zts run`` (cosim.experiment.setup,
@@ -173,7 +174,8 @@ def pose_results(setup: Setup, runs: Mapping[str, VariantRun]) -> dict[str, dict
                      "settle_measured_s": mt["settle_s"], "t_acc": mt.get("t_acc_s"),
                      "residual_after_command_mm": 1e3 * resid,
                      "limits_ok": bool(mt["limits_ok"]), "limit_ratio": mt["limit_ratio"],
-                     "limits": mt["limits"], "command_end_s": mt["move_end_s"],
+                     "limits": mt["limits"], "peak_path_acc": mt.get("peak_path_acc"),
+                     "failed": mt.get("failed"), "command_end_s": mt["move_end_s"],
                      "shaper": r.shaper}  # fmt: skip
     return out
 
@@ -239,8 +241,8 @@ def run_pose(
     if progress:
         for n in names:
             v = per[n]
-            if "error" in v:
-                progress(f"  {n:<20} failed: {v['error']}")
+            if "error" in v or v.get("failed"):
+                progress(f"  {n:<20} failed: {v.get('error') or v['failed']}")
                 continue
             ok = "ok" if v["limits_ok"] else "over"
             progress(f"  {n:<20} settles to 1 mm {_secs(v['settle_s'])}, 0.1 mm "
@@ -283,7 +285,8 @@ def summarise(
             "per_pose": dict(zip(names, st, strict=True)),
             "per_pose01": dict(zip(names, st01, strict=True)),
         }
-        failed = [n for n in names if "error" in per_pose[n]["variants"][v]]
+        failed = [n for n in names if "error" in per_pose[n]["variants"][v]
+                  or per_pose[n]["variants"][v].get("failed")]  # fmt: skip
         if failed:
             variants[v]["failed_poses"] = failed  # never settled there: it failed to run
     return variants
@@ -363,7 +366,7 @@ def run(args: argparse.Namespace) -> int:
             def fmt(x):
                 return "  never" if x is None else f"{x:7.3f}"
 
-            ok = "ok" if d["limits_ok"] else "over"
+            ok = "failed" if d.get("failed_poses") else ("ok" if d["limits_ok"] else "over")
             print(f"{v:20s} {fmt(d['settle_median_s']):>11s} {fmt(d['settle_p95_s'])} "
                   f"{fmt(d['settle01_p95_s']):>10s} {ok}")  # fmt: skip
     return 0
