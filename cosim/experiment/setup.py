@@ -193,7 +193,7 @@ def setup_from(settings: Settings) -> Setup:
     from cosim.experiment.plants import make_plant
     from modelica_like_models.robot import Q0, R_TOOL_DOWN, build_model, rigid_inverse_dynamics
     from zts_fmu.motion.kinematics import Kinematics
-    from zts_fmu.motion.profiles import make_profile
+    from zts_fmu.motion.profiles import JerkLimitedProfile, curve_limits, make_profile
 
     h = settings.run.step
     model = build_model()
@@ -207,7 +207,7 @@ def setup_from(settings: Settings) -> Setup:
     # on a curve the planner keeps the TCP's acceleration vector within a: both profiles
     # cruise and ramp slower there (zts_fmu.motion.profiles.curve_limits)
     profile = make_profile(prof.profiles_kind, L, v, a, j, radius=path.min_radius)
-    jerk = make_profile("jerk", L, v, a, j, radius=path.min_radius)
+    jerk = JerkLimitedProfile(L, *curve_limits("jerk", L, v, a, j, path.min_radius), j)
     mode_design = None
     if settings.shaper.kind == "map":
         mode_design = map_design_for(settings.shaper, path, kin, q_start)

@@ -444,8 +444,9 @@ def _measure(setup, name: str, design, trace, can_events=()) -> tuple[dict, Any]
     trace.add_column("p_cmd", _fk_blocks(setup.kinematics, trace))
     p_fk = trace.column("p_cmd")
     dev = path_deviation(setup.path, p_fk).position
-    metrics = move_metrics(
-        trace.times(), trace.column("p_meas"), p_fk, dev, p_true=trace.column("p_true")
+    metrics: dict[str, Any] = dict(
+        move_metrics(trace.times(), trace.column("p_meas"), p_fk, dev,
+                     p_true=trace.column("p_true"))  # fmt: skip
     )
     del p_fk
     rep = _streamed_limits(setup, trace)
