@@ -311,7 +311,9 @@ def _move(args: argparse.Namespace) -> tuple[float, Any, Any]:
 
     h = check_step(args.step)
     path = _build_path(args)
-    profile = make_profile(args.profile, path.length, args.vmax, args.amax, args.jmax)
+    # on a curve the TCP's acceleration vector (normal part v^2 / r included) within --amax
+    profile = make_profile(args.profile, path.length, args.vmax, args.amax, args.jmax,
+                           radius=path.min_radius)  # fmt: skip
     T = profile.duration
     if T / h > MAX_SAMPLES:
         raise CliError(
