@@ -149,7 +149,7 @@ def _write_run(
     return summary
 
 
-SWEEP_METRIC_KEYS = JSON_METRICS + (
+SWEEP_METRIC_KEYS = tuple(k for k in JSON_METRICS if k != "failed") + (
     "settle_true_s",
     "settle_01mm_s",
     "settle_01mm_true_s",
@@ -159,7 +159,8 @@ SWEEP_METRIC_KEYS = JSON_METRICS + (
     "t_acc_s",
     "delay_s",
 )
-"""Per-variant metrics a sweep point may give (those a variant defines)."""
+"""Per-variant metrics a sweep point may give (those a variant defines; numbers, so
+``failed``, a reason or None, is not one: a failed point has no settle metrics)."""
 
 
 def nominal_designs(sc: Scenario, variants: Sequence[str]) -> dict[str, Any]:

@@ -3,10 +3,15 @@
 A robot program asks for a profile (path speed, acceleration, jerk); the robot may do at
 most its hard limits: path speed and acceleration, per-joint speed and acceleration, and
 motor torque. Compressing a move by k (paper eq. 11) multiplies path speed by 1/k and
-acceleration by 1/k^2, so every command a variant produces is checked here, on the command
-itself. Torque is the inverse dynamics of the commanded joint trajectory on a rigid model,
-given as a callable (this package imports no plant model; the reference robot's is
-``modelica_like_models.robot.rigid_inverse_dynamics``).
+acceleration by 1/k^2, so every command a variant produces is checked here, on what reaches
+the robot: the joint setpoints sent at the step h and, by their forward kinematics, the
+TCP's speed and acceleration vector, the normal part v^2 / r on a curve included
+(``SentCommandCheck``, ``sent_command_report``; ``CommandMap`` maps an arc-length command
+to those setpoints before it runs). Torque is the inverse dynamics of the commanded joint
+trajectory on a rigid model, given as a callable (this package imports no plant model; the
+reference robot's is ``modelica_like_models.robot.rigid_inverse_dynamics``).
+``path_command_report`` is the path-only check on a command's own derivatives, the one the
+C core repeats (it has no geometry and no robot model).
 
 ``zts_fmu.blocks.t_acc.largest_t_acc`` finds the largest compression whose *shaped* command
 (not the compressed one) keeps every hard limit, with t_acc allowed anywhere in [0, T): when
@@ -19,7 +24,8 @@ and the shaper FMU take any t_acc in [0, T) and report the delay; their t_acc_mo
 initialisation, on the path limits only (path_length, v_path_max, a_path_max). Joint
 speed, acceleration and torque limits need the path map, the kinematics and the robot
 model, which a controller's real-time loop and the FMU do not have: run
-``largest_t_acc`` with ``path_joint_map`` where the segment is planned (or read
+``largest_t_acc`` with ``sent=CommandMap(path, path_joint_map(...), inverse_dynamics)``
+where the segment is planned (or read
 ``t_acc_auto.t_acc`` from ``zts shape --t-acc auto --json``) and give the result as the
 segment's t_acc (t_acc_mode = 0); the block also takes a policy
 ``policy(profile) -> t_acc``. A result below t_n means that segment has no headroom for
