@@ -261,17 +261,21 @@ def test_zts_run_holds_the_limits_it_states(default_run):
     T, t_acc = s["unshaped_T_s"], 0.2
     k = (T - t_acc) / T
     assert s["limits"]["hard"]["path_speed"] == 1.0 and s["limits"]["hard"]["path_acc"] == 2.0
+    # measured on the setpoints sent: differences at 1 ms of the IK's joint setpoints and
+    # their FK, which carry the IK's 1e-10 m into the second differences (4e-10 / h^2 =
+    # 4e-4 m/s^2 at most; SAMPLED_RTOL = 1e-3 of the limit is the margin)
     un = v["unshaped"]
     assert un["limits_ok"] and un["limits"] == "ok"
-    assert un["peak_path_speed"] == pytest.approx(1.0, rel=1e-12)
-    assert un["peak_path_acc"] == pytest.approx(2.0, rel=1e-12)
+    assert un["peak_path_speed"] == pytest.approx(1.0, rel=1e-6)
+    assert un["peak_path_acc"] == pytest.approx(2.0, abs=4e-4)
+    assert un["peak_path_acc_normal"] < 4e-4  # a line: no normal part but the IK's noise
     paper = v["ztd_paper"]
     assert not paper["limits_ok"]
     # a positive shaper averages the compressed profile: its peaks are at most 1/k, 1/k^2
     # times the programmed ones, and the 1 m line cruises long enough to reach the speed
-    assert paper["peak_path_speed"] <= 1.0 / k + 1e-9
+    assert paper["peak_path_speed"] <= 1.0 / k + 1e-6
     assert paper["peak_path_speed"] > 1.0 / k - 1e-3
-    assert 2.0 < paper["peak_path_acc"] <= 2.0 / k**2 + 1e-9
+    assert 2.0 < paper["peak_path_acc"] <= 2.0 / k**2 + 4e-4
     assert paper["limit_ratio"] == pytest.approx(paper["peak_path_acc"] / 2.0, rel=1e-12)
     assert paper["limits"].startswith("a +")
     ztd = v["ztd"]
@@ -279,7 +283,8 @@ def test_zts_run_holds_the_limits_it_states(default_run):
     assert ztd["delay_s"] == pytest.approx(PAPER_SI_TIMES[-1], abs=1e-15)
     for name in ("delayed", "ztd", "ztd_identified", "jerk_limited", "cartesian"):
         assert v[name]["limits_ok"], name
-        assert v[name]["limit_ratio"] <= 1.0 + 1e-6, name
+        assert v[name]["limit_ratio"] <= 1.0 + 2e-4, name  # the IK's noise, above
+        assert v[name]["failed"] is None, name
     for name, m in doc["variants"].items():  # --json carries the limit keys too
         assert m["limits_ok"] == v[name]["limits_ok"]
         assert m["limit_ratio"] == v[name]["limit_ratio"]
