@@ -44,6 +44,7 @@ KEYS = {
     "overshoot_y_mm",
     "residual_mm",
     "path_deviation_m",
+    "failed",
 }
 
 
@@ -273,7 +274,9 @@ def test_zts_run_holds_the_limits_it_states(default_run):
     assert not paper["limits_ok"]
     # a positive shaper averages the compressed profile: its peaks are at most 1/k, 1/k^2
     # times the programmed ones, and the 1 m line cruises long enough to reach the speed
-    assert paper["peak_path_speed"] <= 1.0 / k + 1e-6
+    # (the clock-driven block's streaming rule, cubic Hermite between planner samples, reads
+    # up to 7e-6 above 1/k in the setpoints' differences near the acceleration steps)
+    assert paper["peak_path_speed"] <= (1.0 / k) * (1 + 2e-5)
     assert paper["peak_path_speed"] > 1.0 / k - 1e-3
     assert 2.0 < paper["peak_path_acc"] <= 2.0 / k**2 + 4e-4
     assert paper["limit_ratio"] == pytest.approx(paper["peak_path_acc"] / 2.0, rel=1e-12)
@@ -588,7 +591,9 @@ def test_shipped_headroom_scenario_shows_zero_delay_within_the_limits(tmp_path, 
         assert m["limits_ok"] and m["t_acc_auto"], name
         assert m["delay_s"] == 0.0
         assert m["move_end_s"] <= v["unshaped"]["move_end_s"], name
-        assert m["peak_path_speed"] <= 1.25 * (1 + 1e-6) and m["peak_path_acc"] <= 3.1 * (1 + 1e-6)
+        # the search holds the limits on the planned setpoints; the run measures the IK's
+        # noise on top (SAMPLED_RTOL)
+        assert m["peak_path_speed"] <= 1.25 * (1 + 1e-3) and m["peak_path_acc"] <= 3.1 * (1 + 1e-3)
     # "auto" compresses at least as far as the paper's 0.2 s here, which also holds
     assert v["ztd"]["t_acc_s"] >= 0.2 and v["ztd_paper"]["limits_ok"]
     assert v["ztd"]["move_end_s"] <= v["ztd_paper"]["move_end_s"]
