@@ -9,6 +9,11 @@ A run is put together from small pieces, each in its own module:
   run-time designs from a measured move in cosim.experiment.designs;
 - scheduling (cosim.experiment.schedule): the unshaped run first where a design needs it, serial or
   on forked workers;
+- run-time designs from measured trial moves (cosim.experiment.trials), each with a tracker
+  noise seed of its own (never the scored runs'); every variant reports ``trial_moves``;
+- robustness (``robustness=True``, ``zts run --robustness``): every shaped variant, its design
+  as made on the nominal run, held fixed and rerun on the scenario's [robustness] grid of
+  plants (a fixed-shaper sweep, cosim.sweep); its nominal settle beside the grid's p95;
 - reporting (cosim.output.report) and logging (cosim.output.runlog): summary.json, the table, MCAP.
 
 Every variant is measured the same way (cosim.experiment.metrics) on the tracker's TCP trace.
@@ -16,6 +21,8 @@ Every variant is measured the same way (cosim.experiment.metrics) on the tracker
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 import shutil
 import sys
@@ -24,13 +31,14 @@ from collections.abc import Sequence
 from typing import Any
 
 from cosim.engine.traces import release_memory, trace_folder
-from cosim.experiment.designs import identified_design
+from cosim.experiment.designs import identified_design, trial_moves_of
+from cosim.experiment.errors import ScenarioError
 from cosim.experiment.scenario import Scenario
 from cosim.experiment.schedule import design_for, execute, progress, workers_for
 from cosim.experiment.setup import Setup, build_setup
 from cosim.experiment.variants import VARIANTS, VariantError, ztd_t_acc
 from cosim.experiment.wiring import VariantRun, run_program_variant, run_variant
-from cosim.output.report import JSON_METRICS, summary_of
+from cosim.output.report import JSON_METRICS, grid_settle_stats, summary_of
 from cosim.output.runlog import write_mcap
 from zts_fmu.blocks.t_acc import T_ACC_MARGIN_S
 
@@ -49,6 +57,8 @@ __all__ = [
     "write_mcap",
     "VARIANTS",
     "nominal_designs",
+    "fixed_designs",
+    "robustness_grid",
     "SWEEP_METRIC_KEYS",
 ]
 
@@ -65,21 +75,28 @@ def run_scenario(
     variants: list[str] | None = None,
     program: bool = True,
     workers: int | None = None,
+    robustness: bool = False,
 ) -> dict:
     """Run every variant of a scenario side by side; write the run folder.
 
     The variants are independent co-simulations: with ``workers`` > 1 (default: 2 where
-    the machine has two CPUs and fork) they run in forked worker processes, the unshaped
-    run first since identification needs it; results are the same as a serial run.
+    the machine has two CPUs and fork) they run in forked worker processes while the
+    run-time designs measure their trial moves here; results are the same as a serial run.
+    With ``robustness`` every shaped variant is then rerun on the [robustness] grid with
+    its design held fixed (:func:`robustness_grid`): each gets ``settle_grid_p95_s`` and
+    ``settle_grid_max_s``, and the summary a "robustness" section.
 
     Returns
     -------
     dict, the summary: "variants" (name -> metrics), "rigid_bound_s", "run_dir", "mcap",
-    and details ("scenario", "shapers", "identification", "timing", "orders").
+    and details ("scenario", "shapers", "identification", "trials", "timing", "orders",
+    "robustness").
     """
     t_start = time.perf_counter()
     started_ns = time.time_ns()  # the log's time origin: the run's wall-clock start
     setup = build_setup(sc)  # a plant that does not fit fails here, before any output
+    if robustness:
+        check_robustness(setup)
     run, can, prog = setup.settings.run, setup.settings.can, setup.settings.program
     names = list(variants or run.variants)
     if can is not None:
@@ -98,16 +115,24 @@ def run_scenario(
     traces = trace_folder()
     try:
         runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
+        for name in names:  # counted here: the designs were made in this process
+            runs[name].metrics["trial_moves"] = trial_moves_of(setup, name)
         release_memory()  # what the metrics freed
+        grid = None
+        if robustness:
+            grid = robustness_grid(sc, setup, names, workers=workers, quiet=quiet)
+            for name, stats in grid["variants"].items():
+                runs[name].metrics.update(stats)
         return _write_run(
-            sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
-        )
+            sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns,
+            grid,
+        )  # fmt: skip
     finally:
         shutil.rmtree(traces, ignore_errors=True)
 
 
 def _write_run(
-    sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
+    sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns, grid
 ) -> dict:
     """The run folder: MCAP log and figures first, summary.json last (run_scenario)."""
     out = None
@@ -119,7 +144,7 @@ def _write_run(
         )
         os.makedirs(out, exist_ok=True)
     summary = summary_of(
-        sc, setup, names, runs, programs, None if out is None else os.path.abspath(out)
+        sc, setup, names, runs, programs, None if out is None else os.path.abspath(out), grid
     )
     from cosim.output.figures.run import ALL_FIGURES
     from cosim.output.run_folder import remove_files, write_summary_last
@@ -162,27 +187,24 @@ SWEEP_METRIC_KEYS = JSON_METRICS + (
 """Per-variant metrics a sweep point may give (those a variant defines)."""
 
 
+def fixed_designs(setup: Setup, variants: Sequence[str]) -> dict[str, Any]:
+    """Design name -> what the variant applies (picklable), for the run-time designs the
+    ``variants`` need, made on ``setup`` (once: cached) from its own trial moves."""
+    out: dict[str, Any] = {}
+    for name in variants:
+        need = VARIANTS[name].needs_design
+        if need is not None and need not in out:
+            out[need] = design_for(setup, name)
+    return out
+
+
 def nominal_designs(sc: Scenario, variants: Sequence[str]) -> dict[str, Any]:
     """The run-time designs the variants need, made once on this (the nominal) scenario.
 
     ``zts sweep --fixed-shaper`` holds them over the grid: robustness of one design, not
     re-tuning at every point. Returns design name -> what the variant applies (picklable).
     """
-    setup = build_setup(sc)
-    needs = {VARIANTS[n].needs_design for n in variants} - {None}
-    if not needs:
-        return {}
-    traces = trace_folder()
-    try:
-        runs = {"unshaped": run_variant(setup, "unshaped", trace_dir=traces)}
-        out = {}
-        for name in variants:
-            need = VARIANTS[name].needs_design
-            if need is not None and need not in out:
-                out[need] = design_for(setup, name, runs)
-        return out
-    finally:
-        shutil.rmtree(traces, ignore_errors=True)
+    return fixed_designs(build_setup(sc), variants)
 
 
 def sweep_job(
@@ -191,24 +213,108 @@ def sweep_job(
     """One sweep point: the given variants' metrics as flat "variant.metric" keys.
 
     ``designs`` (from :func:`nominal_designs`) fixes the run-time designs; without it each
-    point identifies and designs on its own plant (re-tuning).
+    point designs on its own plant from its own trial moves (re-tuning), and
+    ``variant.trial_moves`` says how many.
     """
     setup = build_setup(sc)
     out: dict[str, float | None] = {"rigid_bound_s": setup.rigid_bound_s}
-    runs: dict[str, VariantRun] = {}
-    need = list(variants)
-    if designs is None and any(VARIANTS[n].needs_design for n in need) and "unshaped" not in need:
-        need.insert(0, "unshaped")
     # traces in memory: a sweep's worker is stopped by a signal, which would leave a
     # folder of trace files behind (the point's memory is what it was before streaming)
-    for name in need:
+    for name in variants:
         want = VARIANTS[name].needs_design
         if designs is not None and want is not None:
             design = designs[want]
         else:
-            design = design_for(setup, name, runs)
-        runs[name] = run_variant(setup, name, design)
-    for name in variants:
-        for k, v in runs[name].metrics.items():
+            design = design_for(setup, name)
+        run = run_variant(setup, name, design)
+        for k, v in run.metrics.items():
             out[f"{name}.{k}"] = v
+        if designs is None:
+            out[f"{name}.trial_moves"] = trial_moves_of(setup, name)
     return out
+
+
+def check_robustness(setup: Setup) -> None:
+    """Refuse a --robustness run the grid cannot vary (before anything runs).
+
+    Raises
+    ------
+    ScenarioError
+        The plant is an FMU (it carries its own modes: plant.frequency_scale and
+        plant.damping_scale do not apply), or the grid has more than 100 plants.
+    """
+    if setup.settings.plant.kind == "fmu":
+        raise ScenarioError(
+            "--robustness varies plant.frequency_scale and plant.damping_scale, which apply "
+            "to the python and linear plants; plant.kind = 'fmu' carries its own modes"
+        )
+    points = setup.settings.robustness.points
+    if points > 100:
+        raise ScenarioError(f"[robustness]: a grid of {points} plants is more than 100")
+
+
+def robustness_grid(
+    sc: Scenario,
+    setup: Setup,
+    names: Sequence[str],
+    *,
+    workers: int | None = None,
+    quiet: bool = False,
+) -> dict[str, Any]:
+    """Every shaped variant of ``names``, its design as made on ``setup`` (the nominal run),
+    held fixed and rerun on the [robustness] grid of plants: a fixed-shaper sweep
+    (cosim.sweep.run_sweep, :func:`sweep_job` with the nominal designs).
+
+    Each grid plant is the scenario's with plant.frequency_scale and plant.damping_scale
+    multiplied by the grid's factors; its settle times are measured like the nominal
+    run's (1 mm on the tracker's TCP, the scenario's tracker seed). A point that fails or
+    never settles counts as not settled.
+
+    Returns
+    -------
+    dict: "grid" (the factors and the plant scales), "points" (each point's scales),
+    "settle_s" (variant -> the settle at every point, None where none), "variants"
+    (variant -> settle_grid_p95_s, settle_grid_max_s), "failed", "fastest" (nominal and
+    by grid p95, within every limit), "wall_s", "workers".
+    """
+    from cosim.sweep import SweepAxis, run_sweep
+
+    rob, plant = setup.settings.robustness, setup.settings.plant
+    shaped = tuple(n for n in names if VARIANTS[n].shaped)
+    axes = [
+        SweepAxis("plant.frequency_scale", tuple(plant.frequency_scale * f
+                                                 for f in rob.frequency_scale)),
+        SweepAxis("plant.damping_scale", tuple(plant.damping_scale * d
+                                               for d in rob.damping_scale)),
+    ]  # fmt: skip
+    total = rob.points
+    progress(f"zts run: robustness: {len(shaped)} shaped variants held fixed on {total} "
+             "plants", quiet)  # fmt: skip
+    job = functools.partial(sweep_job, variants=shaped, designs=fixed_designs(setup, shaped))
+
+    def report(done: int, total: int) -> None:
+        progress(f"  robustness: {done}/{total} plants", quiet)
+
+    res = run_sweep(sc, axes, job, workers=workers, progress=report)
+    settles: dict[str, list[float | None]] = {}
+    stats: dict[str, dict[str, float | None]] = {}
+    for name in shaped:
+        col = res.column(f"{name}.settle_s")
+        settles[name] = [None if math.isnan(v) else float(v) for v in col]
+        stats[name] = grid_settle_stats(settles[name])
+    progress(f"zts run: robustness done in {res.wall_s:.1f} s on {res.workers} worker(s)", quiet)
+    return {
+        "grid": {
+            "frequency_factors": list(rob.frequency_scale),
+            "damping_factors": list(rob.damping_scale),
+            "frequency_scale": list(axes[0].values),
+            "damping_scale": list(axes[1].values),
+            "measured_on": "tracker TCP (measured), 1 mm, the scenario's tracker seed",
+        },
+        "points": [dict(p) for p in res.points],
+        "settle_s": settles,
+        "variants": stats,
+        "failed": res.failed,
+        "wall_s": res.wall_s,
+        "workers": res.workers,
+    }

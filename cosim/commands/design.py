@@ -56,7 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--trace",
         metavar="CSV",
         help="the unshaped move's TCP trace: columns t [s], x, y, z [m] from rest at the move "
-        "start (default: co-simulate --scenario's unshaped variant, noise-free TCP)",
+        "start (default: a trial move of --scenario's unshaped variant, its measured TCP "
+        "denoised)",
     )
     g.add_argument(
         "--target",
@@ -80,7 +81,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--polish",
         type=int,
         metavar="N",
-        help="co-simulate the design and correct the first-order model N times (0; "
+        help="try the design in a trial move and correct the first-order model N times (0; "
         "--scenario only)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -152,45 +153,49 @@ def _read_xyz_trace(path: str):
 
 
 def _scenario_trace(scenario_path, from_modes: bool = False):
-    """The scenario's unshaped co-simulation: (t, TCP, end point, simulate, extra info).
+    """The scenario's unshaped trial move: (t, TCP, end point, simulate, extra info).
 
-    The TCP is the noise-free one, or with ``from_modes`` the model of ``modal_trace`` from
-    the modes identified on the measured (noisy) trace.
+    The trial move is measured by the scenario's tracker with a seed of its own
+    (cosim.experiment.trials), as a user measures a move on the robot; the TCP is its
+    measured trace with the white noise filtered out, or with ``from_modes`` the model of
+    ``modal_trace`` from the modes identified on it. ``simulate(shaper)`` makes a further
+    trial move of the shaped command and gives its measured trace, filtered the same way.
     """
-    import dataclasses
-
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.setup import build_setup
-    from cosim.runner import run_variant
+    from cosim.experiment.trials import trials_of
+    from zts_fmu.shaping.settle_design import denoise_trace
 
     sc = load_scenario(scenario_path)
     setup = build_setup(sc)
-    un = run_variant(setup, "unshaped")
+    trials = trials_of(setup)
+    un = trials.unshaped()
     p_end = setup.path.positions([1.0])[0]
 
     def simulate(shaper):  # conventional shaping of the programmed move: the limits hold
-        return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
+        trial = trials.shaped(shaper, f"polish {len(trials.moves)}")
+        return denoise_trace(trial.t, trial.p_meas)
 
+    extra = {"tcp": "measured trial move, denoised", "move_end_s": un.move_end_s,
+             "trial_seed": un.seed}  # fmt: skip
     if not from_modes:
-        return un.t, un.p_true, p_end, simulate, {"tcp": "noise-free"}
+        return un.t, denoise_trace(un.t, un.p_meas), p_end, simulate, extra
     from zts_fmu.modes.identification import identify_modes
     from zts_fmu.shaping.settle_design import modal_trace
 
-    t_end = un.metrics["move_end_s"]
+    t_end = un.move_end_s
     keep = un.t >= t_end - 0.1
-    ident = identify_modes(
-        un.t[keep], un.p_meas[keep], un.q_cmd[-1], setup.kinematics, t_start=t_end
-    )
+    ident = identify_modes(un.t[keep], un.p_meas[keep], un.q_end, setup.kinematics, t_start=t_end)
     modes = sorted({(cast(float, m.freq_hz), cast(float, m.zeta)) for m in ident.modes if m.found})
     if not modes:
         raise CliError("no mode identified on the unshaped run: nothing to model")
     model = modal_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end, modes)
-    info = {
-        "tcp": "modal model from the measured trace",
-        "modes": [{"freq_hz": f, "zeta": z} for f, z in modes],
-        "modal_fit_rms_m": model.fit_rms_m,
-    }
-    return un.t, model.p, p_end, simulate, info
+    extra.update(
+        tcp="modal model from the measured trial move",
+        modes=[{"freq_hz": f, "zeta": z} for f, z in modes],
+        modal_fit_rms_m=model.fit_rms_m,
+    )
+    return un.t, model.p, p_end, simulate, extra
 
 
 def _settle(args) -> dict:
@@ -235,6 +240,7 @@ def _settle(args) -> dict:
     else:
         t, p, p_end, simulate, extra = _scenario_trace(args.scenario, args.from_modes)
         source = {"scenario": args.scenario or "built-in", **extra}
+        opts["move_end_s"] = extra["move_end_s"]  # the command ends <= 0.15 s after the settle
     band = band_mm * 1e-3
     if polish:
         assert simulate is not None  # a --scenario's (a --trace with --polish is refused)

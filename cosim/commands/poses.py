@@ -192,7 +192,7 @@ def _each_on_its_own(setup, names, failed: dict) -> dict:
         order.insert(0, "unshaped")
     for n in order:
         try:
-            runs[n] = run_variant(setup, n, design_for(setup, n, runs))
+            runs[n] = run_variant(setup, n, design_for(setup, n))
         except ZtsError as exc:
             failed[n] = str(exc)
     return runs

@@ -1,4 +1,5 @@
-"""`zts run [SCENARIO.toml] [--out DIR [--force]] [--json] [--no-plots]`: the paper's experiment."""
+"""`zts run [SCENARIO.toml] [--out DIR [--force]] [--json] [--no-plots] [--robustness]`: the
+paper's experiment, and with --robustness every shaped variant on the grid of plants."""
 
 from __future__ import annotations
 
@@ -34,6 +35,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="then rerun every shaped variant, its design as made on the nominal run held "
+        "fixed, on the scenario's [robustness] grid of plants (frequency x0.8/1.0/1.2, "
+        "damping x0.5/1.0/1.5 by default): the table shows the nominal settle and the grid's "
+        "p95 side by side, summary.json gets settle_grid_p95_s and settle_grid_max_s (10 runs "
+        "of each shaped variant with the default grid)",
+    )
     p.set_defaults(func=run)
 
 
@@ -51,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
         clear_run_dir(
             args.out, ("summary.json", "run.mcap", *ALL_FIGURES)
         )  # no figure of an earlier run beside the new ones
-    summary = run_scenario(sc, args.out, plots=not args.no_plots, quiet=False)
+    summary = run_scenario(
+        sc, args.out, plots=not args.no_plots, quiet=False, robustness=args.robustness
+    )
     if args.json:
         out = {
             # every metric of summary.json: JSON_METRICS and what the run adds (t_acc, ...)
@@ -60,9 +72,14 @@ def run(args: argparse.Namespace) -> int:
             "rigid_band_s": summary["rigid_band_s"],
             "rigid_band_01mm_s": summary["rigid_band_01mm_s"],
             "fastest": summary["fastest"],
+            "columns": summary["columns"],
             "run_dir": summary["run_dir"],
             "mcap": summary["mcap"],
         }
+        if summary.get("robustness") is not None:
+            grid = summary["robustness"]
+            out["robustness"] = {k: grid[k] for k in ("grid", "points", "settle_s", "failed",
+                                                      "wall_s", "workers")}  # fmt: skip
         print(strict_json.dumps(out))
         return 0
     from cosim.output.report import format_table

@@ -205,15 +205,11 @@ def _metric_keys() -> tuple[str, ...]:
 
 def _p95(values):
     """95th percentile of settle times [s]; a point that never settled counts as infinite
-    (None when more than 5 % never did)."""
-    import numpy as np
+    (None when more than 5 % never did): cosim.output.report.settle_p95, the same figure
+    ``zts run --robustness`` reports."""
+    from cosim.output.report import settle_p95
 
-    x = np.asarray(values, dtype=float)
-    if x.size == 0:
-        return None
-    # "higher": a sample, never an interpolation with an infinite neighbour
-    p = float(np.percentile(np.where(np.isnan(x), np.inf, x), 95, method="higher"))
-    return p if np.isfinite(p) else None
+    return settle_p95(values)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,7 +1,20 @@
-"""Shapers designed at run time from a measured move: identification, then design.
+"""Shapers designed at run time from measured trial moves: identification, then design.
 
-:func:`identified_design` is the design behind the ``ztd_identified`` variant: the modes
-identification (paper IV-A) finds on the unshaped run, and an SI shaper over their band.
+Every design takes only what a robot integrator can measure: the tracker's trace of
+trial moves (cosim.experiment.trials: each a co-simulation of a command, measured with
+a noise seed of its own, never the scored run's) and what is identified from it. None
+reads the true TCP or the plant object. Each returns its summary with ``trial_moves``,
+the number of trial moves it used, and the object the variant applies under "obj" (or
+"shaper_obj").
+
+- ``identified`` (ztd_identified): the modes identification (paper IV-A) finds on the
+  unshaped trial move, and an SI shaper over their band;
+- ``mode`` (zv/zvd/ei/si_identified, jerk_tuned): the dominant identified mode;
+- ``settle`` / ``settle_fine``: the settle-optimal positive shaper for 1 mm (a noise margin
+  inside) and 0.1 mm from the unshaped trial move, polished by further trial moves;
+- ``settle_robust``: the robust settle design from the one unshaped trial move, its
+  dominant mode widened over the scenario's stated uncertainty (no polish, no perturbed
+  plant).
 """
 
 from __future__ import annotations
@@ -15,12 +28,20 @@ if TYPE_CHECKING:
 
     from cosim.experiment.resolved import Setup
     from cosim.experiment.settings import TrackerSettings
-    from cosim.experiment.wiring import VariantRun
+    from cosim.experiment.trials import TrialMove
     from zts_fmu.modes.identification import IdentificationResult
     from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [
+    "DESIGNS",
     "identified_design",
+    "mode_design",
+    "settle_design",
+    "settle_design_fine",
+    "robust_design",
+    "identify",
+    "settle_design_band",
+    "trial_moves_of",
     "FIT_LEAD_S",
     "FIT_WINDOW_S",
     "FIT_END_MARGIN_S",
@@ -29,6 +50,12 @@ __all__ = [
     "MAX_DESIGN_ZETA",
     "DESIGN_VTOL",
     "WIDE_BAND_RATIO",
+    "SETTLE_BAND_M",
+    "SETTLE_NOISE_SIGMAS",
+    "SETTLE_POLISH_ROUNDS",
+    "FINE_DESIGN_BAND_M",
+    "FINE_POLISH_ROUNDS",
+    "ROBUST_NOISE_SIGMAS",
 ]
 
 FIT_LEAD_S = 0.1  # trace handed over from this long before the move end [s]
@@ -41,10 +68,38 @@ DESIGN_VTOL = 0.15  # residual vibration allowed over the band (paper eq. 9, IV-
 WIDE_BAND_RATIO = 1.6  # f_hi / f_lo from which the SI design gets a fourth impulse
 
 
-def identified_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
-    """Identify the plant's modes from the unshaped run (paper IV-A) and design a shaper.
+def _unshaped_trial(setup: Setup) -> TrialMove:
+    from cosim.experiment.trials import trials_of
 
-    The unshaped run's tracker trace after the move end is fitted joint by joint (joint
+    return trials_of(setup).unshaped()
+
+
+def identify(setup: Setup) -> IdentificationResult:
+    """identify_modes on the unshaped trial move's measured TCP after its end (cached)."""
+    if setup.cache.identification is None:
+        from zts_fmu.modes.identification import identify_modes
+
+        trial = _unshaped_trial(setup)
+        t_end = trial.move_end_s
+        window = float(trial.t[-1] - t_end) - FIT_END_MARGIN_S
+        # only the free vibration is fitted: hand over the trace from just before the move
+        # end (eq. 13 costs a Jacobian per sample)
+        keep = trial.t >= t_end - FIT_LEAD_S
+        setup.cache.identification = identify_modes(
+            trial.t[keep],
+            trial.p_meas[keep],
+            trial.q_end,
+            setup.kinematics,
+            t_start=t_end,
+            window_s=min(FIT_WINDOW_S, window),
+        )
+    return setup.cache.identification
+
+
+def identified_design(setup: Setup) -> dict[str, Any]:
+    """Identify the plant's modes from the unshaped trial move (paper IV-A) and design a shaper.
+
+    The trial's tracker trace after the move end is fitted joint by joint (joint
     velocities through the Jacobian, paper eq. 13; FFT then least squares, eq. 14-16). The
     modes found with a vibration amplitude of at least KEEP_AMPLITUDE_RATIO of the largest
     are kept; an SI shaper (paper eq. 9, DESIGN_VTOL on the band) is designed over their
@@ -54,9 +109,10 @@ def identified_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     from cosim.experiment.variants import VARIANTS, ZtdVariant
     from zts_fmu.shaping.design import design
 
-    info: dict = {"modes": [], "kept": [], "band_hz": None, "shaper": None, "fallback": ""}
+    info: dict = {"modes": [], "kept": [], "band_hz": None, "shaper": None, "fallback": "",
+                  "trial_moves": 1}  # fmt: skip
     try:
-        ident = identify(setup, unshaped)
+        ident = identify(setup)
     except ZtsError as exc:
         info["fallback"] = f"identification failed: {exc}"
         return {**info, "shaper_obj": setup.shaper}
@@ -90,47 +146,27 @@ def identified_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
     return {**info, "shaper_obj": d.shaper}
 
 
-def identify(setup: Setup, unshaped: VariantRun) -> IdentificationResult:
-    """identify_modes on the unshaped run's measured TCP after the move end (cached)."""
-    if setup.cache.identification is None:
-        from zts_fmu.modes.identification import identify_modes
-
-        t_end = unshaped.metrics["move_end_s"]
-        window = float(unshaped.t[-1] - t_end) - FIT_END_MARGIN_S
-        # only the free vibration is fitted: hand over the trace from just before the move
-        # end (eq. 13 costs a Jacobian per sample)
-        keep = unshaped.t >= t_end - FIT_LEAD_S
-        setup.cache.identification = identify_modes(
-            unshaped.t[keep],
-            unshaped.p_meas[keep],
-            unshaped.q_cmd[-1],
-            setup.kinematics,
-            t_start=t_end,
-            window_s=min(FIT_WINDOW_S, window),
-        )
-    return setup.cache.identification
-
-
-def mode_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
+def mode_design(setup: Setup) -> dict[str, Any]:
     """The dominant identified mode: the found mode with the largest TCP amplitude.
 
     A joint's TCP amplitude is |J_v[:, j]| A_j / (2 pi f_j) (A_j its fitted peak joint
-    speed, J_v the Jacobian's linear rows at the rest pose). The variants shaped for "the
-    identified mode" (ZV, ZVD, EI, SI, a tuned jerk limit) are made from it. Without a
-    found mode the scenario's shaper frequency and damping are used, and it says so.
+    speed, J_v the Jacobian's linear rows at the command's end pose). The variants shaped
+    for "the identified mode" (ZV, ZVD, EI, SI, a tuned jerk limit, the robust settle
+    design) are made from it. Without a found mode the scenario's shaper frequency and
+    damping are used, and it says so.
     """
     import numpy as np
 
-    info: dict = {"freq_hz": None, "zeta": None, "joint": None, "fallback": ""}
+    info: dict = {"freq_hz": None, "zeta": None, "joint": None, "fallback": "", "trial_moves": 1}
     try:
-        modes = [m for m in identify(setup, unshaped).modes if m.found]
+        modes = [m for m in identify(setup).modes if m.found]
     except ZtsError as exc:
         modes, info["fallback"] = [], f"identification failed: {exc}"
     if not modes:
         info["fallback"] = info["fallback"] or "no mode found: the scenario's shaper.freq"
         f, z = setup.settings.shaper.freq, setup.settings.shaper.zeta
         return {**info, "freq_hz": f, "zeta": z, "obj": (f, z)}
-    jac = setup.kinematics.jacobian(unshaped.q_cmd[-1])
+    jac = setup.kinematics.jacobian(_unshaped_trial(setup).q_end)
     amp = [float(np.linalg.norm(jac[:3, m.joint - 1])) * m.amplitude
            / (2 * np.pi * cast(float, m.freq_hz)) for m in modes]  # fmt: skip  # found modes
     best = modes[int(np.argmax(amp))]
@@ -141,54 +177,69 @@ def mode_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
 
 SETTLE_BAND_M = 1e-3  # the band the settle-optimal variant settles into [m] (paper IV-C)
 SETTLE_NOISE_SIGMAS = 2.5  # it is designed this many tracker-noise sigmas inside that band
-SETTLE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
+SETTLE_POLISH_ROUNDS = 1  # correction rounds of its first-order model, one trial move each
 
 
-def settle_design_band(tracker: TrackerSettings) -> float:
-    """The band [m] the settle-optimal variant is designed for: SETTLE_BAND_M less
-    SETTLE_NOISE_SIGMAS standard deviations of the scenario's tracker noise (``tracker``).
+def settle_design_band(tracker: TrackerSettings, sigmas: float = SETTLE_NOISE_SIGMAS) -> float:
+    """The band [m] a 1 mm settle design is made for: SETTLE_BAND_M less ``sigmas``
+    standard deviations of the scenario's tracker noise (``tracker``).
 
     The optimum for a band rides its edge (the first overshoot touches it), so measured
     through a noisy tracker it leaves the band again long after; designed this much inside,
     the measured settle is the true one (0.95 mm at the default 0.02 mm noise).
     """
     noise_mm = float(tracker.noise_mm)
-    band = SETTLE_BAND_M - SETTLE_NOISE_SIGMAS * noise_mm * 1e-3
+    band = SETTLE_BAND_M - sigmas * noise_mm * 1e-3
     if band <= 0.5 * SETTLE_BAND_M:
         raise ZtsError(
-            f"tracker.noise_mm = {noise_mm!r}: {SETTLE_NOISE_SIGMAS:g} sigma of it fill half "
-            f"the {SETTLE_BAND_M * 1e3:g} mm band, too noisy to design settle_optimal for it"
+            f"tracker.noise_mm = {noise_mm!r}: {sigmas:g} sigma of it fill half "
+            f"the {SETTLE_BAND_M * 1e3:g} mm band, too noisy to design a settle shaper for it"
         )
     return band
 
 
-def _polished(setup: Setup, unshaped: VariantRun, band_m: float, rounds: int) -> dict[str, Any]:
-    """settle-optimal design for band_m from the unshaped noise-free TCP, polished on the
-    co-simulation ``rounds`` times (zts_fmu.shaping.settle_design.polish_settle): its summary."""
-    import dataclasses
+def _trial_trace(setup: Setup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The unshaped trial move as the settle designs read it: (t, measured TCP with its
+    white noise filtered out, commanded TCP, commanded end, move end [s])."""
+    from zts_fmu.shaping.settle_design import denoise_trace
 
-    from cosim.experiment.wiring import run_variant
-    from zts_fmu.shaping.settle_design import polish_settle
-
+    trial = _unshaped_trial(setup)
     p_end = setup.path.positions([1.0])[0]
+    return trial.t, denoise_trace(trial.t, trial.p_meas), trial.p_cmd, p_end, trial.move_end_s
+
+
+def _polished(setup: Setup, band_m: float, rounds: int, label: str) -> dict[str, Any]:
+    """settle-optimal design for band_m from the unshaped trial move, polished by
+    ``rounds`` further trial moves (zts_fmu.shaping.settle_design.polish_settle): its summary."""
+    from cosim.experiment.trials import trials_of
+    from zts_fmu.shaping.settle_design import denoise_trace, polish_settle
+
+    t, p, _p_cmd, p_end, move_end = _trial_trace(setup)
+    trials = trials_of(setup)
+    used = [_unshaped_trial(setup).index]
 
     def simulate(shaper: Shaper) -> np.ndarray:
-        # conventional shaping of the programmed move: it holds the limits, and at
-        # t_acc = 0 it is the variant's own command
-        return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
+        # a trial move of conventional shaping of the programmed move: it holds the
+        # limits, and at t_acc = 0 it is the variant's own command
+        trial = trials.shaped(shaper, f"{label} polish {len(used)}")
+        used.append(trial.index)
+        return denoise_trace(trial.t, trial.p_meas)
 
-    best, steps = polish_settle(
-        unshaped.t, unshaped.p_true, p_end, band_m, simulate, rounds=rounds
-    )
+    best, steps = polish_settle(t, p, p_end, band_m, simulate, rounds=rounds,
+                                move_end_s=move_end)  # fmt: skip
     info = best.design.to_dict()
     info.update(
         band_m=band_m,
-        simulated_settle_s=best.simulated_settle_s,
+        trial_settle_s=best.simulated_settle_s,
+        trial_moves=len(used),
+        trial_indices=used,
         rounds=[
             {
                 "predicted_settle_s": s.design.settle_s,
-                "simulated_settle_s": s.simulated_settle_s,
+                "trial_settle_s": s.simulated_settle_s,
                 "max_model_error_m": s.max_model_error_m,
+                "impulses": s.design.shaper.n,
+                "duration_s": s.design.shaper.duration,
             }
             for s in steps
         ],
@@ -196,38 +247,72 @@ def _polished(setup: Setup, unshaped: VariantRun, band_m: float, rounds: int) ->
     return {**info, "obj": best.design.shaper}
 
 
-def settle_design(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
+def settle_design(setup: Setup) -> dict[str, Any]:
     """The settle-optimal positive shaper (zts_fmu.shaping.settle_design) for the 1 mm band.
 
-    Designed on the noise-free TCP trace of the unshaped co-simulation: to first order the
+    Designed on the unshaped trial move's measured trace (denoised): to first order the
     shaped response is the sum of the unshaped one shifted by t_i and weighted by A_i, so
     the earliest settle is a sequence of LPs. The band is settle_design_band (a margin for
-    the tracker's noise inside 1 mm), and the design is polished on the co-simulation
-    SETTLE_POLISH_ROUNDS times; the summary keeps the band, every round's prediction and
-    co-simulated settle into that band (``rounds``), and the margin aimed at.
+    the tracker's noise inside 1 mm), the command ends at most 0.15 s after the predicted
+    settle, and the design is polished by SETTLE_POLISH_ROUNDS further trial moves; the
+    summary keeps the band, every round's prediction and trial settle into that band
+    (``rounds``), and the trial moves used.
     """
     band = settle_design_band(setup.settings.tracker)
-    info = _polished(setup, unshaped, band, SETTLE_POLISH_ROUNDS)
+    info = _polished(setup, band, SETTLE_POLISH_ROUNDS, "settle")
     info.update(settle_band_m=SETTLE_BAND_M, noise_sigmas=SETTLE_NOISE_SIGMAS)
     return info
 
 
 FINE_DESIGN_BAND_M = 1e-4  # the band of the fine settle-optimal variant [m]
-FINE_POLISH_ROUNDS = 1  # co-simulated correction rounds of its first-order model
+FINE_POLISH_ROUNDS = 1  # correction rounds of its first-order model, one trial move each
 
 
-def settle_design_fine(setup: Setup, unshaped: VariantRun) -> dict[str, Any]:
-    """The settle-optimal shaper for 0.1 mm, polished on the co-simulation.
+def settle_design_fine(setup: Setup) -> dict[str, Any]:
+    """The settle-optimal shaper for 0.1 mm, polished by trial moves.
 
     Into a band this narrow the first-order model (superposition of shifted unshaped
     responses) misses the plant's nonlinearity by more than the band, so the design is
-    co-simulated (conventional shaping of the programmed move, which holds the limits) and
-    redesigned with what superposition missed, FINE_POLISH_ROUNDS times
-    (zts_fmu.shaping.settle_design.polish_settle); the round whose co-simulated settle is earliest
-    is kept, every round's prediction and co-simulated settle in the summary (two LP
-    bisections and two co-simulations).
+    tried (a trial move of conventional shaping of the programmed move, which holds the
+    limits, measured with its own noise seed) and redesigned with what superposition
+    missed, FINE_POLISH_ROUNDS times (zts_fmu.shaping.settle_design.polish_settle); the
+    round whose trial settles earliest is kept, every round's prediction and trial settle
+    in the summary.
     """
-    return _polished(setup, unshaped, FINE_DESIGN_BAND_M, FINE_POLISH_ROUNDS)
+    return _polished(setup, FINE_DESIGN_BAND_M, FINE_POLISH_ROUNDS, "settle_fine")
+
+
+ROBUST_NOISE_SIGMAS = 1.0  # the robust design's band: 1 mm less this many noise sigmas
+
+
+def robust_design(setup: Setup) -> dict[str, Any]:
+    """The robust settle design (zts_fmu.shaping.robust_settle) from one measured move.
+
+    The unshaped trial move (denoised) and its dominant identified mode (``mode_design``)
+    are the only inputs; the mode is widened over the scenario's stated uncertainty
+    ([robustness] design_frequency / design_damping, default the grid's ranges) and one LP
+    over the nominal trace and the widened ones gives the shaper. Its band is 1 mm less
+    ROBUST_NOISE_SIGMAS tracker-noise sigmas, with the band's envelope after the settle
+    (80 % of it 50 ms on) as the margin for noise and for what the widened traces miss.
+    No polish, no perturbed plant: one trial move.
+    """
+    from zts_fmu.shaping.robust_settle import robust_settle
+
+    made = setup.cache.designs
+    if "mode" not in made:  # the dominant mode, shared with the variants made for it
+        made["mode"] = mode_design(setup)
+    f, z = made["mode"]["obj"]
+    t, p, p_cmd, p_end, move_end = _trial_trace(setup)
+    rob = setup.settings.robustness
+    band = settle_design_band(setup.settings.tracker, ROBUST_NOISE_SIGMAS)
+    d = robust_settle(
+        t, p, p_cmd, p_end, band, [(float(f), float(z))],
+        frequency_range=rob.design_frequency_range, damping_range=rob.design_damping_range,
+        move_end_s=move_end,
+    )  # fmt: skip
+    info = d.to_dict()
+    info.update(trial_moves=1, settle_band_m=SETTLE_BAND_M, noise_sigmas=ROBUST_NOISE_SIGMAS)
+    return {**info, "obj": d.shaper}
 
 
 DESIGNS = {
@@ -235,5 +320,18 @@ DESIGNS = {
     "mode": mode_design,
     "settle": settle_design,
     "settle_fine": settle_design_fine,
+    "settle_robust": robust_design,
 }
 """Run-time design name (Variant.needs_design) -> the function that makes it."""
+
+
+def trial_moves_of(setup: Setup, name: str) -> int | None:
+    """How many trial moves variant ``name``'s design used (0: none, it is designed offline
+    from the scenario; None: not counted here, a mode map's identification moves)."""
+    from cosim.experiment.variants import VARIANTS
+
+    v = VARIANTS[name]
+    if v.needs_design is not None:
+        d = setup.cache.designs.get(v.needs_design)
+        return None if d is None else int(d["trial_moves"])
+    return None if getattr(v, "source", None) == "map" else 0

@@ -48,12 +48,14 @@ class RunCache:
         Fig. 1 with that shaper, zts_fmu.blocks.path_shaping.compare_variants)
     designs : run-time design name (Variant.needs_design) -> its summary, with the object
         the variant applies under "obj" (or "shaper_obj")
-    identification : the modes identified on the unshaped run (None: not yet)
+    identification : the modes identified on the unshaped trial move (None: not yet)
     joint_maps : id(path) -> (path, q(S) on a grid, zts_fmu.motion.limits.path_joint_map)
     t_acc : (id(shaper), id(path), T) -> (shaper, path, the limits search's choice)
     scheduled_t_acc : id(map design) -> (design, the search's choice on its scheduled
         command)
     mode_shapers : variant name -> the shaper it designed for the dominant mode
+    trials : the measured trial moves the run-time designs used
+        (cosim.experiment.trials; None: none yet)
     """
 
     baselines: dict[int, tuple[Shaper, dict[str, Fig1Command]]] = field(default_factory=dict)
@@ -65,6 +67,7 @@ class RunCache:
     )
     scheduled_t_acc: dict[int, tuple[MapDesign, TAccChoice]] = field(default_factory=dict)
     mode_shapers: dict[str, Shaper] = field(default_factory=dict)
+    trials: Any = None  # a cosim.experiment.trials.TrialMoves (which runs the wiring above)
 
 
 @dataclass(frozen=True)

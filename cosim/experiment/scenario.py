@@ -164,6 +164,25 @@ def _t_acc(key, v):
     return _float(0.0)(key, v)
 
 
+def _factors(key, v):
+    # the robustness grid's factors on a plant scale: 1 to 20 numbers > 0, none twice
+    vals = _floats(min_len=1)(key, v)
+    for i, x in enumerate(vals):
+        if not x > 0:
+            raise ScenarioError(f"{key}[{i}] = {x!r}: it must be > 0")
+    if len(vals) > 20 or len(set(vals)) != len(vals):
+        raise ScenarioError(f"{key} = {vals!r}: expected 1 to 20 distinct factors")
+    return vals
+
+
+def _factor_range(key, v):
+    # an uncertainty range [lo, hi] of factors with lo <= 1 <= hi, or [] (the grid's)
+    vals = _floats()(key, v)
+    if vals and (len(vals) != 2 or not 0 < vals[0] <= 1.0 <= vals[1]):
+        raise ScenarioError(f"{key} = {vals!r}: expected [] or [lo, hi] with 0 < lo <= 1 <= hi")
+    return vals
+
+
 def _ports(key, v):
     return parse_port_map(key, {} if v is None else v)
 
@@ -240,6 +259,14 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "seed": (_int(0), 1),
     },
     "log": {"rate_hz": (_log_rate, 100.0)},
+    # zts run --robustness: the grid of plants (factors on plant.frequency_scale and
+    # plant.damping_scale) and the uncertainty settle_robust is designed for ([] = the grid's)
+    "robustness": {
+        "frequency_scale": (_factors, [0.8, 1.0, 1.2]),
+        "damping_scale": (_factors, [0.5, 1.0, 1.5]),
+        "design_frequency": (_factor_range, []),
+        "design_damping": (_factor_range, []),
+    },
     "program": {
         "run": (_bool, True),
         "variants": (_variants, ["unshaped", "ztd", "ztd_identified"]),

@@ -1,9 +1,10 @@
 """Scheduling of a run: which variant runs when, serially or on forked workers.
 
-Variants are independent co-simulations except where one needs a design made from
-another's result (``Variant.needs_design``: the identified shaper needs the unshaped run),
-so the unshaped run goes first and the designed variants follow it. With workers > 1 the
-runs go to forked processes that inherit the set-up; results are the same as a serial run.
+Variants are independent co-simulations except where one needs a run-time design
+(``Variant.needs_design``): the designs measure trial moves of their own
+(cosim.experiment.trials), made in this process while the workers run the variants that
+need none, and the designed variants follow. With workers > 1 the runs go to forked
+processes that inherit the set-up; results are the same as a serial run.
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ def workers_for(workers: int | None) -> int:
     return min(2, os.cpu_count() or 1)
 
 
-def design_for(setup: Setup, name: str, runs: dict[str, Any]) -> RunDesign:
-    """The run-time design variant ``name`` needs (made once a set-up), or None."""
+def design_for(setup: Setup, name: str) -> RunDesign:
+    """The run-time design variant ``name`` needs (made once a set-up, from its own trial
+    moves: cosim.experiment.designs), or None."""
     from cosim.experiment.designs import DESIGNS
 
     need = VARIANTS[name].needs_design
@@ -53,7 +55,7 @@ def design_for(setup: Setup, name: str, runs: dict[str, Any]) -> RunDesign:
         return None
     made = setup.cache.designs
     if need not in made:
-        made[need] = DESIGNS[need](setup, runs["unshaped"])
+        made[need] = DESIGNS[need](setup)
     d = made[need]
     return d["obj"] if "obj" in d else d["shaper_obj"]
 
@@ -113,8 +115,6 @@ def execute(
 
     designed = {n for n in (*names, *prog_names) if VARIANTS[n].needs_design}
     order = list(names)
-    if designed and "unshaped" not in order:
-        order.insert(0, "unshaped")  # the run-time designs measure the unshaped run
     total = len(order) + len(prog_names)
     runs: dict = {}
     programs: dict = {}
@@ -132,13 +132,11 @@ def execute(
     if workers <= 1 or total <= 1:  # one task: no fork, no copy of its records back
         for name in order:
             t0 = time.perf_counter()
-            r: Any = run_variant(
-                setup, name, design_for(setup, name, runs), trace_dir=trace_dir
-            )
+            r: Any = run_variant(setup, name, design_for(setup, name), trace_dir=trace_dir)
             keep("variant", name, r, time.perf_counter() - t0)
         for name in prog_names:
             t0 = time.perf_counter()
-            r = run_program_variant(setup, name, design_for(setup, name, runs))
+            r = run_program_variant(setup, name, design_for(setup, name))
             keep("program", name, r, time.perf_counter() - t0)
         return runs, programs
 
@@ -148,15 +146,10 @@ def execute(
     from cosim.engine.interrupts import worker_pool
 
     _FORKED_SETUP, _TRACE_DIR = setup, trace_dir
-    first = [["unshaped"]] if "unshaped" in order else []
     # variants on the offline baselines share one task: one baseline computation
     pairs = [n for n in order if VARIANTS[n].uses_baseline]
-    rest = [
-        [n]
-        for n in order
-        if n != "unshaped" and n not in designed and not VARIANTS[n].uses_baseline
-    ]
-    waves = first + ([pairs] if pairs else []) + rest
+    rest = [[n] for n in order if n not in designed and not VARIANTS[n].uses_baseline]
+    waves = ([pairs] if pairs else []) + rest
     later = [("variant", [n]) for n in order if n in designed]
     prog_now = [("program", [n]) for n in prog_names if n not in designed]
     later += [("program", [n]) for n in prog_names if n in designed]
@@ -165,17 +158,15 @@ def execute(
         with worker_pool(workers, ctx) as pool:  # an interrupt stops the workers at once
             pending = {pool.submit(_task, "variant", w) for w in waves}
             pending |= {pool.submit(_task, k, w) for k, w in prog_now}
+            # the designs' trial moves run here while the workers run the rest; each
+            # designed variant goes to the pool as soon as its design is made
+            for k, w in later:
+                pending.add(pool.submit(_task, k, w, design_for(setup, w[0])))
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     for kind, name, r, dt in fut.result():
                         keep(kind, name, r, dt)
-                        if kind == "variant" and name == "unshaped" and later:
-                            pending |= {
-                                pool.submit(_task, k, w, design_for(setup, w[0], runs))
-                                for k, w in later
-                            }
-                            later = []
     finally:
         _FORKED_SETUP = _TRACE_DIR = None
     # in the serial order, not the order the workers finished in: the log is the same

@@ -28,6 +28,7 @@ __all__ = [
     "TrackerSettings",
     "ProgramSettings",
     "LogSettings",
+    "RobustnessSettings",
     "Settings",
     "Point",
 ]
@@ -162,6 +163,36 @@ class LogSettings:
 
 
 @dataclass(frozen=True)
+class RobustnessSettings:
+    """[robustness]: the grid ``zts run --robustness`` reruns the shaped variants on
+    (factors on the scenario's plant.frequency_scale and plant.damping_scale), and the
+    uncertainty the robust settle design holds for ((lo, hi) factors on the identified
+    mode's frequency and damping: the grid's ranges unless the scenario states its own)."""
+
+    frequency_scale: tuple[float, ...]
+    damping_scale: tuple[float, ...]
+    design_frequency: tuple[float, ...] = ()
+    design_damping: tuple[float, ...] = ()
+
+    @property
+    def design_frequency_range(self) -> tuple[float, float]:
+        """(lo, hi) frequency factors settle_robust is designed for."""
+        f = self.design_frequency or (min(self.frequency_scale), max(self.frequency_scale))
+        return (min(f[0], 1.0), max(f[1], 1.0))
+
+    @property
+    def design_damping_range(self) -> tuple[float, float]:
+        """(lo, hi) damping factors settle_robust is designed for."""
+        d = self.design_damping or (min(self.damping_scale), max(self.damping_scale))
+        return (min(d[0], 1.0), max(d[1], 1.0))
+
+    @property
+    def points(self) -> int:
+        """Plants on the grid."""
+        return len(self.frequency_scale) * len(self.damping_scale)
+
+
+@dataclass(frozen=True)
 class Settings:
     """Every section of a scenario, resolved (cosim.experiment.setup.settings_of).
 
@@ -181,3 +212,4 @@ class Settings:
     program: ProgramSettings
     can: CanConfig | None
     log: LogSettings
+    robustness: RobustnessSettings = RobustnessSettings((0.8, 1.0, 1.2), (0.5, 1.0, 1.5))

@@ -24,6 +24,7 @@ from cosim.experiment.settings import (
     PlantSettings,
     ProfileSettings,
     ProgramSettings,
+    RobustnessSettings,
     RunSettings,
     Settings,
     ShaperSpec,
@@ -141,6 +142,12 @@ def settings_of(sc: Scenario) -> Settings:
         ),
         can=_can_config(sc),
         log=LogSettings(rate_hz=sc["log.rate_hz"]),
+        robustness=RobustnessSettings(
+            frequency_scale=tuple(sc["robustness.frequency_scale"]),
+            damping_scale=tuple(sc["robustness.damping_scale"]),
+            design_frequency=tuple(sc["robustness.design_frequency"]),
+            design_damping=tuple(sc["robustness.design_damping"]),
+        ),
     )
 
 

@@ -92,6 +92,8 @@ class Variant:
         Fig. 1 and the paper's fixed-t_acc experiment (the others need a measured move)
     program : bool, it can run the scenario's program (an offline command per move)
     uses_baseline : bool, its command comes from the offline joint/Cartesian baselines
+    shaped : bool, it applies a shaper or a design made for the plant's vibration (what
+        ``zts run --robustness`` holds fixed and reruns on the grid of plants)
     """
 
     name = ""
@@ -102,6 +104,7 @@ class Variant:
     offline = False
     program = False
     uses_baseline = False
+    shaped = True
     opt_in = False  # True: run only where the scenario lists it (not in the default list)
 
     def shaper(self, setup: Setup, design: RunDesign = None) -> Shaper | None:
@@ -145,6 +148,7 @@ class ProfileVariant(Variant):
     """The planned profile itself, or the jerk-limited one with the same limits."""
 
     program = True
+    shaped = False
 
     def __init__(
         self, name: str, attr: str, description: str, style: dict[str, Any], fig1: bool = False
@@ -379,11 +383,14 @@ class ZtdVariant(Variant):
 
 
 MODE = "mode"
-"""The dominant identified mode (frequency, damping) of the unshaped run
+"""The dominant identified mode (frequency, damping) of the unshaped trial move
 (cosim.experiment.designs)."""
 SETTLE = "settle"
-"""The settle-optimal shaper made from the unshaped run's noise-free TCP
-(cosim.experiment.designs)."""
+"""The settle-optimal shaper made from the unshaped trial move's measured TCP, polished by
+trial moves (cosim.experiment.designs)."""
+SETTLE_ROBUST = "settle_robust"
+"""The robust settle shaper made from the unshaped trial move and its dominant mode,
+widened over the scenario's stated uncertainty (cosim.experiment.designs)."""
 
 SI_MODE_WIDTH = 0.1  # the SI variant's band: the identified frequency +- 10 %
 SI_MODE_VTOL = 0.05  # its residual target over that band (paper eq. 9)
@@ -419,9 +426,10 @@ class ModeShapedVariant(ZtdVariant):
 
 class SettleVariant(ZtdVariant):
     """ZTD within the limits with a settle-optimal shaper (LP bisections over every
-    positive shaper on a 2 ms grid, from the unshaped trace, polished on the
-    co-simulation): for the 1 mm band, designed a tracker-noise margin inside it
-    (cosim.experiment.designs.settle_design_band), or for 0.1 mm (``need`` "settle_fine")."""
+    positive shaper on a 2 ms grid, from the unshaped trial move's measured trace): for
+    the 1 mm band, designed a tracker-noise margin inside it and polished by trial moves
+    (cosim.experiment.designs.settle_design_band), for 0.1 mm (``need`` "settle_fine"), or
+    robust over the stated uncertainty of the identified mode (``need`` "settle_robust")."""
 
     def __init__(
         self,
@@ -448,6 +456,7 @@ class JerkTunedVariant(ProfileVariant):
     """
 
     program = False
+    shaped = True  # its jerk limit is tuned to the identified mode
 
     def __init__(self, name: str, description: str, style: dict[str, Any]) -> None:
         super().__init__(name, "jerk_profile", description, style)
@@ -705,14 +714,23 @@ VARIANTS: dict[str, Variant] = {
         ),
         SettleVariant(
             "settle_optimal", "the settle-optimal positive shaper for 1 mm (designed 2.5 "
-            "tracker-noise sigmas inside it, polished on the co-simulation), t_acc auto",
+            "tracker-noise sigmas inside it from a trial move, polished by two more), "
+            "t_acc auto",
             dict(color="k", lw=1.6, ls="--"),
         ),
         SettleVariant(
             "settle_optimal_fine",
-            "the settle-optimal positive shaper for 0.1 mm, polished on the co-simulation",
+            "the settle-optimal positive shaper for 0.1 mm, from a trial move polished by "
+            "two more",
             dict(color="k", lw=1.2, ls=":"),
             need="settle_fine",
+        ),
+        SettleVariant(
+            "settle_robust",
+            "the settle design robust over the stated uncertainty of the identified mode "
+            "(frequency x0.8-1.2, damping x0.5-1.5 by default), from one trial move",
+            dict(color="tab:gray", lw=1.6, ls="-."),
+            need=SETTLE_ROBUST,
         ),
         MapVariant(
             "ztd_robust",

@@ -6,18 +6,16 @@ y(t) = sum_i A_i e(t - t_i), e = p - p_end, resting at its start value before th
 (paper eq. 12 applied to the response instead of the command). Over a fine grid of
 candidate times t_i = i d, 0 <= t_i <= t_max, the positive shaper (A_i >= 0, sum A_i = 1)
 that keeps |y(t)| within a band from the earliest time on is found by bisection on that
-settle time: for a settle time t_s, the linear program
+settle time, each step a linear program (zts_fmu.shaping.settle_lp, solved by scipy's
+HiGHS): the earliest t_s with r*(t_s) <= band is the settle-optimal design, to one
+sample. Among the shapers that settle as early the shortest is taken, and its last
+impulse is at least TRAILING_AMPLITUDE_FLOOR; given the unshaped move's end, the shaped
+command ends at most END_AFTER_SETTLE_S after the predicted settle.
 
-    minimise r  subject to  u . y(t) <= r  for every t >= t_s and unit u,  A >= 0, sum A = 1
-
-(|y| <= r written as its supporting half-spaces, added as cutting planes where the
-solution leaves the ball: Kelley's method, exact at convergence) has the optimum
-r*(t_s), non-increasing in t_s since a later t_s drops constraints; the earliest t_s with
-r*(t_s) <= band is the settle-optimal design, to one sample. Solved by scipy's HiGHS.
-
-The design sees only the trace it is given, so it is as good as superposition is for the
-plant: a rigid-body nonlinearity, limits or noise in the trace show up as the difference
-between the prediction here and a co-simulation of the designed command.
+The design sees only the trace it is given: the tracker's measured trace of a trial
+move (``denoise_trace`` takes its white noise out first), never the plant. A rigid-body
+nonlinearity, limits or noise in the trace show up as the difference between the
+prediction here and a further trial move of the designed command (``polish_settle``).
 """
 
 from __future__ import annotations
@@ -31,6 +29,7 @@ from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ShaperError
+from zts_fmu.shaping.settle_lp import SettleLp, settle_search
 from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [
@@ -39,12 +38,17 @@ __all__ = [
     "predicted_error",
     "settle_index",
     "polish_settle",
+    "denoise_trace",
     "modal_trace",
     "ModalTrace",
     "PolishStep",
+    "candidate_shifts",
     "DEFAULT_GRID_S",
     "DEFAULT_MAX_DURATION_S",
     "AMPLITUDE_FLOOR",
+    "TRAILING_AMPLITUDE_FLOOR",
+    "END_AFTER_SETTLE_S",
+    "DENOISE_CUTOFF_HZ",
 ]
 
 DEFAULT_GRID_S = 0.002
@@ -53,8 +57,16 @@ DEFAULT_MAX_DURATION_S = 0.45
 """Longest shaper considered [s] (more than one period of a 2.5 Hz mode)."""
 AMPLITUDE_FLOOR = 1e-9
 """LP amplitudes below this are dropped (vertex solutions put exact zeros there)."""
-_MAX_CUT_ROUNDS = 60
-_CUTS_PER_ROUND = 64
+TRAILING_AMPLITUDE_FLOOR = 0.01
+"""The last impulse of a settle design is at least this (1 % of the move): a smaller one
+would hold the command's end back for a hundredth of the move's vibration."""
+END_AFTER_SETTLE_S = 0.15
+"""A settle design's command ends at most this long after its predicted settle [s] (a
+program that starts its next move at the command's end does not wait for a tail)."""
+DENOISE_CUTOFF_HZ = 20.0
+"""Cut-off of the zero-phase low-pass that takes a tracker's white noise out of a trace
+[Hz]: twice the highest mode of the arm (10.5 Hz); it moves a noise-free trace of the
+reference move by 2e-6 m and leaves 4e-6 m RMS of 2e-5 m white noise."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +85,8 @@ class SettleDesign:
     grid_s, max_duration_s : the candidate grid [s]
     lp_solves : int, linear programs solved
     predicted : (N, d) array, the first-order error of the shaped move on the trace's time
+    command_end_s : float or None, the shaped command's end (the unshaped move's end plus
+        t_n) in the trace's time [s], when the move end was given
     """
 
     shaper: Shaper
@@ -84,6 +98,7 @@ class SettleDesign:
     max_duration_s: float
     lp_solves: int
     predicted: np.ndarray = field(repr=False)
+    command_end_s: float | None = None
 
     @property
     def margin_m(self) -> float:
@@ -106,6 +121,8 @@ class SettleDesign:
             max_duration_s=self.max_duration_s,
             lp_solves=self.lp_solves,
             impulses=self.shaper.n,
+            last_amplitude=float(self.shaper.amplitudes[-1]),
+            command_end_s=self.command_end_s,
         )
         return d
 
@@ -131,6 +148,83 @@ def _trace(t: ArrayLike, p: ArrayLike, p_end: ArrayLike) -> tuple[np.ndarray, np
     if end.size != p.shape[1]:
         raise ShaperError(f"p_end has {end.size} coordinates, the trace {p.shape[1]}")
     return t, p - end, h
+
+
+def denoise_trace(t: ArrayLike, p: ArrayLike, cutoff_hz: float = DENOISE_CUTOFF_HZ) -> np.ndarray:
+    """A measured trace with its white noise filtered out: zero-phase 4th-order
+    Butterworth low-pass at ``cutoff_hz`` (scipy.signal.sosfiltfilt), column by column.
+
+    Parameters
+    ----------
+    t : (N,) uniform times [s]; p : (N, d) or (N,) measured positions [m]
+    cutoff_hz : float > 0, below the Nyquist frequency [Hz]
+
+    Returns
+    -------
+    array of p's shape [m]
+    """
+    from scipy import signal
+
+    t_arr = np.asarray(t, dtype=float).reshape(-1)
+    t_arr, _, h = _trace(t_arr, p, np.zeros(np.asarray(p).reshape(t_arr.size, -1).shape[1]))
+    fc = _check_positive("cutoff_hz", cutoff_hz)
+    if not fc < 0.5 / h:
+        raise ShaperError(f"cutoff_hz = {cutoff_hz!r}: it must be below the Nyquist {0.5 / h:g} Hz")
+    if t_arr.size < 60:
+        raise ShaperError(f"a trace of {t_arr.size} samples is too short to filter")
+    sos = signal.butter(4, fc, fs=1.0 / h, output="sos")
+    return np.asarray(signal.sosfiltfilt(sos, np.asarray(p, dtype=float), axis=0))
+
+
+def candidate_shifts(h: float, grid_s: float, max_duration_s: float) -> tuple[np.ndarray, int]:
+    """(shifts in samples (K,), samples per grid step) of the candidate impulse grid."""
+    step = max(1, int(round(_check_positive("grid_s", grid_s) / h)))
+    t_max = _check_positive("max_duration_s", max_duration_s)
+    k = int(math.floor(t_max / (step * h) + 1e-9)) + 1
+    return np.arange(k) * step, step
+
+
+def end_rule(
+    t: np.ndarray, shifts: np.ndarray, move_end_s: float | None, end_after_s: float | None
+) -> Callable[[int], int]:
+    """kmax_of(n): the candidate columns a design settling at sample n may use, so that
+    its command (the unshaped move's end plus t_n) ends at most ``end_after_s`` after
+    t[n]; every column when the move end or the rule is None."""
+    if move_end_s is None or end_after_s is None:
+        return lambda n: int(shifts.size)
+    h = float(t[1] - t[0])
+    latest = (np.asarray(t) + float(end_after_s) - float(move_end_s)) / h  # t_n [samples]
+
+    def kmax_of(n: int) -> int:
+        return int(np.searchsorted(shifts, latest[n] + 1e-9, side="right"))
+
+    return kmax_of
+
+
+def finish_design(
+    t: np.ndarray,
+    e: np.ndarray,
+    shifts: np.ndarray,
+    a: np.ndarray,
+    offset: np.ndarray | None,
+    band: float,
+    name: str,
+) -> tuple[Shaper, np.ndarray, int]:
+    """The shaper of LP amplitudes ``a`` on ``shifts`` (zeros dropped, t_1 moved to 0),
+    its first-order prediction on the trace (offset included) and its settle index."""
+    h = float(t[1] - t[0])
+    keep = a > AMPLITUDE_FLOOR
+    amps = (a[keep] / math.fsum(a[keep].tolist())).tolist()
+    amps[-1] = 1.0 - math.fsum(amps[:-1])
+    kept = shifts[: a.size][keep]
+    shaper = Shaper(amps, ((kept - kept[0]) * h).tolist(), name=name)
+    y = np.tensordot(np.array(amps), _shifted(e, kept - kept[0]), axes=1)
+    if offset is not None:
+        y = y + _shift_rows(offset, -int(kept[0]))
+    i_s = settle_index(y, band)
+    if i_s is None:  # cannot happen: dropping zeros and the shift keep feasibility
+        raise ShaperError("the settle design lost its band after dropping zero amplitudes")
+    return shaper, y, i_s
 
 
 def _shifted(e: np.ndarray, shifts: np.ndarray) -> np.ndarray:
@@ -175,80 +269,6 @@ def _shift_rows(x: np.ndarray, k: int) -> np.ndarray:
     return x[idx]
 
 
-class _MinMaxLp:
-    """min r s.t. |sum_j A_j E_j(n)| <= r for n >= n_s, A on the simplex (cutting planes)."""
-
-    def __init__(self, E: np.ndarray, offset: np.ndarray) -> None:
-        self.E = E  # (K, N, d)
-        self.offset = offset  # (N, d), added to the prediction
-        self.K = E.shape[0]
-        self.cuts_n: list[int] = []
-        self.cuts_u: list[np.ndarray] = []
-        self.solves = 0
-
-    def _add(self, n: int, u: np.ndarray) -> None:
-        self.cuts_n.append(int(n))
-        self.cuts_u.append(u)
-
-    def solve(self, n_s: int, band: float) -> tuple[bool, np.ndarray, float]:
-        """Whether r*(n_s) <= band; the amplitudes and their true max |y| from n_s on."""
-        from scipy.optimize import linprog
-
-        E = self.E
-        N = E.shape[1]
-        if not any(n >= n_s for n in self.cuts_n):
-            # start from the two directions along the unshaped error's main axis; the
-            # cutting planes add every other direction where the solution needs it
-            tail = E[0, n_s:, :]
-            u1 = np.linalg.svd(tail - tail.mean(axis=0), full_matrices=False)[2][0]
-            for n in range(n_s, N, max(1, (N - n_s) // 100)):
-                self._add(n, u1)
-                self._add(n, -u1)
-        a = None
-        for _ in range(_MAX_CUT_ROUNDS):
-            sel = [i for i, n in enumerate(self.cuts_n) if n >= n_s]
-            ns = np.array([self.cuts_n[i] for i in sel])
-            us = np.array([self.cuts_u[i] for i in sel])
-            # row c: sum_j A_j (u_c . E_j(n_c)) - r <= -u_c . offset(n_c)
-            rows = np.einsum("knd,nd->nk", E[:, ns, :], us)
-            b_ub = -np.einsum("nd,nd->n", self.offset[ns], us)
-            a_ub = np.hstack([rows, -np.ones((rows.shape[0], 1))])
-            c = np.zeros(self.K + 1)
-            c[-1] = 1.0
-            a_eq = np.hstack([np.ones((1, self.K)), np.zeros((1, 1))])
-            res = linprog(
-                c,
-                A_ub=a_ub,
-                b_ub=b_ub,
-                A_eq=a_eq,
-                b_eq=[1.0],
-                bounds=[(0.0, None)] * (self.K + 1),
-                method="highs",
-            )
-            self.solves += 1
-            if res.status != 0:
-                raise ShaperError(f"settle LP failed: {res.message}")
-            a = np.clip(res.x[: self.K], 0.0, None)
-            r_lb = float(res.x[-1])  # a lower bound on r*(n_s): cuts relax the ball
-            if r_lb > band:
-                return False, a, r_lb
-            y = np.tensordot(a, E[:, n_s:, :], axes=1) + self.offset[n_s:]
-            norm = np.linalg.norm(y, axis=1)
-            peak = float(norm.max())
-            if peak <= band:
-                return True, a, peak
-            # cut where the solution leaves the ball, at the worst local maxima
-            over = np.flatnonzero(norm > max(r_lb, 1e-15) * (1.0 + 1e-9))
-            if over.size == 0:  # r_lb == peak within rounding but above band
-                return False, a, peak
-            worst = over[np.argsort(norm[over])[::-1][:_CUTS_PER_ROUND]]
-            for i in worst.tolist():
-                self._add(n_s + i, y[i] / norm[i])
-        raise ShaperError(
-            f"settle LP did not converge in {_MAX_CUT_ROUNDS} cutting-plane rounds at sample {n_s}"
-        )
-
-
 def settle_optimal(
     t: ArrayLike,
     p: ArrayLike,
@@ -259,6 +279,9 @@ def settle_optimal(
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
     min_hold_s: float = 0.25,
     offset: ArrayLike | None = None,
+    move_end_s: float | None = None,
+    end_after_settle_s: float | None = END_AFTER_SETTLE_S,
+    trailing_floor: float = TRAILING_AMPLITUDE_FLOOR,
 ) -> SettleDesign:
     """The positive shaper with the earliest predicted settle into ``band_m`` (module doc).
 
@@ -266,15 +289,19 @@ def settle_optimal(
     ----------
     t : (N,) uniform times [s] of the unshaped move's trace, starting at rest before or
         at the move start (the error rests at its first value before t[0])
-    p : (N, d) TCP positions of the unshaped move [m] (noise-free, or the measured
-        trace: noise enters the design as a disturbance the band must hold)
+    p : (N, d) TCP positions of the unshaped move [m]: a measured trace (denoised,
+        ``denoise_trace``; what noise is left enters as a disturbance the band holds)
     p_end : (d,) commanded end position [m]
     band_m : float > 0, settle band |p - p_end| < band_m [m]
     grid_s : float > 0, candidate impulse spacing [s], rounded to whole samples
     max_duration_s : float > 0, the longest shaper t_n considered [s]
     min_hold_s : float >= 0, record that must stay inside the band after the settle [s]
     offset : (N, d) array or None, a correction added to the first-order prediction [m]
-        (``polish_settle`` passes what a co-simulation showed superposition misses)
+        (``polish_settle`` passes what a trial move showed superposition misses)
+    move_end_s : float or None, the unshaped move's end in the trace's time [s]: with it
+        the shaped command ends at most ``end_after_settle_s`` after the settle
+    end_after_settle_s : float >= 0 or None (no end rule) [s]
+    trailing_floor : float in [0, 0.5], the least amplitude of the last impulse
 
     Returns
     -------
@@ -288,10 +315,8 @@ def settle_optimal(
     """
     band = _check_positive("band_m", band_m)
     t, e, h = _trace(t, p, p_end)
-    step = max(1, int(round(_check_positive("grid_s", grid_s) / h)))
-    t_max = _check_positive("max_duration_s", max_duration_s)
-    K = int(math.floor(t_max / (step * h) + 1e-9)) + 1
-    shifts = np.arange(K) * step
+    shifts, step = candidate_shifts(h, grid_s, max_duration_s)
+    t_max = float(max_duration_s)
     hold = int(math.ceil(float(min_hold_s) / h - 1e-9))
     N = t.size
     if shifts[-1] + hold + 1 >= N:
@@ -299,41 +324,27 @@ def settle_optimal(
             f"the trace of {N} samples is too short for shifts up to {t_max:g} s and a "
             f"{min_hold_s:g} s hold"
         )
-    E = _shifted(e, shifts)
+    if not 0.0 <= float(trailing_floor) <= 0.5:
+        raise ShaperError(f"trailing_floor = {trailing_floor!r}: it must be in [0, 0.5]")
     off = np.zeros_like(e) if offset is None else np.asarray(offset, dtype=float)
     if off.shape != e.shape or not np.all(np.isfinite(off)):
         raise ShaperError(f"offset must be finite and of the trace's shape {e.shape}")
-    lp = _MinMaxLp(E, off)
+    lp = SettleLp([e], shifts, h, offsets=[off])
     hi = N - 1 - hold  # the latest settle the record can show
-    ok, a_hi, _ = lp.solve(hi, band)
-    if not ok:
+    kmax_of = end_rule(t, shifts, move_end_s, end_after_settle_s)
+    try:
+        found = settle_search(lp, band, -1, hi, lambda n: [max(n, 0)], kmax_of,
+                              float(trailing_floor))  # fmt: skip
+    except ShaperError:
         raise ShaperError(
             f"no positive shaper up to {t_max:g} s keeps the predicted error within "
             f"{band:g} m by {t[hi]:.4g} s (the record's end less {min_hold_s:g} s)"
-        )
-    lo = -1  # an index known infeasible (none yet: the bisection proves it)
-    best = a_hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        ok, a, _ = lp.solve(max(mid, 0), band)
-        if ok:
-            hi, best = mid, a
-        else:
-            lo = mid
-    keep = best > AMPLITUDE_FLOOR
-    amps = best[keep] / math.fsum(best[keep].tolist())
-    amps = amps.tolist()
-    amps[-1] = 1.0 - math.fsum(amps[:-1])
-    times = shifts[keep] * h
-    t0 = times[0]
-    shaper = Shaper(amps, (times - t0).tolist(), name=f"settle {band * 1e3:g} mm")
-    # the first-order prediction of the kept impulses (shifted to t_1 = 0) plus the offset
-    y = np.tensordot(np.array(amps), _shifted(e, shifts[keep] - shifts[keep][0]), axes=1)
-    y = y + _shift_rows(off, -int(shifts[keep][0]))
-    i_s = settle_index(y, band)
+            + ("" if move_end_s is None else f" with its command ending at most "
+               f"{end_after_settle_s} s after the settle")
+        ) from None
+    shaper, y, i_s = finish_design(t, e, shifts, found.amplitudes, off, band,
+                                   f"settle {band * 1e3:g} mm")  # fmt: skip
     un = settle_index(e, band)
-    if i_s is None:  # cannot happen: dropping zeros and the shift keep feasibility
-        raise ShaperError("the settle design lost its band after dropping zero amplitudes")
     return SettleDesign(
         shaper=shaper,
         band_m=band,
@@ -344,6 +355,7 @@ def settle_optimal(
         max_duration_s=t_max,
         lp_solves=lp.solves,
         predicted=y,
+        command_end_s=None if move_end_s is None else float(move_end_s) + shaper.duration,
     )
 
 
@@ -370,24 +382,27 @@ def polish_settle(
     *,
     rounds: int = 3,
     min_hold_s: float = 0.25,
-    **options: float,
+    **options: float | None,
 ) -> tuple[PolishStep, list[PolishStep]]:
-    """Settle-optimal design checked and corrected on a simulation, round by round.
+    """Settle-optimal design checked and corrected on trial moves, round by round.
 
     Round 0 designs from the unshaped trace alone (``settle_optimal``); each round
-    simulates its shaper, takes what superposition missed, delta = simulated error -
-    first-order prediction of that shaper, and designs again with delta as the
+    measures a trial move of its shaper, takes what superposition missed, delta = trial
+    error - first-order prediction of that shaper, and designs again with delta as the
     prediction's ``offset`` (a fixed-point iteration: delta changes little between nearby
-    shapers). The round whose *simulated* settle is earliest wins.
+    shapers). The round whose trial move settles earliest wins (the shorter shaper among
+    equally early ones).
 
     Parameters
     ----------
     t, p, p_end, band_m : as in ``settle_optimal``
-    simulate : callable ``simulate(shaper) -> (N, d)`` TCP positions [m] of the shaped
-        (delayed, not compressed) command on the times ``t``
-    rounds : int >= 0, correction rounds after the first design
-    min_hold_s : float, as in ``settle_optimal`` (and for the simulated settle)
-    **options : ``grid_s``, ``max_duration_s`` for ``settle_optimal``
+    simulate : callable ``simulate(shaper) -> (N, d)`` TCP positions [m] of a trial move
+        of the shaped (delayed, not compressed) command on the times ``t``: a measured
+        trace (denoised, as ``p`` is), each trial its own measurement
+    rounds : int >= 0, correction rounds after the first design (trial moves: rounds + 1)
+    min_hold_s : float, as in ``settle_optimal`` (and for the trial's settle)
+    **options : ``grid_s``, ``max_duration_s``, ``move_end_s``, ``end_after_settle_s``,
+        ``trailing_floor`` for ``settle_optimal``
 
     Returns
     -------
@@ -401,7 +416,8 @@ def polish_settle(
     steps: list[PolishStep] = []
     offset = None
     for _ in range(int(rounds) + 1):
-        d = settle_optimal(t_arr, p, p_end, band_m, min_hold_s=min_hold_s, offset=offset, **options)
+        d = settle_optimal(t_arr, p, p_end, band_m, min_hold_s=min_hold_s, offset=offset,
+                           **options)  # type: ignore[arg-type]  # fmt: skip
         sim = np.asarray(simulate(d.shaper), dtype=float)
         if sim.shape != np.shape(p):
             raise ShaperError(f"simulate returned shape {sim.shape}, expected {np.shape(p)}")
@@ -414,7 +430,11 @@ def polish_settle(
         )
         offset = err - first_order
     best = min(
-        steps, key=lambda s: math.inf if s.simulated_settle_s is None else s.simulated_settle_s
+        steps,
+        key=lambda s: (
+            math.inf if s.simulated_settle_s is None else s.simulated_settle_s,
+            s.design.shaper.duration,
+        ),
     )
     return best, steps
 
