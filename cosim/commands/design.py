@@ -191,7 +191,7 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
         raise CliError("no mode identified on the unshaped run: nothing to model")
     model = modal_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end, modes)
     extra.update(
-        tcp="modal model from the measured trial move",
+        tcp="modal model from the measured trace",
         modes=[{"freq_hz": f, "zeta": z} for f, z in modes],
         modal_fit_rms_m=model.fit_rms_m,
     )

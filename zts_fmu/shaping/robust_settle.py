@@ -69,9 +69,11 @@ DEFAULT_SAMPLES = (5, 3)
 grid the design is checked on, so that it holds between its points too."""
 DEFAULT_ENVELOPE = (0.05, 0.8)
 """The band falls to 80 % of itself over the 50 ms after the settle (settle_lp)."""
-DEFAULT_NOMINAL_SLACK_S = 0.008
+DEFAULT_NOMINAL_SLACK_S = 0.02
 """How much later than their common earliest settle the widened members may settle so
-that the nominal trace settles earlier [s]."""
+that the nominal trace settles earlier [s]. On the reference move the nominal settle
+reaches its floor under the set from about 15 ms on (1.707 s predicted at 15, 20 and
+25 ms; 1.709 s at 8 ms, 1.722 s with none)."""
 
 
 def uncertainty_grid(
@@ -96,6 +98,7 @@ def uncertainty_grid(
         if int(n) != n or n < 1:
             raise ShaperError(f"{label} samples = {n!r}: it must be a whole number >= 1")
         vals = np.linspace(lo, hi, int(n)) if n > 1 else np.array([1.0])
+        vals[np.abs(vals - 1.0) < 1e-12] = 1.0  # the nominal exactly, not beside it
         axes.append(sorted({*(float(v) for v in vals), 1.0}))
     return [(f, z) for f in axes[0] for z in axes[1]]
 

@@ -245,10 +245,12 @@ def settle_search(
     """The earliest settle sample in (lo, hi], then the shortest shaper, then the floor.
 
     ``starts_of(n)`` gives every member's start for settle sample n, ``kmax_of(n)`` the
-    columns it may use (the end rule). Feasibility is monotone in n (later: fewer
-    constraints, no fewer columns), and at a fixed n in the columns; the floor on the last
-    impulse is not, so columns are added one by one until it holds, and if none does the
-    settle moves one sample later.
+    columns a design settling at n may use (the end rule). Feasibility is monotone in n
+    (later: fewer constraints, no fewer columns), and at a fixed n in the columns; the
+    floor on the last impulse is not, so columns are added one by one until it holds, and
+    if none does the settle moves one sample later. A design may settle (member 0, the
+    plain band) before the n it was searched at, where the end rule allows fewer columns:
+    it is then searched again with those, so that the rule holds at its own settle.
 
     Raises
     ------
@@ -267,24 +269,48 @@ def settle_search(
             hi = mid
         else:
             lo = mid
-    n = hi
-    while True:
-        starts, k_top = starts_of(n), kmax_of(n)
-        k_lo, k_hi = 0, k_top  # the fewest columns that settle as early: bisected
-        while k_hi - k_lo > 1:
-            mid = (k_lo + k_hi) // 2
-            if lp.feasible(starts, mid, band)[0]:
-                k_hi = mid
-            else:
-                k_lo = mid
-        for k in range(k_hi, k_top + 1):
-            ok, a, _ = lp.feasible(starts, k, band)
-            if ok and a is not None and a[k - 1] < last_floor:
-                ok, a, _ = lp.feasible(starts, k, band, last_floor)
-            if ok and a is not None:
-                return SearchResult(n, k, a)
-        if n >= lp.e.shape[1] - 1:
-            raise ShaperError(
-                f"no shaper settles with a last impulse of at least {last_floor:g}"
-            )  # pragma: no cover - the unfloored design always exists at the record's end
-        n += 1
+    n, cap = hi, None
+    n_total = lp.e.shape[1]
+    while n < n_total:
+        starts = starts_of(n)
+        k_top = kmax_of(n) if cap is None else min(cap, kmax_of(n))
+        found = _shortest(lp, band, starts, k_top, last_floor)
+        if found is None:  # no design settles at n within these columns: one sample later
+            n, cap = n + 1, None
+            continue
+        k, a = found
+        own = _own_settle(lp, a, band)
+        if k <= kmax_of(own):
+            return SearchResult(n, k, a)
+        cap = kmax_of(own)  # it settles earlier than n: the rule of its own settle
+    raise ShaperError(  # pragma: no cover - the unfloored design always exists at hi
+        f"no shaper settles with a last impulse of at least {last_floor:g}"
+    )
+
+
+def _shortest(lp, band, starts, k_top, last_floor):
+    """(columns, amplitudes) of the shortest design at ``starts`` with at most ``k_top``
+    columns whose last impulse is at least ``last_floor``; None if there is none."""
+    if not lp.feasible(starts, k_top, band)[0]:
+        return None
+    k_lo, k_hi = 0, k_top  # the fewest columns that settle as early: bisected
+    while k_hi - k_lo > 1:
+        mid = (k_lo + k_hi) // 2
+        if lp.feasible(starts, mid, band)[0]:
+            k_hi = mid
+        else:
+            k_lo = mid
+    for k in range(k_hi, k_top + 1):
+        ok, a, _ = lp.feasible(starts, k, band)
+        if ok and a is not None and a[k - 1] < last_floor:
+            ok, a, _ = lp.feasible(starts, k, band, last_floor)
+        if ok and a is not None:
+            return k, a
+    return None
+
+
+def _own_settle(lp: SettleLp, a: np.ndarray, band: float) -> int:
+    """The first sample from which member 0's predicted |y| stays below the band."""
+    norm = np.linalg.norm(lp.prediction(0, a), axis=1)
+    out = np.flatnonzero(norm >= band)
+    return 0 if out.size == 0 else int(out[-1]) + 1
