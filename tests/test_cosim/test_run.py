@@ -164,7 +164,8 @@ def test_every_variant_is_one_registry_entry():
     assert {"unshaped", "delayed", "ztd", "ztd_identified"} <= set(program_variants())
     for name, v in REGISTRY.items():
         assert v.name == name and v.description and v.style, name
-        assert v.needs_design in (None, "identified", "mode", "settle", "settle_fine"), name
+        assert v.needs_design in (None, "identified", "mode", "settle", "settle_fine",
+                                  "settle_robust"), name  # fmt: skip
 
 
 # ---------------------------------------------------------------- the main job
@@ -187,6 +188,7 @@ def test_zts_run_json_contract_and_run_folder(default_run):
         "rigid_band_s",
         "rigid_band_01mm_s",
         "fastest",
+        "columns",
     }
     assert doc["rigid_band_01mm_s"] == pytest.approx(1.5 - math.sqrt(1e-4), abs=1e-12)
     default = set(load_default()["scenario.variants"])  # every variant but the opt-in ones
@@ -618,36 +620,66 @@ def test_zts_run_names_the_fastest_variant_within_the_limits(default_run):
     assert v["jerk_tuned"]["j_max"] == pytest.approx(2.0 * f, rel=1e-12)
     assert 2.0 < f < 3.2  # the arm's lowest modes (Table I scaled by the weld gun)
     # the settle-optimal design states its band (1 mm less 2.5 sigma of the 0.02 mm tracker
-    # noise), its first-order prediction and what each polish round co-simulated
+    # noise), its first-order prediction and what each polish round's trial move measured
     d = s["designs"]["settle"]
     assert d["band_m"] == pytest.approx(1e-3 - 2.5 * 0.02e-3, abs=1e-15)
     assert d["settle_band_m"] == 1e-3 and d["predicted_settle_s"] > 0
-    assert len(d["rounds"]) == 2 and d["simulated_settle_s"] == min(
-        r["simulated_settle_s"] for r in d["rounds"]
+    assert len(d["rounds"]) == 2 and d["trial_settle_s"] == min(
+        r["trial_settle_s"] for r in d["rounds"]
     )
     # designed inside the band, its true TCP keeps a margin to the 1 mm edge once settled
     assert v["settle_optimal"]["band_margin_mm"] > 0.0
 
 
 @pytest.mark.slow
-def test_settle_optimal_fine_is_what_its_polish_co_simulated():
-    # the 0.1 mm design is polished on co-simulations of conventional shaping (delayed);
-    # run as a variant at t_acc auto (no headroom: t_acc = 0, the same command by ztd_shape
-    # with k = 1), it must settle when the polish said, within the limits
+def test_settle_optimal_fine_scores_what_its_best_trial_move_measured():
+    # the 0.1 mm design is polished by trial moves of conventional shaping (delayed); run
+    # as a variant at t_acc auto (no headroom: t_acc = 0, the same command by ztd_shape
+    # with k = 1) it settles as its best trial did, within the limits. With a noise-free
+    # tracker the trial is that run's twin, so they agree to the step
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.schedule import design_for
     from cosim.experiment.setup import build_setup
     from cosim.runner import run_variant
 
     setup = build_setup(load_scenario().replace({"tracker.noise_mm": 0.0}))
-    runs = {"unshaped": run_variant(setup, "unshaped")}
-    shaper = design_for(setup, "settle_optimal_fine", runs)
+    shaper = design_for(setup, "settle_optimal_fine")
     run = run_variant(setup, "settle_optimal_fine", shaper)
+    un = run_variant(setup, "unshaped")
     d = setup.cache.designs["settle_fine"]
-    assert d["band_m"] == 1e-4 and run.metrics["limits_ok"]
+    assert d["band_m"] == 1e-4 and run.metrics["limits_ok"] and d["trial_moves"] == 3
     assert run.metrics["t_acc_s"] == 0.0
-    assert run.metrics["settle_01mm_true_s"] == pytest.approx(d["simulated_settle_s"], abs=1e-3)
-    assert run.metrics["settle_01mm_true_s"] < runs["unshaped"].metrics["settle_01mm_true_s"]
+    assert run.metrics["settle_01mm_true_s"] == pytest.approx(d["trial_settle_s"], abs=1e-3)
+    assert run.metrics["settle_01mm_true_s"] < un.metrics["settle_01mm_true_s"]
+
+
+@pytest.mark.slow
+def test_designs_use_trial_moves_and_end_their_command_with_the_settle(default_run):
+    # every design's inputs are trial moves measured with seeds of their own; the settle
+    # designs' commands end at most 0.15 s after their settle, with no small last impulse
+    _code, run_dir, out = default_run
+    s = json.loads((run_dir / "summary.json").read_text())
+    v = s["variants"]
+    trials = s["trials"]
+    seeds = [m["seed"] for m in trials["moves"]]
+    assert trials["scored_seed"] == s["scenario"]["tracker"]["seed"] not in seeds
+    assert len(set(seeds)) == len(seeds) == 5  # unshaped, and two per polished design
+    assert all(json.loads(out)["variants"][n]["trial_moves"] == m["trial_moves"]
+               for n, m in v.items())  # fmt: skip
+    expect = {"unshaped": 0, "ztd": 0, "ztd_paper": 0, "ztd_identified": 1, "zv_identified": 1,
+              "jerk_tuned": 1, "settle_optimal": 3, "settle_optimal_fine": 3,
+              "settle_robust": 1}  # fmt: skip
+    for name, n in expect.items():
+        assert v[name]["trial_moves"] == n, name
+    for name, band_key in (("settle_optimal", "settle_s"), ("settle_optimal_fine",
+                           "settle_01mm_true_s"), ("settle_robust", "settle_s")):  # fmt: skip
+        m = v[name]
+        assert m["move_end_s"] <= m[band_key] + 0.15 + 1e-9, name
+        assert s["shapers"][name]["amplitudes"][-1] >= 0.01, name
+    # what the issue measured with designs on the true TCP and the scored run's twin: the
+    # measured-trial designs keep within a few ms of it (1.569 s and 1.733 s)
+    assert v["settle_optimal"]["settle_s"] <= 1.575
+    assert v["settle_optimal_fine"]["settle_01mm_true_s"] <= 1.745
 
 
 def _synthetic_map_scenario(tmp_path, extra=""):
@@ -747,8 +779,8 @@ def test_table_names_the_fastest_per_band_with_its_margin():
                     for k in ("settle_s", "settle_true_s", "settle_01mm_true_s")},
     }  # fmt: skip
     lines = format_table(summary)
-    assert ("fastest within every limit to 1 mm (measured): coarse at 1.569 s, true TCP "
-            "0.052 mm inside the band's edge") in lines  # fmt: skip
+    assert ("fastest within every limit to 1 mm (measured, nominal plant): coarse at 1.569 s, "
+            "true TCP 0.052 mm inside the band's edge") in lines  # fmt: skip
     assert ("fastest within every limit to 0.1 mm (true TCP): fine at 1.733 s, true TCP "
             "0.001 mm inside the band's edge") in lines  # fmt: skip
     header = next(ln for ln in lines if ln.startswith("variant"))
