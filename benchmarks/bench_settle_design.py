@@ -1,20 +1,23 @@
 """Settle table at honoured limits: the settle-optimal LP design beside the shapers an expert tries.
 
-On the built-in scenario (reference line, trapezoid 1 m/s, 2 m/s^2, default flexible robot,
-noise-free TCP for the settle; the tracker's 0.02 mm noise for identification), every
-shaper is applied to the programmed move without compression (t_acc = 0, conventional
-shaping: the hard limits equal the programmed ones, so that is what holds them), and the
-co-simulated TCP's time into 1 mm and 0.1 mm is measured. Rows:
+On the built-in scenario (reference line, trapezoid 1 m/s, 2 m/s^2, default flexible robot),
+every design takes what a user measures: the unshaped trial move's tracker trace (0.02 mm
+noise, a seed of its own; denoised for the LP) and what identification finds on it;
+polish rounds are further trial moves (cosim.experiment.trials). Every shaper is applied
+to the programmed move without compression (t_acc = 0, conventional shaping: the hard
+limits equal the programmed ones, so that is what holds them), and the co-simulated true
+TCP's time into 1 mm and 0.1 mm is measured (the score, never a design input). Rows:
 - rigid: the command itself (a rigid robot at the limits), the floor;
 - unshaped;
 - zv / zvd by hand at the plant's dominant mode (2.56 Hz, zeta 0.147, from identification);
 - paper si (4.5 Hz, +-20 %);
 - tcp modes: ``tcp_mode_design`` from the identification of the unshaped run's measured
   (noisy) trace, for 5 % of the largest amplitude and for each band;
-- settle LP for 1 mm and for 0.1 mm: the first-order prediction, the co-simulation of it,
-  and after ``polish_settle`` (co-simulation-corrected) rounds; the same from identified
+- settle LP for 1 mm and for 0.1 mm: the first-order prediction, the trial move of it,
+  and after ``polish_settle`` (trial-move-corrected) rounds; the same from identified
   modes (``modal_trace`` of the measured, noisy trace).
-The LP's wall time (median over repeats, machine shared, under load) is printed too.
+The wall time of the LP and of the robust LP (settle_robust's, 16 traces; median over
+repeats, machine shared, under load) is printed too.
 
 Run: python benchmarks/bench_settle_design.py [--repeats N] [--rounds R]
 """
@@ -29,10 +32,17 @@ import time
 from cosim.experiment.metrics import settle_time
 from cosim.experiment.scenario import load_scenario
 from cosim.experiment.setup import build_setup
+from cosim.experiment.trials import trials_of
 from cosim.runner import run_variant
 from zts_fmu.modes.identification import identify_modes, tcp_mode_design
 from zts_fmu.shaping.design import zv, zvd
-from zts_fmu.shaping.settle_design import modal_trace, polish_settle, settle_optimal
+from zts_fmu.shaping.robust_settle import robust_settle
+from zts_fmu.shaping.settle_design import (
+    denoise_trace,
+    modal_trace,
+    polish_settle,
+    settle_optimal,
+)
 from zts_fmu.shaping.shaper import PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, Shaper
 
 BANDS = (1e-3, 1e-4)
@@ -45,15 +55,23 @@ def main() -> None:
     args = ap.parse_args()
 
     setup = build_setup(load_scenario(None))
-    un = run_variant(setup, "unshaped")
+    un = run_variant(setup, "unshaped")  # scored: its true TCP is the unshaped row
+    trials = trials_of(setup)
+    tr = trials.unshaped()  # what the designs measure
+    p_meas = denoise_trace(tr.t, tr.p_meas)
     p_end = setup.path.positions([1.0])[0]
     t = un.t
+    end = tr.move_end_s
 
     def settles(p):
         return [settle_time(t, p, p_end, b) for b in BANDS]
 
-    def simulate(shaper):
+    def simulate(shaper):  # the score: the true TCP of a co-simulation of the command
         return run_variant(dataclasses.replace(setup, shaper=shaper), "delayed").p_true
+
+    def trial(shaper):  # a polish round: a further trial move, measured and denoised
+        m = trials.shaped(shaper, "polish")
+        return denoise_trace(m.t, m.p_meas)
 
     def fmt(x):
         return "  none " if x is None else f"{x:7.3f}"
@@ -64,11 +82,9 @@ def main() -> None:
         ("zvd 2.56 Hz 0.147", zvd(2.56, 0.147)),
         ("paper si", Shaper(PAPER_SI_AMPLITUDES, PAPER_SI_TIMES, name="si (paper)")),
     ]
-    keep = t >= un.metrics["move_end_s"] - 0.1
-    ident = identify_modes(
-        t[keep], un.p_meas[keep], un.q_cmd[-1], setup.kinematics, t_start=un.metrics["move_end_s"]
-    )
-    jac = setup.kinematics.jacobian(un.q_cmd[-1])
+    keep = t >= end - 0.1
+    ident = identify_modes(t[keep], tr.p_meas[keep], tr.q_end, setup.kinematics, t_start=end)
+    jac = setup.kinematics.jacobian(tr.q_end)
     md = tcp_mode_design(ident.modes, jac)
     hand.append(("tcp modes, vtol 5 %", md.shaper))
     for band in BANDS:
@@ -89,11 +105,12 @@ def main() -> None:
 
     print("\nsettle LP (2 ms grid up to 0.45 s)")
     print(
-        f"{'band':<8} {'round':>5} {'predicted':>10} {'co-sim':>8} {'model err [mm]':>15} "
+        f"{'band':<8} {'round':>5} {'predicted':>10} {'trial':>8} {'model err [mm]':>15} "
         f"{'n':>3} {'t_n [s]':>8} {'1 mm':>8} {'0.1 mm':>8}"
     )
     for band in BANDS:
-        _, steps = polish_settle(t, un.p_true, p_end, band, simulate, rounds=args.rounds)
+        _, steps = polish_settle(t, p_meas, p_end, band, trial, rounds=args.rounds,
+                                 move_end_s=end)  # fmt: skip
         for k, s in enumerate(steps):
             s1, s01 = settles(simulate(s.design.shaper))
             print(
@@ -104,28 +121,43 @@ def main() -> None:
             )
     # from identified modes: the LP on a noise-free modal model of the measured trace
     modes = sorted({(m.freq_hz, m.zeta) for m in ident.modes if m.found})
-    model = modal_trace(t, un.p_cmd, un.p_meas, p_end, un.metrics["move_end_s"], modes)
+    model = modal_trace(t, tr.p_cmd, tr.p_meas, p_end, end, modes)
     print(
         f"\nfrom identified modes {[(round(f, 3), round(z, 3)) for f, z in modes]}, "
         f"modal fit RMS {model.fit_rms_m * 1e3:.4f} mm"
     )
     for band in BANDS:
-        _, steps = polish_settle(t, model.p, p_end, band, simulate, rounds=args.rounds)
+        _, steps = polish_settle(t, model.p, p_end, band, trial, rounds=args.rounds,
+                                 move_end_s=end)  # fmt: skip
         for k, s in enumerate(steps):
             print(
                 f"{band * 1e3:5g} mm round {k}: predicted {s.design.settle_s:.3f} s, "
-                f"co-sim {fmt(s.simulated_settle_s)} s, n {s.design.shaper.n}"
+                f"trial {fmt(s.simulated_settle_s)} s, n {s.design.shaper.n}"
             )
     for band in BANDS:
         times = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            d = settle_optimal(t, un.p_true, p_end, band)
+            d = settle_optimal(t, p_meas, p_end, band, move_end_s=end)
             times.append(time.perf_counter() - t0)
         print(
             f"LP {band * 1e3:g} mm: median {statistics.median(times):.2f} s over {args.repeats} "
             f"(min {min(times):.2f}, max {max(times):.2f}; shared machine), {d.lp_solves} LPs"
         )
+    from cosim.experiment.designs import mode_design
+
+    f, z = mode_design(setup)["obj"]  # the dominant mode of the same trial move
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        r = robust_settle(t, p_meas, tr.p_cmd, p_end, 0.98e-3, [(f, z)], move_end_s=end)
+        times.append(time.perf_counter() - t0)
+    s1, _ = settles(simulate(r.shaper))
+    print(
+        f"robust LP 0.98 mm at ({f:.3f} Hz, {z:.3f}) x (0.8-1.2, 0.5-1.5): median "
+        f"{statistics.median(times):.2f} s over {args.repeats}, {r.lp_solves} LPs; predicted "
+        f"{r.settle_s:.3f} s ({r.set_settle_s:.3f} s over the set), true TCP {fmt(s1)} s"
+    )
 
 
 if __name__ == "__main__":

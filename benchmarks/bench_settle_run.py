@@ -81,7 +81,7 @@ def _over_seeds(sc, name: str, v: dict, seeds: int) -> None:
     from cosim.experiment.wiring import run_variant
 
     setup = build_setup(sc)
-    design = design_for(setup, name, {"unshaped": run_variant(setup, "unshaped")})
+    design = design_for(setup, name)  # from its own trial moves, as in the run
     got = [v[name]["settle_s"]]
     for seed in range(2, seeds + 1):
         s2 = build_setup(sc.replace({"tracker.seed": seed}))

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 from scipy import signal
-
 from support import cases
+
 from zts_fmu.errors import ShaperError
 from zts_fmu.motion.profiles import TrapezoidProfile
 from zts_fmu.shaping.robust_settle import robust_settle, uncertainty_grid, widened_trace
