@@ -13,7 +13,7 @@ on d (static gain (w / w')^2: a stiffer joint deflects less), discretised by Tus
 rule (scipy.signal.bilinear) and run causally from rest: p' = p_cmd + F(d). Every mode is
 moved by the same factors (one stiffness and one damping scale for the arm). A stated
 uncertainty (frequency and damping factors over ranges) sampled on a grid gives the
-set of widened traces; one settle LP (zts_fmu.shaping.settle_lp) over the nominal trace
+set of widened traces; one settle LP (zts_fmu.shaping.positive_lp) over the nominal trace
 and the set finds the positive shaper that settles all of them earliest, then lets the
 nominal trace settle earlier still with the set held ``nominal_slack_s`` behind. No
 perturbed plant is simulated: the set is made from the one trace and its modes.
@@ -46,7 +46,7 @@ from zts_fmu.shaping.settle_design import (
     finish_design,
     settle_index,
 )
-from zts_fmu.shaping.settle_lp import SettleLp, settle_search
+from zts_fmu.shaping.positive_lp import PositiveSettleLp, settle_search
 from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [
@@ -68,7 +68,7 @@ DEFAULT_SAMPLES = (5, 3)
 """Points of the uncertainty grid (frequency, damping): finer than the 3 x 3 robustness
 grid the design is checked on, so that it holds between its points too."""
 DEFAULT_ENVELOPE = (0.05, 0.8)
-"""The band falls to 80 % of itself over the 50 ms after the settle (settle_lp)."""
+"""The band falls to 80 % of itself over the 50 ms after the settle (positive_lp)."""
 DEFAULT_NOMINAL_SLACK_S = 0.02
 """How much later than their common earliest settle the widened members may settle so
 that the nominal trace settles earlier [s]. On the reference move the nominal settle
@@ -261,7 +261,7 @@ def robust_settle(
     hi = t_arr.size - 1 - hold
     if shifts[-1] + hold + 1 >= t_arr.size:
         raise ShaperError(f"the trace of {t_arr.size} samples is too short for the grid")
-    lp = SettleLp(errors, shifts, h, envelope=envelope)
+    lp = PositiveSettleLp(errors, shifts, h, envelope=envelope)
     kmax_of = end_rule(t_arr, shifts, move_end_s, end_after_settle_s)
     together = settle_search(lp, band, -1, hi, lambda n: [max(n, 0)] * len(errors), kmax_of,
                              float(trailing_floor))  # fmt: skip

@@ -6,7 +6,7 @@ y(t) = sum_i A_i e(t - t_i), e = p - p_end, resting at its start value before th
 (paper eq. 12 applied to the response instead of the command). Over a fine grid of
 candidate times t_i = i d, 0 <= t_i <= t_max, the positive shaper (A_i >= 0, sum A_i = 1)
 that keeps |y(t)| within a band from the earliest time on is found by bisection on that
-settle time, each step a linear program (zts_fmu.shaping.settle_lp, solved by scipy's
+settle time, each step a linear program (zts_fmu.shaping.positive_lp, solved by scipy's
 HiGHS): the earliest t_s with r*(t_s) <= band is the settle-optimal design, to one
 sample. Among the shapers that settle as early the shortest is taken, and its last
 impulse is at least TRAILING_AMPLITUDE_FLOOR; given the unshaped move's end, the shaped
@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 
 from zts_fmu.checks import finite_positive
 from zts_fmu.errors import ShaperError
-from zts_fmu.shaping.settle_lp import SettleLp, settle_search
+from zts_fmu.shaping.positive_lp import PositiveSettleLp, settle_search
 from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [
@@ -329,7 +329,7 @@ def settle_optimal(
     off = np.zeros_like(e) if offset is None else np.asarray(offset, dtype=float)
     if off.shape != e.shape or not np.all(np.isfinite(off)):
         raise ShaperError(f"offset must be finite and of the trace's shape {e.shape}")
-    lp = SettleLp([e], shifts, h, offsets=[off])
+    lp = PositiveSettleLp([e], shifts, h, offsets=[off])
     hi = N - 1 - hold  # the latest settle the record can show
     kmax_of = end_rule(t, shifts, move_end_s, end_after_settle_s)
     try:

@@ -26,7 +26,7 @@ from zts_fmu.shaping.settle_design import (
     settle_index,
     settle_optimal,
 )
-from zts_fmu.shaping.settle_lp import SettleLp
+from zts_fmu.shaping.positive_lp import PositiveSettleLp
 from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
@@ -130,7 +130,7 @@ def test_settle_rules_hold_and_no_shorter_shaper_settles_as_early():
     # the shortest: with the last column before t_n dropped, no shaper settles as early
     shifts, _ = candidate_shifts(H, 0.002, 0.45)
     e = p - END
-    lp = SettleLp([e], shifts, H)
+    lp = PositiveSettleLp([e], shifts, H)
     n_s = int(round(d.settle_s / H))
     k_used = int(np.searchsorted(shifts, round(sh.duration / H)))  # the last impulse's column
     assert not lp.feasible([n_s], k_used, band)[0]

@@ -1,4 +1,4 @@
-"""The settle LP: the positive shaper whose predicted error stays in a band, over traces.
+"""The positive settle LP: the positive shaper whose predicted error stays in a band.
 
 To first order (superposition) the TCP error of a move whose command is shaped by impulses
 A_k at t_k is the unshaped move's error shifted by t_k and weighted by A_k (paper eq. 12
@@ -36,7 +36,7 @@ import numpy as np
 
 from zts_fmu.errors import ShaperError
 
-__all__ = ["SettleLp", "SearchResult", "settle_search", "envelope_factors", "MAX_CUT_ROUNDS"]
+__all__ = ["PositiveSettleLp", "SearchResult", "settle_search", "envelope_factors", "MAX_CUT_ROUNDS"]
 
 MAX_CUT_ROUNDS = 120
 """Cutting-plane rounds one LP may take before it is reported as not converged."""
@@ -60,7 +60,7 @@ def envelope_factors(n: int, h: float, envelope: tuple[float, float] | None) -> 
     return np.maximum(low, 1.0 - (1.0 - low) * k)
 
 
-class SettleLp:
+class PositiveSettleLp:
     """min r over the simplex of the first ``kmax`` columns; members share the amplitudes.
 
     Parameters
@@ -234,7 +234,7 @@ class SearchResult:
 
 
 def settle_search(
-    lp: SettleLp,
+    lp: PositiveSettleLp,
     band: float,
     lo: int,
     hi: int,
@@ -309,7 +309,7 @@ def _shortest(lp, band, starts, k_top, last_floor):
     return None
 
 
-def _own_settle(lp: SettleLp, a: np.ndarray, band: float) -> int:
+def _own_settle(lp: PositiveSettleLp, a: np.ndarray, band: float) -> int:
     """The first sample from which member 0's predicted |y| stays below the band."""
     norm = np.linalg.norm(lp.prediction(0, a), axis=1)
     out = np.flatnonzero(norm >= band)
