@@ -46,8 +46,8 @@ def main() -> int:
     assert s is not None
     n_shaped = len(s["robustness"]["settle_s"])
     points = len(s["robustness"]["points"])
-    print(f"{sc['scenario.name']}: {len(s['variants'])} variants, {n_shaped} shaped, grid of "
-          f"{points} plants; load average {load:.1f} at the start ({os.cpu_count()} CPUs)")  # fmt: skip
+    print(f"{sc['scenario.name']}: {len(s['variants'])} variants, {n_shaped} shaped, grid "
+          f"of {points} plants; load average {load:.1f} at the start, {os.cpu_count()} CPUs")
     mp, mr, mg = (statistics.median(x) for x in (plain, robust, grid_walls))
     print(f"plain run: median {mp:.1f} s; --robustness: median {mr:.1f} s ({mr / mp:.1f}x), "
           f"of which the grid {mg:.1f} s; {len(plain)} repeat(s)")  # fmt: skip

@@ -284,7 +284,7 @@ def _any_sign(args) -> dict:
     from cosim.experiment.designs import mode_design
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.setup import build_setup
-    from cosim.runner import run_variant
+    from cosim.experiment.trials import trials_of
     from zts_fmu.errors import ZtsError
     from zts_fmu.motion.profiles import TrapezoidProfile
     from zts_fmu.shaping.anysign import CommandLimits, rigid_floor, settle_any_sign
@@ -296,10 +296,10 @@ def _any_sign(args) -> dict:
     band_mm = 1.0 if args.band_mm is None else args.band_mm
     band = finite_positive(band_mm, "--band-mm", CliError) * 1e-3
     setup = build_setup(load_scenario(args.scenario))
-    un = run_variant(setup, "unshaped")  # the trial move, measured through the tracker
-    mode = mode_design(setup, un)
+    un = trials_of(setup).unshaped()  # the trial move, measured with a seed of its own
+    mode = mode_design(setup)  # identified on that trial move
     p_end = setup.path.positions([1.0])[0]
-    t_end = un.metrics["move_end_s"]
+    t_end = un.move_end_s
     L = setup.path.length
     try:
         model = ModalModel.from_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end,

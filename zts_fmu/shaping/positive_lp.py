@@ -36,7 +36,13 @@ import numpy as np
 
 from zts_fmu.errors import ShaperError
 
-__all__ = ["PositiveSettleLp", "SearchResult", "settle_search", "envelope_factors", "MAX_CUT_ROUNDS"]
+__all__ = [
+    "PositiveSettleLp",
+    "SearchResult",
+    "settle_search",
+    "envelope_factors",
+    "MAX_CUT_ROUNDS",
+]
 
 MAX_CUT_ROUNDS = 120
 """Cutting-plane rounds one LP may take before it is reported as not converged."""
@@ -130,7 +136,9 @@ class PositiveSettleLp:
         self.cuts.append((j, n, u))
         self.last_cut[j] = max(self.last_cut[j], n)
 
-    def _lp(self, starts, kmax, band, last_floor):
+    def _lp(
+        self, starts: Sequence[int], kmax: int, band: float, last_floor: float
+    ) -> tuple[np.ndarray | None, float]:
         from scipy.optimize import linprog
 
         chosen = [i for i, c in enumerate(self.cuts) if c[1] >= starts[c[0]]]
@@ -195,7 +203,9 @@ class PositiveSettleLp:
         finally:
             self._prune()
 
-    def _feasible(self, starts, kmax, band, last_floor):
+    def _feasible(
+        self, starts: Sequence[int], kmax: int, band: float, last_floor: float
+    ) -> tuple[bool, np.ndarray | None, float]:
         for j in range(self.members):
             self._seed(j, starts[j])
         for _ in range(MAX_CUT_ROUNDS):
@@ -288,7 +298,9 @@ def settle_search(
     )
 
 
-def _shortest(lp, band, starts, k_top, last_floor):
+def _shortest(
+    lp: PositiveSettleLp, band: float, starts: Sequence[int], k_top: int, last_floor: float
+) -> tuple[int, np.ndarray] | None:
     """(columns, amplitudes) of the shortest design at ``starts`` with at most ``k_top``
     columns whose last impulse is at least ``last_floor``; None if there is none."""
     if not lp.feasible(starts, k_top, band)[0]:

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from zts_fmu.errors import ShaperError
+from zts_fmu.shaping.positive_lp import PositiveSettleLp, settle_search
 from zts_fmu.shaping.settle_design import (
     DEFAULT_GRID_S,
     DEFAULT_MAX_DURATION_S,
@@ -46,7 +47,6 @@ from zts_fmu.shaping.settle_design import (
     finish_design,
     settle_index,
 )
-from zts_fmu.shaping.positive_lp import PositiveSettleLp, settle_search
 from zts_fmu.shaping.shaper import Shaper
 
 __all__ = [

@@ -17,6 +17,7 @@ from support import cases
 
 from zts_fmu.errors import ShaperError
 from zts_fmu.motion.profiles import TrapezoidProfile
+from zts_fmu.shaping.positive_lp import PositiveSettleLp
 from zts_fmu.shaping.robust_settle import robust_settle, uncertainty_grid, widened_trace
 from zts_fmu.shaping.settle_design import (
     END_AFTER_SETTLE_S,
@@ -26,7 +27,6 @@ from zts_fmu.shaping.settle_design import (
     settle_index,
     settle_optimal,
 )
-from zts_fmu.shaping.positive_lp import PositiveSettleLp
 from zts_fmu.shaping.shaper import Shaper
 
 H = 1e-3
