@@ -20,8 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Run a scenario: the seed paper's spot-weld experiment by default, with the "
             "unshaped, joint, Cartesian, delayed SI, zero-time-delay, zero-time-delay with "
-            "an identified shaper, and jerk-limited variants. Writes a run folder with PNG "
-            "figures, summary.json and an MCAP log."
+            "an identified shaper, jerk-limited, mode-shaped and settle-designed variants "
+            "(the run-time designs from measured trial moves, each with a tracker seed of "
+            "its own). Writes a run folder with PNG figures, summary.json and an MCAP log."
         ),
     )
     p.add_argument(

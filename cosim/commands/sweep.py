@@ -64,9 +64,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fixed-shaper",
         action="store_true",
-        help="design the run-time shapers (identified, mode, settle) once on the nominal "
-        "scenario and hold them over the grid (robustness), instead of re-identifying and "
-        "re-designing at every point (re-tuning)",
+        help="design the run-time shapers (identified, mode, settle, settle_robust) once on "
+        "the nominal scenario, from its trial moves, and hold them over the grid "
+        "(robustness, as zts run --robustness does), instead of re-identifying and "
+        "re-designing at every point from that point's trial moves (re-tuning)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
