@@ -274,8 +274,8 @@ def robustness_grid(
     -------
     dict: "grid" (the factors and the plant scales), "points" (each point's scales),
     "settle_s" (variant -> the settle at every point, None where none), "variants"
-    (variant -> settle_grid_p95_s, settle_grid_max_s), "failed", "fastest" (nominal and
-    by grid p95, within every limit), "wall_s", "workers".
+    (variant -> settle_grid_p95_s, settle_grid_max_s), "failed", "wall_s", "workers" (the
+    summary names the fastest by grid p95, cosim.output.report.summary_of).
     """
     from cosim.sweep import SweepAxis, run_sweep
 

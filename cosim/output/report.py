@@ -18,6 +18,7 @@ __all__ = [
     "grid_settle_stats",
     "settle_p95",
     "COLUMNS_MEASURED_ON",
+    "columns_measured_on",
 ]
 
 PROGRAM_KEYS = (
@@ -57,11 +58,24 @@ settled)."""
 
 COLUMNS_MEASURED_ON = (
     "settle: 1 mm on the measured (tracker) TCP, nominal plant; true: 1 mm on the true TCP; "
-    "0.1 true: 0.1 mm on the true TCP; grid p95 / grid max: 1 mm on the measured TCP, 95th "
-    "percentile / largest over the grid of plants, design held fixed; trials: measured trial "
-    "moves the design used"
+    "0.1 true: 0.1 mm on the true TCP; trials: measured trial moves the design used"
 )
 """What each settle column of the table is measured on (the table's header says it)."""
+GRID_COLUMNS_MEASURED_ON = (
+    "; grid p95 / grid max: 1 mm on the measured TCP, 95th percentile / largest over the "
+    "grid of plants, design held fixed"
+)
+"""What the --robustness columns are measured on."""
+
+
+def columns_measured_on(grid: dict | None) -> str:
+    """The table's header line: what each column is measured on (with the grid's, if any)."""
+    if grid is None:
+        return COLUMNS_MEASURED_ON
+    g = grid["grid"]
+    return (COLUMNS_MEASURED_ON + GRID_COLUMNS_MEASURED_ON
+            + f" (frequency x{'/'.join(f'{x:g}' for x in g['frequency_factors'])}, "
+            f"damping x{'/'.join(f'{x:g}' for x in g['damping_factors'])})")  # fmt: skip
 
 
 def settle_p95(values) -> float | None:
@@ -126,7 +140,7 @@ def summary_of(
         "rigid_band_s": rigid_band(L, v_max, a_max, SETTLE_TOL_M),
         "rigid_band_01mm_s": rigid_band(L, v_max, a_max, FINE_TOL_M),
         "fastest": {key: fastest_within_limits(variants, key) for key in keys},
-        "columns": COLUMNS_MEASURED_ON,
+        "columns": columns_measured_on(grid),
         "run_dir": run_dir,
         "mcap": None,
         "scenario": sc.to_dict(),
@@ -275,16 +289,7 @@ def format_table(summary: dict) -> list[str]:
             + ("" if given["limits"]["joint_speed"] == "robot" else " (overridden)")
         )
     grid = summary.get("robustness")
-    legend = COLUMNS_MEASURED_ON
-    if grid is None:
-        legend = legend.replace("; grid p95 / grid max: 1 mm on the measured TCP, 95th "
-                                "percentile / largest over the grid of plants, design held "
-                                "fixed", "")  # fmt: skip
-    else:
-        g = grid["grid"]
-        legend += (f" (grid: frequency x{'/'.join(f'{x:g}' for x in g['frequency_factors'])}, "
-                   f"damping x{'/'.join(f'{x:g}' for x in g['damping_factors'])})")  # fmt: skip
-    lines.append(f"columns: {legend}")
+    lines.append(f"columns: {columns_measured_on(grid)}")
     lines += _variant_rows(summary)
     for n, m in summary["variants"].items():
         if m.get("t_acc_s") is not None:

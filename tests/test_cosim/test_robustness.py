@@ -100,7 +100,7 @@ def test_settle_robust_beats_zvd_on_both_columns_from_one_trial_move():
     assert rob["limits_ok"] and zvd["limits_ok"]
     assert rob["settle_s"] < zvd["settle_s"]
     assert rob["settle_grid_p95_s"] < zvd["settle_grid_p95_s"]
-    assert rob["settle_grid_p95_s"] <= 1.72  # the grid goal (measured 1.717 s)
+    assert rob["settle_grid_p95_s"] <= 1.72  # the grid goal (measured 1.719 s)
     assert rob["trial_moves"] == 1
     assert rob["move_end_s"] <= rob["settle_s"] + 0.15 + 1e-9
     assert s["fastest"]["settle_grid_p95_s"] == "settle_robust"
