@@ -1,5 +1,6 @@
-"""`zts run [SCENARIO.toml] [--variants A,B] [--out DIR [--force]] [--json] [--no-plots]`: the
-paper's experiment, every variant side by side."""
+"""`zts run [SCENARIO.toml] [--variants A,B] [--out DIR [--force]] [--json] [--no-plots]
+[--robustness]`: the paper's experiment, every variant side by side, and with --robustness
+every shaped variant on the grid of plants."""
 
 from __future__ import annotations
 
@@ -34,11 +35,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="co-simulate the built-in (or a given) scenario, every variant side by side",
         description=(
             f"Run a scenario: the seed paper's spot-weld experiment by default, with its "
-            f"{len(names)} variants ({', '.join(names)}), then a short spot-weld program. "
-            "Every value of the scenario is checked before the first variant runs. Writes a "
-            "run folder with PNG figures (summary.png answers: which variant, how fast, "
-            "within the limits), summary.json and an MCAP log. On a terminal each variant "
-            "shows its progress."
+            f"{len(names)} variants ({', '.join(names)}: the run-time designs from measured "
+            "trial moves, each with a tracker seed of its own), then a short spot-weld "
+            "program. Every value of the scenario is checked before the first variant runs. "
+            "Writes a run folder with PNG figures (summary.png answers: which variant, how "
+            "fast, within the limits), summary.json and an MCAP log. On a terminal each "
+            "variant shows its progress."
         ),
     )
     p.add_argument(
@@ -64,6 +66,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="then rerun every shaped variant, its design as made on the nominal run held "
+        "fixed, on the scenario's [robustness] grid of plants (frequency x0.8/1.0/1.2, "
+        "damping x0.5/1.0/1.5 by default): the table shows the nominal settle and the grid's "
+        "p95 side by side, summary.json gets settle_grid_p95_s and settle_grid_max_s (10 runs "
+        "of each shaped variant with the default grid)",
+    )
     p.set_defaults(func=run)
 
 
@@ -114,15 +125,16 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         os.makedirs("runs", exist_ok=True)
     run_files = ("summary.json", "run.mcap", *ALL_FIGURES)
+    kw = {"plots": not args.no_plots, "quiet": False, "robustness": args.robustness}
     with locked_folder(out):
         check_run_dir("--out", out, force=args.force)  # again, now that no one else writes
         old = [n for n in run_files if os.path.exists(os.path.join(out, n))]
         if args.force and old:
             with staged_run(out, run_files) as stage:  # the old run stays until this is done
-                summary = run_scenario(sc, stage, plots=not args.no_plots, quiet=False)
+                summary = run_scenario(sc, stage, **kw)
             summary = moved_paths(summary, os.path.abspath(stage), os.path.abspath(out))
         else:
-            summary = run_scenario(sc, out, plots=not args.no_plots, quiet=False)
+            summary = run_scenario(sc, out, **kw)
     if args.json:
         result = {
             # every metric of summary.json: JSON_METRICS and what the run adds (t_acc, ...)
@@ -131,9 +143,14 @@ def run(args: argparse.Namespace) -> int:
             "rigid_band_s": summary["rigid_band_s"],
             "rigid_band_01mm_s": summary["rigid_band_01mm_s"],
             "fastest": summary["fastest"],
+            "columns": summary["columns"],
             "run_dir": summary["run_dir"],
             "mcap": summary["mcap"],
         }
+        if summary.get("robustness") is not None:
+            grid = summary["robustness"]
+            result["robustness"] = {k: grid[k] for k in ("grid", "points", "settle_s", "failed",
+                                                         "wall_s", "workers")}  # fmt: skip
         print(strict_json.dumps(result))
         return 0
     from cosim.output.report import format_table
