@@ -209,9 +209,12 @@ def _t_acc(key, v):
     return _float(0.0, 1e6, lo_open=False)(key, v)
 
 
+FACTOR_MAX = 10.0  # a robustness factor on a plant scale (itself <= 100)
+
+
 def _factors(key, v):
-    # the robustness grid's factors on a plant scale: 1 to 20 numbers > 0, none twice
-    vals = _floats(min_len=1)(key, v)
+    # the robustness grid's factors on a plant scale: 1 to 20 numbers in (0, 10], none twice
+    vals = _floats(min_len=1, hi=FACTOR_MAX)(key, v)
     for i, x in enumerate(vals):
         if not x > 0:
             raise ScenarioError(f"{key}[{i}] = {x!r}: it must be > 0")
@@ -222,7 +225,7 @@ def _factors(key, v):
 
 def _factor_range(key, v):
     # an uncertainty range [lo, hi] of factors with lo <= 1 <= hi, or [] (the grid's)
-    vals = _floats()(key, v)
+    vals = _floats(hi=FACTOR_MAX)(key, v)
     if vals and (len(vals) != 2 or not 0 < vals[0] <= 1.0 <= vals[1]):
         raise ScenarioError(f"{key} = {vals!r}: expected [] or [lo, hi] with 0 < lo <= 1 <= hi")
     return vals

@@ -268,3 +268,20 @@ def test_a_finite_but_absurd_value_is_one_line_before_any_work(
     rc, out, err = _run(capsys, argv)
     _one_line(rc, err, word)
     assert out == "" and list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- list keys of numbers
+LIST_KEYS = [("robustness", k) for k in ("frequency_scale", "damping_scale", "design_frequency",
+                                          "design_damping")]  # fmt: skip
+LIST_BAD = ["[nan]", "[1e300]", "[-1]", "[1" + "0" * 400 + "]", "[0.5, inf]", "['x']", "7"]
+
+
+@pytest.mark.parametrize("bad", LIST_BAD, ids=[b[:12] for b in LIST_BAD])
+@pytest.mark.parametrize(("section", "key"), LIST_KEYS, ids=[k for _s, k in LIST_KEYS])
+def test_a_bad_number_in_a_list_key_is_refused_before_any_run(capsys, tmp_path, section, key,
+                                                             bad):  # fmt: skip
+    scen = tmp_path / "bad.toml"
+    scen.write_text(f"[{section}]\n{key} = {bad}\n")
+    rc, out, err = _run(capsys, ["run", str(scen), "--robustness", "--out", str(tmp_path / "o")])
+    _one_line(rc, err, f"{section}.{key}")
+    assert not (tmp_path / "o").exists()
