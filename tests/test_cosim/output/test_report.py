@@ -43,9 +43,11 @@ def test_a_run_whose_axes_never_moved_shows_no_motion_figures():
                                   can_stop_reason="completed 2000 steps (t = 2 s)",
                                   can_axes_moved=False))  # fmt: skip
     row = next(x for x in lines if x.startswith("unshaped ")).split()
-    # every motion column is '-', the path deviation of the command and the verdict stay
-    assert row[1 : 1 + len(MOTION_KEYS)] == ["-"] * len(MOTION_KEYS)
-    assert row[-2:] == ["9.70e-11", "ok"]
+    # every motion column is '-' (the grid's are not shown without --robustness), the path
+    # deviation of the command, the trial moves (none given) and the verdict stay
+    shown = [k for k in MOTION_KEYS if not k.startswith("settle_grid")]
+    assert row[1 : 1 + len(shown)] == ["-"] * len(shown)
+    assert row[-3:] == ["9.70e-11", "-", "ok"]
     assert any("the axes never moved" in x for x in lines if x.startswith("can:"))
 
 
@@ -58,7 +60,8 @@ def test_a_can_run_with_a_silent_drive_never_moves_and_says_so(tmp_path, capsys)
                     'faults = "silent:node=1,t=0.0"\n[program]\nrun = false\n')  # fmt: skip
     assert main(["run", str(scen), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
     out, err = capsys.readouterr()
-    assert "the axes never moved" in err
+    # a run whose TCP never moved is a failed run (its reason on the progress line)
+    assert "unshaped        FAILED: " in err
     (can,) = [x for x in out.splitlines() if x.startswith("can:")]
     assert "late cycles" in can and "stop: completed 1000 steps" in can
     assert "the axes never moved (motion metrics '-')" in can
