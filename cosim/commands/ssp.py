@@ -2,15 +2,18 @@
 
     zts ssp export SCENARIO.toml --out FILE.ssp [--fmi 2|3] [--samples N] [--json]
     zts ssp run FILE.ssp [--step H] [--stop T] [--scheme gauss-seidel|jacobi]
-                         [--csv FILE] [--json]
+                         [--record PATTERN ...] [--csv FILE] [--json]
 
 ``export`` writes the FMU form of a scenario (shaper FMU, joint-map FMU, plant FMU, their
 connections and the scenario's values as parameter bindings), validated against the SSP
-1.0 schema. ``run`` runs any SSP 1.0 archive of co-simulation FMUs (flat system) with the
-master: its connections (linear transformations, unit conversions), parameter bindings
-and units; it prints what ended the run and the last value of every connected output
-(--json: one object with "components", "connections", "step", "steps", "stop_reason",
-"order", "final"; --csv: every recorded signal at every step).
+1.0 schema. ``run`` runs an SSP archive (1.0, or 2.0 where it uses only what 1.0 has;
+nested systems flattened, cosim.engine.ssp_read) with the master: its connections (linear
+transformations, unit conversions), parameter bindings and mappings, and units; it
+records the outputs that match ``--record`` (shell-style patterns on "component.variable",
+nested components "sub/component", the top-level system's outputs "system.connector";
+default every output) and prints what ended the run and the last value of each (--json:
+one object with "components", "connections", "step", "steps", "stop_reason", "order",
+"final", "recorded", "unused"; --csv: every recorded signal at every step).
 """
 
 from __future__ import annotations
@@ -23,7 +26,31 @@ from typing import Any
 from cosim.commands.common import CliError, check_out_file
 from cosim.output import strict_json
 
-__all__ = ["register", "run_export", "run_ssp"]
+__all__ = ["register", "run_export", "run_ssp", "record_outputs"]
+
+
+def _outputs(m: Any) -> list[str]:
+    """Every output of the system: each component's outputs, the top-level system's own
+    outputs (inputs of its connectors block); conversion blocks are wiring, not outputs."""
+    from cosim.engine.ssp import SystemConnectors
+
+    names = []
+    for bname, b in m.blocks.items():
+        if isinstance(b, SystemConnectors):
+            names += [f"{bname}.{p}" for p in b.input_ports]
+        elif not bname.startswith("ssp_conversion_"):
+            names += [f"{bname}.{p}" for p in b.output_ports]
+    return names
+
+
+def record_outputs(m: Any, patterns: list[str]) -> list[str]:
+    """Record every output of ``m`` (a Master from an SSP) whose "block.port" matches one
+    of the shell-style ``patterns``; returns them in block order."""
+    import fnmatch
+
+    chosen = [s for s in _outputs(m) if any(fnmatch.fnmatchcase(s, p) for p in patterns)]
+    m.record(*chosen)
+    return chosen
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -56,7 +83,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--stop", type=float, default=None, metavar="T",
                    help="stop time [s] (default: the SSD's DefaultExperiment)")  # fmt: skip
     r.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
-    r.add_argument("--csv", default=None, metavar="FILE", help="write every signal as CSV")
+    r.add_argument("--record", action="append", default=None, metavar="PATTERN",
+                   help="record the outputs matching this pattern, e.g. 'plant.*' or "
+                   "'*.y' (repeatable, or comma-separated; default: every output)")  # fmt: skip
+    r.add_argument("--csv", default=None, metavar="FILE",
+                   help="write every recorded signal as CSV")  # fmt: skip
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.set_defaults(func=run_ssp)
 
@@ -94,7 +125,14 @@ def run_ssp(args: argparse.Namespace) -> int:
         raise CliError(f"{args.ssp!r}: no such file")
     if args.csv:
         check_out_file("--csv", args.csv)
+    patterns = [p.strip() for arg in (args.record or ["*"]) for p in arg.split(",")]
+    if not all(patterns):
+        raise CliError(f"--record {','.join(args.record)!r}: an empty pattern")
     with Master.from_ssp(args.ssp, h=args.step, scheme=args.scheme) as m:
+        recorded = record_outputs(m, patterns)
+        if not recorded:
+            raise CliError(f"--record {','.join(patterns)!r} matches no output of "
+                           f"{args.ssp} (outputs: {', '.join(_outputs(m)[:8])} ...)")  # fmt: skip
         stop = args.stop if args.stop is not None else m.stop_time
         if stop is None:
             raise CliError(f"{args.ssp}: the SSD has no stop time: give --stop")
@@ -121,6 +159,8 @@ def run_ssp(args: argparse.Namespace) -> int:
         "order": res.order,
         "final": {k: (v if not isinstance(v, list) or len(v) > 1 else v[0])
                   for k, v in final.items()},  # fmt: skip
+        "recorded": len(recorded),
+        "unused": list(m.ssp.unused),
     }
     if args.json:
         print(strict_json.dumps(out, default=str))

@@ -349,7 +349,7 @@ class Master:
     def from_ssp(
         cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL
     ) -> Master:
-        """A master over an SSP 1.0 archive's FMUs, wired and parameterised as the SSD says.
+        """A master over an SSP archive's FMUs, wired and parameterised as the SSD says.
 
         Parameters
         ----------
@@ -361,13 +361,14 @@ class Master:
         Returns
         -------
         Master, with ``ssp`` (the SspSystem, cosim.engine.ssp) and ``stop_time``; every
-        connected output is recorded as "component.variable". ``close()`` (or ``with``) frees
+        connected output is recorded as "component.variable" (nested components are
+        "sub/component"), the top-level system's outputs as "system.connector". ``close()`` (or ``with``) frees
         the FMUs and removes the extracted archive.
         """
         import shutil
         import tempfile
 
-        from cosim.engine.ssp import read_ssp, ssp_blocks, ssp_step, wire_ssp
+        from cosim.engine.ssp import SystemConnectors, read_ssp, ssp_blocks, ssp_step, wire_ssp
 
         tmp = tempfile.mkdtemp(prefix="zts-ssp-")
         blocks: list[Any] = []
@@ -377,7 +378,13 @@ class Master:
             m = cls(ssp_step(path, sysd, blocks, h), scheme=scheme)
             for blk in blocks:
                 m.add(blk)
-            wire_ssp(m, path, sysd)
+            boundary = None
+            if sysd.boundary:  # the top-level system's own connectors, named after it
+                boundary = sysd.system_name.replace(".", "_") or "system"
+                while boundary in m.blocks:
+                    boundary += "_"
+                m.add(SystemConnectors(boundary, sysd.boundary))
+            wire_ssp(m, path, sysd, boundary)
             m.ssp = sysd
             m.stop_time = sysd.stop_time
             m._cleanup.append(lambda: shutil.rmtree(tmp, ignore_errors=True))

@@ -41,6 +41,9 @@ SSD_HEAD = """<?xml version="1.0" encoding="UTF-8"?>
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
 """
 SSD = SSD_HEAD + """  <ssd:System name="root">
+    <ssd:ParameterBindings>
+      <ssd:ParameterBinding source="resources/e2.ssv" prefix="e2."/>
+    </ssd:ParameterBindings>
     <ssd:Elements>
       <ssd:Component name="e1" source="resources/everything2.fmu"
                      type="application/x-fmu-sharedlibrary">
@@ -73,9 +76,6 @@ SSD = SSD_HEAD + """  <ssd:System name="root">
           <ssd:Connector name="u_arr[1]" kind="input"><ssc:Real/></ssd:Connector>
           <ssd:Connector name="y_arr[1]" kind="output"><ssc:Real/></ssd:Connector>
         </ssd:Connectors>
-        <ssd:ParameterBindings>
-          <ssd:ParameterBinding source="resources/e2.ssv" prefix="e2."/>
-        </ssd:ParameterBindings>
       </ssd:Component>
       <ssd:Component name="meter" source="resources/meter.fmu">
         <ssd:Connectors>
@@ -130,8 +130,8 @@ SSV = """<?xml version="1.0" encoding="UTF-8"?>
 <ssv:ParameterSet version="1.0" name="e2"
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
   <ssv:Parameters>
-    <ssv:Parameter name="e2.p_arr[1]"><ssv:Real value="3.0"/></ssv:Parameter>
-    <ssv:Parameter name="e2.stop_at"><ssv:Real value="0.05" unit="s"/></ssv:Parameter>
+    <ssv:Parameter name="p_arr[1]"><ssv:Real value="3.0"/></ssv:Parameter>
+    <ssv:Parameter name="stop_at"><ssv:Real value="0.05" unit="s"/></ssv:Parameter>
     <ssv:Parameter name="other.p_f64"><ssv:Real value="9"/></ssv:Parameter>
   </ssv:Parameters>
 </ssv:ParameterSet>
@@ -178,6 +178,8 @@ def test_a_hand_written_ssd_runs_with_its_connections_parameters_and_units(handw
         res = m.run(round(m.stop_time / m.h))
         folder = m.ssp.folder
     assert res.ok and res.terminated_by == "e2"  # e2's bound stop_at = 0.05 s ends the run
+    # the system's binding, prefix "e2." prepended (SSP 5.2.3): e2.other.p_f64 matches nothing
+    assert m.ssp.unused == ["e2: other.p_f64 (no such variable)"]
     assert len(res.t) == 51 and "at t = 0.05 s" in res.stop_reason
     x = 0.5 * np.arange(51) * H  # e1.x: integral of u_f64 = 0.5 (start), from everything.h
     # meter.y = 2 x [m] reaches milli in mm: 1000 (2 x); the step_size bound as 1 ms
@@ -199,7 +201,7 @@ def test_a_hand_written_ssd_runs_with_its_connections_parameters_and_units(handw
         (lambda s: s.replace('endConnector="u_i32"', 'endConnector="nope"'),
          "component 'e2' has no connector 'nope'"),
         (lambda s: s.replace('kind="output"', 'kind="sideways"', 1),
-         "does not follow the SSP 1.0 schema: line 11: .*'sideways' is not an element"),
+         "does not follow the SSP 1.0 schema: line 14: .*'sideways' is not an element"),
         (lambda s: s.replace('unit="mm"/></ssd:Connector>\n          <ssd:Connector name="y"',
                              'unit="ms"/></ssd:Connector>\n          <ssd:Connector name="y"'),
          "unit 'm' cannot be converted to 'ms'"),
