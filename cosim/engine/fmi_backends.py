@@ -42,6 +42,7 @@ class Backend:
 
     ctypes_of: dict[str, Any]
     fmi_version: str
+    me = False  # Model Exchange (cosim.engine.me_stepping) rather than co-simulation
 
     def __init__(self, model_description: Any, unzip_dir: str, on_log: FmiLog) -> None:
         self.model_description = model_description
@@ -146,9 +147,11 @@ class Fmi2(Backend):
         from fmpy import fmi2
 
         md = self.model_description
-        slave = fmi2.FMU2Slave(
+        cls, iface = (fmi2.FMU2Model, md.modelExchange) if self.me else (fmi2.FMU2Slave,
+                                                                        md.coSimulation)
+        slave = cls(
             guid=md.guid, unzipDirectory=self.unzip_dir,
-            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
+            modelIdentifier=iface.modelIdentifier, instanceName=name,
         )  # fmt: skip
         cb = fmi2.fmi2CallbackFunctions()
         on_log = self.on_log
@@ -161,7 +164,7 @@ class Fmi2(Backend):
         self._callbacks = cb  # the FMU may keep the pointer until freeInstance
         slave.instantiate(callbacks=cb, loggingOn=False)
         self.slave, self.comp = slave, slave.component
-        self.do_step_fn = self.fn("fmi2DoStep")
+        self.do_step_fn = None if self.me else self.fn("fmi2DoStep")
         self._bool = ctypes.c_int()
         self._real = ctypes.c_double()
 
@@ -210,14 +213,16 @@ class Fmi3(Backend):
         from fmpy import fmi3
 
         md = self.model_description
-        slave = fmi3.FMU3Slave(
+        cls, iface = (fmi3.FMU3Model, md.modelExchange) if self.me else (fmi3.FMU3Slave,
+                                                                        md.coSimulation)
+        slave = cls(
             guid=md.instantiationToken, unzipDirectory=self.unzip_dir,
-            modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
+            modelIdentifier=iface.modelIdentifier, instanceName=name,
         )  # fmt: skip
         on_log = self.on_log
         slave.instantiate(logMessage=lambda env, status, cat, msg: on_log(status, cat, msg))
         self.slave, self.comp = slave, slave.component
-        self.do_step_fn = self.fn("fmi3DoStep")
+        self.do_step_fn = None if self.me else self.fn("fmi3DoStep")
         self._flags = [ctypes.c_bool() for _ in range(3)]  # event, terminate, early return
         self._last_t = ctypes.c_double()
         cells: list[Any] = [*self._flags, self._last_t]
@@ -234,6 +239,13 @@ class Fmi3(Backend):
         s.enterInitializationMode(startTime=0.0)
         push()
         s.exitInitializationMode()
+
+    def configure(self, values: Callable[[], None]) -> None:
+        """Set structural parameters in Configuration Mode (FMI 3.0, 5.1), before
+        initialisation."""
+        self.slave.enterConfigurationMode()
+        values()
+        self.slave.exitConfigurationMode()
 
     def reset(self) -> int:
         return self.fn("fmi3Reset")(self.comp)

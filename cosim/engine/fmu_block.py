@@ -1,4 +1,5 @@
-"""FMI 2.0 / 3.0 co-simulation FMUs as blocks of the master (through fmpy's slaves).
+"""FMI 2.0 / 3.0 FMUs as blocks of the master (through fmpy): co-simulation FMUs directly,
+Model Exchange FMUs under an integrator (cosim.engine.me_stepping).
 
 An FMU maps onto the block contract directly (zts_fmu.blocks.contract): the master writes the
 input port arrays, which are views of ctypes buffers; for an FMU with feedthrough
@@ -27,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cosim.engine.fmi_backends import BACKENDS, ValueGroup, parameter_group
+from cosim.engine.me_stepping import ME_BACKENDS, SOLVERS
 from cosim.engine.fmu_variables import (
     FmuError,
     FmuVar,
@@ -38,6 +40,31 @@ from cosim.engine.fmu_variables import (
 from zts_fmu.blocks.contract import Port, StepStatus
 
 __all__ = ["FmuBlock", "FmuError", "fmu_ports", "port_type_of"]
+
+
+def _interface(path: str, md: Any, interface: str) -> str:
+    """The interface a block runs: co-simulation or Model Exchange."""
+    if interface not in ("auto", "co-simulation", "model-exchange"):
+        raise FmuError(f"interface {interface!r}: use 'auto', 'co-simulation' or "
+                       "'model-exchange'")  # fmt: skip
+    if interface == "auto":
+        interface = "co-simulation" if md.coSimulation is not None else "model-exchange"
+    if interface == "co-simulation" and md.coSimulation is None:
+        raise FmuError(f"FMU {path!r} has no co-simulation interface")
+    if interface == "model-exchange" and md.modelExchange is None:
+        raise FmuError(f"FMU {path!r} has no model-exchange interface")
+    return interface
+
+
+def _check_solver(solver: str, substeps: int, rtol: float, max_step: float) -> None:
+    if solver not in SOLVERS:
+        raise FmuError(f"solver {solver!r}: use one of {', '.join(SOLVERS)}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise FmuError(f"substeps = {substeps!r}: it must be an integer >= 1")
+    if not (rtol > 0 and rtol < 1):
+        raise FmuError(f"relative_tolerance = {rtol!r}: it must be in (0, 1)")
+    if not max_step > 0:
+        raise FmuError(f"max_step = {max_step!r} s: it must be > 0")
 
 
 class FmuBlock:
@@ -53,6 +80,17 @@ class FmuBlock:
     group_vectors : bool, gather ``x[1]``, ``x[2]``, ... into a port ``x``
     pattern : str, regular expression with groups ``base`` and ``i`` for another naming of
         indexed scalars, e.g. ``r"^j(?P<i>\d+)_(?P<base>.+)$"`` for ``j1_q_ref``
+    interface : "auto" (co-simulation if the FMU has it, else Model Exchange),
+        "co-simulation" or "model-exchange"
+    solver : "cvode", "euler" or "rk4", the integrator of a Model Exchange FMU
+        (cosim.engine.me_stepping)
+    substeps : int >= 1, sub-steps a communication step of the fixed-step solvers
+    relative_tolerance : float > 0, CVODE's (1e-5, as fmpy's simulate_fmu)
+    max_step : float > 0, CVODE's largest step [s] (inf; fmpy's simulate_fmu takes
+        stop_time / 50)
+
+    FMI 3 structural parameters among ``parameters`` are set in Configuration Mode, and
+    the arrays they size take the new sizes.
 
     Attributes
     ----------
@@ -71,6 +109,11 @@ class FmuBlock:
         parameters: Mapping[str, object] | None = None,
         group_vectors: bool = True,
         pattern: str | None = None,
+        interface: str = "auto",
+        solver: str = "cvode",
+        substeps: int = 1,
+        relative_tolerance: float = 1e-5,
+        max_step: float = float("inf"),
     ) -> None:
         from fmpy import read_model_description
 
@@ -85,13 +128,15 @@ class FmuBlock:
             md = read_model_description(path)
         except Exception as exc:
             raise FmuError(f"cannot read the model description of {path!r}: {exc}") from exc
-        if md.coSimulation is None:
-            raise FmuError(f"FMU {path!r} has no co-simulation interface")
         if md.fmiVersion not in BACKENDS:
             raise FmuError(f"FMU {path!r} is FMI {md.fmiVersion}: only 2.0 and 3.0 are supported")
+        self.interface = _interface(path, md, interface)
+        _check_solver(solver, substeps, relative_tolerance, max_step)
+        self._solver = (solver, int(substeps), float(relative_tolerance), float(max_step))
         self.fmi_version = md.fmiVersion
         self.model_description = md
-        self.name = name or md.coSimulation.modelIdentifier
+        iface = md.coSimulation if self.interface == "co-simulation" else md.modelExchange
+        self.name = name or iface.modelIdentifier
         try:
             self._setup(path, md, parameters or {}, group_vectors, pattern)
         except BaseException:
@@ -107,13 +152,19 @@ class FmuBlock:
         pattern: str | None,
     ) -> None:
         self.unzip_dir = self._extract(path)
-        self.backend = BACKENDS[self.fmi_version](md, self.unzip_dir, self._log)
+        table = ME_BACKENDS if self.interface == "model-exchange" else BACKENDS
+        self.backend = table[self.fmi_version](md, self.unzip_dir, self._log)
+        if self.interface == "model-exchange":
+            be = self.backend
+            be.solver_name, be.substeps, be.relative_tolerance, be.max_step = self._solver
         variables = {v.name: v for v in md.modelVariables}
+        sizes = {k: v for k, v in parameters.items() if isinstance(v, int | np.integer)
+                 and getattr(variables.get(k), "causality", "") == "structuralParameter"}
         self._params = [
-            parameter_values(self.name, variables, self.fmi_version, k, v)
+            parameter_values(self.name, variables, self.fmi_version, k, v, sizes=sizes)
             for k, v in parameters.items()
         ]
-        sizes = {k: v for k, v in parameters.items() if isinstance(v, int | np.integer)}
+        self._structural = {k for k in sizes}
         try:
             ins, outs, ft = fmu_ports(
                 md, group_vectors=group_vectors, pattern=pattern, sizes=sizes
@@ -232,16 +283,16 @@ class FmuBlock:
         self.terminated_at = None
         self._terminated = False
         be = self.backend
-        for vr, ptype, vals, pname in self._params:
-            g = parameter_group(ptype, be.ctypes_of[ptype], vr, vals)
-            f, args = be.call("Set", g)
-            st = f(*args)
-            if st > 1:
-                shown = vals[0] if len(vals) == 1 else vals
-                raise FmuError(
-                    f"FMU {self.name!r} refused parameter {pname!r} = {shown!r} (status {st})"
-                    + (f": {self._last_messages()}" if self.messages else "")
-                )
+        structural = [p for p in self._params if p[3] in self._structural]
+        if structural:  # FMI 3.0 5.1: structural parameters in Configuration Mode
+            try:
+                be.configure(lambda: self._set_parameters(structural))
+            except FmuError:
+                raise
+            except Exception as exc:
+                raise FmuError(f"FMU {self.name!r}: Configuration Mode failed: {exc} "
+                               f"{self._last_messages()}") from exc  # fmt: skip
+        self._set_parameters([p for p in self._params if p[3] not in self._structural])
         try:
             be.initialise(self._push_all)
         except Exception as exc:
@@ -254,6 +305,19 @@ class FmuBlock:
                 f"FMU {self.name!r}: reading the outputs after initialisation returned status "
                 f"{st} {self._last_messages()}"
             )
+
+    def _set_parameters(self, params: list[Any]) -> None:
+        be = self.backend
+        for vr, ptype, vals, pname in params:
+            g = parameter_group(ptype, be.ctypes_of[ptype], vr, vals)
+            f, args = be.call("Set", g)
+            st = f(*args)
+            if st > 1:
+                shown = vals[0] if len(vals) == 1 else vals
+                raise FmuError(
+                    f"FMU {self.name!r} refused parameter {pname!r} = {shown!r} (status {st})"
+                    + (f": {self._last_messages()}" if self.messages else "")
+                )
 
     def _last_messages(self) -> str:
         return "; ".join(m[2] for m in self.messages[-3:])
@@ -342,7 +406,10 @@ class FmuBlock:
             st = self._push()
         if st > 1:
             return self._fail(st, f"setting the inputs at t = {n * h:.6g} s")
-        st, terminate, last = self.backend.do_step(n * h, h)
+        try:
+            st, terminate, last = self.backend.do_step(n * h, h)
+        except Exception as exc:  # an integrator or event-update failure (Model Exchange)
+            return self._fail(3, f"the step from t = {n * h:.6g} s failed: {exc}")
         if terminate and st <= 2:
             self._terminated = True
             self.terminated_at = last

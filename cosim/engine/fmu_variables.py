@@ -130,6 +130,8 @@ def _parse_start(text: Any, ptype: str, size: int) -> tuple[Any, ...] | None:
             vals = [float(x) for x in items]
     if len(vals) == 1 and size > 1:
         vals = vals * size
+    if len(vals) != size:
+        return None  # an array resized by a structural parameter: its start no longer fits
     return tuple(vals)
 
 
@@ -295,7 +297,8 @@ def _settable(block: str, variables: Mapping[str, Any], pname: str, fmi_version:
 
 
 def parameter_values(
-    block: str, variables: Mapping[str, Any], fmi_version: str, pname: str, value: Any
+    block: str, variables: Mapping[str, Any], fmi_version: str, pname: str, value: Any,
+    *, sizes: Mapping[str, Any] | None = None,
 ) -> tuple[int, str, list[Any], str]:
     """A parameter value checked against its variable: (vr, port type, values, name).
 
@@ -304,6 +307,7 @@ def parameter_values(
     block : the block's name (for the messages)
     variables : variable name -> fmpy ModelVariable
     value : one value (repeated over an array) or one per element
+    sizes : structural parameter name -> the value it is given (sizes arrays by it)
 
     Raises
     ------
@@ -313,7 +317,7 @@ def parameter_values(
     """
     ptype = _settable(block, variables, pname, fmi_version)
     var = variables[pname]
-    size = dimension_size(var, variables, {})
+    size = dimension_size(var, variables, sizes or {})
     many = (
         isinstance(value, list | tuple | np.ndarray)
         and not isinstance(value, bytes | str)

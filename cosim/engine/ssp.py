@@ -74,6 +74,7 @@ __all__ = [
     "SspMasterLike",
     "SCHEMA_DIR",
     "write_ssd",
+    "write_flat_ssp",
 ]
 
 log = logging.getLogger("cosim.engine.ssp")
@@ -261,12 +262,28 @@ def _unit_exponents(unit: str) -> tuple[int, ...]:
     return tuple(int(exps.get(k, 0)) for k in _BASE)
 
 
+def _parameter_values(parent: ET.Element, name: str, params: list) -> None:
+    pb = _el(_el(parent, "ssd:ParameterBindings"), "ssd:ParameterBinding")
+    ps = _el(_el(pb, "ssd:ParameterValues"), "ssv:ParameterSet", version="1.0", name=name)
+    el = _el(ps, "ssv:Parameters")
+    for pname, typ, value, unit in params:
+        p = _el(el, "ssv:Parameter", name=pname)
+        if typ == "Boolean":
+            value = "true" if value else "false"
+        elif typ == "Real":
+            value = repr(float(value))
+        _el(p, f"ssv:{typ}", value=value, unit=unit if typ == "Real" else None)
+
+
 def write_ssd(system: dict) -> bytes:
     """SSD bytes from a plain description (components, connections, units, parameters).
 
     ``system``: {"name", "stop_time", "step", "units": [unit strings], "components":
     [{"name", "source", "connectors": [(name, kind, type, unit)], "parameters":
-    [(name, type, value, unit)]}], "connections": [(start el, start con, end el, end con)]}
+    [(name, type, value, unit)]}], "connections": [(start el, start con, end el, end con)
+    or the same with (factor, offset) after them, written as a LinearTransformation with
+    unit conversion suppressed; an element "" is the system]}, optionally "connectors"
+    and "parameters" of the system itself, as a component's.
     """
     for p, uri in _NS.items():
         ET.register_namespace(p, uri)
@@ -274,6 +291,13 @@ def write_ssd(system: dict) -> bytes:
                       {"version": "1.0", "name": system["name"],
                        "generationTool": "zts ssp export"})  # fmt: skip
     sysel = _el(root, "ssd:System", name=system["name"])
+    if system.get("connectors"):
+        cons = _el(sysel, "ssd:Connectors")
+        for name, kind, typ, unit in system["connectors"]:
+            con = _el(cons, "ssd:Connector", name=name, kind=kind)
+            _el(con, f"ssc:{typ}", unit=unit if typ == "Real" else None)
+    if system.get("parameters"):
+        _parameter_values(sysel, f"{system['name']} parameters", system["parameters"])
     elements = _el(sysel, "ssd:Elements")
     for comp in system["components"]:
         c = _el(elements, "ssd:Component", name=comp["name"], source=comp["source"],
@@ -283,26 +307,20 @@ def write_ssd(system: dict) -> bytes:
             con = _el(cons, "ssd:Connector", name=name, kind=kind)
             _el(con, f"ssc:{typ}", unit=unit if typ == "Real" else None)
         if comp.get("parameters"):
-            pb = _el(_el(c, "ssd:ParameterBindings"), "ssd:ParameterBinding")
-            ps = _el(_el(pb, "ssd:ParameterValues"), "ssv:ParameterSet", version="1.0",
-                     name=f"{comp['name']} parameters")  # fmt: skip
-            params = _el(ps, "ssv:Parameters")
-            for name, typ, value, unit in comp["parameters"]:
-                p = _el(params, "ssv:Parameter", name=name)
-                if typ == "Boolean":
-                    value = "true" if value else "false"
-                elif typ == "Real":
-                    value = repr(float(value))
-                _el(p, f"ssv:{typ}", value=value, unit=unit if typ == "Real" else None)
-    conns = _el(sysel, "ssd:Connections")
-    for se, sc_, ee, ec in system["connections"]:
-        _el(conns, "ssd:Connection", startElement=se, startConnector=sc_, endElement=ee,
-            endConnector=ec)  # fmt: skip
+            _parameter_values(c, f"{comp['name']} parameters", comp["parameters"])
+    conns = _el(sysel, "ssd:Connections") if system["connections"] else None
+    for se, sc_, ee, ec, *transform in system["connections"]:
+        c = _el(conns, "ssd:Connection", startElement=se or None, startConnector=sc_,
+                endElement=ee or None, endConnector=ec)  # fmt: skip
+        if transform:
+            c.set("suppressUnitConversion", "true")
+            f, o = transform[0]
+            _el(c, "ssc:LinearTransformation", factor=repr(float(f)), offset=repr(float(o)))
     ann = _el(_el(sysel, "ssd:Annotations"), "ssc:Annotation", type="org.zts.fixed-step")
     fs = ET.SubElement(ann, "FixedStep")
     fs.set("step", repr(float(system["step"])))
     units = _el(root, "ssd:Units")
-    for u in sorted(set(system["units"])):
+    for u in sorted(set(system["units"])) or ["1"]:
         exps = _unit_exponents(u)
         unit = _el(units, "ssc:Unit", name=u)
         _el(unit, "ssc:BaseUnit", **{k: e for k, e in zip(_BASE, exps, strict=True) if e})
@@ -312,3 +330,56 @@ def write_ssd(system: dict) -> bytes:
     return buf.getvalue()
 
 
+
+
+def write_flat_ssp(sysd: SspSystem, out: str | os.PathLike[str], *, step: float,
+                   stop_time: float) -> None:  # fmt: skip
+    """A flattened system (read with ``extract_to``) as a flat SSP 1.0 archive: every
+    component at the top with its bound values inline (in the FMU variables' units), every
+    data path one connection whose LinearTransformation is the path's conversions and
+    transformations composed (unit conversion suppressed), the top-level system's
+    connectors and values kept. Running it must give the nested system's traces."""
+    import zipfile
+
+    from fmpy import read_model_description
+
+    comps, conns = [], []
+    var_units: dict[tuple[str, str], str | None] = {}
+    for comp in sysd.components.values():
+        assert comp.file is not None, "read the archive with extract_to first"
+        md = read_model_description(comp.file)
+        variables = {v.name: v for v in md.modelVariables}
+        for v in md.modelVariables:
+            var_units[(comp.name, v.name)] = v.unit
+        params = []
+        for name, (t, value, unit) in comp.parameters.items():
+            var = variables.get(name)
+            if var is None or var.causality not in ("parameter", "structuralParameter", "input"):
+                continue
+            if t == "Real" and unit:
+                f, o = unit_map(sysd.units, unit, var.unit or unit, f"parameter {name}")
+                value = f * cast(float, value) + o
+            params.append((name, "Integer" if t == "Enumeration" else t, value, None))
+        cons = [(c.name, c.kind, "Integer" if c.type == "Enumeration" else (c.type or "Real"),
+                 None) for c in comp.connectors.values()]  # fmt: skip
+        comps.append({"name": comp.name, "source": f"resources/{len(comps):03d}.fmu",
+                      "connectors": cons, "parameters": params, "file": comp.file})  # fmt: skip
+    for c in sysd.connections:
+        first = var_units.get(c.start) or (sysd.boundary[c.start[1]][0].unit if not c.start[0]
+                                            else None)  # fmt: skip
+        last = var_units.get(c.end) or (sysd.boundary[c.end[1]][0].unit if not c.end[0]
+                                        else None)  # fmt: skip
+        f, o = _path_map(sysd, c.hops, first, last, f"connection {c.start} -> {c.end}")
+        conns.append((c.start[0], c.start[1], c.end[0], c.end[1], (f, o)))
+    boundary = [(n, con.kind, "Integer" if con.type == "Enumeration" else (con.type or "Real"),
+                 None) for n, (con, _v) in sysd.boundary.items()]  # fmt: skip
+    values = [(n, "Integer" if v[0] == "Enumeration" else v[0], v[1], None)
+              for n, (_con, v) in sysd.boundary.items() if v is not None]  # fmt: skip
+    xml = write_ssd({"name": sysd.system_name or "flat", "stop_time": stop_time, "step": step,
+                     "units": [], "components": comps, "connections": conns,
+                     "connectors": boundary, "parameters": values})  # fmt: skip
+    validate_ssd(xml)
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", xml)
+        for comp in comps:
+            zf.write(comp["file"], comp["source"])
