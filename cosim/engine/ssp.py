@@ -161,7 +161,9 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> li
                     value = f * cast(float, value) + o  # a Real parameter's value
                 (starts if var.causality == "input" else params)[name] = value
             try:
-                blk = FmuBlock(comp.file, comp.name, group_vectors=False, parameters=params)
+                iface = "model-exchange" if comp.implementation == "ModelExchange" else "auto"
+                blk = FmuBlock(comp.file, comp.name, group_vectors=False, parameters=params,
+                               interface=iface)  # fmt: skip
             except FmuError as exc:
                 raise SspError(f"{path}: component {comp.name!r}: {exc}") from exc
             blocks.append(blk)
@@ -232,7 +234,8 @@ def wire_ssp(m: SspMasterLike, path: str | os.PathLike[str], sysd: SspSystem,
         if dst is None:
             raise SspError(f"{ref}: {eb!r} has no input {c.end[1]!r}")
         f, o = _path_map(sysd, c.hops, src.unit or None, dst.unit or None, ref)
-        if f == 1.0 and o == 0.0:
+        renamed = bool(src.unit and dst.unit and src.unit != dst.unit)  # "N.m" -> "Nm"
+        if f == 1.0 and o == 0.0 and not renamed:
             m.connect(s_ref, e_ref)
         else:
             if src.type not in ("Float64", "Float32"):

@@ -14,6 +14,8 @@ What is read (sections of the SSP standard, 1.0 and 2.0 number them alike):
   at a system, "k" at a component), a later binding beats an earlier one at one level, and
   a higher level beats a lower one; a name that matches nothing is ignored (5.2.3 says so)
   and listed in ``SspSystem.unused``;
+- 5.4 components, co-simulation FMUs or, where ``implementation="ModelExchange"`` asks
+  for it or the FMU has nothing else, Model Exchange FMUs under CVODE;
 - 5.3.1 elements: components and nested systems (flattened; a component ``c`` of system
   ``s`` becomes ``s/c``);
 - 5.3.2 connections, with start or end on the system itself, linear transformations and
@@ -118,6 +120,7 @@ class SspComponent:
     connectors: dict[str, SspConnector] = field(default_factory=dict)
     parameters: dict[str, tuple[str, object, str | None]] = field(default_factory=dict)
     file: str | None = None
+    implementation: str = "any"  # SSP 5.4: any, CoSimulation or ModelExchange
 
 
 @dataclass(frozen=True)
@@ -397,6 +400,7 @@ class _Node:
     connectors: dict[str, SspConnector] = field(default_factory=dict)
     elements: dict[str, _Node] = field(default_factory=dict)
     source: str = ""
+    implementation: str = "any"
 
     @property
     def label(self) -> str:
@@ -413,10 +417,10 @@ def _parse(el: ET.Element, path: tuple[str, ...], kind: str, where: str) -> _Nod
         if ctype != FMU_TYPE:
             raise SspError(f"{where}: component {node.label!r} is {ctype!r}: only FMUs are "
                            "read (SSP section 5.4, Component)")  # fmt: skip
-        if el.get("implementation", "any") not in ("any", "CoSimulation"):
+        node.implementation = el.get("implementation", "any")
+        if node.implementation not in ("any", "CoSimulation", "ModelExchange"):
             raise SspError(f"{where}: component {node.label!r} asks for implementation "
-                           f"{el.get('implementation')!r}: only co-simulation is run "
-                           "(SSP section 5.4)")  # fmt: skip
+                           f"{node.implementation!r}, which is not run (SSP section 5.4)")  # fmt: skip
         node.source = _required(el, "source", where)
         return node
     for child in el.findall("ssd:Elements/*", NS):
@@ -571,7 +575,8 @@ def _flatten(top: _Node, ar: _Archive, units: dict[str, SspUnit], where: str,
     for n in nodes.values():
         if n.kind == "component":
             flat = "/".join(n.path)
-            comps[n.path] = SspComponent(flat, n.source, dict(n.connectors))
+            comps[n.path] = SspComponent(flat, n.source, dict(n.connectors),
+                                         implementation=n.implementation)  # fmt: skip
     for (path, name), value in assigned.items():
         if path in comps:
             comps[path].parameters[name] = value
