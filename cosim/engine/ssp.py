@@ -304,7 +304,7 @@ def write_ssd(system: dict) -> bytes:
     elements = _el(sysel, "ssd:Elements")
     for comp in system["components"]:
         c = _el(elements, "ssd:Component", name=comp["name"], source=comp["source"],
-                type=_FMU_TYPE)  # fmt: skip
+                type=_FMU_TYPE, implementation=comp.get("implementation"))  # fmt: skip
         cons = _el(c, "ssd:Connectors")
         for name, kind, typ, unit in comp["connectors"]:
             con = _el(cons, "ssd:Connector", name=name, kind=kind)
@@ -366,7 +366,9 @@ def write_flat_ssp(sysd: SspSystem, out: str | os.PathLike[str], *, step: float,
         cons = [(c.name, c.kind, "Integer" if c.type == "Enumeration" else (c.type or "Real"),
                  None) for c in comp.connectors.values()]  # fmt: skip
         comps.append({"name": comp.name, "source": f"resources/{len(comps):03d}.fmu",
-                      "connectors": cons, "parameters": params, "file": comp.file})  # fmt: skip
+                      "connectors": cons, "parameters": params, "file": comp.file,
+                      "implementation": None if comp.implementation == "any"
+                      else comp.implementation})  # fmt: skip
     for c in sysd.connections:
         first = var_units.get(c.start) or (sysd.boundary[c.start[1]][0].unit if not c.start[0]
                                             else None)  # fmt: skip
