@@ -375,3 +375,158 @@ def test_export_keeps_a_t_acc_without_zero_delay_and_its_delay(tmp_path):
     assert info["t_acc"] == want.t_acc < setup.shaper.duration  # delay left
     sysd = read_ssp(tmp_path / "auto.ssp")
     assert sysd.components["shaper"].parameters["t_acc"] == ("Real", info["t_acc"], "s")
+
+
+# ---- a cross-check that can fail: bindings off every start value, transformed connections
+def _rebound(src, out, *, units: bool):
+    """The exported archive with the shaper's bindings moved off the FMU's start values
+    (t_acc 0.2 -> 0.3 s, move_duration 1.5 -> 1.2 s) and a gain of 2 on every map -> plant
+    connection: a LinearTransformation (factor 2), or with ``units`` the plant-side
+    connector in degrees and the factor 2 pi / 180 (the transformation after the unit
+    conversion, SSP 5.3.2: 2 pi / 180 * (180 / pi * q) = 2 q)."""
+    import math
+    import xml.etree.ElementTree as ET
+
+    from cosim.engine.ssp_read import NS
+
+    for p, uri in NS.items():
+        ET.register_namespace(p, uri)
+    with zipfile.ZipFile(src) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        members = {n: zf.read(n) for n in zf.namelist() if n != "SystemStructure.ssd"}
+    sysel = root.find("ssd:System", NS)
+    new = {"t_acc": "0.3", "move_duration": "1.2"}
+    for comp in sysel.findall("ssd:Elements/ssd:Component", NS):
+        for p in comp.iter(f"{{{NS['ssv']}}}Parameter"):
+            if comp.get("name") == "shaper" and p.get("name") in new:
+                p.find("ssv:Real", NS).set("value", new[p.get("name")])
+        if comp.get("name") == "plant" and units:
+            for con in comp.findall("ssd:Connectors/ssd:Connector", NS):
+                if con.get("name").endswith(("_q_ref", "_v_ff")):
+                    real = con.find("ssc:Real", NS)
+                    real.set("unit", "deg" if con.get("name").endswith("_q_ref") else "deg/s")
+    for c in sysel.findall("ssd:Connections/ssd:Connection", NS):
+        if c.get("endElement") == "plant":
+            factor = 2 * math.pi / 180 if units else 2.0
+            ET.SubElement(c, f"{{{NS['ssc']}}}LinearTransformation", factor=repr(factor))
+    if units:
+        unit_el = root.find("ssd:Units", NS)
+        for name, exps in (("deg", {"rad": "1"}), ("deg/s", {"rad": "1", "s": "-1"})):
+            u = ET.SubElement(unit_el, f"{{{NS['ssc']}}}Unit", name=name)
+            ET.SubElement(u, f"{{{NS['ssc']}}}BaseUnit", factor=repr(math.pi / 180), **exps)
+    with zipfile.ZipFile(out, "w") as zf:
+        zf.writestr("SystemStructure.ssd", ET.tostring(root, xml_declaration=True,
+                                                       encoding="UTF-8"))  # fmt: skip
+        for n, data in members.items():
+            zf.writestr(n, data)
+    return out
+
+
+@pytest.fixture(scope="module")
+def rebound_run(exported, tmp_path_factory):
+    """The scenario the rebound bindings describe, run by zts: t_acc 0.3 s and the move
+    at 1.25 m/s, 3.125 m/s^2 (T = 0.8 + 0.4 = 1.2 s, the same ramp fraction 1/3)."""
+    from cosim.experiment.scenario import load_scenario
+    from cosim.experiment.setup import build_setup
+    from cosim.runner import run_variant
+
+    out = tmp_path_factory.mktemp("rebound")
+    plant = read_ssp(exported[0])  # the same plant FMU: the exported archive's
+    del plant
+    with zipfile.ZipFile(exported[0]) as zf:
+        (out / "plant.fmu").write_bytes(zf.read("resources/plant.fmu"))
+    path = out / "scenario.toml"
+    path.write_text(
+        '[scenario]\nduration = 2.0\n[ztd]\nt_acc = 0.3\n[profile]\nv_max = 1.25\n'
+        f'a_max = 3.125\n[plant]\nkind = "fmu"\nfmu = "{out / "plant.fmu"}"\n'
+    )
+    setup = build_setup(load_scenario(path))
+    assert abs(setup.profile.duration - 1.2) < 1e-12
+    return run_variant(setup, "ztd")
+
+
+def _check_rebound(ssp, run, q_start):
+    """Our master on the rebound archive against the zts run of the scenario it says."""
+    with Master.from_ssp(ssp) as m:
+        for j in range(6):
+            m.record(f"plant.j{j + 1}_q_link")
+        res = m.run(2000)
+    assert res.ok
+    np.testing.assert_allclose(res["shaper.s"][:, 0], run.s, rtol=0, atol=2e-8)
+    # a linear plant about q_start: twice the setpoint, twice the motion
+    q = _q(res.signals, "plant.j{}_q_link")
+    np.testing.assert_allclose(q, 2 * (run.q_link - np.asarray(q_start)), rtol=0, atol=2e-7)
+    return res
+
+
+@pytest.mark.slow
+def test_rebound_bindings_and_transformations_equal_the_scenario_and_libcosim(
+    exported, rebound_run, tmp_path
+):
+    from cosim.engine.libcosim_ref import run_libcosim_ssp
+
+    ssp, info, _ = exported
+    gain = _rebound(ssp, tmp_path / "gain.ssp", units=False)
+    ours = _check_rebound(gain, rebound_run, info["q_start"])
+    # the move is not the exported one: the bindings moved s by far more than the tolerance
+    assert np.abs(ours["shaper.s"][:, 0] - exported[2].s).max() > 0.1
+    # unit conversion then transformation gives the same gain, to round-off
+    deg = _rebound(ssp, tmp_path / "deg.ssp", units=True)
+    ours_deg = _check_rebound(deg, rebound_run, info["q_start"])
+    np.testing.assert_allclose(_q(ours_deg.signals, "plant.j{}_q_link"),
+                               _q(ours.signals, "plant.j{}_q_link"), rtol=1e-12, atol=1e-15)
+    pytest.importorskip("libcosimpy")
+    rec = [f"plant.j{j + 1}_q_link" for j in range(6)] + ["shaper.s"]
+    lc = run_libcosim_ssp(str(gain), H, 2000, rec)  # libcosim reads bindings and factors
+    # libcosim (Jacobi): its plant one step behind our Gauss-Seidel plant, its state-only s
+    # not (the module docstring); our own Jacobi differs here, its conversion block adds a
+    # coupling step that libcosim's in-connection transformation does not
+    np.testing.assert_allclose(_q(lc["signals"], "plant.j{}_q_link")[1:],
+                               _q(ours.signals, "plant.j{}_q_link")[1:-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array(lc["signals"]["shaper.s"]), ours["shaper.s"][1:, 0],
+                               rtol=0, atol=1e-12)  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_master_that_ignores_bindings_fails_the_cross_check(exported, rebound_run, tmp_path,
+                                                              monkeypatch):  # fmt: skip
+    import cosim.engine.ssp as ssp_mod
+
+    real = ssp_mod.ssp_blocks
+
+    def ignoring(path, sysd, folder):  # the mutation: every bound value dropped
+        for comp in sysd.components.values():
+            comp.parameters.clear()
+        return real(path, sysd, folder)
+
+    ssp, info, _ = exported
+    gain = _rebound(ssp, tmp_path / "gain.ssp", units=False)
+    monkeypatch.setattr(ssp_mod, "ssp_blocks", ignoring)
+    with pytest.raises(AssertionError, match="Not equal to tolerance"):
+        _check_rebound(gain, rebound_run, info["q_start"])
+
+
+@pytest.mark.slow
+def test_zts_ssp_run_records_the_18_plant_outputs_equal_to_the_master(exported, tmp_path):
+    ssp, _, _ = exported
+    csv = tmp_path / "run.csv"
+    out = subprocess.run([sys.executable, "-m", "cosim", "ssp", "run", str(ssp), "--json",
+                          "--record", "plant.*", "--csv", str(csv)],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["recorded"] == 18
+    table = np.genfromtxt(csv, delimiter=",", names=True, deletechars="")
+    cols = [c for c in table.dtype.names if c.startswith("plant.")]
+    assert len(cols) == 18
+    with Master.from_ssp(ssp) as m:
+        for c in cols:
+            m.record(c)
+        res = m.run(doc["steps"])
+    for c in cols:
+        np.testing.assert_array_equal(table[c], res[c][:, 0])
+    # the default records every output: the plant's 18, the map's 12, the shaper's
+    out = subprocess.run([sys.executable, "-m", "cosim", "ssp", "run", str(ssp), "--json"],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    doc = json.loads(out.stdout)
+    assert sum(k.startswith("plant.") for k in doc["final"]) == 18 and doc["recorded"] > 30
