@@ -5,11 +5,13 @@ zero-order hold at the step h (python-control ``sample_system``) and compiled in
 discrete linear FMU (``zts_fmu.fmu.lti``) whose inputs are the joint position setpoints
 ``j<i>_q_ref`` [rad] and velocity feedforwards ``j<i>_v_ff`` [rad/s], and whose outputs are
 the link positions ``j<i>_q_link`` [rad], link velocities ``j<i>_qd_link`` [rad/s] and
-motor positions ``j<i>_q_motor`` [rad, link units].
+motor positions ``j<i>_q_motor`` [rad, link units]. Its physical range (``PORT_BOUNDS``)
+is compiled in: a deserialised state outside it is refused, naming the field.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +27,7 @@ if TYPE_CHECKING:
 __all__ = [
     "MODEL_IDENTIFIER",
     "PORT_KINDS",
+    "PORT_BOUNDS",
     "port_unit",
     "port_description",
     "build_plant_fmu",
@@ -33,6 +36,12 @@ __all__ = [
 ]
 
 MODEL_IDENTIFIER = "zts_plant"
+
+# The plant's physical range, per port kind: two turns either way of the start pose, and
+# 100 rad/s (ten times the reference robot's fastest joint). A deserialised FMU state
+# that puts an input or, inputs held, an output outside it is refused (lti_model.c).
+PORT_BOUNDS = {"q_ref": 4 * math.pi, "v_ff": 100.0, "q_link": 4 * math.pi,
+               "qd_link": 100.0, "q_motor": 4 * math.pi}  # fmt: skip
 
 # port suffix -> (unit, description of joint {i})
 PORT_KINDS = {
@@ -97,6 +106,8 @@ def build_plant_fmu(
         output_units=[port_unit(n) for n in outputs],
         input_descriptions=[port_description(n) for n in inputs],
         output_descriptions=[port_description(n) for n in outputs],
+        input_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in inputs],
+        output_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in outputs],
         fmi_version=fmi_version,
         out_dir=out_dir,
         model_identifier=MODEL_IDENTIFIER,

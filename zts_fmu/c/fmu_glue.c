@@ -458,7 +458,9 @@ static const char *check_glue_state(const zg_instance *c, const GlueState *g, ch
         return "a state before initialisation has taken steps";
     }
     if (m->step_status < FMU_STEP_OK || m->step_status > FMU_STEP_ERROR) {
-        return "the step status is not OK, warning or error";
+        snprintf(buf, size, "the step status (field step_status) = %d is not OK, warning or "
+                 "error", m->step_status);
+        return buf;
     }
     if (memchr(m->step_message, '\0', sizeof m->step_message) == NULL) {
         return "the step message is not terminated";
@@ -573,6 +575,16 @@ zg_status zg_deserialize(zg_instance *c, const char *fn, const unsigned char *in
             err = buf;
         } else {
             err = check_state_time(g, buf, sizeof buf);
+        }
+        if (err == NULL && g->ahead) {
+            /* ahead of the grid, the variables of the grid point are shown once the
+             * communication time gets there: they are checked as the model's too */
+            c->ahead = g->m;
+            c->ahead.v = g->ahead_v;
+            if (model_check_state(&c->ahead, 1, &c->check, msg, sizeof msg) != 0) {
+                snprintf(buf, sizeof buf, "serialized state: at the grid point ahead, %s", msg);
+                err = buf;
+            }
         }
     }
     if (err != NULL) {

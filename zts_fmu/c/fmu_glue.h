@@ -54,6 +54,7 @@ struct zg_instance {
     StatePool pool;     /* FMU-state snapshots */
     GlueState scratch;  /* a deserialised state while it is checked */
     ModelState check;   /* the model re-initialised from that state's parameters */
+    ModelState ahead;   /* an ahead state's grid-point variables, checked as the model's */
     zg_emit emit;
     int modes_allowed;  /* the modes this standard has */
     char name[64];

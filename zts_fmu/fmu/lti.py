@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,6 +19,18 @@ __all__ = ["lti_spec", "build_lti_fmu"]
 def _c_array(name: str, values: np.ndarray) -> str:
     flat = [format_number(x, name) for x in np.asarray(values, dtype=float).ravel()] or ["0.0"]
     return f"const double {name}[{len(flat)}] = {{{', '.join(flat)}}};"
+
+
+def _bounds(values, n: int, what: str) -> str:
+    """Per-port largest magnitudes as C numbers (HUGE_VAL: no bound)."""
+    vals = _per_port(values, n, what, lambda i: math.inf)
+    out = []
+    for i, v in enumerate(vals):
+        v = math.inf if v is None else float(v)
+        if not v > 0:  # nan or <= 0
+            raise FmuBuildError(f"{what}[{i}] = {v!r}: a bound must be > 0 (inf: none)")
+        out.append("HUGE_VAL" if math.isinf(v) else format_number(v, what))
+    return ", ".join(out)
 
 
 def _per_port(values, n: int, what: str, default) -> list:
@@ -38,6 +51,8 @@ def lti_spec(
     output_units: Sequence[str | None] | None = None,
     input_descriptions: Sequence[str] | None = None,
     output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
 ) -> ModelSpec:  # fmt: skip
     """The table of x[n+1] = Ad x + Bd u, y = Cd x + Dd u with constant matrices.
 
@@ -50,6 +65,10 @@ def lti_spec(
     input_units, output_units : a Modelica unit string (or None) per port
     input_descriptions, output_descriptions : a text per port (default: "input u[i]" and
         "output y[j] = Cd x + Dd u")
+    input_bounds, output_bounds : per port the largest magnitude of the model's physical
+        range (None or inf: none). A deserialised FMU state is refused when an input is
+        outside it, or when its state, inputs held, would take an output outside it
+        within the next LTI_CHECK_STEPS steps (c/models/lti_model.c).
 
     Raises
     ------
@@ -114,11 +133,15 @@ def lti_spec(
             "extern const double LTI_BD[]; /* nx x nu */",
             "extern const double LTI_CD[]; /* ny x nx */",
             "extern const double LTI_DD[]; /* ny x nu */",
+            "extern const double LTI_U_MAX[]; /* physical range |u_i| <= LTI_U_MAX[i] */",
+            "extern const double LTI_Y_MAX[]; /* physical range |y_j| <= LTI_Y_MAX[j] */",
         ]
     )
     extra_definitions = "\n".join(
-        [_c_array("LTI_AD", Ad), _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd),
-         _c_array("LTI_DD", Dd)]
+        ["#include <math.h> /* HUGE_VAL: no bound */", _c_array("LTI_AD", Ad), _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd),
+         _c_array("LTI_DD", Dd),
+         f"const double LTI_U_MAX[{nu}] = {{{_bounds(input_bounds, nu, 'input_bounds')}}};",
+         f"const double LTI_Y_MAX[{ny}] = {{{_bounds(output_bounds, ny, 'output_bounds')}}};"]
     )  # fmt: skip
     return ModelSpec(
         model_identifier=model_identifier,
@@ -144,6 +167,8 @@ def build_lti_fmu(
     output_units: Sequence[str | None] | None = None,
     input_descriptions: Sequence[str] | None = None,
     output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
 ) -> Path:  # fmt: skip
     """Build a discrete linear plant FMU, x[n+1] = Ad x + Bd u, y = Cd x + Dd u.
 
@@ -162,8 +187,8 @@ def build_lti_fmu(
     description : modelDescription text
     x0 : (nx,) initial state, default zeros
     stop_time : default experiment stop time [s]
-    input_units, output_units, input_descriptions, output_descriptions : per port, as
-        ``lti_spec``
+    input_units, output_units, input_descriptions, output_descriptions, input_bounds,
+    output_bounds : per port, as ``lti_spec``
 
     Returns
     -------
@@ -178,5 +203,6 @@ def build_lti_fmu(
         model_identifier=model_identifier, description=description, x0=x0,
         stop_time=stop_time, input_units=input_units, output_units=output_units,
         input_descriptions=input_descriptions, output_descriptions=output_descriptions,
+        input_bounds=input_bounds, output_bounds=output_bounds,
     )  # fmt: skip
     return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir).path

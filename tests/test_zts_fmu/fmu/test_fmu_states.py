@@ -638,3 +638,145 @@ def test_fuzz_under_address_sanitizer(version, fmus, tmp_path):
     res = _fuzz(asan_fmu, seed=100 + version, work=tmp_path / "w", env=env, sequences=60)
     assert res["n_violations"] == 0, json.dumps(res["violations"][:3], indent=1)
     assert res["counts"]["calls"] > 2000
+
+
+# ---- content, not only the checksum: 200 crafted states with valid sums ------------------
+CRAFTED = cases(200)
+
+
+def _crafted_content(blob: bytes, count: int, seed: int) -> list[bytes]:
+    """``count`` states with one to three 8-byte words of the payload replaced (a huge, a
+    tiny, a non-finite or a random double, or random bytes) and the checksum recomputed."""
+    import random
+
+    rng = random.Random(seed)
+    out = []
+    words = (len(blob) - HEADER) // 8
+    for _ in range(count):
+        b = bytearray(blob)
+        for _ in range(rng.randint(1, 3)):
+            at = HEADER + 8 * rng.randrange(words)
+            kind = rng.randrange(5)
+            if kind == 0:
+                x = rng.choice([-1, 1]) * 10.0 ** rng.uniform(2, 300)
+            elif kind == 1:
+                x = rng.uniform(-20, 20)
+            elif kind == 2:
+                x = rng.choice([float("nan"), float("inf"), -float("inf")])
+            if kind <= 2:
+                b[at : at + 8] = struct.pack("=d", x)
+            elif kind == 3:
+                b[at : at + 8] = bytes(rng.randrange(256) for _ in range(8))
+            else:
+                b[at + rng.randrange(8)] ^= 1 << rng.randrange(8)
+        out.append(_resign(b))
+    return out
+
+
+_CONTENT_CHILD = """
+    import json, math
+    from fmpy.fmi1 import FMICallException
+    from fmu_helpers import Driver
+    cfg = json.load(open({cfg!r}))
+    d = Driver(cfg["fmu"], cfg["dir"])
+    d.initialize(cfg["init"])
+    outs, bound = cfg["outputs"], cfg["bounds"]
+    report = {{"accepted": 0, "refused": 0, "bad": [], "unnamed": []}}
+    for k, hexblob in enumerate(cfg["blobs"]):
+        n = len(d.log)
+        try:
+            st = d.deserialize(bytes.fromhex(hexblob))
+        except FMICallException:
+            report["refused"] += 1
+            text = " | ".join(m for _, m in d.log[n:])
+            if not any(w in text for w in ("field", "mode", "flag", " = ", "checksum")):
+                report["unnamed"].append(text)
+            continue
+        report["accepted"] += 1
+        d.set_state(st)
+        d.free_state(st)
+        t = cfg["t"]
+        for step in range(cfg["steps"]):
+            ys = d.get_real(outs)
+            for name, y, (lo, hi) in zip(outs, ys, bound):
+                if not (math.isfinite(y) and lo <= y <= hi):
+                    report["bad"].append((k, step, name, y))
+            if d.do_step_status(t, cfg["h"]) > 1:
+                report["step_errors"] = report.get("step_errors", 0) + 1
+                d.slave.reset()  # the instance is in error: back to a fresh one
+                d.initialize(cfg["init"])
+                break
+            t += cfg["h"]
+    print(json.dumps(report))
+"""
+
+
+def _content_report(fmu, tmp_path, init, outputs, bounds, drive, steps=50):
+    from fmu_helpers import Driver
+
+    d = Driver(fmu, tmp_path / "src")
+    d.initialize(init)
+    t = drive(d)
+    st = d.get_state()
+    blob = d.serialize(st)
+    d.close()
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({
+        "fmu": str(fmu), "dir": str(tmp_path / "dst"), "init": init, "outputs": outputs,
+        "bounds": bounds, "t": t, "h": H, "steps": steps,
+        "blobs": [b.hex() for b in _crafted_content(blob, CRAFTED, 7)],
+    }))  # fmt: skip
+    return json.loads(_isolated(_CONTENT_CHILD.format(cfg=str(cfg)), timeout=600))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_crafted_plant_states_never_give_outputs_outside_the_physical_range(version, fmus,
+                                                                           tmp_path):  # fmt: skip
+    from modelica_like_models.plant_fmu import PORT_BOUNDS, move_inputs
+
+    md = fmpy.read_model_description(str(fmus[f"plant{version}"]))
+    ins = [v.name for v in md.modelVariables if v.causality == "input"]
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    u = move_inputs(300, H)
+
+    def drive(d):
+        for k in range(300):
+            for name, value in zip(ins, u[k], strict=True):
+                d.set(name, float(value))
+            d.do_step(k * H, H)
+        return 300 * H
+
+    rep = _content_report(fmus[f"plant{version}"], tmp_path, {}, outs,
+                          [(-PORT_BOUNDS[o.partition("_")[2]], PORT_BOUNDS[o.partition("_")[2]])
+                           for o in outs], drive)  # fmt: skip
+    assert rep["accepted"] + rep["refused"] == CRAFTED
+    assert rep["bad"] == [], rep["bad"][:5]  # 0 of 200 give outputs outside the range
+    assert rep["unnamed"] == [], rep["unnamed"][:3]
+    assert rep["refused"] > CRAFTED // 4 and rep["accepted"] > 0  # both kinds were made
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+def test_crafted_shaper_states_keep_s_inside_its_range(version, fmus, tmp_path):
+    """The external planner: a state taken mid-move, its planner samples and slopes crafted;
+    s stays in [s_0 - 1e-9, 1 + 1e-9] (s_0 = 0 here) for 50 steps after any accepted one."""
+    from zts_fmu.motion.profiles import QuinticProfile
+
+    prof = QuinticProfile(1.0)
+
+    def drive(d):
+        for k in range(400):
+            tau = d.get_real(["tau_request"])[0]
+            s, s_dot, _ = prof.eval(tau)
+            d.set("s_planner", float(s))
+            d.set("s_dot_planner", float(s_dot))
+            d.do_step(k * H, H)
+        return 400 * H
+
+    rep = _content_report(fmus[f"shaper{version}"], tmp_path, {"profile": 0}, ["s"],
+                          [(-1e-9, 1.0 + 1e-9)], drive)  # fmt: skip
+    assert rep["accepted"] + rep["refused"] == CRAFTED
+    assert rep["bad"] == [], rep["bad"][:5]
+    assert rep["unnamed"] == [], rep["unnamed"][:3]
+    assert rep["refused"] > CRAFTED // 4 and rep["accepted"] > 0  # both kinds were made

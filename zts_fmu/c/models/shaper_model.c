@@ -253,6 +253,96 @@ static const char *derived_mismatch(const ztd_core *c, const ztd_core *r)
     return NULL;
 }
 
+/* The extremes of the Hermite piece between samples (y0, hd0) and (y1, hd1) on [0, 1]
+ * (hd: the slope scaled to the sample spacing, as the core stores it). */
+static void piece_range(double y0, double d0, double y1, double d1, double *lo, double *hi)
+{
+    /* p'(u) = a u^2 + b u + c */
+    const double a = 6.0 * (y0 - y1) + 3.0 * d0 + 3.0 * d1;
+    const double b = -6.0 * (y0 - y1) - 4.0 * d0 - 2.0 * d1;
+    const double c = d0;
+    double roots[2];
+    int n = 0, i;
+    *lo = y0 < y1 ? y0 : y1;
+    *hi = y0 < y1 ? y1 : y0;
+    if (fabs(a) > 1e-300) {
+        const double disc = b * b - 4.0 * a * c;
+        if (disc >= 0.0) {
+            roots[n++] = (-b + sqrt(disc)) / (2.0 * a);
+            roots[n++] = (-b - sqrt(disc)) / (2.0 * a);
+        }
+    } else if (fabs(b) > 1e-300) {
+        roots[n++] = -c / b;
+    }
+    for (i = 0; i < n; i++) {
+        const double u = roots[i];
+        if (u > 0.0 && u < 1.0) {
+            const double u2 = u * u, u3 = u2 * u;
+            const double p = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * d0 +
+                             (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * d1;
+            *lo = p < *lo ? p : *lo;
+            *hi = p > *hi ? p : *hi;
+        }
+    }
+}
+
+/* The content of a running state within the model's range: the planner samples in
+ * [s_0 - 1e-9, 1 + 1e-9] with s_0 the move's first sample, every Hermite piece between
+ * them too, and the output s inside what the shaper can make of them (a positive shaper
+ * stays inside; impulses of any sign widen the range by their negative sum). */
+static int check_ranges(const ModelState *s, char *msg, size_t size)
+{
+    const ztd_core *c = &s->priv.core;
+    const double tol = ZTD_SAMPLE_TOL;
+    double neg = 0.0, lo = 0.0 - tol, hi = 1.0 + tol, widen;
+    int64_t m, first;
+    int i;
+    for (i = 0; i < c->p.n_impulses; i++) {
+        neg += c->p.A[i] < 0.0 ? -c->p.A[i] : 0.0;
+    }
+    if (c->p.profile == ZTD_PROFILE_EXTERNAL && c->moving && c->n > 0) {
+        if (!(c->y_first >= -tol && c->y_first <= 1.0 + tol)) {
+            snprintf(msg, size, "first planner sample s_0 = %.17g is outside [-1e-9, 1 + 1e-9] "
+                     "(field y_first)", c->y_first);
+            return -1;
+        }
+        lo = c->y_first - tol;
+        first = c->n - c->L + 1 > 0 ? c->n - c->L + 1 : 0;
+        for (m = first; m < c->n; m++) {
+            const int k = (int)(m % c->L);
+            double plo, phi;
+            if (!(c->y[k] >= lo && c->y[k] <= hi)) {
+                snprintf(msg, size, "planner sample %lld, s = %.17g, is outside [s_0 - 1e-9, "
+                         "1 + 1e-9] = [%.17g, %.17g] (field y[%d])", (long long)m, c->y[k],
+                         lo, hi, k);
+                return -1;
+            }
+            if (m == first) {
+                continue;
+            }
+            piece_range(c->y[(int)((m - 1) % c->L)], c->hd[(int)((m - 1) % c->L)], c->y[k],
+                        c->hd[k], &plo, &phi);
+            if (!(plo >= lo - tol && phi <= hi + tol)) {
+                snprintf(msg, size, "the planner's slopes at samples %lld and %lld take s to "
+                         "[%.17g, %.17g], outside [s_0 - 1e-9, 1 + 1e-9] (field hd[%d])",
+                         (long long)(m - 1), (long long)m, plo, phi, k);
+                return -1;
+            }
+        }
+    } else if (c->p.profile == ZTD_PROFILE_EXTERNAL && !c->moving) {
+        lo = (c->y_rest < 0.0 ? c->y_rest : 0.0) - tol; /* at rest where the planner held it */
+        hi = (c->y_rest > 1.0 ? c->y_rest : 1.0) + tol;
+    }
+    widen = neg * (hi - lo);
+    if (!(c->out.s >= lo - widen && c->out.s <= hi + widen && s->v.s >= lo - widen &&
+          s->v.s <= hi + widen)) {
+        snprintf(msg, size, "output s = %.17g (held %.17g) is outside the range the shaper "
+                 "makes, [%.17g, %.17g] (field s)", s->v.s, c->out.s, lo - widen, hi + widen);
+        return -1;
+    }
+    return 0;
+}
+
 int model_check_state(const ModelState *s, int initialised, ModelState *scratch, char *msg,
                       size_t size)
 {
@@ -313,7 +403,8 @@ int model_check_state(const ModelState *s, int initialised, ModelState *scratch,
     if (!flag(c->moving) || !flag(c->out.done) || c->out.sample < ZTD_SAMPLE_OK ||
         c->out.sample > ZTD_SAMPLE_HELD || !flag(s->priv.prev_start) ||
         !flag(s->priv.edge_taken) || !flag(s->priv.edge_ignored)) {
-        snprintf(msg, size, "a flag of the shaper is out of range");
+        snprintf(msg, size, "a flag of the shaper is out of range (field moving, done, "
+                 "sample, prev_start, edge_taken or edge_ignored)");
         return -1;
     }
     if (c->n < 0 || (double)c->n > 1e15 || !sample_index(c->clamp_first, c->n) ||
@@ -325,7 +416,8 @@ int model_check_state(const ModelState *s, int initialised, ModelState *scratch,
     }
     for (i = 0; i < c->L; i++) {
         if (!isfinite(c->y[i]) || !isfinite(c->hd[i])) {
-            snprintf(msg, size, "planner sample %d in the buffer is not finite", i);
+            snprintf(msg, size, "planner sample %d in the buffer is not finite (field y[%d] "
+                     "or hd[%d])", i, i, i);
             return -1;
         }
     }
@@ -333,8 +425,9 @@ int model_check_state(const ModelState *s, int initialised, ModelState *scratch,
         !isfinite(c->out.s) || !isfinite(c->out.s_dot) || !isfinite(c->out.s_ddot) ||
         !isfinite(c->out.tau_request) || !isfinite(s->v.s) || !isfinite(s->v.s_dot) ||
         !isfinite(s->v.s_ddot) || !isfinite(s->v.tau_request)) {
-        snprintf(msg, size, "an output or a held value of the shaper is not finite");
+        snprintf(msg, size, "an output or a held value of the shaper is not finite (field "
+                 "s, s_dot, s_ddot, tau_request, y_rest, y_first or hd_saved)");
         return -1;
     }
-    return 0;
+    return check_ranges(s, msg, size);
 }
