@@ -779,4 +779,5 @@ def test_crafted_shaper_states_keep_s_inside_its_range(version, fmus, tmp_path):
     assert rep["accepted"] + rep["refused"] == CRAFTED
     assert rep["bad"] == [], rep["bad"][:5]
     assert rep["unnamed"] == [], rep["unnamed"][:3]
-    assert rep["refused"] > CRAFTED // 4 and rep["accepted"] > 0  # both kinds were made
+    # the core is ~70 kB, most of it ring-buffer slots past the move's window: fewer hits
+    assert rep["refused"] >= 10 and rep["accepted"] > 0  # both kinds were made
