@@ -131,7 +131,11 @@ def _parse_start(text: Any, ptype: str, size: int) -> tuple[Any, ...] | None:
     if len(vals) == 1 and size > 1:
         vals = vals * size
     if len(vals) != size:
-        return None  # an array resized by a structural parameter: its start no longer fits
+        # an array resized by a structural parameter: its start no longer fits, it starts
+        # at zero (the importer sets it, FMI 3.0 2.4.7.1)
+        zero: Any = "" if ptype == "String" else b"" if ptype == "Binary" else (
+            False if ptype == "Boolean" else 0.0 if ptype.startswith("Float") else 0)
+        return tuple([zero] * size)
     return tuple(vals)
 
 
