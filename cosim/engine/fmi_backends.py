@@ -43,6 +43,7 @@ class Backend:
     ctypes_of: dict[str, Any]
     fmi_version: str
     me = False  # Model Exchange (cosim.engine.me_stepping) rather than co-simulation
+    do_step_fn: Any = None  # the C doStep of a co-simulation FMU
 
     def __init__(self, model_description: Any, unzip_dir: str, on_log: FmiLog) -> None:
         self.model_description = model_description

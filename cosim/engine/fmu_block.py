@@ -28,7 +28,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cosim.engine.fmi_backends import BACKENDS, ValueGroup, parameter_group
-from cosim.engine.me_stepping import ME_BACKENDS, SOLVERS
 from cosim.engine.fmu_variables import (
     FmuError,
     FmuVar,
@@ -37,6 +36,7 @@ from cosim.engine.fmu_variables import (
     port_start,
     port_type_of,
 )
+from cosim.engine.me_stepping import ME_BACKENDS, SOLVERS
 from zts_fmu.blocks.contract import Port, StepStatus
 
 __all__ = ["FmuBlock", "FmuError", "fmu_ports", "port_type_of"]
@@ -80,14 +80,10 @@ class FmuBlock:
     group_vectors : bool, gather ``x[1]``, ``x[2]``, ... into a port ``x``
     pattern : str, regular expression with groups ``base`` and ``i`` for another naming of
         indexed scalars, e.g. ``r"^j(?P<i>\d+)_(?P<base>.+)$"`` for ``j1_q_ref``
-    interface : "auto" (co-simulation if the FMU has it, else Model Exchange),
-        "co-simulation" or "model-exchange"
-    solver : "cvode", "euler" or "rk4", the integrator of a Model Exchange FMU
-        (cosim.engine.me_stepping)
+    interface : "auto" (co-simulation if the FMU has it), "co-simulation", "model-exchange"
+    solver : "cvode", "euler" or "rk4": a Model Exchange FMU's (cosim.engine.me_stepping)
     substeps : int >= 1, sub-steps a communication step of the fixed-step solvers
-    relative_tolerance : float > 0, CVODE's (1e-5, as fmpy's simulate_fmu)
-    max_step : float > 0, CVODE's largest step [s] (inf; fmpy's simulate_fmu takes
-        stop_time / 50)
+    relative_tolerance, max_step : CVODE's (1e-5; inf [s], fmpy's simulate_fmu: stop / 50)
 
     FMI 3 structural parameters among ``parameters`` are set in Configuration Mode, and
     the arrays they size take the new sizes.

@@ -362,13 +362,19 @@ class Master:
         -------
         Master, with ``ssp`` (the SspSystem, cosim.engine.ssp) and ``stop_time``; every
         connected output is recorded as "component.variable" (nested components are
-        "sub/component"), the top-level system's outputs as "system.connector". ``close()`` (or ``with``) frees
-        the FMUs and removes the extracted archive.
+        "sub/component"), the top-level system's outputs as "system.connector".
+        ``close()`` (or ``with``) frees the FMUs and removes the extracted archive.
         """
         import shutil
         import tempfile
 
-        from cosim.engine.ssp import SystemConnectors, read_ssp, ssp_blocks, ssp_step, wire_ssp
+        from cosim.engine.ssp import (
+            SystemConnectors,
+            read_ssp,
+            ssp_blocks,
+            ssp_step,
+            wire_ssp,
+        )
 
         tmp = tempfile.mkdtemp(prefix="zts-ssp-")
         blocks: list[Any] = []

@@ -33,8 +33,6 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol, cast
 
-import numpy as np
-
 from cosim.engine.blocks import Affine
 from cosim.engine.ssp_read import (
     BASE_UNITS,
@@ -100,8 +98,10 @@ class SystemConnectors(Block):
     outputs holding their bound values (0 where none is bound), its outputs are inputs
     (what the system puts out, recorded)."""
 
-    def __init__(self, name: str, boundary: dict[str, tuple[SspConnector, object]]) -> None:
-        outs, ins, self._values = {}, {}, {}
+    def __init__(self, name: str, boundary: dict[str, tuple[SspConnector, Any]]) -> None:
+        outs: dict[str, Port] = {}
+        ins: dict[str, Port] = {}
+        self._values: dict[str, object] = {}
         for cname, (con, value) in boundary.items():
             ptype = _PORT_TYPES.get(con.type or "Real")
             if ptype is None:
@@ -147,7 +147,8 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> li
                 raise SspError(f"{path}: component {comp.name!r}: the model description of "
                                f"{comp.source!r} cannot be read: {exc}") from exc  # fmt: skip
             variables = {v.name: v for v in md.modelVariables}
-            params, starts = {}, {}
+            params: dict[str, object] = {}
+            starts: dict[str, object] = {}
             for name, (t, value, unit) in comp.parameters.items():
                 var = variables.get(name)
                 if var is None or var.causality not in ("parameter", "structuralParameter",
@@ -168,7 +169,7 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> li
                 raise SspError(f"{path}: component {comp.name!r}: {exc}") from exc
             blocks.append(blk)
             for name, value in starts.items():
-                blk.set_input(name, value)
+                blk.set_input(name, cast(Any, value))
         for item in sysd.unused:
             log.warning("%s: bound value %s applies to nothing: ignored (SSP section 5.2.3)",
                         path, item)  # fmt: skip
@@ -223,8 +224,8 @@ def wire_ssp(m: SspMasterLike, path: str | os.PathLike[str], sysd: SspSystem,
     units differ or a LinearTransformation applies; every connected output, and every
     output of the top-level system, is recorded."""
     for k, c in enumerate(sysd.connections):
-        sb = c.start[0] or boundary
-        eb = c.end[0] or boundary
+        sb = c.start[0] or boundary or ""
+        eb = c.end[0] or boundary or ""
         s_ref, e_ref = f"{sb}.{c.start[1]}", f"{eb}.{c.end[1]}"
         ref = f"{path}: connection {s_ref} -> {e_ref}"
         src = m.blocks[sb].output_ports.get(c.start[1])
@@ -346,15 +347,16 @@ def write_flat_ssp(sysd: SspSystem, out: str | os.PathLike[str], *, step: float,
 
     from fmpy import read_model_description
 
-    comps, conns = [], []
+    comps: list[dict[str, Any]] = []
+    conns: list[tuple[Any, ...]] = []
     var_units: dict[tuple[str, str], str | None] = {}
     for comp in sysd.components.values():
         assert comp.file is not None, "read the archive with extract_to first"
+        params: list[tuple[str, str, Any, None]] = []
         md = read_model_description(comp.file)
         variables = {v.name: v for v in md.modelVariables}
         for v in md.modelVariables:
             var_units[(comp.name, v.name)] = v.unit
-        params = []
         for name, (t, value, unit) in comp.parameters.items():
             var = variables.get(name)
             if var is None or var.causality not in ("parameter", "structuralParameter", "input"):
@@ -386,5 +388,5 @@ def write_flat_ssp(sysd: SspSystem, out: str | os.PathLike[str], *, step: float,
     validate_ssd(xml)
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", xml)
-        for comp in comps:
-            zf.write(comp["file"], comp["source"])
+        for entry in comps:
+            zf.write(entry["file"], entry["source"])

@@ -84,6 +84,10 @@ _SINK_KINDS = {"element": ("input", "parameter", "structuralParameter", "inout")
                "system": ("output", "calculatedParameter", "local", "inout")}  # fmt: skip
 
 
+Value = tuple[str, object, "str | None"]
+"""A bound value: (SSP type, value, unit or None)."""
+
+
 class SspError(ZtsError, ValueError):
     """An SSP archive or SSD that cannot be read, validated or run; names what and where."""
 
@@ -162,7 +166,7 @@ class SspSystem:
     folder: str = ""  # where the archive's FMUs were extracted
     version: str = "1.0"
     system_name: str = ""  # the top-level system (the boundary block's name)
-    boundary: dict[str, tuple[SspConnector, object]] = field(default_factory=dict)
+    boundary: dict[str, tuple[SspConnector, Value | None]] = field(default_factory=dict)
     unused: list[str] = field(default_factory=list)  # bound names that matched nothing
 
 
@@ -320,8 +324,6 @@ class _Archive:
             raise SspError(f"{where}: {name} is not XML: {exc}") from None
 
 
-Value = tuple[str, object, "str | None"]
-
 
 def _mapping(binding: ET.Element, ar: _Archive, where: str) -> list[ET.Element] | None:
     pm = binding.find("ssd:ParameterMapping", NS)
@@ -349,7 +351,8 @@ def _binding_values(binding: ET.Element, ar: _Archive, units: dict[str, SspUnit]
                        "read (SSP section 5.2.3)")  # fmt: skip
     if binding.get("sourceBase", "SSD") != "SSD":
         raise SspError(f"{where}: parameter binding with sourceBase "
-                       f"{binding.get('sourceBase')!r} is not read (SSP section 5.2.3)")  # fmt: skip
+                       f"{binding.get('sourceBase')!r} is not read "
+                       "(SSP section 5.2.3)")  # fmt: skip
     src = binding.get("source")
     if src is not None:
         psets = [ar.xml(src, f"{where}: parameter binding")]
@@ -420,7 +423,8 @@ def _parse(el: ET.Element, path: tuple[str, ...], kind: str, where: str) -> _Nod
         node.implementation = el.get("implementation", "any")
         if node.implementation not in ("any", "CoSimulation", "ModelExchange"):
             raise SspError(f"{where}: component {node.label!r} asks for implementation "
-                           f"{node.implementation!r}, which is not run (SSP section 5.4)")  # fmt: skip
+                           f"{node.implementation!r}, which is not run "
+                           "(SSP section 5.4)")  # fmt: skip
         node.source = _required(el, "source", where)
         return node
     for child in el.findall("ssd:Elements/*", NS):
@@ -602,16 +606,16 @@ def _flatten(top: _Node, ar: _Archive, units: dict[str, SspUnit], where: str,
                                "feeding a parameter is not read (SSP section 5.3.2.1)")  # fmt: skip
             system.connections.append(SspConnection(("/".join(spath), sname), end, hops))
             continue
-        value = assigned.get((spath, sname))
+        bound = assigned.get((spath, sname))
         if spath == () and owner.kind == "component" and dcon.kind not in (
             "parameter", "structuralParameter"
         ):
             system.connections.append(SspConnection(("", sname), end, hops))  # a live port
             continue
-        if value is None:
+        if bound is None:
             continue  # an unbound system connector: the FMU's own start value stays
         if owner.kind == "component":
-            comps[dpath].parameters[dname] = _apply(hops, value, units, ref)
+            comps[dpath].parameters[dname] = _apply(hops, bound, units, ref)
     system.components = {c.name: c for c in comps.values()}
 
 

@@ -138,8 +138,8 @@ def lti_spec(
         ]
     )
     extra_definitions = "\n".join(
-        ["#include <math.h> /* HUGE_VAL: no bound */", _c_array("LTI_AD", Ad), _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd),
-         _c_array("LTI_DD", Dd),
+        ["#include <math.h> /* HUGE_VAL: no bound */", _c_array("LTI_AD", Ad),
+         _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd), _c_array("LTI_DD", Dd),
          f"const double LTI_U_MAX[{nu}] = {{{_bounds(input_bounds, nu, 'input_bounds')}}};",
          f"const double LTI_Y_MAX[{ny}] = {{{_bounds(output_bounds, ny, 'output_bounds')}}};"]
     )  # fmt: skip
