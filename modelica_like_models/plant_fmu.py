@@ -76,6 +76,8 @@ def build_plant_fmu(
     out_dir: Path | str = ".",
     h: float = 1e-3,
     plant: DecoupledPlant | None = None,
+    *,
+    interface: str = "co-simulation",
 ) -> tuple[Path, ct.StateSpace, ct.StateSpace]:
     """Build the plant FMU; returns (path, continuous python-control system, ZOH system).
 
@@ -83,17 +85,41 @@ def build_plant_fmu(
     ----------
     fmi_version : 2 or 3
     out_dir : output folder
-    h : float > 0, step of the exact zero-order-hold discretisation [s]
+    h : float > 0, step of the exact zero-order-hold discretisation [s] (Model Exchange:
+        the default experiment's output interval)
     plant : a DecoupledPlant, default the Table I plant (``table_one_plant``)
+    interface : "co-simulation" (the exact ZOH discretisation stepped inside the FMU) or
+        "model-exchange" (the continuous system; the importer integrates it), the file
+        ``zts_plant-fmi<v>.fmu`` or ``zts_plant_me-fmi<v>.fmu``
     """
     import control as ct
 
     from modelica_like_models.axis import table_one_plant
-    from zts_fmu.fmu import build_lti_fmu
+    from zts_fmu.fmu import build_fmu, build_lti_fmu, lti_me_spec
 
+    if interface not in ("co-simulation", "model-exchange"):
+        raise ValueError(f"interface {interface!r}: use 'co-simulation' or 'model-exchange'")
     sys_c = (plant or table_one_plant()).state_space()
     sys_d = ct.sample_system(sys_c, h, method="zoh")
     inputs, outputs = list(sys_c.input_labels), list(sys_c.output_labels)
+    ports = dict(
+        input_names=inputs, output_names=outputs,
+        input_units=[port_unit(n) for n in inputs],
+        output_units=[port_unit(n) for n in outputs],
+        input_descriptions=[port_description(n) for n in inputs],
+        output_descriptions=[port_description(n) for n in outputs],
+        input_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in inputs],
+        output_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in outputs],
+        stop_time=2.0,
+    )  # fmt: skip
+    if interface == "model-exchange":
+        spec = lti_me_spec(
+            sys_c.A, sys_c.B, sys_c.C, sys_c.D, output_interval=h,
+            model_identifier=MODEL_IDENTIFIER + "_me",
+            description="six-axis flexible-joint servo plant ringing at the paper's Table I "
+            "modes, continuous (Model Exchange)", **ports,
+        )  # fmt: skip
+        return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir).path, sys_c, sys_d
     path = build_lti_fmu(
         sys_d.A,
         sys_d.B,

@@ -360,6 +360,8 @@ class FmuBlock:
         fresh from doStep.
         """
         self._push_needed = bool(connected)
+        if self.interface == "model-exchange":
+            self.backend.held_inputs = bool(connected)
         self._pull_needed = used is None or bool(used)
         self._connected = frozenset(connected)
         self._used = None if used is None else frozenset(used)

@@ -7,6 +7,9 @@ round-off with the same solver and step:
 
 - the integrator runs to the next communication point, or to the FMU's next time event
   if that comes first (time events, FMI 2.0 3.2.2 / FMI 3.0 3.1);
+- inputs the master drives are held over the step: CVODE starts afresh at each
+  communication point (an input jump is a discontinuity of the right-hand side; an FMU
+  without driven inputs keeps its history, as in fmpy);
 - a zero crossing of an event indicator stops it there (state events: CVODE's root
   finding; the fixed-step solvers test the sign at the end of each sub-step);
 - after each accepted step, ``completedIntegratorStep`` may ask for event mode (step
@@ -104,6 +107,7 @@ class _MeLoop:
     substeps = 1
     relative_tolerance = 1e-5
     max_step = math.inf
+    held_inputs = False  # the master drives inputs: each step is a new initial-value problem
     slave: Any
     model_description: Any
 
@@ -152,6 +156,10 @@ class _MeLoop:
         (fmpy.simulation.simulateME's loop); returns (status, terminate, last time)."""
         s = self.slave
         target = t + h
+        if self.held_inputs and t > 0.0:
+            # an input set at t_n is a jump of the right-hand side (zero-order hold): the
+            # multistep history before it must not carry over
+            self.solver.reset(self.time)
         fixed = self.solver_name != "cvode"
         sub = h / self.substeps
         time = self.time

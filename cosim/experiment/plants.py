@@ -243,6 +243,11 @@ def ports_against(
     return names
 
 
+ME_PLANT_RTOL = 1e-10
+"""CVODE's relative tolerance for a plant FMU that is Model Exchange only (measured on the
+Table I plant: 9.9e-10 rad from the co-simulation form's exact discretisation)."""
+
+
 class FmuPlant(Plant):
     """A plant FMU (``plant.fmu``), its variables mapped by ``[plant.ports]``.
 
@@ -277,9 +282,12 @@ class FmuPlant(Plant):
     def make_block(self) -> Any:  # an FmuBlock: the block contract by duck typing
         from cosim.engine.fmu_block import FmuBlock
 
+        # a Model Exchange plant (no co-simulation interface) runs under CVODE, tight enough
+        # that it follows the exact discretisation of a co-simulation plant to ~1e-9 rad
+        me = {"solver": "cvode", "relative_tolerance": ME_PLANT_RTOL}
         if self.default_naming:
-            return FmuBlock(self.path, name="plant", pattern=r"^j(?P<i>\d+)_(?P<base>.+)$")
-        return FmuBlock(self.path, name="plant", group_vectors=False)
+            return FmuBlock(self.path, name="plant", pattern=r"^j(?P<i>\d+)_(?P<base>.+)$", **me)
+        return FmuBlock(self.path, name="plant", group_vectors=False, **me)
 
     def wire(self, m: Master, q_ref: str, v_ff: str | None, a_ff: str | None) -> Wired:
         if self.default_naming:

@@ -9,7 +9,16 @@
 #include "fmi2Functions.h"
 #include "fmu_glue.h"
 
+#ifdef FMU_ME
+#define MODES_FMI2 (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | \
+                    MODE_TERMINATED | MODE_ERROR)
+#define FMU_TYPE fmi2ModelExchange
+#define FMU_TYPE_TEXT "model exchange"
+#else
 #define MODES_FMI2 (MODE_INSTANTIATED | MODE_INIT | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
+#define FMU_TYPE fmi2CoSimulation
+#define FMU_TYPE_TEXT "co-simulation"
+#endif
 
 typedef struct {
     zg_instance z; /* first: a zg_instance pointer is an Instance pointer */
@@ -73,9 +82,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     memset(c, 0, sizeof *c);
     c->cb = *functions;
-    zg_init(&c->z, instanceName, loggingOn, 0, MODES_FMI2, emit);
-    if (fmuType != fmi2CoSimulation) {
-        zg_fail(&c->z, "fmi2Instantiate", "this FMU supports co-simulation only");
+    zg_init(&c->z, instanceName, loggingOn, FMU_TYPE == fmi2ModelExchange, MODES_FMI2, emit);
+    if (fmuType != FMU_TYPE) {
+        zg_fail(&c->z, "fmi2Instantiate", "this FMU supports " FMU_TYPE_TEXT " only");
         functions->freeMemory(c);
         return NULL;
     }
@@ -305,3 +314,78 @@ fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2S
     (void)value;
     return comp == NULL ? fmi2Error : fmi2Discard;
 }
+
+#ifdef FMU_ME
+/* ---- model exchange ------------------------------------------------------------------- */
+
+fmi2Status fmi2EnterEventMode(fmi2Component comp)
+{
+    return ST(zg_me_enter_event_mode(Z(comp), "fmi2EnterEventMode"));
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info)
+{
+    int more = 0, terminate = 0, defined = 0;
+    double next = 0.0;
+    zg_status st = zg_me_update_discrete(Z(comp), "fmi2NewDiscreteStates", &more, &terminate,
+                                         &defined, &next);
+    if (st == ZG_OK && info != NULL) {
+        info->newDiscreteStatesNeeded = more ? fmi2True : fmi2False;
+        info->terminateSimulation = terminate ? fmi2True : fmi2False;
+        info->nominalsOfContinuousStatesChanged = fmi2False;
+        info->valuesOfContinuousStatesChanged = fmi2True;
+        info->nextEventTimeDefined = defined ? fmi2True : fmi2False;
+        info->nextEventTime = next;
+    }
+    return ST(st);
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp)
+{
+    return ST(zg_me_enter_continuous(Z(comp), "fmi2EnterContinuousTimeMode"));
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation)
+{
+    int event = 0, terminate = 0;
+    zg_status st;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    st = zg_me_completed_step(Z(comp), "fmi2CompletedIntegratorStep", &event, &terminate);
+    if (enterEventMode) *enterEventMode = event ? fmi2True : fmi2False;
+    if (terminateSimulation) *terminateSimulation = terminate ? fmi2True : fmi2False;
+    return ST(st);
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time)
+{
+    return ST(zg_me_set_time(Z(comp), "fmi2SetTime", time));
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx)
+{
+    return ST(zg_me_states(Z(comp), "fmi2SetContinuousStates", (double *)x, nx, 1));
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx)
+{
+    return ST(zg_me_derivatives(Z(comp), "fmi2GetDerivatives", derivatives, nx));
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[], size_t ni)
+{
+    return ST(zg_me_event_indicators(Z(comp), "fmi2GetEventIndicators", eventIndicators, ni));
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx)
+{
+    return ST(zg_me_states(Z(comp), "fmi2GetContinuousStates", x, nx, 0));
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx)
+{
+    return ST(zg_me_nominals(Z(comp), "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
+}
+#endif

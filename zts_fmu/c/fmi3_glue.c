@@ -57,6 +57,25 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
+#ifdef FMU_ME
+    Instance *c;
+    (void)resourcePath;
+    (void)visible;
+    if (instantiationToken == NULL || strcmp(instantiationToken, INSTANTIATION_TOKEN) != 0) {
+        return refuse(instanceEnvironment, logMessage,
+                      "fmi3InstantiateModelExchange: instantiationToken does not match this "
+                      "binary's " INSTANTIATION_TOKEN);
+    }
+    c = (Instance *)calloc(1, sizeof(Instance)); /* the one allocation of its life */
+    if (c == NULL) {
+        return refuse(instanceEnvironment, logMessage,
+                      "fmi3InstantiateModelExchange: out of memory");
+    }
+    c->env = instanceEnvironment;
+    c->logger = logMessage;
+    zg_init(&c->z, instanceName, loggingOn, 1, MODE_ANY, emit);
+    return c;
+#else
     (void)instanceName;
     (void)instantiationToken;
     (void)resourcePath;
@@ -64,6 +83,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
     (void)loggingOn;
     return refuse(instanceEnvironment, logMessage,
                   "fmi3InstantiateModelExchange: this FMU supports co-simulation only");
+#endif
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -77,6 +97,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     Instance *c;
+#ifdef FMU_ME
+    return refuse(instanceEnvironment, logMessage,
+                  "fmi3InstantiateCoSimulation: this FMU supports model exchange only");
+#endif
     (void)resourcePath;
     (void)visible;
     (void)earlyReturnAllowed;
@@ -145,6 +169,9 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
     zg_instance *z = Z(instance);
+#ifdef FMU_ME
+    return ST(zg_me_enter_event_mode(z, "fmi3EnterEventMode"));
+#endif
     if (!zg_check_mode(z, "fmi3EnterEventMode", MODE_STEP | MODE_EVENT)) {
         return fmi3Error;
     }
@@ -161,6 +188,23 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
+#ifdef FMU_ME
+    {
+        int more = 0, terminate = 0, defined = 0;
+        double next = 0.0;
+        zg_status st = zg_me_update_discrete(Z(instance), "fmi3UpdateDiscreteStates", &more,
+                                             &terminate, &defined, &next);
+        if (st == ZG_OK) {
+            if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = more != 0;
+            if (terminateSimulation) *terminateSimulation = terminate != 0;
+            if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
+            if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3True;
+            if (nextEventTimeDefined) *nextEventTimeDefined = defined != 0;
+            if (nextEventTime) *nextEventTime = next;
+        }
+        return ST(st);
+    }
+#endif
     if (!zg_check_mode(Z(instance), "fmi3UpdateDiscreteStates", MODE_EVENT)) {
         return fmi3Error;
     }
@@ -445,6 +489,86 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
     UNSUPPORTED("fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates = false");
 }
 
+#ifdef FMU_ME
+/* ---- model exchange ------------------------------------------------------------------- */
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
+    return ST(zg_me_enter_continuous(Z(instance), "fmi3EnterContinuousTimeMode"));
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
+{
+    int event = 0, terminate = 0;
+    zg_status st;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    st = zg_me_completed_step(Z(instance), "fmi3CompletedIntegratorStep", &event, &terminate);
+    if (enterEventMode) *enterEventMode = event != 0;
+    if (terminateSimulation) *terminateSimulation = terminate != 0;
+    return ST(st);
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
+    return ST(zg_me_set_time(Z(instance), "fmi3SetTime", time));
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+{
+    return ST(zg_me_states(Z(instance), "fmi3SetContinuousStates",
+                           (double *)continuousStates, nContinuousStates, 1));
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
+                                             size_t nContinuousStates)
+{
+    return ST(zg_me_derivatives(Z(instance), "fmi3GetContinuousStateDerivatives", derivatives,
+                                nContinuousStates));
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
+                                  size_t nEventIndicators)
+{
+    return ST(zg_me_event_indicators(Z(instance), "fmi3GetEventIndicators", eventIndicators,
+                                     nEventIndicators));
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
+                                   size_t nContinuousStates)
+{
+    return ST(zg_me_states(Z(instance), "fmi3GetContinuousStates", continuousStates,
+                           nContinuousStates, 0));
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nContinuousStates)
+{
+    return ST(zg_me_nominals(Z(instance), "fmi3GetNominalsOfContinuousStates", nominals,
+                             nContinuousStates));
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+{
+    if (instance == NULL || nEventIndicators == NULL) {
+        return fmi3Error;
+    }
+    *nEventIndicators = N_EVENT_INDICATORS;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+{
+    if (instance == NULL || nContinuousStates == NULL) {
+        return fmi3Error;
+    }
+    *nContinuousStates = N_STATES;
+    return fmi3OK;
+}
+
+#else
 /* ---- model exchange: not provided ---------------------------------------------------- */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
@@ -519,6 +643,8 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
     (void)nContinuousStates;
     UNSUPPORTED("fmi3GetNumberOfContinuousStates", "co-simulation only");
 }
+
+#endif
 
 /* ---- co-simulation -------------------------------------------------------------------- */
 

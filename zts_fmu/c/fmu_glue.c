@@ -16,6 +16,7 @@ static const char *mode_name(int mode)
     case MODE_EVENT: return "event mode";
     case MODE_STEP: return "step mode";
     case MODE_TERMINATED: return "terminated";
+    case MODE_CONTINUOUS: return "continuous-time mode";
     default: return "error";
     }
 }
@@ -109,6 +110,9 @@ double zg_time(const zg_instance *c)
     if (!c->g.initialised) {
         return c->g.m.t0;
     }
+#ifdef FMU_ME
+    return c->g.m.time;
+#endif
     if (c->g.ahead) {
         return c->g.t_comm;
     }
@@ -118,7 +122,7 @@ double zg_time(const zg_instance *c)
 /* Feedthrough outputs follow the inputs at a grid point once the model is initialised. */
 static void refresh(zg_instance *c)
 {
-    if (c->g.dirty && (c->g.mode & (MODE_EVENT | MODE_STEP)) && !c->g.ahead) {
+    if (c->g.dirty && (c->g.mode & (MODE_EVENT | MODE_STEP | MODE_CONTINUOUS)) && !c->g.ahead) {
         model_update_outputs(&c->g.m);
         c->g.dirty = 0;
     }
@@ -131,6 +135,7 @@ zg_status zg_setup(zg_instance *c, const char *fn, double start_time)
         return zg_fail(c, fn, "startTime is not finite");
     }
     c->g.m.t0 = start_time;
+    c->g.m.time = start_time;
     return ZG_OK;
 }
 
@@ -162,6 +167,7 @@ zg_status zg_exit_init(zg_instance *c, const char *fn)
     c->g.m.step_status = FMU_STEP_OK;
     c->g.m.step_message[0] = '\0';
     c->g.m.n = 0;
+    c->g.m.time = c->g.m.t0;
     c->g.ahead = 0;
     c->g.dirty = 1;
     c->g.initialised = 1;
@@ -173,7 +179,7 @@ zg_status zg_exit_init(zg_instance *c, const char *fn)
 
 zg_status zg_terminate(zg_instance *c, const char *fn)
 {
-    CHECK(c, fn, MODE_EVENT | MODE_STEP | MODE_ERROR);
+    CHECK(c, fn, MODE_EVENT | MODE_STEP | MODE_CONTINUOUS | MODE_ERROR);
     c->g.mode = MODE_TERMINATED;
     return ZG_OK;
 }
@@ -260,7 +266,7 @@ zg_status zg_set(zg_instance *c, const char *fn, const unsigned int vr[], size_t
                  zg_bool_repr bools)
 {
     size_t i, k = 0;
-    CHECK(c, fn, MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_STEP);
+    CHECK(c, fn, MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_STEP | MODE_CONTINUOUS);
     if (nvr > 0 && (vr == NULL || values == NULL)) {
         return zg_fail(c, fn, "valueReferences or values is NULL");
     }
@@ -441,7 +447,7 @@ static const char *check_glue_state(const zg_instance *c, const GlueState *g, ch
         !is_flag(g->initialised)) {
         return "a flag (dirty, ahead, inputs_set, initialised) is neither 0 nor 1";
     }
-    if (g->initialised != ((g->mode & (MODE_EVENT | MODE_STEP)) != 0) &&
+    if (g->initialised != ((g->mode & (MODE_EVENT | MODE_STEP | MODE_CONTINUOUS)) != 0) &&
         !(g->mode == MODE_TERMINATED)) {
         snprintf(buf, size, "mode %s with initialised = %d", mode_name(g->mode),
                  g->initialised);

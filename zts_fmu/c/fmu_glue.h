@@ -35,10 +35,11 @@ typedef enum {
     MODE_EVENT = 4, /* FMI 3 only */
     MODE_STEP = 8,
     MODE_TERMINATED = 16,
-    MODE_ERROR = 32
+    MODE_ERROR = 32,
+    MODE_CONTINUOUS = 64 /* Model Exchange: continuous-time mode */
 } zg_mode;
 
-#define MODE_ANY 63
+#define MODE_ANY 127
 
 /* Slack when checking a communication point or step against the grid [steps]. */
 #define FMU_GRID_TOL 1e-6
@@ -99,5 +100,21 @@ zg_status zg_deserialize(zg_instance *c, const char *fn, const unsigned char *in
                          void **state);
 
 zg_status zg_do_step(zg_instance *c, const char *fn, double tc, double h_comm);
+
+#ifdef FMU_ME
+/* Model Exchange (fmu_me.c): the importer integrates the model's continuous states; time
+ * is what it sets, events are the model's (model_event_update). */
+zg_status zg_me_set_time(zg_instance *c, const char *fn, double t);
+zg_status zg_me_states(zg_instance *c, const char *fn, double x[], size_t nx, int set);
+zg_status zg_me_derivatives(zg_instance *c, const char *fn, double dx[], size_t nx);
+zg_status zg_me_event_indicators(zg_instance *c, const char *fn, double z[], size_t nz);
+zg_status zg_me_nominals(zg_instance *c, const char *fn, double x[], size_t nx);
+zg_status zg_me_enter_event_mode(zg_instance *c, const char *fn);
+zg_status zg_me_update_discrete(zg_instance *c, const char *fn, int *more, int *terminate,
+                                int *next_defined, double *next_time);
+zg_status zg_me_enter_continuous(zg_instance *c, const char *fn);
+zg_status zg_me_completed_step(zg_instance *c, const char *fn, int *enter_event,
+                               int *terminate);
+#endif
 
 #endif /* FMU_GLUE_H */

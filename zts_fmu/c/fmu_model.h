@@ -53,6 +53,7 @@ typedef struct {
     /* 1 when the importer set a variable since the last doStep (kept by the glue): a
      * model whose input answers an earlier request can tell a new answer from a held one */
     int inputs_set;
+    double time; /* Model Exchange: the time the importer set [s] */
 } ModelState;
 
 enum { FMU_STEP_OK = 0, FMU_STEP_WARNING = 1, FMU_STEP_ERROR = 2 };
@@ -79,5 +80,19 @@ void model_update_outputs(ModelState *s);
  * in msg; must not crash whatever the bytes. */
 int model_check_state(const ModelState *s, int initialised, ModelState *scratch, char *msg,
                       size_t size);
+
+#ifdef FMU_ME
+/* Model Exchange models (config.h defines FMU_ME, N_STATES and N_EVENT_INDICATORS): the
+ * importer integrates x' = f(t, x, u); model_do_step is not called. */
+void model_get_states(const ModelState *s, double x[]);
+void model_set_states(ModelState *s, const double x[]);
+/* The derivatives at s->time, the states and inputs as they are. */
+void model_derivatives(ModelState *s, double dx[]);
+/* The event indicators (a sign change is a state event). */
+void model_event_indicators(ModelState *s, double z[]);
+/* An event at s->time: update the discrete states; set *terminate to ask for the end,
+ * *next_time to the next time event (or leave *next_defined 0). */
+void model_event_update(ModelState *s, int *terminate, int *next_defined, double *next_time);
+#endif
 
 #endif /* FMU_MODEL_H */

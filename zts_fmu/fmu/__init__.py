@@ -15,7 +15,7 @@ a C file over ``fmu_model.h`` and a module with its table.
 
 from zts_fmu.blocks.core import MAX_IMPULSES
 from zts_fmu.fmu.compiler import CCompilerError, platform_folder
-from zts_fmu.fmu.lti import build_lti_fmu, lti_spec
+from zts_fmu.fmu.lti import build_lti_fmu, lti_me_spec, lti_spec
 from zts_fmu.fmu.package import BuiltFmu, build_fmu, instantiation_token
 from zts_fmu.fmu.passthrough import build_passthrough_fmu, passthrough_spec
 from zts_fmu.fmu.planner import build_planner_fmu, planner_spec
@@ -49,6 +49,7 @@ __all__ = [
     "shaper_spec",
     "build_shaper_fmu",
     "lti_spec",
+    "lti_me_spec",
     "build_lti_fmu",
     "passthrough_spec",
     "build_passthrough_fmu",

@@ -65,8 +65,9 @@ def source_path(name: str, extra_dirs: Sequence[str | Path] = ()) -> Path:
 
 def model_sources(spec: ModelSpec, fmi_version: int) -> list[str]:
     """Every file copied into sources/ except the generated ones and the FMI headers."""
-    return [*GLUE_SOURCES[fmi_version], *GLUE_HEADERS, spec.model_source, spec.model_header,
-            *spec.extra_sources]  # fmt: skip
+    me = ("fmu_me.c",) if spec.model_exchange else ()
+    return [*GLUE_SOURCES[fmi_version], *me, *GLUE_HEADERS, spec.model_source,
+            spec.model_header, *spec.extra_sources]  # fmt: skip
 
 
 def copy_sources(spec: ModelSpec, fmi_version: int, dest: Path) -> None:

@@ -13,7 +13,7 @@ from zts_fmu.checks import finite_positive
 from zts_fmu.fmu.package import build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable, check_identifier, format_number
 
-__all__ = ["lti_spec", "build_lti_fmu"]
+__all__ = ["lti_spec", "lti_me_spec", "build_lti_fmu"]
 
 
 def _c_array(name: str, values: np.ndarray) -> str:
@@ -206,3 +206,57 @@ def build_lti_fmu(
         input_bounds=input_bounds, output_bounds=output_bounds,
     )  # fmt: skip
     return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir).path
+
+
+def lti_me_spec(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, *,
+    input_names: Sequence[str], output_names: Sequence[str],
+    model_identifier: str = "lti_plant_me", description: str = "continuous linear plant",
+    x0: ArrayLike | None = None, stop_time: float = 1.0, output_interval: float = 1e-3,
+    input_units: Sequence[str | None] | None = None,
+    output_units: Sequence[str | None] | None = None,
+    input_descriptions: Sequence[str] | None = None,
+    output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
+) -> ModelSpec:  # fmt: skip
+    """The Model Exchange table of x' = A x + B u, y = C x + D u (model:
+    c/models/lti_me_model.c): the importer integrates the states ``x`` (derivatives
+    ``der_x``); the parameters and ports are those of ``lti_spec`` (no ``step_size``:
+    ``output_interval`` is only the default experiment's step).
+
+    Raises
+    ------
+    FmuBuildError
+        As ``lti_spec``; also a plant without states.
+    """
+    # the port table, checks and C arrays of the discrete form, then the continuous parts
+    base = lti_spec(
+        A, B, C, D, step=output_interval, input_names=input_names, output_names=output_names,
+        model_identifier=model_identifier, description=description, x0=x0,
+        stop_time=stop_time, input_units=input_units, output_units=output_units,
+        input_descriptions=input_descriptions, output_descriptions=output_descriptions,
+        input_bounds=input_bounds, output_bounds=output_bounds,
+    )  # fmt: skip
+    nx = np.atleast_2d(np.asarray(A, dtype=float)).shape[0] if np.size(A) else 0
+    if nx < 1:
+        raise FmuBuildError("a Model Exchange plant needs at least one state")
+    V = Variable
+    variables = [v for v in base.variables if v.name != "step_size"] + [
+        V("x", "Float64", "local", "continuous", "continuous state x of the plant", "xs", 0,
+          count=nx),
+        V("der_x", "Float64", "local", "continuous", "derivative dx/dt = A x + B u", "dxs", 0,
+          count=nx, derivative="x"),
+    ]  # fmt: skip
+    config = base.extra_config.replace("LTI_AD", "LTI_A").replace("LTI_BD", "LTI_B")
+    config = config.replace("LTI_CD", "LTI_C").replace("LTI_DD", "LTI_D")
+    config += f"\n#define LTI_ME_STEP {format_number(output_interval, 'output_interval')}"
+    defs = base.extra_definitions.replace("LTI_AD", "LTI_A").replace("LTI_BD", "LTI_B")
+    defs = defs.replace("LTI_CD", "LTI_C").replace("LTI_DD", "LTI_D")
+    return ModelSpec(
+        model_identifier=model_identifier, model_name=base.model_name,
+        description=description, variables=tuple(variables),
+        model_source="lti_me_model.c", model_header="lti_me_model.h",
+        step=float(output_interval), stop_time=float(stop_time), extra_config=config,
+        extra_definitions=defs, interface="model-exchange",
+    )  # fmt: skip

@@ -73,6 +73,9 @@ def render_config_h(spec: ModelSpec, token: str) -> str:
         f'#define INSTANTIATION_TOKEN "{token}"',
         "",
     ]
+    if spec.model_exchange:
+        lines += ["#define FMU_ME 1", f"#define N_STATES {spec.n_states}",
+                  f"#define N_EVENT_INDICATORS {spec.n_event_indicators}", ""]  # fmt: skip
     if spec.extra_config:
         lines += [spec.extra_config.rstrip(), ""]
     lines += [f'#include "{spec.model_header}"', "", "typedef struct {"]
@@ -198,11 +201,17 @@ def render_model_description(
 def _render_fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> str:
     root = _el(None, "fmiModelDescription", fmiVersion="2.0", modelName=spec.model_name,
                guid=token, description=spec.description, generationTool=GENERATION_TOOL,
-               variableNamingConvention="flat", numberOfEventIndicators=0)  # fmt: skip
-    cs = _el(root, "CoSimulation", modelIdentifier=spec.model_identifier,
-             canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
-             maxOutputDerivativeOrder=0, canGetAndSetFMUstate="true",
-             canSerializeFMUstate="true", providesDirectionalDerivative="false")  # fmt: skip
+               variableNamingConvention="flat",
+               numberOfEventIndicators=spec.n_event_indicators)  # fmt: skip
+    if spec.model_exchange:
+        cs = _el(root, "ModelExchange", modelIdentifier=spec.model_identifier,
+                 completedIntegratorStepNotNeeded="true", canGetAndSetFMUstate="false",
+                 canSerializeFMUstate="false", providesDirectionalDerivative="false")  # fmt: skip
+    else:
+        cs = _el(root, "CoSimulation", modelIdentifier=spec.model_identifier,
+                 canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+                 maxOutputDerivativeOrder=0, canGetAndSetFMUstate="true",
+                 canSerializeFMUstate="true", providesDirectionalDerivative="false")  # fmt: skip
     files = _el(cs, "SourceFiles")
     for name in source_files:
         if name.endswith(".c"):
@@ -211,22 +220,31 @@ def _render_fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> st
     variables = _el(root, "ModelVariables")
     scalars = fmi2_scalars(spec)
     index_of: dict[str, list[int]] = {}
-    for i, (name, vr, var, e) in enumerate(scalars, start=1):
+    for i, (_name, _vr, var, _e) in enumerate(scalars, start=1):
         index_of.setdefault(var.name, []).append(i)
+    for i, (name, vr, var, e) in enumerate(scalars, start=1):
         desc = var.description if var.count == 1 else f"{var.description} (element {e + 1})"
+        calculated = var.causality == "output" or (var.causality == "local" and var.start is None)
         sv = _el(variables, "ScalarVariable", name=name, valueReference=vr, description=desc,
                  causality=var.causality, variability=var.variability,
-                 initial="calculated" if var.causality == "output" else None)  # fmt: skip
+                 initial="calculated" if calculated else None)  # fmt: skip
         start = None if var.start is None else _xml_value(var, var.start[e])
-        _el(sv, TYPES[var.type][0], unit=var.unit, start=start)
+        der = index_of[var.derivative][e] if var.derivative else None
+        _el(sv, TYPES[var.type][0], unit=var.unit, start=start, derivative=der)
     structure = _el(root, "ModelStructure")
     outputs = _el(structure, "Outputs")
     outs = [(i, var) for i, (_, _, var, _) in enumerate(scalars, 1) if var.causality == "output"]
     for i, var in outs:
         deps = sorted(j for name in var.depends_on for j in index_of[name])
         _el(outputs, "Unknown", index=i, dependencies=" ".join(map(str, deps)))
+    ders = [i for i, (_, _, var, _) in enumerate(scalars, 1) if var.derivative]
+    if ders:
+        dl = _el(structure, "Derivatives")
+        for i in ders:
+            _el(dl, "Unknown", index=i)
+    states = {j for v in spec.variables if v.derivative for j in index_of[v.derivative]}
     initial = _el(structure, "InitialUnknowns")
-    for i, _ in outs:
+    for i in sorted({i for i, _ in outs} | set(ders) | states):
         _el(initial, "Unknown", index=i)
     return _to_text(root)
 
@@ -235,11 +253,16 @@ def _render_fmi3(spec: ModelSpec, token: str) -> str:
     root = _el(None, "fmiModelDescription", fmiVersion="3.0", modelName=spec.model_name,
                instantiationToken=token, description=spec.description,
                generationTool=GENERATION_TOOL, variableNamingConvention="flat")  # fmt: skip
-    _el(root, "CoSimulation", modelIdentifier=spec.model_identifier,
-        canGetAndSetFMUState="true", canSerializeFMUState="true",
-        canHandleVariableCommunicationStepSize="true",
-        fixedInternalStepSize=format_number(spec.step, "step"), maxOutputDerivativeOrder=0,
-        hasEventMode="false")  # fmt: skip
+    if spec.model_exchange:
+        _el(root, "ModelExchange", modelIdentifier=spec.model_identifier,
+            needsCompletedIntegratorStep="false", canGetAndSetFMUState="false",
+            canSerializeFMUState="false")  # fmt: skip
+    else:
+        _el(root, "CoSimulation", modelIdentifier=spec.model_identifier,
+            canGetAndSetFMUState="true", canSerializeFMUState="true",
+            canHandleVariableCommunicationStepSize="true",
+            fixedInternalStepSize=format_number(spec.step, "step"),
+            maxOutputDerivativeOrder=0, hasEventMode="false")  # fmt: skip
     _common_head(root, spec)
     variables = _el(root, "ModelVariables")
     refs = value_references(spec)
@@ -248,11 +271,13 @@ def _render_fmi3(spec: ModelSpec, token: str) -> str:
         start = None
         if var.start is not None:
             start = " ".join(_xml_value(var, x) for x in var.start)
+        calculated = var.causality == "output" or (var.causality == "local" and var.start is None)
         el = _el(variables, var.type, name=var.name, valueReference=vr,
                  description=var.description, causality=var.causality,
                  variability=var.variability,
-                 initial="calculated" if var.causality == "output" else None,
-                 unit=var.unit, start=start)  # fmt: skip
+                 initial="calculated" if calculated else None,
+                 unit=var.unit, start=start,
+                 derivative=vr_of[var.derivative] if var.derivative else None)  # fmt: skip
         if var.count > 1:
             _el(el, "Dimension", start=var.count)
     structure = _el(root, "ModelStructure")
@@ -260,8 +285,15 @@ def _render_fmi3(spec: ModelSpec, token: str) -> str:
     for var, vr in outs:
         deps = " ".join(str(vr_of[n]) for n in var.depends_on)
         _el(structure, "Output", valueReference=vr, dependencies=deps)
-    for _, vr in outs:
+    ders = [vr for var, vr in refs if var.derivative]
+    for vr in ders:
+        _el(structure, "ContinuousStateDerivative", valueReference=vr)
+    states = {vr_of[var.derivative] for var, _ in refs if var.derivative}
+    for vr in sorted({vr for _, vr in outs} | set(ders) | states):
         _el(structure, "InitialUnknown", valueReference=vr)
+    for var, vr in refs:
+        if var.event_indicator:
+            _el(structure, "EventIndicator", valueReference=vr)
     return _to_text(root)
 
 

@@ -65,6 +65,9 @@ class Variable:
     depends_on : outputs only: names of the inputs it depends on at the same time
         (direct feedthrough); () for state-only outputs
     unit : Modelica unit string ("s", "rad/s", "1/s2", "1" dimensionless), Float64 only
+    derivative : Model Exchange: the name of the continuous state (a local variable of the
+        same count) whose derivative this local variable is
+    event_indicator : Model Exchange: the variable is an event indicator (FMI 3 lists it)
     """
 
     name: str
@@ -78,6 +81,8 @@ class Variable:
     start: tuple | None = None
     depends_on: tuple[str, ...] = ()
     unit: str | None = None
+    derivative: str | None = None
+    event_indicator: bool = False
 
     def __post_init__(self) -> None:
         check_identifier(self.name, "variable name")
@@ -117,6 +122,9 @@ class ModelSpec:
     step : fixed internal step [s]; stop_time : default experiment stop [s]
     source_dirs : more folders searched for the model's C files (first), e.g. a plant
         package's own ``c/`` folder
+    interface : "co-simulation" (the glue steps the model on its grid) or "model-exchange"
+        (the importer integrates it: the model gives derivatives and events, fmu_model.h
+        FMU_ME)
     """
 
     model_identifier: str
@@ -131,6 +139,21 @@ class ModelSpec:
     extra_config: str = ""
     extra_definitions: str = ""
     source_dirs: tuple[str, ...] = ()
+    interface: str = "co-simulation"
+
+    @property
+    def model_exchange(self) -> bool:
+        return self.interface == "model-exchange"
+
+    @property
+    def n_states(self) -> int:
+        """Continuous states: the elements of the variables a derivative names."""
+        by = {v.name: v for v in self.variables}
+        return sum(by[v.derivative].count for v in self.variables if v.derivative)
+
+    @property
+    def n_event_indicators(self) -> int:
+        return sum(v.count for v in self.variables if v.event_indicator)
 
 
 @dataclass(frozen=True)
