@@ -11,8 +11,9 @@ Against fmpy, the same solver and the same step:
 The Reference FMUs are not vendored: build them from modelica/Reference-FMUs with cmake
 (``-DFMI_VERSION=2`` and ``3``) in a folder of your own and point ZTS_REFERENCE_FMUS at the
 folders holding the .fmu files (os.pathsep between them); the tests skip, saying so,
-where it is not set. The project's own ME FMUs (tests/test_zts_fmu/fmu/test_fmu_me_build.py)
-run the same comparison in CI.
+where it is not set. The project's own ME FMUs of the same behaviour (tests/me_fmus.py,
+built by the project's builder with its Model Exchange glue) run the same comparison in
+CI, validated by fmpy.
 """
 
 from __future__ import annotations
@@ -161,6 +162,47 @@ def test_state_space_with_structural_parameters_equals_fmpy():
                 m.record("ss.y")
                 m.run(1)
         assert "\n" not in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def own_me(tmp_path_factory):
+    from me_fmus import MODELS, build_me_fmu
+
+    out = tmp_path_factory.mktemp("own_me")
+    return {(name, v): build_me_fmu(name, v, out / str(v)) for name in MODELS for v in (2, 3)}
+
+
+@pytest.mark.parametrize("solver", ["cvode", "euler"])
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("model", ME_MODELS)
+def test_own_me_models_equal_fmpy_with_the_same_solver_and_step(own_me, model, version, solver):
+    from fmpy.validation import validate_fmu
+
+    path = own_me[(model, version)]
+    assert validate_fmu(str(path)) == []
+    err, rows = me_against_fmpy(path, solver)
+    assert err <= 1e-9, (model, version, solver, err)  # measured: <= 4.9e-13
+    assert rows > 40
+
+
+def test_own_me_models_events_and_terminate(own_me):
+    """What the models are for: BouncingBall bounces (state events) and comes to rest,
+    Stair counts at time events and asks to end at stop_at = 9."""
+    with Master(0.01) as m:
+        m.add(FmuBlock(own_me[("BouncingBall", 2)], "b", interface="model-exchange"))
+        m.record("b.h", "b.v")
+        res = m.run(300)
+    h, v = res["b.h"][:, 0], res["b.v"][:, 0]
+    assert h.min() > -1e-6 and np.sum(np.diff(np.sign(v)) > 0) >= 3  # several bounces
+    # the first impact: free fall from 1 m, sqrt(2 / 9.81) = 0.4515 s
+    first = np.argmax(np.diff(v) > 0) + 1
+    assert abs(res.t[first] - 0.4515) <= 0.011
+    with Master(0.2) as m:
+        m.add(FmuBlock(own_me[("Stair", 3)], "s"))
+        m.record("s.counter")
+        res = m.run(50)
+    assert res.terminated_by == "s" and res["s.counter"][-1, 0] == 9
+    assert abs(res.t[-1] - 9.0) < 1e-9
 
 
 def test_bad_interface_and_solver_settings_are_refused_in_one_line(tmp_path):
