@@ -15,7 +15,7 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import control as ct
@@ -102,7 +102,7 @@ def build_plant_fmu(
     sys_c = (plant or table_one_plant()).state_space()
     sys_d = ct.sample_system(sys_c, h, method="zoh")
     inputs, outputs = list(sys_c.input_labels), list(sys_c.output_labels)
-    ports = dict(
+    ports: dict[str, Any] = dict(
         input_names=inputs, output_names=outputs,
         input_units=[port_unit(n) for n in inputs],
         output_units=[port_unit(n) for n in outputs],

@@ -83,10 +83,9 @@ class FmuBlock:
     interface : "auto" (co-simulation if the FMU has it), "co-simulation", "model-exchange"
     solver : "cvode", "euler" or "rk4": a Model Exchange FMU's (cosim.engine.me_stepping)
     substeps : int >= 1, sub-steps a communication step of the fixed-step solvers
-    relative_tolerance, max_step : CVODE's (1e-5; inf [s], fmpy's simulate_fmu: stop / 50)
+    relative_tolerance, max_step : CVODE's (1e-5; inf [s]; fmpy: 1e-5, stop / 50)
 
-    FMI 3 structural parameters among ``parameters`` are set in Configuration Mode, and
-    the arrays they size take the new sizes.
+    FMI 3 structural parameters are set in Configuration Mode; the arrays they size resize.
 
     Attributes
     ----------

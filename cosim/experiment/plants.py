@@ -284,7 +284,7 @@ class FmuPlant(Plant):
 
         # a Model Exchange plant (no co-simulation interface) runs under CVODE, tight enough
         # that it follows the exact discretisation of a co-simulation plant to ~1e-9 rad
-        me = {"solver": "cvode", "relative_tolerance": ME_PLANT_RTOL}
+        me: dict[str, Any] = {"solver": "cvode", "relative_tolerance": ME_PLANT_RTOL}
         if self.default_naming:
             return FmuBlock(self.path, name="plant", pattern=r"^j(?P<i>\d+)_(?P<base>.+)$", **me)
         return FmuBlock(self.path, name="plant", group_vectors=False, **me)

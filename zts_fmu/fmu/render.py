@@ -222,7 +222,7 @@ def _render_fmi2(spec: ModelSpec, token: str, source_files: Sequence[str]) -> st
     index_of: dict[str, list[int]] = {}
     for i, (_name, _vr, var, _e) in enumerate(scalars, start=1):
         index_of.setdefault(var.name, []).append(i)
-    for i, (name, vr, var, e) in enumerate(scalars, start=1):
+    for name, vr, var, e in scalars:
         desc = var.description if var.count == 1 else f"{var.description} (element {e + 1})"
         calculated = var.causality == "output" or (var.causality == "local" and var.start is None)
         sv = _el(variables, "ScalarVariable", name=name, valueReference=vr, description=desc,
