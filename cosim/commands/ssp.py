@@ -2,7 +2,7 @@
 
     zts ssp export SCENARIO.toml --out FILE.ssp [--fmi 2|3] [--samples N] [--json]
     zts ssp run FILE.ssp [--step H] [--stop T] [--scheme gauss-seidel|jacobi]
-                         [--record PATTERN ...] [--csv FILE] [--json]
+                         [--record PATTERN ...] [--no-fmu-validation] [--csv FILE] [--json]
 
 ``export`` writes the FMU form of a scenario (shaper FMU, joint-map FMU, plant FMU, their
 connections and the scenario's values as parameter bindings), validated against the SSP
@@ -86,6 +86,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--record", action="append", default=None, metavar="PATTERN",
                    help="record the outputs matching this pattern, e.g. 'plant.*' or "
                    "'*.y' (repeatable, or comma-separated; default: every output)")  # fmt: skip
+    r.add_argument("--no-fmu-validation", action="store_true",
+                   help="run FMUs whose modelDescription fails fmpy's validation (warned)")
     r.add_argument("--csv", default=None, metavar="FILE",
                    help="write every recorded signal as CSV")  # fmt: skip
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -128,7 +130,8 @@ def run_ssp(args: argparse.Namespace) -> int:
     patterns = [p.strip() for arg in (args.record or ["*"]) for p in arg.split(",")]
     if not all(patterns):
         raise CliError(f"--record {','.join(args.record)!r}: an empty pattern")
-    with Master.from_ssp(args.ssp, h=args.step, scheme=args.scheme) as m:
+    with Master.from_ssp(args.ssp, h=args.step, scheme=args.scheme,
+                         validate_fmus=not args.no_fmu_validation) as m:
         recorded = record_outputs(m, patterns)
         if not recorded:
             raise CliError(f"--record {','.join(patterns)!r} matches no output of "

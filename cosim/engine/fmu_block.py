@@ -16,6 +16,7 @@ standard and the buffers values travel in, the block never tests the version.
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import shutil
@@ -39,7 +40,28 @@ from cosim.engine.fmu_variables import (
 from cosim.engine.me_stepping import ME_BACKENDS, SOLVERS
 from zts_fmu.blocks.contract import Port, StepStatus
 
+log = logging.getLogger("cosim.engine.fmu_block")
+
 __all__ = ["FmuBlock", "FmuError", "fmu_ports", "port_type_of"]
+
+
+def _model_description(path: str, validate: bool) -> Any:
+    """fmpy's reading of the modelDescription; with ``validate`` False a description that
+    fails fmpy's validation is read anyway, its problems logged as a warning."""
+    from fmpy import read_model_description
+
+    try:
+        return read_model_description(path)
+    except Exception as exc:
+        if validate:
+            raise FmuError(f"cannot read the model description of {path!r}: {exc}") from exc
+        try:
+            md = read_model_description(path, validate=False)
+        except Exception as exc2:
+            raise FmuError(f"cannot read the model description of {path!r}: {exc2}") from exc2
+        log.warning("FMU %r: its modelDescription fails validation, run anyway: %s", path,
+                    " ".join(str(exc).split()))  # fmt: skip
+        return md
 
 
 def _interface(path: str, md: Any, interface: str) -> str:
@@ -83,6 +105,7 @@ class FmuBlock:
     interface : "auto" (co-simulation if the FMU has it), "co-simulation", "model-exchange"
     solver : "cvode", "euler" or "rk4": a Model Exchange FMU's (cosim.engine.me_stepping)
     substeps : int >= 1, sub-steps a communication step of the fixed-step solvers
+    validate : bool, refuse a modelDescription that fails fmpy's validation (else warn)
     relative_tolerance, max_step : CVODE's (1e-5; inf [s]; fmpy: 1e-5, stop / 50)
 
     FMI 3 structural parameters are set in Configuration Mode; the arrays they size resize.
@@ -109,8 +132,8 @@ class FmuBlock:
         substeps: int = 1,
         relative_tolerance: float = 1e-5,
         max_step: float = float("inf"),
+        validate: bool = True,
     ) -> None:
-        from fmpy import read_model_description
 
         self._tmp: str | None = None
         self._closed = False
@@ -119,10 +142,7 @@ class FmuBlock:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FmuError(f"FMU file {path!r} does not exist")
-        try:
-            md = read_model_description(path)
-        except Exception as exc:
-            raise FmuError(f"cannot read the model description of {path!r}: {exc}") from exc
+        md = _model_description(path, validate)
         if md.fmiVersion not in BACKENDS:
             raise FmuError(f"FMU {path!r} is FMI {md.fmiVersion}: only 2.0 and 3.0 are supported")
         self.interface = _interface(path, md, interface)

@@ -347,7 +347,8 @@ class Master:
 
     @classmethod
     def from_ssp(
-        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL
+        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL,
+        validate_fmus: bool = True,
     ) -> Master:
         """A master over an SSP archive's FMUs, wired and parameterised as the SSD says.
 
@@ -357,6 +358,8 @@ class Master:
         h : communication step [s]; default: the SSD's fixed-step annotation, else the FMUs'
             common default-experiment step (an error if they differ)
         scheme : "gauss-seidel" or "jacobi"
+        validate_fmus : bool, refuse an FMU whose modelDescription fails fmpy's validation
+            (False: run it, with a warning)
 
         Returns
         -------
@@ -380,7 +383,7 @@ class Master:
         blocks: list[Any] = []
         try:
             sysd = read_ssp(path, extract_to=tmp)
-            blocks = ssp_blocks(path, sysd, tmp)
+            blocks = ssp_blocks(path, sysd, tmp, validate=validate_fmus)
             m = cls(ssp_step(path, sysd, blocks, h), scheme=scheme)
             for blk in blocks:
                 m.add(blk)

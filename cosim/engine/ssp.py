@@ -124,17 +124,17 @@ class SystemConnectors(Block):
         return StepStatus.OK
 
 
-def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> list[FmuBlock]:
+def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str, *,
+               validate: bool = True) -> list[FmuBlock]:  # fmt: skip
     """One FmuBlock per component of an archive read with ``extract_to=folder``, its bound
     values set: parameters before initialisation, inputs as start values, converted to the
     FMU variable's unit (SSP section 4). A bound name the FMU has no settable variable for
     is ignored, as SSP section 5.2.3 says, and listed in ``sysd.unused``.
 
+    ``validate`` False runs FMUs whose modelDescription fails fmpy's validation (logged).
     A failure closes the blocks made so far and raises.
     """
-    from fmpy import read_model_description
-
-    from cosim.engine.fmu_block import FmuBlock, FmuError
+    from cosim.engine.fmu_block import FmuBlock, FmuError, _model_description
 
     blocks: list[FmuBlock] = []
     try:
@@ -142,10 +142,11 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> li
             if comp.file is None or not os.path.isfile(comp.file):
                 raise SspError(f"{path}: component {comp.name!r} was not extracted")
             try:
-                md = read_model_description(comp.file)
-            except Exception as exc:
-                raise SspError(f"{path}: component {comp.name!r}: the model description of "
-                               f"{comp.source!r} cannot be read: {exc}") from exc  # fmt: skip
+                md = _model_description(comp.file, validate)
+            except FmuError as exc:
+                raise SspError(f"{path}: component {comp.name!r} ({comp.source!r}): {exc}"
+                               + ("" if not validate else "; --no-fmu-validation runs it "
+                                  "anyway")) from exc  # fmt: skip
             variables = {v.name: v for v in md.modelVariables}
             params: dict[str, object] = {}
             starts: dict[str, object] = {}
@@ -164,7 +165,7 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str) -> li
             try:
                 iface = "model-exchange" if comp.implementation == "ModelExchange" else "auto"
                 blk = FmuBlock(comp.file, comp.name, group_vectors=False, parameters=params,
-                               interface=iface)  # fmt: skip
+                               interface=iface, validate=validate)  # fmt: skip
             except FmuError as exc:
                 raise SspError(f"{path}: component {comp.name!r}: {exc}") from exc
             blocks.append(blk)
@@ -353,7 +354,7 @@ def write_flat_ssp(sysd: SspSystem, out: str | os.PathLike[str], *, step: float,
     for comp in sysd.components.values():
         assert comp.file is not None, "read the archive with extract_to first"
         params: list[tuple[str, str, Any, None]] = []
-        md = read_model_description(comp.file)
+        md = read_model_description(comp.file, validate=False)
         variables = {v.name: v for v in md.modelVariables}
         for v in md.modelVariables:
             var_units[(comp.name, v.name)] = v.unit

@@ -295,12 +295,22 @@ def test_a_crafted_archive_opens_no_file_outside_it(everything, tmp_path):
 
 
 # ---- the OMSimulator test suite, where it is on the machine --------------------------------
-OMS_SYSTEMS = {  # the 11 systems whose FMUs have linux64 binaries: step, stop for zts
-    "LinearTransformation": None, "LinearTransformation3": None, "dcmotor": (1e-3, 1.0),
-    "import_export_parameters1": None, "import_export_parameters2": None,
-    "import_export_parameters3": None, "toplevelparameter1": None, "toplevelparameter2": None,
-    "acvs_compositeModel": None, "embrace": None, "embrace_TwoConf": None,
+OMS_SYSTEMS = {  # the 11 systems whose FMUs have linux64 binaries: extra zts ssp run options
+    "LinearTransformation": [], "LinearTransformation3": [],
+    "dcmotor": ["--step", "1e-3", "--stop", "1"],  # its SSD has no DefaultExperiment
+    "import_export_parameters1": [], "import_export_parameters2": [],
+    "import_export_parameters3": [], "toplevelparameter1": [], "toplevelparameter2": [],
+    # a Simulink FMU among them declares a continuous Enumeration, which fmpy refuses
+    "acvs_compositeModel": ["--no-fmu-validation", "--stop", "10"],
+    "embrace": ["--no-fmu-validation", "--stop", "10"],
+    "embrace_TwoConf": ["--no-fmu-validation", "--stop", "10"],
 }  # fmt: skip
+# what OMSimulator's own tests print for bound values (AircraftVehicleDemonstrator/embrace1.py,
+# LinearTransformation3.py): the parameter mapping's targets and transformations
+OMS_VALUES = {
+    "embrace": {("ECS_HW", "pipeB.L"): 0.976535328081166, ("ECS_HW", "pipeA.L"): 0.976535328081166},
+    "LinearTransformation3": {("Gain1", "k"): 13.0, ("Gain1", "u"): 14.0},
+}
 OMS = os.environ.get("ZTS_OMS_TESTSUITE")  # OMSimulator's testsuite/tests/resources folder
 
 
@@ -317,23 +327,23 @@ def test_omsimulator_systems_run_and_equal_their_flattened_ssd(name, tmp_path):
         for f in folder.rglob("*"):
             if f.is_file():
                 zf.write(f, f.relative_to(folder).as_posix())
-    extra = []
-    if OMS_SYSTEMS[name]:
-        step, stop = OMS_SYSTEMS[name]
-        extra = ["--step", str(step), "--stop", str(stop)]
+    extra = OMS_SYSTEMS[name]
+    lenient = [a for a in extra if a == "--no-fmu-validation"]
+    sysd = read_ssp(ssp)
+    for (comp, var), want in OMS_VALUES.get(name, {}).items():
+        assert sysd.components[comp].parameters[var][1] == want, (comp, var)
     out = subprocess.run([sys.executable, "-m", "cosim", "ssp", "run", str(ssp), "--json",
                           "--csv", str(tmp_path / "run.csv"), *extra],
                          capture_output=True, text=True, timeout=900)  # fmt: skip
-    if out.returncode != 0:
-        pytest.xfail(f"{name}: {out.stderr.strip().splitlines()[-1]}")
+    assert out.returncode == 0, out.stderr[-2000:]
     doc = json.loads(out.stdout)
     assert doc["recorded"] >= 1 and doc["steps"] >= 1
     ours = np.genfromtxt(tmp_path / "run.csv", delimiter=",", names=True)
-    with Master.from_ssp(ssp, h=doc["step"]) as m:
+    with Master.from_ssp(ssp, h=doc["step"], validate_fmus=not lenient) as m:
         flat = tmp_path / "flat.ssp"
         write_flat_ssp(m.ssp, flat, step=doc["step"], stop_time=doc["steps"] * doc["step"])
     out2 = subprocess.run([sys.executable, "-m", "cosim", "ssp", "run", str(flat), "--json",
-                           "--csv", str(tmp_path / "flat.csv")],
+                           "--csv", str(tmp_path / "flat.csv"), *lenient],
                           capture_output=True, text=True, timeout=900)  # fmt: skip
     assert out2.returncode == 0, out2.stderr
     theirs = np.genfromtxt(tmp_path / "flat.csv", delimiter=",", names=True)
