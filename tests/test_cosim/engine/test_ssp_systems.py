@@ -350,3 +350,29 @@ def test_omsimulator_systems_run_and_equal_their_flattened_ssd(name, tmp_path):
     assert set(ours.dtype.names) == set(theirs.dtype.names)
     for col in ours.dtype.names:
         np.testing.assert_allclose(theirs[col], ours[col], rtol=0, atol=1e-12, err_msg=col)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not OMS, reason="ZTS_OMS_TESTSUITE is not set (see above)")
+@pytest.mark.parametrize("name", ["LinearTransformation", "toplevelparameter1",
+                                  "toplevelparameter2"])  # fmt: skip
+def test_omsimulator_systems_libcosim_reads_equal_our_jacobi_run(name, tmp_path):
+    """libcosim reads these flat ones (not the nested systems, nor dcmotor; it reads
+    LinearTransformation3 but ignores its .ssm mapping, so Gain1.y there is 0, not the 182
+    OMSimulator prints and we compute): its Jacobi rows equal ours."""
+    pytest.importorskip("libcosimpy")
+    from cosim.commands.ssp import record_outputs
+    from cosim.engine.libcosim_ref import run_libcosim_ssp
+
+    folder = Path(OMS or "") / name
+    ssp = tmp_path / f"{name}.ssp"
+    with zipfile.ZipFile(ssp, "w") as zf:
+        for f in folder.rglob("*"):
+            if f.is_file():
+                zf.write(f, f.relative_to(folder).as_posix())
+    with Master.from_ssp(ssp, h=1e-3, scheme="jacobi") as m:
+        rec = [r for r in record_outputs(m, ["*"]) if not r.startswith(m.ssp.system_name + ".")]
+        res = m.run(200)
+    lc = run_libcosim_ssp(str(ssp), 1e-3, 200, rec)
+    for k in rec:  # libcosim's rows are t_1 .. t_200
+        np.testing.assert_array_equal(np.array(lc["signals"][k]), res[k][1:, 0].astype(float))
