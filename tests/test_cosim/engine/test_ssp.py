@@ -494,10 +494,10 @@ def test_a_master_that_ignores_bindings_fails_the_cross_check(exported, rebound_
 
     real = ssp_mod.ssp_blocks
 
-    def ignoring(path, sysd, folder):  # the mutation: every bound value dropped
+    def ignoring(path, sysd, folder, **kw):  # the mutation: every bound value dropped
         for comp in sysd.components.values():
             comp.parameters.clear()
-        return real(path, sysd, folder)
+        return real(path, sysd, folder, **kw)
 
     ssp, info, _ = exported
     gain = _rebound(ssp, tmp_path / "gain.ssp", units=False)
