@@ -161,6 +161,8 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str, *,
                     f, o = unit_map(sysd.units, unit, var.unit or unit,
                                     f"{path}: parameter {comp.name}.{name}")  # fmt: skip
                     value = f * cast(float, value) + o  # a Real parameter's value
+                if t == "Enumeration" and isinstance(value, str):
+                    value = _enumeration_value(var, value, f"{path}: {comp.name}.{name}")
                 (starts if var.causality == "input" else params)[name] = value
             try:
                 iface = "model-exchange" if comp.implementation == "ModelExchange" else "auto"
@@ -179,6 +181,16 @@ def ssp_blocks(path: str | os.PathLike[str], sysd: SspSystem, folder: str, *,
             blk.close()
         raise
     return blocks
+
+
+def _enumeration_value(var: Any, item: str, ref: str) -> int:
+    """An SSV enumeration item name as the FMU variable's number (its declared type)."""
+    items = getattr(getattr(var, "declaredType", None), "items", None) or []
+    for it in items:
+        if it.name == item:
+            return int(it.value)
+    names = ", ".join(it.name for it in items) or "none declared"
+    raise SspError(f"{ref}: enumeration item {item!r} is not one of the variable's ({names})")
 
 
 def ssp_step(path: str | os.PathLike[str], sysd: SspSystem, blocks: Sequence[Any],

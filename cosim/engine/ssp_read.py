@@ -246,7 +246,9 @@ def _typed(t: str, text: str | None, where: str) -> object:
     try:
         if t == "Real":
             return float(text)  # type: ignore[arg-type]
-        if t in ("Integer", "Enumeration"):
+        if t == "Enumeration":  # SSV: the item's name (SSP 6); a number from older writers
+            return int(text) if text is not None and re.fullmatch(r"-?\d+", text) else text
+        if t == "Integer":
             return int(text)  # type: ignore[arg-type]
         if t == "Boolean":
             if text not in ("true", "false", "1", "0"):
@@ -288,7 +290,11 @@ def check_source(source: str | None, where: str, members: set[str]) -> str:
     if bad is not None:
         raise SspError(f"{where}: source {source!r} {bad}: only members of the archive are "
                        "read (SSP section 3)")  # fmt: skip
+    from urllib.parse import unquote
+
     name = source[2:] if source.startswith("./") else source
+    if name not in members and unquote(name) in members:
+        name = unquote(name)  # a URI reference: "my%20model.fmu" is "my model.fmu"
     if name not in members:
         raise SspError(f"{where}: source {source!r} is not in the archive")
     return name

@@ -376,3 +376,23 @@ def test_omsimulator_systems_libcosim_reads_equal_our_jacobi_run(name, tmp_path)
     lc = run_libcosim_ssp(str(ssp), 1e-3, 200, rec)
     for k in rec:  # libcosim's rows are t_1 .. t_200
         np.testing.assert_array_equal(np.array(lc["signals"][k]), res[k][1:, 0].astype(float))
+
+
+def test_uri_sources_and_enumeration_items_as_the_standard_writes_them():
+    from types import SimpleNamespace
+
+    from cosim.engine.ssp import _enumeration_value
+    from cosim.engine.ssp_read import _typed, check_source
+
+    # a source is a relative URI reference: percent-encoding names the member it encodes
+    assert check_source("resources/my%20plant.fmu", "x", {"resources/my plant.fmu"}) == (
+        "resources/my plant.fmu")  # fmt: skip
+    assert check_source("./resources/a.fmu", "x", {"resources/a.fmu"}) == "resources/a.fmu"
+    # an SSV enumeration value is the item's name (SSP 6), mapped by the FMU's own type
+    var = SimpleNamespace(declaredType=SimpleNamespace(items=[
+        SimpleNamespace(name="NoInit", value="1"), SimpleNamespace(name="SteadyState",
+                                                                    value="2")]))  # fmt: skip
+    assert _typed("Enumeration", "SteadyState", "x") == "SteadyState"
+    assert _enumeration_value(var, "SteadyState", "x") == 2
+    with pytest.raises(SspError, match="'Linear' is not one of the variable's"):
+        _enumeration_value(var, "Linear", "p.k")
