@@ -187,8 +187,9 @@ def build_lti_fmu(
     description : modelDescription text
     x0 : (nx,) initial state, default zeros
     stop_time : default experiment stop time [s]
-    input_units, output_units, input_descriptions, output_descriptions, input_bounds,
-    output_bounds : per port, as ``lti_spec``
+    input_units, output_units, input_descriptions, output_descriptions : per port, as
+        ``lti_spec``
+    input_bounds, output_bounds : per port, the physical range, as ``lti_spec``
 
     Returns
     -------
