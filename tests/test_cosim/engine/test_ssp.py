@@ -452,10 +452,11 @@ def _check_rebound(ssp, run, q_start):
             m.record(f"plant.j{j + 1}_q_link")
         res = m.run(2000)
     assert res.ok
-    np.testing.assert_allclose(res["shaper.s"][:, 0], run.s, rtol=0, atol=2e-8)
+    # measured: s 4.4e-16, q 6.7e-11 rad (the IK as a 2001-sample Hermite table)
+    np.testing.assert_allclose(res["shaper.s"][:, 0], run.s, rtol=0, atol=1e-12)
     # a linear plant about q_start: twice the setpoint, twice the motion
     q = _q(res.signals, "plant.j{}_q_link")
-    np.testing.assert_allclose(q, 2 * (run.q_link - np.asarray(q_start)), rtol=0, atol=2e-7)
+    np.testing.assert_allclose(q, 2 * (run.q_link - np.asarray(q_start)), rtol=0, atol=1e-9)
     return res
 
 
@@ -468,8 +469,8 @@ def test_rebound_bindings_and_transformations_equal_the_scenario_and_libcosim(
     ssp, info, _ = exported
     gain = _rebound(ssp, tmp_path / "gain.ssp", units=False)
     ours = _check_rebound(gain, rebound_run, info["q_start"])
-    # the move is not the exported one: the bindings moved s by far more than the tolerance
-    assert np.abs(ours["shaper.s"][:, 0] - exported[2].s).max() > 0.1
+    # the move is not the exported one: the bindings moved s by 0.3187, the figure
+    assert np.abs(ours["shaper.s"][:, 0] - exported[2].s).max() > 0.3
     # unit conversion then transformation gives the same gain, to round-off
     deg = _rebound(ssp, tmp_path / "deg.ssp", units=True)
     ours_deg = _check_rebound(deg, rebound_run, info["q_start"])
@@ -481,10 +482,9 @@ def test_rebound_bindings_and_transformations_equal_the_scenario_and_libcosim(
     # libcosim (Jacobi): its plant one step behind our Gauss-Seidel plant, its state-only s
     # not (the module docstring); our own Jacobi differs here, its conversion block adds a
     # coupling step that libcosim's in-connection transformation does not
-    np.testing.assert_allclose(_q(lc["signals"], "plant.j{}_q_link")[1:],
-                               _q(ours.signals, "plant.j{}_q_link")[1:-1], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(np.array(lc["signals"]["shaper.s"]), ours["shaper.s"][1:, 0],
-                               rtol=0, atol=1e-12)  # fmt: skip
+    np.testing.assert_array_equal(_q(lc["signals"], "plant.j{}_q_link")[1:],
+                                  _q(ours.signals, "plant.j{}_q_link")[1:-1])  # measured 0.0
+    np.testing.assert_array_equal(np.array(lc["signals"]["shaper.s"]), ours["shaper.s"][1:, 0])
 
 
 @pytest.mark.slow
