@@ -49,3 +49,22 @@ def build_everything_fmu(fmi_version: int, out: Path) -> Path:
                 if p.is_file():
                     zf.write(p, p.relative_to(stage).as_posix())
     return path
+
+
+def build_resizable_fmu(out: Path) -> Path:
+    """Compile and package resizable3.fmu (FMI 3, arrays sized by the structural parameter
+    n, tests/fmus/resizable3.c) into the folder ``out``."""
+    plat, suffix = platform_folder(3)
+    with tempfile.TemporaryDirectory(prefix="zts-resizable-") as tmp:
+        stage = Path(tmp)
+        compile_shared([HERE / "resizable3.c", HERE / "resizable3_stubs.c"],
+                       stage / "binaries" / plat / f"resizable3{suffix}",
+                       include_dirs=[HERE, C_SOURCE_DIR / "fmi"])  # fmt: skip
+        shutil.copy(HERE / "resizable3.xml", stage / "modelDescription.xml")
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / "resizable3.fmu"
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+            for p in sorted(stage.rglob("*")):
+                if p.is_file():
+                    zf.write(p, p.relative_to(stage).as_posix())
+    return path

@@ -6,7 +6,8 @@ Against fmpy, the same solver and the same step:
   stiff-ish; Dahlquist: x' = -k x; Stair: time events and a terminate request), FMI 2 and
   3, under CVODE and forward Euler: equal to fmpy's ``simulate_fmu`` to 1e-9;
 - StateSpace (FMI 3) with m = n = r = 2 set in Configuration Mode: equal to fmpy's
-  FMU3Slave driven by hand to 0.0.
+  FMU3Slave driven by hand to 0.0; in CI the same with the hand-written resizable3 FMU
+  (tests/fmus/resizable3.c: arrays sized by a structural parameter n).
 
 The Reference FMUs are not vendored: build them from modelica/Reference-FMUs with cmake
 (``-DFMI_VERSION=2`` and ``3``) in a folder of your own and point ZTS_REFERENCE_FMUS at the
@@ -220,4 +221,63 @@ def test_bad_interface_and_solver_settings_are_refused_in_one_line(tmp_path):
     ):
         with pytest.raises(FmuError, match=words) as e:
             FmuBlock(cs_only, "p", **kwargs).close()
+        assert "\n" not in str(e.value)
+
+
+# ---- structural parameters in CI: the hand-written resizable3 FMU ------------------------
+def _resizable_by_hand(path, n, gain, u, h, steps):
+    """fmpy's FMU3Slave driven through Configuration Mode by hand: the reference."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(path))
+    folder = extract(str(path))
+    s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=folder,
+                  modelIdentifier="resizable3", instanceName="ref")  # fmt: skip
+    try:
+        s.instantiate()
+        s.enterConfigurationMode()
+        s.setUInt64([1], [n])
+        s.exitConfigurationMode()
+        s.setFloat64([2], gain)
+        s.enterInitializationMode(startTime=0.0)
+        s.setFloat64([3], u)
+        s.exitInitializationMode()
+        rows = [s.getFloat64([4], n)]
+        for k in range(steps):
+            s.doStep(k * h, h)
+            rows.append(s.getFloat64([4], n))
+        s.terminate()
+    finally:
+        s.freeInstance()
+        shutil.rmtree(folder, ignore_errors=True)
+    return np.array(rows)
+
+
+def test_structural_parameters_through_configuration_mode_equal_fmpy(tmp_path):
+    from everything_fmus import build_resizable_fmu
+
+    path = build_resizable_fmu(tmp_path)
+    h, steps = 0.01, 100
+    for n in (2, 5):
+        gain = [0.5 * (k + 1) for k in range(n)]
+        u = [1.0 - 0.3 * k for k in range(n)]
+        ref = _resizable_by_hand(path, n, gain, u, h, steps)
+        with Master(h) as m:
+            b = m.add(FmuBlock(path, "r", parameters={"n": n, "gain": gain}))
+            assert b.input_ports["u"].size == n and b.output_ports["y"].size == n
+            b.set_input("u", u)
+            m.record("r.y")
+            res = m.run(steps)
+        np.testing.assert_array_equal(res["r.y"], ref)
+        assert abs(res["r.y"][-1, 0] - gain[0] * u[0] * steps * h) < 1e-12
+    # a size the FMU refuses, and arrays that do not fit: one line each, before any run
+    for bad, words in (({"n": 9}, r"refused parameter 'n' = 9 \(status 3\): n = 9: it must be"),
+                       ({"n": 2, "gain": [1.0, 2.0, 3.0]},
+                        "parameter 'gain' has 2 elements: 3 values were given")):  # fmt: skip
+        with pytest.raises(FmuError, match=words) as e:
+            with Master(h) as m:
+                m.add(FmuBlock(path, "r", parameters=bad))
+                m.record("r.y")
+                m.run(1)
         assert "\n" not in str(e.value)
