@@ -179,8 +179,10 @@ def validate_ssd(xml: bytes, what: str = "SystemStructure.ssd") -> str:
     from lxml import etree
 
     schema = etree.XMLSchema(etree.parse(str(SCHEMA_DIR / "SystemStructureDescription.xsd")))
+    # explicit, whatever lxml's defaults: no entity expansion, no DTD or network access
+    parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True)
     try:
-        doc = etree.fromstring(xml)
+        doc = etree.fromstring(xml, parser)
     except etree.XMLSyntaxError as exc:
         raise SspError(f"{what} is not XML: {exc}") from exc
     version = doc.get("version", "")

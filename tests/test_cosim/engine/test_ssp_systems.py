@@ -255,10 +255,22 @@ def test_sources_outside_the_archive_are_refused(everything, tmp_path, source, w
         read_ssp(path)
 
 
+_AUDIT: list[tuple[str, str]] | None = None  # what the audit hook records while set
+
+
+def _audit(event, args):  # sys.addaudithook cannot be removed: it records only while asked
+    if _AUDIT is not None and event in ("open", "os.open", "ctypes.dlopen") and args:
+        name = args[0]
+        if isinstance(name, str | bytes | os.PathLike):
+            _AUDIT.append((event, os.fsdecode(name)))
+
+
 def test_a_crafted_archive_opens_no_file_outside_it(everything, tmp_path):
     """A Zip-Slip archive (members named ../ and absolute) with an SSD whose sources point
-    at them: nothing outside the extraction folder is written or opened."""
-    import builtins
+    at them: nothing outside the extraction folder is written, opened or loaded as native
+    code. Seen by an audit hook (PEP 578): every open() and os.open, at any level, and
+    every ctypes.dlopen (the FMU binaries fmpy loads)."""
+    global _AUDIT
 
     outside = tmp_path / "outside.fmu"
     outside.write_bytes(everything.read_bytes())  # a loadable FMU where the archive points
@@ -266,31 +278,38 @@ def test_a_crafted_archive_opens_no_file_outside_it(everything, tmp_path):
                                                f'source="{outside}"', 1)  # fmt: skip
     path = _archive(tmp_path / "slip.ssp", ssd, everything,
                     {"../../slip.txt": b"x", f"{tmp_path}/abs.txt": b"y"})  # fmt: skip
-    opened: list[str] = []
-    real_open = builtins.open
-
-    def spy(file, *a, **k):
-        opened.append(os.fspath(file) if isinstance(file, str | os.PathLike) else str(file))
-        return real_open(file, *a, **k)
-
-    builtins.open = spy
+    fixed = _archive(tmp_path / "slip_ok.ssp", NESTED.format(version="1.0"), everything,
+                     {"../../slip.txt": b"x"})  # fmt: skip
+    sys.addaudithook(_audit)
+    _AUDIT = []
     try:
         with pytest.raises(SspError, match="is absolute"):
             Master.from_ssp(path, h=H).close()
+        refused = list(_AUDIT)
         # the same archive with the sources fixed runs, and still opens nothing outside
-        fixed = _archive(tmp_path / "slip_ok.ssp", NESTED.format(version="1.0"), everything,
-                         {"../../slip.txt": b"x"})  # fmt: skip
-        opened.clear()
+        _AUDIT.clear()
         with Master.from_ssp(fixed, h=H) as m:
             folder = Path(m.ssp.folder)
+            unpacked = [Path(b.unzip_dir) for b in m.blocks.values() if hasattr(b, "unzip_dir")]
             m.run(5)
+        ran = list(_AUDIT)
     finally:
-        builtins.open = real_open
-    # opened: the FMU the reader extracted, and what fmpy unpacks from it (its resources)
-    assert any(Path(p).resolve().is_relative_to(folder) for p in opened)
-    near = [p for p in opened if Path(p).resolve().is_relative_to(tmp_path) and p != str(fixed)]
-    assert near == [], near
-    assert str(outside) not in opened
+        _AUDIT = None
+
+    def inside(p, roots):
+        return any(Path(p).resolve().is_relative_to(r) for r in roots)
+
+    # the refused archive: nothing under the test's folder but the archive itself, no library
+    assert [p for _, p in refused if inside(p, [tmp_path]) and p != str(path)] == []
+    assert not any(e == "ctypes.dlopen" and inside(p, [tmp_path]) for e, p in refused)
+    # the run: the FMUs the reader extracted, what fmpy unpacked from them, and no other file
+    # under the test's folder; every FMU binary loaded from what was unpacked
+    assert len(unpacked) == 2 and any(inside(p, [folder]) for _, p in ran)
+    assert [p for _, p in ran if inside(p, [tmp_path]) and p != str(fixed)
+            and not inside(p, [folder])] == []  # fmt: skip
+    libs = [p for e, p in ran if e == "ctypes.dlopen" and os.sep in p]
+    assert libs and all(inside(p, unpacked) for p in libs), libs
+    assert str(outside) not in {p for _, p in refused + ran}
     assert not (tmp_path.parent / "slip.txt").exists() and not (tmp_path / "abs.txt").exists()
 
 
