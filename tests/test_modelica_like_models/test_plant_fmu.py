@@ -120,6 +120,7 @@ def _on_master(path, u, **kw):
     return np.column_stack([res[f"p.{k}"][:, 0] for k in b.output_ports])
 
 
+@pytest.mark.slow  # builds the 30-state ME plant (15-20 s)
 def test_me_plant_validates_and_follows_the_exact_discretisation(built_me):
     from fmpy import read_model_description
 
@@ -140,6 +141,7 @@ def test_me_plant_validates_and_follows_the_exact_discretisation(built_me):
     assert np.abs(rk4[:, :6] - exact[:, :6]).max() < 1e-8
 
 
+@pytest.mark.slow  # builds the 30-state ME plant (15-20 s)
 def test_me_plant_free_response_equals_fmpy_with_the_same_solver(built_me):
     from fmpy import simulate_fmu
 
@@ -166,6 +168,7 @@ def test_me_plant_free_response_equals_fmpy_with_the_same_solver(built_me):
         assert np.abs(ref["j1_q_link"]).max() > 1e-3  # it moves
 
 
+@pytest.mark.slow  # builds the 30-state ME plant (15-20 s)
 def test_build_plant_me_command_checks_against_python(tmp_path, capsys):
     assert main(["fmu", "build-plant", "--interface", "me", "--out", str(tmp_path),
                  "--json"]) == 0  # fmt: skip

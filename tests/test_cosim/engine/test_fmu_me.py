@@ -173,6 +173,7 @@ def own_me(tmp_path_factory):
     return {(name, v): build_me_fmu(name, v, out / str(v)) for name in MODELS for v in (2, 3)}
 
 
+@pytest.mark.slow  # builds the eight ME FMUs (about 30 s)
 @pytest.mark.parametrize("solver", ["cvode", "euler"])
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("model", ME_MODELS)
@@ -186,6 +187,7 @@ def test_own_me_models_equal_fmpy_with_the_same_solver_and_step(own_me, model, v
     assert rows > 40
 
 
+@pytest.mark.slow  # builds the eight ME FMUs (about 30 s)
 def test_own_me_models_events_and_terminate(own_me):
     """What the models are for: BouncingBall bounces (state events) and comes to rest,
     Stair counts at time events and asks to end at stop_at = 9."""
