@@ -133,6 +133,12 @@ def run_ssp(args: argparse.Namespace) -> int:
     with Master.from_ssp(args.ssp, h=args.step, scheme=args.scheme,
                          validate_fmus=not args.no_fmu_validation) as m:
         recorded = record_outputs(m, patterns)
+        if not m.ssp.components:  # e.g. a parameter-only system (OMSimulator writes them)
+            raise CliError(f"{args.ssp}: the system {m.ssp.system_name!r} holds no FMU "
+                           "component: there is nothing to run")  # fmt: skip
+        if not recorded and args.record is None:
+            raise CliError(f"{args.ssp}: the system {m.ssp.system_name!r} has no output to "
+                           "record")  # fmt: skip
         if not recorded:
             raise CliError(f"--record {','.join(patterns)!r} matches no output of "
                            f"{args.ssp} (outputs: {', '.join(_outputs(m)[:8])} ...)")  # fmt: skip

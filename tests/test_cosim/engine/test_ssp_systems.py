@@ -415,3 +415,25 @@ def test_uri_sources_and_enumeration_items_as_the_standard_writes_them():
     assert _enumeration_value(var, "SteadyState", "x") == 2
     with pytest.raises(SspError, match="'Linear' is not one of the variable's"):
         _enumeration_value(var, "Linear", "p.k")
+
+
+def test_a_system_without_fmus_is_refused_in_one_line(tmp_path):
+    """A parameter-only system (OMSimulator's importStartValues is one): exit 2, one line
+    that names the system, not a --record the user did not give."""
+    ssd = HEAD.format(version="1.0") + """  <ssd:System name="root">
+    <ssd:Connectors><ssd:Connector name="C1" kind="input"><ssc:Real/></ssd:Connector>
+    </ssd:Connectors>
+    <ssd:Elements><ssd:System name="System1"><ssd:Connectors>
+      <ssd:Connector name="C3" kind="output"><ssc:Real/></ssd:Connector>
+    </ssd:Connectors></ssd:System></ssd:Elements>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="1"/>
+</ssd:SystemStructureDescription>
+"""
+    path = tmp_path / "empty.ssp"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("SystemStructure.ssd", ssd)
+    out = subprocess.run([sys.executable, "-m", "cosim", "ssp", "run", str(path), "--step",
+                          "1e-3"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "'root' holds no FMU component" in out.stderr and "--record" not in out.stderr
