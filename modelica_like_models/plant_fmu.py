@@ -5,15 +5,17 @@ zero-order hold at the step h (python-control ``sample_system``) and compiled in
 discrete linear FMU (``zts_fmu.fmu.lti``) whose inputs are the joint position setpoints
 ``j<i>_q_ref`` [rad] and velocity feedforwards ``j<i>_v_ff`` [rad/s], and whose outputs are
 the link positions ``j<i>_q_link`` [rad], link velocities ``j<i>_qd_link`` [rad/s] and
-motor positions ``j<i>_q_motor`` [rad, link units].
+motor positions ``j<i>_q_motor`` [rad, link units]. Its physical range (``PORT_BOUNDS``)
+is compiled in: a deserialised state outside it is refused, naming the field.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import control as ct
@@ -25,6 +27,7 @@ if TYPE_CHECKING:
 __all__ = [
     "MODEL_IDENTIFIER",
     "PORT_KINDS",
+    "PORT_BOUNDS",
     "port_unit",
     "port_description",
     "build_plant_fmu",
@@ -33,6 +36,12 @@ __all__ = [
 ]
 
 MODEL_IDENTIFIER = "zts_plant"
+
+# The plant's physical range, per port kind: two turns either way of the start pose, and
+# 100 rad/s (ten times the reference robot's fastest joint). A deserialised FMU state
+# that puts an input or, inputs held, an output outside it is refused (lti_model.c).
+PORT_BOUNDS = {"q_ref": 4 * math.pi, "v_ff": 100.0, "q_link": 4 * math.pi,
+               "qd_link": 100.0, "q_motor": 4 * math.pi}  # fmt: skip
 
 # port suffix -> (unit, description of joint {i})
 PORT_KINDS = {
@@ -67,6 +76,8 @@ def build_plant_fmu(
     out_dir: Path | str = ".",
     h: float = 1e-3,
     plant: DecoupledPlant | None = None,
+    *,
+    interface: str = "co-simulation",
 ) -> tuple[Path, ct.StateSpace, ct.StateSpace]:
     """Build the plant FMU; returns (path, continuous python-control system, ZOH system).
 
@@ -74,17 +85,41 @@ def build_plant_fmu(
     ----------
     fmi_version : 2 or 3
     out_dir : output folder
-    h : float > 0, step of the exact zero-order-hold discretisation [s]
+    h : float > 0, step of the exact zero-order-hold discretisation [s] (Model Exchange:
+        the default experiment's output interval)
     plant : a DecoupledPlant, default the Table I plant (``table_one_plant``)
+    interface : "co-simulation" (the exact ZOH discretisation stepped inside the FMU) or
+        "model-exchange" (the continuous system; the importer integrates it), the file
+        ``zts_plant-fmi<v>.fmu`` or ``zts_plant_me-fmi<v>.fmu``
     """
     import control as ct
 
     from modelica_like_models.axis import table_one_plant
-    from zts_fmu.fmu import build_lti_fmu
+    from zts_fmu.fmu import build_fmu, build_lti_fmu, lti_me_spec
 
+    if interface not in ("co-simulation", "model-exchange"):
+        raise ValueError(f"interface {interface!r}: use 'co-simulation' or 'model-exchange'")
     sys_c = (plant or table_one_plant()).state_space()
     sys_d = ct.sample_system(sys_c, h, method="zoh")
     inputs, outputs = list(sys_c.input_labels), list(sys_c.output_labels)
+    ports: dict[str, Any] = dict(
+        input_names=inputs, output_names=outputs,
+        input_units=[port_unit(n) for n in inputs],
+        output_units=[port_unit(n) for n in outputs],
+        input_descriptions=[port_description(n) for n in inputs],
+        output_descriptions=[port_description(n) for n in outputs],
+        input_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in inputs],
+        output_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in outputs],
+        stop_time=2.0,
+    )  # fmt: skip
+    if interface == "model-exchange":
+        spec = lti_me_spec(
+            sys_c.A, sys_c.B, sys_c.C, sys_c.D, output_interval=h,
+            model_identifier=MODEL_IDENTIFIER + "_me",
+            description="six-axis flexible-joint servo plant ringing at the paper's Table I "
+            "modes, continuous (Model Exchange)", **ports,
+        )  # fmt: skip
+        return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir).path, sys_c, sys_d
     path = build_lti_fmu(
         sys_d.A,
         sys_d.B,
@@ -97,6 +132,8 @@ def build_plant_fmu(
         output_units=[port_unit(n) for n in outputs],
         input_descriptions=[port_description(n) for n in inputs],
         output_descriptions=[port_description(n) for n in outputs],
+        input_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in inputs],
+        output_bounds=[PORT_BOUNDS[n.partition("_")[2]] for n in outputs],
         fmi_version=fmi_version,
         out_dir=out_dir,
         model_identifier=MODEL_IDENTIFIER,
