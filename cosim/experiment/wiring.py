@@ -456,7 +456,7 @@ def _measure(setup, name: str, design, trace, can_events=()) -> tuple[dict, Any]
     dev = max(
         path_deviation(setup.path, b["p_cmd"]).position for _lo, _hi, b in trace.blocks(["p_cmd"])
     )
-    metrics = move_metrics_streamed(trace.times(), trace.blocks, dev)
+    metrics: dict[str, Any] = dict(move_metrics_streamed(trace.times(), trace.blocks, dev))
     rep = _streamed_limits(setup, trace)
     metrics.update(limit_metrics(rep))
     metrics.update(variant(name).run_metrics(setup, design))
