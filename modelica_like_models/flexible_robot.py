@@ -137,6 +137,9 @@ class FlexibleJointRobot(Block):
     torque_feedforward : "inverse_dynamics" (RNEA at the reference plus B q_ref'') or
         "gravity" (g(q_ref) only)
     velocity_feedforward : bool, add q_ref' to the velocity-loop setpoint
+    compiled : bool, step in C (modelica_like_models.compiled_robot: the same model, RK4 and
+        servo, the tests hold it to this Python step to 1e-12); False: the Python step, the
+        reference implementation
     """
 
     def __init__(
@@ -150,6 +153,7 @@ class FlexibleJointRobot(Block):
         name: str = "robot",
         torque_feedforward: str = "inverse_dynamics",
         velocity_feedforward: bool = True,
+        compiled: bool = False,
     ) -> None:
         import pinocchio as pin
 
@@ -229,9 +233,39 @@ class FlexibleJointRobot(Block):
         # The state outputs are views of x (the step updates them in place, no copies) and
         # the TCP pose outputs views of one (position, quaternion) vector.
         self._pose7 = np.zeros(7)
+        self.compiled = bool(compiled)
+        self._c_robot = None
+        if self.compiled:
+            self._bind_compiled(a)
         out = self.outputs
         out["q_link"], out["qd_link"], out["q_motor"] = self._x[0:6], self._x[6:12], self._x[12:18]
         out["tcp_position"], out["tcp_quaternion"] = self._pose7[:3], self._pose7[3:]
+
+    def _bind_compiled(self, a: np.ndarray) -> None:
+        """The C step on this block's buffers: x and the TCP pose become views of the C
+        struct, ``step`` the C step (the Python state matrices stay for linearized_modes)."""
+        from modelica_like_models.compiled_robot import CompiledRobot
+
+        p = self.params
+        rows = np.array([[a[18 + i, col + i] for i in range(6)] for col in (12, 18, 0, 6, 24)])
+        self._c_robot = CompiledRobot(
+            self.model, K=p.K, D=p.D, B=p.B, kp=p.kp, kv=p.kv, a_rows=rows, h=self.h,
+            substeps=self.substeps, torque_ff=self.torque_feedforward,
+            velocity_ff=self.velocity_feedforward,
+        )  # fmt: skip
+        self._x = self._c_robot.x
+        self._pose7 = self._c_robot.pose
+        self._qv[id(self._x)] = (self._x[0:6], self._x[6:12])
+        c_step = self._c_robot.bind(self.inputs["q_ref"], self.inputs["v_ff"], self.inputs["a_ff"])
+        ok, error = StepStatus.OK, StepStatus.ERROR
+
+        def step(n: int, h: float) -> int:
+            if c_step():
+                self.message = f"state became non-finite at step {n}"
+                return error
+            return ok
+
+        self.step = step  # type: ignore[method-assign]  # the master binds it once
 
     # -- the continuous model ---------------------------------------------------------------
     def _rhs(self, x: np.ndarray, out: np.ndarray) -> None:
@@ -282,6 +316,12 @@ class FlexibleJointRobot(Block):
 
         With q_ref = q_init held, the robot stays there (the feedforward carries g).
         """
+        if self._c_robot is not None:
+            self._c_robot.reset(self.q_init)
+            self.set_input("q_ref", self.q_init)
+            self.set_input("v_ff", 0.0)
+            self.set_input("a_ff", 0.0)
+            return
         g = self._pin.computeGeneralizedGravity(self.model, self.data, self.q_init)
         self._held_key = b""
         self._x[:] = 0.0

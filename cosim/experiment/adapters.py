@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -131,6 +132,29 @@ class ProfileSource(Block):
         self._write(n + 1)
         return StepStatus.OK
 
+    def planned(self, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, s_dot, s_ddot) of rows 0 .. rows - 1, the very values the run gives (each
+        row by the same evaluation as the loop's): for PathIk.plan."""
+        out = np.empty((int(rows), 3))
+        o = self.outputs
+        for n in range(int(rows)):
+            self._write(n)
+            out[n] = o["s"][0], o["s_dot"][0], o["s_ddot"][0]
+        self._write(0)
+        return out[:, 0], out[:, 1], out[:, 2]
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot) and outputs."""
+
+    rows: int
+    keys: list
+    q: np.ndarray
+    v_ff: np.ndarray
+    a_ff: np.ndarray
+    position: np.ndarray
+
 
 class PathIk(Block):
     """Path map and inverse kinematics: s, dS/dt, d2S/dt2 -> joint setpoints q, q', q''.
@@ -197,6 +221,7 @@ class PathIk(Block):
         self._q = q_warm.copy()
         self._last: tuple[int, float, float, float] | None = None
         self._h = 0.0
+        self._plan: _Plan | None = None
         if self.rates:
             import pinocchio as pin
 
@@ -259,6 +284,15 @@ class PathIk(Block):
         if key == self._last:
             return  # same inputs, same outputs: a command at rest costs no IK
         self._last = key
+        plan = self._plan
+        if plan is not None and n < plan.rows and plan.keys[n] == key:
+            out = self.outputs
+            out["q_ref"][:] = plan.q[n]
+            out["v_ff"][:] = plan.v_ff[n]
+            out["a_ff"][:] = plan.a_ff[n]
+            out["position"][:] = plan.position[n]
+            self._q = plan.q[n].copy()
+            return
         path = self.paths[i]
         if not self.rates:
             p, R = path.pose(s)
@@ -300,6 +334,96 @@ class PathIk(Block):
         twist[3:] = w_s * sdd - drift.angular
         self.outputs["v_ff"][:] = qd
         self.outputs["a_ff"][:] = self._dgetrs(lu, piv, twist)[0]
+
+    def plan(
+        self,
+        s: ArrayLike,
+        s_dot: ArrayLike,
+        s_ddot: ArrayLike,
+        segment: ArrayLike | None = None,
+    ) -> None:
+        """Compute the outputs of rows whose inputs are known ahead (row n: s[n], ...).
+
+        The IK of each run of one segment is solved at once (Kinematics.ik_path: the branch
+        of the row before, the first from q_warm), the rates by the same chain rule as
+        :meth:`compute_outputs`. Raises what the IK raises (KinematicsError naming the
+        pose); a model without a serial-chain form plans nothing (rows are computed as
+        they come).
+        """
+        kin = self.kinematics
+        if kin.chain is None:
+            self._plan = None
+            return
+        s = np.asarray(s, dtype=float).reshape(-1)
+        sd = np.asarray(s_dot, dtype=float).reshape(-1)
+        sdd = np.asarray(s_ddot, dtype=float).reshape(-1)
+        N = s.size
+        seg = np.zeros(N, dtype=int) if segment is None else np.asarray(segment).astype(int)
+        if not (sd.size == sdd.size == seg.size == N):
+            raise AdapterError(f"plan: s, s_dot, s_ddot, segment of {N}, {sd.size}, "
+                               f"{sdd.size}, {seg.size} rows")  # fmt: skip
+        nq = kin.nq
+        q, vff, aff = np.empty((N, nq)), np.zeros((N, nq)), np.zeros((N, nq))
+        pos = np.empty((N, 3))
+        seed = self._q0
+        bounds = np.flatnonzero(np.diff(seg)) + 1
+        for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, N], strict=True):
+            path = self.paths[int(seg[lo])]
+            rows = slice(lo, hi)
+            p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[rows])
+            q[rows] = kin.ik_path(p, R, seed)
+            seed = q[hi - 1]
+            pos[rows] = p
+            if self.rates:
+                self._rates_rows(q[rows], dp, ddp, w_s, sd[rows], sdd[rows], vff[rows],
+                                 aff[rows])  # fmt: skip
+        keys = list(zip(seg.tolist(), s.tolist(), sd.tolist(), sdd.tolist(), strict=True))
+        self._plan = _Plan(N, keys, q, vff, aff, pos)
+
+    def _pose_rates_rows(self, path, s: np.ndarray):
+        """_pose_rates of many s at once (the same stencil and formulas)."""
+        e = self._e if self.rates else 1e-4
+        N = s.size
+        s0 = np.minimum(np.maximum(s, e), 1.0 - e)
+        pts = path.positions(np.concatenate([s, s0 - e, s0 + e]))
+        p, lo, hi = pts[:N], pts[N : 2 * N], pts[2 * N :]
+        dp = (hi - lo) / (2 * e)
+        ps0 = p.copy()
+        off = s0 != s
+        if np.any(off):
+            ps0[off] = path.positions(s0[off])
+        ddp = (hi - 2 * ps0 + lo) / (e * e)
+        if not self.rates:
+            return p, path.rotations(s), dp, ddp, np.zeros(3)
+        w = self._w_s[id(path)]
+        R0 = self._R0[id(path)]
+        rod = self._rodrigues.get(id(path))
+        R = np.broadcast_to(R0, (N, 3, 3)).copy()
+        if rod is not None:
+            wn, K, KK = rod
+            th = wn * s
+            turn = th != 0.0
+            if np.any(turn):
+                t = th[turn][:, None, None]
+                R[turn] = (self._eye3 + np.sin(t) * K + (1.0 - np.cos(t)) * KK) @ R0
+        return p, R, dp, ddp, w
+
+    def _rates_rows(self, q, dp, ddp, w_s, sd, sdd, vff, aff) -> None:
+        """q' = J^-1 twist, q'' = J^-1 (twist' - dJ/dt q') on the moving rows, into vff, aff."""
+        moving = (sd != 0.0) | (sdd != 0.0)
+        if not np.any(moving):
+            return
+        chain = self.kinematics.chain
+        poses = chain.poses(q[moving])
+        J = chain.jacobian_of(poses)
+        sdm, sddm = sd[moving][:, None], sdd[moving][:, None]
+        twist = np.concatenate([dp[moving] * sdm, w_s * sdm], axis=1)
+        qd = np.linalg.solve(J, twist[:, :, None])[:, :, 0]
+        drift = chain.drift_of(poses, qd)
+        twist[:, :3] = ddp[moving] * sdm * sdm + dp[moving] * sddm - drift[:, :3]
+        twist[:, 3:] = w_s * sddm - drift[:, 3:]
+        vff[moving] = qd
+        aff[moving] = np.linalg.solve(J, twist[:, :, None])[:, :, 0]
 
     def reset(self) -> None:
         # at rest at the start pose: what a Jacobi master hands on before the first update
@@ -355,5 +479,16 @@ class TcpTracker(Block):
 
     def step(self, n: int, h: float) -> int:
         return StepStatus.OK
+
+    def measure(self, q_link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the block gives for these rows of link angles (N, nq), in one pass:
+        (p, p_true) (N, 3) each, the noise drawn in row order from the generator as the
+        block draws it row by row (call ``reset`` first, then the blocks of a run in order).
+        For a tracker whose output feeds nothing in the loop (the run's): measured after
+        the run on the recorded link angles."""
+        p_true = self.kinematics.positions(np.asarray(q_link, dtype=float))
+        if not self.sigma:
+            return p_true.copy(), p_true
+        return p_true + self._rng.normal(0.0, self.sigma, p_true.shape), p_true
 
 

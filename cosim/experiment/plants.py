@@ -119,7 +119,8 @@ class PythonRobotPlant(Plant):
 
     Joint stiffness scaled by ``plant.frequency_scale``^2 and damping by
     ``plant.damping_scale`` (Table I modes of the paper, scaled); starts at rest at the
-    start pose.
+    start pose. ``plant.compiled``: its step in C (modelica_like_models.compiled_robot, the
+    same model to 1e-12), "auto" where a C compiler is found; ``compiled`` says which ran.
     """
 
     kind = "python"
@@ -137,13 +138,32 @@ class PythonRobotPlant(Plant):
             zeta=np.asarray(TABLE_I_ZETA) * spec.damping_scale,
         )
         self.ports = {k: k for k in PLANT_SIGNALS}
+        self.compiled = _compiled_step(spec.compiled)
 
     def make_block(self) -> Block:
         from modelica_like_models.flexible_robot import FlexibleJointRobot
 
         return FlexibleJointRobot(
-            self.h, self.params, q_init=self.q_start, model=self.model, name="plant"
-        )
+            self.h, self.params, q_init=self.q_start, model=self.model, name="plant",
+            compiled=self.compiled,
+        )  # fmt: skip
+
+
+def _compiled_step(choice: bool | str) -> bool:
+    """plant.compiled resolved: True (the C step builds, or PlantError says why not),
+    False, or "auto" (True where it builds: no compiler, the Python step)."""
+    if choice is False:
+        return False
+    from modelica_like_models.compiled_robot import plant_library
+    from zts_fmu.toolchain import CCompilerError
+
+    try:
+        plant_library()
+    except CCompilerError as exc:
+        if choice == "auto":
+            return False
+        raise PlantError(f"plant.compiled = true: {exc}") from None
+    return True
 
 
 class LinearAxesPlant(Plant):

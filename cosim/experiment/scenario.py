@@ -164,6 +164,13 @@ def _t_acc(key, v):
     return _float(0.0)(key, v)
 
 
+def _compiled(key, v):
+    # the Python robot's step: "auto" (in C where a C compiler is found), true, false
+    if v == "auto" or isinstance(v, bool):
+        return v
+    raise ScenarioError(f"{key} = {v!r}: expected true, false or 'auto'")
+
+
 def _ports(key, v):
     return parse_port_map(key, {} if v is None else v)
 
@@ -187,6 +194,7 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "frequency_scale": (_float(0.0), 1.0),
         "damping_scale": (_float(0.0, allow_zero=True), 1.0),
         "absolute": (_bool, False),
+        "compiled": (_compiled, "auto"),
         "ports": (_ports, copy.deepcopy(DEFAULT_FMU_PORTS)),
     },
     "path": {

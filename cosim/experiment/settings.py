@@ -63,6 +63,7 @@ class PlantSettings:
     absolute: bool
     ports: Mapping[str, Mapping[str, str]]
     base_dir: str | None = None
+    compiled: bool | str = "auto"  # the python robot's step in C: True, False or "auto"
 
     @property
     def fmu_path(self) -> str:

@@ -119,6 +119,7 @@ def settings_of(sc: Scenario) -> Settings:
             damping_scale=sc["plant.damping_scale"],
             absolute=sc["plant.absolute"],
             ports=sc["plant.ports"],
+            compiled=sc["plant.compiled"],
             base_dir=sc.base_dir,
         ),
         path=PathSettings(

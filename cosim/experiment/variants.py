@@ -134,7 +134,10 @@ class Variant:
     def _path_command(self, setup: Setup, m: Master) -> Command:
         from cosim.experiment.adapters import PathIk
 
-        m.add(PathIk(setup.path, setup.kinematics, setup.q_start, name="command"))
+        ik = m.add(PathIk(setup.path, setup.kinematics, setup.q_start, name="command"))
+        planned = getattr(m.blocks["source"], "planned", None)
+        if planned is not None:  # an offline command: its IK at once (adapters.PathIk.plan)
+            ik.plan(*planned(setup.n_steps + 1))
         for port in ("s", "s_dot", "s_ddot"):
             m.connect(f"source.{port}", f"command.{port}")
         m.record("source.s", "source.s_dot", "source.s_ddot")

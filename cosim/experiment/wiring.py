@@ -16,6 +16,7 @@ from cosim.experiment.variants import RunDesign, VariantError, variant
 
 if TYPE_CHECKING:
     from cosim.engine.master import Master
+    from cosim.experiment.adapters import TcpTracker
     from cosim.experiment.resolved import Setup
     from hil_mock.block import CanServoBlock
     from zts_fmu.motion.kinematics import Kinematics
@@ -41,8 +42,6 @@ _COLUMNS = {
     "command.q_ref": "q_cmd",
     "command.v_ff": "v_ff",
     "command.a_ff": "a_ff",
-    "tracker.p": "p_meas",
-    "tracker.p_true": "p_true",
     "source.s": "s",
     "source.s_dot": "sd",
     "source.s_ddot": "sdd",
@@ -169,23 +168,13 @@ def limit_metrics(rep: LimitReport) -> dict[str, Any]:
 
 
 def fk_rows(kin: Kinematics, q: np.ndarray, before: tuple | None = None) -> np.ndarray:
-    """TCP positions of joint rows; a row equal to the one before reuses its position.
+    """TCP positions of joint rows (N, nq), in one vectorised pass (Kinematics.positions).
 
-    ``before`` = (joint row, TCP position) of the row just before q's first, for a trace
-    read in blocks (the rows come out as if read whole).
+    ``before`` (joint row, TCP position of the row just before q's first, for a trace read
+    in blocks) is accepted for the callers that read in blocks; each row's position is its
+    own forward kinematics either way.
     """
-    out = np.empty((q.shape[0], 3))
-    same = np.zeros(q.shape[0], dtype=bool)
-    same[1:] = np.all(q[1:] == q[:-1], axis=1)  # a command at rest repeats its row
-    position = kin.position
-    for i in range(q.shape[0]):
-        if same[i]:
-            out[i] = out[i - 1]
-        elif i == 0 and before is not None and np.all(q[0] == before[0]):
-            out[0] = before[1]
-        else:
-            position(q[i], out[i])
-    return out
+    return kin.positions(np.asarray(q, dtype=float))
 
 
 def _fk_blocks(kin, trace):
@@ -267,9 +256,9 @@ def _streamed_limits(setup, trace):
 
 
 def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
-    """CAN drives (if on), the plant and the tracker after a joint command; (q_link, qd_link)."""
-    from cosim.experiment.adapters import TcpTracker
-
+    """CAN drives (if on) and the plant after a joint command; (q_link, qd_link). The
+    tracker measures the recorded link angles after the run (:func:`tracker_of`): its
+    output feeds nothing in the loop."""
     can = setup.settings.can
     q_ref, v_ff, a_ff = cmd.q_ref, cmd.v_ff, cmd.a_ff
     if can is not None:
@@ -296,10 +285,38 @@ def _plant_and_sensors(setup, m, cmd) -> tuple[str, str]:
     if can is not None:
         m.connect(wired.q_link, "can.q_actual")  # the drives' encoders
         m.connect(wired.qd_link, "can.qd_actual")
-    tracker = setup.settings.tracker
-    m.add(TcpTracker(setup.kinematics, tracker.noise_mm, tracker.seed, name="tracker"))
-    m.connect(wired.q_link, "tracker.q_link")
     return wired.q_link, wired.qd_link
+
+
+def tracker_of(setup: Setup) -> TcpTracker:
+    """The scenario's laser tracker, reset (its noise from the first row on)."""
+    from cosim.experiment.adapters import TcpTracker
+
+    tracker = setup.settings.tracker
+    t = TcpTracker(setup.kinematics, tracker.noise_mm, tracker.seed, name="tracker")
+    t.reset()
+    return t
+
+
+def _tracked(setup: Setup, trace) -> None:
+    """The tracker's columns p_true and p_meas of a run's trace, from its link angles (in
+    blocks, row order: the noise as the block draws it row by row)."""
+    tracker = tracker_of(setup)
+    noise: list[np.ndarray] = []
+
+    def true_blocks():
+        for _lo, _hi, b in trace.blocks(["q_link"]):
+            p, p_true = tracker.measure(b["q_link"])
+            noise.append(p - p_true)
+            yield p_true
+
+    trace.add_column("p_true", true_blocks())
+
+    def measured_blocks():
+        for i, (_lo, _hi, b) in enumerate(trace.blocks(["p_true"])):
+            yield b["p_true"] + noise[i]
+
+    trace.add_column("p_meas", measured_blocks())
 
 
 def wire(
@@ -317,7 +334,7 @@ def wire(
     q_link, qd_link = _plant_and_sensors(setup, m, cmd)
     # cmd.position (the IK's TCP) is not recorded: nothing reads it, the FK of q_ref is
     # the commanded TCP the metrics use
-    m.record(cmd.q_ref, "tracker.p", "tracker.p_true", q_link)
+    m.record(cmd.q_ref, q_link)
     m.record(qd_link)  # link velocities, for the log
     m.record(*(s for s in (cmd.v_ff, cmd.a_ff) if s is not None))  # rates, for the limits
     return m, v.shaper(setup, design), q_link, qd_link
@@ -411,6 +428,7 @@ def run_variant(
             writer.abandon()
         raise
     try:
+        _tracked(setup, trace)
         metrics, rep = _measure(setup, name, design, trace)
         metrics.update(can_bus)
     except BaseException:
@@ -492,17 +510,19 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
             name="source",
         )
     )
-    m.add(PathIk(paths, setup.kinematics, setup.q_start, name="command"))
+    ik = m.add(PathIk(paths, setup.kinematics, setup.q_start, name="command"))
+    ik.plan(table[:, 0], table[:, 1], table[:, 2], table[:, 3])  # the whole program, at once
     for port in ("s", "s_dot", "s_ddot", "segment"):
         m.connect(f"source.{port}", f"command.{port}")
     q_link, _qd_link = _plant_and_sensors(setup, m, Command())
-    m.record("command.q_ref", "command.v_ff", "command.a_ff", "tracker.p", q_link)
+    m.record("command.q_ref", "command.v_ff", "command.a_ff", q_link)
     try:
         res = m.run(table.shape[0] - 1)
     finally:
         _close_all(m)
     if not res.ok:
         raise VariantError(f"program variant {name!r}: {res.error}")
+    p_meas = tracker_of(setup).measure(res[q_link])[0]
     p_fk = fk_rows(setup.kinematics, res["command.q_ref"])
     lengths = np.array([p.length for p in paths])[tl.segment[: res.t.size]]
     rep = command_limits(
@@ -520,7 +540,7 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
         hi = starts[i + 1] if i + 1 < len(paths) else res.t.size
         win = slice(lo, hi)
         dev = path_deviation(path, p_fk[win]).position
-        mt = move_metrics(res.t[win], res["tracker.p"][win], p_fk[win], dev)
+        mt = move_metrics(res.t[win], p_meas[win], p_fk[win], dev)
         mt["move_start_s"] = float(res.t[lo])
         mt["move_time_s"] = float(res.t[ends[i]] - res.t[lo])
         moves.append(mt)
@@ -531,7 +551,7 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
         "settled_end_s": moves[-1]["settle_s"],
         "wall_s": res.wall_s,
         "t": res.t,
-        "p_meas": res["tracker.p"],
+        "p_meas": p_meas,
         "p_cmd": p_fk,
         "q_link": res[q_link],
     }

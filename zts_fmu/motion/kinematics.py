@@ -1,9 +1,14 @@
-"""Forward kinematics, the frame Jacobian and damped-least-squares inverse kinematics.
+"""Forward kinematics, the frame Jacobian and inverse kinematics (closed form or numeric).
 
-Works on any ``pinocchio.Model`` with a named frame (the reference robot's ``tcp``). The
-inverse kinematics is a warm-started Levenberg-Marquardt (damped least squares) iteration
-on the pose error; it raises ``KinematicsError`` saying whether the pose is out of reach,
-the iteration did not converge, or the solution would cross a joint limit.
+Works on any ``pinocchio.Model`` with a named frame (the reference robot's ``tcp``). Where
+the model is a 6R chain with a spherical wrist (the reference robot), the inverse
+kinematics is the closed form of zts_fmu.motion.spherical_wrist (the branch nearest the
+warm start, the pose error then checked on pinocchio's model); elsewhere, or with
+``method="numeric"``, a warm-started Levenberg-Marquardt (damped least squares) iteration
+on the pose error. Both raise ``KinematicsError`` saying whether the pose is out of reach
+(or singular, for the closed form), the iteration did not converge, or the solution would
+cross a joint limit. ``ik_path`` solves a whole path at once (vectorised with the closed
+form), ``positions`` gives the frame positions of many joint rows (zts_fmu.motion.chain).
 """
 
 from __future__ import annotations
@@ -71,6 +76,8 @@ class Kinematics:
     max_iterations : int >= 1, IK iteration limit (default 100)
     damping : float >= 0, initial Levenberg-Marquardt damping [-] (default 1e-6)
     max_step : float > 0, largest joint change of one IK iteration [rad] (default 0.5)
+    method : "auto" (the closed form where the model has a spherical wrist, else the
+        numeric iteration), "closed_form" (an error where it has none) or "numeric"
 
     Raises
     ------
@@ -88,6 +95,7 @@ class Kinematics:
         max_iterations: int = 100,
         damping: float = 1e-6,
         max_step: float = 0.5,
+        method: str = "auto",
     ) -> None:
         import pinocchio as pin
 
@@ -139,7 +147,39 @@ class Kinematics:
 
         self._dgesv = dgesv
         self.last_iterations = 0
-        """IK iterations of the last successful ``ik`` call."""
+        """IK iterations of the last successful ``ik`` call (0: the closed form met the
+        tolerances)."""
+        self.chain, self.closed_form = self._closed_form(method)
+        self.method = "closed_form" if self.closed_form is not None else "numeric"
+        """The inverse kinematics in use: "closed_form" or "numeric"."""
+
+    def _closed_form(self, method: str):
+        """The serial chain (None if the model is none) and the closed-form IK (None: the
+        numeric iteration), as ``method`` asks."""
+        from zts_fmu.motion.chain import SerialChain
+        from zts_fmu.motion.spherical_wrist import SphericalWristIk, wrist_geometry
+
+        if method not in ("auto", "closed_form", "numeric"):
+            raise KinematicsError(
+                f"method = {method!r}: it must be 'auto', 'closed_form' or 'numeric'"
+            )
+        try:
+            chain = SerialChain(self.model, self.frame)
+        except KinematicsError as exc:
+            if method == "closed_form":
+                raise KinematicsError(f"method = 'closed_form': {exc}") from None
+            return None, None
+        geo = wrist_geometry(chain) if method != "numeric" else None
+        if geo is None:
+            if method == "closed_form":
+                raise KinematicsError(
+                    f"method = 'closed_form': the chain to {self.frame!r} has no spherical wrist"
+                )
+            return chain, None
+        ik = SphericalWristIk(
+            chain, geo, tol_position=self.tol_position, tol_rotation=self.tol_rotation
+        )
+        return chain, ik
 
     @property
     def nq(self) -> int:
@@ -249,8 +289,16 @@ class Kinematics:
         ):
             raise KinematicsError(f"target pose p = {p.tolist()}, R = {R.tolist()} is not finite")
         q = self._check_q(q_warm, "q_warm").copy()
-        # The first pose error's pass also places the first joint for the reach test.
         err = np.empty(6)
+        if self.closed_form is not None:
+            # KinematicsError names an unreachable or singular pose
+            q = self.closed_form.solve_one(p, R, q)
+            if self._pose_error(q, p, R, err) <= 1.0:  # the exact model agrees
+                self.last_iterations = 0
+                if check_limits:
+                    self.check_limits(q)
+                return q
+        # The first pose error's pass also places the first joint for the reach test.
         cost = self._pose_error(q, p, R, err)
         d = p - self._origin
         dist = math.sqrt(float(d @ d))
@@ -347,7 +395,12 @@ class Kinematics:
     def ik_path(
         self, positions: ArrayLike, rotations: ArrayLike, q_warm: ArrayLike
     ) -> np.ndarray:
-        """IK for a sequence of poses, each warm-started from the previous solution.
+        """IK for a sequence of poses, each on the branch of the one before (the first the
+        branch nearest q_warm).
+
+        With the closed form the whole path is solved at once (vectorised, then checked on
+        the exact chain); else each pose by ``ik``, warm-started from the previous solution.
+        Every solution is checked against the joint limits.
 
         Parameters
         ----------
@@ -361,9 +414,36 @@ class Kinematics:
         """
         positions = np.asarray(positions, dtype=float)
         rotations = np.asarray(rotations, dtype=float)
-        out = np.empty((positions.shape[0], self.model.nq))
         q = self._check_q(q_warm, "q_warm")
+        if self.closed_form is not None and positions.shape[0] > 1:
+            if not (np.isfinite(positions).all() and np.isfinite(rotations).all()):
+                raise KinematicsError("target poses of the path are not finite")
+            out = self.closed_form.solve(positions, rotations, q)
+            self.check_limits_rows(out)
+            return out
+        out = np.empty((positions.shape[0], self.model.nq))
         for k in range(positions.shape[0]):
             q = self.ik(positions[k], rotations[k], q)
             out[k] = q
+        return out
+
+    def check_limits_rows(self, q: np.ndarray) -> None:
+        """check_limits on joint rows (N, nq): raises naming the first row outside."""
+        out = (q < self.lower) | (q > self.upper)
+        if out.any():
+            self.check_limits(q[int(np.flatnonzero(out.any(axis=1))[0])])
+
+    def positions(self, q: ArrayLike) -> np.ndarray:
+        """Frame positions (N, 3) [m] of joint rows q (N, nq), one vectorised pass where
+        the model is a serial chain (zts_fmu.motion.chain), else row by row."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 2 or q.shape[1] != self.model.nq:
+            raise KinematicsError(f"joint rows must be N x {self.model.nq}, got {q.shape}")
+        if not np.isfinite(q).all():
+            raise KinematicsError("joint rows are not finite")
+        if self.chain is not None:
+            return self.chain.positions(q)
+        out = np.empty((q.shape[0], 3))
+        for k in range(q.shape[0]):
+            self.position(q[k], out[k])
         return out

@@ -1,4 +1,4 @@
-"""FK, Jacobian and damped-least-squares IK on the reference robot."""
+"""FK, Jacobian and IK (closed form and damped least squares) on the reference robot."""
 
 import math
 
@@ -75,7 +75,7 @@ def test_joint_limit_is_named(kin):
 
 
 def test_not_converged(kin):
-    short = Kinematics(build_model(), "tcp", max_iterations=1)
+    short = Kinematics(build_model(), "tcp", max_iterations=1, method="numeric")
     with pytest.raises(KinematicsError, match="did not converge in 1 iterations"):
         short.ik([1.5, 0.5, 1.2], R_TOOL_DOWN, Q0)
 
