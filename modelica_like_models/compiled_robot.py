@@ -16,10 +16,12 @@ import contextlib
 import ctypes
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from modelica_like_models.components import ModelError
 from zts_fmu.toolchain import (
@@ -169,7 +171,7 @@ def model_struct(model: pin.Model, frame: str = "tcp") -> FrModel:
     return s
 
 
-def _ptr(a: np.ndarray):
+def _ptr(a: np.ndarray) -> ctypes._Pointer:
     return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
@@ -223,7 +225,9 @@ class CompiledRobot:
         """TCP position and quaternion (x, y, z, w) (7,), a view of the C struct."""
         self._model_ref = ctypes.byref(self._robot.p.m)
 
-    def bind(self, q_ref: np.ndarray, v_ff: np.ndarray, a_ff: np.ndarray):
+    def bind(
+        self, q_ref: np.ndarray, v_ff: np.ndarray, a_ff: np.ndarray
+    ) -> Callable[[], int]:
         """A step function of no arguments on these input arrays (read at each call):
         returns 0 (ok) or 2 (the state became non-finite)."""
         args = (self._ref, _ptr(q_ref), _ptr(v_ff), _ptr(a_ff))
@@ -241,19 +245,19 @@ class CompiledRobot:
         self._lib.fr_reset(self._ref, _ptr(q))
 
     # the rigid-body algorithms on their own (the tests compare them with pinocchio)
-    def aba(self, q, v, tau) -> np.ndarray:
+    def aba(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> np.ndarray:
         out = np.empty(NJ)
         args = [np.ascontiguousarray(x, dtype=float) for x in (q, v, tau)]
         self._lib.fr_aba(self._model_ref, *map(_ptr, args), _ptr(out))
         return out
 
-    def rnea(self, q, v, a) -> np.ndarray:
+    def rnea(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> np.ndarray:
         out = np.empty(NJ)
         args = [np.ascontiguousarray(x, dtype=float) for x in (q, v, a)]
         self._lib.fr_rnea(self._model_ref, *map(_ptr, args), _ptr(out))
         return out
 
-    def frame_pose(self, q) -> np.ndarray:
+    def frame_pose(self, q: ArrayLike) -> np.ndarray:
         out = np.empty(7)
         self._lib.fr_frame_pose(self._model_ref, _ptr(np.ascontiguousarray(q, dtype=float)),
                                 _ptr(out))  # fmt: skip

@@ -42,6 +42,8 @@ from zts_fmu.checks import finite_positive
 if TYPE_CHECKING:
     import pinocchio as pin
 
+    from modelica_like_models.compiled_robot import CompiledRobot
+
 __all__ = [
     "RobotParameters",
     "default_parameters",
@@ -234,7 +236,7 @@ class FlexibleJointRobot(Block):
         # the TCP pose outputs views of one (position, quaternion) vector.
         self._pose7 = np.zeros(7)
         self.compiled = bool(compiled)
-        self._c_robot = None
+        self._c_robot: CompiledRobot | None = None
         if self.compiled:
             self._bind_compiled(a)
         out = self.outputs
@@ -248,15 +250,15 @@ class FlexibleJointRobot(Block):
 
         p = self.params
         rows = np.array([[a[18 + i, col + i] for i in range(6)] for col in (12, 18, 0, 6, 24)])
-        self._c_robot = CompiledRobot(
+        c_robot = self._c_robot = CompiledRobot(
             self.model, K=p.K, D=p.D, B=p.B, kp=p.kp, kv=p.kv, a_rows=rows, h=self.h,
             substeps=self.substeps, torque_ff=self.torque_feedforward,
             velocity_ff=self.velocity_feedforward,
         )  # fmt: skip
-        self._x = self._c_robot.x
-        self._pose7 = self._c_robot.pose
+        self._x = c_robot.x
+        self._pose7 = c_robot.pose
         self._qv[id(self._x)] = (self._x[0:6], self._x[6:12])
-        c_step = self._c_robot.bind(self.inputs["q_ref"], self.inputs["v_ff"], self.inputs["a_ff"])
+        c_step = c_robot.bind(self.inputs["q_ref"], self.inputs["v_ff"], self.inputs["a_ff"])
         ok, error = StepStatus.OK, StepStatus.ERROR
 
         def step(n: int, h: float) -> int:

@@ -414,6 +414,7 @@ class PathIk(Block):
         if not np.any(moving):
             return
         chain = self.kinematics.chain
+        assert chain is not None  # plan() plans only with a serial chain
         poses = chain.poses(q[moving])
         J = chain.jacobian_of(poses)
         sdm, sddm = sd[moving][:, None], sdd[moving][:, None]

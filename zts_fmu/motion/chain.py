@@ -134,7 +134,7 @@ class SerialChain:
                     f"joint {model.names[i]!r} hangs on joint {model.parents[i]}, not on "
                     f"{i - 1}: not a serial chain"
                 )
-            col = np.array(data.J[:, i - 1])
+            col = np.array(data.J).reshape(6, n)[:, i - 1]
             if np.linalg.norm(col[3:]) < 0.5:
                 raise KinematicsError(f"joint {model.names[i]!r} is not revolute")
             # the axis in the joint's own frame, from its world axis at q = 0
@@ -200,7 +200,9 @@ class SerialChain:
                 axes[:, i] = R @ e
             origins[:, i] = o
         p = o + _turn(R, self.frame_translation)
-        Rf = R if self._frame_identity else (R.reshape(-1, 3) @ self.frame_rotation).reshape(N, 3, 3)
+        if not self._frame_identity:
+            R = (R.reshape(-1, 3) @ self.frame_rotation).reshape(N, 3, 3)
+        Rf = R
         return ChainPoses(p, Rf, axes, origins)
 
     def positions(self, q: ArrayLike) -> np.ndarray:

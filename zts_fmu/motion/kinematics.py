@@ -25,6 +25,9 @@ from zts_fmu.errors import KinematicsError
 if TYPE_CHECKING:
     import pinocchio as pin
 
+    from zts_fmu.motion.chain import SerialChain
+    from zts_fmu.motion.spherical_wrist import SphericalWristIk
+
 __all__ = ["Kinematics", "KinematicsError", "rotation_error", "reach_bound"]
 
 
@@ -153,7 +156,7 @@ class Kinematics:
         self.method = "closed_form" if self.closed_form is not None else "numeric"
         """The inverse kinematics in use: "closed_form" or "numeric"."""
 
-    def _closed_form(self, method: str):
+    def _closed_form(self, method: str) -> tuple[SerialChain | None, SphericalWristIk | None]:
         """The serial chain (None if the model is none) and the closed-form IK (None: the
         numeric iteration), as ``method`` asks."""
         from zts_fmu.motion.chain import SerialChain

@@ -248,7 +248,8 @@ def _in_basis(K: _Constants, G, c, s):
 
 
 def _shoulder(K: _Constants, V, s1: float, m):
-    """q1 of the label s1, its cos and sin, the planar target D, and reach figures."""
+    """q1 of the label s1, its cos and sin, the planar target D, and the reach figures
+    |C1 / rho1|, rho1, |C1|."""
     va1 = V[0]
     A1 = V[3] - va1 * K.a1e[2]
     B1 = V[6]
@@ -258,7 +259,7 @@ def _shoulder(K: _Constants, V, s1: float, m):
     c, s = m.cos(q1), m.sin(q1)
     D1 = K.o12[0] + va1 * K.a1e[0] + c * (V[1] - va1 * K.a1e[0]) + s * V[4]
     D2 = K.o12[1] + va1 * K.a1e[1] + c * (V[2] - va1 * K.a1e[1]) + s * V[5]
-    return q1, c, s, D1, D2, abs(m.div(C1, rho1)), rho1
+    return q1, c, s, D1, D2, abs(m.div(C1, rho1)), rho1, abs(C1)
 
 
 def _elbow(K: _Constants, D1, D2, s3: float, m):
@@ -302,11 +303,11 @@ def _arm(K: _Constants, T, s1: float, s3: float, sw: float, m, stage=None):
     if stage is not None and key1 in stage:
         sh = stage[key1]
     else:
-        q1, c, s, D1, D2, r1, rho1 = _shoulder(K, V, s1, m)
-        sh = (q1, c, s, D1, D2, r1, rho1, _in_basis(K, G6, c, s), _in_basis(K, GR, c, s))
+        q1, c, s, D1, D2, r1, rho1, c1 = _shoulder(K, V, s1, m)
+        sh = (q1, c, s, D1, D2, r1, rho1, c1, _in_basis(K, G6, c, s), _in_basis(K, GR, c, s))
         if stage is not None:
             stage[key1] = sh
-    q1, _c, _s, D1, D2, r1, rho1, y6, yr = sh
+    q1, _c, _s, D1, D2, r1, rho1, c1, y6, yr = sh
     key2 = ("e", s1, s3)
     if stage is not None and key2 in stage:
         el = stage[key2]
@@ -320,22 +321,27 @@ def _arm(K: _Constants, T, s1: float, s3: float, sw: float, m, stage=None):
             stage[key2] = el
     q2, q3, r3, t, f = el
     q4, q5, q6, lever, g2 = _wrist(K, t, f, sw, m)
-    return (q1, q2, q3, q4, q5, q6), (r1, rho1, r3, lever, g2)
+    # the reach figures: rho1 and |C1| of the shoulder equation, |D| of the planar arm
+    return (q1, q2, q3, q4, q5, q6), (c1, rho1, r3, lever, g2), (rho1, c1, m.hypot(D1, D2))
 
 
 LABELS = tuple((s1, s3, sw) for s1 in (1.0, -1.0) for s3 in (1.0, -1.0) for sw in (1.0, -1.0))
 """The eight branches: shoulder, elbow and wrist labels (+-1 each)."""
 
 
-def _problem(K: _Constants, r1, rho1, r3, lever, g2, m_np: bool):
-    """0: a solution; 1: out of reach; 2: shoulder singular; 3: wrist singular."""
+def _problem(K: _Constants, figures: tuple, m_np: bool):
+    """0: a solution; 1: out of reach; 2: shoulder singular; 3: wrist singular, from a
+    candidate's figures (|C1|, rho1, |C3 / rho3|, lever, gamma^2). The shoulder is out of
+    reach where the lateral offset |C1| exceeds rho1 (beyond rounding)."""
+    c1, rho1, r3, lever, g2 = figures
+    far = _REACH_RTOL * K.scale
     if m_np:
-        code = np.zeros(np.shape(r1), dtype=np.int8)
+        code = np.zeros(np.shape(rho1), dtype=np.int8)
         code[lever < SINGULAR_TOL] = 3
         code[rho1 < SINGULAR_TOL * K.scale] = 2
-        code[(r1 > 1.0 + _REACH_RTOL) | (r3 > 1.0 + _REACH_RTOL) | (g2 < -_REACH_RTOL)] = 1
+        code[(c1 - rho1 > far) | (r3 > 1.0 + _REACH_RTOL) | (g2 < -_REACH_RTOL)] = 1
         return code
-    if r1 > 1.0 + _REACH_RTOL or r3 > 1.0 + _REACH_RTOL or g2 < -_REACH_RTOL:
+    if c1 - rho1 > far or r3 > 1.0 + _REACH_RTOL or g2 < -_REACH_RTOL:
         return 1
     if rho1 < SINGULAR_TOL * K.scale:
         return 2
@@ -346,7 +352,9 @@ def _problem(K: _Constants, r1, rho1, r3, lever, g2, m_np: bool):
 class Candidates:
     """The closed-form solutions of N poses for some labels: q (N, L, 6), and per pose and
     candidate why it is not a solution (0: it is; 1: out of reach; 2: shoulder singular;
-    3: wrist singular), with the reach figures (N, 2) of the shoulder and elbow equations."""
+    3: wrist singular), with the reach figures (N, 4): the wrist centre's distance term rho1
+    and the lateral offset |C1| of the shoulder equation, the wrist centre's distance |D|
+    from joint 2 in the arm's plane for either shoulder branch."""
 
     q: np.ndarray
     problem: np.ndarray
@@ -361,16 +369,16 @@ def candidates(
     N = p.shape[0]
     q = np.empty((N, len(labels), 6))
     problem = np.empty((N, len(labels)), dtype=np.int8)
-    reach = np.zeros((N, 2))
+    reach = np.zeros((N, 4))
     stage: dict = {}
     with np.errstate(divide="ignore", invalid="ignore"):
         for j, (s1, s3, sw) in enumerate(labels):
-            qs, (r1, rho1, r3, lever, g2) = _arm(K, T, s1, s3, sw, _NumpyMath, stage)
+            qs, figures, (rho1, c1, dist) = _arm(K, T, s1, s3, sw, _NumpyMath, stage)
             for i in range(6):
                 q[:, j, i] = qs[i]
-            problem[:, j] = _problem(K, r1, rho1, r3, lever, g2, True)
-            reach[:, 0] = r1
-            reach[:, 1] = r3 if j == 0 else np.minimum(reach[:, 1], r3)
+            problem[:, j] = _problem(K, figures, True)
+            reach[:, 0], reach[:, 1] = rho1, c1
+            reach[:, 2 if s1 > 0 else 3] = dist
     return Candidates(q, problem, reach)
 
 
@@ -429,11 +437,25 @@ class SphericalWristIk:
     # ---- errors ---------------------------------------------------------------------------
     def _raise(self, p: np.ndarray, R: np.ndarray, code: int, reach: np.ndarray) -> None:
         pose = f"pose p = {np.round(p, 12).tolist()} m, R = {np.round(R, 12).tolist()}"
+        names = self.chain.names
         if code == 1:
-            raise KinematicsError(
-                f"{pose} is out of reach: the wrist centre needs |cos| = "
-                f"{max(reach):.6g} > 1 (shoulder {reach[0]:.4g}, elbow {reach[1]:.4g})"
-            )
+            K = self._K
+            rho1, c1 = reach[0], reach[1]
+            if c1 - rho1 > _REACH_RTOL * K.scale:
+                why = (f"the wrist centre is {rho1:.4g} m from the axis of joint {names[0]!r} "
+                       f"(across the arm's plane), closer than the arm's lateral offset "
+                       f"{c1:.4g} m")  # fmt: skip
+            else:
+                lo = abs(math.sqrt(K.uu) - math.sqrt(K.ww))
+                hi = math.sqrt(K.uu) + math.sqrt(K.ww)
+                d = reach[2] if abs(reach[2] - 0.5 * (lo + hi)) < abs(reach[3] - 0.5 * (lo + hi)) \
+                    else reach[3]  # fmt: skip
+                if d > hi * (1 + _REACH_RTOL) or d < lo * (1 - _REACH_RTOL):
+                    why = (f"the wrist centre is {d:.6g} m from joint {names[1]!r} in the arm's "
+                           f"plane, the arm reaches {lo:.6g} to {hi:.6g} m")  # fmt: skip
+                else:
+                    why = "the orientation is beyond the wrist's reach"
+            raise KinematicsError(f"{pose} is out of reach: {why}")
         if code == 2:
             raise KinematicsError(
                 f"{pose} is at a shoulder singularity: the wrist centre lies on the axis of "
@@ -471,8 +493,8 @@ class SphericalWristIk:
         X[0] = p - K.o1 - X[0]
         T = (X @ K.M).tolist()
         s1, s3, sw = self.labels
-        qs, figures = _arm(K, T, s1, s3, sw, _FloatMath)
-        if _problem(K, *figures, False) == 0:
+        qs, figures, _ = _arm(K, T, s1, s3, sw, _FloatMath)
+        if _problem(K, figures, False) == 0:
             q = []
             for x, x0 in zip(qs, seed.tolist()):  # noqa: B905 - six each
                 x += _TWO_PI * round((x0 - x) / _TWO_PI)
@@ -482,6 +504,30 @@ class SphericalWristIk:
             else:
                 return np.array(q)
         return self._nearest(p, R, seed)
+
+    def solve_each(self, p: ArrayLike, R: ArrayLike, seeds: ArrayLike) -> np.ndarray:
+        """Joint rows (N, 6) for N unrelated poses, each the branch nearest its own seed row
+        (N, 6), at once; checked on the exact chain as :meth:`solve` checks a path.
+
+        Raises
+        ------
+        KinematicsError
+            A pose is out of reach or singular (naming the first such pose).
+        """
+        p = np.asarray(p, dtype=float).reshape(-1, 3)
+        R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+        seeds = np.asarray(seeds, dtype=float).reshape(-1, 6)
+        cand = candidates(self._K, p, R)
+        qq = nearest_turn(cand.q, seeds[:, None, :])
+        dist = ((qq - seeds[:, None, :]) ** 2).sum(axis=2)
+        dist[cand.problem == 1] = np.inf
+        best = np.argmin(dist, axis=1)
+        rows = np.arange(p.shape[0])
+        bad = np.flatnonzero(cand.problem[rows, best])
+        if bad.size:
+            k = int(bad[0])
+            self._raise(p[k], R[k], int(cand.problem[k, best[k]]), cand.reach[k])
+        return self._newton(qq[rows, best], p, R)
 
     # ---- a path ---------------------------------------------------------------------------
     def solve(self, p: ArrayLike, R: ArrayLike, seed: ArrayLike) -> np.ndarray:

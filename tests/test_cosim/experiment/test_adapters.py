@@ -95,3 +95,77 @@ def test_playback_offset_and_profile_source():
     assert (src.outputs["s"][0], src.outputs["s_dot"][0]) == (1.0, 0.0)  # at rest afterwards
     with pytest.raises(AdapterError, match="needs the step h"):
         ProfileSource(QuinticProfile(1.0))
+
+
+def _run_ik(kin, path, source, plan: bool, steps: int = 900):
+    q_start = kin.ik(path.pose(0.0)[0], path.pose(0.0)[1], np.array(Q0))
+    m = Master(H)
+    src = m.add(source)
+    ik = m.add(PathIk(path, kin, q_start, name="ik"))
+    if plan:
+        ik.plan(*src.planned(steps + 1))
+    for p in ("s", "s_dot", "s_ddot"):
+        m.connect(f"source.{p}", f"ik.{p}")
+    m.record("ik.q_ref", "ik.v_ff", "ik.a_ff", "ik.position")
+    return m.run(steps)
+
+
+@pytest.mark.parametrize("kind", ["tilted line", "arc", "polyline"])
+def test_planned_rows_equal_the_rows_computed_as_they_come(kin, kind):
+    """PathIk.plan (IK of the whole path at once, Jacobians and drift batched) gives the
+    per-sample outputs: q to 1e-12 rad, rates to 1e-9 of their peaks."""
+    from zts_fmu.motion.paths import ArcPath, PolylinePath
+
+    path = {
+        "tilted line": tilted_line(),
+        "arc": ArcPath([1.8, -0.4, 0.8], [1.9, 0.0, 0.9], [1.8, 0.4, 0.8], R_TOOL_DOWN),
+        "polyline": PolylinePath([[1.8, -0.4, 0.8], [1.8, 0.0, 0.9], [1.7, 0.4, 0.8]],
+                                 radius=0.05, R_start=R_TOOL_DOWN),
+    }[kind]  # fmt: skip
+    got = _run_ik(kin, path, ProfileSource(QuinticProfile(0.8), h=H, name="source"), True)
+    want = _run_ik(kin, path, ProfileSource(QuinticProfile(0.8), h=H, name="source"), False)
+    np.testing.assert_allclose(got["ik.q_ref"], want["ik.q_ref"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got["ik.position"], want["ik.position"], rtol=0, atol=1e-15)
+    for k in ("ik.v_ff", "ik.a_ff"):
+        peak = np.abs(want[k]).max()
+        assert peak > 0.1
+        np.testing.assert_allclose(got[k], want[k], rtol=0, atol=1e-9 * peak)
+
+
+def test_a_row_off_the_plan_is_computed_as_it_comes(kin):
+    path = tilted_line()
+    other = ProfileSource(QuinticProfile(0.7), h=H, name="source")
+    m_plan = _run_ik(kin, path, ProfileSource(QuinticProfile(0.8), h=H, name="source"), False)
+    # planned for a 0.8 s move, run with a 0.7 s one: every moving row is off the plan
+    q_start = kin.ik(path.pose(0.0)[0], path.pose(0.0)[1], np.array(Q0))
+    m = Master(H)
+    m.add(other)
+    ik = m.add(PathIk(path, kin, q_start, name="ik"))
+    ik.plan(*ProfileSource(QuinticProfile(0.8), h=H).planned(901))
+    for p in ("s", "s_dot", "s_ddot"):
+        m.connect(f"source.{p}", f"ik.{p}")
+    m.record("ik.q_ref")
+    res = m.run(900)
+    want = _run_ik(kin, path, ProfileSource(QuinticProfile(0.7), h=H, name="source"), False)
+    np.testing.assert_allclose(res["ik.q_ref"], want["ik.q_ref"], rtol=0, atol=1e-12)
+    assert np.abs(res["ik.q_ref"] - m_plan["ik.q_ref"]).max() > 1e-3  # not the planned rows
+
+
+def test_the_tracker_measures_a_trace_as_the_block_does_row_by_row(kin):
+    rng = np.random.default_rng(3)
+    q = Q0 + rng.normal(0, 0.1, (700, 6))
+    block = TcpTracker(kin, noise_mm=0.02, seed=5)
+    block.reset()
+    rows_p, rows_true = [], []
+    for n in range(q.shape[0]):
+        block.set_input("q_link", q[n])
+        block.compute_outputs(n)
+        rows_p.append(block.outputs["p"].copy())
+        rows_true.append(block.outputs["p_true"].copy())
+    batch = TcpTracker(kin, noise_mm=0.02, seed=5)
+    batch.reset()
+    p1, t1 = batch.measure(q[:300])  # two blocks of rows, in order: one noise stream
+    p2, t2 = batch.measure(q[300:])
+    np.testing.assert_allclose(np.r_[t1, t2], np.array(rows_true), rtol=0, atol=1e-14)
+    noise = np.array(rows_p) - np.array(rows_true)
+    np.testing.assert_allclose(np.r_[p1, p2] - np.r_[t1, t2], noise, rtol=0, atol=1e-15)
