@@ -7,6 +7,7 @@ Every variant is measured the same way (cosim.experiment.metrics) on the tracker
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -66,6 +67,7 @@ class VariantRun:
     wall_s: float
     shaper: dict | None = None
     limits: dict | None = None  # zts_fmu.motion.limits.LimitReport.to_dict() of the command
+    cpu_s: float | None = None  # CPU time of the whole run_variant (wiring, loop, metrics)
 
     @property
     def t(self) -> np.ndarray:
@@ -390,6 +392,7 @@ def run_variant(
     from cosim.engine import traces
     from cosim.engine.traces import MemoryTrace, Trace, TraceWriter
 
+    cpu0 = time.process_time()
     m, used, q_link, qd_link = wire(setup, name, design, scheme)
     rename = {**_COLUMNS, q_link: "q_link", qd_link: "qd_link"}
     can = m.blocks.get("can")
@@ -443,6 +446,7 @@ def run_variant(
         wall_s=res.wall_s,
         shaper=None if used is None else used.to_dict(),
         limits=rep.to_dict(),
+        cpu_s=time.process_time() - cpu0,
     )
 
 
@@ -484,6 +488,7 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
     from modelica_like_models.robot import R_TOOL_DOWN
     from zts_fmu.motion.paths import LinePath, path_deviation, program_timeline
 
+    cpu0 = time.process_time()
     v = variant(name)
     if not v.program:
         raise VariantError(
@@ -550,6 +555,7 @@ def run_program_variant(setup: Setup, name: str, design: RunDesign = None) -> di
         **limit_metrics(rep),
         "settled_end_s": moves[-1]["settle_s"],
         "wall_s": res.wall_s,
+        "cpu_s": time.process_time() - cpu0,
         "t": res.t,
         "p_meas": p_meas,
         "p_cmd": p_fk,

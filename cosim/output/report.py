@@ -9,7 +9,7 @@ if TYPE_CHECKING:
     from cosim.experiment.resolved import Setup
     from cosim.experiment.scenario import Scenario
 
-__all__ = ["summary_of", "JSON_METRICS", "format_table", "fastest_within_limits"]
+__all__ = ["summary_of", "JSON_METRICS", "format_table", "fastest_within_limits", "cost_of"]
 
 PROGRAM_KEYS = (
     "moves",
@@ -46,6 +46,24 @@ def fastest_within_limits(variants: dict, key: str = "settle_s") -> str | None:
         if m.get("limits_ok") and m.get(key) is not None
     ]
     return min(ok)[1] if ok else None
+
+
+def cost_of(setup: Setup, names: Sequence[str], runs: dict[str, Any]) -> dict[str, Any]:
+    """What each variant's run cost: CPU time [s] of its co-simulation and metrics (in the
+    process that ran it) and its real-time factor, simulated over CPU time; the plant's
+    step ("C" or "python", for the Python robot)."""
+    sim = setup.n_steps * setup.h
+    cpu = {n: runs[n].cpu_s for n in names if getattr(runs[n], "cpu_s", None)}
+    plant = setup.plant
+    step = None
+    if hasattr(plant, "compiled"):
+        step = "C" if plant.compiled else "python"
+    return {
+        "simulated_s": sim,
+        "cpu_s": cpu,
+        "real_time_factor": {n: sim / c for n, c in cpu.items()},
+        "plant_step": step,
+    }
 
 
 def summary_of(
@@ -87,6 +105,7 @@ def summary_of(
         "orders": {n: runs[n].order for n in names},
         "unshaped_T_s": setup.profile.duration,
         "timing": {n: runs[n].wall_s for n in names},
+        "cost": cost_of(setup, names, runs),
         "limits": {
             "hard": setup.limits.to_dict(),
             "variants": {n: runs[n].limits for n in names},
@@ -183,6 +202,11 @@ def format_table(summary: dict) -> list[str]:
             + ("" if sim is None else f"co-simulated {sim:.3f} s into that band, ")
             + ("never settled" if got is None else f"settled at {got:.3f} s (true TCP)")
         )
+    cost = summary.get("cost") or {}
+    if cost.get("real_time_factor"):
+        rtf = ", ".join(f"{n} {x:.0f}x" for n, x in cost["real_time_factor"].items())
+        step = f", plant step in {cost['plant_step']}" if cost.get("plant_step") else ""
+        lines.append(f"real-time factor (simulated over CPU time{step}): {rtf}")
     fast = summary.get("fastest") or {}
     if "rigid_band_s" in summary:
         lines.append(

@@ -410,8 +410,9 @@ def test_auto_with_joint_limits_uses_the_joint_map():
     prof = QuinticProfile(1.0, length=1.0)
     jmap = path_joint_map(line, kin, q_start)
     _, q1, _ = jmap(np.linspace(0.0, 1.0, 201))
-    # a joint speed limit that binds before the (loose) path limits
-    qd_peak = np.max(np.abs(q1), axis=0) * 1.875
+    # a joint speed limit that binds before the (loose) path limits (a4 and a6 stay still
+    # on this tool-down line: the closed-form IK holds them at 0, so they get a floor)
+    qd_peak = np.maximum(np.max(np.abs(q1), axis=0) * 1.875, 1e-3)
     lim = HardLimits(path_speed=10.0, path_acc=100.0, joint_speed=qd_peak * 1.1)
     blk = ZeroDelayShaper(SI, H, "auto", path=line, kinematics=kin, q_warm=q_start, limits=lim)
     blk.load(prof)
