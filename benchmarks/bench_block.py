@@ -14,6 +14,7 @@ bench_scheduled.c, compiled here, ns per ztd_step with no ctypes in the loop). t
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -26,11 +27,12 @@ T_ACC = 0.2
 
 
 def _per_step(fn, repeats: int) -> float:
+    # CPU time of this process (on a shared machine the wall clock counts other jobs' turns)
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         steps = fn()
-        times.append((time.perf_counter() - t0) / steps * 1e6)
+        times.append((time.process_time() - t0) / steps * 1e6)
     return statistics.median(times)
 
 
@@ -211,22 +213,31 @@ def _block_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
     return rows
 
 
+def _paired(fns: list, repeats: int) -> list[float]:
+    """Per-step CPU medians of several runs measured in turns (fixed, scheduled, fixed,
+    ...): a load that drifts during the benchmark weighs on both alike, so their ratio
+    holds even where the absolute figures move."""
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for k, fn in enumerate(fns):
+            t0 = time.process_time()
+            steps = fn()
+            times[k].append((time.process_time() - t0) / steps * 1e6)
+    return [statistics.median(t) for t in times]
+
+
 def _scheduled_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
-    """The pose-scheduled blocks (21 knots) beside the fixed ones, segment and clock form."""
+    """The pose-scheduled blocks (21 knots) beside the fixed ones, segment and clock form,
+    each pair measured in turns, with their ratio (the goal: at most 2)."""
     from zts_fmu.blocks.scheduling import ScheduledClockShaper, ScheduledShaper, TimeSchedule
 
     sched = TimeSchedule(
         tuple(j / 20 for j in range(21)), tuple(1.25 - 0.45 * j / 20 for j in range(21))
     )
     quintic = QuinticProfile(1.7)
-    rows = []
-    for label, blk in (
-        ("python block, segment form (exact), fixed SI, quintic", ZeroDelayShaper(shaper, H, 0.3)),
-        ("python block, scheduled (exact, 21 knots), SI, quintic",
-         ScheduledShaper(shaper, sched, H, 0.3)),
-    ):  # fmt: skip
 
-        def run_blk(blk=blk):
+    def segment(blk):
+        def run_blk():
             blk.load(quintic)
             n = 0
             advance = blk.advance
@@ -234,15 +245,10 @@ def _scheduled_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
                 n += 1
             return n + 1
 
-        rows.append((label, _per_step(run_blk, repeats)))
-    for label, blk in (
-        ("python block, clock form (streaming), fixed SI, quintic, incl. planner",
-         ZeroDelayShaper(shaper, H, 0.3, form="clock")),
-        ("python block, clock form scheduled (21 knots), SI, quintic, incl. planner",
-         ScheduledClockShaper(shaper, sched, H, 0.3)),
-    ):  # fmt: skip
+        return run_blk
 
-        def run_clk(blk=blk):
+    def clock(blk):
+        def run_clk():
             blk.begin(quintic.duration)
             ev, tau_next, push = quintic.eval, blk.tau_next, blk.push
             n = 0
@@ -253,7 +259,26 @@ def _scheduled_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
                 n += 1
             return n
 
-        rows.append((label, _per_step(run_clk, repeats)))
+        return run_clk
+
+    fixed, scheduled = _paired(
+        [segment(ZeroDelayShaper(shaper, H, 0.3)),
+         segment(ScheduledShaper(shaper, sched, H, 0.3))], repeats,
+    )  # fmt: skip
+    rows = [
+        ("python block, segment form (exact), fixed SI, quintic", fixed),
+        ("python block, scheduled (exact, 21 knots), SI, quintic", scheduled),
+        ("  scheduled / fixed, segment form (a ratio, not us; goal <= 2)", scheduled / fixed),
+    ]
+    fixed, scheduled = _paired(
+        [clock(ZeroDelayShaper(shaper, H, 0.3, form="clock")),
+         clock(ScheduledClockShaper(shaper, sched, H, 0.3))], repeats,
+    )  # fmt: skip
+    rows += [
+        ("python block, clock form (streaming), fixed SI, quintic, incl. planner", fixed),
+        ("python block, clock form scheduled (21 knots), SI, quintic, incl. planner", scheduled),
+        ("  scheduled / fixed, clock form (a ratio, not us; goal <= 2)", scheduled / fixed),
+    ]
     return rows
 
 
@@ -318,7 +343,9 @@ def main() -> None:
     rows.extend(_c_core_peer(shaper, args.repeats))
     rows.extend(_ruckig_peer(args.repeats))
     width = max(len(r[0]) for r in rows)
-    print(f"{'per step, median of ' + str(args.repeats) + ' runs':<{width}}  [us]")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"CPU time per step, median of {args.repeats} runs (load average {load:.1f})")
+    print(f"{'':<{width}}  [us]")
     for label, us in rows:
         print(f"{label:<{width}}  {us:8.3f}")
 

@@ -107,6 +107,22 @@ class TimeSchedule:
         g = (r[j + 1] - r[j]) / (s[j + 1] - s[j])
         return r[j] + g * (sig - s[j]), g
 
+    def at_from(self, sig: float, j: int) -> tuple[float, float, int]:
+        """``at`` with the scan started at knot interval j (the last call's, as a move's
+        sigma creeps along): (r, dr/dsigma, the interval found), the same values as ``at``."""
+        s, r = self.sigma, self.ratio
+        if sig <= s[0]:
+            return r[0], 0.0, 0
+        last = len(s) - 1
+        if sig >= s[last]:
+            return r[last], 0.0, last - 1
+        while s[j] > sig:
+            j -= 1
+        while s[j + 1] <= sig:
+            j += 1
+        g = (r[j + 1] - r[j]) / (s[j + 1] - s[j])
+        return r[j] + g * (sig - s[j]), g, j
+
 
 def ratio_step(schedule: TimeSchedule, r_prev: float, rho: float, h: float, sigma: float,
                ds: float, dds: float) -> tuple[float, float, float]:  # fmt: skip
@@ -328,10 +344,14 @@ class ScheduledClockShaper(_ScheduledEnd, _ScheduledParams, ClockShaper):
         self._hd = [0.0] * self._len
         self._r = schedule.ratio[0]
         self._prev = (self._r, 0.0, 0.0, 0.0)
+        self._sched_j = 0  # the knot interval of the last schedule read
+        self._inv_h, self._inv_hh = 1.0 / self.h, 1.0 / (self.h * self.h)
 
     def _begin(self, T: float, t_acc: float) -> None:
         super()._begin(T, t_acc)
         self.n_done = -1  # found while stepping: the end depends on the delay reached
+        self._end_step = self.k * self.duration / self.h + 1.0 - DONE_TOL
+        self._tn_over_h = self.shaper.duration / self.h
         self._r = self.schedule.ratio[0]
         self._prev = (self._r, 0.0, 0.0, 0.0)
 
@@ -342,30 +362,47 @@ class ScheduledClockShaper(_ScheduledEnd, _ScheduledParams, ClockShaper):
         hd = self._hd
         h = self.h
         if n == 0:
+            self._sched_j = 0
             r, rd, rdd = self.schedule.at(y[0])[0], 0.0, 0.0  # sigma_0 = s_acc(0)
         else:
+            # ratio_step, its schedule read from the last knot interval (the same values)
             r_prev, s_prev, sd_prev, sdd_prev = self._prev
-            r, rd, rdd = ratio_step(self.schedule, r_prev, self._rho, h, s_prev, sd_prev,
-                                    sdd_prev)  # fmt: skip
-        hh = h * h
+            r, g, self._sched_j = self.schedule.at_from(s_prev, self._sched_j)
+            cap = r_prev + self._rho
+            if r > cap:
+                r, rd, rdd = cap, self._rho / h, 0.0
+            else:
+                rd, rdd = g * sd_prev, g * sdd_prev
+        inv_h, inv_hh = self._inv_h, self._inv_hh
+        floor = math.floor
         S = 0.0
         dS = 0.0
         ddS = 0.0
         for a_i, t_i in zip(self._a, self._ti):  # noqa: B905 - equal lengths by construction
             q = (t_i * r) / h  # impulse i's delay in steps, split as impulse_grid does
-            if abs(q - round(q)) < 1e-9:
-                m, u = round(q), 1.0
+            m = floor(q)
+            frac = q - m
+            if frac < 1e-9:  # on the step grid (|q - round(q)| < 1e-9): the sample itself
+                u = 1.0
+            elif frac > 1.0 - 1e-9:
+                m += 1
+                u = 1.0
             else:
-                m = math.floor(q)
-                u = 1.0 - (q - m)
-            w0, w1, w2 = _hermite_weights(u)  # as streaming_weights: p, p' / h, p'' / h^2
+                u = 1.0 - frac
             j = n - m - 1
             ja = j % L
             jb = (j + 1) % L
             yj, dj, yk, dk = y[ja], hd[ja], y[jb], hd[jb]
-            p = w0[0] * yj + w0[1] * dj + w0[2] * yk + w0[3] * dk
-            p1 = (w1[0] / h) * yj + (w1[1] / h) * dj + (w1[2] / h) * yk + (w1[3] / h) * dk
-            p2 = (w2[0] / hh) * yj + (w2[1] / hh) * dj + (w2[2] / hh) * yk + (w2[3] / hh) * dk
+            # the cubic Hermite on (y_j, h d_j, y_j+1, h d_j+1) at u and its derivatives
+            # (ztd._hermite_weights factored: w0 = (1 - a, u t^2, a, u^2 t), a = u^2 (3 - 2 u),
+            # t = u - 1; w1 = (6 u t, (3 u - 1) t, -6 u t, u (3 u - 2)); w2 = (12 u - 6,
+            # 6 u - 4, 6 - 12 u, 6 u - 2))
+            t = u - 1.0
+            ut = u * t
+            dy = yj - yk
+            p = yj - u * u * (3.0 - 2.0 * u) * dy + ut * (t * dj + u * dk)
+            p1 = (6.0 * ut * dy + (3.0 * u - 1.0) * t * dj + u * (3.0 * u - 2.0) * dk) * inv_h
+            p2 = ((12.0 * u - 6.0) * dy + (6.0 * u - 4.0) * dj + (6.0 * u - 2.0) * dk) * inv_hh
             c = 1.0 - t_i * rd
             S += a_i * p
             dS += a_i * p1 * c
@@ -375,8 +412,7 @@ class ScheduledClockShaper(_ScheduledEnd, _ScheduledParams, ClockShaper):
         self.sd = dS
         self.sdd = ddS
         # one step later than the exact rule: the last interpolation interval ends past k T
-        end = self.k * self.duration / h + 1.0
-        done = n - self.shaper.duration * r / h >= end - DONE_TOL
+        done = n - self._tn_over_h * r >= self._end_step
         if done and not self.done:
             self.n_done = n
         self.done = done

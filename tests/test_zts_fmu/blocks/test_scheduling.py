@@ -283,7 +283,11 @@ def _clock_run(blk, prof, latency=0):
 @pytest.mark.parametrize("c", [1.0, 0.85, 1.2])
 @pytest.mark.parametrize("latency", [0, 1])
 def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
-    # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i (1e-12)
+    # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i. The
+    # scheduled form evaluates the cubic Hermite factored (y_j - y_j+1 first), the fixed
+    # rule with its weights over h and h^2: that one loses up to ~1e-12 in s_dot and
+    # ~1.3e-9 in s_ddot to cancellation (the factored form ~7e-12; measured against long
+    # double on 20,000 random intervals), so the bounds are the fixed rule's rounding
     from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     base = zvd(2.5, 0.14)
@@ -294,8 +298,8 @@ def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
     rows = _clock_run(blk, prof, latency)
     assert blk.n_done == ref.n_done == rows.shape[0] - 1
     np.testing.assert_allclose(rows[:, 0], ref.s, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=3e-9)
 
 
 @pytest.mark.parametrize("ratios", [(0.8, 1.0, 1.3), (1.3, 1.05, 0.75), (1.0, 2.5, 1.0)])
