@@ -202,10 +202,10 @@ def format_table(summary: dict) -> list[str]:
             + ("" if sim is None else f"co-simulated {sim:.3f} s into that band, ")
             + ("never settled" if got is None else f"settled at {got:.3f} s (true TCP)")
         )
-    cost = summary.get("cost") or {}
-    if cost.get("real_time_factor"):
-        rtf = ", ".join(f"{n} {x:.0f}x" for n, x in cost["real_time_factor"].items())
-        step = f", plant step in {cost['plant_step']}" if cost.get("plant_step") else ""
+    spent = summary.get("cost") or {}
+    if spent.get("real_time_factor"):
+        rtf = ", ".join(f"{n} {x:.0f}x" for n, x in spent["real_time_factor"].items())
+        step = f", plant step in {spent['plant_step']}" if spent.get("plant_step") else ""
         lines.append(f"real-time factor (simulated over CPU time{step}): {rtf}")
     fast = summary.get("fastest") or {}
     if "rigid_band_s" in summary:

@@ -39,7 +39,6 @@ from zts_fmu.blocks.ztd import (
     DONE_TOL,
     ZtdError,
     ZtdResult,
-    _hermite_weights,
     check_step,
     time_scale,
 )
