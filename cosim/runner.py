@@ -97,19 +97,24 @@ def run_scenario(
     # flat however long the run; the folder goes when the run folder is written (or not)
     traces = trace_folder()
     try:
-        runs, programs = execute(setup, names, prog_names, workers_for(workers), quiet, traces)
+        n_workers = workers_for(workers)
+        runs, programs = execute(setup, names, prog_names, n_workers, quiet, traces)
         release_memory()  # what the metrics freed
         return _write_run(
-            sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
-        )
+            sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns,
+            n_workers,
+        )  # fmt: skip
     finally:
         shutil.rmtree(traces, ignore_errors=True)
 
 
 def _write_run(
-    sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns
+    sc, setup, names, runs, programs, out_dir, plots, mcap, quiet, t_start, started_ns,
+    workers=1,
 ) -> dict:
-    """The run folder: MCAP log and figures first, summary.json last (run_scenario)."""
+    """The run folder: MCAP log and figures first, summary.json last (run_scenario). With
+    ``workers`` > 1 the figures are drawn in forked processes while this one writes the log
+    (the same files, :func:`_draw_figures`)."""
     out = None
     if out_dir is not None or plots or mcap:
         out = (
@@ -125,13 +130,18 @@ def _write_run(
     from cosim.output.run_folder import remove_files, write_summary_last
 
     written = ("run.mcap", *ALL_FIGURES)
+    drawing = None
     try:  # summary.json last, by a rename: a folder without it is an incomplete run
+        if out is not None and plots and workers > 1:
+            drawing = _draw_figures(out, setup, runs, programs)  # while the log is written
         if out is not None and mcap:
             mpath = os.path.join(out, "run.mcap")
             summary["log"] = write_mcap(mpath, sc, runs, summary, programs, started_ns)
             summary["mcap"] = os.path.abspath(mpath)
             release_memory()  # the log's freed objects, before the figures need room
-        if out is not None and plots:
+        if drawing is not None:
+            summary["figures"] = drawing.result()
+        elif out is not None and plots:
             from cosim.output.figures.run import write_figures
 
             summary["figures"] = write_figures(out, setup, runs, programs)
@@ -139,6 +149,8 @@ def _write_run(
         if out is not None:
             write_summary_last(out, summary, written)
     except BaseException:
+        if drawing is not None:
+            drawing.stop()
         if out is not None:
             remove_files(out, written)
         raise
@@ -147,6 +159,77 @@ def _write_run(
         quiet,
     )
     return summary
+
+
+FIGURE_GROUPS = (
+    ("fig01_paths.png", "fig03_arc_velocity.png", "fig10_motion.png"),
+    ("fig11_z.png", "fig12_y.png", "program.png"),
+)
+"""The figures each drawing process draws (about 1.3 s of CPU a group, measured)."""
+
+
+class _Drawing:
+    """Figures being drawn by forked processes: ``result()`` waits for them (their file
+    names in ALL_FIGURES order), ``stop()`` ends them."""
+
+    def __init__(self, procs: list, conns: list) -> None:
+        self.procs, self.conns = procs, conns
+
+    def result(self) -> list[str]:
+        from cosim.output.figures.run import ALL_FIGURES
+
+        names: list[str] = []
+        errors = []
+        for proc, conn in zip(self.procs, self.conns, strict=True):
+            status, value = conn.recv() if conn.poll(None) else ("error", "no answer")
+            proc.join()
+            if status == "ok":
+                names += value
+            else:
+                errors.append(value)
+        if errors:
+            raise RunnerError(f"drawing the figures failed: {errors[0]}")
+        return [n for n in ALL_FIGURES if n in names]
+
+    def stop(self) -> None:
+        for proc in self.procs:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
+
+
+def _draw_group(conn, out, setup, runs, programs, group) -> None:
+    """A drawing process: its group of figures; sends ("ok", names) or ("error", why)."""
+    from cosim.output.figures.run import write_figures
+
+    try:
+        conn.send(("ok", write_figures(out, setup, runs, programs, only=group)))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent, which raises
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def _draw_figures(out, setup, runs, programs) -> _Drawing | None:
+    """Start the figure groups in forked processes (matplotlib draws one figure a core;
+    the runs are inherited, not copied); None where fork is not available."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return None
+    from cosim.output.figures import pyplot
+
+    pyplot()  # imported once, here: each process inherits it
+    ctx = multiprocessing.get_context("fork")
+    procs, conns = [], []
+    for group in FIGURE_GROUPS:
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_draw_group, args=(send, out, setup, runs, programs, group))
+        proc.start()
+        send.close()
+        procs.append(proc)
+        conns.append(recv)
+    return _Drawing(procs, conns)
 
 
 SWEEP_METRIC_KEYS = JSON_METRICS + (

@@ -76,6 +76,21 @@ def _task(kind: str, names: list[str], design=None) -> list[tuple]:
     return out
 
 
+WORKER_DESIGNS = ("settle", "settle_fine")
+"""Run-time designs made in a worker process (seconds of LPs and trial co-simulations
+each, side by side on two workers); the others are made here (a fraction of a second)."""
+
+
+def _design_task(need: str, unshaped: Any) -> list[tuple]:
+    """Worker side: one run-time design from the unshaped run (cosim.experiment.designs)."""
+    from cosim.experiment.designs import DESIGNS
+
+    setup = _FORKED_SETUP
+    assert setup is not None  # set before the workers fork
+    t0 = time.perf_counter()
+    return [("design", need, DESIGNS[need](setup, unshaped), time.perf_counter() - t0)]
+
+
 def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool) -> None:
     if kind == "variant":
         mt = r.metrics
@@ -93,6 +108,32 @@ def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool)
             f"point settled {settle} ({dt:.1f} s)",
             quiet,
         )
+
+
+def _after_unshaped(pool, setup, runs, later, waiting) -> set:
+    """Once the unshaped run is in: the designs WORKER_DESIGNS names go to workers (their
+    variants wait in ``waiting``), the others are made here and their variants start."""
+    unshaped = runs["unshaped"]
+    futures = set()
+    heavy = []
+    for _k, w in later:
+        need = VARIANTS[w[0]].needs_design
+        if need in WORKER_DESIGNS and need not in setup.cache.designs and need not in heavy:
+            heavy.append(need)
+    futures |= {pool.submit(_design_task, need, unshaped) for need in heavy}
+    for k, w in later:
+        if VARIANTS[w[0]].needs_design in heavy:
+            waiting.append((k, w))
+        else:
+            futures.add(pool.submit(_task, k, w, design_for(setup, w[0], runs)))
+    return futures
+
+
+def _design_made(pool, setup, runs, need: str, waiting: list) -> set:
+    """A worker's design arrived: start the tasks that waited for it (out of ``waiting``)."""
+    ready = [t for t in waiting if VARIANTS[t[1][0]].needs_design == need]
+    waiting[:] = [t for t in waiting if t not in ready]
+    return {pool.submit(_task, k, w, design_for(setup, w[0], runs)) for k, w in ready}
 
 
 def execute(
@@ -165,18 +206,26 @@ def execute(
         with worker_pool(workers, ctx) as pool:  # an interrupt stops the workers at once
             pending = {pool.submit(_task, "variant", w) for w in waves}
             pending |= {pool.submit(_task, k, w) for k, w in prog_now}
+            waiting: list[tuple[str, list[str]]] = []  # tasks whose design a worker makes
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     for kind, name, r, dt in fut.result():
+                        if kind == "design":  # made in a worker: its variants may start
+                            setup.cache.designs[name] = r
+                            pending |= _design_made(pool, setup, runs, name, waiting)
+                            continue
                         keep(kind, name, r, dt)
                         if kind == "variant" and name == "unshaped" and later:
-                            pending |= {
-                                pool.submit(_task, k, w, design_for(setup, w[0], runs))
-                                for k, w in later
-                            }
+                            pending |= _after_unshaped(pool, setup, runs, later, waiting)
                             later = []
     finally:
         _FORKED_SETUP = _TRACE_DIR = None
+    # the designs in their serial order (summary.json lists them as a serial run does)
+    first: dict[str | None, int] = {}
+    for i, n in enumerate((*order, *prog_names)):
+        first.setdefault(VARIANTS[n].needs_design, i)
+    made = sorted(setup.cache.designs.items(), key=lambda kv: first.get(kv[0], len(first)))
+    setup.cache.designs = dict(made)
     # in the serial order, not the order the workers finished in: the log is the same
     return {n: runs[n] for n in order}, {n: programs[n] for n in prog_names}

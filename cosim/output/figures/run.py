@@ -21,7 +21,7 @@ what the figure shows of it.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -313,6 +313,7 @@ def write_figures(
     setup: Any,
     runs: Mapping[str, Any],
     programs: Mapping[str, Mapping[str, Any]] | None = None,
+    only: Collection[str] | None = None,
 ) -> list[str]:
     """Write the figures into out_dir; returns their file names (those drawn).
 
@@ -322,10 +323,12 @@ def write_figures(
     setup : the run's Setup (path, unshaped profile, t_acc, step)
     runs : variant name -> VariantRun (t, p_cmd, p_meas, sd, metrics, shaper)
     programs : program variant -> its result (t, p_meas, p_cmd, moves), or None
+    only : names of ALL_FIGURES to draw (None: all), for drawing them in several processes
     """
     plt = pyplot()
     p_end = np.asarray(setup.path.positions([1.0])[0])
     written: list[str] = []
+    wanted = set(ALL_FIGURES if only is None else only)
 
     def save(fig: Any, name: str) -> None:
         fig.tight_layout()
@@ -336,15 +339,19 @@ def write_figures(
 
     names = _in_registry_order(runs)
     # one figure at a time, its lines (tens of MB on a long run) freed before the next
-    save(_paths_figure(plt, setup, runs, names), "fig01_paths.png")
-    release_memory()
-    save(_arc_velocity_figure(plt, setup, runs, names), "fig03_arc_velocity.png")
-    release_memory()
-    save(_motion_figure(plt, runs, names, p_end), "fig10_motion.png")
-    release_memory()
+    if "fig01_paths.png" in wanted:
+        save(_paths_figure(plt, setup, runs, names), "fig01_paths.png")
+        release_memory()
+    if "fig03_arc_velocity.png" in wanted:
+        save(_arc_velocity_figure(plt, setup, runs, names), "fig03_arc_velocity.png")
+        release_memory()
+    if "fig10_motion.png" in wanted:
+        save(_motion_figure(plt, runs, names, p_end), "fig10_motion.png")
+        release_memory()
     if names:
         for fig_name, k, lab in (("fig11_z.png", 2, "z"), ("fig12_y.png", 1, "y")):
-            save(_end_error_figure(plt, runs, names, k, lab, p_end[k]), fig_name)
-    if programs:
+            if fig_name in wanted:
+                save(_end_error_figure(plt, runs, names, k, lab, p_end[k]), fig_name)
+    if programs and "program.png" in wanted:
         save(_program_figure(plt, setup, programs), "program.png")
     return written
