@@ -36,7 +36,7 @@ from zts_fmu.toolchain import (
 if TYPE_CHECKING:
     import pinocchio as pin
 
-__all__ = ["C_DIR", "plant_library", "model_struct", "CompiledRobot", "NJ"]
+__all__ = ["C_DIR", "plant_library", "model_struct", "CompiledRobot", "NJ", "CompiledChain"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 NJ = 6  # FR_NJ
@@ -130,6 +130,8 @@ def plant_library() -> ctypes.CDLL:
     lib.fr_frame_pose.restype = None
     lib.fr_frame_positions.argtypes = [model_p, dp, ctypes.c_long, dp]
     lib.fr_frame_positions.restype = None
+    lib.fr_rnea_rows.argtypes = [model_p, dp, dp, dp, ctypes.c_long, dp]
+    lib.fr_rnea_rows.restype = None
     if lib.fr_robot_sizeof() != ctypes.sizeof(FrRobot):
         raise CCompilerError(
             f"fr_robot is {lib.fr_robot_sizeof()} bytes in C but {ctypes.sizeof(FrRobot)} in "
@@ -173,6 +175,32 @@ def model_struct(model: pin.Model, frame: str = "tcp") -> FrModel:
 
 def _ptr(a: np.ndarray) -> ctypes._Pointer:
     return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+class CompiledChain:
+    """The rigid chain's algorithms in C over many rows (no plant): inverse dynamics.
+
+    Parameters
+    ----------
+    model : pinocchio.Model, six revolute joints in a chain to ``frame``
+
+    Raises
+    ------
+    CCompilerError, ModelError
+        No C compiler, or the model is not such a chain.
+    """
+
+    def __init__(self, model: pin.Model, frame: str = "tcp") -> None:
+        self._lib = plant_library()
+        self._model = model_struct(model, frame)
+        self._ref = ctypes.byref(self._model)
+
+    def rnea_rows(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """tau = M(q) qdd + C(q, qd) qd + g(q) of N rows, each (N, 6)."""
+        rows = [np.ascontiguousarray(x, dtype=float) for x in (q, qd, qdd)]
+        out = np.empty_like(rows[0])
+        self._lib.fr_rnea_rows(self._ref, *map(_ptr, rows), rows[0].shape[0], _ptr(out))
+        return out
 
 
 class CompiledRobot:

@@ -27,6 +27,8 @@ from numpy.typing import ArrayLike
 if TYPE_CHECKING:
     import pinocchio as pin
 
+    from modelica_like_models.compiled_robot import CompiledChain
+
 __all__ = [
     "JOINT_NAMES",
     "JOINT_LOWER",
@@ -278,7 +280,10 @@ def rigid_inverse_dynamics(
     tau = M(q) qdd + C(q, qd) qd + g(q) by pinocchio's RNEA (gravity (0, 0, -9.81) m/s^2).
     It is the link-side joint torque the drives must give to follow the command if the
     joints were stiff; the rotor inertia of the motors is not included (it is a plant
-    parameter of the flexible model, not of the rigid robot).
+    parameter of the flexible model, not of the rigid robot). Where the compiled chain
+    builds (modelica_like_models.compiled_robot: a C compiler, a 6R serial chain), the rows
+    go through its RNEA in one call (pinocchio's to 1e-12, the tests check); else pinocchio
+    row by row.
 
     Parameters
     ----------
@@ -288,6 +293,7 @@ def rigid_inverse_dynamics(
 
     model = model or build_model()
     data = model.createData()
+    compiled = _compiled_chain(model)
 
     def inverse_dynamics(q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
         q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -297,12 +303,26 @@ def rigid_inverse_dynamics(
             raise ValueError(
                 f"q, qd, qdd must be samples x {model.nq}, got {q.shape}, {qd.shape}, {qdd.shape}"
             )
+        if compiled is not None:
+            return compiled.rnea_rows(q, qd, qdd)
         tau = np.empty_like(q)
         for i in range(q.shape[0]):
             tau[i] = pin.rnea(model, data, q[i], qd[i], qdd[i])
         return tau
 
     return inverse_dynamics
+
+
+def _compiled_chain(model: pin.Model) -> CompiledChain | None:
+    """The compiled chain of the model, or None (no C compiler, or not a 6R chain)."""
+    from modelica_like_models.compiled_robot import CompiledChain
+    from modelica_like_models.components import ModelError
+    from zts_fmu.toolchain import CCompilerError
+
+    try:
+        return CompiledChain(model)
+    except (CCompilerError, ModelError):
+        return None
 
 
 def _fmt(values: Iterable[float]) -> str:

@@ -135,25 +135,29 @@ class ProfileSource(Block):
     def planned(self, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(s, s_dot, s_ddot) of rows 0 .. rows - 1, the very values the run gives (each
         row by the same evaluation as the loop's): for PathIk.plan."""
-        out = np.empty((int(rows), 3))
-        o = self.outputs
-        for n in range(int(rows)):
-            self._write(n)
-            out[n] = o["s"][0], o["s_dot"][0], o["s_ddot"][0]
-        self._write(0)
-        return out[:, 0], out[:, 1], out[:, 2]
+        rows = int(rows)
+        if self.samples is not None:  # the rows themselves, then at rest at the last s
+            m = self.samples.shape[0]
+            out = np.zeros((rows, 3))
+            k = min(rows, m)
+            out[:k] = self.samples[:k]
+            out[k:, 0] = self.samples[-1, 0]
+            return out[:, 0], out[:, 1], out[:, 2]
+        assert self.profile is not None and self.h is not None  # given together
+        ev, h = self.profile.eval, self.h
+        s, sd, sdd = zip(*(ev(n * h) for n in range(rows)), strict=True)
+        return np.array(s, dtype=float), np.array(sd, dtype=float), np.array(sdd, dtype=float)
 
 
 @dataclass(frozen=True)
 class _Plan:
-    """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot) and outputs."""
+    """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot), joint rows and
+    outputs (q_ref, v_ff, a_ff, position side by side, as PathIk's output vector)."""
 
     rows: int
     keys: list
     q: np.ndarray
-    v_ff: np.ndarray
-    a_ff: np.ndarray
-    position: np.ndarray
+    out: np.ndarray
 
 
 class PathIk(Block):
@@ -217,6 +221,14 @@ class PathIk(Block):
         self.paths = paths
         self.kinematics = kinematics
         self.rates = bool(rates)
+        # the outputs are views of one vector (a planned row is one copy); the input
+        # arrays are read where they are (the master writes them in place)
+        self._out = np.zeros(3 * nq + 3)
+        out = self.outputs
+        out["q_ref"], out["v_ff"] = self._out[:nq], self._out[nq : 2 * nq]
+        out["a_ff"], out["position"] = self._out[2 * nq : 3 * nq], self._out[3 * nq :]
+        ins = self.inputs
+        self._in = (ins.get("segment"), ins["s"], ins["s_dot"], ins["s_ddot"])
         self._q0 = q_warm
         self._q = q_warm.copy()
         self._last: tuple[int, float, float, float] | None = None
@@ -278,20 +290,17 @@ class PathIk(Block):
         return p, R, dp, ddp, w
 
     def compute_outputs(self, n: int) -> None:
-        i = int(self.inputs["segment"][0]) if "segment" in self.inputs else 0
-        s = float(self.inputs["s"][0])
-        key = (i, s, float(self.inputs["s_dot"][0]), float(self.inputs["s_ddot"][0]))
+        seg, s_in, sd_in, sdd_in = self._in
+        i = int(seg[0]) if seg is not None else 0
+        s = float(s_in[0])
+        key = (i, s, float(sd_in[0]), float(sdd_in[0]))
         if key == self._last:
             return  # same inputs, same outputs: a command at rest costs no IK
         self._last = key
         plan = self._plan
         if plan is not None and n < plan.rows and plan.keys[n] == key:
-            out = self.outputs
-            out["q_ref"][:] = plan.q[n]
-            out["v_ff"][:] = plan.v_ff[n]
-            out["a_ff"][:] = plan.a_ff[n]
-            out["position"][:] = plan.position[n]
-            self._q = plan.q[n].copy()
+            self._out[:] = plan.out[n]  # q_ref, v_ff, a_ff, position: one copy
+            self._q = plan.q[n]  # read-only here: every update makes a new array
             return
         path = self.paths[i]
         if not self.rates:
@@ -301,9 +310,10 @@ class PathIk(Block):
             self.outputs["position"][:] = p
             return
         p, R, dp, ddp, w_s = self._pose_rates(path, s)
-        if self._h:
+        if self._h and self.kinematics.closed_form is None:
             # warm start from the previous sample's Taylor step: one Newton step instead
-            # of three, the same solution to the IK tolerance
+            # of three, the same solution to the IK tolerance (the closed form takes the
+            # branch nearest the last sample as it is)
             h = self._h
             self._q = self._q + h * self.outputs["v_ff"] + (0.5 * h * h) * self.outputs["a_ff"]
         self._q = self.kinematics.ik(p, R, self._q)
@@ -378,7 +388,8 @@ class PathIk(Block):
                 self._rates_rows(q[rows], dp, ddp, w_s, sd[rows], sdd[rows], vff[rows],
                                  aff[rows])  # fmt: skip
         keys = list(zip(seg.tolist(), s.tolist(), sd.tolist(), sdd.tolist(), strict=True))
-        self._plan = _Plan(N, keys, q, vff, aff, pos)
+        q.setflags(write=False)
+        self._plan = _Plan(N, keys, q, np.concatenate([q, vff, aff, pos], axis=1))
 
     def _pose_rates_rows(self, path, s: np.ndarray):
         """_pose_rates of many s at once (the same stencil and formulas)."""

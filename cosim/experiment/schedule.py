@@ -222,10 +222,10 @@ def execute(
     finally:
         _FORKED_SETUP = _TRACE_DIR = None
     # the designs in their serial order (summary.json lists them as a serial run does)
-    first: dict[str | None, int] = {}
+    rank: dict[str | None, int] = {}
     for i, n in enumerate((*order, *prog_names)):
-        first.setdefault(VARIANTS[n].needs_design, i)
-    made = sorted(setup.cache.designs.items(), key=lambda kv: first.get(kv[0], len(first)))
+        rank.setdefault(VARIANTS[n].needs_design, i)
+    made = sorted(setup.cache.designs.items(), key=lambda kv: rank.get(kv[0], len(rank)))
     setup.cache.designs = dict(made)
     # in the serial order, not the order the workers finished in: the log is the same
     return {n: runs[n] for n in order}, {n: programs[n] for n in prog_names}

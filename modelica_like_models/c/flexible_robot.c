@@ -242,6 +242,14 @@ void fr_rnea(const fr_model *m, const double q[FR_NJ], const double v[FR_NJ],
     }
 }
 
+void fr_rnea_rows(const fr_model *m, const double *q, const double *v, const double *a, long n,
+                  double *tau)
+{
+    for (long r = 0; r < n; r++) {
+        fr_rnea(m, q + FR_NJ * r, v + FR_NJ * r, a + FR_NJ * r, tau + FR_NJ * r);
+    }
+}
+
 /* Eigen's rotation-matrix-to-quaternion (as pinocchio's SE3ToXYZQUAT), (x, y, z, w). */
 static void quaternion_of(const double R[9], double qout[4])
 {

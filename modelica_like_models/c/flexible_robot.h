@@ -86,6 +86,9 @@ void fr_aba(const fr_model *m, const double q[FR_NJ], const double v[FR_NJ],
 void fr_rnea(const fr_model *m, const double q[FR_NJ], const double v[FR_NJ],
              const double a[FR_NJ], double tau[FR_NJ]);
 void fr_frame_pose(const fr_model *m, const double q[FR_NJ], double pose[7]);
+/* RNEA of n rows (each n x 6, row major) into tau (n x 6). */
+void fr_rnea_rows(const fr_model *m, const double *q, const double *v, const double *a, long n,
+                  double *tau);
 /* Frame positions of n joint rows q (n x 6) into out (n x 3). */
 void fr_frame_positions(const fr_model *m, const double *q, long n, double *out);
 

@@ -151,3 +151,20 @@ def test_compiled_robot_checks_its_parameters():
         CompiledRobot(model, K=np.r_[1, 1, -1, 1, 1, 1], D=ones, B=ones, kp=ones, kv=ones,
                       a_rows=np.ones((5, 6)), h=H, substeps=1, torque_ff="gravity",
                       velocity_ff=True)  # fmt: skip
+
+
+def test_rigid_inverse_dynamics_rows_in_c_equal_pinocchio():
+    """modelica_like_models.robot.rigid_inverse_dynamics runs the rows through the compiled
+    RNEA; row by row pinocchio gives the same torques (1e-12 of each joint's peak)."""
+    from modelica_like_models.robot import rigid_inverse_dynamics
+
+    model = build_model()
+    data = model.createData()
+    f = rigid_inverse_dynamics(model)
+    rng = np.random.default_rng(8)
+    n = cases(2000)
+    q = rng.uniform(JOINT_LOWER, JOINT_UPPER, (n, 6))
+    qd, qdd = rng.normal(0, 1.0, (n, 6)), rng.normal(0, 5.0, (n, 6))
+    want = np.array([pin.rnea(model, data, q[i], qd[i], qdd[i]) for i in range(n)])
+    got = f(q, qd, qdd)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
