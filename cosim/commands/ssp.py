@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="FMI version of the FMUs (2: fmpy and libcosim read SSPs of FMI 2)",
     )  # fmt: skip
     p.add_argument("--samples", type=int, default=2001, metavar="N",
-                   help="samples of the joint map over the arc length (2001)")  # fmt: skip
+                   help="poses along the path the IK is checked on before the export; the "
+                        "joint-map FMU computes the IK itself (2001)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run_export)
     r = subparsers.add_parser(

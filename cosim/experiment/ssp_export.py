@@ -1,8 +1,8 @@
 """The FMU form of a scenario as an SSP 1.0 archive (``zts ssp export``).
 
 ``export_ssp(scenario, out)``: the zero-time-delay shaper FMU, a joint-map FMU (the
-scenario's path map and inverse kinematics as a Hermite table over the arc length,
-cosim/experiment/c/joint_map_model.c) and the scenario's plant FMU, wired
+scenario's path map and closed-form inverse kinematics in C, cosim/experiment/c/
+joint_map_model.c over zts_fmu/c/ik_spherical.c) and the scenario's plant FMU, wired
 shaper.s, s_dot -> map -> plant.j<i>_q_ref, j<i>_v_ff, with the scenario's values bound as
 parameters. The archive is written by the engine's SSD writer and checked against the
 SSP 1.0 schema (cosim.engine.ssp); any SSP master runs it.
@@ -27,38 +27,71 @@ if TYPE_CHECKING:
     from cosim.experiment.settings import Settings
     from cosim.experiment.variants import ZtdVariant
     from zts_fmu.fmu.table import ModelSpec
+    from zts_fmu.motion.kinematics import Kinematics
+    from zts_fmu.motion.paths import Path as MotionPath
 
 __all__ = ["export_ssp", "check_exportable", "joint_map_spec"]
 
 Connector = tuple[str, str, str, str | None]
 """(variable name, causality, SSP type, unit or None) of a component's connector."""
 
-def _map_tables(setup: Setup, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """q(s_k) - q_start and dq/ds(s_k) at s_k = k / (n - 1), by the runner's path map + IK."""
-    from cosim.experiment.adapters import PathIk
-
-    ik = PathIk(setup.path, setup.kinematics, setup.q_start, name="map")
-    ik.reset()
+def _check_path_ik(setup: Setup, n_samples: int) -> None:
+    """The path's IK on a grid of n_samples poses (Kinematics.ik_path, the branch the joint
+    map keeps): KinematicsError names a pose the robot cannot reach along the path."""
     s = np.linspace(0.0, 1.0, n_samples)
-    nq = setup.kinematics.nq
-    q = np.empty((n_samples, nq))
-    dq = np.empty((n_samples, nq))
-    ik.inputs["s_dot"][0] = 1.0  # q' = dq/ds at unit path speed
-    for k, sk in enumerate(s):
-        ik.inputs["s"][0] = sk
-        ik.compute_outputs(k)
-        q[k] = ik.outputs["q_ref"] - setup.q_start
-        dq[k] = ik.outputs["v_ff"]
-    return q, dq
+    setup.kinematics.ik_path(setup.path.positions(s), setup.path.rotations(s), setup.q_start)
+
+
+def _path_definitions(path: MotionPath) -> tuple[int, str]:
+    """(pieces, the C definitions of JM_PATH, JM_LENGTH, JM_R0, JM_W) of a path."""
+    from zts_fmu.fmu.table import format_number
+
+    def vec(x, what: str) -> str:
+        return "{" + ", ".join(format_number(v, what) for v in np.asarray(x).reshape(-1)) + "}"
+
+    pieces = []
+    zero = "{0.0, 0.0, 0.0}"
+    for piece, start in zip(path._pieces, path._starts, strict=True):
+        if hasattr(piece, "u"):  # a line
+            pieces.append(f"{{JM_LINE, {vec(piece.a, 'a')}, {vec(piece.u, 'u')}, {zero}, 0.0, "
+                          f"{zero}, {zero}, {format_number(piece.length, 'length')}, "
+                          f"{format_number(start, 'start')}}}")  # fmt: skip
+        else:
+            pieces.append(f"{{JM_ARC, {zero}, {zero}, {vec(piece.c, 'c')}, "
+                          f"{format_number(piece.r, 'r')}, {vec(piece.e1, 'e1')}, "
+                          f"{vec(piece.e2, 'e2')}, {format_number(piece.length, 'length')}, "
+                          f"{format_number(start, 'start')}}}")  # fmt: skip
+    R0 = np.asarray(path.rotations([0.0])[0], dtype=float)
+    text = (
+        f"const jm_piece JM_PATH[{len(pieces)}] = {{" + ", ".join(pieces) + "};\n"
+        f"const double JM_LENGTH = {format_number(path.length, 'path length')};\n"
+        f"const double JM_R0[9] = {vec(R0, 'R0')};\n"
+        f"const double JM_W[3] = {vec(path.angular_rate, 'angular rate')};"
+    )
+    return len(pieces), text
 
 
 def joint_map_spec(
-    q: np.ndarray, dq: np.ndarray, *, step: float, identifier: str = "zts_joint_map"
-) -> ModelSpec:
-    """The joint-map FMU's table (model: cosim/experiment/c/joint_map_model.c)."""
-    from zts_fmu.fmu.table import ModelSpec, Variable, format_number
+    path: MotionPath, kinematics: Kinematics, q_start: np.ndarray, *, step: float,
+    identifier: str = "zts_joint_map",
+) -> ModelSpec:  # fmt: skip
+    """The joint-map FMU's table (model: cosim/experiment/c/joint_map_model.c): the path as
+    its pieces and orientation, the robot as the closed-form IK's constants
+    (zts_fmu.motion.spherical_wrist_c), the start pose.
 
-    n, nq = q.shape
+    Raises
+    ------
+    SspError
+        The robot has no closed-form IK (no spherical wrist: the C joint map needs one).
+    """
+    from zts_fmu.fmu.table import ModelSpec, Variable, format_number
+    from zts_fmu.motion.spherical_wrist_c import c_initializer, robot_struct
+
+    if kinematics.closed_form is None:
+        raise SspError(
+            "the robot has no spherical wrist: the joint-map FMU computes the closed-form IK"
+        )
+    nq = kinematics.nq
     V = Variable
     variables = [
         V("step_size", "Float64", "parameter", "fixed", "communication step h", "step_size",
@@ -70,30 +103,29 @@ def joint_map_spec(
     ]  # fmt: skip
     for j in range(nq):
         variables.append(V(f"j{j + 1}_q_ref", "Float64", "output", "discrete",
-                           f"joint {j + 1} setpoint q(S) - q_start", "q_ref", j,
+                           f"joint {j + 1} setpoint q(S) - q(0)", "q_ref", j,
                            depends_on=("s",), unit="rad"))  # fmt: skip
     for j in range(nq):
         variables.append(V(f"j{j + 1}_v_ff", "Float64", "output", "discrete",
-                           f"joint {j + 1} velocity feedforward dq/ds(S) dS/dt", "v_ff", j,
-                           depends_on=("s", "s_dot"), unit="rad/s"))  # fmt: skip
-
-    def arr(name, a):
-        return (f"const double {name}[{a.size}] = {{"
-                + ", ".join(format_number(x, name) for x in a.ravel()) + "};")  # fmt: skip
-
+                           f"joint {j + 1} velocity feedforward J^-1 (dp/dS, w) dS/dt",
+                           "v_ff", j, depends_on=("s", "s_dot"), unit="rad/s"))  # fmt: skip
+    n_pieces, path_text = _path_definitions(path)
+    q0 = ", ".join(format_number(x, "q_start") for x in np.asarray(q_start, dtype=float))
+    robot = c_initializer(robot_struct(kinematics.closed_form))
     return ModelSpec(
         model_identifier=identifier,
         model_name="JointMap",
-        description="path map and inverse kinematics of a scenario as a Hermite table over "
-        f"the arc length ({n} samples)",
+        description="path map and closed-form inverse kinematics of a scenario "
+        f"({n_pieces} path pieces)",
         variables=tuple(variables),
         model_source="joint_map_model.c",
         model_header="joint_map_model.h",
         step=float(step),
         stop_time=1.0,
-        extra_config=f"#define JM_N {n}\n#define JM_NQ {nq}\n"
-        "extern const double JM_Q[];\nextern const double JM_DQ[];",
-        extra_definitions=arr("JM_Q", q) + "\n" + arr("JM_DQ", dq),
+        extra_sources=("ik_spherical.c", "ik_spherical.h"),
+        extra_config=f"#define JM_N_PIECES {n_pieces}",
+        extra_definitions=path_text + f"\nconst double JM_Q_START[IK_NJ] = {{{q0}}};\n"
+        f"const ik_robot JM_ROBOT = {robot};",
         source_dirs=(str(Path(__file__).resolve().parent / "c"),),
     )
 
@@ -154,8 +186,9 @@ def _build_fmus(
         setup.shaper, fmi_version=fmi_version, out_dir=folder, step=h, t_acc=t_acc,
         move_duration=setup.profile.duration, profile=profile, ramp_fraction=ramp,
     )  # fmt: skip
-    q, dq = _map_tables(setup, n_samples)
-    jmap = build_fmu(joint_map_spec(q, dq, step=h), fmi_version=fmi_version, out_dir=folder)
+    _check_path_ik(setup, n_samples)  # the joint map's IK holds along the whole path
+    spec = joint_map_spec(setup.path, setup.kinematics, setup.q_start, step=h)
+    jmap = build_fmu(spec, fmi_version=fmi_version, out_dir=folder)
     plant = setup.settings.plant
     if plant.kind == "fmu":
         plant_src = Path(plant.fmu)
@@ -241,7 +274,8 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike[str], *, fmi_version: 
     scenario : cosim.experiment.scenario.Scenario (its plant is an FMU or the linear axes)
     out : the .ssp file to write
     fmi_version : 2 (fmpy's SSP runner and libcosim read FMI 2 only) or 3
-    n_samples : int >= 3, samples of the joint map over s in [0, 1]
+    n_samples : int >= 3, poses over s in [0, 1] the path's IK is checked on before the
+        export (the joint map computes the IK itself)
 
     Returns
     -------

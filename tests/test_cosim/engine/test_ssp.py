@@ -289,8 +289,9 @@ def test_exported_ssp_in_our_master_equals_zts_run(exported):
         res = m.run(2000)
     assert res.ok and res.order == ["shaper", "map", "plant"]
     q = _q(res.signals, "plant.j{}_q_link") + np.array(info["q_start"])
-    # zts run: the Python shaper (clock form) and PathIk; here the shaper FMU and the IK as
-    # a 2001-sample Hermite table. Measured: s 8.5e-9, q_ref 4.9e-9 rad, q_link 2.0e-8 rad
+    # zts run: the Python shaper (clock form) and PathIk; here the shaper FMU and the IK in
+    # C (the closed form, 1e-12 rad of PathIk's on the same s). Measured: s 8.5e-9 (the
+    # shaper FMU's streaming rule), q_ref 4.9e-9 rad and q_link 2.0e-8 rad (that s)
     np.testing.assert_allclose(res["shaper.s"][:, 0], run.s, rtol=0, atol=2e-8)
     np.testing.assert_allclose(q, run.q_link, rtol=0, atol=1e-7)
     assert np.abs(run.q_link[-1] - run.q_link[0]).max() > 0.1  # a real move, not rest
