@@ -45,6 +45,7 @@ def _check_path_ik(setup: Setup, n_samples: int) -> None:
 def _path_definitions(path: MotionPath) -> tuple[int, str]:
     """(pieces, the C definitions of JM_PATH, JM_LENGTH, JM_R0, JM_W) of a path."""
     from zts_fmu.fmu.table import format_number
+    from zts_fmu.motion.paths import _Line
 
     def vec(x, what: str) -> str:
         return "{" + ", ".join(format_number(v, what) for v in np.asarray(x).reshape(-1)) + "}"
@@ -52,7 +53,7 @@ def _path_definitions(path: MotionPath) -> tuple[int, str]:
     pieces = []
     zero = "{0.0, 0.0, 0.0}"
     for piece, start in zip(path._pieces, path._starts, strict=True):
-        if hasattr(piece, "u"):  # a line
+        if isinstance(piece, _Line):
             pieces.append(f"{{JM_LINE, {vec(piece.a, 'a')}, {vec(piece.u, 'u')}, {zero}, 0.0, "
                           f"{zero}, {zero}, {format_number(piece.length, 'length')}, "
                           f"{format_number(start, 'start')}}}")  # fmt: skip
