@@ -232,7 +232,7 @@ def _draw_figures(out, setup, runs, programs) -> _Drawing | None:
     return _Drawing(procs, conns)
 
 
-SWEEP_METRIC_KEYS = JSON_METRICS + (
+SWEEP_METRIC_KEYS = tuple(k for k in JSON_METRICS if k != "failed") + (
     "settle_true_s",
     "settle_01mm_s",
     "settle_01mm_true_s",
@@ -242,7 +242,8 @@ SWEEP_METRIC_KEYS = JSON_METRICS + (
     "t_acc_s",
     "delay_s",
 )
-"""Per-variant metrics a sweep point may give (those a variant defines)."""
+"""Per-variant metrics a sweep point may give (those a variant defines; numbers, so
+``failed``, a reason or None, is not one: a failed point has no settle metrics)."""
 
 
 def nominal_designs(sc: Scenario, variants: Sequence[str]) -> dict[str, Any]:
