@@ -78,8 +78,9 @@ def main() -> int:
         from distributed import Client, LocalCluster
 
         for w in counts:
-            with LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+            cluster = LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)  # fmt: skip
+            with cluster, Client(cluster) as client:
                 client.wait_for_workers(w)
                 wall, cpu, n = _sweep(sc, axes, job, dask_client=client)
             rows.append(("dask LocalCluster", w, wall, cpu, n))
