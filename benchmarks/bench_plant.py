@@ -1,14 +1,17 @@
 """Plant step costs: the 6-axis flexible robot (RK4 at 1 kHz) and the linear plant FMU.
 
-Prints medians over repeats, each beside its peer: the robot step beside four bare
-pinocchio ABA calls (the floor of an RK4 step), the plant FMU through fmpy (FMI 2.0 and
+Prints medians over repeats, each beside its peer: the robot step in C (plant.compiled)
+beside the Python step (the reference) and four bare pinocchio ABA calls (the floor of a
+Python RK4 step), in CPU time, the plant FMU through fmpy (FMI 2.0 and
 3.0 hand loops) beside fmpy's own high-level calls, libcosim (FMI 2.0, pinned to one CPU)
 and the Python exact-ZOH block of the same plant.
-Targets: robot <= 40 us a step, plant FMU through fmpy <= 3 us a step.
+Targets: robot <= 10 us a step in C, <= 40 us in Python, plant FMU through fmpy <= 3 us
+a step.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -25,30 +28,30 @@ REPEATS = 5
 H = 1e-3
 
 
-def robot_step_us(move, steps: int = 2000) -> float:
-    robot = FlexibleJointRobot(H, q_init=move.q[0])
+def robot_step_us(move, steps: int = 2000, compiled: bool = False) -> float:
+    robot = FlexibleJointRobot(H, q_init=move.q[0], compiled=compiled)
     robot.reset()
     last = move.t.size - 1
     q, qd, qdd = move.q, move.qd, move.qdd
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for k in range(steps):
         i = min(k, last)
         robot.set_input("q_ref", q[i])
         robot.set_input("v_ff", qd[i])
         robot.set_input("a_ff", qdd[i])
         robot.step(k, H)
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (time.process_time() - t0) / steps * 1e6
 
 
 def aba_floor_us(steps: int = 2000) -> float:
     model = build_model()
     data = model.createData()
     q, v, tau = np.zeros(6), np.zeros(6), np.zeros(6)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(steps):
         for _ in range(4):
             pin.aba(model, data, q, v, tau)
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (time.process_time() - t0) / steps * 1e6
 
 
 def fmpy_api_step_us(path, u) -> float:
@@ -98,10 +101,16 @@ def block_step_us(sys_c, u) -> float:
 
 def main() -> None:
     move = reference_move(H)
-    robot = [robot_step_us(move) for _ in range(REPEATS)]
+    robot, c_robot = [], []
+    for _ in range(REPEATS):  # in turns: a change of the machine's load hits both alike
+        robot.append(robot_step_us(move))
+        c_robot.append(robot_step_us(move, compiled=True))
     floor = [aba_floor_us() for _ in range(REPEATS)]
-    print(f"robot step (RK4, 1 kHz)      median {statistics.median(robot):7.2f} us  (target 40)")
-    print(f"  peer: 4 bare pinocchio.aba median {statistics.median(floor):7.2f} us")
+    print(f"load average {os.getloadavg()[0]:.1f} (2 cores; other jobs lengthen every figure)")
+    c_us, py_us = statistics.median(c_robot), statistics.median(robot)
+    print(f"robot step, C (compiled)     median {c_us:7.2f} us CPU (target 10)")
+    print(f"robot step, Python (RK4)     median {py_us:7.2f} us CPU (target 40)")
+    print(f"  peer: 4 bare pinocchio.aba median {statistics.median(floor):7.2f} us CPU")
     n = 20000
     with tempfile.TemporaryDirectory() as tmp:
         for fmi in (2, 3):
