@@ -195,21 +195,13 @@ def _block_forms(shaper: Shaper, repeats: int) -> list[tuple[str, float]]:
                 ev(min(m * H / k, prof.duration))
             return n
 
-        rows.append(
-            (f"python block, segment form (exact), {name}", _per_step(run_segment, repeats))
-        )
-        rows.append(
-            (
-                f"python block, clock form (streaming) incl. planner, {name}",
-                _per_step(run_clock, repeats),
-            )
-        )
-        rows.append(
-            (
-                f"  of which the planner's s(tau) evaluation, {name}",
-                _per_step(planner_only, repeats),
-            )
-        )
+        # in turns (_paired): a load that drifts weighs on the three alike
+        seg_us, clk_us, plan_us = _paired([run_segment, run_clock, planner_only], repeats)
+        rows += [
+            (f"python block, segment form (exact), {name}", seg_us),
+            (f"python block, clock form (streaming) incl. planner, {name}", clk_us),
+            (f"  of which the planner's s(tau) evaluation, {name}", plan_us),
+        ]
     return rows
 
 
