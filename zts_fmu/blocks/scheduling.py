@@ -141,21 +141,28 @@ class TimeSchedule:
         return (r[j] + x * (m0 + x * (c2 + x * c3)), m0 + x * (2.0 * c2 + 3.0 * c3 * x),
                 2.0 * c2 + 6.0 * c3 * x)  # fmt: skip
 
-    def at_from(self, sig: float, j: int) -> tuple[float, float, int]:
-        """``at`` with the scan started at knot interval j (the last call's, as a move's
-        sigma creeps along): (r, dr/dsigma, the interval found), the same values as ``at``."""
+    def at2_from(self, sig: float, j: int) -> tuple[float, float, float, int]:
+        """``at2`` with the scan started at knot interval j (the last call's, as a move's
+        sigma creeps along): (r, dr/dsigma, d2r/dsigma2, the interval found), the very
+        values of ``at2`` (the same interval, the same operations)."""
         s, r = self.sigma, self.ratio
         if sig <= s[0]:
-            return r[0], 0.0, 0
+            return r[0], 0.0, 0.0, 0
         last = len(s) - 1
         if sig >= s[last]:
-            return r[last], 0.0, last - 1
+            return r[last], 0.0, 0.0, last - 1
         while s[j] > sig:
             j -= 1
         while s[j + 1] <= sig:
             j += 1
-        g = (r[j + 1] - r[j]) / (s[j + 1] - s[j])
-        return r[j] + g * (sig - s[j]), g, j
+        hj = s[j + 1] - s[j]
+        d = (r[j + 1] - r[j]) / hj
+        m0, m1 = self.slopes[j], self.slopes[j + 1]
+        c2 = (3.0 * d - 2.0 * m0 - m1) / hj
+        c3 = (m0 + m1 - 2.0 * d) / (hj * hj)
+        x = sig - s[j]
+        return (r[j] + x * (m0 + x * (c2 + x * c3)), m0 + x * (2.0 * c2 + 3.0 * c3 * x),
+                2.0 * c2 + 6.0 * c3 * x, j)  # fmt: skip
 
 
 def ratio_step(schedule: TimeSchedule, r_prev: float, rho: float, h: float, sigma: float,
@@ -401,12 +408,12 @@ class ScheduledClockShaper(_ScheduledEnd, _ScheduledParams, ClockShaper):
         else:
             # ratio_step, its schedule read from the last knot interval (the same values)
             r_prev, s_prev, sd_prev, sdd_prev = self._prev
-            r, g, self._sched_j = self.schedule.at_from(s_prev, self._sched_j)
+            r, g, g2, self._sched_j = self.schedule.at2_from(s_prev, self._sched_j)
             cap = r_prev + self._rho
             if r > cap:
                 r, rd, rdd = cap, self._rho / h, 0.0
             else:
-                rd, rdd = g * sd_prev, g * sdd_prev
+                rd, rdd = g * sd_prev, g * sdd_prev + g2 * sd_prev * sd_prev
         inv_h, inv_hh = self._inv_h, self._inv_hh
         floor = math.floor
         S = 0.0

@@ -429,3 +429,20 @@ def test_scheduled_clock_form_delay_and_end_time(t_acc):
     assert blk.end_time == pytest.approx(want, abs=1e-12)
     assert 0.0 <= blk.n_done * H - blk.end_time <= 2 * H
     assert blk.delay == pytest.approx(max(0.0, want - prof.duration), abs=1e-12)
+
+
+def test_schedule_read_from_the_last_interval_is_at2_to_the_bit():
+    # the clock form's at2_from (scan from the last call's interval) against at2 (scan
+    # from knot 0): the same interval, the same operations, so the same floats
+    from support import cases
+
+    rng = np.random.default_rng(25)
+    for _ in range(cases(20)):
+        k = int(rng.integers(2, 9))
+        sigma = np.r_[0.0, np.sort(rng.uniform(0.01, 0.99, k - 2)), 1.0]
+        sched = TimeSchedule(tuple(sigma), tuple(rng.uniform(0.5, 2.0, k)))
+        j = 0
+        for sig in np.r_[-0.1, np.sort(rng.uniform(0, 1, 50)), 1.0, 1.2, rng.uniform(0, 1, 5)]:
+            r, g, g2, j = sched.at2_from(float(sig), j)
+            assert (r, g, g2) == sched.at2(float(sig))
+            assert 0 <= j < k - 1
