@@ -48,6 +48,7 @@ def _both(setup, blk, s, s_dot):
     return [np.array(c) for c in zip(*rows, strict=True)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_the_joint_map_fmu_computes_the_python_ik_on_the_line(tmp_path, fmi):
     setup = _setup(tmp_path)
@@ -63,6 +64,7 @@ def test_the_joint_map_fmu_computes_the_python_ik_on_the_line(tmp_path, fmi):
     assert np.abs(q_py[-1] - q_py[0]).max() > 0.3  # a real move
 
 
+@pytest.mark.slow
 def test_the_joint_map_fmu_on_an_arc_against_the_exact_rates(tmp_path):
     setup = _setup(
         tmp_path,

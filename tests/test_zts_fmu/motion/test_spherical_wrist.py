@@ -51,6 +51,7 @@ def test_the_reference_robot_has_an_exact_spherical_wrist(robot):
     np.testing.assert_allclose(geo.c0, chain.poses(np.zeros((1, 6))).origins[0, 4], atol=1e-15)
 
 
+@pytest.mark.slow
 def test_random_poses_against_the_numeric_ik(robot):
     """Over 10,000 random poses within the joint limits and away from singularities: the
     closed form's pose error is below 1e-10 m and rad, it returns the joint row the pose came

@@ -30,6 +30,7 @@ def pair():
     return chain, ik, CSphericalWristIk(ik)
 
 
+@pytest.mark.slow
 def test_c_and_python_give_the_same_joints(pair):
     chain, ik, cik = pair
     rng = np.random.default_rng(17)
