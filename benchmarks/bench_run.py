@@ -3,7 +3,8 @@
 Runs the built-in scenario (every variant, 4.5 s at 1 ms, and the spot-weld program)
 without figures and MCAP, and once with both; prints the median over repeats of the whole
 run (set-up, identification and design included) and of each variant's co-simulation
-loop, as real-time factors (target: 10x real time or faster), and the CPU time of the
+loop, as real-time factors (target: 10x real time or faster), each variant's CPU time and
+real-time factor on CPU time (summary.json cost; goal: one at least 30x), and the CPU time of the
 one-process run beside its wall time (other jobs on a shared machine inflate the latter).
 
     python benchmarks/bench_run.py [--repeats R]
@@ -12,6 +13,7 @@ one-process run beside its wall time (other jobs on a shared machine inflate the
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -29,6 +31,7 @@ def main() -> int:
     sim_s = sc["scenario.duration"]
     n_var = len(sc["scenario.variants"])
     walls, serial, serial_cpu, per_variant = [], [], [], {}
+    per_cpu: dict[str, list] = {}
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         s = run_scenario(sc, None, plots=False, mcap=False, quiet=True)
@@ -39,6 +42,8 @@ def main() -> int:
         serial_cpu.append(time.process_time() - c0)
         for k, v in s["timing"].items():
             per_variant.setdefault(k, []).append(v)
+        for k, v in s["cost"]["cpu_s"].items():
+            per_cpu.setdefault(k, []).append(v)
     # the program's moves, dwells and tail are simulated too
     prog_s = sum(
         pr["moves"][-1]["move_start_s"] + pr["moves"][-1]["move_time_s"] + 1.0
@@ -62,11 +67,19 @@ def main() -> int:
     # one-process run is what that run itself costs
     print(f"    its CPU time                   {cpu:6.2f} s   ({total / cpu:5.1f}x; "
           f"wall/CPU {ser / cpu:4.2f})")  # fmt: skip
-    print(f"  whole run with figures and MCAP  {full:6.2f} s   (limit 60 s)")
+    print(f"  whole run with figures and MCAP  {full:6.2f} s   (goal 8 s on 2 idle cores)")
+    steps = sim_s / sc["scenario.step"]
+    print(f"  per variant: the loop's wall time, and the CPU time of the whole variant (wiring, "
+          f"loop, metrics; summary.json cost.cpu_s, plant step in {s['cost']['plant_step']}); "
+          f"load {os.getloadavg()[0]:.1f}")  # fmt: skip
     for k, v in per_variant.items():
         m = statistics.median(v)
-        print(f"  {k:<16} loop {m:5.2f} s  {sim_s / m:5.1f}x real time  "
-              f"{m / (sim_s / sc['scenario.step']) * 1e6:6.1f} us/step")  # fmt: skip
+        c = statistics.median(per_cpu[k]) if k in per_cpu else float("nan")
+        print(f"  {k:<20} loop {m:5.2f} s  {sim_s / m:5.1f}x   CPU {c:5.2f} s  "
+              f"{sim_s / c:5.1f}x real time  {c / steps * 1e6:6.1f} us CPU/step")  # fmt: skip
+    best = max(per_cpu, key=lambda k: sim_s / statistics.median(per_cpu[k]))
+    print(f"  fastest variant on CPU time: {best}, "
+          f"{sim_s / statistics.median(per_cpu[best]):.1f}x real time (goal 30x)")
     return 0
 
 
