@@ -64,9 +64,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fixed-shaper",
         action="store_true",
-        help="design the run-time shapers (identified, mode, settle) once on the nominal "
-        "scenario and hold them over the grid (robustness), instead of re-identifying and "
-        "re-designing at every point (re-tuning)",
+        help="design the run-time shapers (identified, mode, settle, settle_robust) once on "
+        "the nominal scenario, from its trial moves, and hold them over the grid "
+        "(robustness, as zts run --robustness does), instead of re-identifying and "
+        "re-designing at every point from that point's trial moves (re-tuning)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -205,15 +206,11 @@ def _metric_keys() -> tuple[str, ...]:
 
 def _p95(values):
     """95th percentile of settle times [s]; a point that never settled counts as infinite
-    (None when more than 5 % never did)."""
-    import numpy as np
+    (None when more than 5 % never did): cosim.output.report.settle_p95, the same figure
+    ``zts run --robustness`` reports."""
+    from cosim.output.report import settle_p95
 
-    x = np.asarray(values, dtype=float)
-    if x.size == 0:
-        return None
-    # "higher": a sample, never an interpolation with an infinite neighbour
-    p = float(np.percentile(np.where(np.isnan(x), np.inf, x), 95, method="higher"))
-    return p if np.isfinite(p) else None
+    return settle_p95(values)
 
 
 def run(args: argparse.Namespace) -> int:
