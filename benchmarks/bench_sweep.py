@@ -13,7 +13,7 @@ the designs. Goals: 2 workers at most 60 s, Dask
 on a LocalCluster of 2 workers within 15 % of the process pool. The machine's load
 average is printed beside (other jobs on a shared machine lengthen the wall times).
 
-    python benchmarks/bench_sweep.py [--workers 1,2,4] [--repeats R] [--no-dask]
+    python benchmarks/bench_sweep.py [--workers 1,2,4] [--repeats R] [--no-dask] [--tuned]
 """
 
 from __future__ import annotations
@@ -54,9 +54,22 @@ def _sweep(sc, axes, job, **backend):
     return wall, cpu, proc
 
 
-def _dask_sweep(sc, axes, job, w):
+TUNED = {
+    # a batch sweep reads no worker profile: the statistical profiler's 10 ms stack walks
+    # (and their GIL turns) go; and the workers allocate as the pool's processes do (the
+    # nanny's MALLOC_TRIM_THRESHOLD_ of 64 KiB costs a point about 15 % more CPU, measured)
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": str(32 * 2**20),
+}
+
+
+def _dask_sweep(sc, axes, job, w, tuned=False):
+    import dask
     from distributed import Client, LocalCluster
 
+    if tuned:
+        with dask.config.set(TUNED):
+            return _dask_sweep(sc, axes, job, w)
     cluster = LocalCluster(n_workers=w, threads_per_worker=1, processes=True,
                            dashboard_address=None)  # fmt: skip
     with cluster, Client(cluster) as client:
@@ -70,6 +83,8 @@ def main() -> int:
     ap.add_argument("--workers", default="1,2,4")
     ap.add_argument("--repeats", type=int, default=1, help="pool and Dask in turns, R times")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--tuned", action="store_true",
+                    help="Dask workers without the profiler, malloc as the pool's (TUNED)")
     args = ap.parse_args()
     counts = [int(w) for w in args.workers.split(",")]
     sc = load_scenario()
@@ -88,7 +103,8 @@ def main() -> int:
         for _ in range(args.repeats):  # in turns: a drifting load weighs on both alike
             got["pool"].append((*_sweep(sc, axes, job, workers=w), os.getloadavg()[0]))
             if not args.no_dask:
-                got["dask"].append((*_dask_sweep(sc, axes, job, w), os.getloadavg()[0]))
+                got["dask"].append((*_dask_sweep(sc, axes, job, w, args.tuned),
+                                    os.getloadavg()[0]))  # fmt: skip
         for kind, runs in got.items():
             if not runs:
                 continue
@@ -101,7 +117,8 @@ def main() -> int:
             if kind == "dask":
                 pool = statistics.median(r[0] for r in got["pool"])
                 rel = f" ({100 * (wall / pool - 1):+.0f} % of the pool)"
-            name = "process pool" if kind == "pool" else "Dask LocalCluster"
+            name = "process pool" if kind == "pool" else "Dask LocalCluster" + (
+                " (tuned)" if args.tuned else "")  # fmt: skip
             print(f"  {name}, {w} worker(s): wall {wall:6.2f} s{rel} (+ designs "
                   f"{d_wall:.1f} s), a point {cpu:5.2f} s CPU ({proc:5.2f} s its process), "
                   f"load {load:.1f}")  # fmt: skip
