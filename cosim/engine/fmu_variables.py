@@ -130,6 +130,12 @@ def _parse_start(text: Any, ptype: str, size: int) -> tuple[Any, ...] | None:
             vals = [float(x) for x in items]
     if len(vals) == 1 and size > 1:
         vals = vals * size
+    if len(vals) != size:
+        # an array resized by a structural parameter: its start no longer fits, it starts
+        # at zero (the importer sets it, FMI 3.0 2.4.7.1)
+        zero: Any = "" if ptype == "String" else b"" if ptype == "Binary" else (
+            False if ptype == "Boolean" else 0.0 if ptype.startswith("Float") else 0)
+        return tuple([zero] * size)
     return tuple(vals)
 
 
@@ -295,7 +301,8 @@ def _settable(block: str, variables: Mapping[str, Any], pname: str, fmi_version:
 
 
 def parameter_values(
-    block: str, variables: Mapping[str, Any], fmi_version: str, pname: str, value: Any
+    block: str, variables: Mapping[str, Any], fmi_version: str, pname: str, value: Any,
+    *, sizes: Mapping[str, Any] | None = None,
 ) -> tuple[int, str, list[Any], str]:
     """A parameter value checked against its variable: (vr, port type, values, name).
 
@@ -304,6 +311,7 @@ def parameter_values(
     block : the block's name (for the messages)
     variables : variable name -> fmpy ModelVariable
     value : one value (repeated over an array) or one per element
+    sizes : structural parameter name -> the value it is given (sizes arrays by it)
 
     Raises
     ------
@@ -313,7 +321,7 @@ def parameter_values(
     """
     ptype = _settable(block, variables, pname, fmi_version)
     var = variables[pname]
-    size = dimension_size(var, variables, {})
+    size = dimension_size(var, variables, sizes or {})
     many = (
         isinstance(value, list | tuple | np.ndarray)
         and not isinstance(value, bytes | str)
