@@ -42,13 +42,14 @@ missing frames as they do on a real bus.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from hil_mock.errors import CanConfigError
-from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.od import COUNTS_PER_RAD, JointLimits
 from hil_mock.system import CanServoSystem
 from hil_mock.wire import FrameRecord
 from zts_fmu.blocks.contract import Block, Port, StepStatus
@@ -83,6 +84,9 @@ class CanServoBlock(Block):
     acceleration_feedforward : bool, send the input ``a_ff`` too (acceleration offset 0x2001 in
         the same RPDO; needs velocity_feedforward); the output ``a_ff`` is then the input rounded to
         1 count/s^2, else 0 while moving (and the stopping ramp's deceleration)
+    drive_limits : JointLimits, one per axis, or None: the limits the drives clamp their
+        demand to (0x607D, 0x607F, 0x60C5; see CanServoSystem); None: the drives' own, those
+        of the reference robot's joint a6
 
     Ports
     -----
@@ -120,6 +124,7 @@ class CanServoBlock(Block):
         acceleration_feedforward: bool = False,
         cycle_period_s: float | None = None,
         wire_timing: bool = False,
+        drive_limits: JointLimits | Sequence[JointLimits] | None = None,
     ) -> None:
         if not isinstance(axes, int) or not 1 <= axes <= 126:
             raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
@@ -175,6 +180,7 @@ class CanServoBlock(Block):
             initial_positions=list(q0),
             velocity_feedforward=velocity_feedforward,
             acceleration_feedforward=acceleration_feedforward,
+            drive_limits=drive_limits,
         )
         if acceleration_feedforward and not velocity_feedforward:
             raise CanConfigError(

@@ -2,8 +2,9 @@
 
 What the master writes to each drive (canopen's SDO client): heartbeat producer 0x1017 and
 consumer 0x1016, communication cycle period 0x1006, the SYNC counter's overflow 0x1019,
-interpolation period 0x60C2, the PDO mapping of ``hil_mock.od`` (canopen's PdoMap.save),
-mode of operation 0x6060 = 8 (CSP). After NMT start it sets the target to the actual
+interpolation period 0x60C2, the joint's limits 0x607D, 0x607F, 0x60C5 where it has them,
+the PDO mapping of ``hil_mock.od`` (canopen's PdoMap.save), mode of operation 0x6060 = 8
+(CSP). After NMT start it sets the target to the actual
 position, so that enabling does not move the axis, and steps the drive through shutdown,
 switch on and enable operation, each state read back from the statusword.
 """
@@ -21,8 +22,9 @@ from hil_mock.od import (
     ACCELERATION_OFFSET,
     DEVICE_TYPE,
     FEEDFORWARD_RPDO,
+    JointLimits,
     MODE_CSP,
-    RPDO_MAPPING,
+    MASTER_RPDO_MAPPING,
     TARGET_SYNC_COUNTER,
     TPDO_MAPPING,
 )
@@ -138,6 +140,7 @@ def configure_drive(
     interpolation: tuple[int, int],
     velocity_feedforward: bool,
     acceleration_feedforward: bool,
+    limits: JointLimits | None = None,
 ) -> DrivePdos:
     """Check that ``node`` is a CiA 402 servo drive with CSP, write its communication
     configuration and its PDO mapping (all synchronous, every SYNC) by SDO.
@@ -151,6 +154,8 @@ def configure_drive(
     interpolation : (value, index) of the interpolation period 0x60C2
     velocity_feedforward : bool, RPDO2 (velocity offset 0x60B1) valid
     acceleration_feedforward : bool, RPDO2 carries the acceleration offset 0x2001 too
+    limits : JointLimits or None, written to 0x607D, 0x607F and 0x60C5 (None: the drive's
+        own, its EDS defaults)
 
     Returns
     -------
@@ -175,9 +180,15 @@ def configure_drive(
     sdo[0x1019].raw = SYNC_COUNTER_OVERFLOW
     sdo[0x60C2][1].raw = interpolation[0]
     sdo[0x60C2][2].raw = interpolation[1]
+    if limits is not None:
+        lo, hi, speed, acceleration = limits.counts()
+        sdo[0x607D][1].raw = lo
+        sdo[0x607D][2].raw = hi
+        sdo[0x607F].raw = speed
+        sdo[0x60C5].raw = acceleration
     node.rpdo.read()
     node.tpdo.read()
-    rpdos = RPDO_MAPPING + [FEEDFORWARD_RPDO]
+    rpdos = MASTER_RPDO_MAPPING + [FEEDFORWARD_RPDO]
     for maps, table in ((node.rpdo, rpdos), (node.tpdo, TPDO_MAPPING)):
         for number, base, entries in table:
             pdo = maps[number]
@@ -195,7 +206,7 @@ def configure_drive(
         pdo = node.tpdo[number]
         # the mapped variables of each TPDO, looked up once (lookups scan the map)
         tpdos.append(PdoHandle(pdo, pdo_struct(pdo), tuple(pdo[i] for i, _, _ in entries)))
-    rpdo = node.rpdo[RPDO_MAPPING[0][0]]
+    rpdo = node.rpdo[MASTER_RPDO_MAPPING[0][0]]
     variables = (rpdo[0x6040], rpdo[0x607A], rpdo[TARGET_SYNC_COUNTER[0]])
     ff = node.rpdo[FEEDFORWARD_RPDO[0]]
     ff_vars: tuple[Any, ...] = (ff[0x60B1],)

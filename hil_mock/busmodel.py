@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from hil_mock.errors import BusLoadError, CanConfigError
-from hil_mock.od import ACCELERATION_OFFSET, FEEDFORWARD_RPDO, RPDO_MAPPING, TPDO_MAPPING
+from hil_mock.od import ACCELERATION_OFFSET, FEEDFORWARD_RPDO, MASTER_RPDO_MAPPING, TPDO_MAPPING
 from zts_fmu.checks import finite_positive
 
 __all__ = [
@@ -121,14 +121,15 @@ def frame_time(
 def csp_cycle_frames(axes: int, feedforward: bool = False, acceleration: bool = False) -> list[int]:
     """Payload sizes [bytes] of the frames one CSP cycle puts on the bus for ``axes`` drives.
 
-    Per axis the RPDOs (controlword + target) and the TPDOs (statusword + position, velocity
-    + following error) of the mapping in ``hil_mock.od``, plus one SYNC (1-byte counter);
+    Per axis the RPDOs (controlword + target + target SYNC counter) and the TPDOs
+    (statusword + position, velocity + following error) of the mapping our master writes
+    (``hil_mock.od``), plus one SYNC (1-byte counter);
     with ``feedforward`` one more RPDO per axis (velocity offset, 4 bytes; 8 bytes with
     the acceleration offset too).
     """
     if not isinstance(axes, int) or not 1 <= axes <= 126:
         raise CanConfigError(f"axes must be an integer in 1..126, got {axes!r}")
-    pdos = RPDO_MAPPING + TPDO_MAPPING
+    pdos = MASTER_RPDO_MAPPING + TPDO_MAPPING
     if feedforward or acceleration:
         number, base, entries = FEEDFORWARD_RPDO
         pdos = pdos + [(number, base, entries + ([ACCELERATION_OFFSET] if acceleration else []))]

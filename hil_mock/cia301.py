@@ -14,8 +14,8 @@ what SYNC does (``on_sync``, with the steps here), what a write to the applicati
 means, which objects it computes rather than stores, and how it reacts when the
 connection is lost.
 
-Two of the drive's three checks that no stale target reaches the axis live here, each
-discarded RPDO an event ("rpdo_discarded") counted in ``discarded_rpdo`` by reason:
+The drive's checks that no stale target reaches the axis live here, each discarded RPDO an
+event ("rpdo_discarded") counted in ``discarded_rpdo`` by reason:
 
 - stale: RPDO1 carries the counter of the SYNC it is meant for (0x2002, mapped by our
   master; CiA 301's SYNC counter 0x1019 > 0). A target whose counter is not ahead of the
@@ -25,7 +25,9 @@ discarded RPDO an event ("rpdo_discarded") counted in ``discarded_rpdo`` by reas
 - window: CiA 301's synchronous window 0x1007 (us, 0 = off): a synchronous RPDO received
   later than the window after the last SYNC is discarded.
 
-(The third, a target implausible against 0x60C5, is CSP's: ``hil_mock.csp``.)
+Where neither applies (a master that maps no 0x2002), a late target that still gets latched
+cannot step the axis back: CSP holds the demand where the reference falls behind it
+(``hil_mock.csp``).
 """
 
 from __future__ import annotations
@@ -136,7 +138,7 @@ class Cia301Node:
         self.missed_rpdo = 0  # RPDOs not there at their SYNC and never arriving later
         self._missed_outstanding = 0
         self.duplicate_rpdo = 0
-        self.discarded_rpdo = {"stale": 0, "window": 0, "implausible": 0}
+        self.discarded_rpdo = {"stale": 0, "window": 0}
         self._targets_ahead: dict[int, bytes] = {}  # tagged targets by their SYNC counter
         self.early_sync = 0
         self.sync_count = 0  # SYNCs acted on

@@ -25,7 +25,7 @@ from hil_mock.od import (
     ACCELERATION_OFFSET,
     COUNTS_PER_RAD,
     FEEDFORWARD_RPDO,
-    RPDO_MAPPING,
+    MASTER_RPDO_MAPPING,
     SYNC_COB_ID,
     TPDO_MAPPING,
 )
@@ -143,7 +143,7 @@ def build_dbc(
         nodes.append(Node(drive))
         ff_number, ff_base, ff_entries = FEEDFORWARD_RPDO
         extra = [ACCELERATION_OFFSET] if acceleration_feedforward else []
-        rpdos = RPDO_MAPPING + [(ff_number, ff_base, ff_entries + extra)]
+        rpdos = MASTER_RPDO_MAPPING + [(ff_number, ff_base, ff_entries + extra)]
         for number, base, entries in rpdos:
             messages.append(_pdo_message("RPDO", number, base + n, entries, "master", drive))
         for number, base, entries in TPDO_MAPPING:

@@ -7,28 +7,36 @@ the targets). At SYNC it applies the RPDO data, latches the CSP target and answe
 its TPDOs; between SYNCs its ticks run the heartbeat, the SYNC supervision (dead
 reckoning, then a SYNC-loss fault) and the ramps.
 
-No stale target reaches the axis. Three checks, each discarded RPDO an event
-("rpdo_discarded") and counted in ``discarded_rpdo`` by reason: a target for an older
-SYNC (stale) and one outside the synchronous window 0x1007 (window), both CiA 301's and in
-``hil_mock.cia301``; a target implausible against 0x60C5 (implausible, CSP's).
+No stale target reaches the axis: a target for an older SYNC (stale) and one outside the
+synchronous window 0x1007 (window) are discarded (CiA 301's checks, ``hil_mock.cia301``),
+each an event ("rpdo_discarded") counted in ``discarded_rpdo`` by reason. The demand never
+runs away: CSP interpolates by time and clamps it to 0x607D, 0x607F and 0x60C5
+(``hil_mock.csp``); each time a limit acts it is counted in ``demand_limited`` by reason,
+and it is an event ("demand_limited") where it begins to act. A SYNC burst or gap is an
+event ("sync_burst", "sync_gap") where it begins, counted in ``sync_bursts`` (SYNCs that
+came early) and ``sync_gaps``.
 """
 
 from __future__ import annotations
 
-import struct
 from typing import Any
+
+from canopen.sdo import SdoAbortedError
 
 from hil_mock.cia301 import EMCY_RPDO_TIMEOUT
 from hil_mock.cia402 import EMCY_SYNC_LOSS, OE, Cia402Device
 from hil_mock.csp import (
-    commanded_slope,
+    BURST_FRACTION,
+    GAP_FACTOR,
+    CspLimits,
+    Reference,
     dead_reckoned,
-    extrapolated_target,
+    limited_demand,
+    reference_slope,
     servo_demands,
-    target_curvature,
 )
 from hil_mock.events import EventLog
-from hil_mock.od import MODE_CSP, NO_ACCELERATION_LIMIT
+from hil_mock.od import MODE_CSP
 
 __all__ = ["Cia402Drive", "REALTIME_SUPERVISION"]
 
@@ -99,23 +107,50 @@ class Cia402Drive(Cia402Device):
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
         super()._reset_state()
-        p = self._initial_position
-        self.target = [p, p]  # target_{n-1}, target_{n-2}
+        self.reference = Reference(self._initial_position)  # through the last real target
+        self._t_demand: float | None = None  # when the demand was last made [s]
         self._last_tick: float | None = None
         self.stalled_s = 0.0  # time since the last SYNC the drive itself was not running
         self._consecutive_missed = 0
         self.on_latch = None  # callable (t, raw RPDO bytes) on every latched target, or None
+        self.demand_limited = {"position": 0, "velocity": 0, "acceleration": 0, "hold": 0}
+        self._acting: set[str] = set()  # the limits that acted at the last update
+        self.sync_bursts = 0  # SYNCs sooner than BURST_FRACTION periods after the last
+        self.sync_gaps = 0  # SYNCs later than GAP_FACTOR periods after the last
+        self._in_burst = False
+        self._limits: CspLimits | None = None
 
     def _boot(self, t: float) -> None:
         super()._boot(t)
-        self.target = [round(self.pos_demand)] * 2  # the axis stays where it was
+        self.reference = Reference(round(self.pos_demand))  # the axis stays where it was
 
     def _enter_oe(self) -> None:
-        # CSP starts from the demand the axis has been held at: no step
+        # CSP starts from the demand the axis has been held at, at rest: no step
         super()._enter_oe()
-        p = round(self.pos_demand)
-        self.target = [p, p]
+        self.reference = Reference(self.pos_demand)
+        self._t_demand = self.clock
         self._consecutive_missed = 0
+        self._acting = set()
+
+    def _on_application_write(self, index: int, subindex: int, data: bytes) -> None:
+        if index in (0x607D, 0x607F, 0x60C5):
+            if index != 0x607D and int.from_bytes(data[:4], "little") == 0:
+                raise SdoAbortedError(0x06090032)  # value too low: a limit of 0 stops the axis
+            self._limits = None
+        super()._on_application_write(index, subindex, data)
+
+    @property
+    def limits(self) -> CspLimits:
+        """The limits CSP clamps the demand to: 0x607D, 0x607F, 0x60C5 [counts, /s, /s^2]."""
+        limits = self._limits
+        if limits is None:
+            limits = self._limits = CspLimits(
+                float(self._param(0x607D, 1)),
+                float(self._param(0x607D, 2)),
+                float(self._param(0x607F)),
+                float(self._param(0x60C5)),
+            )
+        return limits
 
     # ------------------------------------------------------------------ SYNC
     def on_sync(self, t: float, counter: int | None = None) -> None:
@@ -128,28 +163,24 @@ class Cia402Drive(Cia402Device):
         if self.node.nmt.state != "OPERATIONAL":
             return
         period = self.period_s
+        previous = self.last_sync
         if not self._accept_sync(t, counter, period):
             return
+        self._sync_timing(t, previous, period)
         self._advance(t)
         pending = self._pending_at_sync(counter)
         target_cob = self._pdo.target_cob  # None: no RPDO maps the target
+        target_raw = None if target_cob is None else pending.get(target_cob)
         csp = self.state == OE and self.mode == MODE_CSP
-        target_raw = None
-        if target_cob is not None:
-            target_raw = pending.get(target_cob)
-            if target_raw is not None and csp and self._implausible(target_raw, target_cob, t):
-                del pending[target_cob]
-                target_raw = None
         self._apply_pending(pending)
-        fresh = target_raw is not None
         # the velocity offset belongs to the target it came with: without it, the slope
         ff_cob = self._pdo.feedforward_cob
-        fresh_ff = fresh and ff_cob is not None and ff_cob in pending
+        fresh_ff = target_raw is not None and ff_cob is not None and ff_cob in pending
         if csp:
             self._count_missing_rpdos(pending)
         pending.clear()
         if self.state == OE and self.mode == MODE_CSP:
-            self._latch(t, period, target_raw, fresh_ff)
+            self._latch(t, target_raw, fresh_ff)
         elif not self._external_actual:
             self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
         self.last_sync = t
@@ -158,57 +189,100 @@ class Cia402Drive(Cia402Device):
         self._check_following_error(t)
         self._send_sync_tpdos(t)
 
-    def _latch(self, t: float, period: float, target_raw: bytes | None, fresh_ff: bool) -> None:
-        """CSP at the SYNC at t [s]: the fresh target (``target_raw`` not None) or the
-        extrapolated one becomes the demand, interpolated over the servo ticks."""
-        prev = self.pos_demand
+    def _sync_timing(self, t: float, previous: float | None, period: float) -> None:
+        """A SYNC at t [s], the one before at ``previous``: count and log bursts and gaps."""
+        if previous is None:
+            self._in_burst = False
+            return
+        gap = t - previous
+        if gap < BURST_FRACTION * period:
+            self.sync_bursts += 1
+            if not self._in_burst:
+                self._in_burst = True
+                self.events.record(
+                    t,
+                    self.node_id,
+                    "sync_burst",
+                    f"SYNC {gap * 1e3:.3f} ms after the last (period {period * 1e3:g} ms)",
+                )
+            return
+        self._in_burst = False
+        if gap > GAP_FACTOR * period:
+            self.sync_gaps += 1
+            self.events.record(
+                t,
+                self.node_id,
+                "sync_gap",
+                f"no SYNC for {gap * 1e3:.3f} ms (period {period * 1e3:g} ms)",
+            )
+
+    def _latch(self, t: float, target_raw: bytes | None, fresh_ff: bool) -> None:
+        """CSP at the SYNC at t [s]: a fresh target (``target_raw`` not None) moves the
+        reference; the demand is made of the reference (``hil_mock.csp``), interpolated
+        over the servo ticks."""
+        previous = self.pos_demand
+        limits = self.limits
+        acting: list[tuple[str, str]] = []
         if target_raw is not None:
-            new = self._stored_int(0x607A)
             self._consecutive_missed = 0
             if self.on_latch is not None:
                 self.on_latch(t, target_raw)
+            sent = float(self._stored_int(0x607A))
+            new = min(max(sent, limits.position_min), limits.position_max)
+            if new != sent:
+                acting.append(("position", f"target {sent:.0f} outside 0x607D"))
+            offset = float(self._stored_int(0x60B1)) if fresh_ff else None
+            slope, reason = reference_slope(new, self.reference, t, self.period_s, limits, offset)
+            if reason is not None:
+                acting.append((reason, f"slope limited to {slope:.0f} counts/s"))
+            self.reference = Reference(new, t, slope)
         else:
-            # no fresh target for this SYNC: continue the last segment's slope
-            new = extrapolated_target(self.target)
-            self._consecutive_missed += 1
-        elapsed = period if self.last_sync is None else max(t - self.last_sync, period)
-        slope = commanded_slope(new, self.target, elapsed)
-        self.target = [new, self.target[0]]
-        self.servo_trace = servo_demands(prev, new, self.servo_substeps)
-        self.pos_demand = float(new)
-        # the velocity offset 0x60B1 if the master sends it, else the commanded slope
-        # (not the demand's last step: after dead reckoning the demand catches up in
-        # one step, and that step is no velocity to go on with)
-        self.vel_demand = float(self._stored_int(0x60B1)) if fresh_ff else slope
-        ff_acc = fresh_ff and self._pdo.acceleration_mapped
-        self.acc_demand = float(self._stored_int(0x2001)) if ff_acc else 0.0
-        if not self._external_actual:
-            self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
+            self._consecutive_missed += 1  # no fresh target: dead reckoning
+        held = self._make_demand(t, acting)
+        self.servo_trace = servo_demands(previous, self.pos_demand, self.servo_substeps)
+        acc = 0.0
+        if fresh_ff and self._pdo.acceleration_mapped and not held:
+            acc = float(self._stored_int(0x2001))
+            if abs(acc) > limits.acceleration:
+                acc = limits.acceleration if acc > 0 else -limits.acceleration
+                self._note_limit("acceleration", t, f"acceleration offset limited to {acc:.0f}")
+        self.acc_demand = acc
         if self._consecutive_missed > self.max_missed_rpdo:
             self.raise_fault(EMCY_RPDO_TIMEOUT, t, "no target for several SYNCs")
 
-    def _implausible(self, raw: bytes, target_cob: int, t: float) -> bool:
-        """The plausibility check of a target against the max acceleration 0x60C5."""
-        a_max = self._param(0x60C5)
-        if a_max >= NO_ACCELERATION_LIMIT or self.last_sync is None:
-            return False
-        pos = 0
-        for index, subindex, nbytes in self._pdo.rpdo.get(target_cob, ()):
-            if (index, subindex) == (0x607A, 0):
-                new = struct.unpack_from("<i", raw, pos)[0]
-                break
-            pos += nbytes
-        else:
-            return False
-        dt = max(t - self.last_sync, self.period_s)
-        curvature = target_curvature(new, self.target)
-        if curvature <= a_max * dt * dt:
-            return False
-        self._discard(
-            "implausible",
-            f"target {new} implies {curvature / (dt * dt):.3g} inc/s^2 > 0x60C5 = {a_max}",
-        )
-        return True
+    def _make_demand(self, t: float, acting: list[tuple[str, str]] | None = None) -> bool:
+        """The demand at t [s] of the reference, limited (``hil_mock.csp.limited_demand``);
+        the limits that acted (``acting``, and the demand's own) counted and logged where
+        they begin. Returns whether the demand was held or rate-limited."""
+        ref = self.reference
+        limits = self.limits
+        before = self.pos_demand
+        t0 = t if self._t_demand is None else self._t_demand
+        demand, reason = limited_demand(before, t0, dead_reckoned(ref, t), ref.slope, t, limits)
+        self.pos_demand = demand
+        self._t_demand = t
+        if reason is None or reason == "position":
+            self.vel_demand = ref.slope if reason is None else 0.0
+        elif reason == "hold":
+            self.vel_demand = 0.0  # the demand stands while the reference catches up
+        else:  # rate-limited: the demand moves at the max profile velocity
+            self.vel_demand = limits.velocity if demand > before else -limits.velocity
+        now = acting or []
+        if reason is not None:
+            now.append((reason, f"demand {demand:.0f}, reference {dead_reckoned(ref, t):.0f}"))
+        for name, detail in now:
+            self._note_limit(name, t, detail)
+        self._acting = {name for name, _ in now}
+        if not self._external_actual:
+            self.actual_pos, self.actual_vel = self.pos_demand, self.vel_demand
+        return reason in ("hold", "velocity")
+
+    def _note_limit(self, name: str, t: float, detail: str) -> None:
+        """A limit acted at t [s]: counted; an event where it begins to act."""
+        self.demand_limited[name] += 1
+        if name not in self._acting:
+            self._acting.add(name)
+            self.events.record(t, self.node_id, "demand_limited", f"{name}: {detail}")
 
     # ------------------------------------------------------------------ time
     def tick(self, t: float) -> None:
@@ -234,11 +308,9 @@ class Cia402Drive(Cia402Device):
         assert self.last_sync is not None  # supervised after a SYNC only
         period = self.period_s
         late = t - self.last_sync
-        if late > self.sync_late_factor * period:
-            # no SYNC this period: dead-reckon on the commanded slope, no step
-            self.pos_demand = dead_reckoned(self.target, self.vel_demand, late)
-            if not self._external_actual:
-                self.actual_pos = self.pos_demand
+        if late > self.sync_late_factor * period and self.mode == MODE_CSP:
+            # no SYNC this period: on along the reference, by the time since its target
+            self._make_demand(t)
         # SYNC supervision over the communication cycle period 0x1006 (CiA 301), the
         # interpolation period where it is 0
         sync_period = self._param(0x1006) * 1e-6 or period

@@ -39,7 +39,7 @@ from hil_mock.bringup import (
 )
 from hil_mock.errors import CanConfigError
 from hil_mock.events import EventLog
-from hil_mock.od import TPDO_MAPPING, build_od
+from hil_mock.od import TPDO_MAPPING, JointLimits, build_od
 from hil_mock.recovery import Recovery
 
 __all__ = ["Cia402Master"]
@@ -81,6 +81,8 @@ class Cia402Master:
     velocity_feedforward : bool, also send the velocity offset 0x60B1 (RPDO2) each cycle
     acceleration_feedforward : bool, RPDO2 also carries the acceleration offset 0x2001
         (needs velocity_feedforward)
+    joint_limits : mapping node id -> JointLimits, or None: the limits written to each
+        drive at bring-up (0x607D, 0x607F, 0x60C5); a drive not named keeps its own
     """
 
     def __init__(
@@ -98,6 +100,7 @@ class Cia402Master:
         auto_recover: bool = True,
         velocity_feedforward: bool = False,
         acceleration_feedforward: bool = False,
+        joint_limits: Mapping[int, JointLimits] | None = None,
     ) -> None:
         if acceleration_feedforward and not velocity_feedforward:
             raise CanConfigError(
@@ -108,6 +111,7 @@ class Cia402Master:
         self.acceleration_feedforward = acceleration_feedforward
         self.network = network
         self.ids = list(node_ids)
+        self.joint_limits = dict(joint_limits or {})
         self.period_s = float(period_s)
         self.ip_value, self.ip_index = interpolation_period(self.period_s)
         self.clock = clock
@@ -241,6 +245,7 @@ class Cia402Master:
             interpolation=(self.ip_value, self.ip_index),
             velocity_feedforward=self.velocity_feedforward,
             acceleration_feedforward=self.acceleration_feedforward,
+            limits=self.joint_limits.get(nid),
         )
         for k, tpdo in enumerate(pdos.tpdos):
             pdo = tpdo.pdo

@@ -5,9 +5,11 @@ The drive runs cyclic synchronous position mode (CSP, 0x6060 = 8) with this PDO 
 configured values agree):
 
 - RPDO1 (COB-ID 0x200 + node): controlword 0x6040 (16 bit), target position 0x607A (32 bit),
-  and the manufacturer-specific target SYNC counter 0x2002 (8 bit): the counter of the SYNC
-  the target is for, so a drive can tell a late (stale) target from the current one (CiA
-  402 gives a PDO no sequence number; the SYNC counter is CiA 301's);
+  CiA 402's own CSP layout, which any CANopen master enables as it is. Our master maps the
+  manufacturer-specific target SYNC counter 0x2002 (8 bit) behind them
+  (``MASTER_RPDO_MAPPING``): the counter of the SYNC the target is for, so a drive can tell
+  a late (stale) target from the current one (CiA 402 gives a PDO no sequence number; the
+  SYNC counter is CiA 301's);
 - TPDO1 (COB-ID 0x180 + node): statusword 0x6041 (16 bit), position actual value 0x6064 (32);
 - TPDO2 (COB-ID 0x280 + node): velocity actual value 0x606C (32), following error actual
   value 0x60F4 (32);
@@ -15,8 +17,14 @@ configured values agree):
   0x60B1 (32), the velocity feedforward of CSP, and optionally the manufacturer-specific
   acceleration offset 0x2001 (32) [inc/s^2] (CiA 402 has no acceleration offset object).
 
-All three are synchronous (transmission type 1): RPDO data is applied at the next SYNC,
+All are synchronous (transmission type 1): RPDO data is applied at the next SYNC,
 TPDOs are sent on every SYNC. Positions are encoder counts, velocities counts/s.
+
+The limits CSP clamps the demand to (``hil_mock.csp``) are on by default, with the figures
+of joint a6 of the reference robot (``modelica_like_models.robot``: the widest range, the
+highest speed and acceleration of its six joints, so every joint's moves fit): software
+position limits 0x607D +-6.1087 rad, max profile velocity 0x607F 3.8223 rad/s, max
+acceleration 0x60C5 7.6446 rad/s^2 (its rated speed from rest in 0.5 s).
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ import io
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import canopen
 from canopen import objectdictionary as cod
@@ -42,7 +50,9 @@ __all__ = [
     "FEEDFORWARD_RPDO",
     "ACCELERATION_OFFSET",
     "TARGET_SYNC_COUNTER",
-    "NO_ACCELERATION_LIMIT",
+    "MASTER_RPDO_MAPPING",
+    "JointLimits",
+    "REFERENCE_JOINT",
     "PDO_NOT_VALID",
     "TPDO_MAPPING",
     "DEVICE_TYPE",
@@ -63,11 +73,62 @@ DEVICE_TYPE = 0x00020192  # CiA 402 (0x0192), servo drive (additional informatio
 
 # (PDO number, COB-ID base, [(index, subindex, bits), ...])
 TARGET_SYNC_COUNTER = (0x2002, 0, 8)  # the SYNC counter (0x1019) the target is meant for
-RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32), TARGET_SYNC_COUNTER])]
+RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32)])]  # the EDS default
+# what our master maps: the target SYNC counter behind the target
+MASTER_RPDO_MAPPING = [(1, 0x200, [(0x6040, 0, 16), (0x607A, 0, 32), TARGET_SYNC_COUNTER])]
 FEEDFORWARD_RPDO = (2, 0x300, [(0x60B1, 0, 32)])  # optional: velocity offset [inc/s]
 ACCELERATION_OFFSET = (0x2001, 0, 32)  # optional second entry of RPDO2 [inc/s^2]
 PDO_NOT_VALID = 0x80000000
-NO_ACCELERATION_LIMIT = 0xFFFFFFFF  # 0x60C5 at its largest value: no plausibility check
+
+
+class JointLimits(NamedTuple):
+    """A joint's limits, which a drive in CSP clamps its demand to (``hil_mock.csp``).
+
+    Attributes
+    ----------
+    position_min_rad, position_max_rad : float, software position limits 0x607D [rad]
+    velocity_rad_s : float > 0, max profile velocity 0x607F [rad/s]
+    acceleration_rad_s2 : float > 0, max acceleration 0x60C5 [rad/s^2]
+    """
+
+    position_min_rad: float
+    position_max_rad: float
+    velocity_rad_s: float
+    acceleration_rad_s2: float
+
+    def counts(self) -> tuple[int, int, int, int]:
+        """(0x607D sub 1, 0x607D sub 2, 0x607F, 0x60C5) in encoder counts, /s, /s^2.
+
+        Raises
+        ------
+        CanConfigError
+            Naming the value that is not finite, not in order, not > 0 or does not fit
+            the object's 32 bits.
+        """
+        names = ("position_min_rad", "position_max_rad", "velocity_rad_s", "acceleration_rad_s2")
+        for name, value in zip(names, self, strict=True):
+            if not isinstance(value, int | float) or not math.isfinite(value):
+                raise CanConfigError(f"joint limit {name} = {value!r}: expected a finite number")
+        if not self.position_min_rad < self.position_max_rad:
+            raise CanConfigError(
+                f"joint limits: position_min_rad = {self.position_min_rad!r} must be below "
+                f"position_max_rad = {self.position_max_rad!r}"
+            )
+        out = tuple(round(x * COUNTS_PER_RAD) for x in self)
+        for name, value, (lo, hi) in zip(
+            names, out, ((-(2**31), 2**31 - 1),) * 2 + ((1, 2**32 - 1),) * 2, strict=True
+        ):
+            if not lo <= value <= hi:
+                raise CanConfigError(
+                    f"joint limit {name} = {getattr(self, name)!r} is {value} counts, "
+                    f"outside {lo}..{hi} (the object's 32 bits; 1 count = {1 / COUNTS_PER_RAD:.3g} rad)"
+                )
+        return cast(tuple[int, int, int, int], out)
+
+
+# The EDS defaults of 0x607D, 0x607F and 0x60C5: joint a6 of the reference robot (+-6.1087
+# rad, 3.8223 rad/s, its rated speed from rest in 0.5 s)
+REFERENCE_JOINT = JointLimits(-6.1087, 6.1087, 3.8223, 3.8223 / 0.5)
 TPDO_MAPPING = [
     (1, 0x180, [(0x6041, 0, 16), (0x6064, 0, 32)]),
     (2, 0x280, [(0x606C, 0, 32), (0x60F4, 0, 32)]),
@@ -340,19 +401,22 @@ def _cia402_objects(od: cod.ObjectDictionary) -> None:
     add(_var("Velocity offset", 0x60B1, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc/s"))
     add(_var("Acceleration offset", 0x2001, 0, dt.INTEGER32, "rw", 0, pdo=True, unit="inc/s^2"))
     add(_var("Target SYNC counter", 0x2002, 0, dt.UNSIGNED8, "rw", 0, pdo=True))
-    # the plausibility limit on a target: one implying more than this acceleration against
-    # the drive's own extrapolation is discarded (the largest value switches it off)
+    # the limits CSP clamps the demand to (hil_mock.csp), joint a6 of the reference robot
+    lo, hi, speed, acceleration = REFERENCE_JOINT.counts()
     add(
-        _var(
-            "Max acceleration",
-            0x60C5,
-            0,
-            dt.UNSIGNED32,
-            "rw",
-            NO_ACCELERATION_LIMIT,
-            unit="inc/s^2",
+        _record(
+            "Software position limit",
+            0x607D,
+            [
+                _var("Highest sub-index supported", 0x607D, 0, dt.UNSIGNED8, "const", 2),
+                _var("Min position limit", 0x607D, 1, dt.INTEGER32, "rw", lo, unit="inc"),
+                _var("Max position limit", 0x607D, 2, dt.INTEGER32, "rw", hi, unit="inc"),
+            ],
+            array=True,
         )
     )
+    add(_var("Max profile velocity", 0x607F, 0, dt.UNSIGNED32, "rw", speed, unit="inc/s"))
+    add(_var("Max acceleration", 0x60C5, 0, dt.UNSIGNED32, "rw", acceleration, unit="inc/s^2"))
     # 20 rad/s^2: a stop from the reference robot's top joint speed (3.8 rad/s) in 0.19 s
     add(
         _var(

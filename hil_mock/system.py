@@ -60,7 +60,7 @@ from hil_mock.faults import (
 )
 from hil_mock.link import CanLink
 from hil_mock.master import Cia402Master
-from hil_mock.od import COUNTS_PER_RAD, TPDO_MAPPING
+from hil_mock.od import COUNTS_PER_RAD, TPDO_MAPPING, JointLimits
 from hil_mock.wire import BusWire, FrameLog, FrameRecord
 from zts_fmu.checks import finite_positive
 
@@ -99,6 +99,9 @@ class CanServoSystem:
     bus_channel : str or None, that interface's channel
     wire_timing : bool, virtual time only: the bus takes each frame's bit time, frames
         queue and arbitrate (see the module docstring); False: every frame at once
+    drive_limits : JointLimits, a sequence of one per axis, or None: the limits the master
+        writes to the drives at bring-up (0x607D, 0x607F, 0x60C5), which CSP clamps the
+        demand to; None keeps the drives' own (``hil_mock.od.REFERENCE_JOINT``)
 
     Raises
     ------
@@ -127,7 +130,9 @@ class CanServoSystem:
         interface: str | None = None,
         bus_channel: str | None = None,
         wire_timing: bool = False,
+        drive_limits: JointLimits | Sequence[JointLimits] | None = None,
     ) -> None:
+        limits = _limits(axes, drive_limits)
         self.load, self.rules, q0 = _checked(
             axes,
             period_s,
@@ -191,6 +196,7 @@ class CanServoSystem:
             acceleration_feedforward=acceleration_feedforward,
             master_id=MASTER_ID,
             max_missed_feedback=10 if realtime else 3,
+            joint_limits=limits,
         )
         self.link.pump()
 
@@ -376,7 +382,7 @@ class CanServoSystem:
             "lost_frames": self.lost_frames(),
             "late_feedback": self.master.late_feedback,
             "duplicate_feedback": self.master.duplicate_feedback,
-            # targets a drive refused to latch (stale, outside 0x1007, implausible)
+            # targets a drive refused to latch (stale, outside 0x1007)
             "discarded_rpdo": sum(sum(d.discarded_rpdo.values()) for d in self.drives),
             "emcy": self.master.emcy_count,
             "bus_load": self.load.to_dict(),
@@ -474,6 +480,23 @@ def _checked(
             "(give the fault to the drives' process)"
         )
     return load, rules, q0
+
+
+def _limits(
+    axes: int, drive_limits: JointLimits | Sequence[JointLimits] | None
+) -> dict[int, JointLimits]:
+    """The joint limits by node id (1..axes), each checked (``JointLimits.counts``)."""
+    if drive_limits is None:
+        return {}
+    if isinstance(drive_limits, JointLimits):
+        per_axis = [drive_limits] * axes if isinstance(axes, int) else []
+    else:
+        per_axis = [JointLimits(*x) for x in drive_limits]
+        if len(per_axis) != axes:
+            raise CanConfigError(f"drive_limits has {len(per_axis)} entries, expected {axes}")
+    for limits in per_axis:
+        limits.counts()  # a bad value fails before any bus exists
+    return {i + 1: x for i, x in enumerate(per_axis)}
 
 
 def _drives(

@@ -17,13 +17,18 @@ from support import refused_by_master
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.dbc import build_dbc, export_dbc
 from hil_mock.errors import CanConfigError
-from hil_mock.od import COUNTS_PER_RAD
+from hil_mock.od import COUNTS_PER_RAD, REFERENCE_JOINT, JointLimits
 from hil_mock.trajectory import demo_trajectory, demo_velocity
 from hil_mock.wire import CAN_FRAME_SCHEMA, frame_message
 from zts_fmu.blocks.contract import StepStatus
 
 H = 1e-3
 AXES = 6
+# The demo moves faster than a robot joint (axis 6: 1.2 rad in 0.32-0.96 s, up to 7 rad/s and
+# 68 rad/s^2): these tests give the drives the limits of a light, fast axis, well above it,
+# so that nothing but the bus acts on the setpoints (the drives' own limits are those of
+# the reference robot's joint a6, 3.82 rad/s and 7.64 rad/s^2; see the last tests)
+FAST_AXIS = JointLimits(-10.0, 10.0, 20.0, 1000.0)
 
 
 class ServoPlant:
@@ -56,7 +61,11 @@ class ServoPlant:
 def closed_loop(use_can, steps=1200, faults=None):
     traj = demo_trajectory(AXES, max(steps * H, 0.6))
     plant = ServoPlant(AXES)
-    blk = CanServoBlock(axes=AXES, h=H, faults=faults, seed=3) if use_can else None
+    blk = (
+        CanServoBlock(axes=AXES, h=H, faults=faults, seed=3, drive_limits=FAST_AXIS)
+        if use_can
+        else None
+    )
     q_log, cmd_log, status = np.empty((steps, AXES)), np.empty((steps, AXES)), []
     if blk:
         blk.reset()
@@ -186,7 +195,7 @@ def test_frames_decode_with_the_dbc(tmp_path):
 
 def test_velocity_feedforward_delivers_dq_d_rounded_to_counts_per_second(tmp_path):
     traj, vel = demo_trajectory(AXES, 0.6), demo_velocity(AXES, 0.6)
-    blk = CanServoBlock(axes=AXES, h=H, velocity_feedforward=True)
+    blk = CanServoBlock(axes=AXES, h=H, velocity_feedforward=True, drive_limits=FAST_AXIS)
     blk.reset()
     cmd, dq_cmd, dq_d = np.empty((400, AXES)), np.empty((400, AXES)), np.empty((400, AXES))
     try:
@@ -221,7 +230,13 @@ def test_acceleration_feedforward_delivers_ddq_d_rounded(tmp_path):
         return [0.2 * (i + 1) * 60 * u * (1 - u) * (1 - 2 * u) / move**2 for i in range(AXES)]
 
     traj, vel = demo_trajectory(AXES, 0.6), demo_velocity(AXES, 0.6)
-    blk = CanServoBlock(axes=AXES, h=H, velocity_feedforward=True, acceleration_feedforward=True)
+    blk = CanServoBlock(
+        axes=AXES,
+        h=H,
+        velocity_feedforward=True,
+        acceleration_feedforward=True,
+        drive_limits=FAST_AXIS,
+    )
     blk.reset()
     acc_cmd, acc_d = np.empty((300, AXES)), np.empty((300, AXES))
     try:
@@ -305,6 +320,7 @@ def feedforward_run(cycle_period_s=None, wire_timing=False, steps=400, fd=True):
         fd=fd,
         cycle_period_s=cycle_period_s,
         wire_timing=wire_timing,
+        drive_limits=FAST_AXIS,
     )
     ins = np.empty((3, steps, AXES))
     outs = np.empty((3, steps, AXES))

@@ -68,7 +68,8 @@ def _checked_sync(drive, latched, where):
 
 
 def run(spec, seed):
-    s = CanServoSystem(AXES, faults=spec, seed=seed, period_s=PERIOD)
+    # the axes start where the sine does: no step at the first target
+    s = CanServoSystem(AXES, faults=spec, seed=seed, period_s=PERIOD, initial_positions=sine(0.0))
     sent = {d.node_id: {} for d in s.drives}  # RPDO1 bytes -> the cycle they were sent in
     latched = {d.node_id: [] for d in s.drives}  # (cycle of the latch, RPDO1 bytes)
     now = [0]
@@ -146,7 +147,7 @@ def test_a_stale_target_is_discarded_where_it_was_applied_before():
     stale = [e for e in out["events"] if e["kind"] == "rpdo_discarded" and e["node"] == 2]
     # 4 cycles of RPDO1 and their 4 SYNC gaps: each delayed target arrives after its SYNC
     assert len(stale) == 4 and all(e["detail"].startswith("stale:") for e in stale)
-    assert s.drives[1].discarded_rpdo == {"stale": 4, "window": 0, "implausible": 0}
+    assert s.drives[1].discarded_rpdo == {"stale": 4, "window": 0}
     cycles = [sent[2][raw] for _, raw, _ in latched[2]]
     assert all(b > a for a, b in zip(cycles, cycles[1:], strict=False))
     # the run's totals say what happened: 4 targets lost for their cycle, none for good

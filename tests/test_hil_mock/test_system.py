@@ -211,15 +211,15 @@ def test_following_error_fault_when_axis_does_not_follow():
     try:
         s.set_actual([0.0, 0.0], [0.0, 0.0])  # the plant is stuck at 0
         s.bring_up()
-        for n in range(1, 200):
-            s.cycle(n, [5.0 * n * 1e-3, 0.0])  # 5 rad/s ramp on axis 1
+        for n in range(1, 300):
+            s.cycle(n, [2.5 * n * 1e-3, 0.0])  # 2.5 rad/s ramp on axis 1
             if [e for e in s.events.as_list() if e["kind"] == "drive_fault"]:
                 break  # look at the drive before the master resets the fault
         faults = [e for e in s.events.as_list() if e["kind"] == "drive_fault"]
         assert faults and faults[0]["node"] == 1
         assert faults[0]["detail"].startswith(f"0x{EMCY_FOLLOWING_ERROR:04X}")
-        # window 0.5 rad is passed at 0.1 s, then the 10 ms timeout
-        assert faults[0]["t"] == pytest.approx(0.101 + 0.010, abs=1.5e-3)
+        # window 0.5 rad is passed at 0.2 s, then the 10 ms timeout
+        assert faults[0]["t"] == pytest.approx(0.201 + 0.010, abs=1.5e-3)
         assert s.drives[0].node.sdo[0x603F].raw == EMCY_FOLLOWING_ERROR
         assert s.drives[0].statusword & (1 << 13)
     finally:
