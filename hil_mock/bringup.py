@@ -22,11 +22,11 @@ from hil_mock.od import (
     ACCELERATION_OFFSET,
     DEVICE_TYPE,
     FEEDFORWARD_RPDO,
-    JointLimits,
-    MODE_CSP,
     MASTER_RPDO_MAPPING,
+    MODE_CSP,
     TARGET_SYNC_COUNTER,
     TPDO_MAPPING,
+    JointLimits,
 )
 
 __all__ = [

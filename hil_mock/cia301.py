@@ -33,6 +33,8 @@ cannot step the axis back: CSP holds the demand where the reference falls behind
 from __future__ import annotations
 
 import struct
+import threading
+import time
 from collections.abc import Callable
 from typing import Any, ClassVar, cast
 
@@ -128,6 +130,13 @@ class Cia301Node:
         self.events = events
         self.network: canopen.Network | None = None
         self.clock = 0.0  # the run's time [s] as last seen (frames carry no time)
+        # frames and ticks from different threads (a user's Notifier, the own clock) take
+        # turns: every frame handler and tick holds it
+        self.lock = threading.RLock()
+        self._own_clock: Callable[[], float] | None = None  # set by attach(network) alone
+        self._ticker: threading.Thread | None = None
+        self._ticker_stop = threading.Event()
+        self._hb_cob: int | None = None
 
     # ------------------------------------------------------------------ state
     def _reset_state(self) -> None:
@@ -157,14 +166,76 @@ class Cia301Node:
         assert self.network is not None
         return self.network
 
-    def attach(self, network: canopen.Network, t: float) -> None:
-        """Join ``network`` (canopen Network over a python-can bus) and boot at time t [s]."""
-        self.network = network
-        network.add_node(self.node)
-        self._sync_cob = None
-        self._subscribe_sync(SYNC_COB_ID)
-        network.subscribe(0, self._on_nmt_after)
-        self._boot(t)
+    def attach(self, network: canopen.Network, t: float | None = None) -> None:
+        """Join ``network`` (a canopen Network over a python-can bus) and boot.
+
+        Parameters
+        ----------
+        network : canopen.Network whose bus is set (``network.connect(...)``)
+        t : float or None, the time of the boot [s] on the clock of an owner that stamps
+            ``clock`` before it hands the node a frame and calls ``tick`` itself
+            (``DriveRack``, ``CanServoSystem``). None, on a network of your own: the node
+            keeps its own time, the wall clock since now; every frame is stamped with it
+            as it arrives, and a daemon thread calls ``tick`` every millisecond (heartbeat,
+            SYNC supervision, ramps), both under ``lock``, until ``detach``
+        """
+        own = t is None
+        if own:
+            t0 = time.perf_counter()
+            self._own_clock = lambda: time.perf_counter() - t0
+        with self.lock:
+            self.network = network
+            network.add_node(self.node)
+            self._sync_cob = None
+            self._subscribe_sync(SYNC_COB_ID)
+            network.subscribe(0, self._on_nmt_after)
+            self._boot(0.0 if t is None else t)
+        if own:
+            self._ticker_stop.clear()
+            self._ticker = threading.Thread(
+                target=self._run_own_clock, name=f"zts-drive-{self.node_id}", daemon=True
+            )
+            self._ticker.start()
+
+    def _run_own_clock(self) -> None:
+        """The own clock's thread: a tick every millisecond until ``detach``."""
+        clock = cast(Callable[[], float], self._own_clock)
+        while not self._ticker_stop.wait(1e-3):
+            with self.lock:
+                self.tick(clock())
+
+    def tick(self, t: float) -> None:
+        """Time passes to t [s] (the profile's: heartbeat, supervision, its own motion)."""
+        raise NotImplementedError
+
+    def detach(self) -> None:
+        """Leave the network ``attach`` joined: the own clock's thread stops, the node's
+        subscriptions end. Idempotent."""
+        if self._ticker is not None:
+            self._ticker_stop.set()
+            self._ticker.join(timeout=1.0)
+            self._ticker = None
+        with self.lock:
+            network = self.network
+            if network is None:
+                return
+            for cob in list(self._pdo.rpdo):
+                network.unsubscribe(cob, self._on_rpdo)
+            if self._sync_cob is not None:
+                network.unsubscribe(self._sync_cob, self._on_sync_frame)
+            if self._hb_cob is not None:
+                network.unsubscribe(self._hb_cob, self._on_hb_frame)
+            network.unsubscribe(0, self._on_nmt_after)
+            del network[self.node_id]
+            self.network = None
+            self._sync_cob = self._hb_cob = None
+            self._own_clock = None
+
+    def _stamp(self) -> None:
+        """A frame has arrived: on the own clock, it is now (an owner stamped ``clock``)."""
+        own = self._own_clock
+        if own is not None:
+            self.clock = own()
 
     def _subscribe_sync(self, cob_id: int) -> None:
         """Consume SYNC on ``cob_id`` (0x1005 bits 0-10) instead of the present one."""
@@ -177,8 +248,10 @@ class Cia301Node:
 
     def _serve_sdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         # CiA 301: in STOPPED only NMT and error control (heartbeat) are served
-        if self.node.nmt.state != "STOPPED":
-            self._sdo_on_request(can_id, data, timestamp)
+        with self.lock:
+            self._stamp()
+            if self.node.nmt.state != "STOPPED":
+                self._sdo_on_request(can_id, data, timestamp)
 
     def _boot(self, t: float) -> None:
         """Power-on / reset node: the OD back to its defaults, the state reset, boot-up
@@ -222,8 +295,12 @@ class Cia301Node:
         elif index == 0x1016:
             if subindex == 1 and self.network is not None:
                 producer = (struct.unpack_from("<I", data)[0] >> 16) & 0x7F
+                if self._hb_cob is not None:
+                    self.network.unsubscribe(self._hb_cob, self._on_hb_frame)
+                    self._hb_cob = None
                 if producer:
-                    self.network.subscribe(0x700 + producer, self._on_hb_frame)
+                    self._hb_cob = 0x700 + producer
+                    self.network.subscribe(self._hb_cob, self._on_hb_frame)
         else:
             self._on_application_write(index, subindex, data)
 
@@ -244,6 +321,12 @@ class Cia301Node:
 
     # ------------------------------------------------------------------ NMT
     def _on_nmt_after(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
+        with self.lock:
+            self._stamp()
+            self._nmt_command(data)
+
+    def _nmt_command(self, data: bytes | bytearray) -> None:
+        """What an NMT command means beyond the state canopen's NmtSlave set."""
         cmd, target = data[0], data[1]
         if target not in (0, self.node_id):
             return
@@ -321,8 +404,13 @@ class Cia301Node:
         apply_rpdo(self.node, self._pdo, self._params, cob, raw, self._controlword)
 
     def _on_rpdo(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
-        if self.node.nmt.state != "OPERATIONAL":
-            return
+        with self.lock:
+            self._stamp()
+            if self.node.nmt.state == "OPERATIONAL":
+                self._rpdo_received(can_id, data)
+
+    def _rpdo_received(self, can_id: int, data: bytes | bytearray) -> None:
+        """An RPDO in OPERATIONAL: the window, the stale check, kept until its SYNC."""
         window_us = self._param(0x1007)
         if window_us and self.last_sync is not None:
             if self.clock - self.last_sync > window_us * 1e-6 + 1e-12:
@@ -362,7 +450,9 @@ class Cia301Node:
 
     # ------------------------------------------------------------------ SYNC
     def _on_sync_frame(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
-        self.on_sync(self.clock, data[0] if len(data) else None)
+        with self.lock:
+            self._stamp()
+            self.on_sync(self.clock, data[0] if len(data) else None)
 
     def on_sync(self, t: float, counter: int | None = None) -> None:
         """SYNC at time t [s] with CiA 301's counter (or None): the profile's to implement
@@ -453,7 +543,9 @@ class Cia301Node:
 
     # ------------------------------------------------------------------ heartbeat
     def _on_hb_frame(self, can_id: int, data: bytes | bytearray, timestamp: float) -> None:
-        self.on_heartbeat(can_id - 0x700, self.clock)
+        with self.lock:
+            self._stamp()
+            self.on_heartbeat(can_id - 0x700, self.clock)
 
     def on_heartbeat(self, producer_id: int, t: float) -> None:
         """A heartbeat of ``producer_id`` was received at t [s] (consumer 0x1016)."""

@@ -9,24 +9,32 @@ last *real* target, the one an RPDO brought, and never through one it made up:
         slope v = the velocity offset 0x60B1 sent with p, else (p - p') / max(t - t', T)
         |v - v_old| <= a_max max(t - t', T) + 2 / max(t - t', T)      (0x60C5)
         |v| <= v_max                                                      (0x607F)
-        R(t'') = p + v (t'' - t)        for t'' >= t
+        R(t'') = p + v (t'' - t)        for t'' >= t, where v goes the direction of
+                                        motion (below); else R(t'') = p
 
     demand d at an update at t (every SYNC; between SYNCs once the SYNC is overdue), from
     the demand d_0 of the update before, at t_0:
         wanted = R(t)        dead reckoning by the time since the last real target, never
                              more (a SYNC without a fresh target, however soon after the
                              last, moves the demand by v times the time that passed)
-        hold:   wanted = d_0 where R(t) is more than 1 count behind d_0 against the
-                motion (v): a late SYNC behind the extrapolation holds the demand until
-                the reference passes it, so the demand never steps back
-        rate:   |d - d_0| <= v_max (t - t_0) + 1 count                   (0x607F)
-        range:  position_min <= d <= position_max                         (0x607D)
+        hold:   where R(t) is more than 1 count behind d_0 against the direction of
+                motion, wanted = d_0 while the reference moves (a late SYNC behind the
+                extrapolation holds the demand until the reference passes it), and d_0 -
+                1 count towards it where it stopped (an overshoot is taken back a count an
+                update): never a step back of more than 1 count. The direction of
+                motion is the sign of the step to the last real target from the one six
+                before it (``motion_direction``): a target up to five periods late does
+                not turn it
+        rate:   |d - d_0| <= v_max (t - t_0), + 1 count at a real target  (0x607F)
+        range:  position_min <= d <= position_max, never further out      (0x607D)
 
 T is the interpolation period 0x60C2. On a clean bus with targets inside the limits none
 of the limits acts: the demand at SYNC n is target n, exactly. The 2 counts over max(t - t',
 T) allow for the rounding of the targets to whole counts (each is off by at most half a
 count, so a second difference of three is off by at most 2 counts); the 1 count of the
-rate limit for the rounding of one. A SYNC sooner than ``BURST_FRACTION`` T after the one
+rate limit for the rounding of that target (dead reckoning between real targets gets no
+such allowance, so the demand never leads the last real target by more than v_max times the
+time since). A SYNC sooner than ``BURST_FRACTION`` T after the one
 before is part of a burst (python-can's periodic sender catching up after a stall); a SYNC
 later than ``GAP_FACTOR`` T after it ends a gap. Both are logged and counted by the drive,
 and neither moves the demand by more than the time that passed allows.
@@ -38,7 +46,6 @@ Positions are counts, velocities counts/s, accelerations counts/s^2, times s.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 __all__ = [
@@ -51,6 +58,8 @@ __all__ = [
     "Reference",
     "reference_slope",
     "dead_reckoned",
+    "DIRECTION_TARGETS",
+    "motion_direction",
     "limited_demand",
     "servo_demands",
 ]
@@ -126,24 +135,52 @@ def reference_slope(
     return slope, reason
 
 
-def dead_reckoned(ref: Reference, t: float) -> float:
+def dead_reckoned(ref: Reference, t: float, direction: int) -> float:
     """R(t) [counts]: the reference at t [s], on from the last real target at its slope for
-    the time since it was latched (the target itself before any was latched)."""
-    if ref.t is None:
+    the time since it was latched, where that slope goes the settled ``direction`` of
+    motion (-1, 0, 1); else, and before any real target, the target itself."""
+    if ref.t is None or ref.slope * direction <= 0.0:
         return ref.position
     return ref.position + ref.slope * (t - ref.t)
+
+
+DIRECTION_TARGETS = 6  # the direction of motion: the step from this many real targets back
+
+
+def motion_direction(direction: int, new: float, earlier: float) -> int:
+    """The direction of motion (-1, 0, 1) after the real target ``new`` [counts]: the sign of
+    its step from the real target ``DIRECTION_TARGETS`` before it (``earlier``), where that
+    is not 0.
+
+    A target that came up to five periods late (latched after newer ones) still points the
+    way the motion goes; a real reversal turns it a few targets later (a reversal at 0x60C5,
+    1.3 counts a period^2 at 1 kHz, within two periods of its first step of more than a
+    count, the demand held up to 5 counts ahead meanwhile; one at a tenth of it before any
+    step of more than a count).
+    """
+    step = new - earlier
+    return direction if step == 0.0 else (1 if step > 0.0 else -1)
 
 
 def limited_demand(
     demand: float,
     t_demand: float,
     wanted: float,
+    direction: int,
     slope: float,
     t: float,
     limits: CspLimits,
+    allowance: float = 0.0,
 ) -> tuple[float, str | None]:
     """The demand at t [s] that the drive takes for ``wanted`` [counts], from the demand
-    ``demand`` [counts] it took at ``t_demand`` [s], the reference moving at ``slope``.
+    ``demand`` [counts] it took at ``t_demand`` [s], moving in ``direction`` (-1, 0, 1)
+    along a reference of ``slope`` [counts/s]; ``allowance`` [counts] on top of the rate
+    limit (``RATE_ALLOWANCE_COUNTS`` where a real target was just latched: its rounding).
+
+    Where the reference is more than ``HOLD_COUNTS`` behind the demand against the
+    direction of motion, the demand holds while the reference moves (forward, it will pass
+    it; backward, the direction has not turned yet), and comes back ``HOLD_COUNTS`` an
+    update where it has stopped: never a step back of more than one count.
 
     Returns
     -------
@@ -151,14 +188,17 @@ def limited_demand(
     last to act), else None
     """
     reason = None
-    if slope != 0.0 and (demand - wanted) * math.copysign(1.0, slope) > HOLD_COUNTS:
-        wanted = demand  # the reference fell behind the demand: hold, never step back
+    if direction and (demand - wanted) * direction > HOLD_COUNTS:
         reason = "hold"
-    step = limits.velocity * max(t - t_demand, 0.0) + RATE_ALLOWANCE_COUNTS
+        wanted = demand - direction * HOLD_COUNTS if slope == 0.0 else demand
+    step = limits.velocity * max(t - t_demand, 0.0) + allowance
     rated = _clamp(wanted, demand - step, demand + step)
     if rated != wanted:
         reason = "velocity"
-    out = _clamp(rated, limits.position_min, limits.position_max)
+    # never further out of the software position range (a demand outside it, an axis
+    # powered on there, is not made to jump in)
+    lo, hi = min(limits.position_min, demand), max(limits.position_max, demand)
+    out = _clamp(rated, lo, hi)
     if out != rated:
         reason = "position"
     return out, reason

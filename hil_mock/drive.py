@@ -19,6 +19,7 @@ came early) and ``sync_gaps``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from canopen.sdo import SdoAbortedError
@@ -27,11 +28,14 @@ from hil_mock.cia301 import EMCY_RPDO_TIMEOUT
 from hil_mock.cia402 import EMCY_SYNC_LOSS, OE, Cia402Device
 from hil_mock.csp import (
     BURST_FRACTION,
+    DIRECTION_TARGETS,
     GAP_FACTOR,
+    RATE_ALLOWANCE_COUNTS,
     CspLimits,
     Reference,
     dead_reckoned,
     limited_demand,
+    motion_direction,
     reference_slope,
     servo_demands,
 )
@@ -65,8 +69,9 @@ class Cia402Drive(Cia402Device):
         on the cycle instants; 1.5 in real time, to ride out jitter)
     sync_loss_periods : float > 0, no SYNC for this many periods in OPERATION ENABLED is
         a SYNC-loss fault (EMCY 0x8700); 2.5 means the third missing SYNC
-    max_missed_rpdo : int >= 1, consecutive SYNCs without a fresh target before the drive
-        faults with an RPDO timeout (EMCY 0x8250)
+    max_missed_rpdo : int >= 1, the drive faults with an RPDO timeout (EMCY 0x8250) at a
+        SYNC after more than this many SYNCs in a row without a fresh target, the last one
+        more than this many periods and a half ago (a burst of SYNCs is no lost target)
     stall_periods : float > 1 or None, real time only: a gap of more than this many
         periods between two of the drive's own ticks means the drive itself was not
         running (the host or the interpreter stalled the whole process, master and drives
@@ -109,12 +114,16 @@ class Cia402Drive(Cia402Device):
         super()._reset_state()
         self.reference = Reference(self._initial_position)  # through the last real target
         self._t_demand: float | None = None  # when the demand was last made [s]
+        self._last_target_t = 0.0  # when the last real target came (or CSP began) [s]
         self._last_tick: float | None = None
         self.stalled_s = 0.0  # time since the last SYNC the drive itself was not running
         self._consecutive_missed = 0
         self.on_latch = None  # callable (t, raw RPDO bytes) on every latched target, or None
         self.demand_limited = {"position": 0, "velocity": 0, "acceleration": 0, "hold": 0}
         self._acting: set[str] = set()  # the limits that acted at the last update
+        self._direction = 0  # the direction of motion (hil_mock.csp.motion_direction)
+        # the last real targets, newest first (the direction of motion is made of them)
+        self._recent = [float(self._initial_position)] * DIRECTION_TARGETS
         self.sync_bursts = 0  # SYNCs sooner than BURST_FRACTION periods after the last
         self.sync_gaps = 0  # SYNCs later than GAP_FACTOR periods after the last
         self._in_burst = False
@@ -128,9 +137,11 @@ class Cia402Drive(Cia402Device):
         # CSP starts from the demand the axis has been held at, at rest: no step
         super()._enter_oe()
         self.reference = Reference(self.pos_demand)
-        self._t_demand = self.clock
+        self._t_demand = self._last_target_t = self.clock
         self._consecutive_missed = 0
         self._acting = set()
+        self._direction = 0
+        self._recent = [self.pos_demand] * DIRECTION_TARGETS
 
     def _on_application_write(self, index: int, subindex: int, data: bytes) -> None:
         if index in (0x607D, 0x607F, 0x60C5):
@@ -225,6 +236,7 @@ class Cia402Drive(Cia402Device):
         acting: list[tuple[str, str]] = []
         if target_raw is not None:
             self._consecutive_missed = 0
+            self._last_target_t = t
             if self.on_latch is not None:
                 self.on_latch(t, target_raw)
             sent = float(self._stored_int(0x607A))
@@ -236,9 +248,11 @@ class Cia402Drive(Cia402Device):
             if reason is not None:
                 acting.append((reason, f"slope limited to {slope:.0f} counts/s"))
             self.reference = Reference(new, t, slope)
+            self._direction = motion_direction(self._direction, new, self._recent[-1])
+            self._recent = [new, *self._recent[:-1]]
         else:
             self._consecutive_missed += 1  # no fresh target: dead reckoning
-        held = self._make_demand(t, acting)
+        held = self._make_demand(t, acting, fresh=target_raw is not None)
         self.servo_trace = servo_demands(previous, self.pos_demand, self.servo_substeps)
         acc = 0.0
         if fresh_ff and self._pdo.acceleration_mapped and not held:
@@ -247,29 +261,45 @@ class Cia402Drive(Cia402Device):
                 acc = limits.acceleration if acc > 0 else -limits.acceleration
                 self._note_limit("acceleration", t, f"acceleration offset limited to {acc:.0f}")
         self.acc_demand = acc
-        if self._consecutive_missed > self.max_missed_rpdo:
-            self.raise_fault(EMCY_RPDO_TIMEOUT, t, "no target for several SYNCs")
+        # an RPDO timeout by SYNCs and by time: a burst of SYNCs is no lost target
+        missing_s = t - self._last_target_t
+        if (
+            self._consecutive_missed > self.max_missed_rpdo
+            and missing_s > (self.max_missed_rpdo + 0.5) * self.period_s
+        ):
+            self.raise_fault(
+                EMCY_RPDO_TIMEOUT,
+                t,
+                f"no target for {self._consecutive_missed} SYNCs, {missing_s * 1e3:.1f} ms",
+            )
 
-    def _make_demand(self, t: float, acting: list[tuple[str, str]] | None = None) -> bool:
-        """The demand at t [s] of the reference, limited (``hil_mock.csp.limited_demand``);
-        the limits that acted (``acting``, and the demand's own) counted and logged where
-        they begin. Returns whether the demand was held or rate-limited."""
+    def _make_demand(
+        self, t: float, acting: list[tuple[str, str]] | None = None, fresh: bool = False
+    ) -> bool:
+        """The demand at t [s] of the reference, limited (``hil_mock.csp.limited_demand``;
+        ``fresh``: a real target was just latched); the limits that acted (``acting``, and
+        the demand's own) counted and logged where they begin. Returns whether the demand
+        was held or rate-limited."""
         ref = self.reference
         limits = self.limits
         before = self.pos_demand
         t0 = t if self._t_demand is None else self._t_demand
-        demand, reason = limited_demand(before, t0, dead_reckoned(ref, t), ref.slope, t, limits)
+        allowance = RATE_ALLOWANCE_COUNTS if fresh else 0.0
+        wanted = dead_reckoned(ref, t, self._direction)
+        demand, reason = limited_demand(
+            before, t0, wanted, self._direction, ref.slope, t, limits, allowance
+        )
         self.pos_demand = demand
         self._t_demand = t
         if reason is None or reason == "position":
             self.vel_demand = ref.slope if reason is None else 0.0
         elif reason == "hold":
-            self.vel_demand = 0.0  # the demand stands while the reference catches up
-        else:  # rate-limited: the demand moves at the max profile velocity
-            self.vel_demand = limits.velocity if demand > before else -limits.velocity
+            self.vel_demand = 0.0  # the demand stands (or creeps) while the reference catches up
+        else:  # rate-limited: the demand moves at the max profile velocity, if at all
+            self.vel_demand = math.copysign(limits.velocity, demand - before) * (demand != before)
         now = acting or []
         if reason is not None:
-            now.append((reason, f"demand {demand:.0f}, reference {dead_reckoned(ref, t):.0f}"))
+            now.append((reason, f"demand {demand:.0f}, reference {wanted:.0f}"))
         for name, detail in now:
             self._note_limit(name, t, detail)
         self._acting = {name for name, _ in now}

@@ -69,9 +69,7 @@ class FaultKind:
     required: frozenset = frozenset()
     scope: str = "frame"
 
-    def matches(
-        self, rule: FaultRule, cob_id: int, node: int | None, origin: int | None
-    ) -> bool:
+    def matches(self, rule: FaultRule, cob_id: int, node: int | None, origin: int | None) -> bool:
         """Whether this rule's fault can apply to a frame (before its p / n draw)."""
         if self.scope == "sender":
             return origin == rule.node

@@ -120,8 +120,8 @@ class JointLimits(NamedTuple):
         ):
             if not lo <= value <= hi:
                 raise CanConfigError(
-                    f"joint limit {name} = {getattr(self, name)!r} is {value} counts, "
-                    f"outside {lo}..{hi} (the object's 32 bits; 1 count = {1 / COUNTS_PER_RAD:.3g} rad)"
+                    f"joint limit {name} = {getattr(self, name)!r} is {value} counts, outside "
+                    f"{lo}..{hi} (the object's 32 bits; 1 count = {1 / COUNTS_PER_RAD:.3g} rad)"
                 )
         return cast(tuple[int, int, int, int], out)
 

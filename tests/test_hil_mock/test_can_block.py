@@ -17,7 +17,7 @@ from support import refused_by_master
 from hil_mock.block import QUANTISATION_RAD, CanServoBlock
 from hil_mock.dbc import build_dbc, export_dbc
 from hil_mock.errors import CanConfigError
-from hil_mock.od import COUNTS_PER_RAD, REFERENCE_JOINT, JointLimits
+from hil_mock.od import COUNTS_PER_RAD, JointLimits
 from hil_mock.trajectory import demo_trajectory, demo_velocity
 from hil_mock.wire import CAN_FRAME_SCHEMA, frame_message
 from zts_fmu.blocks.contract import StepStatus

@@ -1,12 +1,14 @@
 """Seeded random fault mixes: whatever goes wrong on the bus, no target older than the last
-one applied ever reaches an axis' demand, and a run repeats frame for frame.
+one applied ever reaches an axis' demand, the demand never steps back (a late SYNC behind
+the extrapolation holds it), and a run repeats frame for frame.
 
 The oracle is the master's own send log, not the drive's bookkeeping: every RPDO1 the
 master puts out is recorded with the cycle it was sent in (its bytes are unique within a
 run: the target SYNC counter 0x2002 differs from cycle to cycle), and every target a
 drive latches is looked up there. The latched bytes must be bytes the master sent, sent
 in strictly increasing cycles, never after the cycle they are latched in; and the demand
-is the latched target.
+is the latched target. The sine the master sends rises on every axis over the run, so the
+demand, after every SYNC and every tick, never steps back by more than one count.
 
 The number of cases is 1000 (each a short run), scaled by ZTS_CASES_SCALE (tests/support.py); a
 failure prints the SPEC and seed.
@@ -53,18 +55,36 @@ def random_spec(rng):
     return ";".join(parts)
 
 
-def _checked_sync(drive, latched, where):
-    """The drive's SYNC handler, checking that a latch puts the target on the demand."""
-    on_sync = drive.on_sync
+def _checked_sync(drive, latched, demands, where):
+    """The drive's SYNC handler and tick, checking that a latch puts the target on the
+    demand (as far as v_max lets it move since the last SYNC or tick, or held where the
+    target is behind it: a late SYNC behind the extrapolation), and recording the demand
+    after each (into ``demands``)."""
+    on_sync, tick = drive.on_sync, drive.tick
+    last = [0.0]
+    v_max = drive.limits.velocity
 
     def checked(t, counter=None):
-        before = len(latched)
+        before, demand = len(latched), drive.pos_demand
         on_sync(t, counter)
+        demands.append(drive.pos_demand)
         if len(latched) > before and drive.state == "OPERATION ENABLED":
             target = struct.unpack_from("<i", latched[-1][1], 2)[0]
-            assert drive.pos_demand == target, f"{where}: node {drive.node_id}"
+            held = drive.pos_demand == demand and demand > target + 1  # the sine rises
+            reach = v_max * (t - last[0]) + 1.0
+            short = max(0.0, abs(target - demand) - reach)
+            assert held or abs(drive.pos_demand - target) <= short + 1e-9, (
+                f"{where}: node {drive.node_id} at {t}: {demand} -> {drive.pos_demand}, "
+                f"target {target}"
+            )
+        last[0] = t
 
-    return checked
+    def ticked(t):
+        tick(t)
+        demands.append(drive.pos_demand)
+        last[0] = t
+
+    return checked, ticked
 
 
 def run(spec, seed):
@@ -72,10 +92,13 @@ def run(spec, seed):
     s = CanServoSystem(AXES, faults=spec, seed=seed, period_s=PERIOD, initial_positions=sine(0.0))
     sent = {d.node_id: {} for d in s.drives}  # RPDO1 bytes -> the cycle they were sent in
     latched = {d.node_id: [] for d in s.drives}  # (cycle of the latch, RPDO1 bytes)
+    s.demand_log = {d.node_id: [] for d in s.drives}  # after every SYNC and tick [counts]
     now = [0]
     for d in s.drives:
         d.on_latch = lambda t, raw, nid=d.node_id: latched[nid].append((now[0], raw, t))
-        d.on_sync = _checked_sync(d, latched[d.node_id], f"{spec!r} seed {seed}")
+        d.on_sync, d.tick = _checked_sync(
+            d, latched[d.node_id], s.demand_log[d.node_id], f"{spec!r} seed {seed}"
+        )
     rpdo = {nid: s.master.nodes[nid].rpdo[1] for nid in sent}
     dem = np.empty((CYCLES, AXES))
     try:
@@ -107,6 +130,9 @@ def check_case(spec, seed):
         assert all(b > a for a, b in zip(cycles, cycles[1:], strict=False)), (
             f"{where}: node {nid} latched targets of cycles {cycles}"
         )
+    for nid, demands in s.demand_log.items():
+        back = [b - a for a, b in zip(demands, demands[1:], strict=False) if b - a < -1.0]
+        assert not back, f"{where}: node {nid} stepped back by {min(back):.1f} counts"
     discarded = sum(sum(d.discarded_rpdo.values()) for d in s.drives)
     assert out["discarded_rpdo"] == discarded, where
     events = [e for e in out["events"] if e["kind"] == "rpdo_discarded"]
