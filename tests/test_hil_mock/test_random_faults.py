@@ -31,20 +31,20 @@ AXES = 3
 PERIOD = 1e-3
 
 
-def sine(t):
-    return [0.05 * (i + 1) * math.sin(2 * math.pi * 0.5 * t + 0.3) for i in range(AXES)]
+def sine(t, axes=AXES):
+    return [0.05 * (i + 1) * math.sin(2 * math.pi * 0.5 * t + 0.3) for i in range(axes)]
 
 
-def random_spec(rng):
+def random_spec(rng, axes=AXES, period=PERIOD):
     parts = []
     for _ in range(rng.randint(1, 4)):
         kind = rng.choice(KINDS)
-        t = round(rng.uniform(0.0, 0.025), 3)
+        t = round(rng.uniform(0.0, 25 * period), 3)
         if kind == "silent":
-            node = rng.choice([1, 2, 3, 127])  # a drive or the master
+            node = rng.choice([*range(1, axes + 1), 127])  # a drive or the master
             parts.append(f"silent:node={node},t={t},dur={round(rng.uniform(0.002, 0.02), 3)}")
         elif kind == "drive_fault":
-            parts.append(f"drive_fault:node={rng.randint(1, AXES)},t={t},dur=0.01")
+            parts.append(f"drive_fault:node={rng.randint(1, axes)},t={t},dur=0.01")
         elif kind == "sync_loss":
             parts.append(f"sync_loss:t={t},dur={round(rng.uniform(0.001, 0.005), 3)}")
         elif kind == "delay":
@@ -163,6 +163,42 @@ def test_random_fault_mixes_never_latch_a_stale_target():
         # the mixes do produce late frames, and they were caught
         assert totals["cases_with_delay_or_reorder"] > CASES // 4
         assert totals["stale"] > 0
+
+
+@pytest.mark.slow
+def test_random_fault_mixes_never_step_back_on_any_bus():
+    """The audit's mixes: 1-4 axes, SYNC every 1, 2 or 4 ms, the wire model on and off (the
+    bus taking each frame's bit time: SYNCs late by their queueing). However frames are
+    delayed, reordered, dropped or doubled, the demand after every SYNC and tick never
+    steps back by more than one count (the sine rises on every axis for 40 cycles of 4 ms
+    too); before CSP by time, 114 of the first test's 1000 mixes stepped back, 283 steps,
+    the largest 451 counts."""
+    rng = random.Random(20261224)
+    for case in range(CASES):
+        axes, period, wire = rng.randint(1, 4), rng.choice((1e-3, 2e-3, 4e-3)), rng.random() < 0.5
+        spec, seed = random_spec(rng, axes, period), rng.randrange(1000)
+        where = f"{spec!r} seed {seed}, {axes} axes, {period * 1e3:g} ms, wire {wire}"
+        s = CanServoSystem(
+            axes,
+            faults=spec,
+            seed=seed,
+            period_s=period,
+            wire_timing=wire,
+            fd=wire,
+            initial_positions=sine(0.0, axes),
+        )
+        logs = {d.node_id: [] for d in s.drives}
+        for d in s.drives:
+            d.on_sync, d.tick = _checked_sync(d, [], logs[d.node_id], where)
+        try:
+            s.bring_up()
+            for n in range(1, CYCLES + 1):
+                s.cycle(n, sine(n * period, axes))
+        finally:
+            s.close()
+        for nid, demands in logs.items():
+            back = [b - a for a, b in zip(demands, demands[1:], strict=False) if b - a < -1.0]
+            assert not back, f"case {case}, {where}: node {nid} stepped back by {min(back):.1f}"
 
 
 def test_a_stale_target_is_discarded_where_it_was_applied_before():
