@@ -140,8 +140,9 @@ def rpdo_plan(entries: Iterable[PdoEntry]) -> list[PlanEntry]:
 def check_pdo_write(node: canopen.LocalNode, index: int, subindex: int, data: bytes) -> None:
     """CiA 301's PDO (re)configuration rules; a write that breaks one is aborted.
 
-    COB-ID (sub 1) of a valid PDO: only bit 31 (not valid) may change (0x06090030).
-    Mapping entries: only while the PDO is not valid and sub 0 is 0 (0x08000022); each
+    COB-ID (sub 1) of a valid PDO: only bit 31 (not valid) may change (0x06090030). The
+    inhibit time of a TPDO (0x18xx sub 3) only while it is not valid (0x06090030, as
+    CANopenNode answers too). Mapping entries: only while the PDO is not valid and sub 0 is 0 (0x08000022); each
     names an existing, mappable object of that length (0x06040041). Sub 0: at most 8
     entries (0x06090030) of at most 64 bits together (0x06040042).
 
@@ -164,6 +165,8 @@ def check_pdo_write(node: canopen.LocalNode, index: int, subindex: int, data: by
         ):
             raise SdoAbortedError(0x06090030)  # the COB-ID of a valid PDO stays
         return
+    if base == 0x1800 and subindex == 3 and valid:
+        raise SdoAbortedError(0x06090030)  # CiA 301: no new inhibit time while the PDO exists
     if base not in (0x1600, 0x1A00):
         return
     if subindex == 0:

@@ -17,9 +17,11 @@ def one_drive():
 
 
 def _configure(s, nid, sdo_writes):
-    """PDO communication parameters by SDO in PRE-OPERATIONAL, then NMT start."""
+    """PDO communication parameters by SDO in PRE-OPERATIONAL (a dict, or (index, sub),
+    value pairs in order), then NMT start."""
     sdo = s.master.nodes[nid].sdo
-    for (index, sub), value in sdo_writes.items():
+    writes = sdo_writes.items() if isinstance(sdo_writes, dict) else sdo_writes
+    for (index, sub), value in writes:
         sdo[index][sub].raw = value
     s.master.nodes[nid].nmt.send_command(0x01)
     return s.drives[nid - 1]
@@ -57,8 +59,10 @@ def test_tpdo_type_0_is_sent_at_the_sync_after_a_change(one_drive):
 def test_tpdo_type_255_event_timer_and_inhibit_time(one_drive):
     s, sdo, drive = one_drive
     # TPDO1: event timer 5 ms; TPDO2: event timer 1 ms held back by an inhibit time of 3 ms
-    _configure(s, 1, {(0x1800, 2): 255, (0x1800, 5): 5, (0x1801, 2): 255, (0x1801, 5): 1,
-                      (0x1801, 3): 30})  # fmt: skip
+    # (the inhibit time is written while TPDO2 is not valid: CiA 301 refuses it otherwise)
+    writes = [((0x1800, 2), 255), ((0x1800, 5), 5), ((0x1801, 2), 255), ((0x1801, 5), 1),
+              ((0x1801, 1), 0x80000281), ((0x1801, 3), 30), ((0x1801, 1), 0x281)]  # fmt: skip
+    _configure(s, 1, writes)
     start = len(s.log)
     for k in range(21):  # the drive's own ticks, 1 ms apart, no SYNC at all
         s.t = k * 1e-3
@@ -96,10 +100,13 @@ def test_pdo_mapping_follows_the_cia_301_procedure_and_abort_codes(one_drive):
     def write(var, value):
         return lambda: setattr(var, "raw", value)
 
-    # a valid PDO keeps its COB-ID and its mapping
+    # a valid PDO keeps its COB-ID, its inhibit time and its mapping
     assert _abort_code(write(com[1], 0x190)) == 0x06090030
+    assert _abort_code(write(com[3], 10)) == 0x06090030  # 0x1800:3 while TPDO1 is valid
     assert _abort_code(write(mp[1], entry)) == 0x08000022
     com[1].raw = 0x80000181  # 1. not valid
+    com[3].raw = 10  # the inhibit time may change now (1 ms)
+    assert sdo[0x1800][3].raw == 10
     assert _abort_code(write(mp[1], entry)) == 0x08000022  # 2. sub 0 must be 0 first
     mp[0].raw = 0
     assert _abort_code(write(mp[1], (0x6041 << 16) | 32)) == 0x06040041  # wrong length

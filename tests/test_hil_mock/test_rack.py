@@ -119,6 +119,61 @@ def test_drives_and_master_in_two_processes_over_udp_multicast(capsys):
         assert d["missed_sync"] == 0 and d["discarded_rpdo"] == 0
 
 
+@pytest.mark.slow
+def test_a_generic_master_with_the_sync_counter_enables_the_default_mapping():
+    """A standard master (canopen's RemoteNode, nothing of ours): SYNC counter on (0x1019 =
+    240), the default PDO mapping as the EDS gives it (RPDO1: controlword and target, no
+    manufacturer-specific 0x2002), CSP, SYNC with its counter every 5 ms and RPDO1 before
+    each. The drives reach OPERATION ENABLED and follow a ramp with 0 RPDOs discarded (the
+    mapping with 0x2002 had every RPDO1 discarded as stale: 3180 discards, then a
+    state-change timeout)."""
+    channel = f"zts-test-{uuid.uuid4().hex}"
+    rack = DriveRack(2, interface="virtual", channel=channel).start()
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    nodes = []
+    try:
+        for nid in (1, 2):
+            node = network.add_node(nid, build_od(nid))
+            node.sdo[0x1019].raw = 240
+            node.sdo[0x1006].raw = round(PERIOD * 1e6)
+            node.sdo[0x60C2][1].raw = round(PERIOD * 1e3)
+            node.sdo[0x60C2][2].raw = -3
+            node.sdo[0x6060].raw = 8
+            node.rpdo.read()
+            node.tpdo.read()
+            assert [v.od.index for v in node.rpdo[1].map] == [0x6040, 0x607A]  # the default
+            nodes.append(node)
+        network.nmt.send_command(0x01)
+        counter = 0
+
+        def cycle(cw, targets):
+            nonlocal counter
+            for node, target in zip(nodes, targets, strict=True):
+                node.rpdo[1][0x6040].raw = cw
+                node.rpdo[1][0x607A].raw = target
+                node.rpdo[1].transmit()
+            counter = counter % 240 + 1
+            network.sync.transmit(counter)
+            time.sleep(PERIOD)
+
+        for cw in (0x06, 0x07, 0x0F):  # shutdown, switch on, enable operation
+            cycle(cw, [0, 0])
+        for k in range(1, 101):  # a ramp of 10 counts a cycle
+            cycle(0x0F, [10 * k, -10 * k])
+        until = time.perf_counter() + 5.0  # the rack's thread may lag on a loaded host
+        while time.perf_counter() < until and rack.drives[1].pos_demand != -1000:
+            time.sleep(PERIOD)
+        for node, drive, sign in zip(nodes, rack.drives, (1, -1), strict=True):
+            assert decode_state(node.sdo[0x6041].raw) == "OPERATION ENABLED"
+            assert drive.pos_demand == sign * 1000
+            assert drive.discarded_rpdo == {"stale": 0, "window": 0}
+            assert drive.sync_count >= 103 and drive.error_code == 0
+    finally:
+        network.disconnect()
+        rack.close()
+
+
 def test_a_bad_interface_is_named(capsys):
     with pytest.raises(CanConfigError, match="'no-such-interface'"):
         DriveRack(1, interface="no-such-interface", channel="x").start()
