@@ -9,7 +9,9 @@ import can
 from hil_mock.errors import CanConfigError
 from hil_mock.wire import CopyingVirtualBus
 
-__all__ = ["open_bus"]
+__all__ = ["open_bus", "UDP_MULTICAST_GROUP"]
+
+UDP_MULTICAST_GROUP = "239.74.163.2"  # python-can's UdpMulticastBus.DEFAULT_GROUP_IPv4
 
 
 def open_bus(
@@ -22,11 +24,15 @@ def open_bus(
 ) -> can.BusABC:
     """A python-can bus on ``interface``/``channel`` (virtual, udp_multicast, socketcan, ...).
 
+    ``channel`` None on udp_multicast is python-can's default group (239.74.163.2).
+
     Raises
     ------
     CanConfigError
         Naming the interface and channel when python-can cannot open them.
     """
+    if interface == "udp_multicast" and channel is None:
+        channel = UDP_MULTICAST_GROUP
     kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
     if bitrate is not None:
         kwargs["bitrate"] = int(bitrate)

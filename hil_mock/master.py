@@ -18,10 +18,11 @@ fault and reaction is an event.
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from functools import partial
 from typing import Any, cast
 
@@ -37,7 +38,7 @@ from hil_mock.bringup import (
     interpolation_period,
     select_csp,
 )
-from hil_mock.errors import CanConfigError
+from hil_mock.errors import BringUpError, CanConfigError
 from hil_mock.events import EventLog
 from hil_mock.od import TPDO_MAPPING, JointLimits, build_od
 from hil_mock.recovery import Recovery
@@ -60,6 +61,20 @@ def _load(
             pass  # out of range: canopen's encoder says so
     for var, value in zip(variables, values, strict=True):
         var.raw = value
+
+
+@contextlib.contextmanager
+def _sdo_errors(nid: int, what: str) -> Iterator[None]:
+    """canopen's SDO errors of bring-up as one BringUpError naming the node."""
+    try:
+        yield
+    except canopen.SdoCommunicationError as exc:
+        raise BringUpError(
+            f"node {nid}: no answer to SDO while {what} ({exc}): no drive with node id "
+            f"{nid} on this bus, or it is not running"
+        ) from None
+    except canopen.SdoAbortedError as exc:
+        raise BringUpError(f"node {nid}: SDO aborted while {what}: {exc}") from None
 
 
 class Cia402Master:
@@ -128,6 +143,7 @@ class Cia402Master:
         self.position = {nid: 0 for nid in self.ids}  # counts
         self.velocity = {nid: 0 for nid in self.ids}  # counts/s
         self.following_error = {nid: 0 for nid in self.ids}  # counts
+        self.error_code = {nid: 0 for nid in self.ids}  # 0x603F as read at the release
         self._got: dict[tuple[int, int], int] = {}
         self._outstanding: dict[tuple[int, int], int] = {}
         self._consecutive_missing = {nid: 0 for nid in self.ids}
@@ -170,6 +186,7 @@ class Cia402Master:
                 self.events.record(t, nid, "emcy", "error reset")
                 return
             self.emcy_count += 1
+            self.error_code[nid] = entry.code
             self.events.record(
                 t,
                 nid,
@@ -267,19 +284,22 @@ class Cia402Master:
         Raises
         ------
         BringUpError
-            Naming the node and the state it stopped in.
+            Naming the node and the state it stopped in, or the SDO it got no answer to
+            (no drive with that node id on the bus) or that it aborted.
         """
         for nid in self.ids:
-            self._configure(nid)
+            with _sdo_errors(nid, "configuring"):
+                self._configure(nid)
             self.events.record(self.clock(), nid, "configured", "PDO mapping, 0x60C2, CSP")
         self.network.nmt.send_command(0x01)  # NMT start, all nodes
         self.events.record(self.clock(), 0, "nmt", "start remote node (all)")
         for nid in self.ids:
             node = self.nodes[nid]
-            actual = hold_at_actual(node)
-            self.recovery.hold[nid] = actual
-            self.position[nid] = actual
-            state = enable_operation(node)
+            with _sdo_errors(nid, "enabling"):
+                actual = hold_at_actual(node)
+                self.recovery.hold[nid] = actual
+                self.position[nid] = actual
+                state = enable_operation(node)
             with self.lock:
                 self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
                 self.state[nid] = state
@@ -400,20 +420,54 @@ class Cia402Master:
     def release(self) -> None:
         """End of a run: every drive to READY TO SWITCH ON (shutdown, applied at one last
         SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
-        supervises a SYNC or a heartbeat that stops coming."""
+        supervises a SYNC or a heartbeat that stops coming; then each drive's state read
+        back (``release_cycle``, then ``finish_release``)."""
+        self.release_cycle()
+        self.finish_release()
+
+    def release_cycle(self) -> None:
+        """The release's one cycle: shutdown to every drive, applied at its SYNC (after it
+        no drive is in OPERATION ENABLED, so none supervises SYNC any more). Sent in the
+        caller's thread: a real-time run sends it at the next deadline, at the cycle's
+        priority."""
         with self.lock:
             self.recovery.release()
         self.send_cycle()
+
+    def finish_release(self) -> None:
+        """After ``release_cycle``: NMT PRE-OPERATIONAL, heartbeat consumer 0x1016 off, and
+        every drive's CiA 402 state and error code read back by SDO into ``state`` and
+        ``error_code`` (an SDO that fails is a "release_failed" event; the state stays what
+        the TPDOs said). Needs the SDO answers delivered (a Notifier, or the virtual bus)."""
         self.network.nmt.send_command(0x80)
         for nid in self.ids:
-            # the master's heartbeat ends with it: stop the drives consuming it
+            sdo = self.nodes[nid].sdo
             try:
-                self.nodes[nid].sdo[0x1016][1].raw = 0
+                # the master's heartbeat ends with it: stop the drives consuming it
+                sdo[0x1016][1].raw = 0
+                state = decode_state(sdo[0x6041].raw)
+                code = sdo[0x603F].raw if state in ("FAULT", "FAULT REACTION ACTIVE") else 0
             except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-                self.events.record(self.clock(), nid, "release_failed", f"0x1016: {exc}")
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
+                continue
+            with self.lock:
+                if state != self.state[nid]:
+                    self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
+                self.state[nid] = state
+                self.error_code[nid] = code
         self.events.record(
             self.clock(), 0, "nmt", "shutdown, PRE-OPERATIONAL, heartbeat consumer off (all)"
         )
+
+    def faulted(self) -> dict[int, int]:
+        """The drives the master last saw in FAULT (or FAULT REACTION ACTIVE), node id ->
+        error code 0x603F (0 where not read)."""
+        with self.lock:
+            return {
+                nid: self.error_code.get(nid, 0)
+                for nid in self.ids
+                if self.state[nid] in ("FAULT", "FAULT REACTION ACTIVE")
+            }
 
     def _stop_all(self, t: float, reason: str) -> None:
         self.recovery.stop_all(t, reason, self._demand)

@@ -142,9 +142,10 @@ def check_pdo_write(node: canopen.LocalNode, index: int, subindex: int, data: by
 
     COB-ID (sub 1) of a valid PDO: only bit 31 (not valid) may change (0x06090030). The
     inhibit time of a TPDO (0x18xx sub 3) only while it is not valid (0x06090030, as
-    CANopenNode answers too). Mapping entries: only while the PDO is not valid and sub 0 is 0 (0x08000022); each
-    names an existing, mappable object of that length (0x06040041). Sub 0: at most 8
-    entries (0x06090030) of at most 64 bits together (0x06040042).
+    CANopenNode answers too). Mapping entries: only while the PDO is not valid and sub 0
+    is 0 (0x08000022); each names an existing, mappable object of that length
+    (0x06040041). Sub 0: at most 8 entries (0x06090030) of at most 64 bits together
+    (0x06040042).
 
     Raises
     ------

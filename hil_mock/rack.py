@@ -284,7 +284,8 @@ class DriveRack:
             self.bus.shutdown()
 
     def summary(self) -> dict:
-        """Uptime, frames, and per drive its NMT and CiA 402 state, SYNCs and RPDO counts."""
+        """Uptime, frames, and per drive its NMT and CiA 402 state, SYNCs (bursts and gaps
+        among them), RPDO counts, how often CSP limited its demand, its error code."""
         drives = {}
         for d in self.drives:
             drives[str(d.node_id)] = {
@@ -294,6 +295,9 @@ class DriveRack:
                 "missed_sync": d.missed_sync,
                 "missed_rpdo": d.missed_rpdo,
                 "discarded_rpdo": sum(d.discarded_rpdo.values()),
+                "sync_bursts": d.sync_bursts,
+                "sync_gaps": d.sync_gaps,
+                "demand_limited": sum(d.demand_limited.values()),
                 "error_code": d.error_code,
             }
         return {

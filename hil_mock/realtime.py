@@ -65,6 +65,7 @@ class _Record:
         self.feedback = np.full(cycles, np.nan)  # SYNC to the cycle's last TPDO [s]
         self.cost = np.empty(cycles)  # wall time of the cycle's work [s]
         self.done = self.overruns = self.late_cycles = 0
+        self.release_delay_s: float | None = None  # last cycle's start to the release SYNC
 
 
 def run_realtime(
@@ -99,7 +100,9 @@ def run_realtime(
     last TPDO of the cycle), "late_cycles", "cycle_cost_p50_us" and "cycle_cost_p99_us"
     (wall time of a cycle's work; with the drives elsewhere the wait for their feedback
     included), "overruns" (cycles that started more than one period
-    late), "skipped_cycles", and "warning" (a sentence, or None) when the achieved rate is
+    late), "skipped_cycles", "release_delay_s" (drives elsewhere: the last cycle's start to
+    the release's SYNC, sent at the next deadline at the cycle's priority; None with the
+    drives here), and "warning" (a sentence, or None) when the achieved rate is
     more than 0.5 % below the requested one or cycles overran
     """
     if not system.realtime:
@@ -130,11 +133,12 @@ def run_realtime(
     gc.collect()
     gc.freeze()
     try:
-        _paced_cycles(system, record, setpoints, timeout, here)
+        next_deadline_ns = _paced_cycles(system, record, setpoints, timeout, here)
         t_end = system.clock()
-        prio.close()  # the wind-down at the thread's own priority
         if not here:
-            _release_elsewhere(system)
+            # the release at the next deadline, still at the cycle's priority: the drives
+            # leave OPERATION ENABLED before their SYNC supervision can miss a SYNC
+            record.release_delay_s = _release_elsewhere(system, next_deadline_ns, record)
         system.master.absorb_late_feedback()
     finally:
         prio.close()
@@ -174,28 +178,36 @@ def _counts(ids: list[int], values: ArrayLike | None) -> dict[int, int] | None:
     return {nid: round(x * COUNTS_PER_RAD) for nid, x in zip(ids, joints, strict=True)}
 
 
+def _wait_until(deadline_ns: int) -> int:
+    """Sleep, then spin, until ``deadline_ns`` (perf_counter_ns); the time it is then."""
+    clock_ns = time.perf_counter_ns
+    remaining = deadline_ns - clock_ns()
+    spin_ns = round(SPIN_S * 1e9)
+    if remaining > spin_ns:
+        time.sleep((remaining - spin_ns) * 1e-9)
+    while (now := clock_ns()) < deadline_ns:
+        pass
+    return now
+
+
 def _paced_cycles(
     system: CanServoSystem, record: _Record, setpoints: _Setpoints, timeout: float, here: bool
-) -> None:
+) -> int:
     """Run the cycles to their absolute deadlines, recording each (see the module
-    docstring: sleep, then spin; a cycle more than a period late skips the missed ones)."""
+    docstring: sleep, then spin; a cycle more than a period late skips the missed ones).
+    Returns the deadline after the last cycle [perf_counter_ns]."""
     traj, vel, acc = setpoints
     master = system.master
     ids = list(master.ids)
     cycles = record.cycles
     period_ns = round(system.period_s * 1e9)
-    spin_ns = round(SPIN_S * 1e9)
     k = 0  # index of the next deadline
     clock_ns = time.perf_counter_ns
     t_start = clock_ns() + 2 * period_ns
+    last_start = t_start
     while k < cycles:
         deadline = t_start + k * period_ns
-        remaining = deadline - clock_ns()
-        if remaining > spin_ns:
-            time.sleep((remaining - spin_ns) * 1e-9)
-        while clock_ns() < deadline:
-            pass
-        now = clock_ns()
+        now = _wait_until(deadline)
         late = now - deadline
         if late > period_ns:
             record.overruns += 1
@@ -204,6 +216,7 @@ def _paced_cycles(
                 break
         done = record.done
         record.starts[done] = now * 1e-9
+        last_start = now
         t = (now - t_start) * 1e-9
         q = traj(t)
         v = None if vel is None else vel(t)
@@ -221,6 +234,8 @@ def _paced_cycles(
         record.cost[done] = (clock_ns() - now) * 1e-9
         record.done += 1
         k += 1
+    # the next deadline after the last cycle that ran (not one already past)
+    return max(t_start + k * period_ns, last_start + period_ns)
 
 
 def _cycle_elsewhere(
@@ -248,12 +263,18 @@ def _cycle_elsewhere(
     return complete
 
 
-def _release_elsewhere(system: CanServoSystem) -> None:
-    """After the run, drives elsewhere: leave them at rest, not in SYNC loss, and wait
-    for the feedback still on its way."""
+def _release_elsewhere(system: CanServoSystem, deadline_ns: int, record: _Record) -> float:
+    """After the run, drives elsewhere: the release cycle at ``deadline_ns`` (the next
+    deadline, in this thread, at its priority), then NMT, the heartbeat consumer off and
+    the drives' states read back (``Cia402Master.release``), and the feedback still on
+    its way waited for. Returns the time from the last cycle's start to the release's
+    SYNC [s]."""
     master = system.master
+    now = _wait_until(deadline_ns)
+    master.release_cycle()
+    delay = now * 1e-9 - float(record.starts[record.done - 1]) if record.done else 0.0
     system.link.receive_in_background(True)  # the release's SDO answers
-    master.release()
+    master.finish_release()
     # feedback may still be on its way (the drives' process may lag on a loaded host):
     # wait until every TPDO is in, or none came for QUIET_S
     seen, quiet_since = -1, time.perf_counter()
@@ -262,6 +283,7 @@ def _release_elsewhere(system: CanServoSystem) -> None:
         if now_seen != seen:
             seen, quiet_since = now_seen, time.perf_counter()
         time.sleep(0.01)
+    return delay
 
 
 def _statistics(system: CanServoSystem, record: _Record, t_end: float) -> dict[str, Any]:
@@ -290,6 +312,8 @@ def _statistics(system: CanServoSystem, record: _Record, t_end: float) -> dict[s
     out["cycle_cost_p99_us"] = _percentile(record.cost[:done] * 1e6, 99)
     out["overruns"] = overruns
     out["skipped_cycles"] = cycles - done
+    # drives elsewhere: the last cycle's start to the release SYNC [s] (at most a period)
+    out["release_delay_s"] = record.release_delay_s
     out["warning"] = None
     achieved = out["rate_hz"]
     if not math.isfinite(achieved) or achieved < 0.995 / period or overruns:

@@ -374,8 +374,20 @@ class CanServoSystem:
                 return {str(nid): st for nid, st in self.master.state.items()}
         return {str(d.node_id): d.state for d in self.drives}
 
+    def faulted(self) -> dict[str, int]:
+        """The drives in FAULT (or FAULT REACTION ACTIVE) at the end, node id -> error code
+        0x603F (drives elsewhere: as the master saw them last, read back at the release)."""
+        if self.rack_bus is None:
+            return {str(nid): code for nid, code in self.master.faulted().items()}
+        return {
+            str(d.node_id): d.error_code
+            for d in self.drives
+            if d.state in ("FAULT", "FAULT REACTION ACTIVE")
+        }
+
     def summary(self) -> dict:
-        """Run figures: cycles, lost frames, late feedback, bus load, events, final states."""
+        """Run figures: cycles, lost frames, late feedback, bus load, events, final states
+        and the drives that ended in FAULT ("faulted": node id -> error code)."""
         return {
             "rate_hz": 1.0 / self.period_s,
             "cycles": self.master.cycles,
@@ -391,6 +403,7 @@ class CanServoSystem:
             "faults_injected": self.injector.summary(),
             "events": self.events.as_list(),
             "final_states": self.final_states(),
+            "faulted": self.faulted(),
         }
 
     def wire_summary(self) -> dict:

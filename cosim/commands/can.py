@@ -167,14 +167,19 @@ def _bus_arguments(parser, master: bool) -> None:
     """--interface and --channel (and, for the drives, --bitrate / --fd)."""
     parser.add_argument(
         "--interface",
-        default=None if master else "virtual",
-        help="python-can interface (udp_multicast, socketcan, virtual, ...)"
-        + ("; with it the master drives drives elsewhere (needs --realtime)" if master else ""),
+        default=None if master else "udp_multicast",
+        help="python-can interface (udp_multicast, socketcan, ...)"
+        + (
+            "; with it the master drives drives elsewhere (needs --realtime)"
+            if master
+            else " (default udp_multicast: every process on this host reaches it)"
+        ),
     )
     parser.add_argument(
         "--channel",
-        default=None if master else "zts-can",
-        help="the interface's channel (multicast group, vcan0, virtual channel name)",
+        default=None,
+        help="the interface's channel (multicast group, vcan0, ...; udp_multicast's default: "
+        "python-can's group 239.74.163.2)",
     )
     if not master:
         parser.add_argument(
@@ -195,6 +200,15 @@ def _priority_argument(parser, what: str) -> None:
     )
 
 
+def _quiet_canopen() -> None:
+    """canopen logs an SDO abort before it raises it: the error the command prints says it
+    in one line, so the log record goes nowhere (a handler of its own keeps it from
+    Python's last-resort handler on stderr)."""
+    import logging
+
+    logging.getLogger("canopen").addHandler(logging.NullHandler())
+
+
 def run_drives(args: argparse.Namespace) -> int:
     """Serve drives until SIGINT/SIGTERM or --duration; print a summary."""
     import signal
@@ -204,6 +218,12 @@ def run_drives(args: argparse.Namespace) -> int:
 
     if not 1 <= args.axes <= 126:
         raise CliError(f"--axes must be in 1..126, got {args.axes}")
+    if args.interface == "virtual":
+        raise CliError(
+            "--interface virtual: python-can's virtual bus reaches only this process, so no "
+            "master could drive these drives; use udp_multicast (the default) or socketcan "
+            "(a vcan), or hil_mock.DriveRack in the master's own process"
+        )
     rack = DriveRack(
         args.axes,
         interface=args.interface,
@@ -232,21 +252,37 @@ def run_drives(args: argparse.Namespace) -> int:
         rack.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    faulted = {
+        nid: d["error_code"]
+        for nid, d in out["drives"].items()
+        if d["state"] in ("FAULT", "FAULT REACTION ACTIVE")
+    }
     if args.json:
         out["events"] = out["events"][-200:]
         print(strict_json.dumps(out))
-        return 0
-    print(
-        f"drives: {out['uptime_s']:.1f} s, {out['frames_sent']} frames sent, "
-        f"{out['frames_received']} received"
-    )
-    for nid, d in out["drives"].items():
+    else:
         print(
-            f"  node {nid}: {d['nmt']}, {d['state']}, {d['syncs']} SYNCs, "
-            f"missed SYNC {d['missed_sync']}, missed RPDO {d['missed_rpdo']}, "
-            f"discarded {d['discarded_rpdo']}, error 0x{d['error_code']:04X}"
+            f"drives: {out['uptime_s']:.1f} s, {out['frames_sent']} frames sent, "
+            f"{out['frames_received']} received"
         )
-    return 0
+        for nid, d in out["drives"].items():
+            print(
+                f"  node {nid}: {d['nmt']}, {d['state']}, {d['syncs']} SYNCs, "
+                f"missed SYNC {d['missed_sync']}, missed RPDO {d['missed_rpdo']}, "
+                f"discarded {d['discarded_rpdo']}, bursts {d['sync_bursts']}, "
+                f"gaps {d['sync_gaps']}, demand limited {d['demand_limited']}, "
+                f"error 0x{d['error_code']:04X}"
+            )
+    return _faulted_status("drives", faulted)
+
+
+def _faulted_status(command: str, faulted: dict[str, int]) -> int:
+    """1, with one line naming them, when drives ended in FAULT; else 0."""
+    if not faulted:
+        return 0
+    which = ", ".join(f"node {nid} (error code 0x{code:04X})" for nid, code in faulted.items())
+    print(f"zts can {command}: error: the run ended with drives in FAULT: {which}", file=sys.stderr)
+    return 1
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -256,6 +292,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from hil_mock.timing import run_realtime, run_virtual
 
     _check_demo_args(args)
+    _quiet_canopen()
     rules = parse_faults(args.faults)  # a bad SPEC fails here, naming the bad part
     load = bus_load(
         args.axes,
@@ -282,6 +319,7 @@ def run_demo(args: argparse.Namespace) -> int:
         system.close()
     result = _demo_result(out, args.realtime)
     status = 0
+    faulted = out["faulted"]
     if out.get("warning"):
         print(f"zts can demo: warning: {out['warning']}", file=sys.stderr)
         if args.strict and out.get("overruns"):
@@ -293,9 +331,9 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.json:
         reasons = {"rate_hz": "fewer than two cycles: no interval to measure a rate from"}
         print(strict_json.dumps(result, reasons=reasons))
-        return status
-    _print_demo(result, args.axes)
-    return status
+    else:
+        _print_demo(result, args.axes)
+    return _faulted_status("demo", faulted) or status
 
 
 def _check_demo_args(args: argparse.Namespace) -> None:
@@ -316,6 +354,12 @@ def _check_demo_args(args: argparse.Namespace) -> None:
         )
     if args.channel is not None and args.interface is None:
         raise CliError(f"--channel {args.channel} needs --interface")
+    if args.interface == "virtual":
+        raise CliError(
+            "--interface virtual: python-can's virtual bus reaches only this process, where "
+            "no drives run on it; leave out --interface (master and drives in this process), "
+            "or run zts can drives on udp_multicast or socketcan (a vcan)"
+        )
     if args.rt_priority is not None:
         from hil_mock.priority import check_priority
 
@@ -383,6 +427,7 @@ def _demo_result(out: dict[str, Any], realtime: bool) -> dict[str, Any]:
         "bus_load": out["bus_load"],
         "events": out["events"],
         "final_states": out["final_states"],
+        "faulted": out["faulted"],
         "frames": out["frames"],
         "faults_injected": out["faults_injected"],
     }
@@ -398,7 +443,14 @@ def _demo_result(out: dict[str, Any], realtime: bool) -> dict[str, Any]:
     ):
         if extra in out:
             result[extra] = None if out[extra] is None else float(out[extra])
-    for extra in ("overruns", "skipped_cycles", "late_cycles", "requested_rate_hz", "warning"):
+    for extra in (
+        "overruns",
+        "skipped_cycles",
+        "late_cycles",
+        "requested_rate_hz",
+        "release_delay_s",
+        "warning",
+    ):
         if extra in out:
             result[extra] = out[extra]
     return result

@@ -28,3 +28,21 @@ def test_virtual_is_the_copying_bus_and_frames_cross_it():
 def test_an_interface_python_can_cannot_open_is_named():
     with pytest.raises(CanConfigError, match="'no-such-interface' channel 'x'"):
         open_bus("no-such-interface", "x")
+
+
+def test_udp_multicast_without_a_channel_is_python_cans_default_group():
+    from can.interfaces.udp_multicast.bus import UdpMulticastBus
+
+    from hil_mock.bus import UDP_MULTICAST_GROUP
+
+    assert UDP_MULTICAST_GROUP == UdpMulticastBus.DEFAULT_GROUP_IPv4
+    a, b = open_bus("udp_multicast", None), open_bus("udp_multicast", UDP_MULTICAST_GROUP)
+    try:
+        a.send(can.Message(arbitration_id=0x7A5, data=b"\x05", is_extended_id=False))
+        got = b.recv(2.0)
+        while got is not None and got.arbitration_id != 0x7A5:  # another run's frames
+            got = b.recv(2.0)
+        assert got is not None and got.data == b"\x05"  # the same group
+    finally:
+        a.shutdown()
+        b.shutdown()

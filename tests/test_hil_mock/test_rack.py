@@ -82,13 +82,16 @@ def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
         rack.close()
 
 
-@pytest.mark.slow
-def test_drives_and_master_in_two_processes_over_udp_multicast(capsys):
+def two_processes(capsys, rate=100, duration=1.0, drive_faults=None):
+    """``zts can drives`` in a process of its own and ``zts can demo --realtime`` here, on a
+    udp_multicast group of their own: (demo status, its JSON, its stderr, drives status,
+    their JSON, their stderr)."""
     group = f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     argv = ["--interface", "udp_multicast", "--channel", group]
+    faults = [] if drive_faults is None else ["--faults", drive_faults]
     drives = subprocess.Popen(
-        [sys.executable, "-m", "cosim", "can", "drives", "--axes", "2", *argv, "--json"],
+        [sys.executable, "-m", "cosim", "can", "drives", "--axes", "2", *argv, *faults, "--json"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -97,26 +100,48 @@ def test_drives_and_master_in_two_processes_over_udp_multicast(capsys):
     )
     try:
         assert "stop with Ctrl-C" in drives.stderr.readline()  # the drives are up
-        demo = ["can", "demo", "--realtime", "--axes", "2", "--rate", "100", "--duration", "1"]
-        assert main([*demo, *argv, "--json"]) == 0
-        master = json.loads(capsys.readouterr().out)
+        demo = ["can", "demo", "--realtime", "--axes", "2", "--rate", str(rate)]
+        status = main([*demo, "--duration", str(duration), *argv, "--json"])
+        shown = capsys.readouterr()
+        master = json.loads(shown.out)
         drives.send_signal(signal.SIGTERM)
-        out, _ = drives.communicate(timeout=20)
+        out, err = drives.communicate(timeout=20)
     finally:
         if drives.poll() is None:
             drives.kill()
-    assert drives.returncode == 0
-    rack = json.loads(out)
-    # the master ran its duration, then left the drives at rest (shutdown, PRE-OPERATIONAL)
+    return status, master, shown.err, drives.returncode, json.loads(out), err
+
+
+@pytest.mark.slow
+def test_drives_and_master_in_two_processes_over_udp_multicast(capsys):
+    status, master, _, drives_status, rack, _ = two_processes(capsys)
+    assert status == 0 and drives_status == 0
+    # the master ran its duration, then released the drives at the next deadline (within a
+    # period of its last cycle) and read their states back: at rest, none in FAULT
     assert master["cycles"] + master["skipped_cycles"] == 100
+    assert 0 < master["release_delay_s"] <= 1 / 100 + 1e-3
     assert master["final_states"] == {"1": "READY TO SWITCH ON", "2": "READY TO SWITCH ON"}
-    assert master["lost_frames"] == 0
+    assert master["faulted"] == {} and master["lost_frames"] == 0
     for d in rack["drives"].values():
         # SIGTERM: NMT STOPPED and a clean bus shutdown; every SYNC the master sent
         # (its cycles and the one that applied the shutdown) reached the drives
         assert d["nmt"] == "STOPPED" and d["state"] == "READY TO SWITCH ON"
         assert d["syncs"] == master["cycles"] + 1 and d["error_code"] == 0
         assert d["missed_sync"] == 0 and d["discarded_rpdo"] == 0
+
+
+@pytest.mark.slow
+def test_a_run_whose_drives_end_in_fault_exits_1_and_names_them(capsys):
+    # node 2 faults at 0.3 s and its cause lasts: the master's fault resets cannot clear it
+    status, master, master_err, drives_status, rack, err = two_processes(
+        capsys, drive_faults="drive_fault:node=2,t=0.3,dur=60"
+    )
+    assert master["final_states"]["2"] == "FAULT" and master["faulted"] == {"2": 0x2310}
+    assert status == 1 and drives_status == 1
+    line = "the run ended with drives in FAULT: node 2 (error code 0x2310)"
+    assert master_err.strip().endswith(f"zts can demo: error: {line}")
+    assert err.strip().endswith(f"zts can drives: error: {line}")
+    assert rack["drives"]["2"]["state"] == "FAULT" and rack["drives"]["1"]["error_code"] == 0
 
 
 @pytest.mark.slow
@@ -183,6 +208,24 @@ def test_a_bad_interface_is_named(capsys):
     argv = ["can", "demo", "--interface", "virtual", "--channel", "x"]
     assert main(argv) == 2  # drives elsewhere need the wall clock
     assert "--realtime" in capsys.readouterr().err
+    # a virtual channel reaches no other process: neither side can meet the other there
+    for argv in (
+        ["can", "demo", "--realtime", "--interface", "virtual", "--channel", "x"],
+        ["can", "drives", "--interface", "virtual", "--duration", "1"],
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "virtual bus reaches only this process" in err[0], err
+
+
+@pytest.mark.slow
+def test_a_master_with_no_drives_on_its_bus_says_so_in_one_line(capsys):
+    group = f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
+    argv = ["can", "demo", "--realtime", "--axes", "1", "--duration", "0.1"]
+    assert main([*argv, "--interface", "udp_multicast", "--channel", group]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    # the progress line, then one line: no traceback, no canopen log record
+    assert len(err) == 2 and err[1].startswith("zts can demo: error: node 1: no answer to SDO")
 
 
 def test_a_rack_serves_its_duration_and_stops_cleanly():
