@@ -44,6 +44,7 @@ KEYS = {
     "overshoot_y_mm",
     "residual_mm",
     "path_deviation_m",
+    "failed",
 }
 
 
@@ -261,17 +262,23 @@ def test_zts_run_holds_the_limits_it_states(default_run):
     T, t_acc = s["unshaped_T_s"], 0.2
     k = (T - t_acc) / T
     assert s["limits"]["hard"]["path_speed"] == 1.0 and s["limits"]["hard"]["path_acc"] == 2.0
+    # measured on the setpoints sent: differences at 1 ms of the IK's joint setpoints and
+    # their FK, which carry the IK's 1e-10 m into the second differences (4e-10 / h^2 =
+    # 4e-4 m/s^2 at most; SAMPLED_RTOL = 1e-3 of the limit is the margin)
     un = v["unshaped"]
     assert un["limits_ok"] and un["limits"] == "ok"
-    assert un["peak_path_speed"] == pytest.approx(1.0, rel=1e-12)
-    assert un["peak_path_acc"] == pytest.approx(2.0, rel=1e-12)
+    assert un["peak_path_speed"] == pytest.approx(1.0, rel=1e-6)
+    assert un["peak_path_acc"] == pytest.approx(2.0, abs=4e-4)
+    assert un["peak_path_acc_normal"] < 4e-4  # a line: no normal part but the IK's noise
     paper = v["ztd_paper"]
     assert not paper["limits_ok"]
     # a positive shaper averages the compressed profile: its peaks are at most 1/k, 1/k^2
     # times the programmed ones, and the 1 m line cruises long enough to reach the speed
-    assert paper["peak_path_speed"] <= 1.0 / k + 1e-9
+    # (the clock-driven block's streaming rule, cubic Hermite between planner samples, reads
+    # up to 7e-6 above 1/k in the setpoints' differences near the acceleration steps)
+    assert paper["peak_path_speed"] <= (1.0 / k) * (1 + 2e-5)
     assert paper["peak_path_speed"] > 1.0 / k - 1e-3
-    assert 2.0 < paper["peak_path_acc"] <= 2.0 / k**2 + 1e-9
+    assert 2.0 < paper["peak_path_acc"] <= 2.0 / k**2 + 4e-4
     assert paper["limit_ratio"] == pytest.approx(paper["peak_path_acc"] / 2.0, rel=1e-12)
     assert paper["limits"].startswith("a +")
     ztd = v["ztd"]
@@ -279,7 +286,8 @@ def test_zts_run_holds_the_limits_it_states(default_run):
     assert ztd["delay_s"] == pytest.approx(PAPER_SI_TIMES[-1], abs=1e-15)
     for name in ("delayed", "ztd", "ztd_identified", "jerk_limited", "cartesian"):
         assert v[name]["limits_ok"], name
-        assert v[name]["limit_ratio"] <= 1.0 + 1e-6, name
+        assert v[name]["limit_ratio"] <= 1.0 + 2e-4, name  # the IK's noise, above
+        assert v[name]["failed"] is None, name
     for name, m in doc["variants"].items():  # --json carries the limit keys too
         assert m["limits_ok"] == v[name]["limits_ok"]
         assert m["limit_ratio"] == v[name]["limit_ratio"]
@@ -583,7 +591,9 @@ def test_shipped_headroom_scenario_shows_zero_delay_within_the_limits(tmp_path, 
         assert m["limits_ok"] and m["t_acc_auto"], name
         assert m["delay_s"] == 0.0
         assert m["move_end_s"] <= v["unshaped"]["move_end_s"], name
-        assert m["peak_path_speed"] <= 1.25 * (1 + 1e-6) and m["peak_path_acc"] <= 3.1 * (1 + 1e-6)
+        # the search holds the limits on the planned setpoints; the run measures the IK's
+        # noise on top (SAMPLED_RTOL)
+        assert m["peak_path_speed"] <= 1.25 * (1 + 1e-3) and m["peak_path_acc"] <= 3.1 * (1 + 1e-3)
     # "auto" compresses at least as far as the paper's 0.2 s here, which also holds
     assert v["ztd"]["t_acc_s"] >= 0.2 and v["ztd_paper"]["limits_ok"]
     assert v["ztd"]["move_end_s"] <= v["ztd_paper"]["move_end_s"]
@@ -675,11 +685,10 @@ def _synthetic_map_scenario(tmp_path, extra=""):
 
 
 def _map_command_report(setup, scheduled: bool, t_acc: float):
-    """Limit report of a map variant's own shaped command at t_acc (allow_delay)."""
-    from cosim.experiment.variants import joint_map_of
+    """Limit report of a map variant's own shaped command at t_acc (allow_delay), as sent."""
+    from cosim.experiment.variants import sent_map_of
     from zts_fmu.blocks.scheduling import scheduled_shape
     from zts_fmu.blocks.ztd import ztd_shape
-    from zts_fmu.motion.limits import path_command_report
 
     d = setup.mode_design
     if scheduled:
@@ -687,10 +696,7 @@ def _map_command_report(setup, scheduled: bool, t_acc: float):
                             allow_delay=True)  # fmt: skip
     else:
         r = ztd_shape(setup.profile, d.robust, t_acc, setup.h, "exact", allow_delay=True)
-    return path_command_report(
-        setup.limits, r.s, r.sd, r.sdd, setup.path.length,
-        joint_map=joint_map_of(setup, setup.path), inverse_dynamics=setup.inverse_dynamics,
-    )  # fmt: skip
+    return sent_map_of(setup, setup.path).report(setup.limits, r.s, setup.h)
 
 
 @pytest.mark.slow

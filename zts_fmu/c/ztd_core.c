@@ -169,6 +169,64 @@ static ztd_status validate_auto(const ztd_params *p, char *msg, size_t size)
     return ZTD_OK;
 }
 
+/* The most negative amplitude (index), or -1 where every amplitude is >= 0. */
+static int most_negative(const ztd_params *p)
+{
+    int i, worst = -1;
+    for (i = 0; i < p->n_impulses; i++) {
+        if (p->A[i] < 0.0 && (worst < 0 || p->A[i] < p->A[worst])) {
+            worst = i;
+        }
+    }
+    return worst;
+}
+
+static int count_negative(const ztd_params *p)
+{
+    int i, count = 0;
+    for (i = 0; i < p->n_impulses; i++) {
+        count += p->A[i] < 0.0;
+    }
+    return count;
+}
+
+/* "impulse 3 (A_3 = -0.5 at t_3 = 0.07 s, the largest of 2 negative)": who is refused. */
+static void name_negative(const ztd_params *p, char *out, size_t size)
+{
+    char n1[32], n2[32];
+    const int i = most_negative(p), count = count_negative(p);
+    snprintf(out, size, "impulse %d (A_%d = %s at t_%d = %s s; %d negative)",
+             i + 1, i + 1, num(n1, p->A[i]), i + 1, num(n2, p->t[i]), count);
+}
+
+/* A negative amplitude is taken only where ztd_init can prove the shaped command. */
+static ztd_status validate_negative(const ztd_params *p, char *msg, size_t size)
+{
+    char buf[2 * ZTD_MESSAGE_SIZE], who[160];
+    const char *why = NULL;
+    if (most_negative(p) < 0) {
+        return ZTD_OK;
+    }
+    if (p->profile == ZTD_PROFILE_EXTERNAL) {
+        why = "needs a built-in profile (1 or 2): an external planner's profile is unknown "
+              "at init, so nothing proves it monotone and within the limits";
+    } else if (p->n_schedule != 0) {
+        why = "needs the fixed shaper (n_schedule = 0): no proof for a pose schedule";
+    } else if (p->t_acc_mode == ZTD_T_ACC_AUTO) {
+        why = "needs a given t_acc (t_acc_mode = 0): auto is for positive shapers";
+    } else if (!(isfinite(p->path_length) && p->path_length > 0.0 && isfinite(p->v_path_max) &&
+                 p->v_path_max > 0.0 && isfinite(p->a_path_max) && p->a_path_max > 0.0)) {
+        why = "needs path_length, v_path_max and a_path_max > 0 for its proof at init";
+    }
+    if (why == NULL) {
+        return ZTD_OK;
+    }
+    name_negative(p, who, sizeof who);
+    snprintf(buf, sizeof buf, "%s is refused: a negative impulse %s", who, why);
+    set_msg(msg, size, buf);
+    return ZTD_ERR_NEGATIVE;
+}
+
 /* Validation collects one sentence naming the first bad value. */
 static ztd_status validate(const ztd_params *p, char *msg, size_t size)
 {
@@ -241,6 +299,12 @@ static ztd_status validate(const ztd_params *p, char *msg, size_t size)
                  num(n1, p->move_duration));
         set_msg(msg, size, buf);
         return ZTD_ERR_DURATION;
+    }
+    {
+        ztd_status nst = validate_negative(p, msg, size);
+        if (nst != ZTD_OK) {
+            return nst;
+        }
     }
     if (p->n_schedule != 0) {
         ztd_status sst = validate_schedule(p, msg, size);
@@ -374,23 +438,51 @@ static void hermite_weights(double u, double h, double *w)
     w[11] = (6.0 * u - 2.0) / (h * h);
 }
 
-/* r(sigma) and its slope dr/dsigma: linear between knots, constant outside (0, 1). The
- * search starts at the piece found last (*hint): S moves little from step to step, and
- * the piece with s_j <= sigma < s_j+1 is unique, so the answer is that of a scan from 0. */
-static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, double *g)
+/* The knot slopes of the C1 schedule (zts_fmu.blocks.scheduling._knot_slopes, the same
+ * operations): Fritsch and Carlson's monotone slopes inside, the end pieces' own at the ends. */
+static void schedule_slopes(const ztd_params *p, double *m)
+{
+    const double *sk = p->schedule_s, *rk = p->schedule_r;
+    const int K = p->n_schedule;
+    int j;
+    m[0] = (rk[1] - rk[0]) / (sk[1] - sk[0]);
+    for (j = 1; j + 1 < K; j++) {
+        const double h0 = sk[j] - sk[j - 1], h1 = sk[j + 1] - sk[j];
+        const double d0 = (rk[j] - rk[j - 1]) / (sk[j] - sk[j - 1]);
+        const double d1 = (rk[j + 1] - rk[j]) / (sk[j + 1] - sk[j]);
+        if (d0 * d1 <= 0.0) {
+            m[j] = 0.0;
+        } else {
+            const double w1 = 2.0 * h1 + h0, w2 = h1 + 2.0 * h0;
+            m[j] = (w1 + w2) / (w1 / d0 + w2 / d1);
+        }
+    }
+    m[K - 1] = (rk[K - 1] - rk[K - 2]) / (sk[K - 1] - sk[K - 2]);
+}
+
+/* r(sigma), dr/dsigma and d2r/dsigma2: the monotone cubic Hermite interpolant of the knots
+ * (slopes c->sched_g[j] at the knots, made once at ztd_init), constant outside (0, 1); in
+ * the operation order of zts_fmu.blocks.scheduling.TimeSchedule.at2. The search starts at
+ * the piece found last (*hint): S moves little from step to step, and the piece with
+ * s_j <= sigma < s_j+1 is unique, so the answer is that of a scan from 0. */
+static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, double *g,
+                        double *g2)
 {
     const ztd_params *p = &c->p;
     const double *sk = p->schedule_s, *rk = p->schedule_r;
     const int K = p->n_schedule;
     int j = *hint;
+    double hj, d, m0, m1, c2, c3, x;
     if (sig <= sk[0]) {
         *r = rk[0];
         *g = 0.0;
+        *g2 = 0.0;
         return;
     }
     if (sig >= sk[K - 1]) {
         *r = rk[K - 1];
         *g = 0.0;
+        *g2 = 0.0;
         return;
     }
     if (j < 0 || j > K - 2) {
@@ -403,8 +495,16 @@ static void schedule_at(const ztd_core *c, double sig, int *hint, double *r, dou
         j++;
     }
     *hint = j;
-    *g = c->sched_g[j]; /* (r_j+1 - r_j) / (s_j+1 - s_j), computed once at ztd_init */
-    *r = rk[j] + *g * (sig - sk[j]);
+    hj = sk[j + 1] - sk[j];
+    d = (rk[j + 1] - rk[j]) / hj;
+    m0 = c->sched_g[j];
+    m1 = c->sched_g[j + 1];
+    c2 = (3.0 * d - 2.0 * m0 - m1) / hj;
+    c3 = (m0 + m1 - 2.0 * d) / (hj * hj);
+    x = sig - sk[j];
+    *r = rk[j] + x * (m0 + x * (c2 + x * c3));
+    *g = m0 + x * (2.0 * c2 + 3.0 * c3 * x);
+    *g2 = 2.0 * c2 + 6.0 * c3 * x;
 }
 
 /* docs/ztd-scheduled.md: the schedule read at the previous output S_{n-1} (c->out), the
@@ -511,6 +611,63 @@ static double search_t_acc(const ztd_params *p, int *evals, double *v_out, doubl
     return lo;
 }
 
+/* The proof a negative-impulse shaper needs (ZTD_SIGN_TOL in ztd_core.h): every sample of
+ * the shaped command at step h, n = 0 .. n_done, exact rule, fixed shaper; the same samples
+ * and operation order as fixed_outputs. ZTD_OK, or ZTD_ERR_NEGATIVE with the impulse, the
+ * limit, the value and its time. */
+static ztd_status prove_signs(const ztd_params *p, double t_acc, char *msg, size_t size)
+{
+    const double T = p->move_duration, h = p->step_size, tn = p->t[p->n_impulses - 1];
+    const double k = (T - t_acc) / T, L = p->path_length; /* paper eq. 11 */
+    const double bound = 1.0 + ZTD_LIMIT_RTOL;
+    const int64_t n_done = (int64_t)ceil((k * T + tn) / h - ZTD_GRID_TOL);
+    double prev = 0.0;
+    int64_t n;
+    int i;
+    for (n = 0; n <= n_done; n++) {
+        char buf[2 * ZTD_MESSAGE_SIZE], who[160], n1[32], n2[32], n3[32];
+        const char *what = NULL;
+        double s = 0.0, sd = 0.0, sdd = 0.0, value = 0.0, limit = 0.0;
+        for (i = 0; i < p->n_impulses; i++) {
+            const double tau = ((double)n * h - p->t[i]) / k;
+            double si, sdi, sddi;
+            profile_clamped(p, tau, T, &si, &sdi, &sddi);
+            s += p->A[i] * si;
+            sd += p->A[i] * sdi / k;
+            sdd += p->A[i] * sddi / (k * k);
+        }
+        if (!(s >= -ZTD_SIGN_TOL && s <= 1.0 + ZTD_SIGN_TOL)) {
+            what = "leaves [0, 1]: S";
+            value = s;
+            limit = s < 0.0 ? 0.0 : 1.0;
+        } else if (n > 0 && s < prev - ZTD_SIGN_TOL) {
+            what = "runs backwards: S - S_prev";
+            value = s - prev;
+        } else if (sd < -ZTD_SIGN_TOL) {
+            what = "runs backwards: dS/dt";
+            value = sd;
+        } else if (L * fabs(sd) / p->v_path_max > bound) {
+            what = "breaks the path speed limit: L |dS/dt|";
+            value = L * fabs(sd);
+            limit = p->v_path_max;
+        } else if (L * fabs(sdd) / p->a_path_max > bound) {
+            what = "breaks the path acceleration limit: L |d2S/dt2|";
+            value = L * fabs(sdd);
+            limit = p->a_path_max;
+        }
+        prev = s;
+        if (what != NULL) {
+            name_negative(p, who, sizeof who);
+            snprintf(buf, sizeof buf, "%s is refused: the shaped command %s = %s at t = %s s "
+                     "(limit %s)", who, what, num(n1, value), num(n2, (double)n * h),
+                     num(n3, limit));
+            set_msg(msg, size, buf);
+            return ZTD_ERR_NEGATIVE;
+        }
+    }
+    return ZTD_OK;
+}
+
 ztd_status ztd_auto_t_acc(const ztd_params *p, double *t_acc, int *evals, double *peak_speed,
                           double *peak_acc, char *msg, size_t msg_size)
 {
@@ -545,17 +702,17 @@ static void scheduled_outputs(ztd_core *c)
     const ztd_params *p = &c->p;
     const double T = p->move_duration, k = c->k, kk = k * k, h = p->step_size;
     const double tn = p->t[p->n_impulses - 1];
-    double r, g, rd, rdd, s = 0.0, sd = 0.0, sdd = 0.0;
+    double r, g, g2, rd, rdd, s = 0.0, sd = 0.0, sdd = 0.0;
     int i;
     if (c->n == 0) {
         c->sched_j = 0;
-        schedule_at(c, 0.0, &c->sched_j, &r, &g); /* sigma_0 = s_acc(0) = 0 (built-in) */
+        schedule_at(c, 0.0, &c->sched_j, &r, &g, &g2); /* sigma_0 = s_acc(0) = 0 (built-in) */
         rd = 0.0;
         rdd = 0.0;
     } else {
         double r_star;
         const double cap = c->r + c->rho;
-        schedule_at(c, c->out.s, &c->sched_j, &r_star, &g);
+        schedule_at(c, c->out.s, &c->sched_j, &r_star, &g, &g2);
         if (r_star > cap) {
             r = cap;
             rd = c->rho / h;
@@ -563,7 +720,7 @@ static void scheduled_outputs(ztd_core *c)
         } else {
             r = r_star;
             rd = g * c->out.s_dot;
-            rdd = g * c->out.s_ddot;
+            rdd = g * c->out.s_ddot + g2 * c->out.s_dot * c->out.s_dot;
         }
     }
     for (i = 0; i < p->n_impulses; i++) {
@@ -631,6 +788,12 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
             return st;
         }
     }
+    if (most_negative(p) >= 0) { /* validate_negative made sure the proof applies */
+        st = prove_signs(p, t_acc, msg, msg_size);
+        if (st != ZTD_OK) {
+            return st;
+        }
+    }
     c->p = *p;
     tn = p->t[p->n_impulses - 1];
     c->t_acc = t_acc;
@@ -681,10 +844,7 @@ ztd_status ztd_init(ztd_core *c, const ztd_params *p, char *msg, size_t msg_size
         c->r = p->schedule_r[0];
         c->rho = p->step_size / (2.0 * tn);
         c->kT_h = c->k * p->move_duration / p->step_size;
-        for (i = 0; i + 1 < p->n_schedule; i++) {
-            c->sched_g[i] = (p->schedule_r[i + 1] - p->schedule_r[i]) /
-                            (p->schedule_s[i + 1] - p->schedule_s[i]);
-        }
+        schedule_slopes(p, c->sched_g);
         c->n_done = -1; /* found while stepping: the end depends on the delay reached */
     }
     ztd_reset(c, 0.0);
