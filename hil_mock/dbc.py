@@ -7,7 +7,9 @@ statusword, position actual value), TPDO2 (0x280 + n: velocity actual value, fol
 error actual value), expedited SDO request and response (0x600 + n, 0x580 + n), EMCY
 (0x80 + n) and heartbeat (0x700 + n); plus SYNC (0x80, with its counter), NMT (0x000) and
 the master's heartbeat. Positions are scaled from encoder counts to rad (factor
-1 / COUNTS_PER_RAD), velocities to rad/s; the layout follows ``hil_mock.od``.
+1 / COUNTS_PER_RAD), velocities to rad/s; the layout follows ``hil_mock.od``. With
+``fd`` every message is a CAN FD frame (the DBC's BusType "CAN FD", each message's
+VFrameFormat StandardCAN_FD, bit-rate switch on), as the mock sends them with ``fd=True``.
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cantools.database.can import Database, Message, Node, Signal
+from cantools.database.can.formats.dbc.dbc_attribute import DbcAttribute
+from cantools.database.can.formats.dbc.dbc_attribute_definition import DbcAttributeDefinition
+from cantools.database.can.formats.dbc.dbc_specifics import DbcSpecifics
 from cantools.database.conversion import BaseConversion
 from cantools.database.namedsignalvalue import NamedSignalValue
 
@@ -105,13 +110,27 @@ def _pdo_message(
     )
 
 
+def _can_fd() -> DbcSpecifics:
+    """The DBC attribute that makes a database CAN FD: cantools then writes each message's
+    VFrameFormat from its ``is_fd`` (and the CANFD_BRS definition, default 1)."""
+    bus_type = DbcAttributeDefinition("BusType", default_value="CAN", type_name="STRING")
+    return DbcSpecifics(
+        attributes=OrderedDict(BusType=DbcAttribute("CAN FD", bus_type)),
+        attribute_definitions=OrderedDict(BusType=bus_type),
+    )
+
+
 def build_dbc(
-    axes: int = 6, master_id: int = 127, acceleration_feedforward: bool = False
+    axes: int = 6,
+    master_id: int = 127,
+    acceleration_feedforward: bool = False,
+    fd: bool = False,
 ) -> Database:
     """The cantools database of ``axes`` drives (node ids 1..axes) and the master.
 
     ``acceleration_feedforward`` describes RPDO2 with the acceleration offset (8 bytes)
-    instead of the velocity offset alone (4 bytes).
+    instead of the velocity offset alone (4 bytes); ``fd`` makes every message a CAN FD
+    frame (what the mock sends with ``fd=True``).
 
     Raises
     ------
@@ -195,13 +214,19 @@ def build_dbc(
             senders=["master"],
         )
     )
-    return Database(messages=messages, nodes=nodes)
+    if not fd:
+        return Database(messages=messages, nodes=nodes)
+    for message in messages:
+        message.is_fd = True
+    return Database(messages=messages, nodes=nodes, dbc_specifics=_can_fd())
 
 
-def export_dbc(out: str | Path, axes: int = 6, acceleration_feedforward: bool = False) -> Path:
+def export_dbc(
+    out: str | Path, axes: int = 6, acceleration_feedforward: bool = False, fd: bool = False
+) -> Path:
     """Write the DBC to ``out`` (a file path) and return it."""
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    db = build_dbc(axes, acceleration_feedforward=acceleration_feedforward)
+    db = build_dbc(axes, acceleration_feedforward=acceleration_feedforward, fd=fd)
     path.write_text(db.as_dbc_string(), encoding="ascii")
     return path

@@ -440,11 +440,20 @@ class Cia402Master:
         ``error_code`` (an SDO that fails is a "release_failed" event; the state stays what
         the TPDOs said). Needs the SDO answers delivered (a Notifier, or the virtual bus)."""
         self.network.nmt.send_command(0x80)
+        heartbeat = 0x700 + self.master_id
+        for nid in self.ids:
+            # the master's heartbeat ends with it: stop the drives consuming it, every one
+            # before any state is read, and a heartbeat before each SDO (on a loaded host
+            # an SDO round trip can take a good part of the consumer's timeout: the last
+            # drives would time out on the master's silence, 0x8130, while it reads states)
+            self.network.send_message(heartbeat, bytes([0x05]))
+            try:
+                self.nodes[nid].sdo[0x1016][1].raw = 0
+            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
         for nid in self.ids:
             sdo = self.nodes[nid].sdo
             try:
-                # the master's heartbeat ends with it: stop the drives consuming it
-                sdo[0x1016][1].raw = 0
                 state = decode_state(sdo[0x6041].raw)
                 code = sdo[0x603F].raw if state in ("FAULT", "FAULT REACTION ACTIVE") else 0
             except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:

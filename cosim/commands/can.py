@@ -128,10 +128,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dbc = subparsers.add_parser("dbc", help="export a DBC of the PDO mapping")
     dbc.add_argument("--out", required=True, metavar="FILE", help="the .dbc file to write")
     dbc.add_argument("--axes", type=int, default=6, help="number of drives (default 6)")
+    # the defaults are what zts run sends: the default scenario's [can] section
     dbc.add_argument(
         "--acceleration-feedforward",
-        action="store_true",
-        help="RPDO2 with the acceleration offset 0x2001 too (8 bytes; what zts run sends)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="RPDO2 with the acceleration offset 0x2001 too (8 bytes) or without it (4 bytes); "
+        "default: as zts run sends (the default scenario's can.acceleration_feedforward)",
+    )
+    dbc.add_argument(
+        "--fd",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="CAN FD frames (VFrameFormat StandardCAN_FD) or classic CAN; default: as zts "
+        "run sends (the default scenario's can.fd)",
     )
     dbc.set_defaults(func=run_dbc)
 
@@ -518,7 +528,12 @@ def run_dbc(args: argparse.Namespace) -> int:
     if not 1 <= args.axes <= 126:
         raise CliError(f"--axes must be in 1..126, got {args.axes}")
     check_out_file("--out", args.out, ".dbc")
-    print(
-        export_dbc(args.out, axes=args.axes, acceleration_feedforward=args.acceleration_feedforward)
-    )
+    acceleration, fd = args.acceleration_feedforward, args.fd
+    if acceleration is None or fd is None:
+        from cosim.experiment.scenario import load_scenario
+
+        can = load_scenario().section("can")  # what zts run sends by default
+        acceleration = can["acceleration_feedforward"] if acceleration is None else acceleration
+        fd = can["fd"] if fd is None else fd
+    print(export_dbc(args.out, axes=args.axes, acceleration_feedforward=acceleration, fd=fd))
     return 0

@@ -2,6 +2,7 @@
 master (``BaseNode402``) brings them up and streams CSP; our master drives them from
 another process over python-can's udp_multicast; a bad interface is one clear line."""
 
+import collections
 import json
 import os
 import random
@@ -26,60 +27,116 @@ ROOT = Path(__file__).resolve().parents[2]
 PERIOD = 0.005  # [s] SYNC period of the tests with canopen's own producer
 
 
-@pytest.mark.slow
-def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
+class FrameTail(can.Listener):
+    """The last ``n`` frames on a virtual channel (a bus of its own on it), for a failure to
+    show what the drives and canopen's master sent."""
+
+    def __init__(self, channel: str, n: int = 300) -> None:
+        self.frames: collections.deque[can.Message] = collections.deque(maxlen=n)
+        self.bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.notifier = can.Notifier(self.bus, [self])
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.frames.append(msg)
+
+    def dump(self) -> str:
+        t0 = self.frames[0].timestamp if self.frames else 0.0
+        return "\n".join(
+            f"{1e3 * (m.timestamp - t0):9.3f} ms  0x{m.arbitration_id:03X}  {m.data.hex(' ')}"
+            for m in list(self.frames)
+        )
+
+    def close(self) -> None:
+        self.notifier.stop()
+        self.bus.shutdown()
+
+
+def basenode402_streams_csp() -> None:
+    """canopen's BaseNode402 brings up two of our drives and streams a ramp of CSP targets
+    on canopen's own SYNC producer and periodic RPDO; an AssertionError (or canopen's
+    error) is re-raised with the last 300 frames on the bus."""
     channel = f"zts-test-{uuid.uuid4().hex}"
     rack = DriveRack(2, interface="virtual", channel=channel).start()
+    tail = FrameTail(channel)
     network = canopen.Network()
     network.connect(interface="virtual", channel=channel, receive_own_messages=False)
-    nodes = []
+    nodes: list[canopen.BaseNode402] = []
     try:
-        for nid in (1, 2):
-            node = canopen.BaseNode402(nid, build_od(nid))
-            network.add_node(node)
-            node.nmt.state = "PRE-OPERATIONAL"
-            # SYNC every 5 ms (canopen's producer, no counter): the drives ride out 10
-            # missing periods, 50 ms of a loaded host starving canopen's sender threads
-            node.sdo[0x1006].raw = round(PERIOD * 1e6)
-            node.sdo[0x60C2][1].raw = round(PERIOD * 1e3)
-            node.sdo[0x60C2][2].raw = -3
-            node.setup_402_state_machine()
-            nodes.append(node)
-        network.sync.start(PERIOD)
-        for node in nodes:
-            node.nmt.state = "OPERATIONAL"
-            # canopen's op_mode setter knows no CSP (its SUPPORTED table stops at 7): by SDO
-            node.sdo[0x6060].raw = 8
-            node.rpdo[1]["Target position"].raw = node.sdo[0x6064].raw
-            # RPDO1 is synchronous (type 1): canopen sends it periodically, its data
-            # follows every write of a mapped variable
-            node.rpdo[1].start(PERIOD)
-        for node in nodes:
-            node.state = "OPERATION ENABLED"
-        for node, drive in zip(nodes, rack.drives, strict=True):
-            assert node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
-        # stream a ramp of targets, one per SYNC period, by canopen's RPDO (no counter)
-        for k in range(1, 101):
-            for node in nodes:
-                node.rpdo[1]["Target position"].raw = 10 * k * node.id
-            time.sleep(PERIOD)
-        # canopen's periodic RPDO sends the last target at its next period: wait for it
-        until = time.perf_counter() + 5.0
-        while time.perf_counter() < until and any(
-            d.pos_demand != 1000 * d.node_id for d in rack.drives
-        ):
-            time.sleep(PERIOD)
-        for node, drive in zip(nodes, rack.drives, strict=True):
-            # the last target reached the demand, and the drive still follows
-            assert drive.pos_demand == 1000 * node.id
-            assert node.sdo[0x6062].raw == 1000 * node.id  # position demand value by SDO
-            assert drive.state == "OPERATION ENABLED" and drive.sync_count > 0
+        _bring_up_and_stream(network, rack, nodes)
+    except Exception as exc:
+        states = {d.node_id: (d.state, d.pos_demand, hex(d.error_code)) for d in rack.drives}
+        raise AssertionError(
+            f"{type(exc).__name__}: {exc}\ndrives (state, demand, error): {states}\n"
+            f"the last {len(tail.frames)} frames:\n{tail.dump()}"
+        ) from exc
     finally:
         for node in nodes:
             node.rpdo[1].stop()
         network.sync.stop()
         network.disconnect()
+        tail.close()
         rack.close()
+
+
+def _bring_up_and_stream(
+    network: canopen.Network, rack: DriveRack, nodes: list[canopen.BaseNode402]
+) -> None:
+    for nid in (1, 2):
+        node = canopen.BaseNode402(nid, build_od(nid))
+        network.add_node(node)
+        node.nmt.state = "PRE-OPERATIONAL"
+        # SYNC every 5 ms (canopen's producer, no counter): the drives ride out 10
+        # missing periods, 50 ms of a loaded host starving canopen's sender threads
+        node.sdo[0x1006].raw = round(PERIOD * 1e6)
+        node.sdo[0x60C2][1].raw = round(PERIOD * 1e3)
+        node.sdo[0x60C2][2].raw = -3
+        node.setup_402_state_machine()
+        nodes.append(node)
+    network.sync.start(PERIOD)
+    for node in nodes:
+        node.nmt.state = "OPERATIONAL"
+        # canopen's op_mode setter knows no CSP (its SUPPORTED table stops at 7): by SDO
+        node.sdo[0x6060].raw = 8
+        node.rpdo[1]["Target position"].raw = node.sdo[0x6064].raw
+        # RPDO1 is synchronous (type 1): canopen sends it periodically, its data
+        # follows every write of a mapped variable
+        node.rpdo[1].start(PERIOD)
+    for node in nodes:
+        node.state = "OPERATION ENABLED"
+    for node, drive in zip(nodes, rack.drives, strict=True):
+        assert node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
+    # stream a ramp of targets, one per SYNC period, by canopen's RPDO (no counter): the
+    # demand never steps back by more than 1 count and leads the last target written by
+    # at most 20 of the ramp's steps. A stalled RPDO thread beside a running SYNC one makes
+    # the drive dead-reckon (for the time since its last real target, never more, at a
+    # slope up to twice the ramp's after a catch-up) up to its RPDO timeout of 10 periods;
+    # the runaway after a burst of SYNCs reached 8e7 counts
+    low = {d.node_id: 0.0 for d in rack.drives}
+    for k in range(1, 101):
+        for node in nodes:
+            node.rpdo[1]["Target position"].raw = 10 * k * node.id
+        time.sleep(PERIOD)
+        for d in rack.drives:
+            demand, nid = d.pos_demand, d.node_id
+            assert low[nid] - 1 <= demand <= 10 * (k + 20) * nid + 1, (k, nid, demand, low[nid])
+            low[nid] = max(low[nid], demand)
+    # canopen's periodic RPDO sends the last target at its next period: wait for it
+    until = time.perf_counter() + 5.0
+    while time.perf_counter() < until and any(
+        d.pos_demand != 1000 * d.node_id for d in rack.drives
+    ):
+        time.sleep(PERIOD)
+    for node, drive in zip(nodes, rack.drives, strict=True):
+        # the last target reached the demand, and the drive still follows
+        assert drive.pos_demand == 1000 * node.id
+        assert node.sdo[0x6062].raw == 1000 * node.id  # position demand value by SDO
+        assert drive.state == "OPERATION ENABLED" and drive.sync_count > 0
+
+
+@pytest.mark.slow
+def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
+    # 40 of 40 under two busy loops: benchmarks/bench_can_interop.py
+    basenode402_streams_csp()
 
 
 def two_processes(capsys, rate=100, duration=1.0, drive_faults=None):
