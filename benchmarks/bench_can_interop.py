@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import logging
 import multiprocessing
 import os
 import time
@@ -41,6 +42,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=40)
     parser.add_argument("--busy", type=int, default=2, help="busy loops beside the runs")
     args = parser.parse_args()
+    # canopen's warnings that BaseNode402 reads the mode by SDO: one per node and run
+    logging.getLogger("canopen").setLevel(logging.ERROR)
     run = _interop_run()
     loops = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(args.busy)]
     for p in loops:
@@ -54,7 +57,7 @@ def main() -> None:
             try:
                 run()
             except AssertionError as exc:
-                failures.append((k + 1, str(exc).splitlines()[:3]))
+                failures.append((k + 1, str(exc).splitlines()[:2]))
             seconds.append(time.perf_counter() - t0)
     finally:
         for p in loops:

@@ -70,8 +70,8 @@ class Cia402Drive(Cia402Device):
     sync_loss_periods : float > 0, no SYNC for this many periods in OPERATION ENABLED is
         a SYNC-loss fault (EMCY 0x8700); 2.5 means the third missing SYNC
     max_missed_rpdo : int >= 1, the drive faults with an RPDO timeout (EMCY 0x8250) at a
-        SYNC after more than this many SYNCs in a row without a fresh target, the last one
-        more than this many periods and a half ago (a burst of SYNCs is no lost target)
+        SYNC after more than this many SYNCs in a row without a fresh target, spanning more
+        than this many periods less a half (a burst of SYNCs is no lost target)
     stall_periods : float > 1 or None, real time only: a gap of more than this many
         periods between two of the drive's own ticks means the drive itself was not
         running (the host or the interpreter stalled the whole process, master and drives
@@ -114,7 +114,8 @@ class Cia402Drive(Cia402Device):
         super()._reset_state()
         self.reference = Reference(self._initial_position)  # through the last real target
         self._t_demand: float | None = None  # when the demand was last made [s]
-        self._last_target_t = 0.0  # when the last real target came (or CSP began) [s]
+        # the first SYNC without a target since the last real one [s] (None: none missed)
+        self._missing_since: float | None = None
         self._last_tick: float | None = None
         self.stalled_s = 0.0  # time since the last SYNC the drive itself was not running
         self._consecutive_missed = 0
@@ -137,7 +138,8 @@ class Cia402Drive(Cia402Device):
         # CSP starts from the demand the axis has been held at, at rest: no step
         super()._enter_oe()
         self.reference = Reference(self.pos_demand)
-        self._t_demand = self._last_target_t = self.clock
+        self._t_demand = self.clock
+        self._missing_since = None
         self._consecutive_missed = 0
         self._acting = set()
         self._direction = 0
@@ -236,7 +238,7 @@ class Cia402Drive(Cia402Device):
         acting: list[tuple[str, str]] = []
         if target_raw is not None:
             self._consecutive_missed = 0
-            self._last_target_t = t
+            self._missing_since = None
             if self.on_latch is not None:
                 self.on_latch(t, target_raw)
             sent = float(self._stored_int(0x607A))
@@ -252,6 +254,8 @@ class Cia402Drive(Cia402Device):
             self._recent = [new, *self._recent[:-1]]
         else:
             self._consecutive_missed += 1  # no fresh target: dead reckoning
+            if self._missing_since is None:
+                self._missing_since = t
         held = self._make_demand(t, acting, fresh=target_raw is not None)
         self.servo_trace = servo_demands(previous, self.pos_demand, self.servo_substeps)
         acc = 0.0
@@ -261,11 +265,13 @@ class Cia402Drive(Cia402Device):
                 acc = limits.acceleration if acc > 0 else -limits.acceleration
                 self._note_limit("acceleration", t, f"acceleration offset limited to {acc:.0f}")
         self.acc_demand = acc
-        # an RPDO timeout by SYNCs and by time: a burst of SYNCs is no lost target
-        missing_s = t - self._last_target_t
+        # an RPDO timeout by SYNCs and by the time they span: a burst of SYNCs (the
+        # master's sender catching up after a stall, its RPDO sender not yet) is no lost
+        # target; SYNCs without one for max_missed_rpdo periods are
+        missing_s = 0.0 if self._missing_since is None else t - self._missing_since
         if (
             self._consecutive_missed > self.max_missed_rpdo
-            and missing_s > (self.max_missed_rpdo + 0.5) * self.period_s
+            and missing_s > (self.max_missed_rpdo - 0.5) * self.period_s
         ):
             self.raise_fault(
                 EMCY_RPDO_TIMEOUT,

@@ -205,6 +205,35 @@ def test_the_audits_burst_script_keeps_every_demand_on_the_ramp():
     assert drive.demand_limited == {"position": 0, "velocity": 0, "acceleration": 6, "hold": 0}
 
 
+def test_a_burst_after_a_stall_is_no_rpdo_timeout_and_real_loss_is():
+    """A master stalled for 60 ms (12 periods) catches up: 12 SYNCs 10 us apart, its RPDO
+    sender behind them. That is no lost target (the SYNCs without one span 0.1 ms); SYNCs
+    at the period without a target are: the fault (EMCY 0x8250) comes at the SYNC after
+    max_missed_rpdo (10, REALTIME_SUPERVISION) of them, 10 periods after the first."""
+    bench = Bench()
+    t0 = 2 * T
+    for n in range(1, 11):
+        bench.rpdo(t0 + n * T - 0.2 * T, 20 * n)
+        bench.sync(t0 + n * T)
+    t_stall = t0 + 22 * T  # no frame for 12 periods, then the catch-up
+    for j in range(12):
+        bench.sync(t_stall + j * 1e-5)
+    drive = bench.drive
+    assert drive.state == "OPERATION ENABLED" and drive.missed_rpdo == 12
+    bench.rpdo(t_stall + 2e-4, 20 * 23)  # the RPDO sender catches up too
+    for n in range(23, 26):
+        bench.sync(t0 + n * T)
+        bench.rpdo(t0 + n * T + 0.8 * T, 20 * (n + 1))
+    assert drive.state == "OPERATION ENABLED" and drive.error_code == 0
+    # now the targets stop (the last sent latches at t1) and the SYNCs go on at the period
+    t1 = t0 + 26 * T
+    for j in range(11):
+        bench.sync(t1 + j * T)
+    assert drive.state == "OPERATION ENABLED"  # 10 SYNCs without a target, 9 periods
+    bench.sync(t1 + 11 * T)
+    assert drive.error_code == 0x8250 and drive.state in ("FAULT REACTION ACTIVE", "FAULT")
+
+
 def test_a_late_sync_behind_the_extrapolation_holds():
     """SYNC 9 lost and SYNC 10 0.6 periods late: from 1.5 periods without SYNC on, the drive
     dead-reckons on the ramp's slope, so SYNC 10's target (the ramp at its nominal time) is

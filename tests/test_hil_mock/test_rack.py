@@ -105,32 +105,52 @@ def _bring_up_and_stream(
         node.state = "OPERATION ENABLED"
     for node, drive in zip(nodes, rack.drives, strict=True):
         assert node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
+    demands = {d.node_id: _record_demands(d) for d in rack.drives}
     # stream a ramp of targets, one per SYNC period, by canopen's RPDO (no counter): the
-    # demand never steps back by more than 1 count and leads the last target written by
-    # at most 20 of the ramp's steps. A stalled RPDO thread beside a running SYNC one makes
-    # the drive dead-reckon (for the time since its last real target, never more, at a
-    # slope up to twice the ramp's after a catch-up) up to its RPDO timeout of 10 periods;
-    # the runaway after a burst of SYNCs reached 8e7 counts
-    low = {d.node_id: 0.0 for d in rack.drives}
+    # demand leads the last target written by at most 20 of the ramp's steps. A stalled
+    # RPDO thread beside a running SYNC one makes the drive dead-reckon (for the time
+    # since its last real target, never more, at a slope up to twice the ramp's after a
+    # catch-up) up to its RPDO timeout of 10 periods; the runaway after a burst of SYNCs
+    # reached 8e7 counts
     for k in range(1, 101):
         for node in nodes:
             node.rpdo[1]["Target position"].raw = 10 * k * node.id
         time.sleep(PERIOD)
         for d in rack.drives:
             demand, nid = d.pos_demand, d.node_id
-            assert low[nid] - 1 <= demand <= 10 * (k + 20) * nid + 1, (k, nid, demand, low[nid])
-            low[nid] = max(low[nid], demand)
+            assert demand <= 10 * (k + 20) * nid + 1, (k, nid, demand)
     # canopen's periodic RPDO sends the last target at its next period: wait for it
     until = time.perf_counter() + 5.0
     while time.perf_counter() < until and any(
         d.pos_demand != 1000 * d.node_id for d in rack.drives
     ):
         time.sleep(PERIOD)
+    for nid, trace in demands.items():
+        # every update of the demand (at a SYNC, or between SYNCs once one is overdue):
+        # never a step back of more than 1 count along the ramp
+        steps = [b - a for a, b in zip(trace, trace[1:], strict=False)]
+        worst = min(steps, default=0.0)
+        assert worst >= -1.0 - 1e-9, (nid, worst, steps.index(worst), len(trace))
     for node, drive in zip(nodes, rack.drives, strict=True):
         # the last target reached the demand, and the drive still follows
         assert drive.pos_demand == 1000 * node.id
         assert node.sdo[0x6062].raw == 1000 * node.id  # position demand value by SDO
         assert drive.state == "OPERATION ENABLED" and drive.sync_count > 0
+
+
+def _record_demands(drive) -> list[float]:
+    """The drive's position demand after each of its updates, from now on (a wrap of the
+    drive's one place that sets it; the rack's serving thread appends)."""
+    trace: list[float] = [drive.pos_demand]
+    update = drive._make_demand
+
+    def recorded(*args, **kwargs):
+        held = update(*args, **kwargs)
+        trace.append(drive.pos_demand)
+        return held
+
+    drive._make_demand = recorded
+    return trace
 
 
 @pytest.mark.slow
@@ -139,13 +159,16 @@ def test_canopen_basenode402_brings_up_our_drives_and_streams_csp():
     basenode402_streams_csp()
 
 
-def two_processes(capsys, rate=100, duration=1.0, drive_faults=None):
-    """``zts can drives`` in a process of its own and ``zts can demo --realtime`` here, on a
-    udp_multicast group of their own: (demo status, its JSON, its stderr, drives status,
-    their JSON, their stderr)."""
-    group = f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
+def two_processes(
+    capsys, rate=100, duration=1.0, drive_faults=None, interface="udp_multicast", channel=None
+):
+    """``zts can drives`` in a process of its own and ``zts can demo --realtime`` here, on
+    ``interface``/``channel`` (default: a udp_multicast group of their own): (demo status,
+    its JSON, its stderr, drives status, their JSON, their stderr)."""
+    if channel is None:
+        channel = f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    argv = ["--interface", "udp_multicast", "--channel", group]
+    argv = ["--interface", interface, "--channel", channel]
     faults = [] if drive_faults is None else ["--faults", drive_faults]
     drives = subprocess.Popen(
         [sys.executable, "-m", "cosim", "can", "drives", "--axes", "2", *argv, *faults, "--json"],
@@ -182,6 +205,46 @@ def test_drives_and_master_in_two_processes_over_udp_multicast(capsys):
     for d in rack["drives"].values():
         # SIGTERM: NMT STOPPED and a clean bus shutdown; every SYNC the master sent
         # (its cycles and the one that applied the shutdown) reached the drives
+        assert d["nmt"] == "STOPPED" and d["state"] == "READY TO SWITCH ON"
+        assert d["syncs"] == master["cycles"] + 1 and d["error_code"] == 0
+        assert d["missed_sync"] == 0 and d["discarded_rpdo"] == 0
+
+
+def _vcan() -> tuple[str | None, str]:
+    """The vcan interface to test socketcan on (``ZTS_VCAN``, default vcan0), or None and
+    why not."""
+    name = os.environ.get("ZTS_VCAN", "vcan0")
+    if not sys.platform.startswith("linux"):
+        return None, f"socketcan is Linux only (this is {sys.platform})"
+    kind = Path("/sys/class/net", name, "type")
+    if not kind.exists():
+        return None, (
+            f"no network interface {name!r} in this kernel or container (as root: modprobe "
+            f"vcan; ip link add dev {name} type vcan; ip link set up {name}; ZTS_VCAN names "
+            "another)"
+        )
+    try:
+        can.Bus(interface="socketcan", channel=name).shutdown()
+    except (OSError, can.CanError) as exc:
+        return None, f"socketcan cannot open {name!r}: {exc}"
+    return name, ""
+
+
+@pytest.mark.slow
+def test_drives_and_master_in_two_processes_over_socketcan(capsys):
+    vcan, why = _vcan()
+    if vcan is None:
+        pytest.skip(why)
+    # the transport most users have (the kernel delivers a frame to the other sockets,
+    # with no per-frame echo to its sender), at the runner's default rate of 500 Hz
+    status, master, _, drives_status, rack, _ = two_processes(
+        capsys, rate=500, interface="socketcan", channel=vcan
+    )
+    assert status == 0 and drives_status == 0
+    assert master["cycles"] + master["skipped_cycles"] == 500
+    assert master["final_states"] == {"1": "READY TO SWITCH ON", "2": "READY TO SWITCH ON"}
+    assert master["faulted"] == {} and master["lost_frames"] == 0
+    for d in rack["drives"].values():
         assert d["nmt"] == "STOPPED" and d["state"] == "READY TO SWITCH ON"
         assert d["syncs"] == master["cycles"] + 1 and d["error_code"] == 0
         assert d["missed_sync"] == 0 and d["discarded_rpdo"] == 0
@@ -377,3 +440,63 @@ def test_every_sync_of_canopens_own_producer_is_a_sync():
         network.disconnect()
         rack.close()
         sniffer.shutdown()
+
+
+def _quick_start() -> str:
+    """The python block of docs/can-servo.md's quick start, as it stands there."""
+    text = (ROOT / "docs" / "can-servo.md").read_text(encoding="utf-8")
+    section = text[text.index("## Quick start") :]
+    return section[section.index("```python\n") + 10 : section.index("```\n", 10)]
+
+
+@pytest.mark.slow
+def test_the_docs_quick_start_runs(tmp_path):
+    """The quick start's 15 lines against ``zts can drives`` in a process of its own (on a
+    group of its own, the EDS of ``zts can eds``): drive 1 enabled by BaseNode402, its
+    demand at the ramp's last target, then at rest and the drives' run clean."""
+    code = _quick_start()
+    lines = [line for line in code.splitlines() if line.strip() and line[0] != "#"]
+    assert len(lines) == 15, lines
+    group = f"239.74.{random.randrange(1, 255)}.{random.randrange(1, 255)}"
+    assert main(["can", "eds", "--out", str(tmp_path)]) == 0
+    eds = tmp_path / "zts_cia402_drive.eds"
+    assert eds.exists()
+    code = code.replace("239.74.163.2", group).replace('"zts_cia402_drive.eds"', repr(str(eds)))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    argv = [sys.executable, "-m", "cosim", "can", "drives", "--axes", "2"]
+    drives = subprocess.Popen(
+        [*argv, "--interface", "udp_multicast", "--channel", group, "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=ROOT,
+    )
+    scope: dict = {}
+    try:
+        assert "stop with Ctrl-C" in drives.stderr.readline()
+        try:
+            exec(compile(code, "docs/can-servo.md quick start", "exec"), scope)
+            node = scope["node"]
+            until = time.perf_counter() + 5.0
+            target = node.rpdo[1]["Target position"].raw
+            while time.perf_counter() < until and node.sdo[0x6062].raw != target:
+                time.sleep(0.05)
+            assert node.sdo[0x6062].raw == target == 200 * 20  # from 0, 20 counts a SYNC
+            assert node.state == "OPERATION ENABLED"
+            node.state = "READY TO SWITCH ON"  # at rest before the SYNC stops
+        finally:
+            if "node" in scope:
+                scope["node"].rpdo[1].stop()
+            if "network" in scope:
+                scope["network"].sync.stop()
+                scope["network"].disconnect()
+        drives.send_signal(signal.SIGTERM)
+        out, err = drives.communicate(timeout=20)
+    finally:
+        if drives.poll() is None:
+            drives.kill()
+    assert drives.returncode == 0, err
+    d = json.loads(out)["drives"]["1"]
+    assert d["state"] == "READY TO SWITCH ON" and d["error_code"] == 0
+    assert d["syncs"] >= 200 and d["discarded_rpdo"] == 0
