@@ -107,3 +107,64 @@ def test_every_sync_without_a_counter_is_a_sync(one_drive):
     s.master_net.send_message(0x80, b"")
     assert len([r for r in s.frame_log()[start:] if r.id == 0x181]) == 2
     assert drive.early_sync == 0
+
+
+@pytest.mark.slow
+def test_a_drive_attached_to_a_users_own_network_keeps_its_own_clock():
+    """``Cia402Drive.attach(network)`` on a canopen Network of the user's (no t): the
+    drive's clock is the wall clock, so its heartbeat comes at 0x1017, it follows CSP
+    targets on SYNC, and its SYNC supervision faults it (0x8700) when the SYNCs stop.
+    (Before, such a drive's clock never moved: no heartbeat, no supervision.)"""
+    import struct
+    import time
+    import uuid
+
+    import canopen
+
+    from hil_mock.drive import REALTIME_SUPERVISION, Cia402Drive
+
+    channel = f"zts-test-{uuid.uuid4().hex}"
+    mine = canopen.Network().connect(interface="virtual", channel=channel)
+    drive = Cia402Drive(1, **REALTIME_SUPERVISION)  # a rack's: a loaded host's stalls
+    drive.attach(mine)
+    master = canopen.Network().connect(interface="virtual", channel=channel)
+    heartbeats: list[float] = []
+    master.subscribe(0x701, lambda cob, data, ts: heartbeats.append(time.perf_counter()))
+    try:
+        node = master.add_node(1, drive.node.object_dictionary)
+        node.sdo[0x1017].raw = 20  # heartbeat every 20 ms
+        node.sdo[0x6060].raw = 8
+        node.sdo[0x1006].raw = 5000  # SYNC every 5 ms, supervised
+        node.sdo[0x60C2][1].raw = 5
+        master.nmt.send_command(0x01)
+        t0 = time.perf_counter()
+
+        def cycle(cw: int, target: int) -> None:
+            master.send_message(0x201, struct.pack("<Hi", cw, target))
+            master.send_message(0x080, b"")
+            time.sleep(0.005)
+
+        for cw in (0x06, 0x07, 0x0F):
+            cycle(cw, 0)
+        for k in range(1, 41):
+            cycle(0x0F, 10 * k)
+        elapsed = time.perf_counter() - t0
+        assert drive.state == "OPERATION ENABLED", hex(drive.error_code)
+        # the drive's clock ran with the wall clock (its last frame's stamp, at most a
+        # loaded host's lag behind), and its heartbeat came at 20 ms
+        assert 0.5 * elapsed <= drive.clock <= elapsed + 0.5
+        gaps = [b - a for a, b in zip(heartbeats, heartbeats[1:], strict=False)]
+        assert len(gaps) >= 3 and sorted(gaps)[len(gaps) // 2] == pytest.approx(0.02, abs=0.01)
+        until = time.perf_counter() + 2.0
+        while time.perf_counter() < until and drive.pos_demand != 400:
+            time.sleep(0.005)
+        assert drive.pos_demand == 400  # the ramp's last target
+        # the SYNCs stop: the drive's own ticks notice it (no frame comes to stamp a time)
+        until = time.perf_counter() + 2.0
+        while time.perf_counter() < until and drive.state == "OPERATION ENABLED":
+            time.sleep(0.01)
+        assert drive.error_code == 0x8700 and drive.state in ("FAULT", "FAULT REACTION ACTIVE")
+    finally:
+        drive.detach()
+        master.disconnect()
+        mine.disconnect()
