@@ -69,6 +69,8 @@ EMCY_RPDO_TIMEOUT = 0x8250  # RPDO timeout
 EMCY_HEARTBEAT = 0x8130  # life guard or heartbeat error
 EMCY_COMMUNICATION = 0x8100  # communication, generic (NMT left OPERATIONAL)
 
+FrameHandler = Callable[[int, bytes | bytearray, float], None]  # a canopen subscriber
+
 
 class DriveNmt(NmtSlave):
     """NmtSlave whose heartbeat runs on the drive's own clock, not a python-can thread;
@@ -92,7 +94,113 @@ class DriveNmt(NmtSlave):
         """Nothing to update: no heartbeat thread runs."""
 
 
-class Cia301Node:
+class _Wiring:
+    """How a node joins and leaves a canopen Network, on an owner's clock or its own
+    (``Cia301Node``'s; apart only to keep the class readable)."""
+
+    # what Cia301Node gives the methods below
+    node_id: int
+    node: canopen.LocalNode
+    network: canopen.Network | None
+    clock: float
+    lock: threading.RLock
+    _own_clock: Callable[[], float] | None
+    _ticker: threading.Thread | None
+    _ticker_stop: threading.Event
+    _sync_cob: int | None
+    _hb_cob: int | None
+    _pdo: PdoTables
+    _boot: Callable[[float], None]
+    tick: Callable[[float], None]
+    _on_nmt_after: FrameHandler
+    _on_rpdo: FrameHandler
+    _on_sync_frame: FrameHandler
+    _on_hb_frame: FrameHandler
+
+    @property
+    def _net(self) -> canopen.Network:
+        """The network ``attach`` joined (every frame this node sends comes after it)."""
+        assert self.network is not None
+        return self.network
+
+    def attach(self, network: canopen.Network, t: float | None = None) -> None:
+        """Join ``network`` (a canopen Network over a python-can bus) and boot.
+
+        Parameters
+        ----------
+        network : canopen.Network whose bus is set (``network.connect(...)``)
+        t : float or None, the time of the boot [s] on the clock of an owner that stamps
+            ``clock`` before it hands the node a frame and calls ``tick`` itself
+            (``DriveRack``, ``CanServoSystem``). None, on a network of your own: the node
+            keeps its own time, the wall clock since now; every frame is stamped with it
+            as it arrives, and a daemon thread calls ``tick`` every millisecond (heartbeat,
+            SYNC supervision, ramps), both under ``lock``, until ``detach``
+        """
+        own = t is None
+        if own:
+            t0 = time.perf_counter()
+            self._own_clock = lambda: time.perf_counter() - t0
+        with self.lock:
+            self.network = network
+            network.add_node(self.node)
+            self._sync_cob = None
+            self._subscribe_sync(SYNC_COB_ID)
+            network.subscribe(0, self._on_nmt_after)
+            self._boot(0.0 if t is None else t)
+        if own:
+            self._ticker_stop.clear()
+            self._ticker = threading.Thread(
+                target=self._run_own_clock, name=f"zts-drive-{self.node_id}", daemon=True
+            )
+            self._ticker.start()
+
+    def _run_own_clock(self) -> None:
+        """The own clock's thread: a tick every millisecond until ``detach``."""
+        clock = cast(Callable[[], float], self._own_clock)
+        while not self._ticker_stop.wait(1e-3):
+            with self.lock:
+                self.tick(clock())
+
+    def detach(self) -> None:
+        """Leave the network ``attach`` joined: the own clock's thread stops, the node's
+        subscriptions end. Idempotent."""
+        if self._ticker is not None:
+            self._ticker_stop.set()
+            self._ticker.join(timeout=1.0)
+            self._ticker = None
+        with self.lock:
+            network = self.network
+            if network is None:
+                return
+            for cob in list(self._pdo.rpdo):
+                network.unsubscribe(cob, self._on_rpdo)
+            if self._sync_cob is not None:
+                network.unsubscribe(self._sync_cob, self._on_sync_frame)
+            if self._hb_cob is not None:
+                network.unsubscribe(self._hb_cob, self._on_hb_frame)
+            network.unsubscribe(0, self._on_nmt_after)
+            del network[self.node_id]
+            self.network = None
+            self._sync_cob = self._hb_cob = None
+            self._own_clock = None
+
+    def _stamp(self) -> None:
+        """A frame has arrived: on the own clock, it is now (an owner stamped ``clock``)."""
+        own = self._own_clock
+        if own is not None:
+            self.clock = own()
+
+    def _subscribe_sync(self, cob_id: int) -> None:
+        """Consume SYNC on ``cob_id`` (0x1005 bits 0-10) instead of the present one."""
+        if self._sync_cob == cob_id:
+            return
+        if self._sync_cob is not None:
+            self._net.unsubscribe(self._sync_cob, self._on_sync_frame)
+        self._sync_cob = cob_id
+        self._net.subscribe(cob_id, self._on_sync_frame)
+
+
+class Cia301Node(_Wiring):
     """A CANopen device on canopen's LocalNode, on the run's clock, for a device profile.
 
     Parameters
@@ -159,92 +267,9 @@ class Cia301Node:
         self._decoders: dict[tuple[int, int], Callable[[bytes], Any]] = {}
         self._pdo = PdoTables()
 
-    # ------------------------------------------------------------------ wiring
-    @property
-    def _net(self) -> canopen.Network:
-        """The network ``attach`` joined (every frame this node sends comes after it)."""
-        assert self.network is not None
-        return self.network
-
-    def attach(self, network: canopen.Network, t: float | None = None) -> None:
-        """Join ``network`` (a canopen Network over a python-can bus) and boot.
-
-        Parameters
-        ----------
-        network : canopen.Network whose bus is set (``network.connect(...)``)
-        t : float or None, the time of the boot [s] on the clock of an owner that stamps
-            ``clock`` before it hands the node a frame and calls ``tick`` itself
-            (``DriveRack``, ``CanServoSystem``). None, on a network of your own: the node
-            keeps its own time, the wall clock since now; every frame is stamped with it
-            as it arrives, and a daemon thread calls ``tick`` every millisecond (heartbeat,
-            SYNC supervision, ramps), both under ``lock``, until ``detach``
-        """
-        own = t is None
-        if own:
-            t0 = time.perf_counter()
-            self._own_clock = lambda: time.perf_counter() - t0
-        with self.lock:
-            self.network = network
-            network.add_node(self.node)
-            self._sync_cob = None
-            self._subscribe_sync(SYNC_COB_ID)
-            network.subscribe(0, self._on_nmt_after)
-            self._boot(0.0 if t is None else t)
-        if own:
-            self._ticker_stop.clear()
-            self._ticker = threading.Thread(
-                target=self._run_own_clock, name=f"zts-drive-{self.node_id}", daemon=True
-            )
-            self._ticker.start()
-
-    def _run_own_clock(self) -> None:
-        """The own clock's thread: a tick every millisecond until ``detach``."""
-        clock = cast(Callable[[], float], self._own_clock)
-        while not self._ticker_stop.wait(1e-3):
-            with self.lock:
-                self.tick(clock())
-
     def tick(self, t: float) -> None:
         """Time passes to t [s] (the profile's: heartbeat, supervision, its own motion)."""
         raise NotImplementedError
-
-    def detach(self) -> None:
-        """Leave the network ``attach`` joined: the own clock's thread stops, the node's
-        subscriptions end. Idempotent."""
-        if self._ticker is not None:
-            self._ticker_stop.set()
-            self._ticker.join(timeout=1.0)
-            self._ticker = None
-        with self.lock:
-            network = self.network
-            if network is None:
-                return
-            for cob in list(self._pdo.rpdo):
-                network.unsubscribe(cob, self._on_rpdo)
-            if self._sync_cob is not None:
-                network.unsubscribe(self._sync_cob, self._on_sync_frame)
-            if self._hb_cob is not None:
-                network.unsubscribe(self._hb_cob, self._on_hb_frame)
-            network.unsubscribe(0, self._on_nmt_after)
-            del network[self.node_id]
-            self.network = None
-            self._sync_cob = self._hb_cob = None
-            self._own_clock = None
-
-    def _stamp(self) -> None:
-        """A frame has arrived: on the own clock, it is now (an owner stamped ``clock``)."""
-        own = self._own_clock
-        if own is not None:
-            self.clock = own()
-
-    def _subscribe_sync(self, cob_id: int) -> None:
-        """Consume SYNC on ``cob_id`` (0x1005 bits 0-10) instead of the present one."""
-        if self._sync_cob == cob_id:
-            return
-        if self._sync_cob is not None:
-            self._net.unsubscribe(self._sync_cob, self._on_sync_frame)
-        self._sync_cob = cob_id
-        self._net.subscribe(cob_id, self._on_sync_frame)
 
     def _serve_sdo(self, can_id: int, data: bytes, timestamp: float) -> None:
         # CiA 301: in STOPPED only NMT and error control (heartbeat) are served

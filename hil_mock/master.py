@@ -77,7 +77,86 @@ def _sdo_errors(nid: int, what: str) -> Iterator[None]:
         raise BringUpError(f"node {nid}: SDO aborted while {what}: {exc}") from None
 
 
-class Cia402Master:
+class _Release:
+    """How a run ends: the drives left at rest and their states read back
+    (``Cia402Master``'s; apart only to keep the class readable)."""
+
+    # what Cia402Master gives the methods below
+    network: canopen.Network
+    ids: list[int]
+    master_id: int
+    nodes: dict[int, canopen.RemoteNode]
+    clock: Callable[[], float]
+    events: EventLog
+    lock: threading.Lock
+    recovery: Recovery
+    state: dict[int, str]
+    error_code: dict[int, int]
+    send_cycle: Callable[[], None]
+
+    def release(self) -> None:
+        """End of a run: every drive to READY TO SWITCH ON (shutdown, applied at one last
+        SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
+        supervises a SYNC or a heartbeat that stops coming; then each drive's state read
+        back (``release_cycle``, then ``finish_release``)."""
+        self.release_cycle()
+        self.finish_release()
+
+    def release_cycle(self) -> None:
+        """The release's one cycle: shutdown to every drive, applied at its SYNC (after it
+        no drive is in OPERATION ENABLED, so none supervises SYNC any more). Sent in the
+        caller's thread: a real-time run sends it at the next deadline, at the cycle's
+        priority."""
+        with self.lock:
+            self.recovery.release()
+        self.send_cycle()
+
+    def finish_release(self) -> None:
+        """After ``release_cycle``: NMT PRE-OPERATIONAL, heartbeat consumer 0x1016 off, and
+        every drive's CiA 402 state and error code read back by SDO into ``state`` and
+        ``error_code`` (an SDO that fails is a "release_failed" event; the state stays what
+        the TPDOs said). Needs the SDO answers delivered (a Notifier, or the virtual bus)."""
+        self.network.nmt.send_command(0x80)
+        heartbeat = 0x700 + self.master_id
+        for nid in self.ids:
+            # the master's heartbeat ends with it: stop the drives consuming it, every one
+            # before any state is read, and a heartbeat before each SDO (on a loaded host
+            # an SDO round trip can take a good part of the consumer's timeout: the last
+            # drives would time out on the master's silence, 0x8130, while it reads states)
+            self.network.send_message(heartbeat, bytes([0x05]))
+            try:
+                self.nodes[nid].sdo[0x1016][1].raw = 0
+            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
+        for nid in self.ids:
+            sdo = self.nodes[nid].sdo
+            try:
+                state = decode_state(sdo[0x6041].raw)
+                code = sdo[0x603F].raw if state in ("FAULT", "FAULT REACTION ACTIVE") else 0
+            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
+                continue
+            with self.lock:
+                if state != self.state[nid]:
+                    self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
+                self.state[nid] = state
+                self.error_code[nid] = code
+        self.events.record(
+            self.clock(), 0, "nmt", "shutdown, PRE-OPERATIONAL, heartbeat consumer off (all)"
+        )
+
+    def faulted(self) -> dict[int, int]:
+        """The drives the master last saw in FAULT (or FAULT REACTION ACTIVE), node id ->
+        error code 0x603F (0 where not read)."""
+        with self.lock:
+            return {
+                nid: self.error_code.get(nid, 0)
+                for nid in self.ids
+                if self.state[nid] in ("FAULT", "FAULT REACTION ACTIVE")
+            }
+
+
+class Cia402Master(_Release):
     """Master of ``node_ids`` on a canopen Network.
 
     Parameters
@@ -416,67 +495,6 @@ class Cia402Master:
                 self._next_hb = next_hb + self.heartbeat_ms * 1e-3
         if send_hb:
             self.network.send_message(0x700 + self.master_id, bytes([0x05]))
-
-    def release(self) -> None:
-        """End of a run: every drive to READY TO SWITCH ON (shutdown, applied at one last
-        SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
-        supervises a SYNC or a heartbeat that stops coming; then each drive's state read
-        back (``release_cycle``, then ``finish_release``)."""
-        self.release_cycle()
-        self.finish_release()
-
-    def release_cycle(self) -> None:
-        """The release's one cycle: shutdown to every drive, applied at its SYNC (after it
-        no drive is in OPERATION ENABLED, so none supervises SYNC any more). Sent in the
-        caller's thread: a real-time run sends it at the next deadline, at the cycle's
-        priority."""
-        with self.lock:
-            self.recovery.release()
-        self.send_cycle()
-
-    def finish_release(self) -> None:
-        """After ``release_cycle``: NMT PRE-OPERATIONAL, heartbeat consumer 0x1016 off, and
-        every drive's CiA 402 state and error code read back by SDO into ``state`` and
-        ``error_code`` (an SDO that fails is a "release_failed" event; the state stays what
-        the TPDOs said). Needs the SDO answers delivered (a Notifier, or the virtual bus)."""
-        self.network.nmt.send_command(0x80)
-        heartbeat = 0x700 + self.master_id
-        for nid in self.ids:
-            # the master's heartbeat ends with it: stop the drives consuming it, every one
-            # before any state is read, and a heartbeat before each SDO (on a loaded host
-            # an SDO round trip can take a good part of the consumer's timeout: the last
-            # drives would time out on the master's silence, 0x8130, while it reads states)
-            self.network.send_message(heartbeat, bytes([0x05]))
-            try:
-                self.nodes[nid].sdo[0x1016][1].raw = 0
-            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
-        for nid in self.ids:
-            sdo = self.nodes[nid].sdo
-            try:
-                state = decode_state(sdo[0x6041].raw)
-                code = sdo[0x603F].raw if state in ("FAULT", "FAULT REACTION ACTIVE") else 0
-            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
-                continue
-            with self.lock:
-                if state != self.state[nid]:
-                    self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
-                self.state[nid] = state
-                self.error_code[nid] = code
-        self.events.record(
-            self.clock(), 0, "nmt", "shutdown, PRE-OPERATIONAL, heartbeat consumer off (all)"
-        )
-
-    def faulted(self) -> dict[int, int]:
-        """The drives the master last saw in FAULT (or FAULT REACTION ACTIVE), node id ->
-        error code 0x603F (0 where not read)."""
-        with self.lock:
-            return {
-                nid: self.error_code.get(nid, 0)
-                for nid in self.ids
-                if self.state[nid] in ("FAULT", "FAULT REACTION ACTIVE")
-            }
 
     def _stop_all(self, t: float, reason: str) -> None:
         self.recovery.stop_all(t, reason, self._demand)
