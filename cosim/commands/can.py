@@ -128,20 +128,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dbc = subparsers.add_parser("dbc", help="export a DBC of the PDO mapping")
     dbc.add_argument("--out", required=True, metavar="FILE", help="the .dbc file to write")
     dbc.add_argument("--axes", type=int, default=6, help="number of drives (default 6)")
-    # the defaults are what zts run sends: the default scenario's [can] section
+    # the defaults are what zts run sends: the [can] section's defaults
     dbc.add_argument(
         "--acceleration-feedforward",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="RPDO2 with the acceleration offset 0x2001 too (8 bytes) or without it (4 bytes); "
-        "default: as zts run sends (the default scenario's can.acceleration_feedforward)",
+        "default: as zts run sends (can.acceleration_feedforward's default)",
     )
     dbc.add_argument(
         "--fd",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="CAN FD frames (VFrameFormat StandardCAN_FD) or classic CAN; default: as zts "
-        "run sends (the default scenario's can.fd)",
+        "run sends (can.fd's default)",
     )
     dbc.set_defaults(func=run_dbc)
 
@@ -530,10 +530,10 @@ def run_dbc(args: argparse.Namespace) -> int:
     check_out_file("--out", args.out, ".dbc")
     acceleration, fd = args.acceleration_feedforward, args.fd
     if acceleration is None or fd is None:
-        from cosim.experiment.scenario import load_scenario
+        from hil_mock.config import CanConfig
 
-        can = load_scenario().section("can")  # what zts run sends by default
-        acceleration = can["acceleration_feedforward"] if acceleration is None else acceleration
-        fd = can["fd"] if fd is None else fd
+        runner = CanConfig()  # the runner's [can] defaults: what zts run sends
+        acceleration = runner.acceleration_feedforward if acceleration is None else acceleration
+        fd = runner.fd if fd is None else fd
     print(export_dbc(args.out, axes=args.axes, acceleration_feedforward=acceleration, fd=fd))
     return 0
