@@ -16,7 +16,10 @@ last *real* target, the one an RPDO brought, and never through one it made up:
     the demand d_0 of the update before, at t_0:
         wanted = R(t)        dead reckoning by the time since the last real target, never
                              more (a SYNC without a fresh target, however soon after the
-                             last, moves the demand by v times the time that passed)
+                             last, moves the demand by v times the time that passed), and
+                             never beyond the horizon H after it: R(min(t, t_ref + H)),
+                             H the RPDO timeout (max_missed_rpdo periods; a master silent
+                             longer, SYNC and all, gets the demand held, not run on)
         hold:   where R(t) is more than 1 count behind d_0 against the direction of
                 motion, wanted = d_0 while the reference moves (a late SYNC behind the
                 extrapolation holds the demand until the reference passes it), and d_0 -
@@ -135,13 +138,14 @@ def reference_slope(
     return slope, reason
 
 
-def dead_reckoned(ref: Reference, t: float, direction: int) -> float:
+def dead_reckoned(ref: Reference, t: float, direction: int, horizon: float = float("inf")) -> float:
     """R(t) [counts]: the reference at t [s], on from the last real target at its slope for
-    the time since it was latched, where that slope goes the settled ``direction`` of
-    motion (-1, 0, 1); else, and before any real target, the target itself."""
+    the time since it was latched (at most ``horizon`` [s]), where that slope goes the
+    settled ``direction`` of motion (-1, 0, 1); else, and before any real target, the
+    target itself."""
     if ref.t is None or ref.slope * direction <= 0.0:
         return ref.position
-    return ref.position + ref.slope * (t - ref.t)
+    return ref.position + ref.slope * min(t - ref.t, horizon)
 
 
 DIRECTION_TARGETS = 6  # the direction of motion: the step from this many real targets back

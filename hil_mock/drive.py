@@ -291,7 +291,9 @@ class Cia402Drive(Cia402Device):
         before = self.pos_demand
         t0 = t if self._t_demand is None else self._t_demand
         allowance = RATE_ALLOWANCE_COUNTS if fresh else 0.0
-        wanted = dead_reckoned(ref, t, self._direction)
+        # dead reckoning up to the RPDO timeout's horizon, never on beyond it
+        horizon = self.max_missed_rpdo * self.period_s
+        wanted = dead_reckoned(ref, t, self._direction, horizon)
         demand, reason = limited_demand(
             before, t0, wanted, self._direction, ref.slope, t, limits, allowance
         )

@@ -58,6 +58,7 @@ def test_the_formulas_of_the_module_docstring():
     assert dead_reckoned(Reference(100.0), 5.0, 1) == 100.0  # no real target yet: no motion
     # only along the settled direction of motion: a slope against it, or none settled, holds
     assert dead_reckoned(ref, 0.0115, -1) == dead_reckoned(ref, 0.0115, 0) == 100.0
+    assert dead_reckoned(ref, 0.0115, 1, horizon=5e-4) == pytest.approx(110.0)  # 0.5 ms on
     # the slope from the last real target, over at least one period
     assert reference_slope(120.0, ref, 0.011, T, LIMITS)[0] == pytest.approx(20_000.0)
     assert reference_slope(160.0, ref, 0.013, T, LIMITS)[0] == pytest.approx(20_000.0)
@@ -232,6 +233,28 @@ def test_a_burst_after_a_stall_is_no_rpdo_timeout_and_real_loss_is():
     assert drive.state == "OPERATION ENABLED"  # 10 SYNCs without a target, 9 periods
     bench.sync(t1 + 11 * T)
     assert drive.error_code == 0x8250 and drive.state in ("FAULT REACTION ACTIVE", "FAULT")
+
+
+def test_a_stalled_process_gets_the_demand_held_at_the_rpdo_timeouts_horizon():
+    """The whole process stalls for 20 periods (master and drive alike: the drive's own
+    ticks stop, so its SYNC supervision does not count that time) while the axis moves at
+    20 counts a period. At the first tick after the stall the drive dead-reckons no further
+    than max_missed_rpdo periods (10, as a rack's) past the last real target: 400 counts,
+    not the 600 that 20 periods of the ramp would give."""
+    bench = Bench()
+    t0 = 2 * T
+    for n in range(1, 11):
+        bench.rpdo(t0 + n * T - 0.2 * T, 20 * n)
+        bench.sync(t0 + n * T)
+    last = t0 + 10 * T
+    for k in range(1, 5):
+        bench.tick(last + k * 0.25 * T)
+    bench.tick(last + 20 * T)
+    drive = bench.drive
+    assert drive.state == "OPERATION ENABLED" and drive.error_code == 0
+    assert drive.pos_demand == pytest.approx(200 + 10 * 20, abs=1e-6)
+    bench.tick(last + 20.25 * T)
+    assert drive.pos_demand == pytest.approx(400, abs=1e-6)  # held there
 
 
 def test_a_late_sync_behind_the_extrapolation_holds():
