@@ -77,11 +77,11 @@ ROUNDING_COUNTS = 2.0  # the rounding of a second difference of three targets
 class CspLimits(NamedTuple):
     """The limits the demand is clamped to, from the object dictionary.
 
-    Attributes
-    ----------
-    position_min, position_max : float, software position limits 0x607D sub 1, 2 [counts]
-    velocity : float > 0, max profile velocity 0x607F [counts/s]
-    acceleration : float > 0, max acceleration 0x60C5 [counts/s^2]
+    Its fields (autodoc lists them; an Attributes section would describe them twice):
+
+    - ``position_min``, ``position_max``: software position limits 0x607D sub 1, 2 [counts]
+    - ``velocity`` > 0: max profile velocity 0x607F [counts/s]
+    - ``acceleration`` > 0: max acceleration 0x60C5 [counts/s^2]
     """
 
     position_min: float

@@ -84,11 +84,11 @@ PDO_NOT_VALID = 0x80000000
 class JointLimits(NamedTuple):
     """A joint's limits, which a drive in CSP clamps its demand to (``hil_mock.csp``).
 
-    Attributes
-    ----------
-    position_min_rad, position_max_rad : float, software position limits 0x607D [rad]
-    velocity_rad_s : float > 0, max profile velocity 0x607F [rad/s]
-    acceleration_rad_s2 : float > 0, max acceleration 0x60C5 [rad/s^2]
+    Its fields (autodoc lists them; an Attributes section would describe them twice):
+
+    - ``position_min_rad``, ``position_max_rad``: software position limits 0x607D [rad]
+    - ``velocity_rad_s`` > 0: max profile velocity 0x607F [rad/s]
+    - ``acceleration_rad_s2`` > 0: max acceleration 0x60C5 [rad/s^2]
     """
 
     position_min_rad: float
