@@ -86,6 +86,14 @@ def stop_workers(pool: ProcessPoolExecutor, within_s: float = STOP_WITHIN_S) -> 
             if p.is_alive():
                 p.kill()
                 p.join(0.5)
+    # Python < 3.12 races at exit: its atexit hook wakes the executor's manager thread
+    # through a pipe that thread may be closing at that moment ("Bad file descriptor" in an
+    # ignored-exception traceback). With the workers gone the thread ends promptly; wait
+    # for it here so that the hook finds the pipe closed.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    with contextlib.suppress(Exception):
+        if manager is not None:
+            manager.join(max(0.5, deadline - time.monotonic()))
 
 
 @contextlib.contextmanager
