@@ -10,6 +10,7 @@ if TYPE_CHECKING:
     from cosim.experiment.scenario import Scenario
 
 __all__ = [
+    "cost_of",
     "summary_of",
     "JSON_METRICS",
     "ROBUSTNESS_METRICS",
@@ -115,6 +116,24 @@ def fastest_within_limits(variants: dict, key: str = "settle_s") -> str | None:
     return min(ok)[1] if ok else None
 
 
+def cost_of(setup: Setup, names: Sequence[str], runs: dict[str, Any]) -> dict[str, Any]:
+    """What each variant's run cost: CPU time [s] of its co-simulation and metrics (in the
+    process that ran it) and its real-time factor, simulated over CPU time; the plant's
+    step ("C" or "python", for the Python robot)."""
+    sim = setup.n_steps * setup.h
+    cpu = {n: runs[n].cpu_s for n in names if getattr(runs[n], "cpu_s", None)}
+    plant = setup.plant
+    step = None
+    if hasattr(plant, "compiled"):
+        step = "C" if plant.compiled else "python"
+    return {
+        "simulated_s": sim,
+        "cpu_s": cpu,
+        "real_time_factor": {n: sim / c for n, c in cpu.items()},
+        "plant_step": step,
+    }
+
+
 def summary_of(
     sc: Scenario,
     setup: Setup,
@@ -166,6 +185,7 @@ def summary_of(
         "orders": {n: runs[n].order for n in names},
         "unshaped_T_s": setup.profile.duration,
         "timing": {n: runs[n].wall_s for n in names},
+        "cost": cost_of(setup, names, runs),
         "limits": {
             "hard": setup.limits.to_dict(),
             "variants": {n: runs[n].limits for n in names},
@@ -345,6 +365,11 @@ def format_table(summary: dict) -> list[str]:
             f"robustness: {len(grid['settle_s'])} shaped variants on {len(grid['points'])} "
             f"plants in {grid['wall_s']:.1f} s, {len(grid['failed'])} points failed"
         )
+    spent = summary.get("cost") or {}
+    if spent.get("real_time_factor"):
+        rtf = ", ".join(f"{n} {x:.0f}x" for n, x in spent["real_time_factor"].items())
+        step = f", plant step in {spent['plant_step']}" if spent.get("plant_step") else ""
+        lines.append(f"real-time factor (simulated over CPU time{step}): {rtf}")
     if "rigid_band_s" in summary:
         lines.append(
             f"rigid robot at the hard limits: within 1 mm from {summary['rigid_band_s']:.3f} s, "
