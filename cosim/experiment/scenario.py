@@ -212,6 +212,13 @@ def _t_acc(key, v):
 FACTOR_MAX = 10.0  # a robustness factor on a plant scale (itself <= 100)
 
 
+def _compiled(key, v):
+    # the Python robot's step: "auto" (in C where a C compiler is found), true, false
+    if v == "auto" or isinstance(v, bool):
+        return v
+    raise ScenarioError(f"{key} = {v!r}: expected true, false or 'auto'")
+
+
 def _factors(key, v):
     # the robustness grid's factors on a plant scale: 1 to 20 numbers in (0, 10], none twice
     vals = _floats(min_len=1, hi=FACTOR_MAX)(key, v)
@@ -254,6 +261,7 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
         "frequency_scale": (_float(0.0, 100.0), 1.0),
         "damping_scale": (_float(0.0, 100.0, allow_zero=True), 1.0),
         "absolute": (_bool, False),
+        "compiled": (_compiled, "auto"),
         "ports": (_ports, copy.deepcopy(DEFAULT_FMU_PORTS)),
     },
     "path": {
