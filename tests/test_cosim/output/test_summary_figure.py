@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from cosim.output.figures.summary import grid_p95, summary_figure, write_summary_figure
 
 
@@ -44,3 +46,18 @@ def test_the_figure_names_the_fastest_within_the_limits_and_the_floor(tmp_path):
     name = write_summary_figure(tmp_path, _summary())
     data = (tmp_path / name).read_bytes()
     assert name == "summary.png" and data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [1, 2])
+def test_every_run_folder_has_the_summary_figure(tmp_path, workers):
+    # workers > 1 draws the other figures in forked processes; summary.png is drawn either way
+    from cosim.experiment.scenario import parse_scenario
+    from cosim.runner import run_scenario
+
+    sc = parse_scenario('[scenario]\nduration = 2.5\nvariants = ["unshaped", "ztd"]\n'
+                            "[program]\nrun = false\n")  # fmt: skip
+    summary = run_scenario(sc, tmp_path / "o", quiet=True, workers=workers)
+    assert summary["figures"][-1] == "summary.png"
+    png = (tmp_path / "o" / "summary.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
