@@ -166,7 +166,7 @@ def _write_run(
             summary["log"] = write_mcap(mpath, sc, runs, summary, programs, started_ns)
             summary["mcap"] = os.path.abspath(mpath)
             release_memory()  # the log's freed objects, before the figures need room
-        if drawing is not None:
+        if drawing is not None and out is not None:  # drawing starts only with a folder
             from cosim.output.figures.summary import write_summary_figure
 
             summary["figures"] = drawing.result()
