@@ -69,6 +69,8 @@ DEFAULT_SAMPLES = (5, 3)
 grid the design is checked on, so that it holds between its points too."""
 DEFAULT_ENVELOPE = (0.05, 0.8)
 """The band falls to 80 % of itself over the 50 ms after the settle (positive_lp)."""
+DEFAULT_MEMBER_BAND = 1.0
+"""The band the widened members are held to, as a factor of the nominal trace's band."""
 DEFAULT_NOMINAL_SLACK_S = 0.02
 """How much later than their common earliest settle the widened members may settle so
 that the nominal trace settles earlier [s]. On the reference move the nominal settle
@@ -213,6 +215,7 @@ def robust_settle(
     samples: Sequence[int] = DEFAULT_SAMPLES,
     envelope: tuple[float, float] | None = DEFAULT_ENVELOPE,
     nominal_slack_s: float = DEFAULT_NOMINAL_SLACK_S,
+    member_band: float = DEFAULT_MEMBER_BAND,
     grid_s: float = DEFAULT_GRID_S,
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
     min_hold_s: float = 0.25,
@@ -253,6 +256,9 @@ def robust_settle(
     slack = float(nominal_slack_s)
     if not (math.isfinite(slack) and slack >= 0):
         raise ShaperError(f"nominal_slack_s = {nominal_slack_s!r}: it must be >= 0")
+    member_band = float(member_band)
+    if not (math.isfinite(member_band) and member_band > 0):
+        raise ShaperError(f"member_band = {member_band!r}: it must be > 0")
     members = [m for m in uncertainty_grid(frequency_range, damping_range, samples) if m != (1, 1)]
     end = np.asarray(p_end, dtype=float).reshape(-1)
     errors = [e] + [widened_trace(t_arr, p, p_cmd, modes, f, z) - end for f, z in members]
@@ -261,7 +267,8 @@ def robust_settle(
     hi = t_arr.size - 1 - hold
     if shifts[-1] + hold + 1 >= t_arr.size:
         raise ShaperError(f"the trace of {t_arr.size} samples is too short for the grid")
-    lp = PositiveSettleLp(errors, shifts, h, envelope=envelope)
+    scales = [1.0] + [member_band] * len(members)
+    lp = PositiveSettleLp(errors, shifts, h, scales=scales, envelope=envelope)
     kmax_of = end_rule(t_arr, shifts, move_end_s, end_after_settle_s)
     together = settle_search(lp, band, -1, hi, lambda n: [max(n, 0)] * len(errors), kmax_of,
                              float(trailing_floor))  # fmt: skip

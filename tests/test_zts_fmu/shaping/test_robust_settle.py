@@ -174,3 +174,22 @@ def test_bad_robust_input_names_the_value():
         widened_trace(T, p, cmd[:-1], [(F0, Z0)], 1.0, 1.0)
     with pytest.raises(ShaperError, match="nominal_slack_s = -1"):
         robust_settle(T, p, cmd, END, 1e-3, [(F0, Z0)], nominal_slack_s=-1)
+
+
+def test_member_band_holds_the_widened_members_to_their_own_band():
+    # the widened members held to 1.5 x the band: each simulated member plant stays in
+    # 1.5 x band from the set's settle on, and the nominal settles no later than with the
+    # members held to the band itself (fewer constraints, the same LP)
+    cmd = _command()
+    p = _plant(cmd, F0, Z0)
+    band = 2e-3
+    tight = robust_settle(T, p, cmd, END, band, [(F0, Z0)], samples=(3, 3), move_end_s=MOVE_END)
+    loose = robust_settle(T, p, cmd, END, band, [(F0, Z0)], samples=(3, 3), move_end_s=MOVE_END,
+                          member_band=1.5)  # fmt: skip
+    assert loose.settle_s <= tight.settle_s + 1e-12
+    for fs, ds in loose.members:
+        y = _plant(_command(loose.shaper), F0 * fs, Z0 * ds) - END
+        i = settle_index(y, 1.5 * band)
+        assert i is not None and T[i] <= loose.set_settle_s + 1e-12, (fs, ds)
+    with pytest.raises(ShaperError, match="member_band = 0.0"):
+        robust_settle(T, p, cmd, END, band, [(F0, Z0)], member_band=0.0)
