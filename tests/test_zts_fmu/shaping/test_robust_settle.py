@@ -176,6 +176,7 @@ def test_bad_robust_input_names_the_value():
         robust_settle(T, p, cmd, END, 1e-3, [(F0, Z0)], nominal_slack_s=-1)
 
 
+@pytest.mark.slow
 def test_member_band_holds_the_widened_members_to_their_own_band():
     # the widened members held to 1.5 x the band: each simulated member plant stays in
     # 1.5 x band from the set's settle on, and the nominal settles no later than with the
