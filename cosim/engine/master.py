@@ -347,9 +347,10 @@ class Master:
 
     @classmethod
     def from_ssp(
-        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL
+        cls, path: str | os.PathLike[str], *, h: float | None = None, scheme: str = GAUSS_SEIDEL,
+        validate_fmus: bool = True,
     ) -> Master:
-        """A master over an SSP 1.0 archive's FMUs, wired and parameterised as the SSD says.
+        """A master over an SSP archive's FMUs, wired and parameterised as the SSD says.
 
         Parameters
         ----------
@@ -357,27 +358,42 @@ class Master:
         h : communication step [s]; default: the SSD's fixed-step annotation, else the FMUs'
             common default-experiment step (an error if they differ)
         scheme : "gauss-seidel" or "jacobi"
+        validate_fmus : bool, refuse an FMU whose modelDescription fails fmpy's validation
+            (False: run it, with a warning)
 
         Returns
         -------
         Master, with ``ssp`` (the SspSystem, cosim.engine.ssp) and ``stop_time``; every
-        connected output is recorded as "component.variable". ``close()`` (or ``with``) frees
-        the FMUs and removes the extracted archive.
+        connected output is recorded as "component.variable" (nested components are
+        "sub/component"), the top-level system's outputs as "system.connector".
+        ``close()`` (or ``with``) frees the FMUs and removes the extracted archive.
         """
         import shutil
         import tempfile
 
-        from cosim.engine.ssp import read_ssp, ssp_blocks, ssp_step, wire_ssp
+        from cosim.engine.ssp import (
+            SystemConnectors,
+            read_ssp,
+            ssp_blocks,
+            ssp_step,
+            wire_ssp,
+        )
 
         tmp = tempfile.mkdtemp(prefix="zts-ssp-")
         blocks: list[Any] = []
         try:
             sysd = read_ssp(path, extract_to=tmp)
-            blocks = ssp_blocks(path, sysd, tmp)
+            blocks = ssp_blocks(path, sysd, tmp, validate=validate_fmus)
             m = cls(ssp_step(path, sysd, blocks, h), scheme=scheme)
             for blk in blocks:
                 m.add(blk)
-            wire_ssp(m, path, sysd)
+            boundary = None
+            if sysd.boundary:  # the top-level system's own connectors, named after it
+                boundary = sysd.system_name.replace(".", "_") or "system"
+                while boundary in m.blocks:
+                    boundary += "_"
+                m.add(SystemConnectors(boundary, sysd.boundary))
+            wire_ssp(m, path, sysd, boundary)
             m.ssp = sysd
             m.stop_time = sysd.stop_time
             m._cleanup.append(lambda: shutil.rmtree(tmp, ignore_errors=True))
