@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK
 """The zts command line: one dispatcher, one module per sub-command under cosim.commands.
 
 Each command module defines ``register(subparsers)``, which adds its parser and sets
@@ -10,6 +11,7 @@ becomes one line on stderr and exit 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import signal
@@ -19,7 +21,7 @@ from cosim.commands.common import ArgumentParser
 from zts_fmu._version import __version__
 from zts_fmu.errors import ZtsError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "entry", "build_parser"]
 
 # (group or None, module): groups become `zts GROUP SUB ...`.
 COMMAND_MODULES: list[tuple[str | None, str]] = [
@@ -27,6 +29,7 @@ COMMAND_MODULES: list[tuple[str | None, str]] = [
     (None, "cosim.commands.shape"),
     ("fmu", "cosim.commands.fmu_build"),
     ("fmu", "cosim.commands.fmu_plant"),
+    ("fmu", "cosim.commands.fmu_info"),
     (None, "cosim.commands.identify"),
     ("modes", "cosim.commands.modes"),
     (None, "cosim.commands.poses"),
@@ -38,7 +41,7 @@ COMMAND_MODULES: list[tuple[str | None, str]] = [
 ]
 
 GROUP_HELP = {
-    "fmu": "build the shaper and plant FMUs",
+    "fmu": "build the shaper and plant FMUs, describe any FMU",
     "log": "inspect MCAP run logs",
     "modes": "mode maps over the workspace: identify over poses, show",
     "can": "the virtual-CAN CiA 402 servo mock",
@@ -76,6 +79,10 @@ def build_parser() -> ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    if argv is None and "_ARGCOMPLETE" in os.environ:  # a shell asks for completions
+        import argcomplete  # (eval "$(register-python-argcomplete zts)" in bash or zsh)
+
+        argcomplete.autocomplete(parser)
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
     if func is None:
@@ -105,7 +112,33 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         print("zts: interrupted", file=sys.stderr)
         return 128 + getattr(exc, "signum", 2)
+    except (Exception, RecursionError, MemoryError) as exc:  # a bug of zts, not of the input
+        if os.environ.get("ZTS_DEBUG"):
+            raise
+        msg = " ".join(str(exc).split())[:300]
+        print(
+            f"{prog}: internal error: {type(exc).__name__}: {msg} (a bug of zts: please "
+            "report it with the command; ZTS_DEBUG=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def entry() -> None:
+    """The ``zts`` console script: :func:`main`, and after a signal an exit that cannot hang.
+
+    After Ctrl-C or SIGTERM every command has unwound (its workers stopped, its files
+    complete or removed); what is left are interpreter-exit joins of pool threads that may
+    wait on pipes to killed workers. So the streams are flushed and the process ends at once.
+    """
+    rc = main()
+    if rc >= 128:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(rc)
+    sys.exit(rc)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -30,6 +30,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from cosim.engine.progress import bar, counting
 from cosim.engine.traces import release_memory, trace_folder
 from cosim.experiment.designs import identified_design, trial_moves_of
 from cosim.experiment.errors import ScenarioError
@@ -115,7 +116,9 @@ def run_scenario(
     traces = trace_folder()
     try:
         n_workers = workers_for(workers)
-        runs, programs = execute(setup, names, prog_names, n_workers, quiet, traces)
+        # on a terminal a bar counts every variant's steps (cosim.engine.progress)
+        with counting(), bar(f"zts run: {len(names)} variants", enabled=not quiet):
+            runs, programs = execute(setup, names, prog_names, n_workers, quiet, traces)
         for name in names:  # counted here: the designs were made in this process
             runs[name].metrics["trial_moves"] = trial_moves_of(setup, name)
         release_memory()  # what the metrics freed
@@ -163,12 +166,17 @@ def _write_run(
             summary["log"] = write_mcap(mpath, sc, runs, summary, programs, started_ns)
             summary["mcap"] = os.path.abspath(mpath)
             release_memory()  # the log's freed objects, before the figures need room
-        if drawing is not None:
+        if drawing is not None and out is not None:  # drawing starts only with a folder
+            from cosim.output.figures.summary import write_summary_figure
+
             summary["figures"] = drawing.result()
+            summary["figures"].append(write_summary_figure(out, summary))
         elif out is not None and plots:
             from cosim.output.figures.run import write_figures
+            from cosim.output.figures.summary import write_summary_figure
 
             summary["figures"] = write_figures(out, setup, runs, programs)
+            summary["figures"].append(write_summary_figure(out, summary))
         summary["wall_s"] = time.perf_counter() - t_start
         if out is not None:
             write_summary_last(out, summary, written)

@@ -10,7 +10,7 @@ import sys
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
 
-from cosim.commands.common import CliError, check_out_dir, check_out_file
+from cosim.commands.common import CliError, check_out_dir, check_out_file, number
 from cosim.output import strict_json
 
 if TYPE_CHECKING:
@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["register", "run_demo", "run_drives", "run_eds", "run_dbc"]
 
-DEFAULT_RATE_HZ = 250.0  # a rate the default bus carries (6 axes, 1 Mbit/s classic: 62 %)
+DEFAULT_RATE_HZ = 250.0  # a rate the default bus carries (6 axes, 1 Mbit/s classic: 58.3 %)
 MAX_CYCLES = 1_000_000  # a virtual run of this many cycles already takes minutes
 MAX_REALTIME_S = 3600.0
 
@@ -38,6 +38,16 @@ def _positive(kind: str):
     return parse
 
 
+# The bus load of 6 axes on classic 1 Mbit/s CAN at a rate [Hz], as the demo prints it
+# (hil_mock.busmodel.bus_load; kept as figures so that `zts --help` imports no python-can;
+# tests/test_hil_mock/test_cli.py checks them against bus_load)
+HELP_LOADS_PERCENT = {250.0: 58.3, 1000.0: 232.0}
+
+
+def _load_percent(rate_hz: float) -> str:
+    return f"{HELP_LOADS_PERCENT[rate_hz]:.1f} %%"
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``demo``, ``drives``, ``eds`` and ``dbc`` to the ``zts can`` group."""
     demo = subparsers.add_parser(
@@ -52,18 +62,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--rate",
         type=_positive("rate"),
         default=DEFAULT_RATE_HZ,
-        help=f"SYNC rate [Hz] (default {DEFAULT_RATE_HZ:g}: 6 axes fit 1 Mbit/s classic CAN "
-        "at 62 %%; 1000 Hz needs 232 %%, which the demo runs with a warning)",
+        help=f"SYNC rate [Hz] (default {DEFAULT_RATE_HZ:g}: 6 axes load 1 Mbit/s classic CAN "
+        f"{_load_percent(DEFAULT_RATE_HZ)}; 1000 Hz needs {_load_percent(1000.0)}, which the "
+        "demo runs with a warning)",
     )
     demo.add_argument("--duration", type=_positive("duration"), default=2.0, help="run time [s]")
     demo.add_argument("--realtime", action="store_true", help="wall-clock cycle with statistics")
     demo.add_argument(
-        "--bitrate", type=_positive("bitrate"), default=1e6, help="modelled bit rate [bit/s]"
+        "--bitrate",
+        type=number(10e3, 8e6, lo_open=False),
+        default=1e6,
+        help="modelled bit rate [bit/s], 10e3..8e6 (default 1e6)",
     )
     demo.add_argument("--fd", action="store_true", help="model CAN FD with bit-rate switch")
     demo.add_argument(
         "--data-bitrate",
-        type=_positive("data bitrate"),
+        type=number(10e3, 20e6, lo_open=False),
         default=None,
         help="CAN FD data-phase bit rate [bit/s] (default 5e6)",
     )
@@ -357,6 +371,8 @@ def _check_demo_args(args: argparse.Namespace) -> None:
         )
     if args.data_bitrate is not None and not args.fd:
         raise CliError(f"--data-bitrate {args.data_bitrate:g} applies to CAN FD: add --fd")
+    if args.strict and not args.realtime:
+        raise CliError("--strict judges wall-clock cycles: add --realtime")
     if args.interface is not None and not args.realtime:
         raise CliError(
             f"--interface {args.interface}: drives on another bus run on the wall clock, "

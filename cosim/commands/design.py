@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_design_options(p)
     g = p.add_argument_group("settle design (KIND settle)")
     g.add_argument(
-        "--band-mm", type=float, metavar="B", help="settle band |p - p_end| < B [mm] (1)"
+        "--band-mm", type=float, metavar="B", help="settle band: TCP within B [mm] of the end (1)"
     )
     g.add_argument(
         "--trace",
@@ -206,6 +206,35 @@ def _scenario_trace(scenario_path, from_modes: bool = False):
     return un.t, model.p, p_end, simulate, extra
 
 
+MAX_SETTLE_CANDIDATES = 1000  # impulse times of one LP: max_duration / grid
+MAX_SETTLE_DURATION_S = 5.0
+
+
+def _check_settle_sizes(band_mm, grid_ms, max_duration_s, target) -> None:
+    """The settle design's sizes, before any work: its LP has max_duration / grid columns."""
+    import math
+
+    if band_mm > 100.0:
+        raise CliError(f"--band-mm {band_mm!r}: at most 100 mm")
+    finite_positive(grid_ms, "--grid-ms", CliError)
+    finite_positive(max_duration_s, "--max-duration", CliError)
+    if grid_ms < 0.5:
+        raise CliError(f"--grid-ms {grid_ms!r}: at least 0.5 ms (the trace's step is 1 ms)")
+    if max_duration_s > MAX_SETTLE_DURATION_S:
+        raise CliError(
+            f"--max-duration {max_duration_s!r}: at most {MAX_SETTLE_DURATION_S:g} s (a shaper "
+            "longer than the move it shapes cannot settle it sooner)"
+        )
+    n = max_duration_s / (grid_ms * 1e-3)
+    if n > MAX_SETTLE_CANDIDATES:
+        raise CliError(
+            f"--max-duration {max_duration_s!r} s over --grid-ms {grid_ms!r} is {n:.0f} "
+            f"candidate impulse times: at most {MAX_SETTLE_CANDIDATES}"
+        )
+    if target is not None and not all(math.isfinite(x) and abs(x) <= 100 for x in target):
+        raise CliError(f"--target {' '.join(map(repr, target))}: finite coordinates, |x| <= 100 m")
+
+
 def _settle(args) -> dict:
 
     import numpy as np
@@ -240,6 +269,10 @@ def _settle(args) -> dict:
         if args.max_duration is None
         else args.max_duration,
     }
+    _check_settle_sizes(
+        band_mm, opts["grid_s"] * 1e3 if args.grid_ms is None else args.grid_ms,
+        opts["max_duration_s"], args.target,
+    )
     if args.trace is not None:
         t, p = _read_xyz_trace(args.trace)
         p_end = p[-1] if args.target is None else np.asarray(args.target, dtype=float)
@@ -295,6 +328,12 @@ def _any_sign(args) -> dict:
             raise CliError(f"--{name.replace('_', '-')} does not apply to --any-sign")
     band_mm = 1.0 if args.band_mm is None else args.band_mm
     band = finite_positive(band_mm, "--band-mm", CliError) * 1e-3
+    from zts_fmu.shaping.anysign import DEFAULT_GRID_S as ANY_GRID_S
+
+    # its LP has max_duration / grid columns: bounded before any work, as settle's
+    _check_settle_sizes(band_mm, ANY_GRID_S * 1e3,
+                        DEFAULT_ANY_SIGN_S if args.max_duration is None else args.max_duration,
+                        None)  # fmt: skip
     setup = build_setup(load_scenario(args.scenario))
     un = trials_of(setup).unshaped()  # the trial move, measured with a seed of its own
     mode = mode_design(setup)  # identified on that trial move

@@ -25,6 +25,7 @@ from cosim.commands.common import (
     CliError,
     add_design_options,
     check_out_file,
+    number,
     replace_atomically,
     shaper_from_args,
 )
@@ -35,6 +36,9 @@ from cosim.output.figures.shape import shape_figures
 from zts_fmu.checks import finite_positive
 
 __all__ = ["register", "run", "VARIANTS"]
+
+_COORD = number(-100.0, 100.0, lo_open=False)  # a point [m], as a scenario's path.start
+_SPEED, _ACC, _JERK = number(0.0, 100.0), number(0.0, 1e4), number(0.0, 1e6)  # as [profile]
 
 VARIANTS = shape_variants()
 """The variants `zts shape` compares: the registry's offline ones (paper Fig. 1, ztd_paper)."""
@@ -61,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--from",
         dest="p_from",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         default=list(REFERENCE_FROM),
@@ -70,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--to",
         dest="p_to",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         default=list(REFERENCE_TO),
@@ -78,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--via",
-        type=float,
+        type=_COORD,
         nargs=3,
         metavar=("X", "Y", "Z"),
         action="append",
@@ -87,17 +91,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--radius",
-        type=float,
+        type=number(0.0, 100.0, lo_open=False),
         default=0.05,
         metavar="R",
         help="polyline corner blend radius [m] (0.05)",
     )
     p.add_argument("--profile", choices=("jerk", "trapezoid", "quintic"), default="jerk")
-    p.add_argument("--vmax", type=float, default=1.0, metavar="V", help="path speed [m/s] (1)")
+    p.add_argument("--vmax", type=_SPEED, default=1.0, metavar="V", help="path speed [m/s] (1)")
     p.add_argument(
-        "--amax", type=float, default=2.0, metavar="A", help="path acceleration [m/s^2] (2)"
+        "--amax", type=_ACC, default=2.0, metavar="A", help="path acceleration [m/s^2] (2)"
     )
-    p.add_argument("--jmax", type=float, default=10.0, metavar="J", help="path jerk [m/s^3] (10)")
+    p.add_argument("--jmax", type=_JERK, default=10.0, metavar="J", help="path jerk [m/s^3] (10)")
     add_design_options(p, shaper_flag=True)
     p.add_argument(
         "--t-acc",
@@ -114,14 +118,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--hard-vmax",
         dest="hard_vmax",
-        type=float,
+        type=_SPEED,
         metavar="V",
         help="hard path speed limit [m/s] (default: --vmax, no headroom)",
     )
     p.add_argument(
         "--hard-amax",
         dest="hard_amax",
-        type=float,
+        type=_ACC,
         metavar="A",
         help="hard path acceleration limit [m/s^2] (default: --amax)",
     )
@@ -366,7 +370,7 @@ def _print_table(args: argparse.Namespace, path, profile, shaper, info, t_acc: f
     )
     print(
         f"{'variant':<13} {'end [s]':>9} {'path dev [m]':>13} {'orient. dev [rad]':>18} "
-        f"{'limits':>12}"
+        f"{'limits':>12}   (end: the command's last sample on the {args.step * 1e3:g} ms grid)"
     )
     for name in shown:
         r = result[name]
@@ -409,6 +413,19 @@ def run(args: argparse.Namespace) -> int:
 
     h, path, profile = _move(args)
     shaper, info = shaper_from_args(args)
+    if (profile.duration + shaper.duration) / h > MAX_SAMPLES:  # before any array is made
+        raise CliError(
+            f"the shaper lasts t_n = {shaper.duration:.6g} s: with the {profile.duration:.6g} s "
+            f"move at --step {args.step!r} s that is more than {MAX_SAMPLES:g} steps "
+            "(raise --freq or --step)"
+        )
+    if args.map is not None:  # a bad map file is refused before any work
+        from zts_fmu.modes.mode_map import ModeMap, ModeMapError
+
+        try:
+            ModeMap.load(args.map)
+        except ModeMapError as exc:
+            raise CliError(f"--map: {exc}") from None
     if t_acc_arg != "auto":
         # eq. 11 generalised: 0 <= t_acc < T, a delay max(0, t_n - t_acc) below t_n
         check_t_acc(t_acc_arg, shaper.duration, profile.duration, allow_delay=True)
@@ -423,7 +440,11 @@ def run(args: argparse.Namespace) -> int:
         if not auto.limits_ok:
             raise CliError(auto.message)
         t_acc = auto.t_acc
-        print(f"auto t_acc = {t_acc:.6f} s: {auto.message}", file=sys.stderr)
+        print(
+            f"auto t_acc = {t_acc:.6f} s: {auto.message} (the continuous end T - t_acc + t_n; "
+            f"the table's end is the last sample of the command on the {h * 1e3:g} ms grid)",
+            file=sys.stderr,
+        )
     else:
         t_acc = t_acc_arg
     variants, arcs, used, skipped = _offline_commands(path, profile, shaper, t_acc, h, kin, q_start)

@@ -32,7 +32,10 @@ __all__ = [
     "default_scenario_text",
     "VARIANTS",
     "SPEC",
+    "scenario_reference",
 ]
+
+MAX_IMPULSES = 32  # the C core's ZTD_MAX_IMPULSES (zts_fmu.blocks.core.MAX_IMPULSES)
 
 VARIANTS = tuple(_VARIANT_REGISTRY)
 """The variant names a scenario may list (cosim.experiment.variants.VARIANTS, in table order)."""
@@ -45,13 +48,35 @@ REMOVED = {
 
 
 # ---------------------------------------------------------------- value checks
+# Every number a scenario gives is checked here, in one place: a number (an integer too
+# large for a float is refused, not an OverflowError), finite, and within the bounds its
+# key states in SPEC. The bounds are far past any robot (100 m/s, 10 km/s^2) and keep every
+# computation that follows finite and within seconds.
+MAX_LIST = 1000  # points of a path or program, entries of an array
+MAX_SEED = 2**32 - 1
+MAX_STRING = 4096  # a name, a path, a fault spec
+
+
+def _number(key, v):
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ScenarioError(f"{key} = {_short(v)}: expected a number")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise ScenarioError(f"{key} = {_short(v)}: the number is too large") from None
+    if not math.isfinite(x):
+        raise ScenarioError(f"{key} = {x!r}: it must be finite")
+    return x
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else f"{text[:40]}... ({len(text)} characters)"
+
+
 def _float(lo=None, hi=None, *, lo_open=True, allow_zero=False):
     def check(key, v):
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise ScenarioError(f"{key} = {v!r}: expected a number")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ScenarioError(f"{key} = {v!r}: it must be finite")
+        v = _number(key, v)
         if lo is not None:
             bad = v < lo or (lo_open and v == lo and not (allow_zero and v == 0))
             if bad:
@@ -61,67 +86,87 @@ def _float(lo=None, hi=None, *, lo_open=True, allow_zero=False):
             raise ScenarioError(f"{key} = {v!r}: it must be <= {hi:g}")
         return v
 
+    check.bounds = (lo, hi, "open" if lo_open and not allow_zero else "closed")
     return check
 
 
-def _int(lo=None):
+def _int(lo=None, hi=None):
     def check(key, v):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(f"{key} = {v!r}: expected an integer")
+            raise ScenarioError(f"{key} = {_short(v)}: expected an integer")
         if lo is not None and v < lo:
-            raise ScenarioError(f"{key} = {v!r}: it must be >= {lo}")
+            raise ScenarioError(f"{key} = {_short(v)}: it must be >= {lo}")
+        if hi is not None and v > hi:
+            raise ScenarioError(f"{key} = {_short(v)}: it must be <= {hi}")
         return int(v)
 
+    check.bounds = (lo, hi, "closed")
     return check
 
 
 def _bool(key, v):
     if not isinstance(v, bool):
-        raise ScenarioError(f"{key} = {v!r}: expected true or false")
+        raise ScenarioError(f"{key} = {_short(v)}: expected true or false")
     return v
 
 
 def _str(choices=None):
     def check(key, v):
         if not isinstance(v, str):
-            raise ScenarioError(f"{key} = {v!r}: expected a string")
+            raise ScenarioError(f"{key} = {_short(v)}: expected a string")
         if choices is not None and v not in choices:
-            raise ScenarioError(f"{key} = {v!r}: expected one of {', '.join(choices)}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected one of {', '.join(choices)}")
+        if len(v) > MAX_STRING:
+            raise ScenarioError(f"{key}: a string of {len(v)} characters, at most {MAX_STRING}")
         return v
 
+    check.choices = choices
     return check
 
 
-def _floats(n=None, min_len=0):
+def _floats(n=None, min_len=0, lo=None, hi=None, *, max_len=MAX_LIST, allow_zero=True):
+    item = _float(lo, hi, allow_zero=allow_zero)
+
     def check(key, v):
         if not isinstance(v, list | tuple):
-            raise ScenarioError(f"{key} = {v!r}: expected an array of numbers")
+            raise ScenarioError(f"{key} = {_short(v)}: expected an array of numbers")
         if n is not None and len(v) != n:
-            raise ScenarioError(f"{key} = {v!r}: expected {n} numbers, got {len(v)}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected {n} numbers, got {len(v)}")
         if len(v) < min_len:
             raise ScenarioError(f"{key}: expected at least {min_len} numbers, got {len(v)}")
-        return [_float()(f"{key}[{i}]", x) for i, x in enumerate(v)]
+        if len(v) > max_len:
+            raise ScenarioError(f"{key}: {len(v)} numbers, at most {max_len}")
+        return [item(f"{key}[{i}]", x) for i, x in enumerate(v)]
 
+    check.bounds = item.bounds
     return check
+
+
+COORD_M = 100.0  # a point of a path or program: |x|, |y|, |z| <= 100 m
+_point3 = _floats(3, lo=-COORD_M, hi=COORD_M, allow_zero=True)
 
 
 def _points(key, v):
     if not isinstance(v, list) or len(v) < 2:
         raise ScenarioError(f"{key}: expected an array of at least 2 points [x, y, z]")
-    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+    if len(v) > MAX_LIST:
+        raise ScenarioError(f"{key}: {len(v)} points, at most {MAX_LIST}")
+    return [_point3(f"{key}[{i}]", p) for i, p in enumerate(v)]
 
 
 def _via(key, v):
     if not isinstance(v, list):
-        raise ScenarioError(f"{key} = {v!r}: expected an array of points [x, y, z]")
-    return [_floats(3)(f"{key}[{i}]", p) for i, p in enumerate(v)]
+        raise ScenarioError(f"{key} = {_short(v)}: expected an array of points [x, y, z]")
+    if len(v) > MAX_LIST:
+        raise ScenarioError(f"{key}: {len(v)} points, at most {MAX_LIST}")
+    return [_point3(f"{key}[{i}]", p) for i, p in enumerate(v)]
 
 
 def _log_rate(key, v):
     # the MCAP log's sample rate: a number of Hz, or "full" for every step
     if v == "full":
         return v
-    return _float(0.0)(key, v)
+    return _float(0.0, 1e6)(key, v)
 
 
 def _variants(key, v):
@@ -144,24 +189,27 @@ def _limit(word: str, joints: bool):
         if v == word:
             return v
         if isinstance(v, str):
-            raise ScenarioError(f"{key} = {v!r}: expected a number > 0 or {word!r}")
+            raise ScenarioError(f"{key} = {_short(v)}: expected a number > 0 or {word!r}")
         if joints and isinstance(v, list | tuple):
-            vals = _floats(6)(key, v)
-            for i, x in enumerate(vals):
-                if not x > 0:
-                    raise ScenarioError(f"{key}[{i}] = {x!r}: it must be > 0")
-            return vals
-        return _float(0.0)(key, v)
+            return _floats(6, lo=0.0, hi=LIMIT_MAX, allow_zero=False)(key, v)
+        return _float(0.0, LIMIT_MAX)(key, v)
 
     return check
 
 
+LIMIT_MAX = 1e6  # a hard limit [m/s, m/s^2, rad/s, rad/s^2, N m]
+
+
 def _t_acc(key, v):
+    # the range against the move's T is checked once the move is known (bounds.preflight)
     if v == "auto":
         return v
     if isinstance(v, str):
-        raise ScenarioError(f"{key} = {v!r}: expected a time in seconds > 0 or 'auto'")
-    return _float(0.0)(key, v)
+        raise ScenarioError(f"{key} = {_short(v)}: expected a time in seconds >= 0 or 'auto'")
+    return _float(0.0, 1e6, lo_open=False)(key, v)
+
+
+FACTOR_MAX = 10.0  # a robustness factor on a plant scale (itself <= 100)
 
 
 def _compiled(key, v):
@@ -172,8 +220,8 @@ def _compiled(key, v):
 
 
 def _factors(key, v):
-    # the robustness grid's factors on a plant scale: 1 to 20 numbers > 0, none twice
-    vals = _floats(min_len=1)(key, v)
+    # the robustness grid's factors on a plant scale: 1 to 20 numbers in (0, 10], none twice
+    vals = _floats(min_len=1, hi=FACTOR_MAX)(key, v)
     for i, x in enumerate(vals):
         if not x > 0:
             raise ScenarioError(f"{key}[{i}] = {x!r}: it must be > 0")
@@ -184,7 +232,7 @@ def _factors(key, v):
 
 def _factor_range(key, v):
     # an uncertainty range [lo, hi] of factors with lo <= 1 <= hi, or [] (the grid's)
-    vals = _floats()(key, v)
+    vals = _floats(hi=FACTOR_MAX)(key, v)
     if vals and (len(vals) != 2 or not 0 < vals[0] <= 1.0 <= vals[1]):
         raise ScenarioError(f"{key} = {vals!r}: expected [] or [lo, hi] with 0 < lo <= 1 <= hi")
     return vals
@@ -202,43 +250,43 @@ def _ports(key, v):
 SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     "scenario": {
         "name": (_str(), "spot-weld line"),
-        "duration": (_float(0.0), 4.5),
-        "step": (_float(0.0, 0.1), 0.001),
+        "duration": (_float(0.0, 1e6), 4.5),
+        "step": (_float(1e-6, 0.1), 0.001),
         "variants": (_variants, [n for n in VARIANTS if not _VARIANT_REGISTRY[n].opt_in]),
     },
     "robot": {"model": (_str(("reference",)), "reference")},
     "plant": {
         "kind": (_str(("python", "linear", "fmu")), "python"),
         "fmu": (_str(), ""),
-        "frequency_scale": (_float(0.0), 1.0),
-        "damping_scale": (_float(0.0, allow_zero=True), 1.0),
+        "frequency_scale": (_float(0.0, 100.0), 1.0),
+        "damping_scale": (_float(0.0, 100.0, allow_zero=True), 1.0),
         "absolute": (_bool, False),
         "compiled": (_compiled, "auto"),
         "ports": (_ports, copy.deepcopy(DEFAULT_FMU_PORTS)),
     },
     "path": {
         "kind": (_str(("line", "polyline", "arc")), "line"),
-        "start": (_floats(3), [1.8, -0.5, 0.8]),
-        "end": (_floats(3), [1.8, 0.5, 0.8]),
+        "start": (_point3, [1.8, -0.5, 0.8]),
+        "end": (_point3, [1.8, 0.5, 0.8]),
         "via": (_via, []),
-        "radius": (_float(0.0, allow_zero=True), 0.0),
+        "radius": (_float(0.0, COORD_M, allow_zero=True), 0.0),
     },
     "profile": {
         "kind": (_str(("trapezoid", "quintic", "jerk_limited")), "trapezoid"),
-        "v_max": (_float(0.0), 1.0),
-        "a_max": (_float(0.0), 2.0),
-        "j_max": (_float(0.0), 10.0),
+        "v_max": (_float(0.0, 100.0), 1.0),
+        "a_max": (_float(0.0, 1e4), 2.0),
+        "j_max": (_float(0.0, 1e6), 10.0),
     },
     "shaper": {
         "kind": (_str(("paper", "si", "zv", "zvd", "zvdd", "ei", "custom", "map")), "paper"),
         "map": (_str(), ""),  # kind "map": a mode map file; "" identifies one in the run
-        "freq": (_float(0.0), 4.5),
+        "freq": (_float(0.0, 1e4), 4.5),
         "zeta": (_float(0.0, 0.99, allow_zero=True), 0.05),
-        "band": (_floats(2), [3.6, 5.4]),
+        "band": (_floats(2, lo=0.0, hi=1e4, allow_zero=False), [3.6, 5.4]),
         "vtol": (_float(0.0, 1.0), 0.15),
-        "impulses": (_int(2), 3),
-        "amplitudes": (_floats(min_len=1), []),
-        "times": (_floats(min_len=1), []),
+        "impulses": (_int(2, MAX_IMPULSES), 3),
+        "amplitudes": (_floats(min_len=1, max_len=MAX_IMPULSES, lo=-1e3, hi=1e3), []),
+        "times": (_floats(min_len=1, max_len=MAX_IMPULSES, lo=0.0, hi=1e3), []),
     },
     "limits": {
         "path_speed": (_limit("programmed", False), "programmed"),
@@ -251,20 +299,20 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
     # the bus between controller and plant (hil_mock.config.CanConfig checks the rest)
     "can": {
         "enabled": (_bool, False),
-        "bitrate": (_float(0.0), 1_000_000.0),
+        "bitrate": (_float(10e3, 8e6, lo_open=False), 1_000_000.0),
         "fd": (_bool, True),
-        "data_bitrate": (_float(0.0, allow_zero=True), 0.0),
+        "data_bitrate": (_float(0.0, 20e6, allow_zero=True), 0.0),
         "faults": (_str(), ""),
-        "seed": (_int(0), 0),
+        "seed": (_int(0, MAX_SEED), 0),
         "strict_load": (_bool, False),
         "velocity_feedforward": (_bool, True),
         "acceleration_feedforward": (_bool, True),
-        "rate_hz": (_float(0.0, allow_zero=True), 500.0),
+        "rate_hz": (_float(0.0, 1e5, allow_zero=True), 500.0),
         "wire_timing": (_bool, True),
     },
     "tracker": {
-        "noise_mm": (_float(0.0, allow_zero=True), 0.02),
-        "seed": (_int(0), 1),
+        "noise_mm": (_float(0.0, 1000.0, allow_zero=True), 0.02),
+        "seed": (_int(0, MAX_SEED), 1),
     },
     "log": {"rate_hz": (_log_rate, 100.0)},
     # zts run --robustness: the grid of plants (factors on plant.frequency_scale and
@@ -282,9 +330,12 @@ SPEC: dict[str, dict[str, tuple[Callable[[str, Any], Any], Any]]] = {
             _points,
             [[1.8, -0.5, 0.8], [1.8, 0.0, 0.8], [1.6, 0.3, 0.9], [1.8, 0.5, 0.8]],
         ),
-        "dwell": (_floats(), [0.4, 0.4, 0.4]),
+        "dwell": (_floats(lo=0.0, hi=1e4), [0.4, 0.4, 0.4]),
     },
 }
+"""section -> key -> (check, default): the one table of known keys. Every numeric check
+carries its bounds (``check.bounds``: lo, hi, "open" or "closed" at lo); docs/scenario.md's
+reference is generated from this table (``scenario_reference``)."""
 
 
 @dataclass(frozen=True)
@@ -400,11 +451,11 @@ def _cross_check(vals) -> None:
             f"scenario.step = {vals['scenario']['step']!r} s is not below "
             f"scenario.duration = {vals['scenario']['duration']!r} s"
         )
-    from cosim.experiment.bounds import run_size_problem
+    from cosim.experiment.bounds import move_problem, run_size_problem
 
-    too_big = run_size_problem(vals)
-    if too_big:
-        raise ScenarioError(too_big)
+    problem = run_size_problem(vals) or move_problem(vals)
+    if problem:
+        raise ScenarioError(problem)
 
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:
@@ -487,3 +538,80 @@ def load_scenario(path: str | os.PathLike | None = None) -> Scenario:
         raise ScenarioError(f"cannot read scenario file {path!r}: {exc.strerror}") from exc
     sc = parse_scenario(text, os.path.basename(path))
     return Scenario(sc.values, sc.source, sc.text, None, os.path.dirname(os.path.abspath(path)))
+
+
+# ---------------------------------------------------------------- the reference
+_ACCEPTS = {
+    "_bool": "true or false",
+    "_variants": "array of variant names (each once)",
+    "_points": f"array of 2 to {MAX_LIST} points [x, y, z] [m], |x|, |y|, |z| <= {COORD_M:g}",
+    "_via": f"array of at most {MAX_LIST} points [x, y, z] [m]",
+    "_log_rate": "a rate in (0, 1e6] Hz, at most the step rate, or \"full\"",
+    "_t_acc": "\"auto\" or a time in [0, T) s (T: the unshaped move; checked at load)",
+    "_ports": "table signal = variable pattern (see the plant FMU page)",
+}
+
+
+def _accepts(check: Callable[[str, Any], Any]) -> str:
+    """What a SPEC check accepts, in words (from its bounds or choices)."""
+    name = getattr(check, "__name__", "")
+    qual = getattr(check, "__qualname__", "")
+    if name in _ACCEPTS:
+        return _ACCEPTS[name]
+    if qual.startswith("_limit"):
+        return "a number in (0, 1e6], or its default word; joint limits: one number or six"
+    choices = getattr(check, "choices", None)
+    if choices:
+        return "one of " + ", ".join(f"`{c}`" for c in choices)
+    bounds = getattr(check, "bounds", None)
+    if bounds is not None:
+        lo, hi, kind = bounds
+        left = "-inf" if lo is None else f"{lo:g}"
+        right = "inf" if hi is None else f"{hi:g}"
+        what = "integer" if qual.startswith("_int") else "number"
+        if qual.startswith("_floats"):
+            what = "array of numbers, each"
+        return f"{what} in {'(' if kind == 'open' else '['}{left}, {right}]"
+    if qual.startswith("_str"):
+        return f"a string (at most {MAX_STRING} characters)"
+    return ""
+
+
+def _key_comments(text: str) -> dict[str, str]:
+    """``section.key`` -> the trailing comment of its line in the built-in scenario file."""
+    out: dict[str, str] = {}
+    section = ""
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("[") and not stripped.startswith("[["):
+            section = stripped.strip("[]").split(".")[0]
+            continue
+        if "=" in stripped and not stripped.startswith("#") and "#" in stripped:
+            key = stripped.split("=", 1)[0].strip()
+            out[f"{section}.{key}"] = stripped.split("#", 1)[1].strip()
+    return out
+
+
+def scenario_reference() -> str:
+    """The scenario reference (Markdown) generated from SPEC, the one table of known keys:
+    per section every key, its default, what it accepts; the description is the key's
+    comment in the built-in scenario file (cosim/scenarios/default.toml)."""
+    comments = _key_comments(default_scenario_text())
+    lines = [
+        "<!-- generated from cosim.experiment.scenario.SPEC by scenario_reference() -->",
+        "",
+    ]
+    for section, keys in SPEC.items():
+        lines += [f"## [{section}]", "", "| key | default | accepts | meaning |"]
+        lines.append("|---|---|---|---|")
+        for key, (check, default) in keys.items():
+            shown = json.dumps(default)
+            if len(shown) > 60:
+                shown = shown[:57] + "..."
+            cell = lambda t: t.replace("|", "\\|")  # noqa: E731 - a table cell
+            lines.append(
+                f"| `{key}` | `{cell(shown)}` | {cell(_accepts(check))} | "
+                f"{cell(comments.get(f'{section}.{key}', ''))} |"
+            )
+        lines.append("")
+    return "\n".join(lines)

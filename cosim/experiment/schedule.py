@@ -10,7 +10,6 @@ processes that inherit the set-up; results are the same as a serial run.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -27,9 +26,11 @@ _TRACE_DIR: str | None = None  # where a forked worker streams its variants' tra
 
 
 def progress(msg: str, quiet: bool) -> None:
-    """One progress line on stderr (none when quiet)."""
+    """One progress line on stderr (none when quiet), above the run's bar if one is drawn."""
     if not quiet:
-        print(msg, file=sys.stderr, flush=True)
+        from cosim.engine.progress import write
+
+        write(msg)
 
 
 def workers_for(workers: int | None) -> int:
@@ -83,6 +84,9 @@ def _report(kind: str, name: str, r, dt: float, k: int, total: int, quiet: bool)
         mt = r.metrics
         if mt.get("failed"):
             progress(f"  [{k}/{total}] {name:<15} FAILED: {mt['failed']} ({dt:.1f} s)", quiet)
+            return
+        if mt.get("can_axes_moved") is False:
+            progress(f"  [{k}/{total}] {name:<15} the axes never moved ({dt:.1f} s)", quiet)
             return
         settle = "never" if mt["settle_s"] is None else f"{mt['settle_s']:.3f} s"
         progress(

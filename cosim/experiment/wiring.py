@@ -439,6 +439,9 @@ def run_variant(
         _tracked(setup, trace)
         metrics, rep = _measure(setup, name, design, trace, can_events)
         metrics.update(can_bus)
+        if can is not None:  # what the table's can: line says (cosim.output.report)
+            metrics["can_stop_reason"] = res.stop_reason
+            metrics["can_axes_moved"] = _axes_moved(trace)
     except BaseException:
         trace.remove()
         raise
@@ -455,22 +458,27 @@ def run_variant(
     )
 
 
+def _axes_moved(trace: Any, at_least_m: float = 1e-3) -> bool:
+    """Whether the true TCP left its start by ``at_least_m`` (drives that never enabled: no)."""
+    p = trace.column("p_true")
+    return bool(p.shape[0] and np.max(np.linalg.norm(p - p[0], axis=1)) >= at_least_m)
+
+
 def _measure(setup, name: str, design, trace, can_events=()) -> tuple[dict, Any]:
     """A variant's metrics from its trace (cosim.experiment.metrics, limits): (metrics,
     LimitReport). A failed run (``run_failure``) has ``failed`` set to its reason, no settle
     metrics and limits_ok false; every run has the key (None: it did not fail)."""
-    from cosim.experiment.metrics import move_metrics
+    from cosim.experiment.metrics import move_metrics_streamed
     from zts_fmu.motion.paths import path_deviation
 
     # the commanded TCP of a joint command is its forward kinematics (IK error counts too)
     trace.add_column("p_cmd", _fk_blocks(setup.kinematics, trace))
-    p_fk = trace.column("p_cmd")
-    dev = path_deviation(setup.path, p_fk).position
-    metrics: dict[str, Any] = dict(
-        move_metrics(trace.times(), trace.column("p_meas"), p_fk, dev,
-                     p_true=trace.column("p_true"))  # fmt: skip
+    # every metric read in blocks (cosim.experiment.metrics.move_metrics_streamed): a long
+    # run never holds its position traces whole
+    dev = max(
+        path_deviation(setup.path, b["p_cmd"]).position for _lo, _hi, b in trace.blocks(["p_cmd"])
     )
-    del p_fk
+    metrics: dict[str, Any] = dict(move_metrics_streamed(trace.times(), trace.blocks, dev))
     rep = _streamed_limits(setup, trace)
     metrics.update(limit_metrics(rep))
     metrics.update(variant(name).run_metrics(setup, design))

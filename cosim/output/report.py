@@ -207,6 +207,36 @@ def _fmt(x, spec: str) -> str:
     return f"{'-':>{width}}" if x is None else format(x, spec)
 
 
+MOTION_KEYS = ("move_end_s", "settle_s", "settle_true_s", "settle_01mm_true_s", "overshoot_mm",
+               "overshoot_z_mm", "overshoot_y_mm", "overshoot_past_mm", "rebound_mm",
+               "residual_mm", "settle_grid_p95_s", "settle_grid_max_s")  # fmt: skip
+"""The table's columns that measure the motion: '-' for a run whose axes never moved."""
+
+
+def _motionless(m: dict) -> dict:
+    return {**m, **dict.fromkeys(MOTION_KEYS)}
+
+
+def _can_lines(variants: dict) -> list[str]:
+    """One ``can:`` line per variant that ran over the CAN bus: load, late cycles, stop."""
+    out = []
+    for n, m in variants.items():
+        if "can_bus_load" not in m and "can_stop_reason" not in m:
+            continue
+        load = m.get("can_bus_load")
+        late = m.get("can_late_cycles")
+        parts = ["bus load " + ("-" if load is None else f"{100 * load:.1f} %"),
+                 ("-" if late is None else f"{late}") + " late cycles"]  # fmt: skip
+        if m.get("can_queue_delay_max_s") is not None:
+            parts.append(f"longest queueing {m['can_queue_delay_max_s'] * 1e3:.2f} ms")
+        if m.get("can_stop_reason"):
+            parts.append(f"stop: {m['can_stop_reason']}")
+        if m.get("can_axes_moved") is False:
+            parts.append("the axes never moved (motion metrics '-')")
+        out.append(f"can: {n}: " + ", ".join(parts))
+    return out
+
+
 # the variant rows: (header, unit, width, metric key, format); "grid" columns only with
 # --robustness. Overshoot (measured TCP) is split on the true TCP into past the target
 # and rebound.
@@ -237,7 +267,8 @@ def _variant_rows(summary: dict) -> list[str]:
         f"{'variant':<{nw}} " + " ".join(f"{c[0]:>{c[2]}}" for c in cols),
         f"{'':<{nw}} " + " ".join(f"{c[1]:>{c[2]}}" for c in cols),
     ]
-    for n, m in summary["variants"].items():
+    for n, m0 in summary["variants"].items():
+        m = _motionless(m0) if m0.get("can_axes_moved") is False else m0
         cells = []
         for _head, _unit, width, key, spec in cols:
             v = m.get(key)
@@ -322,6 +353,7 @@ def format_table(summary: dict) -> list[str]:
     grid = summary.get("robustness")
     lines.append(f"columns: {columns_measured_on(grid)}")
     lines += _variant_rows(summary)
+    lines += _can_lines(summary["variants"])
     for n, m in summary["variants"].items():
         if m.get("failed"):
             lines.append(f"{n}: FAILED, no move to measure: {m['failed']}")

@@ -39,8 +39,9 @@ FIGURES = (
     "fig11_z.png",
     "fig12_y.png",
 )
-ALL_FIGURES = (*FIGURES, "program.png")
-"""Every file name write_figures can write (program.png when the scenario runs a program)."""
+ALL_FIGURES = (*FIGURES, "program.png", "summary.png")
+"""Every figure file of a run folder: write_figures' (program.png when the scenario runs a
+program) and summary.png (cosim.output.figures.summary)."""
 
 
 def _style(name: str) -> dict:
@@ -73,6 +74,29 @@ def _end_window(runs: Sequence[Any], k: int, end: float) -> tuple[float, float, 
         if after.any():
             lim = max(lim, float(np.max(np.abs(r.p_meas[after, k] - end))) * 1e3)
     return max(0.0, t_first - 0.3), min(t_end, max(t_last, t_first + 0.5)), lim
+
+
+ENVELOPE_POINTS = 4000
+"""Buckets a drawn line keeps at most (each its minimum and maximum, in time order): a
+figure 7 inches wide at 110 dpi has 770 pixel columns, so a 600 s run's 600,000 samples
+draw the same curve, and matplotlib holds 8,000 points instead of 600,000 per line."""
+
+
+def _envelope(x: Any, y: Any, n: int = ENVELOPE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) thinned to each of ``n`` buckets' minimum and maximum of y, in order; the
+    first and last sample kept (short lines are returned as they are)."""
+    x, y = np.asarray(x), np.asarray(y)
+    m = y.shape[0]
+    if m <= 2 * n:
+        return x, y
+    size = -(-m // n)
+    pad = size * n - m
+    yy = np.concatenate([y, np.full(pad, y[-1])]).reshape(n, size)
+    base = np.arange(n) * size
+    a, b = base + yy.argmin(axis=1), base + yy.argmax(axis=1)
+    idx = np.minimum(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1).ravel(), m - 1)
+    idx = np.unique(np.concatenate([[0], idx, [m - 1]]))
+    return x[idx], y[idx]
 
 
 def _legend_below(ax: Any, title: str | None = None, ncol: int = 2) -> None:
@@ -131,15 +155,31 @@ def _axis_settle(run: Any, k: int, end: float) -> tuple[float | None, float]:
     return settle_time(run.t, err[:, None], [0.0]), peak
 
 
+def _projected(path: Any, trace: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``path.project`` of the trace's commanded TCP, read and projected block by block."""
+    offs, near = [], []
+    for _lo, _hi, cols in trace.blocks(["p_cmd"], rows=65536):
+        o, s = path.project(cols["p_cmd"])
+        offs.append(o)
+        near.append(s)
+    if not offs:
+        return np.zeros(0), np.zeros(0)
+    return np.concatenate(offs), np.concatenate(near)
+
+
 def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]) -> Any:
     """Fig. 1: the commanded paths, as the distance from the geometric path."""
     fig, ax = plt.subplots(figsize=(7.0, 4.0 + 0.2 * len(names)))
     for name in names:
-        # distance from the geometric path against the arc length of the closest point
-        off, s_near = setup.path.project(runs[name].p_cmd)
+        # distance from the geometric path against the arc length of the closest point,
+        # projected a block of rows at a time (a 600 s run's whole (m, 3) temporaries were
+        # the figures' largest)
+        off, s_near = _projected(setup.path, runs[name].trace)
         # the largest offset in the label: curves on the path lie on top of each other
         label = f"{name}: off the path by {_mm(off.max())} at most"
-        ax.plot(s_near * setup.path.length, off * 1e3, label=label, **_style(name))
+        x, y = _envelope(s_near * setup.path.length, off * 1e3)
+        del off, s_near
+        ax.plot(x, y, label=label, **_style(name))
     ax.set_xlabel("arc length along the path [m]")
     ax.set_ylabel("commanded TCP off the path [mm]")
     ax.set_title("Commanded TCP: distance from the geometric path (paper Fig. 1)")
@@ -151,20 +191,41 @@ def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str
 def _arc_velocity_figure(
     plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str]
 ) -> Any:
-    """Fig. 3: path speed of the arc-length commands (dS/dt times the path length)."""
+    """Fig. 3: path speed of the arc-length commands (dS/dt times the path length), and
+    below it their path acceleration, each against the hard limit ([limits])."""
     arc = [n for n in names if runs[n].sd is not None]
-    fig, ax = plt.subplots(figsize=(7.0, 5.0 + 0.2 * len(arc)))
+    fig, (ax, ax_acc) = plt.subplots(
+        2, 1, figsize=(7.0, 7.0 + 0.2 * len(arc)), sharex=True, height_ratios=(3, 2)
+    )
     length = float(setup.path.length)
     for name in arc:
         r = runs[name]
         t_acc = _variant_t_acc(setup, name, r)
         label = name if t_acc is None else f"{name} (t_acc = {t_acc:.3g} s)"
         end = r.metrics["move_end_s"]
-        ax.plot(r.t, r.sd * length * 1e3, label=f"{label}, ends {end:.3f} s", **_style(name))
+        shown = r.t <= setup.profile.duration + 0.5 + 1e-9  # the window drawn
+        t_shown = r.t[shown]
+        speed = r.sd[shown] * length
+        ax.plot(*_envelope(t_shown, speed * 1e3), label=f"{label}, ends {end:.3f} s",
+                **_style(name))  # fmt: skip
+        if t_shown.size > 1:
+            ax_acc.plot(*_envelope(t_shown, np.gradient(speed, t_shown)), **_style(name))
+    v_hard, a_hard = setup.limits.path_speed, setup.limits.path_acc
+    if v_hard is not None:
+        ax.axhline(v_hard * 1e3, color="C3", lw=1.0, ls="--",
+                   label=f"hard limit {v_hard:g} m/s")  # fmt: skip
+    if a_hard is not None:
+        for sign in (1, -1):
+            ax_acc.axhline(sign * a_hard, color="C3", lw=1.0, ls="--")
+        ax_acc.text(0.01, a_hard, f" hard limit +-{a_hard:g} m/s^2", color="C3", fontsize=8,
+                    va="bottom", transform=ax_acc.get_yaxis_transform())  # fmt: skip
     T = setup.profile.duration
     ax.axvline(T, color="0.6", lw=0.8, ls=":", label=f"unshaped end T = {T:.3f} s")
+    ax_acc.axvline(T, color="0.6", lw=0.8, ls=":")
     ax.set_xlim(0, T + 0.5)
-    ax.set_xlabel("time [s]")
+    ax_acc.set_xlabel("time [s]")
+    ax_acc.set_ylabel("path acceleration [m/s^2]")
+    ax_acc.grid(True, alpha=0.3)
     ax.set_ylabel("commanded path speed [mm/s]")
     if length > 0:
         right = ax.secondary_yaxis(
@@ -194,8 +255,7 @@ def _motion_figure(
     for ax, k, ylabel, ref in rows:
         if cmd is not None:
             ax.plot(
-                cmd.t,
-                (cmd.p_cmd[:, k] - ref) * 1e3,
+                *_envelope(cmd.t, (cmd.p_cmd[:, k] - ref) * 1e3),
                 color="k",
                 lw=0.8,
                 ls="--",
@@ -203,8 +263,7 @@ def _motion_figure(
             )
         for name in names:
             ax.plot(
-                runs[name].t,
-                (runs[name].p_meas[:, k] - ref) * 1e3,
+                *_envelope(runs[name].t, (runs[name].p_meas[:, k] - ref) * 1e3),
                 label=f"{name}: measured TCP",
                 **_style(name),
             )
@@ -245,7 +304,7 @@ def _end_error_figure(
         if far.size:
             clipped = max(clipped, float(np.max(np.abs(far))))
         label = f"{name}: {_settle_label(r, k, end)}"
-        ax.plot(r.t[sel], err, label=label, **_style(name))
+        ax.plot(*_envelope(r.t[sel], err), label=label, **_style(name))
     ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="within 1 mm")
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_xlim(t0, t1)
