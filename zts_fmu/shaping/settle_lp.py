@@ -27,6 +27,7 @@ _ROUNDS = 40
 _ADD = 48  # rows added a family a round
 _LP_TOL = 1e-9
 _VERIFY_RTOL = 1e-7  # a limit row may exceed its bound by this relative amount (LP tolerance)
+ARC_FAN_DEG = 15.0  # vertex spacing of the polygon that holds the acceleration vector on arcs
 
 
 class ProfileLike(Protocol):
@@ -250,15 +251,22 @@ class SettleLp:
         return fams
 
     def _arc_families(self) -> list[_Family]:
-        """|(L S'', kappa (L S')^2)| <= a_max: a fan of half-planes, the normal part
-        linearised around the current command's speed (S'^2 ~ 2 S0' S' - S0'^2)."""
+        """|(L S'', kappa (L S')^2)| <= a_max: the polygon inscribed in that disk with
+        vertices every ARC_FAN_DEG (on the tangential axis too, where a straight piece
+        uses all of a_max), so a command inside it keeps the vector's norm (a polygon
+        costs at most 1 - cos(ARC_FAN_DEG / 2) of a_max between vertices); the normal part
+        linearised around the current command's speed (S'^2 ~ 2 S0' S' - S0'^2, verified
+        on the true S'^2)."""
         sig, lim, L = self.sig, self.limits, self.sig.length
         kappa = lim.curvature
         assert kappa is not None
+        half = math.radians(ARC_FAN_DEG) / 2.0
+        edge = lim.a_max * math.cos(half)  # each edge's distance from the centre
         fams = []
-        for th in (0.0, math.pi / 6, math.pi / 3, -math.pi / 6, -math.pi / 3):
+        for i in range(int(round(90.0 / ARC_FAN_DEG))):
+            th = half * (2 * i + 1)  # the edge normals between vertices 0, 15, ..., 180 deg
             for sign in (1.0, -1.0):
-                c_t, c_n = sign * math.cos(th), abs(math.sin(th))
+                c_t, c_n = sign * math.cos(th), math.sin(th)
 
                 def coef(ns, c_t=c_t, c_n=c_n):
                     v0 = self.lin["sd"][ns]
@@ -268,12 +276,12 @@ class SettleLp:
 
                 def bound(ns, c_n=c_n):
                     v0 = self.lin["sd"][ns]
-                    return lim.a_max + c_n * kappa(self.lin["s"][ns]) * L * L * v0 * v0
+                    return edge + c_n * kappa(self.lin["s"][ns]) * L * L * v0 * v0
 
                 def value(c, c_t=c_t, c_n=c_n):
                     return c_t * L * c["sdd"] + c_n * kappa(c["s"]) * (L * c["sd"]) ** 2
 
-                fams.append(_Family("path acceleration (arc)", coef, bound, value, lim.a_max))
+                fams.append(_Family("path acceleration (arc)", coef, bound, value, edge))
         return fams  # fmt: skip
 
     def _joint_families(self) -> list[_Family]:

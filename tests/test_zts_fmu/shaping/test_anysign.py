@@ -17,7 +17,8 @@ import pytest
 
 from zts_fmu.blocks.ztd import ztd_shape
 from zts_fmu.errors import ShaperError
-from zts_fmu.motion.profiles import TrapezoidProfile
+from zts_fmu.motion.paths import ArcPath
+from zts_fmu.motion.profiles import JerkLimitedProfile, TrapezoidProfile
 from zts_fmu.shaping.analysis import residual_vibration
 from zts_fmu.shaping.anysign import rigid_floor, settle_any_sign
 from zts_fmu.shaping.closed_form import zv
@@ -59,16 +60,16 @@ def test_bad_input_is_named():
         settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, t_acc=2.0)
 
 
-def _predicted(shaper):
+def _predicted(shaper, profile=PROFILE, mode=(2.56, 0.147)):
     """TCP error of the model for the shaped command, by a plain loop (ZOH, exact)."""
-    r = ztd_shape(PROFILE, shaper, 0.0, H, allow_delay=True, allow_negative=True)
+    r = ztd_shape(profile, shaper, 0.0, H, allow_delay=True, allow_negative=True)
     n = r.s.size + 1500
     t = np.arange(n) * H
     s = np.interp(t, r.t, r.s, right=1.0)
     a_mid = np.zeros(n)
     for ai, ti in zip(shaper.amplitudes, shaper.times, strict=True):
-        a_mid += ai * PROFILE.evaluate(t + 0.5 * H - ti)[2]
-    phi, gam = _zoh(2.56, 0.147, H)
+        a_mid += ai * profile.evaluate(t + 0.5 * H - ti)[2]
+    phi, gam = _zoh(*mode, H)
     x = np.zeros(2)
     out = np.empty(n)
     for i in range(n):
@@ -94,3 +95,94 @@ def test_any_sign_beats_positive_within_the_limits_on_the_same_model():
         assert np.min(r.sd) >= -1e-9
         assert np.max(r.sd) <= 1.0 + 1e-6 and np.max(np.abs(r.sdd)) <= 2.0 + 1e-6
     assert math.isclose(sum(neg.shaper.amplitudes), 1.0, abs_tol=1e-12)
+
+
+def _sent(profile, shaper):
+    """The command S_n as the segment block samples it (what is sent, every h)."""
+    return ztd_shape(profile, shaper, 0.0, H, allow_delay=True, allow_negative=True).s
+
+
+@pytest.mark.slow
+def test_jerk_rows_hold_the_jerk_of_the_sent_command():
+    # base: the jerk-limited profile of the same limits (a trapezoid's corners are steps)
+    prof = JerkLimitedProfile(1.0, 1.0, 2.0, 50.0)
+    d = settle_any_sign(prof, MODEL, 1e-3, CommandLimits(1.0, 2.0, j_max=50.0), H,
+                        grid_s=0.004, at_rest=False)  # fmt: skip
+    s = _sent(prof, d.shaper)
+    jerk = np.abs(np.diff(s, 3)) / H**3  # third differences of the setpoints [m/s^3]
+    assert d.negative_impulses >= 1
+    assert np.max(jerk) <= 50.0 * (1 + 1e-3)
+    assert np.max(jerk) >= 0.99 * 50.0  # the row binds: the test can fail
+    assert np.max(np.abs(np.diff(s, 2))) / H**2 <= 2.0 * (1 + 1e-3)
+    t, err, _ = _predicted(d.shaper, prof)
+    assert np.max(err[t >= d.settle_s - 1e-12]) <= 1e-3 * (1 + 1e-6)
+
+
+def _joint_map(s):
+    """q(S) = (0.8 S + 0.3 S^2, sin 2S) [rad] and its two derivatives along the path."""
+    s = np.asarray(s, dtype=float)
+    q = np.column_stack([0.8 * s + 0.3 * s**2, np.sin(2 * s)])
+    dq = np.column_stack([0.8 + 0.6 * s, 2 * np.cos(2 * s)])
+    ddq = np.column_stack([0.6 + 0 * s, -4 * np.sin(2 * s)])
+    return q, dq, ddq
+
+
+@pytest.mark.slow
+def test_joint_rows_hold_the_joint_setpoints_sent():
+    # joint 2's acceleration: 4.25 rad/s^2 unshaped, 4.57 for the design without the row
+    qd_max, qdd_max = np.array([1.45, 2.5]), np.array([2.9, 4.4])
+    lim = CommandLimits(1.0, 2.0, joint_map=_joint_map, joint_speed=qd_max, joint_acc=qdd_max)
+    d = settle_any_sign(PROFILE, MODEL, 1e-3, lim, H, grid_s=0.004, at_rest=False)
+    q = _joint_map(_sent(PROFILE, d.shaper))[0]
+    qd = np.max(np.abs(np.diff(q, axis=0)), axis=0) / H
+    qdd = np.max(np.abs(np.diff(q, 2, axis=0)), axis=0) / H**2
+    assert np.all(qd <= qd_max * (1 + 1e-3)) and np.all(qdd <= qdd_max * (1 + 1e-3))
+    assert qdd[1] >= 0.99 * qdd_max[1]  # it binds
+    assert d.negative_impulses >= 1
+    assert d.settle_s >= 1.499  # the design without joint limits settles at 1.499 s
+
+
+@pytest.mark.slow
+def test_arc_rows_hold_the_tcp_acceleration_vector_by_fk():
+    r = 0.4
+    path = ArcPath([r, 0, 0], [r * math.cos(1.0), r * math.sin(1.0), 0],
+                   [r * math.cos(2.0), r * math.sin(2.0), 0])  # fmt: skip
+    v = 0.8  # the plan: a_t^2 + (v^2 / r)^2 = 2^2 in the cruise
+    prof = TrapezoidProfile.from_limits(path.length, v, math.sqrt(4.0 - (v * v / r) ** 2))
+    model = ModalModel([(2.56, 0.147)], [[0.0, 0.0, 1.18]], path.tangent([1.0])[0], path.length)
+    lim = CommandLimits(1.0, 2.0, curvature=lambda s: np.full(np.shape(s), 1.0 / r))
+    d = settle_any_sign(prof, model, 1e-3, lim, H, grid_s=0.004, at_rest=False)
+    p = path.positions(np.clip(_sent(prof, d.shaper), 0.0, 1.0))  # the TCP setpoints
+    acc = np.linalg.norm(np.diff(p, 2, axis=0), axis=1) / H**2
+    assert np.max(acc) <= 2.0 * (1 + 1e-3)
+    assert np.max(acc) >= 0.99 * 2.0
+    assert np.max(np.linalg.norm(np.diff(p, axis=0), axis=1)) / H <= 1.0 * (1 + 1e-3)
+    assert d.negative_impulses >= 1
+
+
+@pytest.mark.slow
+def test_robust_form_holds_every_widened_model_in_the_band():
+    band = 1e-3
+    models = (MODEL, *MODEL.widened([0.9, 1.1], [0.5, 1.5]))
+    rob = settle_any_sign(PROFILE, models, band, LIMITS, H, grid_s=0.004, at_rest=False)
+    nom = settle_any_sign(PROFILE, MODEL, band, LIMITS, H, grid_s=0.004, at_rest=False)
+    assert rob.models == 5 and rob.settle_s >= nom.settle_s
+    for mdl in models:
+        t, err, _ = _predicted(rob.shaper, mode=mdl.modes[0])
+        assert np.max(err[t >= rob.settle_s - 1e-12]) <= band * (1 + 1e-6), mdl.modes
+    # the nominal design is not robust: some widened model leaves the band after its settle
+    runs = [_predicted(nom.shaper, mode=m.modes[0]) for m in models]
+    worst = max(np.max(e[t >= nom.settle_s - 1e-12]) for t, e, _ in runs)
+    assert worst > band
+
+
+@pytest.mark.slow
+def test_warm_redesign_finds_the_cold_settle_with_fewer_lps():
+    prof2 = TrapezoidProfile.from_limits(1.02, 1.0, 2.0)
+    model2 = ModalModel([(2.56, 0.147)], [[0.0, 1.18, 0.0]], [0.0, 1.0, 0.0], 1.02)
+    first = settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, grid_s=0.004, at_rest=False)
+    cold = settle_any_sign(prof2, model2, 1e-3, LIMITS, H, grid_s=0.004, at_rest=False)
+    warm = settle_any_sign(prof2, model2, 1e-3, LIMITS, H, grid_s=0.004, at_rest=False,
+                           warm=first)  # fmt: skip
+    assert warm.settle_s == pytest.approx(cold.settle_s, abs=1e-12)  # r*(n_s) is monotone
+    assert warm.lp_solves < cold.lp_solves
