@@ -19,13 +19,21 @@ TCP's time into 1 mm and 0.1 mm is measured (the score, never a design input). R
 The wall time of the LP and of the robust LP (settle_robust's, 16 traces; median over
 repeats, machine shared, under load) is printed too.
 
-Run: python benchmarks/bench_settle_design.py [--repeats N] [--rounds R]
+Any-sign rows (issue 21; ``--any-sign-only`` runs them alone): the wall time of ZV (closed
+form), the positive settle LP (settle_optimal), the any-sign design (settle_any_sign on the
+measured trace, the dominant mode at rest, the scenario's limits as settle_anysign runs
+it), the positive shaper on the same any-sign LP, and a warm re-design (``warm=``) after a
+small change of the move (1 m -> 1.01 m, on the model alone), each the median over
+repeats, with the machine's load average printed beside them.
+
+Run: python benchmarks/bench_settle_design.py [--repeats N] [--rounds R] [--any-sign-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import time
 
@@ -52,9 +60,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--any-sign-only", action="store_true")
     args = ap.parse_args()
 
     setup = build_setup(load_scenario(None))
+    if args.any_sign_only:
+        any_sign_rows(setup, args.repeats)
+        return
     un = run_variant(setup, "unshaped")  # scored: its true TCP is the unshaped row
     trials = trials_of(setup)
     tr = trials.unshaped()  # what the designs measure
@@ -158,6 +170,63 @@ def main() -> None:
         f"{statistics.median(times):.2f} s over {args.repeats}, {r.lp_solves} LPs; predicted "
         f"{r.settle_s:.3f} s ({r.set_settle_s:.3f} s over the set), true TCP {fmt(s1)} s"
     )
+
+    any_sign_rows(setup, args.repeats)
+
+
+def _median(fn, repeats: int) -> tuple[float, float, float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), min(times), max(times), out
+
+
+def any_sign_rows(setup, repeats: int) -> None:
+    """The any-sign design's cost beside ZV and the positive LP (module doc)."""
+    from cosim.experiment.designs import _any_sign_limits, mode_design, settle_design_band
+    from zts_fmu.motion.profiles import TrapezoidProfile
+    from zts_fmu.shaping.anysign import settle_any_sign
+    from zts_fmu.shaping.modal_model import ModalModel, measured_error
+
+    tr = trials_of(setup).unshaped()
+    p_end = setup.path.positions([1.0])[0]
+    f, z = mode_design(setup)["obj"]
+    L = setup.path.length
+    model = ModalModel.from_trace(tr.t, tr.p_cmd, tr.p_meas, p_end, tr.move_end_s,
+                                  [(float(f), float(z))], L)  # fmt: skip
+    trace = measured_error(tr.p_meas, p_end, setup.h)
+    limits = _any_sign_limits(setup)
+    band = settle_design_band(setup.settings.tracker)
+    p_meas = denoise_trace(tr.t, tr.p_meas)
+    settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace)  # imports warm
+    prof2 = TrapezoidProfile.from_limits(1.01 * L, setup.settings.profile.v_max,
+                                         setup.settings.profile.a_max)  # fmt: skip
+    model2 = dataclasses.replace(model, length=1.01 * L)
+    first = settle_any_sign(setup.profile, model, band, limits, setup.h)
+    rows = [
+        ("zv (closed form)", lambda: zv(float(f), float(z))),
+        ("positive LP (settle_optimal)", lambda: settle_optimal(
+            tr.t, p_meas, p_end, band, move_end_s=tr.move_end_s)),
+        ("any-sign LP", lambda: settle_any_sign(
+            setup.profile, model, band, limits, setup.h, trace=trace)),
+        ("positive on the any-sign LP", lambda: settle_any_sign(
+            setup.profile, model, band, limits, setup.h, trace=trace, positive=True)),
+        ("any-sign, model, 1.01 m cold", lambda: settle_any_sign(
+            prof2, model2, band, limits, setup.h)),
+        ("any-sign, model, 1.01 m warm", lambda: settle_any_sign(
+            prof2, model2, band, limits, setup.h, warm=first)),
+    ]  # fmt: skip
+    print(f"\nany-sign design cost, band {band * 1e3:g} mm, median over {repeats} "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")  # fmt: skip
+    print(f"{'design':<30} {'median [s]':>10} {'min':>7} {'max':>7} {'LPs':>4} {'settle':>7}")
+    for name, fn in rows:
+        med, lo, hi, d = _median(fn, repeats)
+        lps = getattr(d, "lp_solves", "")
+        st = getattr(d, "settle_s", None)
+        print(f"{name:<30} {med:10.3f} {lo:7.3f} {hi:7.3f} {lps!s:>4} "
+              + ("" if st is None else f"{st:7.3f}"))  # fmt: skip
 
 
 if __name__ == "__main__":

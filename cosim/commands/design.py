@@ -272,71 +272,31 @@ def _settle(args) -> dict:
     return info
 
 
-BOUND_BLOCK_S = 0.01  # the bound's commands: acceleration constant over 10 ms blocks [s]
-
-
 def _any_sign(args) -> dict:
     """`zts design settle --any-sign`: the any-sign design from the scenario's measured
     unshaped move, beside the positive shaper on the same LP, the bound over every command
-    within the limits (acceleration on BOUND_BLOCK_S blocks) and the rigid floor."""
-    import time
-
-    from cosim.experiment.designs import mode_design
+    within the limits and the rigid floor (cosim.experiment.designs.any_sign_design, the
+    settle_anysign variant's design)."""
+    from cosim.experiment.designs import ANY_SIGN_MAX_DURATION_S, any_sign_design
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.setup import build_setup
-    from cosim.experiment.trials import trials_of
     from zts_fmu.errors import ZtsError
-    from zts_fmu.motion.profiles import TrapezoidProfile
-    from zts_fmu.shaping.anysign import CommandLimits, rigid_floor, settle_any_sign
-    from zts_fmu.shaping.modal_model import ModalModel, measured_error
 
     for name in ("trace", "target", "polish", "from_modes", "grid_ms"):
         if getattr(args, name, None) not in (None, False):
             raise CliError(f"--{name.replace('_', '-')} does not apply to --any-sign")
     band_mm = 1.0 if args.band_mm is None else args.band_mm
     band = finite_positive(band_mm, "--band-mm", CliError) * 1e-3
+    t_max = ANY_SIGN_MAX_DURATION_S if args.max_duration is None else args.max_duration
+    t_max = finite_positive(t_max, "--max-duration", CliError)
     setup = build_setup(load_scenario(args.scenario))
-    un = trials_of(setup).unshaped()  # the trial move, measured with a seed of its own
-    mode = mode_design(setup)  # identified on that trial move
-    p_end = setup.path.positions([1.0])[0]
-    t_end = un.move_end_s
-    L = setup.path.length
     try:
-        model = ModalModel.from_trace(un.t, un.p_cmd, un.p_meas, p_end, t_end,
-                                      [mode["obj"]], L)  # fmt: skip
-        prof = setup.settings.profile
-        limits = CommandLimits(prof.v_max, prof.a_max)
-        trace = measured_error(un.p_meas, p_end, setup.h)
-        t_max = DEFAULT_ANY_SIGN_S if args.max_duration is None else args.max_duration
-        t0 = time.perf_counter()
-        d = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace,
-                            max_duration_s=t_max)  # fmt: skip
-        cost = time.perf_counter() - t0
-        pos = settle_any_sign(setup.profile, model, band, limits, setup.h, trace=trace,
-                              positive=True, max_duration_s=t_max)  # fmt: skip
-        base = TrapezoidProfile(2 * BOUND_BLOCK_S, 0.5, length=L)
-        bound = settle_any_sign(base, model, band, limits, setup.h, grid_s=BOUND_BLOCK_S,
-                                max_duration_s=float(setup.profile.duration) + 0.25)  # fmt: skip
+        info = any_sign_design(setup, band, max_duration_s=t_max)
     except ZtsError as exc:
         raise CliError(f"any-sign design: {exc}") from None
-    info = d.to_dict()
-    info.update(
-        scenario=args.scenario or "built-in",
-        trial_moves=1,
-        model=model.to_dict(),
-        design_cost_s=cost,
-        bounds={
-            "all_commands_s": bound.settle_s,
-            "positive_shaper_s": pos.settle_s,
-            "rigid_floor_s": rigid_floor(setup.profile, L, band, setup.h),
-            "all_commands_block_s": BOUND_BLOCK_S,
-        },
-        positive=pos.to_dict(),
-    )
+    info.pop("obj")
+    info["scenario"] = args.scenario or "built-in"
     return info
-
-
-DEFAULT_ANY_SIGN_S = 0.2  # longest any-sign shaper [s]: its command ends <= settle + 0.15 s
 
 
 def _any_sign_table(info: dict) -> str:

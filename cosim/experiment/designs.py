@@ -14,7 +14,10 @@ the number of trial moves it used, and the object the variant applies under "obj
   inside) and 0.1 mm from the unshaped trial move, polished by further trial moves;
 - ``settle_robust``: the robust settle design from the one unshaped trial move, its
   dominant mode widened over the scenario's stated uncertainty (no polish, no perturbed
-  plant).
+  plant);
+- ``settle_anysign`` / ``settle_anysign_robust``: the settle-optimal shaper with impulses
+  of any sign (zts_fmu.shaping.anysign) from the one unshaped trial move, nominal or held
+  over the stated uncertainty, with the bounds beside it (``any_sign_design``).
 """
 
 from __future__ import annotations
@@ -56,6 +59,9 @@ __all__ = [
     "FINE_DESIGN_BAND_M",
     "FINE_POLISH_ROUNDS",
     "ROBUST_NOISE_SIGMAS",
+    "any_sign_design",
+    "ANY_SIGN_MAX_DURATION_S",
+    "BOUND_BLOCK_S",
 ]
 
 FIT_LEAD_S = 0.1  # trace handed over from this long before the move end [s]
@@ -315,12 +321,129 @@ def robust_design(setup: Setup) -> dict[str, Any]:
     return {**info, "obj": d.shaper}
 
 
+ANY_SIGN_MAX_DURATION_S = 0.2  # longest any-sign shaper [s]: its command ends <= settle + 0.15 s
+BOUND_BLOCK_S = 0.01  # the bound's commands: acceleration constant over 10 ms blocks [s]
+
+
+def _any_sign_limits(setup: Setup) -> Any:
+    """The limits the any-sign LP holds on the shaped command: path speed and acceleration
+    (the scenario's hard limits, else its profile's), the TCP acceleration vector on arcs,
+    joint speed and acceleration along the path where set (torque is checked on the run's
+    sent setpoints only)."""
+    import math
+
+    import numpy as np
+
+    from cosim.experiment.variants import joint_map_of
+    from zts_fmu.motion.time_optimal import _curvature  # kappa(S) of the path's pieces
+    from zts_fmu.shaping.settle_lp import CommandLimits
+
+    lim, prof, path = setup.limits, setup.settings.profile, setup.path
+    joints = lim.joint_speed is not None or lim.joint_acc is not None
+    curved = math.isfinite(path.min_radius)
+    return CommandLimits(
+        prof.v_max if lim.path_speed is None else lim.path_speed,
+        prof.a_max if lim.path_acc is None else lim.path_acc,
+        curvature=(lambda s: _curvature(path, np.atleast_1d(s))) if curved else None,
+        joint_map=joint_map_of(setup, path) if joints else None,
+        joint_speed=lim.joint_speed, joint_acc=lim.joint_acc,
+    )  # fmt: skip
+
+
+def any_sign_design(
+    setup: Setup,
+    band_m: float,
+    robust: bool = False,
+    bounds: bool = True,
+    max_duration_s: float = ANY_SIGN_MAX_DURATION_S,
+) -> dict[str, Any]:
+    """The any-sign settle design (zts_fmu.shaping.anysign) from the unshaped trial move.
+
+    The trial move's measured TCP (tracker noise low-passed, ``measured_error``) is
+    superposed; its dominant identified mode (``mode_design``), with TCP gains fitted to
+    the move's free vibration (``ModalModel.from_trace``), is held at rest from the
+    settle on. ``robust``: the mode widened over the scenario's stated uncertainty (the
+    [robustness] design ranges, robust_settle's grid of points), every model held.
+    With ``bounds`` the summary has, on the same model and limits, the best positive
+    shaper, the bound over every command within the limits (acceleration on BOUND_BLOCK_S
+    blocks) and the rigid floor into the band. One trial move; design_cost_s is the
+    any-sign design's wall time.
+    """
+    import time
+
+    from zts_fmu.motion.profiles import TrapezoidProfile
+    from zts_fmu.shaping.anysign import rigid_floor, settle_any_sign
+    from zts_fmu.shaping.modal_model import ModalModel, measured_error
+    from zts_fmu.shaping.robust_settle import DEFAULT_SAMPLES, uncertainty_grid
+
+    made = setup.cache.designs
+    if "mode" not in made:  # the dominant mode, shared with the variants made for it
+        made["mode"] = mode_design(setup)
+    f, z = made["mode"]["obj"]
+    un = _unshaped_trial(setup)
+    p_end = setup.path.positions([1.0])[0]
+    L = setup.path.length
+    model = ModalModel.from_trace(un.t, un.p_cmd, un.p_meas, p_end, un.move_end_s,
+                                  [(float(f), float(z))], L)  # fmt: skip
+    models: tuple = (model,)
+    if robust:
+        rob = setup.settings.robustness
+        grid = uncertainty_grid(rob.design_frequency_range, rob.design_damping_range,
+                                DEFAULT_SAMPLES)  # fmt: skip
+        models = (model, *model.widened_pairs([p for p in grid if p != (1.0, 1.0)]))
+    limits = _any_sign_limits(setup)
+    trace = measured_error(un.p_meas, p_end, setup.h)
+    t0 = time.perf_counter()
+    d = settle_any_sign(setup.profile, models, band_m, limits, setup.h, trace=trace,
+                        max_duration_s=max_duration_s)  # fmt: skip
+    info = d.to_dict()
+    info.update(trial_moves=1, design_cost_s=time.perf_counter() - t0, model=model.to_dict(),
+                limits=limits.to_dict())  # fmt: skip
+    if robust:
+        info["uncertainty"] = {"frequency_range": list(rob.design_frequency_range),
+                               "damping_range": list(rob.design_damping_range),
+                               "points": len(models)}  # fmt: skip
+    if bounds:
+        pos = settle_any_sign(setup.profile, models, band_m, limits, setup.h, trace=trace,
+                              positive=True, max_duration_s=max_duration_s)  # fmt: skip
+        base = TrapezoidProfile(2 * BOUND_BLOCK_S, 0.5, length=L)
+        every = settle_any_sign(base, models, band_m, limits, setup.h, grid_s=BOUND_BLOCK_S,
+                                max_duration_s=float(setup.profile.duration) + 0.25)  # fmt: skip
+        info["bounds"] = {
+            "all_commands_s": every.settle_s,
+            "positive_shaper_s": pos.settle_s,
+            "rigid_floor_s": rigid_floor(setup.profile, L, band_m, setup.h),
+            "all_commands_block_s": BOUND_BLOCK_S,
+        }
+        info["positive"] = pos.to_dict()
+    return {**info, "obj": d.shaper}
+
+
+def anysign_design(setup: Setup) -> dict[str, Any]:
+    """settle_anysign: the any-sign design for 1 mm (the settle_optimal band: a margin for
+    the tracker's noise inside it), nominal, with its bounds."""
+    info = any_sign_design(setup, settle_design_band(setup.settings.tracker))
+    info.update(settle_band_m=SETTLE_BAND_M, noise_sigmas=SETTLE_NOISE_SIGMAS)
+    return info
+
+
+def anysign_robust_design(setup: Setup) -> dict[str, Any]:
+    """settle_anysign_robust: the any-sign design for 1 mm held over the stated
+    uncertainty of the dominant mode (the settle_robust band), with its bounds."""
+    band = settle_design_band(setup.settings.tracker, ROBUST_NOISE_SIGMAS)
+    info = any_sign_design(setup, band, robust=True)
+    info.update(settle_band_m=SETTLE_BAND_M, noise_sigmas=ROBUST_NOISE_SIGMAS)
+    return info
+
+
 DESIGNS = {
     "identified": identified_design,
     "mode": mode_design,
     "settle": settle_design,
     "settle_fine": settle_design_fine,
     "settle_robust": robust_design,
+    "settle_anysign": anysign_design,
+    "settle_anysign_robust": anysign_robust_design,
 }
 """Run-time design name (Variant.needs_design) -> the function that makes it."""
 

@@ -355,9 +355,10 @@ class ZtdVariant(Variant):
         if ta.t_acc <= used.duration:
             import numpy as np
 
-            from zts_fmu.blocks.ztd import ztd_shape
+            from zts_fmu.blocks.sign_proof import proven_shape
 
-            r = ztd_shape(setup.profile, used, ta.t_acc, setup.h, "exact", allow_delay=True)
+            # a negative impulse only with its proof on this move (zts_fmu.blocks.sign_proof)
+            r = proven_shape(setup.profile, used, ta.t_acc, setup.h, setup.limits)
             m.add(ProfileSource(samples=np.c_[r.s, r.sd, r.sdd], name="source"))
             return self._path_command(setup, m)
         # under Jacobi the planner's answer arrives one step late: the block asks one ahead
@@ -376,11 +377,11 @@ class ZtdVariant(Variant):
     def move_command(
         self, setup: Setup, profile: Profile, design: RunDesign = None, path: Path | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        from zts_fmu.blocks.ztd import ztd_shape
+        from zts_fmu.blocks.sign_proof import proven_shape
 
         used = self.shaper(setup, design)
         ta = self.t_acc(setup, used, profile, path)
-        r = ztd_shape(profile, used, ta.t_acc, setup.h, "exact", allow_delay=True)
+        r = proven_shape(profile, used, ta.t_acc, setup.h, setup.limits)
         return r.s, r.sd, r.sdd
 
 
@@ -440,8 +441,9 @@ class SettleVariant(ZtdVariant):
         style: dict[str, Any],
         need: str = SETTLE,
         opt_in: bool = False,
+        t_acc: float | None = None,
     ) -> None:
-        super().__init__(name, description, style, source=need)
+        super().__init__(name, description, style, source=need, t_acc=t_acc)
         self.needs_design = need
         self.fig1 = self.offline = False
         self.opt_in = opt_in
@@ -732,6 +734,16 @@ VARIANTS: dict[str, Variant] = {
             "(frequency x0.8-1.2, damping x0.5-1.5 by default), from one trial move",
             dict(color="tab:gray", lw=1.6, ls="-."),
             need=SETTLE_ROBUST,
+        ),
+        SettleVariant(
+            "settle_anysign", "the settle-optimal shaper with impulses of any sign for 1 mm "
+            "(identified mode at rest), proven at load, t_acc 0, from one trial move",
+            dict(color="tab:purple", lw=1.6, ls="--"), "settle_anysign", True, 0.0,
+        ),
+        SettleVariant(
+            "settle_anysign_robust", "settle_anysign held over the stated uncertainty of the "
+            "identified mode (robust_settle's grid), from one trial move",
+            dict(color="tab:purple", lw=1.2, ls="-."), "settle_anysign_robust", True, 0.0,
         ),
         MapVariant(
             "ztd_robust",

@@ -259,6 +259,29 @@ def _design_lines(summary: dict) -> list[str]:
     return lines
 
 
+def _any_sign_lines(summary: dict) -> list[str]:
+    """One line an any-sign design (issue 21): its impulses, prediction, cost and bounds
+    on its model and limits (every command; the best positive shaper; the rigid floor)."""
+    lines = []
+    for name in ("settle_anysign", "settle_anysign_robust"):
+        d = (summary.get("designs") or {}).get(name)
+        if not d or name not in summary["variants"]:
+            continue
+        got = summary["variants"][name].get("settle_s")
+        b = d.get("bounds") or {}
+        lines.append(
+            f"{name}: designed for {d['band_m'] * 1e3:g} mm from {d['trial_moves']} trial "
+            f"move(s) over {d['models']} model(s), {d['impulses']} impulses "
+            f"({d['negative_impulses']} negative) in {d['design_cost_s']:.2f} s; predicted "
+            f"{d['predicted_settle_s']:.3f} s, "
+            + ("never settled" if got is None else f"settled at {got:.3f} s (measured TCP)")
+            + ("" if not b else f"; bounds: all commands {b['all_commands_s']:.3f} s, "
+               f"positive shaper {b['positive_shaper_s']:.3f} s, rigid floor "
+               f"{b['rigid_floor_s']:.3f} s")
+        )  # fmt: skip
+    return lines
+
+
 def _fastest_lines(summary: dict) -> list[str]:
     lines = []
     fast = summary.get("fastest") or {}
@@ -333,6 +356,7 @@ def format_table(summary: dict) -> list[str]:
             + f"; limits {pr.get('limits', '-')}"
         )
     lines += _design_lines(summary)
+    lines += _any_sign_lines(summary)
     trials = (summary.get("trials") or {}).get("moves") or []
     if trials:
         seeds = ", ".join(str(m["seed"]) for m in trials)

@@ -21,6 +21,7 @@ words in Python and C.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,8 +30,12 @@ from zts_fmu.blocks.ztd import ZtdResult
 from zts_fmu.errors import ZtdError
 from zts_fmu.shaping.shaper import Shaper
 
+if TYPE_CHECKING:
+    from zts_fmu.motion.limits import HardLimits
+    from zts_fmu.motion.profiles import Profile
+
 __all__ = ["SIGN_TOL", "LIMIT_RTOL", "has_negative", "negative_impulse", "prove_signs",
-           "refuse_negative"]  # fmt: skip
+           "refuse_negative", "proven_shape"]  # fmt: skip
 
 SIGN_TOL = 1e-9
 """Slack of the monotonicity and range checks [1, 1/s] (ZTD_SIGN_TOL)."""
@@ -110,3 +115,25 @@ def prove_signs(
         f"{format_number(float(value[n]))} at t = {format_number(float(command.t[n]))} s "
         f"(limit {format_number(float(limit[n]))})"
     )
+
+
+def proven_shape(
+    profile: Profile, shaper: Shaper, t_acc: float, h: float, limits: HardLimits | None
+) -> ZtdResult:
+    """The exact rule's command (ztd_shape, delay allowed) of a move known in advance; a
+    shaper with a negative impulse only with its proof on this move (``prove_signs`` at
+    the path speed and acceleration of ``limits``), else the refusal naming the impulse.
+
+    What a run sends for a shaped command it computes before the move, as the segment form
+    proves it at ``load``.
+    """
+    from zts_fmu.blocks.ztd import ztd_shape
+
+    negative = has_negative(shaper)
+    r = ztd_shape(profile, shaper, t_acc, h, "exact", allow_delay=True, allow_negative=negative)
+    if negative:
+        if limits is None or limits.path_speed is None or limits.path_acc is None:
+            raise refuse_negative(shaper, "needs the path speed and acceleration limits for "
+                                  "its proof")  # fmt: skip
+        prove_signs(shaper, r, profile.length, limits.path_speed, limits.path_acc)
+    return r

@@ -140,6 +140,11 @@ class ModalModel:
                 out.append(ModalModel(modes, self.gains, self.direction, self.length))
         return tuple(out)
 
+    def widened_pairs(self, pairs: Sequence[tuple[float, float]]) -> tuple[ModalModel, ...]:
+        """``widened`` at the given (frequency factor, damping factor) points only (a grid
+        such as robust_settle.uncertainty_grid)."""
+        return tuple(m for fs, zs in pairs for m in self.widened([fs], [zs]))
+
     def to_dict(self) -> dict:
         """JSON-ready: modes, gains, direction, length [m], fit RMS [m]."""
         return {

@@ -27,6 +27,7 @@ _ROUNDS = 40
 _ADD = 48  # rows added a family a round
 _LP_TOL = 1e-9
 _VERIFY_RTOL = 1e-7  # a limit row may exceed its bound by this relative amount (LP tolerance)
+_NONLINEAR = ("joint", "path acceleration (arc)")  # rows linearised at the current command
 ARC_FAN_DEG = 15.0  # vertex spacing of the polygon that holds the acceleration vector on arcs
 
 
@@ -516,23 +517,25 @@ class SettleLp:
         if not hasattr(self, "hs"):
             self._start()
             self.linearise(np.eye(1, self.K)[0])
-            for fam in self.families:
-                self._add_limit(fam, np.arange(0, self.n_cmd + 1, 10))
+            for fam in self.families:  # the nonlinear rows only where a solution needs them
+                if not fam.name.startswith(_NONLINEAR):
+                    self._add_limit(fam, np.arange(0, self.n_cmd + 1, 10))
         self._seed_settle(n_s)
         a = np.eye(1, self.K)[0]
-        nonlinear = any(f.name.startswith(("joint", "path acceleration (arc)"))
-                        for f in self.families)  # fmt: skip
+        nonlinear = any(f.name.startswith(_NONLINEAR) for f in self.families)
         for _ in range(_ROUNDS):
             self._activate(n_s, k_max)
             self.hs.run()
             self.solves += 1
             status = self.hs.getModelStatus()
-            if status == highspy.HighsModelStatus.kUnknown:  # numerical trouble: from scratch
+            if status in (highspy.HighsModelStatus.kUnknown,
+                          highspy.HighsModelStatus.kSolveError):  # numerical trouble: from scratch
                 self.hs.clearSolver()
                 self.hs.run()
                 self.solves += 1
                 status = self.hs.getModelStatus()
-            if status == highspy.HighsModelStatus.kUnknown:
+            if status in (highspy.HighsModelStatus.kUnknown,
+                          highspy.HighsModelStatus.kSolveError):
                 return False, a, math.inf  # not proven feasible: the bisection goes later
             if status == highspy.HighsModelStatus.kInfeasible:
                 return False, a, math.inf  # no shaper of k_max impulses keeps the limits
@@ -546,7 +549,9 @@ class SettleLp:
             cmd = self.command(a)
             bad, _ = self.limit_check(cmd)
             if bad:
-                if nonlinear:
+                # relinearise only at a command the linear rows already hold: one far
+                # outside them (an early, sparse LP's) would give nonsense coefficients
+                if nonlinear and all(f.name.startswith(_NONLINEAR) for f, _ in bad):
                     self._relinearise(cmd)
                 for fam, idx in bad:
                     self._add_limit(fam, idx)
