@@ -22,7 +22,7 @@ from zts_fmu.motion.profiles import JerkLimitedProfile, TrapezoidProfile
 from zts_fmu.shaping.analysis import residual_vibration
 from zts_fmu.shaping.anysign import rigid_floor, settle_any_sign
 from zts_fmu.shaping.closed_form import zv
-from zts_fmu.shaping.modal_model import ModalModel, _zoh
+from zts_fmu.shaping.modal_model import ModalModel, _zoh, measured_error
 from zts_fmu.shaping.negative import um_zv, um_zvd
 from zts_fmu.shaping.settle_lp import CommandLimits
 
@@ -186,3 +186,84 @@ def test_warm_redesign_finds_the_cold_settle_with_fewer_lps():
                            warm=first)  # fmt: skip
     assert warm.settle_s == pytest.approx(cold.settle_s, abs=1e-12)  # r*(n_s) is monotone
     assert warm.lp_solves < cold.lp_solves
+
+
+def _unshaped_error(n):
+    """(t, e (n, 3), x (n, 2)): the model's TCP error and modal state for the unshaped
+    reference move, by the plain ZOH loop (the mode along y, gain 1.18)."""
+    t = np.arange(n) * H
+    s, _, _ = PROFILE.evaluate(t)
+    a_mid = PROFILE.evaluate(t + 0.5 * H)[2]
+    phi, gam = _zoh(2.56, 0.147, H)
+    x = np.zeros(2)
+    xs = np.empty((n, 2))
+    for i in range(n):
+        xs[i] = x
+        x = phi @ x + gam * (-a_mid[i])
+    e = np.zeros((n, 3))
+    e[:, 1] = (s - 1.0) + 1.18 * xs[:, 0]
+    return t, e, xs
+
+
+@pytest.mark.slow
+def test_a_measured_trace_is_superposed_exactly_for_a_linear_plant():
+    # the trace of the model itself: the design on it is the design on the model
+    _, e, _ = _unshaped_error(4000)
+    on_model = settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, grid_s=0.004)
+    on_trace = settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, grid_s=0.004, trace=e)
+    assert on_trace.settle_s == pytest.approx(on_model.settle_s, abs=1e-12)
+    with pytest.raises(ShaperError, match="design needs .* record the trial move longer"):
+        settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, grid_s=0.004, trace=e[:2000])
+    with pytest.raises(ShaperError, match="a measured trace is of the uncompressed move"):
+        settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, trace=e, t_acc=0.2)
+
+
+@pytest.mark.slow
+def test_at_rest_rows_hold_the_mode_itself_in_the_band():
+    band = 1e-3
+    d = settle_any_sign(PROFILE, MODEL, band, LIMITS, H, grid_s=0.004)  # at_rest (default)
+    r = ztd_shape(PROFILE, d.shaper, 0.0, H, allow_delay=True, allow_negative=True)
+    n = r.s.size + 1500
+    t = np.arange(n) * H
+    a_mid = np.zeros(n)
+    for ai, ti in zip(d.shaper.amplitudes, d.shaper.times, strict=True):
+        a_mid += ai * PROFILE.evaluate(t + 0.5 * H - ti)[2]
+    phi, gam = _zoh(2.56, 0.147, H)
+    w = 2 * math.pi * 2.56
+    x = np.zeros(2)
+    worst = 0.0
+    for i in range(n):
+        if t[i] >= d.settle_s - 1e-12:  # position and velocity of the mode, scaled by |g|
+            worst = max(worst, 1.18 * abs(x[0]), 1.18 * abs(x[1]) / w)
+        x = phi @ x + gam * (-a_mid[i])
+    assert worst <= band * (1 + 1e-6)
+    loose = settle_any_sign(PROFILE, MODEL, band, LIMITS, H, grid_s=0.004, at_rest=False)
+    assert loose.settle_s <= d.settle_s  # the TCP band alone asks less
+
+
+def test_gains_are_fitted_to_the_measured_free_vibration():
+    n = 3500
+    t, e, _ = _unshaped_error(n)
+    p_end = np.array([0.5, 1.0, 0.8])
+    p_meas = p_end + e
+    s = PROFILE.evaluate(t)[0]
+    p_cmd = p_end + np.outer(s - 1.0, [0.0, 1.0, 0.0])
+    m = ModalModel.from_trace(t, p_cmd, p_meas, p_end, PROFILE.duration, [(2.56, 0.147)], 1.0)
+    # the fit's free vibration is the continuous mode, the trace here the ZOH-exact one:
+    # they differ by O(h) (2.4e-4 relative measured)
+    assert m.gains[0] == pytest.approx([0.0, 1.18, 0.0], abs=1.18e-3)
+    assert m.direction.tolist() == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
+
+
+def test_measured_error_keeps_the_modes_and_drops_the_noise():
+    h = 1e-3
+    t = np.arange(3000) * h
+    mode = 1e-3 * np.sin(2 * math.pi * 2.56 * t) * (t > 0.5)
+    noise = 2e-5 * np.sin(2 * math.pi * 200.0 * t)
+    p = np.column_stack([mode + noise, np.zeros_like(t), np.full_like(t, 0.3)])
+    e = measured_error(p, [0.0, 0.0, 0.3], h)
+    inner = slice(700, 2800)  # away from the step at 0.5 s and the record's end
+    assert np.max(np.abs(e[inner, 0] - mode[inner])) <= 2e-3 * 1e-3  # 2.56 Hz passes
+    assert np.max(np.abs(e[:, 1:])) <= 1e-15  # at rest where the trace rests
+    with pytest.raises(ShaperError, match="cutoff_hz = 600"):
+        measured_error(p, [0.0, 0.0, 0.3], h, cutoff_hz=600.0)
