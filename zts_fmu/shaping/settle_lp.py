@@ -393,8 +393,10 @@ class SettleLp:
         if any(n >= n_s for n in self.seeded):
             return
         self.seeded.add(n_s)
-        ns = np.arange(n_s, self.n_last + 1, 8)
         for mi, e in enumerate(sig.e):
+            # the nominal model on every 8th sample, a robust set's others on every 32nd
+            # (their rows are near the nominal's: the cuts add what a solution needs)
+            ns = np.arange(n_s, self.n_last + 1, 8 if mi == 0 else 32)
             tail = e[n_s:]
             basis = np.linalg.svd(tail - tail.mean(axis=0), full_matrices=False)[2][:2]
             for u in basis:
@@ -528,14 +530,16 @@ class SettleLp:
             self.hs.run()
             self.solves += 1
             status = self.hs.getModelStatus()
-            if status in (highspy.HighsModelStatus.kUnknown,
-                          highspy.HighsModelStatus.kSolveError):  # numerical trouble: from scratch
+            trouble = (highspy.HighsModelStatus.kUnknown, highspy.HighsModelStatus.kSolveError,
+                       highspy.HighsModelStatus.kNotset)  # fmt: skip
+            if status in trouble:  # numerical trouble: from scratch, without presolve
                 self.hs.clearSolver()
+                self.hs.setOptionValue("presolve", "off")
                 self.hs.run()
+                self.hs.setOptionValue("presolve", "choose")
                 self.solves += 1
                 status = self.hs.getModelStatus()
-            if status in (highspy.HighsModelStatus.kUnknown,
-                          highspy.HighsModelStatus.kSolveError):
+            if status in trouble:
                 return False, a, math.inf  # not proven feasible: the bisection goes later
             if status == highspy.HighsModelStatus.kInfeasible:
                 return False, a, math.inf  # no shaper of k_max impulses keeps the limits
