@@ -59,3 +59,19 @@ def test_settle_anysign_runs_from_one_trial_move_within_the_limits_as_sent():
     assert m["move_end_s"] == pytest.approx(setup.profile.duration + shaper.duration,
                                             abs=setup.h + 1e-12)  # fmt: skip
     assert m["settle_s"] is not None and m["settle_s"] >= b["rigid_floor_s"] - 2 * setup.h
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["--trace", "x.csv"], "--trace does not apply to --any-sign"),
+        (["--band-mm", "-1"], "--band-mm"),
+        (["--max-duration", "0"], "--max-duration"),
+    ],
+)
+def test_design_settle_any_sign_refuses_bad_arguments_in_one_line(argv, says, capsys):
+    from cosim.cli import main
+
+    rc = main(["design", "settle", "--any-sign", *argv])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and says in err, err

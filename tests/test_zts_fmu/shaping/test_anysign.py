@@ -137,9 +137,12 @@ def test_joint_rows_hold_the_joint_setpoints_sent():
     qd = np.max(np.abs(np.diff(q, axis=0)), axis=0) / H
     qdd = np.max(np.abs(np.diff(q, 2, axis=0)), axis=0) / H**2
     assert np.all(qd <= qd_max * (1 + 1e-3)) and np.all(qdd <= qdd_max * (1 + 1e-3))
-    assert qdd[1] >= 0.99 * qdd_max[1]  # it binds
     assert d.negative_impulses >= 1
-    assert d.settle_s >= 1.499  # the design without joint limits settles at 1.499 s
+    # the rows are what holds it: the design without them breaks joint 2's acceleration
+    free = settle_any_sign(PROFILE, MODEL, 1e-3, LIMITS, H, grid_s=0.004, at_rest=False)
+    q_free = _joint_map(_sent(PROFILE, free.shaper))[0]
+    assert np.max(np.abs(np.diff(q_free[:, 1], 2))) / H**2 > qdd_max[1] * (1 + 1e-3)
+    assert d.settle_s >= free.settle_s
 
 
 @pytest.mark.slow
