@@ -99,6 +99,8 @@ class AnySignDesign:
     models : int, models held (1 nominal; robust: the widened set)
     predicted : (N, d) array, the predicted TCP error of the nominal model [m]
     bisection : list of (settle_s, r*) pairs the search tried
+    warm : dict, the LP's rows (SettleLp.rows): a warm re-design of a nearby move starts
+        from them
     """
 
     shaper: Shaper
@@ -272,7 +274,8 @@ def settle_any_sign(
         (exact for a linear plant, the noise low-passed) and takes the modes' at-rest rows
         and any widened models from ``model``; None: the model's own prediction
     warm : AnySignDesign or None, a design of a nearby move: its settle sample starts the
-        search, which then needs a few LPs instead of a bisection
+        search and its rows (limit samples, cuts, rest rows) are in the LP from the start,
+        so it needs a few LPs instead of a bisection
 
     Returns
     -------
@@ -306,6 +309,8 @@ def settle_any_sign(
     sig = Signals(profile, models, h, k, shifts, n_total, tr)
     lp = SettleLp(sig, limits, n_cmd, hold, positive)
     lp.at_rest = bool(at_rest)
+    if warm is not None and warm.warm is not None:
+        lp.preload = warm.warm  # its rows: most of this LP's binding ones
     trail: list = []
     lo, hi = _bracket(lp, None if warm is None else round(warm.settle_s / h), n_total - hold,
                       band, trail)  # fmt: skip
@@ -347,4 +352,5 @@ def _design(
         positive=positive, t_acc=t_acc, command_end_s=kT + shaper.duration, peaks=peaks,
         lp_solves=lp.solves, models=len(models), grid_s=grid,
         predicted=y[int(round(first / sig.h)):], bisection=[(n * sig.h, v) for n, v in trail],
+        warm=lp.rows(),
     )  # fmt: skip

@@ -229,6 +229,26 @@ class SettleLp:
         self.rest: set = set()  # (model, mode, kind 0/1, sign, sample) rows in the model
         self.seeded: set = set()
         self.at_rest = True
+        self.preload: dict | None = None  # a nearby design's rows (``rows``), added first
+
+    def rows(self) -> dict:
+        """The rows this LP holds (limit samples per family, cuts, rest rows): what a
+        warm re-design of a nearby move starts from (``preload``)."""
+        return {"families": [(f.name, sorted(f.active)) for f in self.families],
+                "cuts": list(self.cut_log), "rest": sorted(self.rest)}  # fmt: skip
+
+    def _preload(self, pre: dict) -> None:
+        """Add a nearby design's rows (same sample indices, this LP's coefficients)."""
+        for fam, (name, ns) in zip(self.families, pre["families"], strict=False):
+            if fam.name == name:
+                self._add_limit(fam, np.array([n for n in ns if n <= self.n_cmd], dtype=int))
+        for mi, ns, us in pre["cuts"]:
+            keep = ns <= self.n_last
+            if mi < len(self.sig.e) and np.any(keep):
+                self._add_cuts(mi, ns[keep], us[keep])
+        for mi, ki, kind, sign, n in pre["rest"]:
+            if self.at_rest and mi < len(self.sig.modal) and n <= self.n_last:
+                self._add_rest(mi, ki, kind, sign, np.array([n]))
 
     # ---- the limit rows ---------------------------------------------------------------
     def _limit_families(self) -> list[_Family]:
@@ -237,11 +257,11 @@ class SettleLp:
             _linear_family(sig, "backwards", "sd", -1.0, 0.0),
             _linear_family(sig, "path speed", "sd", L, lim.v_max),
         ]
-        if lim.curvature is None:
-            for g in (1.0, -1.0):
-                fams.append(_linear_family(sig, "path acceleration", "sdd", g * L, lim.a_max))
-                fams.append(_linear_family(sig, "path acceleration", "mid", g * L, lim.a_max))
-        else:
+        # the part along the path: the whole limit on a line, a linear bound on arcs too
+        for g in (1.0, -1.0):
+            fams.append(_linear_family(sig, "path acceleration", "sdd", g * L, lim.a_max))
+            fams.append(_linear_family(sig, "path acceleration", "mid", g * L, lim.a_max))
+        if lim.curvature is not None:
             fams += self._arc_families()
         if lim.j_max is not None:
             jh = lim.j_max * sig.h
@@ -519,9 +539,11 @@ class SettleLp:
         if not hasattr(self, "hs"):
             self._start()
             self.linearise(np.eye(1, self.K)[0])
-            for fam in self.families:  # the nonlinear rows only where a solution needs them
-                if not fam.name.startswith(_NONLINEAR):
+            for fam in self.families:  # the joint rows only where a solution needs them
+                if not fam.name.startswith("joint"):
                     self._add_limit(fam, np.arange(0, self.n_cmd + 1, 10))
+            if self.preload is not None:
+                self._preload(self.preload)
         self._seed_settle(n_s)
         a = np.eye(1, self.K)[0]
         nonlinear = any(f.name.startswith(_NONLINEAR) for f in self.families)
@@ -553,9 +575,12 @@ class SettleLp:
             cmd = self.command(a)
             bad, _ = self.limit_check(cmd)
             if bad:
-                # relinearise only at a command the linear rows already hold: one far
+                # the nonlinear rows only at a command the linear rows already hold: one far
                 # outside them (an early, sparse LP's) would give nonsense coefficients
-                if nonlinear and all(f.name.startswith(_NONLINEAR) for f, _ in bad):
+                linear = [(f, w) for f, w in bad if not f.name.startswith(_NONLINEAR)]
+                if linear:
+                    bad = linear
+                elif nonlinear:
                     self._relinearise(cmd)
                 for fam, idx in bad:
                     self._add_limit(fam, idx)
