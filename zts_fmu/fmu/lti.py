@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -12,12 +13,24 @@ from zts_fmu.checks import finite_positive
 from zts_fmu.fmu.package import build_fmu
 from zts_fmu.fmu.table import FmuBuildError, ModelSpec, Variable, check_identifier, format_number
 
-__all__ = ["lti_spec", "build_lti_fmu"]
+__all__ = ["lti_spec", "lti_me_spec", "build_lti_fmu"]
 
 
 def _c_array(name: str, values: np.ndarray) -> str:
     flat = [format_number(x, name) for x in np.asarray(values, dtype=float).ravel()] or ["0.0"]
     return f"const double {name}[{len(flat)}] = {{{', '.join(flat)}}};"
+
+
+def _bounds(values, n: int, what: str) -> str:
+    """Per-port largest magnitudes as C numbers (HUGE_VAL: no bound)."""
+    vals = _per_port(values, n, what, lambda i: math.inf)
+    out = []
+    for i, v in enumerate(vals):
+        v = math.inf if v is None else float(v)
+        if not v > 0:  # nan or <= 0
+            raise FmuBuildError(f"{what}[{i}] = {v!r}: a bound must be > 0 (inf: none)")
+        out.append("HUGE_VAL" if math.isinf(v) else format_number(v, what))
+    return ", ".join(out)
 
 
 def _per_port(values, n: int, what: str, default) -> list:
@@ -38,6 +51,8 @@ def lti_spec(
     output_units: Sequence[str | None] | None = None,
     input_descriptions: Sequence[str] | None = None,
     output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
 ) -> ModelSpec:  # fmt: skip
     """The table of x[n+1] = Ad x + Bd u, y = Cd x + Dd u with constant matrices.
 
@@ -50,6 +65,10 @@ def lti_spec(
     input_units, output_units : a Modelica unit string (or None) per port
     input_descriptions, output_descriptions : a text per port (default: "input u[i]" and
         "output y[j] = Cd x + Dd u")
+    input_bounds, output_bounds : per port the largest magnitude of the model's physical
+        range (None or inf: none). A deserialised FMU state is refused when an input is
+        outside it, or when its state, inputs held, would take an output outside it
+        within the next LTI_CHECK_STEPS steps (c/models/lti_model.c).
 
     Raises
     ------
@@ -114,11 +133,15 @@ def lti_spec(
             "extern const double LTI_BD[]; /* nx x nu */",
             "extern const double LTI_CD[]; /* ny x nx */",
             "extern const double LTI_DD[]; /* ny x nu */",
+            "extern const double LTI_U_MAX[]; /* physical range |u_i| <= LTI_U_MAX[i] */",
+            "extern const double LTI_Y_MAX[]; /* physical range |y_j| <= LTI_Y_MAX[j] */",
         ]
     )
     extra_definitions = "\n".join(
-        [_c_array("LTI_AD", Ad), _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd),
-         _c_array("LTI_DD", Dd)]
+        ["#include <math.h> /* HUGE_VAL: no bound */", _c_array("LTI_AD", Ad),
+         _c_array("LTI_BD", Bd), _c_array("LTI_CD", Cd), _c_array("LTI_DD", Dd),
+         f"const double LTI_U_MAX[{nu}] = {{{_bounds(input_bounds, nu, 'input_bounds')}}};",
+         f"const double LTI_Y_MAX[{ny}] = {{{_bounds(output_bounds, ny, 'output_bounds')}}};"]
     )  # fmt: skip
     return ModelSpec(
         model_identifier=model_identifier,
@@ -144,6 +167,8 @@ def build_lti_fmu(
     output_units: Sequence[str | None] | None = None,
     input_descriptions: Sequence[str] | None = None,
     output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
 ) -> Path:  # fmt: skip
     """Build a discrete linear plant FMU, x[n+1] = Ad x + Bd u, y = Cd x + Dd u.
 
@@ -164,6 +189,7 @@ def build_lti_fmu(
     stop_time : default experiment stop time [s]
     input_units, output_units, input_descriptions, output_descriptions : per port, as
         ``lti_spec``
+    input_bounds, output_bounds : per port, the physical range, as ``lti_spec``
 
     Returns
     -------
@@ -178,5 +204,60 @@ def build_lti_fmu(
         model_identifier=model_identifier, description=description, x0=x0,
         stop_time=stop_time, input_units=input_units, output_units=output_units,
         input_descriptions=input_descriptions, output_descriptions=output_descriptions,
+        input_bounds=input_bounds, output_bounds=output_bounds,
     )  # fmt: skip
     return build_fmu(spec, fmi_version=fmi_version, out_dir=out_dir).path
+
+
+def lti_me_spec(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, *,
+    input_names: Sequence[str], output_names: Sequence[str],
+    model_identifier: str = "lti_plant_me", description: str = "continuous linear plant",
+    x0: ArrayLike | None = None, stop_time: float = 1.0, output_interval: float = 1e-3,
+    input_units: Sequence[str | None] | None = None,
+    output_units: Sequence[str | None] | None = None,
+    input_descriptions: Sequence[str] | None = None,
+    output_descriptions: Sequence[str] | None = None,
+    input_bounds: Sequence[float | None] | None = None,
+    output_bounds: Sequence[float | None] | None = None,
+) -> ModelSpec:  # fmt: skip
+    """The Model Exchange table of x' = A x + B u, y = C x + D u (model:
+    c/models/lti_me_model.c): the importer integrates the states ``x`` (derivatives
+    ``der_x``); the parameters and ports are those of ``lti_spec`` (no ``step_size``:
+    ``output_interval`` is only the default experiment's step).
+
+    Raises
+    ------
+    FmuBuildError
+        As ``lti_spec``; also a plant without states.
+    """
+    # the port table, checks and C arrays of the discrete form, then the continuous parts
+    base = lti_spec(
+        A, B, C, D, step=output_interval, input_names=input_names, output_names=output_names,
+        model_identifier=model_identifier, description=description, x0=x0,
+        stop_time=stop_time, input_units=input_units, output_units=output_units,
+        input_descriptions=input_descriptions, output_descriptions=output_descriptions,
+        input_bounds=input_bounds, output_bounds=output_bounds,
+    )  # fmt: skip
+    nx = np.atleast_2d(np.asarray(A, dtype=float)).shape[0] if np.size(A) else 0
+    if nx < 1:
+        raise FmuBuildError("a Model Exchange plant needs at least one state")
+    V = Variable
+    variables = [v for v in base.variables if v.name != "step_size"] + [
+        V("x", "Float64", "local", "continuous", "continuous state x of the plant", "xs", 0,
+          count=nx),
+        V("der_x", "Float64", "local", "continuous", "derivative dx/dt = A x + B u", "dxs", 0,
+          count=nx, derivative="x"),
+    ]  # fmt: skip
+    config = base.extra_config.replace("LTI_AD", "LTI_A").replace("LTI_BD", "LTI_B")
+    config = config.replace("LTI_CD", "LTI_C").replace("LTI_DD", "LTI_D")
+    config += f"\n#define LTI_ME_STEP {format_number(output_interval, 'output_interval')}"
+    defs = base.extra_definitions.replace("LTI_AD", "LTI_A").replace("LTI_BD", "LTI_B")
+    defs = defs.replace("LTI_CD", "LTI_C").replace("LTI_DD", "LTI_D")
+    return ModelSpec(
+        model_identifier=model_identifier, model_name=base.model_name,
+        description=description, variables=tuple(variables),
+        model_source="lti_me_model.c", model_header="lti_me_model.h",
+        step=float(output_interval), stop_time=float(stop_time), extra_config=config,
+        extra_definitions=defs, interface="model-exchange",
+    )  # fmt: skip
