@@ -153,6 +153,7 @@ def test_settle_design_band_is_a_noise_margin_inside_1_mm():
 def test_every_variant_is_one_registry_entry():
     # the scenario, the scheduler, zts shape and the plots look variants up in one table
     from cosim.commands.shape import VARIANTS as SHAPE
+    from cosim.experiment.designs import DESIGNS
     from cosim.experiment.variants import VARIANTS as REGISTRY
     from cosim.experiment.variants import fig1_variants, program_variants, shape_variants
     from cosim.output.figures.run import _style
@@ -165,8 +166,7 @@ def test_every_variant_is_one_registry_entry():
     assert {"unshaped", "delayed", "ztd", "ztd_identified"} <= set(program_variants())
     for name, v in REGISTRY.items():
         assert v.name == name and v.description and v.style, name
-        assert v.needs_design in (None, "identified", "mode", "settle", "settle_fine",
-                                  "settle_robust"), name  # fmt: skip
+        assert v.needs_design in (None, *DESIGNS), name  # every design is one DESIGNS entry
 
 
 # ---------------------------------------------------------------- the main job
