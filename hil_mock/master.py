@@ -18,10 +18,11 @@ fault and reaction is an event.
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from functools import partial
 from typing import Any, cast
 
@@ -37,9 +38,9 @@ from hil_mock.bringup import (
     interpolation_period,
     select_csp,
 )
-from hil_mock.errors import CanConfigError
+from hil_mock.errors import BringUpError, CanConfigError
 from hil_mock.events import EventLog
-from hil_mock.od import TPDO_MAPPING, build_od
+from hil_mock.od import TPDO_MAPPING, JointLimits, build_od
 from hil_mock.recovery import Recovery
 
 __all__ = ["Cia402Master"]
@@ -62,7 +63,100 @@ def _load(
         var.raw = value
 
 
-class Cia402Master:
+@contextlib.contextmanager
+def _sdo_errors(nid: int, what: str) -> Iterator[None]:
+    """canopen's SDO errors of bring-up as one BringUpError naming the node."""
+    try:
+        yield
+    except canopen.SdoCommunicationError as exc:
+        raise BringUpError(
+            f"node {nid}: no answer to SDO while {what} ({exc}): no drive with node id "
+            f"{nid} on this bus, or it is not running"
+        ) from None
+    except canopen.SdoAbortedError as exc:
+        raise BringUpError(f"node {nid}: SDO aborted while {what}: {exc}") from None
+
+
+class _Release:
+    """How a run ends: the drives left at rest and their states read back
+    (``Cia402Master``'s; apart only to keep the class readable)."""
+
+    # what Cia402Master gives the methods below
+    network: canopen.Network
+    ids: list[int]
+    master_id: int
+    nodes: dict[int, canopen.RemoteNode]
+    clock: Callable[[], float]
+    events: EventLog
+    lock: threading.Lock
+    recovery: Recovery
+    state: dict[int, str]
+    error_code: dict[int, int]
+    send_cycle: Callable[[], None]
+
+    def release(self) -> None:
+        """End of a run: every drive to READY TO SWITCH ON (shutdown, applied at one last
+        SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
+        supervises a SYNC or a heartbeat that stops coming; then each drive's state read
+        back (``release_cycle``, then ``finish_release``)."""
+        self.release_cycle()
+        self.finish_release()
+
+    def release_cycle(self) -> None:
+        """The release's one cycle: shutdown to every drive, applied at its SYNC (after it
+        no drive is in OPERATION ENABLED, so none supervises SYNC any more). Sent in the
+        caller's thread: a real-time run sends it at the next deadline, at the cycle's
+        priority."""
+        with self.lock:
+            self.recovery.release()
+        self.send_cycle()
+
+    def finish_release(self) -> None:
+        """After ``release_cycle``: NMT PRE-OPERATIONAL, heartbeat consumer 0x1016 off, and
+        every drive's CiA 402 state and error code read back by SDO into ``state`` and
+        ``error_code`` (an SDO that fails is a "release_failed" event; the state stays what
+        the TPDOs said). Needs the SDO answers delivered (a Notifier, or the virtual bus)."""
+        self.network.nmt.send_command(0x80)
+        heartbeat = 0x700 + self.master_id
+        for nid in self.ids:
+            # the master's heartbeat ends with it: stop the drives consuming it, every one
+            # before any state is read, and a heartbeat before each SDO (on a loaded host
+            # an SDO round trip can take a good part of the consumer's timeout: the last
+            # drives would time out on the master's silence, 0x8130, while it reads states)
+            self.network.send_message(heartbeat, bytes([0x05]))
+            try:
+                self.nodes[nid].sdo[0x1016][1].raw = 0
+            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
+        for nid in self.ids:
+            sdo = self.nodes[nid].sdo
+            try:
+                state = decode_state(sdo[0x6041].raw)
+                code = sdo[0x603F].raw if state in ("FAULT", "FAULT REACTION ACTIVE") else 0
+            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
+                self.events.record(self.clock(), nid, "release_failed", f"SDO: {exc}")
+                continue
+            with self.lock:
+                if state != self.state[nid]:
+                    self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
+                self.state[nid] = state
+                self.error_code[nid] = code
+        self.events.record(
+            self.clock(), 0, "nmt", "shutdown, PRE-OPERATIONAL, heartbeat consumer off (all)"
+        )
+
+    def faulted(self) -> dict[int, int]:
+        """The drives the master last saw in FAULT (or FAULT REACTION ACTIVE), node id ->
+        error code 0x603F (0 where not read)."""
+        with self.lock:
+            return {
+                nid: self.error_code.get(nid, 0)
+                for nid in self.ids
+                if self.state[nid] in ("FAULT", "FAULT REACTION ACTIVE")
+            }
+
+
+class Cia402Master(_Release):
     """Master of ``node_ids`` on a canopen Network.
 
     Parameters
@@ -81,6 +175,8 @@ class Cia402Master:
     velocity_feedforward : bool, also send the velocity offset 0x60B1 (RPDO2) each cycle
     acceleration_feedforward : bool, RPDO2 also carries the acceleration offset 0x2001
         (needs velocity_feedforward)
+    joint_limits : mapping node id -> JointLimits, or None: the limits written to each
+        drive at bring-up (0x607D, 0x607F, 0x60C5); a drive not named keeps its own
     """
 
     def __init__(
@@ -98,6 +194,7 @@ class Cia402Master:
         auto_recover: bool = True,
         velocity_feedforward: bool = False,
         acceleration_feedforward: bool = False,
+        joint_limits: Mapping[int, JointLimits] | None = None,
     ) -> None:
         if acceleration_feedforward and not velocity_feedforward:
             raise CanConfigError(
@@ -108,6 +205,7 @@ class Cia402Master:
         self.acceleration_feedforward = acceleration_feedforward
         self.network = network
         self.ids = list(node_ids)
+        self.joint_limits = dict(joint_limits or {})
         self.period_s = float(period_s)
         self.ip_value, self.ip_index = interpolation_period(self.period_s)
         self.clock = clock
@@ -124,6 +222,7 @@ class Cia402Master:
         self.position = {nid: 0 for nid in self.ids}  # counts
         self.velocity = {nid: 0 for nid in self.ids}  # counts/s
         self.following_error = {nid: 0 for nid in self.ids}  # counts
+        self.error_code = {nid: 0 for nid in self.ids}  # 0x603F as read at the release
         self._got: dict[tuple[int, int], int] = {}
         self._outstanding: dict[tuple[int, int], int] = {}
         self._consecutive_missing = {nid: 0 for nid in self.ids}
@@ -166,6 +265,7 @@ class Cia402Master:
                 self.events.record(t, nid, "emcy", "error reset")
                 return
             self.emcy_count += 1
+            self.error_code[nid] = entry.code
             self.events.record(
                 t,
                 nid,
@@ -241,6 +341,7 @@ class Cia402Master:
             interpolation=(self.ip_value, self.ip_index),
             velocity_feedforward=self.velocity_feedforward,
             acceleration_feedforward=self.acceleration_feedforward,
+            limits=self.joint_limits.get(nid),
         )
         for k, tpdo in enumerate(pdos.tpdos):
             pdo = tpdo.pdo
@@ -262,19 +363,22 @@ class Cia402Master:
         Raises
         ------
         BringUpError
-            Naming the node and the state it stopped in.
+            Naming the node and the state it stopped in, or the SDO it got no answer to
+            (no drive with that node id on the bus) or that it aborted.
         """
         for nid in self.ids:
-            self._configure(nid)
+            with _sdo_errors(nid, "configuring"):
+                self._configure(nid)
             self.events.record(self.clock(), nid, "configured", "PDO mapping, 0x60C2, CSP")
         self.network.nmt.send_command(0x01)  # NMT start, all nodes
         self.events.record(self.clock(), 0, "nmt", "start remote node (all)")
         for nid in self.ids:
             node = self.nodes[nid]
-            actual = hold_at_actual(node)
-            self.recovery.hold[nid] = actual
-            self.position[nid] = actual
-            state = enable_operation(node)
+            with _sdo_errors(nid, "enabling"):
+                actual = hold_at_actual(node)
+                self.recovery.hold[nid] = actual
+                self.position[nid] = actual
+                state = enable_operation(node)
             with self.lock:
                 self.events.record(self.clock(), nid, "state", f"{self.state[nid]} -> {state}")
                 self.state[nid] = state
@@ -391,24 +495,6 @@ class Cia402Master:
                 self._next_hb = next_hb + self.heartbeat_ms * 1e-3
         if send_hb:
             self.network.send_message(0x700 + self.master_id, bytes([0x05]))
-
-    def release(self) -> None:
-        """End of a run: every drive to READY TO SWITCH ON (shutdown, applied at one last
-        SYNC), NMT PRE-OPERATIONAL and the heartbeat consumer 0x1016 off, so no drive
-        supervises a SYNC or a heartbeat that stops coming."""
-        with self.lock:
-            self.recovery.release()
-        self.send_cycle()
-        self.network.nmt.send_command(0x80)
-        for nid in self.ids:
-            # the master's heartbeat ends with it: stop the drives consuming it
-            try:
-                self.nodes[nid].sdo[0x1016][1].raw = 0
-            except (canopen.SdoCommunicationError, canopen.SdoAbortedError) as exc:
-                self.events.record(self.clock(), nid, "release_failed", f"0x1016: {exc}")
-        self.events.record(
-            self.clock(), 0, "nmt", "shutdown, PRE-OPERATIONAL, heartbeat consumer off (all)"
-        )
 
     def _stop_all(self, t: float, reason: str) -> None:
         self.recovery.stop_all(t, reason, self._demand)
