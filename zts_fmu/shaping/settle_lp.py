@@ -27,6 +27,8 @@ _ROUNDS = 40
 _ADD = 48  # rows added a family a round
 _LP_TOL = 1e-9
 _VERIFY_RTOL = 1e-7  # a limit row may exceed its bound by this relative amount (LP tolerance)
+_NONLINEAR = ("joint", "path acceleration (arc)")  # rows linearised at the current command
+ARC_FAN_DEG = 15.0  # vertex spacing of the polygon that holds the acceleration vector on arcs
 
 
 class ProfileLike(Protocol):
@@ -227,6 +229,26 @@ class SettleLp:
         self.rest: set = set()  # (model, mode, kind 0/1, sign, sample) rows in the model
         self.seeded: set = set()
         self.at_rest = True
+        self.preload: dict | None = None  # a nearby design's rows (``rows``), added first
+
+    def rows(self) -> dict:
+        """The rows this LP holds (limit samples per family, cuts, rest rows): what a
+        warm re-design of a nearby move starts from (``preload``)."""
+        return {"families": [(f.name, sorted(f.active)) for f in self.families],
+                "cuts": list(self.cut_log), "rest": sorted(self.rest)}  # fmt: skip
+
+    def _preload(self, pre: dict) -> None:
+        """Add a nearby design's rows (same sample indices, this LP's coefficients)."""
+        for fam, (name, ns) in zip(self.families, pre["families"], strict=False):
+            if fam.name == name:
+                self._add_limit(fam, np.array([n for n in ns if n <= self.n_cmd], dtype=int))
+        for mi, ns, us in pre["cuts"]:
+            keep = ns <= self.n_last
+            if mi < len(self.sig.e) and np.any(keep):
+                self._add_cuts(mi, ns[keep], us[keep])
+        for mi, ki, kind, sign, n in pre["rest"]:
+            if self.at_rest and mi < len(self.sig.modal) and n <= self.n_last:
+                self._add_rest(mi, ki, kind, sign, np.array([n]))
 
     # ---- the limit rows ---------------------------------------------------------------
     def _limit_families(self) -> list[_Family]:
@@ -235,11 +257,11 @@ class SettleLp:
             _linear_family(sig, "backwards", "sd", -1.0, 0.0),
             _linear_family(sig, "path speed", "sd", L, lim.v_max),
         ]
-        if lim.curvature is None:
-            for g in (1.0, -1.0):
-                fams.append(_linear_family(sig, "path acceleration", "sdd", g * L, lim.a_max))
-                fams.append(_linear_family(sig, "path acceleration", "mid", g * L, lim.a_max))
-        else:
+        # the part along the path: the whole limit on a line, a linear bound on arcs too
+        for g in (1.0, -1.0):
+            fams.append(_linear_family(sig, "path acceleration", "sdd", g * L, lim.a_max))
+            fams.append(_linear_family(sig, "path acceleration", "mid", g * L, lim.a_max))
+        if lim.curvature is not None:
             fams += self._arc_families()
         if lim.j_max is not None:
             jh = lim.j_max * sig.h
@@ -250,15 +272,22 @@ class SettleLp:
         return fams
 
     def _arc_families(self) -> list[_Family]:
-        """|(L S'', kappa (L S')^2)| <= a_max: a fan of half-planes, the normal part
-        linearised around the current command's speed (S'^2 ~ 2 S0' S' - S0'^2)."""
+        """|(L S'', kappa (L S')^2)| <= a_max: the polygon inscribed in that disk with
+        vertices every ARC_FAN_DEG (on the tangential axis too, where a straight piece
+        uses all of a_max), so a command inside it keeps the vector's norm (a polygon
+        costs at most 1 - cos(ARC_FAN_DEG / 2) of a_max between vertices); the normal part
+        linearised around the current command's speed (S'^2 ~ 2 S0' S' - S0'^2, verified
+        on the true S'^2)."""
         sig, lim, L = self.sig, self.limits, self.sig.length
         kappa = lim.curvature
         assert kappa is not None
+        half = math.radians(ARC_FAN_DEG) / 2.0
+        edge = lim.a_max * math.cos(half)  # each edge's distance from the centre
         fams = []
-        for th in (0.0, math.pi / 6, math.pi / 3, -math.pi / 6, -math.pi / 3):
+        for i in range(int(round(90.0 / ARC_FAN_DEG))):
+            th = half * (2 * i + 1)  # the edge normals between vertices 0, 15, ..., 180 deg
             for sign in (1.0, -1.0):
-                c_t, c_n = sign * math.cos(th), abs(math.sin(th))
+                c_t, c_n = sign * math.cos(th), math.sin(th)
 
                 def coef(ns, c_t=c_t, c_n=c_n):
                     v0 = self.lin["sd"][ns]
@@ -268,12 +297,12 @@ class SettleLp:
 
                 def bound(ns, c_n=c_n):
                     v0 = self.lin["sd"][ns]
-                    return lim.a_max + c_n * kappa(self.lin["s"][ns]) * L * L * v0 * v0
+                    return edge + c_n * kappa(self.lin["s"][ns]) * L * L * v0 * v0
 
                 def value(c, c_t=c_t, c_n=c_n):
                     return c_t * L * c["sdd"] + c_n * kappa(c["s"]) * (L * c["sd"]) ** 2
 
-                fams.append(_Family("path acceleration (arc)", coef, bound, value, lim.a_max))
+                fams.append(_Family("path acceleration (arc)", coef, bound, value, edge))
         return fams  # fmt: skip
 
     def _joint_families(self) -> list[_Family]:
@@ -384,8 +413,10 @@ class SettleLp:
         if any(n >= n_s for n in self.seeded):
             return
         self.seeded.add(n_s)
-        ns = np.arange(n_s, self.n_last + 1, 8)
         for mi, e in enumerate(sig.e):
+            # the nominal model on every 8th sample, a robust set's others on every 32nd
+            # (their rows are near the nominal's: the cuts add what a solution needs)
+            ns = np.arange(n_s, self.n_last + 1, 8 if mi == 0 else 32)
             tail = e[n_s:]
             basis = np.linalg.svd(tail - tail.mean(axis=0), full_matrices=False)[2][:2]
             for u in basis:
@@ -508,23 +539,29 @@ class SettleLp:
         if not hasattr(self, "hs"):
             self._start()
             self.linearise(np.eye(1, self.K)[0])
-            for fam in self.families:
-                self._add_limit(fam, np.arange(0, self.n_cmd + 1, 10))
+            for fam in self.families:  # the joint rows only where a solution needs them
+                if not fam.name.startswith("joint"):
+                    self._add_limit(fam, np.arange(0, self.n_cmd + 1, 10))
+            if self.preload is not None:
+                self._preload(self.preload)
         self._seed_settle(n_s)
         a = np.eye(1, self.K)[0]
-        nonlinear = any(f.name.startswith(("joint", "path acceleration (arc)"))
-                        for f in self.families)  # fmt: skip
+        nonlinear = any(f.name.startswith(_NONLINEAR) for f in self.families)
         for _ in range(_ROUNDS):
             self._activate(n_s, k_max)
             self.hs.run()
             self.solves += 1
             status = self.hs.getModelStatus()
-            if status == highspy.HighsModelStatus.kUnknown:  # numerical trouble: from scratch
+            trouble = (highspy.HighsModelStatus.kUnknown, highspy.HighsModelStatus.kSolveError,
+                       highspy.HighsModelStatus.kNotset)  # fmt: skip
+            if status in trouble:  # numerical trouble: from scratch, without presolve
                 self.hs.clearSolver()
+                self.hs.setOptionValue("presolve", "off")
                 self.hs.run()
+                self.hs.setOptionValue("presolve", "choose")
                 self.solves += 1
                 status = self.hs.getModelStatus()
-            if status == highspy.HighsModelStatus.kUnknown:
+            if status in trouble:
                 return False, a, math.inf  # not proven feasible: the bisection goes later
             if status == highspy.HighsModelStatus.kInfeasible:
                 return False, a, math.inf  # no shaper of k_max impulses keeps the limits
@@ -538,7 +575,12 @@ class SettleLp:
             cmd = self.command(a)
             bad, _ = self.limit_check(cmd)
             if bad:
-                if nonlinear:
+                # the nonlinear rows only at a command the linear rows already hold: one far
+                # outside them (an early, sparse LP's) would give nonsense coefficients
+                linear = [(f, w) for f, w in bad if not f.name.startswith(_NONLINEAR)]
+                if linear:
+                    bad = linear
+                elif nonlinear:
                     self._relinearise(cmd)
                 for fam, idx in bad:
                     self._add_limit(fam, idx)
