@@ -465,11 +465,15 @@ class JerkTunedVariant(ProfileVariant):
         self.needs_design = MODE
 
     def tuned(self, setup: Setup, design: RunDesign) -> JerkLimitedProfile:
-        from zts_fmu.motion.profiles import JerkLimitedProfile
+        from zts_fmu.motion.profiles import JerkLimitedProfile, curve_limits
 
         f, _z = design
-        p = setup.jerk_profile  # the planned limits (on a curve: derated, its vector held)
-        return JerkLimitedProfile(setup.path.length, p.vmax, p.amax, p.amax * f)
+        p, L = setup.settings.profile, setup.path.length
+        # on a curve, derated for the vector with the tuned jerk itself (j = a_c f), not
+        # the jerk_limited variant's j_max: the ramp of one period is what it is tuned for
+        v, a = curve_limits("jerk", L, p.v_max, p.a_max, None, setup.path.min_radius,
+                            jerk_per_acc=float(f))  # fmt: skip
+        return JerkLimitedProfile(L, v, a, a * f)
 
     def run_metrics(self, setup: Setup, design: RunDesign = None) -> dict:
         return {"j_max": self.tuned(setup, design).jmax}

@@ -62,6 +62,13 @@ def over_limits(model, q: np.ndarray, h: float, limits) -> list[str]:
     return bad
 
 
+def _worst_ratio(model, q: np.ndarray, h: float, limits) -> float:
+    """The largest peak / limit of the sent setpoints q over every limit set."""
+    peaks = independent_peaks(model, q, h)
+    return max(float(np.max(np.asarray(peak) / getattr(limits, name)))
+               for name, peak in peaks.items() if getattr(limits, name) is not None)  # fmt: skip
+
+
 def _scenario_runs(path):
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.schedule import execute, workers_for
@@ -79,7 +86,13 @@ def test_every_variant_within_the_limits_holds_them_on_what_it_sent(scenario):
     setup, runs = _scenario_runs(scenario)
     checked = []
     for name, r in runs.items():
+        assert not r.metrics.get("failed"), (name, r.metrics["failed"])  # every run moved
+        # the run's check and this one read the same setpoints: the same worst ratio, so a
+        # variant over a limit is over here too (this check is no formality)
+        ratio = _worst_ratio(setup.model, r.q_cmd, setup.h, setup.limits)
+        assert ratio == pytest.approx(r.metrics["limit_ratio"], rel=2e-4), name
         if not r.metrics["limits_ok"]:
+            assert over_limits(setup.model, r.q_cmd, setup.h, setup.limits), name
             continue
         bad = over_limits(setup.model, r.q_cmd, setup.h, setup.limits)
         assert not bad, f"{name}: marked limits_ok, but {bad}"
@@ -107,36 +120,63 @@ def _synthetic_pose_map(tmp_path):
                        tcp_zeta=np.c_[z, z, z])  # fmt: skip
 
 
+def _pose_designs(mm, end):
+    """What the run-time designs hand their variants on a pose, made from the map's mode at
+    the line's end (the pose test runs no plant, so no trial move): the dominant mode
+    (f, zeta) for the mode-shaped variants and jerk_tuned, an SI shaper over f +- 20 % for
+    ztd_identified, and for the settle designs a positive shaper with many impulses (EI over
+    the same mode). A settle design is a positive shaper like these: its command is the one
+    t_acc search on its own shaped setpoints (cosim.experiment.variants.t_acc_for); the
+    designs made from trial moves on every pose are measured by a full pose run."""
+    from zts_fmu.shaping.design import design
+
+    f, z = mm.mode_at(np.asarray(end, dtype=float), 1)
+    si = design("si", band=(0.8 * f, 1.2 * f), zeta=z, vtol=0.05, impulses=3).shaper
+    ei = design("ei", freq=f, zeta=z).shaper
+    return {"mode": (f, z), "identified": si, "settle": ei, "settle_fine": ei,
+            "settle_robust": ei}  # fmt: skip
+
+
 @pytest.mark.slow
 def test_every_pose_of_the_set_holds_the_limits_scheduled_shaper_included(tmp_path):
-    # the command of each variant as it leaves the IK (source and IK in the loop, no plant:
-    # the plant does not change what these variants send), its verdict by the run's check
-    from cosim.commands.poses import pose_setup
+    # the command of each variant ``zts poses`` runs (the scenario's variants and the
+    # mode-map ones) as it leaves the IK (source and IK in the loop, no plant: the plant
+    # does not change what these variants send), its verdict by the run's check
+    from cosim.commands.poses import pose_setup, pose_variants
     from cosim.engine.master import Master
     from cosim.experiment.scenario import load_scenario
     from cosim.experiment.variants import variant
     from cosim.experiment.wiring import command_limits
+    from zts_fmu.shaping.design import zv
 
     ps, mm = _synthetic_pose_map(tmp_path)
     sc = load_scenario(None)
-    names = ["unshaped", "delayed", "ztd", "ztd_zv", "ztd_local_zv", "ztd_robust",
-             "ztd_scheduled"]  # fmt: skip
+    names = pose_variants(sc)
+    assert {"jerk_tuned", "settle_optimal", "ztd_scheduled", "joint"} <= set(names)
+    nominal = zv(*mm.mode_at(np.asarray(sc["path.end"], dtype=float), 1))  # as zts poses
     verdicts = {}
     for pose, start, end in ps["poses"]:
-        setup = pose_setup(sc, mm, start, end)
+        setup = pose_setup(sc, mm, start, end, nominal=nominal)
+        designs = _pose_designs(mm, end)
         for name in names:
+            v = variant(name)
             m = Master(setup.h)
-            cmd = variant(name).add_source(setup, m)
+            cmd = v.add_source(setup, m, designs.get(v.needs_design) if v.needs_design else None)
             m.record(cmd.q_ref)
             res = m.run(setup.n_steps)
             assert res.ok, res.error
             q = res[cmd.q_ref]
             rep = command_limits(setup, q)
             verdicts[(pose, name)] = rep.limits_ok
+            peaks_ratio = _worst_ratio(setup.model, q, setup.h, setup.limits)
+            # the run's check and this one read the same setpoints: the same worst ratio
+            assert peaks_ratio == pytest.approx(rep.limit_ratio, rel=2e-4), (pose, name)
             if rep.limits_ok:
                 bad = over_limits(setup.model, q, setup.h, setup.limits)
                 assert not bad, f"{pose} {name}: marked limits_ok, but {bad}"
     # the scheduled shaper runs within the limits on every pose (its t_acc is searched on
     # the setpoints it sends), so none of its poses is left out of the check
     assert all(verdicts[(p[0], "ztd_scheduled")] for p in ps["poses"]), verdicts
-    assert sum(verdicts.values()) >= 0.9 * len(verdicts)
+    # ztd_paper (its fixed t_acc = 0.2 s) is over on every pose: the check is not empty
+    assert not any(verdicts[(p[0], "ztd_paper")] for p in ps["poses"]), verdicts
+    assert sum(verdicts.values()) >= 0.85 * len(verdicts)

@@ -292,6 +292,8 @@ def curve_limits(
     amax: float,
     jmax: float | None,
     radius: float,
+    *,
+    jerk_per_acc: float | None = None,
 ) -> tuple[float, float]:
     """The speed and acceleration along the path a profile of ``kind`` is planned with so
     that its TCP acceleration *vector* stays within amax on a path whose tightest radius of
@@ -307,6 +309,10 @@ def curve_limits(
     every shaped command keeps the vector too, while a profile that slows only in the curve
     would be sped up into it by the shaping.
 
+    ``jerk_per_acc`` [1/s] (kind "jerk" only): the jerk limit follows the ramp, j = a_c
+    jerk_per_acc, instead of a fixed ``jmax`` (a jerk limit tuned to a mode of frequency f,
+    a/j = 1/f, keeps that ratio at the derated acceleration).
+
     Returns
     -------
     (v_c, a_c) [m/s], [m/s^2]; (vmax, amax) for a straight path. The quintic is not
@@ -320,6 +326,8 @@ def curve_limits(
     L = _positive("length", length)
     v = _positive("vmax", vmax)
     a = _positive("amax", amax)
+    if jerk_per_acc is not None:
+        _positive("jerk_per_acc", jerk_per_acc)
     r = float(radius)
     if not r > 0.0:
         raise ProfileError(
@@ -340,8 +348,9 @@ def curve_limits(
         if ac <= 0.0:
             return math.inf
         if kind == "jerk":
-            assert jmax is not None  # checked by make_profile
-            return JerkLimitedProfile(L, vc, ac, jmax).duration
+            j = jmax if jerk_per_acc is None else ac * jerk_per_acc
+            assert j is not None  # checked by make_profile
+            return JerkLimitedProfile(L, vc, ac, j).duration
         return TrapezoidProfile.from_limits(L, vc, ac).duration
 
     res = minimize_scalar(duration, bounds=(1e-3 * v_top, v_top), method="bounded",

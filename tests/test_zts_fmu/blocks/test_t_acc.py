@@ -70,3 +70,31 @@ def test_a_shaper_designed_at_run_time_gets_its_duration_and_the_margin():
     assert T_ACC_MARGIN_S == 0.02
     assert t_acc_for_shaper(0.5, 0.1766) == 0.5
     assert t_acc_for_shaper(0.2, 0.3) == 0.3 + T_ACC_MARGIN_S
+
+
+@pytest.mark.parametrize("ratio", [(0.8, 1.0, 1.6), (1.6, 1.3, 1.0)], ids=["rising", "falling"])
+def test_the_scheduled_search_on_what_is_sent_holds_the_sent_setpoints_differences(ratio):
+    # issue 20: the scheduled command's own s_ddot left out what impulse times growing
+    # along the move add to the braking (t_i dr/dt); searched on the setpoints sent (the
+    # line's points at h), their differences, recomputed here with numpy, keep the limits,
+    # and the block's own s_ddot now carries that term (it agrees with them)
+    import numpy as np
+
+    from zts_fmu.motion.limits import CommandMap
+    from zts_fmu.motion.paths import LinePath
+
+    base = zv(2.5, 0.14)
+    sched = TimeSchedule((0.0, 0.5, 1.0), ratio)
+    prof = make_profile("trapezoid", 1.0, 1.0, 2.0, 10.0)
+    lim = HardLimits(path_speed=1.0, path_acc=2.0)  # no headroom: the shaper pays a delay
+    line = LinePath([1.8, -0.5, 0.8], [1.8, 0.5, 0.8])
+    got = largest_scheduled_t_acc(prof, base, sched, H, lim, sent=CommandMap(line))
+    assert got.limits_ok
+    r = scheduled_shape(prof, base, sched, got.t_acc, H, allow_delay=True)
+    p = line.positions(np.concatenate([r.s[:1], r.s, r.s[-1:]]))  # held at rest either side
+    v = np.linalg.norm(np.diff(p, axis=0), axis=1) / H
+    a = np.linalg.norm(np.diff(p, 2, axis=0), axis=1) / H**2
+    assert v.max() <= 1.0 * (1 + 1e-6) and a.max() <= 2.0 * (1 + 1e-6)
+    assert a.max() >= 2.0 * (1 - 1e-3)  # the bisection ends at the limit, to its tol
+    # the block's own s_ddot (the d t_i/dt terms in it) against the sent differences
+    assert np.abs(r.sdd).max() * line.length == pytest.approx(a.max(), rel=2e-3)

@@ -174,6 +174,35 @@ def test_on_a_curve_the_planned_acceleration_vector_stays_within_the_limit(kind)
     assert curve_limits(kind, L, vmax, amax, 10.0, math.inf) == (vmax, amax)
 
 
+def test_a_jerk_tuned_to_a_mode_is_derated_on_a_curve_with_its_own_jerk():
+    # jerk_tuned's ramp lasts one period of the mode (j = a f): derated for the vector with
+    # that jerk, not the jerk_limited variant's j_max, it keeps |a| <= a_max and is the
+    # fastest such profile (the held-out arc: r = 0.725 m, L = 1.103 m, f = 2.5 Hz)
+    import numpy as np
+
+    from zts_fmu.motion.profiles import JerkLimitedProfile, ProfileError, curve_limits
+
+    L, r, vmax, amax, f = 1.103, 0.725, 1.0, 2.0, 2.5
+    vc, ac = curve_limits("jerk", L, vmax, amax, None, r, jerk_per_acc=f)
+    tuned = JerkLimitedProfile(L, vc, ac, ac * f)
+    t = np.linspace(0.0, tuned.duration, 40001)
+    _, sd, sdd = tuned.evaluate(t)
+    vec = np.hypot(L * sdd, (L * sd) ** 2 / r)
+    assert ac**2 + (vc * vc / r) ** 2 == pytest.approx(amax**2, rel=1e-12)
+    assert vec.max() <= amax * (1 + 1e-6)
+    # the pair planned for j_max = 10 m/s^3, then tuned, is slower
+    v10, a10 = curve_limits("jerk", L, vmax, amax, 10.0, r)
+    assert (v10, a10) != (vc, ac)
+    assert tuned.duration < JerkLimitedProfile(L, v10, a10, a10 * f).duration
+    for x in (0.99, 1.01):  # a minimum over the cruise speed (its neighbours are slower)
+        v = vc * x
+        a = float(np.sqrt(amax**2 - (v * v / r) ** 2))
+        assert JerkLimitedProfile(L, v, a, a * f).duration >= tuned.duration - 1e-9
+    assert curve_limits("jerk", L, vmax, amax, None, np.inf, jerk_per_acc=f) == (vmax, amax)
+    with pytest.raises(ProfileError, match="jerk_per_acc"):
+        curve_limits("jerk", L, vmax, amax, None, r, jerk_per_acc=-1.0)
+
+
 def test_a_sharp_corner_is_refused_by_the_planner():
     from zts_fmu.motion.profiles import ProfileError, make_profile
 
