@@ -8,8 +8,9 @@ The check below uses no project code but the robot model itself: Pinocchio's for
 kinematics of the sent joint setpoints (frame "tcp") and its RNEA for the rigid-body
 torque, with the command held at rest before its first and after its last sample, as a
 drive holds it. Scenarios: the default line, the held-out arc (examples/scenarios/arc.toml)
-and every line of the pose set of ``zts poses`` with the mode-map variants (the scheduled
-shaper included).
+and every line of the pose set of ``zts poses`` with every variant it runs (the scenario's
+and the mode-map ones, the scheduled shaper included). The run's own worst ratio must equal
+this one's, so a variant the run finds over a limit is over here too: the check can fail.
 """
 
 from __future__ import annotations
