@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
@@ -131,6 +132,33 @@ class ProfileSource(Block):
         self._write(n + 1)
         return StepStatus.OK
 
+    def planned(self, rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, s_dot, s_ddot) of rows 0 .. rows - 1, the very values the run gives (each
+        row by the same evaluation as the loop's): for PathIk.plan."""
+        rows = int(rows)
+        if self.samples is not None:  # the rows themselves, then at rest at the last s
+            m = self.samples.shape[0]
+            out = np.zeros((rows, 3))
+            k = min(rows, m)
+            out[:k] = self.samples[:k]
+            out[k:, 0] = self.samples[-1, 0]
+            return out[:, 0], out[:, 1], out[:, 2]
+        assert self.profile is not None and self.h is not None  # given together
+        ev, h = self.profile.eval, self.h
+        s, sd, sdd = zip(*(ev(n * h) for n in range(rows)), strict=True)
+        return np.array(s, dtype=float), np.array(sd, dtype=float), np.array(sdd, dtype=float)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot), joint rows and
+    outputs (q_ref, v_ff, a_ff, position side by side, as PathIk's output vector)."""
+
+    rows: int
+    keys: list
+    q: np.ndarray
+    out: np.ndarray
+
 
 class PathIk(Block):
     """Path map and inverse kinematics: s, dS/dt, d2S/dt2 -> joint setpoints q, q', q''.
@@ -193,10 +221,19 @@ class PathIk(Block):
         self.paths = paths
         self.kinematics = kinematics
         self.rates = bool(rates)
+        # the outputs are views of one vector (a planned row is one copy); the input
+        # arrays are read where they are (the master writes them in place)
+        self._out = np.zeros(3 * nq + 3)
+        out = self.outputs
+        out["q_ref"], out["v_ff"] = self._out[:nq], self._out[nq : 2 * nq]
+        out["a_ff"], out["position"] = self._out[2 * nq : 3 * nq], self._out[3 * nq :]
+        ins = self.inputs
+        self._in = (ins.get("segment"), ins["s"], ins["s_dot"], ins["s_ddot"])
         self._q0 = q_warm
         self._q = q_warm.copy()
         self._last: tuple[int, float, float, float] | None = None
         self._h = 0.0
+        self._plan: _Plan | None = None
         if self.rates:
             import pinocchio as pin
 
@@ -253,12 +290,18 @@ class PathIk(Block):
         return p, R, dp, ddp, w
 
     def compute_outputs(self, n: int) -> None:
-        i = int(self.inputs["segment"][0]) if "segment" in self.inputs else 0
-        s = float(self.inputs["s"][0])
-        key = (i, s, float(self.inputs["s_dot"][0]), float(self.inputs["s_ddot"][0]))
+        seg, s_in, sd_in, sdd_in = self._in
+        i = int(seg[0]) if seg is not None else 0
+        s = float(s_in[0])
+        key = (i, s, float(sd_in[0]), float(sdd_in[0]))
         if key == self._last:
             return  # same inputs, same outputs: a command at rest costs no IK
         self._last = key
+        plan = self._plan
+        if plan is not None and n < plan.rows and plan.keys[n] == key:
+            self._out[:] = plan.out[n]  # q_ref, v_ff, a_ff, position: one copy
+            self._q = plan.q[n]  # read-only here: every update makes a new array
+            return
         path = self.paths[i]
         if not self.rates:
             p, R = path.pose(s)
@@ -267,9 +310,10 @@ class PathIk(Block):
             self.outputs["position"][:] = p
             return
         p, R, dp, ddp, w_s = self._pose_rates(path, s)
-        if self._h:
+        if self._h and self.kinematics.closed_form is None:
             # warm start from the previous sample's Taylor step: one Newton step instead
-            # of three, the same solution to the IK tolerance
+            # of three, the same solution to the IK tolerance (the closed form takes the
+            # branch nearest the last sample as it is)
             h = self._h
             self._q = self._q + h * self.outputs["v_ff"] + (0.5 * h * h) * self.outputs["a_ff"]
         self._q = self.kinematics.ik(p, R, self._q)
@@ -300,6 +344,98 @@ class PathIk(Block):
         twist[3:] = w_s * sdd - drift.angular
         self.outputs["v_ff"][:] = qd
         self.outputs["a_ff"][:] = self._dgetrs(lu, piv, twist)[0]
+
+    def plan(
+        self,
+        s: ArrayLike,
+        s_dot: ArrayLike,
+        s_ddot: ArrayLike,
+        segment: ArrayLike | None = None,
+    ) -> None:
+        """Compute the outputs of rows whose inputs are known ahead (row n: s[n], ...).
+
+        The IK of each run of one segment is solved at once (Kinematics.ik_path: the branch
+        of the row before, the first from q_warm), the rates by the same chain rule as
+        :meth:`compute_outputs`. Raises what the IK raises (KinematicsError naming the
+        pose); a model without a serial-chain form plans nothing (rows are computed as
+        they come).
+        """
+        kin = self.kinematics
+        if kin.chain is None:
+            self._plan = None
+            return
+        s = np.asarray(s, dtype=float).reshape(-1)
+        sd = np.asarray(s_dot, dtype=float).reshape(-1)
+        sdd = np.asarray(s_ddot, dtype=float).reshape(-1)
+        N = s.size
+        seg = np.zeros(N, dtype=int) if segment is None else np.asarray(segment).astype(int)
+        if not (sd.size == sdd.size == seg.size == N):
+            raise AdapterError(f"plan: s, s_dot, s_ddot, segment of {N}, {sd.size}, "
+                               f"{sdd.size}, {seg.size} rows")  # fmt: skip
+        nq = kin.nq
+        q, vff, aff = np.empty((N, nq)), np.zeros((N, nq)), np.zeros((N, nq))
+        pos = np.empty((N, 3))
+        seed = self._q0
+        bounds = np.flatnonzero(np.diff(seg)) + 1
+        for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, N], strict=True):
+            path = self.paths[int(seg[lo])]
+            rows = slice(lo, hi)
+            p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[rows])
+            q[rows] = kin.ik_path(p, R, seed)
+            seed = q[hi - 1]
+            pos[rows] = p
+            if self.rates:
+                self._rates_rows(q[rows], dp, ddp, w_s, sd[rows], sdd[rows], vff[rows],
+                                 aff[rows])  # fmt: skip
+        keys = list(zip(seg.tolist(), s.tolist(), sd.tolist(), sdd.tolist(), strict=True))
+        q.setflags(write=False)
+        self._plan = _Plan(N, keys, q, np.concatenate([q, vff, aff, pos], axis=1))
+
+    def _pose_rates_rows(self, path, s: np.ndarray):
+        """_pose_rates of many s at once (the same stencil and formulas)."""
+        e = self._e if self.rates else 1e-4
+        N = s.size
+        s0 = np.minimum(np.maximum(s, e), 1.0 - e)
+        pts = path.positions(np.concatenate([s, s0 - e, s0 + e]))
+        p, lo, hi = pts[:N], pts[N : 2 * N], pts[2 * N :]
+        dp = (hi - lo) / (2 * e)
+        ps0 = p.copy()
+        off = s0 != s
+        if np.any(off):
+            ps0[off] = path.positions(s0[off])
+        ddp = (hi - 2 * ps0 + lo) / (e * e)
+        if not self.rates:
+            return p, path.rotations(s), dp, ddp, np.zeros(3)
+        w = self._w_s[id(path)]
+        R0 = self._R0[id(path)]
+        rod = self._rodrigues.get(id(path))
+        R = np.broadcast_to(R0, (N, 3, 3)).copy()
+        if rod is not None:
+            wn, K, KK = rod
+            th = wn * s
+            turn = th != 0.0
+            if np.any(turn):
+                t = th[turn][:, None, None]
+                R[turn] = (self._eye3 + np.sin(t) * K + (1.0 - np.cos(t)) * KK) @ R0
+        return p, R, dp, ddp, w
+
+    def _rates_rows(self, q, dp, ddp, w_s, sd, sdd, vff, aff) -> None:
+        """q' = J^-1 twist, q'' = J^-1 (twist' - dJ/dt q') on the moving rows, into vff, aff."""
+        moving = (sd != 0.0) | (sdd != 0.0)
+        if not np.any(moving):
+            return
+        chain = self.kinematics.chain
+        assert chain is not None  # plan() plans only with a serial chain
+        poses = chain.poses(q[moving])
+        J = chain.jacobian_of(poses)
+        sdm, sddm = sd[moving][:, None], sdd[moving][:, None]
+        twist = np.concatenate([dp[moving] * sdm, w_s * sdm], axis=1)
+        qd = np.linalg.solve(J, twist[:, :, None])[:, :, 0]
+        drift = chain.drift_of(poses, qd)
+        twist[:, :3] = ddp[moving] * sdm * sdm + dp[moving] * sddm - drift[:, :3]
+        twist[:, 3:] = w_s * sddm - drift[:, 3:]
+        vff[moving] = qd
+        aff[moving] = np.linalg.solve(J, twist[:, :, None])[:, :, 0]
 
     def reset(self) -> None:
         # at rest at the start pose: what a Jacobi master hands on before the first update
@@ -355,5 +491,16 @@ class TcpTracker(Block):
 
     def step(self, n: int, h: float) -> int:
         return StepStatus.OK
+
+    def measure(self, q_link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the block gives for these rows of link angles (N, nq), in one pass:
+        (p, p_true) (N, 3) each, the noise drawn in row order from the generator as the
+        block draws it row by row (call ``reset`` first, then the blocks of a run in order).
+        For a tracker whose output feeds nothing in the loop (the run's): measured after
+        the run on the recorded link angles."""
+        p_true = self.kinematics.positions(np.asarray(q_link, dtype=float))
+        if not self.sigma:
+            return p_true.copy(), p_true
+        return p_true + self._rng.normal(0.0, self.sigma, p_true.shape), p_true
 
 

@@ -283,7 +283,11 @@ def _clock_run(blk, prof, latency=0):
 @pytest.mark.parametrize("c", [1.0, 0.85, 1.2])
 @pytest.mark.parametrize("latency", [0, 1])
 def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
-    # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i (1e-12)
+    # r = c: the streaming rule of docs/ztd-discrete.md with impulse times c t_i. The
+    # scheduled form evaluates the cubic Hermite factored (y_j - y_j+1 first), the fixed
+    # rule with its weights over h and h^2: that one loses up to ~1e-12 in s_dot and
+    # ~1.3e-9 in s_ddot to cancellation (the factored form ~7e-12; measured against long
+    # double on 20,000 random intervals), so the bounds are the fixed rule's rounding
     from zts_fmu.blocks.scheduling import ScheduledClockShaper
 
     base = zvd(2.5, 0.14)
@@ -294,8 +298,8 @@ def test_clock_form_constant_schedule_is_the_streaming_rule(prof, c, latency):
     rows = _clock_run(blk, prof, latency)
     assert blk.n_done == ref.n_done == rows.shape[0] - 1
     np.testing.assert_allclose(rows[:, 0], ref.s, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], ref.sd, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(rows[:, 2], ref.sdd, rtol=0, atol=3e-9)
 
 
 @pytest.mark.parametrize("ratios", [(0.8, 1.0, 1.3), (1.3, 1.05, 0.75), (1.0, 2.5, 1.0)])
@@ -425,3 +429,20 @@ def test_scheduled_clock_form_delay_and_end_time(t_acc):
     assert blk.end_time == pytest.approx(want, abs=1e-12)
     assert 0.0 <= blk.n_done * H - blk.end_time <= 2 * H
     assert blk.delay == pytest.approx(max(0.0, want - prof.duration), abs=1e-12)
+
+
+def test_schedule_read_from_the_last_interval_is_at2_to_the_bit():
+    # the clock form's at2_from (scan from the last call's interval) against at2 (scan
+    # from knot 0): the same interval, the same operations, so the same floats
+    from support import cases
+
+    rng = np.random.default_rng(25)
+    for _ in range(cases(20)):
+        k = int(rng.integers(2, 9))
+        sigma = np.r_[0.0, np.sort(rng.uniform(0.01, 0.99, k - 2)), 1.0]
+        sched = TimeSchedule(tuple(sigma), tuple(rng.uniform(0.5, 2.0, k)))
+        j = 0
+        for sig in np.r_[-0.1, np.sort(rng.uniform(0, 1, 50)), 1.0, 1.2, rng.uniform(0, 1, 5)]:
+            r, g, g2, j = sched.at2_from(float(sig), j)
+            assert (r, g, g2) == sched.at2(float(sig))
+            assert 0 <= j < k - 1
