@@ -21,7 +21,8 @@ from cosim.experiment.wiring import VariantRun, run_variant
 from zts_fmu.shaping.settle_design import END_AFTER_SETTLE_S, TRAILING_AMPLITUDE_FLOOR
 from zts_fmu.shaping.shaper import Shaper
 
-SHORT = {"scenario.duration": 3.0, "plant.kind": "linear"}
+# 3.5 s: the any-sign designs need the trial move recorded to its command end plus the hold
+SHORT = {"scenario.duration": 3.5, "plant.kind": "linear"}
 
 
 def test_trial_seeds_are_their_own_stream():

@@ -107,7 +107,7 @@ def test_a_registered_variant_appears_in_every_figure(setup, figures, tmp_path, 
                       "moves": [{"move_start_s": 0.0, "move_end_s": 1.5}]},
     }  # fmt: skip
     written = plots.write_figures(str(tmp_path), setup, runs, programs)
-    assert written == list(plots.ALL_FIGURES)
+    assert written == [*plots.FIGURES, "program.png"]  # summary.png is drawn from the summary
     by_name = dict(zip(written, figures, strict=True))
     for name, fig in by_name.items():
         texts = legend_texts(fig)

@@ -140,17 +140,26 @@ def test_identify_json_is_strict(capsys):
 
 @pytest.mark.slow
 def test_run_with_extreme_tracker_noise_writes_strict_json(capsys, tmp_path):
-    sc = tmp_path / "noise.toml"
-    sc.write_text(
+    text = (
         '[scenario]\nduration = 1.5\nvariants = ["unshaped", "ztd"]\n[plant]\nkind = "linear"\n'
-        "[tracker]\nnoise_mm = 1e300\n[program]\nrun = false\n"
+        "[tracker]\nnoise_mm = {}\n[program]\nrun = false\n"
     )
+    # a noise past the scenario's bound (1000 mm) is refused at load, one line naming it
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.format("1e300"))
+    assert main(["run", str(bad), "--out", str(tmp_path / "b"), "--no-plots", "--json"]) == 2
+    out_, err = capsys.readouterr()
+    assert out_ == "" and err.count("\n") == 1 and "tracker.noise_mm = 1e+300" in err, err
+    assert not (tmp_path / "b").exists()
+    # the largest noise allowed: every figure finite, strict JSON, the command noise-free
+    sc = tmp_path / "noise.toml"
+    sc.write_text(text.format("1000.0"))
     out = tmp_path / "o"
     doc = _json_of(capsys, ["run", str(sc), "--out", str(out), "--no-plots", "--json"])
-    # noise of 1e300 mm overflows the overshoot's norm: null, and the reason
     for name in ("unshaped", "ztd"):
-        assert doc["variants"][name]["overshoot_mm"] is None
-        assert doc["null_reasons"][f"variants.{name}.overshoot_mm"] == "not a finite number (inf)"
-        assert doc["variants"][name]["path_deviation_m"] < 1e-9  # the command is noise-free
+        m = doc["variants"][name]
+        # 1 m of noise (sigma) on the measured TCP: the overshoot is metres, not a band's mm
+        assert m["overshoot_mm"] is not None and m["overshoot_mm"] > 1000.0
+        assert m["path_deviation_m"] < 1e-9  # the command is noise-free
     summary = strict_loads((out / "summary.json").read_text())
-    assert summary["variants"]["ztd"]["overshoot_mm"] is None
+    assert summary["variants"]["ztd"]["overshoot_mm"] == doc["variants"]["ztd"]["overshoot_mm"]
