@@ -149,13 +149,16 @@ class ProfileSource(Block):
         return np.array(s, dtype=float), np.array(sd, dtype=float), np.array(sdd, dtype=float)
 
 
+_PLAN_BLOCK = 4096  # rows PathIk.plan solves at once
+
+
 @dataclass(frozen=True)
 class _Plan:
     """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot), joint rows and
     outputs (q_ref, v_ff, a_ff, position side by side, as PathIk's output vector)."""
 
     rows: int
-    keys: list
+    keys: np.ndarray  # (rows, 4): segment, s, s_dot, s_ddot
     q: np.ndarray
     out: np.ndarray
 
@@ -298,7 +301,7 @@ class PathIk(Block):
             return  # same inputs, same outputs: a command at rest costs no IK
         self._last = key
         plan = self._plan
-        if plan is not None and n < plan.rows and plan.keys[n] == key:
+        if plan is not None and n < plan.rows and plan.keys[n].tolist() == list(key):
             self._out[:] = plan.out[n]  # q_ref, v_ff, a_ff, position: one copy
             self._q = plan.q[n]  # read-only here: every update makes a new array
             return
@@ -379,15 +382,22 @@ class PathIk(Block):
         bounds = np.flatnonzero(np.diff(seg)) + 1
         for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, N], strict=True):
             path = self.paths[int(seg[lo])]
-            rows = slice(lo, hi)
-            p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[rows])
-            q[rows] = kin.ik_path(p, R, seed)
-            seed = q[hi - 1]
-            pos[rows] = p
-            if self.rates:
-                self._rates_rows(q[rows], dp, ddp, w_s, sd[rows], sdd[rows], vff[rows],
-                                 aff[rows])  # fmt: skip
-        keys = list(zip(seg.tolist(), s.tolist(), sd.tolist(), sdd.tolist(), strict=True))
+            # in blocks of at most _PLAN_BLOCK rows (the vectorised IK's temporaries stay
+            # small however long the run): a later block solved from the row before it, on
+            # its branch, and that row dropped, as the whole run of rows at once
+            for b in range(lo, hi, _PLAN_BLOCK):
+                e = min(b + _PLAN_BLOCK, hi)
+                rows, first = slice(b, e), b - (b > lo)
+                p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[first:e])
+                q[rows] = kin.ik_path(p, R, seed)[b - first :]
+                seed = q[e - 1]
+                pos[rows] = p[b - first :]
+                if self.rates:
+                    self._rates_rows(q[rows], dp[b - first :], ddp[b - first :], w_s, sd[rows],
+                                     sdd[rows], vff[rows], aff[rows])  # fmt: skip
+        # the input keys as one array (a list of N tuples held about 10 MB a minute)
+        keys = np.stack([seg.astype(float), s, sd, sdd], axis=1)
+        keys.setflags(write=False)
         q.setflags(write=False)
         self._plan = _Plan(N, keys, q, np.concatenate([q, vff, aff, pos], axis=1))
 

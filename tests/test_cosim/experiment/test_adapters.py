@@ -132,6 +132,29 @@ def test_planned_rows_equal_the_rows_computed_as_they_come(kin, kind):
         np.testing.assert_allclose(got[k], want[k], rtol=0, atol=1e-9 * peak)
 
 
+@pytest.mark.parametrize("block", [2, 7, 256])
+@pytest.mark.parametrize("kind", ["tilted line", "polyline"])
+def test_a_plan_in_blocks_is_the_plan_at_once_bit_for_bit(kin, kind, block, monkeypatch):
+    """PathIk.plan solves at most _PLAN_BLOCK rows at once (memory, issue 24): each later
+    block from the row before it, so the rows, and the jump check, are those of one solve."""
+    import cosim.experiment.adapters as adapters
+    from zts_fmu.motion.paths import PolylinePath
+
+    path = tilted_line() if kind == "tilted line" else PolylinePath(
+        [[1.8, -0.4, 0.8], [1.8, 0.0, 0.9], [1.7, 0.4, 0.8]], radius=0.05, R_start=R_TOOL_DOWN)
+    q_start = kin.ik(path.pose(0.0)[0], path.pose(0.0)[1], np.array(Q0))
+    planned = ProfileSource(QuinticProfile(0.8), h=H).planned(1201)
+    plans = []
+    for size in (10**9, block):
+        monkeypatch.setattr(adapters, "_PLAN_BLOCK", size)
+        ik = PathIk(path, kin, q_start, name="ik")
+        ik.plan(*planned)
+        plans.append(ik._plan)
+    np.testing.assert_array_equal(plans[1].keys, plans[0].keys)
+    np.testing.assert_array_equal(plans[1].out, plans[0].out)
+    assert np.abs(plans[0].out[:, 6:18]).max() > 0.1  # rates planned: not vacuous
+
+
 def test_a_row_off_the_plan_is_computed_as_it_comes(kin):
     path = tilted_line()
     other = ProfileSource(QuinticProfile(0.7), h=H, name="source")
