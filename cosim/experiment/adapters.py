@@ -376,8 +376,10 @@ class PathIk(Block):
             raise AdapterError(f"plan: s, s_dot, s_ddot, segment of {N}, {sd.size}, "
                                f"{sdd.size}, {seg.size} rows")  # fmt: skip
         nq = kin.nq
-        q, vff, aff = np.empty((N, nq)), np.zeros((N, nq)), np.zeros((N, nq))
-        pos = np.empty((N, 3))
+        # one output array (q_ref, v_ff, a_ff, position side by side), filled in place
+        out = np.zeros((N, 3 * nq + 3))
+        q, vff, aff = (out[:, k * nq : (k + 1) * nq] for k in range(3))
+        pos = out[:, 3 * nq :]
         seed = self._q0
         bounds = np.flatnonzero(np.diff(seg)) + 1
         for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, N], strict=True):
@@ -398,8 +400,8 @@ class PathIk(Block):
         # the input keys as one array (a list of N tuples held about 10 MB a minute)
         keys = np.stack([seg.astype(float), s, sd, sdd], axis=1)
         keys.setflags(write=False)
-        q.setflags(write=False)
-        self._plan = _Plan(N, keys, q, np.concatenate([q, vff, aff, pos], axis=1))
+        out.setflags(write=False)
+        self._plan = _Plan(N, keys, out[:, :nq], out)
 
     def _pose_rates_rows(self, path, s: np.ndarray):
         """_pose_rates of many s at once (the same stencil and formulas)."""
