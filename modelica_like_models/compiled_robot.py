@@ -12,10 +12,7 @@ results in the tests.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,11 +23,7 @@ from numpy.typing import ArrayLike
 from modelica_like_models.components import ModelError
 from zts_fmu.toolchain import (
     CCompilerError,
-    cache_dir,
-    check_private,
-    compile_shared,
-    find_c_compiler,
-    sources_digest,
+    cached_library,
 )
 
 if TYPE_CHECKING:
@@ -94,24 +87,7 @@ def plant_library() -> ctypes.CDLL:
     global _LIB
     if _LIB is not None:
         return _LIB
-    sources = [C_DIR / "flexible_robot.c", C_DIR / "flexible_robot.h"]
-    flags = (f"-I{C_DIR}", "-lm")
-    folder = cache_dir()
-    digest = sources_digest(sources, compiler=find_c_compiler(), flags=flags)
-    lib_path = folder / f"flexible_robot-{digest}.so"
-    if not os.path.lexists(lib_path):
-        fd, tmp_name = tempfile.mkstemp(prefix=".flexible_robot-", suffix=".tmp", dir=folder)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            compile_shared([sources[0]], tmp, include_dirs=[C_DIR])
-            os.chmod(tmp, 0o700)
-            os.replace(tmp, lib_path)  # atomic: parallel processes may race here
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
-    check_private(lib_path)
-    lib = ctypes.CDLL(str(lib_path))
+    lib = cached_library("flexible_robot", C_DIR / "flexible_robot.c", C_DIR / "flexible_robot.h")
     robot_p = ctypes.POINTER(FrRobot)
     model_p = ctypes.POINTER(FrModel)
     dp = ctypes.POINTER(ctypes.c_double)

@@ -69,7 +69,6 @@ _searched = {"no_compiler": False}  # did the running test look for the missing 
 def pytest_configure(config):
     if _compiler_missing() is None:
         return
-    import zts_fmu.blocks.core
     import zts_fmu.toolchain
 
     search = zts_fmu.toolchain.find_c_compiler
@@ -78,9 +77,8 @@ def pytest_configure(config):
         _searched["no_compiler"] = True
         return search()
 
-    # before any test module imports it; the core binding holds its own reference
+    # every compiled library (toolchain.cached_library) and the FMU builder look it up here
     zts_fmu.toolchain.find_c_compiler = find_c_compiler
-    zts_fmu.blocks.core.find_c_compiler = find_c_compiler
 
 
 def pytest_runtest_setup(item):

@@ -7,11 +7,14 @@ folder that belongs to the user and that nobody else can write.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import hashlib
 import os
 import shutil
 import stat
 import subprocess
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +30,7 @@ __all__ = [
     "compile_shared",
     "cache_dir",
     "sources_digest",
+    "cached_library",
 ]
 
 C_SOURCE_DIR = Path(__file__).resolve().parent / "c"
@@ -163,3 +167,35 @@ def sources_digest(paths: Sequence[Path], *, compiler: str = "", flags: Sequence
         st = os.stat(compiler)
         h.update(f"{os.path.realpath(compiler)}\0{st.st_size}\0{st.st_mtime_ns}".encode())
     return h.hexdigest()[:16]
+
+
+def cached_library(stem: str, source: Path, header: Path) -> ctypes.CDLL:
+    """``source`` compiled once into the private cache (keyed by its bytes, ``header``'s,
+    the compiler and the flags) and loaded; the C core, the C IK and the compiled robot
+    step each load theirs through here.
+
+    Raises
+    ------
+    CCompilerError
+        No C compiler, or the sources failed to compile.
+    CacheTrustError
+        The cache folder or the library could be replaced by someone else.
+    """
+    include = source.parent
+    flags = (f"-I{include}", "-lm")
+    folder = cache_dir()
+    digest = sources_digest([source, header], compiler=find_c_compiler(), flags=flags)
+    lib_path = folder / f"{stem}-{digest}.so"
+    if not os.path.lexists(lib_path):
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}-", suffix=".tmp", dir=folder)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            compile_shared([source], tmp, include_dirs=[include])
+            os.chmod(tmp, 0o700)  # the compiler's umask may have left it group-writable
+            os.replace(tmp, lib_path)  # atomic: parallel processes may race here
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(tmp)
+    check_private(lib_path)
+    return ctypes.CDLL(str(lib_path))

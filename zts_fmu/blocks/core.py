@@ -19,12 +19,8 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import os
-import tempfile
 from collections.abc import Callable
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -34,11 +30,7 @@ from zts_fmu.shaping.shaper import Shaper
 from zts_fmu.toolchain import (
     C_SOURCE_DIR,
     CCompilerError,
-    cache_dir,
-    check_private,
-    compile_shared,
-    find_c_compiler,
-    sources_digest,
+    cached_library,
 )
 
 if TYPE_CHECKING:
@@ -153,24 +145,7 @@ def core_library() -> ctypes.CDLL:
     global _LIB
     if _LIB is not None:
         return _LIB
-    sources = [C_SOURCE_DIR / "ztd_core.c", C_SOURCE_DIR / "ztd_core.h"]
-    flags = (f"-I{C_SOURCE_DIR}", "-lm")
-    folder = cache_dir()
-    digest = sources_digest(sources, compiler=find_c_compiler(), flags=flags)
-    lib_path = folder / f"ztd_core-{digest}.so"
-    if not os.path.lexists(lib_path):
-        fd, tmp_name = tempfile.mkstemp(prefix=".ztd_core-", suffix=".tmp", dir=folder)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            compile_shared([sources[0]], tmp, include_dirs=[C_SOURCE_DIR])
-            os.chmod(tmp, 0o700)  # the compiler's umask may have left it group-writable
-            os.replace(tmp, lib_path)  # atomic: parallel processes may race here
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
-    check_private(lib_path)
-    lib = ctypes.CDLL(str(lib_path))
+    lib = cached_library("ztd_core", C_SOURCE_DIR / "ztd_core.c", C_SOURCE_DIR / "ztd_core.h")
     core_p = ctypes.POINTER(_Core)
     lib.ztd_init.argtypes = [core_p, ctypes.POINTER(_Params), ctypes.c_char_p, ctypes.c_size_t]
     lib.ztd_init.restype = ctypes.c_int

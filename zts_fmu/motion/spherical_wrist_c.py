@@ -9,11 +9,7 @@ twice (ik_spherical.h and :class:`IkRobot`), checked by size at load.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,11 +17,7 @@ from numpy.typing import ArrayLike
 from zts_fmu.errors import KinematicsError
 from zts_fmu.toolchain import (
     C_SOURCE_DIR,
-    cache_dir,
-    check_private,
-    compile_shared,
-    find_c_compiler,
-    sources_digest,
+    cached_library,
 )
 
 __all__ = ["IkRobot", "robot_struct", "c_initializer", "ik_library", "CSphericalWristIk"]
@@ -112,24 +104,8 @@ def ik_library() -> ctypes.CDLL:
     global _LIB
     if _LIB is not None:
         return _LIB
-    sources = [C_SOURCE_DIR / "ik_spherical.c", C_SOURCE_DIR / "ik_spherical.h"]
-    flags = (f"-I{C_SOURCE_DIR}", "-lm")
-    folder = cache_dir()
-    digest = sources_digest(sources, compiler=find_c_compiler(), flags=flags)
-    lib_path = folder / f"ik_spherical-{digest}.so"
-    if not os.path.lexists(lib_path):
-        fd, tmp_name = tempfile.mkstemp(prefix=".ik_spherical-", suffix=".tmp", dir=folder)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            compile_shared([sources[0]], tmp, include_dirs=[C_SOURCE_DIR])
-            os.chmod(tmp, 0o700)
-            os.replace(tmp, lib_path)  # atomic: parallel processes may race here
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
-    check_private(lib_path)
-    lib = ctypes.CDLL(str(lib_path))
+    src = C_SOURCE_DIR / "ik_spherical.c"
+    lib = cached_library("ik_spherical", src, src.with_suffix(".h"))
     dp = ctypes.POINTER(_D)
     robot_p = ctypes.POINTER(IkRobot)
     chain_p = ctypes.POINTER(IkChain)
