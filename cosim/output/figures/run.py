@@ -155,13 +155,14 @@ def _axis_settle(run: Any, k: int, end: float) -> tuple[float | None, float]:
     return settle_time(run.t, err[:, None], [0.0]), peak
 
 
-def _projected(path: Any, run: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``path.project`` of the run's commanded TCP, read and projected block by block from
-    its trace (a run without one, made in memory: its ``p_cmd`` whole)."""
-    trace = getattr(run, "trace", None)
-    if trace is None:
-        o, s = path.project(np.asarray(run.p_cmd))
-        return np.asarray(o), np.asarray(s)
+def _path_project(path: Any, p: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``path.project`` of positions held in memory, as arrays."""
+    o, s = path.project(np.asarray(p))
+    return np.asarray(o), np.asarray(s)
+
+
+def _projected(path: Any, trace: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``path.project`` of the trace's commanded TCP, read and projected block by block."""
     offs, near = [], []
     for _lo, _hi, cols in trace.blocks(["p_cmd"], rows=65536):
         o, s = path.project(cols["p_cmd"])
@@ -179,7 +180,11 @@ def _paths_figure(plt: Any, setup: Any, runs: Mapping[str, Any], names: list[str
         # distance from the geometric path against the arc length of the closest point,
         # projected a block of rows at a time (a 600 s run's whole (m, 3) temporaries were
         # the figures' largest)
-        off, s_near = _projected(setup.path, runs[name])
+        run = runs[name]
+        if getattr(run, "trace", None) is None:  # a run made in memory: its p_cmd whole
+            off, s_near = _path_project(setup.path, run.p_cmd)
+        else:
+            off, s_near = _projected(setup.path, run.trace)
         # the largest offset in the label: curves on the path lie on top of each other
         label = f"{name}: off the path by {_mm(off.max())} at most"
         x, y = _envelope(s_near * setup.path.length, off * 1e3)
