@@ -375,6 +375,12 @@ class PathIk(Block):
         if not (sd.size == sdd.size == seg.size == N):
             raise AdapterError(f"plan: s, s_dot, s_ddot, segment of {N}, {sd.size}, "
                                f"{sdd.size}, {seg.size} rows")  # fmt: skip
+        # the rows after the last change of input and one more: a row with the inputs of
+        # the row before costs no IK (compute_outputs), so a long hold plans nothing
+        keys = np.stack([seg.astype(float), s, sd, sdd], axis=1)
+        changed = np.flatnonzero(np.any(keys[1:] != keys[:-1], axis=1))
+        N = min(N, (int(changed[-1]) + 1 if changed.size else 0) + 2)
+        keys, s, sd, sdd, seg = keys[:N], s[:N], sd[:N], sdd[:N], seg[:N]
         nq = kin.nq
         # one output array (q_ref, v_ff, a_ff, position side by side), filled in place
         out = np.zeros((N, 3 * nq + 3))
@@ -397,8 +403,7 @@ class PathIk(Block):
                 if self.rates:
                     self._rates_rows(q[rows], dp[b - first :], ddp[b - first :], w_s, sd[rows],
                                      sdd[rows], vff[rows], aff[rows])  # fmt: skip
-        # the input keys as one array (a list of N tuples held about 10 MB a minute)
-        keys = np.stack([seg.astype(float), s, sd, sdd], axis=1)
+        keys = keys.copy()  # the input keys as one array (a list of tuples: 10 MB a minute)
         keys.setflags(write=False)
         out.setflags(write=False)
         self._plan = _Plan(N, keys, out[:, :nq], out)

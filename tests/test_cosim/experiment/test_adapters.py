@@ -151,6 +151,9 @@ def test_a_plan_in_blocks_is_the_plan_at_once_bit_for_bit(kin, kind, block, monk
         ik.plan(*planned)
         plans.append(ik._plan)
     np.testing.assert_array_equal(plans[1].keys, plans[0].keys)
+    # the hold after the move is planned by its first two rows only (the rest cost no IK)
+    moving = int(np.flatnonzero(np.abs(np.diff(planned[0])) > 0)[-1]) + 1
+    assert plans[0].rows == moving + 2 < 1201
     np.testing.assert_array_equal(plans[1].out, plans[0].out)
     assert np.abs(plans[0].out[:, 6:18]).max() > 0.1  # rates planned: not vacuous
 
