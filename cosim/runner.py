@@ -244,14 +244,13 @@ def _draw_group(conn, out, setup, runs, programs, group) -> None:
 
 def _draw_figures(out, setup, runs, programs) -> _Drawing | None:
     """Start the figure groups in forked processes (matplotlib draws one figure a core;
-    the runs are inherited, not copied); None where fork is not available."""
+    the runs are inherited, not copied); None where fork is not available. Each process
+    imports matplotlib itself: this one, writing the log meanwhile, never holds it (its
+    tens of MB on top of the run's peak, issue 24)."""
     import multiprocessing
 
     if "fork" not in multiprocessing.get_all_start_methods():
         return None
-    from cosim.output.figures import pyplot
-
-    pyplot()  # imported once, here: each process inherits it
     ctx = multiprocessing.get_context("fork")
     procs, conns = [], []
     for group in FIGURE_GROUPS:
