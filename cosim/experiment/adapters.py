@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cosim.engine.blocks import AdapterError
+from cosim.engine.traces import release_memory
 from zts_fmu.blocks.contract import Block, Port, StepStatus
 
 if TYPE_CHECKING:
@@ -407,6 +408,7 @@ class PathIk(Block):
         keys.setflags(write=False)
         out.setflags(write=False)
         self._plan = _Plan(N, keys, out[:, :nq], out)
+        release_memory()  # the IK's temporaries: the heap back before the run grows
 
     def _pose_rates_rows(self, path, s: np.ndarray):
         """_pose_rates of many s at once (the same stencil and formulas)."""

@@ -135,14 +135,12 @@ class Variant:
         raise VariantError(f"variant {self.name!r} does not run programs")
 
     def _path_command(self, setup: Setup, m: Master) -> Command:
-        from cosim.engine.traces import release_memory
         from cosim.experiment.adapters import PathIk
 
         ik = m.add(PathIk(setup.path, setup.kinematics, setup.q_start, name="command"))
         planned = getattr(m.blocks["source"], "planned", None)
         if planned is not None:  # an offline command: its IK at once (adapters.PathIk.plan)
             ik.plan(*planned(setup.n_steps + 1))
-            release_memory()  # the IK's temporaries: the heap back before the run grows
         for port in ("s", "s_dot", "s_ddot"):
             m.connect(f"source.{port}", f"command.{port}")
         m.record("source.s", "source.s_dot", "source.s_ddot")
