@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cosim.engine.blocks import AdapterError
+from cosim.engine.traces import release_memory
 from zts_fmu.blocks.contract import Block, Port, StepStatus
 
 if TYPE_CHECKING:
@@ -149,13 +150,16 @@ class ProfileSource(Block):
         return np.array(s, dtype=float), np.array(sd, dtype=float), np.array(sdd, dtype=float)
 
 
+_PLAN_BLOCK = 4096  # rows PathIk.plan solves at once
+
+
 @dataclass(frozen=True)
 class _Plan:
     """PathIk's planned rows: their input keys (segment, s, s_dot, s_ddot), joint rows and
     outputs (q_ref, v_ff, a_ff, position side by side, as PathIk's output vector)."""
 
     rows: int
-    keys: list
+    keys: np.ndarray  # (rows, 4): segment, s, s_dot, s_ddot
     q: np.ndarray
     out: np.ndarray
 
@@ -298,7 +302,7 @@ class PathIk(Block):
             return  # same inputs, same outputs: a command at rest costs no IK
         self._last = key
         plan = self._plan
-        if plan is not None and n < plan.rows and plan.keys[n] == key:
+        if plan is not None and n < plan.rows and plan.keys[n].tolist() == list(key):
             self._out[:] = plan.out[n]  # q_ref, v_ff, a_ff, position: one copy
             self._q = plan.q[n]  # read-only here: every update makes a new array
             return
@@ -372,24 +376,39 @@ class PathIk(Block):
         if not (sd.size == sdd.size == seg.size == N):
             raise AdapterError(f"plan: s, s_dot, s_ddot, segment of {N}, {sd.size}, "
                                f"{sdd.size}, {seg.size} rows")  # fmt: skip
+        # the rows after the last change of input and one more: a row with the inputs of
+        # the row before costs no IK (compute_outputs), so a long hold plans nothing
+        keys = np.stack([seg.astype(float), s, sd, sdd], axis=1)
+        changed = np.flatnonzero(np.any(keys[1:] != keys[:-1], axis=1))
+        N = min(N, (int(changed[-1]) + 1 if changed.size else 0) + 2)
+        keys, s, sd, sdd, seg = keys[:N], s[:N], sd[:N], sdd[:N], seg[:N]
         nq = kin.nq
-        q, vff, aff = np.empty((N, nq)), np.zeros((N, nq)), np.zeros((N, nq))
-        pos = np.empty((N, 3))
+        # one output array (q_ref, v_ff, a_ff, position side by side), filled in place
+        out = np.zeros((N, 3 * nq + 3))
+        q, vff, aff = (out[:, k * nq : (k + 1) * nq] for k in range(3))
+        pos = out[:, 3 * nq :]
         seed = self._q0
         bounds = np.flatnonzero(np.diff(seg)) + 1
         for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, N], strict=True):
             path = self.paths[int(seg[lo])]
-            rows = slice(lo, hi)
-            p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[rows])
-            q[rows] = kin.ik_path(p, R, seed)
-            seed = q[hi - 1]
-            pos[rows] = p
-            if self.rates:
-                self._rates_rows(q[rows], dp, ddp, w_s, sd[rows], sdd[rows], vff[rows],
-                                 aff[rows])  # fmt: skip
-        keys = list(zip(seg.tolist(), s.tolist(), sd.tolist(), sdd.tolist(), strict=True))
-        q.setflags(write=False)
-        self._plan = _Plan(N, keys, q, np.concatenate([q, vff, aff, pos], axis=1))
+            # in blocks of at most _PLAN_BLOCK rows (the vectorised IK's temporaries stay
+            # small however long the run): a later block solved from the row before it, on
+            # its branch, and that row dropped, as the whole run of rows at once
+            for b in range(lo, hi, _PLAN_BLOCK):
+                e = min(b + _PLAN_BLOCK, hi)
+                rows, first = slice(b, e), b - (b > lo)
+                p, R, dp, ddp, w_s = self._pose_rates_rows(path, s[first:e])
+                q[rows] = kin.ik_path(p, R, seed)[b - first :]
+                seed = q[e - 1]
+                pos[rows] = p[b - first :]
+                if self.rates:
+                    self._rates_rows(q[rows], dp[b - first :], ddp[b - first :], w_s, sd[rows],
+                                     sdd[rows], vff[rows], aff[rows])  # fmt: skip
+        keys = keys.copy()  # the input keys as one array (a list of tuples: 10 MB a minute)
+        keys.setflags(write=False)
+        out.setflags(write=False)
+        self._plan = _Plan(N, keys, out[:, :nq], out)
+        release_memory()  # the IK's temporaries: the heap back before the run grows
 
     def _pose_rates_rows(self, path, s: np.ndarray):
         """_pose_rates of many s at once (the same stencil and formulas)."""
