@@ -125,3 +125,42 @@ def test_package_level_names_are_the_type_checking_imports_and_load_lazily():
             [sys.executable, "-c", probe], capture_output=True, text=True, check=True
         ).stdout
         assert out.strip() == "['zts_fmu._exports', 'zts_fmu._version']", (pkg, out)
+
+
+def _docstring_lines(tree: ast.AST) -> list[tuple[int, int]]:
+    kinds = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef, ast.Module)
+    return [
+        (n.body[0].lineno, n.body[0].end_lineno or n.body[0].lineno)
+        for n in ast.walk(tree)
+        if isinstance(n, kinds) and n.body and isinstance(n.body[0], ast.Expr)
+        and isinstance(n.body[0].value, ast.Constant) and isinstance(n.body[0].value.value, str)
+    ]  # fmt: skip
+
+
+def test_no_function_class_or_module_grows_past_its_size():
+    # the house sizes: a function at most 120 lines of code (blank lines, comments and
+    # docstrings not counted), a class at most 400 lines, a module at most 800
+    over = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            src = path.read_text()
+            lines = src.splitlines()
+            tree = ast.parse(src)
+            docs = _docstring_lines(tree)
+            name = path.relative_to(ROOT)
+            if len(lines) > 800:
+                over.append(f"module {name}: {len(lines)} lines")
+            for n in ast.walk(tree):
+                if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef):
+                    code = sum(
+                        1 for i in range(n.lineno, (n.end_lineno or n.lineno) + 1)
+                        if (t := lines[i - 1].strip()) and not t.startswith("#")
+                        and not any(a <= i <= b for a, b in docs)
+                    )  # fmt: skip
+                    if code > 120:
+                        over.append(f"function {name}:{n.lineno} {n.name}: {code} lines of code")
+                elif isinstance(n, ast.ClassDef):
+                    size = (n.end_lineno or n.lineno) - n.lineno + 1
+                    if size > 400:
+                        over.append(f"class {name}:{n.lineno} {n.name}: {size} lines")
+    assert not over, "\n".join(over)

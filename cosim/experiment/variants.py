@@ -644,16 +644,9 @@ def baselines(setup: Setup) -> dict[str, Fig1Command]:
         t_acc = setup.t_acc
         if t_acc == "auto":
             t_acc = t_acc_for_shaper(0.0, setup.shaper.duration)
-        made = compare_variants(
-            setup.path,
-            setup.profile,
-            setup.shaper,
-            cast(float, t_acc),
-            setup.h,
-            setup.kinematics,
-            setup.q_start,
-            variants=tuple(v.name for v in VARIANTS.values() if v.uses_baseline),
-        )
+        on = tuple(v.name for v in VARIANTS.values() if v.uses_baseline)
+        made = compare_variants(setup.path, setup.profile, setup.shaper, cast(float, t_acc),
+                                setup.h, setup.kinematics, setup.q_start, variants=on)  # fmt: skip
         cached[id(setup.shaper)] = (setup.shaper, made)
     return cached[id(setup.shaper)][1]
 
