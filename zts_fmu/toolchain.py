@@ -169,10 +169,10 @@ def sources_digest(paths: Sequence[Path], *, compiler: str = "", flags: Sequence
     return h.hexdigest()[:16]
 
 
-def cached_library(stem: str, source: Path, header: Path) -> ctypes.CDLL:
-    """``source`` compiled once into the private cache (keyed by its bytes, ``header``'s,
-    the compiler and the flags) and loaded; the C core, the C IK and the compiled robot
-    step each load theirs through here.
+def cached_library(stem: str, source: Path, *headers: Path) -> ctypes.CDLL:
+    """``source`` compiled once into the private cache (keyed by its bytes, the
+    ``headers``', the compiler and the flags) and loaded; the C core, the C IK, the compiled
+    robot step and the FMI 2 logger each load theirs through here.
 
     Raises
     ------
@@ -184,7 +184,7 @@ def cached_library(stem: str, source: Path, header: Path) -> ctypes.CDLL:
     include = source.parent
     flags = (f"-I{include}", "-lm")
     folder = cache_dir()
-    digest = sources_digest([source, header], compiler=find_c_compiler(), flags=flags)
+    digest = sources_digest([source, *headers], compiler=find_c_compiler(), flags=flags)
     lib_path = folder / f"{stem}-{digest}.so"
     if not os.path.lexists(lib_path):
         fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}-", suffix=".tmp", dir=folder)

@@ -13,8 +13,6 @@ every call.
 from __future__ import annotations
 
 import ctypes
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -110,27 +108,10 @@ def _fmi2_logger() -> ctypes.CDLL:
     """
     global _LOGGER_LIB
     if _LOGGER_LIB is None:
-        import hashlib
+        from zts_fmu.toolchain import cached_library
 
-        from zts_fmu.toolchain import C_FLAGS, cache_dir, check_private, compile_shared
-
-        src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c", "fmi2_logger.c")
-        with open(src, "rb") as f:
-            digest = hashlib.sha256(f.read() + " ".join(C_FLAGS).encode()).hexdigest()[:16]
-        folder = cache_dir()
-        lib = folder / f"fmi2_logger-{digest}.so"
-        if not os.path.lexists(lib):
-            fd, tmp = tempfile.mkstemp(prefix=".fmi2_logger-", suffix=".tmp", dir=folder)
-            os.close(fd)
-            try:
-                compile_shared([Path(src)], Path(tmp))
-                os.chmod(tmp, 0o700)
-                os.replace(tmp, lib)  # atomic: parallel processes may race here
-            finally:
-                if os.path.exists(tmp):
-                    os.remove(tmp)
-        check_private(lib)
-        _LOGGER_LIB = ctypes.CDLL(str(lib))
+        src = Path(__file__).resolve().parent / "c" / "fmi2_logger.c"
+        _LOGGER_LIB = cached_library("fmi2_logger", src)
     return _LOGGER_LIB
 
 
